@@ -1,0 +1,40 @@
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use terrain_sim::{simulate, SimConfig};
+
+#[derive(Args)]
+pub struct SimArgs {
+    /// Output folder.
+    #[arg(long, default_value = "data/generated")]
+    out: PathBuf,
+    /// Base name of the bag and truth folder.
+    #[arg(long, default_value = "sample")]
+    name: String,
+    /// Scene and texture seed: the same seed always gives the same bag.
+    #[arg(long, default_value_t = SimConfig::default().seed)]
+    seed: u64,
+    /// Length of the drive [s].
+    #[arg(long, default_value_t = SimConfig::default().duration_s)]
+    duration: f64,
+    /// Frame rate [Hz].
+    #[arg(long, default_value_t = SimConfig::default().rate_hz)]
+    rate: f64,
+    /// Ground tilt in odom, pitch [deg] (roll stays at the default).
+    #[arg(long, default_value_t = SimConfig::default().ground_pitch_deg)]
+    ground_pitch_deg: f64,
+}
+
+pub fn run(a: SimArgs) -> anyhow::Result<()> {
+    let cfg = SimConfig { seed: a.seed, duration_s: a.duration, rate_hz: a.rate, ground_pitch_deg: a.ground_pitch_deg, ..SimConfig::default() };
+    let bar = ProgressBar::new(cfg.frame_count() as u64).with_message("rendering stereo frames");
+    bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})").unwrap());
+    let out = simulate(&cfg, &a.out, &a.name, |done, _| bar.set_position(done as u64))
+        .with_context(|| format!("simulating into {}", a.out.display()))?;
+    bar.finish();
+    println!("bag:   {}", out.bag.display());
+    println!("truth: {}", out.truth_dir.display());
+    println!("{} frames of {}x{} stereo at {} Hz (seed {})", out.frames, cfg.width, cfg.height, cfg.rate_hz, cfg.seed);
+    Ok(())
+}

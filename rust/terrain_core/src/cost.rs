@@ -1,0 +1,14 @@
+//! The one place for cost values and their `nav_msgs/OccupancyGrid` encoding.
+//!
+//! terrain_nav follows costmap_2d's conventions so `move_base` can consume its maps:
+//! 0 is free, 1..=98 are graded costs, 99 is inscribed (the robot's footprint would touch an
+//! obstacle), 100 is lethal, and -1 is unknown.
+
+/// Free space.
+pub const FREE: i8 = 0;
+/// The robot centred here would overlap an obstacle (costmap_2d's INSCRIBED_INFLATED_OBSTACLE).
+pub const INSCRIBED: i8 = 99;
+/// An obstacle.
+pub const LETHAL: i8 = 100;
+/// Nothing is known about the cell.
+pub const UNKNOWN: i8 = -1;

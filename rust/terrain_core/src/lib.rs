@@ -1,0 +1,10 @@
+//! Shared types for terrain_nav. Knows nothing of ROS: nodes convert messages to these types in
+//! `terrain_ros` and hand them to the algorithm crates.
+
+pub mod camera;
+pub mod cloud;
+pub mod cost;
+pub mod raster;
+
+pub use camera::{PinholeCamera, StereoCamera};
+pub use cloud::{Point3f, PointCloud};

@@ -1,0 +1,31 @@
+//! Writing images people look at (PNG snapshots) atomically: write a temp file, then rename.
+
+use std::path::Path;
+
+/// Saves any `image` buffer as PNG via `<path>.tmp` + rename, so a reader never sees half a file.
+pub fn save_png_atomic<P, C>(img: &image::ImageBuffer<P, C>, path: &Path) -> std::io::Result<()>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    let tmp = path.with_extension("png.tmp");
+    img.save_with_format(&tmp, image::ImageFormat::Png)
+        .map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path)
+}
+
+/// Maps `value` in [lo, hi] to a perceptual-ish blue→green→yellow→red colour (for depth maps).
+pub fn colormap(value: f32, lo: f32, hi: f32) -> [u8; 3] {
+    let t = ((value - lo) / (hi - lo)).clamp(0.0, 1.0);
+    let stops: [[f32; 3]; 5] =
+        [[48.0, 18.0, 59.0], [40.0, 130.0, 230.0], [40.0, 200.0, 120.0], [240.0, 210.0, 40.0], [200.0, 30.0, 20.0]];
+    let x = t * (stops.len() - 1) as f32;
+    let i = (x.floor() as usize).min(stops.len() - 2);
+    let f = x - i as f32;
+    let mut out = [0u8; 3];
+    for c in 0..3 {
+        out[c] = (stops[i][c] * (1.0 - f) + stops[i + 1][c] * f).round() as u8;
+    }
+    out
+}

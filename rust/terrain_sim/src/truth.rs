@@ -1,0 +1,128 @@
+//! Ground truth beside the bag, in `<name>_truth/`:
+//!
+//! - `scene.json`: config, camera, class names, every obstacle with its height, map geometry;
+//! - `frames.csv`: frame index, stamp, pose of the left optical frame in odom;
+//! - `frames/NNNNNN_class.png` (8-bit class id), `_height_mm.png` (16-bit, height above ground
+//!   [mm]), `_depth_mm.png` (16-bit, optical-axis depth [mm], 0 = nothing hit) per frame;
+//! - `map_class.png`, `map_height_mm.png`: top-down truth in odom, row 0 at the map's max y,
+//!   column 0 at its min x (as the map image is viewed from above, x right, y up).
+
+use crate::render::{cast, View};
+use crate::scene::{Class, Scene};
+use crate::SimConfig;
+use image::{GrayImage, ImageBuffer, Luma};
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::io;
+use std::path::{Path, PathBuf};
+use terrain_bag::Time;
+
+/// Map extent [m] around the drive, in odom.
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize, PartialEq)]
+pub struct MapGeometry {
+    pub origin_x_m: f64,
+    pub origin_y_m: f64,
+    pub resolution_m: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+pub struct TruthWriter {
+    partial: PathBuf,
+    done: PathBuf,
+    csv: String,
+}
+
+fn gray16(w: u32, h: u32, data: impl Iterator<Item = u16>) -> ImageBuffer<Luma<u16>, Vec<u16>> {
+    ImageBuffer::from_raw(w, h, data.collect()).expect("size matches")
+}
+
+fn save<P: image::PixelWithColorType, C: std::ops::Deref<Target = [P::Subpixel]>>(img: &ImageBuffer<P, C>, p: &Path) -> io::Result<()>
+where
+    [P::Subpixel]: image::EncodableLayout,
+{
+    img.save(p).map_err(|e| io::Error::other(format!("{}: {e}", p.display())))
+}
+
+impl TruthWriter {
+    pub fn create(out_dir: &Path, name: &str, _cfg: &SimConfig, _scene: &Scene) -> io::Result<Self> {
+        let done = out_dir.join(format!("{name}_truth"));
+        let partial = out_dir.join(format!("{name}_truth.partial"));
+        if partial.exists() {
+            std::fs::remove_dir_all(&partial)?;
+        }
+        std::fs::create_dir_all(partial.join("frames"))?;
+        let csv = "frame,stamp_sec,stamp_nsec,x_m,y_m,z_m,qx,qy,qz,qw\n".to_string();
+        Ok(TruthWriter { partial, done, csv })
+    }
+
+    pub fn frame(&mut self, i: usize, stamp: Time, odom_from_left: &Isometry3<f64>, view: &View) -> io::Result<()> {
+        let base = self.partial.join("frames").join(format!("{i:06}"));
+        let (w, h) = (view.width, view.height);
+        save(&GrayImage::from_raw(w, h, view.class.clone()).expect("size"), &base.with_file_name(format!("{i:06}_class.png")))?;
+        save(&gray16(w, h, view.height_m.iter().map(|&m| to_mm(m))), &base.with_file_name(format!("{i:06}_height_mm.png")))?;
+        save(&gray16(w, h, view.depth_m.iter().map(|&m| to_mm(m))), &base.with_file_name(format!("{i:06}_depth_mm.png")))?;
+        let t = odom_from_left.translation.vector;
+        let q = odom_from_left.rotation.coords;
+        writeln!(self.csv, "{i},{},{},{:.6},{:.6},{:.6},{:.9},{:.9},{:.9},{:.9}", stamp.sec, stamp.nsec, t.x, t.y, t.z, q.x, q.y, q.z, q.w).unwrap();
+        Ok(())
+    }
+
+    pub fn finish(self, scene: &Scene, cfg: &SimConfig) -> io::Result<PathBuf> {
+        std::fs::write(self.partial.join("frames.csv"), &self.csv)?;
+        let geom = map_geometry(cfg);
+        let (classes, heights) = top_down(scene, cfg, &geom);
+        save(&GrayImage::from_raw(geom.width, geom.height, classes).expect("size"), &self.partial.join("map_class.png"))?;
+        save(&gray16(geom.width, geom.height, heights.into_iter()), &self.partial.join("map_height_mm.png"))?;
+        let classes: Vec<_> = Class::ALL.iter().map(|c| serde_json::json!({"id": *c as u8, "name": c.name(), "drivable": c.drivable()})).collect();
+        let meta = serde_json::json!({
+            "format": "terrain_sim truth v1",
+            "config": cfg,
+            "camera": { "fx": cfg.focal_px, "fy": cfg.focal_px, "cx": cfg.stereo().left.cx, "cy": cfg.stereo().left.cy,
+                        "width": cfg.width, "height": cfg.height, "baseline_m": cfg.baseline_m },
+            "ground_normal_odom": crate::ground_normal_odom(cfg).as_slice(),
+            "classes": classes,
+            "scene": scene,
+            "map": geom,
+        });
+        std::fs::write(self.partial.join("scene.json"), serde_json::to_string_pretty(&meta).map_err(io::Error::other)?)?;
+        if self.done.exists() {
+            std::fs::remove_dir_all(&self.done)?;
+        }
+        std::fs::rename(&self.partial, &self.done)?;
+        Ok(self.done)
+    }
+}
+
+fn to_mm(m: f32) -> u16 {
+    (m * 1000.0).round().clamp(0.0, u16::MAX as f32) as u16
+}
+
+/// The truth map covers the drive plus the camera's view ahead and to the sides.
+pub fn map_geometry(cfg: &SimConfig) -> MapGeometry {
+    let res = cfg.map_resolution_m;
+    let (x0, x1, y0, y1) = (-2.0, cfg.speed_mps * cfg.duration_s + 14.0, -8.0, 8.0);
+    MapGeometry { origin_x_m: x0, origin_y_m: y0, resolution_m: res, width: ((x1 - x0) / res).round() as u32, height: ((y1 - y0) / res).round() as u32 }
+}
+
+/// Class and height [mm] of the top surface at each map cell centre, by casting straight down.
+fn top_down(scene: &Scene, cfg: &SimConfig, g: &MapGeometry) -> (Vec<u8>, Vec<u16>) {
+    let g_from_odom = cfg.odom_from_ground().inverse();
+    let down = g_from_odom.rotation * -Vector3::z();
+    let mut classes = vec![0u8; (g.width * g.height) as usize];
+    let mut heights = vec![0u16; classes.len()];
+    for row in 0..g.height {
+        let y = g.origin_y_m + (g.height - 1 - row) as f64 * g.resolution_m + g.resolution_m / 2.0;
+        for col in 0..g.width {
+            let x = g.origin_x_m + col as f64 * g.resolution_m + g.resolution_m / 2.0;
+            let o = g_from_odom * Point3::new(x, y, 20.0);
+            if let Some(hit) = cast(scene, &o, &down) {
+                let k = (row * g.width + col) as usize;
+                classes[k] = hit.class as u8;
+                heights[k] = to_mm(hit.point.z.max(0.0) as f32);
+            }
+        }
+    }
+    (classes, heights)
+}
