@@ -1,1 +1,19 @@
+//! ROS 1 glue for terrain_nav, kept thin: the algorithm crates never see a ROS type.
+//!
+//! - [`msgs`]: the message types (generated from Debian's `.msg` files);
+//! - [`bus`]: the small publish/subscribe trait node logic is written against, with a rosrust
+//!   implementation ([`RosBus`]) and an in-memory one ([`MemoryBus`]) for tests without a master;
+//! - [`params`]: declared, validated, echoed ROS parameters;
+//! - [`convert`]: message ↔ `terrain_core` conversions.
+
+pub mod bus;
+pub mod convert;
+mod memory;
 pub mod msgs;
+pub mod params;
+mod rosbus;
+
+pub use bus::{Bus, BusError, Publisher, Subscription};
+pub use memory::MemoryBus;
+pub use rosbus::RosBus;
+pub use rosrust::Message;

@@ -1,0 +1,84 @@
+//! How healthy a stereo cloud is: how much of the image got a depth, and how far it reaches.
+//! The stereo monitor node reports this so an operator sees at once when stereo is blind
+//! (lens cap, textureless ground, wrong calibration) instead of finding out from the cost map.
+
+use terrain_core::PointCloud;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CloudStats {
+    /// Finite points within range.
+    pub points: usize,
+    /// `points` over the organized cloud's width x height; `None` for unorganized clouds.
+    pub valid_fraction: Option<f64>,
+    /// 5th, 50th and 95th percentile of the optical-axis depth z [m] of those points.
+    pub depth_p05_m: f64,
+    pub depth_median_m: f64,
+    pub depth_p95_m: f64,
+}
+
+/// Verdict on one cloud, against the operator's thresholds.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StereoHealth {
+    Ok,
+    /// Too little of the image has depth.
+    Sparse { valid_fraction: f64, min_valid_fraction: f64 },
+    /// Nothing usable at all.
+    Empty,
+}
+
+impl CloudStats {
+    /// Statistics over the points with 0 < z ≤ `max_depth_m`; `None` when there are none.
+    pub fn compute(cloud: &PointCloud, max_depth_m: f32) -> Option<CloudStats> {
+        let mut z: Vec<f32> = cloud.points.iter().map(|p| p.z).filter(|&z| z > 0.0 && z <= max_depth_m).collect();
+        if z.is_empty() {
+            return None;
+        }
+        z.sort_unstable_by(f32::total_cmp);
+        let pct = |q: f64| z[((z.len() - 1) as f64 * q).round() as usize] as f64;
+        Some(CloudStats {
+            points: z.len(),
+            valid_fraction: cloud.organized.map(|(w, h)| z.len() as f64 / (w as f64 * h as f64)),
+            depth_p05_m: pct(0.05),
+            depth_median_m: pct(0.5),
+            depth_p95_m: pct(0.95),
+        })
+    }
+
+    pub fn health(stats: Option<&CloudStats>, min_valid_fraction: f64) -> StereoHealth {
+        match stats {
+            None => StereoHealth::Empty,
+            Some(CloudStats { valid_fraction: Some(f), .. }) if *f < min_valid_fraction => {
+                StereoHealth::Sparse { valid_fraction: *f, min_valid_fraction }
+            }
+            Some(_) => StereoHealth::Ok,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use terrain_core::Point3f;
+
+    fn cloud(zs: &[f32], organized: Option<(u32, u32)>) -> PointCloud {
+        PointCloud { points: zs.iter().map(|&z| Point3f::new(0.0, 0.0, z)).collect(), organized, ..Default::default() }
+    }
+
+    #[test]
+    fn percentiles_and_fraction() {
+        let zs: Vec<f32> = (1..=100).map(|i| i as f32 * 0.1).collect(); // 0.1 .. 10 m
+        let s = CloudStats::compute(&cloud(&zs, Some((20, 10))), 5.0).unwrap();
+        assert_eq!(s.points, 50);
+        assert_eq!(s.valid_fraction, Some(0.25));
+        assert!((s.depth_median_m - 2.55).abs() < 0.051, "{s:?}"); // nearest rank of 50 values
+        assert!((s.depth_p05_m - 0.3).abs() < 0.051 && (s.depth_p95_m - 4.8).abs() < 0.051, "{s:?}");
+        assert_eq!(CloudStats::health(Some(&s), 0.2), StereoHealth::Ok);
+        assert_eq!(CloudStats::health(Some(&s), 0.3), StereoHealth::Sparse { valid_fraction: 0.25, min_valid_fraction: 0.3 });
+    }
+
+    #[test]
+    fn nothing_in_range_is_empty() {
+        assert_eq!(CloudStats::compute(&cloud(&[20.0, -1.0], None), 15.0), None);
+        assert_eq!(CloudStats::health(None, 0.2), StereoHealth::Empty);
+    }
+}

@@ -1,0 +1,25 @@
+//! What every node binary does around its logic: init rosrust, read and echo parameters
+//! (exiting with a clear message when they are invalid), then spin.
+
+use terrain_ros::params::{ParamError, Params, RosParams};
+
+/// Initialises the node, reads its parameters with `read`, logs them, and returns them.
+/// Invalid parameters are logged as one error listing every problem, and the process exits 2:
+/// a node must not run on a configuration its operator did not mean.
+pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
+    rosrust::init(node);
+    let mut params = Params::new(&RosParams);
+    let value = read(&mut params);
+    match params.finish() {
+        Ok(echo) => {
+            rosrust::ros_info!("{} starting with parameters:\n  {}", rosrust::name(), echo.join("\n  "));
+            value
+        }
+        Err(ParamError(errors)) => {
+            rosrust::ros_err!("{}: invalid parameters, not starting:\n  {}", rosrust::name(), errors.join("\n  "));
+            // Give rosout a moment to carry the message before the process goes.
+            std::thread::sleep(std::time::Duration::from_millis(500));
+            std::process::exit(2);
+        }
+    }
+}

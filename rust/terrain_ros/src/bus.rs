@@ -1,0 +1,39 @@
+//! The publish/subscribe surface every node's logic uses. Nodes take `impl Bus`, so the same
+//! code runs against a real master ([`crate::RosBus`]) and in tests ([`crate::MemoryBus`]).
+
+use rosrust::Message;
+
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("cannot advertise {topic}: {reason}")]
+    Advertise { topic: String, reason: String },
+    #[error("cannot subscribe to {topic}: {reason}")]
+    Subscribe { topic: String, reason: String },
+    #[error("cannot publish on {topic}: {reason}")]
+    Publish { topic: String, reason: String },
+}
+
+/// A handle that publishes one message type on one topic.
+pub trait Publisher<T>: Send {
+    fn publish(&self, msg: T) -> Result<(), BusError>;
+    fn topic(&self) -> &str;
+}
+
+/// Keeps a subscription alive; dropping it unsubscribes.
+pub struct Subscription(#[allow(dead_code)] pub(crate) Box<dyn Send>);
+
+/// Log severity, mapped to rosout levels by the ROS implementation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    Info,
+    Warn,
+    Error,
+}
+
+pub trait Bus: Clone + Send + 'static {
+    /// `latched`: late subscribers get the last message (for status topics).
+    fn publisher<T: Message>(&self, topic: &str, queue: usize, latched: bool) -> Result<Box<dyn Publisher<T>>, BusError>;
+    fn subscribe<T: Message>(&self, topic: &str, queue: usize, callback: impl FnMut(T) + Send + 'static) -> Result<Subscription, BusError>;
+    /// Logs through the node's logger (rosout on ROS), so tests can assert on what a user sees.
+    fn log(&self, level: Level, text: &str);
+}

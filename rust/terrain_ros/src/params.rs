@@ -1,0 +1,184 @@
+//! ROS parameters, declared in one place per node with a default, a unit-bearing doc line and a
+//! validity check; read once at start-up, all errors reported together, and echoed so the log
+//! shows exactly what the node runs with.
+
+use std::collections::HashMap;
+use std::fmt;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamValue {
+    Bool(bool),
+    Int(i64),
+    Float(f64),
+    Str(String),
+}
+
+impl fmt::Display for ParamValue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ParamValue::Bool(b) => write!(f, "{b}"),
+            ParamValue::Int(i) => write!(f, "{i}"),
+            ParamValue::Float(x) => write!(f, "{x}"),
+            ParamValue::Str(s) => write!(f, "{s:?}"),
+        }
+    }
+}
+
+/// Where parameter values come from: the ROS parameter server, or a map in tests.
+pub trait ParamSource {
+    /// The value of the node-private parameter `name` (`~name` on ROS), if it is set.
+    fn get(&self, name: &str) -> Option<ParamValue>;
+}
+
+impl ParamSource for HashMap<String, ParamValue> {
+    fn get(&self, name: &str) -> Option<ParamValue> {
+        HashMap::get(self, name).cloned()
+    }
+}
+
+/// The node's private parameters on the ROS parameter server (call `rosrust::init` first).
+pub struct RosParams;
+
+impl ParamSource for RosParams {
+    fn get(&self, name: &str) -> Option<ParamValue> {
+        use xml_rpc::Value;
+        match rosrust::param(&format!("~{name}"))?.get_raw().ok()? {
+            Value::Bool(b) => Some(ParamValue::Bool(b)),
+            Value::Int(i) => Some(ParamValue::Int(i as i64)),
+            Value::Double(x) => Some(ParamValue::Float(x)),
+            Value::String(s) => Some(ParamValue::Str(s)),
+            other => Some(ParamValue::Str(format!("{other:?}"))),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("invalid parameters:\n  {}", .0.join("\n  "))]
+pub struct ParamError(pub Vec<String>);
+
+/// Reads a node's parameters one by one, collecting the echo and every error.
+pub struct Params<'a> {
+    source: &'a dyn ParamSource,
+    echo: Vec<String>,
+    errors: Vec<String>,
+}
+
+impl<'a> Params<'a> {
+    pub fn new(source: &'a dyn ParamSource) -> Self {
+        Params { source, echo: Vec::new(), errors: Vec::new() }
+    }
+
+    fn record(&mut self, name: &str, value: &ParamValue, set: bool, doc: &str) {
+        let origin = if set { "set" } else { "default" };
+        self.echo.push(format!("~{name} = {value} ({origin}): {doc}"));
+    }
+
+    /// A float; an integer value is accepted (YAML `1` for `1.0`). `valid` names the allowed range.
+    pub fn f64(&mut self, name: &str, default: f64, doc: &str, valid: (f64, f64)) -> f64 {
+        let (lo, hi) = valid;
+        let value = match self.source.get(name) {
+            None => None,
+            Some(ParamValue::Float(x)) => Some(x),
+            Some(ParamValue::Int(i)) => Some(i as f64),
+            Some(other) => {
+                self.errors.push(format!("~{name} must be a number, got {other}"));
+                None
+            }
+        };
+        let v = value.unwrap_or(default);
+        if value.is_some() && !(v.is_finite() && v >= lo && v <= hi) {
+            self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
+        }
+        self.record(name, &ParamValue::Float(v), value.is_some(), doc);
+        v
+    }
+
+    pub fn i64(&mut self, name: &str, default: i64, doc: &str, valid: (i64, i64)) -> i64 {
+        let (lo, hi) = valid;
+        let value = match self.source.get(name) {
+            None => None,
+            Some(ParamValue::Int(i)) => Some(i),
+            Some(other) => {
+                self.errors.push(format!("~{name} must be an integer, got {other}"));
+                None
+            }
+        };
+        let v = value.unwrap_or(default);
+        if value.is_some() && !(lo..=hi).contains(&v) {
+            self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
+        }
+        self.record(name, &ParamValue::Int(v), value.is_some(), doc);
+        v
+    }
+
+    pub fn bool(&mut self, name: &str, default: bool, doc: &str) -> bool {
+        let value = match self.source.get(name) {
+            None => None,
+            Some(ParamValue::Bool(b)) => Some(b),
+            Some(other) => {
+                self.errors.push(format!("~{name} must be true or false, got {other}"));
+                None
+            }
+        };
+        let v = value.unwrap_or(default);
+        self.record(name, &ParamValue::Bool(v), value.is_some(), doc);
+        v
+    }
+
+    pub fn string(&mut self, name: &str, default: &str, doc: &str) -> String {
+        let value = match self.source.get(name) {
+            None => None,
+            Some(ParamValue::Str(s)) => Some(s),
+            Some(other) => {
+                self.errors.push(format!("~{name} must be a string, got {other}"));
+                None
+            }
+        };
+        let v = value.clone().unwrap_or_else(|| default.to_string());
+        self.record(name, &ParamValue::Str(v.clone()), value.is_some(), doc);
+        v
+    }
+
+    /// The echo lines (one per parameter) if everything was valid, else every error at once.
+    pub fn finish(self) -> Result<Vec<String>, ParamError> {
+        if self.errors.is_empty() {
+            Ok(self.echo)
+        } else {
+            Err(ParamError(self.errors))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn src(pairs: &[(&str, ParamValue)]) -> HashMap<String, ParamValue> {
+        pairs.iter().map(|(k, v)| (k.to_string(), v.clone())).collect()
+    }
+
+    #[test]
+    fn defaults_are_echoed_and_set_values_used() {
+        let s = src(&[("rate_hz", ParamValue::Int(5))]);
+        let mut p = Params::new(&s);
+        assert_eq!(p.f64("rate_hz", 10.0, "output rate [Hz]", (0.1, 100.0)), 5.0);
+        assert_eq!(p.string("frame", "odom", "map frame"), "odom");
+        let echo = p.finish().unwrap();
+        assert_eq!(echo[0], "~rate_hz = 5 (set): output rate [Hz]");
+        assert_eq!(echo[1], "~frame = \"odom\" (default): map frame");
+    }
+
+    #[test]
+    fn every_bad_value_is_reported() {
+        let s = src(&[("rate_hz", ParamValue::Float(-1.0)), ("enabled", ParamValue::Str("yes".into())), ("n", ParamValue::Float(2.5))]);
+        let mut p = Params::new(&s);
+        p.f64("rate_hz", 10.0, "output rate [Hz]", (0.1, 100.0));
+        p.bool("enabled", true, "switch");
+        p.i64("n", 3, "count", (1, 10));
+        let err = p.finish().unwrap_err();
+        assert_eq!(err.0.len(), 3, "{err}");
+        assert!(err.to_string().contains("~rate_hz = -1 is outside [0.1, 100]"), "{err}");
+        assert!(err.to_string().contains("~enabled must be true or false"), "{err}");
+        assert!(err.to_string().contains("~n must be an integer, got 2.5"), "{err}");
+    }
+}
