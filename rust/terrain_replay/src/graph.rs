@@ -1,0 +1,259 @@
+//! A private ROS graph for one test or one demo run: its own `roscore` on a free port, its own
+//! ROS_HOME (logs), the launch files, `rosbag record` and `rosbag play` — real ROS tools, no mocks.
+//!
+//! Every process is started in its own process group and dies with the [`RosGraph`]: dropping it
+//! (on success, on failure, on panic) sends SIGINT to each group, waits, then SIGKILLs what is
+//! left. Children are also asked to get SIGTERM if this process dies first, so a killed test run
+//! leaves no strays.
+
+use anyhow::{anyhow, bail, Context, Result};
+use std::net::TcpListener;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub struct RosGraph {
+    port: u16,
+    home: PathBuf,
+    /// (what, child) in start order; torn down in reverse.
+    children: Vec<(String, Child)>,
+}
+
+/// A running `rosbag record`; [`Recorder::stop`] closes the bag properly.
+pub struct Recorder {
+    child: Option<Child>,
+    bag: PathBuf,
+}
+
+fn free_port() -> Result<u16> {
+    Ok(TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+fn signal_group(child: &Child, sig: i32) {
+    // SAFETY: kill(2) on our own child's process group; no memory is touched.
+    unsafe {
+        libc::kill(-(child.id() as i32), sig);
+    }
+}
+
+fn group_alive(child: &Child) -> bool {
+    // SAFETY: signal 0 only checks that the group exists.
+    unsafe { libc::kill(-(child.id() as i32), 0) == 0 }
+}
+
+/// SIGINT the whole group, wait up to `grace` for *every* process in it to exit (rosbag record's
+/// python wrapper exits before its C++ recorder has written the index), then SIGKILL what is left.
+/// Returns whether the group exited by itself.
+fn stop_child(child: &mut Child, grace: Duration) -> bool {
+    signal_group(child, libc::SIGINT);
+    let deadline = Instant::now() + grace;
+    let mut clean = false;
+    while Instant::now() < deadline {
+        let _ = child.try_wait(); // reap the leader so the group can empty
+        if !group_alive(child) {
+            clean = true;
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    signal_group(child, libc::SIGKILL);
+    let _ = child.wait();
+    clean
+}
+
+impl RosGraph {
+    /// Starts `roscore` on a free port with a fresh ROS_HOME under `work_dir`, and waits until
+    /// the master and rosout answer.
+    pub fn start(work_dir: &Path) -> Result<Self> {
+        let port = free_port()?;
+        let home = work_dir.join(format!("ros_home_{port}"));
+        std::fs::create_dir_all(&home)?;
+        let mut g = RosGraph { port, home, children: Vec::new() };
+        let core = g.command("roscore").arg("-p").arg(port.to_string()).spawn_logged(&g.home, "roscore")?;
+        g.children.push(("roscore".into(), core));
+        g.wait_until(Duration::from_secs(30), "the master and /rosout", || {
+            g.output("rosnode", &["list"]).map(|o| o.lines().any(|l| l.trim() == "/rosout")).unwrap_or(false)
+        })?;
+        Ok(g)
+    }
+
+    pub fn master_uri(&self) -> String {
+        format!("http://localhost:{}", self.port)
+    }
+
+    /// Where this graph's logs go (`roslaunch` logs under `log/`, each child's stdout beside it).
+    pub fn home(&self) -> &Path {
+        &self.home
+    }
+
+    /// A command with this graph's ROS environment (and nothing from the caller's ROS setup).
+    pub fn command(&self, program: &str) -> Command {
+        let mut c = Command::new(program);
+        c.env("ROS_MASTER_URI", self.master_uri())
+            .env("ROS_HOSTNAME", "localhost")
+            .env("ROS_HOME", &self.home)
+            .env("ROS_LOG_DIR", self.home.join("log"))
+            .env_remove("ROS_IP")
+            .env_remove("ROS_NAMESPACE")
+            .stdin(Stdio::null());
+        c
+    }
+
+    /// Runs a ROS command line tool to completion and returns its stdout.
+    pub fn output(&self, program: &str, args: &[&str]) -> Result<String> {
+        let out = self.command(program).args(args).output().with_context(|| format!("running {program}"))?;
+        if !out.status.success() {
+            bail!("{program} {args:?} failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
+        }
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    }
+
+    /// `roslaunch <package> <file> name:=value ...` in the background.
+    pub fn launch(&mut self, package: &str, file: &str, args: &[(&str, &str)]) -> Result<()> {
+        let mut c = self.command("roslaunch");
+        c.arg(package).arg(file).arg(format!("-p{}", self.port)).arg("--wait");
+        for (k, v) in args {
+            c.arg(format!("{k}:={v}"));
+        }
+        let child = c.spawn_logged(&self.home, &format!("roslaunch_{file}"))?;
+        self.children.push((format!("roslaunch {file}"), child));
+        Ok(())
+    }
+
+    /// Starts `rosbag record` of `topics` into `bag` and waits until it subscribes to each.
+    pub fn record(&mut self, topics: &[&str], bag: &Path) -> Result<Recorder> {
+        let mut c = self.command("rosbag");
+        c.arg("record").arg("-O").arg(bag).arg("__name:=terrain_recorder").args(topics);
+        let child = c.spawn_logged(&self.home, "rosbag_record")?;
+        let rec = Recorder { child: Some(child), bag: bag.to_path_buf() };
+        for t in topics {
+            self.wait_for_subscriber(t, "/terrain_recorder", Duration::from_secs(60))?;
+        }
+        Ok(rec)
+    }
+
+    /// Waits until `node` subscribes to `topic` (e.g. a node of the launch file to its input).
+    pub fn wait_for_subscriber(&self, topic: &str, node: &str, timeout: Duration) -> Result<()> {
+        self.wait_until(timeout, &format!("{node} to subscribe to {topic}"), || {
+            self.output("rostopic", &["info", topic]).map(|info| subscribers(&info).iter().any(|s| s == node)).unwrap_or(false)
+        })
+    }
+
+    /// `rosbag play --clock` to the end (with a deadline): the bag drives sim time.
+    pub fn play(&self, bag: &Path, rate: f64, timeout: Duration) -> Result<()> {
+        let mut c = self.command("rosbag");
+        c.arg("play").arg("--clock").arg("--quiet").arg(format!("--rate={rate}")).arg(bag);
+        let mut child = c.spawn_logged(&self.home, "rosbag_play")?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = child.try_wait()? {
+                if !status.success() {
+                    bail!("rosbag play {} failed: {status} (log in {})", bag.display(), self.home.display());
+                }
+                return Ok(());
+            }
+            if Instant::now() > deadline {
+                stop_child(&mut child, Duration::from_secs(2));
+                bail!("rosbag play {} did not finish in {timeout:?}", bag.display());
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    fn wait_until(&self, timeout: Duration, what: &str, mut ready: impl FnMut() -> bool) -> Result<()> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if ready() {
+                return Ok(());
+            }
+            if let Some(dead) = self.dead_child() {
+                bail!("{dead} exited while waiting for {what}; logs in {}", self.home.display());
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        Err(anyhow!("timed out after {timeout:?} waiting for {what}; logs in {}", self.home.display()))
+    }
+
+    fn dead_child(&self) -> Option<String> {
+        // try_wait needs &mut; peek through /proc instead so waiting stays &self.
+        self.children.iter().find(|(_, c)| !Path::new(&format!("/proc/{}", c.id())).exists() || is_zombie(c.id())).map(|(w, _)| w.clone())
+    }
+}
+
+fn is_zombie(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| s.rsplit(')').next().is_some_and(|rest| rest.trim_start().starts_with('Z')))
+        .unwrap_or(true)
+}
+
+/// Node names under "Subscribers:" in `rostopic info` output.
+fn subscribers(info: &str) -> Vec<String> {
+    info.split("Subscribers:")
+        .nth(1)
+        .unwrap_or("")
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("* "))
+        .map(|l| l.split_whitespace().next().unwrap_or("").to_string())
+        .collect()
+}
+
+impl Recorder {
+    /// SIGINT the recorder so it writes its index, and return the finished bag.
+    pub fn stop(mut self) -> Result<PathBuf> {
+        let mut child = self.child.take().expect("recorder runs until stopped");
+        if !stop_child(&mut child, Duration::from_secs(30)) {
+            bail!("rosbag record did not stop on SIGINT");
+        }
+        if !self.bag.exists() {
+            bail!("rosbag record left no {}", self.bag.display());
+        }
+        Ok(self.bag.clone())
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            stop_child(&mut c, Duration::from_secs(10));
+        }
+    }
+}
+
+impl Drop for RosGraph {
+    fn drop(&mut self) {
+        while let Some((_, mut child)) = self.children.pop() {
+            stop_child(&mut child, Duration::from_secs(10));
+        }
+    }
+}
+
+trait SpawnLogged {
+    fn spawn_logged(&mut self, home: &Path, name: &str) -> Result<Child>;
+}
+
+impl SpawnLogged for Command {
+    /// Spawns in a new process group, stdout+stderr to `<home>/<name>.out`, and asks the kernel
+    /// to SIGTERM the child if this thread's process dies first.
+    fn spawn_logged(&mut self, home: &Path, name: &str) -> Result<Child> {
+        let log = std::fs::File::create(home.join(format!("{name}.out")))?;
+        self.stdout(log.try_clone()?).stderr(log).process_group(0);
+        // SAFETY: prctl is async-signal-safe and touches no memory of the parent.
+        unsafe {
+            self.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        self.spawn().with_context(|| format!("starting {name} (is scripts/setup.sh done and scripts/env.sh sourced?)"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn parses_rostopic_info_subscribers() {
+        let info = "Type: sensor_msgs/Image\n\nPublishers: \n * /play (http://localhost:1/)\n\nSubscribers: \n * /stereo/stereo_image_proc (http://localhost:2/)\n * /rec (http://localhost:3/)\n";
+        assert_eq!(super::subscribers(info), ["/stereo/stereo_image_proc", "/rec"]);
+    }
+}

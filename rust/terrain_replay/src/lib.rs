@@ -1,1 +1,10 @@
+//! Running terrain_nav's real ROS graph on bags — for the cross-crate tests and the demo — and
+//! measuring what it produced against the simulator's truth.
+
+pub mod eval;
 pub mod graph;
+pub mod replay;
+pub mod sample;
+
+pub use graph::RosGraph;
+pub use replay::{replay, ReplayOptions, OUTPUT_TOPICS};

@@ -156,3 +156,10 @@ mod tests {
         assert!(cloud_from_msg(&m).unwrap().is_empty());
     }
 }
+
+/// Decodes a serialized ROS message (as stored in a bag: no length prefix) into its rosrust type.
+pub fn decode<T: rosrust::Message>(bytes: &[u8]) -> std::io::Result<T> {
+    // `RosMsg::decode_slice` expects TCPROS framing (a u32 length first); bags store bare bytes.
+    <T as rosrust::RosMsg>::decode(std::io::Cursor::new(bytes))
+}
+

@@ -11,6 +11,7 @@ rosrust::rosmsg_include!(
     sensor_msgs / CameraInfo,
     sensor_msgs / PointCloud2,
     sensor_msgs / PointField,
+    stereo_msgs / DisparityImage,
     geometry_msgs / TransformStamped,
     nav_msgs / Odometry,
     tf2_msgs / TFMessage,

@@ -126,3 +126,61 @@ fn top_down(scene: &Scene, cfg: &SimConfig, g: &MapGeometry) -> (Vec<u8>, Vec<u1
     }
     (classes, heights)
 }
+
+/// Reads a truth folder back (tests, the demo's summary).
+pub struct TruthSet {
+    dir: PathBuf,
+    stamps: Vec<Time>,
+    pub width: u32,
+    pub height: u32,
+    pub meta: serde_json::Value,
+}
+
+fn bad(dir: &Path, what: impl std::fmt::Display) -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidData, format!("truth {}: {what}", dir.display()))
+}
+
+impl TruthSet {
+    pub fn open(dir: &Path) -> io::Result<Self> {
+        let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("scene.json"))?).map_err(|e| bad(dir, e))?;
+        let dim = |k: &str| meta["camera"][k].as_u64().map(|v| v as u32).ok_or_else(|| bad(dir, format!("scene.json lacks camera.{k}")));
+        let (width, height) = (dim("width")?, dim("height")?);
+        let mut stamps = Vec::new();
+        for line in std::fs::read_to_string(dir.join("frames.csv"))?.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            let num = |i: usize| f.get(i).and_then(|v| v.parse::<u32>().ok()).ok_or_else(|| bad(dir, format!("frames.csv line {line:?}")));
+            stamps.push(Time { sec: num(1)?, nsec: num(2)? });
+        }
+        Ok(TruthSet { dir: dir.to_path_buf(), stamps, width, height, meta })
+    }
+    pub fn frames(&self) -> usize {
+        self.stamps.len()
+    }
+    /// The frame rendered at exactly `stamp` (stereo_image_proc keeps the camera's stamps).
+    pub fn frame_at(&self, stamp: Time) -> Option<usize> {
+        self.stamps.binary_search(&stamp).ok()
+    }
+    pub fn stamp(&self, frame: usize) -> Time {
+        self.stamps[frame]
+    }
+    fn path(&self, frame: usize, what: &str) -> PathBuf {
+        self.dir.join("frames").join(format!("{frame:06}_{what}.png"))
+    }
+    fn gray16(&self, frame: usize, what: &str) -> io::Result<Vec<u16>> {
+        let p = self.path(frame, what);
+        Ok(image::open(&p).map_err(|e| bad(&self.dir, format!("{}: {e}", p.display())))?.into_luma16().into_raw())
+    }
+    /// Optical-axis depth per pixel [m]; 0 where the pixel sees sky.
+    pub fn depth_m(&self, frame: usize) -> io::Result<Vec<f32>> {
+        Ok(self.gray16(frame, "depth_mm")?.into_iter().map(|mm| mm as f32 / 1000.0).collect())
+    }
+    /// Height above the ground plane per pixel [m].
+    pub fn height_m(&self, frame: usize) -> io::Result<Vec<f32>> {
+        Ok(self.gray16(frame, "height_mm")?.into_iter().map(|mm| mm as f32 / 1000.0).collect())
+    }
+    /// [`Class`] id per pixel.
+    pub fn class(&self, frame: usize) -> io::Result<Vec<u8>> {
+        let p = self.path(frame, "class");
+        Ok(image::open(&p).map_err(|e| bad(&self.dir, format!("{}: {e}", p.display())))?.into_luma8().into_raw())
+    }
+}

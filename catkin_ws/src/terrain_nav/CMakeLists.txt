@@ -1,0 +1,32 @@
+cmake_minimum_required(VERSION 3.10)
+project(terrain_nav)
+
+find_package(catkin REQUIRED)
+catkin_package()
+
+# The nodes are Rust binaries built by cargo from the repository root; catkin only places them
+# where rosrun/roslaunch look (devel/lib/terrain_nav). Keep this list in step with
+# rust/terrain_nodes/src/bin/.
+set(TERRAIN_NAV_NODES stereo_monitor)
+
+get_filename_component(TERRAIN_NAV_ROOT "${CMAKE_CURRENT_SOURCE_DIR}/../../.." ABSOLUTE)
+set(TERRAIN_NAV_BIN_DIR "${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}")
+
+set(link_commands "")
+foreach(node ${TERRAIN_NAV_NODES})
+  list(APPEND link_commands COMMAND ${CMAKE_COMMAND} -E create_symlink
+       "${TERRAIN_NAV_ROOT}/target/release/${node}" "${TERRAIN_NAV_BIN_DIR}/${node}")
+endforeach()
+
+add_custom_target(terrain_nav_rust ALL
+  COMMAND cargo build --release --locked -p terrain_nodes --bins
+  COMMAND ${CMAKE_COMMAND} -E make_directory "${TERRAIN_NAV_BIN_DIR}"
+  ${link_commands}
+  WORKING_DIRECTORY "${TERRAIN_NAV_ROOT}"
+  COMMENT "cargo build --release (terrain_nav nodes)"
+  USES_TERMINAL)
+
+foreach(node ${TERRAIN_NAV_NODES})
+  install(PROGRAMS "${TERRAIN_NAV_ROOT}/target/release/${node}" DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+endforeach()
+install(DIRECTORY launch rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

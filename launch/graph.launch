@@ -1,0 +1,22 @@
+<!--
+  The terrain_nav processing graph, shared by robot.launch (live camera) and replay.launch (bag).
+  In:  <camera>/left|right/image_raw + camera_info (rectified or raw; stereo_image_proc rectifies)
+  Out: <camera>/points2, <camera>/disparity, <camera>/left/image_rect_color, /diagnostics
+-->
+<launch>
+  <arg name="camera" default="stereo" doc="namespace of the stereo camera's topics"/>
+  <arg name="max_depth_m" default="15.0" doc="stereo points farther than this are ignored [m]"/>
+
+  <group ns="$(arg camera)">
+    <!-- Debian's stereo_image_proc, unchanged: debayer, rectify, block matching, point cloud. -->
+    <node pkg="stereo_image_proc" type="stereo_image_proc" name="stereo_image_proc" output="log">
+      <param name="queue_size" value="10"/>
+      <param name="approximate_sync" value="false"/>
+    </node>
+  </group>
+
+  <node pkg="terrain_nav" type="stereo_monitor" name="stereo_monitor" output="screen">
+    <remap from="points2" to="$(arg camera)/points2"/>
+    <param name="max_depth_m" value="$(arg max_depth_m)"/>
+  </node>
+</launch>

@@ -1,0 +1,24 @@
+<!--
+  Replay a bag through the terrain_nav graph on sim time:
+    roslaunch terrain_nav replay.launch                       (the shipped sample bag, with rviz)
+    roslaunch terrain_nav replay.launch bag:=/path/x.bag rviz:=false
+  The test harness passes play:=false and runs rosbag play itself once its recorder is up.
+-->
+<launch>
+  <arg name="bag" default="$(find terrain_nav)/data/generated/sample.bag" doc="bag to replay"/>
+  <arg name="rate" default="1.0" doc="playback rate factor"/>
+  <arg name="play" default="true" doc="start rosbag play from this launch file"/>
+  <arg name="rviz" default="true" doc="open rviz with rviz/terrain_nav.rviz"/>
+  <arg name="camera" default="stereo"/>
+
+  <param name="/use_sim_time" value="true"/>
+
+  <include file="$(find terrain_nav)/launch/graph.launch">
+    <arg name="camera" value="$(arg camera)"/>
+  </include>
+
+  <node if="$(arg play)" pkg="rosbag" type="play" name="rosbag_play" required="true" output="screen"
+        args="--clock --delay=2 --rate=$(arg rate) $(arg bag)"/>
+
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find terrain_nav)/rviz/terrain_nav.rviz"/>
+</launch>

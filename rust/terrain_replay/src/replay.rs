@@ -1,0 +1,39 @@
+//! One replay: a bag through `replay.launch` on a private master, with chosen topics recorded.
+
+use crate::graph::RosGraph;
+use anyhow::{Context, Result};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Topics a replay records by default: what the graph produces that people and tests look at.
+pub const OUTPUT_TOPICS: &[&str] = &["/stereo/points2", "/stereo/left/image_rect_color", "/diagnostics", "/stereo_monitor/status"];
+
+pub struct ReplayOptions<'a> {
+    pub bag: &'a Path,
+    pub work_dir: &'a Path,
+    pub topics: &'a [&'a str],
+    /// Playback rate factor (1.0 = real time).
+    pub rate: f64,
+}
+
+/// Plays `bag` through the graph and returns the bag `rosbag record` captured of `topics`.
+/// Playback starts only once stereo_image_proc and the recorder are subscribed, so no frame is
+/// lost to start-up; afterwards the graph gets a moment to drain before the recorder stops.
+pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<PathBuf> {
+    std::fs::create_dir_all(opts.work_dir)?;
+    let bag = opts.bag.canonicalize().with_context(|| format!("bag {}", opts.bag.display()))?;
+    progress("starting roscore");
+    let mut graph = RosGraph::start(opts.work_dir)?;
+    progress("launching terrain_nav replay.launch");
+    graph.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false")])?;
+    let recorded = opts.work_dir.join("recorded.bag");
+    progress("starting rosbag record");
+    let recorder = graph.record(opts.topics, &recorded)?;
+    graph.wait_for_subscriber("/stereo/left/image_raw", "/stereo/stereo_image_proc", Duration::from_secs(60))?;
+    progress("playing the bag");
+    graph.play(&bag, opts.rate, Duration::from_secs(600))?;
+    std::thread::sleep(Duration::from_secs(3));
+    progress("stopping rosbag record");
+    let out = recorder.stop()?;
+    Ok(out)
+}
