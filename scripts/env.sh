@@ -7,8 +7,12 @@ export PATH="$HOME/.cargo/bin:/usr/bin:/bin:$PATH"
 export ROS_PYTHON_VERSION=3
 export ROSRUST_MSG_PATH=/usr/share
 if [ -f "$TERRAIN_NAV_ROOT/catkin_ws/devel/setup.bash" ]; then
+  # catkin's setup scripts read unset variables: relax `set -u` while they run.
+  case $- in *u*) _tn_nounset=1; set +u ;; *) _tn_nounset=0 ;; esac
   # shellcheck disable=SC1091
   source "$TERRAIN_NAV_ROOT/catkin_ws/devel/setup.bash"
+  [ "$_tn_nounset" = 1 ] && set -u
+  unset _tn_nounset
 else
   export ROS_PACKAGE_PATH="$TERRAIN_NAV_ROOT/catkin_ws/src:/usr/share"
 fi

@@ -121,6 +121,34 @@ impl RosGraph {
         Ok(())
     }
 
+    /// Starts any program (a node via `rosrun`, say) in this graph, torn down with it.
+    pub fn spawn(&mut self, name: &str, program: &str, args: &[&str]) -> Result<()> {
+        let child = self.command(program).args(args).spawn_logged(&self.home, name)?;
+        self.children.push((name.to_string(), child));
+        Ok(())
+    }
+
+    /// The exit status of a spawned program, if it has exited.
+    pub fn exit_status(&mut self, name: &str) -> Option<std::process::ExitStatus> {
+        let (_, c) = self.children.iter_mut().find(|(n, _)| n == name)?;
+        c.try_wait().ok().flatten()
+    }
+
+    /// What a spawned program printed so far.
+    pub fn log_of(&self, name: &str) -> String {
+        std::fs::read_to_string(self.home.join(format!("{name}.out"))).unwrap_or_default()
+    }
+
+    /// Polls `rostopic echo -n 1 <topic>` until its text satisfies `ok` (or times out).
+    pub fn wait_for_message(&self, topic: &str, timeout: Duration, ok: impl Fn(&str) -> bool) -> Result<String> {
+        let mut last = String::new();
+        let found = self.wait_until(timeout, &format!("a message on {topic}"), || {
+            last = self.output("timeout", &["5", "rostopic", "echo", "-n", "1", topic]).unwrap_or_default();
+            ok(&last)
+        });
+        found.map(|_| last.clone()).with_context(|| format!("last seen on {topic}: {last:?}"))
+    }
+
     /// Starts `rosbag record` of `topics` into `bag` and waits until it subscribes to each.
     pub fn record(&mut self, topics: &[&str], bag: &Path) -> Result<Recorder> {
         let mut c = self.command("rosbag");
@@ -161,7 +189,7 @@ impl RosGraph {
         }
     }
 
-    fn wait_until(&self, timeout: Duration, what: &str, mut ready: impl FnMut() -> bool) -> Result<()> {
+    pub fn wait_until(&self, timeout: Duration, what: &str, mut ready: impl FnMut() -> bool) -> Result<()> {
         let deadline = Instant::now() + timeout;
         while Instant::now() < deadline {
             if ready() {

@@ -5,6 +5,7 @@ pub mod eval;
 pub mod graph;
 pub mod replay;
 pub mod sample;
+pub mod snapshots;
 
 pub use graph::RosGraph;
 pub use replay::{replay, ReplayOptions, OUTPUT_TOPICS};

@@ -1,0 +1,154 @@
+//! The main job: replay the sample bag (simulated on first use) through the terrain_nav ROS
+//! graph on a private roscore, then print a summary and write PNG snapshots to the output folder.
+//!
+//!   terrain_demo [--out out] [--bag B --truth T] [--rate 1.0] [--keep-recording]
+
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use terrain_bag::BagReader;
+use terrain_replay::eval::depth_error;
+use terrain_replay::snapshots::{depth_image, rgb_from_msg, save_colormap};
+use terrain_replay::{replay, sample, ReplayOptions, OUTPUT_TOPICS};
+use terrain_ros::convert::decode;
+use terrain_ros::msgs::sensor_msgs::{Image, PointCloud2};
+use terrain_ros::msgs::std_msgs::{Header, String as RosString};
+use terrain_sim::scene::Class;
+use terrain_sim::truth::TruthSet;
+
+struct Args {
+    out: PathBuf,
+    bag: Option<PathBuf>,
+    truth: Option<PathBuf>,
+    rate: f64,
+    keep: bool,
+}
+
+fn args() -> Result<Args> {
+    let mut a = Args { out: "out".into(), bag: None, truth: None, rate: 1.0, keep: false };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let mut val = || it.next().with_context(|| format!("{k} needs a value"));
+        match k.as_str() {
+            "--out" => a.out = val()?.into(),
+            "--bag" => a.bag = Some(val()?.into()),
+            "--truth" => a.truth = Some(val()?.into()),
+            "--rate" => a.rate = val()?.parse().context("--rate")?,
+            "--keep-recording" => a.keep = true,
+            "-h" | "--help" => {
+                println!("terrain_demo [--out DIR] [--bag BAG --truth TRUTH_DIR] [--rate R] [--keep-recording]");
+                std::process::exit(0);
+            }
+            _ => bail!("unknown argument {k:?} (try --help)"),
+        }
+    }
+    Ok(a)
+}
+
+/// The header stamp of a stamped message (the header is serialized first, so it decodes alone).
+fn stamp_of(data: &[u8]) -> Result<terrain_bag::Time> {
+    let h: Header = decode(data)?;
+    Ok(terrain_bag::Time { sec: h.stamp.sec, nsec: h.stamp.nsec })
+}
+
+fn main() -> Result<()> {
+    let a = args()?;
+    let (bag, truth_dir) = match (&a.bag, &a.truth) {
+        (Some(b), t) => (b.clone(), t.clone()),
+        (None, _) => {
+            let (b, t) = sample::ensure_sample(|done, total| {
+                if done % 20 == 0 || done == total {
+                    eprintln!("simulating the sample drive: frame {done}/{total}");
+                }
+            })?;
+            (b, Some(t))
+        }
+    };
+    std::fs::create_dir_all(&a.out)?;
+    let work = a.out.join("ros");
+    if work.exists() {
+        std::fs::remove_dir_all(&work)?;
+    }
+    let t0 = std::time::Instant::now();
+    let recorded = replay(&ReplayOptions { bag: &bag, work_dir: &work, topics: OUTPUT_TOPICS, rate: a.rate }, |s| eprintln!("replay: {s}"))?;
+    let replay_s = t0.elapsed().as_secs_f64();
+
+    // Pick three evenly spaced clouds for snapshots and gather the monitor's verdicts.
+    let mut cloud_stamps = Vec::new();
+    let mut statuses = Vec::new();
+    for m in BagReader::open(&recorded)? {
+        let m = m?;
+        match m.topic.as_str() {
+            "/stereo/points2" => cloud_stamps.push(stamp_of(&m.data)?),
+            "/stereo_monitor/status" => statuses.push(decode::<RosString>(&m.data)?.data),
+            _ => {}
+        }
+    }
+    if cloud_stamps.is_empty() {
+        bail!("the graph produced no /stereo/points2 cloud; logs in {}", work.display());
+    }
+    let picks: Vec<_> = [0.25, 0.5, 0.75].iter().map(|q| cloud_stamps[((cloud_stamps.len() - 1) as f64 * q) as usize]).collect();
+    let truth = truth_dir.as_deref().map(TruthSet::open).transpose()?;
+    let mut written = Vec::new();
+    for m in BagReader::open(&recorded)? {
+        let m = m?;
+        if !m.topic.starts_with("/stereo/") {
+            continue;
+        }
+        let Some(k) = picks.iter().position(|&t| t == stamp_of(&m.data).unwrap_or_default()) else { continue };
+        match m.topic.as_str() {
+            "/stereo/left/image_rect_color" => {
+                let p = a.out.join(format!("left_rect_{k}.png"));
+                terrain_core::raster::save_png_atomic(&rgb_from_msg(&decode::<Image>(&m.data)?)?, &p)?;
+                written.push(p);
+            }
+            "/stereo/points2" => {
+                let msg: PointCloud2 = decode(&m.data)?;
+                let (w, h, depth) = depth_image(&msg)?;
+                let p = a.out.join(format!("stereo_depth_{k}.png"));
+                save_colormap(&p, w, h, &depth, 0.0, 15.0)?;
+                written.push(p);
+                if let Some(t) = &truth {
+                    let stamp = terrain_bag::Time { sec: msg.header.stamp.sec, nsec: msg.header.stamp.nsec };
+                    if let Some(f) = t.frame_at(stamp) {
+                        let td = t.depth_m(f)?;
+                        let err: Vec<f32> = depth.iter().zip(&td).map(|(&s, &d)| if d > 0.0 && s.is_finite() { (s - d).abs() / d } else { f32::NAN }).collect();
+                        let p = a.out.join(format!("depth_error_{k}.png"));
+                        save_colormap(&p, w, h, &err, 0.0, 0.05)?;
+                        written.push(p);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    let frames_in = BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == "/stereo/left/image_raw")).count();
+    println!("terrain_nav demo: {} replayed through stereo_image_proc + stereo_monitor in {replay_s:.1} s", bag.display());
+    println!("  stereo frames in bag:     {frames_in}");
+    println!("  point clouds produced:    {}", cloud_stamps.len());
+    let mut summary = serde_json::json!({ "bag": bag, "frames_in_bag": frames_in, "clouds": cloud_stamps.len(), "replay_s": replay_s, "status": statuses });
+    if let Some(t) = &truth {
+        let ground = [Class::Gravel as u8, Class::ShortGrass as u8, Class::Mud as u8];
+        let r = depth_error(&recorded, "/stereo/points2", t, &ground, 8.0)?;
+        println!("  depth vs truth (textured ground within 8 m): median error {:.2} %, p90 {:.2} %, coverage {:.0} %, gross (>10 %) {:.2} %",
+            r.median_rel_error * 100.0, r.p90_rel_error * 100.0, r.coverage * 100.0, r.gross_fraction * 100.0);
+        summary["depth_vs_truth"] = serde_json::to_value(&r)?;
+    }
+    if let Some(last) = statuses.last() {
+        println!("  stereo_monitor status:    {last}");
+    }
+    let summary_path = a.out.join("summary.json");
+    let tmp = a.out.join("summary.json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&summary)?)?;
+    std::fs::rename(&tmp, &summary_path)?;
+    println!("  wrote {} and:", summary_path.display());
+    for p in &written {
+        println!("    {}", p.display());
+    }
+    if a.keep {
+        println!("  recording kept: {}", recorded.display());
+    } else {
+        std::fs::remove_file(&recorded)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,53 @@
+//! PNG snapshots of what the graph produced, for people to look at.
+
+use anyhow::{bail, Result};
+use image::RgbImage;
+use std::path::Path;
+use terrain_core::raster::{colormap, save_png_atomic};
+use terrain_ros::convert::cloud_from_msg;
+use terrain_ros::msgs::sensor_msgs::{Image, PointCloud2};
+
+/// An `rgb8`/`bgr8`/`mono8` image message as an RGB image.
+pub fn rgb_from_msg(msg: &Image) -> Result<RgbImage> {
+    let (w, h, step) = (msg.width as usize, msg.height as usize, msg.step as usize);
+    let channels = match msg.encoding.as_str() {
+        "rgb8" | "bgr8" => 3,
+        "mono8" => 1,
+        e => bail!("image encoding {e:?} is not rgb8, bgr8 or mono8"),
+    };
+    if step < w * channels || msg.data.len() < step * h {
+        bail!("image {w}x{h} step {step} does not fit its {} bytes", msg.data.len());
+    }
+    let mut img = RgbImage::new(w as u32, h as u32);
+    for (x, y, px) in img.enumerate_pixels_mut() {
+        let at = y as usize * step + x as usize * channels;
+        let d = &msg.data[at..at + channels];
+        px.0 = match msg.encoding.as_str() {
+            "rgb8" => [d[0], d[1], d[2]],
+            "bgr8" => [d[2], d[1], d[0]],
+            _ => [d[0]; 3],
+        };
+    }
+    Ok(img)
+}
+
+/// Stereo depth [m] per pixel of an organized cloud (NaN where none).
+pub fn depth_image(msg: &PointCloud2) -> Result<(u32, u32, Vec<f32>)> {
+    let cloud = cloud_from_msg(msg)?;
+    let (Some(px), Some((w, h))) = (&cloud.pixel, cloud.organized) else { bail!("cloud is not organized") };
+    let mut depth = vec![f32::NAN; (w * h) as usize];
+    for (p, &(u, v)) in cloud.points.iter().zip(px) {
+        depth[(v * w + u) as usize] = p.z;
+    }
+    Ok((w, h, depth))
+}
+
+/// Colour-mapped values in [lo, hi]; NaN shows black.
+pub fn save_colormap(path: &Path, w: u32, h: u32, values: &[f32], lo: f32, hi: f32) -> Result<()> {
+    let img = RgbImage::from_fn(w, h, |x, y| {
+        let v = values[(y * w + x) as usize];
+        image::Rgb(if v.is_finite() { colormap(v, lo, hi) } else { [0, 0, 0] })
+    });
+    save_png_atomic(&img, path)?;
+    Ok(())
+}

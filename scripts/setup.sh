@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Sets up terrain_nav on Debian 12 from nothing, idempotently: Debian packages (ROS 1, PCL,
+# OpenCV, rviz, Xvfb, lavapipe), the Rust build, the catkin package, and the sample bag.
+# Run as root (or with sudo available). Re-running only does what is missing.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+log() { printf '\n==> %s\n' "$*"; }
+as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
+
+# --- 1. Debian packages ------------------------------------------------------------------
+mapfile -t packages < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' scripts/apt-packages.txt | grep -v '^$')
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  log "installing ${#missing[@]} Debian packages: ${missing[*]}"
+  as_root apt-get update -q
+  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}"
+else
+  log "Debian packages: all ${#packages[@]} present"
+fi
+
+# --- 2. Rust toolchain (pinned in rust-toolchain.toml) -----------------------------------
+export PATH="$HOME/.cargo/bin:$PATH"
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "cargo not found. Install rustup (https://rustup.rs) for this user; rust-toolchain.toml pins rustc 1.95." >&2
+  exit 1
+fi
+# shellcheck source=env.sh
+source scripts/env.sh
+log "toolchain: $(rustc --version)"
+
+# --- 3. Build everything -------------------------------------------------------------------
+log "cargo build --release (all crates and binaries)"
+cargo build --release --locked --workspace --bins
+
+# --- 4. The catkin package, so rosrun/roslaunch find the nodes and launch files ------------
+log "catkin_make (catkin_ws/src/terrain_nav)"
+(cd catkin_ws && catkin_make -DPYTHON_EXECUTABLE=/usr/bin/python3 -DCMAKE_BUILD_TYPE=Release >catkin_make.log 2>&1) \
+  || { tail -40 catkin_ws/catkin_make.log; exit 1; }
+source scripts/env.sh
+rospack find terrain_nav >/dev/null
+
+# --- 5. The sample drive (deterministic from its seed) ------------------------------------
+if [ ! -f data/generated/sample.bag ] || [ ! -f data/generated/sample_truth/scene.json ]; then
+  log "simulating the sample bag into data/generated/"
+  ./target/release/terrain_nav sim --out data/generated --name sample
+else
+  log "sample bag present: data/generated/sample.bag"
+fi
+log "setup done"

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Every test: set up, then the whole workspace's unit tests and the cross-crate ROS tests (each
+# starts its own roscore on a free port, so nothing needs to run beforehand).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/scripts/setup.sh"
+source "$ROOT/scripts/env.sh"
+cd "$ROOT"
+cargo test --release --locked --workspace
