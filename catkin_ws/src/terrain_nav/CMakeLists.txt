@@ -19,7 +19,9 @@ foreach(node ${TERRAIN_NAV_NODES})
 endforeach()
 
 add_custom_target(terrain_nav_rust ALL
-  COMMAND cargo build --release --locked -p terrain_nodes --bins
+  # The same selection as scripts/setup.sh: a different one unifies features differently and
+  # rebuilds half the dependency tree.
+  COMMAND cargo build --release --locked --workspace --bins
   COMMAND ${CMAKE_COMMAND} -E make_directory "${TERRAIN_NAV_BIN_DIR}"
   ${link_commands}
   WORKING_DIRECTORY "${TERRAIN_NAV_ROOT}"
