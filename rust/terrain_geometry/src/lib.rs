@@ -1,5 +1,11 @@
-//! Stereo geometry. Knows nothing of ROS.
+//! Stereo geometry: the ground plane by a 3D Hough transform (C++/PCL behind a cxx bridge),
+//! heights above it, obstacle labels, and cloud statistics. Knows nothing of ROS.
 
+mod bridge;
 pub mod cloud_stats;
+pub mod ground;
+pub mod pcd;
+pub mod stereo;
 
 pub use cloud_stats::{CloudStats, StereoHealth};
+pub use ground::{GroundParams, GroundPlane};

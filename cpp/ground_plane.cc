@@ -1,0 +1,283 @@
+#include "ground_plane.h"
+
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
+#include <pcl/sample_consensus/method_types.h>
+#include <pcl/sample_consensus/model_types.h>
+#include <pcl/segmentation/sac_segmentation.h>
+#include <pcl/conversions.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "terrain_geometry/src/bridge.rs.h"
+
+namespace terrain {
+namespace {
+
+constexpr double kDegToRad = M_PI / 180.0;
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr finite_cloud(rust::Slice<const float> xyz) {
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  const size_t n = xyz.size() / 3;
+  cloud->points.reserve(n);
+  for (size_t i = 0; i < n; ++i) {
+    const float x = xyz[3 * i], y = xyz[3 * i + 1], z = xyz[3 * i + 2];
+    if (std::isfinite(x) && std::isfinite(y) && std::isfinite(z)) cloud->points.emplace_back(x, y, z);
+  }
+  cloud->width = static_cast<uint32_t>(cloud->points.size());
+  cloud->height = 1;
+  cloud->is_dense = true;
+  return cloud;
+}
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr voxelize(const pcl::PointCloud<pcl::PointXYZ>::Ptr &in, float leaf_m) {
+  if (leaf_m <= 0.0f || in->empty()) return in;
+  auto out = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  pcl::VoxelGrid<pcl::PointXYZ> grid;
+  grid.setInputCloud(in);
+  grid.setLeafSize(leaf_m, leaf_m, leaf_m);
+  grid.filter(*out);
+  return out;
+}
+
+// Points as structure-of-arrays, so the voting loops vectorise.
+struct Soa {
+  std::vector<float> x, y, z;
+  explicit Soa(const pcl::PointCloud<pcl::PointXYZ> &c) {
+    x.reserve(c.size());
+    y.reserve(c.size());
+    z.reserve(c.size());
+    for (const auto &p : c.points) {
+      x.push_back(p.x);
+      y.push_back(p.y);
+      z.push_back(p.z);
+    }
+  }
+  size_t size() const { return x.size(); }
+};
+
+Eigen::Vector3d orthogonal(const Eigen::Vector3d &n) {
+  Eigen::Vector3d a = std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  return n.cross(a).normalized();
+}
+
+// Normals of a ball-accumulator cap (Borrmann et al. 2011): rings of equal polar step around
+// `centre`, each ring with as many azimuth cells as its circumference holds, so cells are of
+// roughly equal area and no orientation is favoured.
+std::vector<Eigen::Vector3d> cap_normals(const Eigen::Vector3d &centre, double radius_deg, double step_deg) {
+  std::vector<Eigen::Vector3d> normals{centre};
+  const Eigen::Vector3d u = orthogonal(centre), v = centre.cross(u);
+  const int rings = static_cast<int>(std::floor(radius_deg / step_deg + 1e-9));
+  for (int k = 1; k <= rings; ++k) {
+    const double theta = k * step_deg * kDegToRad;
+    const int cells = std::max(1, static_cast<int>(std::lround(2.0 * M_PI * std::sin(theta) / (step_deg * kDegToRad))));
+    for (int j = 0; j < cells; ++j) {
+      const double phi = 2.0 * M_PI * j / cells;
+      normals.push_back(std::cos(theta) * centre + std::sin(theta) * (std::cos(phi) * u + std::sin(phi) * v));
+    }
+  }
+  return normals;
+}
+
+struct Peak {
+  Eigen::Vector3d normal;
+  double d = 0.0;
+  uint32_t votes = 0;
+};
+
+// Votes every point into (normal, d) cells, where the plane is n.p + d = 0 and d is the
+// sensor's height above it; returns the cell with most votes over a 3-bin window in d.
+Peak vote(const Soa &pts, const std::vector<Eigen::Vector3d> &normals, double d_min, double d_max, double d_step) {
+  const int bins = std::max(1, static_cast<int>(std::ceil((d_max - d_min) / d_step)));
+  std::vector<uint32_t> acc(bins);
+  Peak best;
+  const size_t n = pts.size();
+  for (const auto &nrm : normals) {
+    std::fill(acc.begin(), acc.end(), 0u);
+    const float nx = static_cast<float>(nrm.x()), ny = static_cast<float>(nrm.y()), nz = static_cast<float>(nrm.z());
+    const float inv = static_cast<float>(1.0 / d_step), off = static_cast<float>(d_min);
+    for (size_t i = 0; i < n; ++i) {
+      const float d = -(nx * pts.x[i] + ny * pts.y[i] + nz * pts.z[i]);
+      const int b = static_cast<int>(std::floor((d - off) * inv));
+      if (b >= 0 && b < bins) ++acc[b];
+    }
+    for (int b = 0; b < bins; ++b) {
+      const uint32_t score = acc[b] + (b > 0 ? acc[b - 1] : 0) + (b + 1 < bins ? acc[b + 1] : 0);
+      if (score > best.votes) {
+        best.votes = score;
+        best.normal = nrm;
+        best.d = d_min + (b + 0.5) * d_step;
+      }
+    }
+  }
+  return best;
+}
+
+// Weighted least squares (PCA) over the points within a shrinking band of the plane. Stereo
+// depth noise grows with the square of the range, so each point is weighted by 1 / range^2
+// (near ground dominates, as its heights are the ones that matter). Keeps the normal on the side
+// of `towards`.
+PlaneFit refine(const Soa &pts, Eigen::Vector3d n, double d, double band_m, const Eigen::Vector3d &towards) {
+  PlaneFit fit{};
+  for (const double shrink : {1.0, 0.66, 0.5, 0.5}) {
+    const double band = band_m * shrink;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
+    double wsum = 0.0;
+    uint32_t count = 0;
+    for (size_t i = 0; i < pts.size(); ++i) {
+      const Eigen::Vector3d p(pts.x[i], pts.y[i], pts.z[i]);
+      if (std::abs(n.dot(p) + d) <= band) {
+        const double w = 1.0 / std::max(p.squaredNorm(), 0.25);
+        sum += w * p;
+        outer += w * p * p.transpose();
+        wsum += w;
+        ++count;
+      }
+    }
+    if (count < 3) break;
+    const Eigen::Vector3d mean = sum / wsum;
+    const Eigen::Matrix3d cov = outer / wsum - mean * mean.transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    Eigen::Vector3d m = eig.eigenvectors().col(0);  // smallest eigenvalue first
+    if (m.dot(towards) < 0) m = -m;
+    n = m.normalized();
+    d = -n.dot(mean);
+    if (shrink == 1.0) fit.inliers = count;  // support is counted in the full band
+  }
+  fit.normal_x = n.x();
+  fit.normal_y = n.y();
+  fit.normal_z = n.z();
+  fit.d = d;
+  return fit;
+}
+
+Eigen::Vector3d unit(double x, double y, double z) { return Eigen::Vector3d(x, y, z).normalized(); }
+
+// One search: coarse cap around `centre`, fine cap around the coarse peak, refinement.
+PlaneFit search(const Soa &pts, const Soa &full, const Eigen::Vector3d &centre, double radius_deg, double d_min, double d_max, const HoughParams &p,
+                const Eigen::Vector3d &expected) {
+  const Peak coarse = vote(pts, cap_normals(centre, radius_deg, p.coarse_step_deg), d_min, d_max, p.d_step_m);
+  if (coarse.votes == 0) return PlaneFit{};
+  const double fine_radius = 1.5 * p.coarse_step_deg;
+  const Peak fine = vote(pts, cap_normals(coarse.normal, fine_radius, p.fine_step_deg), coarse.d - 3 * p.d_step_m,
+                         coarse.d + 3 * p.d_step_m, p.d_step_m / 2);
+  // Support is judged on the voxel grid (even density); the plane itself comes from every point.
+  const uint32_t support = refine(pts, fine.normal, fine.d, p.inlier_band_m, expected).inliers;
+  PlaneFit fit = refine(full, fine.normal, fine.d, p.inlier_band_m, expected);
+  fit.inliers = support;
+  fit.votes = fine.votes;
+  fit.points = static_cast<uint32_t>(pts.size());
+  const double tilt = std::acos(std::clamp(unit(fit.normal_x, fit.normal_y, fit.normal_z).dot(expected), -1.0, 1.0)) / kDegToRad;
+  fit.found = fit.inliers >= p.min_inliers && fit.inliers >= p.min_inlier_fraction * pts.size() && tilt <= p.max_tilt_deg &&
+              fit.d >= p.d_min_m && fit.d <= p.d_max_m;
+  return fit;
+}
+
+}  // namespace
+
+PlaneFit hough_ground_plane(rust::Slice<const float> xyz, const HoughParams &p) {
+  const auto all = finite_cloud(xyz);
+  const Soa full(*all);
+  const Soa pts(*voxelize(all, p.voxel_m));
+  PlaneFit none{};
+  none.points = static_cast<uint32_t>(pts.size());
+  if (pts.size() < 3) return none;
+  const Eigen::Vector3d expected = unit(p.expected_normal_x, p.expected_normal_y, p.expected_normal_z);
+  if (p.use_prior) {
+    // A consistent previous plane narrows the search to a small cap and height window.
+    const Eigen::Vector3d prior = unit(p.prior_normal_x, p.prior_normal_y, p.prior_normal_z);
+    PlaneFit fit = search(pts, full, prior, p.prior_radius_deg, p.prior_d - p.prior_d_window_m, p.prior_d + p.prior_d_window_m, p, expected);
+    if (fit.found) {
+      fit.used_prior = true;
+      return fit;
+    }
+  }
+  return search(pts, full, expected, p.max_tilt_deg, p.d_min_m, p.d_max_m, p, expected);
+}
+
+PlaneFit ransac_ground_plane(rust::Slice<const float> xyz, const HoughParams &p, int32_t max_iterations) {
+  const auto cloud = voxelize(finite_cloud(xyz), p.voxel_m);
+  PlaneFit fit{};
+  fit.points = static_cast<uint32_t>(cloud->size());
+  if (cloud->size() < 3) return fit;
+  const Eigen::Vector3d expected = unit(p.expected_normal_x, p.expected_normal_y, p.expected_normal_z);
+  pcl::SACSegmentation<pcl::PointXYZ> seg;
+  seg.setOptimizeCoefficients(true);
+  seg.setModelType(pcl::SACMODEL_PERPENDICULAR_PLANE);
+  seg.setMethodType(pcl::SAC_RANSAC);
+  seg.setAxis(expected.cast<float>());
+  seg.setEpsAngle(p.max_tilt_deg * kDegToRad);
+  seg.setDistanceThreshold(p.inlier_band_m);
+  seg.setMaxIterations(max_iterations);
+  seg.setInputCloud(cloud);
+  pcl::PointIndices inliers;
+  pcl::ModelCoefficients coeff;
+  seg.segment(inliers, coeff);
+  if (coeff.values.size() != 4) return fit;
+  Eigen::Vector3d n(coeff.values[0], coeff.values[1], coeff.values[2]);
+  double d = coeff.values[3];
+  const double norm = n.norm();
+  if (norm < 1e-9) return fit;
+  n /= norm;
+  d /= norm;
+  if (n.dot(expected) < 0) {
+    n = -n;
+    d = -d;
+  }
+  fit.normal_x = n.x();
+  fit.normal_y = n.y();
+  fit.normal_z = n.z();
+  fit.d = d;
+  fit.inliers = static_cast<uint32_t>(inliers.indices.size());
+  fit.votes = fit.inliers;
+  fit.found = fit.inliers >= p.min_inliers;
+  return fit;
+}
+
+PcdCloud load_pcd(rust::Str path) {
+  pcl::PCLPointCloud2 blob;
+  const std::string file(path);
+  if (pcl::io::loadPCDFile(file, blob) < 0) throw std::runtime_error("cannot read PCD file " + file);
+  PcdCloud out{};
+  out.width = blob.width;
+  out.height = blob.height;
+  bool has_xyz = false, has_rgb = false;
+  for (const auto &f : blob.fields) {
+    has_xyz |= f.name == "x";
+    has_rgb |= f.name == "rgb" || f.name == "rgba";
+  }
+  if (has_rgb) {
+    pcl::PointCloud<pcl::PointXYZRGBA> c;
+    pcl::fromPCLPointCloud2(blob, c);
+    for (const auto &p : c.points) {
+      if (has_xyz) {
+        out.xyz.push_back(p.x);
+        out.xyz.push_back(p.y);
+        out.xyz.push_back(p.z);
+      }
+      out.rgb.push_back(p.r);
+      out.rgb.push_back(p.g);
+      out.rgb.push_back(p.b);
+    }
+  } else if (has_xyz) {
+    pcl::PointCloud<pcl::PointXYZ> c;
+    pcl::fromPCLPointCloud2(blob, c);
+    for (const auto &p : c.points) {
+      out.xyz.push_back(p.x);
+      out.xyz.push_back(p.y);
+      out.xyz.push_back(p.z);
+    }
+  } else {
+    throw std::runtime_error("PCD file " + file + " has neither x/y/z nor rgb fields");
+  }
+  return out;
+}
+
+}  // namespace terrain

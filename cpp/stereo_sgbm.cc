@@ -1,0 +1,53 @@
+#include "stereo_sgbm.h"
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "terrain_geometry/src/bridge.rs.h"
+
+namespace terrain {
+
+rust::Vec<float> sgbm_disparity(rust::Slice<const uint8_t> left, rust::Slice<const uint8_t> right, uint32_t width, uint32_t height,
+                                const SgbmParams &p) {
+  const size_t n = static_cast<size_t>(width) * height;
+  if (left.size() != n || right.size() != n) throw std::invalid_argument("sgbm: image sizes do not match width x height");
+  if (p.num_disparities <= 0 || p.num_disparities % 16 != 0) throw std::invalid_argument("sgbm: num_disparities must be a positive multiple of 16");
+  if (p.block_size < 1 || p.block_size % 2 == 0) throw std::invalid_argument("sgbm: block_size must be odd");
+  // OpenCV does not write through these headers; const_cast only satisfies the Mat constructor.
+  const cv::Mat l(static_cast<int>(height), static_cast<int>(width), CV_8UC1, const_cast<uint8_t *>(left.data()));
+  const cv::Mat r(static_cast<int>(height), static_cast<int>(width), CV_8UC1, const_cast<uint8_t *>(right.data()));
+  const int b = p.block_size;
+  cv::Mat disp16;
+  if (p.block_matching) {
+    // Plain block matching, as stereo_image_proc does: no smoothness term, so slanted ground
+    // is not pulled towards fronto-parallel steps.
+    if (b < 5) throw std::invalid_argument("block matching needs block_size >= 5");
+    auto bm = cv::StereoBM::create(p.num_disparities, b);
+    bm->setMinDisparity(p.min_disparity);
+    bm->setUniquenessRatio(p.uniqueness_ratio);
+    bm->setSpeckleWindowSize(p.speckle_window_size);
+    bm->setSpeckleRange(p.speckle_range);
+    bm->setTextureThreshold(10);
+    bm->compute(l, r, disp16);
+  } else {
+    auto sgbm = cv::StereoSGBM::create(p.min_disparity, p.num_disparities, b, 8 * b * b, 32 * b * b, 1, 63, p.uniqueness_ratio,
+                                       p.speckle_window_size, p.speckle_range, cv::StereoSGBM::MODE_SGBM);
+    sgbm->compute(l, r, disp16);
+  }
+  rust::Vec<float> out;
+  out.reserve(n);
+  const float invalid = static_cast<float>(p.min_disparity * 16 - 1);
+  for (int y = 0; y < disp16.rows; ++y) {
+    const int16_t *row = disp16.ptr<int16_t>(y);
+    for (int x = 0; x < disp16.cols; ++x) {
+      out.push_back(row[x] <= invalid || row[x] <= 0 ? std::numeric_limits<float>::quiet_NaN() : row[x] / 16.0f);
+    }
+  }
+  return out;
+}
+
+}  // namespace terrain

@@ -1,0 +1,77 @@
+//! Stereo without ROS: rectified grey pairs → disparity (OpenCV BM or SGBM) → points in the left
+//! camera's optical frame, so the offline tools and tests work on image pairs.
+
+use crate::bridge::ffi;
+use terrain_core::{Point3f, PointCloud, StereoCamera};
+
+/// Stereo matching settings. The default is plain block matching with a 15 px window — what
+/// `stereo_image_proc` runs on the robot, so offline and online clouds agree. Semi-global
+/// matching (`block_matching: false`) fills more of textureless regions but its smoothness term
+/// pulls slanted ground towards fronto-parallel steps: on the simulator's ground it biases depth
+/// by ~1 % and tilts the fitted plane by ~0.5°, against 0.04° for block matching.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SgbmParams {
+    pub min_disparity: i32,
+    /// Search range [px], a multiple of 16.
+    pub num_disparities: i32,
+    /// Odd block size [px].
+    pub block_size: i32,
+    pub uniqueness_ratio: i32,
+    pub speckle_window_size: i32,
+    pub speckle_range: i32,
+    /// Plain block matching (OpenCV StereoBM, as stereo_image_proc) instead of semi-global.
+    pub block_matching: bool,
+}
+
+impl Default for SgbmParams {
+    fn default() -> Self {
+        SgbmParams { min_disparity: 0, num_disparities: 96, block_size: 15, uniqueness_ratio: 10, speckle_window_size: 100, speckle_range: 2, block_matching: true }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("stereo: {0}")]
+pub struct StereoError(String);
+
+/// Disparity [px] per left pixel (NaN where none) of a rectified 8-bit grey pair.
+pub fn disparity(left: &[u8], right: &[u8], width: u32, height: u32, p: &SgbmParams) -> Result<Vec<f32>, StereoError> {
+    let fp = ffi::SgbmParams {
+        min_disparity: p.min_disparity,
+        num_disparities: p.num_disparities,
+        block_size: p.block_size,
+        uniqueness_ratio: p.uniqueness_ratio,
+        speckle_window_size: p.speckle_window_size,
+        speckle_range: p.speckle_range,
+        block_matching: p.block_matching,
+    };
+    ffi::sgbm_disparity(left, right, width, height, &fp).map_err(|e| StereoError(e.what().to_string()))
+}
+
+/// Points from a disparity image: z = fx·b / d, organized (each point keeps its pixel).
+pub fn cloud_from_disparity(disparity: &[f32], camera: &StereoCamera, max_depth_m: f32) -> PointCloud {
+    let c = &camera.left;
+    let (w, h) = (c.width, c.height);
+    let mut cloud = PointCloud { organized: Some((w, h)), pixel: Some(Vec::new()), ..Default::default() };
+    let fb = (c.fx * camera.baseline_m) as f32;
+    for v in 0..h {
+        for u in 0..w {
+            let d = disparity[(v * w + u) as usize];
+            if !(d > 0.0) {
+                continue;
+            }
+            let z = fb / d;
+            if z > max_depth_m {
+                continue;
+            }
+            let ray = c.ray(u as f64, v as f64);
+            cloud.points.push(Point3f::new(ray.x as f32 * z, ray.y as f32 * z, z));
+            cloud.pixel.as_mut().unwrap().push((u, v));
+        }
+    }
+    cloud
+}
+
+/// Rec. 601 luma of interleaved RGB.
+pub fn grey(rgb: &[u8]) -> Vec<u8> {
+    rgb.chunks_exact(3).map(|p| ((p[0] as u32 * 299 + p[1] as u32 * 587 + p[2] as u32 * 114) / 1000) as u8).collect()
+}
