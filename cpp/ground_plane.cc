@@ -21,6 +21,10 @@ namespace terrain {
 namespace {
 
 constexpr double kDegToRad = M_PI / 180.0;
+// Points that vote in each Hough stage; more only sharpens a peak that is already clear.
+constexpr size_t kMaxVoters = 2000;
+// Points read from the input cloud (evenly strided), for voxelizing and for refinement.
+constexpr size_t kMaxSampled = 60000;
 
 pcl::PointCloud<pcl::PointXYZ>::Ptr finite_cloud(rust::Slice<const float> xyz) {
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
@@ -49,6 +53,21 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr voxelize(const pcl::PointCloud<pcl::PointXYZ
 // Points as structure-of-arrays, so the voting loops vectorise.
 struct Soa {
   std::vector<float> x, y, z;
+  Soa() = default;
+  // The finite points of an x y z slice, taking every k-th so that at most about `max_points`
+  // are read: a 640x480 stereo cloud's 300k points say no more about a plane than 60k evenly
+  // spread ones, and copying them all would cost more than the whole fit.
+  Soa(rust::Slice<const float> xyz, size_t max_points) {
+    const size_t n = xyz.size() / 3;
+    const size_t k = std::max<size_t>(1, (n + max_points - 1) / std::max<size_t>(max_points, 1));
+    x.reserve(n / k + 1);
+    y.reserve(n / k + 1);
+    z.reserve(n / k + 1);
+    for (size_t i = 0; i < n; i += k) {
+      const float a = xyz[3 * i], b = xyz[3 * i + 1], c = xyz[3 * i + 2];
+      if (std::isfinite(a) && std::isfinite(b) && std::isfinite(c)) push(a, b, c);
+    }
+  }
   explicit Soa(const pcl::PointCloud<pcl::PointXYZ> &c) {
     x.reserve(c.size());
     y.reserve(c.size());
@@ -60,7 +79,61 @@ struct Soa {
     }
   }
   size_t size() const { return x.size(); }
+  void push(float a, float b, float c) {
+    x.push_back(a);
+    y.push_back(b);
+    z.push_back(c);
+  }
 };
+
+// Voxel-grid downsampling keeping the first point of each occupied voxel, through an
+// open-addressing hash of voxel keys: O(n), where PCL's VoxelGrid sorts every point
+// (O(n log n), over 10 ms for a 300k-point stereo cloud on its own). For voting the
+// representative point does not matter; only the even density does.
+Soa voxel_first(const Soa &in, float leaf_m) {
+  if (leaf_m <= 0.0f || in.size() == 0) return in;
+  size_t cap = 1;
+  while (cap < 2 * in.size()) cap <<= 1;
+  std::vector<uint64_t> table(cap, 0);  // 0 = empty; keys are offset to be non-zero
+  const float inv = 1.0f / leaf_m;
+  Soa out;
+  for (size_t i = 0; i < in.size(); ++i) {
+    // Offset before truncating, so truncation is floor for every coordinate in range.
+    const int64_t ix = static_cast<int64_t>(in.x[i] * inv + float(1 << 20));
+    const int64_t iy = static_cast<int64_t>(in.y[i] * inv + float(1 << 20));
+    const int64_t iz = static_cast<int64_t>(in.z[i] * inv + float(1 << 20));
+    if (ix < 0 || iy < 0 || iz < 0 || ix >= (1 << 21) || iy >= (1 << 21) || iz >= (1 << 21)) continue;  // > 50 km away
+    const uint64_t key = (static_cast<uint64_t>(ix) << 42 | static_cast<uint64_t>(iy) << 21 | static_cast<uint64_t>(iz)) + 1;
+    size_t h = static_cast<size_t>((key * 0x9E3779B97F4A7C15ull) >> 20) & (cap - 1);
+    while (table[h] != 0 && table[h] != key) h = (h + 1) & (cap - 1);
+    if (table[h] == 0) {
+      table[h] = key;
+      out.push(in.x[i], in.y[i], in.z[i]);
+    }
+  }
+  return out;
+}
+
+// At most `max_points`, evenly strided (the vote's peak does not need every voxel).
+Soa thin(const Soa &in, size_t max_points) {
+  if (in.size() <= max_points || max_points == 0) return in;
+  Soa out;
+  const double step = static_cast<double>(in.size()) / max_points;
+  for (size_t k = 0; k < max_points; ++k) {
+    const size_t i = static_cast<size_t>(k * step);
+    out.push(in.x[i], in.y[i], in.z[i]);
+  }
+  return out;
+}
+
+// The points within `band_m` of the plane n.p + d = 0.
+Soa near_plane(const Soa &in, const Eigen::Vector3d &n, double d, double band_m) {
+  Soa out;
+  const float nx = n.x(), ny = n.y(), nz = n.z(), fd = d, fb = band_m;
+  for (size_t i = 0; i < in.size(); ++i)
+    if (std::abs(nx * in.x[i] + ny * in.y[i] + nz * in.z[i] + fd) <= fb) out.push(in.x[i], in.y[i], in.z[i]);
+  return out;
+}
 
 Eigen::Vector3d orthogonal(const Eigen::Vector3d &n) {
   Eigen::Vector3d a = std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
@@ -163,10 +236,13 @@ Eigen::Vector3d unit(double x, double y, double z) { return Eigen::Vector3d(x, y
 // One search: coarse cap around `centre`, fine cap around the coarse peak, refinement.
 PlaneFit search(const Soa &pts, const Soa &full, const Eigen::Vector3d &centre, double radius_deg, double d_min, double d_max, const HoughParams &p,
                 const Eigen::Vector3d &expected) {
-  const Peak coarse = vote(pts, cap_normals(centre, radius_deg, p.coarse_step_deg), d_min, d_max, p.d_step_m);
+  const Soa voters = thin(pts, kMaxVoters);
+  const Peak coarse = vote(voters, cap_normals(centre, radius_deg, p.coarse_step_deg), d_min, d_max, p.d_step_m);
   if (coarse.votes == 0) return PlaneFit{};
+  // The fine stage only needs the points the coarse plane could be resting on.
   const double fine_radius = 1.5 * p.coarse_step_deg;
-  const Peak fine = vote(pts, cap_normals(coarse.normal, fine_radius, p.fine_step_deg), coarse.d - 3 * p.d_step_m,
+  const Soa close = near_plane(pts, coarse.normal, coarse.d, 4 * p.d_step_m + std::sin(fine_radius * kDegToRad) * 10.0);
+  const Peak fine = vote(thin(close, kMaxVoters), cap_normals(coarse.normal, fine_radius, p.fine_step_deg), coarse.d - 3 * p.d_step_m,
                          coarse.d + 3 * p.d_step_m, p.d_step_m / 2);
   // Support is judged on the voxel grid (even density); the plane itself comes from every point.
   const uint32_t support = refine(pts, fine.normal, fine.d, p.inlier_band_m, expected).inliers;
@@ -183,9 +259,8 @@ PlaneFit search(const Soa &pts, const Soa &full, const Eigen::Vector3d &centre, 
 }  // namespace
 
 PlaneFit hough_ground_plane(rust::Slice<const float> xyz, const HoughParams &p) {
-  const auto all = finite_cloud(xyz);
-  const Soa full(*all);
-  const Soa pts(*voxelize(all, p.voxel_m));
+  const Soa full(xyz, kMaxSampled);
+  const Soa pts = voxel_first(full, p.voxel_m);
   PlaneFit none{};
   none.points = static_cast<uint32_t>(pts.size());
   if (pts.size() < 3) return none;
