@@ -4,6 +4,7 @@
 mod bridge;
 pub mod cloud_stats;
 pub mod ground;
+pub mod grid;
 pub mod pcd;
 pub mod stereo;
 

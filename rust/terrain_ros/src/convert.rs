@@ -163,3 +163,57 @@ pub fn decode<T: rosrust::Message>(bytes: &[u8]) -> std::io::Result<T> {
     <T as rosrust::RosMsg>::decode(std::io::Cursor::new(bytes))
 }
 
+
+/// Label codes in the labelled cloud's `label` field (uint8).
+pub const LABEL_TRAVERSABLE: u8 = 0;
+pub const LABEL_OBSTACLE: u8 = 1;
+
+/// A `sensor_msgs/PointCloud2` of x, y, z, `height` (float32, above the ground [m]) and `label`
+/// (uint8: [`LABEL_TRAVERSABLE`] or [`LABEL_OBSTACLE`]), unorganized, little-endian — what the
+/// stereo ground node publishes for rviz and the cost map.
+pub fn labelled_cloud_msg(cloud: &PointCloud, heights: &[f32], labels: &[u8], header: crate::msgs::std_msgs::Header) -> PointCloud2 {
+    const STEP: u32 = 20; // 4 x float32 + uint8, padded to a multiple of 4
+    let f = |name: &str, offset, datatype| PointField { name: name.into(), offset, datatype, count: 1 };
+    let n = cloud.points.len().min(heights.len()).min(labels.len());
+    let mut data = Vec::with_capacity(n * STEP as usize);
+    for i in 0..n {
+        let p = cloud.points[i];
+        for v in [p.x, p.y, p.z, heights[i]] {
+            data.extend_from_slice(&v.to_le_bytes());
+        }
+        data.extend_from_slice(&[labels[i], 0, 0, 0]);
+    }
+    PointCloud2 {
+        header,
+        height: 1,
+        width: n as u32,
+        fields: vec![
+            f("x", 0, PointField::FLOAT32),
+            f("y", 4, PointField::FLOAT32),
+            f("z", 8, PointField::FLOAT32),
+            f("height", 12, PointField::FLOAT32),
+            f("label", 16, PointField::UINT8),
+        ],
+        is_bigendian: false,
+        point_step: STEP,
+        row_step: STEP * n as u32,
+        data,
+        is_dense: true,
+    }
+}
+
+#[cfg(test)]
+mod labelled_tests {
+    use super::*;
+
+    #[test]
+    fn labelled_cloud_reads_back() {
+        let cloud = PointCloud { points: vec![Point3f::new(1.0, 2.0, 3.0), Point3f::new(-1.0, 0.5, 7.0)], ..Default::default() };
+        let msg = labelled_cloud_msg(&cloud, &[0.01, 0.4], &[LABEL_TRAVERSABLE, LABEL_OBSTACLE], Default::default());
+        assert_eq!(msg.data.len(), 40);
+        let back = cloud_from_msg(&msg).unwrap();
+        assert_eq!(back.points, cloud.points);
+        assert_eq!(f32::from_le_bytes(msg.data[32..36].try_into().unwrap()), 0.4);
+        assert_eq!(msg.data[36], LABEL_OBSTACLE);
+    }
+}
