@@ -1,11 +1,14 @@
 <!--
   The terrain_nav processing graph, shared by robot.launch (live camera) and replay.launch (bag).
   In:  <camera>/left|right/image_raw + camera_info (rectified or raw; stereo_image_proc rectifies)
-  Out: <camera>/points2, <camera>/disparity, <camera>/left/image_rect_color, /diagnostics
+  Out: <camera>/points2, <camera>/disparity, <camera>/left/image_rect_color,
+       /stereo_ground/labelled_cloud, /stereo_ground/ground_plane, /diagnostics
 -->
 <launch>
   <arg name="camera" default="stereo" doc="namespace of the stereo camera's topics"/>
   <arg name="max_depth_m" default="15.0" doc="stereo points farther than this are ignored [m]"/>
+  <arg name="camera_pitch_deg" default="20.0" doc="the camera's downward pitch on the robot [deg]"/>
+  <arg name="obstacle_height_m" default="0.04" doc="stereo-only obstacle height: the robot's clearance [m]"/>
 
   <group ns="$(arg camera)">
     <!-- Debian's stereo_image_proc, unchanged: debayer, rectify, block matching, point cloud. -->
@@ -18,5 +21,12 @@
   <node pkg="terrain_nav" type="stereo_monitor" name="stereo_monitor" output="screen">
     <remap from="points2" to="$(arg camera)/points2"/>
     <param name="max_depth_m" value="$(arg max_depth_m)"/>
+  </node>
+
+  <node pkg="terrain_nav" type="stereo_ground" name="stereo_ground" output="screen">
+    <remap from="points2" to="$(arg camera)/points2"/>
+    <param name="camera_pitch_deg" value="$(arg camera_pitch_deg)"/>
+    <param name="obstacle_height_m" value="$(arg obstacle_height_m)"/>
+    <param name="max_range_m" value="$(arg max_depth_m)"/>
   </node>
 </launch>

@@ -5,17 +5,16 @@
 use terrain_geometry::{CloudStats, StereoHealth};
 use terrain_ros::bus::Level;
 use terrain_ros::convert::cloud_from_msg;
-use terrain_ros::msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
+use crate::report::{kv, Reporter};
+use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
-use terrain_ros::msgs::std_msgs::String as RosString;
 use terrain_ros::params::Params;
-use terrain_ros::{Bus, BusError, Publisher, Subscription};
+use terrain_ros::{Bus, BusError, Subscription};
+
+pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
 
 /// Input: the stereo cloud (remap to e.g. `/stereo/points2`).
 pub const TOPIC_CLOUD: &str = "points2";
-pub const TOPIC_DIAGNOSTICS: &str = "/diagnostics";
-/// Latched one-line summary for people (`rostopic echo ~status`).
-pub const TOPIC_STATUS: &str = "~status";
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct MonitorParams {
@@ -39,13 +38,7 @@ impl MonitorParams {
 
 struct Monitor {
     params: MonitorParams,
-    diagnostics: Box<dyn Publisher<DiagnosticArray>>,
-    status: Box<dyn Publisher<RosString>>,
-    last_status: String,
-}
-
-fn kv(key: &str, value: String) -> KeyValue {
-    KeyValue { key: key.into(), value }
+    reporter: Reporter,
 }
 
 impl Monitor {
@@ -59,13 +52,13 @@ impl Monitor {
                 let stats = CloudStats::compute(&cloud, self.params.max_depth_m as f32);
                 let values = match &stats {
                     Some(s) => vec![
-                        kv("points", s.points.to_string()),
+                        kv("points", s.points),
                         kv("valid_fraction", s.valid_fraction.map_or("n/a".into(), |f| format!("{f:.3}"))),
                         kv("depth_p05_m", format!("{:.2}", s.depth_p05_m)),
                         kv("depth_median_m", format!("{:.2}", s.depth_median_m)),
                         kv("depth_p95_m", format!("{:.2}", s.depth_p95_m)),
                     ],
-                    None => vec![kv("points", "0".into())],
+                    None => vec![kv("points", 0)],
                 };
                 match CloudStats::health(stats.as_ref(), self.params.min_valid_fraction) {
                     StereoHealth::Empty => (DiagnosticStatus::WARN, format!("no points within {} m", self.params.max_depth_m), values),
@@ -82,30 +75,13 @@ impl Monitor {
                 }
             }
         };
-        let status = DiagnosticStatus { level, name: "terrain_nav: stereo".into(), message: message.clone(), hardware_id: msg.header.frame_id.clone(), values };
-        let mut array = DiagnosticArray { status: vec![status], ..Default::default() };
-        array.header.stamp = msg.header.stamp;
-        if let Err(e) = self.diagnostics.publish(array) {
-            bus.log(Level::Warn, &e.to_string());
-        }
-        let line = format!("{}: {message}", ["OK", "WARN", "ERROR", "STALE"].get(level as usize).unwrap_or(&"?"));
-        if line != self.last_status {
-            if let Err(e) = self.status.publish(RosString { data: line.clone() }) {
-                bus.log(Level::Warn, &e.to_string());
-            }
-            self.last_status = line;
-        }
+        self.reporter.report(bus, msg.header.stamp, &msg.header.frame_id, level, &message, values);
     }
 }
 
 /// Wires the monitor to `bus`; keep the returned subscription alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<Subscription, BusError> {
-    let mut monitor = Monitor {
-        params,
-        diagnostics: bus.publisher(TOPIC_DIAGNOSTICS, 10, false)?,
-        status: bus.publisher(TOPIC_STATUS, 1, true)?,
-        last_status: String::new(),
-    };
+    let mut monitor = Monitor { params, reporter: Reporter::new(bus, "terrain_nav: stereo")? };
     let b = bus.clone();
     bus.subscribe(TOPIC_CLOUD, 2, move |msg: PointCloud2| monitor.on_cloud(&b, msg))
 }
@@ -113,7 +89,9 @@ pub fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<Subscription, Bus
 #[cfg(test)]
 mod tests {
     use super::*;
+    use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
     use terrain_ros::msgs::sensor_msgs::PointField;
+    use terrain_ros::msgs::std_msgs::String as RosString;
     use terrain_ros::MemoryBus;
 
     fn organized(w: u32, h: u32, depth: impl Fn(u32, u32) -> f32) -> PointCloud2 {

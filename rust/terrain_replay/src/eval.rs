@@ -5,6 +5,7 @@ use std::path::Path;
 use terrain_bag::{BagReader, Time};
 use terrain_ros::convert::{cloud_from_msg, decode};
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
+use terrain_sim::scene::Class;
 use terrain_sim::truth::TruthSet;
 
 /// Relative depth error histogram resolution: bins of 1e-4 up to 100 %.
@@ -87,5 +88,85 @@ pub fn depth_error(recorded: &Path, topic: &str, truth: &TruthSet, classes: &[u8
         median_rel_error: percentile(&hist, covered, 0.5),
         p90_rel_error: percentile(&hist, covered, 0.9),
         gross_fraction: gross as f64 / covered.max(1) as f64,
+    })
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct GroundReport {
+    /// Planes in the recording matched to a truth frame.
+    pub frames: usize,
+    /// Angle between fitted and true ground normals [deg].
+    pub median_normal_error_deg: f64,
+    pub max_normal_error_deg: f64,
+    /// |fitted − true| camera height above the ground [m].
+    pub max_height_error_m: f64,
+    /// Labelled points whose truth surface is over `obstacle_truth_m` high (and within range):
+    /// how many, and the fraction labelled obstacle.
+    pub obstacle_points: u64,
+    pub obstacle_recall: f64,
+    /// Labelled points on bare textured ground (truth height < 1 cm): how many, and the
+    /// fraction labelled traversable.
+    pub ground_points: u64,
+    pub ground_traversable: f64,
+}
+
+/// Compares the stereo ground node's planes and labelled clouds with the truth: labelled points
+/// are projected into the left image to look up the truth of their pixel.
+pub fn ground_error(recorded: &Path, plane_topic: &str, labelled_topic: &str, truth: &TruthSet, obstacle_truth_m: f32, max_range_m: f32) -> Result<GroundReport> {
+    use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
+    let (fx, fy, cx, cy) = truth.intrinsics();
+    let (w, h) = (truth.width as usize, truth.height as usize);
+    let mut normal_err = Vec::new();
+    let mut height_err: f64 = 0.0;
+    let (mut obst, mut obst_hit, mut ground, mut ground_ok) = (0u64, 0u64, 0u64, 0u64);
+    let bare = [Class::Gravel as u8, Class::ShortGrass as u8, Class::Mud as u8];
+    for m in BagReader::open(recorded)? {
+        let m = m?;
+        if m.topic == plane_topic {
+            let c: ModelCoefficients = decode(&m.data)?;
+            let Some(frame) = truth.frame_at(Time { sec: c.header.stamp.sec, nsec: c.header.stamp.nsec }) else { continue };
+            anyhow::ensure!(c.values.len() == 4, "plane with {} coefficients", c.values.len());
+            let (n_true, h_true) = truth.ground_in_camera(frame)?;
+            let n = nalgebra::Vector3::new(c.values[0] as f64, c.values[1] as f64, c.values[2] as f64);
+            normal_err.push(n.normalize().dot(&n_true).clamp(-1.0, 1.0).acos().to_degrees());
+            height_err = height_err.max((c.values[3] as f64 - h_true).abs());
+        } else if m.topic == labelled_topic {
+            let msg: PointCloud2 = decode(&m.data)?;
+            let Some(frame) = truth.frame_at(Time { sec: msg.header.stamp.sec, nsec: msg.header.stamp.nsec }) else { continue };
+            let (class, theight) = (truth.class(frame)?, truth.height_m(frame)?);
+            let label_at = msg.fields.iter().find(|f| f.name == "label").map(|f| f.offset as usize).context("no label field")?;
+            let step = msg.point_step as usize;
+            for p in msg.data.chunks_exact(step) {
+                let xyz: Vec<f32> = (0..3).map(|k| f32::from_le_bytes(p[4 * k..4 * k + 4].try_into().unwrap())).collect();
+                if xyz[2] <= 0.0 || xyz[2] > max_range_m {
+                    continue;
+                }
+                let u = (fx * xyz[0] as f64 / xyz[2] as f64 + cx).round();
+                let v = (fy * xyz[1] as f64 / xyz[2] as f64 + cy).round();
+                if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
+                    continue;
+                }
+                let k = v as usize * w + u as usize;
+                let obstacle = p[label_at] == terrain_ros::convert::LABEL_OBSTACLE;
+                if theight[k] > obstacle_truth_m {
+                    obst += 1;
+                    obst_hit += obstacle as u64;
+                } else if theight[k] < 0.01 && bare.contains(&class[k]) {
+                    ground += 1;
+                    ground_ok += (!obstacle) as u64;
+                }
+            }
+        }
+    }
+    normal_err.sort_by(f64::total_cmp);
+    Ok(GroundReport {
+        frames: normal_err.len(),
+        median_normal_error_deg: normal_err.get(normal_err.len() / 2).copied().unwrap_or(f64::NAN),
+        max_normal_error_deg: normal_err.last().copied().unwrap_or(f64::NAN),
+        max_height_error_m: height_err,
+        obstacle_points: obst,
+        obstacle_recall: obst_hit as f64 / obst.max(1) as f64,
+        ground_points: ground,
+        ground_traversable: ground_ok as f64 / ground.max(1) as f64,
     })
 }

@@ -6,7 +6,16 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// Topics a replay records by default: what the graph produces that people and tests look at.
-pub const OUTPUT_TOPICS: &[&str] = &["/stereo/points2", "/stereo/left/image_rect_color", "/diagnostics", "/stereo_monitor/status"];
+pub const OUTPUT_TOPICS: &[&str] = &[
+    "/stereo/points2",
+    "/stereo/left/image_rect_color",
+    "/stereo/left/camera_info",
+    "/stereo_ground/labelled_cloud",
+    "/stereo_ground/ground_plane",
+    "/diagnostics",
+    "/stereo_monitor/status",
+    "/stereo_ground/status",
+];
 
 pub struct ReplayOptions<'a> {
     pub bag: &'a Path,

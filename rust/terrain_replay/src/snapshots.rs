@@ -51,3 +51,38 @@ pub fn save_colormap(path: &Path, w: u32, h: u32, values: &[f32], lo: f32, hi: f
     save_png_atomic(&img, path)?;
     Ok(())
 }
+
+/// The paper's stereo labelling view (its Fig. 2, left): the rectified left image tinted green
+/// where stereo found traversable ground and red where it found obstacles, from a labelled
+/// cloud projected through the camera's intrinsics (fx, fy, cx, cy).
+pub fn label_overlay(image: &RgbImage, labelled: &PointCloud2, intrinsics: (f64, f64, f64, f64)) -> Result<RgbImage> {
+    let (fx, fy, cx, cy) = intrinsics;
+    let label_at = labelled.fields.iter().find(|f| f.name == "label").map(|f| f.offset as usize);
+    let Some(label_at) = label_at else { bail!("cloud has no label field") };
+    let step = labelled.point_step as usize;
+    if step < 12 || label_at >= step {
+        bail!("labelled cloud point_step {step} too small");
+    }
+    let mut tint = vec![None; (image.width() * image.height()) as usize];
+    for p in labelled.data.chunks_exact(step) {
+        let f = |k: usize| f32::from_le_bytes(p[4 * k..4 * k + 4].try_into().unwrap()) as f64;
+        let (x, y, z) = (f(0), f(1), f(2));
+        if z <= 0.0 {
+            continue;
+        }
+        let (u, v) = ((fx * x / z + cx).round(), (fy * y / z + cy).round());
+        if u >= 0.0 && v >= 0.0 && (u as u32) < image.width() && (v as u32) < image.height() {
+            tint[(v as u32 * image.width() + u as u32) as usize] = Some(p[label_at] == terrain_ros::convert::LABEL_OBSTACLE);
+        }
+    }
+    let mut out = image.clone();
+    for (i, px) in out.pixels_mut().enumerate() {
+        if let Some(obstacle) = tint[i] {
+            let c = if obstacle { [230u16, 30, 30] } else { [30, 200, 60] };
+            for k in 0..3 {
+                px.0[k] = ((px.0[k] as u16 + c[k]) / 2) as u8;
+            }
+        }
+    }
+    Ok(out)
+}

@@ -15,6 +15,7 @@ rosrust::rosmsg_include!(
     geometry_msgs / TransformStamped,
     nav_msgs / Odometry,
     tf2_msgs / TFMessage,
+    pcl_msgs / ModelCoefficients,
     diagnostic_msgs / DiagnosticArray,
     diagnostic_msgs / DiagnosticStatus,
     diagnostic_msgs / KeyValue

@@ -131,6 +131,8 @@ fn top_down(scene: &Scene, cfg: &SimConfig, g: &MapGeometry) -> (Vec<u8>, Vec<u1
 pub struct TruthSet {
     dir: PathBuf,
     stamps: Vec<Time>,
+    /// Pose of the left optical frame in odom, per frame.
+    poses: Vec<Isometry3<f64>>,
     pub width: u32,
     pub height: u32,
     pub meta: serde_json::Value,
@@ -145,13 +147,17 @@ impl TruthSet {
         let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("scene.json"))?).map_err(|e| bad(dir, e))?;
         let dim = |k: &str| meta["camera"][k].as_u64().map(|v| v as u32).ok_or_else(|| bad(dir, format!("scene.json lacks camera.{k}")));
         let (width, height) = (dim("width")?, dim("height")?);
-        let mut stamps = Vec::new();
+        let (mut stamps, mut poses) = (Vec::new(), Vec::new());
         for line in std::fs::read_to_string(dir.join("frames.csv"))?.lines().skip(1) {
             let f: Vec<&str> = line.split(',').collect();
-            let num = |i: usize| f.get(i).and_then(|v| v.parse::<u32>().ok()).ok_or_else(|| bad(dir, format!("frames.csv line {line:?}")));
+            let err = || bad(dir, format!("frames.csv line {line:?}"));
+            let num = |i: usize| f.get(i).and_then(|v| v.parse::<u32>().ok()).ok_or_else(err);
+            let real = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).ok_or_else(err);
             stamps.push(Time { sec: num(1)?, nsec: num(2)? });
+            let q = nalgebra::Quaternion::new(real(9)?, real(6)?, real(7)?, real(8)?);
+            poses.push(Isometry3::from_parts(nalgebra::Translation3::new(real(3)?, real(4)?, real(5)?), nalgebra::UnitQuaternion::from_quaternion(q)));
         }
-        Ok(TruthSet { dir: dir.to_path_buf(), stamps, width, height, meta })
+        Ok(TruthSet { dir: dir.to_path_buf(), stamps, poses, width, height, meta })
     }
     pub fn frames(&self) -> usize {
         self.stamps.len()
@@ -162,6 +168,24 @@ impl TruthSet {
     }
     pub fn stamp(&self, frame: usize) -> Time {
         self.stamps[frame]
+    }
+    /// odom ← left optical frame at `frame`.
+    pub fn odom_from_camera(&self, frame: usize) -> Isometry3<f64> {
+        self.poses[frame]
+    }
+    /// The true ground plane in the left optical frame at `frame`: (unit up normal, camera height [m]).
+    pub fn ground_in_camera(&self, frame: usize) -> io::Result<(Vector3<f64>, f64)> {
+        let n = self.meta["ground_normal_odom"].as_array().filter(|a| a.len() == 3).ok_or_else(|| bad(&self.dir, "scene.json lacks ground_normal_odom"))?;
+        let n_odom = Vector3::new(n[0].as_f64().unwrap_or(0.0), n[1].as_f64().unwrap_or(0.0), n[2].as_f64().unwrap_or(1.0));
+        let pose = self.poses[frame];
+        // The ground plane passes through the odom origin (the drive starts on it).
+        Ok((pose.rotation.inverse() * n_odom, n_odom.dot(&pose.translation.vector)))
+    }
+    /// Pinhole intrinsics (fx, fy, cx, cy) of the left camera.
+    pub fn intrinsics(&self) -> (f64, f64, f64, f64) {
+        let c = &self.meta["camera"];
+        let g = |k: &str| c[k].as_f64().unwrap_or(f64::NAN);
+        (g("fx"), g("fy"), g("cx"), g("cy"))
     }
     fn path(&self, frame: usize, what: &str) -> PathBuf {
         self.dir.join("frames").join(format!("{frame:06}_{what}.png"))

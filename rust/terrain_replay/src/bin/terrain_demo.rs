@@ -6,11 +6,11 @@
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use terrain_bag::BagReader;
-use terrain_replay::eval::depth_error;
-use terrain_replay::snapshots::{depth_image, rgb_from_msg, save_colormap};
+use terrain_replay::eval::{depth_error, ground_error};
+use terrain_replay::snapshots::{depth_image, label_overlay, rgb_from_msg, save_colormap};
 use terrain_replay::{replay, sample, ReplayOptions, OUTPUT_TOPICS};
 use terrain_ros::convert::decode;
-use terrain_ros::msgs::sensor_msgs::{Image, PointCloud2};
+use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
 use terrain_ros::msgs::std_msgs::{Header, String as RosString};
 use terrain_sim::scene::Class;
 use terrain_sim::truth::TruthSet;
@@ -75,11 +75,13 @@ fn main() -> Result<()> {
     // Pick three evenly spaced clouds for snapshots and gather the monitor's verdicts.
     let mut cloud_stamps = Vec::new();
     let mut statuses = Vec::new();
+    let mut ground_status = None;
     for m in BagReader::open(&recorded)? {
         let m = m?;
         match m.topic.as_str() {
             "/stereo/points2" => cloud_stamps.push(stamp_of(&m.data)?),
             "/stereo_monitor/status" => statuses.push(decode::<RosString>(&m.data)?.data),
+            "/stereo_ground/status" => ground_status = Some(decode::<RosString>(&m.data)?.data),
             _ => {}
         }
     }
@@ -89,18 +91,28 @@ fn main() -> Result<()> {
     let picks: Vec<_> = [0.25, 0.5, 0.75].iter().map(|q| cloud_stamps[((cloud_stamps.len() - 1) as f64 * q) as usize]).collect();
     let truth = truth_dir.as_deref().map(TruthSet::open).transpose()?;
     let mut written = Vec::new();
+    let mut intrinsics = None;
+    let mut left_images: Vec<Option<image::RgbImage>> = vec![None; picks.len()];
+    let mut labelled: Vec<Option<PointCloud2>> = vec![None; picks.len()];
     for m in BagReader::open(&recorded)? {
         let m = m?;
-        if !m.topic.starts_with("/stereo/") {
+        if m.topic == "/stereo/left/camera_info" && intrinsics.is_none() {
+            let info: CameraInfo = decode(&m.data)?;
+            intrinsics = Some((info.P[0], info.P[5], info.P[2], info.P[6]));
+        }
+        if !m.topic.starts_with("/stereo") {
             continue;
         }
         let Some(k) = picks.iter().position(|&t| t == stamp_of(&m.data).unwrap_or_default()) else { continue };
         match m.topic.as_str() {
             "/stereo/left/image_rect_color" => {
                 let p = a.out.join(format!("left_rect_{k}.png"));
-                terrain_core::raster::save_png_atomic(&rgb_from_msg(&decode::<Image>(&m.data)?)?, &p)?;
+                let img = rgb_from_msg(&decode::<Image>(&m.data)?)?;
+                terrain_core::raster::save_png_atomic(&img, &p)?;
                 written.push(p);
+                left_images[k] = Some(img);
             }
+            "/stereo_ground/labelled_cloud" => labelled[k] = Some(decode(&m.data)?),
             "/stereo/points2" => {
                 let msg: PointCloud2 = decode(&m.data)?;
                 let (w, h, depth) = depth_image(&msg)?;
@@ -122,8 +134,15 @@ fn main() -> Result<()> {
         }
     }
 
+    for k in 0..picks.len() {
+        if let (Some(img), Some(cloud), Some(intr)) = (&left_images[k], &labelled[k], intrinsics) {
+            let p = a.out.join(format!("stereo_labels_{k}.png"));
+            terrain_core::raster::save_png_atomic(&label_overlay(img, cloud, intr)?, &p)?;
+            written.push(p);
+        }
+    }
     let frames_in = BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == "/stereo/left/image_raw")).count();
-    println!("terrain_nav demo: {} replayed through stereo_image_proc + stereo_monitor in {replay_s:.1} s", bag.display());
+    println!("terrain_nav demo: {} replayed through stereo_image_proc + stereo_ground + stereo_monitor in {replay_s:.1} s", bag.display());
     println!("  stereo frames in bag:     {frames_in}");
     println!("  point clouds produced:    {}", cloud_stamps.len());
     let mut summary = serde_json::json!({ "bag": bag, "frames_in_bag": frames_in, "clouds": cloud_stamps.len(), "replay_s": replay_s, "status": statuses });
@@ -133,9 +152,18 @@ fn main() -> Result<()> {
         println!("  depth vs truth (textured ground within 8 m): median error {:.2} %, p90 {:.2} %, coverage {:.0} %, gross (>10 %) {:.2} %",
             r.median_rel_error * 100.0, r.p90_rel_error * 100.0, r.coverage * 100.0, r.gross_fraction * 100.0);
         summary["depth_vs_truth"] = serde_json::to_value(&r)?;
+        let g = ground_error(&recorded, "/stereo_ground/ground_plane", "/stereo_ground/labelled_cloud", t, 0.19, 8.0)?;
+        println!("  ground plane vs truth:    {} planes, normal error median {:.3} deg (max {:.3}), camera height within {:.1} mm",
+            g.frames, g.median_normal_error_deg, g.max_normal_error_deg, g.max_height_error_m * 1000.0);
+        println!("  height labels vs truth (within 8 m): {:.1} % of obstacle points (> 19 cm) obstacle, {:.1} % of bare ground traversable",
+            g.obstacle_recall * 100.0, g.ground_traversable * 100.0);
+        summary["ground_vs_truth"] = serde_json::to_value(&g)?;
     }
     if let Some(last) = statuses.last() {
         println!("  stereo_monitor status:    {last}");
+    }
+    if let Some(last) = &ground_status {
+        println!("  stereo_ground status:     {last}");
     }
     let summary_path = a.out.join("summary.json");
     let tmp = a.out.join("summary.json.tmp");

@@ -1,0 +1,45 @@
+//! How every node reports: a `diagnostic_msgs/DiagnosticStatus` on `/diagnostics` per input,
+//! and a latched one-line `~status` for people whenever that line changes.
+
+use terrain_ros::bus::Level;
+use terrain_ros::msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
+use terrain_ros::msgs::std_msgs::String as RosString;
+use terrain_ros::{Bus, BusError, Publisher};
+
+pub const TOPIC_DIAGNOSTICS: &str = "/diagnostics";
+pub const TOPIC_STATUS: &str = "~status";
+
+pub struct Reporter {
+    name: String,
+    diagnostics: Box<dyn Publisher<DiagnosticArray>>,
+    status: Box<dyn Publisher<RosString>>,
+    last: String,
+}
+
+pub fn kv(key: &str, value: impl ToString) -> KeyValue {
+    KeyValue { key: key.into(), value: value.to_string() }
+}
+
+impl Reporter {
+    /// `name` is the diagnostic's name, e.g. "terrain_nav: stereo".
+    pub fn new<B: Bus>(bus: &B, name: &str) -> Result<Self, BusError> {
+        Ok(Reporter { name: name.into(), diagnostics: bus.publisher(TOPIC_DIAGNOSTICS, 10, false)?, status: bus.publisher(TOPIC_STATUS, 1, true)?, last: String::new() })
+    }
+
+    /// Publishes one verdict; `level` is a `DiagnosticStatus` level (OK, WARN, ERROR).
+    pub fn report<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, hardware_id: &str, level: i8, message: &str, values: Vec<KeyValue>) {
+        let status = DiagnosticStatus { level, name: self.name.clone(), message: message.into(), hardware_id: hardware_id.into(), values };
+        let mut array = DiagnosticArray { status: vec![status], ..Default::default() };
+        array.header.stamp = stamp;
+        if let Err(e) = self.diagnostics.publish(array) {
+            bus.log(Level::Warn, &e.to_string());
+        }
+        let line = format!("{}: {message}", ["OK", "WARN", "ERROR", "STALE"].get(level as usize).unwrap_or(&"?"));
+        if line != self.last {
+            if let Err(e) = self.status.publish(RosString { data: line.clone() }) {
+                bus.log(Level::Warn, &e.to_string());
+            }
+            self.last = line;
+        }
+    }
+}
