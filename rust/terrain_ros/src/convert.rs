@@ -217,3 +217,145 @@ mod labelled_tests {
         assert_eq!(msg.data[36], LABEL_OBSTACLE);
     }
 }
+
+/// Errors of image-shaped inputs (depth and disparity images, camera info).
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ImageError {
+    #[error("image encoding {0:?} is not supported here (expected {1})")]
+    Encoding(String, &'static str),
+    #[error("image {width}x{height} with step {step} does not fit its {len} bytes")]
+    Size { width: u32, height: u32, step: u32, len: usize },
+    #[error("camera_info is {0}x{1} but the image is {2}x{3}")]
+    InfoMismatch(u32, u32, u32, u32),
+    #[error("camera_info has no usable projection (fx = {0}, fy = {1})")]
+    BadInfo(f64, f64),
+}
+
+/// The rectified pinhole camera of a `CameraInfo` (from its projection matrix P).
+pub fn camera_from_info(info: &crate::msgs::sensor_msgs::CameraInfo) -> Result<terrain_core::PinholeCamera, ImageError> {
+    let (fx, fy) = (info.P[0], info.P[5]);
+    if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
+        return Err(ImageError::BadInfo(fx, fy));
+    }
+    Ok(terrain_core::PinholeCamera { width: info.width, height: info.height, fx, fy, cx: info.P[2], cy: info.P[6] })
+}
+
+fn pixel_f32(img: &crate::msgs::sensor_msgs::Image, bytes_per: usize, decode: impl Fn(&[u8]) -> f32) -> Result<Vec<f32>, ImageError> {
+    let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
+    let bad = || ImageError::Size { width: img.width, height: img.height, step: img.step, len: img.data.len() };
+    if step < w * bytes_per || step.checked_mul(h).is_none_or(|n| n > img.data.len()) {
+        return Err(bad());
+    }
+    let mut out = Vec::with_capacity(w * h);
+    for v in 0..h {
+        for u in 0..w {
+            let at = v * step + u * bytes_per;
+            out.push(decode(&img.data[at..at + bytes_per]));
+        }
+    }
+    Ok(out)
+}
+
+fn organized_from_depth(depth: &[f32], cam: &terrain_core::PinholeCamera, frame_id: &str) -> PointCloud {
+    let mut cloud = PointCloud { frame_id: frame_id.into(), organized: Some((cam.width, cam.height)), pixel: Some(Vec::new()), ..Default::default() };
+    for v in 0..cam.height {
+        for u in 0..cam.width {
+            let z = depth[(v * cam.width + u) as usize];
+            if z.is_finite() && z > 0.0 {
+                let r = cam.ray(u as f64, v as f64);
+                cloud.points.push(Point3f::new(r.x as f32 * z, r.y as f32 * z, z));
+                cloud.pixel.as_mut().unwrap().push((u, v));
+            }
+        }
+    }
+    cloud
+}
+
+/// Points from a depth image (`32FC1` in metres or `16UC1` in millimetres, as ROS depth
+/// cameras publish) through its camera's intrinsics. 0 and NaN are "no depth".
+pub fn cloud_from_depth_image(img: &crate::msgs::sensor_msgs::Image, info: &crate::msgs::sensor_msgs::CameraInfo) -> Result<PointCloud, ImageError> {
+    let cam = camera_from_info(info)?;
+    if (cam.width, cam.height) != (img.width, img.height) {
+        return Err(ImageError::InfoMismatch(cam.width, cam.height, img.width, img.height));
+    }
+    let be = img.is_bigendian != 0;
+    let depth = match img.encoding.as_str() {
+        "32FC1" => pixel_f32(img, 4, |b| {
+            let a: [u8; 4] = b.try_into().unwrap();
+            if be { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) }
+        })?,
+        "16UC1" | "mono16" => pixel_f32(img, 2, |b| {
+            let a: [u8; 2] = b.try_into().unwrap();
+            (if be { u16::from_be_bytes(a) } else { u16::from_le_bytes(a) }) as f32 / 1000.0
+        })?,
+        e => return Err(ImageError::Encoding(e.into(), "32FC1 [m] or 16UC1 [mm]")),
+    };
+    Ok(organized_from_depth(&depth, &cam, &img.header.frame_id))
+}
+
+/// Points from a `stereo_msgs/DisparityImage`: z = f·T / d, with the left camera's centre from
+/// its `CameraInfo`. Disparities outside [min_disparity, max_disparity] are "no depth".
+pub fn cloud_from_disparity_image(msg: &crate::msgs::stereo_msgs::DisparityImage, info: &crate::msgs::sensor_msgs::CameraInfo) -> Result<PointCloud, ImageError> {
+    let cam = camera_from_info(info)?;
+    let img = &msg.image;
+    if (cam.width, cam.height) != (img.width, img.height) {
+        return Err(ImageError::InfoMismatch(cam.width, cam.height, img.width, img.height));
+    }
+    if img.encoding != "32FC1" {
+        return Err(ImageError::Encoding(img.encoding.clone(), "32FC1"));
+    }
+    let be = img.is_bigendian != 0;
+    let disp = pixel_f32(img, 4, |b| {
+        let a: [u8; 4] = b.try_into().unwrap();
+        if be { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) }
+    })?;
+    let ft = msg.f * msg.T;
+    let depth: Vec<f32> = disp.iter().map(|&d| if d.is_finite() && d > 0.0 && d >= msg.min_disparity && d <= msg.max_disparity { ft / d } else { f32::NAN }).collect();
+    Ok(organized_from_depth(&depth, &cam, &img.header.frame_id))
+}
+
+#[cfg(test)]
+mod image_tests {
+    use super::*;
+    use crate::msgs::sensor_msgs::{CameraInfo, Image};
+    use crate::msgs::stereo_msgs::DisparityImage;
+
+    fn info(w: u32, h: u32) -> CameraInfo {
+        let mut i = CameraInfo { width: w, height: h, ..Default::default() };
+        i.P = [100.0, 0.0, 1.5, 0.0, 0.0, 100.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        i
+    }
+
+    #[test]
+    fn depth_images_in_metres_and_millimetres() {
+        let f32img = Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: [2.0f32, 0.0, f32::NAN, 4.0, 1.0, 1.0, 1.0, 1.0].iter().flat_map(|v| v.to_le_bytes()).collect(), ..Default::default() };
+        let c = cloud_from_depth_image(&f32img, &info(4, 2)).unwrap();
+        assert_eq!(c.len(), 6);
+        assert_eq!(c.points[0], Point3f::new(-0.03, -0.02, 2.0)); // (0 - 1.5)/100 * 2, (0 - 1)/100 * 2
+        let mm = Image { width: 2, height: 1, encoding: "16UC1".into(), step: 4, data: [1500u16, 0].iter().flat_map(|v| v.to_le_bytes()).collect(), ..Default::default() };
+        let mut i = info(2, 1);
+        i.P[2] = 0.0;
+        i.P[6] = 0.0;
+        assert_eq!(cloud_from_depth_image(&mm, &i).unwrap().points, vec![Point3f::new(0.0, 0.0, 1.5)]);
+    }
+
+    #[test]
+    fn disparity_image_to_depth() {
+        let img = Image { width: 2, height: 1, encoding: "32FC1".into(), step: 8, data: [10.0f32, -1.0].iter().flat_map(|v| v.to_le_bytes()).collect(), ..Default::default() };
+        let msg = DisparityImage { image: img, f: 100.0, T: 0.12, min_disparity: 0.0, max_disparity: 64.0, ..Default::default() };
+        let c = cloud_from_disparity_image(&msg, &info(2, 1)).unwrap();
+        assert_eq!(c.len(), 1);
+        assert!((c.points[0].z - 1.2).abs() < 1e-6);
+    }
+
+    #[test]
+    fn bad_images_are_errors() {
+        let img = Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: vec![0; 20], ..Default::default() };
+        assert!(matches!(cloud_from_depth_image(&img, &info(4, 2)), Err(ImageError::Size { .. })));
+        let img = Image { width: 4, height: 2, encoding: "rgb8".into(), step: 12, data: vec![0; 24], ..Default::default() };
+        assert!(matches!(cloud_from_depth_image(&img, &info(4, 2)), Err(ImageError::Encoding(..))));
+        let img = Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: vec![0; 32], ..Default::default() };
+        assert_eq!(cloud_from_depth_image(&img, &info(5, 2)).unwrap_err(), ImageError::InfoMismatch(5, 2, 4, 2));
+        assert!(matches!(cloud_from_depth_image(&img, &CameraInfo { width: 4, height: 2, ..Default::default() }), Err(ImageError::BadInfo(..))));
+    }
+}
