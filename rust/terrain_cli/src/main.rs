@@ -1,5 +1,6 @@
 //! `terrain_nav`: the offline front end.
 
+mod convert;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -15,10 +16,13 @@ struct Cli {
 enum Command {
     /// Simulate a stereo drive: writes <out>/<name>.bag and <out>/<name>_truth/.
     Sim(sim::SimArgs),
+    /// Convert the PyPI EfficientNet-Lite0 checkpoint (legacy .pth) to the project's weights.
+    ConvertWeights(convert::ConvertArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Sim(args) => sim::run(args),
+        Command::ConvertWeights(args) => convert::run(args),
     }
 }

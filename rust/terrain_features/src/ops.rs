@@ -1,0 +1,257 @@
+//! The layers the backbones use, on channels-last (HWC) f32 maps. Convolutions with more than
+//! one input channel per output are GEMMs (`matrixmultiply`'s sgemm, split over row blocks with
+//! rayon); depthwise convolutions are direct loops vectorised over channels.
+
+use rayon::prelude::*;
+
+/// A feature map, height × width × channels, row-major, channels innermost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Map {
+    pub h: usize,
+    pub w: usize,
+    pub c: usize,
+    pub data: Vec<f32>,
+}
+
+impl Map {
+    pub fn zeros(h: usize, w: usize, c: usize) -> Map {
+        Map { h, w, c, data: vec![0.0; h * w * c] }
+    }
+    pub fn at(&self, y: usize, x: usize) -> &[f32] {
+        let i = (y * self.w + x) * self.c;
+        &self.data[i..i + self.c]
+    }
+}
+
+/// TensorFlow "SAME" padding: output ceil(i / s); the extra pixel of an odd total goes after
+/// (bottom / right), which is what makes stride-2 layers asymmetric.
+pub fn same_padding(input: usize, kernel: usize, stride: usize) -> (usize, usize) {
+    let out = input.div_ceil(stride);
+    let total = ((out - 1) * stride + kernel).saturating_sub(input);
+    (out, total / 2)
+}
+
+/// `out[rows × n] = a[rows × k] · b[k × n] + bias`, rows split across threads.
+fn gemm_bias(a: &[f32], rows: usize, k: usize, b: &[f32], n: usize, bias: &[f32]) -> Vec<f32> {
+    let mut out = vec![0.0f32; rows * n];
+    const BLOCK: usize = 256;
+    out.par_chunks_mut(BLOCK * n).enumerate().for_each(|(i, o)| {
+        let r0 = i * BLOCK;
+        let r = o.len() / n;
+        for row in o.chunks_mut(n) {
+            row.copy_from_slice(bias);
+        }
+        // SAFETY: the slices hold exactly r×k, k×n and r×n f32s with the strides given.
+        unsafe {
+            matrixmultiply::sgemm(r, k, n, 1.0, a[r0 * k..].as_ptr(), k as isize, 1, b.as_ptr(), n as isize, 1, 1.0, o.as_mut_ptr(), n as isize, 1);
+        }
+    });
+    out
+}
+
+/// A convolution with weights laid out `[ky][kx][cin][cout]` (the GEMM's right-hand side).
+#[derive(Debug, Clone)]
+pub struct Conv {
+    pub k: usize,
+    pub stride: usize,
+    pub cin: usize,
+    pub cout: usize,
+    pub weight: Vec<f32>,
+    pub bias: Vec<f32>,
+}
+
+impl Conv {
+    /// From PyTorch's `[cout][cin][ky][kx]` with batch-norm folded in (eps as the model's).
+    pub fn from_torch(w: &[f32], shape: &[usize], stride: usize, bn: Option<&BatchNorm>) -> Conv {
+        let (cout, cin, k) = (shape[0], shape[1], shape[2]);
+        let mut weight = vec![0.0; k * k * cin * cout];
+        for o in 0..cout {
+            let scale = bn.map_or(1.0, |b| b.scale[o]);
+            for i in 0..cin {
+                for ky in 0..k {
+                    for kx in 0..k {
+                        weight[((ky * k + kx) * cin + i) * cout + o] = w[((o * cin + i) * k + ky) * k + kx] * scale;
+                    }
+                }
+            }
+        }
+        let bias = (0..cout).map(|o| bn.map_or(0.0, |b| b.shift[o])).collect();
+        Conv { k, stride, cin, cout, weight, bias }
+    }
+
+    /// SAME-padded convolution. 1×1 stride-1 layers skip im2col.
+    pub fn forward(&self, x: &Map) -> Map {
+        assert_eq!(x.c, self.cin, "conv input channels");
+        if self.k == 1 && self.stride == 1 {
+            let data = gemm_bias(&x.data, x.h * x.w, self.cin, &self.weight, self.cout, &self.bias);
+            return Map { h: x.h, w: x.w, c: self.cout, data };
+        }
+        let (oh, pt) = same_padding(x.h, self.k, self.stride);
+        let (ow, pl) = same_padding(x.w, self.k, self.stride);
+        let kk = self.k * self.k * self.cin;
+        let mut cols = vec![0.0f32; oh * ow * kk];
+        cols.par_chunks_mut(ow * kk).enumerate().for_each(|(oy, row)| {
+            for ox in 0..ow {
+                let dst = &mut row[ox * kk..(ox + 1) * kk];
+                for ky in 0..self.k {
+                    let iy = (oy * self.stride + ky) as isize - pt as isize;
+                    for kx in 0..self.k {
+                        let ix = (ox * self.stride + kx) as isize - pl as isize;
+                        if iy >= 0 && ix >= 0 && (iy as usize) < x.h && (ix as usize) < x.w {
+                            let at = (ky * self.k + kx) * self.cin;
+                            dst[at..at + self.cin].copy_from_slice(x.at(iy as usize, ix as usize));
+                        }
+                    }
+                }
+            }
+        });
+        let data = gemm_bias(&cols, oh * ow, kk, &self.weight, self.cout, &self.bias);
+        Map { h: oh, w: ow, c: self.cout, data }
+    }
+}
+
+/// Depthwise convolution, weights `[ky][kx][c]`.
+#[derive(Debug, Clone)]
+pub struct Depthwise {
+    pub k: usize,
+    pub stride: usize,
+    pub c: usize,
+    pub weight: Vec<f32>,
+    pub bias: Vec<f32>,
+}
+
+impl Depthwise {
+    /// From PyTorch's `[c][1][ky][kx]`, batch-norm folded in.
+    pub fn from_torch(w: &[f32], shape: &[usize], stride: usize, bn: &BatchNorm) -> Depthwise {
+        let (c, k) = (shape[0], shape[2]);
+        let mut weight = vec![0.0; k * k * c];
+        for ch in 0..c {
+            for t in 0..k * k {
+                weight[t * c + ch] = w[ch * k * k + t] * bn.scale[ch];
+            }
+        }
+        Depthwise { k, stride, c, weight, bias: bn.shift.clone() }
+    }
+
+    pub fn forward(&self, x: &Map) -> Map {
+        assert_eq!(x.c, self.c, "depthwise channels");
+        let (oh, pt) = same_padding(x.h, self.k, self.stride);
+        let (ow, pl) = same_padding(x.w, self.k, self.stride);
+        let c = self.c;
+        let mut out = Map::zeros(oh, ow, c);
+        out.data.par_chunks_mut(ow * c).enumerate().for_each(|(oy, row)| {
+            for ox in 0..ow {
+                let acc = &mut row[ox * c..(ox + 1) * c];
+                acc.copy_from_slice(&self.bias);
+                for ky in 0..self.k {
+                    let iy = (oy * self.stride + ky) as isize - pt as isize;
+                    if iy < 0 || iy as usize >= x.h {
+                        continue;
+                    }
+                    for kx in 0..self.k {
+                        let ix = (ox * self.stride + kx) as isize - pl as isize;
+                        if ix < 0 || ix as usize >= x.w {
+                            continue;
+                        }
+                        let src = x.at(iy as usize, ix as usize);
+                        let w = &self.weight[(ky * self.k + kx) * c..(ky * self.k + kx + 1) * c];
+                        for ((a, s), w) in acc.iter_mut().zip(src).zip(w) {
+                            *a += s * w;
+                        }
+                    }
+                }
+            }
+        });
+        out
+    }
+}
+
+/// Inference batch-norm as a per-channel affine map: y = scale·x + shift.
+#[derive(Debug, Clone)]
+pub struct BatchNorm {
+    pub scale: Vec<f32>,
+    pub shift: Vec<f32>,
+}
+
+impl BatchNorm {
+    pub fn new(gamma: &[f32], beta: &[f32], mean: &[f32], var: &[f32], eps: f32) -> BatchNorm {
+        let scale: Vec<f32> = gamma.iter().zip(var).map(|(g, v)| g / (v + eps).sqrt()).collect();
+        let shift = beta.iter().zip(mean).zip(&scale).map(|((b, m), s)| b - m * s).collect();
+        BatchNorm { scale, shift }
+    }
+}
+
+pub fn relu6(x: &mut Map) {
+    x.data.par_iter_mut().for_each(|v| *v = v.clamp(0.0, 6.0));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_padding_matches_tensorflow() {
+        assert_eq!(same_padding(224, 3, 2), (112, 0)); // total 1: 0 before, 1 after
+        assert_eq!(same_padding(56, 5, 2), (28, 1)); // total 3: 1 before, 2 after
+        assert_eq!(same_padding(7, 3, 1), (7, 1));
+        assert_eq!(same_padding(480, 3, 2), (240, 0));
+    }
+
+    #[test]
+    fn conv_matches_a_naive_loop() {
+        // 5x4 input, 2 channels, 3x3 stride 2, 3 outputs, against the definition.
+        let x = Map { h: 5, w: 4, c: 2, data: (0..40).map(|i| (i as f32 * 0.37).sin()).collect() };
+        let shape = [3, 2, 3, 3];
+        let w: Vec<f32> = (0..54).map(|i| (i as f32 * 0.11).cos()).collect();
+        let conv = Conv::from_torch(&w, &shape, 2, None);
+        let y = conv.forward(&x);
+        let (oh, pt) = same_padding(5, 3, 2);
+        let (ow, pl) = same_padding(4, 3, 2);
+        assert_eq!((y.h, y.w, y.c), (oh, ow, 3));
+        for oy in 0..oh {
+            for ox in 0..ow {
+                for o in 0..3 {
+                    let mut s = 0.0;
+                    for i in 0..2 {
+                        for ky in 0..3 {
+                            for kx in 0..3 {
+                                let (iy, ix) = ((oy * 2 + ky) as isize - pt as isize, (ox * 2 + kx) as isize - pl as isize);
+                                if iy >= 0 && ix >= 0 && iy < 5 && ix < 4 {
+                                    s += w[((o * 2 + i) * 3 + ky) * 3 + kx] * x.at(iy as usize, ix as usize)[i];
+                                }
+                            }
+                        }
+                    }
+                    assert!((y.at(oy, ox)[o] - s).abs() < 1e-5, "({oy},{ox},{o}): {} vs {s}", y.at(oy, ox)[o]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn depthwise_matches_a_naive_loop() {
+        let x = Map { h: 6, w: 5, c: 3, data: (0..90).map(|i| (i as f32 * 0.21).sin()).collect() };
+        let w: Vec<f32> = (0..75).map(|i| (i as f32 * 0.07).cos()).collect();
+        let bn = BatchNorm { scale: vec![1.0; 3], shift: vec![0.5; 3] };
+        let dw = Depthwise::from_torch(&w, &[3, 1, 5, 5], 2, &bn);
+        let y = dw.forward(&x);
+        let (_, pt) = same_padding(6, 5, 2);
+        let (_, pl) = same_padding(5, 5, 2);
+        for oy in 0..y.h {
+            for ox in 0..y.w {
+                for ch in 0..3 {
+                    let mut s = 0.5;
+                    for ky in 0..5 {
+                        for kx in 0..5 {
+                            let (iy, ix) = ((oy * 2 + ky) as isize - pt as isize, (ox * 2 + kx) as isize - pl as isize);
+                            if iy >= 0 && ix >= 0 && iy < 6 && ix < 5 {
+                                s += w[ch * 25 + ky * 5 + kx] * x.at(iy as usize, ix as usize)[ch];
+                            }
+                        }
+                    }
+                    assert!((y.at(oy, ox)[ch] - s).abs() < 1e-5);
+                }
+            }
+        }
+    }
+}
