@@ -135,9 +135,17 @@ impl EfficientNetLite0 {
 
     /// Stem and kept blocks, fully convolutional over the whole input.
     pub fn features(&self, x: &Map) -> Map {
+        self.features_at(x, &[self.blocks.len() - 1]).pop().expect("one tap")
+    }
+
+    /// The outputs of the blocks listed in `taps` (ascending), running only as far as the last.
+    pub fn features_at(&self, x: &Map, taps: &[usize]) -> Vec<Map> {
+        let last = *taps.last().expect("at least one tap");
+        assert!(last < self.blocks.len(), "tap {last} beyond the {} blocks loaded", self.blocks.len());
+        let mut out = Vec::new();
         let mut y = self.stem.forward(x);
         relu6(&mut y);
-        for b in &self.blocks {
+        for (i, b) in self.blocks[..=last].iter().enumerate() {
             let mut h = match &b.expand {
                 Some(e) => {
                     let mut h = e.forward(&y);
@@ -148,13 +156,16 @@ impl EfficientNetLite0 {
             };
             h = b.depthwise.forward(&h);
             relu6(&mut h);
-            let mut out = b.project.forward(&h);
+            let mut projected = b.project.forward(&h);
             if b.skip {
-                out.data.iter_mut().zip(&y.data).for_each(|(o, i)| *o += i);
+                projected.data.iter_mut().zip(&y.data).for_each(|(o, i)| *o += i);
             }
-            y = out;
+            y = projected;
+            if taps.contains(&i) {
+                out.push(y.clone());
+            }
         }
-        y
+        out
     }
 
     /// ImageNet logits (1000 classes) of a 224×224 input; `None` without the head.

@@ -5,4 +5,5 @@ pub mod torch_legacy;
 pub mod ops;
 pub mod efficientnet;
 pub mod weights;
+pub mod backbone;
 pub mod convert;

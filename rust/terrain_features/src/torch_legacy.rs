@@ -138,7 +138,7 @@ fn tensor_refs(state: &Value) -> Result<Vec<TensorRef>, TorchError> {
 /// Every float tensor in a legacy `torch.save` state dict, by name.
 pub fn load(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, TorchError> {
     let mut at = 0;
-    let mut next = |at: &mut usize| -> Result<Value, TorchError> {
+    let next = |at: &mut usize| -> Result<Value, TorchError> {
         let (v, used) = pickle::load(&bytes[*at..])?;
         *at += used;
         Ok(v)

@@ -1,0 +1,203 @@
+//! The paper's single-layer perceptron: a multinomial logistic (softmax) layer on standardised
+//! features, class-balanced, L2-regularised, trained by full-batch Nesterov gradient descent
+//! whose products are GEMMs. Retraining warm-starts from the previous weights.
+
+use crate::samples::Samples;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Head {
+    /// Class ids, in the order of the weight rows.
+    pub classes: Vec<u8>,
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    /// classes × dim.
+    pub weights: Vec<Vec<f32>>,
+    pub bias: Vec<f32>,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct TrainOptions {
+    pub iterations: usize,
+    pub learning_rate: f32,
+    pub l2: f32,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions { iterations: 120, learning_rate: 1.0, l2: 1e-2 }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TrainError {
+    #[error("need strokes of at least two classes, got {0:?}")]
+    OneClass(Vec<u8>),
+    #[error("no labelled pixels")]
+    Empty,
+}
+
+fn sgemm(m: usize, k: usize, n: usize, a: &[f32], a_rs: isize, a_cs: isize, b: &[f32], b_rs: isize, b_cs: isize, c: &mut [f32]) {
+    // SAFETY: callers pass slices holding m×k, k×n and m×n elements with the strides given.
+    unsafe { matrixmultiply::sgemm(m, k, n, 1.0, a.as_ptr(), a_rs, a_cs, b.as_ptr(), b_rs, b_cs, 0.0, c.as_mut_ptr(), n as isize, 1) }
+}
+
+fn softmax_rows(z: &mut [f32], k: usize) {
+    for row in z.chunks_mut(k) {
+        let m = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+        let mut s = 0.0;
+        for v in row.iter_mut() {
+            *v = (*v - m).exp();
+            s += *v;
+        }
+        row.iter_mut().for_each(|v| *v /= s);
+    }
+}
+
+impl Head {
+    /// Trains on `samples`; with `warm`, starts from its weights (and keeps its standardisation)
+    /// when it has the same classes and dimension.
+    pub fn train(samples: &Samples, warm: Option<&Head>, opt: &TrainOptions) -> Result<Head, TrainError> {
+        if samples.is_empty() {
+            return Err(TrainError::Empty);
+        }
+        let mut classes: Vec<u8> = samples.labels.clone();
+        classes.sort_unstable();
+        classes.dedup();
+        if classes.len() < 2 {
+            return Err(TrainError::OneClass(classes));
+        }
+        let (n, d, k) = (samples.len(), samples.dim, classes.len());
+        let warm = warm.filter(|h| h.classes == classes && h.mean.len() == d);
+        let (mean, std) = match warm {
+            Some(h) => (h.mean.clone(), h.std.clone()),
+            None => {
+                let mut mean = vec![0.0f64; d];
+                let mut sq = vec![0.0f64; d];
+                for i in 0..n {
+                    for (j, &v) in samples.row(i).iter().enumerate() {
+                        mean[j] += v as f64;
+                        sq[j] += (v as f64) * (v as f64);
+                    }
+                }
+                let mean: Vec<f32> = mean.iter().map(|m| (m / n as f64) as f32).collect();
+                let std = sq.iter().zip(&mean).map(|(s, &m)| ((s / n as f64 - (m as f64).powi(2)).max(0.0).sqrt() as f32).max(1e-3)).collect();
+                (mean, std)
+            }
+        };
+        let x: Vec<f32> = (0..n).flat_map(|i| samples.row(i).iter().enumerate().map(|(j, &v)| (v - mean[j]) / std[j]).collect::<Vec<_>>()).collect();
+        // One-hot targets and class-balancing sample weights: each class weighs the same in total.
+        let idx: Vec<usize> = samples.labels.iter().map(|l| classes.binary_search(l).unwrap()).collect();
+        let mut count = vec![0usize; k];
+        idx.iter().for_each(|&c| count[c] += 1);
+        let sw: Vec<f32> = idx.iter().map(|&c| n as f32 / (k as f32 * count[c] as f32) / n as f32).collect();
+        // Parameters as a (d+1) × k matrix, bias last.
+        let mut w = vec![0.0f32; (d + 1) * k];
+        if let Some(h) = warm {
+            for c in 0..k {
+                for j in 0..d {
+                    w[j * k + c] = h.weights[c][j];
+                }
+                w[d * k + c] = h.bias[c];
+            }
+        }
+        let mut velocity = vec![0.0f32; w.len()];
+        let mut z = vec![0.0f32; n * k];
+        let mut grad = vec![0.0f32; d * k];
+        let momentum = 0.9f32;
+        for _ in 0..opt.iterations {
+            // Nesterov: evaluate the gradient at the look-ahead point.
+            let look: Vec<f32> = w.iter().zip(&velocity).map(|(w, v)| w + momentum * v).collect();
+            sgemm(n, d, k, &x, d as isize, 1, &look, k as isize, 1, &mut z);
+            for row in z.chunks_mut(k) {
+                row.iter_mut().zip(&look[d * k..]).for_each(|(v, b)| *v += b);
+            }
+            softmax_rows(&mut z, k);
+            let mut gb = vec![0.0f32; k];
+            for (i, row) in z.chunks_mut(k).enumerate() {
+                row[idx[i]] -= 1.0;
+                row.iter_mut().for_each(|v| *v *= sw[i]);
+                row.iter().zip(gb.iter_mut()).for_each(|(v, g)| *g += v);
+            }
+            // grad = xᵀ · (p − y) weighted
+            sgemm(d, n, k, &x, 1, d as isize, &z, k as isize, 1, &mut grad);
+            for j in 0..d * k {
+                let g = grad[j] + opt.l2 * look[j];
+                velocity[j] = momentum * velocity[j] - opt.learning_rate * g;
+            }
+            for c in 0..k {
+                velocity[d * k + c] = momentum * velocity[d * k + c] - opt.learning_rate * gb[c];
+            }
+            w.iter_mut().zip(&velocity).for_each(|(w, v)| *w += v);
+        }
+        let weights = (0..k).map(|c| (0..d).map(|j| w[j * k + c]).collect()).collect();
+        Ok(Head { classes, mean, std, weights, bias: w[d * k..].to_vec() })
+    }
+
+    pub fn dim(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// Class probabilities of one raw feature vector, in `classes` order.
+    pub fn probabilities(&self, f: &[f32], out: &mut Vec<f32>) {
+        out.clear();
+        for (w, b) in self.weights.iter().zip(&self.bias) {
+            out.push(b + w.iter().zip(f).zip(self.mean.iter().zip(&self.std)).map(|((w, x), (m, s))| w * (x - m) / s).sum::<f32>());
+        }
+        softmax_rows(out, self.classes.len());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn blobs(n: usize, shift: f32) -> Samples {
+        // Two Gaussian-ish blobs in 4-D, class 1 around 0, class 2 around `shift`; 4:1 imbalance.
+        let mut s = Samples { dim: 4, ..Default::default() };
+        for i in 0..n {
+            let class = if i % 5 == 0 { 2 } else { 1 };
+            let c = if class == 2 { shift } else { 0.0 };
+            for j in 0..4 {
+                s.features.push(c + ((i * 7 + j * 13) % 17) as f32 / 17.0 - 0.5);
+            }
+            s.labels.push(class);
+        }
+        s
+    }
+
+    #[test]
+    fn separates_and_balances_classes() {
+        let s = blobs(1000, 1.5);
+        let h = Head::train(&s, None, &TrainOptions::default()).unwrap();
+        let mut p = Vec::new();
+        let mut correct = [0, 0];
+        let mut total = [0, 0];
+        for i in 0..s.len() {
+            h.probabilities(s.row(i), &mut p);
+            let pred = h.classes[if p[0] > p[1] { 0 } else { 1 }];
+            let c = (s.labels[i] - 1) as usize;
+            total[c] += 1;
+            correct[c] += (pred == s.labels[i]) as usize;
+        }
+        // The minority class is recalled as well as the majority.
+        assert!(correct[0] as f64 / total[0] as f64 > 0.97 && correct[1] as f64 / total[1] as f64 > 0.97, "{correct:?} of {total:?}");
+    }
+
+    #[test]
+    fn warm_start_begins_where_it_left_off() {
+        let s = blobs(500, 2.0);
+        let h = Head::train(&s, None, &TrainOptions::default()).unwrap();
+        let again = Head::train(&s, Some(&h), &TrainOptions { iterations: 0, ..Default::default() }).unwrap();
+        assert_eq!(again.weights, h.weights);
+        assert_eq!(again.mean, h.mean);
+    }
+
+    #[test]
+    fn needs_two_classes() {
+        let mut s = blobs(10, 1.0);
+        s.labels.iter_mut().for_each(|l| *l = 1);
+        assert_eq!(Head::train(&s, None, &TrainOptions::default()), Err(TrainError::OneClass(vec![1])));
+        assert_eq!(Head::train(&Samples::default(), None, &TrainOptions::default()), Err(TrainError::Empty));
+    }
+}

@@ -1,0 +1,150 @@
+//! The model file: versioned JSON recording the backbone (name and weights hash), the input
+//! normalisation, the classes with their costs, the head and the novelty prototypes. Loading
+//! checks every dimension and the backbone before anything is returned (never half-loaded);
+//! saving writes a temp file and renames it.
+
+use crate::head::Head;
+use crate::novelty::Novelty;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use terrain_features::backbone::Backbone;
+
+pub const FORMAT: &str = "terrain_nav model";
+pub const VERSION: u32 = 1;
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ClassInfo {
+    pub id: u8,
+    pub name: String,
+    /// Cost in the cost map (costmap_2d scale: 0 free … 100 lethal).
+    pub cost: u8,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct BackboneInfo {
+    pub name: String,
+    pub weights_sha256: String,
+    pub dim: usize,
+    pub stride: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Model {
+    pub format: String,
+    pub version: u32,
+    pub backbone: BackboneInfo,
+    pub normalisation: String,
+    pub classes: Vec<ClassInfo>,
+    pub head: Head,
+    pub novelty: Novelty,
+    /// Labelled pixels the head was trained on.
+    pub trained_pixels: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("{path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("{path}: not a terrain_nav model file: {why}")]
+    Corrupt { path: String, why: String },
+    #[error("{path}: model format version {found}, this build reads version {VERSION}")]
+    Version { path: String, found: u32 },
+    #[error("model was trained on backbone {model_name} (weights sha256 {model_sha}), but the loaded backbone is {name} ({sha})")]
+    Backbone { model_name: String, model_sha: String, name: String, sha: String },
+}
+
+/// The default classes of the paper: drivable and obstacle.
+pub fn default_classes() -> Vec<ClassInfo> {
+    vec![ClassInfo { id: 1, name: "drivable".into(), cost: 0 }, ClassInfo { id: 2, name: "obstacle".into(), cost: 100 }]
+}
+
+impl Model {
+    pub fn new(backbone: &dyn Backbone, classes: Vec<ClassInfo>, head: Head, novelty: Novelty, trained_pixels: usize) -> Model {
+        Model {
+            format: FORMAT.into(),
+            version: VERSION,
+            backbone: BackboneInfo { name: backbone.name().into(), weights_sha256: backbone.weights_sha256().into(), dim: backbone.dim(), stride: backbone.stride() },
+            normalisation: "rgb, (x - 127) / 128".into(),
+            classes,
+            head,
+            novelty,
+            trained_pixels,
+        }
+    }
+
+    pub fn class(&self, id: u8) -> Option<&ClassInfo> {
+        self.classes.iter().find(|c| c.id == id)
+    }
+
+    /// Whether `backbone` is the one this model was trained on.
+    pub fn check_backbone(&self, backbone: &dyn Backbone) -> Result<(), ModelError> {
+        if self.backbone.name != backbone.name() || self.backbone.weights_sha256 != backbone.weights_sha256() {
+            return Err(ModelError::Backbone {
+                model_name: self.backbone.name.clone(),
+                model_sha: self.backbone.weights_sha256.clone(),
+                name: backbone.name().into(),
+                sha: backbone.weights_sha256().into(),
+            });
+        }
+        Ok(())
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let (d, k) = (self.backbone.dim, self.head.classes.len());
+        if self.format != FORMAT {
+            return Err(format!("format is {:?}", self.format));
+        }
+        if self.head.mean.len() != d || self.head.std.len() != d {
+            return Err(format!("head standardisation has {} / {} values for {d}-dimensional features", self.head.mean.len(), self.head.std.len()));
+        }
+        if self.head.weights.len() != k || self.head.bias.len() != k || self.head.weights.iter().any(|w| w.len() != d) {
+            return Err("head weights do not match its classes and dimension".into());
+        }
+        if self.head.std.iter().any(|s| !(s.is_finite() && *s > 0.0)) || self.head.weights.iter().flatten().chain(&self.head.bias).any(|v| !v.is_finite()) {
+            return Err("head holds non-finite values".into());
+        }
+        if self.novelty.prototypes.iter().any(|p| p.len() != d) || !(self.novelty.scale > 0.0) {
+            return Err("novelty prototypes do not match the feature dimension".into());
+        }
+        for c in &self.head.classes {
+            if self.class(*c).is_none() {
+                return Err(format!("head class {c} has no class entry"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Bytes of the model file.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        serde_json::to_vec(self).expect("model serialises")
+    }
+
+    /// Parses and validates a model file's bytes (what a model push carries).
+    pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<Model, ModelError> {
+        let corrupt = |why: String| ModelError::Corrupt { path: origin.into(), why };
+        let v: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| corrupt(e.to_string()))?;
+        if v.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
+            return Err(corrupt("no \"format\": \"terrain_nav model\" field".into()));
+        }
+        let version = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
+        if version != VERSION {
+            return Err(ModelError::Version { path: origin.into(), found: version });
+        }
+        let m: Model = serde_json::from_value(v).map_err(|e| corrupt(e.to_string()))?;
+        m.validate().map_err(corrupt)?;
+        Ok(m)
+    }
+
+    pub fn load(path: &Path) -> Result<Model, ModelError> {
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.display().to_string(), source })?;
+        Model::from_bytes(&bytes, &path.display().to_string())
+    }
+
+    /// Writes `<path>.tmp`, then renames it over `path`.
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        let io = |source| ModelError::Io { path: path.display().to_string(), source };
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, self.to_bytes()).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+}
