@@ -1,6 +1,6 @@
 //! The paper's single-layer perceptron: a multinomial logistic (softmax) layer on standardised
-//! features, class-balanced, L2-regularised, trained by full-batch Nesterov gradient descent
-//! whose products are GEMMs. Retraining warm-starts from the previous weights.
+//! features, class-balanced, L2-regularised, trained full-batch by L-BFGS whose products are
+//! GEMMs. Retraining warm-starts from the previous weights.
 
 use crate::samples::Samples;
 use serde::{Deserialize, Serialize};
@@ -18,14 +18,121 @@ pub struct Head {
 
 #[derive(Debug, Clone, Copy)]
 pub struct TrainOptions {
+    /// L-BFGS iterations at most (it stops earlier once the gradient vanishes).
     pub iterations: usize,
-    pub learning_rate: f32,
+    /// L2 penalty on the weights (not the biases), per unit of total sample weight.
     pub l2: f32,
 }
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { iterations: 120, learning_rate: 1.0, l2: 1e-2 }
+        TrainOptions { iterations: 40, l2: 1e-2 }
+    }
+}
+
+/// Class-weighted cross-entropy + L2 of a softmax layer, and its gradient.
+struct Objective<'a> {
+    x: &'a [f32],
+    n: usize,
+    d: usize,
+    k: usize,
+    idx: &'a [usize],
+    sw: &'a [f32],
+    l2: f32,
+}
+
+impl Objective<'_> {
+    fn eval(&self, w: &[f32], grad: &mut [f32]) -> f32 {
+        let (n, d, k) = (self.n, self.d, self.k);
+        let mut z = vec![0.0f32; n * k];
+        sgemm(n, d, k, self.x, d as isize, 1, w, k as isize, 1, &mut z);
+        let mut loss = 0.0f64;
+        for row in z.chunks_mut(k) {
+            row.iter_mut().zip(&w[d * k..]).for_each(|(v, b)| *v += b);
+        }
+        softmax_rows(&mut z, k);
+        let gb = &mut vec![0.0f32; k];
+        for (i, row) in z.chunks_mut(k).enumerate() {
+            loss -= (self.sw[i] * row[self.idx[i]].max(1e-12).ln()) as f64;
+            row[self.idx[i]] -= 1.0;
+            row.iter_mut().for_each(|v| *v *= self.sw[i]);
+            row.iter().zip(gb.iter_mut()).for_each(|(v, g)| *g += v);
+        }
+        sgemm(d, n, k, self.x, 1, d as isize, &z, k as isize, 1, &mut grad[..d * k]);
+        for j in 0..d * k {
+            grad[j] += self.l2 * w[j];
+            loss += 0.5 * (self.l2 * w[j] * w[j]) as f64;
+        }
+        grad[d * k..].copy_from_slice(gb);
+        loss as f32
+    }
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Limited-memory BFGS (7 pairs) with a backtracking Armijo line search.
+fn lbfgs(f: &Objective, w: &mut [f32], iterations: usize) {
+    const M: usize = 7;
+    let mut g = vec![0.0f32; w.len()];
+    let mut loss = f.eval(w, &mut g);
+    let (mut s_hist, mut y_hist): (Vec<Vec<f32>>, Vec<Vec<f32>>) = (Vec::new(), Vec::new());
+    let mut g_new = vec![0.0f32; w.len()];
+    for _ in 0..iterations {
+        if dot(&g, &g).sqrt() < 1e-5 {
+            break;
+        }
+        // Two-loop recursion: direction = −H·g.
+        let mut q = g.clone();
+        let mut alpha = vec![0.0f32; s_hist.len()];
+        for i in (0..s_hist.len()).rev() {
+            let rho = 1.0 / dot(&y_hist[i], &s_hist[i]);
+            alpha[i] = rho * dot(&s_hist[i], &q);
+            q.iter_mut().zip(&y_hist[i]).for_each(|(q, y)| *q -= alpha[i] * y);
+        }
+        let gamma = s_hist.last().map_or(1.0, |s| dot(s, y_hist.last().unwrap()) / dot(y_hist.last().unwrap(), y_hist.last().unwrap()));
+        q.iter_mut().for_each(|v| *v *= gamma);
+        for i in 0..s_hist.len() {
+            let rho = 1.0 / dot(&y_hist[i], &s_hist[i]);
+            let beta = rho * dot(&y_hist[i], &q);
+            q.iter_mut().zip(&s_hist[i]).for_each(|(q, s)| *q += (alpha[i] - beta) * s);
+        }
+        let dir: Vec<f32> = q.iter().map(|v| -v).collect();
+        let slope = dot(&dir, &g);
+        if slope >= 0.0 {
+            // Not a descent direction (numerical trouble): restart from steepest descent.
+            s_hist.clear();
+            y_hist.clear();
+            continue;
+        }
+        let mut step = 1.0f32;
+        let mut trial = w.to_vec();
+        let mut new_loss;
+        loop {
+            trial.iter_mut().zip(w.iter().zip(&dir)).for_each(|(t, (w, d))| *t = w + step * d);
+            new_loss = f.eval(&trial, &mut g_new);
+            if new_loss <= loss + 1e-4 * step * slope || step < 1e-6 {
+                break;
+            }
+            step *= 0.5;
+        }
+        let s: Vec<f32> = trial.iter().zip(w.iter()).map(|(a, b)| a - b).collect();
+        let y: Vec<f32> = g_new.iter().zip(&g).map(|(a, b)| a - b).collect();
+        if dot(&s, &y) > 1e-10 {
+            s_hist.push(s);
+            y_hist.push(y);
+            if s_hist.len() > M {
+                s_hist.remove(0);
+                y_hist.remove(0);
+            }
+        }
+        w.copy_from_slice(&trial);
+        g.copy_from_slice(&g_new);
+        if (loss - new_loss).abs() < 1e-7 * loss.abs().max(1.0) {
+            break;
+        }
+        loss = new_loss;
     }
 }
 
@@ -90,7 +197,7 @@ impl Head {
         let idx: Vec<usize> = samples.labels.iter().map(|l| classes.binary_search(l).unwrap()).collect();
         let mut count = vec![0usize; k];
         idx.iter().for_each(|&c| count[c] += 1);
-        let sw: Vec<f32> = idx.iter().map(|&c| n as f32 / (k as f32 * count[c] as f32) / n as f32).collect();
+        let sw: Vec<f32> = idx.iter().map(|&c| 1.0 / (k as f32 * count[c] as f32)).collect();
         // Parameters as a (d+1) × k matrix, bias last.
         let mut w = vec![0.0f32; (d + 1) * k];
         if let Some(h) = warm {
@@ -101,35 +208,8 @@ impl Head {
                 w[d * k + c] = h.bias[c];
             }
         }
-        let mut velocity = vec![0.0f32; w.len()];
-        let mut z = vec![0.0f32; n * k];
-        let mut grad = vec![0.0f32; d * k];
-        let momentum = 0.9f32;
-        for _ in 0..opt.iterations {
-            // Nesterov: evaluate the gradient at the look-ahead point.
-            let look: Vec<f32> = w.iter().zip(&velocity).map(|(w, v)| w + momentum * v).collect();
-            sgemm(n, d, k, &x, d as isize, 1, &look, k as isize, 1, &mut z);
-            for row in z.chunks_mut(k) {
-                row.iter_mut().zip(&look[d * k..]).for_each(|(v, b)| *v += b);
-            }
-            softmax_rows(&mut z, k);
-            let mut gb = vec![0.0f32; k];
-            for (i, row) in z.chunks_mut(k).enumerate() {
-                row[idx[i]] -= 1.0;
-                row.iter_mut().for_each(|v| *v *= sw[i]);
-                row.iter().zip(gb.iter_mut()).for_each(|(v, g)| *g += v);
-            }
-            // grad = xᵀ · (p − y) weighted
-            sgemm(d, n, k, &x, 1, d as isize, &z, k as isize, 1, &mut grad);
-            for j in 0..d * k {
-                let g = grad[j] + opt.l2 * look[j];
-                velocity[j] = momentum * velocity[j] - opt.learning_rate * g;
-            }
-            for c in 0..k {
-                velocity[d * k + c] = momentum * velocity[d * k + c] - opt.learning_rate * gb[c];
-            }
-            w.iter_mut().zip(&velocity).for_each(|(w, v)| *w += v);
-        }
+        let objective = Objective { x: &x, n, d, k, idx: &idx, sw: &sw, l2: opt.l2 };
+        lbfgs(&objective, &mut w, opt.iterations);
         let weights = (0..k).map(|c| (0..d).map(|j| w[j * k + c]).collect()).collect();
         Ok(Head { classes, mean, std, weights, bias: w[d * k..].to_vec() })
     }
