@@ -1,6 +1,7 @@
 //! `terrain_nav`: the offline front end.
 
 mod convert;
+mod learn;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -18,11 +19,20 @@ enum Command {
     Sim(sim::SimArgs),
     /// Convert the PyPI EfficientNet-Lite0 checkpoint (legacy .pth) to the project's weights.
     ConvertWeights(convert::ConvertArgs),
+    /// Train the terrain head from images and stroke masks.
+    Train(learn::TrainArgs),
+    /// Label images: a class-id PNG and the red/green overlay per image.
+    Classify(learn::ClassifyArgs),
+    /// Accuracy and IoU against truth masks; optionally the learning curve (CSV + PNG).
+    Eval(learn::EvalArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Sim(args) => sim::run(args),
         Command::ConvertWeights(args) => convert::run(args),
+        Command::Train(args) => learn::train(args),
+        Command::Classify(args) => learn::classify_cmd(args),
+        Command::Eval(args) => learn::eval(args),
     }
 }

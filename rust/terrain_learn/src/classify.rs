@@ -38,13 +38,14 @@ pub fn classify(model: &Model, grid: &FeatureGrid, width: usize, height: usize, 
     let k = model.head.classes.len();
     let cells = grid.rows * grid.cols;
     // Per cell: k probabilities, then novelty.
+    let novelty_cells = model.novelty.score_all(&model.head, &grid.data, grid.dim);
     let per_cell: Vec<Vec<f32>> = (0..cells)
         .into_par_iter()
         .map(|c| {
             let f = &grid.data[c * grid.dim..(c + 1) * grid.dim];
             let mut p = Vec::with_capacity(k + 1);
             model.head.probabilities(f, &mut p);
-            p.push(model.novelty.score(&model.head, f));
+            p.push(novelty_cells[c]);
             p
         })
         .collect();

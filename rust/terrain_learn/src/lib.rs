@@ -4,6 +4,7 @@
 //! "unknown" instead of guessing. No ROS.
 
 pub mod classify;
+pub mod eval;
 pub mod head;
 pub mod model;
 pub mod novelty;

@@ -42,6 +42,14 @@ pub struct Model {
 }
 
 #[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error(transparent)]
+    Train(#[from] crate::head::TrainError),
+    #[error("strokes use class {0}, which has no class entry (name and cost)")]
+    UnknownClass(u8),
+}
+
+#[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
@@ -70,6 +78,16 @@ impl Model {
             novelty,
             trained_pixels,
         }
+    }
+
+    /// Trains the head (warm-started from `warm`'s) and fits novelty on `samples`.
+    pub fn fit(backbone: &dyn Backbone, samples: &crate::samples::Samples, classes: Vec<ClassInfo>, warm: Option<&Model>) -> Result<Model, FitError> {
+        let head = Head::train(samples, warm.map(|m| &m.head), &crate::head::TrainOptions::default())?;
+        if let Some(c) = head.classes.iter().find(|c| !classes.iter().any(|k| k.id == **c)) {
+            return Err(FitError::UnknownClass(*c));
+        }
+        let novelty = Novelty::fit(samples, &head);
+        Ok(Model::new(backbone, classes, head, novelty, samples.len()))
     }
 
     pub fn class(&self, id: u8) -> Option<&ClassInfo> {

@@ -49,3 +49,58 @@ impl Novelty {
         self.prototypes.iter().map(|p| dist2(p, &z)).fold(f32::INFINITY, f32::min).sqrt() / self.scale
     }
 }
+
+impl Novelty {
+    /// Novelty of every row of `features` (n × d, raw), as one GEMM:
+    /// |z − p|² = |z|² + |p|² − 2 z·p over all prototypes p.
+    pub fn score_all(&self, head: &Head, features: &[f32], d: usize) -> Vec<f32> {
+        let n = features.len() / d;
+        let m = self.prototypes.len();
+        if m == 0 {
+            return vec![f32::INFINITY; n];
+        }
+        let z: Vec<f32> = features.chunks_exact(d).flat_map(|f| f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (mu, s))| (x - mu) / s)).collect();
+        let p: Vec<f32> = self.prototypes.iter().flatten().copied().collect();
+        let pn: Vec<f32> = self.prototypes.iter().map(|q| q.iter().map(|v| v * v).sum()).collect();
+        use rayon::prelude::*;
+        const BLOCK: usize = 512;
+        let mut out = vec![0.0f32; n];
+        out.par_chunks_mut(BLOCK).enumerate().for_each(|(b, o)| {
+            let rows = o.len();
+            let zb = &z[b * BLOCK * d..(b * BLOCK + rows) * d];
+            let mut dots = vec![0.0f32; rows * m];
+            // SAFETY: zb is rows×d, p is m×d read transposed (d×m), dots is rows×m.
+            unsafe { matrixmultiply::sgemm(rows, d, m, 1.0, zb.as_ptr(), d as isize, 1, p.as_ptr(), 1, d as isize, 0.0, dots.as_mut_ptr(), m as isize, 1) };
+            for (r, o) in o.iter_mut().enumerate() {
+                let zn: f32 = zb[r * d..(r + 1) * d].iter().map(|v| v * v).sum();
+                let best = dots[r * m..(r + 1) * m].iter().zip(&pn).map(|(dot, pn)| zn + pn - 2.0 * dot).fold(f32::INFINITY, f32::min);
+                *o = best.max(0.0).sqrt() / self.scale;
+            }
+        });
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn batched_scores_match_one_by_one() {
+        let mut s = Samples { dim: 3, ..Default::default() };
+        for i in 0..40 {
+            s.features.extend_from_slice(&[(i % 7) as f32, (i % 3) as f32 * 0.5, i as f32 * 0.1]);
+            s.labels.push(1 + (i % 2) as u8);
+        }
+        let head = Head::train(&s, None, &Default::default()).unwrap();
+        let nov = Novelty::fit(&s, &head);
+        let probe: Vec<f32> = (0..30).map(|i| (i as f32 * 0.37).sin() * 4.0).collect();
+        let all = nov.score_all(&head, &probe, 3);
+        for (i, f) in probe.chunks(3).enumerate() {
+            assert!((all[i] - nov.score(&head, f)).abs() < 1e-3 * all[i].max(1.0), "{} vs {}", all[i], nov.score(&head, f));
+        }
+        // Far from everything labelled scores high; a labelled point scores ~0.
+        assert!(nov.score(&head, &[100.0, 100.0, 100.0]) > 10.0);
+        assert!(nov.score(&head, s.row(0)) < 1e-3);
+    }
+}

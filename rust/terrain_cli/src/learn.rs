@@ -1,0 +1,290 @@
+//! `terrain_nav train | classify | eval`: the paper's teach-and-label loop on image files.
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use image::{GrayImage, RgbImage};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use terrain_core::raster::save_png_atomic;
+use terrain_features::backbone::{self, Backbone};
+use terrain_learn::classify::{classify, Abstain, LabelImage, UNKNOWN};
+use terrain_learn::model::{default_classes, ClassInfo, Model};
+use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
+use terrain_learn::samples::Samples;
+
+#[derive(Args, Clone)]
+pub struct BackboneArgs {
+    /// Feature extractor: efficientnet-lite0 (shipped), or paper (needs trained weights).
+    #[arg(long, default_value = "efficientnet-lite0")]
+    backbone: String,
+    /// Backbone weights (.safetensors); default: the shipped EfficientNet-Lite0 blocks.
+    #[arg(long)]
+    weights: Option<PathBuf>,
+}
+
+impl BackboneArgs {
+    fn load(&self) -> Result<Box<dyn Backbone>> {
+        let w = self.weights.clone().unwrap_or_else(backbone::default_weights);
+        Ok(backbone::by_name(&self.backbone, &w)?)
+    }
+}
+
+fn load_rgb(p: &Path) -> Result<RgbImage> {
+    Ok(image::open(p).with_context(|| format!("reading image {}", p.display()))?.to_rgb8())
+}
+
+fn load_mask(p: &Path, w: u32, h: u32) -> Result<GrayImage> {
+    let m = image::open(p).with_context(|| format!("reading mask {}", p.display()))?.to_luma8();
+    if m.dimensions() != (w, h) {
+        bail!("mask {} is {:?}, its image is {w}x{h}", p.display(), m.dimensions());
+    }
+    Ok(m)
+}
+
+fn parse_class(s: &str) -> Result<ClassInfo> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [id, name, cost] = parts[..] else { bail!("--class wants ID:NAME:COST, got {s:?}") };
+    let (id, cost): (u8, u8) = (id.parse().context("class id")?, cost.parse().context("class cost")?);
+    if id == 0 || cost > 100 {
+        bail!("class id must be 1-255 (0 is unlabelled) and cost 0-100: {s:?}");
+    }
+    Ok(ClassInfo { id, name: name.into(), cost })
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    backbone: BackboneArgs,
+    /// Training image; give one --strokes per --image, in order.
+    #[arg(long, required = true)]
+    image: Vec<PathBuf>,
+    /// Stroke mask PNG: 0 unlabelled, otherwise the class id (1 drivable, 2 obstacle, …).
+    #[arg(long, required = true)]
+    strokes: Vec<PathBuf>,
+    /// Extra or renamed classes as ID:NAME:COST (cost 0 free … 100 lethal), e.g. 3:mud:100.
+    #[arg(long = "class")]
+    classes: Vec<String>,
+    /// Warm-start from this model (same backbone and classes): strokes added to it.
+    #[arg(long)]
+    warm_start: Option<PathBuf>,
+    /// Stroked pixels used per class per image, at most.
+    #[arg(long, default_value_t = 5000)]
+    max_per_class: usize,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Samples from image/stroke pairs.
+fn gather(bb: &dyn Backbone, images: &[PathBuf], strokes: &[PathBuf], max_per_class: usize) -> Result<Samples> {
+    if images.len() != strokes.len() {
+        bail!("{} --image but {} --strokes", images.len(), strokes.len());
+    }
+    let bar = ProgressBar::new(images.len() as u64).with_message("features of the stroked images");
+    bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}").unwrap());
+    let mut samples = Samples::default();
+    for (i, s) in images.iter().zip(strokes) {
+        let img = load_rgb(i)?;
+        let mask = load_mask(s, img.width(), img.height())?;
+        let grid = bb.features(img.as_raw(), img.width() as usize, img.height() as usize);
+        samples.add_frame(&grid, mask.as_raw(), img.width() as usize, max_per_class);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(samples)
+}
+
+pub fn train(a: TrainArgs) -> Result<()> {
+    let bb = a.backbone.load()?;
+    let warm = a.warm_start.as_deref().map(Model::load).transpose()?;
+    if let Some(w) = &warm {
+        w.check_backbone(bb.as_ref())?;
+    }
+    let mut classes = warm.as_ref().map_or_else(default_classes, |w| w.classes.clone());
+    for c in &a.classes {
+        let c = parse_class(c)?;
+        classes.retain(|k| k.id != c.id);
+        classes.push(c);
+    }
+    let samples = gather(bb.as_ref(), &a.image, &a.strokes, a.max_per_class)?;
+    let t0 = std::time::Instant::now();
+    let model = Model::fit(bb.as_ref(), &samples, classes, warm.as_ref())?;
+    let dt = t0.elapsed();
+    model.save(&a.out)?;
+    println!("trained on {} labelled pixels of {} image(s) in {:.1} ms; classes {:?}; wrote {}", samples.len(), a.image.len(), dt.as_secs_f64() * 1e3, model.head.classes, a.out.display());
+    Ok(())
+}
+
+/// The paper's figures' tint: green where the class is free (cost < 50), red where it costs;
+/// grey where the model abstains.
+pub fn overlay(img: &RgbImage, labels: &LabelImage, model: &Model) -> RgbImage {
+    let mut out = img.clone();
+    for (i, px) in out.pixels_mut().enumerate() {
+        let tint = match labels.label[i] {
+            UNKNOWN => [128u16, 128, 128],
+            id => match model.class(id).map(|c| c.cost) {
+                Some(c) if c < 50 => [30, 200, 60],
+                _ => [230, 30, 30],
+            },
+        };
+        for k in 0..3 {
+            px.0[k] = ((px.0[k] as u16 + tint[k]) / 2) as u8;
+        }
+    }
+    out
+}
+
+#[derive(Args)]
+pub struct ClassifyArgs {
+    #[command(flatten)]
+    backbone: BackboneArgs,
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long, required = true)]
+    image: Vec<PathBuf>,
+    /// Writes <name>_labels.png (class id per pixel, 0 = unknown) and <name>_overlay.png.
+    #[arg(long)]
+    out_dir: PathBuf,
+    /// Abstain (label 0) where the winning class's probability is below this.
+    #[arg(long, default_value_t = 0.0)]
+    min_confidence: f32,
+    /// Abstain where the novelty score (distance to labelled features, 1 = typical) exceeds this.
+    #[arg(long, default_value_t = f32::INFINITY)]
+    max_novelty: f32,
+}
+
+pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
+    let bb = a.backbone.load()?;
+    let model = Model::load(&a.model)?;
+    model.check_backbone(bb.as_ref())?;
+    std::fs::create_dir_all(&a.out_dir)?;
+    for p in &a.image {
+        let img = load_rgb(p)?;
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let t0 = std::time::Instant::now();
+        let labels = classify(&model, &bb.features(img.as_raw(), w, h), w, h, Abstain { min_confidence: a.min_confidence, max_novelty: a.max_novelty });
+        let dt = t0.elapsed();
+        let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("image");
+        save_png_atomic(&GrayImage::from_raw(w as u32, h as u32, labels.label.clone()).unwrap(), &a.out_dir.join(format!("{stem}_labels.png")))?;
+        save_png_atomic(&overlay(&img, &labels, &model), &a.out_dir.join(format!("{stem}_overlay.png")))?;
+        println!("{}: labelled in {:.0} ms -> {}/{stem}_labels.png, _overlay.png", p.display(), dt.as_secs_f64() * 1e3, a.out_dir.display());
+    }
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    backbone: BackboneArgs,
+    /// The model to evaluate (or, with --curve, the training image/strokes to grow one from).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Evaluation images and their truth masks (class id per pixel, 0 = not evaluated).
+    #[arg(long, required = true)]
+    image: Vec<PathBuf>,
+    #[arg(long, required = true)]
+    truth: Vec<PathBuf>,
+    /// Learning curve: train on growing shares of these strokes (with --train-image) and write
+    /// IoU against labelled pixels as <out>.csv and <out>.png.
+    #[arg(long)]
+    curve: Option<PathBuf>,
+    #[arg(long)]
+    train_image: Vec<PathBuf>,
+    #[arg(long)]
+    train_strokes: Vec<PathBuf>,
+}
+
+pub fn eval(a: EvalArgs) -> Result<()> {
+    let bb = a.backbone.load()?;
+    if a.image.len() != a.truth.len() {
+        bail!("{} --image but {} --truth", a.image.len(), a.truth.len());
+    }
+    let mut frames = Vec::new();
+    for (i, t) in a.image.iter().zip(&a.truth) {
+        let img = load_rgb(i)?;
+        let truth = load_mask(t, img.width(), img.height())?.into_raw();
+        let (width, height) = (img.width() as usize, img.height() as usize);
+        frames.push(EvalFrame { grid: bb.features(img.as_raw(), width, height), width, height, truth });
+    }
+    if let Some(m) = &a.model {
+        let model = Model::load(m)?;
+        model.check_backbone(bb.as_ref())?;
+        let s = evaluate(&model, &frames);
+        println!("accuracy {:.4}; IoU per class: {}", s.accuracy, s.iou.iter().map(|(c, v)| format!("{c}: {v:.4}")).collect::<Vec<_>>().join(", "));
+    }
+    if let Some(out) = &a.curve {
+        let all = gather(bb.as_ref(), &a.train_image, &a.train_strokes, usize::MAX)?;
+        let mut classes = default_classes();
+        for &l in &all.labels {
+            if !classes.iter().any(|k| k.id == l) {
+                classes.push(ClassInfo { id: l, name: format!("class {l}"), cost: 100 });
+            }
+        }
+        let bar = ProgressBar::new(8).with_message("learning curve");
+        bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}").unwrap());
+        let rows: Vec<(usize, f64, f64)> = learning_curve(bb.as_ref(), &all, &classes, &frames, |d, _| bar.set_position(d as u64))
+            .into_iter()
+            .map(|p| (p.labelled_pixels, p.scores.mean_iou(), p.scores.accuracy))
+            .collect();
+        bar.finish_and_clear();
+        write_curve(out, &rows)?;
+        for (n, iou, acc) in &rows {
+            println!("  {n:>7} labelled pixels: mean IoU {iou:.4}, accuracy {acc:.4}");
+        }
+        println!("learning curve ({} points) -> {}, {}", rows.len(), out.with_extension("csv").display(), out.with_extension("png").display());
+    }
+    Ok(())
+}
+
+/// The curve as CSV and as a PNG plot (x: labelled pixels, log scale; y: mean IoU 0-1).
+pub fn write_curve(out: &Path, rows: &[(usize, f64, f64)]) -> Result<()> {
+    let mut csv = String::from("labelled_pixels,mean_iou,accuracy\n");
+    for (n, iou, acc) in rows {
+        csv.push_str(&format!("{n},{iou:.5},{acc:.5}\n"));
+    }
+    let csv_path = out.with_extension("csv");
+    let tmp = out.with_extension("csv.tmp");
+    std::fs::write(&tmp, csv)?;
+    std::fs::rename(&tmp, &csv_path)?;
+    let (w, h, m) = (640u32, 400u32, 40u32);
+    let mut img = RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
+    let (lo, hi) = (rows.iter().map(|r| r.0).min().unwrap_or(1).max(1) as f64, rows.iter().map(|r| r.0).max().unwrap_or(2).max(2) as f64);
+    let px = |n: usize, v: f64| {
+        let x = m as f64 + (w - 2 * m) as f64 * ((n.max(1) as f64).ln() - lo.ln()) / (hi.ln() - lo.ln()).max(1e-9);
+        let y = (h - m) as f64 - (h - 2 * m) as f64 * v.clamp(0.0, 1.0);
+        (x as i64, y as i64)
+    };
+    // Axes and 0.1 IoU gridlines.
+    for k in 0..=10 {
+        let y = (h - m) as f64 - (h - 2 * m) as f64 * k as f64 / 10.0;
+        for x in m..w - m {
+            img.put_pixel(x, y as u32, image::Rgb(if k == 0 || k == 10 { [0, 0, 0] } else { [225, 225, 225] }));
+        }
+    }
+    for y in m..=h - m {
+        img.put_pixel(m, y, image::Rgb([0, 0, 0]));
+    }
+    let pts: Vec<(i64, i64)> = rows.iter().map(|r| px(r.0, r.1)).collect();
+    for win in pts.windows(2) {
+        let ((x0, y0), (x1, y1)) = (win[0], win[1]);
+        let steps = (x1 - x0).abs().max((y1 - y0).abs()).max(1);
+        for s in 0..=steps {
+            let (x, y) = (x0 + (x1 - x0) * s / steps, y0 + (y1 - y0) * s / steps);
+            for d in -1..=1 {
+                if (0..w as i64).contains(&x) && (0..h as i64).contains(&(y + d)) {
+                    img.put_pixel(x as u32, (y + d) as u32, image::Rgb([30, 90, 200]));
+                }
+            }
+        }
+    }
+    for (x, y) in pts {
+        for dx in -3..=3i64 {
+            for dy in -3..=3i64 {
+                if (0..w as i64).contains(&(x + dx)) && (0..h as i64).contains(&(y + dy)) {
+                    img.put_pixel((x + dx) as u32, (y + dy) as u32, image::Rgb([200, 40, 40]));
+                }
+            }
+        }
+    }
+    save_png_atomic(&img, &out.with_extension("png"))?;
+    Ok(())
+}

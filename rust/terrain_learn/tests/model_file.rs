@@ -1,0 +1,58 @@
+//! The model file: round trip, atomic save, and every way loading can fail — never half-loaded.
+
+use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
+use terrain_learn::head::Head;
+use terrain_learn::model::{default_classes, Model, ModelError};
+use terrain_learn::novelty::Novelty;
+use terrain_learn::samples::Samples;
+
+fn tiny_model(bb: &dyn Backbone) -> Model {
+    let d = bb.dim();
+    let mut s = Samples { dim: d, ..Default::default() };
+    for i in 0..200 {
+        let class = 1 + (i % 2) as u8;
+        s.features.extend((0..d).map(|j| ((i * 31 + j * 7) % 13) as f32 * 0.1 + class as f32));
+        s.labels.push(class);
+    }
+    let head = Head::train(&s, None, &Default::default()).unwrap();
+    let novelty = Novelty::fit(&s, &head);
+    Model::new(bb, default_classes(), head, novelty, s.len())
+}
+
+#[test]
+fn round_trip_and_failures() {
+    let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
+    let m = tiny_model(&bb);
+    let dir = std::env::temp_dir().join(format!("terrain_model_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("m.json");
+    m.save(&p).unwrap();
+    assert!(!dir.join("m.tmp").exists(), "temp file left behind");
+    let back = Model::load(&p).unwrap();
+    assert_eq!(back, m);
+    back.check_backbone(&bb).unwrap();
+
+    let bytes = std::fs::read(&p).unwrap();
+    let truncated = Model::from_bytes(&bytes[..bytes.len() / 2], "half");
+    assert!(matches!(truncated, Err(ModelError::Corrupt { .. })), "{truncated:?}");
+    assert!(matches!(Model::from_bytes(b"{\"hello\": 1}", "other"), Err(ModelError::Corrupt { .. })));
+
+    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    v["version"] = 99.into();
+    let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "future").unwrap_err();
+    assert!(matches!(err, ModelError::Version { found: 99, .. }), "{err}");
+
+    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    v["head"]["weights"][0].as_array_mut().unwrap().pop();
+    let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "short").unwrap_err().to_string();
+    assert!(err.contains("head weights do not match"), "{err}");
+
+    let mut other = m.clone();
+    other.backbone.weights_sha256 = "0".repeat(64);
+    let err = other.check_backbone(&bb).unwrap_err().to_string();
+    assert!(err.starts_with("model was trained on backbone efficientnet-lite0 (weights sha256 0000"), "{err}");
+
+    let missing = Model::load(&dir.join("nope.json")).unwrap_err();
+    assert!(matches!(missing, ModelError::Io { .. }));
+    std::fs::remove_dir_all(&dir).ok();
+}
