@@ -1,6 +1,6 @@
 //! The paper's single-layer perceptron: a multinomial logistic (softmax) layer on standardised
-//! features, class-balanced, L2-regularised, trained full-batch by L-BFGS whose products are
-//! GEMMs. Retraining warm-starts from the previous weights.
+//! features, class-balanced, L2-regularised, trained full-batch by L-BFGS, each evaluation one
+//! pass over the samples. Retraining warm-starts from the previous weights.
 
 use crate::samples::Samples;
 use serde::{Deserialize, Serialize};
@@ -26,7 +26,7 @@ pub struct TrainOptions {
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { iterations: 40, l2: 1e-2 }
+        TrainOptions { iterations: 15, l2: 1e-2 }
     }
 }
 
@@ -42,34 +42,53 @@ struct Objective<'a> {
 }
 
 impl Objective<'_> {
+    /// Loss and gradient in one pass over the samples: for a softmax layer with a handful of
+    /// classes the work is memory-bound, so reading each feature row once (logits, softmax,
+    /// residual, and its outer product into the gradient) is what makes training fast.
     fn eval(&self, w: &[f32], grad: &mut [f32]) -> f32 {
-        let (n, d, k) = (self.n, self.d, self.k);
-        let mut z = vec![0.0f32; n * k];
-        sgemm(n, d, k, self.x, d as isize, 1, w, k as isize, 1, &mut z);
+        let (d, k) = (self.d, self.k);
+        // Weights per class as contiguous rows for the dot products: wt[c][j] = w[j*k + c].
+        let wt: Vec<f32> = (0..k).flat_map(|c| (0..d).map(move |j| w[j * k + c])).collect();
+        let mut gt = vec![0.0f32; k * d];
+        let mut gb = vec![0.0f32; k];
         let mut loss = 0.0f64;
-        for row in z.chunks_mut(k) {
-            row.iter_mut().zip(&w[d * k..]).for_each(|(v, b)| *v += b);
+        let mut z = vec![0.0f32; k];
+        for (i, x) in self.x.chunks_exact(d).enumerate().take(self.n) {
+            for c in 0..k {
+                z[c] = w[d * k + c] + dot(x, &wt[c * d..(c + 1) * d]);
+            }
+            softmax_rows(&mut z, k);
+            loss -= (self.sw[i] * z[self.idx[i]].max(1e-12).ln()) as f64;
+            z[self.idx[i]] -= 1.0;
+            for c in 0..k {
+                let r = z[c] * self.sw[i];
+                gb[c] += r;
+                gt[c * d..(c + 1) * d].iter_mut().zip(x).for_each(|(g, x)| *g += r * x);
+            }
         }
-        softmax_rows(&mut z, k);
-        let gb = &mut vec![0.0f32; k];
-        for (i, row) in z.chunks_mut(k).enumerate() {
-            loss -= (self.sw[i] * row[self.idx[i]].max(1e-12).ln()) as f64;
-            row[self.idx[i]] -= 1.0;
-            row.iter_mut().for_each(|v| *v *= self.sw[i]);
-            row.iter().zip(gb.iter_mut()).for_each(|(v, g)| *g += v);
+        for j in 0..d {
+            for c in 0..k {
+                grad[j * k + c] = gt[c * d + j] + self.l2 * w[j * k + c];
+                loss += 0.5 * (self.l2 * w[j * k + c] * w[j * k + c]) as f64;
+            }
         }
-        sgemm(d, n, k, self.x, 1, d as isize, &z, k as isize, 1, &mut grad[..d * k]);
-        for j in 0..d * k {
-            grad[j] += self.l2 * w[j];
-            loss += 0.5 * (self.l2 * w[j] * w[j]) as f64;
-        }
-        grad[d * k..].copy_from_slice(gb);
+        grad[d * k..].copy_from_slice(&gb);
         loss as f32
     }
 }
 
+/// Dot product with eight independent accumulators, so the compiler can keep it in SIMD lanes
+/// (a single running sum is a dependency chain it may not reorder).
 fn dot(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// Limited-memory BFGS (7 pairs) with a backtracking Armijo line search.
@@ -142,11 +161,6 @@ pub enum TrainError {
     OneClass(Vec<u8>),
     #[error("no labelled pixels")]
     Empty,
-}
-
-fn sgemm(m: usize, k: usize, n: usize, a: &[f32], a_rs: isize, a_cs: isize, b: &[f32], b_rs: isize, b_cs: isize, c: &mut [f32]) {
-    // SAFETY: callers pass slices holding m×k, k×n and m×n elements with the strides given.
-    unsafe { matrixmultiply::sgemm(m, k, n, 1.0, a.as_ptr(), a_rs, a_cs, b.as_ptr(), b_rs, b_cs, 0.0, c.as_mut_ptr(), n as isize, 1) }
 }
 
 fn softmax_rows(z: &mut [f32], k: usize) {

@@ -1,0 +1,102 @@
+//! Dense terrain classification, measured against a peer in the same run:
+//! - dense features of a 640×480 frame (EfficientNet-Lite0 stem + blocks 0-7): ours vs ONNX
+//!   Runtime on the same truncated network built from the same weights (`benches/onnx_peer.py`),
+//!   at the same thread count, with the outputs' agreement checked;
+//! - head training on 10 000 labelled feature vectors, one thread (target ≤ 20 ms);
+//! - full classify latency per frame (features + head + novelty + per-pixel upsampling).
+//!
+//!   cargo bench -p terrain_learn --bench dense
+//!   (the peer needs `python3 -m venv .bench-venv && .bench-venv/bin/pip install -r benches/requirements.txt`)
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
+use terrain_features::efficientnet::EfficientNetLite0;
+use terrain_learn::classify::{classify, Abstain};
+use terrain_learn::head::{Head, TrainOptions};
+use terrain_learn::model::{default_classes, Model};
+use terrain_learn::samples::Samples;
+use terrain_sim::render::render;
+use terrain_sim::scene::Scene;
+use terrain_sim::{ground_from_base, SimConfig};
+
+fn median(mut v: Vec<Duration>) -> f64 {
+    v.sort();
+    v[v.len() / 2].as_secs_f64() * 1e3
+}
+
+fn time<T>(runs: usize, mut f: impl FnMut() -> T) -> f64 {
+    f();
+    median((0..runs).map(|_| {
+        let t0 = Instant::now();
+        std::hint::black_box(f());
+        t0.elapsed()
+    }).collect())
+}
+
+fn main() {
+    let cfg = SimConfig::default();
+    let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
+    let g = ground_from_base(&scene, &cfg, 5.0) * cfg.base_from_camera() * cfg.camera_from_optical(false);
+    let view = render(&scene, &cfg.stereo().left, &g, cfg.seed);
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    let weights_path = default_weights();
+    let bb = EfficientNetFeatures::load(&weights_path).unwrap();
+    let w8 = terrain_features::weights::load(&weights_path).unwrap();
+    let net = EfficientNetLite0::from_weights(&w8.tensors, 8).unwrap();
+    let input = EfficientNetLite0::input(&view.rgb, w, h);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!("dense features, 640x480 frame, EfficientNet-Lite0 stem + blocks 0-7 (taps 0, 2, 4, 7):");
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.bench-venv/bin/python3");
+    let python = if venv.exists() { venv.display().to_string() } else { "python3".into() };
+    for threads in [1, cores] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let ours = pool.install(|| time(10, || net.features_at(&input, &[0, 2, 4, 7])));
+        let dir = std::env::temp_dir().join(format!("terrain_bench_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let img = dir.join("frame.rgb");
+        std::fs::write(&img, &view.rgb).unwrap();
+        let prefix = dir.join("peer");
+        let peer = Command::new(&python)
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/onnx_peer.py"))
+            .args([weights_path.to_str().unwrap(), img.to_str().unwrap(), &w.to_string(), &h.to_string(), &threads.to_string(), "10", prefix.to_str().unwrap()])
+            .output();
+        match peer {
+            Ok(o) if o.status.success() => {
+                let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+                let peer_ms = j["median_ms"].as_f64().unwrap();
+                // Agreement: the worst relative error over each tap.
+                let ours_maps = net.features_at(&input, &[0, 2, 4, 7]);
+                let mut worst: f32 = 0.0;
+                for (t, m) in [0, 2, 4, 7].iter().zip(&ours_maps) {
+                    let raw = std::fs::read(format!("{}.tap{t}.f32", prefix.display())).unwrap();
+                    let theirs: Vec<f32> = raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+                    assert_eq!(theirs.len(), m.data.len(), "tap {t} sizes");
+                    let scale = theirs.iter().map(|v| v.abs()).fold(0.0f32, f32::max).max(1e-6);
+                    worst = worst.max(m.data.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max) / scale);
+                }
+                println!("  {threads} thread(s): ours {ours:7.1} ms, onnxruntime {} {peer_ms:7.1} ms; ratio onnxruntime/ours = {:.2}x; max |diff| / max |value| = {worst:.1e}", j["onnxruntime"], peer_ms / ours);
+            }
+            Ok(o) => println!("  {threads} thread(s): ours {ours:7.1} ms; peer failed: {}", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")),
+            Err(e) => println!("  {threads} thread(s): ours {ours:7.1} ms; peer unavailable ({e})"),
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    // Head training: 10 000 labelled feature vectors from this frame, two classes, one thread.
+    let grid = bb.features(&view.rgb, w, h);
+    let mask: Vec<u8> = view.class.iter().enumerate().map(|(k, &c)| if k % 7 != 0 { 0 } else if c == 1 || c == 2 || c == 4 { 1 } else if c == 0 { 0 } else { 2 }).collect();
+    let mut samples = Samples::default();
+    samples.add_frame(&grid, &mask, w, 5000);
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let train_ms = one.install(|| time(10, || Head::train(&samples, None, &TrainOptions::default()).unwrap()));
+    println!("head training: {} samples x {} dims, 2 classes, one thread: median {train_ms:.1} ms (target 20 ms; the paper: a few seconds)", samples.len(), samples.dim);
+
+    let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+    for threads in [1, cores] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let ms = pool.install(|| time(5, || classify(&model, &bb.features(&view.rgb, w, h), w, h, Abstain::default())));
+        println!("full classify of a 640x480 frame, {threads} thread(s): median {ms:.1} ms ({:.1} Hz)", 1000.0 / ms);
+    }
+}
