@@ -24,7 +24,11 @@ pub struct BackboneArgs {
 
 impl BackboneArgs {
     fn load(&self) -> Result<Box<dyn Backbone>> {
-        let w = self.weights.clone().unwrap_or_else(backbone::default_weights);
+        let w = match (&self.weights, self.backbone.as_str()) {
+            (Some(w), _) => w.clone(),
+            (None, "paper") => backbone::default_weights().with_file_name("paper.safetensors"),
+            (None, _) => backbone::default_weights(),
+        };
         Ok(backbone::by_name(&self.backbone, &w)?)
     }
 }

@@ -197,13 +197,13 @@ impl Backbone for EfficientNetFeatures {
     }
 }
 
-/// The paper's network (§3.1): conv 8×8/4 → ReLU → max-pool 2/2 → conv 5×5 → ReLU → max-pool 2/2.
-/// Its ImageNet training is a separate piece of work; until trained weights exist, selecting it
-/// is an error, never random weights passed off as pretrained.
+/// A backbone by name with its weights file. "paper" needs a file of trained `paper` weights
+/// (see [`crate::paper`]); without one it is an error, never random weights passed off as
+/// pretrained.
 pub fn by_name(name: &str, weights: &Path) -> Result<Box<dyn Backbone>, BackboneError> {
     match name {
         "efficientnet-lite0" => Ok(Box::new(EfficientNetFeatures::load(weights)?)),
-        "paper" => Err(BackboneError::Untrained(name.into())),
+        "paper" => Ok(Box::new(crate::paper::PaperFeatures::load(weights)?)),
         other => Err(BackboneError::Unknown(other.into())),
     }
 }

@@ -3,6 +3,7 @@
 pub mod pickle;
 pub mod torch_legacy;
 pub mod ops;
+pub mod paper;
 pub mod efficientnet;
 pub mod weights;
 pub mod backbone;

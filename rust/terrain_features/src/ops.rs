@@ -58,6 +58,8 @@ pub struct Conv {
     pub cout: usize,
     pub weight: Vec<f32>,
     pub bias: Vec<f32>,
+    /// TensorFlow SAME padding (EfficientNet); `false` is VALID, no padding (the paper's net).
+    pub same: bool,
 }
 
 impl Conv {
@@ -76,7 +78,7 @@ impl Conv {
             }
         }
         let bias = (0..cout).map(|o| bn.map_or(0.0, |b| b.shift[o])).collect();
-        Conv { k, stride, cin, cout, weight, bias }
+        Conv { k, stride, cin, cout, weight, bias, same: true }
     }
 
     /// SAME-padded convolution. 1×1 stride-1 layers skip im2col.
@@ -86,8 +88,9 @@ impl Conv {
             let data = gemm_bias(&x.data, x.h * x.w, self.cin, &self.weight, self.cout, &self.bias);
             return Map { h: x.h, w: x.w, c: self.cout, data };
         }
-        let (oh, pt) = same_padding(x.h, self.k, self.stride);
-        let (ow, pl) = same_padding(x.w, self.k, self.stride);
+        let valid = |i: usize| if i >= self.k { ((i - self.k) / self.stride + 1, 0) } else { (0, 0) };
+        let ((oh, pt), (ow, pl)) =
+            if self.same { (same_padding(x.h, self.k, self.stride), same_padding(x.w, self.k, self.stride)) } else { (valid(x.h), valid(x.w)) };
         let kk = self.k * self.k * self.cin;
         let mut cols = vec![0.0f32; oh * ow * kk];
         cols.par_chunks_mut(ow * kk).enumerate().for_each(|(oy, row)| {
@@ -179,6 +182,26 @@ impl BatchNorm {
         let shift = beta.iter().zip(mean).zip(&scale).map(|((b, m), s)| b - m * s).collect();
         BatchNorm { scale, shift }
     }
+}
+
+pub fn relu(x: &mut Map) {
+    x.data.par_iter_mut().for_each(|v| *v = v.max(0.0));
+}
+
+/// Max-pooling over 2×2 windows with stride 2 (a trailing odd row or column is dropped).
+pub fn max_pool2(x: &Map) -> Map {
+    let (h, w, c) = (x.h / 2, x.w / 2, x.c);
+    let mut out = Map::zeros(h, w, c);
+    for y in 0..h {
+        for xx in 0..w {
+            let dst = &mut out.data[(y * w + xx) * c..(y * w + xx + 1) * c];
+            dst.copy_from_slice(x.at(2 * y, 2 * xx));
+            for (dy, dx) in [(0, 1), (1, 0), (1, 1)] {
+                dst.iter_mut().zip(x.at(2 * y + dy, 2 * xx + dx)).for_each(|(d, v)| *d = d.max(*v));
+            }
+        }
+    }
+    out
 }
 
 pub fn relu6(x: &mut Map) {
