@@ -7,7 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use terrain_core::raster::save_png_atomic;
 use terrain_features::backbone::{self, Backbone};
-use terrain_learn::classify::{classify, Abstain, LabelImage, UNKNOWN};
+use terrain_learn::classify::{classify, overlay, Abstain};
 use terrain_learn::model::{default_classes, ClassInfo, Model};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::samples::Samples;
@@ -118,25 +118,6 @@ pub fn train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// The paper's figures' tint: green where the class is free (cost < 50), red where it costs;
-/// grey where the model abstains.
-pub fn overlay(img: &RgbImage, labels: &LabelImage, model: &Model) -> RgbImage {
-    let mut out = img.clone();
-    for (i, px) in out.pixels_mut().enumerate() {
-        let tint = match labels.label[i] {
-            UNKNOWN => [128u16, 128, 128],
-            id => match model.class(id).map(|c| c.cost) {
-                Some(c) if c < 50 => [30, 200, 60],
-                _ => [230, 30, 30],
-            },
-        };
-        for k in 0..3 {
-            px.0[k] = ((px.0[k] as u16 + tint[k]) / 2) as u8;
-        }
-    }
-    out
-}
-
 #[derive(Args)]
 pub struct ClassifyArgs {
     #[command(flatten)]
@@ -169,7 +150,8 @@ pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
         let dt = t0.elapsed();
         let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("image");
         save_png_atomic(&GrayImage::from_raw(w as u32, h as u32, labels.label.clone()).unwrap(), &a.out_dir.join(format!("{stem}_labels.png")))?;
-        save_png_atomic(&overlay(&img, &labels, &model), &a.out_dir.join(format!("{stem}_overlay.png")))?;
+        let tinted = RgbImage::from_raw(w as u32, h as u32, overlay(img.as_raw(), &labels, &model)).expect("size");
+        save_png_atomic(&tinted, &a.out_dir.join(format!("{stem}_overlay.png")))?;
         println!("{}: labelled in {:.0} ms -> {}/{stem}_labels.png, _overlay.png", p.display(), dt.as_secs_f64() * 1e3, a.out_dir.display());
     }
     Ok(())

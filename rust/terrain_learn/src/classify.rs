@@ -73,3 +73,22 @@ pub fn classify(model: &Model, grid: &FeatureGrid, width: usize, height: usize, 
     }
     LabelImage { width, height, label, confidence, probabilities, novelty }
 }
+
+/// The paper's figures' tint over interleaved RGB: green where the class is free (cost < 50),
+/// red where it costs, grey where the model abstains.
+pub fn overlay(rgb: &[u8], labels: &LabelImage, model: &Model) -> Vec<u8> {
+    let mut out = rgb.to_vec();
+    for (i, px) in out.chunks_exact_mut(3).enumerate() {
+        let tint = match labels.label[i] {
+            UNKNOWN => [128u16, 128, 128],
+            id => match model.class(id).map(|c| c.cost) {
+                Some(c) if c < 50 => [30, 200, 60],
+                _ => [230, 30, 30],
+            },
+        };
+        for k in 0..3 {
+            px[k] = ((px[k] as u16 + tint[k]) / 2) as u8;
+        }
+    }
+    out
+}

@@ -5,3 +5,4 @@ pub mod report;
 pub mod run;
 pub mod stereo_ground;
 pub mod stereo_monitor;
+pub mod terrain_classifier;

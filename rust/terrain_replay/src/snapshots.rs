@@ -9,26 +9,8 @@ use terrain_ros::msgs::sensor_msgs::{Image, PointCloud2};
 
 /// An `rgb8`/`bgr8`/`mono8` image message as an RGB image.
 pub fn rgb_from_msg(msg: &Image) -> Result<RgbImage> {
-    let (w, h, step) = (msg.width as usize, msg.height as usize, msg.step as usize);
-    let channels = match msg.encoding.as_str() {
-        "rgb8" | "bgr8" => 3,
-        "mono8" => 1,
-        e => bail!("image encoding {e:?} is not rgb8, bgr8 or mono8"),
-    };
-    if step < w * channels || msg.data.len() < step * h {
-        bail!("image {w}x{h} step {step} does not fit its {} bytes", msg.data.len());
-    }
-    let mut img = RgbImage::new(w as u32, h as u32);
-    for (x, y, px) in img.enumerate_pixels_mut() {
-        let at = y as usize * step + x as usize * channels;
-        let d = &msg.data[at..at + channels];
-        px.0 = match msg.encoding.as_str() {
-            "rgb8" => [d[0], d[1], d[2]],
-            "bgr8" => [d[2], d[1], d[0]],
-            _ => [d[0]; 3],
-        };
-    }
-    Ok(img)
+    let (w, h, rgb) = terrain_ros::convert::rgb_from_image(msg)?;
+    Ok(RgbImage::from_raw(w as u32, h as u32, rgb).expect("size checked"))
 }
 
 /// Stereo depth [m] per pixel of an organized cloud (NaN where none).

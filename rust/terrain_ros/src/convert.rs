@@ -359,3 +359,53 @@ mod image_tests {
         assert!(matches!(cloud_from_depth_image(&img, &CameraInfo { width: 4, height: 2, ..Default::default() }), Err(ImageError::BadInfo(..))));
     }
 }
+
+/// The pixels of an `rgb8`, `bgr8` or `mono8` image as interleaved RGB (width, height, bytes).
+pub fn rgb_from_image(msg: &crate::msgs::sensor_msgs::Image) -> Result<(usize, usize, Vec<u8>), ImageError> {
+    let (w, h, step) = (msg.width as usize, msg.height as usize, msg.step as usize);
+    let channels = match msg.encoding.as_str() {
+        "rgb8" | "bgr8" => 3,
+        "mono8" => 1,
+        e => return Err(ImageError::Encoding(e.into(), "rgb8, bgr8 or mono8")),
+    };
+    if step < w * channels || step.checked_mul(h).is_none_or(|n| n > msg.data.len()) {
+        return Err(ImageError::Size { width: msg.width, height: msg.height, step: msg.step, len: msg.data.len() });
+    }
+    let mut out = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        let row = &msg.data[y * step..y * step + w * channels];
+        match msg.encoding.as_str() {
+            "rgb8" => out.extend_from_slice(row),
+            "bgr8" => row.chunks_exact(3).for_each(|p| out.extend_from_slice(&[p[2], p[1], p[0]])),
+            _ => row.iter().for_each(|&g| out.extend_from_slice(&[g, g, g])),
+        }
+    }
+    Ok((w, h, out))
+}
+
+/// An image message of `encoding` (`mono8`, `rgb8` or `32FC1`) from raw row-major bytes.
+pub fn image_msg(header: crate::msgs::std_msgs::Header, width: usize, height: usize, encoding: &str, data: Vec<u8>) -> crate::msgs::sensor_msgs::Image {
+    let bpp = match encoding {
+        "rgb8" => 3,
+        "32FC1" => 4,
+        _ => 1,
+    };
+    crate::msgs::sensor_msgs::Image { header, width: width as u32, height: height as u32, encoding: encoding.into(), is_bigendian: 0, step: (width * bpp) as u32, data }
+}
+
+#[cfg(test)]
+mod rgb_tests {
+    use super::*;
+    use crate::msgs::sensor_msgs::Image;
+
+    #[test]
+    fn encodings_and_padding() {
+        // 2x1 bgr8 with a 2-byte row padding.
+        let img = Image { width: 2, height: 1, encoding: "bgr8".into(), step: 8, data: vec![1, 2, 3, 4, 5, 6, 0, 0], ..Default::default() };
+        assert_eq!(rgb_from_image(&img).unwrap(), (2, 1, vec![3, 2, 1, 6, 5, 4]));
+        let bad = Image { width: 2, height: 1, encoding: "bgr8".into(), step: 6, data: vec![1, 2, 3], ..Default::default() };
+        assert!(matches!(rgb_from_image(&bad), Err(ImageError::Size { .. })));
+        let yuv = Image { width: 2, height: 1, encoding: "yuv422".into(), step: 4, data: vec![0; 4], ..Default::default() };
+        assert!(matches!(rgb_from_image(&yuv), Err(ImageError::Encoding(..))));
+    }
+}
