@@ -10,11 +10,13 @@
   <arg name="play" default="true" doc="start rosbag play from this launch file"/>
   <arg name="rviz" default="true" doc="open rviz with rviz/terrain_nav.rviz"/>
   <arg name="camera" default="stereo"/>
+  <arg name="model" default="" doc="terrain model for the classifier; empty: push one later"/>
 
   <param name="/use_sim_time" value="true"/>
 
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
+    <arg name="model" value="$(arg model)"/>
   </include>
 
   <node if="$(arg play)" pkg="rosbag" type="play" name="rosbag_play" required="true" output="screen"

@@ -170,3 +170,43 @@ pub fn ground_error(recorded: &Path, plane_topic: &str, labelled_topic: &str, tr
         ground_traversable: ground_ok as f64 / ground.max(1) as f64,
     })
 }
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LabelReport {
+    /// Label images in the recording matched to a truth frame.
+    pub frames: usize,
+    /// IoU over ground-surface pixels: drivable (gravel, short and tall grass) and mud.
+    pub drivable_iou: f64,
+    pub mud_iou: f64,
+}
+
+/// Compares the classifier's `mono8` label images (1 drivable, 2 obstacle) with the truth, over
+/// the ground surfaces the classifier is for; raised objects are stereo's.
+pub fn label_error(recorded: &Path, topic: &str, truth: &TruthSet) -> Result<LabelReport> {
+    use terrain_ros::msgs::sensor_msgs::Image;
+    let surfaces = [Class::Gravel as u8, Class::ShortGrass as u8, Class::TallGrass as u8, Class::Mud as u8];
+    let (mut frames, mut inter, mut union) = (0, [0u64; 2], [0u64; 2]);
+    for m in BagReader::open(recorded)? {
+        let m = m?;
+        if m.topic != topic {
+            continue;
+        }
+        let img: Image = decode(&m.data)?;
+        let Some(frame) = truth.frame_at(Time { sec: img.header.stamp.sec, nsec: img.header.stamp.nsec }) else { continue };
+        anyhow::ensure!(img.encoding == "mono8" && img.data.len() == (truth.width * truth.height) as usize, "label image {}x{} {}", img.width, img.height, img.encoding);
+        frames += 1;
+        let class = truth.class(frame)?;
+        for (k, &c) in class.iter().enumerate() {
+            if !surfaces.contains(&c) {
+                continue;
+            }
+            let t = if c == Class::Mud as u8 { 2 } else { 1 };
+            for (i, cls) in [1u8, 2].into_iter().enumerate() {
+                let (a, b) = (t == cls, img.data[k] == cls);
+                inter[i] += (a && b) as u64;
+                union[i] += (a || b) as u64;
+            }
+        }
+    }
+    Ok(LabelReport { frames, drivable_iou: inter[0] as f64 / union[0].max(1) as f64, mud_iou: inter[1] as f64 / union[1].max(1) as f64 })
+}

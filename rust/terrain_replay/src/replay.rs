@@ -15,6 +15,9 @@ pub const OUTPUT_TOPICS: &[&str] = &[
     "/diagnostics",
     "/stereo_monitor/status",
     "/stereo_ground/status",
+    "/terrain_classifier/labels",
+    "/terrain_classifier/overlay",
+    "/terrain_classifier/model_info",
 ];
 
 pub struct ReplayOptions<'a> {
@@ -23,6 +26,8 @@ pub struct ReplayOptions<'a> {
     pub topics: &'a [&'a str],
     /// Playback rate factor (1.0 = real time).
     pub rate: f64,
+    /// A model pushed to the classifier (with `push_model`, acknowledged) before playback.
+    pub push_model: Option<&'a Path>,
 }
 
 /// Plays `bag` through the graph and returns the bag `rosbag record` captured of `topics`.
@@ -39,6 +44,12 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     progress("starting rosbag record");
     let recorder = graph.record(opts.topics, &recorded)?;
     graph.wait_for_subscriber("/stereo/left/image_raw", "/stereo/stereo_image_proc", Duration::from_secs(60))?;
+    if let Some(model) = opts.push_model {
+        progress("pushing the model to the classifier");
+        graph.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60))?;
+        let ack = graph.output("rosrun", &["terrain_nav", "push_model", &model.display().to_string()])?;
+        progress(ack.lines().last().unwrap_or("pushed"));
+    }
     progress("playing the bag");
     graph.play(&bag, opts.rate, Duration::from_secs(600))?;
     std::thread::sleep(Duration::from_secs(3));

@@ -22,3 +22,30 @@ pub fn ensure_sample(mut progress: impl FnMut(usize, usize)) -> Result<(PathBuf,
     }
     Ok((bag.canonicalize()?, truth.canonicalize()?))
 }
+
+/// The frame of the sample drive the demo and tests teach on (t = 2 s: path, grass, tall grass
+/// and a mud puddle in view).
+pub const TEACH_FRAME: usize = 20;
+
+/// Teaches a model as a person would on the sample: synthetic strokes (≤ 2 % of the pixels,
+/// from the truth classes) on the left image of frame `frame` as the bag has it.
+pub fn teach_model(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize) -> Result<terrain_learn::Model> {
+    use terrain_ros::msgs::sensor_msgs::Image;
+    let stamp = truth.stamp(frame);
+    let mut rgb = None;
+    for m in terrain_bag::BagReader::open(bag)? {
+        let m = m?;
+        if m.topic == terrain_sim::topics::LEFT_IMAGE && m.time == stamp {
+            let img: Image = terrain_ros::convert::decode(&m.data)?;
+            rgb = Some(terrain_ros::convert::rgb_from_image(&img)?);
+            break;
+        }
+    }
+    let Some((w, h, rgb)) = rgb else { anyhow::bail!("{} has no left image at frame {frame}", bag.display()) };
+    let mask = terrain_sim::strokes::strokes(&truth.class(frame)?, w, 0.02, 12345);
+    let backbone = terrain_features::backbone::EfficientNetFeatures::load(&terrain_features::backbone::default_weights())?;
+    use terrain_features::backbone::Backbone;
+    let mut samples = terrain_learn::Samples::default();
+    samples.add_frame(&backbone.features(&rgb, w, h), &mask, w, 5000);
+    Ok(terrain_learn::Model::fit(&backbone, &samples, terrain_learn::model::default_classes(), None)?)
+}

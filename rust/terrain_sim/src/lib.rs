@@ -10,6 +10,7 @@ pub mod render;
 mod rng;
 pub mod rosmsg;
 pub mod scene;
+pub mod strokes;
 mod texture;
 pub mod truth;
 

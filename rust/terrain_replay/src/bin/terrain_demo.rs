@@ -6,7 +6,7 @@
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use terrain_bag::BagReader;
-use terrain_replay::eval::{depth_error, ground_error};
+use terrain_replay::eval::{depth_error, ground_error, label_error};
 use terrain_replay::snapshots::{depth_image, label_overlay, rgb_from_msg, save_colormap};
 use terrain_replay::{replay, sample, ReplayOptions, OUTPUT_TOPICS};
 use terrain_ros::convert::decode;
@@ -19,12 +19,13 @@ struct Args {
     out: PathBuf,
     bag: Option<PathBuf>,
     truth: Option<PathBuf>,
+    model: Option<PathBuf>,
     rate: f64,
     keep: bool,
 }
 
 fn args() -> Result<Args> {
-    let mut a = Args { out: "out".into(), bag: None, truth: None, rate: 1.0, keep: false };
+    let mut a = Args { out: "out".into(), bag: None, truth: None, model: None, rate: 1.0, keep: false };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         let mut val = || it.next().with_context(|| format!("{k} needs a value"));
@@ -32,10 +33,11 @@ fn args() -> Result<Args> {
             "--out" => a.out = val()?.into(),
             "--bag" => a.bag = Some(val()?.into()),
             "--truth" => a.truth = Some(val()?.into()),
+            "--model" => a.model = Some(val()?.into()),
             "--rate" => a.rate = val()?.parse().context("--rate")?,
             "--keep-recording" => a.keep = true,
             "-h" | "--help" => {
-                println!("terrain_demo [--out DIR] [--bag BAG --truth TRUTH_DIR] [--rate R] [--keep-recording]");
+                println!("terrain_demo [--out DIR] [--bag BAG [--truth TRUTH_DIR] [--model MODEL.json]] [--rate R] [--keep-recording]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k:?} (try --help)"),
@@ -68,18 +70,34 @@ fn main() -> Result<()> {
     if work.exists() {
         std::fs::remove_dir_all(&work)?;
     }
+    // The paper's loop: teach on one frame (strokes from the sample's truth, as a person would
+    // paint them), then push the model to the running classifier.
+    let model_path = match (&a.model, &truth_dir) {
+        (Some(m), _) => Some(m.clone()),
+        (None, Some(t)) => {
+            let truth = TruthSet::open(t)?;
+            let model = sample::teach_model(&bag, &truth, sample::TEACH_FRAME)?;
+            let p = a.out.join("sample_model.json");
+            model.save(&p)?;
+            eprintln!("taught a model on frame {} of the sample ({} stroked pixels): {}", sample::TEACH_FRAME, model.trained_pixels, p.display());
+            Some(p)
+        }
+        (None, None) => None,
+    };
     let t0 = std::time::Instant::now();
-    let recorded = replay(&ReplayOptions { bag: &bag, work_dir: &work, topics: OUTPUT_TOPICS, rate: a.rate }, |s| eprintln!("replay: {s}"))?;
+    let recorded = replay(&ReplayOptions { bag: &bag, work_dir: &work, topics: OUTPUT_TOPICS, rate: a.rate, push_model: model_path.as_deref() }, |s| eprintln!("replay: {s}"))?;
     let replay_s = t0.elapsed().as_secs_f64();
 
     // Pick three evenly spaced clouds for snapshots and gather the monitor's verdicts.
     let mut cloud_stamps = Vec::new();
+    let mut overlay_stamps = Vec::new();
     let mut statuses = Vec::new();
     let mut ground_status = None;
     for m in BagReader::open(&recorded)? {
         let m = m?;
         match m.topic.as_str() {
             "/stereo/points2" => cloud_stamps.push(stamp_of(&m.data)?),
+            "/terrain_classifier/overlay" => overlay_stamps.push(stamp_of(&m.data)?),
             "/stereo_monitor/status" => statuses.push(decode::<RosString>(&m.data)?.data),
             "/stereo_ground/status" => ground_status = Some(decode::<RosString>(&m.data)?.data),
             _ => {}
@@ -89,6 +107,7 @@ fn main() -> Result<()> {
         bail!("the graph produced no /stereo/points2 cloud; logs in {}", work.display());
     }
     let picks: Vec<_> = [0.25, 0.5, 0.75].iter().map(|q| cloud_stamps[((cloud_stamps.len() - 1) as f64 * q) as usize]).collect();
+    let overlay_picks: Vec<_> = if overlay_stamps.is_empty() { vec![] } else { [0.25, 0.5, 0.75].iter().map(|q| overlay_stamps[((overlay_stamps.len() - 1) as f64 * q) as usize]).collect() };
     let truth = truth_dir.as_deref().map(TruthSet::open).transpose()?;
     let mut written = Vec::new();
     let mut intrinsics = None;
@@ -99,6 +118,14 @@ fn main() -> Result<()> {
         if m.topic == "/stereo/left/camera_info" && intrinsics.is_none() {
             let info: CameraInfo = decode(&m.data)?;
             intrinsics = Some((info.P[0], info.P[5], info.P[2], info.P[6]));
+        }
+        if m.topic == "/terrain_classifier/overlay" {
+            if let Some(k) = overlay_picks.iter().position(|&t| t == stamp_of(&m.data).unwrap_or_default()) {
+                let p = a.out.join(format!("terrain_labels_{k}.png"));
+                terrain_core::raster::save_png_atomic(&rgb_from_msg(&decode::<Image>(&m.data)?)?, &p)?;
+                written.push(p);
+            }
+            continue;
         }
         if !m.topic.starts_with("/stereo") {
             continue;
@@ -142,7 +169,7 @@ fn main() -> Result<()> {
         }
     }
     let frames_in = BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == "/stereo/left/image_raw")).count();
-    println!("terrain_nav demo: {} replayed through stereo_image_proc + stereo_ground + stereo_monitor in {replay_s:.1} s", bag.display());
+    println!("terrain_nav demo: {} replayed through stereo_image_proc, stereo_ground, stereo_monitor and terrain_classifier in {replay_s:.1} s", bag.display());
     println!("  stereo frames in bag:     {frames_in}");
     println!("  point clouds produced:    {}", cloud_stamps.len());
     let mut summary = serde_json::json!({ "bag": bag, "frames_in_bag": frames_in, "clouds": cloud_stamps.len(), "replay_s": replay_s, "status": statuses });
@@ -158,6 +185,10 @@ fn main() -> Result<()> {
         println!("  height labels vs truth (within 8 m): {:.1} % of obstacle points (> 19 cm) obstacle, {:.1} % of bare ground traversable",
             g.obstacle_recall * 100.0, g.ground_traversable * 100.0);
         summary["ground_vs_truth"] = serde_json::to_value(&g)?;
+        let l = label_error(&recorded, "/terrain_classifier/labels", t)?;
+        println!("  terrain labels vs truth:  {} labelled frames (the classifier skips frames it cannot keep up with); ground surfaces: drivable IoU {:.3}, mud IoU {:.3}",
+            l.frames, l.drivable_iou, l.mud_iou);
+        summary["labels_vs_truth"] = serde_json::to_value(&l)?;
     }
     if let Some(last) = statuses.last() {
         println!("  stereo_monitor status:    {last}");

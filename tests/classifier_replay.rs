@@ -1,0 +1,35 @@
+//! The paper's loop through the real graph: teach on one frame of the sample bag, push the model
+//! to the running classifier over ROS (`push_model`, acknowledged on `~model_info`), replay the
+//! bag, and compare the classifier's label images with the simulator's truth.
+
+use terrain_bag::BagReader;
+use terrain_replay::eval::label_error;
+use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_ros::convert::decode;
+use terrain_ros::msgs::std_msgs::String as RosString;
+use terrain_sim::truth::TruthSet;
+
+#[test]
+fn pushed_model_labels_the_replayed_drive() {
+    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
+    let truth = TruthSet::open(&truth_dir).unwrap();
+    let work = std::env::temp_dir().join(format!("terrain_nav_classifier_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let model = sample::teach_model(&bag, &truth, sample::TEACH_FRAME).unwrap();
+    let model_path = work.join("sample_model.json");
+    model.save(&model_path).unwrap();
+    let topics = ["/terrain_classifier/labels", "/terrain_classifier/model_info"];
+    let opts = ReplayOptions { bag: &bag, work_dir: &work, topics: &topics, rate: 1.0, push_model: Some(&model_path) };
+    let recorded = replay(&opts, |s| eprintln!("[classifier] {s}")).unwrap();
+    let info: Vec<String> = BagReader::open(&recorded).unwrap().filter_map(|m| m.ok()).filter(|m| m.topic == topics[1]).map(|m| decode::<RosString>(&m.data).unwrap().data).collect();
+    let version = &terrain_features::weights::sha256_hex(&std::fs::read(&model_path).unwrap())[..16];
+    assert!(info.iter().any(|i| i.starts_with(&format!("model {version} "))), "the classifier never reported the pushed model: {info:?}");
+    let r = label_error(&recorded, topics[0], &truth).unwrap();
+    eprintln!("[classifier] {r:?}");
+    // The classifier drops frames it cannot keep up with (queue 1) on 2 cores beside stereo.
+    assert!(r.frames >= 20, "only {} labelled frames", r.frames);
+    // Measured 2026-12-12: 134 frames, drivable 0.994, mud 0.924 (which frames get labelled varies).
+    assert!(r.drivable_iou > 0.97, "{r:?}");
+    assert!(r.mud_iou > 0.85, "{r:?}");
+    std::fs::remove_dir_all(&work).ok();
+}
