@@ -26,7 +26,7 @@ pub struct TrainOptions {
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { iterations: 15, l2: 1e-2 }
+        TrainOptions { iterations: 12, l2: 1e-2 }
     }
 }
 
