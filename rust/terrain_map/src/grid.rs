@@ -1,0 +1,130 @@
+//! A rolling grid around the robot in the odom frame (costmap_2d's rolling window): evidence
+//! accumulates across frames, and when the robot moves the window shifts by whole cells,
+//! keeping what overlaps and forgetting what falls out.
+
+use crate::fusion::{fuse, CellEvidence, ClassifierVote, Decision, FusionParams};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridGeometry {
+    /// Cell size [m/cell].
+    pub resolution_m: f64,
+    pub width: usize,
+    pub height: usize,
+    /// Odom coordinates of the grid's lower-left corner [m] (cell (0, 0)'s corner).
+    pub origin_x_m: f64,
+    pub origin_y_m: f64,
+}
+
+impl GridGeometry {
+    /// Index of the cell containing odom point (x, y), row-major from the lower-left.
+    pub fn cell_of(&self, x: f64, y: f64) -> Option<usize> {
+        let (cx, cy) = (((x - self.origin_x_m) / self.resolution_m).floor(), ((y - self.origin_y_m) / self.resolution_m).floor());
+        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < self.width && (cy as usize) < self.height).then(|| cy as usize * self.width + cx as usize)
+    }
+    /// Odom coordinates of a cell's centre.
+    pub fn centre_of(&self, i: usize) -> (f64, f64) {
+        let (cx, cy) = (i % self.width, i / self.width);
+        (self.origin_x_m + (cx as f64 + 0.5) * self.resolution_m, self.origin_y_m + (cy as f64 + 0.5) * self.resolution_m)
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct RollingGrid {
+    pub geometry: GridGeometry,
+    pub cells: Vec<CellEvidence>,
+}
+
+impl RollingGrid {
+    /// A `size_m` × `size_m` window (the paper's map is about 15 m × 15 m) centred on (x, y).
+    pub fn new(size_m: f64, resolution_m: f64, x: f64, y: f64) -> RollingGrid {
+        let n = (size_m / resolution_m).round() as usize;
+        let mut g = RollingGrid {
+            geometry: GridGeometry { resolution_m, width: n, height: n, origin_x_m: 0.0, origin_y_m: 0.0 },
+            cells: vec![CellEvidence::default(); n * n],
+        };
+        g.geometry.origin_x_m = g.aligned(x);
+        g.geometry.origin_y_m = g.aligned(y);
+        g
+    }
+
+    /// The lower-left corner that centres the window on `v`, on the cell lattice.
+    fn aligned(&self, v: f64) -> f64 {
+        let r = self.geometry.resolution_m;
+        ((v - self.geometry.width as f64 * r / 2.0) / r).round() * r
+    }
+
+    /// Moves the window to centre on the robot at (x, y), keeping the overlapping cells.
+    pub fn recenter(&mut self, x: f64, y: f64) {
+        let g = self.geometry;
+        let (ox, oy) = (self.aligned(x), self.aligned(y));
+        let (dx, dy) = (((ox - g.origin_x_m) / g.resolution_m).round() as i64, ((oy - g.origin_y_m) / g.resolution_m).round() as i64);
+        if dx == 0 && dy == 0 {
+            return;
+        }
+        let mut cells = vec![CellEvidence::default(); self.cells.len()];
+        for ny in 0..g.height as i64 {
+            for nx in 0..g.width as i64 {
+                let (sx, sy) = (nx + dx, ny + dy);
+                if sx >= 0 && sy >= 0 && sx < g.width as i64 && sy < g.height as i64 {
+                    cells[(ny as usize) * g.width + nx as usize] = self.cells[(sy as usize) * g.width + sx as usize];
+                }
+            }
+        }
+        self.cells = cells;
+        self.geometry.origin_x_m = ox;
+        self.geometry.origin_y_m = oy;
+    }
+
+    /// A stereo point's height above the ground at odom (x, y); cells keep their highest.
+    pub fn add_stereo(&mut self, x: f64, y: f64, height_m: f32) {
+        if let Some(i) = self.geometry.cell_of(x, y).filter(|_| height_m.is_finite()) {
+            let c = &mut self.cells[i].stereo_height_m;
+            *c = Some(c.map_or(height_m, |h| h.max(height_m)));
+        }
+    }
+
+    /// A classifier vote at odom (x, y); a cell keeps the more confident of old and new.
+    pub fn add_vote(&mut self, x: f64, y: f64, vote: ClassifierVote) {
+        if let Some(i) = self.geometry.cell_of(x, y) {
+            let c = &mut self.cells[i].classifier;
+            if c.is_none_or(|old| vote.confidence >= old.confidence) {
+                *c = Some(vote);
+            }
+        }
+    }
+
+    /// Fused costs (costmap_2d scale) and the rule that decided each cell.
+    pub fn costs(&self, p: &FusionParams) -> (Vec<i8>, Vec<Decision>) {
+        self.cells.iter().map(|c| fuse(c, p)).unzip()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cells_and_centres() {
+        let g = RollingGrid::new(15.0, 0.1, 0.0, 0.0);
+        assert_eq!((g.geometry.width, g.geometry.height), (150, 150));
+        assert!((g.geometry.origin_x_m + 7.5).abs() < 1e-9);
+        let i = g.geometry.cell_of(1.23, -4.56).unwrap();
+        let (x, y) = g.geometry.centre_of(i);
+        assert!((x - 1.25).abs() < 1e-9 && (y + 4.55).abs() < 1e-9);
+        assert_eq!(g.geometry.cell_of(7.6, 0.0), None);
+    }
+
+    #[test]
+    fn rolling_keeps_the_overlap() {
+        let mut g = RollingGrid::new(10.0, 0.5, 0.0, 0.0);
+        g.add_stereo(2.1, 1.1, 0.3);
+        g.add_stereo(-4.8, 0.0, 0.3); // near the back edge
+        g.recenter(3.0, 0.0); // drive 3 m forward
+        let i = g.geometry.cell_of(2.1, 1.1).unwrap();
+        assert_eq!(g.cells[i].stereo_height_m, Some(0.3), "kept at the same odom place");
+        assert_eq!(g.cells.iter().filter(|c| c.stereo_height_m.is_some()).count(), 1, "the one behind fell out");
+        // Cells keep the highest point.
+        g.add_stereo(2.1, 1.1, 0.1);
+        assert_eq!(g.cells[i].stereo_height_m, Some(0.3));
+    }
+}

@@ -1,0 +1,164 @@
+//! A* over the inflated cost grid, 8-connected. A step costs its length times
+//! (1 + `cost_weight` · cost / 100), so paths keep away from obstacles where they can; cells at
+//! INSCRIBED or above are impassable (the robot's centre there would touch an obstacle). A goal
+//! outside the window is pursued through the reachable cell nearest to it: the drive direction
+//! towards the goal.
+
+use crate::grid::GridGeometry;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use terrain_core::cost::{INSCRIBED, UNKNOWN};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerParams {
+    /// Extra cost per metre at cost 100, relative to free ground.
+    pub cost_weight: f64,
+    /// Cost assumed for unknown cells (the robot may explore them), or `None` to forbid them.
+    pub unknown_cost: Option<i8>,
+}
+
+impl Default for PlannerParams {
+    fn default() -> Self {
+        PlannerParams { cost_weight: 5.0, unknown_cost: Some(50) }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Odom points from the start to the cell nearest the goal [m].
+    pub path: Vec<(f64, f64)>,
+    /// Whether the path ends at the goal itself (else: as near as the window allows).
+    pub reaches_goal: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    #[error("the robot is outside the map")]
+    StartOutside,
+    #[error("the robot's own cell is impassable (cost {0}): it is inside an inflated obstacle")]
+    StartBlocked(i8),
+    #[error("no passable path leads towards the goal")]
+    NoPath,
+}
+
+#[derive(PartialEq)]
+struct Node(f64, usize);
+impl Eq for Node {}
+impl Ord for Node {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.0.partial_cmp(&self.0).unwrap_or(Ordering::Equal)
+    }
+}
+impl PartialOrd for Node {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+fn step_cost(c: i8, p: &PlannerParams) -> Option<f64> {
+    let c = if c == UNKNOWN { p.unknown_cost? } else { c };
+    (c < INSCRIBED).then(|| 1.0 + p.cost_weight * c as f64 / 100.0)
+}
+
+pub fn plan(costs: &[i8], g: &GridGeometry, start: (f64, f64), goal: (f64, f64), p: &PlannerParams) -> Result<Plan, PlanError> {
+    let s = g.cell_of(start.0, start.1).ok_or(PlanError::StartOutside)?;
+    if step_cost(costs[s], p).is_none() {
+        return Err(PlanError::StartBlocked(costs[s]));
+    }
+    let goal_cell = g.cell_of(goal.0, goal.1).filter(|&c| step_cost(costs[c], p).is_some());
+    let dist_to_goal = |i: usize| {
+        let (x, y) = g.centre_of(i);
+        ((x - goal.0).powi(2) + (y - goal.1).powi(2)).sqrt()
+    };
+    let n = costs.len();
+    let mut best = vec![f64::INFINITY; n];
+    let mut parent = vec![usize::MAX; n];
+    let mut heap = BinaryHeap::new();
+    best[s] = 0.0;
+    heap.push(Node(dist_to_goal(s), s));
+    let mut closest = s;
+    let w = g.width as i64;
+    while let Some(Node(_, i)) = heap.pop() {
+        if Some(i) == goal_cell {
+            closest = i;
+            break;
+        }
+        if dist_to_goal(i) < dist_to_goal(closest) {
+            closest = i;
+        }
+        let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+            let (nx, ny) = (x + dx, y + dy);
+            if nx < 0 || ny < 0 || nx >= w || ny >= g.height as i64 {
+                continue;
+            }
+            let j = (ny * w + nx) as usize;
+            let Some(c) = step_cost(costs[j], p) else { continue };
+            let len = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * g.resolution_m;
+            let nb = best[i] + len * c;
+            if nb < best[j] {
+                best[j] = nb;
+                parent[j] = i;
+                heap.push(Node(nb + dist_to_goal(j), j));
+            }
+        }
+    }
+    if closest == s && dist_to_goal(s) > g.resolution_m && goal_cell != Some(s) {
+        return Err(PlanError::NoPath);
+    }
+    let mut cells = vec![closest];
+    while *cells.last().unwrap() != s {
+        cells.push(parent[*cells.last().unwrap()]);
+    }
+    cells.reverse();
+    Ok(Plan { path: cells.into_iter().map(|c| g.centre_of(c)).collect(), reaches_goal: goal_cell == Some(closest) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use terrain_core::cost::LETHAL;
+
+    fn grid(n: usize) -> GridGeometry {
+        GridGeometry { resolution_m: 0.1, width: n, height: n, origin_x_m: 0.0, origin_y_m: 0.0 }
+    }
+
+    #[test]
+    fn goes_around_a_wall_without_touching_it() {
+        let g = grid(50);
+        let mut costs = vec![0i8; 2500];
+        for y in 0..40 {
+            costs[y * 50 + 25] = LETHAL; // wall at x = 2.5 m from y = 0 to 4 m
+        }
+        let costs = crate::inflate::inflate(&costs, &g, &Default::default());
+        let plan = plan(&costs, &g, (1.0, 1.0), (4.0, 1.0), &PlannerParams::default()).unwrap();
+        assert!(plan.reaches_goal);
+        for &(x, y) in &plan.path {
+            let c = costs[g.cell_of(x, y).unwrap()];
+            assert!(c < INSCRIBED, "path touches an inflated obstacle at ({x}, {y}): {c}");
+        }
+        assert!(plan.path.iter().any(|&(_, y)| y > 4.0), "it must go round the wall's end");
+    }
+
+    #[test]
+    fn goal_beyond_the_map_and_no_path() {
+        let g = grid(20);
+        let costs = vec![0i8; 400];
+        let p = plan(&costs, &g, (0.5, 1.0), (100.0, 1.0), &PlannerParams::default()).unwrap();
+        assert!(!p.reaches_goal);
+        assert!(p.path.last().unwrap().0 > 1.9, "heads to the edge nearest the goal");
+        // Walled into the lower-left corner: it gets as near as the walls allow, not to the goal.
+        let mut boxed = vec![0i8; 400];
+        for i in 0..20 {
+            boxed[5 * 20 + i] = LETHAL;
+            boxed[i * 20 + 5] = LETHAL;
+        }
+        let p = plan(&boxed, &g, (0.2, 0.2), (1.5, 1.5), &PlannerParams::default()).unwrap();
+        assert!(!p.reaches_goal && p.path.iter().all(|&(x, y)| x < 0.5 && y < 0.5));
+        assert_eq!(plan(&boxed, &g, (0.55, 0.2), (1.5, 1.5), &PlannerParams::default()).unwrap_err(), PlanError::StartBlocked(LETHAL));
+        // Nowhere to go at all: every neighbour is blocked.
+        let mut pocket = vec![LETHAL; 400];
+        pocket[10 * 20 + 10] = 0;
+        assert_eq!(plan(&pocket, &g, (1.05, 1.05), (1.9, 1.9), &PlannerParams::default()).unwrap_err(), PlanError::NoPath);
+    }
+}
