@@ -61,10 +61,6 @@ else
 fi
 
 # --- 6. The sample drive (deterministic from its seed) ------------------------------------
-if [ ! -f data/generated/sample.bag ] || [ ! -f data/generated/sample_truth/scene.json ]; then
-  log "simulating the sample bag into data/generated/"
-  ./target/release/terrain_nav sim --out data/generated --name sample
-else
-  log "sample bag present: data/generated/sample.bag"
-fi
+log "the sample bag (simulated again only when missing or made by an older simulator)"
+./target/release/terrain_nav sim --out data/generated --name sample --if-stale
 log "setup done"

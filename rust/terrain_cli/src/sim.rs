@@ -24,9 +24,19 @@ pub struct SimArgs {
     /// Ground tilt in odom, pitch [deg] (roll stays at the default).
     #[arg(long, default_value_t = SimConfig::default().ground_pitch_deg)]
     ground_pitch_deg: f64,
+    /// Do nothing if <out>/<name>.bag exists and its truth was written by this simulator version.
+    #[arg(long)]
+    if_stale: bool,
 }
 
 pub fn run(a: SimArgs) -> anyhow::Result<()> {
+    if a.if_stale && a.out.join(format!("{}.bag", a.name)).exists() {
+        let meta = std::fs::read_to_string(a.out.join(format!("{}_truth/scene.json", a.name))).unwrap_or_default();
+        if serde_json::from_str::<serde_json::Value>(&meta).is_ok_and(|v| v["generator"] == terrain_sim::GENERATOR) {
+            println!("{}/{}.bag is current ({})", a.out.display(), a.name, terrain_sim::GENERATOR);
+            return Ok(());
+        }
+    }
     let cfg = SimConfig { seed: a.seed, duration_s: a.duration, rate_hz: a.rate, ground_pitch_deg: a.ground_pitch_deg, ..SimConfig::default() };
     let bar = ProgressBar::new(cfg.frame_count() as u64).with_message("rendering stereo frames");
     bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})").unwrap());

@@ -28,10 +28,36 @@ impl GridGeometry {
     }
 }
 
+/// How many of a cell's highest stereo points are kept; its height is the lowest of them, so a
+/// few stray matches (stereo noise on weak texture) do not raise flat ground into an obstacle.
+pub const ROBUST_RANK: usize = 3;
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Tops {
+    highest: [f32; ROBUST_RANK],
+    n: usize,
+}
+
+impl Tops {
+    fn add(&mut self, h: f32) -> f32 {
+        let k = self.n.min(ROBUST_RANK);
+        if k < ROBUST_RANK {
+            self.highest[k] = h;
+        } else if h > self.highest[ROBUST_RANK - 1] {
+            self.highest[ROBUST_RANK - 1] = h;
+        }
+        self.n += 1;
+        let k = self.n.min(ROBUST_RANK);
+        self.highest[..k].sort_by(|a, b| b.total_cmp(a));
+        self.highest[k - 1]
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct RollingGrid {
     pub geometry: GridGeometry,
     pub cells: Vec<CellEvidence>,
+    tops: Vec<Tops>,
 }
 
 impl RollingGrid {
@@ -41,6 +67,7 @@ impl RollingGrid {
         let mut g = RollingGrid {
             geometry: GridGeometry { resolution_m, width: n, height: n, origin_x_m: 0.0, origin_y_m: 0.0 },
             cells: vec![CellEvidence::default(); n * n],
+            tops: vec![Tops::default(); n * n],
         };
         g.geometry.origin_x_m = g.aligned(x);
         g.geometry.origin_y_m = g.aligned(y);
@@ -62,24 +89,28 @@ impl RollingGrid {
             return;
         }
         let mut cells = vec![CellEvidence::default(); self.cells.len()];
+        let mut tops = vec![Tops::default(); self.cells.len()];
         for ny in 0..g.height as i64 {
             for nx in 0..g.width as i64 {
                 let (sx, sy) = (nx + dx, ny + dy);
                 if sx >= 0 && sy >= 0 && sx < g.width as i64 && sy < g.height as i64 {
-                    cells[(ny as usize) * g.width + nx as usize] = self.cells[(sy as usize) * g.width + sx as usize];
+                    let (to, from) = ((ny as usize) * g.width + nx as usize, (sy as usize) * g.width + sx as usize);
+                    cells[to] = self.cells[from];
+                    tops[to] = self.tops[from];
                 }
             }
         }
         self.cells = cells;
+        self.tops = tops;
         self.geometry.origin_x_m = ox;
         self.geometry.origin_y_m = oy;
     }
 
-    /// A stereo point's height above the ground at odom (x, y); cells keep their highest.
+    /// A stereo point's height above the ground at odom (x, y). A cell's height is its
+    /// [`ROBUST_RANK`]-th highest point over all frames (fewer points: the lowest of them).
     pub fn add_stereo(&mut self, x: f64, y: f64, height_m: f32) {
         if let Some(i) = self.geometry.cell_of(x, y).filter(|_| height_m.is_finite()) {
-            let c = &mut self.cells[i].stereo_height_m;
-            *c = Some(c.map_or(height_m, |h| h.max(height_m)));
+            self.cells[i].stereo_height_m = Some(self.tops[i].add(height_m));
         }
     }
 
@@ -123,8 +154,12 @@ mod tests {
         let i = g.geometry.cell_of(2.1, 1.1).unwrap();
         assert_eq!(g.cells[i].stereo_height_m, Some(0.3), "kept at the same odom place");
         assert_eq!(g.cells.iter().filter(|c| c.stereo_height_m.is_some()).count(), 1, "the one behind fell out");
-        // Cells keep the highest point.
+        // A lone high point does not make a cell high: its height is the third highest.
         g.add_stereo(2.1, 1.1, 0.1);
-        assert_eq!(g.cells[i].stereo_height_m, Some(0.3));
+        assert_eq!(g.cells[i].stereo_height_m, Some(0.1));
+        g.add_stereo(2.1, 1.1, 0.02);
+        assert_eq!(g.cells[i].stereo_height_m, Some(0.02));
+        g.add_stereo(2.1, 1.1, 0.25);
+        assert_eq!(g.cells[i].stereo_height_m, Some(0.1), "top three: 0.3, 0.25, 0.1");
     }
 }

@@ -8,3 +8,4 @@ pub mod fusion;
 pub mod grid;
 pub mod inflate;
 pub mod planner;
+pub mod project;

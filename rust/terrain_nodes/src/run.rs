@@ -23,3 +23,19 @@ pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
         }
     }
 }
+
+/// A node's whole `main`: start (init, parameters), wire the logic to a real master with
+/// `wire`, and spin. A wiring failure (a topic that cannot be advertised, a model that cannot be
+/// loaded) is logged and the process exits 1.
+pub fn serve<P, S, E: std::fmt::Display>(node: &str, read: impl FnOnce(&mut Params) -> P, wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<S, E>) {
+    let params = start(node, read);
+    let _alive = match wire(&terrain_ros::RosBus, params) {
+        Ok(s) => s,
+        Err(e) => {
+            rosrust::ros_err!("{node}: {e}");
+            std::thread::sleep(std::time::Duration::from_millis(500));
+            std::process::exit(1);
+        }
+    };
+    rosrust::spin();
+}

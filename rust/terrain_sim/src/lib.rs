@@ -21,6 +21,10 @@ use std::path::{Path, PathBuf};
 use terrain_bag::{BagWriter, Time};
 use terrain_core::{PinholeCamera, StereoCamera};
 
+/// Bumped whenever the same config would render different bytes; recorded in the truth's
+/// `scene.json` so that stale generated samples are regenerated.
+pub const GENERATOR: &str = "terrain_sim 2";
+
 /// Frame names the bag uses (REP 105: odom → base_link; optical frames per REP 103).
 pub mod frames {
     pub const ODOM: &str = "odom";

@@ -171,7 +171,9 @@ impl Scene {
             }
             panic!("scene generation could not place an object; seed {seed}");
         };
-        // Tall grass stands (drivable, 25-35 cm high) beside the path.
+        // Tall grass stands beside the path: drivable, and 8-13 cm high — above the stereo-only
+        // obstacle height (4 cm), so stereo alone calls it an obstacle, but below the paper's
+        // 15 cm override, so the taught classifier decides (§5.2.3).
         for _ in 0..((view_m / 6.0) as usize).max(3) {
             let r = rng.range(0.8, 1.3);
             let (x, y) = place(&mut rng, &scene, r, (1.0 + r, 2.6 + r), 2.0);
@@ -179,7 +181,7 @@ impl Scene {
                 class: Class::TallGrass,
                 x_m: x,
                 y_m: y,
-                height_m: rng.range(0.25, 0.35),
+                height_m: rng.range(0.08, 0.13),
                 shape: Shape::Cylinder { radius_m: r },
             });
         }

@@ -78,6 +78,7 @@ impl TruthWriter {
         let classes: Vec<_> = Class::ALL.iter().map(|c| serde_json::json!({"id": *c as u8, "name": c.name(), "drivable": c.drivable()})).collect();
         let meta = serde_json::json!({
             "format": "terrain_sim truth v1",
+            "generator": crate::GENERATOR,
             "config": cfg,
             "camera": { "fx": cfg.focal_px, "fy": cfg.focal_px, "cx": cfg.stereo().left.cx, "cy": cfg.stereo().left.cy,
                         "width": cfg.width, "height": cfg.height, "baseline_m": cfg.baseline_m },
