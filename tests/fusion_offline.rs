@@ -14,7 +14,7 @@ use terrain_learn::model::{default_classes, Model};
 use terrain_learn::samples::Samples;
 use terrain_map::fusion::{stereo_only, ClassifierVote, FusionParams};
 use terrain_map::grid::RollingGrid;
-use terrain_map::project::{add_classifier_votes, add_stereo_points};
+use terrain_map::project::{add_classifier_votes, add_stereo_points, Placement};
 use terrain_replay::sample;
 use terrain_sim::render::render;
 use terrain_sim::scene::{Class, Scene};
@@ -54,7 +54,9 @@ fn fused_map_against_the_truth_map() {
         let pts: Vec<[f32; 3]> = cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
         add_stereo_points(&mut grid, &odom_from_left, &pts, &hs);
         let labels = classify(&model, &backbone.features(&l.rgb, w, h), w, h, Abstain::default());
-        add_classifier_votes(&mut grid, &odom_from_left, &stereo.left, &ground.normal, ground.height_m, 2, 12.0, |u, v| {
+        let depth: Vec<f32> = d.iter().map(|&disp| if disp > 0.0 { (stereo.left.fx * stereo.baseline_m) as f32 / disp } else { f32::NAN }).collect();
+        let place = Placement { camera: &stereo.left, ground_normal: ground.normal, ground_d: ground.height_m, depth_m: Some(&depth) };
+        add_classifier_votes(&mut grid, &odom_from_left, &place, 2, 12.0, |u, v| {
             let k = v * w + u;
             let id = labels.label[k];
             (id != NO_LABEL).then(|| ClassifierVote { cost: model.class(id).unwrap().cost, confidence: labels.confidence[k], novelty: labels.novelty[k] })
@@ -114,16 +116,15 @@ fn fused_map_against_the_truth_map() {
         frac(mud_lethal, mud),
         frac(mud_stereo_free, mud)
     );
-    // Measured 2026-12-12: lethal 0.775 of seen obstacle cells; tall grass fused free 0.376
-    // (stereo alone lethal 0.885); mud fused lethal 0.742 (stereo alone free 0.807). The issue's
-    // targets (≥ 95 % lethal; scenarios fully flipped) are not met yet: raised tall-grass tops
-    // project onto the ground plane up to ~0.5 m behind where they stand, and far votes are
-    // often below the confidence bound. What teaching already changes is asserted here.
-    assert!(seen > 1000 && frac(obst_lethal, seen) >= 0.7, "lethal {:.3} of {seen} seen obstacle cells", frac(obst_lethal, seen));
+    // Measured 2026-12-12: 0.904 of seen obstacle cells lethal; tall grass: stereo alone lethal
+    // in 0.856, fused drivable in 0.820 (the rest: grass tops plus stereo noise above the 15 cm
+    // override, which the rule keeps lethal); mud: stereo alone drivable in 0.767, fused lethal
+    // in 0.892. The navigation-graph issue asks ≥ 95 % lethal, through the ROS graph.
+    assert!(seen > 1000 && frac(obst_lethal, seen) >= 0.85, "lethal {:.3} of {seen} seen obstacle cells", frac(obst_lethal, seen));
     assert!(grass > 1000 && frac(grass_stereo_lethal, grass) > 0.8, "stereo alone calls tall grass an obstacle");
-    assert!(frac(grass_free, grass) > 0.3, "teaching makes tall grass drivable in {:.3} of its cells", frac(grass_free, grass));
+    assert!(frac(grass_free, grass) > 0.75, "teaching makes tall grass drivable in {:.3} of its cells", frac(grass_free, grass));
     assert!(mud > 1000 && frac(mud_stereo_free, mud) > 0.7, "stereo alone calls flat mud drivable");
-    assert!(frac(mud_lethal, mud) > 0.65, "teaching makes mud an obstacle in {:.3} of its cells", frac(mud_lethal, mud));
+    assert!(frac(mud_lethal, mud) > 0.85, "teaching makes mud an obstacle in {:.3} of its cells", frac(mud_lethal, mud));
 }
 
 fn truth_dir() -> std::path::PathBuf {

@@ -10,7 +10,8 @@ use serde::{Deserialize, Serialize};
 pub struct Novelty {
     /// Standardised prototype features.
     pub prototypes: Vec<Vec<f32>>,
-    /// Median distance from a prototype to its nearest other prototype: novelty 1.0.
+    /// Novelty 1.0: the 95th percentile of the labelled pixels' own distances to their nearest
+    /// other prototype — so 1 is "as far out as the labelled pixels themselves go".
     pub scale: f32,
 }
 
@@ -34,12 +35,22 @@ impl Novelty {
                 t += step;
             }
         }
-        let mut nn: Vec<f32> = (0..prototypes.len())
-            .map(|i| (0..prototypes.len()).filter(|&j| j != i).map(|j| dist2(&prototypes[i], &prototypes[j])).fold(f32::INFINITY, f32::min).sqrt())
-            .filter(|d| d.is_finite())
-            .collect();
+        // Up to 2000 labelled pixels, evenly spread, each against the prototypes other than
+        // itself (a sample that is a prototype would otherwise score 0).
+        let step = (samples.len() as f64 / 2000.0).max(1.0);
+        let mut nn = Vec::new();
+        let mut t = 0.0;
+        while (t as usize) < samples.len() {
+            let f = samples.row(t as usize);
+            let z: Vec<f32> = f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, s))| (x - m) / s).collect();
+            let d = prototypes.iter().map(|p| dist2(p, &z)).filter(|&d| d > 1e-9).fold(f32::INFINITY, f32::min);
+            if d.is_finite() {
+                nn.push(d.sqrt());
+            }
+            t += step;
+        }
         nn.sort_by(f32::total_cmp);
-        let scale = nn.get(nn.len() / 2).copied().unwrap_or(1.0).max(1e-3);
+        let scale = nn.get(nn.len() * 95 / 100).copied().unwrap_or(1.0).max(1e-3);
         Novelty { prototypes, scale }
     }
 

@@ -14,28 +14,36 @@ pub fn add_stereo_points(grid: &mut RollingGrid, odom_from_camera: &Isometry3<f6
     }
 }
 
-/// Projects every `step`-th pixel's vote onto the ground plane (camera frame: n·p + d = 0, n up)
-/// and adds it at the odom cell it lands in, out to `max_range_m`. `vote(u, v)` gives the
-/// classifier's vote for a pixel, `None` to skip it.
-pub fn add_classifier_votes(
-    grid: &mut RollingGrid,
-    odom_from_camera: &Isometry3<f64>,
-    camera: &PinholeCamera,
-    ground_normal: &Vector3<f64>,
-    ground_d: f64,
-    step: usize,
-    max_range_m: f64,
-    mut vote: impl FnMut(usize, usize) -> Option<ClassifierVote>,
-) {
+/// Where each pixel's vote goes: to its stereo point where stereo has a depth for it (a raised
+/// surface such as tall grass then lands where it stands), else onto the fitted ground plane
+/// (camera frame: n·p + d = 0, n up) through the camera model — textureless ground, and terrain
+/// beyond stereo range.
+pub struct Placement<'a> {
+    pub camera: &'a PinholeCamera,
+    pub ground_normal: Vector3<f64>,
+    pub ground_d: f64,
+    /// Optical-axis depth per pixel [m] (NaN where stereo has none), if any.
+    pub depth_m: Option<&'a [f32]>,
+}
+
+/// Adds every `step`-th pixel's vote at the odom cell it lands in, out to `max_range_m`.
+/// `vote(u, v)` gives the classifier's vote for a pixel, `None` to skip it.
+pub fn add_classifier_votes(grid: &mut RollingGrid, odom_from_camera: &Isometry3<f64>, place: &Placement, step: usize, max_range_m: f64, mut vote: impl FnMut(usize, usize) -> Option<ClassifierVote>) {
+    let camera = place.camera;
     for v in (0..camera.height as usize).step_by(step) {
         for u in (0..camera.width as usize).step_by(step) {
             let ray = camera.ray(u as f64, v as f64);
-            let denom = ground_normal.dot(&ray);
-            if denom >= -1e-6 {
-                continue; // at or above the horizon
-            }
-            let t = -ground_d / denom;
-            let p = ray * t;
+            let stereo = place.depth_m.map(|d| d[v * camera.width as usize + u]).filter(|z| z.is_finite() && *z > 0.0);
+            let p = match stereo {
+                Some(z) => ray * z as f64,
+                None => {
+                    let denom = place.ground_normal.dot(&ray);
+                    if denom >= -1e-6 {
+                        continue; // at or above the horizon
+                    }
+                    ray * (-place.ground_d / denom)
+                }
+            };
             if p.norm() > max_range_m {
                 continue;
             }
