@@ -39,9 +39,7 @@ fn main() {
                     continue;
                 }
                 let strip = y0 + (y1 - y0) * u as f64 / 640.0;
-                truth[k] = if raised(u, v) {
-                    2
-                } else if (v as f64) < strip - 8.0 {
+                truth[k] = if raised(u, v) || (v as f64) < strip - 8.0 {
                     2
                 } else if (v as f64) > strip + 8.0 {
                     1

@@ -99,7 +99,7 @@ mod tests {
         for v in 0..h {
             for u in 0..w {
                 for x in [0.0, 0.0, depth(u, v)] {
-                    data.extend_from_slice(&(x as f32).to_le_bytes());
+                    data.extend_from_slice(&x.to_le_bytes());
                 }
             }
         }

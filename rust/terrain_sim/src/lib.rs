@@ -168,7 +168,7 @@ pub fn simulate(cfg: &SimConfig, out_dir: &Path, name: &str, mut progress: impl 
     let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
     let stereo = cfg.stereo();
     let n = cfg.frame_count();
-    let mut truth = truth::TruthWriter::create(out_dir, name, cfg, &scene)?;
+    let mut truth = truth::TruthWriter::create(out_dir, name)?;
     let mut bag = BagWriter::create(out_dir.join(format!("{name}.bag")))?;
     let (img, info, tf, odom) = (rosmsg::spec("sensor_msgs/Image"), rosmsg::spec("sensor_msgs/CameraInfo"), rosmsg::spec("tf2_msgs/TFMessage"), rosmsg::spec("nav_msgs/Odometry"));
     let c_limg = bag.add_connection(topics::LEFT_IMAGE, &img, false);

@@ -46,7 +46,7 @@ where
 }
 
 impl TruthWriter {
-    pub fn create(out_dir: &Path, name: &str, _cfg: &SimConfig, _scene: &Scene) -> io::Result<Self> {
+    pub fn create(out_dir: &Path, name: &str) -> io::Result<Self> {
         let done = out_dir.join(format!("{name}_truth"));
         let partial = out_dir.join(format!("{name}_truth.partial"));
         if partial.exists() {
