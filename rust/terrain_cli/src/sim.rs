@@ -30,12 +30,9 @@ pub struct SimArgs {
 }
 
 pub fn run(a: SimArgs) -> anyhow::Result<()> {
-    if a.if_stale && a.out.join(format!("{}.bag", a.name)).exists() {
-        let meta = std::fs::read_to_string(a.out.join(format!("{}_truth/scene.json", a.name))).unwrap_or_default();
-        if serde_json::from_str::<serde_json::Value>(&meta).is_ok_and(|v| v["generator"] == terrain_sim::GENERATOR) {
-            println!("{}/{}.bag is current ({})", a.out.display(), a.name, terrain_sim::GENERATOR);
-            return Ok(());
-        }
+    if a.if_stale && a.out.join(format!("{}.bag", a.name)).exists() && terrain_sim::truth::is_current(&a.out.join(format!("{}_truth", a.name))) {
+        println!("{}/{}.bag is current ({})", a.out.display(), a.name, terrain_sim::GENERATOR);
+        return Ok(());
     }
     let cfg = SimConfig { seed: a.seed, duration_s: a.duration, rate_hz: a.rate, ground_pitch_deg: a.ground_pitch_deg, ..SimConfig::default() };
     let bar = ProgressBar::new(cfg.frame_count() as u64).with_message("rendering stereo frames");

@@ -3,10 +3,15 @@
 use anyhow::{Context, Result};
 use std::path::Path;
 use terrain_bag::{BagReader, Time};
-use terrain_ros::convert::{cloud_from_msg, decode};
+use terrain_ros::convert::decode;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_sim::scene::Class;
 use terrain_sim::truth::TruthSet;
+
+/// A message header's stamp as bag time, to look up its truth frame.
+pub fn stamp(h: &terrain_ros::msgs::std_msgs::Header) -> Time {
+    Time { sec: h.stamp.sec, nsec: h.stamp.nsec }
+}
 
 /// Relative depth error histogram resolution: bins of 1e-4 up to 100 %.
 const BINS: usize = 10_000;
@@ -52,20 +57,12 @@ pub fn depth_error(recorded: &Path, topic: &str, truth: &TruthSet, classes: &[u8
         }
         clouds += 1;
         let msg: PointCloud2 = decode(&m.data).context("decoding a recorded PointCloud2")?;
-        let stamp = Time { sec: msg.header.stamp.sec, nsec: msg.header.stamp.nsec };
-        let Some(frame) = truth.frame_at(stamp) else { continue };
-        let cloud = cloud_from_msg(&msg)?;
-        let (Some(pixels), Some((cw, ch))) = (&cloud.pixel, cloud.organized) else {
-            anyhow::bail!("{topic} is not an organized cloud; cannot compare per pixel");
-        };
+        let Some(frame) = truth.frame_at(stamp(&msg.header)) else { continue };
+        let (cw, ch, stereo) = crate::snapshots::depth_image(&msg).with_context(|| format!("{topic} cannot be compared per pixel"))?;
         anyhow::ensure!((cw as usize, ch as usize) == (w, h), "cloud is {cw}x{ch}, truth {w}x{h}");
         matched += 1;
         let depth = truth.depth_m(frame)?;
         let class = truth.class(frame)?;
-        let mut stereo = vec![f32::NAN; w * h];
-        for (p, &(u, v)) in cloud.points.iter().zip(pixels) {
-            stereo[v as usize * w + u as usize] = p.z;
-        }
         for k in 0..w * h {
             let d = depth[k];
             if d <= 0.0 || d > max_depth_m || !classes.contains(&class[k]) {
@@ -124,7 +121,7 @@ pub fn ground_error(recorded: &Path, plane_topic: &str, labelled_topic: &str, tr
         let m = m?;
         if m.topic == plane_topic {
             let c: ModelCoefficients = decode(&m.data)?;
-            let Some(frame) = truth.frame_at(Time { sec: c.header.stamp.sec, nsec: c.header.stamp.nsec }) else { continue };
+            let Some(frame) = truth.frame_at(stamp(&c.header)) else { continue };
             anyhow::ensure!(c.values.len() == 4, "plane with {} coefficients", c.values.len());
             let (n_true, h_true) = truth.ground_in_camera(frame)?;
             let n = nalgebra::Vector3::new(c.values[0] as f64, c.values[1] as f64, c.values[2] as f64);
@@ -132,7 +129,7 @@ pub fn ground_error(recorded: &Path, plane_topic: &str, labelled_topic: &str, tr
             height_err = height_err.max((c.values[3] as f64 - h_true).abs());
         } else if m.topic == labelled_topic {
             let msg: PointCloud2 = decode(&m.data)?;
-            let Some(frame) = truth.frame_at(Time { sec: msg.header.stamp.sec, nsec: msg.header.stamp.nsec }) else { continue };
+            let Some(frame) = truth.frame_at(stamp(&msg.header)) else { continue };
             let (class, theight) = (truth.class(frame)?, truth.height_m(frame)?);
             let label_at = msg.fields.iter().find(|f| f.name == "label").map(|f| f.offset as usize).context("no label field")?;
             let step = msg.point_step as usize;
@@ -192,7 +189,7 @@ pub fn label_error(recorded: &Path, topic: &str, truth: &TruthSet) -> Result<Lab
             continue;
         }
         let img: Image = decode(&m.data)?;
-        let Some(frame) = truth.frame_at(Time { sec: img.header.stamp.sec, nsec: img.header.stamp.nsec }) else { continue };
+        let Some(frame) = truth.frame_at(stamp(&img.header)) else { continue };
         anyhow::ensure!(img.encoding == "mono8" && img.data.len() == (truth.width * truth.height) as usize, "label image {}x{} {}", img.width, img.height, img.encoding);
         frames += 1;
         let class = truth.class(frame)?;

@@ -12,20 +12,12 @@ pub fn generated_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/generated")
 }
 
-/// Whether a truth folder was written by this version of the simulator.
-pub fn is_current(truth: &Path) -> bool {
-    std::fs::read_to_string(truth.join("scene.json"))
-        .ok()
-        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
-        .is_some_and(|v| v["generator"] == terrain_sim::GENERATOR)
-}
-
 /// Paths of the sample bag and its truth folder, simulating them first if either is missing.
 pub fn ensure_sample(mut progress: impl FnMut(usize, usize)) -> Result<(PathBuf, PathBuf)> {
     let dir = generated_dir();
     let bag = dir.join(format!("{SAMPLE_NAME}.bag"));
     let truth = dir.join(format!("{SAMPLE_NAME}_truth"));
-    if !bag.exists() || !is_current(&truth) {
+    if !bag.exists() || !terrain_sim::truth::is_current(&truth) {
         simulate(&SimConfig::default(), &dir, SAMPLE_NAME, &mut progress)?;
     }
     Ok((bag.canonicalize()?, truth.canonicalize()?))

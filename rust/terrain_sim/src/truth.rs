@@ -128,6 +128,14 @@ fn top_down(scene: &Scene, cfg: &SimConfig, g: &MapGeometry) -> (Vec<u8>, Vec<u1
     (classes, heights)
 }
 
+/// Whether a truth folder was written by this version of the simulator (see [`crate::GENERATOR`]).
+pub fn is_current(dir: &Path) -> bool {
+    std::fs::read_to_string(dir.join("scene.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+        .is_some_and(|v| v["generator"] == crate::GENERATOR)
+}
+
 /// Reads a truth folder back (tests, the demo's summary).
 pub struct TruthSet {
     dir: PathBuf,

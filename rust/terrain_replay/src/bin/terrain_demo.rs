@@ -48,8 +48,7 @@ fn args() -> Result<Args> {
 
 /// The header stamp of a stamped message (the header is serialized first, so it decodes alone).
 fn stamp_of(data: &[u8]) -> Result<terrain_bag::Time> {
-    let h: Header = decode(data)?;
-    Ok(terrain_bag::Time { sec: h.stamp.sec, nsec: h.stamp.nsec })
+    Ok(terrain_replay::eval::stamp(&decode::<Header>(data)?))
 }
 
 fn main() -> Result<()> {
@@ -147,8 +146,7 @@ fn main() -> Result<()> {
                 save_colormap(&p, w, h, &depth, 0.0, 15.0)?;
                 written.push(p);
                 if let Some(t) = &truth {
-                    let stamp = terrain_bag::Time { sec: msg.header.stamp.sec, nsec: msg.header.stamp.nsec };
-                    if let Some(f) = t.frame_at(stamp) {
+                    if let Some(f) = t.frame_at(terrain_replay::eval::stamp(&msg.header)) {
                         let td = t.depth_m(f)?;
                         let err: Vec<f32> = depth.iter().zip(&td).map(|(&s, &d)| if d > 0.0 && s.is_finite() { (s - d).abs() / d } else { f32::NAN }).collect();
                         let p = a.out.join(format!("depth_error_{k}.png"));
