@@ -4,6 +4,7 @@
 pub mod camera;
 pub mod cloud;
 pub mod cost;
+pub mod grid;
 pub mod raster;
 
 pub use camera::{PinholeCamera, StereoCamera};

@@ -409,3 +409,36 @@ mod rgb_tests {
         assert!(matches!(rgb_from_image(&yuv), Err(ImageError::Encoding(..))));
     }
 }
+
+/// A cost grid (costmap_2d scale, row-major from the lower-left corner) as a
+/// `nav_msgs/OccupancyGrid` in `header.frame_id` (the odom frame for the rolling map).
+pub fn occupancy_grid_msg(costs: &[i8], g: &terrain_core::grid::GridGeometry, header: crate::msgs::std_msgs::Header) -> crate::msgs::nav_msgs::OccupancyGrid {
+    let mut m = crate::msgs::nav_msgs::OccupancyGrid { header: header.clone(), data: costs.to_vec(), ..Default::default() };
+    m.info.map_load_time = header.stamp;
+    m.info.resolution = g.resolution_m as f32;
+    m.info.width = g.width as u32;
+    m.info.height = g.height as u32;
+    m.info.origin.position.x = g.origin_x_m;
+    m.info.origin.position.y = g.origin_y_m;
+    m.info.origin.orientation.w = 1.0;
+    m
+}
+
+#[cfg(test)]
+mod grid_tests {
+    use super::*;
+    use terrain_core::cost::{LETHAL, UNKNOWN};
+    use terrain_core::grid::GridGeometry;
+
+    #[test]
+    fn occupancy_grid_layout() {
+        let g = GridGeometry { resolution_m: 0.1, width: 3, height: 2, origin_x_m: -0.15, origin_y_m: 2.0 };
+        let costs = [0, 0, LETHAL, UNKNOWN, 0, 0];
+        let m = occupancy_grid_msg(&costs, &g, crate::msgs::std_msgs::Header { frame_id: "odom".into(), ..Default::default() });
+        assert_eq!((m.info.width, m.info.height, m.info.resolution), (3, 2, 0.1));
+        assert_eq!(m.data, costs);
+        // Cell (x = 2, y = 0) holds the obstacle at odom x = origin + 2.5 cells.
+        assert_eq!(g.cell_of(-0.15 + 0.25, 2.05), Some(2));
+        assert_eq!(m.header.frame_id, "odom");
+    }
+}

@@ -12,6 +12,7 @@ mod memory;
 pub mod msgs;
 pub mod params;
 mod rosbus;
+pub mod tf;
 
 pub use bus::{Bus, BusError, Publisher, Subscription};
 pub use memory::MemoryBus;

@@ -14,6 +14,7 @@ rosrust::rosmsg_include!(
     stereo_msgs / DisparityImage,
     geometry_msgs / TransformStamped,
     nav_msgs / Odometry,
+    nav_msgs / OccupancyGrid,
     tf2_msgs / TFMessage,
     pcl_msgs / ModelCoefficients,
     diagnostic_msgs / DiagnosticArray,

@@ -1,0 +1,27 @@
+//! A regular 2D grid's geometry, shared by the map (cells) and its ROS encoding
+//! (`nav_msgs/OccupancyGrid`: origin at the lower-left corner, row-major, x fastest).
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridGeometry {
+    /// Cell size [m/cell].
+    pub resolution_m: f64,
+    pub width: usize,
+    pub height: usize,
+    /// Odom coordinates of the grid's lower-left corner [m] (cell (0, 0)'s corner).
+    pub origin_x_m: f64,
+    pub origin_y_m: f64,
+}
+
+impl GridGeometry {
+    /// Index of the cell containing odom point (x, y), row-major from the lower-left.
+    pub fn cell_of(&self, x: f64, y: f64) -> Option<usize> {
+        let (cx, cy) = (((x - self.origin_x_m) / self.resolution_m).floor(), ((y - self.origin_y_m) / self.resolution_m).floor());
+        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < self.width && (cy as usize) < self.height).then(|| cy as usize * self.width + cx as usize)
+    }
+    /// Odom coordinates of a cell's centre.
+    pub fn centre_of(&self, i: usize) -> (f64, f64) {
+        let (cx, cy) = (i % self.width, i / self.width);
+        (self.origin_x_m + (cx as f64 + 0.5) * self.resolution_m, self.origin_y_m + (cy as f64 + 0.5) * self.resolution_m)
+    }
+}
+

@@ -1,0 +1,194 @@
+//! A small tf buffer for nodes on rosrust (which has no tf library): it keeps a few seconds of
+//! `/tf` history per child frame and answers `target ← source` at a stamp, interpolating
+//! between the two surrounding transforms, through any chain of frames. Bad transforms (NaN,
+//! non-unit quaternions) are refused; lookups that would extrapolate or find no chain are errors
+//! the node reports ("stale or missing tf") instead of guessing.
+
+use crate::msgs::geometry_msgs::TransformStamped;
+use crate::msgs::tf2_msgs::TFMessage;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use std::collections::HashMap;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TfError {
+    #[error("frame {0:?} is unknown to tf")]
+    UnknownFrame(String),
+    #[error("no tf chain connects {0:?} and {1:?}")]
+    NoChain(String, String),
+    #[error("tf {parent} -> {child} has nothing within {tolerance_s} s of t = {stamp:.3} (have {first:.3} .. {last:.3})")]
+    Stale { parent: String, child: String, stamp: f64, first: f64, last: f64, tolerance_s: f64 },
+    #[error("tf {parent} -> {child} is not a valid transform (NaN or zero quaternion)")]
+    Invalid { parent: String, child: String },
+}
+
+#[derive(Clone)]
+struct Sample {
+    stamp: f64,
+    parent_from_child: Isometry3<f64>,
+}
+
+struct Edge {
+    parent: String,
+    history: Vec<Sample>,
+}
+
+pub struct TfBuffer {
+    edges: HashMap<String, Edge>,
+    /// History kept per edge [s].
+    pub keep_s: f64,
+    /// How far outside its history a lookup may reach (static transforms, slight lag) [s].
+    pub tolerance_s: f64,
+}
+
+fn stamp_s(t: &rosrust::Time) -> f64 {
+    t.sec as f64 + t.nsec as f64 * 1e-9
+}
+
+fn iso(t: &TransformStamped) -> Option<Isometry3<f64>> {
+    let (v, q) = (&t.transform.translation, &t.transform.rotation);
+    let q = Quaternion::new(q.w, q.x, q.y, q.z);
+    let ok = [v.x, v.y, v.z].iter().all(|x| x.is_finite()) && q.coords.iter().all(|x| x.is_finite()) && q.norm() > 1e-6;
+    ok.then(|| Isometry3::from_parts(Translation3::new(v.x, v.y, v.z), UnitQuaternion::from_quaternion(q)))
+}
+
+impl Default for TfBuffer {
+    fn default() -> Self {
+        TfBuffer { edges: HashMap::new(), keep_s: 10.0, tolerance_s: 0.2 }
+    }
+}
+
+impl TfBuffer {
+    /// Adds every transform of a `/tf` message; returns the invalid ones (others still added).
+    pub fn insert(&mut self, msg: &TFMessage) -> Vec<TfError> {
+        let mut errors = Vec::new();
+        for t in &msg.transforms {
+            let (parent, child) = (t.header.frame_id.trim_start_matches('/').to_string(), t.child_frame_id.trim_start_matches('/').to_string());
+            let Some(p) = iso(t) else {
+                errors.push(TfError::Invalid { parent, child });
+                continue;
+            };
+            let stamp = stamp_s(&t.header.stamp);
+            let e = self.edges.entry(child).or_insert_with(|| Edge { parent: parent.clone(), history: Vec::new() });
+            e.parent = parent;
+            let at = e.history.partition_point(|s| s.stamp < stamp);
+            e.history.insert(at, Sample { stamp, parent_from_child: p });
+            let newest = e.history.last().map_or(stamp, |s| s.stamp);
+            e.history.retain(|s| s.stamp >= newest - self.keep_s);
+        }
+        errors
+    }
+
+    fn edge_at(&self, child: &str, stamp: f64) -> Result<Isometry3<f64>, TfError> {
+        let e = &self.edges[child];
+        let h = &e.history;
+        let (first, last) = (h[0].stamp, h[h.len() - 1].stamp);
+        let stale = || TfError::Stale { parent: e.parent.clone(), child: child.into(), stamp, first, last, tolerance_s: self.tolerance_s };
+        if stamp < first - self.tolerance_s || stamp > last + self.tolerance_s {
+            return Err(stale());
+        }
+        let i = h.partition_point(|s| s.stamp <= stamp);
+        Ok(match (i.checked_sub(1).map(|j| &h[j]), h.get(i)) {
+            (Some(a), Some(b)) if b.stamp > a.stamp => {
+                let f = (stamp - a.stamp) / (b.stamp - a.stamp);
+                let t = a.parent_from_child.translation.vector.lerp(&b.parent_from_child.translation.vector, f);
+                let r = a.parent_from_child.rotation.slerp(&b.parent_from_child.rotation, f);
+                Isometry3::from_parts(Translation3::from(t), r)
+            }
+            (Some(a), _) => a.parent_from_child,
+            (None, Some(b)) => b.parent_from_child,
+            (None, None) => return Err(stale()),
+        })
+    }
+
+    /// `frame ← root` chain: the frames from `frame` up to its root.
+    fn chain(&self, frame: &str) -> Vec<String> {
+        let mut out = vec![frame.to_string()];
+        while let Some(e) = self.edges.get(out.last().unwrap()) {
+            if out.contains(&e.parent) || out.len() > 64 {
+                break; // a loop in the tree: stop rather than spin
+            }
+            out.push(e.parent.clone());
+        }
+        out
+    }
+
+    fn known(&self, f: &str) -> bool {
+        self.edges.contains_key(f) || self.edges.values().any(|e| e.parent == f)
+    }
+
+    /// `target ← source` at `stamp` [s]: maps coordinates in `source` to `target`.
+    pub fn lookup(&self, target: &str, source: &str, stamp: f64) -> Result<Isometry3<f64>, TfError> {
+        let (target, source) = (target.trim_start_matches('/'), source.trim_start_matches('/'));
+        for f in [target, source] {
+            if !self.known(f) {
+                return Err(TfError::UnknownFrame(f.into()));
+            }
+        }
+        let (up_s, up_t) = (self.chain(source), self.chain(target));
+        let common = up_s.iter().position(|f| up_t.contains(f)).ok_or_else(|| TfError::NoChain(target.into(), source.into()))?;
+        let root = &up_s[common];
+        // root ← frame, composed edge by edge.
+        let to_root = |chain: &[String]| -> Result<Isometry3<f64>, TfError> {
+            let mut acc = Isometry3::identity();
+            for f in chain.iter().take_while(|f| *f != root) {
+                acc = self.edge_at(f, stamp)? * acc;
+            }
+            Ok(acc)
+        };
+        let root_from_source = to_root(&up_s)?;
+        let root_from_target = to_root(&up_t)?;
+        Ok(root_from_target.inverse() * root_from_source)
+    }
+}
+
+/// Yaw [rad] of a transform's x axis in its parent frame (a robot's heading, for drive commands).
+pub fn heading(iso: &Isometry3<f64>) -> f64 {
+    let x = iso.rotation * Vector3::x();
+    x.y.atan2(x.x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msgs::geometry_msgs::{Quaternion as Q, Transform, Vector3 as V};
+    use crate::msgs::std_msgs::Header;
+
+    fn tf(parent: &str, child: &str, t: f64, xyz: [f64; 3], yaw: f64) -> TransformStamped {
+        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+        TransformStamped {
+            header: Header { frame_id: parent.into(), stamp: rosrust::Time { sec: t.floor() as u32, nsec: ((t - t.floor()) * 1e9) as u32 }, ..Default::default() },
+            child_frame_id: child.into(),
+            transform: Transform { translation: V { x: xyz[0], y: xyz[1], z: xyz[2] }, rotation: Q { x: q.i, y: q.j, z: q.k, w: q.w } },
+        }
+    }
+
+    #[test]
+    fn chains_and_interpolates() {
+        let mut b = TfBuffer::default();
+        b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.0, [0.0, 0.0, 0.0], 0.0), tf("base_link", "camera", 10.0, [0.1, 0.0, 1.0], 0.0)] });
+        b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 11.0, [1.0, 0.0, 0.0], std::f64::consts::FRAC_PI_2), tf("base_link", "camera", 11.0, [0.1, 0.0, 1.0], 0.0)] });
+        let odom_from_cam = b.lookup("odom", "camera", 10.5).unwrap();
+        let p = odom_from_cam * nalgebra::Point3::origin();
+        // Base halfway (0.5, 0) and turned 45°: the camera 0.1 ahead of it.
+        assert!((p.x - (0.5 + 0.1 * std::f64::consts::FRAC_1_SQRT_2)).abs() < 1e-9 && (p.z - 1.0).abs() < 1e-9, "{p}");
+        assert!((heading(&odom_from_cam) - std::f64::consts::FRAC_PI_4).abs() < 1e-9);
+        // And the inverse direction.
+        let cam_from_odom = b.lookup("camera", "odom", 10.5).unwrap();
+        assert!((cam_from_odom * odom_from_cam).translation.vector.norm() < 1e-9);
+    }
+
+    #[test]
+    fn unknown_stale_and_invalid() {
+        let mut b = TfBuffer::default();
+        b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.0, [0.0; 3], 0.0)] });
+        assert_eq!(b.lookup("odom", "camera", 10.0).unwrap_err(), TfError::UnknownFrame("camera".into()));
+        assert!(matches!(b.lookup("odom", "base_link", 12.0).unwrap_err(), TfError::Stale { .. }));
+        assert!(b.lookup("odom", "base_link", 10.1).is_ok(), "within tolerance");
+        b.insert(&TFMessage { transforms: vec![tf("map", "other", 10.0, [0.0; 3], 0.0)] });
+        assert_eq!(b.lookup("odom", "other", 10.0).unwrap_err(), TfError::NoChain("odom".into(), "other".into()));
+        let mut bad = tf("odom", "base_link", 10.5, [f64::NAN, 0.0, 0.0], 0.0);
+        bad.transform.rotation.w = 0.0;
+        let errs = b.insert(&TFMessage { transforms: vec![bad] });
+        assert_eq!(errs, vec![TfError::Invalid { parent: "odom".into(), child: "base_link".into() }]);
+    }
+}
