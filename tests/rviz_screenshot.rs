@@ -1,0 +1,61 @@
+//! `rviz/terrain_nav.rviz` opens under Xvfb on a real graph replaying the sample bag, and its 3D
+//! view shows the stereo height labels (green traversable, red obstacle). The screenshot is kept
+//! as a test artefact: `target/tmp/rviz_replay.png`.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use terrain_replay::{sample, RosGraph};
+
+/// Xvfb on a display number it picks itself (`-displayfd`), killed when dropped.
+struct Xvfb(std::process::Child, String);
+
+impl Xvfb {
+    fn start() -> Xvfb {
+        let mut child = Command::new("Xvfb")
+            .args(["-displayfd", "1", "-screen", "0", "1400x900x24", "-nolisten", "tcp"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb (scripts/setup.sh installs xvfb)");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        Xvfb(child, format!(":{}", line.trim()))
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn rviz_shows_the_height_labels() {
+    let (bag, _) = sample::ensure_sample(|_, _| {}).unwrap();
+    let x = Xvfb::start();
+    let work = std::env::temp_dir().join(format!("terrain_nav_rviz_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let mut g = RosGraph::start(&work).unwrap();
+    std::env::set_var("DISPLAY", &x.1); // inherited by roslaunch's rviz
+    g.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "true")]).unwrap();
+    g.wait_for_subscriber("/stereo_ground/labelled_cloud", "/rviz", Duration::from_secs(60)).unwrap();
+    g.spawn("play", "rosbag", &["play", "--clock", "--quiet", bag.to_str().unwrap()]).unwrap();
+    std::thread::sleep(Duration::from_secs(12));
+    let shot = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rviz_replay.png");
+    let ok = Command::new("import").args(["-display", &x.1, "-window", "root", shot.to_str().unwrap()]).status().unwrap();
+    assert!(ok.success(), "screenshot failed");
+    drop(g);
+    let img = image::open(&shot).unwrap().to_rgb8();
+    // The labelled cloud's colours (rviz's Intensity transformer from (0,200,0) to (230,0,0)).
+    let (mut green, mut red) = (0, 0);
+    for p in img.pixels() {
+        let [r, gr, b] = p.0;
+        green += (gr > 150 && r < 80 && b < 80) as usize;
+        red += (r > 170 && gr < 80 && b < 80) as usize;
+    }
+    eprintln!("rviz screenshot {}: {green} green and {red} red pixels", shot.display());
+    assert!(green > 20_000 && red > 2_000, "{green} green, {red} red pixels in {}", shot.display());
+    std::fs::remove_dir_all(&work).ok();
+}
