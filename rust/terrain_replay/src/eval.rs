@@ -131,20 +131,7 @@ pub fn ground_error(recorded: &Path, plane_topic: &str, labelled_topic: &str, tr
             let msg: PointCloud2 = decode(&m.data)?;
             let Some(frame) = truth.frame_at(stamp(&msg.header)) else { continue };
             let (class, theight) = (truth.class(frame)?, truth.height_m(frame)?);
-            let label_at = msg.fields.iter().find(|f| f.name == "label").map(|f| f.offset as usize).context("no label field")?;
-            let step = msg.point_step as usize;
-            for p in msg.data.chunks_exact(step) {
-                let xyz: Vec<f32> = (0..3).map(|k| f32::from_le_bytes(p[4 * k..4 * k + 4].try_into().unwrap())).collect();
-                if xyz[2] <= 0.0 || xyz[2] > max_range_m {
-                    continue;
-                }
-                let u = (fx * xyz[0] as f64 / xyz[2] as f64 + cx).round();
-                let v = (fy * xyz[1] as f64 / xyz[2] as f64 + cy).round();
-                if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
-                    continue;
-                }
-                let k = v as usize * w + u as usize;
-                let obstacle = p[label_at] == terrain_ros::convert::LABEL_OBSTACLE;
+            for (k, obstacle) in crate::snapshots::labelled_pixels(&msg, (fx, fy, cx, cy), w, h, max_range_m as f64)? {
                 if theight[k] > obstacle_truth_m {
                     obst += 1;
                     obst_hit += obstacle as u64;

@@ -34,10 +34,10 @@ pub fn save_colormap(path: &Path, w: u32, h: u32, values: &[f32], lo: f32, hi: f
     Ok(())
 }
 
-/// The paper's stereo labelling view (its Fig. 2, left): the rectified left image tinted green
-/// where stereo found traversable ground and red where it found obstacles, from a labelled
-/// cloud projected through the camera's intrinsics (fx, fy, cx, cy).
-pub fn label_overlay(image: &RgbImage, labelled: &PointCloud2, intrinsics: (f64, f64, f64, f64)) -> Result<RgbImage> {
+/// The labelled cloud's points (x y z label, as `stereo_ground` publishes) projected into a
+/// `width` × `height` image through intrinsics (fx, fy, cx, cy): (pixel index, is obstacle) for
+/// each point in front of the camera, within `max_range_m` of depth and inside the image.
+pub fn labelled_pixels(labelled: &PointCloud2, intrinsics: (f64, f64, f64, f64), width: usize, height: usize, max_range_m: f64) -> Result<Vec<(usize, bool)>> {
     let (fx, fy, cx, cy) = intrinsics;
     let label_at = labelled.fields.iter().find(|f| f.name == "label").map(|f| f.offset as usize);
     let Some(label_at) = label_at else { bail!("cloud has no label field") };
@@ -45,17 +45,29 @@ pub fn label_overlay(image: &RgbImage, labelled: &PointCloud2, intrinsics: (f64,
     if step < 12 || label_at >= step {
         bail!("labelled cloud point_step {step} too small");
     }
-    let mut tint = vec![None; (image.width() * image.height()) as usize];
+    let mut out = Vec::new();
     for p in labelled.data.chunks_exact(step) {
         let f = |k: usize| f32::from_le_bytes(p[4 * k..4 * k + 4].try_into().unwrap()) as f64;
         let (x, y, z) = (f(0), f(1), f(2));
-        if z <= 0.0 {
+        if z <= 0.0 || z > max_range_m {
             continue;
         }
         let (u, v) = ((fx * x / z + cx).round(), (fy * y / z + cy).round());
-        if u >= 0.0 && v >= 0.0 && (u as u32) < image.width() && (v as u32) < image.height() {
-            tint[(v as u32 * image.width() + u as u32) as usize] = Some(p[label_at] == terrain_ros::convert::LABEL_OBSTACLE);
+        if u >= 0.0 && v >= 0.0 && (u as usize) < width && (v as usize) < height {
+            out.push((v as usize * width + u as usize, p[label_at] == terrain_ros::convert::LABEL_OBSTACLE));
         }
+    }
+    Ok(out)
+}
+
+/// The paper's stereo labelling view (its Fig. 2, left): the rectified left image tinted green
+/// where stereo found traversable ground and red where it found obstacles, from a labelled
+/// cloud projected through the camera's intrinsics (fx, fy, cx, cy).
+pub fn label_overlay(image: &RgbImage, labelled: &PointCloud2, intrinsics: (f64, f64, f64, f64)) -> Result<RgbImage> {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let mut tint = vec![None; w * h];
+    for (k, obstacle) in labelled_pixels(labelled, intrinsics, w, h, f64::INFINITY)? {
+        tint[k] = Some(obstacle);
     }
     let mut out = image.clone();
     for (i, px) in out.pixels_mut().enumerate() {
