@@ -12,3 +12,7 @@ pub const INSCRIBED: i8 = 99;
 pub const LETHAL: i8 = 100;
 /// Nothing is known about the cell.
 pub const UNKNOWN: i8 = -1;
+
+/// In a per-pixel cost image (`mono8`, the classifier's `~cost`), a pixel with no cost: the
+/// classifier abstained. Other pixels hold 0..=100 on the scale above.
+pub const NO_COST_PIXEL: u8 = 255;

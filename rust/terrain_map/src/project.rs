@@ -26,31 +26,59 @@ pub struct Placement<'a> {
     pub depth_m: Option<&'a [f32]>,
 }
 
-/// Adds every `step`-th pixel's vote at the odom cell it lands in, out to `max_range_m`.
-/// `vote(u, v)` gives the classifier's vote for a pixel, `None` to skip it.
+/// Adds the classifier's votes, `vote(u, v)` giving a pixel's (`None` to skip it), out to
+/// `max_range_m` from the camera, in two passes:
+/// 1. every `step`-th pixel that stereo has a depth for, at its stereo point;
+/// 2. every map cell whose ground-plane point the camera sees, through the pixel it projects
+///    to — unless stereo saw something nearer along that pixel (a raised surface, placed by
+///    pass 1). Going from cells to pixels leaves no gaps far away, where one pixel row covers
+///    many cells of ground.
 pub fn add_classifier_votes(grid: &mut RollingGrid, odom_from_camera: &Isometry3<f64>, place: &Placement, step: usize, max_range_m: f64, mut vote: impl FnMut(usize, usize) -> Option<ClassifierVote>) {
     let camera = place.camera;
-    for v in (0..camera.height as usize).step_by(step) {
-        for u in (0..camera.width as usize).step_by(step) {
-            let ray = camera.ray(u as f64, v as f64);
-            let stereo = place.depth_m.map(|d| d[v * camera.width as usize + u]).filter(|z| z.is_finite() && *z > 0.0);
-            let p = match stereo {
-                Some(z) => ray * z as f64,
-                None => {
-                    let denom = place.ground_normal.dot(&ray);
-                    if denom >= -1e-6 {
-                        continue; // at or above the horizon
-                    }
-                    ray * (-place.ground_d / denom)
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let depth_at = |u: usize, v: usize| place.depth_m.map(|d| d[v * w + u]).filter(|z| z.is_finite() && *z > 0.0);
+    for v in (0..h).step_by(step.max(1)) {
+        for u in (0..w).step_by(step.max(1)) {
+            let Some(z) = depth_at(u, v) else { continue };
+            let p = camera.ray(u as f64, v as f64) * z as f64;
+            if p.norm() <= max_range_m {
+                if let Some(vt) = vote(u, v) {
+                    let o = odom_from_camera * Point3::from(p);
+                    grid.add_vote(o.x, o.y, vt);
                 }
-            };
-            if p.norm() > max_range_m {
-                continue;
             }
-            if let Some(vt) = vote(u, v) {
-                let w = odom_from_camera * Point3::from(p);
-                grid.add_vote(w.x, w.y, vt);
-            }
+        }
+    }
+    // The ground plane in odom: n·p + d = 0.
+    let n = odom_from_camera.rotation * place.ground_normal;
+    let d = place.ground_d - n.dot(&odom_from_camera.translation.vector);
+    if n.z.abs() < 1e-3 {
+        return; // a vertical "ground": nothing to put on the map
+    }
+    let camera_from_odom = odom_from_camera.inverse();
+    let g = grid.geometry;
+    let (cx, cy) = (odom_from_camera.translation.x, odom_from_camera.translation.y);
+    for i in 0..g.width * g.height {
+        let (x, y) = g.centre_of(i);
+        if (x - cx).hypot(y - cy) > max_range_m {
+            continue;
+        }
+        let z = -(d + n.x * x + n.y * y) / n.z;
+        let p = camera_from_odom * Point3::new(x, y, z);
+        if p.coords.norm() > max_range_m {
+            continue;
+        }
+        let Some((u, v)) = camera.project(&p) else { continue };
+        let (u, v) = (u.round(), v.round());
+        if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
+            continue;
+        }
+        let (u, v) = (u as usize, v as usize);
+        if depth_at(u, v).is_some_and(|s| (s as f64) < 0.95 * p.z) {
+            continue; // something stands in front of this ground
+        }
+        if let Some(vt) = vote(u, v) {
+            grid.add_vote(x, y, vt);
         }
     }
 }

@@ -6,3 +6,4 @@ pub mod run;
 pub mod stereo_ground;
 pub mod stereo_monitor;
 pub mod terrain_classifier;
+pub mod terrain_costmap;

@@ -10,7 +10,8 @@ use crate::report::{kv, Reporter};
 use std::time::Instant;
 use terrain_features::backbone::{self, Backbone};
 use terrain_features::weights::sha256_hex;
-use terrain_learn::classify::{classify, overlay, Abstain};
+use terrain_core::cost::NO_COST_PIXEL;
+use terrain_learn::classify::{classify, overlay, Abstain, UNKNOWN as UNKNOWN_ID};
 use terrain_learn::model::Model;
 use terrain_ros::bus::Level;
 use terrain_ros::convert::{image_msg, rgb_from_image};
@@ -30,6 +31,9 @@ pub const TOPIC_MODEL: &str = "~model";
 pub const TOPIC_MODEL_INFO: &str = "~model_info";
 /// mono8 class id per pixel (0 = unknown).
 pub const TOPIC_LABELS: &str = "~labels";
+/// mono8: per-pixel traversal cost 0..=100 (costmap_2d scale, from the class costs), or
+/// [`terrain_core::cost::NO_COST_PIXEL`] where the model abstains: what the cost map fuses.
+pub const TOPIC_COST: &str = "~cost";
 /// rgb8: the input tinted green (free), red (costly), grey (unknown).
 pub const TOPIC_OVERLAY: &str = "~overlay";
 /// 32FC1: probability of the chosen class; novelty (1 = as far from the strokes as they are from each other).
@@ -67,6 +71,7 @@ struct Classifier {
     backbone: Box<dyn Backbone>,
     running: Option<Running>,
     labels: Box<dyn Publisher<Image>>,
+    cost: Box<dyn Publisher<Image>>,
     overlay: Box<dyn Publisher<Image>>,
     confidence: Box<dyn Publisher<Image>>,
     novelty: Box<dyn Publisher<Image>>,
@@ -127,8 +132,11 @@ impl Classifier {
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         let tinted = overlay(&rgb, &labels, &running.model);
         let hd = msg.header.clone();
-        let unknown = labels.label.iter().filter(|&&l| l == 0).count();
+        let unknown = labels.label.iter().filter(|&&l| l == UNKNOWN_ID).count();
+        let class_cost: Vec<u8> = (0..=255u8).map(|id| running.model.class(id).map_or(NO_COST_PIXEL, |c| c.cost.min(100))).collect();
+        let cost = labels.label.iter().map(|&id| if id == UNKNOWN_ID { NO_COST_PIXEL } else { class_cost[id as usize] }).collect();
         let results = [
+            self.cost.publish(image_msg(hd.clone(), w, h, "mono8", cost)),
             self.labels.publish(image_msg(hd.clone(), w, h, "mono8", labels.label)),
             self.overlay.publish(image_msg(hd.clone(), w, h, "rgb8", tinted)),
             self.confidence.publish(image_msg(hd.clone(), w, h, "32FC1", floats(&labels.confidence))),
@@ -161,6 +169,7 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
         backbone,
         running: None,
         labels: bus.publisher(TOPIC_LABELS, 1, false)?,
+        cost: bus.publisher(TOPIC_COST, 1, false)?,
         overlay: bus.publisher(TOPIC_OVERLAY, 1, false)?,
         confidence: bus.publisher(TOPIC_CONFIDENCE, 1, false)?,
         novelty: bus.publisher(TOPIC_NOVELTY, 1, false)?,
@@ -256,6 +265,8 @@ mod tests {
         let left = labels[0].data[32 * 96 + 10];
         let right = labels[0].data[32 * 96 + 85];
         assert_eq!((left, right), (1, 2), "grass half drivable, grey half obstacle");
+        let cost = &bus.published::<Image>(TOPIC_COST)[0];
+        assert_eq!((cost.encoding.as_str(), cost.data[32 * 96 + 10], cost.data[32 * 96 + 85]), ("mono8", 0, 100), "the classes' costs");
         assert_eq!(bus.published::<Image>(TOPIC_OVERLAY)[0].data.len(), 96 * 64 * 3);
         assert_eq!(bus.published::<Image>(TOPIC_NOVELTY)[0].data.len(), 96 * 64 * 4);
 

@@ -36,4 +36,6 @@ pub trait Bus: Clone + Send + 'static {
     fn subscribe<T: Message>(&self, topic: &str, queue: usize, callback: impl FnMut(T) + Send + 'static) -> Result<Subscription, BusError>;
     /// Logs through the node's logger (rosout on ROS), so tests can assert on what a user sees.
     fn log(&self, level: Level, text: &str);
+    /// The node's clock: ROS time (sim time from `/clock` under `use_sim_time`).
+    fn now(&self) -> rosrust::Time;
 }

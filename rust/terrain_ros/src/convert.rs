@@ -202,6 +202,38 @@ pub fn labelled_cloud_msg(cloud: &PointCloud, heights: &[f32], labels: &[u8], he
     }
 }
 
+/// The finite points of a labelled cloud with their heights above the ground [m] (the inverse
+/// of [`labelled_cloud_msg`]; any cloud with x, y, z and a float `height` field will do).
+pub fn labelled_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<f32>), ConvertError> {
+    let mut cloud = cloud_from_msg(msg)?;
+    let fh = find(&msg.fields, "height", msg.point_step)?;
+    let [fx, fy, fz] = [find(&msg.fields, "x", msg.point_step)?, find(&msg.fields, "y", msg.point_step)?, find(&msg.fields, "z", msg.point_step)?];
+    // Walk the points again, keeping the same finite ones `cloud_from_msg` kept.
+    let mut heights = Vec::with_capacity(cloud.points.len());
+    let mut keep = Vec::with_capacity(cloud.points.len());
+    let step = msg.point_step as usize;
+    for row in 0..msg.height as usize {
+        for col in 0..msg.width as usize {
+            let at = row * msg.row_step as usize + col * step;
+            let p = &msg.data[at..at + step];
+            let big = msg.is_bigendian;
+            if [fx, fy, fz].iter().all(|&f| read(p, f, big).is_finite()) {
+                let h = read(p, fh, big);
+                keep.push(h.is_finite());
+                heights.push(h);
+            }
+        }
+    }
+    let mut k = keep.iter();
+    cloud.points.retain(|_| *k.next().unwrap());
+    if let Some(px) = cloud.pixel.as_mut() {
+        let mut k = keep.iter();
+        px.retain(|_| *k.next().unwrap());
+    }
+    heights.retain(|h| h.is_finite());
+    Ok((cloud, heights))
+}
+
 #[cfg(test)]
 mod labelled_tests {
     use super::*;
@@ -215,6 +247,11 @@ mod labelled_tests {
         assert_eq!(back.points, cloud.points);
         assert_eq!(f32::from_le_bytes(msg.data[32..36].try_into().unwrap()), 0.4);
         assert_eq!(msg.data[36], LABEL_OBSTACLE);
+        let (c, h) = labelled_from_msg(&msg).unwrap();
+        assert_eq!((c.points, h), (cloud.points.clone(), vec![0.01, 0.4]));
+        // A plain stereo cloud has no heights: an error, not zeros.
+        let plain = PointCloud2 { fields: msg.fields[..3].to_vec(), ..msg };
+        assert_eq!(labelled_from_msg(&plain).unwrap_err(), ConvertError::MissingField("height"));
     }
 }
 
@@ -238,6 +275,30 @@ pub fn camera_from_info(info: &crate::msgs::sensor_msgs::CameraInfo) -> Result<t
         return Err(ImageError::BadInfo(fx, fy));
     }
     Ok(terrain_core::PinholeCamera { width: info.width, height: info.height, fx, fy, cx: info.P[2], cy: info.P[6] })
+}
+
+/// A `32FC1` image's values, row-major without padding (confidence, novelty, depth [m]).
+pub fn f32_image(img: &crate::msgs::sensor_msgs::Image) -> Result<Vec<f32>, ImageError> {
+    if img.encoding != "32FC1" {
+        return Err(ImageError::Encoding(img.encoding.clone(), "32FC1"));
+    }
+    let be = img.is_bigendian != 0;
+    pixel_f32(img, 4, |b| {
+        let a: [u8; 4] = b.try_into().unwrap();
+        if be { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) }
+    })
+}
+
+/// A `mono8` image's bytes, row-major without padding (class ids, costs).
+pub fn mono8_image(img: &crate::msgs::sensor_msgs::Image) -> Result<Vec<u8>, ImageError> {
+    if img.encoding != "mono8" {
+        return Err(ImageError::Encoding(img.encoding.clone(), "mono8"));
+    }
+    let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
+    if step < w || step.checked_mul(h).is_none_or(|n| n > img.data.len()) {
+        return Err(ImageError::Size { width: img.width, height: img.height, step: img.step, len: img.data.len() });
+    }
+    Ok((0..h).flat_map(|v| img.data[v * step..v * step + w].iter().copied()).collect())
 }
 
 fn pixel_f32(img: &crate::msgs::sensor_msgs::Image, bytes_per: usize, decode: impl Fn(&[u8]) -> f32) -> Result<Vec<f32>, ImageError> {
@@ -407,6 +468,19 @@ mod rgb_tests {
         assert!(matches!(rgb_from_image(&bad), Err(ImageError::Size { .. })));
         let yuv = Image { width: 2, height: 1, encoding: "yuv422".into(), step: 4, data: vec![0; 4], ..Default::default() };
         assert!(matches!(rgb_from_image(&yuv), Err(ImageError::Encoding(..))));
+    }
+
+    #[test]
+    fn scalar_images() {
+        let data: Vec<u8> = [0.25f32, -1.0].iter().flat_map(|v| v.to_le_bytes()).chain([9, 9]).collect();
+        let img = Image { width: 2, height: 1, encoding: "32FC1".into(), step: 10, data, ..Default::default() };
+        assert_eq!(f32_image(&img).unwrap(), vec![0.25, -1.0]);
+        assert!(matches!(mono8_image(&img), Err(ImageError::Encoding(..))));
+        let short = Image { data: vec![0; 4], ..img.clone() };
+        assert!(matches!(f32_image(&short), Err(ImageError::Size { .. })));
+        let m = Image { width: 2, height: 2, encoding: "mono8".into(), step: 3, data: vec![1, 2, 0, 3, 4, 0], ..Default::default() };
+        assert_eq!(mono8_image(&m).unwrap(), vec![1, 2, 3, 4]);
+        assert!(matches!(mono8_image(&Image { step: 1, ..m }), Err(ImageError::Size { .. })));
     }
 }
 

@@ -18,6 +18,7 @@ struct Inner {
     published: HashMap<String, Vec<Payload>>,
     latched: HashMap<String, Payload>,
     logs: Vec<(Level, String)>,
+    now: rosrust::Time,
 }
 
 #[derive(Clone, Default)]
@@ -84,6 +85,11 @@ impl MemoryBus {
             .unwrap_or_default()
     }
 
+    /// Sets the clock nodes read with [`Bus::now`] (starts at 0, like sim time before `/clock`).
+    pub fn set_now(&self, seconds: f64) {
+        self.0.lock().unwrap().now = rosrust::Time::from_nanos((seconds * 1e9).round() as i64);
+    }
+
     pub fn logs(&self) -> Vec<(Level, String)> {
         self.0.lock().unwrap().logs.clone()
     }
@@ -110,6 +116,10 @@ impl Bus for MemoryBus {
 
     fn log(&self, level: Level, text: &str) {
         self.0.lock().unwrap().logs.push((level, text.to_string()));
+    }
+
+    fn now(&self) -> rosrust::Time {
+        self.0.lock().unwrap().now
     }
 }
 

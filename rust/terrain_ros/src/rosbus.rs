@@ -37,6 +37,10 @@ impl Bus for RosBus {
         Ok(Subscription(Box::new(sub)))
     }
 
+    fn now(&self) -> rosrust::Time {
+        rosrust::now()
+    }
+
     fn log(&self, level: Level, text: &str) {
         match level {
             Level::Info => {

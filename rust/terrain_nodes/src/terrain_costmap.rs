@@ -1,0 +1,561 @@
+//! Cost map fusion (§2, §5.2): stereo heights from the labelled cloud and the classifier's
+//! per-pixel costs, placed in a rolling odom grid through tf and the camera model, fused by the
+//! paper's rule, inflated by the robot's half-width and published as a costmap_2d-style
+//! `nav_msgs/OccupancyGrid` after every stereo frame.
+//!
+//! Classifier frames are matched to stereo by stamp: the cost, confidence and novelty images of
+//! one frame are fused together, each pixel placed at its stereo point where stereo saw it and
+//! on the ground plane of that frame otherwise. Missing pieces (no camera_info, no plane, no tf
+//! at the stamp) are reported and the frame skipped; bad messages are errors; the node goes on.
+
+use crate::report::{kv, Reporter};
+use nalgebra::{Point3, Vector3};
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+use terrain_core::cost::{LETHAL, NO_COST_PIXEL, UNKNOWN};
+use terrain_core::PinholeCamera;
+use terrain_map::fusion::{ClassifierVote, FusionParams};
+use terrain_map::grid::RollingGrid;
+use terrain_map::inflate::{inflate, InflationParams};
+use terrain_map::project::{add_classifier_votes, add_stereo_points, Placement};
+use terrain_ros::bus::Level;
+use terrain_ros::convert::{camera_from_info, f32_image, labelled_from_msg, mono8_image, occupancy_grid_msg};
+use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
+use terrain_ros::msgs::nav_msgs::OccupancyGrid;
+use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
+use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
+use terrain_ros::msgs::std_msgs::Header;
+use terrain_ros::msgs::tf2_msgs::TFMessage;
+use terrain_ros::params::Params;
+use terrain_ros::tf::TfBuffer;
+use terrain_ros::{Bus, BusError, Publisher, Subscription};
+
+pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
+
+/// Inputs (remap to the stereo ground node's and the classifier's topics).
+pub const TOPIC_LABELLED: &str = "labelled_cloud";
+pub const TOPIC_PLANE: &str = "ground_plane";
+pub const TOPIC_COST: &str = "cost";
+pub const TOPIC_CONFIDENCE: &str = "confidence";
+pub const TOPIC_NOVELTY: &str = "novelty";
+/// The left camera's info: the model the classifier's pixels are projected through.
+pub const TOPIC_CAMERA_INFO: &str = "camera_info";
+pub const TOPIC_TF: &str = "/tf";
+pub const TOPIC_TF_STATIC: &str = "/tf_static";
+/// The fused, inflated cost map (what the planner and `move_base` consume).
+pub const TOPIC_COSTMAP: &str = "~costmap";
+/// The stereo-only map (§2's rule: obstacle above the stereo-only height), not inflated: the
+/// baseline the paper compares against.
+pub const TOPIC_STEREO_ONLY: &str = "~stereo_only";
+
+/// Stereo frames kept to give late classifier frames their stereo depth.
+const RECENT_CLOUDS: usize = 6;
+/// Ground planes kept; a classifier frame uses its own frame's, else the latest before it.
+const RECENT_PLANES: usize = 50;
+/// A plane older than this is not used for a classifier frame [s].
+const PLANE_MAX_AGE_S: f64 = 1.0;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CostmapParams {
+    pub odom_frame: String,
+    pub base_frame: String,
+    pub size_m: f64,
+    pub resolution_m: f64,
+    pub fusion: FusionParams,
+    pub inflation: InflationParams,
+    pub max_stereo_range_m: f64,
+    pub max_vote_range_m: f64,
+    pub vote_step_px: usize,
+    pub tf_tolerance_s: f64,
+}
+
+impl CostmapParams {
+    pub fn read(p: &mut Params) -> Self {
+        let size_m = p.f64("size_m", 15.0, "side of the square rolling map around the robot (paper: ~15 m) [m]", (1.0, 200.0));
+        let resolution_m = p.f64("resolution_m", 0.05, "map cell size [m/cell]", (0.01, 1.0));
+        let d = FusionParams::default();
+        let fusion = FusionParams {
+            stereo_obstacle_height_m: p.f64("stereo_obstacle_height_m", d.stereo_obstacle_height_m as f64, "stereo-only obstacle height, for the stereo-only map and where the classifier is silent (paper §2: 4 cm) [m]", (0.005, 2.0)) as f32,
+            override_height_m: p.f64("override_height_m", d.override_height_m as f64, "stereo above this is lethal whatever the classifier says (paper §5.2: 15 cm) [m]", (0.01, 5.0)) as f32,
+            min_confidence: p.f64("min_confidence", d.min_confidence as f64, "classifier pixels less confident than this are not used [0..1]", (0.0, 1.0)) as f32,
+            max_novelty: p.f64("max_novelty", d.max_novelty as f64, "classifier pixels more novel than this are not used (1 = typical distance between labelled pixels)", (0.0, 1e9)) as f32,
+        };
+        let i = InflationParams::default();
+        let inflation = InflationParams {
+            inscribed_radius_m: p.f64("robot_half_width_m", i.inscribed_radius_m, "the robot's half-width: cells this close to an obstacle are inscribed (paper §5.2.1: 15 cm) [m]", (0.0, 5.0)),
+            inflation_radius_m: p.f64("inflation_radius_m", i.inflation_radius_m, "cost decays out to this distance from obstacles [m]", (0.0, 10.0)),
+            cost_scaling: p.f64("cost_scaling_factor", i.cost_scaling, "exponential decay rate of inflated cost, as costmap_2d [1/m]", (0.0, 100.0)),
+        };
+        CostmapParams {
+            odom_frame: p.string("odom_frame", "odom", "the map's fixed frame"),
+            base_frame: p.string("base_frame", "base_link", "the robot's frame: the map rolls with it"),
+            size_m,
+            resolution_m,
+            fusion,
+            inflation,
+            max_stereo_range_m: p.f64("max_stereo_range_m", 8.0, "stereo points farther than this are not mapped: height error grows with range squared [m]", (0.5, 100.0)),
+            max_vote_range_m: p.f64("max_classifier_range_m", 12.0, "classifier pixels landing farther than this are not mapped [m]", (0.5, 100.0)),
+            vote_step_px: p.i64("classifier_step_px", 2, "every n-th pixel of the classifier's images is placed on the map", (1, 64)) as usize,
+            tf_tolerance_s: p.f64("tf_tolerance_s", 0.2, "tf may be this far from a message's stamp before it counts as stale [s]", (0.0, 10.0)),
+        }
+    }
+}
+
+/// The classifier's images of one stamp, as they arrive.
+struct ClassifierFrame {
+    stamp: rosrust::Time,
+    frame_id: String,
+    size: (u32, u32),
+    cost: Option<Vec<u8>>,
+    confidence: Option<Vec<f32>>,
+    novelty: Option<Vec<f32>>,
+}
+
+enum Part {
+    Cost(Vec<u8>),
+    Confidence(Vec<f32>),
+    Novelty(Vec<f32>),
+}
+
+struct Plane {
+    stamp: rosrust::Time,
+    normal: Vector3<f64>,
+    d: f64,
+}
+
+struct CostmapNode {
+    params: CostmapParams,
+    tf: TfBuffer,
+    grid: Option<RollingGrid>,
+    camera: Option<PinholeCamera>,
+    planes: VecDeque<Plane>,
+    clouds: VecDeque<(rosrust::Time, Vec<[f32; 3]>)>,
+    classifier: VecDeque<ClassifierFrame>,
+    costmap: Box<dyn Publisher<OccupancyGrid>>,
+    stereo_only: Box<dyn Publisher<OccupancyGrid>>,
+    reporter: Reporter,
+    /// Classifier frames fused since the last map.
+    fused_frames: usize,
+}
+
+fn percent(n: usize, of: usize) -> f64 {
+    100.0 * n as f64 / of.max(1) as f64
+}
+
+impl CostmapNode {
+    fn error<B: Bus>(&mut self, bus: &B, header: &Header, level: i8, what: &str) {
+        bus.log(if level == DiagnosticStatus::ERROR { Level::Error } else { Level::Warn }, what);
+        self.reporter.report(bus, header.stamp, &header.frame_id, level, what, vec![]);
+    }
+
+    fn on_tf<B: Bus>(&mut self, bus: &B, msg: TFMessage) {
+        for e in self.tf.insert(&msg) {
+            bus.log(Level::Error, &format!("ignoring {e}"));
+        }
+    }
+
+    fn on_camera_info<B: Bus>(&mut self, bus: &B, msg: CameraInfo) {
+        match camera_from_info(&msg) {
+            Ok(c) => self.camera = Some(c),
+            Err(e) => {
+                self.camera = None;
+                self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("bad camera_info: {e}"));
+            }
+        }
+    }
+
+    fn on_plane<B: Bus>(&mut self, bus: &B, msg: ModelCoefficients) {
+        let v = &msg.values;
+        let ok = v.len() == 4 && v.iter().all(|x| x.is_finite()) && ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() - 1.0).abs() < 1e-3;
+        if !ok {
+            self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("bad ground plane {v:?}: expected a unit normal and an offset"));
+            return;
+        }
+        self.planes.push_back(Plane { stamp: msg.header.stamp, normal: Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64), d: v[3] as f64 });
+        while self.planes.len() > RECENT_PLANES {
+            self.planes.pop_front();
+        }
+    }
+
+    /// The grid, centred on the robot at `stamp` (created on first use).
+    fn grid_at(&mut self, stamp: f64) -> Result<&mut RollingGrid, String> {
+        let odom_from_base = self.tf.lookup(&self.params.odom_frame, &self.params.base_frame, stamp).map_err(|e| format!("stale or missing tf: {e}"))?;
+        let (x, y) = (odom_from_base.translation.x, odom_from_base.translation.y);
+        let p = &self.params;
+        let grid = self.grid.get_or_insert_with(|| RollingGrid::new(p.size_m, p.resolution_m, x, y));
+        grid.recenter(x, y);
+        Ok(grid)
+    }
+
+    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
+        let t0 = Instant::now();
+        let (cloud, heights) = match labelled_from_msg(&msg) {
+            Ok(x) => x,
+            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}")),
+        };
+        let stamp = msg.header.stamp.seconds();
+        let odom_from_cam = match self.tf.lookup(&self.params.odom_frame, &msg.header.frame_id, stamp) {
+            Ok(t) => t,
+            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("stale or missing tf, cloud not mapped: {e}")),
+        };
+        let r2 = (self.params.max_stereo_range_m * self.params.max_stereo_range_m) as f32;
+        let (pts, hs): (Vec<[f32; 3]>, Vec<f32>) = cloud.points.iter().zip(&heights).filter(|(p, _)| p.coords.norm_squared() <= r2).map(|(p, &h)| ([p.x, p.y, p.z], h)).unzip();
+        let grid = match self.grid_at(stamp) {
+            Ok(g) => g,
+            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("{e}; cloud not mapped")),
+        };
+        add_stereo_points(grid, &odom_from_cam, &pts, &hs);
+        self.clouds.push_back((msg.header.stamp, cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect()));
+        while self.clouds.len() > RECENT_CLOUDS {
+            self.clouds.pop_front();
+        }
+        let mapped_ms = t0.elapsed().as_secs_f64() * 1e3;
+        self.publish(bus, &msg.header, pts.len(), mapped_ms, t0);
+    }
+
+    fn publish<B: Bus>(&mut self, bus: &B, cloud_header: &Header, points: usize, mapped_ms: f64, t0: Instant) {
+        let Some(grid) = &self.grid else { return };
+        let (fused, _) = grid.costs(&self.params.fusion);
+        let inflated = inflate(&fused, &grid.geometry, &self.params.inflation);
+        let stereo: Vec<i8> = grid.cells.iter().map(|c| terrain_map::fusion::stereo_only(c, &self.params.fusion)).collect();
+        let header = Header { seq: cloud_header.seq, stamp: cloud_header.stamp, frame_id: self.params.odom_frame.clone() };
+        let n = fused.len();
+        let (lethal, unknown) = (fused.iter().filter(|&&c| c == LETHAL).count(), fused.iter().filter(|&&c| c == UNKNOWN).count());
+        let g = grid.geometry;
+        for r in [self.costmap.publish(occupancy_grid_msg(&inflated, &g, header.clone())), self.stereo_only.publish(occupancy_grid_msg(&stereo, &g, header))] {
+            if let Err(e) = r {
+                bus.log(Level::Warn, &e.to_string());
+            }
+        }
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        let message = format!("{}x{} map at {} m/cell: {:.1}% lethal, {:.0}% unknown", g.width, g.height, g.resolution_m, percent(lethal, n), percent(unknown, n));
+        let values = vec![
+            kv("stereo_points", points),
+            kv("classifier_frames", self.fused_frames),
+            kv("map_ms", format!("{mapped_ms:.1}")),
+            kv("latency_ms", format!("{ms:.1}")),
+        ];
+        self.fused_frames = 0;
+        self.reporter.report(bus, cloud_header.stamp, &cloud_header.frame_id, DiagnosticStatus::OK, &message, values);
+    }
+
+    fn on_classifier_part<B: Bus>(&mut self, bus: &B, msg: Image, part: fn(&Image) -> Result<Part, String>) {
+        let part = match part(&msg) {
+            Ok(p) => p,
+            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping classifier image: {e}")),
+        };
+        let size = (msg.width, msg.height);
+        let at = match self.classifier.iter().position(|f| f.stamp == msg.header.stamp) {
+            Some(i) => i,
+            None => {
+                self.classifier.push_back(ClassifierFrame { stamp: msg.header.stamp, frame_id: msg.header.frame_id.clone(), size, cost: None, confidence: None, novelty: None });
+                // Frames whose images never all arrive are dropped, oldest first.
+                while self.classifier.len() > 3 {
+                    self.classifier.pop_front();
+                }
+                self.classifier.len() - 1
+            }
+        };
+        let f = &mut self.classifier[at];
+        if f.size != size {
+            let what = format!("classifier images of one frame differ in size: {:?} and {:?}", f.size, size);
+            self.classifier.remove(at);
+            return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &what);
+        }
+        match part {
+            Part::Cost(c) => f.cost = Some(c),
+            Part::Confidence(c) => f.confidence = Some(c),
+            Part::Novelty(n) => f.novelty = Some(n),
+        }
+        if f.cost.is_some() && f.confidence.is_some() && f.novelty.is_some() {
+            let f = self.classifier.remove(at).unwrap();
+            if let Err(e) = self.fuse_classifier(&f) {
+                self.error(bus, &Header { stamp: f.stamp, frame_id: f.frame_id.clone(), ..Default::default() }, DiagnosticStatus::WARN, &format!("classifier frame not mapped: {e}"));
+            }
+        }
+    }
+
+    fn fuse_classifier(&mut self, f: &ClassifierFrame) -> Result<(), String> {
+        let camera = self.camera.ok_or("no camera_info yet")?;
+        if (camera.width, camera.height) != f.size {
+            return Err(format!("camera_info is {}x{} but the classifier's images are {}x{}", camera.width, camera.height, f.size.0, f.size.1));
+        }
+        let t = f.stamp.seconds();
+        let plane = self.planes.iter().rev().find(|p| p.stamp <= f.stamp && t - p.stamp.seconds() <= PLANE_MAX_AGE_S).ok_or("no ground plane at or shortly before its stamp")?;
+        let (normal, d) = (plane.normal, plane.d);
+        let odom_from_cam = self.tf.lookup(&self.params.odom_frame, &f.frame_id, t).map_err(|e| format!("stale or missing tf: {e}"))?;
+        // Stereo depth per pixel from the same frame's cloud, where it came.
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let depth = self.clouds.iter().find(|(s, _)| *s == f.stamp).map(|(_, pts)| {
+            let mut depth = vec![f32::NAN; w * h];
+            for p in pts {
+                if let Some((u, v)) = camera.project(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)) {
+                    let (u, v) = (u.round(), v.round());
+                    if u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h {
+                        let k = v as usize * w + u as usize;
+                        if !(depth[k] <= p[2]) {
+                            depth[k] = p[2];
+                        }
+                    }
+                }
+            }
+            depth
+        });
+        let (step, range) = (self.params.vote_step_px, self.params.max_vote_range_m);
+        // The map rolls with stereo frames only: an older classifier frame must not move it back.
+        let grid = self.grid.as_mut().ok_or("no map yet: waiting for the first stereo frame")?;
+        let place = Placement { camera: &camera, ground_normal: normal, ground_d: d, depth_m: depth.as_deref() };
+        let (cost, conf, nov) = (f.cost.as_ref().unwrap(), f.confidence.as_ref().unwrap(), f.novelty.as_ref().unwrap());
+        add_classifier_votes(grid, &odom_from_cam, &place, step, range, |u, v| {
+            let k = v * w + u;
+            (cost[k] != NO_COST_PIXEL).then(|| ClassifierVote { cost: cost[k], confidence: conf[k], novelty: nov[k] })
+        });
+        self.fused_frames += 1;
+        Ok(())
+    }
+}
+
+fn cost_part(m: &Image) -> Result<Part, String> {
+    let c = mono8_image(m).map_err(|e| e.to_string())?;
+    match c.iter().find(|&&v| v > LETHAL as u8 && v != NO_COST_PIXEL) {
+        Some(v) => Err(format!("cost image holds {v}: expected 0..=100 or {NO_COST_PIXEL} (no cost)")),
+        None => Ok(Part::Cost(c)),
+    }
+}
+
+fn confidence_part(m: &Image) -> Result<Part, String> {
+    f32_image(m).map(Part::Confidence).map_err(|e| e.to_string())
+}
+
+fn novelty_part(m: &Image) -> Result<Part, String> {
+    f32_image(m).map(Part::Novelty).map_err(|e| e.to_string())
+}
+
+/// Wires the node to `bus`; keep the returned subscriptions alive while the node runs.
+pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>, BusError> {
+    let mut tf = TfBuffer::default();
+    tf.tolerance_s = params.tf_tolerance_s;
+    let node = Arc::new(Mutex::new(CostmapNode {
+        params,
+        tf,
+        grid: None,
+        camera: None,
+        planes: VecDeque::new(),
+        clouds: VecDeque::new(),
+        classifier: VecDeque::new(),
+        costmap: bus.publisher(TOPIC_COSTMAP, 2, true)?,
+        stereo_only: bus.publisher(TOPIC_STEREO_ONLY, 2, true)?,
+        reporter: Reporter::new(bus, "terrain_nav: cost map")?,
+        fused_frames: 0,
+    }));
+    let wire = |n: &Arc<Mutex<CostmapNode>>| (n.clone(), bus.clone());
+    let mut subs = Vec::new();
+    for topic in [TOPIC_TF, TOPIC_TF_STATIC] {
+        let (n, b) = wire(&node);
+        subs.push(bus.subscribe(topic, 100, move |m: TFMessage| n.lock().unwrap().on_tf(&b, m))?);
+    }
+    let (n, b) = wire(&node);
+    subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| n.lock().unwrap().on_camera_info(&b, m))?);
+    let (n, b) = wire(&node);
+    subs.push(bus.subscribe(TOPIC_PLANE, 10, move |m: ModelCoefficients| n.lock().unwrap().on_plane(&b, m))?);
+    let (n, b) = wire(&node);
+    subs.push(bus.subscribe(TOPIC_LABELLED, 2, move |m: PointCloud2| n.lock().unwrap().on_cloud(&b, m))?);
+    for (topic, part) in [(TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>), (TOPIC_CONFIDENCE, confidence_part), (TOPIC_NOVELTY, novelty_part)] {
+        let (n, b) = wire(&node);
+        subs.push(bus.subscribe(topic, 2, move |m: Image| n.lock().unwrap().on_classifier_part(&b, m, part))?);
+    }
+    Ok(subs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    use terrain_core::cost::{FREE, INSCRIBED};
+    use terrain_core::{Point3f, PointCloud};
+    use terrain_ros::convert::{image_msg, labelled_cloud_msg};
+    use terrain_ros::msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector3 as V3};
+    use terrain_ros::msgs::std_msgs::String as RosString;
+    use terrain_ros::MemoryBus;
+
+    const CAM: PinholeCamera = PinholeCamera { width: 320, height: 240, fx: 200.0, fy: 200.0, cx: 160.0, cy: 120.0 };
+
+    fn header(frame: &str, t: f64) -> Header {
+        Header { frame_id: frame.into(), stamp: rosrust::Time::from_nanos((t * 1e9) as i64), ..Default::default() }
+    }
+
+    fn tf(parent: &str, child: &str, t: f64, iso: Isometry3<f64>) -> TransformStamped {
+        let (v, q) = (iso.translation.vector, iso.rotation);
+        TransformStamped { header: header(parent, t), child_frame_id: child.into(), transform: Transform { translation: V3 { x: v.x, y: v.y, z: v.z }, rotation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } } }
+    }
+
+    /// odom → base_link (robot at x = `x`) → optical frame 1 m up, looking along base x.
+    fn tfs(t: f64, x: f64) -> TFMessage {
+        let base = Isometry3::from_parts(Translation3::new(x, 0.0, 0.0), UnitQuaternion::identity());
+        // Optical z forward = base x, optical x right = base −y, optical y down = base −z.
+        let rot = nalgebra::Rotation3::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
+        let cam = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.0), UnitQuaternion::from_rotation_matrix(&rot));
+        TFMessage { transforms: vec![tf("odom", "base_link", t, base), tf("base_link", "cam", t, cam)] }
+    }
+
+    /// Flat ground 1 m below the camera from 1 to 6 m ahead, and a 30 cm box 3 m ahead.
+    fn cloud(t: f64) -> PointCloud2 {
+        let mut pts = Vec::new();
+        // 2.5 cm apart: every 5 cm cell gets points.
+        for i in 0..80 {
+            for j in 0..200 {
+                pts.push(Point3f::new(-1.0 + i as f32 * 0.025, 1.0, 1.0 + j as f32 * 0.025));
+            }
+        }
+        for i in 0..8 {
+            for j in 0..6 {
+                pts.push(Point3f::new(-0.2 + i as f32 * 0.05, 0.7 + j as f32 * 0.05, 3.0));
+            }
+        }
+        let h: Vec<f32> = pts.iter().map(|p| 1.0 - p.y).collect();
+        let labels = vec![0; pts.len()];
+        labelled_cloud_msg(&PointCloud { points: pts, ..Default::default() }, &h, &labels, header("cam", t))
+    }
+
+    fn info() -> CameraInfo {
+        let mut i = CameraInfo { header: header("cam", 0.0), width: CAM.width, height: CAM.height, ..Default::default() };
+        i.P = [CAM.fx, 0.0, CAM.cx, 0.0, 0.0, CAM.fy, CAM.cy, 0.0, 0.0, 0.0, 1.0, 0.0];
+        i
+    }
+
+    fn plane(t: f64) -> ModelCoefficients {
+        ModelCoefficients { header: header("cam", t), values: vec![0.0, -1.0, 0.0, 1.0] }
+    }
+
+    /// The classifier's three images for one frame: every pixel `cost`, confident, familiar.
+    fn classifier(bus: &MemoryBus, t: f64, cost: u8) {
+        let n = (CAM.width * CAM.height) as usize;
+        let f = |v: f32| (0..n).flat_map(|_| v.to_le_bytes()).collect::<Vec<u8>>();
+        let (w, h) = (CAM.width as usize, CAM.height as usize);
+        bus.inject(TOPIC_COST, image_msg(header("cam", t), w, h, "mono8", vec![cost; n]));
+        bus.inject(TOPIC_CONFIDENCE, image_msg(header("cam", t), w, h, "32FC1", f(0.95)));
+        bus.inject(TOPIC_NOVELTY, image_msg(header("cam", t), w, h, "32FC1", f(0.5)));
+    }
+
+    fn node(bus: &MemoryBus) -> Vec<Subscription> {
+        let unset = std::collections::HashMap::new();
+        let mut p = Params::new(&unset);
+        let params = CostmapParams::read(&mut p);
+        p.finish().unwrap();
+        start(bus, params).unwrap()
+    }
+
+    fn cost_at(m: &OccupancyGrid, x: f64, y: f64) -> i8 {
+        let (col, row) = (((x - m.info.origin.position.x) / m.info.resolution as f64) as usize, ((y - m.info.origin.position.y) / m.info.resolution as f64) as usize);
+        m.data[row * m.info.width as usize + col]
+    }
+
+    fn status(bus: &MemoryBus) -> Vec<String> {
+        bus.published::<RosString>(TOPIC_STATUS).into_iter().map(|s| s.data).collect()
+    }
+
+    #[test]
+    fn stereo_obstacles_are_lethal_and_inflated() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus);
+        bus.inject(TOPIC_TF, tfs(10.0, 2.0));
+        bus.inject(TOPIC_LABELLED, cloud(10.0));
+        bus.spin();
+        let maps = bus.published::<OccupancyGrid>(TOPIC_COSTMAP);
+        let m = &maps[0];
+        assert_eq!((m.info.width, m.info.height, m.info.resolution, m.header.frame_id.as_str()), (300, 300, 0.05, "odom"));
+        // Centred on the robot at x = 2; the box 3 m ahead of it.
+        assert!((m.info.origin.position.x - (2.0 - 7.5)).abs() < 1e-9);
+        assert_eq!(cost_at(m, 5.02, 0.0), LETHAL);
+        assert_eq!(cost_at(m, 5.02, 0.27), INSCRIBED, "within the robot's half-width of the box");
+        assert_eq!(cost_at(m, 4.0, 0.0), FREE, "flat ground");
+        assert_eq!(cost_at(m, 2.0, 5.0), UNKNOWN, "never seen");
+        assert_eq!(cost_at(&bus.published::<OccupancyGrid>(TOPIC_STEREO_ONLY)[0], 5.02, 0.0), LETHAL);
+        assert!(status(&bus)[0].starts_with("OK: 300x300 map at 0.05 m/cell"), "{:?}", status(&bus));
+    }
+
+    #[test]
+    fn the_classifier_decides_flat_ground_and_textureless_ground() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus);
+        bus.inject(TOPIC_CAMERA_INFO, info());
+        bus.inject(TOPIC_TF, tfs(10.0, 0.0));
+        bus.inject(TOPIC_LABELLED, cloud(10.0));
+        bus.inject(TOPIC_PLANE, plane(10.0));
+        classifier(&bus, 10.0, 100); // "mud" everywhere
+        bus.inject(TOPIC_TF, tfs(10.1, 0.0));
+        bus.inject(TOPIC_LABELLED, cloud(10.1));
+        bus.spin();
+        let maps = bus.published::<OccupancyGrid>(TOPIC_COSTMAP);
+        let (before, after) = (&maps[0], &maps[1]);
+        assert_eq!(cost_at(before, 2.0, 0.0), FREE, "stereo alone: flat is drivable");
+        assert_eq!(cost_at(after, 2.0, 0.0), LETHAL, "taught: this flat ground is an obstacle");
+        // 7 m ahead: beyond the stereo cloud, only the classifier, on the ground plane.
+        assert_eq!(cost_at(before, 7.0, 0.0), UNKNOWN);
+        assert_eq!(cost_at(after, 7.0, 0.0), LETHAL);
+        assert_eq!(cost_at(&bus.published::<OccupancyGrid>(TOPIC_STEREO_ONLY)[1], 2.0, 0.0), FREE, "the stereo-only map is unchanged");
+
+        // Drivable votes cannot clear the box: it stands above the override height.
+        classifier(&bus, 10.1, 0);
+        bus.inject(TOPIC_TF, tfs(10.2, 0.0));
+        bus.inject(TOPIC_LABELLED, cloud(10.2));
+        bus.spin();
+        let last = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
+        assert_eq!(cost_at(&last, 3.02, 0.0), LETHAL);
+    }
+
+    #[test]
+    fn bad_inputs_are_reported_and_the_node_goes_on() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus);
+        // A cloud with no tf yet: unknown frame.
+        bus.inject(TOPIC_LABELLED, cloud(10.0));
+        // NaN odometry in tf: refused.
+        let mut nan = tfs(10.0, 0.0);
+        nan.transforms[0].transform.translation.x = f64::NAN;
+        bus.inject(TOPIC_TF, nan);
+        bus.inject(TOPIC_TF, tfs(10.0, 0.0));
+        // A plain stereo cloud (no heights), a truncated one, and a stale one.
+        let mut plain = cloud(10.0);
+        plain.fields.truncate(3);
+        bus.inject(TOPIC_LABELLED, plain);
+        let mut truncated = cloud(10.0);
+        truncated.data.truncate(100);
+        bus.inject(TOPIC_LABELLED, truncated);
+        bus.inject(TOPIC_LABELLED, cloud(30.0));
+        // Classifier images: wrong encoding, then a frame whose camera_info has another size.
+        bus.inject(TOPIC_COST, image_msg(header("cam", 10.0), 320, 240, "rgb8", vec![0; 320 * 240 * 3]));
+        bus.inject(TOPIC_COST, image_msg(header("cam", 10.0), 320, 240, "mono8", vec![150; 320 * 240]));
+        bus.inject(TOPIC_CAMERA_INFO, CameraInfo { width: 32, ..info() });
+        bus.inject(TOPIC_PLANE, ModelCoefficients { header: header("cam", 10.0), values: vec![f32::NAN; 4] });
+        bus.inject(TOPIC_PLANE, plane(10.0));
+        bus.inject(TOPIC_LABELLED, cloud(10.0));
+        classifier(&bus, 10.0, 100);
+        // And a good frame after all of it.
+        bus.inject(TOPIC_CAMERA_INFO, info());
+        classifier(&bus, 10.0, 100);
+        bus.inject(TOPIC_LABELLED, cloud(10.0));
+        bus.spin();
+        let s = status(&bus);
+        let expect = [
+            "WARN: stale or missing tf, cloud not mapped: frame \"odom\" is unknown to tf",
+            "ERROR: dropping labelled cloud: PointCloud2 has no \"height\" field",
+            "ERROR: dropping labelled cloud: PointCloud2 data is 100 bytes",
+            "WARN: stale or missing tf, cloud not mapped: tf base_link -> cam has nothing within 0.2 s of t = 30.000",
+            "ERROR: dropping classifier image: image encoding \"rgb8\"",
+            "ERROR: dropping classifier image: cost image holds 150",
+            "ERROR: bad ground plane [NaN, NaN, NaN, NaN]",
+            "OK: 300x300 map",
+            "WARN: classifier frame not mapped: camera_info is 32x240 but the classifier's images are 320x240",
+            "OK: 300x300 map",
+        ];
+        assert_eq!(s.len(), expect.len(), "{s:#?}");
+        for (got, want) in s.iter().zip(expect) {
+            assert!(got.starts_with(want), "{got:?} should start with {want:?}\nall: {s:#?}");
+        }
+        assert!(bus.logs().iter().any(|(l, t)| *l == Level::Error && t.contains("is not a valid transform")), "NaN tf logged");
+        let last = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
+        assert_eq!(cost_at(&last, 2.0, 0.0), LETHAL, "the good classifier frame was fused");
+    }
+}
