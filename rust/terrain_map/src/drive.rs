@@ -27,6 +27,8 @@ pub enum StopReason {
     NoPath,
     StaleInputs { age_s: f64 },
     GoalReached,
+    /// An input has never arrived (its name).
+    Waiting(&'static str),
 }
 
 impl std::fmt::Display for StopReason {
@@ -35,6 +37,7 @@ impl std::fmt::Display for StopReason {
             StopReason::NoPath => write!(f, "stopped: no safe path to the goal"),
             StopReason::StaleInputs { age_s } => write!(f, "stopped: inputs are {age_s:.1} s old"),
             StopReason::GoalReached => write!(f, "stopped: goal reached"),
+            StopReason::Waiting(what) => write!(f, "stopped: no {what} yet"),
         }
     }
 }

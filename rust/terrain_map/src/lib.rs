@@ -5,6 +5,7 @@
 
 pub mod drive;
 pub mod fusion;
+pub mod geo;
 pub mod grid;
 pub mod inflate;
 pub mod planner;

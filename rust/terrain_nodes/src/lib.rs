@@ -7,3 +7,5 @@ pub mod stereo_ground;
 pub mod stereo_monitor;
 pub mod terrain_classifier;
 pub mod terrain_costmap;
+pub mod terrain_motor;
+pub mod terrain_planner;

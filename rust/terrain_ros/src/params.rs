@@ -139,6 +139,11 @@ impl<'a> Params<'a> {
         v
     }
 
+    /// Records a problem found after reading (a value that parses but does not make sense).
+    pub fn invalid(&mut self, problem: String) {
+        self.errors.push(problem);
+    }
+
     /// The echo lines (one per parameter) if everything was valid, else every error at once.
     pub fn finish(self) -> Result<Vec<String>, ParamError> {
         if self.errors.is_empty() {

@@ -1,0 +1,246 @@
+//! Motor: turns the planner's path into `geometry_msgs/Twist` for a skid-steer base (pure
+//! pursuit with speed and turn-rate limits, turning on the spot when the path lies well to the
+//! side), at a fixed rate. It stops — zero twist — and says why on `~status` when there is no
+//! goal or no safe path, the goal is reached, or odometry or the path go stale.
+
+use crate::report::Reporter;
+use nalgebra::{Quaternion, UnitQuaternion};
+use std::sync::{Arc, Mutex};
+use terrain_map::drive::{command, DriveCommand, DriveParams, StopReason};
+use terrain_ros::bus::Level;
+use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
+use terrain_ros::msgs::geometry_msgs::{PoseStamped, Twist};
+use terrain_ros::msgs::nav_msgs::{Odometry, Path};
+use terrain_ros::params::Params;
+use terrain_ros::{Bus, BusError, Publisher, Subscription};
+
+pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
+
+/// The planner's path (remap to `/terrain_planner/path`).
+pub const TOPIC_PATH: &str = "path";
+/// The goal in odom (remap to `/terrain_planner/goal`).
+pub const TOPIC_GOAL: &str = "goal";
+pub const TOPIC_ODOM: &str = "odom";
+pub const TOPIC_CMD_VEL: &str = "cmd_vel";
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotorParams {
+    pub odom_frame: String,
+    pub drive: DriveParams,
+    pub rate_hz: f64,
+}
+
+impl MotorParams {
+    pub fn read(p: &mut Params) -> Self {
+        let d = DriveParams::default();
+        MotorParams {
+            odom_frame: p.string("odom_frame", "odom", "the frame of odometry, path and goal"),
+            drive: DriveParams {
+                max_speed_mps: p.f64("max_speed_mps", d.max_speed_mps, "forward speed limit [m/s]", (0.0, 10.0)),
+                max_turn_rate_radps: p.f64("max_turn_rate_radps", d.max_turn_rate_radps, "turn-rate limit [rad/s]", (0.0, 10.0)),
+                lookahead_m: p.f64("lookahead_m", d.lookahead_m, "pure-pursuit lookahead along the path [m]", (0.05, 20.0)),
+                turn_in_place_rad: p.f64("turn_in_place_deg", d.turn_in_place_rad.to_degrees(), "heading error beyond which the base turns on the spot [deg]", (1.0, 180.0)).to_radians(),
+                stale_after_s: p.f64("stale_after_s", d.stale_after_s, "odometry or a path older than this stops the robot [s]", (0.01, 60.0)),
+                goal_tolerance_m: p.f64("goal_tolerance_m", d.goal_tolerance_m, "the goal counts as reached this close [m]", (0.01, 10.0)),
+            },
+            rate_hz: p.f64("rate_hz", 10.0, "command rate [Hz]", (0.5, 200.0)),
+        }
+    }
+}
+
+struct Pose {
+    stamp: f64,
+    x: f64,
+    y: f64,
+    yaw: f64,
+}
+
+pub struct Motor {
+    params: MotorParams,
+    odom: Option<Pose>,
+    path: Option<(f64, Vec<(f64, f64)>)>,
+    goal: Option<(f64, f64)>,
+    cmd: Box<dyn Publisher<Twist>>,
+    reporter: Reporter,
+}
+
+impl Motor {
+    fn reject<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, what: String) {
+        bus.log(Level::Error, &what);
+        self.reporter.report(bus, stamp, "", DiagnosticStatus::ERROR, &what, vec![]);
+    }
+
+    fn frame_ok(&self, frame: &str) -> bool {
+        frame.trim_start_matches('/') == self.params.odom_frame
+    }
+
+    fn on_odom<B: Bus>(&mut self, bus: &B, m: Odometry) {
+        let (p, q) = (&m.pose.pose.position, &m.pose.pose.orientation);
+        let q = Quaternion::new(q.w, q.x, q.y, q.z);
+        if ![p.x, p.y, p.z].iter().chain(q.coords.iter()).all(|v| v.is_finite()) || q.norm() < 1e-6 {
+            return self.reject(bus, m.header.stamp, "odometry rejected: NaN or zero-quaternion pose".into());
+        }
+        if !self.frame_ok(&m.header.frame_id) {
+            return self.reject(bus, m.header.stamp, format!("odometry rejected: frame {:?} is not {:?}", m.header.frame_id, self.params.odom_frame));
+        }
+        let yaw = terrain_ros::tf::heading(&nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(p.x, p.y, p.z), UnitQuaternion::from_quaternion(q)));
+        self.odom = Some(Pose { stamp: m.header.stamp.seconds(), x: p.x, y: p.y, yaw });
+    }
+
+    fn on_path<B: Bus>(&mut self, bus: &B, m: Path) {
+        if !self.frame_ok(&m.header.frame_id) && !m.poses.is_empty() {
+            return self.reject(bus, m.header.stamp, format!("path rejected: frame {:?} is not {:?}", m.header.frame_id, self.params.odom_frame));
+        }
+        let pts: Vec<(f64, f64)> = m.poses.iter().map(|p| (p.pose.position.x, p.pose.position.y)).collect();
+        if pts.iter().any(|(x, y)| !x.is_finite() || !y.is_finite()) {
+            return self.reject(bus, m.header.stamp, "path rejected: a point is not finite".into());
+        }
+        self.path = Some((m.header.stamp.seconds(), pts));
+    }
+
+    fn on_goal<B: Bus>(&mut self, bus: &B, m: PoseStamped) {
+        let p = &m.pose.position;
+        if !self.frame_ok(&m.header.frame_id) || !(p.x.is_finite() && p.y.is_finite()) {
+            return self.reject(bus, m.header.stamp, format!("goal rejected: ({}, {}) in frame {:?}", p.x, p.y, m.header.frame_id));
+        }
+        self.goal = Some((p.x, p.y));
+    }
+
+    /// One command at ROS time `now`; published, and returned for tests.
+    pub fn tick<B: Bus>(&mut self, bus: &B, now: rosrust::Time) -> DriveCommand {
+        let t = now.seconds();
+        let c = match (&self.odom, &self.goal, &self.path) {
+            (None, _, _) => DriveCommand::stop(StopReason::Waiting("odometry")),
+            (_, None, _) => DriveCommand::stop(StopReason::Waiting("goal")),
+            (_, _, None) => DriveCommand::stop(StopReason::Waiting("path")),
+            (Some(o), Some(g), Some((path_t, path))) => {
+                let age = t - o.stamp.min(*path_t);
+                command((o.x, o.y, o.yaw), (!path.is_empty()).then_some(path.as_slice()), *g, age, &self.params.drive)
+            }
+        };
+        let mut twist = Twist::default();
+        twist.linear.x = c.linear_mps;
+        twist.angular.z = c.angular_radps;
+        if let Err(e) = self.cmd.publish(twist) {
+            bus.log(Level::Warn, &e.to_string());
+        }
+        let (level, message) = match c.stopped {
+            Some(StopReason::GoalReached) => (DiagnosticStatus::OK, c.stopped.unwrap().to_string()),
+            Some(r @ StopReason::Waiting(_)) => (DiagnosticStatus::OK, r.to_string()),
+            Some(r @ StopReason::StaleInputs { .. }) => (DiagnosticStatus::WARN, format!("stopped: odometry or path is stale (older than {:.1} s: {:.1} s)", self.params.drive.stale_after_s, if let StopReason::StaleInputs { age_s } = r { age_s } else { 0.0 })),
+            Some(r) => (DiagnosticStatus::WARN, r.to_string()),
+            None => (DiagnosticStatus::OK, "driving".to_string()),
+        };
+        self.reporter.report(bus, now, "", level, &message, vec![crate::report::kv("linear_mps", format!("{:.2}", c.linear_mps)), crate::report::kv("angular_radps", format!("{:.2}", c.angular_radps))]);
+        c
+    }
+}
+
+/// Wires the node to `bus`. The caller ticks the returned motor at `rate_hz` (the binary does,
+/// on ROS time); keep the subscriptions alive while it runs.
+pub fn start<B: Bus>(bus: &B, params: MotorParams) -> Result<(Arc<Mutex<Motor>>, Vec<Subscription>), BusError> {
+    let motor = Arc::new(Mutex::new(Motor { params, odom: None, path: None, goal: None, cmd: bus.publisher(TOPIC_CMD_VEL, 1, false)?, reporter: Reporter::new(bus, "terrain_nav: motor")? }));
+    let mut subs = Vec::new();
+    let (m, b) = (motor.clone(), bus.clone());
+    subs.push(bus.subscribe(TOPIC_ODOM, 5, move |msg: Odometry| m.lock().unwrap().on_odom(&b, msg))?);
+    let (m, b) = (motor.clone(), bus.clone());
+    subs.push(bus.subscribe(TOPIC_PATH, 1, move |msg: Path| m.lock().unwrap().on_path(&b, msg))?);
+    let (m, b) = (motor.clone(), bus.clone());
+    subs.push(bus.subscribe(TOPIC_GOAL, 1, move |msg: PoseStamped| m.lock().unwrap().on_goal(&b, msg))?);
+    Ok((motor, subs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use terrain_ros::msgs::geometry_msgs::PoseStamped as Pose3;
+    use terrain_ros::msgs::std_msgs::{Header, String as RosString};
+    use terrain_ros::MemoryBus;
+
+    fn header(frame: &str, t: f64) -> Header {
+        Header { frame_id: frame.into(), stamp: rosrust::Time::from_nanos((t * 1e9) as i64), ..Default::default() }
+    }
+
+    fn odom(t: f64, x: f64) -> Odometry {
+        let mut o = Odometry { header: header("odom", t), child_frame_id: "base_link".into(), ..Default::default() };
+        o.pose.pose.position.x = x;
+        o.pose.pose.orientation.w = 1.0;
+        o
+    }
+
+    fn at(x: f64, y: f64) -> Pose3 {
+        let mut p = Pose3 { header: header("odom", 0.0), ..Default::default() };
+        p.pose.position.x = x;
+        p.pose.position.y = y;
+        p
+    }
+
+    fn path(t: f64, pts: &[(f64, f64)]) -> Path {
+        Path { header: header("odom", t), poses: pts.iter().map(|&(x, y)| at(x, y)).collect() }
+    }
+
+    fn motor(bus: &MemoryBus) -> (Arc<Mutex<Motor>>, Vec<Subscription>) {
+        let unset = std::collections::HashMap::new();
+        let mut p = Params::new(&unset);
+        let params = MotorParams::read(&mut p);
+        p.finish().unwrap();
+        start(bus, params).unwrap()
+    }
+
+    fn tick(bus: &MemoryBus, m: &Arc<Mutex<Motor>>, t: f64) -> (DriveCommand, String) {
+        bus.spin();
+        let c = m.lock().unwrap().tick(bus, rosrust::Time::from_nanos((t * 1e9) as i64));
+        bus.spin();
+        (c, bus.published::<RosString>(TOPIC_STATUS).pop().unwrap().data)
+    }
+
+    #[test]
+    fn drives_and_stops_with_reasons() {
+        let bus = MemoryBus::new();
+        let (m, _s) = motor(&bus);
+        assert_eq!(tick(&bus, &m, 1.0).1, "OK: stopped: no odometry yet");
+        bus.inject(TOPIC_ODOM, odom(1.0, 0.0));
+        assert_eq!(tick(&bus, &m, 1.0).1, "OK: stopped: no goal yet");
+        bus.inject(TOPIC_GOAL, at(3.0, 0.0));
+        bus.inject(TOPIC_PATH, path(1.0, &[(0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (3.0, 0.0)]));
+        let (c, s) = tick(&bus, &m, 1.1);
+        assert_eq!((c.linear_mps, c.angular_radps, s.as_str()), (0.5, 0.0, "OK: driving"));
+        let twist = bus.published::<Twist>(TOPIC_CMD_VEL).pop().unwrap();
+        assert_eq!((twist.linear.x, twist.angular.z), (0.5, 0.0));
+        // A path to the left: a left turn within the limit.
+        bus.inject(TOPIC_PATH, path(1.2, &[(0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (3.0, 0.0)]));
+        let (c, _) = tick(&bus, &m, 1.2);
+        assert!(c.angular_radps > 0.0 && c.angular_radps <= 1.0 && c.linear_mps > 0.0, "{c:?}");
+        // No safe path: the planner sends an empty one.
+        bus.inject(TOPIC_PATH, path(1.3, &[]));
+        let (c, s) = tick(&bus, &m, 1.3);
+        assert_eq!((c.linear_mps, s.as_str()), (0.0, "WARN: stopped: no safe path to the goal"));
+        // Odometry stops coming: stale after 1 s.
+        bus.inject(TOPIC_PATH, path(2.5, &[(0.0, 0.0), (3.0, 0.0)]));
+        let (c, s) = tick(&bus, &m, 2.5);
+        assert_eq!(c.linear_mps, 0.0);
+        assert!(s.starts_with("WARN: stopped: odometry or path is stale"), "{s}");
+        // At the goal.
+        bus.inject(TOPIC_ODOM, odom(2.6, 2.9));
+        assert_eq!(tick(&bus, &m, 2.6).1, "OK: stopped: goal reached");
+    }
+
+    #[test]
+    fn bad_odometry_and_frames_are_refused() {
+        let bus = MemoryBus::new();
+        let (m, _s) = motor(&bus);
+        bus.inject(TOPIC_ODOM, odom(1.0, 0.0));
+        bus.inject(TOPIC_GOAL, at(3.0, 0.0));
+        bus.inject(TOPIC_PATH, path(1.0, &[(0.0, 0.0), (3.0, 0.0)]));
+        let mut nan = odom(1.05, f64::NAN);
+        nan.pose.pose.position.y = 1.0;
+        bus.inject(TOPIC_ODOM, nan);
+        bus.inject(TOPIC_ODOM, Odometry { header: header("map", 1.05), ..odom(1.05, 1.0) });
+        bus.inject(TOPIC_PATH, Path { header: header("base_link", 1.05), ..path(1.05, &[(0.0, 0.0), (0.0, 3.0)]) });
+        bus.spin();
+        let s: Vec<String> = bus.published::<RosString>(TOPIC_STATUS).into_iter().map(|s| s.data).collect();
+        assert_eq!(s, ["ERROR: odometry rejected: NaN or zero-quaternion pose", "ERROR: odometry rejected: frame \"map\" is not \"odom\"", "ERROR: path rejected: frame \"base_link\" is not \"odom\""]);
+        let (c, s) = tick(&bus, &m, 1.1);
+        assert_eq!((c.linear_mps, s.as_str()), (0.5, "OK: driving"), "the last good inputs still drive");
+    }
+}
