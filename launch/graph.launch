@@ -3,7 +3,10 @@
   In:  <camera>/left|right/image_raw + camera_info (rectified or raw; stereo_image_proc rectifies)
   Out: <camera>/points2, <camera>/disparity, <camera>/left/image_rect_color,
        /stereo_ground/labelled_cloud, /stereo_ground/ground_plane,
-       /terrain_classifier/labels | overlay | confidence | novelty, /diagnostics
+       /terrain_classifier/labels | cost | overlay | confidence | novelty,
+       /terrain_costmap/costmap (fused, inflated OccupancyGrid) | stereo_only,
+       /terrain_planner/path | direction | goal, /cmd_vel, /diagnostics, /<node>/status
+  Goals: rviz's 2D Nav Goal (/move_base_simple/goal) or a NavSatFix on /terrain_planner/goal_fix
   Model push: rosrun terrain_nav push_model MODEL.json  (or publish it on /terrain_classifier/model)
 -->
 <launch>
@@ -12,6 +15,14 @@
   <arg name="camera_pitch_deg" default="20.0" doc="the camera's downward pitch on the robot [deg]"/>
   <arg name="obstacle_height_m" default="0.04" doc="stereo-only obstacle height: the robot's clearance [m]"/>
   <arg name="model" default="" doc="terrain model to start the classifier with; empty: wait for a push"/>
+  <arg name="override_height_m" default="0.15" doc="stereo above this is lethal whatever the classifier says (paper 5.2) [m]"/>
+  <arg name="robot_half_width_m" default="0.15" doc="obstacles are inflated by this (paper 5.2.1) [m]"/>
+  <arg name="map_size_m" default="15.0" doc="side of the rolling cost map [m]"/>
+  <arg name="map_resolution_m" default="0.05" doc="cost map cell size [m/cell]"/>
+  <arg name="gps_datum" default="" doc="LAT,LON[,YAW_DEG] of odom's origin, for GPS goals; empty: none"/>
+  <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
+  <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>
+  <arg name="cmd_vel" default="/cmd_vel" doc="where the base takes its Twist commands"/>
 
   <group ns="$(arg camera)">
     <!-- Debian's stereo_image_proc, unchanged: debayer, rectify, block matching, point cloud. -->
@@ -36,5 +47,33 @@
   <node pkg="terrain_nav" type="terrain_classifier" name="terrain_classifier" output="screen">
     <remap from="image" to="$(arg camera)/left/image_rect_color"/>
     <param name="model_path" value="$(arg model)"/>
+  </node>
+
+  <node pkg="terrain_nav" type="terrain_costmap" name="terrain_costmap" output="screen">
+    <remap from="labelled_cloud" to="/stereo_ground/labelled_cloud"/>
+    <remap from="ground_plane" to="/stereo_ground/ground_plane"/>
+    <remap from="cost" to="/terrain_classifier/cost"/>
+    <remap from="confidence" to="/terrain_classifier/confidence"/>
+    <remap from="novelty" to="/terrain_classifier/novelty"/>
+    <remap from="camera_info" to="$(arg camera)/left/camera_info"/>
+    <param name="stereo_obstacle_height_m" value="$(arg obstacle_height_m)"/>
+    <param name="override_height_m" value="$(arg override_height_m)"/>
+    <param name="robot_half_width_m" value="$(arg robot_half_width_m)"/>
+    <param name="size_m" value="$(arg map_size_m)"/>
+    <param name="resolution_m" value="$(arg map_resolution_m)"/>
+  </node>
+
+  <node pkg="terrain_nav" type="terrain_planner" name="terrain_planner" output="screen">
+    <remap from="costmap" to="/terrain_costmap/costmap"/>
+    <param name="gps_datum" value="$(arg gps_datum)"/>
+  </node>
+
+  <node pkg="terrain_nav" type="terrain_motor" name="terrain_motor" output="screen">
+    <remap from="path" to="/terrain_planner/path"/>
+    <remap from="goal" to="/terrain_planner/goal"/>
+    <remap from="odom" to="/odom"/>
+    <remap from="cmd_vel" to="$(arg cmd_vel)"/>
+    <param name="max_speed_mps" value="$(arg max_speed_mps)"/>
+    <param name="max_turn_rate_radps" value="$(arg max_turn_rate_radps)"/>
   </node>
 </launch>

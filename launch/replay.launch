@@ -11,12 +11,14 @@
   <arg name="rviz" default="true" doc="open rviz with rviz/terrain_nav.rviz"/>
   <arg name="camera" default="stereo"/>
   <arg name="model" default="" doc="terrain model for the classifier; empty: push one later"/>
+  <arg name="cmd_vel" default="/terrain_motor/cmd_vel" doc="the motor's output: kept off /cmd_vel, the bag drives the robot"/>
 
   <param name="/use_sim_time" value="true"/>
 
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
     <arg name="model" value="$(arg model)"/>
+    <arg name="cmd_vel" value="$(arg cmd_vel)"/>
   </include>
 
   <node if="$(arg play)" pkg="rosbag" type="play" name="rosbag_play" required="true" output="screen"

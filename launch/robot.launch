@@ -4,8 +4,16 @@
 -->
 <launch>
   <arg name="camera" default="stereo" doc="namespace of the stereo camera's topics"/>
+  <arg name="model" default="" doc="terrain model to start with; empty: wait for one pushed from teach.launch"/>
+  <arg name="camera_pitch_deg" default="20.0" doc="the camera's downward pitch on the robot [deg]"/>
+  <arg name="gps_datum" default="" doc="LAT,LON[,YAW_DEG] of odom's origin, for GPS goals"/>
+  <arg name="cmd_vel" default="/cmd_vel" doc="the base's Twist input"/>
   <param name="/use_sim_time" value="false"/>
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
+    <arg name="model" value="$(arg model)"/>
+    <arg name="camera_pitch_deg" value="$(arg camera_pitch_deg)"/>
+    <arg name="gps_datum" value="$(arg gps_datum)"/>
+    <arg name="cmd_vel" value="$(arg cmd_vel)"/>
   </include>
 </launch>

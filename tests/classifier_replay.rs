@@ -19,7 +19,7 @@ fn pushed_model_labels_the_replayed_drive() {
     let model_path = work.join("sample_model.json");
     model.save(&model_path).unwrap();
     let topics = ["/terrain_classifier/labels", "/terrain_classifier/model_info"];
-    let opts = ReplayOptions { bag: &bag, work_dir: &work, topics: &topics, rate: 1.0, push_model: Some(&model_path) };
+    let opts = ReplayOptions { push_model: Some(&model_path), ..ReplayOptions::new(&bag, &work, &topics) };
     let recorded = replay(&opts, |s| eprintln!("[classifier] {s}")).unwrap();
     let info: Vec<String> = BagReader::open(&recorded).unwrap().filter_map(|m| m.ok()).filter(|m| m.topic == topics[1]).map(|m| decode::<RosString>(&m.data).unwrap().data).collect();
     let version = &terrain_features::weights::sha256_hex(&std::fs::read(&model_path).unwrap())[..16];

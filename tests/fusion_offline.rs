@@ -63,7 +63,8 @@ fn fused_map_against_the_truth_map() {
         });
         prior = Some(ground);
     }
-    let (costs, _) = grid.costs(&params);
+    let (costs, decisions) = grid.costs(&params);
+    let inflated = terrain_map::inflate::inflate(&costs, &grid.geometry, &Default::default());
 
     // The truth map (odom, row 0 at the top = max y).
     let truth = TruthSet::open(&sample::ensure_sample(|_, _| {}).unwrap().1).unwrap();
@@ -75,7 +76,8 @@ fn fused_map_against_the_truth_map() {
     let theight = image::open(dir.join("map_height_mm.png")).unwrap().to_luma16().into_raw();
     let near = |x: f64, y: f64| positions.iter().any(|&(px, py)| (px - x).hypot(py - y) <= 6.0);
     let (mut obst, mut obst_lethal, mut obst_unknown) = (0, 0, 0);
-    let (mut grass, mut grass_free, mut grass_stereo_lethal) = (0, 0, 0);
+    let (mut grass, mut grass_free, mut grass_stereo_lethal, mut grass_passable) = (0, 0, 0, 0);
+    let mut grass_why = std::collections::BTreeMap::new();
     let (mut mud, mut mud_lethal, mut mud_stereo_free) = (0, 0, 0);
     for row in 0..mh {
         for col in 0..mw {
@@ -98,6 +100,8 @@ fn fused_map_against_the_truth_map() {
             if c == Class::TallGrass as u8 {
                 grass += 1;
                 grass_free += (costs[i] == FREE) as usize;
+                grass_passable += (inflated[i] < terrain_core::cost::INSCRIBED) as usize;
+                *grass_why.entry(format!("{:?}:{}", decisions[i], costs[i])).or_insert(0usize) += 1;
                 grass_stereo_lethal += (stereo_only(&grid.cells[i], &params) == LETHAL) as usize;
             } else if c == Class::Mud as u8 {
                 mud += 1;
@@ -106,8 +110,9 @@ fn fused_map_against_the_truth_map() {
             }
         }
     }
-    let seen = obst - obst_unknown;
     let frac = |a: usize, b: usize| a as f64 / b.max(1) as f64;
+    let seen = obst - obst_unknown;
+    eprintln!("tall grass passable after inflation {:.3}; decisions {grass_why:?}", frac(grass_passable, grass));
     eprintln!(
         "obstacle cells within 6 m: {obst}, seen {seen}, lethal {:.3} of seen; tall grass: fused free {:.3}, stereo-only lethal {:.3} of {grass}; mud: fused lethal {:.3}, stereo-only free {:.3} of {mud}",
         frac(obst_lethal, seen),

@@ -12,7 +12,7 @@ fn sample_bag_replay_matches_truth() {
     let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
     let work = std::env::temp_dir().join(format!("terrain_nav_replay_{}", std::process::id()));
     let topics = ["/stereo/points2", "/stereo_ground/labelled_cloud", "/stereo_ground/ground_plane"];
-    let opts = ReplayOptions { bag: &bag, work_dir: &work, topics: &topics, rate: 1.0, push_model: None };
+    let opts = ReplayOptions::new(&bag, &work, &topics);
     let recorded = replay(&opts, |step| eprintln!("[replay] {step}")).unwrap();
     let truth = TruthSet::open(&truth_dir).unwrap();
 

@@ -29,3 +29,20 @@ pub fn colormap(value: f32, lo: f32, hi: f32) -> [u8; 3] {
     }
     out
 }
+
+/// The colour of a cost (costmap_2d scale) in cost-map PNGs: free light grey, graded costs
+/// yellow to orange, inscribed dark orange, lethal red, unknown near-black.
+pub fn cost_colour(cost: i8) -> [u8; 3] {
+    use crate::cost::{FREE, INSCRIBED, LETHAL, UNKNOWN};
+    match cost {
+        UNKNOWN => [30, 30, 30],
+        FREE => [205, 215, 205],
+        LETHAL => [220, 20, 20],
+        INSCRIBED => [235, 110, 20],
+        c if c > FREE && c < INSCRIBED => {
+            let t = c as f32 / INSCRIBED as f32;
+            [240, (230.0 - 110.0 * t) as u8, (120.0 - 100.0 * t) as u8]
+        }
+        _ => [255, 0, 255], // not on the scale: shows as magenta
+    }
+}

@@ -1,6 +1,12 @@
 //! A rolling grid around the robot in the odom frame (costmap_2d's rolling window): evidence
 //! accumulates across frames, and when the robot moves the window shifts by whole cells,
 //! keeping what overlaps and forgetting what falls out.
+//!
+//! The nearest view of a cell wins. Stereo depth error grows with the square of range, and a
+//! far pixel covers many cells, so evidence seen from nearer replaces evidence seen from
+//! farther: each cell remembers the range band ([`RANGE_BAND_M`] wide) of its nearest
+//! observation and takes evidence from that band only. Accumulating every frame's far, noisy
+//! points instead would lift 8-13 cm grass over a 15 cm override by noise alone.
 
 use crate::fusion::{fuse, CellEvidence, ClassifierVote, Decision, FusionParams};
 pub use terrain_core::grid::GridGeometry;
@@ -9,10 +15,26 @@ pub use terrain_core::grid::GridGeometry;
 /// few stray matches (stereo noise on weak texture) do not raise flat ground into an obstacle.
 pub const ROBUST_RANK: usize = 3;
 
-#[derive(Debug, Clone, Copy, Default)]
+/// Width of the range bands in which evidence competes [m].
+pub const RANGE_BAND_M: f64 = 1.0;
+
+/// A range's band; `u8::MAX` for "never observed".
+fn band(range_m: f64) -> u8 {
+    (range_m / RANGE_BAND_M).clamp(0.0, 254.0) as u8
+}
+
+#[derive(Debug, Clone, Copy)]
 struct Tops {
     highest: [f32; ROBUST_RANK],
     n: usize,
+    /// Range band of the points kept.
+    band: u8,
+}
+
+impl Default for Tops {
+    fn default() -> Self {
+        Tops { highest: [0.0; ROBUST_RANK], n: 0, band: u8::MAX }
+    }
 }
 
 impl Tops {
@@ -35,6 +57,8 @@ pub struct RollingGrid {
     pub geometry: GridGeometry,
     pub cells: Vec<CellEvidence>,
     tops: Vec<Tops>,
+    /// Range band of each cell's classifier vote.
+    vote_band: Vec<u8>,
 }
 
 impl RollingGrid {
@@ -45,6 +69,7 @@ impl RollingGrid {
             geometry: GridGeometry { resolution_m, width: n, height: n, origin_x_m: 0.0, origin_y_m: 0.0 },
             cells: vec![CellEvidence::default(); n * n],
             tops: vec![Tops::default(); n * n],
+            vote_band: vec![u8::MAX; n * n],
         };
         g.geometry.origin_x_m = g.aligned(x);
         g.geometry.origin_y_m = g.aligned(y);
@@ -67,6 +92,7 @@ impl RollingGrid {
         }
         let mut cells = vec![CellEvidence::default(); self.cells.len()];
         let mut tops = vec![Tops::default(); self.cells.len()];
+        let mut vote_band = vec![u8::MAX; self.cells.len()];
         for ny in 0..g.height as i64 {
             for nx in 0..g.width as i64 {
                 let (sx, sy) = (nx + dx, ny + dy);
@@ -74,36 +100,73 @@ impl RollingGrid {
                     let (to, from) = ((ny as usize) * g.width + nx as usize, (sy as usize) * g.width + sx as usize);
                     cells[to] = self.cells[from];
                     tops[to] = self.tops[from];
+                    vote_band[to] = self.vote_band[from];
                 }
             }
         }
         self.cells = cells;
         self.tops = tops;
+        self.vote_band = vote_band;
         self.geometry.origin_x_m = ox;
         self.geometry.origin_y_m = oy;
     }
 
-    /// A stereo point's height above the ground at odom (x, y). A cell's height is its
-    /// [`ROBUST_RANK`]-th highest point over all frames (fewer points: the lowest of them).
-    pub fn add_stereo(&mut self, x: f64, y: f64, height_m: f32) {
-        if let Some(i) = self.geometry.cell_of(x, y).filter(|_| height_m.is_finite()) {
-            self.cells[i].stereo_height_m = Some(self.tops[i].add(height_m));
+    /// A stereo point's height above the ground at odom (x, y), seen from `range_m` away. A
+    /// cell's height is the [`ROBUST_RANK`]-th highest point (fewer points: the lowest of them)
+    /// of its nearest range band.
+    pub fn add_stereo(&mut self, x: f64, y: f64, height_m: f32, range_m: f64) {
+        let Some(i) = self.geometry.cell_of(x, y).filter(|_| height_m.is_finite()) else { return };
+        let b = band(range_m);
+        let t = &mut self.tops[i];
+        if b < t.band {
+            *t = Tops { band: b, ..Tops::default() };
+        }
+        if b == t.band {
+            self.cells[i].stereo_height_m = Some(t.add(height_m));
         }
     }
 
-    /// A classifier vote at odom (x, y); a cell keeps the more confident of old and new.
-    pub fn add_vote(&mut self, x: f64, y: f64, vote: ClassifierVote) {
-        if let Some(i) = self.geometry.cell_of(x, y) {
-            let c = &mut self.cells[i].classifier;
-            if c.is_none_or(|old| vote.confidence >= old.confidence) {
-                *c = Some(vote);
-            }
+    /// A classifier vote at odom (x, y), from a pixel `range_m` away: a nearer band replaces
+    /// the cell's vote; within its band the cell keeps the more confident one.
+    pub fn add_vote(&mut self, x: f64, y: f64, vote: ClassifierVote, range_m: f64) {
+        let Some(i) = self.geometry.cell_of(x, y) else { return };
+        let b = band(range_m);
+        let c = &mut self.cells[i].classifier;
+        if b < self.vote_band[i] || (b == self.vote_band[i] && c.is_none_or(|old| vote.confidence >= old.confidence)) {
+            *c = Some(vote);
+            self.vote_band[i] = b;
         }
     }
 
     /// Fused costs (costmap_2d scale) and the rule that decided each cell.
+    ///
+    /// A cell above the override height with no neighbour above it is not trusted to override
+    /// the classifier: block matching fattens silhouettes, so rays passing just over a tuft of
+    /// tall grass pick up its disparity and land a few centimetres above it — single cells, where
+    /// anything the robot must not hit stands over several (a 5 cm post covers two cells at
+    /// 5 cm/cell). Such a cell keeps its height for the stereo-only rule.
     pub fn costs(&self, p: &FusionParams) -> (Vec<i8>, Vec<Decision>) {
-        self.cells.iter().map(|c| fuse(c, p)).unzip()
+        let g = &self.geometry;
+        let above = |i: usize| self.cells[i].stereo_height_m.is_some_and(|h| h > p.override_height_m);
+        (0..self.cells.len())
+            .map(|i| {
+                let c = &self.cells[i];
+                if !above(i) {
+                    return fuse(c, p);
+                }
+                let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
+                let supported = (-1..=1i64).flat_map(|dy| (-1..=1i64).map(move |dx| (dx, dy))).any(|(dx, dy)| {
+                    let (nx, ny) = (x + dx, y + dy);
+                    (dx, dy) != (0, 0) && nx >= 0 && ny >= 0 && nx < g.width as i64 && ny < g.height as i64 && above(ny as usize * g.width + nx as usize)
+                });
+                if supported {
+                    fuse(c, p)
+                } else {
+                    // Below the override for the rule; the stereo-only height still counts.
+                    fuse(&CellEvidence { stereo_height_m: Some(p.override_height_m), ..*c }, p)
+                }
+            })
+            .unzip()
     }
 }
 
@@ -125,18 +188,67 @@ mod tests {
     #[test]
     fn rolling_keeps_the_overlap() {
         let mut g = RollingGrid::new(10.0, 0.5, 0.0, 0.0);
-        g.add_stereo(2.1, 1.1, 0.3);
-        g.add_stereo(-4.8, 0.0, 0.3); // near the back edge
+        g.add_stereo(2.1, 1.1, 0.3, 2.0);
+        g.add_stereo(-4.8, 0.0, 0.3, 2.0); // near the back edge
         g.recenter(3.0, 0.0); // drive 3 m forward
         let i = g.geometry.cell_of(2.1, 1.1).unwrap();
         assert_eq!(g.cells[i].stereo_height_m, Some(0.3), "kept at the same odom place");
         assert_eq!(g.cells.iter().filter(|c| c.stereo_height_m.is_some()).count(), 1, "the one behind fell out");
         // A lone high point does not make a cell high: its height is the third highest.
-        g.add_stereo(2.1, 1.1, 0.1);
+        g.add_stereo(2.1, 1.1, 0.1, 2.0);
         assert_eq!(g.cells[i].stereo_height_m, Some(0.1));
-        g.add_stereo(2.1, 1.1, 0.02);
+        g.add_stereo(2.1, 1.1, 0.02, 2.0);
         assert_eq!(g.cells[i].stereo_height_m, Some(0.02));
-        g.add_stereo(2.1, 1.1, 0.25);
+        g.add_stereo(2.1, 1.1, 0.25, 2.0);
         assert_eq!(g.cells[i].stereo_height_m, Some(0.1), "top three: 0.3, 0.25, 0.1");
+    }
+
+    #[test]
+    fn a_lone_high_cell_does_not_override() {
+        let mut g = RollingGrid::new(2.0, 0.1, 0.0, 0.0);
+        let p = FusionParams::default();
+        let drivable = ClassifierVote { cost: 0, confidence: 0.9, novelty: 0.5 };
+        for k in 0..g.cells.len() {
+            let (x, y) = g.geometry.centre_of(k);
+            g.add_stereo(x, y, 0.1, 2.0);
+            g.add_vote(x, y, drivable, 2.0);
+        }
+        // One speck at 18 cm, and a two-cell post at 30 cm.
+        for _ in 0..3 {
+            g.add_stereo(-0.55, -0.55, 0.18, 2.0);
+            g.add_stereo(0.45, 0.45, 0.3, 2.0);
+            g.add_stereo(0.55, 0.45, 0.3, 2.0);
+        }
+        let (costs, decisions) = g.costs(&p);
+        let at = |x, y| g.geometry.cell_of(x, y).unwrap();
+        assert_eq!((costs[at(-0.55, -0.55)], decisions[at(-0.55, -0.55)]), (0, Decision::Classifier), "the speck is grass");
+        assert_eq!((costs[at(0.45, 0.45)], costs[at(0.55, 0.45)]), (terrain_core::cost::LETHAL, terrain_core::cost::LETHAL));
+        assert_eq!(costs.iter().filter(|&&c| c != 0).count(), 2);
+    }
+
+    #[test]
+    fn the_nearest_view_wins() {
+        let mut g = RollingGrid::new(10.0, 0.5, 0.0, 0.0);
+        let i = g.geometry.cell_of(3.0, 0.0).unwrap();
+        // Seen from 7 m: noisy points up to 20 cm.
+        for h in [0.2, 0.18, 0.19, 0.05] {
+            g.add_stereo(3.0, 0.0, h, 7.0);
+        }
+        assert_eq!(g.cells[i].stereo_height_m, Some(0.18));
+        // From 2 m the grass is 10 cm: that replaces the far view, and far points no longer count.
+        for h in [0.1, 0.09, 0.1] {
+            g.add_stereo(3.0, 0.0, h, 2.0);
+        }
+        g.add_stereo(3.0, 0.0, 0.3, 7.5);
+        g.add_stereo(3.0, 0.0, 0.3, 6.0);
+        assert_eq!(g.cells[i].stereo_height_m, Some(0.09));
+        // Votes: a confident far vote gives way to a less confident near one.
+        let vote = |cost, confidence| ClassifierVote { cost, confidence, novelty: 0.5 };
+        g.add_vote(3.0, 0.0, vote(100, 0.99), 9.0);
+        g.add_vote(3.0, 0.0, vote(0, 0.7), 3.0);
+        g.add_vote(3.0, 0.0, vote(100, 0.99), 9.0);
+        assert_eq!(g.cells[i].classifier.unwrap().cost, 0);
+        g.add_vote(3.0, 0.0, vote(100, 0.8), 3.2);
+        assert_eq!(g.cells[i].classifier.unwrap().cost, 100, "same band: the more confident");
     }
 }

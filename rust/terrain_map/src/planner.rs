@@ -3,11 +3,20 @@
 //! INSCRIBED or above are impassable (the robot's centre there would touch an obstacle). A goal
 //! outside the window is pursued through the reachable cell nearest to it: the drive direction
 //! towards the goal.
+//!
+//! A robot already standing in an impassable cell (it drove into mud the map learnt about only
+//! then, or inflation grew round it) is not stuck: the search may leave through the impassable
+//! region around it, out to [`ESCAPE_RADIUS_M`], at a high cost — the shortest way out.
 
 use crate::grid::GridGeometry;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use terrain_core::cost::{INSCRIBED, UNKNOWN};
+
+/// How far a path may run through impassable cells to get the robot out of them [m].
+pub const ESCAPE_RADIUS_M: f64 = 1.0;
+/// Cost per metre of escaping, relative to free ground.
+const ESCAPE_COST: f64 = 20.0;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerParams {
@@ -29,13 +38,15 @@ pub struct Plan {
     pub path: Vec<(f64, f64)>,
     /// Whether the path ends at the goal itself (else: as near as the window allows).
     pub reaches_goal: bool,
+    /// Whether the path starts by leaving impassable cells the robot stands in.
+    pub escapes: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
     #[error("the robot is outside the map")]
     StartOutside,
-    #[error("the robot's own cell is impassable (cost {0}): it is inside an inflated obstacle")]
+    #[error("the robot is inside an obstacle (cost {0}) with no way out within {ESCAPE_RADIUS_M} m")]
     StartBlocked(i8),
     #[error("no passable path leads towards the goal")]
     NoPath,
@@ -62,9 +73,8 @@ fn step_cost(c: i8, p: &PlannerParams) -> Option<f64> {
 
 pub fn plan(costs: &[i8], g: &GridGeometry, start: (f64, f64), goal: (f64, f64), p: &PlannerParams) -> Result<Plan, PlanError> {
     let s = g.cell_of(start.0, start.1).ok_or(PlanError::StartOutside)?;
-    if step_cost(costs[s], p).is_none() {
-        return Err(PlanError::StartBlocked(costs[s]));
-    }
+    let escaping = escape_region(costs, g, s, p);
+    let cost_of = |i: usize| step_cost(costs[i], p).or_else(|| escaping.contains(&i).then_some(ESCAPE_COST));
     let goal_cell = g.cell_of(goal.0, goal.1).filter(|&c| step_cost(costs[c], p).is_some());
     let dist_to_goal = |i: usize| {
         let (x, y) = g.centre_of(i);
@@ -83,7 +93,8 @@ pub fn plan(costs: &[i8], g: &GridGeometry, start: (f64, f64), goal: (f64, f64),
             closest = i;
             break;
         }
-        if dist_to_goal(i) < dist_to_goal(closest) {
+        let passable = step_cost(costs[i], p).is_some();
+        if passable && (dist_to_goal(i) < dist_to_goal(closest) || step_cost(costs[closest], p).is_none()) {
             closest = i;
         }
         let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
@@ -93,7 +104,7 @@ pub fn plan(costs: &[i8], g: &GridGeometry, start: (f64, f64), goal: (f64, f64),
                 continue;
             }
             let j = (ny * w + nx) as usize;
-            let Some(c) = step_cost(costs[j], p) else { continue };
+            let Some(c) = cost_of(j) else { continue };
             let len = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * g.resolution_m;
             let nb = best[i] + len * c;
             if nb < best[j] {
@@ -104,14 +115,45 @@ pub fn plan(costs: &[i8], g: &GridGeometry, start: (f64, f64), goal: (f64, f64),
         }
     }
     if closest == s && dist_to_goal(s) > g.resolution_m && goal_cell != Some(s) {
-        return Err(PlanError::NoPath);
+        return Err(if escaping.is_empty() { PlanError::NoPath } else { PlanError::StartBlocked(costs[s]) });
+    }
+    // The nearest-to-goal cell must be passable: escaping is a way out, not a destination.
+    if step_cost(costs[closest], p).is_none() {
+        return Err(PlanError::StartBlocked(costs[s]));
     }
     let mut cells = vec![closest];
     while *cells.last().unwrap() != s {
         cells.push(parent[*cells.last().unwrap()]);
     }
     cells.reverse();
-    Ok(Plan { path: cells.into_iter().map(|c| g.centre_of(c)).collect(), reaches_goal: goal_cell == Some(closest) })
+    Ok(Plan { path: cells.into_iter().map(|c| g.centre_of(c)).collect(), reaches_goal: goal_cell == Some(closest), escapes: !escaping.is_empty() })
+}
+
+/// The impassable cells connected to the start cell within [`ESCAPE_RADIUS_M`] of it (empty if
+/// the start is passable).
+fn escape_region(costs: &[i8], g: &GridGeometry, s: usize, p: &PlannerParams) -> std::collections::HashSet<usize> {
+    let mut region = std::collections::HashSet::new();
+    if step_cost(costs[s], p).is_some() {
+        return region;
+    }
+    let (sx, sy) = ((s % g.width) as i64, (s / g.width) as i64);
+    let r = (ESCAPE_RADIUS_M / g.resolution_m).ceil() as i64;
+    let mut todo = vec![s];
+    region.insert(s);
+    while let Some(i) = todo.pop() {
+        let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let (nx, ny) = (x + dx, y + dy);
+            if nx < 0 || ny < 0 || nx >= g.width as i64 || ny >= g.height as i64 || (nx - sx).pow(2) + (ny - sy).pow(2) > r * r {
+                continue;
+            }
+            let j = (ny * g.width as i64 + nx) as usize;
+            if step_cost(costs[j], p).is_none() && region.insert(j) {
+                todo.push(j);
+            }
+        }
+    }
+    region
 }
 
 #[cfg(test)]
@@ -155,10 +197,17 @@ mod tests {
         }
         let p = plan(&boxed, &g, (0.2, 0.2), (1.5, 1.5), &PlannerParams::default()).unwrap();
         assert!(!p.reaches_goal && p.path.iter().all(|&(x, y)| x < 0.5 && y < 0.5));
-        assert_eq!(plan(&boxed, &g, (0.55, 0.2), (1.5, 1.5), &PlannerParams::default()).unwrap_err(), PlanError::StartBlocked(LETHAL));
+        // Standing on the wall: the way out is the shortest one, here to the far side.
+        let out = plan(&boxed, &g, (0.55, 0.2), (1.5, 1.5), &PlannerParams::default()).unwrap();
+        assert!(out.escapes && out.path[1].0 > 0.55 && step_cost(boxed[g.cell_of(out.path[1].0, out.path[1].1).unwrap()], &PlannerParams::default()).is_some(), "{:?}", out.path);
+        // Deep inside an obstacle: no way out within reach.
+        let solid = vec![LETHAL; 400];
+        assert_eq!(plan(&solid, &g, (1.05, 1.05), (1.9, 1.9), &PlannerParams::default()).unwrap_err(), PlanError::StartBlocked(LETHAL));
         // Nowhere to go at all: every neighbour is blocked.
-        let mut pocket = vec![LETHAL; 400];
-        pocket[10 * 20 + 10] = 0;
-        assert_eq!(plan(&pocket, &g, (1.05, 1.05), (1.9, 1.9), &PlannerParams::default()).unwrap_err(), PlanError::NoPath);
+        let mut pocket = vec![0; 400];
+        for (x, y) in [(9, 9), (10, 9), (11, 9), (9, 10), (11, 10), (9, 11), (10, 11), (11, 11)] {
+            pocket[y * 20 + x] = LETHAL;
+        }
+        assert_eq!(plan(&pocket, &g, (1.05, 1.05), (1.9, 1.9), &PlannerParams { unknown_cost: None, ..Default::default() }).unwrap_err(), PlanError::NoPath);
     }
 }

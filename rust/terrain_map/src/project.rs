@@ -9,8 +9,9 @@ use terrain_core::PinholeCamera;
 /// Adds stereo points given in the camera frame with their heights above the ground.
 pub fn add_stereo_points(grid: &mut RollingGrid, odom_from_camera: &Isometry3<f64>, points: &[[f32; 3]], heights: &[f32]) {
     for (p, &h) in points.iter().zip(heights) {
-        let w = odom_from_camera * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-        grid.add_stereo(w.x, w.y, h);
+        let c = Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let w = odom_from_camera * c;
+        grid.add_stereo(w.x, w.y, h, c.coords.norm());
     }
 }
 
@@ -44,7 +45,7 @@ pub fn add_classifier_votes(grid: &mut RollingGrid, odom_from_camera: &Isometry3
             if p.norm() <= max_range_m {
                 if let Some(vt) = vote(u, v) {
                     let o = odom_from_camera * Point3::from(p);
-                    grid.add_vote(o.x, o.y, vt);
+                    grid.add_vote(o.x, o.y, vt, p.norm());
                 }
             }
         }
@@ -78,7 +79,7 @@ pub fn add_classifier_votes(grid: &mut RollingGrid, odom_from_camera: &Isometry3
             continue; // something stands in front of this ground
         }
         if let Some(vt) = vote(u, v) {
-            grid.add_vote(x, y, vt);
+            grid.add_vote(x, y, vt, p.coords.norm());
         }
     }
 }

@@ -197,7 +197,8 @@ impl PlannerNode {
                 }
                 let length: f64 = p.path.windows(2).map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1)).sum();
                 let to = if p.reaches_goal { "to the goal" } else { "towards the goal (beyond the map)" };
-                let message = format!("path {length:.1} m {to} ({:.1}, {:.1})", goal.0, goal.1);
+                let out = if p.escapes { ", first leaving the obstacle the robot stands in" } else { "" };
+                let message = format!("path {length:.1} m {to} ({:.1}, {:.1}){out}", goal.0, goal.1);
                 let values = vec![kv("length_m", format!("{length:.2}")), kv("reaches_goal", p.reaches_goal), kv("direction_deg", format!("{:.1}", yaw.to_degrees()))];
                 self.reporter.report(bus, header.stamp, "", DiagnosticStatus::OK, &message, values);
             }

@@ -2,6 +2,7 @@
 //! measuring what it produced against the simulator's truth.
 
 pub mod eval;
+pub mod map_eval;
 pub mod graph;
 pub mod replay;
 pub mod sample;

@@ -18,6 +18,14 @@ pub const OUTPUT_TOPICS: &[&str] = &[
     "/terrain_classifier/labels",
     "/terrain_classifier/overlay",
     "/terrain_classifier/model_info",
+    "/terrain_costmap/costmap",
+    "/terrain_costmap/stereo_only",
+    "/terrain_costmap/status",
+    "/terrain_planner/path",
+    "/terrain_planner/goal",
+    "/terrain_planner/status",
+    "/terrain_motor/cmd_vel",
+    "/terrain_motor/status",
 ];
 
 pub struct ReplayOptions<'a> {
@@ -28,6 +36,15 @@ pub struct ReplayOptions<'a> {
     pub rate: f64,
     /// A model pushed to the classifier (with `push_model`, acknowledged) before playback.
     pub push_model: Option<&'a Path>,
+    /// A goal (odom x, y [m]) sent as rviz's 2D Nav Goal, with `rostopic pub`, before playback.
+    pub goal: Option<(f64, f64)>,
+}
+
+impl<'a> ReplayOptions<'a> {
+    /// Plays `bag` at real time, recording `topics`, with no model and no goal.
+    pub fn new(bag: &'a Path, work_dir: &'a Path, topics: &'a [&'a str]) -> Self {
+        ReplayOptions { bag, work_dir, topics, rate: 1.0, push_model: None, goal: None }
+    }
 }
 
 /// Plays `bag` through the graph and returns the bag `rosbag record` captured of `topics`.
@@ -49,6 +66,14 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
         graph.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60))?;
         let ack = graph.output("rosrun", &["terrain_nav", "push_model", &model.display().to_string()])?;
         progress(ack.lines().last().unwrap_or("pushed"));
+    }
+    if let Some((x, y)) = opts.goal {
+        graph.wait_for_subscriber("/move_base_simple/goal", "/terrain_planner", Duration::from_secs(60))?;
+        let msg = format!("{{header: {{frame_id: odom}}, pose: {{position: {{x: {x}, y: {y}}}, orientation: {{w: 1.0}}}}}}");
+        // Latched and left running (under sim time `rostopic pub -1` would wait for /clock).
+        graph.spawn("goal", "rostopic", &["pub", "-l", "/move_base_simple/goal", "geometry_msgs/PoseStamped", &msg])?;
+        graph.wait_for_message("/terrain_planner/goal", Duration::from_secs(30), |_| true)?;
+        progress(&format!("sent the goal ({x:.2}, {y:.2}) in odom; the planner has it"));
     }
     progress("playing the bag");
     graph.play(&bag, opts.rate, Duration::from_secs(600))?;

@@ -211,9 +211,54 @@ impl TruthSet {
     pub fn height_m(&self, frame: usize) -> io::Result<Vec<f32>> {
         Ok(self.gray16(frame, "height_mm")?.into_iter().map(|mm| mm as f32 / 1000.0).collect())
     }
+    /// The top-down truth map.
+    pub fn map(&self) -> io::Result<TruthMap> {
+        let geometry: MapGeometry = serde_json::from_value(self.meta["map"].clone()).map_err(|e| bad(&self.dir, format!("scene.json map: {e}")))?;
+        let open = |name: &str| image::open(self.dir.join(name)).map_err(|e| bad(&self.dir, format!("{name}: {e}")));
+        let class = open("map_class.png")?.into_luma8().into_raw();
+        let height_m = open("map_height_mm.png")?.into_luma16().into_raw().into_iter().map(|mm| mm as f32 / 1000.0).collect::<Vec<_>>();
+        let n = (geometry.width * geometry.height) as usize;
+        if class.len() != n || height_m.len() != n {
+            return Err(bad(&self.dir, "map images do not match the map geometry"));
+        }
+        Ok(TruthMap { geometry, class, height_m })
+    }
     /// [`Class`] id per pixel.
     pub fn class(&self, frame: usize) -> io::Result<Vec<u8>> {
         let p = self.path(frame, "class");
         Ok(image::open(&p).map_err(|e| bad(&self.dir, format!("{}: {e}", p.display())))?.into_luma8().into_raw())
+    }
+}
+
+/// The top-down truth: per odom cell, its class and the height of what stands there [m].
+pub struct TruthMap {
+    pub geometry: MapGeometry,
+    /// Row 0 at the map's max y, as the PNGs.
+    pub class: Vec<u8>,
+    pub height_m: Vec<f32>,
+}
+
+impl TruthMap {
+    /// Every cell as (odom x, odom y, class, height [m]) at the cell's centre.
+    pub fn cells(&self) -> impl Iterator<Item = (f64, f64, u8, f32)> + '_ {
+        let g = self.geometry;
+        (0..g.height as usize).flat_map(move |row| {
+            (0..g.width as usize).map(move |col| {
+                let k = row * g.width as usize + col;
+                let x = g.origin_x_m + (col as f64 + 0.5) * g.resolution_m;
+                let y = g.origin_y_m + ((g.height as usize - 1 - row) as f64 + 0.5) * g.resolution_m;
+                (x, y, self.class[k], self.height_m[k])
+            })
+        })
+    }
+
+    /// The class at odom (x, y), if inside the map.
+    pub fn class_at(&self, x: f64, y: f64) -> Option<u8> {
+        let g = self.geometry;
+        let (col, up) = ((x - g.origin_x_m) / g.resolution_m, (y - g.origin_y_m) / g.resolution_m);
+        if col < 0.0 || up < 0.0 || col >= g.width as f64 || up >= g.height as f64 {
+            return None;
+        }
+        Some(self.class[(g.height as usize - 1 - up as usize) * g.width as usize + col as usize])
     }
 }

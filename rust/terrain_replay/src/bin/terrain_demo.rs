@@ -1,19 +1,27 @@
 //! The main job: replay the sample bag (simulated on first use) through the terrain_nav ROS
 //! graph on a private roscore, then print a summary and write PNG snapshots to the output folder.
 //!
-//!   terrain_demo [--out out] [--bag B --truth T] [--rate 1.0] [--keep-recording]
+//!   terrain_demo [--out out] [--bag B --truth T] [--rate 1.0] [--goal X,Y] [--keep-recording]
+//!
+//! On the sample, the goal defaults to the end of the drive (`sample::sample_goal`).
 
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use terrain_bag::BagReader;
 use terrain_replay::eval::{depth_error, ground_error, label_error};
-use terrain_replay::snapshots::{depth_image, label_overlay, rgb_from_msg, save_colormap};
+use terrain_map::inflate::InflationParams;
+use terrain_replay::map_eval::{map_error, maps, path_error};
+use terrain_replay::snapshots::{costmap_image, depth_image, label_overlay, rgb_from_msg, save_colormap};
 use terrain_replay::{replay, sample, ReplayOptions, OUTPUT_TOPICS};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
 use terrain_ros::msgs::std_msgs::{Header, String as RosString};
 use terrain_sim::scene::Class;
 use terrain_sim::truth::TruthSet;
+
+const COSTMAP: &str = "/terrain_costmap/costmap";
+const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
+const PATH: &str = "/terrain_planner/path";
 
 struct Args {
     out: PathBuf,
@@ -22,10 +30,11 @@ struct Args {
     model: Option<PathBuf>,
     rate: f64,
     keep: bool,
+    goal: Option<(f64, f64)>,
 }
 
 fn args() -> Result<Args> {
-    let mut a = Args { out: "out".into(), bag: None, truth: None, model: None, rate: 1.0, keep: false };
+    let mut a = Args { out: "out".into(), bag: None, truth: None, model: None, rate: 1.0, keep: false, goal: None };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         let mut val = || it.next().with_context(|| format!("{k} needs a value"));
@@ -36,8 +45,13 @@ fn args() -> Result<Args> {
             "--model" => a.model = Some(val()?.into()),
             "--rate" => a.rate = val()?.parse().context("--rate")?,
             "--keep-recording" => a.keep = true,
+            "--goal" => {
+                let v = val()?;
+                let (x, y) = v.split_once(',').with_context(|| format!("--goal X,Y, got {v:?}"))?;
+                a.goal = Some((x.trim().parse().context("--goal x")?, y.trim().parse().context("--goal y")?));
+            }
             "-h" | "--help" => {
-                println!("terrain_demo [--out DIR] [--bag BAG [--truth TRUTH_DIR] [--model MODEL.json]] [--rate R] [--keep-recording]");
+                println!("terrain_demo [--out DIR] [--bag BAG [--truth TRUTH_DIR] [--model MODEL.json]] [--rate R] [--goal X,Y] [--keep-recording]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k:?} (try --help)"),
@@ -52,7 +66,7 @@ fn stamp_of(data: &[u8]) -> Result<terrain_bag::Time> {
 }
 
 fn main() -> Result<()> {
-    let a = args()?;
+    let mut a = args()?;
     let (bag, truth_dir) = match (&a.bag, &a.truth) {
         (Some(b), t) => (b.clone(), t.clone()),
         (None, _) => {
@@ -64,6 +78,9 @@ fn main() -> Result<()> {
             (b, Some(t))
         }
     };
+    if a.goal.is_none() && a.bag.is_none() {
+        a.goal = Some(sample::sample_goal());
+    }
     std::fs::create_dir_all(&a.out)?;
     let work = a.out.join("ros");
     if work.exists() {
@@ -84,7 +101,7 @@ fn main() -> Result<()> {
         (None, None) => None,
     };
     let t0 = std::time::Instant::now();
-    let recorded = replay(&ReplayOptions { bag: &bag, work_dir: &work, topics: OUTPUT_TOPICS, rate: a.rate, push_model: model_path.as_deref() }, |s| eprintln!("replay: {s}"))?;
+    let recorded = replay(&ReplayOptions { rate: a.rate, push_model: model_path.as_deref(), goal: a.goal, ..ReplayOptions::new(&bag, &work, OUTPUT_TOPICS) }, |s| eprintln!("replay: {s}"))?;
     let replay_s = t0.elapsed().as_secs_f64();
 
     // Pick three evenly spaced clouds for snapshots and gather the monitor's verdicts.
@@ -167,7 +184,7 @@ fn main() -> Result<()> {
         }
     }
     let frames_in = BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == "/stereo/left/image_raw")).count();
-    println!("terrain_nav demo: {} replayed through stereo_image_proc, stereo_ground, stereo_monitor and terrain_classifier in {replay_s:.1} s", bag.display());
+    println!("terrain_nav demo: {} replayed through stereo_image_proc, stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_planner and terrain_motor in {replay_s:.1} s", bag.display());
     println!("  stereo frames in bag:     {frames_in}");
     println!("  point clouds produced:    {}", cloud_stamps.len());
     let mut summary = serde_json::json!({ "bag": bag, "frames_in_bag": frames_in, "clouds": cloud_stamps.len(), "replay_s": replay_s, "status": statuses });
@@ -187,6 +204,41 @@ fn main() -> Result<()> {
         println!("  terrain labels vs truth:  {} labelled frames (the classifier skips frames it cannot keep up with); ground surfaces: drivable IoU {:.3}, mud IoU {:.3}",
             l.frames, l.drivable_iou, l.mud_iou);
         summary["labels_vs_truth"] = serde_json::to_value(&l)?;
+        let tm = t.map()?;
+        let m = map_error(&recorded, COSTMAP, STEREO_ONLY, &tm, 6.0, 0.15)?;
+        println!("  cost map vs truth (cells within 6 m of the robot, as last seen from there): {} maps;", m.maps);
+        println!("    obstacles > 15 cm and mud: {:.1} % of {} seen cells lethal (obstacles {:.1} % of {}, mud {:.1} % of {}); {} cells of obstacles > 15 cm free",
+            m.obstacle_lethal * 100.0, m.obstacle_seen, m.tall_lethal * 100.0, m.tall_seen, m.mud_lethal * 100.0, m.mud_seen, m.tall_free);
+        println!("    tall grass: stereo alone lethal in {:.1} %; fused not lethal in {:.1} %, passable after inflation in {:.1} % of {} cells; mud: stereo alone free in {:.1} %, fused lethal in {:.1} %",
+            m.tall_grass_stereo_only_lethal * 100.0, m.tall_grass_not_lethal * 100.0, m.tall_grass_passable * 100.0, m.tall_grass_seen, m.mud_stereo_only_free * 100.0, m.mud_lethal * 100.0);
+        summary["map_vs_truth"] = serde_json::to_value(&m)?;
+        if let Some(goal) = a.goal {
+            let p = path_error(&recorded, PATH, COSTMAP, STEREO_ONLY, &tm, goal, &InflationParams::default(), 0.15)?;
+            println!("  planner: {} of {} paths planned, {} reach the goal ({:.2} m from it at the end); {} points on impassable cells, {} on obstacles > 15 cm",
+                p.planned, p.paths, p.reaching_goal, p.final_distance_to_goal_m, p.points_on_impassable, p.points_on_tall_obstacles);
+            summary["paths_vs_truth"] = serde_json::to_value(&p)?;
+        }
+    }
+    // The cost maps people look at: halfway and at the end, with the path planned on each.
+    let fused = maps(&recorded, COSTMAP)?;
+    let stereo = maps(&recorded, STEREO_ONLY)?;
+    let mut paths: std::collections::HashMap<terrain_bag::Time, Vec<(f64, f64)>> = Default::default();
+    for m in BagReader::open(&recorded)? {
+        let m = m?;
+        if m.topic == PATH {
+            let p: terrain_ros::msgs::nav_msgs::Path = decode(&m.data)?;
+            paths.insert(terrain_replay::eval::stamp(&p.header), p.poses.iter().map(|q| (q.pose.position.x, q.pose.position.y)).collect());
+        }
+    }
+    for (name, list) in [("costmap", &fused), ("stereo_only_map", &stereo)] {
+        for (tag, q) in [("half", 0.5), ("end", 1.0)] {
+            if let Some(map) = list.get(((list.len().max(1) - 1) as f64 * q) as usize) {
+                let path = if name == "costmap" { paths.get(&map.stamp).cloned().unwrap_or_default() } else { vec![] };
+                let p = a.out.join(format!("{name}_{tag}.png"));
+                terrain_core::raster::save_png_atomic(&costmap_image(map, &path, a.goal, 2), &p)?;
+                written.push(p);
+            }
+        }
     }
     if let Some(last) = statuses.last() {
         println!("  stereo_monitor status:    {last}");
