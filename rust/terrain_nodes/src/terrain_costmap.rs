@@ -55,6 +55,9 @@ const RECENT_CLOUDS: usize = 6;
 const RECENT_PLANES: usize = 50;
 /// A plane older than this is not used for a classifier frame [s].
 const PLANE_MAX_AGE_S: f64 = 1.0;
+/// Clouds waiting for tf to reach their stamp (tf2's message filter); beyond this the oldest
+/// is dropped.
+const WAITING_CLOUDS: usize = 5;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct CostmapParams {
@@ -132,6 +135,8 @@ struct CostmapNode {
     planes: VecDeque<Plane>,
     clouds: VecDeque<(rosrust::Time, Vec<[f32; 3]>)>,
     classifier: VecDeque<ClassifierFrame>,
+    /// Clouds whose stamp tf has not reached yet, oldest first.
+    waiting: VecDeque<PointCloud2>,
     costmap: Box<dyn Publisher<OccupancyGrid>>,
     stereo_only: Box<dyn Publisher<OccupancyGrid>>,
     reporter: Reporter,
@@ -149,9 +154,36 @@ impl CostmapNode {
         self.reporter.report(bus, header.stamp, &header.frame_id, level, what, vec![]);
     }
 
-    fn on_tf<B: Bus>(&mut self, bus: &B, msg: TFMessage) {
-        for e in self.tf.insert(&msg) {
+    fn on_tf<B: Bus>(&mut self, bus: &B, msg: TFMessage, fixed: bool) {
+        let errors = if fixed { self.tf.insert_static(&msg) } else { self.tf.insert(&msg) };
+        for e in errors {
             bus.log(Level::Error, &format!("ignoring {e}"));
+        }
+        self.drain(bus);
+    }
+
+    /// Maps a cloud once tf has reached its stamp, so the map does not depend on whether tf or
+    /// the cloud arrived first.
+    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
+        self.waiting.push_back(msg);
+        if self.waiting.len() > WAITING_CLOUDS {
+            let old = self.waiting.pop_front().unwrap();
+            self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("cloud not mapped: tf did not reach its stamp while {WAITING_CLOUDS} newer clouds came"));
+        }
+        self.drain(bus);
+    }
+
+    fn drain<B: Bus>(&mut self, bus: &B) {
+        while let Some(front) = self.waiting.front() {
+            let (stamp, frame) = (front.header.stamp.seconds(), front.header.frame_id.clone());
+            let ready = [frame.as_str(), self.params.base_frame.as_str()]
+                .iter()
+                .all(|f| !matches!(self.tf.lookup_interpolated(&self.params.odom_frame, f, stamp), Err(terrain_ros::tf::TfError::NotYet { .. })));
+            if !ready {
+                return;
+            }
+            let msg = self.waiting.pop_front().unwrap();
+            self.map_cloud(bus, msg);
         }
     }
 
@@ -188,7 +220,7 @@ impl CostmapNode {
         Ok(grid)
     }
 
-    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
+    fn map_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
         let t0 = Instant::now();
         let (cloud, heights) = match labelled_from_msg(&msg) {
             Ok(x) => x,
@@ -344,6 +376,7 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
         planes: VecDeque::new(),
         clouds: VecDeque::new(),
         classifier: VecDeque::new(),
+        waiting: VecDeque::new(),
         costmap: bus.publisher(TOPIC_COSTMAP, 2, true)?,
         stereo_only: bus.publisher(TOPIC_STEREO_ONLY, 2, true)?,
         reporter: Reporter::new(bus, "terrain_nav: cost map")?,
@@ -351,9 +384,9 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
     }));
     let wire = |n: &Arc<Mutex<CostmapNode>>| (n.clone(), bus.clone());
     let mut subs = Vec::new();
-    for topic in [TOPIC_TF, TOPIC_TF_STATIC] {
+    for (topic, fixed) in [(TOPIC_TF, false), (TOPIC_TF_STATIC, true)] {
         let (n, b) = wire(&node);
-        subs.push(bus.subscribe(topic, 100, move |m: TFMessage| n.lock().unwrap().on_tf(&b, m))?);
+        subs.push(bus.subscribe(topic, 100, move |m: TFMessage| n.lock().unwrap().on_tf(&b, m, fixed))?);
     }
     let (n, b) = wire(&node);
     subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| n.lock().unwrap().on_camera_info(&b, m))?);
@@ -473,6 +506,22 @@ mod tests {
         assert_eq!(cost_at(m, 2.0, 5.0), UNKNOWN, "never seen");
         assert_eq!(cost_at(&bus.published::<OccupancyGrid>(TOPIC_STEREO_ONLY)[0], 5.02, 0.0), LETHAL);
         assert!(status(&bus)[0].starts_with("OK: 300x300 map at 0.05 m/cell"), "{:?}", status(&bus));
+    }
+
+    #[test]
+    fn a_cloud_ahead_of_tf_waits_for_it() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus);
+        bus.inject(TOPIC_TF, tfs(9.9, 1.0));
+        bus.inject(TOPIC_LABELLED, cloud(10.0));
+        bus.spin();
+        assert!(bus.published::<OccupancyGrid>(TOPIC_COSTMAP).is_empty(), "tf has not reached 10.0 s yet");
+        bus.inject(TOPIC_TF, tfs(10.1, 3.0));
+        bus.spin();
+        let m = &bus.published::<OccupancyGrid>(TOPIC_COSTMAP)[0];
+        // Robot at x = 2 at 10.0 s (halfway): the box 3 m ahead of it.
+        assert_eq!(cost_at(m, 5.02, 0.0), LETHAL);
+        assert_eq!(cost_at(m, 4.0, 0.0), FREE);
     }
 
     #[test]

@@ -238,10 +238,12 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
         reporter: Reporter::new(bus, "terrain_nav: planner")?,
     }));
     let mut subs = Vec::new();
-    for topic in [TOPIC_TF, TOPIC_TF_STATIC] {
+    for (topic, fixed) in [(TOPIC_TF, false), (TOPIC_TF_STATIC, true)] {
         let (n, b) = (node.clone(), bus.clone());
         subs.push(bus.subscribe(topic, 100, move |m: TFMessage| {
-            for e in n.lock().unwrap().tf.insert(&m) {
+            let mut node = n.lock().unwrap();
+            let errors = if fixed { node.tf.insert_static(&m) } else { node.tf.insert(&m) };
+            for e in errors {
                 b.log(Level::Error, &format!("ignoring {e}"));
             }
         })?);

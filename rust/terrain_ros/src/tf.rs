@@ -19,6 +19,8 @@ pub enum TfError {
     Stale { parent: String, child: String, stamp: f64, first: f64, last: f64, tolerance_s: f64 },
     #[error("tf {parent} -> {child} is not a valid transform (NaN or zero quaternion)")]
     Invalid { parent: String, child: String },
+    #[error("tf {parent} -> {child} has not reached t = {stamp:.3} yet (newest {last:.3})")]
+    NotYet { parent: String, child: String, stamp: f64, last: f64 },
 }
 
 #[derive(Clone)]
@@ -30,6 +32,8 @@ struct Sample {
 struct Edge {
     parent: String,
     history: Vec<Sample>,
+    /// From `/tf_static`: valid at every time.
+    fixed: bool,
 }
 
 pub struct TfBuffer {
@@ -60,6 +64,15 @@ impl Default for TfBuffer {
 impl TfBuffer {
     /// Adds every transform of a `/tf` message; returns the invalid ones (others still added).
     pub fn insert(&mut self, msg: &TFMessage) -> Vec<TfError> {
+        self.insert_as(msg, false)
+    }
+
+    /// Adds a `/tf_static` message: transforms valid at every time.
+    pub fn insert_static(&mut self, msg: &TFMessage) -> Vec<TfError> {
+        self.insert_as(msg, true)
+    }
+
+    fn insert_as(&mut self, msg: &TFMessage, fixed: bool) -> Vec<TfError> {
         let mut errors = Vec::new();
         for t in &msg.transforms {
             let (parent, child) = (t.header.frame_id.trim_start_matches('/').to_string(), t.child_frame_id.trim_start_matches('/').to_string());
@@ -68,8 +81,12 @@ impl TfBuffer {
                 continue;
             };
             let stamp = stamp_s(&t.header.stamp);
-            let e = self.edges.entry(child).or_insert_with(|| Edge { parent: parent.clone(), history: Vec::new() });
+            let e = self.edges.entry(child).or_insert_with(|| Edge { parent: parent.clone(), history: Vec::new(), fixed });
             e.parent = parent;
+            if fixed {
+                e.history.clear();
+            }
+            e.fixed = fixed;
             let at = e.history.partition_point(|s| s.stamp < stamp);
             e.history.insert(at, Sample { stamp, parent_from_child: p });
             let newest = e.history.last().map_or(stamp, |s| s.stamp);
@@ -81,6 +98,9 @@ impl TfBuffer {
     fn edge_at(&self, child: &str, stamp: f64) -> Result<Isometry3<f64>, TfError> {
         let e = &self.edges[child];
         let h = &e.history;
+        if e.fixed {
+            return Ok(h[h.len() - 1].parent_from_child);
+        }
         let (first, last) = (h[0].stamp, h[h.len() - 1].stamp);
         let stale = || TfError::Stale { parent: e.parent.clone(), child: child.into(), stamp, first, last, tolerance_s: self.tolerance_s };
         if stamp < first - self.tolerance_s || stamp > last + self.tolerance_s {
@@ -114,6 +134,24 @@ impl TfBuffer {
 
     fn known(&self, f: &str) -> bool {
         self.edges.contains_key(f) || self.edges.values().any(|e| e.parent == f)
+    }
+
+    /// [`TfBuffer::lookup`], but only by interpolation: if a moving transform on the chain has
+    /// no sample at or after `stamp` yet, [`TfError::NotYet`] — wait for it rather than reuse an
+    /// older one (what tf2's message filter does), so results do not depend on arrival order.
+    pub fn lookup_interpolated(&self, target: &str, source: &str, stamp: f64) -> Result<Isometry3<f64>, TfError> {
+        let t = self.lookup(target, source, stamp)?;
+        let (up_s, up_t) = (self.chain(source.trim_start_matches('/')), self.chain(target.trim_start_matches('/')));
+        let root = up_s.iter().find(|f| up_t.contains(f)).expect("lookup found a chain");
+        let used = up_s.iter().take_while(|f| *f != root).chain(up_t.iter().take_while(|f| *f != root));
+        for f in used {
+            let e = &self.edges[f.as_str()];
+            let last = e.history[e.history.len() - 1].stamp;
+            if !e.fixed && last < stamp {
+                return Err(TfError::NotYet { parent: e.parent.clone(), child: f.clone(), stamp, last });
+            }
+        }
+        Ok(t)
     }
 
     /// `target ← source` at `stamp` [s]: maps coordinates in `source` to `target`.
@@ -190,5 +228,21 @@ mod tests {
         bad.transform.rotation.w = 0.0;
         let errs = b.insert(&TFMessage { transforms: vec![bad] });
         assert_eq!(errs, vec![TfError::Invalid { parent: "odom".into(), child: "base_link".into() }]);
+    }
+
+    #[test]
+    fn static_and_not_yet() {
+        let mut b = TfBuffer::default();
+        b.insert_static(&TFMessage { transforms: vec![tf("base_link", "camera", 0.0, [0.1, 0.0, 1.0], 0.0)] });
+        b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.0, [0.0; 3], 0.0)] });
+        b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.1, [0.1, 0.0, 0.0], 0.0)] });
+        // Static: valid long after its stamp.
+        let p = b.lookup_interpolated("odom", "camera", 10.05).unwrap() * nalgebra::Point3::origin();
+        assert!((p.x - 0.15).abs() < 1e-9, "{p}");
+        // The odom edge has not reached 10.15: lookup reuses 10.1, lookup_interpolated waits.
+        assert!(b.lookup("odom", "camera", 10.15).is_ok());
+        assert!(matches!(b.lookup_interpolated("odom", "camera", 10.15), Err(TfError::NotYet { .. })));
+        b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.2, [0.2, 0.0, 0.0], 0.0)] });
+        assert!(b.lookup_interpolated("odom", "camera", 10.15).is_ok());
     }
 }

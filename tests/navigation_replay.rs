@@ -1,0 +1,72 @@
+//! The whole graph on the shipped bag, as the paper runs it (§2, §5.2): teach on one frame,
+//! push the model, give a goal with rviz's topic, replay — then judge the fused cost map, the
+//! stereo-only map, the planner's paths and the motor's commands against the simulator's truth.
+//! Scenarios (a) tall grass and (b) flat mud come from the same replay.
+
+use terrain_bag::BagReader;
+use terrain_map::inflate::InflationParams;
+use terrain_replay::map_eval::{map_error, path_error};
+use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_ros::convert::decode;
+use terrain_ros::msgs::geometry_msgs::Twist;
+use terrain_ros::msgs::std_msgs::String as RosString;
+use terrain_sim::truth::TruthSet;
+
+const COSTMAP: &str = "/terrain_costmap/costmap";
+const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
+const PATH: &str = "/terrain_planner/path";
+
+#[test]
+fn taught_graph_maps_plans_and_drives() {
+    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
+    let truth = TruthSet::open(&truth_dir).unwrap();
+    let work = std::env::temp_dir().join(format!("terrain_nav_navigation_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let model_path = work.join("model.json");
+    sample::teach_model(&bag, &truth, sample::TEACH_FRAME).unwrap().save(&model_path).unwrap();
+    let goal = sample::sample_goal();
+    let topics = [COSTMAP, STEREO_ONLY, PATH, "/terrain_motor/cmd_vel", "/terrain_motor/status"];
+    let opts = ReplayOptions { push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };
+    let recorded = replay(&opts, |s| eprintln!("[navigation] {s}")).unwrap();
+    let tm = truth.map().unwrap();
+
+    let m = map_error(&recorded, COSTMAP, STEREO_ONLY, &tm, 6.0, 0.15).unwrap();
+    eprintln!("[navigation] {m:#?}");
+    // Measured 2026-12-13: 147 maps; every one of 220 seen cells of obstacles over 15 cm lethal,
+    // none free; tall grass stereo-only lethal 0.971, fused not lethal 0.853 (passable after
+    // inflation 0.518: specks above 15 cm inflate); mud stereo-only free 0.967, fused lethal 0.819.
+    assert!(m.maps > 100, "only {} maps", m.maps);
+    assert!(m.tall_seen > 100 && m.tall_lethal >= 0.95, "{:.3} of {} seen cells of obstacles > 15 cm lethal", m.tall_lethal, m.tall_seen);
+    assert_eq!(m.tall_free, 0, "an obstacle over 15 cm marked free");
+    // (a) Tall grass: an obstacle to stereo alone, drivable once taught.
+    assert!(m.tall_grass_seen > 1000 && m.tall_grass_stereo_only_lethal > 0.8, "stereo alone: tall grass lethal in {:.3}", m.tall_grass_stereo_only_lethal);
+    assert!(m.tall_grass_not_lethal > 0.75, "taught: tall grass not an obstacle in only {:.3}", m.tall_grass_not_lethal);
+    // (b) A flat mud puddle: drivable to stereo alone, an obstacle once taught.
+    assert!(m.mud_seen > 500 && m.mud_stereo_only_free > 0.8, "stereo alone: mud free in {:.3}", m.mud_stereo_only_free);
+    assert!(m.mud_lethal > 0.7, "taught: mud lethal in only {:.3}", m.mud_lethal);
+
+    let p = path_error(&recorded, PATH, COSTMAP, STEREO_ONLY, &tm, goal, &InflationParams::default(), 0.15).unwrap();
+    eprintln!("[navigation] {p:#?}");
+    assert!(p.planned > 50, "only {} of {} paths planned", p.planned, p.paths);
+    assert!(p.reaching_goal > 10, "{} paths reach the goal", p.reaching_goal);
+    assert!(p.final_distance_to_goal_m < 0.1, "the last path ends {:.2} m from the goal", p.final_distance_to_goal_m);
+    assert_eq!(p.points_on_impassable, 0, "a path crosses a lethal or inscribed cell");
+    assert_eq!(p.points_on_tall_obstacles, 0, "a path crosses a truth obstacle over 15 cm");
+
+    // The motor: commands at its rate, within its limits, driving most of the time.
+    let (mut twists, mut driving) = (Vec::new(), false);
+    for msg in BagReader::open(&recorded).unwrap() {
+        let msg = msg.unwrap();
+        match msg.topic.as_str() {
+            "/terrain_motor/cmd_vel" => twists.push(decode::<Twist>(&msg.data).unwrap()),
+            "/terrain_motor/status" => driving |= decode::<RosString>(&msg.data).unwrap().data == "OK: driving",
+            _ => {}
+        }
+    }
+    let moving = twists.iter().filter(|t| t.linear.x > 0.0).count();
+    eprintln!("[navigation] {} twists, {moving} moving", twists.len());
+    assert!(twists.len() > 150, "only {} commands in a 20 s drive at 10 Hz", twists.len());
+    assert!(driving && moving * 2 > twists.len(), "{moving} of {} commands move", twists.len());
+    assert!(twists.iter().all(|t| t.linear.x >= 0.0 && t.linear.x <= 0.5 && t.angular.z.abs() <= 1.0), "a command beyond the limits");
+    std::fs::remove_dir_all(&work).ok();
+}

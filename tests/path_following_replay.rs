@@ -1,0 +1,31 @@
+//! The paper's §5.2.2 through the real graph: taught "path drivable, grass beside it costly",
+//! the planner keeps to a gravel path that stereo cannot tell from the grass around it. The
+//! same planner on the same replay's stereo-only maps is the baseline.
+
+use terrain_map::inflate::InflationParams;
+use terrain_replay::map_eval::path_error;
+use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_sim::truth::TruthSet;
+
+#[test]
+fn taught_planner_keeps_to_the_path() {
+    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
+    let truth = TruthSet::open(&truth_dir).unwrap();
+    let work = std::env::temp_dir().join(format!("terrain_nav_path_following_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let model_path = work.join("path_model.json");
+    sample::teach_path_model(&bag, &truth, sample::TEACH_FRAME).unwrap().save(&model_path).unwrap();
+    let goal = sample::sample_goal();
+    let topics = ["/terrain_costmap/costmap", "/terrain_costmap/stereo_only", "/terrain_planner/path"];
+    let opts = ReplayOptions { push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };
+    let recorded = replay(&opts, |s| eprintln!("[path] {s}")).unwrap();
+    let p = path_error(&recorded, topics[2], topics[0], topics[1], &truth.map().unwrap(), goal, &InflationParams::default(), 0.15).unwrap();
+    eprintln!("[path] {p:#?}");
+    // Measured 2026-12-13: 0.846 of the taught paths on gravel (mud on the path makes it step
+    // onto grass), 0.643 of those planned on the stereo-only maps.
+    assert!(p.planned > 50, "only {} paths", p.planned);
+    assert!(p.gravel_fraction > 0.78, "taught: only {:.3} of the path on gravel", p.gravel_fraction);
+    assert!(p.gravel_fraction > p.stereo_only_gravel_fraction + 0.1, "taught {:.3} vs stereo alone {:.3} on gravel", p.gravel_fraction, p.stereo_only_gravel_fraction);
+    assert_eq!(p.points_on_tall_obstacles, 0);
+    std::fs::remove_dir_all(&work).ok();
+}
