@@ -1,6 +1,7 @@
 //! `rviz/terrain_nav.rviz` opens under Xvfb on a real graph replaying the sample bag, and its 3D
-//! view shows the stereo height labels (green traversable, red obstacle). The screenshot is kept
-//! as a test artefact: `target/tmp/rviz_replay.png`.
+//! view shows the stereo height labels (green traversable, red obstacle) and the cost map
+//! (rviz's costmap palette: lethal magenta, inscribed cyan). The screenshot is kept as a test
+//! artefact: `target/tmp/rviz_replay.png`.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
@@ -32,7 +33,7 @@ impl Drop for Xvfb {
 }
 
 #[test]
-fn rviz_shows_the_height_labels() {
+fn rviz_shows_the_height_labels_and_the_cost_map() {
     let (bag, _) = sample::ensure_sample(|_, _| {}).unwrap();
     let x = Xvfb::start();
     let work = std::env::temp_dir().join(format!("terrain_nav_rviz_{}", std::process::id()));
@@ -41,21 +42,41 @@ fn rviz_shows_the_height_labels() {
     std::env::set_var("DISPLAY", &x.1); // inherited by roslaunch's rviz
     g.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "true")]).unwrap();
     g.wait_for_subscriber("/stereo_ground/labelled_cloud", "/rviz", Duration::from_secs(60)).unwrap();
+    g.wait_for_subscriber("/terrain_costmap/costmap", "/rviz", Duration::from_secs(60)).unwrap();
     g.spawn("play", "rosbag", &["play", "--clock", "--quiet", bag.to_str().unwrap()]).unwrap();
-    std::thread::sleep(Duration::from_secs(12));
+    // rviz on a loaded machine may take a while to draw: look every 2 s until both show (or
+    // the drive is long over), keeping the last screenshot.
     let shot = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rviz_replay.png");
-    let ok = Command::new("import").args(["-display", &x.1, "-window", "root", shot.to_str().unwrap()]).status().unwrap();
-    assert!(ok.success(), "screenshot failed");
+    let start = std::time::Instant::now();
+    let counts = loop {
+        std::thread::sleep(Duration::from_secs(2));
+        let ok = Command::new("import").args(["-display", &x.1, "-window", "root", shot.to_str().unwrap()]).status().unwrap();
+        assert!(ok.success(), "screenshot failed");
+        let c = colours(&image::open(&shot).unwrap().to_rgb8());
+        let (green, red, magenta, cyan) = c;
+        if (green > 20_000 && red > 2_000 && magenta > 2_000 && cyan > 500) || start.elapsed() > Duration::from_secs(60) {
+            break c;
+        }
+    };
     drop(g);
-    let img = image::open(&shot).unwrap().to_rgb8();
-    // The labelled cloud's colours (rviz's Intensity transformer from (0,200,0) to (230,0,0)).
-    let (mut green, mut red) = (0, 0);
+    let (green, red, magenta, cyan) = counts;
+    eprintln!("rviz screenshot {}: {green} green and {red} red label pixels; cost map {magenta} lethal, {cyan} inscribed pixels", shot.display());
+    assert!(green > 20_000 && red > 2_000, "{green} green, {red} red pixels in {}", shot.display());
+    assert!(magenta > 2_000 && cyan > 500, "cost map: {magenta} lethal and {cyan} inscribed pixels in {}", shot.display());
+    std::fs::remove_dir_all(&work).ok();
+}
+
+/// Pixels of the labelled cloud's colours (rviz's Intensity transformer from (0,200,0) to
+/// (230,0,0)) and of the cost map's lethal and inscribed colours at 70 % over the background:
+/// (green, red, magenta, cyan).
+fn colours(img: &image::RgbImage) -> (usize, usize, usize, usize) {
+    let (mut green, mut red, mut magenta, mut cyan) = (0, 0, 0, 0);
     for p in img.pixels() {
         let [r, gr, b] = p.0;
         green += (gr > 150 && r < 80 && b < 80) as usize;
         red += (r > 170 && gr < 80 && b < 80) as usize;
+        magenta += (r > 150 && gr < 70 && b > 150) as usize;
+        cyan += (r < 70 && gr > 150 && b > 150) as usize;
     }
-    eprintln!("rviz screenshot {}: {green} green and {red} red pixels", shot.display());
-    assert!(green > 20_000 && red > 2_000, "{green} green, {red} red pixels in {}", shot.display());
-    std::fs::remove_dir_all(&work).ok();
+    (green, red, magenta, cyan)
 }
