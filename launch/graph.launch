@@ -23,6 +23,7 @@
   <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
   <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>
   <arg name="cmd_vel" default="/cmd_vel" doc="where the base takes its Twist commands"/>
+  <arg name="self_labels" default="false" doc="the classifier also trains online from stereo self-labels (human teaching keeps precedence)"/>
 
   <group ns="$(arg camera)">
     <!-- Debian's stereo_image_proc, unchanged: debayer, rectify, block matching, point cloud. -->
@@ -47,6 +48,9 @@
   <node pkg="terrain_nav" type="terrain_classifier" name="terrain_classifier" output="screen">
     <remap from="image" to="$(arg camera)/left/image_rect_color"/>
     <param name="model_path" value="$(arg model)"/>
+    <param name="self_labels" value="$(arg self_labels)"/>
+    <remap from="labelled_cloud" to="/stereo_ground/labelled_cloud"/>
+    <remap from="camera_info" to="$(arg camera)/left/camera_info"/>
   </node>
 
   <node pkg="terrain_nav" type="terrain_costmap" name="terrain_costmap" output="screen">

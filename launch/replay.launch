@@ -9,6 +9,7 @@
   <arg name="rate" default="1.0" doc="playback rate factor"/>
   <arg name="play" default="true" doc="start rosbag play from this launch file"/>
   <arg name="rviz" default="true" doc="open rviz with rviz/terrain_nav.rviz"/>
+  <arg name="self_labels" default="false" doc="classifier trains online from stereo self-labels too"/>
   <arg name="camera" default="stereo"/>
   <arg name="model" default="" doc="terrain model for the classifier; empty: push one later"/>
   <arg name="cmd_vel" default="/terrain_motor/cmd_vel" doc="the motor's output: kept off /cmd_vel, the bag drives the robot"/>
@@ -17,6 +18,7 @@
 
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
+    <arg name="self_labels" value="$(arg self_labels)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="cmd_vel" value="$(arg cmd_vel)"/>
   </include>

@@ -3,6 +3,7 @@
   this starts the terrain_nav graph on them.   roslaunch terrain_nav robot.launch camera:=stereo
 -->
 <launch>
+  <arg name="self_labels" default="false" doc="classifier trains online from stereo self-labels too"/>
   <arg name="camera" default="stereo" doc="namespace of the stereo camera's topics"/>
   <arg name="model" default="" doc="terrain model to start with; empty: wait for one pushed from teach.launch"/>
   <arg name="camera_pitch_deg" default="20.0" doc="the camera's downward pitch on the robot [deg]"/>
@@ -11,6 +12,7 @@
   <param name="/use_sim_time" value="false"/>
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
+    <arg name="self_labels" value="$(arg self_labels)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="camera_pitch_deg" value="$(arg camera_pitch_deg)"/>
     <arg name="gps_datum" value="$(arg gps_datum)"/>

@@ -9,6 +9,7 @@ pub mod head;
 pub mod model;
 pub mod novelty;
 pub mod samples;
+pub mod self_labels;
 
 pub use classify::{classify, LabelImage};
 pub use head::{Head, TrainOptions};

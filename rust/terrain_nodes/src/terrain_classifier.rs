@@ -5,6 +5,13 @@
 //! model file's JSON on `~model` (`std_msgs/String`). A model that does not parse, does not
 //! validate, or was trained on another backbone is rejected with an ERROR and the running model
 //! is kept. `~model_info` (latched) always says which model runs: the acknowledgement.
+//!
+//! Stereo self-labels (`~self_labels`, off by default): with the labelled cloud and the camera
+//! info subscribed, stereo points well above the override height teach "obstacle" and flat
+//! near ground "drivable" wherever the pushed (human-taught) model is not sure, and every
+//! `~self_label_every` frames the classifier retrains from the human model on those plus the
+//! human model's own sure labels, so it labels terrain stereo cannot reach while human teaching
+//! keeps precedence (see `terrain_learn::self_labels`). A new push starts over from it.
 
 use crate::report::{kv, Reporter};
 use std::time::Instant;
@@ -14,7 +21,13 @@ use terrain_core::cost::NO_COST_PIXEL;
 use terrain_learn::classify::{classify, overlay, Abstain, UNKNOWN as UNKNOWN_ID};
 use terrain_learn::model::Model;
 use terrain_ros::bus::Level;
-use terrain_ros::convert::{image_msg, rgb_from_image};
+use std::collections::VecDeque;
+use terrain_core::PinholeCamera;
+use terrain_features::backbone::FeatureGrid;
+use terrain_learn::self_labels::{SelfLabelParams, SelfTraining};
+use terrain_learn::LabelImage;
+use terrain_ros::convert::{camera_from_info, image_msg, labelled_from_msg, rgb_from_image};
+use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::Image;
 use terrain_ros::msgs::std_msgs::String as RosString;
@@ -39,6 +52,9 @@ pub const TOPIC_OVERLAY: &str = "~overlay";
 /// 32FC1: probability of the chosen class; novelty (1 = as far from the strokes as they are from each other).
 pub const TOPIC_CONFIDENCE: &str = "~confidence";
 pub const TOPIC_NOVELTY: &str = "~novelty";
+/// Self-labels only: the stereo ground node's labelled cloud and the left camera's info.
+pub const TOPIC_LABELLED: &str = "labelled_cloud";
+pub const TOPIC_CAMERA_INFO: &str = "camera_info";
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClassifierParams {
@@ -47,6 +63,9 @@ pub struct ClassifierParams {
     pub backbone_weights: String,
     pub min_confidence: f64,
     pub max_novelty: f64,
+    /// Stereo self-labels, if on.
+    pub self_labels: Option<SelfLabelParams>,
+    pub self_label_every: usize,
 }
 
 impl ClassifierParams {
@@ -57,6 +76,18 @@ impl ClassifierParams {
             backbone_weights: p.string("backbone_weights", "", "backbone weights (.safetensors); empty: the shipped ones"),
             min_confidence: p.f64("min_confidence", 0.0, "label 0 (unknown) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
             max_novelty: p.f64("max_novelty", 1e9, "label 0 (unknown) where novelty exceeds this (1 = typical distance between labelled pixels)", (0.0, 1e9)),
+            self_labels: {
+                let on = p.bool("self_labels", false, "also train online from stereo self-labels (human teaching keeps precedence)");
+                let d = SelfLabelParams::default();
+                let s = SelfLabelParams {
+                    obstacle_above_m: p.f64("self_label_obstacle_above_m", d.obstacle_above_m as f64, "stereo points this far above the ground self-label obstacle: well above the override height [m]", (0.05, 5.0)) as f32,
+                    flat_below_m: p.f64("self_label_flat_below_m", d.flat_below_m as f64, "stereo points within this of the ground self-label drivable [m]", (0.001, 0.5)) as f32,
+                    max_range_m: p.f64("self_label_max_range_m", d.max_range_m as f64, "only stereo points nearer than this self-label: well observed [m]", (0.5, 50.0)) as f32,
+                    ..d
+                };
+                on.then_some(s)
+            },
+            self_label_every: p.i64("self_label_every", 10, "retrain from self-labels every this many self-labelled frames", (1, 10_000)) as usize,
         }
     }
 }
@@ -64,6 +95,18 @@ impl ClassifierParams {
 struct Running {
     model: Model,
     version: String,
+}
+
+/// Self-labelling state: the human model's trainer, the camera, recent clouds, and the latest
+/// frame's features waiting for its cloud.
+#[derive(Default)]
+struct SelfLabelling {
+    training: Option<SelfTraining>,
+    human_version: String,
+    camera: Option<PinholeCamera>,
+    clouds: VecDeque<(rosrust::Time, Vec<[f32; 3]>, Vec<f32>)>,
+    pending: Option<(rosrust::Time, FeatureGrid, LabelImage)>,
+    frames: usize,
 }
 
 struct Classifier {
@@ -77,6 +120,7 @@ struct Classifier {
     novelty: Box<dyn Publisher<Image>>,
     info: Box<dyn Publisher<RosString>>,
     reporter: Reporter,
+    selfl: SelfLabelling,
 }
 
 fn floats(v: &[f32]) -> Vec<u8> {
@@ -93,8 +137,67 @@ impl Classifier {
         if let Err(e) = self.info.publish(RosString { data: info.clone() }) {
             return Err(e.to_string());
         }
+        if let Some(p) = self.params.self_labels {
+            // A (new) human model: self-training starts over from it.
+            self.selfl.training = SelfTraining::new(model.clone(), p);
+            self.selfl.human_version = version.clone();
+            self.selfl.frames = 0;
+            self.selfl.pending = None;
+        }
         self.running = Some(Running { model, version });
         Ok(info)
+    }
+
+    fn on_camera_info<B: Bus>(&mut self, bus: &B, msg: CameraInfo) {
+        match camera_from_info(&msg) {
+            Ok(c) => self.selfl.camera = Some(c),
+            Err(e) => bus.log(Level::Error, &format!("self-labels: bad camera_info: {e}")),
+        }
+    }
+
+    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
+        match labelled_from_msg(&msg) {
+            Ok((cloud, heights)) => {
+                self.selfl.clouds.push_back((msg.header.stamp, cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect(), heights));
+                while self.selfl.clouds.len() > 4 {
+                    self.selfl.clouds.pop_front();
+                }
+                self.self_label(bus);
+            }
+            Err(e) => bus.log(Level::Error, &format!("self-labels: dropping labelled cloud: {e}")),
+        }
+    }
+
+    /// Learns from the pending frame once its own cloud is here; retrains every n frames.
+    fn self_label<B: Bus>(&mut self, bus: &B) {
+        let sl = &mut self.selfl;
+        let (Some(training), Some(camera), Some((stamp, _, _))) = (sl.training.as_mut(), sl.camera, sl.pending.as_ref()) else { return };
+        let Some((_, pts, hs)) = sl.clouds.iter().find(|(s, _, _)| s == stamp) else { return };
+        let (_, grid, human) = sl.pending.take().unwrap();
+        if (camera.width as usize, camera.height as usize) != (human.width, human.height) {
+            bus.log(Level::Error, &format!("self-labels: camera_info is {}x{} but images are {}x{}", camera.width, camera.height, human.width, human.height));
+            return;
+        }
+        training.add_frame(&grid, &human, &camera, pts, hs);
+        sl.frames += 1;
+        if sl.frames % self.params.self_label_every != 0 || training.self_samples() == 0 {
+            return;
+        }
+        match training.retrain(self.backbone.as_ref()) {
+            Ok(model) => {
+                let version = format!("{}+self{}", sl.human_version, training.retrains);
+                let info = format!(
+                    "model {version} backbone {} trained on {} pixels: human model {} plus {} stereo self-labels ({} deferred to human teaching)",
+                    model.backbone.name, model.trained_pixels, sl.human_version, training.self_samples(), training.deferred
+                );
+                if let Err(e) = self.info.publish(RosString { data: info.clone() }) {
+                    bus.log(Level::Warn, &e.to_string());
+                }
+                bus.log(Level::Info, &format!("now running {info}"));
+                self.running = Some(Running { model, version });
+            }
+            Err(e) => bus.log(Level::Warn, &format!("self-labels: retraining failed, keeping the model: {e}")),
+        }
     }
 
     fn on_model<B: Bus>(&mut self, bus: &B, msg: RosString) {
@@ -128,8 +231,14 @@ impl Classifier {
         };
         let t0 = Instant::now();
         let abstain = Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
-        let labels = classify(&running.model, &self.backbone.features(&rgb, w, h), w, h, abstain);
+        let grid = self.backbone.features(&rgb, w, h);
+        let labels = classify(&running.model, &grid, w, h, abstain);
         let ms = t0.elapsed().as_secs_f64() * 1e3;
+        if let Some(training) = &self.selfl.training {
+            // Precedence is judged by the human model itself, not by its self-trained successor.
+            let human = if running.version == self.selfl.human_version { labels.clone() } else { classify(&training.human, &grid, w, h, Abstain::default()) };
+            self.selfl.pending = Some((stamp, grid, human));
+        }
         let tinted = overlay(&rgb, &labels, &running.model);
         let hd = msg.header.clone();
         let unknown = labels.label.iter().filter(|&&l| l == UNKNOWN_ID).count();
@@ -148,6 +257,7 @@ impl Classifier {
         let version = running.version.clone();
         let message = format!("labelled {w}x{h} in {ms:.0} ms with model {version}");
         self.reporter.report(bus, stamp, &frame, DiagnosticStatus::OK, &message, vec![kv("model", &version), kv("latency_ms", format!("{ms:.1}")), kv("unknown_pixels", unknown)]);
+        self.self_label(bus);
     }
 }
 
@@ -175,6 +285,7 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
         novelty: bus.publisher(TOPIC_NOVELTY, 1, false)?,
         info: bus.publisher(TOPIC_MODEL_INFO, 1, true)?,
         reporter: Reporter::new(bus, "terrain_nav: classifier")?,
+        selfl: SelfLabelling::default(),
         params,
     };
     if !node.params.model_path.is_empty() {
@@ -183,13 +294,20 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
         let info = node.load(&bytes, &path).map_err(|e| StartError::Model(path.clone(), e))?;
         bus.log(Level::Info, &format!("running {info}"));
     }
+    let self_labels = node.params.self_labels.is_some();
     let node = std::sync::Arc::new(std::sync::Mutex::new(node));
-    let (b1, b2, n1, n2) = (bus.clone(), bus.clone(), node.clone(), node);
-    Ok(vec![
+    let (b1, b2, n1, n2) = (bus.clone(), bus.clone(), node.clone(), node.clone());
+    let mut subs = vec![
         // Queue 1: when classifying is slower than the camera, the newest frame wins.
         bus.subscribe(TOPIC_IMAGE, 1, move |m: Image| n1.lock().unwrap().on_image(&b1, m))?,
         bus.subscribe(TOPIC_MODEL, 2, move |m: RosString| n2.lock().unwrap().on_model(&b2, m))?,
-    ])
+    ];
+    if self_labels {
+        let (b3, b4, n3, n4) = (bus.clone(), bus.clone(), node.clone(), node);
+        subs.push(bus.subscribe(TOPIC_LABELLED, 4, move |m: PointCloud2| n3.lock().unwrap().on_cloud(&b3, m))?);
+        subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| n4.lock().unwrap().on_camera_info(&b4, m))?);
+    }
+    Ok(subs)
 }
 
 #[cfg(test)]
@@ -233,6 +351,95 @@ mod tests {
 
     fn status(bus: &MemoryBus) -> Vec<String> {
         bus.published::<RosString>(TOPIC_STATUS).into_iter().map(|s| s.data).collect()
+    }
+
+    /// W x H in thirds: green "grass" and brown "mud" (both taught), and a blue-grey surface
+    /// nobody taught. Thirds wider than the backbone's receptive field (147 px), so each third's
+    /// features are its own.
+    const W: usize = 480;
+    const H: usize = 128;
+    const THIRD: usize = W / 3;
+
+    fn thirds() -> Vec<u8> {
+        let mut rgb = Vec::new();
+        for y in 0..H {
+            for x in 0..W {
+                let n = ((x * 7 + y * 13) % 17) as u8 * 3;
+                rgb.extend_from_slice(&match x / THIRD {
+                    0 => [40 + n, 140 + n, 30],
+                    1 => [120 + n, 80 + n, 40],
+                    _ => [90 + n, 110 + n, 170 + n],
+                });
+            }
+        }
+        rgb
+    }
+
+    #[test]
+    fn stereo_self_labels_teach_what_strokes_did_not_and_defer_to_them() {
+        let bb = backbone::by_name("efficientnet-lite0", &backbone::default_weights()).unwrap();
+        let rgb = thirds();
+        let mut mask = vec![0u8; W * H];
+        for y in (8..H - 8).step_by(8) {
+            for x in (16..2 * THIRD - 16).filter(|x| (x % THIRD) > 16 && (x % THIRD) < THIRD - 16) {
+                mask[y * W + x] = if x < THIRD { 1 } else { 2 };
+            }
+        }
+        let mut s = Samples::default();
+        s.add_frame(&bb.features(&rgb, W, H), &mask, W, 1000);
+        let json = String::from_utf8(Model::fit(bb.as_ref(), &s, default_classes(), None).unwrap().to_bytes()).unwrap();
+
+        let bus = MemoryBus::new();
+        let set = std::collections::HashMap::from([
+            ("self_labels".to_string(), terrain_ros::params::ParamValue::Bool(true)),
+            ("self_label_every".to_string(), terrain_ros::params::ParamValue::Int(1)),
+        ]);
+        let mut p = Params::new(&set);
+        let params = ClassifierParams::read(&mut p);
+        p.finish().unwrap();
+        let _subs = start(&bus, params).unwrap();
+        bus.inject(TOPIC_MODEL, RosString { data: json });
+        let (f, cx, cy) = (200.0, W as f64 / 2.0, H as f64 / 2.0);
+        let mut info = CameraInfo { width: W as u32, height: H as u32, ..Default::default() };
+        info.P = [f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0];
+        bus.inject(TOPIC_CAMERA_INFO, info);
+        // Stereo says: the green third stands 50 cm high (against the human's word) and the
+        // untaught blue third is flat ground.
+        let (mut pts, mut heights) = (Vec::new(), Vec::new());
+        for v in (0..H).step_by(2) {
+            for u in (0..W).step_by(2).filter(|u| !(THIRD..2 * THIRD).contains(u)) {
+                pts.push(terrain_core::Point3f::new(((u as f64 - cx) * 3.0 / f) as f32, ((v as f64 - cy) * 3.0 / f) as f32, 3.0));
+                heights.push(if u < THIRD { 0.5 } else { 0.0 });
+            }
+        }
+        let n = pts.len();
+        let header = terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(5_000_000_000), ..Default::default() };
+        let cloud = terrain_ros::convert::labelled_cloud_msg(&terrain_core::PointCloud { points: pts, ..Default::default() }, &heights, &vec![1; n], header.clone());
+        let img = Image { header: header.clone(), width: W as u32, height: H as u32, encoding: "rgb8".into(), step: (W * 3) as u32, data: rgb, ..Default::default() };
+        bus.inject(TOPIC_IMAGE, img.clone());
+        bus.inject(TOPIC_LABELLED, cloud);
+        bus.spin();
+        let before = bus.published::<Image>(TOPIC_LABELS).pop().unwrap();
+        let floats = |im: Image| im.data.chunks(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect::<Vec<f32>>();
+        let (conf, nov) = (floats(bus.published::<Image>(TOPIC_CONFIDENCE).pop().unwrap()), floats(bus.published::<Image>(TOPIC_NOVELTY).pop().unwrap()));
+        let sure: Vec<usize> = (0..H).flat_map(|y| (0..THIRD).map(move |x| y * W + x)).filter(|&k| conf[k] >= 0.8 && nov[k] <= 1.5).collect();
+        let info = bus.published::<RosString>(TOPIC_MODEL_INFO).pop().unwrap().data;
+        assert!(info.contains("+self1") && info.contains("deferred to human teaching"), "{info}");
+        bus.inject(TOPIC_IMAGE, Image { header: terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(5_100_000_000), ..header }, ..img });
+        bus.spin();
+        let after = bus.published::<Image>(TOPIC_LABELS).pop().unwrap();
+        let frac = |im: &Image, third: usize, id: u8| (0..H).flat_map(|y| (third * THIRD..(third + 1) * THIRD).map(move |x| y * W + x)).filter(|&k| im.data[k] == id).count() as f64 / (H * THIRD) as f64;
+        let sure_kept = sure.iter().filter(|&&k| after.data[k] == 1).count() as f64 / sure.len().max(1) as f64;
+        eprintln!(
+            "{info}\nblue third drivable before {:.3} after {:.3}; green third drivable before {:.3} after {:.3}, where the human model was sure ({} px) {sure_kept:.3}",
+            frac(&before, 2, 1), frac(&after, 2, 1), frac(&before, 0, 1), frac(&after, 0, 1), sure.len()
+        );
+        // Measured 2026-12-13: blue drivable 0.008 -> 1.000; green where the human model was sure
+        // 0.996 kept drivable (the rest of the green third, image borders where the backbone
+        // sees padding and the human model is unsure, stereo may teach: 0.755 of it overall).
+        assert!(frac(&before, 2, 1) < 0.1 && frac(&after, 2, 1) > 0.9, "stereo's flat ground teaches the untaught blue third drivable");
+        assert!(sure.len() > H * THIRD / 2 && sure_kept > 0.99, "where the human model was sure, its grass stays drivable against stereo's word");
+        assert!(frac(&after, 1, 2) > 0.95, "and the human's mud stays an obstacle");
     }
 
     #[test]
