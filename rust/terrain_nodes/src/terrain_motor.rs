@@ -62,11 +62,18 @@ pub struct Motor {
     goal: Option<(f64, f64)>,
     cmd: Box<dyn Publisher<Twist>>,
     reporter: Reporter,
+    /// The latest rejected input and when (ROS time [s]): shown on the status for a while, so
+    /// the next tick does not hide it.
+    rejected: Option<(f64, String)>,
 }
+
+/// How long a rejected input stays on the status line [s].
+const SHOW_REJECTION_S: f64 = 5.0;
 
 impl Motor {
     fn reject<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, what: String) {
         bus.log(Level::Error, &what);
+        self.rejected = Some((bus.now().seconds(), what.clone()));
         self.reporter.report(bus, stamp, "", DiagnosticStatus::ERROR, &what, vec![]);
     }
 
@@ -131,6 +138,10 @@ impl Motor {
             Some(r) => (DiagnosticStatus::WARN, r.to_string()),
             None => (DiagnosticStatus::OK, "driving".to_string()),
         };
+        let (level, message) = match &self.rejected {
+            Some((at, what)) if t - at <= SHOW_REJECTION_S => (level.max(DiagnosticStatus::WARN), format!("{message}; input rejected: {what}")),
+            _ => (level, message),
+        };
         self.reporter.report(bus, now, "", level, &message, vec![crate::report::kv("linear_mps", format!("{:.2}", c.linear_mps)), crate::report::kv("angular_radps", format!("{:.2}", c.angular_radps))]);
         c
     }
@@ -139,7 +150,7 @@ impl Motor {
 /// Wires the node to `bus`. The caller ticks the returned motor at `rate_hz` (the binary does,
 /// on ROS time); keep the subscriptions alive while it runs.
 pub fn start<B: Bus>(bus: &B, params: MotorParams) -> Result<(Arc<Mutex<Motor>>, Vec<Subscription>), BusError> {
-    let motor = Arc::new(Mutex::new(Motor { params, odom: None, path: None, goal: None, cmd: bus.publisher(TOPIC_CMD_VEL, 1, false)?, reporter: Reporter::new(bus, "terrain_nav: motor")? }));
+    let motor = Arc::new(Mutex::new(Motor { params, odom: None, path: None, goal: None, cmd: bus.publisher(TOPIC_CMD_VEL, 1, false)?, reporter: Reporter::new(bus, "terrain_nav: motor")?, rejected: None }));
     let mut subs = Vec::new();
     let (m, b) = (motor.clone(), bus.clone());
     subs.push(bus.subscribe(TOPIC_ODOM, 5, move |msg: Odometry| m.lock().unwrap().on_odom(&b, msg))?);
@@ -241,6 +252,9 @@ mod tests {
         let s: Vec<String> = bus.published::<RosString>(TOPIC_STATUS).into_iter().map(|s| s.data).collect();
         assert_eq!(s, ["ERROR: odometry rejected: NaN or zero-quaternion pose", "ERROR: odometry rejected: frame \"map\" is not \"odom\"", "ERROR: path rejected: frame \"base_link\" is not \"odom\""]);
         let (c, s) = tick(&bus, &m, 1.1);
-        assert_eq!((c.linear_mps, s.as_str()), (0.5, "OK: driving"), "the last good inputs still drive");
+        assert_eq!((c.linear_mps, s.as_str()), (0.5, "WARN: driving; input rejected: path rejected: frame \"base_link\" is not \"odom\""), "the last good inputs still drive");
+        bus.inject(TOPIC_ODOM, odom(7.0, 0.0));
+        bus.inject(TOPIC_PATH, path(7.0, &[(0.0, 0.0), (3.0, 0.0)]));
+        assert_eq!(tick(&bus, &m, 7.0).1, "OK: driving", "the rejection shows for 5 s");
     }
 }

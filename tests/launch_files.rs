@@ -1,0 +1,46 @@
+//! The launch files through `roslaunch terrain_nav …` on a real master: robot.launch brings up
+//! the whole graph (every node registered and subscribed where its remaps say), and teach.launch
+//! — the laptop side — pushes a trained model into that running classifier, acknowledged.
+//! (replay.launch is what every replay test runs.)
+
+use std::time::Duration;
+use terrain_replay::{sample, RosGraph};
+use terrain_sim::truth::TruthSet;
+
+#[test]
+fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
+    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
+    let work = std::env::temp_dir().join(format!("terrain_nav_launch_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let model = work.join("model.json");
+    sample::teach_model(&bag, &TruthSet::open(&truth_dir).unwrap(), sample::TEACH_FRAME).unwrap().save(&model).unwrap();
+
+    let mut g = RosGraph::start(&work).unwrap();
+    g.launch("terrain_nav", "robot.launch", &[]).unwrap();
+    // Each node, subscribed to what robot.launch wires into it.
+    for (topic, node) in [
+        ("/stereo/left/image_raw", "/stereo/stereo_image_proc"),
+        ("/stereo/points2", "/stereo_ground"),
+        ("/stereo/points2", "/stereo_monitor"),
+        ("/stereo/left/image_rect_color", "/terrain_classifier"),
+        ("/stereo_ground/labelled_cloud", "/terrain_costmap"),
+        ("/terrain_classifier/cost", "/terrain_costmap"),
+        ("/terrain_costmap/costmap", "/terrain_planner"),
+        ("/move_base_simple/goal", "/terrain_planner"),
+        ("/terrain_planner/path", "/terrain_motor"),
+        ("/odom", "/terrain_motor"),
+    ] {
+        g.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap_or_else(|e| panic!("{node} on {topic}: {e}"));
+    }
+    let info = g.output("rostopic", &["info", "/cmd_vel"]).unwrap();
+    assert!(info.contains("/terrain_motor"), "the motor publishes /cmd_vel on the robot: {info}");
+    let status = g.wait_for_message("/terrain_motor/status", Duration::from_secs(30), |_| true).unwrap();
+    assert!(status.contains("stopped: no odometry yet"), "{status}");
+
+    g.launch("terrain_nav", "teach.launch", &[("model", model.to_str().unwrap()), ("rviz", "false")]).unwrap();
+    let version = &terrain_features::weights::sha256_hex(&std::fs::read(&model).unwrap())[..16];
+    let ack = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(60), |s| s.contains(version)).unwrap();
+    assert!(ack.contains(&format!("model {version} backbone efficientnet-lite0")), "{ack}");
+    drop(g);
+    std::fs::remove_dir_all(&work).ok();
+}
