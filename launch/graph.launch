@@ -23,6 +23,7 @@
   <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
   <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>
   <arg name="cmd_vel" default="/cmd_vel" doc="where the base takes its Twist commands"/>
+  <arg name="classifier_threads" default="1" doc="the classifier's worker threads (0: every core); 1 leaves a core to stereo on a 2-core computer"/>
   <arg name="self_labels" default="false" doc="the classifier also trains online from stereo self-labels (human teaching keeps precedence)"/>
 
   <group ns="$(arg camera)">
@@ -49,6 +50,7 @@
     <remap from="image" to="$(arg camera)/left/image_rect_color"/>
     <param name="model_path" value="$(arg model)"/>
     <param name="self_labels" value="$(arg self_labels)"/>
+    <param name="threads" value="$(arg classifier_threads)"/>
     <remap from="labelled_cloud" to="/stereo_ground/labelled_cloud"/>
     <remap from="camera_info" to="$(arg camera)/left/camera_info"/>
   </node>

@@ -39,26 +39,35 @@ pub fn inflated_cost(d: f64, p: &InflationParams) -> i8 {
 
 /// Inflates every lethal cell of `costs`; a cell keeps the higher of its own and the inflated
 /// cost, and unknown cells stay unknown unless an obstacle's inflation reaches them.
+///
+/// Only an obstacle's edge cells spread cost (outside an obstacle the nearest obstacle cell is
+/// always an edge cell), through a kernel of offsets and costs computed once.
 pub fn inflate(costs: &[i8], g: &GridGeometry, p: &InflationParams) -> Vec<i8> {
     let mut out = costs.to_vec();
     let r = (p.inflation_radius_m / g.resolution_m).ceil() as i64;
+    let kernel: Vec<(i64, i64, i8)> = (-r..=r)
+        .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+        .map(|(dx, dy)| (dx, dy, inflated_cost(((dx * dx + dy * dy) as f64).sqrt() * g.resolution_m, p)))
+        .filter(|&(_, _, c)| c > 0)
+        .collect();
+    let (w, h) = (g.width as i64, g.height as i64);
+    let lethal = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && costs[(y * w + x) as usize] == LETHAL;
     for (i, &c) in costs.iter().enumerate() {
         if c != LETHAL {
             continue;
         }
         let (cx, cy) = ((i % g.width) as i64, (i / g.width) as i64);
-        for dy in -r..=r {
-            for dx in -r..=r {
-                let (x, y) = (cx + dx, cy + dy);
-                if x < 0 || y < 0 || x >= g.width as i64 || y >= g.height as i64 {
-                    continue;
-                }
-                let d = ((dx * dx + dy * dy) as f64).sqrt() * g.resolution_m;
-                let v = inflated_cost(d, p);
-                let k = y as usize * g.width + x as usize;
-                if v > 0 && (out[k] == UNKNOWN || v > out[k]) {
-                    out[k] = v;
-                }
+        if lethal(cx + 1, cy) && lethal(cx - 1, cy) && lethal(cx, cy + 1) && lethal(cx, cy - 1) {
+            continue; // inside an obstacle: its edge cells reach everything it would
+        }
+        for &(dx, dy, v) in &kernel {
+            let (x, y) = (cx + dx, cy + dy);
+            if x < 0 || y < 0 || x >= w || y >= h {
+                continue;
+            }
+            let k = (y * w + x) as usize;
+            if out[k] == UNKNOWN || v > out[k] {
+                out[k] = v;
             }
         }
     }
@@ -90,5 +99,35 @@ mod tests {
         assert_eq!(out[20 * 40 + 23], INSCRIBED, "15 cm away");
         assert!(out[20 * 40 + 26] < INSCRIBED && out[20 * 40 + 26] > 0, "30 cm away");
         assert_eq!(out[0], UNKNOWN, "far unknown stays unknown");
+    }
+
+    #[test]
+    fn edges_only_equals_every_cell() {
+        // Blobs and specks on a 60x60 grid: inflating from edge cells only must give exactly
+        // what the nearest lethal cell's distance gives.
+        let g = GridGeometry { resolution_m: 0.05, width: 60, height: 60, origin_x_m: 0.0, origin_y_m: 0.0 };
+        let mut costs = vec![0i8; 3600];
+        let mut state = 7u64;
+        for _ in 0..12 {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+            let (cx, cy, r) = ((state >> 33) % 60, (state >> 40) % 60, (state >> 50) % 6);
+            for y in 0..60u64 {
+                for x in 0..60u64 {
+                    if (x as i64 - cx as i64).pow(2) + (y as i64 - cy as i64).pow(2) <= (r * r) as i64 {
+                        costs[(y * 60 + x) as usize] = LETHAL;
+                    }
+                }
+            }
+        }
+        costs[5] = UNKNOWN;
+        let p = InflationParams::default();
+        let fast = inflate(&costs, &g, &p);
+        for i in 0..3600 {
+            let (x, y) = ((i % 60) as f64, (i / 60) as f64);
+            let d = (0..3600).filter(|&j| costs[j] == LETHAL).map(|j| (((j % 60) as f64 - x).powi(2) + ((j / 60) as f64 - y).powi(2)).sqrt() * 0.05).fold(f64::INFINITY, f64::min);
+            let v = if d.is_finite() { inflated_cost(d, &p) } else { 0 };
+            let want = if v > 0 && (costs[i] == UNKNOWN || v > costs[i]) { v } else { costs[i] };
+            assert_eq!(fast[i], want, "cell {i}");
+        }
     }
 }

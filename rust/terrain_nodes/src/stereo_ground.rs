@@ -64,6 +64,7 @@ struct GroundNode {
 
 impl GroundNode {
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
+        let t0 = std::time::Instant::now();
         let (stamp, frame) = (msg.header.stamp, msg.header.frame_id.clone());
         let mut cloud = match cloud_from_msg(&msg) {
             Ok(c) => c,
@@ -101,6 +102,7 @@ impl GroundNode {
             kv("inliers", ground.inliers),
             kv("used_prior", ground.used_prior),
             kv("obstacle_points", obstacles),
+            kv("latency_ms", format!("{:.1}", t0.elapsed().as_secs_f64() * 1e3)),
         ];
         self.reporter.report(bus, stamp, &frame, DiagnosticStatus::OK, &message, values);
         self.prior = Some(ground);

@@ -63,6 +63,8 @@ pub struct ClassifierParams {
     pub backbone_weights: String,
     pub min_confidence: f64,
     pub max_novelty: f64,
+    /// Worker threads for features and labels (0: one per core).
+    pub threads: usize,
     /// Stereo self-labels, if on.
     pub self_labels: Option<SelfLabelParams>,
     pub self_label_every: usize,
@@ -76,6 +78,7 @@ impl ClassifierParams {
             backbone_weights: p.string("backbone_weights", "", "backbone weights (.safetensors); empty: the shipped ones"),
             min_confidence: p.f64("min_confidence", 0.0, "label 0 (unknown) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
             max_novelty: p.f64("max_novelty", 1e9, "label 0 (unknown) where novelty exceeds this (1 = typical distance between labelled pixels)", (0.0, 1e9)),
+            threads: p.i64("threads", 0, "worker threads for labelling (0: one per core); fewer leave cores to stereo on a small computer", (0, 256)) as usize,
             self_labels: {
                 let on = p.bool("self_labels", false, "also train online from stereo self-labels (human teaching keeps precedence)");
                 let d = SelfLabelParams::default();
@@ -111,6 +114,7 @@ struct SelfLabelling {
 
 struct Classifier {
     params: ClassifierParams,
+    pool: rayon::ThreadPool,
     backbone: Box<dyn Backbone>,
     running: Option<Running>,
     labels: Box<dyn Publisher<Image>>,
@@ -231,8 +235,11 @@ impl Classifier {
         };
         let t0 = Instant::now();
         let abstain = Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
-        let grid = self.backbone.features(&rgb, w, h);
-        let labels = classify(&running.model, &grid, w, h, abstain);
+        let (grid, labels) = self.pool.install(|| {
+            let grid = self.backbone.features(&rgb, w, h);
+            let labels = classify(&running.model, &grid, w, h, abstain);
+            (grid, labels)
+        });
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         if let Some(training) = &self.selfl.training {
             // Precedence is judged by the human model itself, not by its self-trained successor.
@@ -269,6 +276,8 @@ pub enum StartError {
     Backbone(#[from] terrain_features::backbone::BackboneError),
     #[error("~model_path {0}: {1}")]
     Model(String, String),
+    #[error("~threads: {0}")]
+    Threads(String),
 }
 
 /// Wires the classifier to `bus`; keep the returned subscriptions alive while the node runs.
@@ -286,6 +295,7 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
         info: bus.publisher(TOPIC_MODEL_INFO, 1, true)?,
         reporter: Reporter::new(bus, "terrain_nav: classifier")?,
         selfl: SelfLabelling::default(),
+        pool: rayon::ThreadPoolBuilder::new().num_threads(params.threads).thread_name(|i| format!("classifier-{i}")).build().map_err(|e| StartError::Threads(e.to_string()))?,
         params,
     };
     if !node.params.model_path.is_empty() {

@@ -1,0 +1,127 @@
+//! End-to-end benchmark of the whole graph on the sample bag (640x480 stereo at 10 Hz): the
+//! taught model pushed, a goal given, the bag replayed at each rate; per stage how many of the
+//! bag's frames it finished and how late (wall time at `rosbag record` between a frame's
+//! camera_info and the stage's verdict on that frame — its `/diagnostics` entry, or the path —
+//! p50/p99), and per node its own processing time from `/diagnostics`. Only small topics are
+//! recorded so the recorder does not eat the CPU it measures. The peer, measured in the same
+//! run, is Debian's stereo_image_proc (through stereo_monitor's verdict on its points2): each
+//! stage's latency is printed as a ratio of that.
+//!
+//!   cargo run --release -p terrain_replay --bin replay_bench [-- --rates 1.0,1.5 --out target/bench]
+
+use anyhow::{Context, Result};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use terrain_bag::BagReader;
+use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_ros::convert::decode;
+use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
+use terrain_ros::msgs::std_msgs::Header;
+use terrain_sim::truth::TruthSet;
+
+/// Stages in graph order: the diagnostic name (or topic) that marks a frame done, and its node.
+const STAGES: &[(&str, &str)] = &[
+    ("terrain_nav: stereo", "stereo_image_proc (peer)"),
+    ("terrain_nav: stereo ground", "stereo_ground"),
+    ("terrain_nav: classifier", "terrain_classifier"),
+    ("terrain_nav: cost map", "terrain_costmap"),
+    ("/terrain_planner/path", "terrain_planner"),
+];
+const CAMERA: &str = "/stereo/left/camera_info";
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn main() -> Result<()> {
+    let mut rates = vec![1.0, 1.5];
+    let mut out = PathBuf::from("target/bench");
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--rates" => rates = it.next().context("--rates R1,R2")?.split(',').map(|r| r.parse()).collect::<Result<_, _>>()?,
+            "--out" => out = it.next().context("--out DIR")?.into(),
+            "--bench" => {} // cargo bench passes it
+            _ => anyhow::bail!("unknown argument {a:?}"),
+        }
+    }
+    std::fs::create_dir_all(&out)?;
+    let (bag, truth_dir) = sample::ensure_sample(|_, _| {})?;
+    let model = out.join("bench_model.json");
+    sample::teach_model(&bag, &TruthSet::open(&truth_dir)?, sample::TEACH_FRAME)?.save(&model)?;
+    let frames = BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == terrain_sim::topics::LEFT_IMAGE)).count();
+    let topics = [CAMERA, "/diagnostics", "/terrain_planner/path"];
+    let mut report = serde_json::Map::new();
+    for rate in rates {
+        let work = out.join(format!("replay_{rate}"));
+        if work.exists() {
+            std::fs::remove_dir_all(&work)?;
+        }
+        let opts = ReplayOptions { rate, push_model: Some(&model), goal: Some(sample::sample_goal()), ..ReplayOptions::new(&bag, &work, &topics) };
+        let recorded = replay(&opts, |s| eprintln!("[bench {rate}x] {s}"))?;
+        // Wall time [s] each frame's camera_info reached the recorder, by stamp; then each
+        // stage's first verdict on the frame.
+        let mut camera_at: BTreeMap<(u32, u32), f64> = BTreeMap::new();
+        let mut done: BTreeMap<(&str, (u32, u32)), f64> = BTreeMap::new();
+        let mut processing: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        for m in BagReader::open(&recorded)? {
+            let m = m?;
+            let at = m.time.sec as f64 + m.time.nsec as f64 * 1e-9;
+            let stamp_of = |h: &Header| (h.stamp.sec, h.stamp.nsec);
+            match m.topic.as_str() {
+                CAMERA => {
+                    camera_at.entry(stamp_of(&decode::<Header>(&m.data)?)).or_insert(at);
+                }
+                "/diagnostics" => {
+                    let d: DiagnosticArray = decode(&m.data)?;
+                    for s in &d.status {
+                        if let Some(&(stage, _)) = STAGES.iter().find(|x| x.0 == s.name && s.level == 0) {
+                            done.entry((stage, stamp_of(&d.header))).or_insert(at);
+                        }
+                        if let Some(ms) = s.values.iter().find(|k| k.key == "latency_ms").and_then(|k| k.value.parse::<f64>().ok()) {
+                            processing.entry(s.name.clone()).or_default().push(ms);
+                        }
+                    }
+                }
+                topic => {
+                    if let Some(&(stage, _)) = STAGES.iter().find(|x| x.0 == topic) {
+                        done.entry((stage, stamp_of(&decode::<Header>(&m.data)?))).or_insert(at);
+                    }
+                }
+            }
+        }
+        let mut latency: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+        for ((stage, stamp), at) in &done {
+            if let Some(cam) = camera_at.get(stamp) {
+                latency.entry(stage).or_default().push((at - cam) * 1e3);
+            }
+        }
+        let input_hz = 10.0 * rate;
+        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, 640x480), this machine ({} cores):", std::thread::available_parallelism().map_or(0, |n| n.get()));
+        let peer = percentile(latency.get_mut(STAGES[0].0).map_or(&mut [][..], |v| &mut v[..]), 0.5);
+        let mut rows = Vec::new();
+        for (stage, who) in STAGES {
+            let v = latency.entry(stage).or_default();
+            let n = v.len();
+            let (p50, p99) = (percentile(v, 0.5), percentile(v, 0.99));
+            println!("  {who:<26} {n:>4}/{frames} frames ({:>5.1} Hz)  camera → done p50 {p50:>5.0} ms  p99 {p99:>5.0} ms  ({:.2}x the peer's p50)", n as f64 / frames as f64 * input_hz, p50 / peer);
+            rows.push(serde_json::json!({ "stage": who, "marker": stage, "frames": n, "of": frames, "latency_p50_ms": p50, "latency_p99_ms": p99, "ratio_to_peer_p50": p50 / peer }));
+        }
+        for (name, v) in processing.iter_mut() {
+            let (p50, p99) = (percentile(v, 0.5), percentile(v, 0.99));
+            println!("  processing in {name:<30} p50 {p50:>6.1} ms  p99 {p99:>6.1} ms  ({} samples)", v.len());
+            rows.push(serde_json::json!({ "node": name, "processing_p50_ms": p50, "processing_p99_ms": p99 }));
+        }
+        report.insert(format!("{rate}"), rows.into());
+    }
+    let path = out.join("replay_bench.json");
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&report)?)?;
+    std::fs::rename(&tmp, &path)?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
