@@ -121,10 +121,11 @@ fn fused_map_against_the_truth_map() {
         frac(mud_lethal, mud),
         frac(mud_stereo_free, mud)
     );
-    // Measured 2026-12-12: 0.904 of seen obstacle cells lethal; tall grass: stereo alone lethal
-    // in 0.856, fused drivable in 0.820 (the rest: grass tops plus stereo noise above the 15 cm
-    // override, which the rule keeps lethal); mud: stereo alone drivable in 0.767, fused lethal
-    // in 0.892. The navigation-graph issue asks ≥ 95 % lethal, through the ROS graph.
+    // Measured 2026-12-13 (nearest-view evidence, lone high cells not overriding): 0.892 of
+    // seen obstacle cells lethal (mud edges are most of the rest); tall grass: stereo alone
+    // lethal in 0.836, fused drivable in 0.931 (0.625 passable once specks over the override
+    // are inflated); mud: stereo alone drivable in 0.887, fused lethal in 0.879. The same
+    // through the ROS graph: tests/navigation_replay.rs.
     assert!(seen > 1000 && frac(obst_lethal, seen) >= 0.85, "lethal {:.3} of {seen} seen obstacle cells", frac(obst_lethal, seen));
     assert!(grass > 1000 && frac(grass_stereo_lethal, grass) > 0.8, "stereo alone calls tall grass an obstacle");
     assert!(frac(grass_free, grass) > 0.75, "teaching makes tall grass drivable in {:.3} of its cells", frac(grass_free, grass));
