@@ -26,8 +26,17 @@ impl Reporter {
         Ok(Reporter { name: name.into(), diagnostics: bus.publisher(TOPIC_DIAGNOSTICS, 10, false)?, status: bus.publisher(TOPIC_STATUS, 1, true)?, last: String::new() })
     }
 
-    /// Publishes one verdict; `level` is a `DiagnosticStatus` level (OK, WARN, ERROR).
-    pub fn report<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, hardware_id: &str, level: i8, message: &str, values: Vec<KeyValue>) {
+    /// A problem with one input: reported, and logged (WARN or ERROR by `level`) when the status
+    /// line changes, so a fault that repeats every frame is logged once, not at the camera rate.
+    pub fn problem<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, hardware_id: &str, level: i8, what: &str) {
+        if self.report(bus, stamp, hardware_id, level, what, vec![]) {
+            bus.log(if level >= DiagnosticStatus::ERROR { Level::Error } else { Level::Warn }, what);
+        }
+    }
+
+    /// Publishes one verdict; `level` is a `DiagnosticStatus` level (OK, WARN, ERROR). Returns
+    /// whether the status line changed.
+    pub fn report<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, hardware_id: &str, level: i8, message: &str, values: Vec<KeyValue>) -> bool {
         let status = DiagnosticStatus { level, name: self.name.clone(), message: message.into(), hardware_id: hardware_id.into(), values };
         let mut array = DiagnosticArray { status: vec![status], ..Default::default() };
         array.header.stamp = stamp;
@@ -35,11 +44,13 @@ impl Reporter {
             bus.log(Level::Warn, &e.to_string());
         }
         let line = format!("{}: {message}", ["OK", "WARN", "ERROR", "STALE"].get(level as usize).unwrap_or(&"?"));
-        if line != self.last {
-            if let Err(e) = self.status.publish(RosString { data: line.clone() }) {
-                bus.log(Level::Warn, &e.to_string());
-            }
-            self.last = line;
+        if line == self.last {
+            return false;
         }
+        if let Err(e) = self.status.publish(RosString { data: line.clone() }) {
+            bus.log(Level::Warn, &e.to_string());
+        }
+        self.last = line;
+        true
     }
 }

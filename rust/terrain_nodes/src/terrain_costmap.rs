@@ -150,8 +150,7 @@ fn percent(n: usize, of: usize) -> f64 {
 
 impl CostmapNode {
     fn error<B: Bus>(&mut self, bus: &B, header: &Header, level: i8, what: &str) {
-        bus.log(if level == DiagnosticStatus::ERROR { Level::Error } else { Level::Warn }, what);
-        self.reporter.report(bus, header.stamp, &header.frame_id, level, what, vec![]);
+        self.reporter.problem(bus, header.stamp, &header.frame_id, level, what);
     }
 
     fn on_tf<B: Bus>(&mut self, bus: &B, msg: TFMessage, fixed: bool) {

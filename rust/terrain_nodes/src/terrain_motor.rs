@@ -72,9 +72,8 @@ const SHOW_REJECTION_S: f64 = 5.0;
 
 impl Motor {
     fn reject<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, what: String) {
-        bus.log(Level::Error, &what);
         self.rejected = Some((bus.now().seconds(), what.clone()));
-        self.reporter.report(bus, stamp, "", DiagnosticStatus::ERROR, &what, vec![]);
+        self.reporter.problem(bus, stamp, "", DiagnosticStatus::ERROR, &what);
     }
 
     fn frame_ok(&self, frame: &str) -> bool {

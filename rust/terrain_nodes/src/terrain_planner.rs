@@ -114,8 +114,7 @@ fn geometry(m: &OccupancyGrid) -> Result<GridGeometry, String> {
 
 impl PlannerNode {
     fn warn<B: Bus>(&mut self, bus: &B, header: &Header, level: i8, what: &str) {
-        bus.log(if level == DiagnosticStatus::ERROR { Level::Error } else { Level::Warn }, what);
-        self.reporter.report(bus, header.stamp, &header.frame_id, level, what, vec![]);
+        self.reporter.problem(bus, header.stamp, &header.frame_id, level, what);
     }
 
     fn set_goal<B: Bus>(&mut self, bus: &B, header: &Header, x: f64, y: f64, from: &str) {
@@ -176,7 +175,8 @@ impl PlannerNode {
         let Some(map) = &self.map else { return };
         let header = Header { frame_id: self.params.odom_frame.clone(), ..map.header.clone() };
         let Some(goal) = self.goal else {
-            return self.warn(bus, &header, DiagnosticStatus::OK, "no goal: send one with rviz's 2D Nav Goal");
+            self.reporter.report(bus, header.stamp, "", DiagnosticStatus::OK, "no goal: send one with rviz's 2D Nav Goal", vec![]);
+            return;
         };
         let g = geometry(map).expect("checked on arrival");
         let robot = match self.tf.lookup(&self.params.odom_frame, &self.params.base_frame, header.stamp.seconds()) {
