@@ -63,4 +63,6 @@ fi
 # --- 6. The sample drive (deterministic from its seed) ------------------------------------
 log "the sample bag (simulated again only when missing or made by an older simulator)"
 ./target/release/terrain_nav sim --out data/generated --name sample --if-stale
+log "the sample's taught model (replay.launch starts the classifier with it)"
+./target/release/sample_model
 log "setup done"

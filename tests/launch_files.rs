@@ -37,10 +37,24 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     let status = g.wait_for_message("/terrain_motor/status", Duration::from_secs(30), |_| true).unwrap();
     assert!(status.contains("stopped: no odometry yet"), "{status}");
 
-    g.launch("terrain_nav", "teach.launch", &[("model", model.to_str().unwrap()), ("rviz", "false")]).unwrap();
+    g.launch("terrain_nav", "teach.launch", &[("model", model.to_str().unwrap()), ("rviz", "false"), ("bind", "127.0.0.1:0")]).unwrap();
     let version = &terrain_features::weights::sha256_hex(&std::fs::read(&model).unwrap())[..16];
     let ack = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(60), |s| s.contains(version)).unwrap();
     assert!(ack.contains(&format!("model {version} backbone efficientnet-lite0")), "{ack}");
+    // The teaching page came up with it, subscribed to the robot's camera and acknowledgements.
+    g.wait_for_subscriber("/stereo/left/image_rect_color", "/terrain_teach", Duration::from_secs(60)).unwrap();
+    g.wait_for_subscriber("/terrain_classifier/model_info", "/terrain_teach", Duration::from_secs(60)).unwrap();
     drop(g);
     std::fs::remove_dir_all(&work).ok();
+}
+
+#[test]
+fn replay_launch_defaults_to_the_sample_goal() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/replay.launch")).unwrap();
+    let default = |name: &str| -> f64 {
+        let at = text.find(&format!("<arg name=\"{name}\" default=\"")).unwrap_or_else(|| panic!("no {name} arg")) + name.len() + 21;
+        text[at..].split('"').next().unwrap().parse().unwrap()
+    };
+    let (x, y) = sample::sample_goal();
+    assert!((default("goal_x") - x).abs() < 0.01 && (default("goal_y") - y).abs() < 0.01, "replay.launch's goal ({}, {}) is not the sample's ({x:.3}, {y:.3})", default("goal_x"), default("goal_y"));
 }

@@ -5,7 +5,7 @@
 
 use terrain_bag::BagReader;
 use terrain_map::inflate::InflationParams;
-use terrain_replay::map_eval::{map_error, path_error};
+use terrain_replay::map_eval::{map_error, path_error, Navigation};
 use terrain_replay::{replay, sample, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::geometry_msgs::Twist;
@@ -30,7 +30,8 @@ fn taught_graph_maps_plans_and_drives() {
     let recorded = replay(&opts, |s| eprintln!("[navigation] {s}")).unwrap();
     let tm = truth.map().unwrap();
 
-    let m = map_error(&recorded, COSTMAP, STEREO_ONLY, &tm, 6.0, 0.15).unwrap();
+    let nav = Navigation::read(&recorded, COSTMAP, STEREO_ONLY, PATH).unwrap();
+    let m = map_error(&nav, &tm, 6.0, 0.15);
     eprintln!("[navigation] {m:#?}");
     // Measured 2026-12-13: 147 maps; every one of 220 seen cells of obstacles over 15 cm lethal,
     // none free; tall grass stereo-only lethal 0.971, fused not lethal 0.853 (passable after
@@ -45,7 +46,7 @@ fn taught_graph_maps_plans_and_drives() {
     assert!(m.mud_seen > 500 && m.mud_stereo_only_free > 0.8, "stereo alone: mud free in {:.3}", m.mud_stereo_only_free);
     assert!(m.mud_lethal > 0.7, "taught: mud lethal in only {:.3}", m.mud_lethal);
 
-    let p = path_error(&recorded, PATH, COSTMAP, STEREO_ONLY, &tm, goal, &InflationParams::default(), 0.15).unwrap();
+    let p = path_error(&nav, &tm, goal, &InflationParams::default(), 0.15);
     eprintln!("[navigation] {p:#?}");
     assert!(p.planned > 50, "only {} of {} paths planned", p.planned, p.paths);
     assert!(p.reaching_goal > 10, "{} paths reach the goal", p.reaching_goal);

@@ -3,7 +3,7 @@
 //! same planner on the same replay's stereo-only maps is the baseline.
 
 use terrain_map::inflate::InflationParams;
-use terrain_replay::map_eval::path_error;
+use terrain_replay::map_eval::{path_error, Navigation};
 use terrain_replay::{replay, sample, ReplayOptions};
 use terrain_sim::truth::TruthSet;
 
@@ -19,7 +19,8 @@ fn taught_planner_keeps_to_the_path() {
     let topics = ["/terrain_costmap/costmap", "/terrain_costmap/stereo_only", "/terrain_planner/path"];
     let opts = ReplayOptions { push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };
     let recorded = replay(&opts, |s| eprintln!("[path] {s}")).unwrap();
-    let p = path_error(&recorded, topics[2], topics[0], topics[1], &truth.map().unwrap(), goal, &InflationParams::default(), 0.15).unwrap();
+    let nav = Navigation::read(&recorded, topics[0], topics[1], topics[2]).unwrap();
+    let p = path_error(&nav, &truth.map().unwrap(), goal, &InflationParams::default(), 0.15);
     eprintln!("[path] {p:#?}");
     // Measured 2026-12-13: 0.846 of the taught paths on gravel (mud on the path makes it step
     // onto grass), 0.643 of those planned on the stereo-only maps.

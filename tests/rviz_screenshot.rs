@@ -40,6 +40,7 @@ fn rviz_shows_the_height_labels_and_the_cost_map() {
     std::fs::create_dir_all(&work).unwrap();
     let mut g = RosGraph::start(&work).unwrap();
     std::env::set_var("DISPLAY", &x.1); // inherited by roslaunch's rviz
+    // As a user starts it: the sample's taught model and goal from the launch file's defaults.
     g.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "true")]).unwrap();
     g.wait_for_subscriber("/stereo_ground/labelled_cloud", "/rviz", Duration::from_secs(60)).unwrap();
     g.wait_for_subscriber("/terrain_costmap/costmap", "/rviz", Duration::from_secs(60)).unwrap();
@@ -58,11 +59,21 @@ fn rviz_shows_the_height_labels_and_the_cost_map() {
             break c;
         }
     };
+    // The launch file's goal and model reached the planner and the classifier.
+    let planner = g.wait_for_message("/terrain_planner/status", Duration::from_secs(30), |s| s.contains("path")).unwrap();
+    let info = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(30), |s| s.contains("model")).unwrap();
+    let launch_log = g.log_of("roslaunch_replay.launch");
     drop(g);
+    let rviz_lines: Vec<&str> = launch_log.lines().filter(|l| l.contains("rviz")).collect();
+    let died = rviz_lines.iter().filter(|l| l.contains("process has died")).count();
+    eprintln!("rviz died {died} times while starting (replay.launch respawns it)");
+    let why = format!("rviz died {died} times; its lines in the launch output:\n{}", rviz_lines.join("\n"));
+    assert!(planner.contains("goal (10.5, -0.7)"), "{planner}");
+    assert!(info.contains("backbone efficientnet-lite0"), "{info}");
     let (green, red, magenta, cyan) = counts;
     eprintln!("rviz screenshot {}: {green} green and {red} red label pixels; cost map {magenta} lethal, {cyan} inscribed pixels", shot.display());
-    assert!(green > 20_000 && red > 2_000, "{green} green, {red} red pixels in {}", shot.display());
-    assert!(magenta > 2_000 && cyan > 500, "cost map: {magenta} lethal and {cyan} inscribed pixels in {}", shot.display());
+    assert!(green > 20_000 && red > 2_000, "{green} green, {red} red pixels in {}; {why}", shot.display());
+    assert!(magenta > 2_000 && cyan > 500, "cost map: {magenta} lethal and {cyan} inscribed pixels in {}; {why}", shot.display());
     std::fs::remove_dir_all(&work).ok();
 }
 

@@ -9,3 +9,4 @@ pub mod terrain_classifier;
 pub mod terrain_costmap;
 pub mod terrain_motor;
 pub mod terrain_planner;
+pub mod terrain_teach;

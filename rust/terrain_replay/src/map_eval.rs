@@ -39,16 +39,30 @@ impl Map {
     }
 }
 
-/// Every map recorded on `topic`, in order.
-pub fn maps(recorded: &Path, topic: &str) -> Result<Vec<Map>> {
-    let mut out = Vec::new();
-    for m in BagReader::open(recorded)? {
-        let m = m?;
-        if m.topic == topic {
-            out.push(Map::from_msg(&decode::<OccupancyGrid>(&m.data)?));
+/// The fused and stereo-only maps and the paths of one recording, read in one pass.
+pub struct Navigation {
+    pub fused: Vec<Map>,
+    pub stereo_only: Vec<Map>,
+    /// Each path's stamp (that of the map it was planned on) and points.
+    pub paths: Vec<(Time, Vec<(f64, f64)>)>,
+}
+
+impl Navigation {
+    pub fn read(recorded: &Path, fused_topic: &str, stereo_topic: &str, path_topic: &str) -> Result<Navigation> {
+        let mut n = Navigation { fused: Vec::new(), stereo_only: Vec::new(), paths: Vec::new() };
+        for m in BagReader::open(recorded)? {
+            let m = m?;
+            if m.topic == fused_topic {
+                n.fused.push(Map::from_msg(&decode::<OccupancyGrid>(&m.data)?));
+            } else if m.topic == stereo_topic {
+                n.stereo_only.push(Map::from_msg(&decode::<OccupancyGrid>(&m.data)?));
+            } else if m.topic == path_topic {
+                let p: PathMsg = decode(&m.data)?;
+                n.paths.push((crate::eval::stamp(&p.header), p.poses.iter().map(|q| (q.pose.position.x, q.pose.position.y)).collect()));
+            }
         }
+        Ok(n)
     }
-    Ok(out)
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -98,8 +112,8 @@ fn verdicts(maps: &[Map], cells: &[(f64, f64, Kind)], near_m: f64) -> Vec<Option
     v
 }
 
-/// Judges the fused (`fused_topic`) and stereo-only (`stereo_topic`) maps of a replay.
-pub fn map_error(recorded: &Path, fused_topic: &str, stereo_topic: &str, truth: &TruthMap, near_m: f64, override_height_m: f32) -> Result<MapReport> {
+/// Judges the fused and stereo-only maps of a replay.
+pub fn map_error(nav: &Navigation, truth: &TruthMap, near_m: f64, override_height_m: f32) -> MapReport {
     let cells: Vec<(f64, f64, Kind)> = truth
         .cells()
         .filter_map(|(x, y, c, h)| {
@@ -112,9 +126,9 @@ pub fn map_error(recorded: &Path, fused_topic: &str, stereo_topic: &str, truth: 
             }
         })
         .collect();
-    let fused_maps = maps(recorded, fused_topic)?;
-    let fused = verdicts(&fused_maps, &cells, near_m);
-    let stereo = verdicts(&maps(recorded, stereo_topic)?, &cells, near_m);
+    let fused_maps = &nav.fused;
+    let fused = verdicts(fused_maps, &cells, near_m);
+    let stereo = verdicts(&nav.stereo_only, &cells, near_m);
     let mut r = MapReport { maps: fused_maps.len(), ..Default::default() };
     let (mut tall_lethal, mut mud_lethal, mut mud_sfree, mut grass_pass, mut grass_slethal, mut grass_ok) = (0, 0, 0, 0, 0, 0);
     let (mut mud_stereo_seen, mut grass_stereo_seen) = (0, 0);
@@ -164,7 +178,7 @@ pub fn map_error(recorded: &Path, fused_topic: &str, stereo_topic: &str, truth: 
     r.tall_grass_passable = frac(grass_pass, r.tall_grass_seen);
     r.tall_grass_not_lethal = frac(grass_ok, r.tall_grass_seen);
     r.tall_grass_stereo_only_lethal = frac(grass_slethal, grass_stereo_seen);
-    Ok(r)
+    r
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -191,10 +205,9 @@ pub struct PathReport {
 /// Judges the planner's paths: against the fused map each was planned on and against the truth;
 /// and, for the paper's path-following scenario (§5.2.2), how much of them keeps to the gravel
 /// path, compared with what the same planner does on the stereo-only map.
-#[allow(clippy::too_many_arguments)]
-pub fn path_error(recorded: &Path, path_topic: &str, fused_topic: &str, stereo_topic: &str, truth: &TruthMap, goal: (f64, f64), inflation: &InflationParams, override_height_m: f32) -> Result<PathReport> {
-    let fused: HashMap<Time, Map> = maps(recorded, fused_topic)?.into_iter().map(|m| (m.stamp, m)).collect();
-    let stereo: HashMap<Time, Map> = maps(recorded, stereo_topic)?.into_iter().map(|m| (m.stamp, m)).collect();
+pub fn path_error(nav: &Navigation, truth: &TruthMap, goal: (f64, f64), inflation: &InflationParams, override_height_m: f32) -> PathReport {
+    let fused: HashMap<Time, &Map> = nav.fused.iter().map(|m| (m.stamp, m)).collect();
+    let stereo: HashMap<Time, &Map> = nav.stereo_only.iter().map(|m| (m.stamp, m)).collect();
     let mut r = PathReport::default();
     let (mut gravel, mut stereo_gravel, mut stereo_planned) = (0.0, 0.0, 0usize);
     let on_gravel = |pts: &[(f64, f64)]| pts.iter().filter(|&&(x, y)| truth.class_at(x, y) == Some(Class::Gravel as u8)).count() as f64 / pts.len().max(1) as f64;
@@ -208,22 +221,15 @@ pub fn path_error(recorded: &Path, path_topic: &str, fused_topic: &str, stereo_t
         matches!(Class::ALL[truth.class[k] as usize], Class::Box | Class::Rock | Class::Post | Class::Bush) && truth.height_m[k] > override_height_m
     };
     let mut last_end = None;
-    for m in BagReader::open(recorded)? {
-        let m = m?;
-        if m.topic != path_topic {
-            continue;
-        }
-        let p: PathMsg = decode(&m.data)?;
+    for (stamp, pts) in &nav.paths {
         r.paths += 1;
-        let pts: Vec<(f64, f64)> = p.poses.iter().map(|q| (q.pose.position.x, q.pose.position.y)).collect();
         if pts.len() < 2 {
             continue;
         }
         r.planned += 1;
         let end = *pts.last().unwrap();
         last_end = Some(end);
-        let stamp = crate::eval::stamp(&p.header);
-        if let Some(map) = fused.get(&stamp) {
+        if let Some(map) = fused.get(stamp) {
             r.reaching_goal += ((end.0 - goal.0).hypot(end.1 - goal.1) <= map.geometry.resolution_m * 1.5) as usize;
             let blocked = |&(x, y): &(f64, f64)| map.at(x, y).is_some_and(|c| c >= INSCRIBED);
             let lead = pts.iter().take_while(|p| blocked(p)).count();
@@ -231,8 +237,8 @@ pub fn path_error(recorded: &Path, path_topic: &str, fused_topic: &str, stereo_t
             r.points_on_impassable += pts[lead..].iter().filter(|p| blocked(p)).count();
         }
         r.points_on_tall_obstacles += pts.iter().filter(|&&(x, y)| tall_at(x, y)).count();
-        gravel += on_gravel(&pts);
-        if let Some(s) = stereo.get(&stamp) {
+        gravel += on_gravel(pts);
+        if let Some(s) = stereo.get(stamp) {
             let costs = inflate(&s.data, &s.geometry, inflation);
             if let Ok(sp) = plan(&costs, &s.geometry, pts[0], goal, &PlannerParams::default()) {
                 stereo_gravel += on_gravel(&sp.path);
@@ -243,5 +249,5 @@ pub fn path_error(recorded: &Path, path_topic: &str, fused_topic: &str, stereo_t
     r.gravel_fraction = gravel / r.planned.max(1) as f64;
     r.stereo_only_gravel_fraction = stereo_gravel / stereo_planned.max(1) as f64;
     r.final_distance_to_goal_m = last_end.map_or(f64::INFINITY, |e: (f64, f64)| (e.0 - goal.0).hypot(e.1 - goal.1));
-    Ok(r)
+    r
 }

@@ -56,7 +56,8 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     progress("starting roscore");
     let mut graph = RosGraph::start(opts.work_dir)?;
     progress("launching terrain_nav replay.launch");
-    graph.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false")])?;
+    // No model and no goal from the launch file's defaults: the options say what this replay gets.
+    graph.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false"), ("model", ""), ("goal", "false")])?;
     let recorded = opts.work_dir.join("recorded.bag");
     progress("starting rosbag record");
     let recorder = graph.record(opts.topics, &recorded)?;

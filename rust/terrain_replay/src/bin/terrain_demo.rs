@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use terrain_bag::BagReader;
 use terrain_replay::eval::{depth_error, ground_error, label_error};
 use terrain_map::inflate::InflationParams;
-use terrain_replay::map_eval::{map_error, maps, path_error};
+use terrain_replay::map_eval::{map_error, path_error, Navigation};
 use terrain_replay::snapshots::{costmap_image, depth_image, label_overlay, rgb_from_msg, save_colormap};
 use terrain_replay::{replay, sample, ReplayOptions, OUTPUT_TOPICS};
 use terrain_ros::convert::decode;
@@ -125,6 +125,7 @@ fn main() -> Result<()> {
     let picks: Vec<_> = [0.25, 0.5, 0.75].iter().map(|q| cloud_stamps[((cloud_stamps.len() - 1) as f64 * q) as usize]).collect();
     let overlay_picks: Vec<_> = if overlay_stamps.is_empty() { vec![] } else { [0.25, 0.5, 0.75].iter().map(|q| overlay_stamps[((overlay_stamps.len() - 1) as f64 * q) as usize]).collect() };
     let truth = truth_dir.as_deref().map(TruthSet::open).transpose()?;
+    let nav = Navigation::read(&recorded, COSTMAP, STEREO_ONLY, PATH)?;
     let mut written = Vec::new();
     let mut intrinsics = None;
     let mut left_images: Vec<Option<image::RgbImage>> = vec![None; picks.len()];
@@ -205,7 +206,7 @@ fn main() -> Result<()> {
             l.frames, l.drivable_iou, l.mud_iou);
         summary["labels_vs_truth"] = serde_json::to_value(&l)?;
         let tm = t.map()?;
-        let m = map_error(&recorded, COSTMAP, STEREO_ONLY, &tm, 6.0, 0.15)?;
+        let m = map_error(&nav, &tm, 6.0, 0.15);
         println!("  cost map vs truth (cells within 6 m of the robot, as last seen from there): {} maps;", m.maps);
         println!("    obstacles > 15 cm and mud: {:.1} % of {} seen cells lethal (obstacles {:.1} % of {}, mud {:.1} % of {}); {} cells of obstacles > 15 cm free",
             m.obstacle_lethal * 100.0, m.obstacle_seen, m.tall_lethal * 100.0, m.tall_seen, m.mud_lethal * 100.0, m.mud_seen, m.tall_free);
@@ -213,27 +214,19 @@ fn main() -> Result<()> {
             m.tall_grass_stereo_only_lethal * 100.0, m.tall_grass_not_lethal * 100.0, m.tall_grass_passable * 100.0, m.tall_grass_seen, m.mud_stereo_only_free * 100.0, m.mud_lethal * 100.0);
         summary["map_vs_truth"] = serde_json::to_value(&m)?;
         if let Some(goal) = a.goal {
-            let p = path_error(&recorded, PATH, COSTMAP, STEREO_ONLY, &tm, goal, &InflationParams::default(), 0.15)?;
+            let p = path_error(&nav, &tm, goal, &InflationParams::default(), 0.15);
             println!("  planner: {} of {} paths planned, {} reach the goal ({:.2} m from it at the end); {} points on impassable cells, {} on obstacles > 15 cm",
                 p.planned, p.paths, p.reaching_goal, p.final_distance_to_goal_m, p.points_on_impassable, p.points_on_tall_obstacles);
             summary["paths_vs_truth"] = serde_json::to_value(&p)?;
         }
     }
     // The cost maps people look at: halfway and at the end, with the path planned on each.
-    let fused = maps(&recorded, COSTMAP)?;
-    let stereo = maps(&recorded, STEREO_ONLY)?;
-    let mut paths: std::collections::HashMap<terrain_bag::Time, Vec<(f64, f64)>> = Default::default();
-    for m in BagReader::open(&recorded)? {
-        let m = m?;
-        if m.topic == PATH {
-            let p: terrain_ros::msgs::nav_msgs::Path = decode(&m.data)?;
-            paths.insert(terrain_replay::eval::stamp(&p.header), p.poses.iter().map(|q| (q.pose.position.x, q.pose.position.y)).collect());
-        }
-    }
-    for (name, list) in [("costmap", &fused), ("stereo_only_map", &stereo)] {
+    let paths: std::collections::HashMap<terrain_bag::Time, &Vec<(f64, f64)>> = nav.paths.iter().map(|(t, p)| (*t, p)).collect();
+    let (fused, stereo) = (&nav.fused, &nav.stereo_only);
+    for (name, list) in [("costmap", fused), ("stereo_only_map", stereo)] {
         for (tag, q) in [("half", 0.5), ("end", 1.0)] {
             if let Some(map) = list.get(((list.len().max(1) - 1) as f64 * q) as usize) {
-                let path = if name == "costmap" { paths.get(&map.stamp).cloned().unwrap_or_default() } else { vec![] };
+                let path = if name == "costmap" { paths.get(&map.stamp).map(|p| p.to_vec()).unwrap_or_default() } else { vec![] };
                 let p = a.out.join(format!("{name}_{tag}.png"));
                 terrain_core::raster::save_png_atomic(&costmap_image(map, &path, a.goal, 2), &p)?;
                 written.push(p);

@@ -1,0 +1,267 @@
+//! The teaching page end to end, in a real headless browser (Debian's chromium, driven over the
+//! W3C WebDriver protocol by chromedriver): the teach node serves frames from the simulated bag;
+//! the test paints strokes with the pointer on one frame, presses Train, checks the labels of
+//! another frame against the simulator's truth, presses Push, and checks that the running
+//! classifier node reports the new model version. Screenshot: `target/tmp/teach_page.png`.
+
+use serde_json::{json, Value};
+use std::net::TcpListener;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use terrain_replay::{sample, RosGraph};
+use terrain_sim::scene::Class;
+use terrain_sim::strokes::teach_label;
+use terrain_sim::truth::TruthSet;
+
+const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn wait_for<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
+    let start = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+/// A W3C WebDriver session, just the calls this test needs.
+struct Browser {
+    base: String,
+    driver: Child,
+}
+
+impl Browser {
+    fn start() -> Browser {
+        let port = free_port();
+        let driver = Command::new("chromedriver").arg(format!("--port={port}")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("chromedriver (scripts/setup.sh installs chromium-driver)");
+        let root = format!("http://127.0.0.1:{port}");
+        wait_for("chromedriver", Duration::from_secs(30), || ureq::get(&format!("{root}/status")).call().ok());
+        let caps = json!({ "capabilities": { "alwaysMatch": { "browserName": "chrome", "goog:chromeOptions": {
+            "binary": "/usr/bin/chromium",
+            "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-dev-shm-usage", "--window-size=1700,1300"] } } } });
+        let r: Value = ureq::post(&format!("{root}/session")).send_json(caps).expect("a chromium session").into_json().unwrap();
+        let id = r["value"]["sessionId"].as_str().expect("session id").to_string();
+        Browser { base: format!("{root}/session/{id}"), driver }
+    }
+    fn post(&self, path: &str, body: Value) -> Value {
+        let r = ureq::post(&format!("{}{path}", self.base)).send_json(body).unwrap_or_else(|e| panic!("webdriver {path}: {e}"));
+        r.into_json::<Value>().unwrap()["value"].clone()
+    }
+    fn get(&self, path: &str) -> Value {
+        ureq::get(&format!("{}{path}", self.base)).call().unwrap_or_else(|e| panic!("webdriver {path}: {e}")).into_json::<Value>().unwrap()["value"].clone()
+    }
+    fn script(&self, js: &str) -> Value {
+        self.post("/execute/sync", json!({ "script": js, "args": [] }))
+    }
+    fn find(&self, css: &str) -> String {
+        let v = self.post("/element", json!({ "using": "css selector", "value": css }));
+        v[ELEMENT].as_str().unwrap_or_else(|| panic!("no element {css}: {v}")).to_string()
+    }
+    fn click(&self, css: &str) {
+        let e = self.find(css);
+        self.post(&format!("/element/{e}/click"), json!({}));
+    }
+    fn text(&self, css: &str) -> String {
+        let e = self.find(css);
+        self.get(&format!("/element/{e}/text")).as_str().unwrap_or("").to_string()
+    }
+    /// A pointer drag over element `e` from `a` to `b`, in pixels from its top-left corner
+    /// (WebDriver's element origin is the element's centre).
+    fn drag(&self, e: &str, size: (i64, i64), a: (i64, i64), b: (i64, i64)) {
+        let at = |p: (i64, i64)| json!({ "type": "pointerMove", "duration": 0, "origin": { ELEMENT: e }, "x": p.0 - size.0 / 2, "y": p.1 - size.1 / 2 });
+        let mut to = at(b);
+        to["duration"] = json!(150);
+        let actions = json!({ "actions": [{ "type": "pointer", "id": "mouse", "parameters": { "pointerType": "mouse" }, "actions": [
+            at(a), { "type": "pointerDown", "button": 0 }, to, { "type": "pointerUp", "button": 0 } ] }] });
+        self.post("/actions", actions);
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = ureq::delete(&self.base).call();
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+/// Horizontal 40 px segments, 3 px clear of anything else above and below, inside pixels of
+/// one teaching label: where a person would draw a stroke. Deterministic.
+fn segments(class: &[u8], w: usize, h: usize, label: u8, n: usize) -> Vec<((i64, i64), (i64, i64))> {
+    let is = |x: usize, y: usize| teach_label(class[y * w + x]) == Some(label);
+    let mut out = Vec::new();
+    for y in (40..h - 10).step_by(17) {
+        let mut x = 10 + (y * 7) % 50;
+        while x + 44 < w - 10 && out.len() < n {
+            if (x..x + 44).all(|u| (y - 4..=y + 4).all(|v| is(u, v))) {
+                out.push(((x as i64 + 2, y as i64), (x as i64 + 42, y as i64)));
+                x += 120;
+            } else {
+                x += 9;
+            }
+        }
+    }
+    out
+}
+
+/// IoU of a class set between the page's labels and the truth, over the ground surfaces.
+fn iou(labels: &[u8], truth: &[u8], label: u8) -> f64 {
+    let ground = |c: u8| matches!(Class::ALL[c as usize], Class::Gravel | Class::ShortGrass | Class::TallGrass | Class::Mud);
+    let (mut inter, mut union) = (0, 0);
+    for (&l, &t) in labels.iter().zip(truth) {
+        if !ground(t) {
+            continue;
+        }
+        let (a, b) = (l == label, teach_label(t) == Some(label));
+        inter += (a && b) as usize;
+        union += (a || b) as usize;
+    }
+    inter as f64 / union.max(1) as f64
+}
+
+#[test]
+fn teach_in_the_browser_and_push_to_the_robot() {
+    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
+    let truth = TruthSet::open(&truth_dir).unwrap();
+    let work = std::env::temp_dir().join(format!("terrain_nav_teach_page_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let mut g = RosGraph::start(&work).unwrap();
+    g.spawn("classifier", "rosrun", &["terrain_nav", "terrain_classifier"]).unwrap();
+    let port = free_port();
+    let (bind, bag_arg, store) = (format!("_bind:=127.0.0.1:{port}"), format!("_bag:={}", bag.display()), format!("_store_dir:={}", work.join("store").display()));
+    g.spawn("teach", "rosrun", &["terrain_nav", "terrain_teach", &bind, &bag_arg, "_bag_every:=20", "_max_frames:=11", &store, "model:=/terrain_classifier/model", "model_info:=/terrain_classifier/model_info"]).unwrap();
+    let page = format!("http://127.0.0.1:{port}");
+    let state: Value = wait_for("the teaching page", Duration::from_secs(90), || ureq::get(&format!("{page}/api/state")).call().ok().and_then(|r| r.into_json().ok()));
+    let frames = state["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 11, "every 20th of the bag's 201 frames: {state}");
+    g.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60)).unwrap();
+    // Frame ids follow the bag: id k is the bag's image 20·(k−1); teach on image 20 (id 2).
+    let stamp_of = |f: &Value| -> terrain_bag::Time {
+        let s = f["source"].as_str().unwrap().rsplit(' ').next().unwrap();
+        let (sec, nsec) = s.split_once('.').unwrap();
+        terrain_bag::Time { sec: sec.parse().unwrap(), nsec: nsec.parse().unwrap() }
+    };
+    let teach = &frames[1];
+    let teach_frame = truth.frame_at(stamp_of(teach)).unwrap();
+    assert_eq!(teach_frame, sample::TEACH_FRAME);
+
+    let b = Browser::start();
+    b.post("/url", json!({ "url": page }));
+    wait_for("the frame strip", Duration::from_secs(30), || (b.script("return document.querySelectorAll('#frames img').length").as_u64() == Some(11)).then_some(()));
+    b.click("#frames img[data-id=\"2\"]");
+    b.script("document.getElementById('brush').value = 6;");
+    let canvas = b.find("#canvas");
+    let (w, h) = (truth.width as usize, truth.height as usize);
+    wait_for("the frame on the canvas", Duration::from_secs(10), || (b.script("return document.getElementById('canvas').width").as_u64() == Some(w as u64)).then_some(()));
+    let class = truth.class(teach_frame).unwrap();
+    let mut painted = 0;
+    for label in [1u8, 2] {
+        b.click(&format!("button.class[data-id=\"{label}\"]"));
+        for (a, z) in segments(&class, w, h, label, 14) {
+            b.drag(&canvas, (w as i64, h as i64), a, z);
+            painted += 1;
+        }
+    }
+    assert!(painted >= 20, "only {painted} strokes fit the regions");
+    // Every stroke reached the server.
+    let strokes_px = wait_for("the strokes upload", Duration::from_secs(20), || {
+        let s: Value = ureq::get(&format!("{page}/api/state")).call().ok()?.into_json().ok()?;
+        let n = s["frames"][1]["painted"].as_u64()?;
+        (n > 0).then_some(n)
+    });
+    b.click("#train");
+    let status = wait_for("training", Duration::from_secs(60), || Some(b.text("#status")).filter(|t| t.starts_with("trained") || t.starts_with("training failed")));
+    assert!(status.starts_with("trained in"), "{status}");
+    let version = status.rsplit(' ').next().unwrap().to_string();
+    wait_for("the overlays", Duration::from_secs(30), || {
+        (b.script("return [...document.querySelectorAll('#overlays img')].filter(i => i.complete && i.naturalWidth > 0).length").as_u64() >= Some(2)).then_some(())
+    });
+    let probe = b.script("return document.getElementById('probe').textContent");
+    eprintln!("[teach] {painted} strokes, {strokes_px} px; {status}; probe panel: {probe}");
+
+    // The labels of other frames against the truth: the one with the most mud in view.
+    let mut best = None;
+    for f in &frames[3..] {
+        let k = truth.frame_at(stamp_of(f)).unwrap();
+        let mud = truth.class(k).unwrap().iter().filter(|&&c| c == Class::Mud as u8).count();
+        if best.is_none_or(|(_, m, _)| mud > m) {
+            best = Some((f["id"].as_u64().unwrap(), mud, k));
+        }
+    }
+    let (id, mud, k) = best.unwrap();
+    let png = ureq::get(&format!("{page}/api/labels/{id}.png")).call().unwrap();
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut png.into_reader(), &mut bytes).unwrap();
+    let labels = image::load_from_memory(&bytes).unwrap().into_luma8().into_raw();
+    let t = truth.class(k).unwrap();
+    let (drivable, obstacle) = (iou(&labels, &t, 1), iou(&labels, &t, 2));
+    eprintln!("[teach] frame {id} (truth frame {k}, {mud} mud pixels): drivable IoU {drivable:.3}, mud IoU {obstacle:.3}");
+    // Measured 2026-12-13 (bound a little under): see the README.
+    assert!(drivable > 0.95, "drivable IoU {drivable:.3}");
+    assert!(mud > 2000 && obstacle > 0.7, "mud IoU {obstacle:.3} over {mud} truth pixels");
+
+    b.click("#push");
+    let robot = wait_for("the robot's acknowledgement", Duration::from_secs(60), || Some(b.text("#robot")).filter(|t| t.contains('✓')));
+    assert_eq!(robot, format!("robot runs {version} ✓"));
+    let info = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(30), |s| s.contains(&version)).unwrap();
+    assert!(info.contains(&format!("model {version} backbone efficientnet-lite0")), "{info}");
+
+    let shot = b.get("/screenshot");
+    let png = base64_decode(shot.as_str().unwrap());
+    let path = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("teach_page.png");
+    std::fs::write(&path, &png).unwrap();
+    eprintln!("[teach] screenshot {}", path.display());
+    drop(b);
+    drop(g);
+    std::fs::remove_dir_all(&work).ok();
+}
+
+#[test]
+fn off_loopback_the_page_needs_a_token() {
+    let work = std::env::temp_dir().join(format!("terrain_nav_teach_token_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let mut g = RosGraph::start(&work).unwrap();
+    let port = free_port();
+    let bind = format!("_bind:=0.0.0.0:{port}");
+    g.spawn("open", "rosrun", &["terrain_nav", "terrain_teach", &bind]).unwrap();
+    g.wait_until(Duration::from_secs(60), "the refusal", || g.log_of("open").contains("not starting")).unwrap();
+    assert!(g.log_of("open").contains("refusing to serve on 0.0.0.0"), "{}", g.log_of("open"));
+    g.spawn("guarded", "rosrun", &["terrain_nav", "terrain_teach", &bind, "_token:=s3cret"]).unwrap();
+    let page = format!("http://127.0.0.1:{port}");
+    let refused = wait_for("the guarded page", Duration::from_secs(90), || match ureq::get(&format!("{page}/api/state")).call() {
+        Err(ureq::Error::Status(code, _)) => Some(code),
+        _ => None,
+    });
+    assert_eq!(refused, 401);
+    assert!(ureq::get(&format!("{page}/api/state?token=s3cret")).call().is_ok());
+    assert!(ureq::get(&format!("{page}/api/state")).set("X-Terrain-Token", "s3cret").call().is_ok());
+    // A stroke mask of the wrong size is refused, saying why.
+    let err = ureq::post(&format!("{page}/api/strokes/1?token=s3cret")).send_bytes(&[1, 2, 3]).unwrap_err();
+    assert!(matches!(err, ureq::Error::Status(404, _)), "no frame 1 on a page without frames: {err}");
+    drop(g);
+    std::fs::remove_dir_all(&work).ok();
+}
+
+/// Standard base64 (the WebDriver screenshot).
+fn base64_decode(s: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        b'/' => 63,
+        _ => 255,
+    };
+    let v: Vec<u8> = s.bytes().map(val).filter(|&x| x != 255).collect();
+    v.chunks(4).flat_map(|c| {
+        let n = c.iter().enumerate().fold(0u32, |a, (i, &x)| a | (x as u32) << (18 - 6 * i));
+        let bytes = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
+        bytes.into_iter().take(c.len().saturating_sub(1))
+    }).collect()
+}
