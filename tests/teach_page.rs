@@ -71,6 +71,12 @@ impl Browser {
         let e = self.find(css);
         self.get(&format!("/element/{e}/text")).as_str().unwrap_or("").to_string()
     }
+    /// The pointer resting over element `e` at `p` (pixels from its top-left corner).
+    fn hover(&self, e: &str, size: (i64, i64), p: (i64, i64)) {
+        let at = json!({ "type": "pointerMove", "duration": 50, "origin": { ELEMENT: e }, "x": p.0 - size.0 / 2, "y": p.1 - size.1 / 2 });
+        self.post("/actions", json!({ "actions": [{ "type": "pointer", "id": "mouse", "parameters": { "pointerType": "mouse" }, "actions": [at] }] }));
+    }
+
     /// A pointer drag over element `e` from `a` to `b`, in pixels from its top-left corner
     /// (WebDriver's element origin is the element's centre).
     fn drag(&self, e: &str, size: (i64, i64), a: (i64, i64), b: (i64, i64)) {
@@ -91,20 +97,21 @@ impl Drop for Browser {
     }
 }
 
-/// Horizontal 40 px segments, 3 px clear of anything else above and below, inside pixels of
-/// one teaching label: where a person would draw a stroke. Deterministic.
+/// Horizontal 40 px segments, 4 px clear of anything else above and below, inside pixels of
+/// one teaching label, spread over the image as a person spreads strokes (near and far, left and
+/// right): rows visited in a scattered order, one segment per row. Deterministic.
 fn segments(class: &[u8], w: usize, h: usize, label: u8, n: usize) -> Vec<((i64, i64), (i64, i64))> {
     let is = |x: usize, y: usize| teach_label(class[y * w + x]) == Some(label);
+    let rows: Vec<usize> = (40..h - 10).step_by(7).collect();
     let mut out = Vec::new();
-    for y in (40..h - 10).step_by(17) {
-        let mut x = 10 + (y * 7) % 50;
-        while x + 44 < w - 10 && out.len() < n {
-            if (x..x + 44).all(|u| (y - 4..=y + 4).all(|v| is(u, v))) {
-                out.push(((x as i64 + 2, y as i64), (x as i64 + 42, y as i64)));
-                x += 120;
-            } else {
-                x += 9;
-            }
+    for k in 0..rows.len() {
+        let y = rows[(k * 37) % rows.len()];
+        let starts = (0..(w - 60) / 9).map(|j| 10 + (j * 9 * 7 + y * 13) % (w - 60));
+        if let Some(x) = starts.into_iter().find(|&x| (x..x + 44).all(|u| (y - 4..=y + 4).all(|v| is(u, v)))) {
+            out.push(((x as i64 + 2, y as i64), (x as i64 + 42, y as i64)));
+        }
+        if out.len() >= n {
+            break;
         }
     }
     out
@@ -155,7 +162,7 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     b.post("/url", json!({ "url": page }));
     wait_for("the frame strip", Duration::from_secs(30), || (b.script("return document.querySelectorAll('#frames img').length").as_u64() == Some(11)).then_some(()));
     b.click("#frames img[data-id=\"2\"]");
-    b.script("document.getElementById('brush').value = 6;");
+    b.script("const s = document.getElementById('brush'); s.value = 6; s.dispatchEvent(new Event('input'));");
     let canvas = b.find("#canvas");
     let (w, h) = (truth.width as usize, truth.height as usize);
     wait_for("the frame on the canvas", Duration::from_secs(10), || (b.script("return document.getElementById('canvas').width").as_u64() == Some(w as u64)).then_some(()));
@@ -175,6 +182,11 @@ fn teach_in_the_browser_and_push_to_the_robot() {
         let n = s["frames"][1]["painted"].as_u64()?;
         (n > 0).then_some(n)
     });
+    // The strokes landed where they were drawn: on pixels of their own class.
+    let strokes = get_png(&format!("{page}/api/strokes/2.png"));
+    let on_class = strokes.iter().zip(&class).filter(|(&s, &c)| s != 0 && teach_label(c) == Some(s)).count();
+    let stroked = strokes.iter().filter(|&&s| s != 0).count();
+    assert!(stroked as u64 == strokes_px && on_class as f64 >= 0.98 * stroked as f64, "{on_class} of {stroked} stroked pixels on their class");
     b.click("#train");
     let status = wait_for("training", Duration::from_secs(60), || Some(b.text("#status")).filter(|t| t.starts_with("trained") || t.starts_with("training failed")));
     assert!(status.starts_with("trained in"), "{status}");
@@ -182,8 +194,31 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     wait_for("the overlays", Duration::from_secs(30), || {
         (b.script("return [...document.querySelectorAll('#overlays img')].filter(i => i.complete && i.naturalWidth > 0).length").as_u64() >= Some(2)).then_some(())
     });
-    let probe = b.script("return document.getElementById('probe').textContent");
-    eprintln!("[teach] {painted} strokes, {strokes_px} px; {status}; probe panel: {probe}");
+    // Hover: per-class probability and novelty of the pixel under the pointer.
+    b.hover(&canvas, (w as i64, h as i64), (320, 400));
+    let probe = wait_for("the probe panel", Duration::from_secs(20), || Some(b.text("#probe")).filter(|t| t.starts_with("(")));
+    assert!(probe.starts_with("(320, 400)") && probe.contains("drivable: ") && probe.contains("obstacle: "), "{probe}");
+    eprintln!("[teach] {painted} strokes, {strokes_px} px; {status}; probe panel: {probe:?}");
+
+    // A few strokes on a second frame: strokes accumulate over frames and Train uses them all.
+    b.click("#frames img[data-id=\"3\"]");
+    wait_for("frame 3 on the canvas", Duration::from_secs(10), || (b.script("return document.querySelector('#frames img.current').dataset.id").as_str() == Some("3")).then_some(()));
+    let class3 = truth.class(truth.frame_at(stamp_of(&frames[2])).unwrap()).unwrap();
+    for label in [1u8, 2] {
+        b.click(&format!("button.class[data-id=\"{label}\"]"));
+        for (a, z) in segments(&class3, w, h, label, 4) {
+            b.drag(&canvas, (w as i64, h as i64), a, z);
+        }
+    }
+    wait_for("frame 3's strokes", Duration::from_secs(20), || {
+        let s: Value = ureq::get(&format!("{page}/api/state")).call().ok()?.into_json().ok()?;
+        (s["frames"][2]["painted"].as_u64()? > 0).then_some(())
+    });
+    b.click("#train");
+    let status = wait_for("training on two frames", Duration::from_secs(60), || Some(b.text("#status")).filter(|t| t.contains("of 2 frame(s)") || t.starts_with("training failed")));
+    assert!(status.starts_with("trained in") && status.contains("of 2 frame(s)"), "{status}");
+    let version = status.rsplit(' ').next().unwrap().to_string();
+    eprintln!("[teach] {status}");
 
     // The labels of other frames against the truth: the one with the most mud in view.
     let mut best = None;
@@ -195,16 +230,17 @@ fn teach_in_the_browser_and_push_to_the_robot() {
         }
     }
     let (id, mud, k) = best.unwrap();
-    let png = ureq::get(&format!("{page}/api/labels/{id}.png")).call().unwrap();
-    let mut bytes = Vec::new();
-    std::io::Read::read_to_end(&mut png.into_reader(), &mut bytes).unwrap();
-    let labels = image::load_from_memory(&bytes).unwrap().into_luma8().into_raw();
+    let labels = get_png(&format!("{page}/api/labels/{id}.png"));
     let t = truth.class(k).unwrap();
     let (drivable, obstacle) = (iou(&labels, &t, 1), iou(&labels, &t, 2));
+    let own = get_png(&format!("{page}/api/labels/2.png"));
+    let hist = |l: &[u8]| (0..3u8).map(|c| l.iter().filter(|&&x| x == c).count()).collect::<Vec<_>>();
+    eprintln!("[teach] taught frame: drivable IoU {:.3}, mud IoU {:.3}; label histograms {:?} {:?}", iou(&own, &class, 1), iou(&own, &class, 2), hist(&own), hist(&labels));
     eprintln!("[teach] frame {id} (truth frame {k}, {mud} mud pixels): drivable IoU {drivable:.3}, mud IoU {obstacle:.3}");
-    // Measured 2026-12-13 (bound a little under): see the README.
+    // Measured 2026-12-13: 28 strokes (7532 px) on one frame trained in ~240 ms, 8 more on a
+    // second in ~110 ms (features cached); on truth frame 60 drivable IoU 0.989, mud IoU 0.954.
     assert!(drivable > 0.95, "drivable IoU {drivable:.3}");
-    assert!(mud > 2000 && obstacle > 0.7, "mud IoU {obstacle:.3} over {mud} truth pixels");
+    assert!(mud > 2000 && obstacle > 0.85, "mud IoU {obstacle:.3} over {mud} truth pixels");
 
     b.click("#push");
     let robot = wait_for("the robot's acknowledgement", Duration::from_secs(60), || Some(b.text("#robot")).filter(|t| t.contains('✓')));
@@ -241,11 +277,18 @@ fn off_loopback_the_page_needs_a_token() {
     assert_eq!(refused, 401);
     assert!(ureq::get(&format!("{page}/api/state?token=s3cret")).call().is_ok());
     assert!(ureq::get(&format!("{page}/api/state")).set("X-Terrain-Token", "s3cret").call().is_ok());
-    // A stroke mask of the wrong size is refused, saying why.
-    let err = ureq::post(&format!("{page}/api/strokes/1?token=s3cret")).send_bytes(&[1, 2, 3]).unwrap_err();
+    // Strokes for a frame that is not there are refused.
+    let err = ureq::post(&format!("{page}/api/strokes/1?token=s3cret")).send_bytes(&[1, 2, 1]).unwrap_err();
     assert!(matches!(err, ureq::Error::Status(404, _)), "no frame 1 on a page without frames: {err}");
     drop(g);
     std::fs::remove_dir_all(&work).ok();
+}
+
+/// A mono8 PNG from the page's API, as bytes.
+fn get_png(url: &str) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut ureq::get(url).call().unwrap().into_reader(), &mut bytes).unwrap();
+    image::load_from_memory(&bytes).unwrap().into_luma8().into_raw()
 }
 
 /// Standard base64 (the WebDriver screenshot).
