@@ -214,6 +214,13 @@ fn teach_in_the_browser_and_push_to_the_robot() {
         let s: Value = ureq::get(&format!("{page}/api/state")).call().ok()?.into_json().ok()?;
         (s["frames"][2]["painted"].as_u64()? > 0).then_some(())
     });
+    // Undo takes back the last stroke, on the page and on the server.
+    let painted_on_3 = |page: &str| -> Option<u64> { ureq::get(&format!("{page}/api/state")).call().ok()?.into_json::<Value>().ok()?["frames"][2]["painted"].as_u64() };
+    let before = wait_for("frame 3's count", Duration::from_secs(10), || painted_on_3(&page));
+    b.drag(&canvas, (w as i64, h as i64), (100, 300), (300, 300));
+    wait_for("the extra stroke", Duration::from_secs(10), || painted_on_3(&page).filter(|&n| n > before));
+    b.click("#undo");
+    wait_for("the undo", Duration::from_secs(10), || painted_on_3(&page).filter(|&n| n == before));
     b.click("#train");
     let status = wait_for("training on two frames", Duration::from_secs(60), || Some(b.text("#status")).filter(|t| t.contains("of 2 frame(s)") || t.starts_with("training failed")));
     assert!(status.starts_with("trained in") && status.contains("of 2 frame(s)"), "{status}");
@@ -247,6 +254,13 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     assert_eq!(robot, format!("robot runs {version} ✓"));
     let info = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(30), |s| s.contains(&version)).unwrap();
     assert!(info.contains(&format!("model {version} backbone efficientnet-lite0")), "{info}");
+
+    // Save the label set and model by name.
+    let name = b.find("#name");
+    b.post(&format!("/element/{name}/value"), json!({ "text": "sample-path" }));
+    b.click("#save");
+    wait_for("the save", Duration::from_secs(20), || Some(b.text("#status")).filter(|t| t == "saved sample-path"));
+    assert!(work.join("store/sample-path/model.json").is_file() && work.join("store/sample-path/frame_2_strokes.png").is_file());
 
     let shot = b.get("/screenshot");
     let png = base64_decode(shot.as_str().unwrap());
