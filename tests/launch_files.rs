@@ -52,7 +52,8 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
 fn replay_launch_defaults_to_the_sample_goal() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../launch/replay.launch")).unwrap();
     let default = |name: &str| -> f64 {
-        let at = text.find(&format!("<arg name=\"{name}\" default=\"")).unwrap_or_else(|| panic!("no {name} arg")) + name.len() + 21;
+        let pattern = format!("<arg name=\"{name}\" default=\"");
+        let at = text.find(&pattern).unwrap_or_else(|| panic!("no {name} arg")) + pattern.len();
         text[at..].split('"').next().unwrap().parse().unwrap()
     };
     let (x, y) = sample::sample_goal();
