@@ -119,7 +119,9 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Subscription, 
         prior: None,
     };
     let b = bus.clone();
-    bus.subscribe(TOPIC_CLOUD, 2, move |msg: PointCloud2| node.on_cloud(&b, msg))
+    // Queue 5: a scheduling hiccup on a small computer must not drop a cloud (each one adds
+    // to the map); a sustained overload still drops, oldest first.
+    bus.subscribe(TOPIC_CLOUD, 5, move |msg: PointCloud2| node.on_cloud(&b, msg))
 }
 
 #[cfg(test)]

@@ -137,6 +137,7 @@ struct CostmapNode {
     classifier: VecDeque<ClassifierFrame>,
     /// Clouds whose stamp tf has not reached yet, oldest first.
     waiting: VecDeque<PointCloud2>,
+    last_tf_error: Option<String>,
     costmap: Box<dyn Publisher<OccupancyGrid>>,
     stereo_only: Box<dyn Publisher<OccupancyGrid>>,
     reporter: Reporter,
@@ -156,7 +157,12 @@ impl CostmapNode {
     fn on_tf<B: Bus>(&mut self, bus: &B, msg: TFMessage, fixed: bool) {
         let errors = if fixed { self.tf.insert_static(&msg) } else { self.tf.insert(&msg) };
         for e in errors {
-            bus.log(Level::Error, &format!("ignoring {e}"));
+            // Once per distinct fault: a broken tf source repeats at its rate.
+            let line = format!("ignoring {e}");
+            if self.last_tf_error.as_deref() != Some(line.as_str()) {
+                bus.log(Level::Error, &line);
+                self.last_tf_error = Some(line);
+            }
         }
         self.drain(bus);
     }
@@ -376,6 +382,7 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
         clouds: VecDeque::new(),
         classifier: VecDeque::new(),
         waiting: VecDeque::new(),
+        last_tf_error: None,
         costmap: bus.publisher(TOPIC_COSTMAP, 2, true)?,
         stereo_only: bus.publisher(TOPIC_STEREO_ONLY, 2, true)?,
         reporter: Reporter::new(bus, "terrain_nav: cost map")?,
@@ -392,7 +399,8 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
     let (n, b) = wire(&node);
     subs.push(bus.subscribe(TOPIC_PLANE, 10, move |m: ModelCoefficients| n.lock().unwrap().on_plane(&b, m))?);
     let (n, b) = wire(&node);
-    subs.push(bus.subscribe(TOPIC_LABELLED, 2, move |m: PointCloud2| n.lock().unwrap().on_cloud(&b, m))?);
+    // Queue 5, as stereo_ground: a hiccup must not drop a frame of the map.
+    subs.push(bus.subscribe(TOPIC_LABELLED, 5, move |m: PointCloud2| n.lock().unwrap().on_cloud(&b, m))?);
     for (topic, part) in [(TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>), (TOPIC_CONFIDENCE, confidence_part), (TOPIC_NOVELTY, novelty_part)] {
         let (n, b) = wire(&node);
         subs.push(bus.subscribe(topic, 2, move |m: Image| n.lock().unwrap().on_classifier_part(&b, m, part))?);

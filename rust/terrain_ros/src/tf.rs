@@ -44,8 +44,10 @@ pub struct TfBuffer {
     pub tolerance_s: f64,
 }
 
+/// The same conversion as `rosrust::Time::seconds`, which nodes use for message stamps: a
+/// lookup at a message's stamp must hit the tf sample of that stamp exactly, not an ulp beside.
 fn stamp_s(t: &rosrust::Time) -> f64 {
-    t.sec as f64 + t.nsec as f64 * 1e-9
+    t.seconds()
 }
 
 fn iso(t: &TransformStamped) -> Option<Isometry3<f64>> {
@@ -108,6 +110,9 @@ impl TfBuffer {
         }
         let i = h.partition_point(|s| s.stamp <= stamp);
         Ok(match (i.checked_sub(1).map(|j| &h[j]), h.get(i)) {
+            // A stamp tf has a sample for is answered with that sample, bit for bit, whether or
+            // not a later one has arrived (slerp at 0 is not exactly its first end).
+            (Some(a), _) if a.stamp == stamp => a.parent_from_child,
             (Some(a), Some(b)) if b.stamp > a.stamp => {
                 let f = (stamp - a.stamp) / (b.stamp - a.stamp);
                 let t = a.parent_from_child.translation.vector.lerp(&b.parent_from_child.translation.vector, f);
@@ -244,5 +249,12 @@ mod tests {
         assert!(matches!(b.lookup_interpolated("odom", "camera", 10.15), Err(TfError::NotYet { .. })));
         b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.2, [0.2, 0.0, 0.0], 0.0)] });
         assert!(b.lookup_interpolated("odom", "camera", 10.15).is_ok());
+        // At a sample's own stamp the answer does not depend on whether a later one came.
+        let mut c = TfBuffer::default();
+        let turn = |t| tf("odom", "base_link", t, [0.3, 0.1, 0.0], 0.7);
+        c.insert(&TFMessage { transforms: vec![turn(10.0)] });
+        let alone = c.lookup("odom", "base_link", 10.0).unwrap();
+        c.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.1, [0.5, 0.2, 0.0], 0.9)] });
+        assert_eq!(c.lookup("odom", "base_link", 10.0).unwrap(), alone, "bit for bit");
     }
 }
