@@ -12,7 +12,10 @@ fn sample_bag_replay_matches_truth() {
     let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
     let work = std::env::temp_dir().join(format!("terrain_nav_replay_{}", std::process::id()));
     let topics = ["/stereo/points2", "/stereo_ground/labelled_cloud", "/stereo_ground/ground_plane"];
-    let opts = ReplayOptions::new(&bag, &work, &topics);
+    // Half speed: recording every full cloud (~15 MB a frame with the labelled one) beside the
+    // whole graph saturates 2 cores at 10 Hz; this test is about accuracy, and throughput is
+    // measured by `replay_bench` (which records only small topics).
+    let opts = ReplayOptions { rate: 0.5, ..ReplayOptions::new(&bag, &work, &topics) };
     let recorded = replay(&opts, |step| eprintln!("[replay] {step}")).unwrap();
     let truth = TruthSet::open(&truth_dir).unwrap();
 
