@@ -190,7 +190,6 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     b.click("#train");
     let status = wait_for("training", Duration::from_secs(60), || Some(b.text("#status")).filter(|t| t.starts_with("trained") || t.starts_with("training failed")));
     assert!(status.starts_with("trained in"), "{status}");
-    let version = status.rsplit(' ').next().unwrap().to_string();
     wait_for("the overlays", Duration::from_secs(30), || {
         (b.script("return [...document.querySelectorAll('#overlays img')].filter(i => i.complete && i.naturalWidth > 0).length").as_u64() >= Some(2)).then_some(())
     });

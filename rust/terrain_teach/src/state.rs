@@ -9,6 +9,7 @@ use terrain_features::backbone::{Backbone, FeatureGrid};
 use terrain_learn::classify::{classify, overlay, Abstain, LabelImage};
 use terrain_learn::model::{ClassInfo, Model};
 use terrain_learn::samples::Samples;
+use terrain_core::raster::save_png_atomic;
 
 /// Live frames kept when not paused; frames with strokes are always kept.
 pub const LIVE_FRAMES: usize = 6;
@@ -234,25 +235,17 @@ impl TeachState {
         let dir = self.store.join(name);
         std::fs::create_dir_all(&dir).map_err(|e| TeachError::Io(format!("{}: {e}", dir.display())))?;
         let mut frames = Vec::new();
+        let io = |e: std::io::Error| TeachError::Io(e.to_string());
         for f in self.frames.iter().filter(|f| f.strokes.is_some()) {
-            let png = |w: usize, h: usize, data: Vec<u8>, rgb: bool| -> Result<Vec<u8>, TeachError> {
-                let mut out = std::io::Cursor::new(Vec::new());
-                let r = if rgb {
-                    image::RgbImage::from_raw(w as u32, h as u32, data).unwrap().write_to(&mut out, image::ImageFormat::Png)
-                } else {
-                    image::GrayImage::from_raw(w as u32, h as u32, data).unwrap().write_to(&mut out, image::ImageFormat::Png)
-                };
-                r.map_err(|e| TeachError::Io(e.to_string()))?;
-                Ok(out.into_inner())
-            };
-            write_atomic(&dir.join(format!("frame_{}.png", f.id)), &png(f.width, f.height, f.rgb.clone(), true)?)?;
-            write_atomic(&dir.join(format!("frame_{}_strokes.png", f.id)), &png(f.width, f.height, f.strokes.clone().unwrap(), false)?)?;
+            let (w, h) = (f.width as u32, f.height as u32);
+            save_png_atomic(&image::RgbImage::from_raw(w, h, f.rgb.clone()).expect("frame size"), &dir.join(format!("frame_{}.png", f.id))).map_err(io)?;
+            save_png_atomic(&image::GrayImage::from_raw(w, h, f.strokes.clone().unwrap()).expect("stroke size"), &dir.join(format!("frame_{}_strokes.png", f.id))).map_err(io)?;
             frames.push(serde_json::json!({ "id": f.id, "source": f.source }));
         }
         let classes: Vec<serde_json::Value> = self.classes.iter().map(|c| serde_json::json!({ "id": c.id, "name": c.name, "cost": c.cost })).collect();
         let set = serde_json::json!({ "format": "terrain_nav label set", "version": 1, "classes": classes, "frames": frames, "model": self.model.as_ref().map(|(v, _)| v) });
-        if let Ok((_, bytes)) = self.model_bytes() {
-            write_atomic(&dir.join("model.json"), &bytes)?;
+        if let Some((_, model)) = &self.model {
+            model.save(&dir.join("model.json")).map_err(|e| TeachError::Io(e.to_string()))?;
         }
         write_atomic(&dir.join("labels.json"), serde_json::to_string_pretty(&set).unwrap().as_bytes())?;
         Ok(dir)
