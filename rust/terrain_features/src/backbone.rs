@@ -66,6 +66,8 @@ pub trait Backbone: Send + Sync {
     fn receptive_field(&self) -> usize;
     /// Dense features over a whole RGB frame (interleaved, row-major).
     fn features(&self, rgb: &[u8], width: usize, height: usize) -> FeatureGrid;
+    /// The concrete backbone, for other compute paths (the GPU one) that run the same layers.
+    fn as_any(&self) -> &dyn std::any::Any;
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -95,8 +97,8 @@ pub struct EfficientNetFeatures {
 
 /// The blocks tapped, and where the network is truncated.
 pub const TAPS: [usize; 4] = [0, 2, 4, 7];
-/// The tap whose grid the hypercolumn uses.
-const BASE_TAP: usize = 2;
+/// The tap whose grid the hypercolumn uses; the GPU path assembles the same channel blocks.
+pub const BASE_TAP: usize = 2;
 
 impl EfficientNetFeatures {
     pub fn load(path: &Path) -> Result<Self, BackboneError> {
@@ -107,10 +109,16 @@ impl EfficientNetFeatures {
         }
         Ok(EfficientNetFeatures { net: EfficientNetLite0::from_weights(&w.tensors, TAPS[TAPS.len() - 1] + 1)?, sha256: w.sha256 })
     }
+
+    /// The truncated network whose taps [`TAPS`] make the hypercolumn.
+    pub fn net(&self) -> &EfficientNetLite0 {
+        &self.net
+    }
 }
 
+
 /// `fine` (stride s / f) averaged over f × f blocks onto the grid of `base`.
-fn pooled(base: &Map, fine: &Map) -> Map {
+pub fn pooled(base: &Map, fine: &Map) -> Map {
     let f = fine.h.div_ceil(base.h).max(1);
     let mut out = Map::zeros(base.h, base.w, fine.c);
     for y in 0..base.h {
@@ -146,7 +154,7 @@ fn concat(maps: &[Map]) -> Map {
 
 /// Bilinear resampling of `coarse` (stride `sc` px) onto the grid of `fine` (stride `sf` px),
 /// matching cell centres (a stride-s SAME stack centres cell j near s·j + (s − 1)/2).
-fn upsampled(fine: &Map, sf: usize, coarse: &Map, sc: usize) -> Map {
+pub fn upsampled(fine: &Map, sf: usize, coarse: &Map, sc: usize) -> Map {
     let c = coarse.c;
     let centre = |j: usize, s: usize| s as f32 * j as f32 + (s as f32 - 1.0) / 2.0;
     let coord = |j: usize, n: usize| ((centre(j, sf) - (sc as f32 - 1.0) / 2.0) / sc as f32).clamp(0.0, (n - 1) as f32);
@@ -194,6 +202,9 @@ impl Backbone for EfficientNetFeatures {
         let stride = self.stride();
         // A SAME-padded stride-s stack centres cell j at about s·j + (s − 1)/2.
         FeatureGrid { rows: m.h, cols: m.w, dim: m.c, stride, offset: (stride as f32 - 1.0) / 2.0, data: m.data }
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 }
 

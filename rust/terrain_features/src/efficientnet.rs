@@ -50,11 +50,13 @@ pub enum NetError {
     Blocks(usize),
 }
 
-struct Block {
-    expand: Option<Conv>,
-    depthwise: Depthwise,
-    project: Conv,
-    skip: bool,
+/// One MBConv block: 1×1 expansion (ReLU6; none when the ratio is 1), depthwise (ReLU6),
+/// 1×1 projection (linear), plus the input when `skip`.
+pub struct Block {
+    pub expand: Option<Conv>,
+    pub depthwise: Depthwise,
+    pub project: Conv,
+    pub skip: bool,
 }
 
 struct Head {
@@ -121,6 +123,15 @@ impl EfficientNetLite0 {
 
     pub fn blocks(&self) -> usize {
         self.blocks.len()
+    }
+
+    /// The stem convolution (3×3 stride 2, ReLU6).
+    pub fn stem(&self) -> &Conv {
+        &self.stem
+    }
+
+    pub fn block(&self, i: usize) -> &Block {
+        &self.blocks[i]
     }
 
     /// Output channels of the last block kept.

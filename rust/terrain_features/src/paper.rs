@@ -49,6 +49,15 @@ impl PaperNet {
         })
     }
 
+    /// conv1 (8×8 stride 4), conv2 (5×5), both VALID, each followed by ReLU and 2×2 max-pool.
+    pub fn convs(&self) -> [&Conv; 2] {
+        [&self.conv1, &self.conv2]
+    }
+
+    pub fn mean_rgb(&self) -> [f32; 3] {
+        self.mean_rgb
+    }
+
     pub fn features(&self, rgb: &[u8], width: usize, height: usize) -> Map {
         let x = Map { h: height, w: width, c: 3, data: rgb.iter().enumerate().map(|(i, &v)| v as f32 - self.mean_rgb[i % 3]).collect() };
         let mut y = self.conv1.forward(&x);
@@ -77,6 +86,10 @@ impl PaperFeatures {
         }
         Ok(PaperFeatures { net: PaperNet::from_weights(&w.tensors)?, sha256: w.sha256 })
     }
+
+    pub fn net(&self) -> &PaperNet {
+        &self.net
+    }
 }
 
 impl Backbone for PaperFeatures {
@@ -99,6 +112,9 @@ impl Backbone for PaperFeatures {
         let m = self.net.features(rgb, width, height);
         // Output cell j pools conv2 cells 2j, 2j+1, which see input pixels 16j … 16j + 59.
         FeatureGrid { rows: m.h, cols: m.w, dim: m.c, stride: 16, offset: 29.0, data: m.data }
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 }
 

@@ -1,0 +1,176 @@
+//! Dense classification on the GPU: the frame uploaded once, backbone, head and per-pixel
+//! labels in one pass, the result downloaded once. Pipelines, weights and each frame size's
+//! buffers are created once and reused; the head is re-uploaded only when the model changes.
+
+use crate::context::{Gpu, GpuError, Kernel, Step};
+use crate::net::{GpuNet, NetPlan};
+use terrain_features::backbone::{Backbone, FeatureGrid};
+use terrain_learn::classify::{Abstain, LabelImage};
+use terrain_learn::model::Model;
+use terrain_learn::novelty::Novelty;
+use terrain_learn::Head;
+
+/// The head's parameters on the device (see `shaders/head.wgsl` for the layout).
+struct HeadOnGpu {
+    head: Head,
+    novelty: Novelty,
+    params: wgpu::Buffer,
+    classes: wgpu::Buffer,
+}
+
+/// A frame size's head and pixel dispatches for the uploaded head.
+struct LabelPlan {
+    head_steps: Vec<Step>,
+    pixels: wgpu::Buffer,
+    /// The pixel planes, then (when asked for) the features.
+    staging: wgpu::Buffer,
+    /// Abstention thresholds the pixel step was recorded with.
+    abstain: (u32, u32),
+    pixel_step: Step,
+}
+
+struct FramePlan {
+    width: usize,
+    height: usize,
+    net: NetPlan,
+    labels: Option<LabelPlan>,
+    /// The features alone.
+    staging: wgpu::Buffer,
+}
+
+pub struct GpuDense {
+    gpu: Gpu,
+    net: GpuNet,
+    dim: usize,
+    plan: Option<FramePlan>,
+    head: Option<HeadOnGpu>,
+}
+
+/// Classes the pixel kernel can tell apart, and the longest feature vector the head kernel
+/// takes (both far beyond the shipped backbones and any taught model).
+pub const MAX_CLASSES: usize = 64;
+
+impl GpuDense {
+    pub fn new(gpu: Gpu, backbone: &dyn Backbone) -> Result<GpuDense, GpuError> {
+        let net = GpuNet::upload(&gpu, backbone)?;
+        gpu.check()?;
+        Ok(GpuDense { gpu, net, dim: backbone.dim(), plan: None, head: None })
+    }
+
+    pub fn gpu(&self) -> &Gpu {
+        &self.gpu
+    }
+
+    fn frame_plan(&mut self, width: usize, height: usize) -> &mut FramePlan {
+        if self.plan.as_ref().is_none_or(|p| (p.width, p.height) != (width, height)) {
+            let net = self.net.plan(&self.gpu, width, height);
+            let staging = self.gpu.staging(net.features.len() as u64 * 4);
+            self.plan = Some(FramePlan { width, height, net, labels: None, staging });
+        }
+        self.plan.as_mut().unwrap()
+    }
+
+    fn grid(&self, plan: &FramePlan, data: Vec<f32>) -> FeatureGrid {
+        let f = &plan.net.features;
+        FeatureGrid { rows: f.h, cols: f.w, dim: f.c, stride: plan.net.stride, offset: plan.net.offset, data }
+    }
+
+    /// Dense features of an interleaved RGB frame, as `Backbone::features` gives them.
+    pub fn features(&mut self, rgb: &[u8], width: usize, height: usize) -> Result<FeatureGrid, GpuError> {
+        check_frame(rgb, width, height)?;
+        self.frame_plan(width, height);
+        let plan = self.plan.as_ref().unwrap();
+        let steps: Vec<&Step> = plan.net.steps.iter().collect();
+        let bytes = plan.net.features.len() as u64 * 4;
+        let data = self.gpu.run(&plan.net.frame, rgb, &steps, &[(&plan.net.features.buf, bytes)], &plan.staging)?;
+        Ok(self.grid(plan, data))
+    }
+
+    fn upload_head(&mut self, model: &Model) -> Result<(), GpuError> {
+        if self.head.as_ref().is_some_and(|h| h.head == model.head && h.novelty == model.novelty) {
+            return Ok(());
+        }
+        let (h, nov) = (&model.head, &model.novelty);
+        let k = h.classes.len();
+        if k == 0 || k > MAX_CLASSES {
+            return Err(GpuError::Unsupported(format!("a model of {k} classes (the GPU path takes 1..={MAX_CLASSES})")));
+        }
+        if h.dim() != self.dim || nov.prototypes.iter().any(|p| p.len() != self.dim) {
+            return Err(GpuError::Unsupported(format!("a head of dimension {} on {}-dimensional features", h.dim(), self.dim)));
+        }
+        let mut hp: Vec<f32> = h.mean.iter().chain(&h.std).copied().collect();
+        h.weights.iter().for_each(|w| hp.extend_from_slice(w));
+        hp.extend_from_slice(&h.bias);
+        nov.prototypes.iter().for_each(|p| hp.extend_from_slice(p));
+        hp.extend(nov.prototypes.iter().map(|q| q.iter().map(|v| v * v).sum::<f32>()));
+        let classes: Vec<u32> = h.classes.iter().map(|&c| c as u32).collect();
+        self.head = Some(HeadOnGpu { head: h.clone(), novelty: nov.clone(), params: self.gpu.floats("head", &hp), classes: self.gpu.words("classes", &classes) });
+        if let Some(p) = self.plan.as_mut() {
+            p.labels = None;
+        }
+        Ok(())
+    }
+
+    /// Per-pixel labels exactly as `terrain_learn::classify` gives them on the CPU path, and
+    /// with `with_features` the feature grid too (in the same download).
+    pub fn classify(&mut self, model: &Model, rgb: &[u8], width: usize, height: usize, abstain: Abstain, with_features: bool) -> Result<(LabelImage, Option<FeatureGrid>), GpuError> {
+        check_frame(rgb, width, height)?;
+        self.upload_head(model)?;
+        self.frame_plan(width, height);
+        let gpu = &self.gpu;
+        let head = self.head.as_ref().expect("uploaded above");
+        let plan = self.plan.as_mut().unwrap();
+        let (k, m) = (head.head.classes.len(), head.novelty.prototypes.len());
+        let f = &plan.net.features;
+        let (rows, cols, dim) = (f.h, f.w, f.c);
+        if rows == 0 || cols == 0 {
+            return Err(GpuError::Unsupported(format!("a {width}x{height} frame: smaller than one feature cell")));
+        }
+        let wanted = (abstain.min_confidence.to_bits(), abstain.max_novelty.to_bits());
+        if plan.labels.as_ref().is_none_or(|l| l.abstain != wanted) {
+            let cells = (rows * cols) as u32;
+            let head_params = [cells, dim as u32, k as u32, m as u32, head.novelty.scale.to_bits()];
+            let cells_buf = gpu.storage("cells", cells as u64 * (k as u64 + 1) * 4);
+            let head_steps = vec![gpu.step(Kernel::Head, &head_params, &[&f.buf, &head.params, &cells_buf], cells as u64)];
+            let n = width * height;
+            let pixels = gpu.storage("pixels", (n * (3 + k) * 4) as u64);
+            // Room for all one frame downloads: the pixel planes (label, confidence, novelty,
+            // a probability per class), then the features.
+            let staging = gpu.staging((n * (3 + k) + f.len()) as u64 * 4);
+            let b = |v: f32| v.to_bits();
+            let params = [width as u32, height as u32, rows as u32, cols as u32, k as u32, b(plan.net.stride as f32), b(plan.net.offset), wanted.0, wanted.1];
+            let pixel_step = gpu.step(Kernel::Pixels, &params, &[&cells_buf, &head.classes, &pixels], n as u64);
+            plan.labels = Some(LabelPlan { head_steps, pixels, staging, abstain: wanted, pixel_step });
+        }
+        let plan = self.plan.as_ref().unwrap();
+        let labels = plan.labels.as_ref().unwrap();
+        let mut steps: Vec<&Step> = plan.net.steps.iter().chain(&labels.head_steps).collect();
+        steps.push(&labels.pixel_step);
+        let n = width * height;
+        let pixel_bytes = (n * (3 + k) * 4) as u64;
+        let feature_bytes = plan.net.features.len() as u64 * 4;
+        let mut results = vec![(&labels.pixels, pixel_bytes)];
+        if with_features {
+            results.push((&plan.net.features.buf, feature_bytes));
+        }
+        let mut data = self.gpu.run(&plan.net.frame, rgb, &steps, &results, &labels.staging)?;
+        let features = with_features.then(|| self.grid(plan, data.split_off(n * (3 + k))));
+        let plane = |i: usize| data[i * n..(i + 1) * n].to_vec();
+        let image = LabelImage {
+            width,
+            height,
+            label: data[..n].iter().map(|&v| v as u8).collect(),
+            confidence: plane(1),
+            novelty: plane(2),
+            probabilities: (0..k).map(|c| plane(3 + c)).collect(),
+        };
+        Ok((image, features))
+    }
+}
+
+fn check_frame(rgb: &[u8], width: usize, height: usize) -> Result<(), GpuError> {
+    if rgb.len() != width * height * 3 || width == 0 || height == 0 {
+        return Err(GpuError::Unsupported(format!("{} bytes for a {width}x{height} RGB frame", rgb.len())));
+    }
+    Ok(())
+}

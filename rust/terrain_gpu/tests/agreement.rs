@@ -1,0 +1,177 @@
+//! The GPU path against the CPU path on the real test images (PCL's RGB-D floor frames,
+//! 640×480), on whatever adapter wgpu finds: Mesa's lavapipe in CI (`mesa-vulkan-drivers`,
+//! installed by scripts/setup.sh), a real GPU elsewhere. Features agree to float rounding,
+//! labels exactly.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures, FeatureGrid};
+use terrain_features::paper::PaperFeatures;
+use terrain_features::weights::{self, Tensor};
+use terrain_gpu::{Backends, ComputeChoice, DenseLabeller, Gpu, GpuDense};
+use terrain_learn::classify::{classify, Abstain};
+use terrain_learn::model::{default_classes, Model};
+use terrain_learn::samples::Samples;
+
+const FRAMES: [&str; 3] = ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
+
+fn data(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/rgbd_floor").join(rel)
+}
+
+fn rgb(name: &str) -> (Vec<u8>, usize, usize) {
+    let img = image::open(data(&format!("{name}.png"))).unwrap().to_rgb8();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    (img.into_raw(), w, h)
+}
+
+fn gpu() -> Gpu {
+    Gpu::new(Backends::PRIMARY).unwrap_or_else(|e| panic!("{e}: these tests need a Vulkan adapter; lavapipe comes with mesa-vulkan-drivers (scripts/setup.sh)"))
+}
+
+/// Per feature channel, the largest |gpu − cpu| relative to the channel's largest magnitude
+/// over the frame; the worst channel's. (Per value it would divide rounding by values that
+/// are ~0: ReLU6 outputs and pooled sums cross zero everywhere.)
+fn max_relative_error(gpu: &FeatureGrid, cpu: &FeatureGrid) -> f64 {
+    assert_eq!((gpu.rows, gpu.cols, gpu.dim, gpu.stride), (cpu.rows, cpu.cols, cpu.dim, cpu.stride));
+    assert_eq!(gpu.offset, cpu.offset);
+    let d = cpu.dim;
+    (0..d)
+        .map(|c| {
+            let (mut err, mut top) = (0.0f64, 0.0f64);
+            for (g, v) in gpu.data.iter().skip(c).step_by(d).zip(cpu.data.iter().skip(c).step_by(d)) {
+                err = err.max((*g as f64 - *v as f64).abs());
+                top = top.max((*v as f64).abs());
+            }
+            if top == 0.0 { err } else { err / top }
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn efficientnet_features_and_labels_match_the_cpu_path() {
+    let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
+    let mut dense = GpuDense::new(gpu(), &bb).unwrap();
+    eprintln!("adapter: {}", dense.gpu().describe());
+    let mut grids = Vec::new();
+    for name in FRAMES {
+        let (px, w, h) = rgb(name);
+        let cpu = bb.features(&px, w, h);
+        let gpu = dense.features(&px, w, h).unwrap();
+        let err = max_relative_error(&gpu, &cpu);
+        eprintln!("{name}: {}x{}x{} features, max relative error {err:.2e}", cpu.rows, cpu.cols, cpu.dim);
+        assert!(err <= 1e-4, "{name}: max relative error {err:.2e}");
+        grids.push((px, w, h, cpu));
+    }
+    // Taught on frame 0's strokes, as the real-image test teaches; frames 1 and 2 labelled.
+    let strokes = image::open(data(&format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
+    let mut samples = Samples::default();
+    samples.add_frame(&grids[0].3, &strokes, grids[0].1, usize::MAX);
+    let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+    for abstain in [Abstain::default(), Abstain { min_confidence: 0.8, max_novelty: 1.5 }] {
+        for (i, (px, w, h, grid)) in grids.iter().enumerate().skip(1) {
+            let cpu = classify(&model, grid, *w, *h, abstain);
+            let (gpu, features) = dense.classify(&model, px, *w, *h, abstain, true).unwrap();
+            let differ = cpu.label.iter().zip(&gpu.label).filter(|(a, b)| a != b).count();
+            let unknown = cpu.label.iter().filter(|&&l| l == 0).count();
+            eprintln!("{} ({abstain:?}): {differ} of {} labels differ; {unknown} unknown", FRAMES[i], cpu.label.len());
+            assert_eq!(differ, 0, "labels must be identical");
+            let close = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).abs() / x.abs().max(1e-2)).fold(0.0f32, f32::max);
+            assert!(close(&cpu.confidence, &gpu.confidence) < 1e-4, "confidence {}", close(&cpu.confidence, &gpu.confidence));
+            assert!(close(&cpu.novelty, &gpu.novelty) < 1e-3, "novelty {}", close(&cpu.novelty, &gpu.novelty));
+            for (a, b) in cpu.probabilities.iter().zip(&gpu.probabilities) {
+                assert!(close(a, b) < 1e-4);
+            }
+            // The features that came down with the labels are the features.
+            assert!(max_relative_error(&features.unwrap(), grid) <= 1e-4);
+        }
+    }
+    // A retrained model (new head, new prototypes) is uploaded and used.
+    let mut fewer = Samples::default();
+    let half: Vec<u8> = strokes.iter().enumerate().map(|(i, &s)| if (i / grids[0].1) % 2 == 0 { s } else { 0 }).collect();
+    fewer.add_frame(&grids[0].3, &half, grids[0].1, usize::MAX);
+    let other = Model::fit(&bb, &fewer, default_classes(), None).unwrap();
+    let (px, w, h, grid) = &grids[2];
+    let (gpu, _) = dense.classify(&other, px, *w, *h, Abstain::default(), false).unwrap();
+    assert_eq!(gpu.label, classify(&other, grid, *w, *h, Abstain::default()).label);
+}
+
+/// The paper's net (VALID 8×8 stride-4 and 5×5 convolutions, ReLU, max-pooling) with
+/// arbitrary weights: what is compared is the arithmetic, not the features' worth.
+#[test]
+fn paper_net_features_match_the_cpu_path() {
+    let t = |shape: Vec<usize>, scale: f32| {
+        let n: usize = shape.iter().product();
+        Tensor { shape, data: (0..n).map(|i| (((i * 2654435761usize) % 1000) as f32 / 1000.0 - 0.5) * scale).collect() }
+    };
+    let mut w = BTreeMap::new();
+    w.insert("conv1.weight".to_string(), t(vec![64, 3, 8, 8], 0.05));
+    w.insert("conv1.bias".to_string(), t(vec![64], 0.1));
+    w.insert("conv2.weight".to_string(), t(vec![96, 64, 5, 5], 0.05));
+    w.insert("conv2.bias".to_string(), t(vec![96], 0.1));
+    w.insert("input_mean_rgb".to_string(), Tensor { shape: vec![3], data: vec![120.0, 115.0, 100.0] });
+    let dir = std::env::temp_dir().join(format!("terrain_gpu_paper_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("paper.safetensors");
+    weights::save(&path, &w, &BTreeMap::from([("backbone".to_string(), "paper".to_string())])).unwrap();
+    let bb = PaperFeatures::load(&path).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    let mut dense = GpuDense::new(gpu(), &bb).unwrap();
+    let (px, w, h) = rgb(FRAMES[1]);
+    let cpu = bb.features(&px, w, h);
+    let gpu = dense.features(&px, w, h).unwrap();
+    let err = max_relative_error(&gpu, &cpu);
+    eprintln!("paper net: {}x{}x{}, max relative error {err:.2e}", cpu.rows, cpu.cols, cpu.dim);
+    assert!(cpu.data.iter().filter(|&&v| v > 0.0).count() > cpu.data.len() / 10, "the arbitrary weights leave most ReLUs dead");
+    assert!(err <= 1e-4, "max relative error {err:.2e}");
+}
+
+#[test]
+fn auto_falls_back_to_the_cpu_when_there_is_no_adapter_or_only_a_software_one() {
+    let bb = || Box::new(EfficientNetFeatures::load(&default_weights()).unwrap()) as Box<dyn Backbone>;
+    // No backend to look in: no adapter.
+    let (l, line) = DenseLabeller::new(bb(), ComputeChoice::Auto, Backends::empty()).unwrap();
+    assert!(!l.on_gpu());
+    assert!(line.contains("labelling on the CPU") && line.contains("no GPU adapter"), "{line}");
+    // Asked for explicitly, its absence is an error.
+    let err = DenseLabeller::new(bb(), ComputeChoice::Gpu, Backends::empty()).err().unwrap();
+    assert!(err.to_string().contains("no GPU adapter"), "{err}");
+    // auto passes over a software adapter; gpu takes it.
+    let software = !terrain_gpu::context::is_hardware(gpu().adapter());
+    let (l, line) = DenseLabeller::new(bb(), ComputeChoice::Auto, Backends::PRIMARY).unwrap();
+    eprintln!("auto: {line}");
+    assert_eq!(l.on_gpu(), !software, "{line}");
+    if software {
+        assert!(line.contains("software adapter"), "{line}");
+    }
+    let (l, line) = DenseLabeller::new(bb(), ComputeChoice::Gpu, Backends::PRIMARY).unwrap();
+    assert!(l.on_gpu() && line.contains("labelling on the GPU"), "{line}");
+}
+
+#[test]
+fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
+    let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
+    let (px, w, h) = rgb(FRAMES[0]);
+    let grid = bb.features(&px, w, h);
+    let strokes = image::open(data(&format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
+    let mut samples = Samples::default();
+    samples.add_frame(&grid, &strokes, w, usize::MAX);
+    let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+    let cpu = classify(&model, &grid, w, h, Abstain::default());
+
+    let (mut l, _) = DenseLabeller::new(Box::new(bb), ComputeChoice::Gpu, Backends::PRIMARY).unwrap();
+    let first = l.label(&model, &px, w, h, Abstain::default(), false);
+    assert!(first.fell_back.is_none() && l.on_gpu());
+    assert_eq!(first.labels.label, cpu.label);
+    l.gpu().unwrap().lose_device();
+    let second = l.label(&model, &px, w, h, Abstain::default(), true);
+    let why = second.fell_back.expect("the loss is reported on the frame it happened");
+    eprintln!("fell back: {why}");
+    assert!(why.contains("GPU") && why.contains("CPU from now on"), "{why}");
+    assert!(!l.on_gpu());
+    assert_eq!(second.labels.label, cpu.label, "the CPU path labelled the frame the GPU lost");
+    assert!(second.features.is_some());
+    let third = l.label(&model, &px, w, h, Abstain::default(), false);
+    assert!(third.fell_back.is_none(), "said once");
+    assert_eq!(third.labels.label, cpu.label);
+}
