@@ -7,7 +7,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use terrain_core::raster::save_png_atomic;
 use terrain_features::backbone::{self, Backbone};
-use terrain_learn::classify::{classify, overlay, Abstain};
+use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
+use terrain_learn::classify::{overlay, Abstain};
 use terrain_learn::model::{default_classes, ClassInfo, Model};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::samples::Samples;
@@ -135,18 +136,28 @@ pub struct ClassifyArgs {
     /// Abstain where the novelty score (distance to labelled features, 1 = typical) exceeds this.
     #[arg(long, default_value_t = f32::INFINITY)]
     max_novelty: f32,
+    /// Where to compute: cpu, gpu (any wgpu adapter, lavapipe included; an error without one)
+    /// or auto (a hardware GPU if there is one, else the CPU). Both paths give the same labels.
+    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<ComputeChoice>())]
+    device: ComputeChoice,
 }
 
 pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
     let bb = a.backbone.load()?;
     let model = Model::load(&a.model)?;
     model.check_backbone(bb.as_ref())?;
+    let (mut labeller, path) = DenseLabeller::new(bb, a.device, Backends::PRIMARY)?;
+    eprintln!("{path}");
     std::fs::create_dir_all(&a.out_dir)?;
     for p in &a.image {
         let img = load_rgb(p)?;
         let (w, h) = (img.width() as usize, img.height() as usize);
         let t0 = std::time::Instant::now();
-        let labels = classify(&model, &bb.features(img.as_raw(), w, h), w, h, Abstain { min_confidence: a.min_confidence, max_novelty: a.max_novelty });
+        let done = labeller.label(&model, img.as_raw(), w, h, Abstain { min_confidence: a.min_confidence, max_novelty: a.max_novelty }, false);
+        if let Some(why) = &done.fell_back {
+            eprintln!("{why}");
+        }
+        let labels = done.labels;
         let dt = t0.elapsed();
         let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("image");
         save_png_atomic(&GrayImage::from_raw(w as u32, h as u32, labels.label.clone()).unwrap(), &a.out_dir.join(format!("{stem}_labels.png")))?;

@@ -26,14 +26,21 @@ fn train_classify_eval_and_learning_curve() {
     assert!(ok, "{out}");
     assert!(out.contains("trained on 6420 labelled pixels"), "{out}");
 
-    let (ok, out) = run(&["classify", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&dir)]);
-    assert!(ok, "{out}");
+    let (ok, out) = run(&["classify", "--device", "cpu", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&dir)]);
+    assert!(ok && out.contains("labelling on the CPU"), "{out}");
     let labels = image::open(dir.join(format!("{f2}_labels.png"))).unwrap().to_luma8();
     let overlay = image::open(dir.join(format!("{f2}_overlay.png"))).unwrap().to_rgb8();
     assert_eq!((labels.dimensions(), overlay.dimensions()), ((640, 480), (640, 480)));
     // The bottom of the frame is carpet (drivable, 1), the top hard floor (obstacle, 2).
     assert_eq!(labels.get_pixel(320, 460).0[0], 1);
     assert_eq!(labels.get_pixel(100, 60).0[0], 2);
+    // The GPU path (Mesa's lavapipe in CI) writes the same labels.
+    let gpu_dir = dir.join("gpu");
+    let (ok, out) = run(&["classify", "--device", "gpu", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&gpu_dir)]);
+    assert!(ok && out.contains("labelling on the GPU"), "{out}");
+    assert_eq!(image::open(gpu_dir.join(format!("{f2}_labels.png"))).unwrap().to_luma8(), labels, "GPU labels differ from the CPU's");
+    let (ok, out) = run(&["classify", "--device", "cuda", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&gpu_dir)]);
+    assert!(!ok && out.contains("expected cpu, gpu or auto"), "{out}");
 
     let curve = dir.join("curve");
     let (ok, out) = run(&[

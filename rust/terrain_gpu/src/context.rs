@@ -31,11 +31,12 @@ pub enum Kernel {
     PoolInto,
     CopyInto,
     UpsampleInto,
+    Standardise,
     Head,
     Pixels,
 }
 
-const KERNELS: [(Kernel, &str, &str); 10] = [
+const KERNELS: [(Kernel, &str, &str); 11] = [
     (Kernel::Input, include_str!("shaders/input.wgsl"), "main"),
     (Kernel::Conv, include_str!("shaders/conv.wgsl"), "main"),
     (Kernel::Pointwise, include_str!("shaders/pointwise.wgsl"), "main"),
@@ -44,11 +45,12 @@ const KERNELS: [(Kernel, &str, &str); 10] = [
     (Kernel::PoolInto, include_str!("shaders/hypercolumn.wgsl"), "pool_into"),
     (Kernel::CopyInto, include_str!("shaders/hypercolumn.wgsl"), "copy_into"),
     (Kernel::UpsampleInto, include_str!("shaders/hypercolumn.wgsl"), "upsample_into"),
+    (Kernel::Standardise, include_str!("shaders/standardise.wgsl"), "main"),
     (Kernel::Head, include_str!("shaders/head.wgsl"), "main"),
     (Kernel::Pixels, include_str!("shaders/pixels.wgsl"), "main"),
 ];
 
-/// Threads per workgroup of the one-dimensional kernels (all but the pointwise GEMM).
+/// Threads per workgroup of every kernel (all one-dimensional).
 pub const GROUP: u32 = 64;
 
 /// One recorded dispatch: its pipeline, its bindings (uniform parameters included) and size.
@@ -85,6 +87,11 @@ impl Gpu {
             compatible_surface: None,
         }))
         .ok_or_else(|| GpuError::NoAdapter(format!("{backends:?}")))?;
+        Gpu::for_adapter(adapter)
+    }
+
+    /// The device of one particular adapter (the benchmark measures each it finds).
+    pub fn for_adapter(adapter: wgpu::Adapter) -> Result<Gpu, GpuError> {
         let info = adapter.get_info();
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(
@@ -191,11 +198,10 @@ impl Gpu {
     /// of a one-dimensional kernel.
     pub(crate) fn step(&self, kernel: Kernel, params: &[u32], buffers: &[&wgpu::Buffer], threads: u64) -> Step {
         let groups = threads.div_ceil(GROUP as u64).max(1);
+        // Past 65 535 workgroups in x (the WebGPU limit) the rest go in y; kernels index
+        // gid.x + gid.y · (workgroups in x · GROUP) and return past the end.
         let gx = groups.min(32_768);
-        self.step_2d(kernel, params, buffers, (gx as u32, groups.div_ceil(gx) as u32))
-    }
-
-    pub(crate) fn step_2d(&self, kernel: Kernel, params: &[u32], buffers: &[&wgpu::Buffer], groups: (u32, u32)) -> Step {
+        let groups = (gx as u32, groups.div_ceil(gx) as u32);
         let mut words = params.to_vec();
         words.resize(params.len().next_multiple_of(4), 0);
         let uniform = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::cast_slice(&words), usage: wgpu::BufferUsages::UNIFORM });
@@ -203,6 +209,34 @@ impl Gpu {
         entries.extend(buffers.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32 + 1, resource: b.as_entire_binding() }));
         let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(&format!("{kernel:?}")), layout: &self.pipeline(kernel).get_bind_group_layout(0), entries: &entries });
         Step { kernel, bind, groups }
+    }
+
+    /// Wall time of each of `steps` run alone (submitted one by one and waited for), summed per
+    /// kernel: where a frame's time goes, for the benchmark.
+    pub(crate) fn profile(&self, frame: &wgpu::Buffer, upload: &[u8], steps: &[&Step]) -> Vec<(Kernel, f64)> {
+        let mut padded = upload.to_vec();
+        padded.resize(upload.len().next_multiple_of(4), 0);
+        self.queue.write_buffer(frame, 0, &padded);
+        let _ = self.device.poll(wgpu::Maintain::Wait);
+        let mut out: Vec<(Kernel, f64)> = Vec::new();
+        for s in steps {
+            let t0 = std::time::Instant::now();
+            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+                pass.set_pipeline(self.pipeline(s.kernel));
+                pass.set_bind_group(0, &s.bind, &[]);
+                pass.dispatch_workgroups(s.groups.0, s.groups.1, 1);
+            }
+            self.queue.submit([enc.finish()]);
+            let _ = self.device.poll(wgpu::Maintain::Wait);
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            match out.iter_mut().find(|(k, _)| *k == s.kernel) {
+                Some((_, t)) => *t += ms,
+                None => out.push((s.kernel, ms)),
+            }
+        }
+        out
     }
 
     /// Uploads `upload` into `frame`, runs `steps` in one pass, copies each `(buffer, bytes)` of

@@ -10,11 +10,18 @@ use terrain_learn::model::Model;
 use terrain_learn::novelty::Novelty;
 use terrain_learn::Head;
 
-/// The head's parameters on the device (see `shaders/head.wgsl` for the layout).
+/// The head's parameters on the device.
 struct HeadOnGpu {
     head: Head,
     novelty: Novelty,
-    params: wgpu::Buffer,
+    mean: wgpu::Buffer,
+    std: wgpu::Buffer,
+    /// dim × (k + m): the head's weights, then the prototypes, one column each (the GEMM's
+    /// right-hand side), and the GEMM's bias: the head's, then zeros.
+    columns: wgpu::Buffer,
+    column_bias: wgpu::Buffer,
+    /// |p|² per prototype.
+    prototype_norms: wgpu::Buffer,
     classes: wgpu::Buffer,
 }
 
@@ -86,6 +93,18 @@ impl GpuDense {
         Ok(self.grid(plan, data))
     }
 
+    /// Where one frame's time goes on this device, per kernel [ms] (after `classify` has run
+    /// once at this size with this model).
+    pub fn profile(&self, rgb: &[u8]) -> Vec<(crate::context::Kernel, f64)> {
+        let Some(plan) = self.plan.as_ref() else { return Vec::new() };
+        let mut steps: Vec<&Step> = plan.net.steps.iter().collect();
+        if let Some(l) = plan.labels.as_ref() {
+            steps.extend(&l.head_steps);
+            steps.push(&l.pixel_step);
+        }
+        self.gpu.profile(&plan.net.frame, rgb, &steps)
+    }
+
     fn upload_head(&mut self, model: &Model) -> Result<(), GpuError> {
         if self.head.as_ref().is_some_and(|h| h.head == model.head && h.novelty == model.novelty) {
             return Ok(());
@@ -98,13 +117,31 @@ impl GpuDense {
         if h.dim() != self.dim || nov.prototypes.iter().any(|p| p.len() != self.dim) {
             return Err(GpuError::Unsupported(format!("a head of dimension {} on {}-dimensional features", h.dim(), self.dim)));
         }
-        let mut hp: Vec<f32> = h.mean.iter().chain(&h.std).copied().collect();
-        h.weights.iter().for_each(|w| hp.extend_from_slice(w));
-        hp.extend_from_slice(&h.bias);
-        nov.prototypes.iter().for_each(|p| hp.extend_from_slice(p));
-        hp.extend(nov.prototypes.iter().map(|q| q.iter().map(|v| v * v).sum::<f32>()));
+        let m = nov.prototypes.len();
+        let mut columns = vec![0.0f32; self.dim * (k + m)];
+        for j in 0..self.dim {
+            let row = &mut columns[j * (k + m)..(j + 1) * (k + m)];
+            for (c, w) in h.weights.iter().enumerate() {
+                row[c] = w[j];
+            }
+            for (q, proto) in nov.prototypes.iter().enumerate() {
+                row[k + q] = proto[j];
+            }
+        }
+        let column_bias: Vec<f32> = h.bias.iter().copied().chain(std::iter::repeat_n(0.0, m)).collect();
+        let norms: Vec<f32> = nov.prototypes.iter().map(|q| q.iter().map(|v| v * v).sum::<f32>()).collect();
         let classes: Vec<u32> = h.classes.iter().map(|&c| c as u32).collect();
-        self.head = Some(HeadOnGpu { head: h.clone(), novelty: nov.clone(), params: self.gpu.floats("head", &hp), classes: self.gpu.words("classes", &classes) });
+        let g = &self.gpu;
+        self.head = Some(HeadOnGpu {
+            head: h.clone(),
+            novelty: nov.clone(),
+            mean: g.floats("mean", &h.mean),
+            std: g.floats("std", &h.std),
+            columns: g.floats("head columns", &columns),
+            column_bias: g.floats("head bias", &column_bias),
+            prototype_norms: g.floats("prototype norms", &norms),
+            classes: g.words("classes", &classes),
+        });
         if let Some(p) = self.plan.as_mut() {
             p.labels = None;
         }
@@ -129,9 +166,16 @@ impl GpuDense {
         let wanted = (abstain.min_confidence.to_bits(), abstain.max_novelty.to_bits());
         if plan.labels.as_ref().is_none_or(|l| l.abstain != wanted) {
             let cells = (rows * cols) as u32;
-            let head_params = [cells, dim as u32, k as u32, m as u32, head.novelty.scale.to_bits()];
+            let z = gpu.storage("standardised", f.len() as u64 * 4);
+            let scores = gpu.storage("scores", cells as u64 * (k + m) as u64 * 4);
             let cells_buf = gpu.storage("cells", cells as u64 * (k as u64 + 1) * 4);
-            let head_steps = vec![gpu.step(Kernel::Head, &head_params, &[&f.buf, &head.params, &cells_buf], cells as u64)];
+            let gemm = [cells, dim as u32, (k + m) as u32, 0, 0];
+            let head_steps = vec![
+                gpu.step(Kernel::Standardise, &[f.len() as u32, dim as u32], &[&f.buf, &head.mean, &head.std, &z], f.len() as u64),
+                // The pointwise kernel's GEMM; its residual binding is unread (residual 0).
+                gpu.step(Kernel::Pointwise, &gemm, &[&z, &head.columns, &head.column_bias, &z, &scores], ((k + m) as u64).div_ceil(4) * (cells as u64).div_ceil(4)),
+                gpu.step(Kernel::Head, &[cells, dim as u32, k as u32, m as u32, head.novelty.scale.to_bits()], &[&z, &scores, &head.prototype_norms, &cells_buf], cells as u64),
+            ];
             let n = width * height;
             let pixels = gpu.storage("pixels", (n * (3 + k) * 4) as u64);
             // Room for all one frame downloads: the pixel planes (label, confidence, novelty,

@@ -163,7 +163,8 @@ fn conv(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor, c: &ConvW, act: u32, resid
         let params = [rows, c.cin as u32, c.cout as u32, act, residual.is_some() as u32];
         // Without a skip the residual binding is any buffer: the kernel never reads it.
         let res = residual.map_or(&x.buf, |r| &r.buf);
-        steps.push(gpu.step_2d(Kernel::Pointwise, &params, &[&x.buf, &c.weight, &c.bias, res, &y.buf], ((c.cout as u32).div_ceil(16), rows.div_ceil(16))));
+        let blocks = (c.cout as u64).div_ceil(4) * (rows as u64).div_ceil(4);
+        steps.push(gpu.step(Kernel::Pointwise, &params, &[&x.buf, &c.weight, &c.bias, res, &y.buf], blocks));
         return y;
     }
     assert!(residual.is_none(), "skips only follow 1x1 projections");
@@ -171,7 +172,7 @@ fn conv(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor, c: &ConvW, act: u32, resid
     let ((oh, pt), (ow, pl)) = if c.same { (same_padding(x.h, c.k, c.stride), same_padding(x.w, c.k, c.stride)) } else { (valid(x.h), valid(x.w)) };
     let y = Tensor::new(gpu, oh, ow, c.cout);
     let params = [x.h, x.w, c.cin, oh, ow, c.cout, c.k, c.stride, pt, pl, act as usize].map(|v| v as u32);
-    steps.push(gpu.step(Kernel::Conv, &params, &[&x.buf, &c.weight, &c.bias, &y.buf], y.len() as u64));
+    steps.push(gpu.step(Kernel::Conv, &params, &[&x.buf, &c.weight, &c.bias, &y.buf], (oh * ow * c.cout.div_ceil(4)) as u64));
     y
 }
 
@@ -182,7 +183,7 @@ fn depthwise(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor, d: &DepthwiseW) -> Te
     let (ow, pl) = same_padding(x.w, d.k, d.stride);
     let y = Tensor::new(gpu, oh, ow, d.c);
     let params = [x.h, x.w, d.c, oh, ow, d.k, d.stride, pt, pl, RELU6 as usize].map(|v| v as u32);
-    steps.push(gpu.step(Kernel::Depthwise, &params, &[&x.buf, &d.weight, &d.bias, &y.buf], y.len() as u64));
+    steps.push(gpu.step(Kernel::Depthwise, &params, &[&x.buf, &d.weight, &d.bias, &y.buf], (oh * ow * d.c.div_ceil(4)) as u64));
     y
 }
 

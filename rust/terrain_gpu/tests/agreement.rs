@@ -63,6 +63,16 @@ fn efficientnet_features_and_labels_match_the_cpu_path() {
         assert!(err <= 1e-4, "{name}: max relative error {err:.2e}");
         grids.push((px, w, h, cpu));
     }
+    // Sizes that divide by nothing (SAME padding's odd totals, partial 4-channel and 4-pixel
+    // blocks, a trailing row and column the pooling drops), and one smaller than a cell's field.
+    for (w, h) in [(203, 151), (37, 29)] {
+        let (full, fw, _) = rgb(FRAMES[1]);
+        let crop: Vec<u8> = (0..h).flat_map(|y| full[(y * fw) * 3..(y * fw + w) * 3].to_vec()).collect();
+        let (cpu, gpu) = (bb.features(&crop, w, h), dense.features(&crop, w, h).unwrap());
+        let err = max_relative_error(&gpu, &cpu);
+        eprintln!("{w}x{h} crop: {}x{} cells, max relative error {err:.2e}", cpu.rows, cpu.cols);
+        assert!(err <= 1e-4, "{w}x{h}: max relative error {err:.2e}");
+    }
     // Taught on frame 0's strokes, as the real-image test teaches; frames 1 and 2 labelled.
     let strokes = image::open(data(&format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
     let mut samples = Samples::default();

@@ -15,7 +15,8 @@
 
 use crate::report::{kv, Reporter};
 use std::time::Instant;
-use terrain_features::backbone::{self, Backbone};
+use terrain_features::backbone;
+use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
 use terrain_features::weights::sha256_hex;
 use terrain_core::cost::NO_COST_PIXEL;
 use terrain_learn::classify::{classify, overlay, Abstain, UNKNOWN as UNKNOWN_ID};
@@ -63,8 +64,10 @@ pub struct ClassifierParams {
     pub backbone_weights: String,
     pub min_confidence: f64,
     pub max_novelty: f64,
-    /// Worker threads for features and labels (0: one per core).
+    /// Worker threads for features and labels on the CPU path (0: one per core).
     pub threads: usize,
+    /// Where features and labels are computed: cpu, gpu or auto.
+    pub device: ComputeChoice,
     /// Stereo self-labels, if on.
     pub self_labels: Option<SelfLabelParams>,
     pub self_label_every: usize,
@@ -79,6 +82,13 @@ impl ClassifierParams {
             min_confidence: p.f64("min_confidence", 0.0, "label 0 (unknown) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
             max_novelty: p.f64("max_novelty", 1e9, "label 0 (unknown) where novelty exceeds this (1 = typical distance between labelled pixels)", (0.0, 1e9)),
             threads: p.i64("threads", 0, "worker threads for labelling (0: one per core); fewer leave cores to stereo on a small computer", (0, 256)) as usize,
+            device: {
+                let d = p.string("device", "auto", "where to label: cpu, gpu (any wgpu adapter; an error without one) or auto (a hardware GPU if there is one, else the CPU)");
+                d.parse().unwrap_or_else(|e| {
+                    p.invalid(format!("~device {e}"));
+                    ComputeChoice::Cpu
+                })
+            },
             self_labels: {
                 let on = p.bool("self_labels", false, "also train online from stereo self-labels (human teaching keeps precedence)");
                 let d = SelfLabelParams::default();
@@ -115,7 +125,7 @@ struct SelfLabelling {
 struct Classifier {
     params: ClassifierParams,
     pool: rayon::ThreadPool,
-    backbone: Box<dyn Backbone>,
+    labeller: DenseLabeller,
     running: Option<Running>,
     labels: Box<dyn Publisher<Image>>,
     cost: Box<dyn Publisher<Image>>,
@@ -134,7 +144,7 @@ fn floats(v: &[f32]) -> Vec<u8> {
 impl Classifier {
     fn load(&mut self, bytes: &[u8], origin: &str) -> Result<String, String> {
         let model = Model::from_bytes(bytes, origin).map_err(|e| e.to_string())?;
-        model.check_backbone(self.backbone.as_ref()).map_err(|e| e.to_string())?;
+        model.check_backbone(self.labeller.backbone()).map_err(|e| e.to_string())?;
         let version = sha256_hex(bytes)[..16].to_string();
         let classes: Vec<String> = model.classes.iter().map(|c| format!("{}:{}:{}", c.id, c.name, c.cost)).collect();
         let info = format!("model {version} backbone {} classes {} trained on {} pixels", model.backbone.name, classes.join(","), model.trained_pixels);
@@ -187,7 +197,7 @@ impl Classifier {
         if sl.frames % self.params.self_label_every != 0 || training.self_samples() == 0 {
             return;
         }
-        match training.retrain(self.backbone.as_ref()) {
+        match training.retrain(self.labeller.backbone()) {
             Ok(model) => {
                 let version = format!("{}+self{}", sl.human_version, training.retrains);
                 let info = format!(
@@ -235,13 +245,16 @@ impl Classifier {
         };
         let t0 = Instant::now();
         let abstain = Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
-        let (grid, labels) = self.pool.install(|| {
-            let grid = self.backbone.features(&rgb, w, h);
-            let labels = classify(&running.model, &grid, w, h, abstain);
-            (grid, labels)
-        });
+        // Self-labelling learns from this frame's features: only then do they come down.
+        let with_features = self.selfl.training.is_some();
+        let labeller = &mut self.labeller;
+        let done = self.pool.install(|| labeller.label(&running.model, &rgb, w, h, abstain, with_features));
         let ms = t0.elapsed().as_secs_f64() * 1e3;
-        if let Some(training) = &self.selfl.training {
+        if let Some(why) = &done.fell_back {
+            bus.log(Level::Error, why);
+        }
+        let labels = done.labels;
+        if let (Some(training), Some(grid)) = (&self.selfl.training, done.features) {
             // Precedence is judged by the human model itself, not by its self-trained successor.
             let human = if running.version == self.selfl.human_version { labels.clone() } else { classify(&training.human, &grid, w, h, Abstain::default()) };
             self.selfl.pending = Some((stamp, grid, human));
@@ -278,14 +291,18 @@ pub enum StartError {
     Model(String, String),
     #[error("~threads: {0}")]
     Threads(String),
+    #[error("~device gpu: {0}")]
+    Gpu(#[from] terrain_gpu::GpuError),
 }
 
 /// Wires the classifier to `bus`; keep the returned subscriptions alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscription>, StartError> {
     let weights = if params.backbone_weights.is_empty() { backbone::default_weights() } else { params.backbone_weights.clone().into() };
     let backbone = backbone::by_name(&params.backbone, &weights)?;
+    let (labeller, path) = DenseLabeller::new(backbone, params.device, Backends::PRIMARY)?;
+    bus.log(Level::Info, &path);
     let mut node = Classifier {
-        backbone,
+        labeller,
         running: None,
         labels: bus.publisher(TOPIC_LABELS, 1, false)?,
         cost: bus.publisher(TOPIC_COST, 1, false)?,
@@ -344,7 +361,7 @@ mod tests {
         (rgb, mask)
     }
 
-    fn model_json(bb: &dyn Backbone) -> String {
+    fn model_json(bb: &dyn backbone::Backbone) -> String {
         let (rgb, mask) = picture();
         let mut s = Samples::default();
         s.add_frame(&bb.features(&rgb, 96, 64), &mask, 96, 1000);
@@ -383,6 +400,20 @@ mod tests {
             }
         }
         rgb
+    }
+
+    #[test]
+    fn device_param_is_validated_and_the_chosen_path_is_logged() {
+        use terrain_ros::params::ParamValue;
+        let set = std::collections::HashMap::from([("device".to_string(), ParamValue::Str("cuda".into()))]);
+        let mut p = Params::new(&set);
+        ClassifierParams::read(&mut p);
+        let err = p.finish().unwrap_err().to_string();
+        assert!(err.contains("~device \"cuda\": expected cpu, gpu or auto"), "{err}");
+        // auto (the default) starts on whatever this machine has, and says which path it took.
+        let bus = MemoryBus::new();
+        let _subs = start(&bus, params()).unwrap();
+        assert!(bus.logs().iter().any(|(_, l)| l.starts_with("labelling on the")), "{:?}", bus.logs());
     }
 
     #[test]

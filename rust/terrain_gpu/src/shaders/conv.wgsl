@@ -1,5 +1,4 @@
-// Direct convolution on channels-last maps, weights [ky][kx][cin][cout], one invocation per
-// output value; padding given explicitly (TensorFlow SAME or none). Activation: 0 none,
+// Direct convolution on channels-last maps, weights [ky][kx][cin][cout]; padding given explicitly (TensorFlow SAME or none). Activation: 0 none,
 // 1 ReLU, 2 ReLU6. Used where im2col would be wasteful on a GPU: the stems (3 input channels)
 // and the paper's conv2.
 struct Params {
@@ -20,15 +19,24 @@ fn activate(x: f32, act: u32) -> f32 {
     return x;
 }
 
+fn store(pix: u32, co: u32, acc: f32) {
+    if (co < p.cout) { dst[pix * p.cout + co] = activate(acc, p.act); }
+}
+
+// Each invocation: one output pixel, 4 output channels (neighbouring weights, one input read).
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.x + gid.y * nwg.x * 64u;
-    if (i >= p.oh * p.ow * p.cout) { return; }
-    let co = i % p.cout;
-    let pix = i / p.cout;
+    let col_blocks = (p.cout + 3u) / 4u;
+    if (i >= p.oh * p.ow * col_blocks) { return; }
+    let c0 = (i % col_blocks) * 4u;
+    let pix = i / col_blocks;
     let ox = pix % p.ow;
     let oy = pix / p.ow;
-    var acc = bias[co];
+    // Channels past the end read channel 0: valid memory, never stored.
+    var cols: vec4<u32>;
+    for (var c = 0u; c < 4u; c++) { cols[c] = select(0u, c0 + c, c0 + c < p.cout); }
+    var acc = vec4<f32>(bias[cols.x], bias[cols.y], bias[cols.z], bias[cols.w]);
     for (var ky = 0u; ky < p.k; ky++) {
         let iy = i32(oy * p.stride + ky) - i32(p.pad_top);
         if (iy < 0 || iy >= i32(p.ih)) { continue; }
@@ -36,11 +44,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             let ix = i32(ox * p.stride + kx) - i32(p.pad_left);
             if (ix < 0 || ix >= i32(p.iw)) { continue; }
             let at = (u32(iy) * p.iw + u32(ix)) * p.cin;
-            let wat = (ky * p.k + kx) * p.cin * p.cout + co;
+            let wat = (ky * p.k + kx) * p.cin * p.cout;
             for (var ci = 0u; ci < p.cin; ci++) {
-                acc += src[at + ci] * weight[wat + ci * p.cout];
+                let w = wat + ci * p.cout;
+                acc += src[at + ci] * vec4<f32>(weight[w + cols.x], weight[w + cols.y], weight[w + cols.z], weight[w + cols.w]);
             }
         }
     }
-    dst[i] = activate(acc, p.act);
+    store(pix, c0, acc.x);
+    store(pix, c0 + 1u, acc.y);
+    store(pix, c0 + 2u, acc.z);
+    store(pix, c0 + 3u, acc.w);
 }
