@@ -25,6 +25,7 @@
   <arg name="cmd_vel" default="/cmd_vel" doc="where the base takes its Twist commands"/>
   <arg name="classifier_threads" default="1" doc="the classifier's worker threads (0: every core); 1 leaves a core to stereo on a 2-core computer"/>
   <arg name="self_labels" default="false" doc="the classifier also trains online from stereo self-labels (human teaching keeps precedence)"/>
+  <arg name="classifier_device" default="auto" doc="where the classifier computes: cpu, gpu (any Vulkan/Metal/DX12 adapter) or auto (a hardware GPU if there is one, else the CPU); same labels either way"/>
 
   <group ns="$(arg camera)">
     <!-- Debian's stereo_image_proc, unchanged: debayer, rectify, block matching, point cloud. -->
@@ -51,6 +52,7 @@
     <param name="model_path" value="$(arg model)"/>
     <param name="self_labels" value="$(arg self_labels)"/>
     <param name="threads" value="$(arg classifier_threads)"/>
+    <param name="device" value="$(arg classifier_device)"/>
     <remap from="labelled_cloud" to="/stereo_ground/labelled_cloud"/>
     <remap from="camera_info" to="$(arg camera)/left/camera_info"/>
   </node>

@@ -11,6 +11,7 @@
   <arg name="play" default="true" doc="start rosbag play from this launch file"/>
   <arg name="rviz" default="true" doc="open rviz with rviz/terrain_nav.rviz"/>
   <arg name="self_labels" default="false" doc="classifier trains online from stereo self-labels too"/>
+  <arg name="classifier_device" default="auto" doc="cpu, gpu or auto (a hardware GPU if there is one, else the CPU)"/>
   <arg name="camera" default="stereo"/>
   <arg name="model" default="$(find terrain_nav)/data/generated/sample_model.json" doc="terrain model for the classifier (default: the sample's, made by setup); empty: push one later"/>
   <arg name="goal" default="true" doc="send goal_x, goal_y (odom) as a 2D Nav Goal once the planner is up"/>
@@ -23,6 +24,7 @@
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
     <arg name="self_labels" value="$(arg self_labels)"/>
+    <arg name="classifier_device" value="$(arg classifier_device)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="cmd_vel" value="$(arg cmd_vel)"/>
   </include>

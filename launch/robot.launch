@@ -9,6 +9,7 @@
   <arg name="camera_pitch_deg" default="20.0" doc="the camera's downward pitch on the robot [deg]"/>
   <arg name="gps_datum" default="" doc="LAT,LON[,YAW_DEG] of odom's origin, for GPS goals"/>
   <arg name="cmd_vel" default="/cmd_vel" doc="the base's Twist input"/>
+  <arg name="classifier_device" default="auto" doc="cpu, gpu or auto (a hardware GPU, e.g. a Jetson's, if there is one)"/>
   <param name="/use_sim_time" value="false"/>
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
@@ -17,5 +18,6 @@
     <arg name="camera_pitch_deg" value="$(arg camera_pitch_deg)"/>
     <arg name="gps_datum" value="$(arg gps_datum)"/>
     <arg name="cmd_vel" value="$(arg cmd_vel)"/>
+    <arg name="classifier_device" value="$(arg classifier_device)"/>
   </include>
 </launch>

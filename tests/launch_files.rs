@@ -1,6 +1,7 @@
 //! The launch files through `roslaunch terrain_nav …` on a real master: robot.launch brings up
 //! the whole graph (every node registered and subscribed where its remaps say), and teach.launch
-//! — the laptop side — pushes a trained model into that running classifier, acknowledged.
+//! — the laptop side — pushes a trained model into that running classifier (on the GPU path),
+//! acknowledged.
 //! (replay.launch is what every replay test runs.)
 
 use std::time::Duration;
@@ -16,7 +17,8 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     sample::teach_model(&bag, &TruthSet::open(&truth_dir).unwrap(), sample::TEACH_FRAME).unwrap().save(&model).unwrap();
 
     let mut g = RosGraph::start(&work).unwrap();
-    g.launch("terrain_nav", "robot.launch", &[]).unwrap();
+    // On the GPU path (Mesa's lavapipe in CI, the robot's GPU on a robot).
+    g.launch("terrain_nav", "robot.launch", &[("classifier_device", "gpu")]).unwrap();
     // Each node, subscribed to what robot.launch wires into it.
     for (topic, node) in [
         ("/stereo/left/image_raw", "/stereo/stereo_image_proc"),
@@ -41,6 +43,7 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     let version = &terrain_features::weights::sha256_hex(&std::fs::read(&model).unwrap())[..16];
     let ack = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(60), |s| s.contains(version)).unwrap();
     assert!(ack.contains(&format!("model {version} backbone efficientnet-lite0")), "{ack}");
+    assert!(ack.contains("labelling on the GPU"), "classifier_device:=gpu: {ack}");
     // The teaching page came up with it, subscribed to the robot's camera and acknowledgements.
     g.wait_for_subscriber("/stereo/left/image_rect_color", "/terrain_teach", Duration::from_secs(60)).unwrap();
     g.wait_for_subscriber("/terrain_classifier/model_info", "/terrain_teach", Duration::from_secs(60)).unwrap();

@@ -126,6 +126,8 @@ struct Classifier {
     params: ClassifierParams,
     pool: rayon::ThreadPool,
     labeller: DenseLabeller,
+    /// Which path labels ("labelling on the GPU: …"), said on `~model_info` and in the status.
+    path: String,
     running: Option<Running>,
     labels: Box<dyn Publisher<Image>>,
     cost: Box<dyn Publisher<Image>>,
@@ -147,7 +149,7 @@ impl Classifier {
         model.check_backbone(self.labeller.backbone()).map_err(|e| e.to_string())?;
         let version = sha256_hex(bytes)[..16].to_string();
         let classes: Vec<String> = model.classes.iter().map(|c| format!("{}:{}:{}", c.id, c.name, c.cost)).collect();
-        let info = format!("model {version} backbone {} classes {} trained on {} pixels", model.backbone.name, classes.join(","), model.trained_pixels);
+        let info = format!("model {version} backbone {} classes {} trained on {} pixels; {}", model.backbone.name, classes.join(","), model.trained_pixels, self.path);
         if let Err(e) = self.info.publish(RosString { data: info.clone() }) {
             return Err(e.to_string());
         }
@@ -252,6 +254,7 @@ impl Classifier {
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         if let Some(why) = &done.fell_back {
             bus.log(Level::Error, why);
+            self.path = format!("labelling on the CPU (the GPU failed: {why})");
         }
         let labels = done.labels;
         if let (Some(training), Some(grid)) = (&self.selfl.training, done.features) {
@@ -276,7 +279,8 @@ impl Classifier {
         }
         let version = running.version.clone();
         let message = format!("labelled {w}x{h} in {ms:.0} ms with model {version}");
-        self.reporter.report(bus, stamp, &frame, DiagnosticStatus::OK, &message, vec![kv("model", &version), kv("latency_ms", format!("{ms:.1}")), kv("unknown_pixels", unknown)]);
+        let device = if self.labeller.on_gpu() { "gpu" } else { "cpu" };
+        self.reporter.report(bus, stamp, &frame, DiagnosticStatus::OK, &message, vec![kv("model", &version), kv("latency_ms", format!("{ms:.1}")), kv("unknown_pixels", unknown), kv("device", device)]);
         self.self_label(bus);
     }
 }
@@ -303,6 +307,7 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
     bus.log(Level::Info, &path);
     let mut node = Classifier {
         labeller,
+        path,
         running: None,
         labels: bus.publisher(TOPIC_LABELS, 1, false)?,
         cost: bus.publisher(TOPIC_COST, 1, false)?,
