@@ -86,7 +86,7 @@ impl Gpu {
             force_fallback_adapter: false,
             compatible_surface: None,
         }))
-        .ok_or_else(|| GpuError::NoAdapter(format!("{backends:?}")))?;
+        .map_err(|_| GpuError::NoAdapter(format!("{backends:?}")))?;
         Gpu::for_adapter(adapter)
     }
 
@@ -102,8 +102,8 @@ impl Gpu {
                 // bindings of ~30 MB, and larger frames more than the 128 MB default.
                 required_limits: limits,
                 memory_hints: wgpu::MemoryHints::Performance,
+                trace: wgpu::Trace::Off,
             },
-            None,
         ))
         .map_err(|e| GpuError::Device { adapter: info.name.clone(), why: e.to_string() })?;
         let errors = Arc::new(Mutex::new(Vec::new()));
@@ -217,7 +217,7 @@ impl Gpu {
         let mut padded = upload.to_vec();
         padded.resize(upload.len().next_multiple_of(4), 0);
         self.queue.write_buffer(frame, 0, &padded);
-        let _ = self.device.poll(wgpu::Maintain::Wait);
+        let _ = self.device.poll(wgpu::PollType::Wait);
         let mut out: Vec<(Kernel, f64)> = Vec::new();
         for s in steps {
             let t0 = std::time::Instant::now();
@@ -229,7 +229,7 @@ impl Gpu {
                 pass.dispatch_workgroups(s.groups.0, s.groups.1, 1);
             }
             self.queue.submit([enc.finish()]);
-            let _ = self.device.poll(wgpu::Maintain::Wait);
+            let _ = self.device.poll(wgpu::PollType::Wait);
             let ms = t0.elapsed().as_secs_f64() * 1e3;
             match out.iter_mut().find(|(k, _)| *k == s.kernel) {
                 Some((_, t)) => *t += ms,
@@ -268,7 +268,7 @@ impl Gpu {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        let _ = self.device.poll(wgpu::Maintain::Wait);
+        let _ = self.device.poll(wgpu::PollType::Wait);
         let mapped = rx.recv().map_err(|_| GpuError::Lost("the download never completed".into()));
         let validation = pollster::block_on(self.device.pop_error_scope());
         let memory = pollster::block_on(self.device.pop_error_scope());
