@@ -27,8 +27,7 @@ impl BackboneArgs {
     fn load(&self) -> Result<Box<dyn Backbone>> {
         let w = match (&self.weights, self.backbone.as_str()) {
             (Some(w), _) => w.clone(),
-            (None, "paper") => backbone::default_weights().with_file_name("paper.safetensors"),
-            (None, _) => backbone::default_weights(),
+            (None, name) => backbone::default_weights_for(name),
         };
         Ok(backbone::by_name(&self.backbone, &w)?)
     }

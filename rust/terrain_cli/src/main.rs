@@ -1,7 +1,9 @@
 //! `terrain_nav`: the offline front end.
 
+mod bag_image;
 mod convert;
 mod learn;
+mod paper;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -25,6 +27,10 @@ enum Command {
     Classify(learn::ClassifyArgs),
     /// Accuracy and IoU against truth masks; optionally the learning curve (CSV + PNG).
     Eval(learn::EvalArgs),
+    /// Train the paper's ConvNet (§3.1) on an ImageNet-style folder; resumable.
+    TrainPaper(paper::TrainPaperArgs),
+    /// Distil the shipped ImageNet backbone into the paper's ConvNet on unlabelled frames.
+    Distil(paper::DistilArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -34,5 +40,7 @@ fn main() -> anyhow::Result<()> {
         Command::Train(args) => learn::train(args),
         Command::Classify(args) => learn::classify_cmd(args),
         Command::Eval(args) => learn::eval(args),
+        Command::TrainPaper(args) => paper::train_paper(args),
+        Command::Distil(args) => paper::run_distil(args),
     }
 }

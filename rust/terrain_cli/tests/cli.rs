@@ -57,7 +57,50 @@ fn train_classify_eval_and_learning_curve() {
     // Bad input is a clear error, not a crash.
     let (ok, out) = run(&["classify", "--model", s(&data(&format!("{f2}.png"))), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&dir)]);
     assert!(!ok && out.contains("not a terrain_nav model file"), "{out}");
-    let (ok, out) = run(&["train", "--backbone", "paper", "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&model)]);
-    assert!(!ok && out.contains("has no trained weights yet"), "{out}");
+    // The paper's network runs on the shipped distilled weights; weights of another backbone
+    // are refused, naming both.
+    let paper_model = dir.join("paper.json");
+    let (ok, out) = run(&["train", "--backbone", "paper", "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&paper_model)]);
+    assert!(ok && out.contains("trained on"), "{out}");
+    let weights = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/efficientnet-lite0-blocks8.safetensors");
+    let (ok, out) = run(&["train", "--backbone", "paper", "--weights", s(&weights), "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&paper_model)]);
+    assert!(!ok && out.contains("weights are for \"efficientnet-lite0\", not \"paper\""), "{out}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `train-paper` and `distil` as a user runs them on a fresh clone, small: a two-class folder
+/// of floor crops (one iteration), and distillation on one frame (a few steps); each writes
+/// weights `classify --backbone paper` runs on.
+#[test]
+fn train_paper_and_distil_write_weights_the_classifier_loads() {
+    let dir = std::env::temp_dir().join(format!("terrain_cli_paper_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let f1 = "frame_20121214T142255.814212";
+    let img = image::open(data(&format!("{f1}.png"))).unwrap().to_rgb8();
+    for (class, y) in [("far", 40u32), ("near", 400)] {
+        std::fs::create_dir_all(dir.join("folder").join(class)).unwrap();
+        for i in 0..6u32 {
+            image::imageops::crop_imm(&img, 40 + 90 * i, y, 64, 64).to_image().save(dir.join("folder").join(class).join(format!("{i}.png"))).unwrap();
+        }
+    }
+    let (ok, out) = run(&["train-paper", "--train", s(&dir.join("folder")), "--out", s(&dir.join("run")), "--iterations", "1", "--batch", "4", "--device", "cpu"]);
+    assert!(ok && out.contains("iteration 1: lr 0.00884") && out.contains("1 iterations done"), "{out}");
+    // Run again with one more iteration: it resumes (iteration 2 only).
+    let (ok, out) = run(&["train-paper", "--train", s(&dir.join("folder")), "--out", s(&dir.join("run")), "--iterations", "2", "--batch", "4", "--device", "cpu"]);
+    assert!(ok && !out.contains("iteration 1:") && out.contains("iteration 2: lr 0.00849"), "{out}");
+
+    std::fs::create_dir_all(dir.join("frames")).unwrap();
+    std::fs::copy(data(&format!("{f1}.png")), dir.join("frames/a.png")).unwrap();
+    let distilled = dir.join("distilled.safetensors");
+    let (ok, out) = run(&["distil", "--images", s(&dir.join("frames")), "--out", s(&distilled), "--steps", "3", "--crops", "2"]);
+    assert!(ok && out.contains("2 frames, 3 steps"), "{out}");
+    for weights in [dir.join("run/paper.safetensors"), distilled] {
+        let (ok, out) = run(&["train", "--backbone", "paper", "--weights", s(&weights), "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&dir.join("m.json"))]);
+        assert!(ok, "{}: {out}", weights.display());
+        let (ok, out) = run(&["classify", "--device", "cpu", "--backbone", "paper", "--weights", s(&weights), "--model", s(&dir.join("m.json")), "--image", s(&data(&format!("{f1}.png"))), "--out-dir", s(&dir.join("labels"))]);
+        assert!(ok, "{}: {out}", weights.display());
+    }
+    let (ok, out) = run(&["train-paper", "--train", s(&dir.join("nothing")), "--out", s(&dir.join("run2")), "--device", "cpu"]);
+    assert!(!ok && out.contains("nothing"), "{out}");
     std::fs::remove_dir_all(&dir).ok();
 }

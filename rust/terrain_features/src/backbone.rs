@@ -223,3 +223,12 @@ pub fn by_name(name: &str, weights: &Path) -> Result<Box<dyn Backbone>, Backbone
 pub fn default_weights() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/efficientnet-lite0-blocks8.safetensors")
 }
+
+/// The shipped weights of the backbone `name`: EfficientNet-Lite0's, or for `paper` the conv
+/// layers distilled from it (`models/paper-distilled.safetensors`, see models/README.md).
+pub fn default_weights_for(name: &str) -> std::path::PathBuf {
+    match name {
+        "paper" => default_weights().with_file_name("paper-distilled.safetensors"),
+        _ => default_weights(),
+    }
+}

@@ -301,7 +301,7 @@ pub enum StartError {
 
 /// Wires the classifier to `bus`; keep the returned subscriptions alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscription>, StartError> {
-    let weights = if params.backbone_weights.is_empty() { backbone::default_weights() } else { params.backbone_weights.clone().into() };
+    let weights = if params.backbone_weights.is_empty() { backbone::default_weights_for(&params.backbone) } else { params.backbone_weights.clone().into() };
     let backbone = backbone::by_name(&params.backbone, &weights)?;
     let (labeller, path) = DenseLabeller::new(backbone, params.device, Backends::PRIMARY)?;
     bus.log(Level::Info, &path);

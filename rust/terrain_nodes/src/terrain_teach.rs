@@ -106,7 +106,7 @@ fn load_frames(state: &mut TeachState, p: &TeachParams) -> Result<usize, String>
 /// Starts the page and wires it to `bus`; keep the subscriptions alive while the node runs.
 /// Returns them and the page's address.
 pub fn start<B: Bus>(bus: &B, params: TeachParams) -> Result<(Vec<Subscription>, std::net::SocketAddr), String> {
-    let weights = if params.backbone_weights.is_empty() { terrain_features::backbone::default_weights() } else { params.backbone_weights.clone().into() };
+    let weights = if params.backbone_weights.is_empty() { terrain_features::backbone::default_weights_for(&params.backbone) } else { params.backbone_weights.clone().into() };
     let backbone = terrain_features::backbone::by_name(&params.backbone, &weights).map_err(|e| format!("backbone: {e}"))?;
     let mut state = TeachState::new(backbone, params.store_dir.clone().into());
     let loaded = load_frames(&mut state, &params)?;
