@@ -3,8 +3,9 @@
 //! on any unlabelled frames — e.g. frames from the user's own bags. The student is trained on
 //! random crops whose offsets are multiples of its 16 px stride, so each crop's output cells
 //! are cells of the whole frame's grid, and the teacher runs once per frame at full
-//! resolution: cell (i, j) is compared with the teacher's feature at its centre pixel
-//! (16·j + 29, 16·i + 29), standardised per channel. Adam, mean-squared error.
+//! resolution: cell (i, j) is compared with the teacher's features averaged over the 16×16 px
+//! around its centre (16·j + 29, 16·i + 29), standardised per channel. Adam, mean-squared
+//! error.
 
 use crate::net::{input, PaperNet};
 use crate::rng::Rng;
@@ -51,7 +52,7 @@ pub struct DistilOptions {
 
 impl Default for DistilOptions {
     fn default() -> Self {
-        DistilOptions { steps: 300, crops: 8, crop_px: 192, learning_rate: 3e-3, seed: 1 }
+        DistilOptions { steps: 300, crops: 8, crop_px: 192, learning_rate: 2e-3, seed: 1 }
     }
 }
 
@@ -144,10 +145,19 @@ pub fn distil<B: AutodiffBackend>(
         let grid = teacher.features(&f.rgb, f.width, f.height);
         let (rows, cols) = paper_grid(f.width, f.height);
         let mut data = Vec::with_capacity(rows * cols * dim);
+        // The teacher's mean over the student cell's 16 × 16 px around its centre (a 4 × 4
+        // block of the teacher's stride-4 grid): what one stride-16 cell can stand for.
+        let mut acc = vec![0.0f32; dim];
         for i in 0..rows {
             for j in 0..cols {
-                grid.at_pixel(centre(j), centre(i), &mut v);
-                data.extend_from_slice(&v);
+                acc.iter_mut().for_each(|a| *a = 0.0);
+                for dy in 0..4 {
+                    for dx in 0..4 {
+                        grid.at_pixel(centre(j) - 6.0 + 4.0 * dx as f32, centre(i) - 6.0 + 4.0 * dy as f32, &mut v);
+                        acc.iter_mut().zip(&v).for_each(|(a, x)| *a += x / 16.0);
+                    }
+                }
+                data.extend_from_slice(&acc);
             }
         }
         targets.push(Targets { rows, cols, data });
