@@ -53,8 +53,8 @@ pub struct GpuDense {
     head: Option<HeadOnGpu>,
 }
 
-/// Classes the pixel kernel can tell apart, and the longest feature vector the head kernel
-/// takes (both far beyond the shipped backbones and any taught model).
+/// Classes a model may have on the GPU path (far beyond any taught model; more falls back to
+/// the CPU path, which has no limit).
 pub const MAX_CLASSES: usize = 64;
 
 impl GpuDense {

@@ -52,6 +52,33 @@ impl<B: Backend> PaperNet<B> {
     }
 }
 
+impl<B: Backend> PaperNet<B> {
+    /// Freshly initialised from `seed` alone (not burn's process-wide generator, which anything
+    /// else in the process may reseed): Torch7's and PyTorch's default, uniform in ±1/√fan-in
+    /// for every weight and bias.
+    pub fn seeded(classes: usize, seed: u64, device: &B::Device) -> Self {
+        let net = PaperNet::new(classes, device);
+        let mut fan_in = 1;
+        let values: Vec<(Vec<usize>, Vec<f32>)> = crate::sgd::parameters(&net)
+            .into_iter()
+            .enumerate()
+            .map(|(i, (shape, data))| {
+                // Conv weights [out][in][ky][kx], linear weights [in][out] (burn's), biases after
+                // their weight.
+                match shape.len() {
+                    4 => fan_in = shape[1] * shape[2] * shape[3],
+                    2 => fan_in = shape[0],
+                    _ => {}
+                }
+                let bound = 1.0 / (fan_in as f64).sqrt();
+                let mut rng = crate::rng::Rng::keyed(seed, &[0x1417, i as u64]);
+                (shape, data.iter().map(|_| rng.uniform(-bound, bound) as f32).collect())
+            })
+            .collect();
+        crate::sgd::load_parameters(net, &values).expect("the network's own shapes")
+    }
+}
+
 /// Pixel scale in training: Torch7's `image.load`, which the paper used, gives pixels in
 /// [0, 1], and the paper's learning rate is for that scale (on 0–255 pixels SGD diverges at
 /// once). The export folds it into conv1, so the classifier keeps reading 0–255 − mean.

@@ -201,9 +201,8 @@ pub fn train<B: AutodiffBackend>(
         }
         None => {
             let mean_rgb = train.mean_rgb(opt.seed, opt.mean_images);
-            B::seed(opt.seed);
             let progress = Progress { classes: train.classes.clone(), mean_rgb, seed: opt.seed, batch: opt.batch, done: 0, history: Vec::new() };
-            (PaperNet::new(train.classes.len(), device), MomentumSgd::new(MOMENTUM), progress)
+            (PaperNet::seeded(train.classes.len(), opt.seed, device), MomentumSgd::new(MOMENTUM), progress)
         }
     };
     let classes = train.classes.len();

@@ -46,7 +46,8 @@ fn loss_falls_accuracy_rises_and_corrupt_images_are_skipped() {
 #[test]
 fn a_resumed_run_ends_with_the_uninterrupted_runs_weights() {
     // One worker thread of its own: burn's CPU reductions split work by rayon's stealing,
-    // which another test running beside this one would change in the last bits.
+    // which another test running beside this one would change in the last bits. (The
+    // initialisation is keyed by the seed alone: the other test's reseeding does not reach it.)
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     pool.install(resumed_equals_uninterrupted);
 }
