@@ -106,10 +106,6 @@ impl ImageFolder {
             (s, (px.len() / 3) as u64)
         }).collect();
         let total: u64 = sums.iter().map(|s| s.1).sum::<u64>().max(1);
-        let mut m = [0.0f32; 3];
-        for c in 0..3 {
-            m[c] = (sums.iter().map(|s| s.0[c]).sum::<f64>() / total as f64) as f32;
-        }
-        m
+        [0, 1, 2].map(|c| (sums.iter().map(|s| s.0[c]).sum::<f64>() / total as f64) as f32)
     }
 }

@@ -58,7 +58,15 @@ impl Default for DistilOptions {
 
 /// The paper net's output grid over a `w`×`h` input: (rows, cols).
 pub fn paper_grid(w: usize, h: usize) -> (usize, usize) {
-    let side = |n: usize| if n < 59 { 0 } else { (((n - 8) / 4 + 1) / 2 - 4) / 2 };
+    // conv1 8×8 stride 4, pool 2, conv2 5×5, pool 2, all VALID.
+    let side = |n: usize| {
+        if n < 59 {
+            return 0;
+        }
+        let conv1 = (n - 8) / 4 + 1;
+        let pool1 = conv1 / 2;
+        (pool1 - 4) / 2
+    };
     (side(h), side(w))
 }
 

@@ -12,6 +12,7 @@ pub fn data(rel: &str) -> PathBuf {
 
 /// Crops of `frames` into `root/carpet/` and `root/obstacle/`, at most `per_class` each; with
 /// `val`, every other crop goes to `val/` instead (the same distribution, other images).
+#[allow(dead_code)]
 pub fn make_folder(root: &Path, val: Option<&Path>, frames: &[&str], per_class: usize) {
     for class in ["carpet", "obstacle"] {
         std::fs::create_dir_all(root.join(class)).unwrap();
