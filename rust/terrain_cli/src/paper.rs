@@ -7,9 +7,9 @@ use burn::backend::wgpu::WgpuDevice;
 use burn::backend::{Autodiff, NdArray, Wgpu};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use terrain_features::backbone::{self, EfficientNetFeatures};
-use terrain_train::dataset::ImageFolder;
+use terrain_train::dataset::{images_under, ImageFolder};
 use terrain_train::distil::{distil, DistilOptions, Frame};
 use terrain_train::train::{train, TrainOptions, EXPORTED};
 
@@ -105,25 +105,12 @@ pub struct DistilArgs {
     device: String,
 }
 
-fn images_in(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
-    entries.sort();
-    for p in entries {
-        if p.is_dir() {
-            images_in(&p, out)?;
-        } else if p.extension().and_then(|e| e.to_str()).is_some_and(|e| ["png", "jpg", "jpeg", "bmp"].contains(&e.to_ascii_lowercase().as_str())) {
-            out.push(p);
-        }
-    }
-    Ok(())
-}
-
 pub fn run_distil(a: DistilArgs) -> Result<()> {
     check_device(&a.device)?;
     let mut frames = Vec::new();
     let mut files = Vec::new();
     for d in &a.images {
-        images_in(d, &mut files)?;
+        files.extend(images_under(d)?);
     }
     for f in &files {
         match image::open(f) {

@@ -28,7 +28,9 @@ struct HeadOnGpu {
 /// A frame size's head and pixel dispatches for the uploaded head.
 struct LabelPlan {
     head_steps: Vec<Step>,
+    /// The pixel planes: label, confidence, novelty, a probability per class.
     pixels: wgpu::Buffer,
+    pixel_floats: usize,
     /// The pixel planes, then (when asked for) the features.
     staging: wgpu::Buffer,
     /// Abstention thresholds the pixel step was recorded with.
@@ -177,28 +179,26 @@ impl GpuDense {
                 gpu.step(Kernel::Head, &[cells, dim as u32, k as u32, m as u32, head.novelty.scale.to_bits()], &[&z, &scores, &head.prototype_norms, &cells_buf], cells as u64),
             ];
             let n = width * height;
-            let pixels = gpu.storage("pixels", (n * (3 + k) * 4) as u64);
-            // Room for all one frame downloads: the pixel planes (label, confidence, novelty,
-            // a probability per class), then the features.
-            let staging = gpu.staging((n * (3 + k) + f.len()) as u64 * 4);
+            let pixel_floats = n * (3 + k);
+            let pixels = gpu.storage("pixels", pixel_floats as u64 * 4);
+            // Room for all one frame downloads: the pixel planes, then the features.
+            let staging = gpu.staging((pixel_floats + f.len()) as u64 * 4);
             let b = |v: f32| v.to_bits();
             let params = [width as u32, height as u32, rows as u32, cols as u32, k as u32, b(plan.net.stride as f32), b(plan.net.offset), wanted.0, wanted.1];
             let pixel_step = gpu.step(Kernel::Pixels, &params, &[&cells_buf, &head.classes, &pixels], n as u64);
-            plan.labels = Some(LabelPlan { head_steps, pixels, staging, abstain: wanted, pixel_step });
+            plan.labels = Some(LabelPlan { head_steps, pixels, pixel_floats, staging, abstain: wanted, pixel_step });
         }
         let plan = self.plan.as_ref().unwrap();
         let labels = plan.labels.as_ref().unwrap();
         let mut steps: Vec<&Step> = plan.net.steps.iter().chain(&labels.head_steps).collect();
         steps.push(&labels.pixel_step);
         let n = width * height;
-        let pixel_bytes = (n * (3 + k) * 4) as u64;
-        let feature_bytes = plan.net.features.len() as u64 * 4;
-        let mut results = vec![(&labels.pixels, pixel_bytes)];
+        let mut results = vec![(&labels.pixels, labels.pixel_floats as u64 * 4)];
         if with_features {
-            results.push((&plan.net.features.buf, feature_bytes));
+            results.push((&plan.net.features.buf, plan.net.features.len() as u64 * 4));
         }
         let mut data = self.gpu.run(&plan.net.frame, rgb, &steps, &results, &labels.staging)?;
-        let features = with_features.then(|| self.grid(plan, data.split_off(n * (3 + k))));
+        let features = with_features.then(|| self.grid(plan, data.split_off(labels.pixel_floats)));
         let plane = |i: usize| data[i * n..(i + 1) * n].to_vec();
         let image = LabelImage {
             width,

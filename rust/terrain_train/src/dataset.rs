@@ -28,7 +28,8 @@ pub struct ImageFolder {
     warned: Mutex<HashSet<PathBuf>>,
 }
 
-fn is_image(p: &Path) -> bool {
+/// Whether a file is an image the trainers read (by extension: JPEG, PNG, BMP).
+pub fn is_image(p: &Path) -> bool {
     matches!(p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref(), Some("jpg" | "jpeg" | "png" | "bmp" | "jpe"))
 }
 
@@ -37,6 +38,19 @@ fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir).map_err(io)?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>().map_err(io)?;
     v.sort();
     Ok(v)
+}
+
+/// Every image file under `dir`, recursively, in sorted order (distillation's input folders).
+pub fn images_under(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
+    let mut out = Vec::new();
+    for p in sorted_entries(dir)? {
+        if p.is_dir() {
+            out.extend(images_under(&p)?);
+        } else if p.is_file() && is_image(&p) {
+            out.push(p);
+        }
+    }
+    Ok(out)
 }
 
 impl ImageFolder {
