@@ -127,12 +127,13 @@ impl RollingGrid {
     }
 
     /// A classifier vote at odom (x, y), from a pixel `range_m` away: a nearer band replaces
-    /// the cell's vote; within its band the cell keeps the more confident one.
+    /// the cell's vote; within its band the cell keeps the more confident one, and of equally
+    /// confident ones the costlier, so the result does not depend on the order of the votes.
     pub fn add_vote(&mut self, x: f64, y: f64, vote: ClassifierVote, range_m: f64) {
         let Some(i) = self.geometry.cell_of(x, y) else { return };
         let b = band(range_m);
         let c = &mut self.cells[i].classifier;
-        if b < self.vote_band[i] || (b == self.vote_band[i] && c.is_none_or(|old| vote.confidence >= old.confidence)) {
+        if b < self.vote_band[i] || (b == self.vote_band[i] && c.is_none_or(|old| (vote.confidence, vote.cost) >= (old.confidence, old.cost))) {
             *c = Some(vote);
             self.vote_band[i] = b;
         }

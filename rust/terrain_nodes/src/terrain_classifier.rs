@@ -196,7 +196,7 @@ impl Classifier {
         }
         training.add_frame(&grid, &human, &camera, pts, hs);
         sl.frames += 1;
-        if sl.frames % self.params.self_label_every != 0 || training.self_samples() == 0 {
+        if !sl.frames.is_multiple_of(self.params.self_label_every) || training.self_samples() == 0 {
             return;
         }
         match training.retrain(self.labeller.backbone()) {

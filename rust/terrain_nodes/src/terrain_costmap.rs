@@ -7,6 +7,14 @@
 //! one frame are fused together, each pixel placed at its stereo point where stereo saw it and
 //! on the ground plane of that frame otherwise. Missing pieces (no camera_info, no plane, no tf
 //! at the stamp) are reported and the frame skipped; bad messages are errors; the node goes on.
+//!
+//! Frames are fused in stamp order, whatever order their messages arrive in: a cloud waits for
+//! tf to reach its stamp and for its ground plane, then for the classifier's frame of the same
+//! stamp (message_filters' exact-time policy, bounded): the map of stereo frame t is made of the
+//! stereo frames up to t and the classifier frames up to t. It is published without the
+//! classifier's frame once the classifier has labelled a later frame (it dropped this one) or
+//! `classifier_wait_frames` newer clouds are ready (it is slow or gone). So when the classifier
+//! keeps up, replaying a bag twice gives the same maps bit for bit.
 
 use crate::report::{kv, Reporter};
 use nalgebra::{Point3, Vector3};
@@ -55,9 +63,11 @@ const RECENT_CLOUDS: usize = 6;
 const RECENT_PLANES: usize = 50;
 /// A plane older than this is not used for a classifier frame [s].
 const PLANE_MAX_AGE_S: f64 = 1.0;
-/// Clouds waiting for tf to reach their stamp (tf2's message filter); beyond this the oldest
-/// is dropped.
+/// Clouds waiting for tf to reach their stamp and for their ground plane (tf2's message
+/// filter); beyond this the oldest is mapped without its plane, or dropped without tf.
 const WAITING_CLOUDS: usize = 5;
+/// Complete classifier frames kept waiting for their cloud.
+const WAITING_CLASSIFIER_FRAMES: usize = 10;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct CostmapParams {
@@ -71,6 +81,8 @@ pub struct CostmapParams {
     pub max_vote_range_m: f64,
     pub vote_step_px: usize,
     pub tf_tolerance_s: f64,
+    /// Newer clouds a map may wait behind for the classifier's frame of its stamp (0: none).
+    pub classifier_wait_frames: usize,
 }
 
 impl CostmapParams {
@@ -101,6 +113,7 @@ impl CostmapParams {
             max_vote_range_m: p.f64("max_classifier_range_m", 12.0, "classifier pixels landing farther than this are not mapped [m]", (0.5, 100.0)),
             vote_step_px: p.i64("classifier_step_px", 2, "every n-th pixel of the classifier's images is placed on the map", (1, 64)) as usize,
             tf_tolerance_s: p.f64("tf_tolerance_s", 0.2, "tf may be this far from a message's stamp before it counts as stale [s]", (0.0, 10.0)),
+            classifier_wait_frames: p.i64("classifier_wait_frames", 3, "a stereo frame's map waits for the classifier's frame of the same stamp while fewer than this many newer clouds are ready (0: publish at once; maps then depend on timing) [frames]", (0, 50)) as usize,
         }
     }
 }
@@ -134,9 +147,21 @@ struct CostmapNode {
     camera: Option<PinholeCamera>,
     planes: VecDeque<Plane>,
     clouds: VecDeque<(rosrust::Time, Vec<[f32; 3]>)>,
+    /// Classifier frames whose three images have not all arrived.
     classifier: VecDeque<ClassifierFrame>,
-    /// Clouds whose stamp tf has not reached yet, oldest first.
+    /// Complete classifier frames waiting for their cloud, in stamp order.
+    labelled: VecDeque<ClassifierFrame>,
+    /// Stamp of the newest complete classifier frame: the classifier labels in order, so an
+    /// older cloud's frame will not come.
+    newest_classifier: Option<rosrust::Time>,
+    /// Clouds mapped without a classifier frame since the last one came; beyond twice the wait
+    /// the classifier counts as gone and clouds no longer wait for it. Counted in frames, not
+    /// seconds, so that the maps do not depend on timing.
+    clouds_without_classifier: usize,
+    /// Clouds whose stamp tf has not reached yet or whose plane has not come, oldest first.
     waiting: VecDeque<PointCloud2>,
+    /// Clouds with tf and plane, waiting for the classifier's frame of their stamp.
+    ready: VecDeque<PointCloud2>,
     last_tf_error: Option<String>,
     costmap: Box<dyn Publisher<OccupancyGrid>>,
     stereo_only: Box<dyn Publisher<OccupancyGrid>>,
@@ -164,31 +189,73 @@ impl CostmapNode {
                 self.last_tf_error = Some(line);
             }
         }
-        self.drain(bus);
+        self.advance(bus);
     }
 
-    /// Maps a cloud once tf has reached its stamp, so the map does not depend on whether tf or
-    /// the cloud arrived first.
+    /// Queues a cloud; it is mapped once tf has reached its stamp and its plane has come, so
+    /// the map does not depend on which message arrived first.
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
         self.waiting.push_back(msg);
         if self.waiting.len() > WAITING_CLOUDS {
             let old = self.waiting.pop_front().unwrap();
-            self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("cloud not mapped: tf did not reach its stamp while {WAITING_CLOUDS} newer clouds came"));
+            if self.tf_reached(&old) {
+                self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("no ground plane came with the cloud while {WAITING_CLOUDS} newer clouds came (is ground_plane remapped to stereo_ground's?): mapped without it"));
+                self.ready.push_back(old);
+            } else {
+                self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("cloud not mapped: tf did not reach its stamp while {WAITING_CLOUDS} newer clouds came"));
+            }
         }
-        self.drain(bus);
+        self.advance(bus);
     }
 
-    fn drain<B: Bus>(&mut self, bus: &B) {
+    /// Whether tf has reached the cloud's stamp (a lookup may still fail for other reasons,
+    /// which mapping reports).
+    fn tf_reached(&self, cloud: &PointCloud2) -> bool {
+        let stamp = cloud.header.stamp.seconds();
+        [cloud.header.frame_id.as_str(), self.params.base_frame.as_str()]
+            .iter()
+            .all(|f| !matches!(self.tf.lookup_interpolated(&self.params.odom_frame, f, stamp), Err(terrain_ros::tf::TfError::NotYet { .. })))
+    }
+
+    /// Whether the classifier may still send the frame of `stamp`.
+    fn classifier_pending(&self, stamp: rosrust::Time) -> bool {
+        let wait = self.params.classifier_wait_frames;
+        wait > 0 && self.clouds_without_classifier <= 2 * wait && self.newest_classifier.is_none_or(|n| n < stamp)
+    }
+
+    /// Moves clouds along, oldest first: waiting (tf, plane) → ready (the classifier's frame)
+    /// → mapped, fused with the classifier's frame of their stamp, published.
+    fn advance<B: Bus>(&mut self, bus: &B) {
         while let Some(front) = self.waiting.front() {
-            let (stamp, frame) = (front.header.stamp.seconds(), front.header.frame_id.clone());
-            let ready = [frame.as_str(), self.params.base_frame.as_str()]
-                .iter()
-                .all(|f| !matches!(self.tf.lookup_interpolated(&self.params.odom_frame, f, stamp), Err(terrain_ros::tf::TfError::NotYet { .. })));
-            if !ready {
+            let t = front.header.stamp;
+            if !self.tf_reached(front) || !self.planes.iter().any(|p| p.stamp >= t) {
+                break;
+            }
+            let cloud = self.waiting.pop_front().unwrap();
+            self.ready.push_back(cloud);
+        }
+        while let Some(front) = self.ready.front() {
+            let t = front.header.stamp;
+            let own = self.labelled.iter().position(|f| f.stamp == t);
+            if own.is_none() && self.classifier_pending(t) && self.ready.len() <= self.params.classifier_wait_frames {
                 return;
             }
-            let msg = self.waiting.pop_front().unwrap();
-            self.map_cloud(bus, msg);
+            let cloud = self.ready.pop_front().unwrap();
+            // Classifier frames older than this cloud came after their own map (or their cloud
+            // never did): fused now, they show from this map on.
+            while self.labelled.front().is_some_and(|f| f.stamp < t) {
+                let late = self.labelled.pop_front().unwrap();
+                self.fuse_reporting(bus, &late);
+            }
+            self.clouds_without_classifier = if own.is_some() { 0 } else { self.clouds_without_classifier.saturating_add(1) };
+            let t0 = Instant::now();
+            let Some(points) = self.map_cloud(bus, &cloud) else { continue };
+            if own.is_some() {
+                let f = self.labelled.pop_front().expect("the frame of this stamp is the oldest left");
+                self.fuse_reporting(bus, &f);
+            }
+            let mapped_ms = t0.elapsed().as_secs_f64() * 1e3;
+            self.publish(bus, &cloud.header, points, mapped_ms, t0);
         }
     }
 
@@ -213,6 +280,7 @@ impl CostmapNode {
         while self.planes.len() > RECENT_PLANES {
             self.planes.pop_front();
         }
+        self.advance(bus);
     }
 
     /// The grid, centred on the robot at `stamp` (created on first use).
@@ -225,30 +293,39 @@ impl CostmapNode {
         Ok(grid)
     }
 
-    fn map_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
-        let t0 = Instant::now();
-        let (cloud, heights) = match labelled_from_msg(&msg) {
+    /// Adds a cloud's stereo heights to the grid (rolled to the robot at its stamp); the number
+    /// of points mapped, or `None` (reported) when it could not be.
+    fn map_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) -> Option<usize> {
+        let (cloud, heights) = match labelled_from_msg(msg) {
             Ok(x) => x,
-            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}")),
+            Err(e) => {
+                self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}"));
+                return None;
+            }
         };
         let stamp = msg.header.stamp.seconds();
         let odom_from_cam = match self.tf.lookup(&self.params.odom_frame, &msg.header.frame_id, stamp) {
             Ok(t) => t,
-            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("stale or missing tf, cloud not mapped: {e}")),
+            Err(e) => {
+                self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("stale or missing tf, cloud not mapped: {e}"));
+                return None;
+            }
         };
         let r2 = (self.params.max_stereo_range_m * self.params.max_stereo_range_m) as f32;
         let (pts, hs): (Vec<[f32; 3]>, Vec<f32>) = cloud.points.iter().zip(&heights).filter(|(p, _)| p.coords.norm_squared() <= r2).map(|(p, &h)| ([p.x, p.y, p.z], h)).unzip();
         let grid = match self.grid_at(stamp) {
             Ok(g) => g,
-            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("{e}; cloud not mapped")),
+            Err(e) => {
+                self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("{e}; cloud not mapped"));
+                return None;
+            }
         };
         add_stereo_points(grid, &odom_from_cam, &pts, &hs);
         self.clouds.push_back((msg.header.stamp, cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect()));
         while self.clouds.len() > RECENT_CLOUDS {
             self.clouds.pop_front();
         }
-        let mapped_ms = t0.elapsed().as_secs_f64() * 1e3;
-        self.publish(bus, &msg.header, pts.len(), mapped_ms, t0);
+        Some(pts.len())
     }
 
     fn publish<B: Bus>(&mut self, bus: &B, cloud_header: &Header, points: usize, mapped_ms: f64, t0: Instant) {
@@ -307,9 +384,21 @@ impl CostmapNode {
         }
         if f.cost.is_some() && f.confidence.is_some() && f.novelty.is_some() {
             let f = self.classifier.remove(at).unwrap();
-            if let Err(e) = self.fuse_classifier(&f) {
-                self.error(bus, &Header { stamp: f.stamp, frame_id: f.frame_id.clone(), ..Default::default() }, DiagnosticStatus::WARN, &format!("classifier frame not mapped: {e}"));
+            self.newest_classifier = Some(self.newest_classifier.map_or(f.stamp, |n| n.max(f.stamp)));
+            self.clouds_without_classifier = 0;
+            let at = self.labelled.iter().position(|g| g.stamp > f.stamp).unwrap_or(self.labelled.len());
+            self.labelled.insert(at, f);
+            if self.labelled.len() > WAITING_CLASSIFIER_FRAMES {
+                let old = self.labelled.pop_front().unwrap();
+                self.error(bus, &Header { stamp: old.stamp, frame_id: old.frame_id, ..Default::default() }, DiagnosticStatus::WARN, &format!("classifier frame not mapped: no cloud of its stamp while {WAITING_CLASSIFIER_FRAMES} newer classifier frames came"));
             }
+            self.advance(bus);
+        }
+    }
+
+    fn fuse_reporting<B: Bus>(&mut self, bus: &B, f: &ClassifierFrame) {
+        if let Err(e) = self.fuse_classifier(f) {
+            self.error(bus, &Header { stamp: f.stamp, frame_id: f.frame_id.clone(), ..Default::default() }, DiagnosticStatus::WARN, &format!("classifier frame not mapped: {e}"));
         }
     }
 
@@ -381,7 +470,11 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
         planes: VecDeque::new(),
         clouds: VecDeque::new(),
         classifier: VecDeque::new(),
+        labelled: VecDeque::new(),
+        newest_classifier: None,
+        clouds_without_classifier: 0,
         waiting: VecDeque::new(),
+        ready: VecDeque::new(),
         last_tf_error: None,
         costmap: bus.publisher(TOPIC_COSTMAP, 2, true)?,
         stereo_only: bus.publisher(TOPIC_STEREO_ONLY, 2, true)?,
@@ -470,20 +563,37 @@ mod tests {
 
     /// The classifier's three images for one frame: every pixel `cost`, confident, familiar.
     fn classifier(bus: &MemoryBus, t: f64, cost: u8) {
+        classifier_with(bus, t, cost, 0.95)
+    }
+
+    fn classifier_with(bus: &MemoryBus, t: f64, cost: u8, confidence: f32) {
         let n = (CAM.width * CAM.height) as usize;
         let f = |v: f32| (0..n).flat_map(|_| v.to_le_bytes()).collect::<Vec<u8>>();
         let (w, h) = (CAM.width as usize, CAM.height as usize);
         bus.inject(TOPIC_COST, image_msg(header("cam", t), w, h, "mono8", vec![cost; n]));
-        bus.inject(TOPIC_CONFIDENCE, image_msg(header("cam", t), w, h, "32FC1", f(0.95)));
+        bus.inject(TOPIC_CONFIDENCE, image_msg(header("cam", t), w, h, "32FC1", f(confidence)));
         bus.inject(TOPIC_NOVELTY, image_msg(header("cam", t), w, h, "32FC1", f(0.5)));
     }
 
+    /// The node with its default parameters: maps wait for the classifier's frame.
     fn node(bus: &MemoryBus) -> Vec<Subscription> {
+        node_waiting(bus, None)
+    }
+
+    fn node_waiting(bus: &MemoryBus, classifier_wait_frames: Option<usize>) -> Vec<Subscription> {
         let unset = std::collections::HashMap::new();
         let mut p = Params::new(&unset);
-        let params = CostmapParams::read(&mut p);
+        let mut params = CostmapParams::read(&mut p);
         p.finish().unwrap();
+        if let Some(w) = classifier_wait_frames {
+            params.classifier_wait_frames = w;
+        }
         start(bus, params).unwrap()
+    }
+
+    /// A stereo-only node: maps published at once.
+    fn stereo_node(bus: &MemoryBus) -> Vec<Subscription> {
+        node_waiting(bus, Some(0))
     }
 
     fn cost_at(m: &OccupancyGrid, x: f64, y: f64) -> i8 {
@@ -498,9 +608,12 @@ mod tests {
     #[test]
     fn stereo_obstacles_are_lethal_and_inflated() {
         let bus = MemoryBus::new();
-        let _s = node(&bus);
+        let _s = stereo_node(&bus);
         bus.inject(TOPIC_TF, tfs(10.0, 2.0));
         bus.inject(TOPIC_LABELLED, cloud(10.0));
+        bus.spin();
+        assert!(bus.published::<OccupancyGrid>(TOPIC_COSTMAP).is_empty(), "the cloud waits for its ground plane");
+        bus.inject(TOPIC_PLANE, plane(10.0));
         bus.spin();
         let maps = bus.published::<OccupancyGrid>(TOPIC_COSTMAP);
         let m = &maps[0];
@@ -518,8 +631,9 @@ mod tests {
     #[test]
     fn a_cloud_ahead_of_tf_waits_for_it() {
         let bus = MemoryBus::new();
-        let _s = node(&bus);
+        let _s = stereo_node(&bus);
         bus.inject(TOPIC_TF, tfs(9.9, 1.0));
+        bus.inject(TOPIC_PLANE, plane(10.0));
         bus.inject(TOPIC_LABELLED, cloud(10.0));
         bus.spin();
         assert!(bus.published::<OccupancyGrid>(TOPIC_COSTMAP).is_empty(), "tf has not reached 10.0 s yet");
@@ -531,40 +645,124 @@ mod tests {
         assert_eq!(cost_at(m, 4.0, 0.0), FREE);
     }
 
+    /// One stereo frame at `t` (tf, cloud, plane) with the robot at x = 0.
+    fn stereo(bus: &MemoryBus, t: f64) {
+        bus.inject(TOPIC_TF, tfs(t, 0.0));
+        bus.inject(TOPIC_LABELLED, cloud(t));
+        bus.inject(TOPIC_PLANE, plane(t));
+    }
+
     #[test]
     fn the_classifier_decides_flat_ground_and_textureless_ground() {
         let bus = MemoryBus::new();
         let _s = node(&bus);
         bus.inject(TOPIC_CAMERA_INFO, info());
-        bus.inject(TOPIC_TF, tfs(10.0, 0.0));
-        bus.inject(TOPIC_LABELLED, cloud(10.0));
-        bus.inject(TOPIC_PLANE, plane(10.0));
-        classifier(&bus, 10.0, 100); // "mud" everywhere
-        bus.inject(TOPIC_TF, tfs(10.1, 0.0));
-        bus.inject(TOPIC_LABELLED, cloud(10.1));
+        stereo(&bus, 10.0);
         bus.spin();
-        let maps = bus.published::<OccupancyGrid>(TOPIC_COSTMAP);
-        let (before, after) = (&maps[0], &maps[1]);
-        assert_eq!(cost_at(before, 2.0, 0.0), FREE, "stereo alone: flat is drivable");
-        assert_eq!(cost_at(after, 2.0, 0.0), LETHAL, "taught: this flat ground is an obstacle");
+        assert!(bus.published::<OccupancyGrid>(TOPIC_COSTMAP).is_empty(), "the map waits for the classifier's frame of its stamp");
+        classifier(&bus, 10.0, 100); // "mud" everywhere
+        bus.spin();
+        let m = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
+        let stereo_only = bus.published::<OccupancyGrid>(TOPIC_STEREO_ONLY).pop().unwrap();
+        assert_eq!(cost_at(&stereo_only, 2.0, 0.0), FREE, "stereo alone: flat is drivable");
+        assert_eq!(cost_at(&m, 2.0, 0.0), LETHAL, "taught: this flat ground is an obstacle");
         // 7 m ahead: beyond the stereo cloud, only the classifier, on the ground plane.
-        assert_eq!(cost_at(before, 7.0, 0.0), UNKNOWN);
-        assert_eq!(cost_at(after, 7.0, 0.0), LETHAL);
-        assert_eq!(cost_at(&bus.published::<OccupancyGrid>(TOPIC_STEREO_ONLY)[1], 2.0, 0.0), FREE, "the stereo-only map is unchanged");
+        assert_eq!(cost_at(&stereo_only, 7.0, 0.0), UNKNOWN);
+        assert_eq!(cost_at(&m, 7.0, 0.0), LETHAL);
 
         // Drivable votes cannot clear the box: it stands above the override height.
+        stereo(&bus, 10.1);
         classifier(&bus, 10.1, 0);
-        bus.inject(TOPIC_TF, tfs(10.2, 0.0));
-        bus.inject(TOPIC_LABELLED, cloud(10.2));
         bus.spin();
         let last = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
         assert_eq!(cost_at(&last, 3.02, 0.0), LETHAL);
+        assert_eq!(cost_at(&last, 2.0, 0.0), LETHAL, "of equally sure votes from as near, the costlier stays");
+        stereo(&bus, 10.2);
+        classifier_with(&bus, 10.2, 0, 0.99);
+        bus.spin();
+        let last = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
+        assert_eq!(cost_at(&last, 2.0, 0.0), FREE, "a surer vote from as near repaints the ground");
+    }
+
+    /// Published maps: (stamp [ns], cells).
+    fn maps(bus: &MemoryBus) -> Vec<(i64, Vec<i8>)> {
+        bus.published::<OccupancyGrid>(TOPIC_COSTMAP).into_iter().map(|m| (m.header.stamp.nanos(), m.data)).collect()
+    }
+
+    #[test]
+    fn maps_wait_for_the_classifier_frame_of_their_stamp_whatever_the_arrival_order() {
+        // Stereo frames at 10.0 … 10.4; the classifier labels 10.0, drops 10.1 and labels 10.2
+        // as mud everywhere, then 10.3 and 10.4 as drivable, surer.
+        let costs = [(10.0, 100), (10.2, 100), (10.3, 0), (10.4, 0)];
+        let classifier = |bus: &MemoryBus, t: f64, cost: u8| classifier_with(bus, t, cost, if cost == 0 { 0.99 } else { 0.95 });
+        let in_order = MemoryBus::new();
+        let _a = node(&in_order);
+        in_order.inject(TOPIC_CAMERA_INFO, info());
+        for k in 0..5 {
+            let t = 10.0 + k as f64 * 0.1;
+            stereo(&in_order, t);
+            if let Some(&(t, c)) = costs.iter().find(|(s, _)| (s - t).abs() < 1e-9) {
+                classifier(&in_order, t, c);
+            }
+            in_order.spin();
+        }
+        // The classifier two frames behind stereo, and 10.3's images before its cloud.
+        let late = MemoryBus::new();
+        let _b = node(&late);
+        late.inject(TOPIC_CAMERA_INFO, info());
+        stereo(&late, 10.0);
+        stereo(&late, 10.1);
+        late.spin();
+        assert!(maps(&late).is_empty(), "map 10.0 waits for the classifier");
+        classifier(&late, 10.0, 100);
+        late.spin();
+        assert_eq!(maps(&late).len(), 1, "10.1 waits: the classifier may still label it");
+        stereo(&late, 10.2);
+        classifier(&late, 10.3, 0);
+        classifier(&late, 10.2, 100);
+        late.spin();
+        stereo(&late, 10.3);
+        stereo(&late, 10.4);
+        classifier(&late, 10.4, 0);
+        late.spin();
+        let (a, b) = (maps(&in_order), maps(&late));
+        assert_eq!(a.iter().map(|m| m.0).collect::<Vec<_>>(), (0..5).map(|k| 10_000_000_000 + k * 100_000_000).collect::<Vec<_>>());
+        assert!(a == b, "the same frames give the same maps, bit for bit, whatever order they arrive in");
+        assert_eq!(cost_at(&in_order.published::<OccupancyGrid>(TOPIC_COSTMAP)[2], 2.0, 0.0), LETHAL, "map 10.2 has its classifier frame");
+        assert_eq!(cost_at(&in_order.published::<OccupancyGrid>(TOPIC_COSTMAP)[3], 2.0, 0.0), FREE, "and 10.3 its own");
+        let fused: Vec<String> = in_order.published::<RosString>(TOPIC_STATUS).iter().filter_map(|s| s.data.split("classifier_frames=").nth(1).map(|v| v[..1].to_string())).collect();
+        assert!(fused.is_empty() || fused == ["1", "0", "1", "1", "1"], "{fused:?}");
+    }
+
+    #[test]
+    fn without_a_classifier_maps_stop_waiting_for_it() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus);
+        let wait = CostmapParams::read(&mut Params::new(&std::collections::HashMap::new())).classifier_wait_frames;
+        // Each map waits until `wait` newer clouds are ready; after twice that many maps without
+        // a classifier frame, they are published at once.
+        let mut published = Vec::new();
+        for k in 0..12 {
+            stereo(&bus, 10.0 + k as f64 * 0.1);
+            bus.spin();
+            published.push(maps(&bus).len());
+        }
+        let expect: Vec<usize> = (0..12).map(|k| if k < wait { 0 } else if k < 3 * wait { k + 1 - wait } else { k + 1 }).collect();
+        assert_eq!(published, expect);
+        // A classifier frame brings the wait back.
+        classifier(&bus, 11.2, 100);
+        stereo(&bus, 11.2);
+        stereo(&bus, 11.3);
+        bus.spin();
+        assert_eq!(maps(&bus).len(), 13, "11.2 with its frame; 11.3 waits for the classifier");
     }
 
     #[test]
     fn bad_inputs_are_reported_and_the_node_goes_on() {
         let bus = MemoryBus::new();
-        let _s = node(&bus);
+        // Maps at once: each bad input's report comes in the order it was sent.
+        let _s = stereo_node(&bus);
+        bus.inject(TOPIC_PLANE, plane(10.0));
         // A cloud with no tf yet: unknown frame.
         bus.inject(TOPIC_LABELLED, cloud(10.0));
         // NaN odometry in tf: refused.
@@ -579,15 +777,15 @@ mod tests {
         let mut truncated = cloud(10.0);
         truncated.data.truncate(100);
         bus.inject(TOPIC_LABELLED, truncated);
+        bus.inject(TOPIC_PLANE, plane(30.0));
         bus.inject(TOPIC_LABELLED, cloud(30.0));
         // Classifier images: wrong encoding, then a frame whose camera_info has another size.
         bus.inject(TOPIC_COST, image_msg(header("cam", 10.0), 320, 240, "rgb8", vec![0; 320 * 240 * 3]));
         bus.inject(TOPIC_COST, image_msg(header("cam", 10.0), 320, 240, "mono8", vec![150; 320 * 240]));
         bus.inject(TOPIC_CAMERA_INFO, CameraInfo { width: 32, ..info() });
         bus.inject(TOPIC_PLANE, ModelCoefficients { header: header("cam", 10.0), values: vec![f32::NAN; 4] });
-        bus.inject(TOPIC_PLANE, plane(10.0));
-        bus.inject(TOPIC_LABELLED, cloud(10.0));
         classifier(&bus, 10.0, 100);
+        bus.inject(TOPIC_LABELLED, cloud(10.0));
         // And a good frame after all of it.
         bus.inject(TOPIC_CAMERA_INFO, info());
         classifier(&bus, 10.0, 100);
@@ -602,8 +800,8 @@ mod tests {
             "ERROR: dropping classifier image: image encoding \"rgb8\"",
             "ERROR: dropping classifier image: cost image holds 150",
             "ERROR: bad ground plane [NaN, NaN, NaN, NaN]",
-            "OK: 300x300 map",
             "WARN: classifier frame not mapped: camera_info is 32x240 but the classifier's images are 320x240",
+            "OK: 300x300 map",
             "OK: 300x300 map",
         ];
         assert_eq!(s.len(), expect.len(), "{s:#?}");

@@ -169,9 +169,14 @@ impl RosGraph {
     }
 
     /// `rosbag play --clock` to the end (with a deadline): the bag drives sim time.
-    pub fn play(&self, bag: &Path, rate: f64, timeout: Duration) -> Result<()> {
+    /// `seconds`: play only the bag's first this many seconds (`rosbag play -u`).
+    pub fn play(&self, bag: &Path, rate: f64, seconds: Option<f64>, timeout: Duration) -> Result<()> {
         let mut c = self.command("rosbag");
-        c.arg("play").arg("--clock").arg("--quiet").arg(format!("--rate={rate}")).arg(bag);
+        c.arg("play").arg("--clock").arg("--quiet").arg(format!("--rate={rate}"));
+        if let Some(s) = seconds {
+            c.arg(format!("--duration={s}"));
+        }
+        c.arg(bag);
         let mut child = c.spawn_logged(&self.home, "rosbag_play")?;
         let deadline = Instant::now() + timeout;
         loop {

@@ -34,6 +34,8 @@ pub struct ReplayOptions<'a> {
     pub topics: &'a [&'a str],
     /// Playback rate factor (1.0 = real time).
     pub rate: f64,
+    /// Play only the bag's first this many seconds (all of it: `None`).
+    pub seconds: Option<f64>,
     /// A model pushed to the classifier (with `push_model`, acknowledged) before playback.
     pub push_model: Option<&'a Path>,
     /// A goal (odom x, y [m]) sent as rviz's 2D Nav Goal, with `rostopic pub`, before playback.
@@ -43,7 +45,7 @@ pub struct ReplayOptions<'a> {
 impl<'a> ReplayOptions<'a> {
     /// Plays `bag` at real time, recording `topics`, with no model and no goal.
     pub fn new(bag: &'a Path, work_dir: &'a Path, topics: &'a [&'a str]) -> Self {
-        ReplayOptions { bag, work_dir, topics, rate: 1.0, push_model: None, goal: None }
+        ReplayOptions { bag, work_dir, topics, rate: 1.0, seconds: None, push_model: None, goal: None }
     }
 }
 
@@ -77,7 +79,7 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
         progress(&format!("sent the goal ({x:.2}, {y:.2}) in odom; the planner has it"));
     }
     progress("playing the bag");
-    graph.play(&bag, opts.rate, Duration::from_secs(600))?;
+    graph.play(&bag, opts.rate, opts.seconds, Duration::from_secs(600))?;
     std::thread::sleep(Duration::from_secs(3));
     progress("stopping rosbag record");
     let out = recorder.stop()?;

@@ -88,7 +88,7 @@ pub fn sample_goal() -> (f64, f64) {
     let length = cfg.speed_mps * cfg.duration_s;
     let scene = Scene::generate(cfg.seed, length);
     let clear = |x: f64, y: f64| {
-        let ring = (0..16).flat_map(|k| [0.5, 1.0].map(|r| (x + r * (k as f64 * 0.3927).cos(), y + r * (k as f64 * 0.3927).sin())));
+        let ring = (0..16).flat_map(|k| [0.5, 1.0].map(|r| (x + r * (k as f64 * std::f64::consts::FRAC_PI_8).cos(), y + r * (k as f64 * std::f64::consts::FRAC_PI_8).sin())));
         scene.obstacles.iter().all(|o| (o.x_m - x).hypot(o.y_m - y) > 1.5) && std::iter::once((x, y)).chain(ring).all(|(a, b)| scene.ground_class(a, b) != Class::Mud)
     };
     let x = (0..40).map(|k| length + 0.5 + k as f64 * 0.1).find(|&x| clear(x, scene.path_center_y(x))).unwrap_or(length + 0.5);

@@ -1,0 +1,79 @@
+//! Two replays of the same bag through the whole graph (taught model, goal) give the same cost
+//! maps, stereo-only maps and paths, bit for bit, stamp by stamp. Played slowly enough for the
+//! classifier to label every frame on 2 cores: the cost map then fuses each stereo frame with
+//! the classifier's frame of the same stamp, whatever order their messages arrive in.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use terrain_bag::BagReader;
+use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_ros::convert::decode;
+use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path as RosPath};
+use terrain_sim::truth::TruthSet;
+
+const COSTMAP: &str = "/terrain_costmap/costmap";
+const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
+const PATH: &str = "/terrain_planner/path";
+const COST: &str = "/terrain_classifier/cost";
+/// 4 Hz input: the classifier's ~0.2 s a frame on one thread fits, with stereo beside it.
+const RATE: f64 = 0.4;
+/// The bag's first 8 s (80 stereo frames) as the robot drives into the scene.
+const SECONDS: f64 = 8.0;
+
+/// What one replay published, keyed by topic and stamp [ns]: the message bytes.
+type Published = BTreeMap<&'static str, BTreeMap<i64, Vec<u8>>>;
+
+fn stamp_ns(topic: &str, data: &[u8]) -> i64 {
+    match topic {
+        COSTMAP | STEREO_ONLY => decode::<OccupancyGrid>(data).unwrap().header.stamp.nanos(),
+        PATH => decode::<RosPath>(data).unwrap().header.stamp.nanos(),
+        _ => decode::<terrain_ros::msgs::sensor_msgs::Image>(data).unwrap().header.stamp.nanos(),
+    }
+}
+
+fn published(recorded: &Path) -> Published {
+    let mut out: Published = BTreeMap::new();
+    for msg in BagReader::open(recorded).unwrap() {
+        let msg = msg.unwrap();
+        let Some(&topic) = [COSTMAP, STEREO_ONLY, PATH, COST].iter().find(|t| **t == msg.topic) else { continue };
+        let t = stamp_ns(topic, &msg.data);
+        let previous = out.entry(topic).or_default().insert(t, msg.data);
+        assert!(previous.is_none(), "two {topic} messages stamped {t} ns in one replay");
+    }
+    out
+}
+
+#[test]
+fn two_replays_give_bit_identical_cost_maps() {
+    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
+    let truth = TruthSet::open(&truth_dir).unwrap();
+    let work = std::env::temp_dir().join(format!("terrain_nav_determinism_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let model_path = work.join("model.json");
+    sample::teach_model(&bag, &truth, sample::TEACH_FRAME).unwrap().save(&model_path).unwrap();
+    let topics = [COSTMAP, STEREO_ONLY, PATH, COST];
+    let runs: Vec<Published> = (0..2)
+        .map(|k| {
+            let dir = work.join(format!("run{k}"));
+            let opts = ReplayOptions { rate: RATE, seconds: Some(SECONDS), push_model: Some(&model_path), goal: Some(sample::sample_goal()), ..ReplayOptions::new(&bag, &dir, &topics) };
+            published(&replay(&opts, |s| eprintln!("[determinism {k}] {s}")).unwrap())
+        })
+        .collect();
+    let count = |r: &Published, t: &str| r.get(t).map_or(0, |m| m.len());
+    for (k, r) in runs.iter().enumerate() {
+        eprintln!("[determinism] run {k}: {} maps, {} stereo-only, {} paths, {} classifier frames", count(r, COSTMAP), count(r, STEREO_ONLY), count(r, PATH), count(r, COST));
+    }
+    let maps = count(&runs[0], COSTMAP);
+    assert!(maps >= 70, "only {maps} maps from {SECONDS} s of 10 Hz stereo");
+    assert!(count(&runs[0], PATH) >= 60, "only {} paths", count(&runs[0], PATH));
+    for r in &runs {
+        assert!(count(r, COST) >= maps, "the classifier labelled {} of {maps} frames: played too fast for this machine to compare", count(r, COST));
+    }
+    for topic in topics {
+        let (a, b) = (&runs[0][topic], &runs[1][topic]);
+        assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>(), "{topic}: the replays published different stamps");
+        let differing: Vec<_> = a.iter().filter(|(t, m)| b[*t] != **m).map(|(t, _)| *t as f64 * 1e-9).collect();
+        assert!(differing.is_empty(), "{topic}: {} of {} messages differ, first at t = {:.3} s", differing.len(), a.len(), differing[0]);
+    }
+    std::fs::remove_dir_all(&work).ok();
+}
