@@ -26,6 +26,7 @@
   <arg name="classifier_threads" default="1" doc="the classifier's worker threads (0: every core); 1 leaves a core to stereo on a 2-core computer"/>
   <arg name="self_labels" default="false" doc="the classifier also trains online from stereo self-labels (human teaching keeps precedence)"/>
   <arg name="classifier_device" default="auto" doc="where the classifier computes: cpu, gpu (any Vulkan/Metal/DX12 adapter) or auto (a hardware GPU if there is one, else the CPU); same labels either way"/>
+  <arg name="backbone" default="efficientnet-lite0" doc="the classifier's features: efficientnet-lite0, paper, or either on a frame shrunk n times (efficientnet-lite0/2: 4x less work, CPU only; models must be trained on the same)"/>
 
   <group ns="$(arg camera)">
     <!-- Debian's stereo_image_proc, unchanged: debayer, rectify, block matching, point cloud. -->
@@ -53,6 +54,7 @@
     <param name="self_labels" value="$(arg self_labels)"/>
     <param name="threads" value="$(arg classifier_threads)"/>
     <param name="device" value="$(arg classifier_device)"/>
+    <param name="backbone" value="$(arg backbone)"/>
     <remap from="labelled_cloud" to="/stereo_ground/labelled_cloud"/>
     <remap from="camera_info" to="$(arg camera)/left/camera_info"/>
   </node>

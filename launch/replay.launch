@@ -3,7 +3,8 @@
     roslaunch terrain_nav replay.launch                       (the shipped sample bag, with rviz: its
                                                                taught model and a goal at the drive's end)
     roslaunch terrain_nav replay.launch bag:=/path/x.bag model:=/path/m.json goal:=false rviz:=false
-  The test harness passes play:=false model:= goal:=false and pushes models and goals itself.
+  The test harness passes play:=false model:=none goal:=false and pushes models and goals itself
+  (roslaunch ignores an empty model:= on its command line: "none" is how to start without one).
 -->
 <launch>
   <arg name="bag" default="$(find terrain_nav)/data/generated/sample.bag" doc="bag to replay"/>
@@ -12,8 +13,9 @@
   <arg name="rviz" default="true" doc="open rviz with rviz/terrain_nav.rviz"/>
   <arg name="self_labels" default="false" doc="classifier trains online from stereo self-labels too"/>
   <arg name="classifier_device" default="auto" doc="cpu, gpu or auto (a hardware GPU if there is one, else the CPU)"/>
+  <arg name="backbone" default="efficientnet-lite0" doc="the classifier's features (efficientnet-lite0/2 for a CPU that cannot keep up at full resolution); the model must be trained on the same"/>
   <arg name="camera" default="stereo"/>
-  <arg name="model" default="$(find terrain_nav)/data/generated/sample_model.json" doc="terrain model for the classifier (default: the sample's, made by setup); empty: push one later"/>
+  <arg name="model" default="$(find terrain_nav)/data/generated/sample_model.json" doc="terrain model for the classifier (default: the sample's, made by setup); none: push one later"/>
   <arg name="goal" default="true" doc="send goal_x, goal_y (odom) as a 2D Nav Goal once the planner is up"/>
   <arg name="goal_x" default="10.49" doc="goal in odom [m]; the default is the sample drive's (terrain_replay::sample::sample_goal)"/>
   <arg name="goal_y" default="-0.67"/>
@@ -25,6 +27,7 @@
     <arg name="camera" value="$(arg camera)"/>
     <arg name="self_labels" value="$(arg self_labels)"/>
     <arg name="classifier_device" value="$(arg classifier_device)"/>
+    <arg name="backbone" value="$(arg backbone)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="cmd_vel" value="$(arg cmd_vel)"/>
   </include>

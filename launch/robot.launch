@@ -10,6 +10,7 @@
   <arg name="gps_datum" default="" doc="LAT,LON[,YAW_DEG] of odom's origin, for GPS goals"/>
   <arg name="cmd_vel" default="/cmd_vel" doc="the base's Twist input"/>
   <arg name="classifier_device" default="auto" doc="cpu, gpu or auto (a hardware GPU, e.g. a Jetson's, if there is one)"/>
+  <arg name="backbone" default="efficientnet-lite0" doc="the classifier's features (efficientnet-lite0/2 for a CPU that cannot keep up at full resolution); the model must be trained on the same"/>
   <param name="/use_sim_time" value="false"/>
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
@@ -19,5 +20,6 @@
     <arg name="gps_datum" value="$(arg gps_datum)"/>
     <arg name="cmd_vel" value="$(arg cmd_vel)"/>
     <arg name="classifier_device" value="$(arg classifier_device)"/>
+    <arg name="backbone" value="$(arg backbone)"/>
   </include>
 </launch>

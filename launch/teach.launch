@@ -18,6 +18,7 @@
   <arg name="classifier" default="/terrain_classifier" doc="the robot's classifier node"/>
   <arg name="model" default="" doc="a model file to push to the robot's classifier at start; empty: none"/>
   <arg name="rviz" default="true" doc="open rviz with rviz/terrain_nav.rviz"/>
+  <arg name="backbone" default="efficientnet-lite0" doc="features to train on: the robot's classifier's backbone"/>
 
   <node if="$(arg page)" pkg="terrain_nav" type="terrain_teach" name="terrain_teach" output="screen">
     <remap from="image" to="$(arg camera)/left/image_rect_color"/>
@@ -27,6 +28,7 @@
     <param name="token" value="$(arg token)"/>
     <param name="bag" value="$(arg bag)"/>
     <param name="frames_dir" value="$(arg frames_dir)"/>
+    <param name="backbone" value="$(arg backbone)"/>
   </node>
   <node if="$(eval model != '')" pkg="terrain_nav" type="push_model" name="push_model" output="screen" args="$(arg model) $(arg classifier)"/>
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find terrain_nav)/rviz/terrain_nav.rviz"/>

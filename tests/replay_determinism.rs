@@ -1,7 +1,10 @@
 //! Two replays of the same bag through the whole graph (taught model, goal) give the same cost
-//! maps, stereo-only maps and paths, bit for bit, stamp by stamp. Played slowly enough for the
-//! classifier to label every frame on 2 cores: the cost map then fuses each stereo frame with
-//! the classifier's frame of the same stamp, whatever order their messages arrive in.
+//! maps, stereo-only maps and paths, bit for bit, stamp by stamp. The classifier runs on the
+//! frame shrunk twice (`efficientnet-lite0/2`, ~50 ms a frame here) and the bag plays at half
+//! speed, so it labels every frame on 2 cores. Its frames then reach the cost map sometimes
+//! before, sometimes after the stereo frame of the same stamp (both take ~60 ms from the
+//! camera); the cost map fuses each stereo frame with the classifier's frame of its stamp
+//! whatever the order, so the maps do not depend on it.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -15,10 +18,12 @@ const COSTMAP: &str = "/terrain_costmap/costmap";
 const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
 const PATH: &str = "/terrain_planner/path";
 const COST: &str = "/terrain_classifier/cost";
-/// 4 Hz input: the classifier's ~0.2 s a frame on one thread fits, with stereo beside it.
-const RATE: f64 = 0.4;
-/// The bag's first 8 s (80 stereo frames) as the robot drives into the scene.
-const SECONDS: f64 = 8.0;
+const BACKBONE: &str = "efficientnet-lite0/2";
+/// 5 Hz input: the classifier keeps up with 10 Hz on this backbone; half speed leaves a margin
+/// for a busy CI machine.
+const RATE: f64 = 0.5;
+/// The bag's first 10 s (100 stereo frames) as the robot drives into the scene.
+const SECONDS: f64 = 10.0;
 
 /// What one replay published, keyed by topic and stamp [ns]: the message bytes.
 type Published = BTreeMap<&'static str, BTreeMap<i64, Vec<u8>>>;
@@ -50,12 +55,12 @@ fn two_replays_give_bit_identical_cost_maps() {
     let work = std::env::temp_dir().join(format!("terrain_nav_determinism_{}", std::process::id()));
     std::fs::create_dir_all(&work).unwrap();
     let model_path = work.join("model.json");
-    sample::teach_model(&bag, &truth, sample::TEACH_FRAME).unwrap().save(&model_path).unwrap();
+    sample::teach_model_on(&bag, &truth, sample::TEACH_FRAME, BACKBONE).unwrap().save(&model_path).unwrap();
     let topics = [COSTMAP, STEREO_ONLY, PATH, COST];
     let runs: Vec<Published> = (0..2)
         .map(|k| {
             let dir = work.join(format!("run{k}"));
-            let opts = ReplayOptions { rate: RATE, seconds: Some(SECONDS), push_model: Some(&model_path), goal: Some(sample::sample_goal()), ..ReplayOptions::new(&bag, &dir, &topics) };
+            let opts = ReplayOptions { rate: RATE, seconds: Some(SECONDS), push_model: Some(&model_path), goal: Some(sample::sample_goal()), backbone: BACKBONE, ..ReplayOptions::new(&bag, &dir, &topics) };
             published(&replay(&opts, |s| eprintln!("[determinism {k}] {s}")).unwrap())
         })
         .collect();
@@ -64,8 +69,8 @@ fn two_replays_give_bit_identical_cost_maps() {
         eprintln!("[determinism] run {k}: {} maps, {} stereo-only, {} paths, {} classifier frames", count(r, COSTMAP), count(r, STEREO_ONLY), count(r, PATH), count(r, COST));
     }
     let maps = count(&runs[0], COSTMAP);
-    assert!(maps >= 70, "only {maps} maps from {SECONDS} s of 10 Hz stereo");
-    assert!(count(&runs[0], PATH) >= 60, "only {} paths", count(&runs[0], PATH));
+    assert!(maps >= 90, "only {maps} maps from {SECONDS} s of 10 Hz stereo");
+    assert!(count(&runs[0], PATH) >= 80, "only {} paths", count(&runs[0], PATH));
     for r in &runs {
         assert!(count(r, COST) >= maps, "the classifier labelled {} of {maps} frames: played too fast for this machine to compare", count(r, COST));
     }

@@ -4,6 +4,7 @@
 use crate::efficientnet::{self, EfficientNetLite0};
 use crate::ops::Map;
 use crate::weights::{self, WeightsError};
+use rayon::prelude::*;
 use std::path::Path;
 
 /// Features on a regular grid over the image: cell (i, j) is centred on pixel
@@ -27,18 +28,29 @@ impl FeatureGrid {
         &self.data[k..k + self.dim]
     }
 
+    /// Along one axis of `n` cells, pixel coordinate `p`: the cells before and after it and
+    /// the weight of the one after.
+    pub fn axis(&self, p: f32, n: usize) -> (usize, usize, f32) {
+        let g = ((p - self.offset) / self.stride as f32).clamp(0.0, (n - 1) as f32);
+        let i0 = g.floor() as usize;
+        (i0, (i0 + 1).min(n - 1), g - i0 as f32)
+    }
+
     /// Bilinear weights of the (up to) four cells around pixel (u, v): [(cell index, weight)].
     pub fn bilinear(&self, u: f32, v: f32) -> [(usize, f32); 4] {
-        let gx = ((u - self.offset) / self.stride as f32).clamp(0.0, (self.cols - 1) as f32);
-        let gy = ((v - self.offset) / self.stride as f32).clamp(0.0, (self.rows - 1) as f32);
-        let (x0, y0) = (gx.floor() as usize, gy.floor() as usize);
-        let (x1, y1) = ((x0 + 1).min(self.cols - 1), (y0 + 1).min(self.rows - 1));
-        let (fx, fy) = (gx - x0 as f32, gy - y0 as f32);
+        let (x0, x1, fx) = self.axis(u, self.cols);
+        let (y0, y1, fy) = self.axis(v, self.rows);
+        Self::corners(self.cols, (x0, x1, fx), (y0, y1, fy))
+    }
+
+    /// [`Self::bilinear`] from each axis's [`Self::axis`], so a caller walking rows and
+    /// columns computes each axis once and gets the very same weights.
+    pub fn corners(cols: usize, (x0, x1, fx): (usize, usize, f32), (y0, y1, fy): (usize, usize, f32)) -> [(usize, f32); 4] {
         [
-            (y0 * self.cols + x0, (1.0 - fx) * (1.0 - fy)),
-            (y0 * self.cols + x1, fx * (1.0 - fy)),
-            (y1 * self.cols + x0, (1.0 - fx) * fy),
-            (y1 * self.cols + x1, fx * fy),
+            (y0 * cols + x0, (1.0 - fx) * (1.0 - fy)),
+            (y0 * cols + x1, fx * (1.0 - fy)),
+            (y1 * cols + x0, (1.0 - fx) * fy),
+            (y1 * cols + x1, fx * fy),
         ]
     }
 
@@ -76,7 +88,7 @@ pub enum BackboneError {
     Weights(#[from] WeightsError),
     #[error(transparent)]
     Net(#[from] efficientnet::NetError),
-    #[error("unknown backbone {0:?} (known: efficientnet-lite0, paper)")]
+    #[error("unknown backbone {0:?} (known: efficientnet-lite0, paper, and either on a shrunk frame as efficientnet-lite0/2 … /8)")]
     Unknown(String),
     #[error("backbone {0:?} has no trained weights yet: train or distil them first (random weights are never used as pretrained)")]
     Untrained(String),
@@ -117,62 +129,55 @@ impl EfficientNetFeatures {
 }
 
 
-/// `fine` (stride s / f) averaged over f × f blocks onto the grid of `base`.
-pub fn pooled(base: &Map, fine: &Map) -> Map {
-    let f = fine.h.div_ceil(base.h).max(1);
-    let mut out = Map::zeros(base.h, base.w, fine.c);
-    for y in 0..base.h {
-        for x in 0..base.w {
-            let dst = &mut out.data[(y * base.w + x) * fine.c..(y * base.w + x + 1) * fine.c];
-            let mut n = 0.0f32;
-            for fy in y * f..((y + 1) * f).min(fine.h) {
-                for fx in x * f..((x + 1) * f).min(fine.w) {
-                    dst.iter_mut().zip(fine.at(fy, fx)).for_each(|(d, v)| *d += v);
-                    n += 1.0;
+/// The hypercolumn on the grid of `base` (stride `sb` px): each cell's channels are, in the
+/// order of `taps`, a finer tap averaged over the block of its cells inside the base cell,
+/// the base tap itself, or a coarser tap bilinearly upsampled (cell centres matched: a
+/// stride-s SAME stack centres cell j near s·j + (s − 1)/2). `taps`: (map, stride [px]).
+/// One pass writing the output, rows in parallel.
+pub fn hypercolumn(base: (usize, usize), sb: usize, taps: &[(&Map, usize)]) -> Map {
+    let (h, w) = base;
+    let c: usize = taps.iter().map(|(m, _)| m.c).sum();
+    let centre = |j: usize, s: usize| s as f32 * j as f32 + (s as f32 - 1.0) / 2.0;
+    // Per coarse tap, each base column's and row's two cells and the weight of the second.
+    let axis = |n: usize, len: usize, sc: usize| -> Vec<(usize, usize, f32)> {
+        (0..n)
+            .map(|j| {
+                let g = ((centre(j, sb) - (sc as f32 - 1.0) / 2.0) / sc as f32).clamp(0.0, (len - 1) as f32);
+                let i0 = g.floor() as usize;
+                (i0, (i0 + 1).min(len - 1), g - g.floor())
+            })
+            .collect()
+    };
+    let coarse: Vec<Option<(Vec<_>, Vec<_>)>> = taps.iter().map(|&(m, s)| (s > sb).then(|| (axis(w, m.w, s), axis(h, m.h, s)))).collect();
+    let mut out = Map::zeros(h, w, c);
+    out.data.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
+        for x in 0..w {
+            let mut dst = &mut row[x * c..(x + 1) * c];
+            for (&(m, s), axes) in taps.iter().zip(&coarse) {
+                let (here, rest) = dst.split_at_mut(m.c);
+                dst = rest;
+                if let Some((cols, rows)) = axes {
+                    let ((x0, x1, fx), (y0, y1, fy)) = (cols[x], rows[y]);
+                    let (a, b, cc, d) = (m.at(y0, x0), m.at(y0, x1), m.at(y1, x0), m.at(y1, x1));
+                    for (k, o) in here.iter_mut().enumerate() {
+                        *o = (1.0 - fy) * ((1.0 - fx) * a[k] + fx * b[k]) + fy * ((1.0 - fx) * cc[k] + fx * d[k]);
+                    }
+                } else if s == sb {
+                    here.copy_from_slice(m.at(y, x));
+                } else {
+                    let f = m.h.div_ceil(h).max(1);
+                    let mut n = 0.0f32;
+                    for fy in y * f..((y + 1) * f).min(m.h) {
+                        for fx in x * f..((x + 1) * f).min(m.w) {
+                            here.iter_mut().zip(m.at(fy, fx)).for_each(|(o, v)| *o += v);
+                            n += 1.0;
+                        }
+                    }
+                    here.iter_mut().for_each(|o| *o /= n.max(1.0));
                 }
             }
-            dst.iter_mut().for_each(|d| *d /= n.max(1.0));
         }
-    }
-    out
-}
-
-/// Channel-wise concatenation of maps of one size.
-fn concat(maps: &[Map]) -> Map {
-    let (h, w) = (maps[0].h, maps[0].w);
-    let c: usize = maps.iter().map(|m| m.c).sum();
-    let mut out = Map::zeros(h, w, c);
-    for p in 0..h * w {
-        let mut at = p * c;
-        for m in maps {
-            out.data[at..at + m.c].copy_from_slice(&m.data[p * m.c..(p + 1) * m.c]);
-            at += m.c;
-        }
-    }
-    out
-}
-
-/// Bilinear resampling of `coarse` (stride `sc` px) onto the grid of `fine` (stride `sf` px),
-/// matching cell centres (a stride-s SAME stack centres cell j near s·j + (s − 1)/2).
-pub fn upsampled(fine: &Map, sf: usize, coarse: &Map, sc: usize) -> Map {
-    let c = coarse.c;
-    let centre = |j: usize, s: usize| s as f32 * j as f32 + (s as f32 - 1.0) / 2.0;
-    let coord = |j: usize, n: usize| ((centre(j, sf) - (sc as f32 - 1.0) / 2.0) / sc as f32).clamp(0.0, (n - 1) as f32);
-    let mut out = Map::zeros(fine.h, fine.w, c);
-    for y in 0..fine.h {
-        let gy = coord(y, coarse.h);
-        let (y0, fy) = (gy.floor() as usize, gy - gy.floor());
-        let y1 = (y0 + 1).min(coarse.h - 1);
-        for x in 0..fine.w {
-            let gx = coord(x, coarse.w);
-            let (x0, fx) = (gx.floor() as usize, gx - gx.floor());
-            let x1 = (x0 + 1).min(coarse.w - 1);
-            let dst = &mut out.data[(y * fine.w + x) * c..(y * fine.w + x + 1) * c];
-            for (k, d) in dst.iter_mut().enumerate() {
-                *d = (1.0 - fy) * ((1.0 - fx) * coarse.at(y0, x0)[k] + fx * coarse.at(y0, x1)[k]) + fy * ((1.0 - fx) * coarse.at(y1, x0)[k] + fx * coarse.at(y1, x1)[k]);
-            }
-        }
-    }
+    });
     out
 }
 
@@ -196,10 +201,10 @@ impl Backbone for EfficientNetFeatures {
         let taps = self.net.features_at(&EfficientNetLite0::input(rgb, width, height), &TAPS);
         // Grid of block 2 (stride 4): finer than the paper's needs, so small and far obstacles
         // keep their own cells; deeper taps are upsampled onto it, block 0 averaged into it.
-        let stride = |t: usize| efficientnet::geometry_after(t).0;
-        let base = &taps[1];
-        let m = concat(&[pooled(base, &taps[0]), base.clone(), upsampled(base, stride(2), &taps[2], stride(4)), upsampled(base, stride(2), &taps[3], stride(7))]);
         let stride = self.stride();
+        let base = &taps[TAPS.iter().position(|&t| t == BASE_TAP).expect("the base is a tap")];
+        let with_strides: Vec<(&Map, usize)> = taps.iter().zip(TAPS).map(|(m, t)| (m, efficientnet::geometry_after(t).0)).collect();
+        let m = hypercolumn((base.h, base.w), stride, &with_strides);
         // A SAME-padded stride-s stack centres cell j at about s·j + (s − 1)/2.
         FeatureGrid { rows: m.h, cols: m.w, dim: m.c, stride, offset: (stride as f32 - 1.0) / 2.0, data: m.data }
     }
@@ -208,10 +213,93 @@ impl Backbone for EfficientNetFeatures {
     }
 }
 
+/// Another backbone run on the frame shrunk `factor` times in each direction (box average),
+/// its grid given in the full frame's pixels: `factor`² fewer pixels through the network, for
+/// computers that cannot label full frames at the camera's rate. Named `<inner>/<factor>`
+/// (e.g. `efficientnet-lite0/2`): a model records it, since features at another scale are
+/// another feature space.
+pub struct Downscaled {
+    inner: Box<dyn Backbone>,
+    factor: usize,
+    name: String,
+}
+
+impl Downscaled {
+    pub fn new(inner: Box<dyn Backbone>, factor: usize) -> Downscaled {
+        assert!(factor >= 1, "a downscale factor of at least 1");
+        let name = format!("{}/{factor}", inner.name());
+        Downscaled { inner, factor, name }
+    }
+
+    pub fn factor(&self) -> usize {
+        self.factor
+    }
+
+    pub fn inner(&self) -> &dyn Backbone {
+        self.inner.as_ref()
+    }
+}
+
+/// `rgb` (interleaved, width × height) averaged over `f` × `f` blocks, rounded; a partial last
+/// block row or column is dropped. Returns the pixels and the new size.
+pub fn shrink(rgb: &[u8], width: usize, height: usize, f: usize) -> (Vec<u8>, usize, usize) {
+    let (w, h) = (width / f, height / f);
+    let mut out = vec![0u8; w * h * 3];
+    let n = (f * f) as u32;
+    out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+        for x in 0..w {
+            for c in 0..3 {
+                let mut sum = 0u32;
+                for dy in 0..f {
+                    let line = &rgb[((y * f + dy) * width + x * f) * 3..];
+                    for dx in 0..f {
+                        sum += line[dx * 3 + c] as u32;
+                    }
+                }
+                row[x * 3 + c] = ((sum + n / 2) / n) as u8;
+            }
+        }
+    });
+    (out, w, h)
+}
+
+impl Backbone for Downscaled {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn weights_sha256(&self) -> &str {
+        self.inner.weights_sha256()
+    }
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn stride(&self) -> usize {
+        self.inner.stride() * self.factor
+    }
+    fn receptive_field(&self) -> usize {
+        self.inner.receptive_field() * self.factor
+    }
+    fn features(&self, rgb: &[u8], width: usize, height: usize) -> FeatureGrid {
+        let f = self.factor;
+        let (small, w, h) = shrink(rgb, width, height, f);
+        let g = self.inner.features(&small, w, h);
+        // Small pixel p covers full pixels f·p … f·p + f − 1: its centre is f·p + (f − 1)/2.
+        FeatureGrid { stride: g.stride * f, offset: g.offset * f as f32 + (f as f32 - 1.0) / 2.0, ..g }
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
 /// A backbone by name with its weights file. "paper" needs a file of trained `paper` weights
 /// (see [`crate::paper`]); without one it is an error, never random weights passed off as
-/// pretrained.
+/// pretrained. `<name>/<n>` (n from 2 to 8) is `<name>` on the frame shrunk n times
+/// ([`Downscaled`]), with `<name>`'s weights.
 pub fn by_name(name: &str, weights: &Path) -> Result<Box<dyn Backbone>, BackboneError> {
+    if let Some((inner, factor)) = name.rsplit_once('/') {
+        let factor = factor.parse::<usize>().ok().filter(|f| (2..=MAX_DOWNSCALE).contains(f)).ok_or_else(|| BackboneError::Unknown(name.into()))?;
+        return Ok(Box::new(Downscaled::new(by_name(inner, weights)?, factor)));
+    }
     match name {
         "efficientnet-lite0" => Ok(Box::new(EfficientNetFeatures::load(weights)?)),
         "paper" => Ok(Box::new(crate::paper::PaperFeatures::load(weights)?)),
@@ -219,16 +307,122 @@ pub fn by_name(name: &str, weights: &Path) -> Result<Box<dyn Backbone>, Backbone
     }
 }
 
+/// The largest `<name>/<n>` shrink factor: beyond it a 640×480 frame is smaller than the
+/// networks' receptive fields.
+pub const MAX_DOWNSCALE: usize = 8;
+
 /// The shipped default weights (stem + blocks 0-7, in the repository).
 pub fn default_weights() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/efficientnet-lite0-blocks8.safetensors")
 }
 
-/// The shipped weights of the backbone `name`: EfficientNet-Lite0's, or for `paper` the conv
-/// layers distilled from it (`models/paper-distilled.safetensors`, see models/README.md).
+/// The shipped weights of the backbone `name` (a `<name>/<n>` uses `<name>`'s):
+/// EfficientNet-Lite0's, or for `paper` the conv layers distilled from it (`models/paper-distilled.safetensors`, see models/README.md).
 pub fn default_weights_for(name: &str) -> std::path::PathBuf {
-    match name {
+    match name.split('/').next().unwrap_or(name) {
         "paper" => default_weights().with_file_name("paper-distilled.safetensors"),
         _ => default_weights(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The hypercolumn as separate maps, the way it was first written: `fine` averaged over
+    /// blocks, `coarse` upsampled, concatenated.
+    fn reference(base: &Map, sb: usize, fine: &Map, coarse: &Map, sc: usize) -> Map {
+        let f = fine.h.div_ceil(base.h).max(1);
+        let centre = |j: usize, s: usize| s as f32 * j as f32 + (s as f32 - 1.0) / 2.0;
+        let coord = |j: usize, n: usize| ((centre(j, sb) - (sc as f32 - 1.0) / 2.0) / sc as f32).clamp(0.0, (n - 1) as f32);
+        let mut out = Vec::new();
+        for y in 0..base.h {
+            for x in 0..base.w {
+                let mut p = vec![0.0f32; fine.c];
+                let mut n = 0.0f32;
+                for fy in y * f..((y + 1) * f).min(fine.h) {
+                    for fx in x * f..((x + 1) * f).min(fine.w) {
+                        p.iter_mut().zip(fine.at(fy, fx)).for_each(|(d, v)| *d += v);
+                        n += 1.0;
+                    }
+                }
+                out.extend(p.iter().map(|d| d / n.max(1.0)));
+                out.extend_from_slice(base.at(y, x));
+                let (gy, gx) = (coord(y, coarse.h), coord(x, coarse.w));
+                let (y0, x0) = (gy.floor() as usize, gx.floor() as usize);
+                let (y1, x1) = ((y0 + 1).min(coarse.h - 1), (x0 + 1).min(coarse.w - 1));
+                let (fy, fx) = (gy - gy.floor(), gx - gx.floor());
+                for k in 0..coarse.c {
+                    out.push((1.0 - fy) * ((1.0 - fx) * coarse.at(y0, x0)[k] + fx * coarse.at(y0, x1)[k]) + fy * ((1.0 - fx) * coarse.at(y1, x0)[k] + fx * coarse.at(y1, x1)[k]));
+                }
+            }
+        }
+        Map { h: base.h, w: base.w, c: fine.c + base.c + coarse.c, data: out }
+    }
+
+    fn map(h: usize, w: usize, c: usize, seed: f32) -> Map {
+        Map { h, w, c, data: (0..h * w * c).map(|i| (i as f32 * 0.618 + seed).sin()).collect() }
+    }
+
+    /// A stand-in backbone: one cell per 4 px, the cell's feature its top-left pixel's red.
+    struct Corner;
+    impl Backbone for Corner {
+        fn name(&self) -> &str {
+            "corner"
+        }
+        fn weights_sha256(&self) -> &str {
+            "00"
+        }
+        fn dim(&self) -> usize {
+            1
+        }
+        fn stride(&self) -> usize {
+            4
+        }
+        fn receptive_field(&self) -> usize {
+            4
+        }
+        fn features(&self, rgb: &[u8], width: usize, height: usize) -> FeatureGrid {
+            let (rows, cols) = (height / 4, width / 4);
+            let data = (0..rows * cols).map(|k| rgb[((k / cols) * 4 * width + (k % cols) * 4) * 3] as f32).collect();
+            FeatureGrid { rows, cols, dim: 1, stride: 4, offset: 1.5, data }
+        }
+        fn as_any(&self) -> &dyn std::any::Any {
+            self
+        }
+    }
+
+    #[test]
+    fn a_downscaled_backbone_sees_the_shrunk_frame_on_the_full_frames_grid() {
+        // Red = column index: after 2×2 averaging, small column j is (2j + 2j + 1) / 2 rounded.
+        let (w, h) = (34, 17);
+        let rgb: Vec<u8> = (0..w * h).flat_map(|i| [(i % w) as u8, 7, 9]).collect();
+        let (small, sw, sh) = shrink(&rgb, w, h, 2);
+        assert_eq!((sw, sh), (17, 8), "the odd last row and column dropped");
+        assert_eq!((small[0], small[1], small[2], small[3 * 5]), (1, 7, 9, 11), "(0 + 1 + 0 + 1) / 4 rounds to 1 (0.5 up)");
+        let d = Downscaled::new(Box::new(Corner), 2);
+        assert_eq!((d.name(), d.stride(), d.receptive_field(), d.dim()), ("corner/2", 8, 8, 1));
+        let g = d.features(&rgb, w, h);
+        assert_eq!((g.rows, g.cols, g.stride), (2, 4, 8));
+        // Small cell 0 centres on small pixel 1.5, i.e. full pixels 3 and 4: 3.5.
+        assert_eq!(g.offset, 3.5);
+        assert_eq!(g.data[1], small[4 * 3] as f32, "cell 1 is small pixel 4's red");
+        assert!(by_name("efficientnet-lite0/9", Path::new("/none")).err().unwrap().to_string().contains("unknown backbone \"efficientnet-lite0/9\""));
+        assert!(by_name("efficientnet-lite0/x", Path::new("/none")).is_err());
+        assert_eq!(default_weights_for("paper/2"), default_weights_for("paper"));
+    }
+
+    #[test]
+    fn the_one_pass_hypercolumn_is_the_reference_bit_for_bit() {
+        // Odd sizes: SAME stacks round up, so the finer tap's last block is partial.
+        for (h, w) in [(30, 40), (13, 7)] {
+            let base = map(h, w, 5, 0.1);
+            let fine = map(2 * h - 1, 2 * w, 3, 0.7);
+            let coarse = map(h.div_ceil(4), w.div_ceil(4), 4, 1.3);
+            let fast = hypercolumn((h, w), 4, &[(&fine, 2), (&base, 4), (&coarse, 16)]);
+            let slow = reference(&base, 4, &fine, &coarse, 16);
+            assert_eq!((fast.h, fast.w, fast.c), (slow.h, slow.w, slow.c));
+            assert!(fast.data.iter().zip(&slow.data).all(|(a, b)| a.to_bits() == b.to_bits()), "{h}x{w}");
+        }
     }
 }

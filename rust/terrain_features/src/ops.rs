@@ -136,37 +136,68 @@ impl Depthwise {
         Depthwise { k, stride, c, weight, bias: bn.shift.clone() }
     }
 
+    /// Each output row: the bias, then each tap (ky, kx) in turn added over the row's pixels
+    /// it reaches — per output value the same sums in the same order as a per-pixel loop, with
+    /// the bounds worked out once a row and tap instead of once a pixel.
     pub fn forward(&self, x: &Map) -> Map {
         assert_eq!(x.c, self.c, "depthwise channels");
         let (oh, pt) = same_padding(x.h, self.k, self.stride);
         let (ow, pl) = same_padding(x.w, self.k, self.stride);
-        let c = self.c;
+        let (c, s) = (self.c, self.stride);
         let mut out = Map::zeros(oh, ow, c);
         out.data.par_chunks_mut(ow * c).enumerate().for_each(|(oy, row)| {
-            for ox in 0..ow {
-                let acc = &mut row[ox * c..(ox + 1) * c];
+            for acc in row.chunks_exact_mut(c) {
                 acc.copy_from_slice(&self.bias);
-                for ky in 0..self.k {
-                    let iy = (oy * self.stride + ky) as isize - pt as isize;
-                    if iy < 0 || iy as usize >= x.h {
+            }
+            for ky in 0..self.k {
+                let iy = (oy * s + ky) as isize - pt as isize;
+                if iy < 0 || iy as usize >= x.h {
+                    continue;
+                }
+                let src_row = &x.data[iy as usize * x.w * c..(iy as usize + 1) * x.w * c];
+                for kx in 0..self.k {
+                    // Output columns whose input column ox·s + kx − pl lies inside the image.
+                    let first = pl.saturating_sub(kx).div_ceil(s);
+                    let end = ((x.w + pl).saturating_sub(kx)).div_ceil(s).min(ow);
+                    if first >= end {
                         continue;
                     }
-                    for kx in 0..self.k {
-                        let ix = (ox * self.stride + kx) as isize - pl as isize;
-                        if ix < 0 || ix as usize >= x.w {
-                            continue;
-                        }
-                        let src = x.at(iy as usize, ix as usize);
-                        let w = &self.weight[(ky * self.k + kx) * c..(ky * self.k + kx + 1) * c];
-                        for ((a, s), w) in acc.iter_mut().zip(src).zip(w) {
-                            *a += s * w;
-                        }
-                    }
+                    let w = &self.weight[(ky * self.k + kx) * c..(ky * self.k + kx + 1) * c];
+                    let ix0 = first * s + kx - pl;
+                    add_tap(&mut row[first * c..end * c], &src_row[ix0 * c..], w, s);
                 }
             }
         });
         out
     }
+}
+
+/// `acc[pixel] += src[pixel · stride] * w`, channel by channel (c = `w.len()`).
+#[inline(always)]
+fn add_tap_body(acc: &mut [f32], src: &[f32], w: &[f32], stride: usize) {
+    let c = w.len();
+    for (acc, px) in acc.chunks_exact_mut(c).zip(src.chunks_exact(c).step_by(stride)) {
+        for ((a, v), w) in acc.iter_mut().zip(px).zip(w) {
+            *a += v * w;
+        }
+    }
+}
+
+/// [`add_tap_body`] compiled for AVX2 (8 lanes instead of SSE2's 4). Multiplies and adds stay
+/// separate (no FMA), so the result is the same to the bit on either path.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn add_tap_avx2(acc: &mut [f32], src: &[f32], w: &[f32], stride: usize) {
+    add_tap_body(acc, src, w, stride)
+}
+
+fn add_tap(acc: &mut [f32], src: &[f32], w: &[f32], stride: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just now.
+        return unsafe { add_tap_avx2(acc, src, w, stride) };
+    }
+    add_tap_body(acc, src, w, stride)
 }
 
 /// Inference batch-norm as a per-channel affine map: y = scale·x + shift.
@@ -252,27 +283,33 @@ mod tests {
     }
 
     #[test]
-    fn depthwise_matches_a_naive_loop() {
-        let x = Map { h: 6, w: 5, c: 3, data: (0..90).map(|i| (i as f32 * 0.21).sin()).collect() };
-        let w: Vec<f32> = (0..75).map(|i| (i as f32 * 0.07).cos()).collect();
-        let bn = BatchNorm { scale: vec![1.0; 3], shift: vec![0.5; 3] };
-        let dw = Depthwise::from_torch(&w, &[3, 1, 5, 5], 2, &bn);
-        let y = dw.forward(&x);
-        let (_, pt) = same_padding(6, 5, 2);
-        let (_, pl) = same_padding(5, 5, 2);
-        for oy in 0..y.h {
-            for ox in 0..y.w {
-                for ch in 0..3 {
-                    let mut s = 0.5;
-                    for ky in 0..5 {
-                        for kx in 0..5 {
-                            let (iy, ix) = ((oy * 2 + ky) as isize - pt as isize, (ox * 2 + kx) as isize - pl as isize);
-                            if iy >= 0 && ix >= 0 && iy < 6 && ix < 5 {
-                                s += w[ch * 25 + ky * 5 + kx] * x.at(iy as usize, ix as usize)[ch];
+    fn depthwise_matches_a_naive_loop_bit_for_bit() {
+        // The same sums in the same order as the per-pixel loop: equal to the bit. Kernels 3
+        // and 5, strides 1 and 2, images narrower than the kernel too.
+        for (k, stride, h, w) in [(5, 2, 6, 5), (3, 1, 7, 9), (5, 1, 4, 3), (3, 2, 9, 12), (5, 2, 2, 2)] {
+            let c = 3;
+            let x = Map { h, w, c, data: (0..h * w * c).map(|i| (i as f32 * 0.21).sin()).collect() };
+            let wt: Vec<f32> = (0..c * k * k).map(|i| (i as f32 * 0.07).cos()).collect();
+            let bn = BatchNorm { scale: vec![1.0; c], shift: vec![0.5; c] };
+            let dw = Depthwise::from_torch(&wt, &[c, 1, k, k], stride, &bn);
+            let y = dw.forward(&x);
+            let (oh, pt) = same_padding(h, k, stride);
+            let (ow, pl) = same_padding(w, k, stride);
+            assert_eq!((y.h, y.w), (oh, ow));
+            for oy in 0..y.h {
+                for ox in 0..y.w {
+                    for ch in 0..c {
+                        let mut s = 0.5f32;
+                        for ky in 0..k {
+                            for kx in 0..k {
+                                let (iy, ix) = ((oy * stride + ky) as isize - pt as isize, (ox * stride + kx) as isize - pl as isize);
+                                if iy >= 0 && ix >= 0 && (iy as usize) < h && (ix as usize) < w {
+                                    s += x.at(iy as usize, ix as usize)[ch] * wt[ch * k * k + ky * k + kx];
+                                }
                             }
                         }
+                        assert_eq!(y.at(oy, ox)[ch].to_bits(), s.to_bits(), "k {k} stride {stride} {h}x{w} at ({oy},{ox},{ch})");
                     }
-                    assert!((y.at(oy, ox)[ch] - s).abs() < 1e-5);
                 }
             }
         }

@@ -5,6 +5,7 @@ use crate::model::Model;
 use rayon::prelude::*;
 use terrain_features::backbone::FeatureGrid;
 
+
 /// Class id 0 in a label image: too novel or too uncertain to say.
 pub const UNKNOWN: u8 = 0;
 
@@ -37,40 +38,44 @@ impl Default for Abstain {
 pub fn classify(model: &Model, grid: &FeatureGrid, width: usize, height: usize, abstain: Abstain) -> LabelImage {
     let k = model.head.classes.len();
     let cells = grid.rows * grid.cols;
-    // Per cell: k probabilities, then novelty.
+    // Per cell, flat: k probabilities, then novelty.
     let novelty_cells = model.novelty.score_all(&model.head, &grid.data, grid.dim);
-    let per_cell: Vec<Vec<f32>> = (0..cells)
-        .into_par_iter()
-        .map(|c| {
-            let f = &grid.data[c * grid.dim..(c + 1) * grid.dim];
-            let mut p = Vec::with_capacity(k + 1);
-            model.head.probabilities(f, &mut p);
-            p.push(novelty_cells[c]);
-            p
-        })
-        .collect();
-    let mut probabilities = vec![vec![0.0f32; width * height]; k];
+    let mut per_cell = vec![0.0f32; cells * (k + 1)];
+    per_cell.par_chunks_mut(k + 1).enumerate().for_each_init(
+        || Vec::with_capacity(k),
+        |p, (c, out)| {
+            model.head.probabilities(&grid.data[c * grid.dim..(c + 1) * grid.dim], p);
+            out[..k].copy_from_slice(p);
+            out[k] = novelty_cells[c];
+        },
+    );
+    // Each column's and row's cells and weights once; per pixel the same sums, in the same
+    // order, as `FeatureGrid::bilinear` gives (the GPU path is held to these labels exactly).
+    let columns: Vec<_> = (0..width).map(|u| grid.axis(u as f32, grid.cols)).collect();
+    let mut interleaved = vec![0.0f32; width * height * k];
     let mut novelty = vec![0.0f32; width * height];
     let mut label = vec![UNKNOWN; width * height];
     let mut confidence = vec![0.0f32; width * height];
-    for v in 0..height {
-        for u in 0..width {
-            let px = v * width + u;
+    interleaved.par_chunks_mut(width * k).zip(novelty.par_chunks_mut(width)).zip(label.par_chunks_mut(width)).zip(confidence.par_chunks_mut(width)).enumerate().for_each(
+        |(v, (((probs, novelty), label), confidence))| {
+            let row = grid.axis(v as f32, grid.rows);
             let mut acc = vec![0.0f32; k + 1];
-            for (cell, w) in grid.bilinear(u as f32, v as f32) {
-                acc.iter_mut().zip(&per_cell[cell]).for_each(|(a, p)| *a += w * p);
+            for (u, &column) in columns.iter().enumerate() {
+                acc.iter_mut().for_each(|a| *a = 0.0);
+                for (cell, w) in FeatureGrid::corners(grid.cols, column, row) {
+                    acc.iter_mut().zip(&per_cell[cell * (k + 1)..(cell + 1) * (k + 1)]).for_each(|(a, p)| *a += w * p);
+                }
+                let (best, &p) = acc[..k].iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap();
+                probs[u * k..(u + 1) * k].copy_from_slice(&acc[..k]);
+                novelty[u] = acc[k];
+                confidence[u] = p;
+                if p >= abstain.min_confidence && acc[k] <= abstain.max_novelty {
+                    label[u] = model.head.classes[best];
+                }
             }
-            let (best, &p) = acc[..k].iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap();
-            for c in 0..k {
-                probabilities[c][px] = acc[c];
-            }
-            novelty[px] = acc[k];
-            confidence[px] = p;
-            if p >= abstain.min_confidence && acc[k] <= abstain.max_novelty {
-                label[px] = model.head.classes[best];
-            }
-        }
-    }
+        },
+    );
+    let probabilities = (0..k).map(|c| interleaved.iter().skip(c).step_by(k).copied().collect()).collect();
     LabelImage { width, height, label, confidence, probabilities, novelty }
 }
 

@@ -76,8 +76,8 @@ pub struct ClassifierParams {
 impl ClassifierParams {
     pub fn read(p: &mut Params) -> Self {
         ClassifierParams {
-            model_path: p.string("model_path", "", "model file to start with; empty: wait for a push on ~model"),
-            backbone: p.string("backbone", "efficientnet-lite0", "feature extractor (efficientnet-lite0, paper)"),
+            model_path: p.string("model_path", "", "model file to start with; empty or \"none\" (roslaunch drops an empty arg:= on its command line): wait for a push on ~model"),
+            backbone: p.string("backbone", "efficientnet-lite0", "feature extractor (efficientnet-lite0, paper; name/n: on the frame shrunk n times, e.g. efficientnet-lite0/2)"),
             backbone_weights: p.string("backbone_weights", "", "backbone weights (.safetensors); empty: the shipped ones"),
             min_confidence: p.f64("min_confidence", 0.0, "label 0 (unknown) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
             max_novelty: p.f64("max_novelty", 1e9, "label 0 (unknown) where novelty exceeds this (1 = typical distance between labelled pixels)", (0.0, 1e9)),
@@ -291,8 +291,6 @@ pub enum StartError {
     Bus(#[from] BusError),
     #[error("backbone: {0}")]
     Backbone(#[from] terrain_features::backbone::BackboneError),
-    #[error("~model_path {0}: {1}")]
-    Model(String, String),
     #[error("~threads: {0}")]
     Threads(String),
     #[error("~device gpu: {0}")]
@@ -320,11 +318,18 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
         pool: rayon::ThreadPoolBuilder::new().num_threads(params.threads).thread_name(|i| format!("classifier-{i}")).build().map_err(|e| StartError::Threads(e.to_string()))?,
         params,
     };
-    if !node.params.model_path.is_empty() {
+    if !matches!(node.params.model_path.as_str(), "" | "none") {
+        // A start-up model that cannot run is reported and the node waits for a push, as it
+        // would for a bad push: the robot's graph stays up.
         let path = node.params.model_path.clone();
-        let bytes = std::fs::read(&path).map_err(|e| StartError::Model(path.clone(), e.to_string()))?;
-        let info = node.load(&bytes, &path).map_err(|e| StartError::Model(path.clone(), e))?;
-        bus.log(Level::Info, &format!("running {info}"));
+        match std::fs::read(&path).map_err(|e| e.to_string()).and_then(|bytes| node.load(&bytes, &path)) {
+            Ok(info) => bus.log(Level::Info, &format!("running {info}")),
+            Err(e) => {
+                let what = format!("~model_path {path} not loaded: {e}; waiting for a push on ~model");
+                bus.log(Level::Error, &what);
+                node.reporter.report(bus, rosrust::Time::default(), "", DiagnosticStatus::ERROR, &what, vec![]);
+            }
+        }
     }
     let self_labels = node.params.self_labels.is_some();
     let node = std::sync::Arc::new(std::sync::Mutex::new(node));
@@ -405,6 +410,27 @@ mod tests {
             }
         }
         rgb
+    }
+
+    #[test]
+    fn a_start_up_model_that_cannot_run_is_reported_and_a_push_still_works() {
+        let dir = std::env::temp_dir().join(format!("terrain_nav_classifier_start_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Trained on the frame shrunk twice: another feature space than this node's backbone.
+        let half = backbone::by_name("efficientnet-lite0/2", &backbone::default_weights()).unwrap();
+        let full = backbone::by_name("efficientnet-lite0", &backbone::default_weights()).unwrap();
+        let wrong = dir.join("half.json");
+        std::fs::write(&wrong, model_json(half.as_ref())).unwrap();
+        for (path, why) in [(wrong.clone(), "model was trained on backbone efficientnet-lite0/2"), (dir.join("missing.json"), "No such file")] {
+            let bus = MemoryBus::new();
+            let _subs = start(&bus, ClassifierParams { model_path: path.display().to_string(), device: ComputeChoice::Cpu, ..params() }).unwrap();
+            let s = status(&bus);
+            assert!(s.len() == 1 && s[0].starts_with(&format!("ERROR: ~model_path {} not loaded: ", path.display())) && s[0].contains(why) && s[0].ends_with("waiting for a push on ~model"), "{s:?}");
+            bus.inject(TOPIC_MODEL, RosString { data: model_json(full.as_ref()) });
+            bus.spin();
+            assert!(status(&bus).last().unwrap().starts_with("OK: loaded model "), "{:?}", status(&bus));
+        }
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

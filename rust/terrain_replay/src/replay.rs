@@ -40,12 +40,14 @@ pub struct ReplayOptions<'a> {
     pub push_model: Option<&'a Path>,
     /// A goal (odom x, y [m]) sent as rviz's 2D Nav Goal, with `rostopic pub`, before playback.
     pub goal: Option<(f64, f64)>,
+    /// The classifier's backbone (`backbone:=`); the pushed model must be trained on it.
+    pub backbone: &'a str,
 }
 
 impl<'a> ReplayOptions<'a> {
     /// Plays `bag` at real time, recording `topics`, with no model and no goal.
     pub fn new(bag: &'a Path, work_dir: &'a Path, topics: &'a [&'a str]) -> Self {
-        ReplayOptions { bag, work_dir, topics, rate: 1.0, seconds: None, push_model: None, goal: None }
+        ReplayOptions { bag, work_dir, topics, rate: 1.0, seconds: None, push_model: None, goal: None, backbone: "efficientnet-lite0" }
     }
 }
 
@@ -59,7 +61,7 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     let mut graph = RosGraph::start(opts.work_dir)?;
     progress("launching terrain_nav replay.launch");
     // No model and no goal from the launch file's defaults: the options say what this replay gets.
-    graph.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false"), ("model", ""), ("goal", "false")])?;
+    graph.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false"), ("model", "none"), ("goal", "false"), ("backbone", opts.backbone)])?;
     let recorded = opts.work_dir.join("recorded.bag");
     progress("starting rosbag record");
     let recorder = graph.record(opts.topics, &recorded)?;

@@ -30,7 +30,13 @@ pub const TEACH_FRAME: usize = 20;
 /// Teaches a model as a person would on the sample: synthetic strokes (≤ 2 % of the pixels,
 /// from the truth classes) on the left image of frame `frame` as the bag has it.
 pub fn teach_model(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize) -> Result<terrain_learn::Model> {
-    teach_model_with(bag, truth, frame, terrain_sim::strokes::teach_label, terrain_learn::model::default_classes())
+    teach_model_on(bag, truth, frame, "efficientnet-lite0")
+}
+
+/// [`teach_model`] on the features of the backbone named `backbone` (with its shipped weights).
+pub fn teach_model_on(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize, backbone: &str) -> Result<terrain_learn::Model> {
+    let bb = terrain_features::backbone::by_name(backbone, &terrain_features::backbone::default_weights_for(backbone))?;
+    teach_model_with_backbone(bb.as_ref(), bag, truth, frame, terrain_sim::strokes::teach_label, terrain_learn::model::default_classes())
 }
 
 /// The path-following teacher of the paper's §5.2.2: the gravel path is drivable, grass beside
@@ -59,6 +65,11 @@ pub const PATH_MODEL_GRASS_COST: u8 = 70;
 
 /// Teaches `classes` from strokes painted by `label_of` (a truth class → mask value).
 pub fn teach_model_with(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize, label_of: impl Fn(u8) -> Option<u8>, classes: Vec<terrain_learn::model::ClassInfo>) -> Result<terrain_learn::Model> {
+    let backbone = terrain_features::backbone::EfficientNetFeatures::load(&terrain_features::backbone::default_weights())?;
+    teach_model_with_backbone(&backbone, bag, truth, frame, label_of, classes)
+}
+
+fn teach_model_with_backbone(backbone: &dyn terrain_features::backbone::Backbone, bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize, label_of: impl Fn(u8) -> Option<u8>, classes: Vec<terrain_learn::model::ClassInfo>) -> Result<terrain_learn::Model> {
     use terrain_ros::msgs::sensor_msgs::Image;
     let stamp = truth.stamp(frame);
     let mut rgb = None;
@@ -72,11 +83,9 @@ pub fn teach_model_with(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame:
     }
     let Some((w, h, rgb)) = rgb else { anyhow::bail!("{} has no left image at frame {frame}", bag.display()) };
     let mask = terrain_sim::strokes::strokes_labelled(&truth.class(frame)?, w, 0.02, 12345, label_of);
-    let backbone = terrain_features::backbone::EfficientNetFeatures::load(&terrain_features::backbone::default_weights())?;
-    use terrain_features::backbone::Backbone;
     let mut samples = terrain_learn::Samples::default();
     samples.add_frame(&backbone.features(&rgb, w, h), &mask, w, 5000);
-    Ok(terrain_learn::Model::fit(&backbone, &samples, classes, None)?)
+    Ok(terrain_learn::Model::fit(backbone, &samples, classes, None)?)
 }
 
 /// A goal for the sample drive: the first spot on the path centre line beyond where the drive

@@ -7,7 +7,7 @@
 //! run, is Debian's stereo_image_proc (through stereo_monitor's verdict on its points2): each
 //! stage's latency is printed as a ratio of that.
 //!
-//!   cargo run --release -p terrain_replay --bin replay_bench [-- --rates 1.0,1.5 --out target/bench]
+//!   cargo run --release -p terrain_replay --bin replay_bench [-- --rates 1.0,1.5 --out target/bench --backbone efficientnet-lite0/2]
 
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
@@ -40,11 +40,13 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 fn main() -> Result<()> {
     let mut rates = vec![1.0, 1.5];
     let mut out = PathBuf::from("target/bench");
+    let mut backbone = "efficientnet-lite0".to_string();
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         match a.as_str() {
             "--rates" => rates = it.next().context("--rates R1,R2")?.split(',').map(|r| r.parse()).collect::<Result<_, _>>()?,
             "--out" => out = it.next().context("--out DIR")?.into(),
+            "--backbone" => backbone = it.next().context("--backbone NAME")?,
             "--bench" => {} // cargo bench passes it
             _ => anyhow::bail!("unknown argument {a:?}"),
         }
@@ -52,7 +54,7 @@ fn main() -> Result<()> {
     std::fs::create_dir_all(&out)?;
     let (bag, truth_dir) = sample::ensure_sample(|_, _| {})?;
     let model = out.join("bench_model.json");
-    sample::teach_model(&bag, &TruthSet::open(&truth_dir)?, sample::TEACH_FRAME)?.save(&model)?;
+    sample::teach_model_on(&bag, &TruthSet::open(&truth_dir)?, sample::TEACH_FRAME, &backbone)?.save(&model)?;
     let frames = BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == terrain_sim::topics::LEFT_IMAGE)).count();
     let topics = [CAMERA, "/diagnostics", "/terrain_planner/path"];
     let mut report = serde_json::Map::new();
@@ -61,7 +63,7 @@ fn main() -> Result<()> {
         if work.exists() {
             std::fs::remove_dir_all(&work)?;
         }
-        let opts = ReplayOptions { rate, push_model: Some(&model), goal: Some(sample::sample_goal()), ..ReplayOptions::new(&bag, &work, &topics) };
+        let opts = ReplayOptions { rate, push_model: Some(&model), goal: Some(sample::sample_goal()), backbone: &backbone, ..ReplayOptions::new(&bag, &work, &topics) };
         let recorded = replay(&opts, |s| eprintln!("[bench {rate}x] {s}"))?;
         // Wall time [s] each frame's camera_info reached the recorder, by stamp; then each
         // stage's first verdict on the frame.
@@ -101,7 +103,7 @@ fn main() -> Result<()> {
             }
         }
         let input_hz = 10.0 * rate;
-        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, 640x480), this machine ({} cores):", std::thread::available_parallelism().map_or(0, |n| n.get()));
+        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, 640x480), classifier backbone {backbone}, this machine ({} cores):", std::thread::available_parallelism().map_or(0, |n| n.get()));
         let peer = percentile(latency.get_mut(STAGES[0].0).map_or(&mut [][..], |v| &mut v[..]), 0.5);
         let mut rows = Vec::new();
         for (stage, who) in STAGES {
@@ -116,7 +118,7 @@ fn main() -> Result<()> {
             println!("  processing in {name:<30} p50 {p50:>6.1} ms  p99 {p99:>6.1} ms  ({} samples)", v.len());
             rows.push(serde_json::json!({ "node": name, "processing_p50_ms": p50, "processing_p99_ms": p99 }));
         }
-        report.insert(format!("{rate}"), rows.into());
+        report.insert(format!("{backbone} {rate}"), rows.into());
     }
     let path = out.join("replay_bench.json");
     let tmp = path.with_extension("json.tmp");
