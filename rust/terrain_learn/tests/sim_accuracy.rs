@@ -100,3 +100,36 @@ fn strokes_on_one_frame_label_other_frames() {
         assert!(o >= 0.5, "t = {t}: mud IoU {o:.3}");
     }
 }
+
+/// `efficientnet-lite0/2` (the frame shrunk twice: a quarter of the work, for a CPU that cannot
+/// keep up at full resolution) against the full frame on the same drive and strokes.
+#[test]
+fn the_half_resolution_backbone_keeps_most_of_the_accuracy() {
+    let cfg = SimConfig::default();
+    let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    let teach = view(&cfg, &scene, 2.0);
+    let mask = strokes(&teach.class, w, 0.02, 12345);
+    let score = |bb: &dyn Backbone| {
+        let mut samples = Samples::default();
+        samples.add_frame(&bb.features(&teach.rgb, w, h), &mask, w, 5000);
+        let model = Model::fit(bb, &samples, default_classes(), None).unwrap();
+        let (mut all_i, mut all_u) = ([0usize; 2], [0usize; 2]);
+        for t in (3..=20).step_by(3).map(|s| s as f64) {
+            let v = view(&cfg, &scene, t);
+            let labels = classify(&model, &bb.features(&v.rgb, w, h), w, h, Abstain::default());
+            let (i, u) = counts(&v, &labels.label, f32::INFINITY);
+            (0..2).for_each(|k| {
+                all_i[k] += i[k];
+                all_u[k] += u[k];
+            });
+        }
+        ratio(all_i, all_u)
+    };
+    let full = terrain_features::backbone::by_name("efficientnet-lite0", &default_weights()).unwrap();
+    let half = terrain_features::backbone::by_name("efficientnet-lite0/2", &default_weights()).unwrap();
+    let ((fd, fm), (hd, hm)) = (score(full.as_ref()), score(half.as_ref()));
+    eprintln!("drive, every 3 s: full frame drivable IoU {fd:.3} mud IoU {fm:.3}; shrunk twice {hd:.3} {hm:.3}");
+    // Measured 2026-12-13: full 0.994 / 0.929, shrunk 0.985 / 0.829: far puddles lose most.
+    assert!(hd > 0.97 && hm > 0.78, "shrunk twice: drivable IoU {hd:.3}, mud IoU {hm:.3}");
+}
