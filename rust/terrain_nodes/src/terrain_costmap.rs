@@ -134,6 +134,13 @@ enum Part {
     Novelty(Vec<f32>),
 }
 
+/// A labelled cloud, decoded when it arrived (a malformed one is reported at once).
+struct Cloud {
+    header: Header,
+    points: Vec<Point3<f32>>,
+    heights: Vec<f32>,
+}
+
 struct Plane {
     stamp: rosrust::Time,
     normal: Vector3<f64>,
@@ -159,15 +166,22 @@ struct CostmapNode {
     /// seconds, so that the maps do not depend on timing.
     clouds_without_classifier: usize,
     /// Clouds whose stamp tf has not reached yet or whose plane has not come, oldest first.
-    waiting: VecDeque<PointCloud2>,
+    waiting: VecDeque<Cloud>,
     /// Clouds with tf and plane, waiting for the classifier's frame of their stamp.
-    ready: VecDeque<PointCloud2>,
+    ready: VecDeque<Cloud>,
     last_tf_error: Option<String>,
     costmap: Box<dyn Publisher<OccupancyGrid>>,
     stereo_only: Box<dyn Publisher<OccupancyGrid>>,
     reporter: Reporter,
     /// Classifier frames fused since the last map.
     fused_frames: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum TfState {
+    Reached,
+    NotYet,
+    Failed,
 }
 
 fn percent(n: usize, of: usize) -> f64 {
@@ -195,26 +209,36 @@ impl CostmapNode {
     /// Queues a cloud; it is mapped once tf has reached its stamp and its plane has come, so
     /// the map does not depend on which message arrived first.
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
-        self.waiting.push_back(msg);
+        let (cloud, heights) = match labelled_from_msg(&msg) {
+            Ok(x) => x,
+            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}")),
+        };
+        self.waiting.push_back(Cloud { header: msg.header, points: cloud.points, heights });
         if self.waiting.len() > WAITING_CLOUDS {
             let old = self.waiting.pop_front().unwrap();
-            if self.tf_reached(&old) {
+            if self.tf_state(&old.header) == TfState::NotYet {
+                self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("cloud not mapped: tf did not reach its stamp while {WAITING_CLOUDS} newer clouds came"));
+            } else {
                 self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("no ground plane came with the cloud while {WAITING_CLOUDS} newer clouds came (is ground_plane remapped to stereo_ground's?): mapped without it"));
                 self.ready.push_back(old);
-            } else {
-                self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("cloud not mapped: tf did not reach its stamp while {WAITING_CLOUDS} newer clouds came"));
             }
         }
         self.advance(bus);
     }
 
-    /// Whether tf has reached the cloud's stamp (a lookup may still fail for other reasons,
-    /// which mapping reports).
-    fn tf_reached(&self, cloud: &PointCloud2) -> bool {
-        let stamp = cloud.header.stamp.seconds();
-        [cloud.header.frame_id.as_str(), self.params.base_frame.as_str()]
-            .iter()
-            .all(|f| !matches!(self.tf.lookup_interpolated(&self.params.odom_frame, f, stamp), Err(terrain_ros::tf::TfError::NotYet { .. })))
+    /// Whether tf has reached a cloud's stamp, or never will (an unknown frame, a gap: mapping
+    /// reports it).
+    fn tf_state(&self, header: &Header) -> TfState {
+        let stamp = header.stamp.seconds();
+        let mut state = TfState::Reached;
+        for f in [header.frame_id.as_str(), self.params.base_frame.as_str()] {
+            match self.tf.lookup_interpolated(&self.params.odom_frame, f, stamp) {
+                Ok(_) => {}
+                Err(terrain_ros::tf::TfError::NotYet { .. }) => return TfState::NotYet,
+                Err(_) => state = TfState::Failed,
+            }
+        }
+        state
     }
 
     /// Whether the classifier may still send the frame of `stamp`.
@@ -228,8 +252,10 @@ impl CostmapNode {
     fn advance<B: Bus>(&mut self, bus: &B) {
         while let Some(front) = self.waiting.front() {
             let t = front.header.stamp;
-            if !self.tf_reached(front) || !self.planes.iter().any(|p| p.stamp >= t) {
-                break;
+            match self.tf_state(&front.header) {
+                TfState::NotYet => break,
+                TfState::Reached if !self.planes.iter().any(|p| p.stamp >= t) => break,
+                _ => {}
             }
             let cloud = self.waiting.pop_front().unwrap();
             self.ready.push_back(cloud);
@@ -295,14 +321,7 @@ impl CostmapNode {
 
     /// Adds a cloud's stereo heights to the grid (rolled to the robot at its stamp); the number
     /// of points mapped, or `None` (reported) when it could not be.
-    fn map_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) -> Option<usize> {
-        let (cloud, heights) = match labelled_from_msg(msg) {
-            Ok(x) => x,
-            Err(e) => {
-                self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}"));
-                return None;
-            }
-        };
+    fn map_cloud<B: Bus>(&mut self, bus: &B, msg: &Cloud) -> Option<usize> {
         let stamp = msg.header.stamp.seconds();
         let odom_from_cam = match self.tf.lookup(&self.params.odom_frame, &msg.header.frame_id, stamp) {
             Ok(t) => t,
@@ -312,7 +331,7 @@ impl CostmapNode {
             }
         };
         let r2 = (self.params.max_stereo_range_m * self.params.max_stereo_range_m) as f32;
-        let (pts, hs): (Vec<[f32; 3]>, Vec<f32>) = cloud.points.iter().zip(&heights).filter(|(p, _)| p.coords.norm_squared() <= r2).map(|(p, &h)| ([p.x, p.y, p.z], h)).unzip();
+        let (pts, hs): (Vec<[f32; 3]>, Vec<f32>) = msg.points.iter().zip(&msg.heights).filter(|(p, _)| p.coords.norm_squared() <= r2).map(|(p, &h)| ([p.x, p.y, p.z], h)).unzip();
         let grid = match self.grid_at(stamp) {
             Ok(g) => g,
             Err(e) => {
@@ -321,7 +340,7 @@ impl CostmapNode {
             }
         };
         add_stereo_points(grid, &odom_from_cam, &pts, &hs);
-        self.clouds.push_back((msg.header.stamp, cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect()));
+        self.clouds.push_back((msg.header.stamp, msg.points.iter().map(|p| [p.x, p.y, p.z]).collect()));
         while self.clouds.len() > RECENT_CLOUDS {
             self.clouds.pop_front();
         }

@@ -253,11 +253,57 @@ impl Drop for Recorder {
     }
 }
 
-impl Drop for RosGraph {
-    fn drop(&mut self) {
+impl RosGraph {
+    /// Processes still running with this graph's `ROS_MASTER_URI`, as (pid, command line).
+    /// roslaunch starts every node in a session of its own, so a node that ignores the
+    /// shutdown outlives its launcher's process group.
+    pub fn survivors(&self) -> Vec<(i32, String)> {
+        // roslaunch hands its nodes the URI its own way (a trailing slash, another host name
+        // for this machine): the port is what identifies the master.
+        let ours = |v: &[u8]| {
+            let v = String::from_utf8_lossy(v);
+            v.strip_prefix("ROS_MASTER_URI=http://").and_then(|rest| rest.split_once(':')).is_some_and(|(_, port)| port.trim_end_matches('/') == self.port.to_string())
+        };
+        let me = std::process::id() as i32;
+        let Ok(dir) = std::fs::read_dir("/proc") else { return Vec::new() };
+        dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<i32>().ok())
+            .filter(|&pid| pid != me)
+            .filter(|pid| std::fs::read(format!("/proc/{pid}/environ")).is_ok_and(|env| env.split(|&b| b == 0).any(ours)))
+            .map(|pid| (pid, std::fs::read(format!("/proc/{pid}/cmdline")).map(|c| String::from_utf8_lossy(&c).replace('\0', " ").trim().to_string()).unwrap_or_default()))
+            .collect()
+    }
+
+    /// Stops every process in start order's reverse, then kills (and names on stderr) any
+    /// process of this graph that outlived its launcher; returns their command lines.
+    fn teardown(&mut self) -> Vec<String> {
         while let Some((_, mut child)) = self.children.pop() {
             stop_child(&mut child, Duration::from_secs(10));
         }
+        let survivors = self.survivors();
+        for (pid, cmd) in &survivors {
+            eprintln!("terrain_replay: killing {pid}, left running after its graph stopped: {cmd}");
+            // SAFETY: kill(2) on a process of this graph (it carries our master's URI).
+            unsafe {
+                libc::kill(*pid, libc::SIGKILL);
+            }
+        }
+        survivors.into_iter().map(|(_, cmd)| cmd).collect()
+    }
+
+    /// Shuts the graph down as Ctrl-C would, and fails naming any process that did not exit
+    /// on its own (it has been killed).
+    pub fn shut_down(mut self) -> Result<()> {
+        let left = self.teardown();
+        if !left.is_empty() {
+            bail!("{} process(es) did not exit when the graph shut down: {}", left.len(), left.join("; "));
+        }
+        Ok(())
+    }
+}
+
+impl Drop for RosGraph {
+    fn drop(&mut self) {
+        let _ = self.teardown();
     }
 }
 

@@ -85,5 +85,7 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     std::thread::sleep(Duration::from_secs(3));
     progress("stopping rosbag record");
     let out = recorder.stop()?;
+    progress("shutting the graph down");
+    graph.shut_down()?;
     Ok(out)
 }

@@ -14,10 +14,22 @@ fn main() {
         }
     };
     // Commands go out at a fixed rate on ROS time, so stale inputs stop the robot even when no
-    // message arrives at all.
-    let rate = rosrust::rate(rate_hz);
+    // message arrives at all. The loop itself waits in short wall-clock steps: under sim time a
+    // finished bag stops the clock, and a ROS-time sleep would then never return to see the
+    // shutdown (roslaunch's Ctrl-C), leaving the node running.
+    let period = rosrust::Duration::from_nanos((1e9 / rate_hz) as i64);
+    let mut next = rosrust::now();
     while rosrust::is_ok() {
-        motor.lock().unwrap().tick(&terrain_ros::RosBus, rosrust::now());
-        rate.sleep();
+        let now = rosrust::now();
+        if now >= next {
+            motor.lock().unwrap().tick(&terrain_ros::RosBus, now);
+            next = next + period;
+            if next < now {
+                next = now + period; // the clock jumped ahead (a bag seeked, a stalled machine)
+            }
+        } else if next - now > period + period {
+            next = now; // the clock went back (a bag played again)
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
     }
 }
