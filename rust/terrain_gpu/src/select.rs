@@ -32,10 +32,14 @@ impl FromStr for ComputeChoice {
 }
 
 /// Labels frames on the chosen path; after a GPU failure (device lost, out of memory) it says
-/// so once and stays on the CPU path.
+/// so once and stays on the CPU path. What the GPU path does not support (a model of more
+/// classes than it takes, a frame smaller than a cell) goes to the CPU frame by frame, said once
+/// while it lasts, and the GPU takes the next frame it can.
 pub struct DenseLabeller {
     backbone: Box<dyn Backbone>,
     gpu: Option<GpuDense>,
+    /// The last "not supported" said, so a run of such frames is said once.
+    unsupported: Option<String>,
 }
 
 /// One frame's result.
@@ -43,7 +47,8 @@ pub struct Labelled {
     pub labels: LabelImage,
     /// The feature grid, when asked for.
     pub features: Option<FeatureGrid>,
-    /// Set on the frame where the GPU failed and the CPU path took over: why.
+    /// Set on the frame where the GPU failed and the CPU path took over for good, or where a
+    /// run of frames the GPU path does not support began: why.
     pub fell_back: Option<String>,
 }
 
@@ -51,7 +56,7 @@ impl DenseLabeller {
     /// The labeller, and the line to log saying which path runs and why.
     pub fn new(backbone: Box<dyn Backbone>, choice: ComputeChoice, backends: wgpu::Backends) -> Result<(DenseLabeller, String), GpuError> {
         if choice == ComputeChoice::Cpu {
-            return Ok((DenseLabeller { backbone, gpu: None }, "labelling on the CPU (device cpu)".into()));
+            return Ok((DenseLabeller { backbone, gpu: None, unsupported: None }, "labelling on the CPU (device cpu)".into()));
         }
         let opened = Gpu::new(backends).and_then(|gpu| {
             if choice == ComputeChoice::Auto && !is_hardware(gpu.adapter()) {
@@ -61,8 +66,8 @@ impl DenseLabeller {
             Ok((GpuDense::new(gpu, backbone.as_ref())?, what))
         });
         match (opened, choice) {
-            (Ok((dense, what)), _) => Ok((DenseLabeller { backbone, gpu: Some(dense) }, format!("labelling on the GPU: {what}"))),
-            (Err(e), ComputeChoice::Auto) => Ok((DenseLabeller { backbone, gpu: None }, format!("labelling on the CPU (device auto: {e})"))),
+            (Ok((dense, what)), _) => Ok((DenseLabeller { backbone, gpu: Some(dense), unsupported: None }, format!("labelling on the GPU: {what}"))),
+            (Err(e), ComputeChoice::Auto) => Ok((DenseLabeller { backbone, gpu: None, unsupported: None }, format!("labelling on the CPU (device auto: {e})"))),
             (Err(e), _) => Err(e),
         }
     }
@@ -85,7 +90,17 @@ impl DenseLabeller {
         let mut fell_back = None;
         if let Some(gpu) = self.gpu.as_mut() {
             match gpu.classify(model, rgb, width, height, abstain, with_features) {
-                Ok((labels, features)) => return Labelled { labels, features, fell_back },
+                Ok((labels, features)) => {
+                    self.unsupported = None;
+                    return Labelled { labels, features, fell_back };
+                }
+                Err(GpuError::Unsupported(why)) => {
+                    let line = format!("the GPU path does not support {why}; labelling such frames on the CPU");
+                    if self.unsupported.as_deref() != Some(line.as_str()) {
+                        fell_back = Some(line.clone());
+                        self.unsupported = Some(line);
+                    }
+                }
                 Err(e) => {
                     fell_back = Some(format!("{e}; labelling on the CPU from now on"));
                     self.gpu = None;

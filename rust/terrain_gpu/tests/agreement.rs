@@ -185,3 +185,35 @@ fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
     assert!(third.fell_back.is_none(), "said once");
     assert_eq!(third.labels.label, cpu.label);
 }
+
+#[test]
+fn what_the_gpu_path_does_not_support_goes_to_the_cpu_frame_by_frame() {
+    let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
+    let (px, w, h) = rgb(FRAMES[0]);
+    let grid = bb.features(&px, w, h);
+    let strokes = image::open(data(&format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
+    let mut samples = Samples::default();
+    samples.add_frame(&grid, &strokes, w, usize::MAX);
+    let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+    // The same model with 63 more classes nobody would pick (bias −100): 65, one more than the
+    // GPU path takes.
+    let mut big = model.clone();
+    for id in 3..=65u8 {
+        big.classes.push(terrain_learn::model::ClassInfo { id, name: format!("class {id}"), cost: 50 });
+        big.head.classes.push(id);
+        big.head.weights.push(big.head.weights[0].clone());
+        big.head.bias.push(-100.0);
+    }
+    let (cpu, cpu_big) = (classify(&model, &grid, w, h, Abstain::default()), classify(&big, &grid, w, h, Abstain::default()));
+    let (mut l, _) = DenseLabeller::new(Box::new(bb), ComputeChoice::Gpu, Backends::PRIMARY).unwrap();
+    let first = l.label(&big, &px, w, h, Abstain::default(), false);
+    let why = first.fell_back.expect("said on the first such frame");
+    assert!(why.contains("65 classes") && why.contains("on the CPU"), "{why}");
+    assert_eq!(first.labels.label, cpu_big.label, "labelled on the CPU");
+    assert!(l.on_gpu(), "the GPU stays for what it supports");
+    assert!(l.label(&big, &px, w, h, Abstain::default(), false).fell_back.is_none(), "said once while it lasts");
+    let back = l.label(&model, &px, w, h, Abstain::default(), false);
+    assert!(back.fell_back.is_none() && l.on_gpu());
+    assert_eq!(back.labels.label, cpu.label);
+    assert!(l.label(&big, &px, w, h, Abstain::default(), false).fell_back.is_some(), "said again after the GPU ran in between");
+}

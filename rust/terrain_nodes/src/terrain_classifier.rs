@@ -254,7 +254,9 @@ impl Classifier {
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         if let Some(why) = &done.fell_back {
             bus.log(Level::Error, why);
-            self.path = format!("labelling on the CPU (the GPU failed: {why})");
+            if !self.labeller.on_gpu() {
+                self.path = format!("labelling on the CPU (the GPU failed: {why})");
+            }
         }
         let labels = done.labels;
         if let (Some(training), Some(grid)) = (&self.selfl.training, done.features) {
