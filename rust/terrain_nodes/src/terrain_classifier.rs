@@ -108,6 +108,15 @@ impl ClassifierParams {
 struct Running {
     model: Model,
     version: String,
+    /// Cost image value per class id: the class's cost (0–100), NO_COST_PIXEL for unknown.
+    class_cost: [u8; 256],
+}
+
+impl Running {
+    fn new(model: Model, version: String) -> Running {
+        let class_cost = std::array::from_fn(|id| model.class(id as u8).map_or(NO_COST_PIXEL, |c| c.cost.min(100)));
+        Running { model, version, class_cost }
+    }
 }
 
 /// Self-labelling state: the human model's trainer, the camera, recent clouds, and the latest
@@ -160,7 +169,7 @@ impl Classifier {
             self.selfl.frames = 0;
             self.selfl.pending = None;
         }
-        self.running = Some(Running { model, version });
+        self.running = Some(Running::new(model, version));
         Ok(info)
     }
 
@@ -210,7 +219,7 @@ impl Classifier {
                     bus.log(Level::Warn, &e.to_string());
                 }
                 bus.log(Level::Info, &format!("now running {info}"));
-                self.running = Some(Running { model, version });
+                self.running = Some(Running::new(model, version));
             }
             Err(e) => bus.log(Level::Warn, &format!("self-labels: retraining failed, keeping the model: {e}")),
         }
@@ -267,8 +276,7 @@ impl Classifier {
         let tinted = overlay(&rgb, &labels, &running.model);
         let hd = msg.header.clone();
         let unknown = labels.label.iter().filter(|&&l| l == UNKNOWN_ID).count();
-        let class_cost: Vec<u8> = (0..=255u8).map(|id| running.model.class(id).map_or(NO_COST_PIXEL, |c| c.cost.min(100))).collect();
-        let cost = labels.label.iter().map(|&id| if id == UNKNOWN_ID { NO_COST_PIXEL } else { class_cost[id as usize] }).collect();
+        let cost = labels.label.iter().map(|&id| if id == UNKNOWN_ID { NO_COST_PIXEL } else { running.class_cost[id as usize] }).collect();
         let results = [
             self.cost.publish(image_msg(hd.clone(), w, h, "mono8", cost)),
             self.labels.publish(image_msg(hd.clone(), w, h, "mono8", labels.label)),
