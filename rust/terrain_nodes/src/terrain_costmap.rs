@@ -68,6 +68,10 @@ const PLANE_MAX_AGE_S: f64 = 1.0;
 const WAITING_CLOUDS: usize = 5;
 /// Complete classifier frames kept waiting for their cloud.
 const WAITING_CLASSIFIER_FRAMES: usize = 10;
+/// Maps whose classifier frames tell whether the classifier keeps up: one it skipped among the
+/// last this many, and maps stop waiting for it (waiting buys nothing once frames are dropped,
+/// and would hold stereo's obstacles back by the classifier's latency).
+const KEEP_UP_WINDOW: usize = 10;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct CostmapParams {
@@ -165,6 +169,10 @@ struct CostmapNode {
     /// the classifier counts as gone and clouds no longer wait for it. Counted in frames, not
     /// seconds, so that the maps do not depend on timing.
     clouds_without_classifier: usize,
+    /// Stamps of the last [`KEEP_UP_WINDOW`] clouds mapped.
+    mapped: VecDeque<rosrust::Time>,
+    /// Stamps of the complete classifier frames received lately (twice the window).
+    labelled_stamps: VecDeque<rosrust::Time>,
     /// Clouds whose stamp tf has not reached yet or whose plane has not come, oldest first.
     waiting: VecDeque<Cloud>,
     /// Clouds with tf and plane, waiting for the classifier's frame of their stamp.
@@ -241,10 +249,14 @@ impl CostmapNode {
         state
     }
 
-    /// Whether the classifier may still send the frame of `stamp`.
+    /// Whether a map should wait for the classifier's frame of `stamp`: the classifier may
+    /// still send it (it has not labelled a later frame), it is there (frames came lately), and
+    /// it keeps up (it labelled every recent frame it has moved past).
     fn classifier_pending(&self, stamp: rosrust::Time) -> bool {
         let wait = self.params.classifier_wait_frames;
-        wait > 0 && self.clouds_without_classifier <= 2 * wait && self.newest_classifier.is_none_or(|n| n < stamp)
+        let newest = self.newest_classifier;
+        let keeping_up = self.mapped.iter().all(|s| newest.is_none_or(|n| *s >= n) || self.labelled_stamps.contains(s));
+        wait > 0 && self.clouds_without_classifier <= 2 * wait && newest.is_none_or(|n| n < stamp) && keeping_up
     }
 
     /// Moves clouds along, oldest first: waiting (tf, plane) → ready (the classifier's frame)
@@ -276,6 +288,10 @@ impl CostmapNode {
             self.clouds_without_classifier = if own.is_some() { 0 } else { self.clouds_without_classifier.saturating_add(1) };
             let t0 = Instant::now();
             let Some(points) = self.map_cloud(bus, &cloud) else { continue };
+            self.mapped.push_back(t);
+            if self.mapped.len() > KEEP_UP_WINDOW {
+                self.mapped.pop_front();
+            }
             if own.is_some() {
                 let f = self.labelled.pop_front().expect("the frame of this stamp is the oldest left");
                 self.fuse_reporting(bus, &f);
@@ -405,6 +421,10 @@ impl CostmapNode {
             let f = self.classifier.remove(at).unwrap();
             self.newest_classifier = Some(self.newest_classifier.map_or(f.stamp, |n| n.max(f.stamp)));
             self.clouds_without_classifier = 0;
+            self.labelled_stamps.push_back(f.stamp);
+            if self.labelled_stamps.len() > 2 * KEEP_UP_WINDOW {
+                self.labelled_stamps.pop_front();
+            }
             let at = self.labelled.iter().position(|g| g.stamp > f.stamp).unwrap_or(self.labelled.len());
             self.labelled.insert(at, f);
             if self.labelled.len() > WAITING_CLASSIFIER_FRAMES {
@@ -492,6 +512,8 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
         labelled: VecDeque::new(),
         newest_classifier: None,
         clouds_without_classifier: 0,
+        mapped: VecDeque::new(),
+        labelled_stamps: VecDeque::new(),
         waiting: VecDeque::new(),
         ready: VecDeque::new(),
         last_tf_error: None,
@@ -710,9 +732,9 @@ mod tests {
 
     #[test]
     fn maps_wait_for_the_classifier_frame_of_their_stamp_whatever_the_arrival_order() {
-        // Stereo frames at 10.0 … 10.4; the classifier labels 10.0, drops 10.1 and labels 10.2
-        // as mud everywhere, then 10.3 and 10.4 as drivable, surer.
-        let costs = [(10.0, 100), (10.2, 100), (10.3, 0), (10.4, 0)];
+        // Stereo frames at 10.0 … 10.4; the classifier labels 10.0 to 10.2 as mud everywhere,
+        // then 10.3 and 10.4 as drivable, surer.
+        let costs = [(10.0, 100), (10.1, 100), (10.2, 100), (10.3, 0), (10.4, 0)];
         let classifier = |bus: &MemoryBus, t: f64, cost: u8| classifier_with(bus, t, cost, if cost == 0 { 0.99 } else { 0.95 });
         let in_order = MemoryBus::new();
         let _a = node(&in_order);
@@ -725,7 +747,7 @@ mod tests {
             }
             in_order.spin();
         }
-        // The classifier two frames behind stereo, and 10.3's images before its cloud.
+        // The classifier two frames behind stereo, then 10.3's images before its cloud.
         let late = MemoryBus::new();
         let _b = node(&late);
         late.inject(TOPIC_CAMERA_INFO, info());
@@ -737,8 +759,9 @@ mod tests {
         late.spin();
         assert_eq!(maps(&late).len(), 1, "10.1 waits: the classifier may still label it");
         stereo(&late, 10.2);
-        classifier(&late, 10.3, 0);
+        classifier(&late, 10.1, 100);
         classifier(&late, 10.2, 100);
+        classifier(&late, 10.3, 0);
         late.spin();
         stereo(&late, 10.3);
         stereo(&late, 10.4);
@@ -749,8 +772,45 @@ mod tests {
         assert!(a == b, "the same frames give the same maps, bit for bit, whatever order they arrive in");
         assert_eq!(cost_at(&in_order.published::<OccupancyGrid>(TOPIC_COSTMAP)[2], 2.0, 0.0), LETHAL, "map 10.2 has its classifier frame");
         assert_eq!(cost_at(&in_order.published::<OccupancyGrid>(TOPIC_COSTMAP)[3], 2.0, 0.0), FREE, "and 10.3 its own");
-        let fused: Vec<String> = in_order.published::<RosString>(TOPIC_STATUS).iter().filter_map(|s| s.data.split("classifier_frames=").nth(1).map(|v| v[..1].to_string())).collect();
-        assert!(fused.is_empty() || fused == ["1", "0", "1", "1", "1"], "{fused:?}");
+        // Each map fused exactly its own classifier frame.
+        let fused: Vec<String> = in_order
+            .published::<terrain_ros::msgs::diagnostic_msgs::DiagnosticArray>(TOPIC_DIAGNOSTICS)
+            .iter()
+            .flat_map(|d| d.status.iter().flat_map(|s| s.values.iter().filter(|v| v.key == "classifier_frames").map(|v| v.value.clone())))
+            .collect();
+        assert_eq!(fused, ["1"; 5]);
+    }
+
+    #[test]
+    fn once_the_classifier_drops_frames_maps_stop_waiting_until_it_keeps_up_again() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus);
+        bus.inject(TOPIC_CAMERA_INFO, info());
+        let t = |k: usize| 10.0 + k as f64 * 0.1;
+        let step = |k: usize, label: bool| {
+            stereo(&bus, t(k));
+            bus.spin();
+            let at_once = maps(&bus).len();
+            if label {
+                classifier(&bus, t(k), 100);
+                bus.spin();
+            }
+            at_once
+        };
+        assert_eq!(step(0, true), 0, "map 0 waits for its classifier frame");
+        assert_eq!(maps(&bus).len(), 1);
+        assert_eq!(step(1, false), 1, "map 1 waits: the classifier may still send it");
+        assert_eq!(step(2, true), 1);
+        assert_eq!(maps(&bus).len(), 3, "frame 2 came: 1 was dropped, so map 1 goes without it, map 2 with");
+        // The classifier dropped a frame: maps no longer wait, while that drop is among the last
+        // KEEP_UP_WINDOW maps, even though it labels each frame (just after its cloud).
+        for k in 3..3 + KEEP_UP_WINDOW - 1 {
+            assert_eq!(step(k, true), k + 1, "map {k} at once");
+        }
+        // Frame 1 has left the window: every recent frame was labelled, so maps wait again.
+        let k = 2 + KEEP_UP_WINDOW;
+        assert_eq!(step(k, true), k, "map {k} waits for its classifier frame again");
+        assert_eq!(maps(&bus).len(), k + 1);
     }
 
     #[test]
@@ -773,7 +833,7 @@ mod tests {
         stereo(&bus, 11.2);
         stereo(&bus, 11.3);
         bus.spin();
-        assert_eq!(maps(&bus).len(), 13, "11.2 with its frame; 11.3 waits for the classifier");
+        assert_eq!(maps(&bus).len(), 14, "11.2 with its frame, and 11.3 at once: the classifier has yet to show that it keeps up");
     }
 
     #[test]
