@@ -13,8 +13,9 @@
 //! stamp (message_filters' exact-time policy, bounded): the map of stereo frame t is made of the
 //! stereo frames up to t and the classifier frames up to t. It is published without the
 //! classifier's frame once the classifier has labelled a later frame (it dropped this one) or
-//! `classifier_wait_frames` newer clouds are ready (it is slow or gone). So when the classifier
-//! keeps up, replaying a bag twice gives the same maps bit for bit.
+//! `classifier_wait_frames` newer clouds are ready (it is slow), and at once while it skips
+//! frames or is gone. So when the classifier keeps up, replaying a bag twice gives the same maps
+//! bit for bit.
 
 use crate::report::{kv, Reporter};
 use nalgebra::{Point3, Vector3};
