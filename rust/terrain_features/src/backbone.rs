@@ -230,14 +230,6 @@ impl Downscaled {
         let name = format!("{}/{factor}", inner.name());
         Downscaled { inner, factor, name }
     }
-
-    pub fn factor(&self) -> usize {
-        self.factor
-    }
-
-    pub fn inner(&self) -> &dyn Backbone {
-        self.inner.as_ref()
-    }
 }
 
 /// `rgb` (interleaved, width × height) averaged over `f` × `f` blocks, rounded; a partial last

@@ -5,7 +5,6 @@ use crate::model::Model;
 use rayon::prelude::*;
 use terrain_features::backbone::FeatureGrid;
 
-
 /// Class id 0 in a label image: too novel or too uncertain to say.
 pub const UNKNOWN: u8 = 0;
 
