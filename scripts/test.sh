@@ -6,4 +6,5 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh"
 source "$ROOT/scripts/env.sh"
 cd "$ROOT"
-cargo test --release --locked --workspace
+# --no-fail-fast: one failing test binary must not hide how the others fare.
+cargo test --release --locked --workspace --no-fail-fast

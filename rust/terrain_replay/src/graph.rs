@@ -172,7 +172,9 @@ impl RosGraph {
     /// `seconds`: play only the bag's first this many seconds (`rosbag play -u`).
     pub fn play(&self, bag: &Path, rate: f64, seconds: Option<f64>, timeout: Duration) -> Result<()> {
         let mut c = self.command("rosbag");
-        c.arg("play").arg("--clock").arg("--quiet").arg(format!("--rate={rate}"));
+        // --delay: a second between advertising and the first message, for subscribers to
+        // connect (rosbag's default, 0.2 s, can lose the first frames on a busy machine).
+        c.arg("play").arg("--clock").arg("--quiet").arg("--delay=1").arg(format!("--rate={rate}"));
         if let Some(s) = seconds {
             c.arg(format!("--duration={s}"));
         }

@@ -28,6 +28,26 @@ pub const OUTPUT_TOPICS: &[&str] = &[
     "/terrain_motor/status",
 ];
 
+/// (topic, node): what replay.launch wires into each node, waited for before playback.
+const GRAPH_INPUTS: &[(&str, &str)] = &[
+    ("/stereo/left/image_raw", "/stereo/stereo_image_proc"),
+    ("/stereo/right/image_raw", "/stereo/stereo_image_proc"),
+    ("/stereo/points2", "/stereo_ground"),
+    ("/stereo/points2", "/stereo_monitor"),
+    ("/stereo/left/image_rect_color", "/terrain_classifier"),
+    ("/stereo_ground/labelled_cloud", "/terrain_costmap"),
+    ("/stereo_ground/ground_plane", "/terrain_costmap"),
+    ("/terrain_classifier/cost", "/terrain_costmap"),
+    ("/terrain_classifier/confidence", "/terrain_costmap"),
+    ("/terrain_classifier/novelty", "/terrain_costmap"),
+    ("/stereo/left/camera_info", "/terrain_costmap"),
+    ("/tf", "/terrain_costmap"),
+    ("/terrain_costmap/costmap", "/terrain_planner"),
+    ("/tf", "/terrain_planner"),
+    ("/terrain_planner/path", "/terrain_motor"),
+    ("/odom", "/terrain_motor"),
+];
+
 pub struct ReplayOptions<'a> {
     pub bag: &'a Path,
     pub work_dir: &'a Path,
@@ -65,7 +85,12 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     let recorded = opts.work_dir.join("recorded.bag");
     progress("starting rosbag record");
     let recorder = graph.record(opts.topics, &recorded)?;
-    graph.wait_for_subscriber("/stereo/left/image_raw", "/stereo/stereo_image_proc", Duration::from_secs(60))?;
+    // Every node subscribed to its inputs before the first frame: a message published before a
+    // subscriber has connected is lost to it, and a map missing the first cloud or plane would
+    // differ from one replay to the next.
+    for (topic, node) in GRAPH_INPUTS {
+        graph.wait_for_subscriber(topic, node, Duration::from_secs(60))?;
+    }
     if let Some(model) = opts.push_model {
         progress("pushing the model to the classifier");
         graph.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60))?;
