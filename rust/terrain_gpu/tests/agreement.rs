@@ -158,8 +158,17 @@ fn auto_falls_back_to_the_cpu_when_there_is_no_adapter_or_only_a_software_one() 
     assert!(l.on_gpu() && line.contains("labelling on the GPU"), "{line}");
 }
 
-#[test]
-fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
+/// The first floor frame, its features, and a model taught from its strokes.
+struct Taught {
+    bb: EfficientNetFeatures,
+    px: Vec<u8>,
+    w: usize,
+    h: usize,
+    grid: FeatureGrid,
+    model: Model,
+}
+
+fn taught_on_the_first_floor_frame() -> Taught {
     let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
     let (px, w, h) = rgb(FRAMES[0]);
     let grid = bb.features(&px, w, h);
@@ -167,6 +176,12 @@ fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
     let mut samples = Samples::default();
     samples.add_frame(&grid, &strokes, w, usize::MAX);
     let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+    Taught { bb, px, w, h, grid, model }
+}
+
+#[test]
+fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
+    let Taught { bb, px, w, h, grid, model } = taught_on_the_first_floor_frame();
     let cpu = classify(&model, &grid, w, h, Abstain::default());
 
     let (mut l, _) = DenseLabeller::new(Box::new(bb), ComputeChoice::Gpu, Backends::PRIMARY).unwrap();
@@ -188,13 +203,7 @@ fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
 
 #[test]
 fn what_the_gpu_path_does_not_support_goes_to_the_cpu_frame_by_frame() {
-    let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
-    let (px, w, h) = rgb(FRAMES[0]);
-    let grid = bb.features(&px, w, h);
-    let strokes = image::open(data(&format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
-    let mut samples = Samples::default();
-    samples.add_frame(&grid, &strokes, w, usize::MAX);
-    let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+    let Taught { bb, px, w, h, grid, model } = taught_on_the_first_floor_frame();
     // The same model with 63 more classes nobody would pick (bias −100): 65, one more than the
     // GPU path takes.
     let mut big = model.clone();
