@@ -203,7 +203,13 @@ impl CostmapNode {
     }
 
     fn on_tf<B: Bus>(&mut self, bus: &B, msg: TFMessage, fixed: bool) {
+        let jumps = self.tf.jumps_back;
         let errors = if fixed { self.tf.insert_static(&msg) } else { self.tf.insert(&msg) };
+        if self.tf.jumps_back != jumps {
+            self.start_over();
+            let header = msg.transforms.first().map(|t| t.header.clone()).unwrap_or_default();
+            self.error(bus, &header, DiagnosticStatus::WARN, "time jumped back (a bag played again?): tf, the map and the frames waiting were cleared");
+        }
         for e in errors {
             // Once per distinct fault: a broken tf source repeats at its rate.
             let line = format!("ignoring {e}");
@@ -213,6 +219,22 @@ impl CostmapNode {
             }
         }
         self.advance(bus);
+    }
+
+    /// Forgets everything time-bound, as after a restart: the map, the frames waiting, the
+    /// classifier's record (tf has cleared its own history).
+    fn start_over(&mut self) {
+        self.grid = None;
+        self.planes.clear();
+        self.clouds.clear();
+        self.classifier.clear();
+        self.labelled.clear();
+        self.newest_classifier = None;
+        self.clouds_without_classifier = 0;
+        self.mapped.clear();
+        self.labelled_stamps.clear();
+        self.waiting.clear();
+        self.ready.clear();
     }
 
     /// Queues a cloud; it is mapped once tf has reached its stamp and its plane has come, so
@@ -835,6 +857,32 @@ mod tests {
         stereo(&bus, 11.3);
         bus.spin();
         assert_eq!(maps(&bus).len(), 14, "11.2 with its frame, and 11.3 at once: the classifier has yet to show that it keeps up");
+    }
+
+    #[test]
+    fn a_bag_played_again_starts_a_fresh_map() {
+        let bus = MemoryBus::new();
+        let _s = stereo_node(&bus);
+        for t in [10.0, 10.1, 10.2] {
+            stereo(&bus, t);
+        }
+        bus.spin();
+        assert_eq!(cost_at(&maps_full(&bus).pop().unwrap(), 3.02, 0.0), LETHAL, "the box 3 m ahead");
+        // The clock goes back to 5 s and the robot is 3 m further back: the box is now at 0.02,
+        // and 3.02 lies beyond what this cloud sees.
+        bus.inject(TOPIC_TF, tfs(5.0, -3.0));
+        bus.inject(TOPIC_LABELLED, cloud(5.0));
+        bus.inject(TOPIC_PLANE, plane(5.0));
+        bus.spin();
+        let m = maps_full(&bus).pop().unwrap();
+        assert_eq!(m.header.stamp.seconds(), 5.0);
+        assert_eq!(cost_at(&m, 0.02, 0.0), LETHAL);
+        assert_eq!(cost_at(&m, 3.02, 0.0), UNKNOWN, "the first pass's evidence is gone");
+        assert!(status(&bus).iter().any(|s| s.starts_with("WARN: time jumped back")), "{:?}", status(&bus));
+    }
+
+    fn maps_full(bus: &MemoryBus) -> Vec<OccupancyGrid> {
+        bus.published::<OccupancyGrid>(TOPIC_COSTMAP)
     }
 
     #[test]

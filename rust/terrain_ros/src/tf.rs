@@ -42,7 +42,16 @@ pub struct TfBuffer {
     pub keep_s: f64,
     /// How far outside its history a lookup may reach (static transforms, slight lag) [s].
     pub tolerance_s: f64,
+    /// Newest `/tf` stamp seen [s].
+    newest_s: f64,
+    /// How many times time jumped back (see [`JUMP_BACK_S`]).
+    pub jumps_back: usize,
 }
+
+/// A `/tf` stamp this much older than the newest seen means the clock went back (a bag played
+/// again, `rosbag play --loop`): the dynamic history is cleared, as tf2 clears its buffer on a
+/// jump back in time, instead of the new transforms being dropped as older than what is kept [s].
+pub const JUMP_BACK_S: f64 = 1.0;
 
 /// The same conversion as `rosrust::Time::seconds`, which nodes use for message stamps: a
 /// lookup at a message's stamp must hit the tf sample of that stamp exactly, not an ulp beside.
@@ -59,7 +68,7 @@ fn iso(t: &TransformStamped) -> Option<Isometry3<f64>> {
 
 impl Default for TfBuffer {
     fn default() -> Self {
-        TfBuffer { edges: HashMap::new(), keep_s: 10.0, tolerance_s: 0.2 }
+        TfBuffer { edges: HashMap::new(), keep_s: 10.0, tolerance_s: 0.2, newest_s: f64::NEG_INFINITY, jumps_back: 0 }
     }
 }
 
@@ -83,6 +92,16 @@ impl TfBuffer {
                 continue;
             };
             let stamp = stamp_s(&t.header.stamp);
+            // A zero stamp ("latest", some drivers' way with fixed joints) is no clock reading.
+            if !fixed && stamp > 0.0 {
+                if stamp < self.newest_s - JUMP_BACK_S {
+                    // Static transforms hold at every time: only the dynamic history goes.
+                    self.edges.retain(|_, e| e.fixed);
+                    self.jumps_back += 1;
+                    self.newest_s = stamp;
+                }
+                self.newest_s = self.newest_s.max(stamp);
+            }
             let e = self.edges.entry(child).or_insert_with(|| Edge { parent: parent.clone(), history: Vec::new(), fixed });
             e.parent = parent;
             if fixed {
@@ -256,5 +275,24 @@ mod tests {
         let alone = c.lookup("odom", "base_link", 10.0).unwrap();
         c.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.1, [0.5, 0.2, 0.0], 0.9)] });
         assert_eq!(c.lookup("odom", "base_link", 10.0).unwrap(), alone, "bit for bit");
+    }
+
+    #[test]
+    fn time_jumping_back_clears_the_dynamic_history() {
+        let mut b = TfBuffer::default();
+        let tf = |parent: &str, child: &str, t: f64, x: f64| TFMessage { transforms: vec![tf(parent, child, t, [x, 0.0, 0.0], 0.0)] };
+        b.insert_static(&tf("base_link", "camera", 0.0, 0.5));
+        for k in 0..50 {
+            b.insert(&tf("odom", "base_link", 100.0 + k as f64 * 0.1, k as f64));
+        }
+        assert_eq!(b.jumps_back, 0);
+        // The bag starts again at 100 s: without the reset, 10 s of newer history would make
+        // these samples too old to keep.
+        b.insert(&tf("odom", "base_link", 100.0, -7.0));
+        assert_eq!(b.jumps_back, 1);
+        let t = b.lookup("odom", "camera", 100.0).unwrap();
+        assert!((t.translation.x - -6.5).abs() < 1e-9, "the new sample and the static camera: {}", t.translation.x);
+        b.insert(&tf("odom", "base_link", 100.5, -6.0));
+        assert_eq!(b.jumps_back, 1, "forward again");
     }
 }
