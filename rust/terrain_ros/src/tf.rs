@@ -42,15 +42,15 @@ pub struct TfBuffer {
     pub keep_s: f64,
     /// How far outside its history a lookup may reach (static transforms, slight lag) [s].
     pub tolerance_s: f64,
-    /// Newest `/tf` stamp seen [s].
-    newest_s: f64,
     /// How many times time jumped back (see [`JUMP_BACK_S`]).
     pub jumps_back: usize,
 }
 
-/// A `/tf` stamp this much older than the newest seen means the clock went back (a bag played
-/// again, `rosbag play --loop`): the dynamic history is cleared, as tf2 clears its buffer on a
-/// jump back in time, instead of the new transforms being dropped as older than what is kept [s].
+/// A transform stamped this much before the newest of the same edge means the clock went back
+/// (a bag played again, `rosbag play --loop`): the dynamic history is cleared, as tf2 clears its
+/// buffer on a jump back in time, instead of the new transforms being dropped as older than
+/// what is kept. Judged per edge, so a publisher whose stamps lag others' (a localiser's
+/// map → odom) is no jump [s].
 pub const JUMP_BACK_S: f64 = 1.0;
 
 /// The same conversion as `rosrust::Time::seconds`, which nodes use for message stamps: a
@@ -68,7 +68,7 @@ fn iso(t: &TransformStamped) -> Option<Isometry3<f64>> {
 
 impl Default for TfBuffer {
     fn default() -> Self {
-        TfBuffer { edges: HashMap::new(), keep_s: 10.0, tolerance_s: 0.2, newest_s: f64::NEG_INFINITY, jumps_back: 0 }
+        TfBuffer { edges: HashMap::new(), keep_s: 10.0, tolerance_s: 0.2, jumps_back: 0 }
     }
 }
 
@@ -93,14 +93,11 @@ impl TfBuffer {
             };
             let stamp = stamp_s(&t.header.stamp);
             // A zero stamp ("latest", some drivers' way with fixed joints) is no clock reading.
-            if !fixed && stamp > 0.0 {
-                if stamp < self.newest_s - JUMP_BACK_S {
-                    // Static transforms hold at every time: only the dynamic history goes.
-                    self.edges.retain(|_, e| e.fixed);
-                    self.jumps_back += 1;
-                    self.newest_s = stamp;
-                }
-                self.newest_s = self.newest_s.max(stamp);
+            let edge_newest = self.edges.get(&child).filter(|e| !e.fixed).and_then(|e| e.history.last()).map(|s| s.stamp);
+            if !fixed && stamp > 0.0 && edge_newest.is_some_and(|n| stamp < n - JUMP_BACK_S) {
+                // Static transforms hold at every time: only the dynamic history goes.
+                self.edges.retain(|_, e| e.fixed);
+                self.jumps_back += 1;
             }
             let e = self.edges.entry(child).or_insert_with(|| Edge { parent: parent.clone(), history: Vec::new(), fixed });
             e.parent = parent;
@@ -294,5 +291,9 @@ mod tests {
         assert!((t.translation.x - -6.5).abs() < 1e-9, "the new sample and the static camera: {}", t.translation.x);
         b.insert(&tf("odom", "base_link", 100.5, -6.0));
         assert_eq!(b.jumps_back, 1, "forward again");
+        // Another publisher whose stamps lag 3 s behind is no jump.
+        b.insert(&tf("map", "odom", 97.5, 0.0));
+        b.insert(&tf("map", "odom", 97.6, 0.0));
+        assert_eq!(b.jumps_back, 1, "a lagging edge is not time going back");
     }
 }
