@@ -34,24 +34,6 @@ pub fn decode(msg: &[u8]) -> Result<Frame> {
     c.take(1)?; // is_bigendian
     let step = c.u32()? as usize;
     let data = c.bytes()?;
-    let channels = match encoding.as_str() {
-        "rgb8" | "bgr8" => 3,
-        "mono8" => 1,
-        other => bail!("image encoding {other:?}: expected rgb8, bgr8 or mono8"),
-    };
-    if step < width * channels || data.len() < step * height {
-        bail!("{width}x{height} {encoding} image with step {step} and {} bytes", data.len());
-    }
-    let mut rgb = Vec::with_capacity(width * height * 3);
-    for y in 0..height {
-        let row = &data[y * step..y * step + width * channels];
-        for p in row.chunks_exact(channels) {
-            match encoding.as_str() {
-                "rgb8" => rgb.extend_from_slice(p),
-                "bgr8" => rgb.extend_from_slice(&[p[2], p[1], p[0]]),
-                _ => rgb.extend_from_slice(&[p[0]; 3]),
-            }
-        }
-    }
+    let rgb = terrain_core::raster::rgb_from_pixels(&encoding, width, height, step, data)?;
     Ok(Frame { rgb, width, height })
 }

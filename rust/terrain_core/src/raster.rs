@@ -1,4 +1,5 @@
-//! Writing images people look at (PNG snapshots) atomically: write a temp file, then rename.
+//! Writing images people look at (PNG snapshots) atomically: write a temp file, then rename;
+//! and camera pixels in ROS's encodings as interleaved RGB.
 
 use std::path::Path;
 
@@ -45,4 +46,36 @@ pub fn cost_colour(cost: i8) -> [u8; 3] {
         }
         _ => [255, 0, 255], // not on the scale: shows as magenta
     }
+}
+
+/// Why camera pixels could not be read as RGB.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PixelsError {
+    #[error("image encoding {0:?} is not supported here (expected rgb8, bgr8 or mono8)")]
+    Encoding(String),
+    #[error("image {width}x{height} with step {step} does not fit its {len} bytes")]
+    Size { width: usize, height: usize, step: usize, len: usize },
+}
+
+/// Interleaved RGB from an image's pixel bytes in a ROS encoding (`rgb8`, `bgr8`, `mono8`; rows
+/// `step` bytes apart, as `sensor_msgs/Image` has them).
+pub fn rgb_from_pixels(encoding: &str, width: usize, height: usize, step: usize, data: &[u8]) -> Result<Vec<u8>, PixelsError> {
+    let channels = match encoding {
+        "rgb8" | "bgr8" => 3,
+        "mono8" => 1,
+        e => return Err(PixelsError::Encoding(e.into())),
+    };
+    if step < width * channels || step.checked_mul(height).is_none_or(|n| n > data.len()) {
+        return Err(PixelsError::Size { width, height, step, len: data.len() });
+    }
+    let mut out = Vec::with_capacity(width * height * 3);
+    for y in 0..height {
+        let row = &data[y * step..y * step + width * channels];
+        match encoding {
+            "rgb8" => out.extend_from_slice(row),
+            "bgr8" => row.chunks_exact(3).for_each(|p| out.extend_from_slice(&[p[2], p[1], p[0]])),
+            _ => row.iter().for_each(|&g| out.extend_from_slice(&[g, g, g])),
+        }
+    }
+    Ok(out)
 }

@@ -423,25 +423,13 @@ mod image_tests {
 
 /// The pixels of an `rgb8`, `bgr8` or `mono8` image as interleaved RGB (width, height, bytes).
 pub fn rgb_from_image(msg: &crate::msgs::sensor_msgs::Image) -> Result<(usize, usize, Vec<u8>), ImageError> {
-    let (w, h, step) = (msg.width as usize, msg.height as usize, msg.step as usize);
-    let channels = match msg.encoding.as_str() {
-        "rgb8" | "bgr8" => 3,
-        "mono8" => 1,
-        e => return Err(ImageError::Encoding(e.into(), "rgb8, bgr8 or mono8")),
-    };
-    if step < w * channels || step.checked_mul(h).is_none_or(|n| n > msg.data.len()) {
-        return Err(ImageError::Size { width: msg.width, height: msg.height, step: msg.step, len: msg.data.len() });
+    use terrain_core::raster::{rgb_from_pixels, PixelsError};
+    let (w, h) = (msg.width as usize, msg.height as usize);
+    match rgb_from_pixels(&msg.encoding, w, h, msg.step as usize, &msg.data) {
+        Ok(rgb) => Ok((w, h, rgb)),
+        Err(PixelsError::Encoding(e)) => Err(ImageError::Encoding(e, "rgb8, bgr8 or mono8")),
+        Err(PixelsError::Size { .. }) => Err(ImageError::Size { width: msg.width, height: msg.height, step: msg.step, len: msg.data.len() }),
     }
-    let mut out = Vec::with_capacity(w * h * 3);
-    for y in 0..h {
-        let row = &msg.data[y * step..y * step + w * channels];
-        match msg.encoding.as_str() {
-            "rgb8" => out.extend_from_slice(row),
-            "bgr8" => row.chunks_exact(3).for_each(|p| out.extend_from_slice(&[p[2], p[1], p[0]])),
-            _ => row.iter().for_each(|&g| out.extend_from_slice(&[g, g, g])),
-        }
-    }
-    Ok((w, h, out))
 }
 
 /// An image message of `encoding` (`mono8`, `rgb8` or `32FC1`) from raw row-major bytes.
