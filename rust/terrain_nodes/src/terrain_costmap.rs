@@ -163,16 +163,14 @@ struct CostmapNode {
     classifier: VecDeque<ClassifierFrame>,
     /// Complete classifier frames waiting for their cloud, in stamp order.
     labelled: VecDeque<ClassifierFrame>,
-    /// Stamp of the newest complete classifier frame: the classifier labels in order, so an
-    /// older cloud's frame will not come.
-    newest_classifier: Option<rosrust::Time>,
     /// Clouds mapped without a classifier frame since the last one came; beyond twice the wait
     /// the classifier counts as gone and clouds no longer wait for it. Counted in frames, not
     /// seconds, so that the maps do not depend on timing.
     clouds_without_classifier: usize,
     /// Stamps of the last [`KEEP_UP_WINDOW`] clouds mapped.
     mapped: VecDeque<rosrust::Time>,
-    /// Stamps of the complete classifier frames received lately (twice the window).
+    /// Stamps of the complete classifier frames received lately (twice the window); the newest
+    /// of them is where the classifier has got to.
     labelled_stamps: VecDeque<rosrust::Time>,
     /// Clouds whose stamp tf has not reached yet or whose plane has not come, oldest first.
     waiting: VecDeque<Cloud>,
@@ -229,7 +227,6 @@ impl CostmapNode {
         self.clouds.clear();
         self.classifier.clear();
         self.labelled.clear();
-        self.newest_classifier = None;
         self.clouds_without_classifier = 0;
         self.mapped.clear();
         self.labelled_stamps.clear();
@@ -277,7 +274,8 @@ impl CostmapNode {
     /// it keeps up (it labelled every recent frame it has moved past).
     fn classifier_pending(&self, stamp: rosrust::Time) -> bool {
         let wait = self.params.classifier_wait_frames;
-        let newest = self.newest_classifier;
+        // The classifier labels in order: an older cloud's frame will not come.
+        let newest = self.labelled_stamps.iter().max().copied();
         let keeping_up = self.mapped.iter().all(|s| newest.is_none_or(|n| *s >= n) || self.labelled_stamps.contains(s));
         wait > 0 && self.clouds_without_classifier <= 2 * wait && newest.is_none_or(|n| n < stamp) && keeping_up
     }
@@ -442,7 +440,6 @@ impl CostmapNode {
         }
         if f.cost.is_some() && f.confidence.is_some() && f.novelty.is_some() {
             let f = self.classifier.remove(at).unwrap();
-            self.newest_classifier = Some(self.newest_classifier.map_or(f.stamp, |n| n.max(f.stamp)));
             self.clouds_without_classifier = 0;
             self.labelled_stamps.push_back(f.stamp);
             if self.labelled_stamps.len() > 2 * KEEP_UP_WINDOW {
@@ -533,7 +530,6 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
         clouds: VecDeque::new(),
         classifier: VecDeque::new(),
         labelled: VecDeque::new(),
-        newest_classifier: None,
         clouds_without_classifier: 0,
         mapped: VecDeque::new(),
         labelled_stamps: VecDeque::new(),
