@@ -5,7 +5,7 @@
 //! (replay.launch is what every replay test runs.)
 
 use std::time::Duration;
-use terrain_replay::{sample, RosGraph};
+use terrain_replay::{sample, RosGraph, GRAPH_INPUTS};
 use terrain_sim::truth::TruthSet;
 
 #[test]
@@ -20,18 +20,7 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     // On the GPU path (Mesa's lavapipe in CI, the robot's GPU on a robot).
     g.launch("terrain_nav", "robot.launch", &[("classifier_device", "gpu")]).unwrap();
     // Each node, subscribed to what robot.launch wires into it.
-    for (topic, node) in [
-        ("/stereo/left/image_raw", "/stereo/stereo_image_proc"),
-        ("/stereo/points2", "/stereo_ground"),
-        ("/stereo/points2", "/stereo_monitor"),
-        ("/stereo/left/image_rect_color", "/terrain_classifier"),
-        ("/stereo_ground/labelled_cloud", "/terrain_costmap"),
-        ("/terrain_classifier/cost", "/terrain_costmap"),
-        ("/terrain_costmap/costmap", "/terrain_planner"),
-        ("/move_base_simple/goal", "/terrain_planner"),
-        ("/terrain_planner/path", "/terrain_motor"),
-        ("/odom", "/terrain_motor"),
-    ] {
+    for &(topic, node) in GRAPH_INPUTS.iter().chain(&[("/move_base_simple/goal", "/terrain_planner")]) {
         g.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap_or_else(|e| panic!("{node} on {topic}: {e}"));
     }
     let info = g.output("rostopic", &["info", "/cmd_vel"]).unwrap();

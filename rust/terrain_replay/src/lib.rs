@@ -9,4 +9,4 @@ pub mod sample;
 pub mod snapshots;
 
 pub use graph::RosGraph;
-pub use replay::{replay, ReplayOptions, OUTPUT_TOPICS};
+pub use replay::{replay, ReplayOptions, GRAPH_INPUTS, OUTPUT_TOPICS};

@@ -28,8 +28,9 @@ pub const OUTPUT_TOPICS: &[&str] = &[
     "/terrain_motor/status",
 ];
 
-/// (topic, node): what replay.launch wires into each node, waited for before playback.
-const GRAPH_INPUTS: &[(&str, &str)] = &[
+/// (topic, node): what graph.launch (in replay.launch and robot.launch) wires into each node
+/// from the camera and from the other nodes; a replay waits for all of them before playback.
+pub const GRAPH_INPUTS: &[(&str, &str)] = &[
     ("/stereo/left/image_raw", "/stereo/stereo_image_proc"),
     ("/stereo/right/image_raw", "/stereo/stereo_image_proc"),
     ("/stereo/points2", "/stereo_ground"),
