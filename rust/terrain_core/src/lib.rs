@@ -6,6 +6,7 @@ pub mod cloud;
 pub mod cost;
 pub mod grid;
 pub mod raster;
+pub mod rng;
 
 pub use camera::{PinholeCamera, StereoCamera};
 pub use cloud::{Point3f, PointCloud};

@@ -1,23 +1,7 @@
-//! SplitMix64: tiny, fast, and the same on every platform, so a seed always gives the same scene.
+//! The simulator's randomness: the project's one RNG (`terrain_core::rng`, started unmixed as
+//! the scenes always were) and a stateless hash of lattice coordinates for value noise.
 
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [lo, hi).
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+pub use terrain_core::rng::Rng;
 
 /// A stateless hash of lattice coordinates (for value noise), mixing in the texture seed.
 pub fn hash3(x: i64, y: i64, z: i64, seed: u64) -> u64 {

@@ -133,7 +133,7 @@ impl Scene {
     /// (mud on and beside the path, tall grass beside it, obstacles above 15 cm and below 4 cm);
     /// the seed moves and sizes them.
     pub fn generate(seed: u64, length_m: f64) -> Scene {
-        let mut rng = Rng::new(seed);
+        let mut rng = Rng::unmixed(seed);
         let mut scene = Scene {
             seed,
             path_amplitude_m: 0.8,
@@ -147,23 +147,23 @@ impl Scene {
         let mut x = 4.0;
         let mut on_path = true;
         while x < view_m {
-            let offset = if on_path { rng.range(-0.3, 0.3) } else { rng.range(1.6, 2.6) * side(&mut rng) };
+            let offset = if on_path { rng.uniform(-0.3, 0.3) } else { rng.uniform(1.6, 2.6) * side(&mut rng) };
             let y = scene.path_center_y(x) + offset;
             scene.patches.push(Patch {
                 class: Class::Mud,
                 x_m: x,
                 y_m: y,
-                radius_x_m: rng.range(0.6, 1.0),
-                radius_y_m: rng.range(0.4, 0.7),
+                radius_x_m: rng.uniform(0.6, 1.0),
+                radius_y_m: rng.uniform(0.4, 0.7),
             });
             on_path = !on_path;
-            x += rng.range(3.5, 5.0);
+            x += rng.uniform(3.5, 5.0);
         }
         let mut placed: Vec<(f64, f64, f64)> = scene.patches.iter().map(|p| (p.x_m, p.y_m, p.radius_x_m)).collect();
         let mut place = |rng: &mut Rng, scene: &Scene, r: f64, near: (f64, f64), x_lo: f64| -> (f64, f64) {
             for _ in 0..200 {
-                let x = rng.range(x_lo, view_m);
-                let y = scene.path_center_y(x) + rng.range(near.0, near.1) * side(rng);
+                let x = rng.uniform(x_lo, view_m);
+                let y = scene.path_center_y(x) + rng.uniform(near.0, near.1) * side(rng);
                 if placed.iter().all(|&(px, py, pr)| (px - x).hypot(py - y) > pr + r + 0.3) {
                     placed.push((x, y, r));
                     return (x, y);
@@ -175,13 +175,13 @@ impl Scene {
         // obstacle height (4 cm), so stereo alone calls it an obstacle, but below the paper's
         // 15 cm override, so the taught classifier decides (§5.2.3).
         for _ in 0..((view_m / 6.0) as usize).max(3) {
-            let r = rng.range(0.8, 1.3);
+            let r = rng.uniform(0.8, 1.3);
             let (x, y) = place(&mut rng, &scene, r, (1.0 + r, 2.6 + r), 2.0);
             scene.obstacles.push(Obstacle {
                 class: Class::TallGrass,
                 x_m: x,
                 y_m: y,
-                height_m: rng.range(0.08, 0.13),
+                height_m: rng.uniform(0.08, 0.13),
                 shape: Shape::Cylinder { radius_m: r },
             });
         }
@@ -191,17 +191,17 @@ impl Scene {
             let class = kinds[i % kinds.len()];
             let (shape, height, r) = match class {
                 Class::Box => {
-                    let (hx, hy) = (rng.range(0.15, 0.3), rng.range(0.15, 0.3));
-                    (Shape::Box { half_x_m: hx, half_y_m: hy, yaw_rad: rng.range(0.0, 1.5) }, rng.range(0.25, 0.5), hx.hypot(hy))
+                    let (hx, hy) = (rng.uniform(0.15, 0.3), rng.uniform(0.15, 0.3));
+                    (Shape::Box { half_x_m: hx, half_y_m: hy, yaw_rad: rng.uniform(0.0, 1.5) }, rng.uniform(0.25, 0.5), hx.hypot(hy))
                 }
                 Class::Rock => {
-                    let r = rng.range(0.2, 0.35);
-                    (Shape::Ellipsoid { radius_x_m: r, radius_y_m: r * rng.range(0.7, 1.0) }, rng.range(0.18, 0.35), r)
+                    let r = rng.uniform(0.2, 0.35);
+                    (Shape::Ellipsoid { radius_x_m: r, radius_y_m: r * rng.uniform(0.7, 1.0) }, rng.uniform(0.18, 0.35), r)
                 }
-                Class::Post => (Shape::Cylinder { radius_m: rng.range(0.05, 0.09) }, rng.range(0.7, 1.2), 0.1),
+                Class::Post => (Shape::Cylinder { radius_m: rng.uniform(0.05, 0.09) }, rng.uniform(0.7, 1.2), 0.1),
                 _ => {
-                    let r = rng.range(0.35, 0.6);
-                    (Shape::Ellipsoid { radius_x_m: r, radius_y_m: r }, rng.range(0.4, 0.75), r)
+                    let r = rng.uniform(0.35, 0.6);
+                    (Shape::Ellipsoid { radius_x_m: r, radius_y_m: r }, rng.uniform(0.4, 0.75), r)
                 }
             };
             let (x, y) = place(&mut rng, &scene, r, (scene.path_half_width_m + r + 0.2, 5.0), 2.5);
@@ -209,14 +209,14 @@ impl Scene {
         }
         // Low, flat rocks (under 4 cm): drivable by height, some on the path itself.
         for i in 0..6 {
-            let r = rng.range(0.12, 0.2);
+            let r = rng.uniform(0.12, 0.2);
             let near = if i % 2 == 0 { (0.0, 0.5) } else { (1.0, 3.0) };
             let (x, y) = place(&mut rng, &scene, r, near, 2.0);
             scene.obstacles.push(Obstacle {
                 class: Class::Rock,
                 x_m: x,
                 y_m: y,
-                height_m: rng.range(0.015, 0.035),
+                height_m: rng.uniform(0.015, 0.035),
                 shape: Shape::Ellipsoid { radius_x_m: r, radius_y_m: r * 0.8 },
             });
         }
