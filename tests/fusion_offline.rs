@@ -5,13 +5,14 @@
 //! (b) flat mud: stereo alone drivable, teaching makes it an obstacle.
 
 use terrain_core::cost::{FREE, LETHAL, UNKNOWN};
-use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
+use terrain_features::backbone::{default_weights, EfficientNetFeatures};
 use terrain_geometry::ground::heights;
 use terrain_geometry::stereo::{cloud_from_disparity, disparity, grey, SgbmParams};
 use terrain_geometry::{GroundParams, GroundPlane};
 use terrain_learn::classify::{classify, Abstain, UNKNOWN as NO_LABEL};
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::samples::Samples;
+use terrain_learn::{FrameFeatures, Recipe};
 use terrain_map::fusion::{stereo_only, ClassifierVote, FusionParams};
 use terrain_map::grid::RollingGrid;
 use terrain_map::project::{add_classifier_votes, add_stereo_points, Placement};
@@ -33,7 +34,7 @@ fn fused_map_against_the_truth_map() {
     let teach = render(&scene, &stereo.left, &left_at(2.0), cfg.seed);
     let mask = terrain_sim::strokes::strokes(&teach.class, w, 0.02, 12345);
     let mut samples = Samples::default();
-    samples.add_frame(&backbone.features(&teach.rgb, w, h), &mask, w, 5000);
+    samples.add_frame(&FrameFeatures::describe(&backbone, &Recipe::default(), &teach.rgb, w, h), &mask, 5000);
     let model = Model::fit(&backbone, &samples, default_classes(), None).unwrap();
 
     let params = FusionParams::default();
@@ -53,7 +54,7 @@ fn fused_map_against_the_truth_map() {
         let hs = heights(&cloud, &ground);
         let pts: Vec<[f32; 3]> = cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
         add_stereo_points(&mut grid, &odom_from_left, &pts, &hs);
-        let labels = classify(&model, &backbone.features(&l.rgb, w, h), w, h, Abstain::default());
+        let labels = classify(&model, &FrameFeatures::describe(&backbone, &model.recipe, &l.rgb, w, h), Abstain::default());
         let depth: Vec<f32> = d.iter().map(|&disp| if disp > 0.0 { (stereo.left.fx * stereo.baseline_m) as f32 / disp } else { f32::NAN }).collect();
         let place = Placement { camera: &stereo.left, ground_normal: ground.normal, ground_d: ground.height_m, depth_m: Some(&depth) };
         add_classifier_votes(&mut grid, &odom_from_left, &place, 2, 12.0, |u, v| {

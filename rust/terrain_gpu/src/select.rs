@@ -4,9 +4,10 @@
 use crate::context::{is_hardware, Gpu, GpuError};
 use crate::dense::GpuDense;
 use std::str::FromStr;
-use terrain_features::backbone::{Backbone, FeatureGrid};
+use terrain_features::backbone::Backbone;
 use terrain_learn::classify::{classify, Abstain, LabelImage};
 use terrain_learn::model::Model;
+use terrain_learn::{FrameFeatures, Recipe};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ComputeChoice {
@@ -45,8 +46,8 @@ pub struct DenseLabeller {
 /// One frame's result.
 pub struct Labelled {
     pub labels: LabelImage,
-    /// The feature grid, when asked for.
-    pub features: Option<FeatureGrid>,
+    /// The frame as the model's recipe describes it (the feature grid with it), when asked for.
+    pub frame: Option<FrameFeatures>,
     /// Set on the frame where the GPU failed and the CPU path took over for good, or where a
     /// run of frames the GPU path does not support began: why.
     pub fell_back: Option<String>,
@@ -85,14 +86,23 @@ impl DenseLabeller {
         self.gpu.as_ref().map(|g| g.gpu())
     }
 
-    /// Labels one frame. The CPU path runs in the caller's rayon pool.
-    pub fn label(&mut self, model: &Model, rgb: &[u8], width: usize, height: usize, abstain: Abstain, with_features: bool) -> Labelled {
+    /// Labels one frame. The CPU path runs in the caller's rayon pool. For the regions recipe
+    /// the GPU computes the backbone's features and the CPU the rest (segments, head,
+    /// smoothing: a few milliseconds), so both paths share that code and its labels.
+    pub fn label(&mut self, model: &Model, rgb: &[u8], width: usize, height: usize, abstain: Abstain, with_frame: bool) -> Labelled {
         let mut fell_back = None;
         if let Some(gpu) = self.gpu.as_mut() {
-            match gpu.classify(model, rgb, width, height, abstain, with_features) {
-                Ok((labels, features)) => {
+            let done = match model.recipe {
+                Recipe::Pixels => gpu.classify(model, rgb, width, height, abstain, with_frame).map(|(labels, grid)| (labels, grid.map(|g| FrameFeatures::new(&model.recipe, g, rgb, width, height)))),
+                Recipe::Regions(_) => gpu.features(rgb, width, height).map(|grid| {
+                    let frame = FrameFeatures::new(&model.recipe, grid, rgb, width, height);
+                    (classify(model, &frame, abstain), Some(frame))
+                }),
+            };
+            match done {
+                Ok((labels, frame)) => {
                     self.unsupported = None;
-                    return Labelled { labels, features, fell_back };
+                    return Labelled { labels, frame: frame.filter(|_| with_frame), fell_back };
                 }
                 Err(GpuError::Unsupported(why)) => {
                     let line = format!("the GPU path does not support {why}; labelling such frames on the CPU");
@@ -107,8 +117,8 @@ impl DenseLabeller {
                 }
             }
         }
-        let grid = self.backbone.features(rgb, width, height);
-        let labels = classify(model, &grid, width, height, abstain);
-        Labelled { labels, features: with_features.then_some(grid), fell_back }
+        let frame = FrameFeatures::new(&model.recipe, self.backbone.features(rgb, width, height), rgb, width, height);
+        let labels = classify(model, &frame, abstain);
+        Labelled { labels, frame: with_frame.then_some(frame), fell_back }
     }
 }

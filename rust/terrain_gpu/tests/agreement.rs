@@ -1,7 +1,8 @@
 //! The GPU path against the CPU path on the real test images (PCL's RGB-D floor frames,
 //! 640×480), on whatever adapter wgpu finds: Mesa's lavapipe in CI (`mesa-vulkan-drivers`,
-//! installed by scripts/setup.sh), a real GPU elsewhere. Features agree to float rounding,
-//! labels exactly.
+//! installed by scripts/setup.sh), a real GPU elsewhere. Features agree to float rounding;
+//! the paper's per-pixel labels exactly (their head runs in WGSL too); the regions recipe's
+//! labels (GPU features, then the CPU's segments and head) on all but near-tie segments.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -12,6 +13,7 @@ use terrain_gpu::{Backends, ComputeChoice, DenseLabeller, Gpu, GpuDense};
 use terrain_learn::classify::{classify, Abstain};
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::samples::Samples;
+use terrain_learn::{FrameFeatures, Recipe};
 
 const FRAMES: [&str; 3] = ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
 
@@ -76,11 +78,12 @@ fn efficientnet_features_and_labels_match_the_cpu_path() {
     // Taught on frame 0's strokes, as the real-image test teaches; frames 1 and 2 labelled.
     let strokes = image::open(data(&format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
     let mut samples = Samples::default();
-    samples.add_frame(&grids[0].3, &strokes, grids[0].1, usize::MAX);
+    let pixels = |i: usize| FrameFeatures::new(&Recipe::Pixels, grids[i].3.clone(), &grids[i].0, grids[i].1, grids[i].2);
+    samples.add_frame(&pixels(0), &strokes, usize::MAX);
     let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
     for abstain in [Abstain::default(), Abstain { min_confidence: 0.8, max_novelty: 1.5 }] {
         for (i, (px, w, h, grid)) in grids.iter().enumerate().skip(1) {
-            let cpu = classify(&model, grid, *w, *h, abstain);
+            let cpu = classify(&model, &pixels(i), abstain);
             let (gpu, features) = dense.classify(&model, px, *w, *h, abstain, true).unwrap();
             let differ = cpu.label.iter().zip(&gpu.label).filter(|(a, b)| a != b).count();
             let unknown = cpu.label.iter().filter(|&&l| l == 0).count();
@@ -99,11 +102,11 @@ fn efficientnet_features_and_labels_match_the_cpu_path() {
     // A retrained model (new head, new prototypes) is uploaded and used.
     let mut fewer = Samples::default();
     let half: Vec<u8> = strokes.iter().enumerate().map(|(i, &s)| if (i / grids[0].1) % 2 == 0 { s } else { 0 }).collect();
-    fewer.add_frame(&grids[0].3, &half, grids[0].1, usize::MAX);
+    fewer.add_frame(&pixels(0), &half, usize::MAX);
     let other = Model::fit(&bb, &fewer, default_classes(), None).unwrap();
-    let (px, w, h, grid) = &grids[2];
+    let (px, w, h, _) = &grids[2];
     let (gpu, _) = dense.classify(&other, px, *w, *h, Abstain::default(), false).unwrap();
-    assert_eq!(gpu.label, classify(&other, grid, *w, *h, Abstain::default()).label);
+    assert_eq!(gpu.label, classify(&other, &pixels(2), Abstain::default()).label);
 }
 
 /// The paper's net (VALID 8×8 stride-4 and 5×5 convolutions, ReLU, max-pooling) with
@@ -158,31 +161,52 @@ fn auto_falls_back_to_the_cpu_when_there_is_no_adapter_or_only_a_software_one() 
     assert!(l.on_gpu() && line.contains("labelling on the GPU"), "{line}");
 }
 
-/// The first floor frame, its features, and a model taught from its strokes.
+/// The first floor frame, described under `recipe`, and a model taught from its strokes.
 struct Taught {
     bb: EfficientNetFeatures,
     px: Vec<u8>,
     w: usize,
     h: usize,
-    grid: FeatureGrid,
+    frame: FrameFeatures,
     model: Model,
 }
 
-fn taught_on_the_first_floor_frame() -> Taught {
+fn taught_on_the_first_floor_frame(recipe: &Recipe) -> Taught {
     let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
     let (px, w, h) = rgb(FRAMES[0]);
-    let grid = bb.features(&px, w, h);
+    let frame = FrameFeatures::describe(&bb, recipe, &px, w, h);
     let strokes = image::open(data(&format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
     let mut samples = Samples::default();
-    samples.add_frame(&grid, &strokes, w, usize::MAX);
+    samples.add_frame(&frame, &strokes, usize::MAX);
     let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
-    Taught { bb, px, w, h, grid, model }
+    Taught { bb, px, w, h, frame, model }
+}
+
+/// The regions recipe on the GPU path: the backbone's features come from the GPU, the segments,
+/// head and smoothing from the same CPU code as the CPU path. Features within 1e-4 of each
+/// channel's range can tip a segment whose classes are near a tie: labels agree on all but a
+/// few segments' pixels (measured: identical on the floor frames on lavapipe).
+#[test]
+fn the_regions_recipe_labels_as_the_cpu_path_does() {
+    let Taught { bb, model, .. } = taught_on_the_first_floor_frame(&Recipe::default());
+    let (mut l, line) = DenseLabeller::new(Box::new(EfficientNetFeatures::load(&default_weights()).unwrap()), ComputeChoice::Gpu, Backends::PRIMARY).unwrap();
+    assert!(l.on_gpu(), "{line}");
+    for name in &FRAMES[1..] {
+        let (px, w, h) = rgb(name);
+        let cpu = classify(&model, &FrameFeatures::describe(&bb, &model.recipe, &px, w, h), Abstain::default());
+        let gpu = l.label(&model, &px, w, h, Abstain::default(), true);
+        assert!(gpu.fell_back.is_none() && l.on_gpu(), "{:?}", gpu.fell_back);
+        let differ = cpu.label.iter().zip(&gpu.labels.label).filter(|(a, b)| a != b).count();
+        eprintln!("{name}: {differ} of {} labels differ", cpu.label.len());
+        assert!(differ as f64 <= 0.005 * cpu.label.len() as f64, "{differ} labels differ");
+        assert!(gpu.frame.is_some_and(|f| f.regions.is_some()), "the described frame comes back when asked for");
+    }
 }
 
 #[test]
 fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
-    let Taught { bb, px, w, h, grid, model } = taught_on_the_first_floor_frame();
-    let cpu = classify(&model, &grid, w, h, Abstain::default());
+    let Taught { bb, px, w, h, frame, model } = taught_on_the_first_floor_frame(&Recipe::Pixels);
+    let cpu = classify(&model, &frame, Abstain::default());
 
     let (mut l, _) = DenseLabeller::new(Box::new(bb), ComputeChoice::Gpu, Backends::PRIMARY).unwrap();
     let first = l.label(&model, &px, w, h, Abstain::default(), false);
@@ -195,7 +219,7 @@ fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
     assert!(why.contains("GPU") && why.contains("CPU from now on"), "{why}");
     assert!(!l.on_gpu());
     assert_eq!(second.labels.label, cpu.label, "the CPU path labelled the frame the GPU lost");
-    assert!(second.features.is_some());
+    assert!(second.frame.is_some());
     let third = l.label(&model, &px, w, h, Abstain::default(), false);
     assert!(third.fell_back.is_none(), "said once");
     assert_eq!(third.labels.label, cpu.label);
@@ -203,7 +227,7 @@ fn a_lost_device_falls_back_to_the_cpu_path_with_the_same_labels() {
 
 #[test]
 fn what_the_gpu_path_does_not_support_goes_to_the_cpu_frame_by_frame() {
-    let Taught { bb, px, w, h, grid, model } = taught_on_the_first_floor_frame();
+    let Taught { bb, px, w, h, frame, model } = taught_on_the_first_floor_frame(&Recipe::Pixels);
     // The same model with 63 more classes nobody would pick (bias −100): 65, one more than the
     // GPU path takes.
     let mut big = model.clone();
@@ -213,7 +237,7 @@ fn what_the_gpu_path_does_not_support_goes_to_the_cpu_frame_by_frame() {
         big.head.weights.push(big.head.weights[0].clone());
         big.head.bias.push(-100.0);
     }
-    let (cpu, cpu_big) = (classify(&model, &grid, w, h, Abstain::default()), classify(&big, &grid, w, h, Abstain::default()));
+    let (cpu, cpu_big) = (classify(&model, &frame, Abstain::default()), classify(&big, &frame, Abstain::default()));
     let (mut l, _) = DenseLabeller::new(Box::new(bb), ComputeChoice::Gpu, Backends::PRIMARY).unwrap();
     let first = l.label(&big, &px, w, h, Abstain::default(), false);
     let why = first.fell_back.expect("said on the first such frame");

@@ -2,8 +2,12 @@
 //! - dense features of a 640×480 frame (EfficientNet-Lite0 stem + blocks 0-7): ours vs ONNX
 //!   Runtime on the same truncated network built from the same weights (`benches/onnx_peer.py`),
 //!   at the same thread count, with the outputs' agreement checked;
-//! - head training on 10 000 labelled feature vectors, one thread (target ≤ 20 ms);
-//! - full classify latency per frame (features + head + novelty + per-pixel upsampling).
+//! - training a model on 10 000 stroked pixels of the frame, one thread, under the paper's
+//!   recipe (the head alone) and the regions recipe (segments, spread strokes, head; target
+//!   under 1 s);
+//! - full classify latency per frame under both recipes, and the regions recipe's cost against
+//!   the paper's in the same run (features + head + novelty + per-pixel labels; for regions also
+//!   the superpixels, their descriptors and the smoothing).
 //!
 //!   cargo bench -p terrain_learn --bench dense
 //!   (the peer needs `python3 -m venv .bench-venv && .bench-venv/bin/pip install -r benches/requirements.txt`)
@@ -14,9 +18,10 @@ use std::time::{Duration, Instant};
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
 use terrain_features::efficientnet::EfficientNetLite0;
 use terrain_learn::classify::{classify, Abstain};
-use terrain_learn::head::{Head, TrainOptions};
+use terrain_learn::head::Head;
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::samples::Samples;
+use terrain_learn::{FrameFeatures, Recipe};
 use terrain_sim::render::render;
 use terrain_sim::scene::Scene;
 use terrain_sim::{ground_from_base, SimConfig};
@@ -84,19 +89,34 @@ fn main() {
         std::fs::remove_dir_all(&dir).ok();
     }
 
-    // Head training: 10 000 labelled feature vectors from this frame, two classes, one thread.
+    // Training: 10 000 stroked pixels of this frame (5 000 a class), two classes, one thread.
     let grid = bb.features(&view.rgb, w, h);
     let mask: Vec<u8> = view.class.iter().enumerate().map(|(k, &c)| if k % 7 != 0 { 0 } else if c == 1 || c == 2 || c == 4 { 1 } else if c == 0 { 0 } else { 2 }).collect();
-    let mut samples = Samples::default();
-    samples.add_frame(&grid, &mask, w, 5000);
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let train_ms = one.install(|| time(10, || Head::train(&samples, None, &TrainOptions::default()).unwrap()));
-    println!("head training: {} samples x {} dims, 2 classes, one thread: median {train_ms:.1} ms (target 20 ms; the paper: a few seconds)", samples.len(), samples.dim);
-
-    let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+    let mut classify_ms = Vec::new();
+    for recipe in [Recipe::Pixels, Recipe::default()] {
+        let frame = FrameFeatures::new(&recipe, grid.clone(), &view.rgb, w, h);
+        let mut samples = Samples::default();
+        samples.add_frame(&frame, &mask, 5000);
+        let head_ms = one.install(|| time(10, || Head::train(&samples, None, &recipe.train_options()).unwrap()));
+        let fit_ms = one.install(|| time(5, || Model::fit(&bb, &samples, default_classes(), None).unwrap()));
+        let describe_ms = one.install(|| time(5, || FrameFeatures::new(&recipe, grid.clone(), &view.rgb, w, h)));
+        println!(
+            "{} recipe: {} samples x {} values from 10 000 stroked pixels; one thread: head {head_ms:.1} ms, whole model (standardise, head, novelty) {fit_ms:.1} ms, describing the frame beyond the backbone {describe_ms:.1} ms (target: all under 1 s)",
+            recipe.name(),
+            samples.len(),
+            samples.dim
+        );
+        let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+        for threads in [1, cores] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let ms = pool.install(|| time(5, || classify(&model, &FrameFeatures::describe(&bb, &model.recipe, &view.rgb, w, h), Abstain::default())));
+            println!("  full classify of a 640x480 frame, {threads} thread(s): median {ms:.1} ms ({:.1} Hz)", 1000.0 / ms);
+            classify_ms.push((recipe.name(), threads, ms));
+        }
+    }
     for threads in [1, cores] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        let ms = pool.install(|| time(5, || classify(&model, &bb.features(&view.rgb, w, h), w, h, Abstain::default())));
-        println!("full classify of a 640x480 frame, {threads} thread(s): median {ms:.1} ms ({:.1} Hz)", 1000.0 / ms);
+        let of = |name: &str| classify_ms.iter().find(|c| c.0 == name && c.1 == threads).map(|c| c.2).unwrap();
+        println!("regions recipe / paper's recipe, {threads} thread(s): {:.2}x the time", of("regions") / of("pixels"));
     }
 }

@@ -1,7 +1,13 @@
-//! Dense labels: the head and novelty on every backbone cell, then per-pixel probabilities by
-//! bilinear upsampling of the cell probabilities (and novelty), argmax per pixel.
+//! Dense labels, by the model's recipe:
+//! - pixels (the paper's): the head and novelty on every backbone cell, then per-pixel
+//!   probabilities by bilinear upsampling of the cell probabilities (and novelty), argmax per
+//!   pixel;
+//! - regions: the head and novelty on every superpixel's descriptor, the probabilities smoothed
+//!   between touching segments of like colour, and each pixel given its segment's.
 
+use crate::frame::{FrameFeatures, Regions};
 use crate::model::Model;
+use crate::recipe::{Recipe, RegionRecipe};
 use rayon::prelude::*;
 use terrain_features::backbone::FeatureGrid;
 
@@ -34,7 +40,60 @@ impl Default for Abstain {
     }
 }
 
-pub fn classify(model: &Model, grid: &FeatureGrid, width: usize, height: usize, abstain: Abstain) -> LabelImage {
+/// Labels a frame described under the model's recipe (see [`FrameFeatures::new`]).
+pub fn classify(model: &Model, frame: &FrameFeatures, abstain: Abstain) -> LabelImage {
+    match &model.recipe {
+        Recipe::Regions(r) => classify_regions(model, &frame.regions_for(r), frame.width, frame.height, abstain, r),
+        Recipe::Pixels => classify_pixels(model, &frame.grid, frame.width, frame.height, abstain),
+    }
+}
+
+fn classify_regions(model: &Model, regions: &Regions, width: usize, height: usize, abstain: Abstain, recipe: &RegionRecipe) -> LabelImage {
+    let (k, n, d) = (model.head.classes.len(), regions.count(), regions.dim);
+    let novelty_seg = model.novelty.score_all(&model.head, &regions.descriptors, d);
+    let mut probs = vec![0.0f32; n * k];
+    probs.par_chunks_mut(k).enumerate().for_each_init(
+        || Vec::with_capacity(k),
+        |p, (s, out)| {
+            model.head.probabilities(regions.descriptor(s), p);
+            out.copy_from_slice(p);
+        },
+    );
+    crate::smooth::smooth(regions, &mut probs, k, recipe.smoothing, recipe.smoothing_colour, recipe.feature_scale);
+    // Per segment: label and confidence, then every pixel takes its segment's.
+    let decided: Vec<(u8, f32)> = (0..n)
+        .map(|s| {
+            let p = &probs[s * k..(s + 1) * k];
+            let (best, &conf) = p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("a model has classes");
+            let label = if conf >= abstain.min_confidence && novelty_seg[s] <= abstain.max_novelty { model.head.classes[best] } else { UNKNOWN };
+            (label, conf)
+        })
+        .collect();
+    let sp = &regions.superpixels;
+    let segment_row = |v: usize| -> Vec<u32> { (0..width).map(|u| sp.at(u, v)).collect() };
+    let mut label = vec![UNKNOWN; width * height];
+    let mut confidence = vec![0.0f32; width * height];
+    let mut novelty = vec![0.0f32; width * height];
+    let mut probabilities = vec![vec![0.0f32; width * height]; k];
+    label.par_chunks_mut(width).zip(confidence.par_chunks_mut(width)).zip(novelty.par_chunks_mut(width)).enumerate().for_each(|(v, ((l, c), nv))| {
+        for (u, s) in segment_row(v).into_iter().enumerate() {
+            let s = s as usize;
+            (l[u], c[u]) = decided[s];
+            nv[u] = novelty_seg[s];
+        }
+    });
+    probabilities.par_iter_mut().enumerate().for_each(|(class, plane)| {
+        for (row, v) in plane.chunks_mut(width).zip(0..) {
+            for (u, s) in segment_row(v).into_iter().enumerate() {
+                row[u] = probs[s as usize * k + class];
+            }
+        }
+    });
+    LabelImage { width, height, label, confidence, probabilities, novelty }
+}
+
+/// The paper's per-pixel labels from the backbone's grid (bilinear between cells).
+pub fn classify_pixels(model: &Model, grid: &FeatureGrid, width: usize, height: usize, abstain: Abstain) -> LabelImage {
     let k = model.head.classes.len();
     let cells = grid.rows * grid.cols;
     // Per cell, flat: k probabilities, then novelty.

@@ -2,15 +2,14 @@
 //! learning curve: quality against the number of labelled pixels (the paper's Fig. 5, measured).
 
 use crate::classify::{classify, Abstain};
+use crate::frame::FrameFeatures;
 use crate::model::{ClassInfo, Model};
 use crate::samples::Samples;
-use terrain_features::backbone::{Backbone, FeatureGrid};
+use terrain_features::backbone::Backbone;
 
 /// A frame to evaluate on: its features and its truth mask.
 pub struct EvalFrame {
-    pub grid: FeatureGrid,
-    pub width: usize,
-    pub height: usize,
+    pub frame: FrameFeatures,
     pub truth: Vec<u8>,
 }
 
@@ -33,7 +32,7 @@ pub fn evaluate(model: &Model, frames: &[EvalFrame]) -> Scores {
     let mut inter = vec![0usize; classes.len()];
     let mut union = vec![0usize; classes.len()];
     for f in frames {
-        let l = classify(model, &f.grid, f.width, f.height, Abstain::default());
+        let l = classify(model, &f.frame, Abstain::default());
         for (&p, &t) in l.label.iter().zip(&f.truth) {
             if t == 0 {
                 continue;
@@ -61,12 +60,7 @@ pub fn learning_curve(backbone: &dyn Backbone, all: &Samples, classes: &[ClassIn
     let shares: [f64; 8] = [0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0];
     let mut out = Vec::new();
     for (i, s) in shares.iter().enumerate() {
-        let step = (1.0 / s).round().max(1.0) as usize;
-        let mut sub = Samples { dim: all.dim, ..Default::default() };
-        for r in (0..all.len()).step_by(step) {
-            sub.features.extend_from_slice(all.row(r));
-            sub.labels.push(all.labels[r]);
-        }
+        let sub = all.every((1.0 / s).round().max(1.0) as usize);
         if out.last().is_some_and(|p: &CurvePoint| p.labelled_pixels == sub.len()) {
             continue;
         }

@@ -38,7 +38,8 @@ struct Objective<'a> {
     k: usize,
     idx: &'a [usize],
     sw: &'a [f32],
-    l2: f32,
+    /// L2 penalty per feature (the options' `l2` times the prior's multiplier).
+    l2: &'a [f32],
 }
 
 impl Objective<'_> {
@@ -68,8 +69,8 @@ impl Objective<'_> {
         }
         for j in 0..d {
             for c in 0..k {
-                grad[j * k + c] = gt[c * d + j] + self.l2 * w[j * k + c];
-                loss += 0.5 * (self.l2 * w[j * k + c] * w[j * k + c]) as f64;
+                grad[j * k + c] = gt[c * d + j] + self.l2[j] * w[j * k + c];
+                loss += 0.5 * (self.l2[j] * w[j * k + c] * w[j * k + c]) as f64;
             }
         }
         grad[d * k..].copy_from_slice(&gb);
@@ -175,10 +176,25 @@ fn softmax_rows(z: &mut [f32], k: usize) {
     }
 }
 
+/// What the head is told besides its samples.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Prior<'a> {
+    /// Standardise with this mean and spread instead of the samples' own.
+    pub standardise: Option<(&'a [f32], &'a [f32])>,
+    /// Multipliers of the L2 penalty per feature (a small one lets a feature weigh more).
+    pub penalty: Option<&'a [f32]>,
+}
+
 impl Head {
     /// Trains on `samples`; with `warm`, starts from its weights (and keeps its standardisation)
     /// when it has the same classes and dimension.
     pub fn train(samples: &Samples, warm: Option<&Head>, opt: &TrainOptions) -> Result<Head, TrainError> {
+        Head::train_with(samples, warm, opt, &Prior::default())
+    }
+
+    /// [`Head::train`] with a prior: the frames' own spread to standardise by, and per-feature
+    /// penalties.
+    pub fn train_with(samples: &Samples, warm: Option<&Head>, opt: &TrainOptions, prior: &Prior) -> Result<Head, TrainError> {
         if samples.is_empty() {
             return Err(TrainError::Empty);
         }
@@ -190,9 +206,10 @@ impl Head {
         }
         let (n, d, k) = (samples.len(), samples.dim, classes.len());
         let warm = warm.filter(|h| h.classes == classes && h.mean.len() == d);
-        let (mean, std) = match warm {
-            Some(h) => (h.mean.clone(), h.std.clone()),
-            None => {
+        let (mean, std) = match (warm, prior.standardise) {
+            (Some(h), _) => (h.mean.clone(), h.std.clone()),
+            (None, Some((m, s))) if m.len() == d && s.len() == d => (m.to_vec(), s.iter().map(|s| s.max(1e-3)).collect()),
+            _ => {
                 let mut mean = vec![0.0f64; d];
                 let mut sq = vec![0.0f64; d];
                 for i in 0..n {
@@ -222,7 +239,11 @@ impl Head {
                 w[d * k + c] = h.bias[c];
             }
         }
-        let objective = Objective { x: &x, n, d, k, idx: &idx, sw: &sw, l2: opt.l2 };
+        let l2: Vec<f32> = match prior.penalty {
+            Some(p) if p.len() == d => p.iter().map(|p| opt.l2 * p).collect(),
+            _ => vec![opt.l2; d],
+        };
+        let objective = Objective { x: &x, n, d, k, idx: &idx, sw: &sw, l2: &l2 };
         lbfgs(&objective, &mut w, opt.iterations);
         let weights = (0..k).map(|c| (0..d).map(|j| w[j * k + c]).collect()).collect();
         Ok(Head { classes, mean, std, weights, bias: w[d * k..].to_vec() })

@@ -1,16 +1,21 @@
 //! The model file: versioned JSON recording the backbone (name and weights hash), the input
-//! normalisation, the classes with their costs, the head and the novelty prototypes. Loading
+//! normalisation, the recipe (how features become labels), the classes with their costs, the
+//! head and the novelty prototypes. Version 1 files (before recipes) load as the paper's
+//! per-pixel recipe. Loading
 //! checks every dimension and the backbone before anything is returned (never half-loaded);
 //! saving writes a temp file and renames it.
 
-use crate::head::Head;
+use crate::head::{Head, Prior};
 use crate::novelty::Novelty;
+use crate::recipe::Recipe;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use terrain_features::backbone::Backbone;
 
 pub const FORMAT: &str = "terrain_nav model";
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
+/// The oldest format version this build reads.
+pub const OLDEST_VERSION: u32 = 1;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ClassInfo {
@@ -34,6 +39,9 @@ pub struct Model {
     pub version: u32,
     pub backbone: BackboneInfo,
     pub normalisation: String,
+    /// How features become labels (absent in version 1 files: the paper's per-pixel recipe).
+    #[serde(default = "Recipe::paper")]
+    pub recipe: Recipe,
     pub classes: Vec<ClassInfo>,
     pub head: Head,
     pub novelty: Novelty,
@@ -55,10 +63,10 @@ pub enum ModelError {
     Io { path: String, source: std::io::Error },
     #[error("{path}: not a terrain_nav model file: {why}")]
     Corrupt { path: String, why: String },
-    #[error("{path}: model format version {found}, this build reads version {VERSION}")]
+    #[error("{path}: model format version {found}, this build reads versions {OLDEST_VERSION} to {VERSION}")]
     Version { path: String, found: u32 },
-    #[error("model was trained on backbone {model_name} (weights sha256 {model_sha}), but the loaded backbone is {name} ({sha})")]
-    Backbone { model_name: String, model_sha: String, name: String, sha: String },
+    #[error("model was trained on backbone {model_name} (weights sha256 {model_sha}, {model_dim} features every {model_stride} px), but the loaded backbone is {name} ({sha}, {dim} every {stride} px)")]
+    Backbone { model_name: String, model_sha: String, model_dim: usize, model_stride: usize, name: String, sha: String, dim: usize, stride: usize },
 }
 
 /// The default classes of the paper: drivable and obstacle.
@@ -67,12 +75,13 @@ pub fn default_classes() -> Vec<ClassInfo> {
 }
 
 impl Model {
-    pub fn new(backbone: &dyn Backbone, classes: Vec<ClassInfo>, head: Head, novelty: Novelty, trained_pixels: usize) -> Model {
+    pub fn new(backbone: &dyn Backbone, recipe: Recipe, classes: Vec<ClassInfo>, head: Head, novelty: Novelty, trained_pixels: usize) -> Model {
         Model {
             format: FORMAT.into(),
             version: VERSION,
             backbone: BackboneInfo { name: backbone.name().into(), weights_sha256: backbone.weights_sha256().into(), dim: backbone.dim(), stride: backbone.stride() },
             normalisation: "rgb, (x - 127) / 128".into(),
+            recipe,
             classes,
             head,
             novelty,
@@ -80,14 +89,20 @@ impl Model {
         }
     }
 
-    /// Trains the head (warm-started from `warm`'s) and fits novelty on `samples`.
+    /// Trains the head (warm-started from `warm`'s when it has the same recipe) and fits
+    /// novelty on `samples`, under the recipe of the frames they come from.
     pub fn fit(backbone: &dyn Backbone, samples: &crate::samples::Samples, classes: Vec<ClassInfo>, warm: Option<&Model>) -> Result<Model, FitError> {
-        let head = Head::train(samples, warm.map(|m| &m.head), &crate::head::TrainOptions::default())?;
+        let recipe = samples.recipe.clone().unwrap_or_default();
+        let warm = warm.filter(|m| m.recipe == recipe);
+        let penalty = recipe.penalty(backbone.dim());
+        let moments = samples.context_moments();
+        let prior = Prior { standardise: moments.as_ref().map(|(m, s)| (m.as_slice(), s.as_slice())), penalty: penalty.as_deref() };
+        let head = Head::train_with(samples, warm.map(|m| &m.head), &recipe.train_options(), &prior)?;
         if let Some(c) = head.classes.iter().find(|c| !classes.iter().any(|k| k.id == **c)) {
             return Err(FitError::UnknownClass(*c));
         }
         let novelty = Novelty::fit(samples, &head);
-        Ok(Model::new(backbone, classes, head, novelty, samples.len()))
+        Ok(Model::new(backbone, recipe, classes, head, novelty, samples.len()))
     }
 
     pub fn class(&self, id: u8) -> Option<&ClassInfo> {
@@ -96,24 +111,33 @@ impl Model {
 
     /// Whether `backbone` is the one this model was trained on.
     pub fn check_backbone(&self, backbone: &dyn Backbone) -> Result<(), ModelError> {
-        if self.backbone.name != backbone.name() || self.backbone.weights_sha256 != backbone.weights_sha256() {
+        let same = self.backbone.name == backbone.name() && self.backbone.weights_sha256 == backbone.weights_sha256();
+        if !same || self.backbone.dim != backbone.dim() || self.backbone.stride != backbone.stride() {
             return Err(ModelError::Backbone {
                 model_name: self.backbone.name.clone(),
                 model_sha: self.backbone.weights_sha256.clone(),
+                model_dim: self.backbone.dim,
+                model_stride: self.backbone.stride,
                 name: backbone.name().into(),
                 sha: backbone.weights_sha256().into(),
+                dim: backbone.dim(),
+                stride: backbone.stride(),
             });
         }
         Ok(())
     }
 
     fn validate(&self) -> Result<(), String> {
-        let (d, k) = (self.backbone.dim, self.head.classes.len());
+        self.recipe.validate()?;
+        let (d, k) = (self.recipe.dim(self.backbone.dim), self.head.classes.len());
         if self.format != FORMAT {
             return Err(format!("format is {:?}", self.format));
         }
         if self.head.mean.len() != d || self.head.std.len() != d {
             return Err(format!("head standardisation has {} / {} values for {d}-dimensional features", self.head.mean.len(), self.head.std.len()));
+        }
+        if k == 0 {
+            return Err("head has no classes".into());
         }
         if self.head.weights.len() != k || self.head.bias.len() != k || self.head.weights.iter().any(|w| w.len() != d) {
             return Err("head weights do not match its classes and dimension".into());
@@ -145,7 +169,7 @@ impl Model {
             return Err(corrupt("no \"format\": \"terrain_nav model\" field".into()));
         }
         let version = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
-        if version != VERSION {
+        if !(OLDEST_VERSION..=VERSION).contains(&version) {
             return Err(ModelError::Version { path: origin.into(), found: version });
         }
         let m: Model = serde_json::from_value(v).map_err(|e| corrupt(e.to_string()))?;

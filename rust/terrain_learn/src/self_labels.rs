@@ -12,7 +12,8 @@ use crate::classify::LabelImage;
 use crate::model::{ClassInfo, Model};
 use crate::samples::Samples;
 use terrain_core::PinholeCamera;
-use terrain_features::backbone::{Backbone, FeatureGrid};
+use crate::frame::FrameFeatures;
+use terrain_features::backbone::Backbone;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SelfLabelParams {
@@ -117,15 +118,15 @@ impl SelfTraining {
 
     /// Adds one frame: its features, the human model's labels of it, and its stereo points.
     /// Returns the number of self-labelled pixels kept.
-    pub fn add_frame(&mut self, grid: &FeatureGrid, human: &LabelImage, camera: &PinholeCamera, points: &[[f32; 3]], heights: &[f32]) -> usize {
+    /// `frame` is described under the human model's recipe; `camera` is its camera (same size).
+    pub fn add_frame(&mut self, frame: &FrameFeatures, human: &LabelImage, camera: &PinholeCamera, points: &[[f32; 3]], heights: &[f32]) -> usize {
         let mut mask = stereo_mask(camera, points, heights, &self.params, self.classes);
         self.deferred += defer_to_human(&mut mask, human, &self.params);
         let kept = mask.iter().filter(|&&m| m != 0).count();
-        let w = camera.width as usize;
-        self.self_samples.add_frame(grid, &mask, w, self.params.per_frame);
+        self.self_samples.add_frame(frame, &mask, self.params.per_frame);
         self.anchor_samples = Samples::default(); // the latest frame's anchors: the present scene
         // Anchors outnumber self-labels several to one: the human model's decisions weigh more.
-        self.anchor_samples.add_frame(grid, &anchors(human, &self.params), w, self.params.per_frame * 6);
+        self.anchor_samples.add_frame(frame, &anchors(human, &self.params), self.params.per_frame * 6);
         trim(&mut self.self_samples, self.params.max_samples);
         kept
     }

@@ -5,6 +5,7 @@ use terrain_learn::head::Head;
 use terrain_learn::model::{default_classes, Model, ModelError};
 use terrain_learn::novelty::Novelty;
 use terrain_learn::samples::Samples;
+use terrain_learn::Recipe;
 
 fn tiny_model(bb: &dyn Backbone) -> Model {
     let d = bb.dim();
@@ -16,7 +17,7 @@ fn tiny_model(bb: &dyn Backbone) -> Model {
     }
     let head = Head::train(&s, None, &Default::default()).unwrap();
     let novelty = Novelty::fit(&s, &head);
-    Model::new(bb, default_classes(), head, novelty, s.len())
+    Model::new(bb, Recipe::Pixels, default_classes(), head, novelty, s.len())
 }
 
 #[test]
@@ -51,6 +52,32 @@ fn round_trip_and_failures() {
     other.backbone.weights_sha256 = "0".repeat(64);
     let err = other.check_backbone(&bb).unwrap_err().to_string();
     assert!(err.starts_with("model was trained on backbone efficientnet-lite0 (weights sha256 0000"), "{err}");
+
+    // A version 1 file (before recipes) is the paper's per-pixel recipe.
+    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    v["version"] = 1.into();
+    v.as_object_mut().unwrap().remove("recipe");
+    let old = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "v1").unwrap();
+    assert_eq!((old.version, old.recipe.clone()), (1, Recipe::Pixels));
+    // A regions recipe wants the head on its longer descriptors: this head's are too short.
+    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    v["recipe"] = serde_json::to_value(Recipe::default()).unwrap();
+    let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "regions").unwrap_err().to_string();
+    assert!(err.contains("head standardisation has 160 / 160 values for 169-dimensional features"), "{err}");
+    // A recipe of nonsense values is refused.
+    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    let mut r = serde_json::to_value(Recipe::default()).unwrap();
+    r["Regions"]["slic"]["segments"] = 0.into();
+    v["recipe"] = r;
+    let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "zero").unwrap_err().to_string();
+    assert!(err.contains("superpixels out of range"), "{err}");
+    // No classes at all.
+    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    v["head"]["classes"] = serde_json::json!([]);
+    v["head"]["weights"] = serde_json::json!([]);
+    v["head"]["bias"] = serde_json::json!([]);
+    let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "none").unwrap_err().to_string();
+    assert!(err.contains("head has no classes"), "{err}");
 
     let missing = Model::load(&dir.join("nope.json")).unwrap_err();
     assert!(matches!(missing, ModelError::Io { .. }));

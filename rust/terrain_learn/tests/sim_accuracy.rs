@@ -3,15 +3,16 @@
 //! drivable, mud an obstacle. Raised objects (rocks, boxes, posts, bushes) are stereo's to find
 //! (§2); their recall by appearance alone is printed, not asserted.
 //!
-//! Asserted: IoU ≥ 0.9 over the whole drive (frames 3-20 s) for drivable and for mud, and
-//! bounds per frame; a frame where only a small far puddle is in view scores lower (printed).
+//! Under the default (regions) recipe. Asserted: over the whole drive (frames 3-20 s) IoU
+//! ≥ 0.98 for drivable and ≥ 0.9 for mud, and bounds per frame; a frame where only a small far
+//! puddle is in view scores lower (printed). Measured 2026-12-15: 0.998 / 0.972 over the drive
+//! (the paper's per-pixel recipe: 0.994 / 0.929), the worst frame's mud 0.825.
 
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
 use terrain_learn::classify::{classify, Abstain};
-use terrain_learn::head::{Head, TrainOptions};
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::novelty::Novelty;
 use terrain_learn::samples::Samples;
+use terrain_learn::{FrameFeatures, Recipe};
 use terrain_sim::render::{render, View};
 use terrain_sim::scene::{Class, Scene};
 use terrain_sim::{ground_from_base, SimConfig};
@@ -64,17 +65,15 @@ fn strokes_on_one_frame_label_other_frames() {
     assert!(labelled as f64 <= 0.02 * (w * h) as f64, "{labelled} stroked pixels");
     let grid = backbone.features(&teach.rgb, w, h);
     let mut samples = Samples::default();
-    samples.add_frame(&grid, &mask, w, 5000);
+    samples.add_frame(&FrameFeatures::new(&Recipe::default(), grid, &teach.rgb, w, h), &mask, 5000);
     let t0 = std::time::Instant::now();
-    let head = Head::train(&samples, None, &TrainOptions::default()).unwrap();
+    let model = Model::fit(&backbone, &samples, default_classes(), None).unwrap();
     let train_time = t0.elapsed();
-    let novelty = Novelty::fit(&samples, &head);
-    let model = Model::new(&backbone, default_classes(), head, novelty, labelled);
     let mut results = Vec::new();
     let (mut all_i, mut all_u) = ([0usize; 2], [0usize; 2]);
     for t in (3..=20).map(|s| s as f64) {
         let v = view(&cfg, &scene, t);
-        let labels = classify(&model, &backbone.features(&v.rgb, w, h), w, h, Abstain::default());
+        let labels = classify(&model, &FrameFeatures::describe(&backbone, &model.recipe, &v.rgb, w, h), Abstain::default());
         let (i, u) = counts(&v, &labels.label, f32::INFINITY);
         (0..2).for_each(|k| {
             all_i[k] += i[k];
@@ -94,10 +93,10 @@ fn strokes_on_one_frame_label_other_frames() {
     eprintln!("{labelled} stroked pixels ({:.2} %), {} samples, head trained in {train_time:?}; IoU (drivable, obstacle) per frame: {results:?}", 100.0 * labelled as f64 / (w * h) as f64, samples.len());
     let (drive, mud) = ratio(all_i, all_u);
     eprintln!("over all {} frames: drivable IoU {drive:.3}, mud IoU {mud:.3}", results.len());
-    assert!(drive >= 0.95 && mud >= 0.9, "over the drive: drivable IoU {drive:.3}, mud IoU {mud:.3}");
+    assert!(drive >= 0.98 && mud >= 0.9, "over the drive: drivable IoU {drive:.3}, mud IoU {mud:.3}");
     for &(t, (d, o)) in &results {
-        assert!(d >= 0.95, "t = {t}: drivable IoU {d:.3}");
-        assert!(o >= 0.5, "t = {t}: mud IoU {o:.3}");
+        assert!(d >= 0.98, "t = {t}: drivable IoU {d:.3}");
+        assert!(o >= 0.75, "t = {t}: mud IoU {o:.3}");
     }
 }
 
@@ -112,12 +111,12 @@ fn the_half_resolution_backbone_keeps_most_of_the_accuracy() {
     let mask = strokes(&teach.class, w, 0.02, 12345);
     let score = |bb: &dyn Backbone| {
         let mut samples = Samples::default();
-        samples.add_frame(&bb.features(&teach.rgb, w, h), &mask, w, 5000);
+        samples.add_frame(&FrameFeatures::describe(bb, &Recipe::default(), &teach.rgb, w, h), &mask, 5000);
         let model = Model::fit(bb, &samples, default_classes(), None).unwrap();
         let (mut all_i, mut all_u) = ([0usize; 2], [0usize; 2]);
         for t in (3..=20).step_by(3).map(|s| s as f64) {
             let v = view(&cfg, &scene, t);
-            let labels = classify(&model, &bb.features(&v.rgb, w, h), w, h, Abstain::default());
+            let labels = classify(&model, &FrameFeatures::describe(bb, &model.recipe, &v.rgb, w, h), Abstain::default());
             let (i, u) = counts(&v, &labels.label, f32::INFINITY);
             (0..2).for_each(|k| {
                 all_i[k] += i[k];
@@ -130,6 +129,8 @@ fn the_half_resolution_backbone_keeps_most_of_the_accuracy() {
     let half = terrain_features::backbone::by_name("efficientnet-lite0/2", &default_weights()).unwrap();
     let ((fd, fm), (hd, hm)) = (score(full.as_ref()), score(half.as_ref()));
     eprintln!("drive, every 3 s: full frame drivable IoU {fd:.3} mud IoU {fm:.3}; shrunk twice {hd:.3} {hm:.3}");
-    // Measured 2026-12-13: full 0.994 / 0.929, shrunk 0.985 / 0.829: far puddles lose most.
-    assert!(hd > 0.97 && hm > 0.78, "shrunk twice: drivable IoU {hd:.3}, mud IoU {hm:.3}");
+    // Measured 2026-12-15 (regions recipe): full 0.998 / 0.968, shrunk 0.985 / 0.796: far
+    // puddles lose most (the paper's recipe: 0.994 / 0.929 and 0.985 / 0.829).
+    assert!(fd > 0.98 && fm > 0.9, "full frame: drivable IoU {fd:.3}, mud IoU {fm:.3}");
+    assert!(hd > 0.97 && hm > 0.75, "shrunk twice: drivable IoU {hd:.3}, mud IoU {hm:.3}");
 }

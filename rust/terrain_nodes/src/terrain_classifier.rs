@@ -24,9 +24,8 @@ use terrain_learn::model::Model;
 use terrain_ros::bus::Level;
 use std::collections::VecDeque;
 use terrain_core::PinholeCamera;
-use terrain_features::backbone::FeatureGrid;
 use terrain_learn::self_labels::{SelfLabelParams, SelfTraining};
-use terrain_learn::LabelImage;
+use terrain_learn::{FrameFeatures, LabelImage};
 use terrain_ros::convert::{camera_from_info, image_msg, labelled_from_msg, rgb_from_image};
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
@@ -127,7 +126,7 @@ struct SelfLabelling {
     human_version: String,
     camera: Option<PinholeCamera>,
     clouds: VecDeque<(rosrust::Time, Vec<[f32; 3]>, Vec<f32>)>,
-    pending: Option<(rosrust::Time, FeatureGrid, LabelImage)>,
+    pending: Option<(rosrust::Time, FrameFeatures, LabelImage)>,
     frames: usize,
 }
 
@@ -198,12 +197,12 @@ impl Classifier {
         let sl = &mut self.selfl;
         let (Some(training), Some(camera), Some((stamp, _, _))) = (sl.training.as_mut(), sl.camera, sl.pending.as_ref()) else { return };
         let Some((_, pts, hs)) = sl.clouds.iter().find(|(s, _, _)| s == stamp) else { return };
-        let (_, grid, human) = sl.pending.take().unwrap();
+        let (_, frame, human) = sl.pending.take().unwrap();
         if (camera.width as usize, camera.height as usize) != (human.width, human.height) {
             bus.log(Level::Error, &format!("self-labels: camera_info is {}x{} but images are {}x{}", camera.width, camera.height, human.width, human.height));
             return;
         }
-        training.add_frame(&grid, &human, &camera, pts, hs);
+        training.add_frame(&frame, &human, &camera, pts, hs);
         sl.frames += 1;
         if !sl.frames.is_multiple_of(self.params.self_label_every) || training.self_samples() == 0 {
             return;
@@ -257,9 +256,9 @@ impl Classifier {
         let t0 = Instant::now();
         let abstain = Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
         // Self-labelling learns from this frame's features: only then do they come down.
-        let with_features = self.selfl.training.is_some();
+        let with_frame = self.selfl.training.is_some();
         let labeller = &mut self.labeller;
-        let done = self.pool.install(|| labeller.label(&running.model, &rgb, w, h, abstain, with_features));
+        let done = self.pool.install(|| labeller.label(&running.model, &rgb, w, h, abstain, with_frame));
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         if let Some(why) = &done.fell_back {
             bus.log(Level::Error, why);
@@ -268,10 +267,10 @@ impl Classifier {
             }
         }
         let labels = done.labels;
-        if let (Some(training), Some(grid)) = (&self.selfl.training, done.features) {
+        if let (Some(training), Some(frame)) = (&self.selfl.training, done.frame) {
             // Precedence is judged by the human model itself, not by its self-trained successor.
-            let human = if running.version == self.selfl.human_version { labels.clone() } else { classify(&training.human, &grid, w, h, Abstain::default()) };
-            self.selfl.pending = Some((stamp, grid, human));
+            let human = if running.version == self.selfl.human_version { labels.clone() } else { classify(&training.human, &frame, Abstain::default()) };
+            self.selfl.pending = Some((stamp, frame, human));
         }
         let tinted = overlay(&rgb, &labels, &running.model);
         let hd = msg.header.clone();
@@ -384,7 +383,7 @@ mod tests {
     fn model_json(bb: &dyn backbone::Backbone) -> String {
         let (rgb, mask) = picture();
         let mut s = Samples::default();
-        s.add_frame(&bb.features(&rgb, 96, 64), &mask, 96, 1000);
+        s.add_frame(&FrameFeatures::describe(bb, &terrain_learn::Recipe::default(), &rgb, 96, 64), &mask, 1000);
         String::from_utf8(Model::fit(bb, &s, default_classes(), None).unwrap().to_bytes()).unwrap()
     }
 
@@ -468,7 +467,7 @@ mod tests {
             }
         }
         let mut s = Samples::default();
-        s.add_frame(&bb.features(&rgb, W, H), &mask, W, 1000);
+        s.add_frame(&FrameFeatures::describe(bb.as_ref(), &terrain_learn::Recipe::default(), &rgb, W, H), &mask, 1000);
         let json = String::from_utf8(Model::fit(bb.as_ref(), &s, default_classes(), None).unwrap().to_bytes()).unwrap();
 
         let bus = MemoryBus::new();

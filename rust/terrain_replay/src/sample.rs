@@ -84,7 +84,7 @@ fn teach_model_with_backbone(backbone: &dyn terrain_features::backbone::Backbone
     let Some((w, h, rgb)) = rgb else { anyhow::bail!("{} has no left image at frame {frame}", bag.display()) };
     let mask = terrain_sim::strokes::strokes_labelled(&truth.class(frame)?, w, 0.02, 12345, label_of);
     let mut samples = terrain_learn::Samples::default();
-    samples.add_frame(&backbone.features(&rgb, w, h), &mask, w, 5000);
+    samples.add_frame(&terrain_learn::FrameFeatures::describe(backbone, &terrain_learn::Recipe::default(), &rgb, w, h), &mask, 5000);
     Ok(terrain_learn::Model::fit(backbone, &samples, classes, None)?)
 }
 

@@ -5,7 +5,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use terrain_features::backbone::{Backbone, FeatureGrid};
+use terrain_features::backbone::Backbone;
+use terrain_learn::{FrameFeatures, Recipe};
 use terrain_learn::classify::{classify, overlay, Abstain, LabelImage};
 use terrain_learn::model::{ClassInfo, Model};
 use terrain_learn::samples::Samples;
@@ -25,7 +26,8 @@ pub struct Frame {
     pub rgb: Vec<u8>,
     /// Class id per pixel, 0 unpainted.
     pub strokes: Option<Vec<u8>>,
-    features: Option<FeatureGrid>,
+    /// The frame described under the page's recipe (computed on first use).
+    features: Option<FrameFeatures>,
     labels: Option<(String, LabelImage)>,
 }
 
@@ -61,6 +63,8 @@ pub struct TrainReport {
 
 pub struct TeachState {
     backbone: Box<dyn Backbone>,
+    /// How strokes and features become labels (the regions recipe unless told otherwise).
+    pub recipe: Recipe,
     frames: Vec<Frame>,
     next_id: u32,
     pub classes: Vec<ClassInfo>,
@@ -90,7 +94,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TeachError> {
 impl TeachState {
     /// `store`: where label sets and models are saved by name.
     pub fn new(backbone: Box<dyn Backbone>, store: PathBuf) -> TeachState {
-        TeachState { backbone, frames: Vec::new(), next_id: 1, classes: terrain_learn::model::default_classes(), model: None, paused: false, robot: None, store }
+        TeachState { backbone, recipe: Recipe::default(), frames: Vec::new(), next_id: 1, classes: terrain_learn::model::default_classes(), model: None, paused: false, robot: None, store }
     }
 
     pub fn frames(&self) -> &[Frame] {
@@ -153,11 +157,11 @@ impl TeachState {
         Ok(())
     }
 
-    fn features(backbone: &dyn Backbone, f: &mut Frame) -> FeatureGrid {
-        if f.features.is_none() {
-            f.features = Some(backbone.features(&f.rgb, f.width, f.height));
+    fn features<'f>(backbone: &dyn Backbone, recipe: &Recipe, f: &'f mut Frame) -> &'f FrameFeatures {
+        if f.features.as_ref().is_none_or(|x| x.recipe() != *recipe) {
+            f.features = Some(FrameFeatures::describe(backbone, recipe, &f.rgb, f.width, f.height));
         }
-        f.features.clone().unwrap()
+        f.features.as_ref().expect("described above")
     }
 
     /// Trains a model on the strokes of every frame (warm-started from the current model).
@@ -167,8 +171,8 @@ impl TeachState {
         let mut frames = 0;
         let backbone = self.backbone.as_ref();
         for f in self.frames.iter_mut().filter(|f| f.strokes.is_some()) {
-            let grid = Self::features(backbone, f);
-            samples.add_frame(&grid, f.strokes.as_ref().unwrap(), f.width, SAMPLES_PER_CLASS);
+            let strokes = f.strokes.clone().unwrap_or_default();
+            samples.add_frame(Self::features(backbone, &self.recipe, f), &strokes, SAMPLES_PER_CLASS);
             frames += 1;
         }
         let distinct: std::collections::BTreeSet<u8> = samples.labels.iter().copied().collect();
@@ -189,8 +193,8 @@ impl TeachState {
         let backbone = self.backbone.as_ref();
         let f = self.frames.iter_mut().find(|f| f.id == id).ok_or(TeachError::NoFrame(id))?;
         if f.labels.as_ref().is_none_or(|(v, _)| v != version) {
-            let grid = Self::features(backbone, f);
-            f.labels = Some((version.clone(), classify(model, &grid, f.width, f.height, Abstain::default())));
+            let labels = classify(model, Self::features(backbone, &model.recipe, f), Abstain::default());
+            f.labels = Some((version.clone(), labels));
         }
         Ok(&f.labels.as_ref().unwrap().1)
     }

@@ -14,6 +14,7 @@ use terrain_learn::classify::{classify, Abstain};
 use terrain_learn::eval::{evaluate, EvalFrame};
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::samples::Samples;
+use terrain_learn::{FrameFeatures, Recipe};
 use terrain_sim::render::render;
 use terrain_sim::scene::{Class, Scene};
 use terrain_sim::strokes::{strokes, teach_label};
@@ -24,12 +25,12 @@ fn floor(bb: &dyn Backbone) -> (f64, f64) {
         let img = image::open(common::data(&format!("{name}.png"))).unwrap().to_rgb8();
         let (width, height) = (img.width() as usize, img.height() as usize);
         let truth = image::open(common::data(&format!("{name}_truth.png"))).unwrap().to_luma8().into_raw();
-        EvalFrame { grid: bb.features(img.as_raw(), width, height), width, height, truth }
+        EvalFrame { frame: FrameFeatures::describe(bb, &Recipe::default(), img.as_raw(), width, height), truth }
     };
     let teach = frame(common::FRAMES[0]);
     let strokes = image::open(common::data(&format!("{}_strokes.png", common::FRAMES[0]))).unwrap().to_luma8().into_raw();
     let mut samples = Samples::default();
-    samples.add_frame(&teach.grid, &strokes, teach.width, usize::MAX);
+    samples.add_frame(&teach.frame, &strokes, usize::MAX);
     let model = Model::fit(bb, &samples, default_classes(), None).unwrap();
     let s = evaluate(&model, &[frame(common::FRAMES[1]), frame(common::FRAMES[2])]);
     (s.accuracy, s.mean_iou())
@@ -44,13 +45,13 @@ fn drive(bb: &dyn Backbone) -> (f64, f64) {
     let teach = view(2.0);
     let mask = strokes(&teach.class, w, 0.02, 12345);
     let mut samples = Samples::default();
-    samples.add_frame(&bb.features(&teach.rgb, w, h), &mask, w, 5000);
+    samples.add_frame(&FrameFeatures::describe(bb, &Recipe::default(), &teach.rgb, w, h), &mask, 5000);
     let model = Model::fit(bb, &samples, default_classes(), None).unwrap();
     let surfaces = [Class::Gravel, Class::ShortGrass, Class::TallGrass, Class::Mud];
     let (mut inter, mut union) = ([0usize; 2], [0usize; 2]);
     for t in (3..=20).step_by(3).map(|s| s as f64) {
         let v = view(t);
-        let labels = classify(&model, &bb.features(&v.rgb, w, h), w, h, Abstain::default());
+        let labels = classify(&model, &FrameFeatures::describe(bb, &model.recipe, &v.rgb, w, h), Abstain::default());
         for (p, &c) in v.class.iter().enumerate().filter(|(_, c)| surfaces.iter().any(|s| *s as u8 == **c)) {
             let truth = teach_label(c).unwrap();
             for (k, cls) in [1u8, 2].into_iter().enumerate() {

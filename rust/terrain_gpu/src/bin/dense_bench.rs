@@ -6,7 +6,9 @@
 //!
 //! Each figure: median wall time of `--frames` frames after one warm-up frame; "labels" is
 //! frame in, per-pixel labels out (features, head, novelty, pixels; for the GPU the one upload
-//! and the one download included), "features" the backbone alone.
+//! and the one download included), "features" the backbone alone. Both recipes: the paper's
+//! per-pixel head (all of it in WGSL on the GPU) and the regions recipe (the GPU's features,
+//! then segments, head and smoothing on the CPU).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -15,6 +17,7 @@ use terrain_gpu::{Gpu, GpuDense};
 use terrain_learn::classify::{classify, Abstain};
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::samples::Samples;
+use terrain_learn::{FrameFeatures, Recipe};
 
 const FRAMES: [&str; 3] = ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
 
@@ -51,17 +54,25 @@ fn main() {
         .collect();
     let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
     let strokes = image::open(dir.join(format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
-    let mut samples = Samples::default();
     let (px, w, h) = &frames[0];
-    samples.add_frame(&bb.features(px, *w, *h), &strokes, *w, usize::MAX);
-    let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+    let models: Vec<Model> = [Recipe::Pixels, Recipe::default()]
+        .iter()
+        .map(|recipe| {
+            let mut samples = Samples::default();
+            samples.add_frame(&FrameFeatures::describe(&bb, recipe, px, *w, *h), &strokes, usize::MAX);
+            Model::fit(&bb, &samples, default_classes(), None).unwrap()
+        })
+        .collect();
     let frame = |i: usize| &frames[i % frames.len()];
-    println!("dense labelling, {w}x{h}, backbone {}, {} classes, median of {n} frames", bb.name(), model.head.classes.len());
+    let label_cpu = |model: &Model, i: usize| classify(model, &FrameFeatures::describe(&bb, &model.recipe, &frame(i).0, *w, *h), Abstain::default());
+    println!("dense labelling, {w}x{h}, backbone {}, {} classes, median of {n} frames", bb.name(), models[0].head.classes.len());
     let cores = pool.current_num_threads();
     let cpu_features = pool.install(|| median_ms(n, |i| drop(bb.features(&frame(i).0, *w, *h))));
-    let cpu_labels = pool.install(|| median_ms(n, |i| drop(classify(&model, &bb.features(&frame(i).0, *w, *h), *w, *h, Abstain::default()))));
-    let row = |what: &str, f: f64, l: f64| println!("{what:<62} features {f:>8.1} ms   labels {l:>8.1} ms = {:>6.2} fps   ({:.2}x the CPU path)", 1e3 / l, cpu_labels / l);
-    row(&format!("CPU path ({cores} threads)"), cpu_features, cpu_labels);
+    let cpu_labels: Vec<f64> = models.iter().map(|m| pool.install(|| median_ms(n, |i| drop(label_cpu(m, i))))).collect();
+    let row = |what: &str, f: f64, l: f64, vs: f64| println!("{what:<62} features {f:>8.1} ms   labels {l:>8.1} ms = {:>6.2} fps   ({:.2}x the CPU path)", 1e3 / l, vs / l);
+    for (m, &l) in models.iter().zip(&cpu_labels) {
+        row(&format!("CPU path ({cores} threads), {} recipe", m.recipe.name()), cpu_features, l, l);
+    }
     let instance = wgpu::Instance::new(&wgpu::InstanceDescriptor { backends: wgpu::Backends::PRIMARY, ..Default::default() });
     let adapters = instance.enumerate_adapters(wgpu::Backends::PRIMARY);
     if adapters.is_empty() {
@@ -78,13 +89,19 @@ fn main() {
         };
         let what = format!("GPU path: {}", gpu.describe());
         let mut dense = GpuDense::new(gpu, &bb).unwrap();
+        let (pixels, regions) = (&models[0], &models[1]);
         // The same answers first: a benchmark of a wrong result would mean nothing.
-        let (gpu_labels, _) = dense.classify(&model, &frame(1).0, *w, *h, Abstain::default(), false).unwrap();
-        let cpu = classify(&model, &bb.features(&frame(1).0, *w, *h), *w, *h, Abstain::default());
-        assert_eq!(gpu_labels.label, cpu.label, "{what}: labels differ from the CPU path's");
+        let (gpu_labels, _) = dense.classify(pixels, &frame(1).0, *w, *h, Abstain::default(), false).unwrap();
+        assert_eq!(gpu_labels.label, label_cpu(pixels, 1).label, "{what}: labels differ from the CPU path's");
         let f = median_ms(n, |i| drop(dense.features(&frame(i).0, *w, *h).unwrap()));
-        let l = median_ms(n, |i| drop(dense.classify(&model, &frame(i).0, *w, *h, Abstain::default(), false).unwrap()));
-        row(&what, f, l);
+        let l = median_ms(n, |i| drop(dense.classify(pixels, &frame(i).0, *w, *h, Abstain::default(), false).unwrap()));
+        row(&format!("{what}, pixels recipe"), f, l, cpu_labels[0]);
+        let mut regions_on_gpu = |i: usize| {
+            let grid = dense.features(&frame(i).0, *w, *h).unwrap();
+            classify(regions, &FrameFeatures::new(&regions.recipe, grid, &frame(i).0, *w, *h), Abstain::default())
+        };
+        let l = pool.install(|| median_ms(n, |i| drop(regions_on_gpu(i))));
+        row(&format!("{what}, regions recipe"), f, l, cpu_labels[1]);
         let per_kernel: Vec<String> = dense.profile(&frame(0).0).iter().map(|(k, ms)| format!("{k:?} {ms:.1}")).collect();
         println!("    per kernel [ms, each dispatch waited for]: {}", per_kernel.join(", "));
     }

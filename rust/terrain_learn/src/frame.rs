@@ -1,0 +1,243 @@
+//! One frame as the head sees it: the backbone's feature grid and, for the regions recipe, the
+//! frame's superpixels with a descriptor each. Built once per frame; training (strokes to
+//! samples) and labelling both read it, so the two always describe a pixel the same way.
+
+use crate::colour::lightness_gradient;
+use crate::recipe::{Recipe, RegionRecipe, COLOUR_DIM};
+use crate::superpixels::{segment, Superpixels};
+use rayon::prelude::*;
+use terrain_features::backbone::FeatureGrid;
+
+pub struct FrameFeatures {
+    pub width: usize,
+    pub height: usize,
+    /// The frame's pixels (interleaved RGB), so it can be described under another recipe.
+    pub rgb: Vec<u8>,
+    pub grid: FeatureGrid,
+    /// Present for the regions recipe.
+    pub regions: Option<Regions>,
+}
+
+/// A frame's superpixels and what describes each.
+#[derive(Clone)]
+pub struct Regions {
+    pub recipe: RegionRecipe,
+    pub superpixels: Superpixels,
+    /// Per segment: the backbone's features averaged over its pixels, then [`COLOUR_DIM`]
+    /// colour and texture values, then its mean row (0 top … 1 bottom of the frame).
+    pub descriptors: Vec<f32>,
+    pub dim: usize,
+    /// Working pixels per segment.
+    pub size: Vec<f32>,
+    /// Mean CIELAB per segment.
+    pub mean_lab: Vec<[f32; 3]>,
+    /// Touching segment pairs (a < b) and the length of their shared boundary [working px].
+    pub edges: Vec<(u32, u32, f32)>,
+}
+
+impl FrameFeatures {
+    /// The frame under `recipe`: `grid` is the backbone's over `rgb` (interleaved,
+    /// `width` × `height`).
+    pub fn new(recipe: &Recipe, grid: FeatureGrid, rgb: &[u8], width: usize, height: usize) -> FrameFeatures {
+        let regions = match recipe {
+            Recipe::Pixels => None,
+            Recipe::Regions(r) => Some(Regions::new(r, &grid, rgb, width, height)),
+        };
+        FrameFeatures { width, height, rgb: rgb.to_vec(), grid, regions }
+    }
+
+    /// The frame's regions under `recipe`: its own when they were built so, else built now.
+    pub fn regions_for(&self, recipe: &RegionRecipe) -> std::borrow::Cow<'_, Regions> {
+        match &self.regions {
+            Some(r) if r.recipe == *recipe => std::borrow::Cow::Borrowed(r),
+            _ => std::borrow::Cow::Owned(Regions::new(recipe, &self.grid, &self.rgb, self.width, self.height)),
+        }
+    }
+
+    /// `backbone`'s features over `rgb`, described under `recipe`.
+    pub fn describe(backbone: &dyn terrain_features::backbone::Backbone, recipe: &Recipe, rgb: &[u8], width: usize, height: usize) -> FrameFeatures {
+        FrameFeatures::new(recipe, backbone.features(rgb, width, height), rgb, width, height)
+    }
+
+    /// The recipe it was built for.
+    pub fn recipe(&self) -> Recipe {
+        self.regions.as_ref().map_or(Recipe::Pixels, |r| Recipe::Regions(r.recipe))
+    }
+
+    /// Descriptor dimension: what a head on these frames takes.
+    pub fn dim(&self) -> usize {
+        self.regions.as_ref().map_or(self.grid.dim, |r| r.dim)
+    }
+
+    /// The descriptor of one pixel (u, v): the backbone feature there (bilinear), and for the
+    /// regions recipe its segment's colour values and its own row.
+    pub fn pixel_descriptor(&self, u: usize, v: usize, out: &mut Vec<f32>) {
+        self.grid.at_pixel(u as f32, v as f32, out);
+        if let Some(r) = &self.regions {
+            let s = r.superpixels.at(u, v) as usize;
+            let colour = &r.descriptor(s)[self.grid.dim..self.grid.dim + COLOUR_DIM];
+            out.extend_from_slice(colour);
+            out.push(row_position(v as f32, self.height));
+        }
+    }
+}
+
+/// A frame row as the position value: 0 at the top edge, 1 at the bottom.
+fn row_position(v: f32, height: usize) -> f32 {
+    (v + 0.5) / height.max(1) as f32
+}
+
+impl Regions {
+    fn new(recipe: &RegionRecipe, grid: &FeatureGrid, rgb: &[u8], width: usize, height: usize) -> Regions {
+        let (sp, lab) = segment(rgb, width, height, &recipe.slic);
+        let (w, h, f) = (sp.width, sp.height, sp.factor);
+        let grad = lightness_gradient(&lab, w, h);
+        let n = sp.count;
+        let cnn = grid.dim;
+        let dim = cnn + COLOUR_DIM + 1;
+        // Colour moments and rows per segment.
+        let mut moments = vec![[0.0f64; 10]; n];
+        for (k, &l) in sp.label.iter().enumerate() {
+            let m = &mut moments[l as usize];
+            let vals = [lab[3 * k], lab[3 * k + 1], lab[3 * k + 2], grad[k]];
+            for (i, v) in vals.iter().enumerate() {
+                m[i] += *v as f64;
+                m[4 + i] += (*v as f64) * (*v as f64);
+            }
+            let v = ((k / w) * f) as f32 + (f as f32 - 1.0) / 2.0;
+            m[8] += row_position(v, height) as f64;
+            m[9] += 1.0;
+        }
+        // Backbone features pooled per segment: each working pixel takes its nearest cell's
+        // features; (segment, cell) pairs counted once, then summed per segment in parallel.
+        let cell_of = |p: usize, n: usize| ((((p * f) as f32 + (f as f32 - 1.0) / 2.0 - grid.offset) / grid.stride as f32).round().max(0.0) as usize).min(n - 1);
+        let cols: Vec<usize> = (0..w).map(|x| cell_of(x, grid.cols)).collect();
+        let mut pairs: Vec<u64> = sp.label.iter().enumerate().map(|(k, &l)| ((l as u64) << 32) | (cell_of(k / w, grid.rows) * grid.cols + cols[k % w]) as u64).collect();
+        pairs.par_sort_unstable();
+        let mut runs: Vec<(usize, usize, f32)> = Vec::new();
+        for p in pairs {
+            let (s, c) = ((p >> 32) as usize, (p & 0xffff_ffff) as usize);
+            match runs.last_mut() {
+                Some(r) if r.0 == s && r.1 == c => r.2 += 1.0,
+                _ => runs.push((s, c, 1.0)),
+            }
+        }
+        let mut starts = vec![0usize; n + 1];
+        for r in &runs {
+            starts[r.0 + 1] += 1;
+        }
+        for s in 0..n {
+            starts[s + 1] += starts[s];
+        }
+        let mut descriptors = vec![0.0f32; n * dim];
+        descriptors.par_chunks_mut(dim).enumerate().for_each(|(s, out)| {
+            let m = &moments[s];
+            let count = m[9].max(1.0);
+            let (feat, rest) = out.split_at_mut(cnn);
+            for &(_, c, wgt) in &runs[starts[s]..starts[s + 1]] {
+                let wgt = wgt / count as f32;
+                feat.iter_mut().zip(&grid.data[c * cnn..(c + 1) * cnn]).for_each(|(o, v)| *o += wgt * v);
+            }
+            for i in 0..4 {
+                let mean = m[i] / count;
+                rest[i] = mean as f32;
+                rest[4 + i] = (m[4 + i] / count - mean * mean).max(0.0).sqrt() as f32;
+            }
+            rest[COLOUR_DIM] = (m[8] / count) as f32;
+        });
+        let size: Vec<f32> = moments.iter().map(|m| m[9] as f32).collect();
+        let mean_lab = moments.iter().map(|m| std::array::from_fn(|i| (m[i] / m[9].max(1.0)) as f32)).collect();
+        Regions { recipe: *recipe, edges: touching(&sp), superpixels: sp, descriptors, dim, size, mean_lab }
+    }
+
+    pub fn count(&self) -> usize {
+        self.superpixels.count
+    }
+
+    pub fn descriptor(&self, s: usize) -> &[f32] {
+        &self.descriptors[s * self.dim..(s + 1) * self.dim]
+    }
+}
+
+/// Segment pairs that share a boundary, with its length in working-pixel sides.
+fn touching(sp: &Superpixels) -> Vec<(u32, u32, f32)> {
+    let (w, h) = (sp.width, sp.height);
+    let mut keys = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let a = sp.label[y * w + x];
+            for b in [(x + 1 < w).then(|| sp.label[y * w + x + 1]), (y + 1 < h).then(|| sp.label[(y + 1) * w + x])].into_iter().flatten() {
+                if a != b {
+                    keys.push(((a.min(b) as u64) << 32) | a.max(b) as u64);
+                }
+            }
+        }
+    }
+    keys.sort_unstable();
+    let mut edges: Vec<(u32, u32, f32)> = Vec::new();
+    for k in keys {
+        let (a, b) = ((k >> 32) as u32, k as u32);
+        match edges.last_mut() {
+            Some(e) if e.0 == a && e.1 == b => e.2 += 1.0,
+            _ => edges.push((a, b, 1.0)),
+        }
+    }
+    edges
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A grid whose one feature is the cell's column index.
+    fn column_grid(w: usize, h: usize) -> FeatureGrid {
+        let (rows, cols) = (h / 4, w / 4);
+        FeatureGrid { rows, cols, dim: 1, stride: 4, offset: 1.5, data: (0..rows * cols).map(|k| (k % cols) as f32).collect() }
+    }
+
+    #[test]
+    fn descriptors_pool_the_segment_and_pixels_share_their_segments_colour() {
+        // Left half dark, right half bright: no segment crosses the middle.
+        let (w, h) = (64, 48);
+        let rgb: Vec<u8> = (0..w * h).flat_map(|i| if i % w < w / 2 { [20u8, 20, 20] } else { [220u8, 220, 220] }).collect();
+        let recipe = Recipe::Regions(RegionRecipe { slic: crate::superpixels::SlicParams { segments: 12, ..Default::default() }, ..Default::default() });
+        let f = FrameFeatures::new(&recipe, column_grid(w, h), &rgb, w, h);
+        let r = f.regions.as_ref().unwrap();
+        assert_eq!((f.dim(), r.dim), (1 + COLOUR_DIM + 1, 10));
+        assert_eq!(r.size.iter().sum::<f32>() as usize, w * h);
+        for s in 0..r.count() {
+            let d = r.descriptor(s);
+            let members: Vec<usize> = (0..w * h).filter(|&k| r.superpixels.label[k] == s as u32).collect();
+            // Its backbone value: the mean of its pixels' nearest cells' column indices.
+            let want = members.iter().map(|&k| (((k % w) as f32 - 1.5) / 4.0).round().clamp(0.0, 15.0)).sum::<f32>() / members.len() as f32;
+            assert!((d[0] - want).abs() < 1e-4, "segment {s}: {} vs {want}", d[0]);
+            // Flat colour: no spread; lightness dark or bright by side.
+            let left = members[0] % w < w / 2;
+            assert!(if left { d[1] < 10.0 } else { d[1] > 85.0 }, "{d:?}");
+            assert!(d[5] < 1e-3, "flat colour has no spread: {d:?}");
+            let row = members.iter().map(|&k| ((k / w) as f32 + 0.5) / h as f32).sum::<f32>() / members.len() as f32;
+            assert!((d[COLOUR_DIM + 1] - row).abs() < 1e-4);
+        }
+        // A pixel: its own bilinear feature and row, its segment's colour.
+        let mut p = Vec::new();
+        f.pixel_descriptor(40, 10, &mut p);
+        let s = r.superpixels.at(40, 10) as usize;
+        assert_eq!(p.len(), f.dim());
+        assert_eq!(&p[1..1 + COLOUR_DIM], &r.descriptor(s)[1..1 + COLOUR_DIM]);
+        assert!((p[COLOUR_DIM + 1] - 10.5 / 48.0).abs() < 1e-6);
+        // Every touching pair once, and only touching ones.
+        assert!(r.edges.windows(2).all(|e| (e[0].0, e[0].1) < (e[1].0, e[1].1)));
+        assert!(r.edges.iter().all(|e| e.0 < e.1 && e.2 >= 1.0));
+    }
+
+    #[test]
+    fn the_pixel_recipe_keeps_the_grid_alone() {
+        let (w, h) = (32, 16);
+        let f = FrameFeatures::new(&Recipe::Pixels, column_grid(w, h), &vec![0u8; w * h * 3], w, h);
+        assert!(f.regions.is_none());
+        assert_eq!((f.dim(), f.recipe()), (1, Recipe::Pixels));
+        let mut p = Vec::new();
+        f.pixel_descriptor(5, 5, &mut p);
+        assert_eq!(p.len(), 1);
+    }
+}

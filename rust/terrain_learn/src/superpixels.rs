@@ -1,0 +1,279 @@
+//! SLIC superpixels (Achanta et al., "SLIC Superpixels Compared to State-of-the-Art Superpixel
+//! Methods", TPAMI 2012): k-means over CIELAB colour and position, each pixel comparing itself
+//! with the centres of its own and the eight neighbouring grid cells, then every segment made
+//! one connected piece. Segments follow image edges, so labels pooled over them do too (as Wild
+//! Visual Navigation, STEPP and TARTS pool ConvNet features over SLIC segments).
+//!
+//! The frame is first box-shrunk to about `work_width` pixels wide: segments of a few hundred
+//! pixels do not need every pixel, and it keeps segmentation a few milliseconds a frame.
+
+use rayon::prelude::*;
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SlicParams {
+    /// Segments wanted over the frame (SLIC's K).
+    pub segments: usize,
+    /// Weight of position against colour (SLIC's m; 10 is usual for CIELAB).
+    pub compactness: f32,
+    pub iterations: usize,
+    /// The frame is shrunk by a whole factor to at most about this width first [px].
+    pub work_width: usize,
+}
+
+impl Default for SlicParams {
+    fn default() -> Self {
+        SlicParams { segments: 800, compactness: 10.0, iterations: 5, work_width: 320 }
+    }
+}
+
+/// A segmentation on the working grid: `factor` frame pixels a side per working pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Superpixels {
+    pub width: usize,
+    pub height: usize,
+    pub factor: usize,
+    /// Segment id per working pixel, 0..count.
+    pub label: Vec<u32>,
+    pub count: usize,
+}
+
+impl Superpixels {
+    /// The working pixel a frame pixel lies in (the shrink drops a partial last block, which
+    /// belongs to the last working row or column).
+    pub fn work_pixel(&self, u: usize, v: usize) -> usize {
+        (v / self.factor).min(self.height - 1) * self.width + (u / self.factor).min(self.width - 1)
+    }
+
+    /// Segment of frame pixel (u, v).
+    pub fn at(&self, u: usize, v: usize) -> u32 {
+        self.label[self.work_pixel(u, v)]
+    }
+}
+
+/// The whole shrink factor that brings `width` to at most about `work_width`.
+pub fn work_factor(width: usize, work_width: usize) -> usize {
+    (width as f64 / work_width.max(1) as f64).round().max(1.0) as usize
+}
+
+/// SLIC on a CIELAB image (3 floats per pixel, `width` × `height`).
+pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32> {
+    let n = width * height;
+    if n == 0 {
+        return Vec::new();
+    }
+    let step = ((n as f64 / p.segments.max(1) as f64).sqrt()).max(1.0);
+    let (gx, gy) = (((width as f64 / step).round() as usize).max(1), ((height as f64 / step).round() as usize).max(1));
+    let (sx, sy) = (width as f64 / gx as f64, height as f64 / gy as f64);
+    let px = |x: usize, y: usize| &lab[3 * (y * width + x)..3 * (y * width + x) + 3];
+    // Centres (L, a, b, x, y) on the grid, each moved to the lowest-gradient pixel of its 3×3
+    // neighbourhood so it does not start on an edge.
+    let grad = |x: usize, y: usize| {
+        let (xl, xr, yu, yd) = (x.saturating_sub(1), (x + 1).min(width - 1), y.saturating_sub(1), (y + 1).min(height - 1));
+        let d = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
+        d(px(xr, y), px(xl, y)) + d(px(x, yd), px(x, yu))
+    };
+    let mut centres: Vec<[f32; 5]> = (0..gx * gy)
+        .map(|k| {
+            let (cx, cy) = ((((k % gx) as f64 + 0.5) * sx) as usize, (((k / gx) as f64 + 0.5) * sy) as usize);
+            let (cx, cy) = (cx.min(width - 1), cy.min(height - 1));
+            let mut best = (grad(cx, cy), cx, cy);
+            for y in cy.saturating_sub(1)..=(cy + 1).min(height - 1) {
+                for x in cx.saturating_sub(1)..=(cx + 1).min(width - 1) {
+                    let g = grad(x, y);
+                    if g < best.0 {
+                        best = (g, x, y);
+                    }
+                }
+            }
+            let c = px(best.1, best.2);
+            [c[0], c[1], c[2], best.1 as f32, best.2 as f32]
+        })
+        .collect();
+    let spatial = (p.compactness as f64 / step).powi(2) as f32;
+    // Each pixel compares itself with the centres of its grid cell and the eight around it.
+    let cell_of = |v: usize, size: f64, n: usize| ((v as f64 / size) as usize).min(n - 1);
+    let col_cells: Vec<(usize, usize)> = (0..width).map(|x| cell_of(x, sx, gx)).map(|c| (c.saturating_sub(1), (c + 1).min(gx - 1))).collect();
+    let mut label = vec![0u32; n];
+    for _ in 0..p.iterations.max(1) {
+        label.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
+            let cy = cell_of(y, sy, gy);
+            let (j0, j1) = (cy.saturating_sub(1), (cy + 1).min(gy - 1));
+            let line = &lab[3 * y * width..3 * (y + 1) * width];
+            let yf = y as f32;
+            for (x, l) in row.iter_mut().enumerate() {
+                let (i0, i1) = col_cells[x];
+                let c = &line[3 * x..3 * x + 3];
+                let xf = x as f32;
+                let mut best = (f32::INFINITY, 0u32);
+                for j in j0..=j1 {
+                    for (k, m) in centres[j * gx + i0..=j * gx + i1].iter().enumerate() {
+                        let dc = (c[0] - m[0]).powi(2) + (c[1] - m[1]).powi(2) + (c[2] - m[2]).powi(2);
+                        let d = dc + spatial * ((xf - m[3]).powi(2) + (yf - m[4]).powi(2));
+                        if d < best.0 {
+                            best = (d, (j * gx + i0 + k) as u32);
+                        }
+                    }
+                }
+                *l = best.1;
+            }
+        });
+        // Centre updates: per block of rows in parallel, summed in block order (the same
+        // segmentation whatever the number of threads).
+        let partial: Vec<Vec<[f64; 6]>> = label
+            .par_chunks(width * 16)
+            .enumerate()
+            .map(|(b, rows)| {
+                let mut s = vec![[0.0f64; 6]; centres.len()];
+                for (i, &l) in rows.iter().enumerate() {
+                    let (x, y) = (i % width, b * 16 + i / width);
+                    let c = px(x, y);
+                    let t = &mut s[l as usize];
+                    t[0] += c[0] as f64;
+                    t[1] += c[1] as f64;
+                    t[2] += c[2] as f64;
+                    t[3] += x as f64;
+                    t[4] += y as f64;
+                    t[5] += 1.0;
+                }
+                s
+            })
+            .collect();
+        let mut sums = vec![[0.0f64; 6]; centres.len()];
+        for part in partial {
+            for (s, p) in sums.iter_mut().zip(part) {
+                for k in 0..6 {
+                    s[k] += p[k];
+                }
+            }
+        }
+        for (c, s) in centres.iter_mut().zip(&sums) {
+            if s[5] > 0.0 {
+                *c = std::array::from_fn(|k| (s[k] / s[5]) as f32);
+            }
+        }
+    }
+    connect(&label, width, height, ((step * step) / 4.0) as usize)
+}
+
+/// Every segment one 4-connected piece, numbered 0.. in scan order: a piece smaller than
+/// `min_size` joins the segment of the piece it touches first (above or to the left, else the
+/// next one found), as SLIC's post-processing does.
+fn connect(label: &[u32], width: usize, height: usize, min_size: usize) -> Vec<u32> {
+    const NONE: u32 = u32::MAX;
+    let n = width * height;
+    let mut out = vec![NONE; n];
+    let mut next = 0u32;
+    let mut stack = Vec::new();
+    let mut piece = Vec::new();
+    for start in 0..n {
+        if out[start] != NONE {
+            continue;
+        }
+        // An already numbered neighbour of the start (above, else left) adopts a small piece.
+        let adopt = [start.checked_sub(width), (start % width > 0).then(|| start - 1)].into_iter().flatten().map(|k| out[k]).find(|&l| l != NONE);
+        piece.clear();
+        stack.push(start);
+        out[start] = next;
+        while let Some(k) = stack.pop() {
+            piece.push(k);
+            let (x, y) = (k % width, k / width);
+            let around = [(x > 0).then(|| k - 1), (x + 1 < width).then(|| k + 1), (y > 0).then(|| k - width), (y + 1 < height).then(|| k + width)];
+            for q in around.into_iter().flatten() {
+                if out[q] == NONE && label[q] == label[start] {
+                    out[q] = next;
+                    stack.push(q);
+                }
+            }
+        }
+        match adopt {
+            Some(l) if piece.len() < min_size => piece.iter().for_each(|&k| out[k] = l),
+            _ => next += 1,
+        }
+    }
+    // A small first piece had nobody to join (nothing numbered before it): it kept its own id.
+    out
+}
+
+/// SLIC of an interleaved RGB frame on its working grid (see the module docs), with its
+/// CIELAB working image for the colour descriptors.
+pub fn segment(rgb: &[u8], width: usize, height: usize, p: &SlicParams) -> (Superpixels, Vec<f32>) {
+    let factor = work_factor(width, p.work_width).min(width.max(1)).min(height.max(1));
+    let (small, w, h) = if factor > 1 { terrain_features::backbone::shrink(rgb, width, height, factor) } else { (rgb.to_vec(), width, height) };
+    let lab = crate::colour::lab(&small);
+    let label = slic(&lab, w, h, p);
+    let count = label.iter().max().map_or(0, |&m| m as usize + 1);
+    (Superpixels { width: w, height: h, factor, label, count }, lab)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four flat quadrants of different colours, with a little texture.
+    fn quadrants(w: usize, h: usize) -> Vec<u8> {
+        (0..w * h)
+            .flat_map(|i| {
+                let (x, y) = (i % w, i / w);
+                let n = ((x * 7 + y * 13) % 5) as u8;
+                match (x < w / 2, y < h / 2) {
+                    (true, true) => [200 + n, 40, 40],
+                    (false, true) => [40, 200 + n, 40],
+                    (true, false) => [40, 40, 200 + n],
+                    (false, false) => [120 + n, 120, 120],
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn segments_respect_edges_are_connected_and_about_the_asked_number() {
+        let (w, h) = (160, 120);
+        let rgb = quadrants(w, h);
+        let p = SlicParams { segments: 48, ..Default::default() };
+        let (sp, _) = segment(&rgb, w, h, &p);
+        assert_eq!((sp.width, sp.height, sp.factor), (w, h, 1));
+        assert!((30..=70).contains(&sp.count), "{} segments for 48 asked", sp.count);
+        // No segment straddles a quadrant edge.
+        let quadrant = |k: usize| ((k % w) < w / 2, (k / w) < h / 2);
+        let mut owner = vec![None; sp.count];
+        for (k, &l) in sp.label.iter().enumerate() {
+            let q = owner[l as usize].get_or_insert(quadrant(k));
+            assert_eq!(*q, quadrant(k), "segment {l} crosses a colour edge at pixel {k}");
+        }
+        // Each segment one 4-connected piece: flood from its first pixel reaches all of it.
+        for l in 0..sp.count as u32 {
+            let members: Vec<usize> = (0..w * h).filter(|&k| sp.label[k] == l).collect();
+            let mut seen = std::collections::HashSet::from([members[0]]);
+            let mut stack = vec![members[0]];
+            while let Some(k) = stack.pop() {
+                for q in [k.wrapping_sub(1), k + 1, k.wrapping_sub(w), k + w] {
+                    let neighbour = q < w * h && (q / w == k / w || q % w == k % w);
+                    if neighbour && sp.label[q] == l && seen.insert(q) {
+                        stack.push(q);
+                    }
+                }
+            }
+            assert_eq!(seen.len(), members.len(), "segment {l} is in pieces");
+        }
+    }
+
+    #[test]
+    fn a_large_frame_is_segmented_on_its_shrunk_grid_and_the_same_on_any_thread_count() {
+        let (w, h) = (640, 480);
+        let rgb = quadrants(w, h);
+        let p = SlicParams::default();
+        let (sp, lab) = segment(&rgb, w, h, &p);
+        assert_eq!((sp.width, sp.height, sp.factor, lab.len()), (320, 240, 2, 320 * 240 * 3));
+        assert_eq!(sp.at(639, 479), sp.label[320 * 240 - 1]);
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let (again, _) = one.install(|| segment(&rgb, w, h, &p));
+        assert_eq!(sp, again);
+    }
+
+    #[test]
+    fn tiny_and_empty_frames() {
+        let (sp, _) = segment(&[10, 20, 30], 1, 1, &SlicParams::default());
+        assert_eq!((sp.count, sp.label.clone()), (1, vec![0]));
+        assert!(slic(&[], 0, 0, &SlicParams::default()).is_empty());
+    }
+}
