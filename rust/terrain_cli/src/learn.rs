@@ -12,6 +12,7 @@ use terrain_learn::classify::{overlay, Abstain};
 use terrain_learn::model::{default_classes, ClassInfo, Model};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::samples::Samples;
+use terrain_learn::{FrameFeatures, Recipe};
 
 #[derive(Args, Clone)]
 pub struct BackboneArgs {
@@ -24,7 +25,7 @@ pub struct BackboneArgs {
 }
 
 impl BackboneArgs {
-    fn load(&self) -> Result<Box<dyn Backbone>> {
+    pub fn load(&self) -> Result<Box<dyn Backbone>> {
         let w = match (&self.weights, self.backbone.as_str()) {
             (Some(w), _) => w.clone(),
             (None, name) => backbone::default_weights_for(name),
@@ -74,12 +75,16 @@ pub struct TrainArgs {
     /// Stroked pixels used per class per image, at most.
     #[arg(long, default_value_t = 5000)]
     max_per_class: usize,
+    /// regions (superpixels, colour, position, edge-aware smoothing: the default) or pixels
+    /// (the paper's head on every pixel's ConvNet feature). With --warm-start, the model's.
+    #[arg(long, default_value = "regions", value_parser = |s: &str| Recipe::by_name(s))]
+    recipe: Recipe,
     #[arg(long)]
     out: PathBuf,
 }
 
 /// Samples from image/stroke pairs.
-fn gather(bb: &dyn Backbone, images: &[PathBuf], strokes: &[PathBuf], max_per_class: usize) -> Result<Samples> {
+fn gather(bb: &dyn Backbone, recipe: &Recipe, images: &[PathBuf], strokes: &[PathBuf], max_per_class: usize) -> Result<Samples> {
     if images.len() != strokes.len() {
         bail!("{} --image but {} --strokes", images.len(), strokes.len());
     }
@@ -89,8 +94,8 @@ fn gather(bb: &dyn Backbone, images: &[PathBuf], strokes: &[PathBuf], max_per_cl
     for (i, s) in images.iter().zip(strokes) {
         let img = load_rgb(i)?;
         let mask = load_mask(s, img.width(), img.height())?;
-        let grid = bb.features(img.as_raw(), img.width() as usize, img.height() as usize);
-        samples.add_frame(&grid, mask.as_raw(), img.width() as usize, max_per_class);
+        let frame = FrameFeatures::describe(bb, recipe, img.as_raw(), img.width() as usize, img.height() as usize);
+        samples.add_frame(&frame, mask.as_raw(), max_per_class);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -109,12 +114,13 @@ pub fn train(a: TrainArgs) -> Result<()> {
         classes.retain(|k| k.id != c.id);
         classes.push(c);
     }
-    let samples = gather(bb.as_ref(), &a.image, &a.strokes, a.max_per_class)?;
+    let recipe = warm.as_ref().map_or(a.recipe, |w| w.recipe.clone());
+    let samples = gather(bb.as_ref(), &recipe, &a.image, &a.strokes, a.max_per_class)?;
     let t0 = std::time::Instant::now();
     let model = Model::fit(bb.as_ref(), &samples, classes, warm.as_ref())?;
     let dt = t0.elapsed();
     model.save(&a.out)?;
-    println!("trained on {} labelled pixels of {} image(s) in {:.1} ms; classes {:?}; wrote {}", samples.len(), a.image.len(), dt.as_secs_f64() * 1e3, model.head.classes, a.out.display());
+    println!("trained ({} recipe) on {} samples of {} image(s) in {:.1} ms; classes {:?}; wrote {}", recipe.name(), samples.len(), a.image.len(), dt.as_secs_f64() * 1e3, model.head.classes, a.out.display());
     Ok(())
 }
 
@@ -187,6 +193,9 @@ pub struct EvalArgs {
     train_image: Vec<PathBuf>,
     #[arg(long)]
     train_strokes: Vec<PathBuf>,
+    /// The recipe of the learning curve's models (see `train --recipe`).
+    #[arg(long, default_value = "regions", value_parser = |s: &str| Recipe::by_name(s))]
+    recipe: Recipe,
 }
 
 pub fn eval(a: EvalArgs) -> Result<()> {
@@ -194,21 +203,24 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     if a.image.len() != a.truth.len() {
         bail!("{} --image but {} --truth", a.image.len(), a.truth.len());
     }
+    let model = a.model.as_deref().map(Model::load).transpose()?;
+    if let Some(m) = &model {
+        m.check_backbone(bb.as_ref())?;
+    }
+    let recipe = model.as_ref().map_or(a.recipe.clone(), |m| m.recipe.clone());
     let mut frames = Vec::new();
     for (i, t) in a.image.iter().zip(&a.truth) {
         let img = load_rgb(i)?;
         let truth = load_mask(t, img.width(), img.height())?.into_raw();
         let (width, height) = (img.width() as usize, img.height() as usize);
-        frames.push(EvalFrame { grid: bb.features(img.as_raw(), width, height), width, height, truth });
+        frames.push(EvalFrame { frame: FrameFeatures::describe(bb.as_ref(), &recipe, img.as_raw(), width, height), truth });
     }
-    if let Some(m) = &a.model {
-        let model = Model::load(m)?;
-        model.check_backbone(bb.as_ref())?;
-        let s = evaluate(&model, &frames);
+    if let Some(model) = &model {
+        let s = evaluate(model, &frames);
         println!("accuracy {:.4}; IoU per class: {}", s.accuracy, s.iou.iter().map(|(c, v)| format!("{c}: {v:.4}")).collect::<Vec<_>>().join(", "));
     }
     if let Some(out) = &a.curve {
-        let all = gather(bb.as_ref(), &a.train_image, &a.train_strokes, usize::MAX)?;
+        let all = gather(bb.as_ref(), &recipe, &a.train_image, &a.train_strokes, usize::MAX)?;
         let mut classes = default_classes();
         for &l in &all.labels {
             if !classes.iter().any(|k| k.id == l) {

@@ -5,6 +5,7 @@ mod convert;
 mod learn;
 mod paper;
 mod sim;
+mod yardstick;
 
 use clap::{Parser, Subcommand};
 
@@ -31,6 +32,11 @@ enum Command {
     TrainPaper(paper::TrainPaperArgs),
     /// Distil the shipped ImageNet backbone into the paper's ConvNet on unlabelled frames.
     Distil(paper::DistilArgs),
+    /// The stroke protocol on real frames with truth: budgets × seeds, against the
+    /// colour-texture baseline in the same run; tables, CSV, learning curve, overlays.
+    Yardstick(yardstick::YardstickArgs),
+    /// Truth polygons (NAME.truth) to class-id masks and overlays.
+    Truth(yardstick::TruthArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -42,5 +48,7 @@ fn main() -> anyhow::Result<()> {
         Command::Eval(args) => learn::eval(args),
         Command::TrainPaper(args) => paper::train_paper(args),
         Command::Distil(args) => paper::run_distil(args),
+        Command::Yardstick(args) => yardstick::run(args),
+        Command::Truth(args) => yardstick::truth_cmd(args),
     }
 }
