@@ -13,6 +13,7 @@ use terrain_learn::model::{default_classes, ClassInfo, Model};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
+use terrain_yardstick::report::{plot_lines, Series};
 
 #[derive(Args, Clone)]
 pub struct BackboneArgs {
@@ -243,7 +244,8 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// The curve as CSV and as a PNG plot (x: labelled pixels, log scale; y: mean IoU 0-1).
+/// The curve as CSV and as a PNG plot (x: labelled pixels, log scale; y: mean IoU and
+/// accuracy), both written atomically.
 pub fn write_curve(out: &Path, rows: &[(usize, f64, f64)]) -> Result<()> {
     let mut csv = String::from("labelled_pixels,mean_iou,accuracy\n");
     for (n, iou, acc) in rows {
@@ -253,46 +255,7 @@ pub fn write_curve(out: &Path, rows: &[(usize, f64, f64)]) -> Result<()> {
     let tmp = out.with_extension("csv.tmp");
     std::fs::write(&tmp, csv)?;
     std::fs::rename(&tmp, &csv_path)?;
-    let (w, h, m) = (640u32, 400u32, 40u32);
-    let mut img = RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
-    let (lo, hi) = (rows.iter().map(|r| r.0).min().unwrap_or(1).max(1) as f64, rows.iter().map(|r| r.0).max().unwrap_or(2).max(2) as f64);
-    let px = |n: usize, v: f64| {
-        let x = m as f64 + (w - 2 * m) as f64 * ((n.max(1) as f64).ln() - lo.ln()) / (hi.ln() - lo.ln()).max(1e-9);
-        let y = (h - m) as f64 - (h - 2 * m) as f64 * v.clamp(0.0, 1.0);
-        (x as i64, y as i64)
-    };
-    // Axes and 0.1 IoU gridlines.
-    for k in 0..=10 {
-        let y = (h - m) as f64 - (h - 2 * m) as f64 * k as f64 / 10.0;
-        for x in m..w - m {
-            img.put_pixel(x, y as u32, image::Rgb(if k == 0 || k == 10 { [0, 0, 0] } else { [225, 225, 225] }));
-        }
-    }
-    for y in m..=h - m {
-        img.put_pixel(m, y, image::Rgb([0, 0, 0]));
-    }
-    let pts: Vec<(i64, i64)> = rows.iter().map(|r| px(r.0, r.1)).collect();
-    for win in pts.windows(2) {
-        let ((x0, y0), (x1, y1)) = (win[0], win[1]);
-        let steps = (x1 - x0).abs().max((y1 - y0).abs()).max(1);
-        for s in 0..=steps {
-            let (x, y) = (x0 + (x1 - x0) * s / steps, y0 + (y1 - y0) * s / steps);
-            for d in -1..=1 {
-                if (0..w as i64).contains(&x) && (0..h as i64).contains(&(y + d)) {
-                    img.put_pixel(x as u32, (y + d) as u32, image::Rgb([30, 90, 200]));
-                }
-            }
-        }
-    }
-    for (x, y) in pts {
-        for dx in -3..=3i64 {
-            for dy in -3..=3i64 {
-                if (0..w as i64).contains(&(x + dx)) && (0..h as i64).contains(&(y + dy)) {
-                    img.put_pixel((x + dx) as u32, (y + dy) as u32, image::Rgb([200, 40, 40]));
-                }
-            }
-        }
-    }
-    save_png_atomic(&img, &out.with_extension("png"))?;
-    Ok(())
+    let line = |name: &str, f: fn(&(usize, f64, f64)) -> f64| Series { name: name.into(), points: rows.iter().map(|r| (r.0.max(1) as f64, f(r), f(r), f(r))).collect() };
+    let series = [line("mean IoU over classes", |r| r.1), line("pixel accuracy", |r| r.2)];
+    plot_lines(&out.with_extension("png"), "Learning curve: more labelled pixels, better labels", "labelled pixels (log scale)", "score on the truth frames", &series, true).map_err(anyhow::Error::msg)
 }

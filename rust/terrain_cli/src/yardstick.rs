@@ -145,6 +145,9 @@ pub struct TruthArgs {
     /// <scene>/<frame>_overlay.png (the frame tinted by it, to check the polygons).
     #[arg(long)]
     out: PathBuf,
+    /// Overlays of frames at least 640 px wide are shrunk this many times (box average).
+    #[arg(long, default_value_t = 1)]
+    shrink: usize,
 }
 
 pub fn truth_cmd(a: TruthArgs) -> Result<()> {
@@ -155,7 +158,9 @@ pub fn truth_cmd(a: TruthArgs) -> Result<()> {
         for f in &s.frames {
             save_png_atomic(&GrayImage::from_raw(f.width as u32, f.height as u32, f.truth.clone()).expect("size"), &dir.join(format!("{}.png", f.name)))?;
             let o = truth::overlay(&f.rgb, &f.truth, f.width);
-            save_png_atomic(&RgbImage::from_raw(f.width as u32, f.height as u32, o).expect("size"), &dir.join(format!("{}_overlay.png", f.name)))?;
+            let n = if f.width >= 640 { a.shrink.max(1) } else { 1 };
+            let (o, w, h) = if n > 1 { terrain_features::backbone::shrink(&o, f.width, f.height, n) } else { (o, f.width, f.height) };
+            save_png_atomic(&RgbImage::from_raw(w as u32, h as u32, o).expect("size"), &dir.join(format!("{}_overlay.png", f.name)))?;
         }
         println!("{}: {} frames -> {}", s.name, s.frames.len(), dir.display());
     }

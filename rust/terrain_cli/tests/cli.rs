@@ -24,7 +24,7 @@ fn train_classify_eval_and_learning_curve() {
     let model = dir.join("floor.json");
     let (ok, out) = run(&["train", "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&model)]);
     assert!(ok, "{out}");
-    assert!(out.contains("trained on 6420 labelled pixels"), "{out}");
+    assert!(out.contains("trained (regions recipe) on") && out.contains("of 1 image(s)"), "{out}");
 
     let (ok, out) = run(&["classify", "--device", "cpu", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&dir)]);
     assert!(ok && out.contains("labelling on the CPU"), "{out}");
@@ -52,7 +52,7 @@ fn train_classify_eval_and_learning_curve() {
     assert!(acc > 0.94, "{out}");
     let csv = std::fs::read_to_string(curve.with_extension("csv")).unwrap();
     assert!(csv.starts_with("labelled_pixels,mean_iou,accuracy\n") && csv.lines().count() >= 7, "{csv}");
-    assert_eq!(image::open(curve.with_extension("png")).unwrap().to_rgb8().dimensions(), (640, 400));
+    assert_eq!(image::open(curve.with_extension("png")).unwrap().to_rgb8().dimensions(), (900, 560));
 
     // Bad input is a clear error, not a crash.
     let (ok, out) = run(&["classify", "--model", s(&data(&format!("{f2}.png"))), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&dir)]);
@@ -61,7 +61,7 @@ fn train_classify_eval_and_learning_curve() {
     // are refused, naming both.
     let paper_model = dir.join("paper.json");
     let (ok, out) = run(&["train", "--backbone", "paper", "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&paper_model)]);
-    assert!(ok && out.contains("trained on"), "{out}");
+    assert!(ok && out.contains("trained (regions recipe) on"), "{out}");
     let weights = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/efficientnet-lite0-blocks8.safetensors");
     let (ok, out) = run(&["train", "--backbone", "paper", "--weights", s(&weights), "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&paper_model)]);
     assert!(!ok && out.contains("weights are for \"efficientnet-lite0\", not \"paper\""), "{out}");

@@ -65,8 +65,9 @@ pub enum ModelError {
     Corrupt { path: String, why: String },
     #[error("{path}: model format version {found}, this build reads versions {OLDEST_VERSION} to {VERSION}")]
     Version { path: String, found: u32 },
-    #[error("model was trained on backbone {model_name} (weights sha256 {model_sha}, {model_dim} features every {model_stride} px), but the loaded backbone is {name} ({sha}, {dim} every {stride} px)")]
-    Backbone { model_name: String, model_sha: String, model_dim: usize, model_stride: usize, name: String, sha: String, dim: usize, stride: usize },
+    /// Each side: name (weights sha256, features per cell, cell stride).
+    #[error("model was trained on backbone {model}, but the loaded backbone is {loaded}")]
+    Backbone { model: String, loaded: String },
 }
 
 /// The default classes of the paper: drivable and obstacle.
@@ -113,15 +114,10 @@ impl Model {
     pub fn check_backbone(&self, backbone: &dyn Backbone) -> Result<(), ModelError> {
         let same = self.backbone.name == backbone.name() && self.backbone.weights_sha256 == backbone.weights_sha256();
         if !same || self.backbone.dim != backbone.dim() || self.backbone.stride != backbone.stride() {
+            let b = &self.backbone;
             return Err(ModelError::Backbone {
-                model_name: self.backbone.name.clone(),
-                model_sha: self.backbone.weights_sha256.clone(),
-                model_dim: self.backbone.dim,
-                model_stride: self.backbone.stride,
-                name: backbone.name().into(),
-                sha: backbone.weights_sha256().into(),
-                dim: backbone.dim(),
-                stride: backbone.stride(),
+                model: format!("{} (weights sha256 {}, {} features every {} px)", b.name, b.weights_sha256, b.dim, b.stride),
+                loaded: format!("{} (weights sha256 {}, {} features every {} px)", backbone.name(), backbone.weights_sha256(), backbone.dim(), backbone.stride()),
             });
         }
         Ok(())
@@ -145,7 +141,7 @@ impl Model {
         if self.head.std.iter().any(|s| !(s.is_finite() && *s > 0.0)) || self.head.weights.iter().flatten().chain(&self.head.bias).any(|v| !v.is_finite()) {
             return Err("head holds non-finite values".into());
         }
-        if self.novelty.prototypes.iter().any(|p| p.len() != d) || !(self.novelty.scale > 0.0) {
+        if self.novelty.prototypes.iter().any(|p| p.len() != d) || self.novelty.scale.is_nan() || self.novelty.scale <= 0.0 {
             return Err("novelty prototypes do not match the feature dimension".into());
         }
         for c in &self.head.classes {

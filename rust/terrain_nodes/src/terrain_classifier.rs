@@ -468,7 +468,13 @@ mod tests {
         }
         let mut s = Samples::default();
         s.add_frame(&FrameFeatures::describe(bb.as_ref(), &terrain_learn::Recipe::default(), &rgb, W, H), &mask, 1000);
-        let json = String::from_utf8(Model::fit(bb.as_ref(), &s, default_classes(), None).unwrap().to_bytes()).unwrap();
+        let model = Model::fit(bb.as_ref(), &s, default_classes(), None).unwrap();
+        let json = String::from_utf8(model.to_bytes()).unwrap();
+        // What the human model makes of the untaught blue third (its guess: strokes never said):
+        // stereo will say the opposite.
+        let human = classify(&model, &FrameFeatures::describe(bb.as_ref(), &model.recipe, &rgb, W, H), Abstain::default());
+        let blue_drivable = (0..H).flat_map(|y| (2 * THIRD..W).map(move |x| y * W + x)).filter(|&k| human.label[k] == 1).count() as f64 / (H * THIRD) as f64;
+        let (blue_height, blue_label) = if blue_drivable > 0.5 { (0.5, 2u8) } else { (0.0, 1u8) };
 
         let bus = MemoryBus::new();
         let set = std::collections::HashMap::from([
@@ -484,13 +490,13 @@ mod tests {
         let mut info = CameraInfo { width: W as u32, height: H as u32, ..Default::default() };
         info.P = [f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0];
         bus.inject(TOPIC_CAMERA_INFO, info);
-        // Stereo says: the green third stands 50 cm high (against the human's word) and the
-        // untaught blue third is flat ground.
+        // Stereo says: the green third stands 50 cm high (against the human's word), and the
+        // untaught blue third is the opposite of the human model's guess.
         let (mut pts, mut heights) = (Vec::new(), Vec::new());
         for v in (0..H).step_by(2) {
             for u in (0..W).step_by(2).filter(|u| !(THIRD..2 * THIRD).contains(u)) {
                 pts.push(terrain_core::Point3f::new(((u as f64 - cx) * 3.0 / f) as f32, ((v as f64 - cy) * 3.0 / f) as f32, 3.0));
-                heights.push(if u < THIRD { 0.5 } else { 0.0 });
+                heights.push(if u < THIRD { 0.5 } else { blue_height });
             }
         }
         let n = pts.len();
@@ -512,13 +518,14 @@ mod tests {
         let frac = |im: &Image, third: usize, id: u8| (0..H).flat_map(|y| (third * THIRD..(third + 1) * THIRD).map(move |x| y * W + x)).filter(|&k| im.data[k] == id).count() as f64 / (H * THIRD) as f64;
         let sure_kept = sure.iter().filter(|&&k| after.data[k] == 1).count() as f64 / sure.len().max(1) as f64;
         eprintln!(
-            "{info}\nblue third drivable before {:.3} after {:.3}; green third drivable before {:.3} after {:.3}, where the human model was sure ({} px) {sure_kept:.3}",
-            frac(&before, 2, 1), frac(&after, 2, 1), frac(&before, 0, 1), frac(&after, 0, 1), sure.len()
+            "{info}\nblue third as stereo says ({blue_label}) before {:.3} after {:.3}; green third drivable before {:.3} after {:.3}, where the human model was sure ({} px) {sure_kept:.3}",
+            frac(&before, 2, blue_label), frac(&after, 2, blue_label), frac(&before, 0, 1), frac(&after, 0, 1), sure.len()
         );
-        // Measured 2026-12-13: blue drivable 0.008 -> 1.000; green where the human model was sure
-        // 0.996 kept drivable (the rest of the green third, image borders where the backbone
-        // sees padding and the human model is unsure, stereo may teach: 0.755 of it overall).
-        assert!(frac(&before, 2, 1) < 0.1 && frac(&after, 2, 1) > 0.9, "stereo's flat ground teaches the untaught blue third drivable");
+        // Measured 2026-12-13 (the paper's recipe, which guessed the blue third an obstacle):
+        // blue drivable 0.008 -> 1.000; green where the human model was sure 0.996 kept drivable
+        // (the rest of the green third, image borders where the backbone sees padding and the
+        // human model is unsure, stereo may teach: 0.755 of it overall).
+        assert!(frac(&before, 2, blue_label) < 0.1 && frac(&after, 2, blue_label) > 0.9, "stereo teaches the untaught blue third what the human model could only guess");
         assert!(sure.len() > H * THIRD / 2 && sure_kept > 0.99, "where the human model was sure, its grass stays drivable against stereo's word");
         assert!(frac(&after, 1, 2) > 0.95, "and the human's mud stays an obstacle");
     }

@@ -7,7 +7,7 @@
 use crate::baseline::ColourTexture;
 use crate::scenes::Scene;
 use crate::score::{counts, mean_of};
-use crate::strokes::{make_strokes, Roi, StrokeParams};
+use crate::strokes::{make_strokes, Ids, Roi, StrokeParams};
 use std::path::{Path, PathBuf};
 use terrain_features::backbone::{Backbone, FeatureGrid};
 use terrain_learn::classify::{classify, Abstain};
@@ -186,7 +186,7 @@ pub fn run(backbone: &dyn Backbone, scenes: &[Scene], methods: &[Method], opts: 
         for (bi, &budget) in r.budgets.clone().iter().enumerate() {
             for (ki, &seed) in r.seeds.clone().iter().enumerate() {
                 let strokes = match &opts.strokes {
-                    StrokeSource::Port(p) => make_strokes(&stroked.truth, stroked.width, &opts.drivable, &opts.obstacle, budget, seed, t.stroke_roi, p),
+                    StrokeSource::Port(p) => make_strokes(&stroked.truth, stroked.width, Ids { drivable: &opts.drivable, obstacle: &opts.obstacle }, budget, seed, t.stroke_roi, p),
                     StrokeSource::EvalKit(dir) => eval_kit_strokes(dir, &opts.work_dir, scene, &t, opts, budget, seed)?,
                 };
                 for (mi, m) in methods.iter().enumerate() {

@@ -72,55 +72,73 @@ fn register_font() -> Result<(), String> {
     .clone()
 }
 
-/// The learning curve: per method, mean mIoU over scenes against the share of the frame
-/// stroked (log scale), with each budget's spread over seeds as a bar. Written atomically.
-pub fn plot(r: &Results, path: &Path, title: &str) -> Result<(), String> {
+/// A line of a plot: its name and points (x, y, low, high; low = high = y: no bar).
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+/// Lines with spread bars over x (log scale when `log_x`) and y in 0..1, lettered; written
+/// atomically as PNG.
+pub fn plot_lines(path: &Path, title: &str, x_desc: &str, y_desc: &str, series: &[Series], log_x: bool) -> Result<(), String> {
     register_font()?;
     let (w, h) = (900u32, 560u32);
     let mut pixels = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut pixels, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let lo = r.budgets.iter().cloned().fold(f64::MAX, f64::min) * 100.0;
-        let hi = r.budgets.iter().cloned().fold(f64::MIN, f64::max) * 100.0;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(16)
-            .x_label_area_size(48)
-            .y_label_area_size(64)
-            .build_cartesian_2d((lo / 1.3..hi * 1.3).log_scale(), 0.0..1.0f64)
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("labelled share of the stroked frame [%] (log scale)")
-            .y_desc("mIoU of drivable and obstacle, mean over scenes")
-            .x_labels(8)
-            .y_labels(11)
-            .label_style(("sans-serif", 15))
-            .axis_desc_style(("sans-serif", 17))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+        let (lo, hi) = xs.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
+        let (lo, hi) = if lo > hi { (1.0, 2.0) } else if lo == hi { (lo * 0.5, hi * 2.0) } else { (lo, hi) };
         let colours = [RGBColor(30, 90, 200), RGBColor(200, 40, 40), RGBColor(40, 150, 60), RGBColor(120, 60, 160)];
-        for (m, method) in r.methods.iter().enumerate() {
-            let c = colours[m % colours.len()];
-            let pts: Vec<(f64, f64, f64, f64)> = (0..r.budgets.len())
+        let mut builder = ChartBuilder::on(&root);
+        builder.caption(title, ("sans-serif", 22)).margin(16).x_label_area_size(48).y_label_area_size(64);
+        macro_rules! draw {
+            ($chart:expr) => {{
+                let mut chart = $chart;
+                chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).x_labels(8).y_labels(11).label_style(("sans-serif", 15)).axis_desc_style(("sans-serif", 17)).draw().map_err(|e| e.to_string())?;
+                for (i, s) in series.iter().enumerate() {
+                    let c = colours[i % colours.len()];
+                    chart
+                        .draw_series(LineSeries::new(s.points.iter().map(|p| (p.0, p.1)), c.stroke_width(2)))
+                        .map_err(|e| e.to_string())?
+                        .label(s.name.clone())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
+                    chart.draw_series(s.points.iter().map(|p| Circle::new((p.0, p.1), 4, c.filled()))).map_err(|e| e.to_string())?;
+                    chart.draw_series(s.points.iter().filter(|p| p.3 > p.2).map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(2)))).map_err(|e| e.to_string())?;
+                }
+                chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).background_style(WHITE.mix(0.9)).border_style(BLACK).label_font(("sans-serif", 15)).draw().map_err(|e| e.to_string())?;
+            }};
+        }
+        if log_x {
+            draw!(builder.build_cartesian_2d((lo / 1.3..hi * 1.3).log_scale(), 0.0..1.0f64).map_err(|e| e.to_string())?);
+        } else {
+            let pad = (hi - lo) * 0.05;
+            draw!(builder.build_cartesian_2d(lo - pad..hi + pad, 0.0..1.0f64).map_err(|e| e.to_string())?);
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    let img = image::RgbImage::from_raw(w, h, pixels).expect("the plot's size");
+    terrain_core::raster::save_png_atomic(&img, path).map_err(|e| e.to_string())
+}
+
+/// The learning curve: per method, mean mIoU over scenes against the share of the frame
+/// stroked (log scale), with each budget's spread over seeds as a bar.
+pub fn plot(r: &Results, path: &Path, title: &str) -> Result<(), String> {
+    let series: Vec<Series> = r
+        .methods
+        .iter()
+        .enumerate()
+        .map(|(m, method)| Series {
+            name: method.name(),
+            points: (0..r.budgets.len())
                 .filter_map(|b| {
                     let seeds: Vec<f64> = (0..r.seeds.len()).filter_map(|k| r.over_scenes(m, b, k)).collect();
                     let (mean, _) = r.summary(m, b)?;
                     Some((r.budgets[b] * 100.0, mean, seeds.iter().cloned().fold(f64::MAX, f64::min), seeds.iter().cloned().fold(f64::MIN, f64::max)))
                 })
-                .collect();
-            chart
-                .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(2)))
-                .map_err(|e| e.to_string())?
-                .label(method.name())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
-            chart.draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 4, c.filled()))).map_err(|e| e.to_string())?;
-            chart.draw_series(pts.iter().map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(2)))).map_err(|e| e.to_string())?;
-        }
-        chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).background_style(WHITE.mix(0.9)).border_style(BLACK).label_font(("sans-serif", 15)).draw().map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
-    }
-    let img = image::RgbImage::from_raw(w, h, pixels).expect("the plot's size");
-    terrain_core::raster::save_png_atomic(&img, path).map_err(|e| e.to_string())
+                .collect(),
+        })
+        .collect();
+    plot_lines(path, title, "labelled share of the stroked frame [%] (log scale)", "mIoU of drivable and obstacle, mean over scenes", &series, true)
 }

@@ -1,7 +1,8 @@
 //! Real frames with truth, by scene. A scene is a folder of frames (`*.png`, `*.jpg`), each
 //! with its truth as polygons (`NAME.truth`, see [`crate::truth`]), as a class-id PNG beside it
-//! (`NAME_truth.png`), or in a `truth/` folder (`truth/NAME.png`; the frames may then sit in
-//! `images/`). A folder holding no frames of its own is a set of scenes: each subfolder one.
+//! (`NAME_truth.png`), or as `NAME.png` in a `truth/`, `gt/`, `labels/` or `masks/` folder (the
+//! frames may then sit in `images/`). A folder holding no frames of its own is a set of scenes:
+//! each subfolder one.
 
 use crate::truth::Truth;
 use std::path::{Path, PathBuf};
@@ -29,7 +30,7 @@ pub enum SceneError {
     Truth(#[from] crate::truth::TruthError),
     #[error("{frame}: the frame is {frame_size:?} but its truth {truth_size:?}")]
     Size { frame: String, frame_size: (usize, usize), truth_size: (usize, usize) },
-    #[error("{0}: no frames with truth (NAME.truth, NAME_truth.png or truth/NAME.png) in it or its subfolders")]
+    #[error("{0}: no frames with truth (NAME.truth, NAME_truth.png, or NAME.png in truth/, gt/, labels/ or masks/) in it or its subfolders")]
     Empty(String),
 }
 
@@ -49,11 +50,16 @@ fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, SceneError> {
     Ok(v)
 }
 
+/// Folders a scene's truth masks may sit in, beside its frames or beside their `images/`.
+const TRUTH_FOLDERS: [&str; 4] = ["truth", "gt", "labels", "masks"];
+
 /// Where a frame's truth is, if anywhere.
 fn truth_of(frame: &Path) -> Option<PathBuf> {
     let (dir, stem) = (frame.parent()?, frame.file_stem()?.to_str()?);
     let up = if dir.file_name().is_some_and(|n| n == "images") { dir.parent()?.to_path_buf() } else { dir.to_path_buf() };
-    [dir.join(format!("{stem}.truth")), dir.join(format!("{stem}_truth.png")), dir.join("truth").join(format!("{stem}.png")), up.join("truth").join(format!("{stem}.png"))].into_iter().find(|p| p.is_file())
+    let beside = [dir.join(format!("{stem}.truth")), dir.join(format!("{stem}_truth.png"))];
+    let folders = TRUTH_FOLDERS.iter().flat_map(|f| [dir.join(f).join(format!("{stem}.png")), up.join(f).join(format!("{stem}.png"))]);
+    beside.into_iter().chain(folders).find(|p| p.is_file())
 }
 
 fn load_frame(path: &Path, truth_path: &Path) -> Result<Frame, SceneError> {
@@ -96,7 +102,7 @@ pub fn load(dirs: &[PathBuf]) -> Result<Vec<Scene>, SceneError> {
             continue;
         }
         let before = scenes.len();
-        for sub in sorted_entries(d)?.into_iter().filter(|p| p.is_dir()) {
+        for sub in sorted_entries(d)?.into_iter().filter(|p| p.is_dir() && !p.file_name().is_some_and(|n| TRUTH_FOLDERS.iter().any(|f| n == *f))) {
             scenes.extend(load_scene(&sub)?);
         }
         if scenes.len() == before {
@@ -104,4 +110,42 @@ pub fn load(dirs: &[PathBuf]) -> Result<Vec<Scene>, SceneError> {
         }
     }
     Ok(scenes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scenes_are_found_in_each_layout() {
+        let root = std::env::temp_dir().join(format!("terrain_scenes_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let frame = |p: &Path| image::RgbImage::from_pixel(4, 2, image::Rgb([9, 9, 9])).save(p).unwrap();
+        let mask = |p: &Path, v: u8| image::GrayImage::from_pixel(4, 2, image::Luma([v])).save(p).unwrap();
+        // Polygons and a mask beside the frames; a frame without truth is passed over.
+        let a = root.join("a");
+        std::fs::create_dir_all(&a).unwrap();
+        frame(&a.join("f1.png"));
+        std::fs::write(a.join("f1.truth"), "size 4 2\n2 0,0 4,0 4,2 0,2\n").unwrap();
+        frame(&a.join("f2.png"));
+        mask(&a.join("f2_truth.png"), 1);
+        frame(&a.join("untruthed.png"));
+        // images/ and gt/.
+        let b = root.join("b");
+        std::fs::create_dir_all(b.join("images")).unwrap();
+        std::fs::create_dir_all(b.join("gt")).unwrap();
+        frame(&b.join("images/x.png"));
+        mask(&b.join("gt/x.png"), 7);
+        let scenes = load(std::slice::from_ref(&root)).unwrap();
+        let names: Vec<(String, Vec<String>)> = scenes.iter().map(|s| (s.name.clone(), s.frames.iter().map(|f| f.name.clone()).collect())).collect();
+        assert_eq!(names, vec![("a".into(), vec!["f1".into(), "f2".into()]), ("b".into(), vec!["x".into()])]);
+        assert_eq!((scenes[0].frames[0].truth[0], scenes[0].frames[1].truth[0], scenes[1].frames[0].truth[0]), (2, 1, 7));
+        // A truth of another size is refused, naming both.
+        mask(&b.join("gt/x.png"), 7);
+        image::GrayImage::from_pixel(3, 2, image::Luma([1])).save(b.join("gt/x.png")).unwrap();
+        let e = load(std::slice::from_ref(&b)).err().unwrap().to_string();
+        assert!(e.contains("is (4, 2) but its truth (3, 2)"), "{e}");
+        assert!(load(&[root.join("a/nothing")]).is_err());
+        std::fs::remove_dir_all(&root).ok();
+    }
 }

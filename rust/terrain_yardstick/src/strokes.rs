@@ -250,9 +250,17 @@ fn strokes_for_class(region: &[bool], width: usize, height: usize, target: f64, 
     painted
 }
 
+/// Which truth ids a person paints as drivable and which as obstacle.
+#[derive(Debug, Clone, Copy)]
+pub struct Ids<'a> {
+    pub drivable: &'a [u8],
+    pub obstacle: &'a [u8],
+}
+
 /// A stroke mask (0 unlabelled, 1 drivable, 2 obstacle) from `truth` (class ids, `width` wide):
 /// `budget` is the share of the whole frame painted, half of it for each class, inside `roi`.
-pub fn make_strokes(truth: &[u8], width: usize, drivable: &[u8], obstacle: &[u8], budget: f64, seed: u64, roi: Option<Roi>, p: &StrokeParams) -> Vec<u8> {
+pub fn make_strokes(truth: &[u8], width: usize, ids: Ids, budget: f64, seed: u64, roi: Option<Roi>, p: &StrokeParams) -> Vec<u8> {
+    let (drivable, obstacle) = (ids.drivable, ids.obstacle);
     let height = truth.len() / width.max(1);
     let mut rng = Rng::keyed(seed, &[0x5717_0c5e]);
     let total = budget * (width * height) as f64;
@@ -297,13 +305,15 @@ mod tests {
         }
     }
 
+    const IDS: Ids = Ids { drivable: &[1], obstacle: &[2] };
+
     #[test]
     fn strokes_stay_inside_their_class_and_the_roi_within_budget() {
         // Left third drivable, a strip of ignore, the rest obstacle.
         let (w, h) = (240, 160);
         let truth: Vec<u8> = (0..w * h).map(|k| match k % w { x if x < 80 => 1, x if x < 90 => 0, _ => 2 }).collect();
         for (budget, seed) in [(0.0025, 0), (0.01, 1), (0.02, 2)] {
-            let m = make_strokes(&truth, w, &[1], &[2], budget, seed, None, &StrokeParams::default());
+            let m = make_strokes(&truth, w, IDS, budget, seed, None, &StrokeParams::default());
             let painted = m.iter().filter(|&&v| v != 0).count() as f64;
             let target = budget * (w * h) as f64;
             assert!(painted <= 1.06 * target && painted >= 0.5 * target, "budget {budget}: {painted} painted for {target}");
@@ -315,12 +325,12 @@ mod tests {
                     assert!(x >= 3 && y >= 3 && x < w - 3 && y < h - 3, "({x}, {y}) by the edge");
                 }
             }
-            assert!(m.iter().any(|&v| v == 1) && m.iter().any(|&v| v == 2));
-            assert_eq!(m, make_strokes(&truth, w, &[1], &[2], budget, seed, None, &StrokeParams::default()), "deterministic");
+            assert!(m.contains(&1) && m.contains(&2));
+            assert_eq!(m, make_strokes(&truth, w, IDS, budget, seed, None, &StrokeParams::default()), "deterministic");
         }
-        let m = make_strokes(&truth, w, &[1], &[2], 0.01, 0, Some(Roi::LEFT_HALF), &StrokeParams::default());
+        let m = make_strokes(&truth, w, IDS, 0.01, 0, Some(Roi::LEFT_HALF), &StrokeParams::default());
         assert!(m.iter().enumerate().all(|(k, &v)| v == 0 || k % w < w / 2), "strokes outside the ROI");
-        assert_ne!(m, make_strokes(&truth, w, &[1], &[2], 0.01, 1, Some(Roi::LEFT_HALF), &StrokeParams::default()), "seeds differ");
+        assert_ne!(m, make_strokes(&truth, w, IDS, 0.01, 1, Some(Roi::LEFT_HALF), &StrokeParams::default()), "seeds differ");
     }
 
     #[test]
