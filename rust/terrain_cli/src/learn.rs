@@ -5,7 +5,7 @@ use clap::Args;
 use image::{GrayImage, RgbImage};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use terrain_core::raster::save_png_atomic;
+use terrain_core::raster::{save_png_atomic, write_atomic};
 use terrain_features::backbone::{self, Backbone};
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
 use terrain_learn::classify::{overlay, Abstain};
@@ -251,10 +251,7 @@ pub fn write_curve(out: &Path, rows: &[(usize, f64, f64)]) -> Result<()> {
     for (n, iou, acc) in rows {
         csv.push_str(&format!("{n},{iou:.5},{acc:.5}\n"));
     }
-    let csv_path = out.with_extension("csv");
-    let tmp = out.with_extension("csv.tmp");
-    std::fs::write(&tmp, csv)?;
-    std::fs::rename(&tmp, &csv_path)?;
+    write_atomic(&out.with_extension("csv"), csv.as_bytes())?;
     let line = |name: &str, f: fn(&(usize, f64, f64)) -> f64| Series { name: name.into(), points: rows.iter().map(|r| (r.0.max(1) as f64, f(r), f(r), f(r))).collect() };
     let series = [line("mean IoU over classes", |r| r.1), line("pixel accuracy", |r| r.2)];
     plot_lines(&out.with_extension("png"), "Learning curve: more labelled pixels, better labels", "labelled pixels (log scale)", "score on the truth frames", &series, true).map_err(anyhow::Error::msg)

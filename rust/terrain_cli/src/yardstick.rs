@@ -7,7 +7,7 @@ use clap::Args;
 use image::{GrayImage, RgbImage};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
-use terrain_core::raster::save_png_atomic;
+use terrain_core::raster::{save_png_atomic, write_atomic};
 use terrain_learn::Recipe;
 use terrain_yardstick::protocol::{self, Method, Options, StrokeSource};
 use terrain_yardstick::strokes::StrokeParams;
@@ -123,11 +123,7 @@ pub fn run(a: YardstickArgs) -> Result<()> {
     saved?;
     let text = report::table(&results);
     print!("{text}");
-    let write = |name: &str, body: &str| -> Result<()> {
-        let p = a.out.join(name);
-        let tmp = p.with_extension("tmp");
-        std::fs::write(&tmp, body).and_then(|_| std::fs::rename(&tmp, &p)).with_context(|| format!("writing {}", p.display()))
-    };
+    let write = |name: &str, body: &str| write_atomic(&a.out.join(name), body.as_bytes());
     write("table.txt", &text)?;
     write("cells.csv", &report::csv(&results))?;
     let curve = a.out.join("learning_curve.png");

@@ -3,6 +3,16 @@
 
 use std::path::Path;
 
+/// Writes `bytes` to `path` through `<path>.tmp` and a rename, so a reader never sees half a
+/// file (CSV, tables, JSON).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes).map_err(|e| std::io::Error::other(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))
+}
+
 /// Saves any `image` buffer as PNG via `<path>.tmp` + rename, so a reader never sees half a file.
 pub fn save_png_atomic<P, C>(img: &image::ImageBuffer<P, C>, path: &Path) -> std::io::Result<()>
 where

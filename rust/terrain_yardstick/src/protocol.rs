@@ -130,9 +130,8 @@ fn eval_kit_strokes(dir: &Path, work: &Path, scene: &Scene, t: &Task, opts: &Opt
     std::fs::create_dir_all(work).map_err(|e| io(&e))?;
     let truth = work.join(format!("{}_{}_truth.png", scene.name, f.name));
     if !truth.exists() {
-        let tmp = truth.with_extension("png.tmp");
-        image::GrayImage::from_raw(f.width as u32, f.height as u32, f.truth.clone()).expect("size").save_with_format(&tmp, image::ImageFormat::Png).map_err(|e| io(&e))?;
-        std::fs::rename(&tmp, &truth).map_err(|e| io(&e))?;
+        let mask = image::GrayImage::from_raw(f.width as u32, f.height as u32, f.truth.clone()).expect("size");
+        terrain_core::raster::save_png_atomic(&mask, &truth).map_err(|e| io(&e))?;
     }
     let out = work.join(format!("{}_{budget}_{seed}_strokes.png", scene.name));
     let ids = |v: &[u8]| v.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(",");
