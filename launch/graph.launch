@@ -6,7 +6,7 @@
        /terrain_classifier/labels | cost | overlay | confidence | novelty,
        /terrain_costmap/costmap (fused, inflated OccupancyGrid) | stereo_only,
        /terrain_planner/path | direction | goal, /cmd_vel, /diagnostics, /<node>/status
-  Goals: rviz's 2D Nav Goal (/move_base_simple/goal) or a NavSatFix on /terrain_planner/goal_fix
+  Goals: rviz's 2D Nav Goal (/move_base_simple/goal) or a NavSatFix on /goal_fix
   Model push: rosrun terrain_nav push_model MODEL.json  (or publish it on /terrain_classifier/model)
 -->
 <launch>

@@ -65,6 +65,8 @@ pub enum PixelsError {
     Encoding(String),
     #[error("image {width}x{height} with step {step} does not fit its {len} bytes")]
     Size { width: usize, height: usize, step: usize, len: usize },
+    #[error("image {width}x{height} has no pixels")]
+    Empty { width: usize, height: usize },
 }
 
 /// Interleaved RGB from an image's pixel bytes in a ROS encoding (`rgb8`, `bgr8`, `mono8`; rows
@@ -75,7 +77,10 @@ pub fn rgb_from_pixels(encoding: &str, width: usize, height: usize, step: usize,
         "mono8" => 1,
         e => return Err(PixelsError::Encoding(e.into())),
     };
-    if step < width * channels || step.checked_mul(height).is_none_or(|n| n > data.len()) {
+    if width == 0 || height == 0 {
+        return Err(PixelsError::Empty { width, height });
+    }
+    if width.checked_mul(channels).is_none_or(|row| step < row) || step.checked_mul(height).is_none_or(|n| n > data.len()) {
         return Err(PixelsError::Size { width, height, step, len: data.len() });
     }
     let mut out = Vec::with_capacity(width * height * 3);
@@ -88,4 +93,18 @@ pub fn rgb_from_pixels(encoding: &str, width: usize, height: usize, step: usize,
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pixels_that_do_not_fit_or_do_not_exist_are_refused() {
+        assert_eq!(rgb_from_pixels("bgr8", 2, 1, 6, &[1, 2, 3, 4, 5, 6]).unwrap(), vec![3, 2, 1, 6, 5, 4]);
+        assert_eq!(rgb_from_pixels("mono8", 0, 480, 0, &[]), Err(PixelsError::Empty { width: 0, height: 480 }));
+        assert_eq!(rgb_from_pixels("rgb8", 640, 0, 1920, &[]).unwrap_err().to_string(), "image 640x0 has no pixels");
+        assert!(matches!(rgb_from_pixels("rgb8", usize::MAX / 2, 1, 3, &[0; 3]), Err(PixelsError::Size { .. })), "a width whose row overflows");
+        assert!(matches!(rgb_from_pixels("rgb8", 2, 2, 6, &[0; 11]), Err(PixelsError::Size { .. })), "one byte short");
+    }
 }

@@ -79,6 +79,17 @@ fn round_trip_and_failures() {
     let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "none").unwrap_err().to_string();
     assert!(err.contains("head has no classes"), "{err}");
 
+    // Self-consistent but for other features: a 4-value head on a backbone that gives 160.
+    let mut small = m.clone();
+    small.backbone.dim = 4;
+    small.head.mean.truncate(4);
+    small.head.std.truncate(4);
+    small.head.weights.iter_mut().for_each(|w| w.truncate(4));
+    small.novelty.prototypes.iter_mut().for_each(|p| p.truncate(4));
+    let back = Model::from_bytes(&small.to_bytes(), "small").unwrap();
+    let err = back.check_backbone(&bb).unwrap_err().to_string();
+    assert!(err.contains("4 features every 4 px), but the loaded backbone is efficientnet-lite0") && err.contains("160 features"), "{err}");
+
     let missing = Model::load(&dir.join("nope.json")).unwrap_err();
     assert!(matches!(missing, ModelError::Io { .. }));
     std::fs::remove_dir_all(&dir).ok();

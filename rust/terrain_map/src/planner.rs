@@ -71,8 +71,23 @@ fn step_cost(c: i8, p: &PlannerParams) -> Option<f64> {
     (c < INSCRIBED).then(|| 1.0 + p.cost_weight * c as f64 / 100.0)
 }
 
+/// Goals farther than this from the start are planned towards as if this far in their
+/// direction [m]: beyond it the map's cells all look equally far to A*'s heuristic (or infinitely
+/// far, once the squares overflow), and the search loses its order.
+pub const MAX_GOAL_DISTANCE_M: f64 = 1e5;
+
 pub fn plan(costs: &[i8], g: &GridGeometry, start: (f64, f64), goal: (f64, f64), p: &PlannerParams) -> Result<Plan, PlanError> {
     let s = g.cell_of(start.0, start.1).ok_or(PlanError::StartOutside)?;
+    if !(goal.0.is_finite() && goal.1.is_finite()) {
+        return Err(PlanError::NoPath);
+    }
+    let far = (goal.0 - start.0).hypot(goal.1 - start.1);
+    let goal = if far > MAX_GOAL_DISTANCE_M {
+        let k = MAX_GOAL_DISTANCE_M / far;
+        (start.0 + (goal.0 - start.0) * k, start.1 + (goal.1 - start.1) * k)
+    } else {
+        goal
+    };
     let escaping = escape_region(costs, g, s, p);
     let cost_of = |i: usize| step_cost(costs[i], p).or_else(|| escaping.contains(&i).then_some(ESCAPE_COST));
     let goal_cell = g.cell_of(goal.0, goal.1).filter(|&c| step_cost(costs[c], p).is_some());
@@ -180,6 +195,19 @@ mod tests {
             assert!(c < INSCRIBED, "path touches an inflated obstacle at ({x}, {y}): {c}");
         }
         assert!(plan.path.iter().any(|&(_, y)| y > 4.0), "it must go round the wall's end");
+    }
+
+    #[test]
+    fn a_goal_at_the_end_of_the_floats_is_planned_towards_at_once() {
+        let g = grid(150);
+        let costs = vec![0i8; 150 * 150];
+        let t0 = std::time::Instant::now();
+        let p = plan(&costs, &g, (7.5, 7.5), (1e300, -1e300), &PlannerParams::default()).unwrap();
+        assert!(!p.reaches_goal);
+        let end = *p.path.last().unwrap();
+        assert!(end.0 > 14.0 && end.1 < 1.0, "heads for the lower-right corner: {end:?}");
+        assert!(t0.elapsed() < std::time::Duration::from_secs(5), "took {:?}", t0.elapsed());
+        assert_eq!(plan(&costs, &g, (7.5, 7.5), (f64::INFINITY, 0.0), &PlannerParams::default()).unwrap_err(), PlanError::NoPath);
     }
 
     #[test]

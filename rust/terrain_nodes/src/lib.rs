@@ -1,6 +1,7 @@
 //! Node logic, one module per node, written against [`terrain_ros::Bus`] so it is tested with the
 //! in-memory bus; `src/bin/` holds the thin `main`s that run it on a real master.
 
+pub mod guard;
 pub mod report;
 pub mod run;
 pub mod stereo_ground;

@@ -345,13 +345,13 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
     let (b1, b2, n1, n2) = (bus.clone(), bus.clone(), node.clone(), node.clone());
     let mut subs = vec![
         // Queue 1: when classifying is slower than the camera, the newest frame wins.
-        bus.subscribe(TOPIC_IMAGE, 1, move |m: Image| n1.lock().unwrap().on_image(&b1, m))?,
-        bus.subscribe(TOPIC_MODEL, 2, move |m: RosString| n2.lock().unwrap().on_model(&b2, m))?,
+        bus.subscribe(TOPIC_IMAGE, 1, move |m: Image| crate::guard::call(&n1, &b1, "an image", |n| n.on_image(&b1, m)))?,
+        bus.subscribe(TOPIC_MODEL, 2, move |m: RosString| crate::guard::call(&n2, &b2, "a model push", |n| n.on_model(&b2, m)))?,
     ];
     if self_labels {
         let (b3, b4, n3, n4) = (bus.clone(), bus.clone(), node.clone(), node);
-        subs.push(bus.subscribe(TOPIC_LABELLED, 4, move |m: PointCloud2| n3.lock().unwrap().on_cloud(&b3, m))?);
-        subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| n4.lock().unwrap().on_camera_info(&b4, m))?);
+        subs.push(bus.subscribe(TOPIC_LABELLED, 4, move |m: PointCloud2| crate::guard::call(&n3, &b3, "a labelled cloud", |n| n.on_cloud(&b3, m)))?);
+        subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| crate::guard::call(&n4, &b4, "a camera info", |n| n.on_camera_info(&b4, m)))?);
     }
     Ok(subs)
 }
@@ -575,11 +575,22 @@ mod tests {
 
         // Wrong encoding: an error, and the node keeps labelling good images.
         bus.inject(TOPIC_IMAGE, Image { encoding: "yuv422".into(), ..img.clone() });
-        bus.inject(TOPIC_IMAGE, img);
+        bus.inject(TOPIC_IMAGE, img.clone());
         bus.spin();
         let s = status(&bus);
         assert!(s[s.len() - 2].starts_with("ERROR: bad image: image encoding \"yuv422\""), "{s:?}");
         assert!(s[s.len() - 1].starts_with("OK: labelled 96x64"), "{s:?}");
         assert_eq!(bus.published::<Image>(TOPIC_LABELS).len(), 2);
+
+        // Images of no pixels (0x480, 0x0): an error each, and the node keeps labelling.
+        bus.inject(TOPIC_IMAGE, Image { width: 0, step: 0, data: vec![], ..img.clone() });
+        bus.inject(TOPIC_IMAGE, Image { width: 0, height: 0, step: 0, data: vec![], ..img.clone() });
+        bus.inject(TOPIC_IMAGE, img);
+        bus.spin();
+        let s = status(&bus);
+        assert!(s[s.len() - 3].starts_with("ERROR: bad image: image 0x64 has no pixels"), "{s:?}");
+        assert!(s[s.len() - 2].starts_with("ERROR: bad image: image 0x0 has no pixels"), "{s:?}");
+        assert!(s[s.len() - 1].starts_with("OK: labelled 96x64"), "{s:?}");
+        assert_eq!(bus.published::<Image>(TOPIC_LABELS).len(), 3);
     }
 }

@@ -545,18 +545,18 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
     let mut subs = Vec::new();
     for (topic, fixed) in [(TOPIC_TF, false), (TOPIC_TF_STATIC, true)] {
         let (n, b) = wire(&node);
-        subs.push(bus.subscribe(topic, 100, move |m: TFMessage| n.lock().unwrap().on_tf(&b, m, fixed))?);
+        subs.push(bus.subscribe(topic, 100, move |m: TFMessage| crate::guard::call(&n, &b, "a tf message", |n| n.on_tf(&b, m, fixed)))?);
     }
     let (n, b) = wire(&node);
-    subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| n.lock().unwrap().on_camera_info(&b, m))?);
+    subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| crate::guard::call(&n, &b, "a camera info", |n| n.on_camera_info(&b, m)))?);
     let (n, b) = wire(&node);
-    subs.push(bus.subscribe(TOPIC_PLANE, 10, move |m: ModelCoefficients| n.lock().unwrap().on_plane(&b, m))?);
+    subs.push(bus.subscribe(TOPIC_PLANE, 10, move |m: ModelCoefficients| crate::guard::call(&n, &b, "a ground plane", |n| n.on_plane(&b, m)))?);
     let (n, b) = wire(&node);
     // Queue 5, as stereo_ground: a hiccup must not drop a frame of the map.
-    subs.push(bus.subscribe(TOPIC_LABELLED, 5, move |m: PointCloud2| n.lock().unwrap().on_cloud(&b, m))?);
+    subs.push(bus.subscribe(TOPIC_LABELLED, 5, move |m: PointCloud2| crate::guard::call(&n, &b, "a labelled cloud", |n| n.on_cloud(&b, m)))?);
     for (topic, part) in [(TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>), (TOPIC_CONFIDENCE, confidence_part), (TOPIC_NOVELTY, novelty_part)] {
         let (n, b) = wire(&node);
-        subs.push(bus.subscribe(topic, 2, move |m: Image| n.lock().unwrap().on_classifier_part(&b, m, part))?);
+        subs.push(bus.subscribe(topic, 2, move |m: Image| crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part)))?);
     }
     Ok(subs)
 }

@@ -152,11 +152,11 @@ pub fn start<B: Bus>(bus: &B, params: MotorParams) -> Result<(Arc<Mutex<Motor>>,
     let motor = Arc::new(Mutex::new(Motor { params, odom: None, path: None, goal: None, cmd: bus.publisher(TOPIC_CMD_VEL, 1, false)?, reporter: Reporter::new(bus, "terrain_nav: motor")?, rejected: None }));
     let mut subs = Vec::new();
     let (m, b) = (motor.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_ODOM, 5, move |msg: Odometry| m.lock().unwrap().on_odom(&b, msg))?);
+    subs.push(bus.subscribe(TOPIC_ODOM, 5, move |msg: Odometry| crate::guard::call(&m, &b, "an odometry message", |m| m.on_odom(&b, msg)))?);
     let (m, b) = (motor.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_PATH, 1, move |msg: Path| m.lock().unwrap().on_path(&b, msg))?);
+    subs.push(bus.subscribe(TOPIC_PATH, 1, move |msg: Path| crate::guard::call(&m, &b, "a path", |m| m.on_path(&b, msg)))?);
     let (m, b) = (motor.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_GOAL, 1, move |msg: PoseStamped| m.lock().unwrap().on_goal(&b, msg))?);
+    subs.push(bus.subscribe(TOPIC_GOAL, 1, move |msg: PoseStamped| crate::guard::call(&m, &b, "a goal", |m| m.on_goal(&b, msg)))?);
     Ok((motor, subs))
 }
 

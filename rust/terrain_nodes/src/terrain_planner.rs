@@ -112,12 +112,19 @@ fn geometry(m: &OccupancyGrid) -> Result<GridGeometry, String> {
     Ok(GridGeometry { resolution_m: i.resolution as f64, width: i.width as usize, height: i.height as usize, origin_x_m: i.origin.position.x, origin_y_m: i.origin.position.y })
 }
 
+/// Goals are refused beyond this distance from the odom origin on either axis [m] (1000 km:
+/// past any drive, short of where float precision runs out).
+pub const MAX_GOAL_M: f64 = 1e6;
+
 impl PlannerNode {
     fn warn<B: Bus>(&mut self, bus: &B, header: &Header, level: i8, what: &str) {
         self.reporter.problem(bus, header.stamp, &header.frame_id, level, what);
     }
 
     fn set_goal<B: Bus>(&mut self, bus: &B, header: &Header, x: f64, y: f64, from: &str) {
+        if !(x.abs() <= MAX_GOAL_M && y.abs() <= MAX_GOAL_M) {
+            return self.warn(bus, header, DiagnosticStatus::ERROR, &format!("goal rejected: ({x:.3e}, {y:.3e}) from {from} is beyond ±{MAX_GOAL_M:.0e} m of the {} origin", self.params.odom_frame));
+        }
         self.goal = Some((x, y));
         let h = Header { frame_id: self.params.odom_frame.clone(), ..header.clone() };
         if let Err(e) = self.goal_odom.publish(pose(&h, x, y, 0.0)) {
@@ -249,11 +256,11 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
         })?);
     }
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_MAP, 1, move |m: OccupancyGrid| n.lock().unwrap().on_map(&b, m))?);
+    subs.push(bus.subscribe(TOPIC_MAP, 1, move |m: OccupancyGrid| crate::guard::call(&n, &b, "a map", |n| n.on_map(&b, m)))?);
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_GOAL, 1, move |m: PoseStamped| n.lock().unwrap().on_goal(&b, m))?);
+    subs.push(bus.subscribe(TOPIC_GOAL, 1, move |m: PoseStamped| crate::guard::call(&n, &b, "a goal", |n| n.on_goal(&b, m)))?);
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_FIX, 1, move |m: NavSatFix| n.lock().unwrap().on_fix(&b, m))?);
+    subs.push(bus.subscribe(TOPIC_FIX, 1, move |m: NavSatFix| crate::guard::call(&n, &b, "a GPS goal", |n| n.on_fix(&b, m)))?);
     Ok(subs)
 }
 
@@ -351,6 +358,9 @@ mod tests {
         bus.inject(TOPIC_GOAL, goal.clone());
         goal.pose.position.x = f64::NAN;
         bus.inject(TOPIC_GOAL, goal);
+        let mut far = PoseStamped { header: header("odom", 0.0), ..Default::default() };
+        (far.pose.position.x, far.pose.position.y) = (1e300, -1e300);
+        bus.inject(TOPIC_GOAL, far);
         bus.inject(TOPIC_FIX, NavSatFix { latitude: 47.0, longitude: 8.0, ..Default::default() });
         let mut broken = map(1.0, false);
         broken.data.truncate(10);
@@ -367,6 +377,7 @@ mod tests {
         let expect = [
             "ERROR: goal rejected: frame \"map\" is unknown to tf",
             "ERROR: goal rejected: its position is not finite",
+            "ERROR: goal rejected: (1.000e300, -1.000e300) from a goal pose is beyond ±1e6 m of the odom origin",
             "ERROR: GPS goal rejected: no ~gps_datum set",
             "ERROR: map rejected: map is 100x100 but holds 10 cells",
             "ERROR: map rejected: it is in frame \"base_link\", not \"odom\"",

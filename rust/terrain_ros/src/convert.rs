@@ -262,6 +262,8 @@ pub enum ImageError {
     Encoding(String, &'static str),
     #[error("image {width}x{height} with step {step} does not fit its {len} bytes")]
     Size { width: u32, height: u32, step: u32, len: usize },
+    #[error("image {0}x{1} has no pixels")]
+    Empty(u32, u32),
     #[error("camera_info is {0}x{1} but the image is {2}x{3}")]
     InfoMismatch(u32, u32, u32, u32),
     #[error("camera_info has no usable projection (fx = {0}, fy = {1})")]
@@ -429,6 +431,7 @@ pub fn rgb_from_image(msg: &crate::msgs::sensor_msgs::Image) -> Result<(usize, u
         Ok(rgb) => Ok((w, h, rgb)),
         Err(PixelsError::Encoding(e)) => Err(ImageError::Encoding(e, "rgb8, bgr8 or mono8")),
         Err(PixelsError::Size { .. }) => Err(ImageError::Size { width: msg.width, height: msg.height, step: msg.step, len: msg.data.len() }),
+        Err(PixelsError::Empty { .. }) => Err(ImageError::Empty(msg.width, msg.height)),
     }
 }
 
@@ -456,6 +459,8 @@ mod rgb_tests {
         assert!(matches!(rgb_from_image(&bad), Err(ImageError::Size { .. })));
         let yuv = Image { width: 2, height: 1, encoding: "yuv422".into(), step: 4, data: vec![0; 4], ..Default::default() };
         assert!(matches!(rgb_from_image(&yuv), Err(ImageError::Encoding(..))));
+        let empty = crate::msgs::sensor_msgs::Image { width: 0, height: 480, encoding: "rgb8".into(), ..Default::default() };
+        assert_eq!(rgb_from_image(&empty).unwrap_err().to_string(), "image 0x480 has no pixels");
     }
 
     #[test]
