@@ -54,3 +54,17 @@ impl Reporter {
         true
     }
 }
+
+/// Logs a line only when it differs from the last one logged through it: for faults that
+/// repeat with every message (a bad tf from one publisher) and need saying once.
+#[derive(Default)]
+pub struct LogOnChange(Option<String>);
+
+impl LogOnChange {
+    pub fn log<B: Bus>(&mut self, bus: &B, level: Level, line: String) {
+        if self.0.as_deref() != Some(line.as_str()) {
+            bus.log(level, &line);
+            self.0 = Some(line);
+        }
+    }
+}

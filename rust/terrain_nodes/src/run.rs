@@ -1,7 +1,12 @@
 //! What every node binary does around its logic: init rosrust, read and echo parameters
-//! (exiting with a clear message when they are invalid), then spin.
+//! (exiting with a clear message when they are invalid; `~max_message_bytes` is every node's),
+//! then spin.
 
 use terrain_ros::params::{ParamError, Params, RosParams};
+
+/// The default of every node's `~max_message_bytes` [bytes]: 256 MiB holds a 1920x1080 cloud of
+/// 32-byte points four times over; the wire decoder refuses a frame beyond it before allocating.
+pub const DEFAULT_MAX_MESSAGE_BYTES: i64 = 256 << 20;
 
 /// Initialises the node, reads its parameters with `read`, logs them, and returns them.
 /// Invalid parameters are logged as one error listing every problem, and the process exits 2:
@@ -9,6 +14,8 @@ use terrain_ros::params::{ParamError, Params, RosParams};
 pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
     rosrust::init(node);
     let mut params = Params::new(&RosParams);
+    let max_message_bytes = params.i64("max_message_bytes", DEFAULT_MAX_MESSAGE_BYTES, "largest message any subscriber accepts [bytes]; a larger one is skipped unread and logged", (1024, 1_000_000_000));
+    rosrust::set_max_message_bytes(max_message_bytes as usize);
     let value = read(&mut params);
     match params.finish() {
         Ok(echo) => {

@@ -17,7 +17,7 @@
 //! frames or is gone. So when the classifier keeps up, replaying a bag twice gives the same maps
 //! bit for bit.
 
-use crate::report::{kv, Reporter};
+use crate::report::{kv, LogOnChange, Reporter};
 use nalgebra::{Point3, Vector3};
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
@@ -176,7 +176,8 @@ struct CostmapNode {
     waiting: VecDeque<Cloud>,
     /// Clouds with tf and plane, waiting for the classifier's frame of their stamp.
     ready: VecDeque<Cloud>,
-    last_tf_error: Option<String>,
+    /// A broken tf source repeats at its rate: each distinct fault is logged once.
+    tf_errors: LogOnChange,
     costmap: Box<dyn Publisher<OccupancyGrid>>,
     stereo_only: Box<dyn Publisher<OccupancyGrid>>,
     reporter: Reporter,
@@ -209,12 +210,7 @@ impl CostmapNode {
             self.error(bus, &header, DiagnosticStatus::WARN, "time jumped back (a bag played again?): tf, the map and the frames waiting were cleared");
         }
         for e in errors {
-            // Once per distinct fault: a broken tf source repeats at its rate.
-            let line = format!("ignoring {e}");
-            if self.last_tf_error.as_deref() != Some(line.as_str()) {
-                bus.log(Level::Error, &line);
-                self.last_tf_error = Some(line);
-            }
+            self.tf_errors.log(bus, Level::Error, format!("ignoring {e}"));
         }
         self.advance(bus);
     }
@@ -535,7 +531,7 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
         labelled_stamps: VecDeque::new(),
         waiting: VecDeque::new(),
         ready: VecDeque::new(),
-        last_tf_error: None,
+        tf_errors: LogOnChange::default(),
         costmap: bus.publisher(TOPIC_COSTMAP, 2, true)?,
         stereo_only: bus.publisher(TOPIC_STEREO_ONLY, 2, true)?,
         reporter: Reporter::new(bus, "terrain_nav: cost map")?,

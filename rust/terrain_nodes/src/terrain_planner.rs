@@ -4,7 +4,7 @@
 //! (`nav_msgs/Path`, empty when there is no safe one), the drive direction (a pose at the robot
 //! facing the path's lookahead point) and the goal in odom (latched, for the motor node).
 
-use crate::report::{kv, Reporter};
+use crate::report::{kv, LogOnChange, Reporter};
 use nalgebra::{Point3, UnitQuaternion};
 use std::sync::{Arc, Mutex};
 use terrain_core::grid::GridGeometry;
@@ -76,6 +76,8 @@ impl PlannerNodeParams {
 struct PlannerNode {
     params: PlannerNodeParams,
     tf: TfBuffer,
+    /// A broken tf source repeats at its rate: each distinct fault is logged once.
+    tf_errors: LogOnChange,
     goal: Option<(f64, f64)>,
     map: Option<OccupancyGrid>,
     path: Box<dyn Publisher<Path>>,
@@ -237,6 +239,7 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
     let node = Arc::new(Mutex::new(PlannerNode {
         params,
         tf: TfBuffer::default(),
+        tf_errors: LogOnChange::default(),
         goal: None,
         map: None,
         path: bus.publisher(TOPIC_PATH, 2, true)?,
@@ -248,11 +251,12 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
     for (topic, fixed) in [(TOPIC_TF, false), (TOPIC_TF_STATIC, true)] {
         let (n, b) = (node.clone(), bus.clone());
         subs.push(bus.subscribe(topic, 100, move |m: TFMessage| {
-            let mut node = n.lock().unwrap();
-            let errors = if fixed { node.tf.insert_static(&m) } else { node.tf.insert(&m) };
-            for e in errors {
-                b.log(Level::Error, &format!("ignoring {e}"));
-            }
+            crate::guard::call(&n, &b, "a tf message", |node| {
+                let errors = if fixed { node.tf.insert_static(&m) } else { node.tf.insert(&m) };
+                for e in errors {
+                    node.tf_errors.log(&b, Level::Error, format!("ignoring {e}"));
+                }
+            })
         })?);
     }
     let (n, b) = (node.clone(), bus.clone());

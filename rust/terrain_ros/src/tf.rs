@@ -19,6 +19,10 @@ pub enum TfError {
     Stale { parent: String, child: String, stamp: f64, first: f64, last: f64, tolerance_s: f64 },
     #[error("tf {parent} -> {child} is not a valid transform (NaN or zero quaternion)")]
     Invalid { parent: String, child: String },
+    #[error("tf {parent:?} -> {child:?} would close a loop ({child:?} is already above {parent:?})")]
+    Loop { parent: String, child: String },
+    #[error("tf {parent:?} -> {child:?} does not join two named frames")]
+    BadFrames { parent: String, child: String },
     #[error("tf {parent} -> {child} has not reached t = {stamp:.3} yet (newest {last:.3})")]
     NotYet { parent: String, child: String, stamp: f64, last: f64 },
 }
@@ -87,10 +91,20 @@ impl TfBuffer {
         let mut errors = Vec::new();
         for t in &msg.transforms {
             let (parent, child) = (t.header.frame_id.trim_start_matches('/').to_string(), t.child_frame_id.trim_start_matches('/').to_string());
+            if parent.is_empty() || child.is_empty() || parent == child {
+                errors.push(TfError::BadFrames { parent, child });
+                continue;
+            }
             let Some(p) = iso(t) else {
                 errors.push(TfError::Invalid { parent, child });
                 continue;
             };
+            // A tree, as tf2 keeps: an edge that makes a frame its own ancestor is refused (a
+            // static `base_link -> odom` beside the odometry's `odom -> base_link`, say).
+            if self.chain(&parent).contains(&child) {
+                errors.push(TfError::Loop { parent, child });
+                continue;
+            }
             let stamp = stamp_s(&t.header.stamp);
             // A zero stamp ("latest", some drivers' way with fixed joints) is no clock reading.
             let edge_newest = self.edges.get(&child).filter(|e| !e.fixed).and_then(|e| e.history.last()).map(|s| s.stamp);
@@ -249,6 +263,21 @@ mod tests {
         bad.transform.rotation.w = 0.0;
         let errs = b.insert(&TFMessage { transforms: vec![bad] });
         assert_eq!(errs, vec![TfError::Invalid { parent: "odom".into(), child: "base_link".into() }]);
+    }
+
+    #[test]
+    fn loops_and_unnamed_frames_are_refused() {
+        let mut b = TfBuffer::default();
+        assert!(b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 1.0, [1.0, 0.0, 0.0], 0.0), tf("base_link", "camera", 1.0, [0.0; 3], 0.0)] }).is_empty());
+        // odom as a child of base_link, or of camera: each would close a loop.
+        let errs = b.insert_static(&TFMessage { transforms: vec![tf("base_link", "odom", 0.0, [0.0; 3], 0.0), tf("camera", "odom", 0.0, [0.0; 3], 0.0)] });
+        assert_eq!(errs.len(), 2, "{errs:?}");
+        assert_eq!(errs[0].to_string(), "tf \"base_link\" -> \"odom\" would close a loop (\"odom\" is already above \"base_link\")");
+        let errs = b.insert(&TFMessage { transforms: vec![tf("", "x", 1.0, [0.0; 3], 0.0), tf("a", "a", 1.0, [0.0; 3], 0.0)] });
+        assert!(errs.iter().all(|e| matches!(e, TfError::BadFrames { .. })), "{errs:?}");
+        // The tree is as it was.
+        let t = b.lookup("odom", "camera", 1.0).unwrap();
+        assert!((t.translation.vector.x - 1.0).abs() < 1e-12);
     }
 
     #[test]
