@@ -20,7 +20,8 @@
   <arg name="rviz" default="true" doc="open rviz with rviz/terrain_nav.rviz"/>
   <arg name="backbone" default="efficientnet-lite0" doc="features to train on: the robot's classifier's backbone"/>
 
-  <node if="$(arg page)" pkg="terrain_nav" type="terrain_teach" name="terrain_teach" output="screen">
+  <!-- required: a page that cannot start (a bind refused, off loopback without a token) ends the launch, loudly, instead of leaving rviz and push_model up beside nothing. -->
+  <node if="$(arg page)" pkg="terrain_nav" type="terrain_teach" name="terrain_teach" output="screen" required="true">
     <remap from="image" to="$(arg camera)/left/image_rect_color"/>
     <remap from="model" to="$(arg classifier)/model"/>
     <remap from="model_info" to="$(arg classifier)/model_info"/>

@@ -20,10 +20,17 @@ fn pushed_model_labels_the_replayed_drive() {
     model.save(&model_path).unwrap();
     let topics = ["/terrain_classifier/labels", "/terrain_classifier/model_info"];
     let opts = ReplayOptions { push_model: Some(&model_path), ..ReplayOptions::new(&bag, &work, &topics) };
-    let recorded = replay(&opts, |s| eprintln!("[classifier] {s}")).unwrap();
+    let mut said = Vec::new();
+    let recorded = replay(&opts, |s| {
+        eprintln!("[classifier] {s}");
+        said.push(s.to_string());
+    })
+    .unwrap();
     let info: Vec<String> = BagReader::open(&recorded).unwrap().filter_map(|m| m.ok()).filter(|m| m.topic == topics[1]).map(|m| decode::<RosString>(&m.data).unwrap().data).collect();
-    let version = &terrain_features::weights::sha256_hex(&std::fs::read(&model_path).unwrap())[..16];
-    assert!(info.iter().any(|i| i.starts_with(&format!("model {version} "))), "the classifier never reported the pushed model: {info:?}");
+    // The version acknowledged is the digest of what this push sent (the file plus its nonce).
+    let ack = said.iter().find_map(|s| s.strip_prefix("acknowledged: ")).expect("push_model said acknowledged");
+    let version = ack.split_whitespace().nth(1).unwrap();
+    assert!(info.iter().any(|i| i.starts_with(&format!("model {version} "))), "the classifier never reported the pushed model {version}: {info:?}");
     let r = label_error(&recorded, topics[0], &truth).unwrap();
     eprintln!("[classifier] {r:?}");
     // The classifier drops frames it cannot keep up with (queue 1) on 2 cores beside stereo.

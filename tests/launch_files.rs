@@ -29,13 +29,38 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     assert!(status.contains("stopped: no odometry yet"), "{status}");
 
     g.launch("terrain_nav", "teach.launch", &[("model", model.to_str().unwrap()), ("rviz", "false"), ("bind", "127.0.0.1:0")]).unwrap();
-    let version = &terrain_features::weights::sha256_hex(&std::fs::read(&model).unwrap())[..16];
-    let ack = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(60), |s| s.contains(version)).unwrap();
+    // push_model says which version it saw acknowledged: the digest of this push's bytes (the
+    // file and a nonce), so neither the file's own digest nor the start-up model's.
+    let file_version = &terrain_features::weights::sha256_hex(&std::fs::read(&model).unwrap())[..16];
+    let mut version = String::new();
+    g.wait_until(Duration::from_secs(60), "push_model's acknowledgement", || {
+        let said = g.log_of("roslaunch_teach.launch");
+        version = said.split("acknowledged: model ").nth(1).and_then(|s| s.split_whitespace().next()).unwrap_or("").to_string();
+        !version.is_empty()
+    })
+    .unwrap();
+    assert_ne!(&version, file_version, "a push's version carries its nonce");
+    let version = &version;
+    let ack = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(60), |s| s.contains(version.as_str())).unwrap();
     assert!(ack.contains(&format!("model {version} backbone efficientnet-lite0")), "{ack}");
     assert!(ack.contains("labelling on the GPU"), "classifier_device:=gpu: {ack}");
     // The teaching page came up with it, subscribed to the robot's camera and acknowledgements.
     g.wait_for_subscriber("/stereo/left/image_rect_color", "/terrain_teach", Duration::from_secs(60)).unwrap();
     g.wait_for_subscriber("/terrain_classifier/model_info", "/terrain_teach", Duration::from_secs(60)).unwrap();
+
+    // A push the classifier cannot fetch (this side advertises a host name nobody can reach,
+    // as a laptop without ROS_IP does) is not acknowledged, though the classifier's latched
+    // acknowledgement of the same file's earlier push is there to be read (#17: it was taken).
+    let model_arg = model.display().to_string();
+    let out = g.command("rosrun").args(["terrain_nav", "push_model", &model_arg, "--timeout=8"]).env("ROS_HOSTNAME", "unreachable.invalid").output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(1), "an unfetchable push must fail: {stdout} {stderr}");
+    assert!(!stdout.contains("acknowledged"), "{stdout}");
+    assert!(stderr.contains("no acknowledgement of this push") && stderr.contains("ROS_IP"), "{stderr}");
+    // The same file pushed properly is acknowledged again, with a version of its own.
+    let again = g.output("rosrun", &["terrain_nav", "push_model", &model_arg]).unwrap();
+    let v2 = again.split("acknowledged: model ").nth(1).and_then(|s| s.split_whitespace().next()).unwrap_or_else(|| panic!("{again}"));
+    assert_ne!(v2, version.as_str(), "each push has its own version");
     drop(g);
     std::fs::remove_dir_all(&work).ok();
 }

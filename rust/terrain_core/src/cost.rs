@@ -13,6 +13,13 @@ pub const LETHAL: i8 = 100;
 /// Nothing is known about the cell.
 pub const UNKNOWN: i8 = -1;
 
+/// Whether `c` is a value an `OccupancyGrid` cell may hold under these conventions: unknown, or
+/// 0..=100. Others (-128..-2, 101..127) are not costs: a planner must refuse them rather than
+/// read -128 as "cheaper than free" (it once made A* loop on negative step costs).
+pub fn is_cost(c: i8) -> bool {
+    c == UNKNOWN || (FREE..=LETHAL).contains(&c)
+}
+
 /// In a per-pixel cost image (`mono8`, the classifier's `~cost`), a pixel with no cost: the
 /// classifier abstained. Other pixels hold 0..=100 on the scale above.
 pub const NO_COST_PIXEL: u8 = 255;

@@ -236,6 +236,9 @@ impl Downscaled {
 /// block row or column is dropped. Returns the pixels and the new size.
 pub fn shrink(rgb: &[u8], width: usize, height: usize, f: usize) -> (Vec<u8>, usize, usize) {
     let (w, h) = (width / f, height / f);
+    if w == 0 || h == 0 {
+        return (Vec::new(), w, h); // nothing left (rayon's chunks of 0 would panic)
+    }
     let mut out = vec![0u8; w * h * 3];
     let n = (f * f) as u32;
     out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {

@@ -11,7 +11,7 @@
 use crate::grid::GridGeometry;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-use terrain_core::cost::{INSCRIBED, UNKNOWN};
+use terrain_core::cost::{FREE, INSCRIBED, UNKNOWN};
 
 /// How far a path may run through impassable cells to get the robot out of them [m].
 pub const ESCAPE_RADIUS_M: f64 = 1.0;
@@ -66,9 +66,12 @@ impl PartialOrd for Node {
     }
 }
 
+/// The cost of stepping onto a cell of cost `c`, relative to free ground; `None`: impassable.
+/// Values that are no costs (below -1, above 100) are impassable: a step must never cost less
+/// than nothing, or A* goes round a cycle of ever cheaper steps for good.
 fn step_cost(c: i8, p: &PlannerParams) -> Option<f64> {
     let c = if c == UNKNOWN { p.unknown_cost? } else { c };
-    (c < INSCRIBED).then(|| 1.0 + p.cost_weight * c as f64 / 100.0)
+    (FREE..INSCRIBED).contains(&c).then(|| 1.0 + p.cost_weight * c as f64 / 100.0)
 }
 
 /// Goals farther than this from the start are planned towards as if this far in their
@@ -208,6 +211,20 @@ mod tests {
         assert!(end.0 > 14.0 && end.1 < 1.0, "heads for the lower-right corner: {end:?}");
         assert!(t0.elapsed() < std::time::Duration::from_secs(5), "took {:?}", t0.elapsed());
         assert_eq!(plan(&costs, &g, (7.5, 7.5), (f64::INFINITY, 0.0), &PlannerParams::default()).unwrap_err(), PlanError::NoPath);
+    }
+
+    #[test]
+    fn cells_that_hold_no_cost_are_walls_not_shortcuts() {
+        // -128 once read as a step cost of -5.4: A* looped on negative cycles for good.
+        let g = grid(40);
+        let mut costs = vec![-128i8; 40 * 40];
+        for x in 0..40 {
+            costs[20 * 40 + x] = 0; // one free row through the junk
+        }
+        let p = plan(&costs, &g, (0.05, 2.05), (3.95, 2.05), &PlannerParams::default()).unwrap();
+        assert!(p.reaches_goal);
+        assert!(p.path.iter().all(|&(_, y)| (y - 2.05).abs() < 0.06), "kept to the free row: {:?}", p.path);
+        assert!(plan(&vec![127i8; 40 * 40], &g, (2.0, 2.0), (3.0, 3.0), &PlannerParams::default()).is_err(), "127 is no cost either");
     }
 
     #[test]

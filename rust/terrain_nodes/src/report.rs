@@ -55,16 +55,35 @@ impl Reporter {
     }
 }
 
-/// Logs a line only when it differs from the last one logged through it: for faults that
-/// repeat with every message (a bad tf from one publisher) and need saying once.
+/// Logs a line only when it is not the fault logged last through it: for faults that repeat
+/// with every message (a bad tf from one publisher, a stream of malformed clouds) and need
+/// saying once. Lines that differ only in their digits (sizes, stamps) are the same fault.
 #[derive(Default)]
 pub struct LogOnChange(Option<String>);
 
 impl LogOnChange {
     pub fn log<B: Bus>(&mut self, bus: &B, level: Level, line: String) {
-        if self.0.as_deref() != Some(line.as_str()) {
+        let fault: String = line.chars().filter(|c| !c.is_ascii_digit()).collect();
+        if self.0.as_deref() != Some(fault.as_str()) {
             bus.log(level, &line);
-            self.0 = Some(line);
+            self.0 = Some(fault);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use terrain_ros::MemoryBus;
+
+    #[test]
+    fn a_fault_is_logged_once_until_another_comes() {
+        let bus = MemoryBus::new();
+        let mut log = LogOnChange::default();
+        for line in ["cloud of 3 points is short", "cloud of 12 points is short", "no x field", "cloud of 5 points is short"] {
+            log.log(&bus, Level::Error, line.into());
+        }
+        let logged: Vec<String> = bus.logs().into_iter().map(|(_, l)| l).collect();
+        assert_eq!(logged, ["cloud of 3 points is short", "no x field", "cloud of 5 points is short"]);
     }
 }

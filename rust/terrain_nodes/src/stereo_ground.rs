@@ -3,7 +3,7 @@
 //! above it, and publishes the labelled cloud and the plane. No ground → a WARN, nothing
 //! labelled; malformed cloud → an ERROR; the node keeps running either way.
 
-use crate::report::{kv, Reporter};
+use crate::report::{kv, LogOnChange, Reporter};
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
 use terrain_geometry::ground::{heights, label, HeightLabel};
 use terrain_geometry::{GroundParams, GroundPlane};
@@ -60,6 +60,8 @@ struct GroundNode {
     plane: Box<dyn Publisher<ModelCoefficients>>,
     reporter: Reporter,
     prior: Option<GroundPlane>,
+    /// A stream of malformed clouds is logged once per kind of fault.
+    malformed: LogOnChange,
 }
 
 impl GroundNode {
@@ -69,7 +71,7 @@ impl GroundNode {
         let mut cloud = match cloud_from_msg(&msg) {
             Ok(c) => c,
             Err(e) => {
-                bus.log(terrain_ros::bus::Level::Error, &format!("dropping malformed cloud: {e}"));
+                self.malformed.log(bus, terrain_ros::bus::Level::Error, format!("dropping malformed cloud: {e}"));
                 self.reporter.report(bus, stamp, &frame, DiagnosticStatus::ERROR, &format!("malformed cloud: {e}"), vec![]);
                 return;
             }
@@ -117,6 +119,7 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Subscription, 
         plane: bus.publisher(TOPIC_PLANE, 2, false)?,
         reporter: Reporter::new(bus, "terrain_nav: stereo ground")?,
         prior: None,
+        malformed: LogOnChange::default(),
     };
     let b = bus.clone();
     // Queue 5: a scheduling hiccup on a small computer must not drop a cloud (each one adds

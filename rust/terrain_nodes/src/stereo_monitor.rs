@@ -5,7 +5,7 @@
 use terrain_geometry::{CloudStats, StereoHealth};
 use terrain_ros::bus::Level;
 use terrain_ros::convert::cloud_from_msg;
-use crate::report::{kv, Reporter};
+use crate::report::{kv, LogOnChange, Reporter};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_ros::params::Params;
@@ -39,13 +39,15 @@ impl MonitorParams {
 struct Monitor {
     params: MonitorParams,
     reporter: Reporter,
+    /// A stream of malformed clouds is logged once per kind of fault.
+    malformed: LogOnChange,
 }
 
 impl Monitor {
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
         let (level, message, values) = match cloud_from_msg(&msg) {
             Err(e) => {
-                bus.log(Level::Error, &format!("dropping malformed cloud: {e}"));
+                self.malformed.log(bus, Level::Error, format!("dropping malformed cloud: {e}"));
                 (DiagnosticStatus::ERROR, format!("malformed cloud: {e}"), vec![])
             }
             Ok(cloud) => {
@@ -81,7 +83,7 @@ impl Monitor {
 
 /// Wires the monitor to `bus`; keep the returned subscription alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<Subscription, BusError> {
-    let mut monitor = Monitor { params, reporter: Reporter::new(bus, "terrain_nav: stereo")? };
+    let mut monitor = Monitor { params, reporter: Reporter::new(bus, "terrain_nav: stereo")?, malformed: LogOnChange::default() };
     let b = bus.clone();
     bus.subscribe(TOPIC_CLOUD, 2, move |msg: PointCloud2| monitor.on_cloud(&b, msg))
 }

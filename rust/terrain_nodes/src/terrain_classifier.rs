@@ -13,7 +13,7 @@
 //! human model's own sure labels, so it labels terrain stereo cannot reach while human teaching
 //! keeps precedence (see `terrain_learn::self_labels`). A new push starts over from it.
 
-use crate::report::{kv, Reporter};
+use crate::report::{kv, LogOnChange, Reporter};
 use std::time::Instant;
 use terrain_features::backbone;
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
@@ -38,6 +38,9 @@ pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
 
 /// Input: the rectified left colour image (remap to e.g. `/stereo/left/image_rect_color`).
 pub const TOPIC_IMAGE: &str = "image";
+/// Smallest frame side the classifier labels [px]: below it a downscaled backbone has no
+/// pixels left and superpixels nothing to segment.
+pub const MIN_FRAME_PX: usize = 16;
 /// Model push: a model file's JSON.
 pub const TOPIC_MODEL: &str = "~model";
 /// Latched: the running model's version (sha256 of its file), backbone and classes.
@@ -144,6 +147,8 @@ struct Classifier {
     novelty: Box<dyn Publisher<Image>>,
     info: Box<dyn Publisher<RosString>>,
     reporter: Reporter,
+    /// A stream of bad images or clouds is logged once per kind of fault.
+    input_errors: LogOnChange,
     selfl: SelfLabelling,
 }
 
@@ -175,7 +180,7 @@ impl Classifier {
     fn on_camera_info<B: Bus>(&mut self, bus: &B, msg: CameraInfo) {
         match camera_from_info(&msg) {
             Ok(c) => self.selfl.camera = Some(c),
-            Err(e) => bus.log(Level::Error, &format!("self-labels: bad camera_info: {e}")),
+            Err(e) => self.input_errors.log(bus, Level::Error, format!("self-labels: bad camera_info: {e}")),
         }
     }
 
@@ -188,7 +193,7 @@ impl Classifier {
                 }
                 self.self_label(bus);
             }
-            Err(e) => bus.log(Level::Error, &format!("self-labels: dropping labelled cloud: {e}")),
+            Err(e) => self.input_errors.log(bus, Level::Error, format!("self-labels: dropping labelled cloud: {e}")),
         }
     }
 
@@ -232,9 +237,12 @@ impl Classifier {
                 self.reporter.report(bus, now, "", DiagnosticStatus::OK, &format!("loaded {info}"), vec![]);
             }
             Err(e) => {
+                // Named by the digest of what came, as an acknowledgement is: push_model waits
+                // for the verdict on its own push, not an old one.
+                let pushed = &sha256_hex(msg.data.as_bytes())[..16];
                 let keep = self.running.as_ref().map_or("no model yet".to_string(), |r| format!("keeping model {}", r.version));
-                bus.log(Level::Error, &format!("rejected pushed model: {e}; {keep}"));
-                self.reporter.report(bus, now, "", DiagnosticStatus::ERROR, &format!("rejected pushed model: {e}; {keep}"), vec![]);
+                bus.log(Level::Error, &format!("rejected pushed model {pushed}: {e}; {keep}"));
+                self.reporter.report(bus, now, "", DiagnosticStatus::ERROR, &format!("rejected pushed model {pushed}: {e}; {keep}"), vec![]);
             }
         }
     }
@@ -248,11 +256,17 @@ impl Classifier {
         let (w, h, rgb) = match rgb_from_image(&msg) {
             Ok(x) => x,
             Err(e) => {
-                bus.log(Level::Error, &format!("dropping image: {e}"));
+                self.input_errors.log(bus, Level::Error, format!("dropping image: {e}"));
                 self.reporter.report(bus, stamp, &frame, DiagnosticStatus::ERROR, &format!("bad image: {e}"), vec![]);
                 return;
             }
         };
+        if w < MIN_FRAME_PX || h < MIN_FRAME_PX {
+            let e = format!("image {w}x{h} is smaller than the {MIN_FRAME_PX}x{MIN_FRAME_PX} pixels the classifier labels");
+            self.input_errors.log(bus, Level::Error, format!("dropping image: {e}"));
+            self.reporter.report(bus, stamp, &frame, DiagnosticStatus::ERROR, &format!("bad image: {e}"), vec![]);
+            return;
+        }
         let t0 = Instant::now();
         let abstain = Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
         // Self-labelling learns from this frame's features: only then do they come down.
@@ -323,6 +337,7 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
         novelty: bus.publisher(TOPIC_NOVELTY, 1, false)?,
         info: bus.publisher(TOPIC_MODEL_INFO, 1, true)?,
         reporter: Reporter::new(bus, "terrain_nav: classifier")?,
+        input_errors: LogOnChange::default(),
         selfl: SelfLabelling::default(),
         pool: rayon::ThreadPoolBuilder::new().num_threads(params.threads).thread_name(|i| format!("classifier-{i}")).build().map_err(|e| StartError::Threads(e.to_string()))?,
         params,
@@ -544,7 +559,7 @@ mod tests {
 
         bus.inject(TOPIC_MODEL, RosString { data: "{ not a model".into() });
         bus.spin();
-        assert!(status(&bus).last().unwrap().starts_with("ERROR: rejected pushed model:") && status(&bus).last().unwrap().ends_with("no model yet"));
+        assert!(status(&bus).last().unwrap().starts_with("ERROR: rejected pushed model ") && status(&bus).last().unwrap().ends_with("no model yet"));
 
         let json = model_json(bb.as_ref());
         bus.inject(TOPIC_MODEL, RosString { data: json.clone() });
@@ -582,15 +597,20 @@ mod tests {
         assert!(s[s.len() - 1].starts_with("OK: labelled 96x64"), "{s:?}");
         assert_eq!(bus.published::<Image>(TOPIC_LABELS).len(), 2);
 
-        // Images of no pixels (0x480, 0x0): an error each, and the node keeps labelling.
+        // Images of no pixels (0x480, 0x0) or too few (1x64: the fuzzer's, which panicked a
+        // downscaled backbone): an error each, and the node keeps labelling; 16x16 is labelled.
         bus.inject(TOPIC_IMAGE, Image { width: 0, step: 0, data: vec![], ..img.clone() });
         bus.inject(TOPIC_IMAGE, Image { width: 0, height: 0, step: 0, data: vec![], ..img.clone() });
+        bus.inject(TOPIC_IMAGE, Image { width: 1, step: 3, data: vec![7; 3 * 64], ..img.clone() });
+        bus.inject(TOPIC_IMAGE, Image { width: 16, height: 16, step: 48, data: img.data[..48 * 16].to_vec(), ..img.clone() });
         bus.inject(TOPIC_IMAGE, img);
         bus.spin();
         let s = status(&bus);
-        assert!(s[s.len() - 3].starts_with("ERROR: bad image: image 0x64 has no pixels"), "{s:?}");
-        assert!(s[s.len() - 2].starts_with("ERROR: bad image: image 0x0 has no pixels"), "{s:?}");
+        assert!(s[s.len() - 5].starts_with("ERROR: bad image: image 0x64 has no pixels"), "{s:?}");
+        assert!(s[s.len() - 4].starts_with("ERROR: bad image: image 0x0 has no pixels"), "{s:?}");
+        assert!(s[s.len() - 3].starts_with("ERROR: bad image: image 1x64 is smaller than the 16x16 pixels"), "{s:?}");
+        assert!(s[s.len() - 2].starts_with("OK: labelled 16x16"), "{s:?}");
         assert!(s[s.len() - 1].starts_with("OK: labelled 96x64"), "{s:?}");
-        assert_eq!(bus.published::<Image>(TOPIC_LABELS).len(), 3);
+        assert_eq!(bus.published::<Image>(TOPIC_LABELS).len(), 4);
     }
 }

@@ -160,6 +160,37 @@ pub fn start<B: Bus>(bus: &B, params: MotorParams) -> Result<(Arc<Mutex<Motor>>,
     Ok((motor, subs))
 }
 
+/// When the motor's next command is due, on ROS time: every `period_s`, catching up neither
+/// after a jump ahead (a bag seeked, a stalled machine) nor waiting out a jump back (a bag
+/// played again). Kept in seconds as f64: `rosrust::Time - Time` is a Duration of i32 seconds,
+/// which wraps for a clock past 2^31 s (a malformed /clock) and once froze the motor for good.
+pub struct Ticker {
+    period_s: f64,
+    next_s: f64,
+}
+
+impl Ticker {
+    pub fn new(rate_hz: f64, now_s: f64) -> Self {
+        Ticker { period_s: 1.0 / rate_hz, next_s: now_s }
+    }
+
+    /// Whether a command is due at `now_s` [s]; if so, the next one is scheduled.
+    pub fn due(&mut self, now_s: f64) -> bool {
+        if now_s >= self.next_s {
+            self.next_s += self.period_s;
+            if self.next_s < now_s {
+                self.next_s = now_s + self.period_s;
+            }
+            true
+        } else {
+            if self.next_s - now_s > 2.0 * self.period_s {
+                self.next_s = now_s; // the clock went back
+            }
+            false
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -195,6 +226,18 @@ mod tests {
         let params = MotorParams::read(&mut p);
         p.finish().unwrap();
         start(bus, params).unwrap()
+    }
+
+    #[test]
+    fn the_ticker_keeps_its_rate_through_clock_jumps_either_way() {
+        let mut t = Ticker::new(10.0, 100.0);
+        let ticks = |t: &mut Ticker, from: f64, n: usize| (0..n).filter(|i| t.due(from + *i as f64 * 0.005)).count();
+        assert_eq!(ticks(&mut t, 100.0, 200), 10, "10 Hz over 1 s of 5 ms polls");
+        // A malformed /clock far ahead (past 2^31 s, where rosrust's Duration wraps), then the
+        // bag's clock again: the ticker goes on at 10 Hz on each.
+        assert_eq!(ticks(&mut t, 4.29e9, 200), 10);
+        assert_eq!(ticks(&mut t, 101.0, 200), 10, "after the jump back");
+        assert_eq!(ticks(&mut t, 0.5, 200), 10, "after another");
     }
 
     fn tick(bus: &MemoryBus, m: &Arc<Mutex<Motor>>, t: f64) -> (DriveCommand, String) {

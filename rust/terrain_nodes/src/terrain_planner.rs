@@ -108,6 +108,9 @@ fn geometry(m: &OccupancyGrid) -> Result<GridGeometry, String> {
     if (i.width as usize) * (i.height as usize) != m.data.len() {
         return Err(format!("map is {}x{} but holds {} cells", i.width, i.height, m.data.len()));
     }
+    if let Some((at, c)) = m.data.iter().enumerate().find(|(_, &c)| !terrain_core::cost::is_cost(c)) {
+        return Err(format!("cell {at} holds {c}: not a cost (-1 unknown, 0..100)"));
+    }
     if (o.x.abs() + o.y.abs() + o.z.abs()) > 1e-6 || !i.origin.position.x.is_finite() || !i.origin.position.y.is_finite() {
         return Err("map origin is rotated or not finite: only axis-aligned maps are supported".into());
     }
@@ -369,6 +372,9 @@ mod tests {
         let mut broken = map(1.0, false);
         broken.data.truncate(10);
         bus.inject(TOPIC_MAP, broken);
+        let mut junk = map(1.0, false);
+        junk.data[7] = -128;
+        bus.inject(TOPIC_MAP, junk);
         bus.inject(TOPIC_MAP, OccupancyGrid { header: header("base_link", 1.0), ..map(1.0, false) });
         let mut ok = PoseStamped { header: header("odom", 0.0), ..Default::default() };
         ok.pose.position.x = 3.0;
@@ -384,6 +390,7 @@ mod tests {
             "ERROR: goal rejected: (1.000e300, -1.000e300) from a goal pose is beyond ±1e6 m of the odom origin",
             "ERROR: GPS goal rejected: no ~gps_datum set",
             "ERROR: map rejected: map is 100x100 but holds 10 cells",
+            "ERROR: map rejected: cell 7 holds -128: not a cost (-1 unknown, 0..100)",
             "ERROR: map rejected: it is in frame \"base_link\", not \"odom\"",
             "WARN: not planning: stale or missing tf: tf odom -> base_link has nothing within 0.2 s of t = 5.000",
             "OK: path 3.0 m to the goal (3.0, 0.0)",

@@ -17,18 +17,11 @@ fn main() {
     // message arrives at all. The loop itself waits in short wall-clock steps: under sim time a
     // finished bag stops the clock, and a ROS-time sleep would then never return to see the
     // shutdown (roslaunch's Ctrl-C), leaving the node running.
-    let period = rosrust::Duration::from_nanos((1e9 / rate_hz) as i64);
-    let mut next = rosrust::now();
+    let mut ticker = terrain_motor::Ticker::new(rate_hz, rosrust::now().seconds());
     while rosrust::is_ok() {
         let now = rosrust::now();
-        if now >= next {
-            motor.lock().unwrap().tick(&terrain_ros::RosBus, now);
-            next = next + period;
-            if next < now {
-                next = now + period; // the clock jumped ahead (a bag seeked, a stalled machine)
-            }
-        } else if next - now > period + period {
-            next = now; // the clock went back (a bag played again)
+        if ticker.due(now.seconds()) {
+            motor.lock().unwrap_or_else(std::sync::PoisonError::into_inner).tick(&terrain_ros::RosBus, now);
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
     }

@@ -1,0 +1,164 @@
+//! No message can stop a node (#17). The whole graph runs on a real master (replay.launch with
+//! the sample's model and goal); `tests/fuzz/tcpros_fuzz.py` asks the master which topics the
+//! nodes subscribe to, registers its own publishers and writes malformed messages straight
+//! onto the TCPROS connections, family by family (hostile field values, lying length
+//! prefixes and flipped bytes, truncated bodies, lying and oversized frames). After each
+//! family every node is still running, its memory has not grown beyond the stated bound, and
+//! the graph still maps a stretch of the sample bag end to end: labelled clouds, classifier
+//! labels, cost maps, paths and motor commands all come out.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+use terrain_bag::BagReader;
+use terrain_replay::graph::RosGraph;
+use terrain_replay::{sample, GRAPH_INPUTS};
+use terrain_sim::truth::TruthSet;
+
+/// The nodes whose inputs are fuzzed and which must survive.
+const NODES: &[&str] = &["terrain_classifier", "terrain_costmap", "terrain_planner", "terrain_motor", "stereo_ground", "stereo_monitor"];
+/// Each node's `~max_message_bytes` here [bytes]: above the sample's clouds (9.8 MB), below the
+/// fuzzer's oversized frame (32 MiB), so the refusal path runs.
+const MAX_MESSAGE_BYTES: &str = "16777216";
+/// Messages per topic and subscriber in each family.
+const COUNT: &str = "300";
+/// Outputs of every stage, counted in each stretch of the bag.
+const OUTPUTS: &[&str] = &["/stereo/points2", "/stereo_ground/labelled_cloud", "/terrain_classifier/labels", "/terrain_costmap/costmap", "/terrain_planner/path", "/terrain_motor/cmd_vel"];
+/// Memory bound: a node's resident set after a family may exceed the one it had after the first
+/// stretch of the bag by at most this factor plus [`RSS_SLACK_KB`].
+const RSS_FACTOR: f64 = 1.5;
+const RSS_SLACK_KB: u64 = 64 * 1024;
+
+fn rss_kb(pid: i32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.split_whitespace().next()?.parse().ok())
+}
+
+/// pid of each node, found by its `__name:=` among the processes of this graph.
+fn node_pids(graph: &RosGraph) -> BTreeMap<&'static str, i32> {
+    let procs = graph.survivors();
+    NODES.iter().filter_map(|&n| procs.iter().find(|(_, cmd)| cmd.split_whitespace().any(|a| a == format!("__name:={n}"))).map(|(pid, _)| (n, *pid))).collect()
+}
+
+fn send_goal(graph: &mut RosGraph, n: usize) {
+    let (x, y) = sample::sample_goal();
+    let msg = format!("{{header: {{frame_id: odom}}, pose: {{position: {{x: {x}, y: {y}}}, orientation: {{w: 1.0}}}}}}");
+    // A new latched publisher each time: the planner connects to it and gets the goal back,
+    // whatever goal a family left it with.
+    graph.spawn(&format!("goal_{n}"), "rostopic", &["pub", "-l", "/move_base_simple/goal", "geometry_msgs/PoseStamped", &msg]).unwrap();
+    if let Err(e) = graph.wait_for_message("/terrain_planner/goal", Duration::from_secs(30), |m| m.contains(&format!("x: {x}"))) {
+        hold_for_a_look(graph);
+        panic!("the planner did not take the goal: {e:#}");
+    }
+}
+
+/// With TERRAIN_NAV_FUZZ_HOLD set, a failing graph is kept running for 10 minutes, to attach a
+/// debugger to the node that stopped.
+fn hold_for_a_look(graph: &RosGraph) {
+    if std::env::var_os("TERRAIN_NAV_FUZZ_HOLD").is_some() {
+        eprintln!("holding the graph (master {}) for 10 minutes: {:?}", graph.master_uri(), node_pids(graph));
+        std::thread::sleep(Duration::from_secs(600));
+    }
+}
+
+/// Plays the bag's first seconds and counts what each stage published.
+fn map_a_stretch(graph: &mut RosGraph, bag: &Path, work: &Path, n: usize) -> BTreeMap<String, usize> {
+    send_goal(graph, n);
+    let recorded = work.join(format!("stretch_{n}.bag"));
+    let recorder = graph.record(OUTPUTS, &recorded).unwrap();
+    graph.play(bag, 0.5, Some(4.0), Duration::from_secs(120)).unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let out = recorder.stop().unwrap();
+    let mut counts: BTreeMap<String, usize> = OUTPUTS.iter().map(|t| (t.to_string(), 0)).collect();
+    for m in BagReader::open(&out).unwrap() {
+        *counts.entry(m.unwrap().topic.clone()).or_default() += 1;
+    }
+    counts
+}
+
+#[test]
+fn no_malformed_message_stops_a_node() {
+    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
+    let truth = TruthSet::open(&truth_dir).unwrap();
+    let work = std::env::temp_dir().join(format!("terrain_nav_fuzz_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let model = work.join("model.json");
+    let backbone = "efficientnet-lite0/2";
+    sample::teach_model_on(&bag, &truth, sample::TEACH_FRAME, backbone).unwrap().save(&model).unwrap();
+
+    let mut graph = RosGraph::start(&work).unwrap();
+    for node in NODES {
+        graph.output("rosparam", &["set", &format!("/{node}/max_message_bytes"), MAX_MESSAGE_BYTES]).unwrap();
+    }
+    let model_arg = model.display().to_string();
+    graph.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false"), ("model", &model_arg), ("goal", "false"), ("backbone", backbone)]).unwrap();
+    for (topic, node) in GRAPH_INPUTS {
+        graph.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap();
+    }
+    graph.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60)).unwrap();
+
+    let first = map_a_stretch(&mut graph, &bag, &work, 0);
+    eprintln!("before fuzzing: {first:?}");
+    assert!(first.values().all(|&c| c > 0), "every stage publishes on the sample bag: {first:?}");
+    let pids = node_pids(&graph);
+    assert_eq!(pids.len(), NODES.len(), "every node runs: {pids:?}");
+    let rss0: BTreeMap<&str, u64> = pids.iter().map(|(&n, &p)| (n, rss_kb(p).unwrap())).collect();
+
+    let fuzzer = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/tcpros_fuzz.py");
+    let mut total = 0usize;
+    // TERRAIN_NAV_FUZZ_FAMILIES=wire,frames runs only those (to chase one finding).
+    let chosen = std::env::var("TERRAIN_NAV_FUZZ_FAMILIES").unwrap_or_default();
+    let families: Vec<&str> = ["values", "wire", "truncated", "frames"].into_iter().filter(|f| chosen.is_empty() || chosen.split(',').any(|c| c == *f)).collect();
+    for (i, family) in families.into_iter().enumerate() {
+        let out = graph
+            .command("timeout")
+            .args(["600", "/usr/bin/python3"])
+            .arg(&fuzzer)
+            .args(["--family", family, "--count", COUNT, "--seed", "17", "--template-text"])
+            .arg(&model)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "fuzzer ({family}) failed: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
+        let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        let sent: usize = lines.iter().map(|l| l["sent"].as_u64().unwrap() as usize).sum();
+        let topics: Vec<&str> = lines.iter().map(|l| l["topic"].as_str().unwrap()).collect();
+        eprintln!("{family}: {sent} messages on {} topics {topics:?}", topics.len());
+        // Each node's camera, map and command inputs were reached.
+        for t in ["/stereo/points2", "/stereo/left/image_rect_color", "/stereo_ground/labelled_cloud", "/stereo_ground/ground_plane", "/stereo/left/camera_info", "/tf", "/terrain_costmap/costmap", "/move_base_simple/goal", "/terrain_planner/path", "/odom", "/terrain_classifier/model"] {
+            assert!(topics.contains(&t), "{family} did not reach {t}: {topics:?}");
+        }
+        if family != "frames" {
+            assert!(sent >= topics.len() * 300, "{family}: {sent} sent");
+        }
+        total += sent;
+
+        let now = node_pids(&graph);
+        for (n, p) in &pids {
+            assert_eq!(now.get(n), Some(p), "{n} died during the {family} family; logs in {}", graph.home().display());
+        }
+        let counts = map_a_stretch(&mut graph, &bag, &work, i + 1);
+        eprintln!("after {family}: {counts:?}");
+        for t in OUTPUTS {
+            // Half of the first stretch's count: the same bag, a busier machine at worst.
+            assert!(counts[*t] * 2 >= first[*t], "after the {family} family {t} published {} (first stretch {}); logs in {}", counts[*t], first[*t], graph.home().display());
+        }
+        for (n, p) in &pids {
+            let rss = rss_kb(*p).unwrap();
+            eprintln!("  {n}: {} MiB (first stretch {} MiB)", rss / 1024, rss0[n] / 1024);
+            assert!(rss as f64 <= rss0[n] as f64 * RSS_FACTOR + RSS_SLACK_KB as f64, "{n} grew to {rss} kB from {} kB after {family}", rss0[n]);
+        }
+    }
+    eprintln!("{total} malformed messages and frames in all");
+    assert!(total > 10_000, "thousands of messages: {total}");
+    // The nodes said what was wrong: the wire decoder's reports reached rosout.
+    let rosout = std::fs::read_to_string(graph.home().join("log/latest/rosout.log")).unwrap_or_default();
+    let logs = Command::new("sh").arg("-c").arg(format!("cat {}/log/*/*.log {}/log/*.log 2>/dev/null", graph.home().display(), graph.home().display())).output().unwrap();
+    let logs = format!("{rosout}{}", String::from_utf8_lossy(&logs.stdout));
+    for said in ["dropped a malformed", "refused a frame of 33554432 bytes", "an array claims"] {
+        assert!(logs.contains(said), "no node logged {said:?}; logs in {}", graph.home().display());
+    }
+    graph.shut_down().unwrap();
+    std::fs::remove_dir_all(&work).ok();
+}
