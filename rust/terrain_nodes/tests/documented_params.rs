@@ -1,0 +1,58 @@
+//! Every parameter a node reads is documented in the README's section for that node, and
+//! nothing is documented there as a parameter that the node does not read: the docs and the
+//! code cannot drift. The names come from the nodes' own readers, run on an empty parameter set.
+
+use std::collections::{BTreeSet, HashMap};
+use terrain_nodes::{stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_teach};
+use terrain_ros::params::{ParamValue, Params};
+
+/// The `~name`s a reader asks for, from its echo ("~name = value (default): doc").
+fn names(read: impl FnOnce(&mut Params)) -> BTreeSet<String> {
+    let empty: HashMap<String, ParamValue> = HashMap::new();
+    let mut p = Params::new(&empty);
+    read(&mut p);
+    let echo = p.finish().unwrap_or_else(|e| panic!("defaults must be valid: {e}"));
+    echo.iter().map(|l| l.split_whitespace().next().unwrap().to_string()).collect()
+}
+
+/// The README's section for `node`: from its `### \`node\`` heading to the next heading.
+fn section(readme: &str, node: &str) -> String {
+    let start = readme.find(&format!("### `{node}`")).unwrap_or_else(|| panic!("README has no section for {node}"));
+    let rest = &readme[start + 4..];
+    rest[..rest.find("\n#").unwrap_or(rest.len())].to_string()
+}
+
+/// The `~name`s a section's "param" rows document.
+fn documented(section: &str) -> BTreeSet<String> {
+    section
+        .lines()
+        .filter(|l| l.starts_with("| param"))
+        .flat_map(|l| l.split('|').nth(2).unwrap_or("").split('`').map(str::to_string).collect::<Vec<_>>())
+        .filter(|s| s.len() > 1 && s.starts_with('~') && s[1..].chars().all(|c| c.is_ascii_alphanumeric() || c == '_'))
+        .collect()
+}
+
+#[test]
+fn every_node_param_is_documented_in_its_readme_section() {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+    let nodes: Vec<(&str, BTreeSet<String>)> = vec![
+        ("stereo_monitor", names(|p| drop(stereo_monitor::MonitorParams::read(p)))),
+        ("stereo_ground", names(|p| drop(stereo_ground::GroundNodeParams::read(p)))),
+        ("terrain_classifier", names(|p| drop(terrain_classifier::ClassifierParams::read(p)))),
+        ("terrain_costmap", names(|p| drop(terrain_costmap::CostmapParams::read(p)))),
+        ("terrain_planner", names(|p| drop(terrain_planner::PlannerNodeParams::read(p)))),
+        ("terrain_motor", names(|p| drop(terrain_motor::MotorParams::read(p)))),
+        ("terrain_teach", names(|p| drop(terrain_teach::TeachParams::read(p)))),
+    ];
+    let mut problems = Vec::new();
+    for (node, read) in &nodes {
+        let doc = documented(&section(&readme, node));
+        for missing in read.difference(&doc) {
+            problems.push(format!("{node} reads {missing}, which its README section does not document"));
+        }
+        for extra in doc.difference(read) {
+            problems.push(format!("{node}'s README section documents {extra}, which the node does not read"));
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
