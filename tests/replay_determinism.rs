@@ -1,6 +1,6 @@
 //! Two replays of the same bag through the whole graph (taught model, goal) give the same cost
 //! maps, stereo-only maps and paths, bit for bit, stamp by stamp. The classifier runs on the
-//! frame shrunk twice (`efficientnet-lite0/2`, ~50 ms a frame here) and the bag plays at half
+//! frame shrunk twice (`efficientnet-lite0/2`, ~50 ms a frame here) and the bag plays at 0.4×
 //! speed, so it labels every frame on 2 cores. Its frames then reach the cost map sometimes
 //! before, sometimes after the stereo frame of the same stamp (both take ~60 ms from the
 //! camera); the cost map fuses each stereo frame with the classifier's frame of its stamp
@@ -19,9 +19,10 @@ const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
 const PATH: &str = "/terrain_planner/path";
 const COST: &str = "/terrain_classifier/cost";
 const BACKBONE: &str = "efficientnet-lite0/2";
-/// 5 Hz input: the classifier keeps up with 10 Hz on this backbone; half speed leaves a margin
-/// for a busy CI machine.
-const RATE: f64 = 0.5;
+/// 4 Hz input: the classifier keeps up with 10 Hz on this backbone when the machine is idle;
+/// at half speed one run of five here dropped a frame (100 of 101) on a loaded 2-core VM, which
+/// makes the comparison impossible, so 0.4 leaves a wider margin.
+const RATE: f64 = 0.4;
 /// The bag's first 10 s (100 stereo frames) as the robot drives into the scene.
 const SECONDS: f64 = 10.0;
 

@@ -332,7 +332,7 @@ def fuzz_topic(master, topic, type_name, subscribers, ours, family, count, rng, 
                 connections += 1
                 if family == "frames":
                     good = frame(serialize(template(cls, rng)))
-                    frames = [[frame(b""), b"\0" * 0 + struct.pack("<I", oversize_bytes) + bytes(oversize_bytes), good],
+                    frames = [[frame(b""), struct.pack("<I", oversize_bytes) + bytes(oversize_bytes), good],
                               [good, struct.pack("<I", 2**31) + b"\1\2\3"],
                               [struct.pack("<I", 0xFFFFFFFF)]][r]
                 else:

@@ -268,6 +268,10 @@ pub enum ImageError {
     InfoMismatch(u32, u32, u32, u32),
     #[error("camera_info has no usable projection (fx = {0}, fy = {1})")]
     BadInfo(f64, f64),
+    #[error("camera_info's principal point ({0}, {1}) is not finite")]
+    BadCentre(f64, f64),
+    #[error("camera_info is {0}x{1}: a camera of no pixels")]
+    NoSize(u32, u32),
 }
 
 /// The rectified pinhole camera of a `CameraInfo` (from its projection matrix P).
@@ -275,6 +279,12 @@ pub fn camera_from_info(info: &crate::msgs::sensor_msgs::CameraInfo) -> Result<t
     let (fx, fy) = (info.P[0], info.P[5]);
     if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
         return Err(ImageError::BadInfo(fx, fy));
+    }
+    if !(info.P[2].is_finite() && info.P[6].is_finite()) {
+        return Err(ImageError::BadCentre(info.P[2], info.P[6]));
+    }
+    if info.width == 0 || info.height == 0 {
+        return Err(ImageError::NoSize(info.width, info.height));
     }
     Ok(terrain_core::PinholeCamera { width: info.width, height: info.height, fx, fy, cx: info.P[2], cy: info.P[6] })
 }
@@ -420,6 +430,20 @@ mod image_tests {
         let img = Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: vec![0; 32], ..Default::default() };
         assert_eq!(cloud_from_depth_image(&img, &info(5, 2)).unwrap_err(), ImageError::InfoMismatch(5, 2, 4, 2));
         assert!(matches!(cloud_from_depth_image(&img, &CameraInfo { width: 4, height: 2, ..Default::default() }), Err(ImageError::BadInfo(..))));
+    }
+
+    #[test]
+    fn camera_infos_of_no_size_or_no_centre_are_refused() {
+        // #17: accepted silently before.
+        let mut nan = info(640, 480);
+        nan.P[2] = f64::NAN;
+        assert_eq!(camera_from_info(&nan).unwrap_err().to_string(), "camera_info's principal point (NaN, 1) is not finite");
+        nan.P[6] = f64::INFINITY;
+        nan.P[2] = 320.0;
+        assert!(matches!(camera_from_info(&nan), Err(ImageError::BadCentre(..))));
+        assert_eq!(camera_from_info(&info(0, 0)).unwrap_err(), ImageError::NoSize(0, 0));
+        assert_eq!(camera_from_info(&info(640, 0)).unwrap_err(), ImageError::NoSize(640, 0));
+        assert!(camera_from_info(&info(640, 480)).is_ok());
     }
 }
 
