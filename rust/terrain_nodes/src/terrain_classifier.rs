@@ -43,7 +43,8 @@ pub const TOPIC_IMAGE: &str = "image";
 pub const MIN_FRAME_PX: usize = 16;
 /// Model push: a model file's JSON.
 pub const TOPIC_MODEL: &str = "~model";
-/// Latched: the running model's version (sha256 of its file), backbone and classes.
+/// Latched: the running model's version (sha256 of the bytes loaded or pushed: push_model's
+/// nonce makes each push's its own), backbone and classes.
 pub const TOPIC_MODEL_INFO: &str = "~model_info";
 /// mono8 class id per pixel (0 = unknown).
 pub const TOPIC_LABELS: &str = "~labels";
@@ -253,7 +254,14 @@ impl Classifier {
             self.reporter.report(bus, stamp, &frame, DiagnosticStatus::WARN, "no model: push one on ~model", vec![]);
             return;
         };
-        let (w, h, rgb) = match rgb_from_image(&msg) {
+        let checked = rgb_from_image(&msg).map_err(|e| e.to_string()).and_then(|(w, h, rgb)| {
+            if w < MIN_FRAME_PX || h < MIN_FRAME_PX {
+                Err(format!("image {w}x{h} is smaller than the {MIN_FRAME_PX}x{MIN_FRAME_PX} pixels the classifier labels"))
+            } else {
+                Ok((w, h, rgb))
+            }
+        });
+        let (w, h, rgb) = match checked {
             Ok(x) => x,
             Err(e) => {
                 self.input_errors.log(bus, Level::Error, format!("dropping image: {e}"));
@@ -261,12 +269,6 @@ impl Classifier {
                 return;
             }
         };
-        if w < MIN_FRAME_PX || h < MIN_FRAME_PX {
-            let e = format!("image {w}x{h} is smaller than the {MIN_FRAME_PX}x{MIN_FRAME_PX} pixels the classifier labels");
-            self.input_errors.log(bus, Level::Error, format!("dropping image: {e}"));
-            self.reporter.report(bus, stamp, &frame, DiagnosticStatus::ERROR, &format!("bad image: {e}"), vec![]);
-            return;
-        }
         let t0 = Instant::now();
         let abstain = Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
         // Self-labelling learns from this frame's features: only then do they come down.
