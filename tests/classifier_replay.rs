@@ -2,22 +2,18 @@
 //! to the running classifier over ROS (`push_model`, acknowledged on `~model_info`), replay the
 //! bag, and compare the classifier's label images with the simulator's truth.
 
+use terrain_tests::Sample;
 use terrain_bag::BagReader;
 use terrain_replay::eval::label_error;
 use terrain_replay::{replay, sample, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::std_msgs::String as RosString;
-use terrain_sim::truth::TruthSet;
 
 #[test]
 fn pushed_model_labels_the_replayed_drive() {
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
-    let truth = TruthSet::open(&truth_dir).unwrap();
-    let work = std::env::temp_dir().join(format!("terrain_nav_classifier_{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
-    let model = sample::teach_model(&bag, &truth, sample::TEACH_FRAME).unwrap();
-    let model_path = work.join("sample_model.json");
-    model.save(&model_path).unwrap();
+    let s = Sample::open("classifier");
+    let model_path = s.save(&sample::teach_model(&s.bag, &s.truth, sample::TEACH_FRAME).unwrap(), "sample_model.json");
+    let Sample { bag, truth, work } = s;
     let topics = ["/terrain_classifier/labels", "/terrain_classifier/model_info"];
     let opts = ReplayOptions { push_model: Some(&model_path), ..ReplayOptions::new(&bag, &work, &topics) };
     let mut said = Vec::new();

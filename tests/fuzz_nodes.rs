@@ -7,14 +7,13 @@
 //! the graph still maps a stretch of the sample bag end to end: labelled clouds, classifier
 //! labels, cost maps, paths and motor commands all come out.
 
+use terrain_tests::Sample;
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 use terrain_bag::BagReader;
 use terrain_replay::graph::RosGraph;
 use terrain_replay::{sample, GRAPH_INPUTS};
-use terrain_sim::truth::TruthSet;
 
 /// The nodes whose inputs are fuzzed and which must survive.
 const NODES: &[&str] = &["terrain_classifier", "terrain_costmap", "terrain_planner", "terrain_motor", "stereo_ground", "stereo_monitor"];
@@ -79,13 +78,10 @@ fn map_a_stretch(graph: &mut RosGraph, bag: &Path, work: &Path, n: usize) -> BTr
 
 #[test]
 fn no_malformed_message_stops_a_node() {
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
-    let truth = TruthSet::open(&truth_dir).unwrap();
-    let work = std::env::temp_dir().join(format!("terrain_nav_fuzz_{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
-    let model = work.join("model.json");
     let backbone = "efficientnet-lite0/2";
-    sample::teach_model_on(&bag, &truth, sample::TEACH_FRAME, backbone).unwrap().save(&model).unwrap();
+    let s = Sample::open("fuzz");
+    let model = s.save(&sample::teach_model_on(&s.bag, &s.truth, sample::TEACH_FRAME, backbone).unwrap(), "model.json");
+    let Sample { bag, work, .. } = s;
 
     let mut graph = RosGraph::start(&work).unwrap();
     for node in NODES {
@@ -153,9 +149,7 @@ fn no_malformed_message_stops_a_node() {
     eprintln!("{total} malformed messages and frames in all");
     assert!(total > 10_000, "thousands of messages: {total}");
     // The nodes said what was wrong: the wire decoder's reports reached rosout.
-    let rosout = std::fs::read_to_string(graph.home().join("log/latest/rosout.log")).unwrap_or_default();
-    let logs = Command::new("sh").arg("-c").arg(format!("cat {}/log/*/*.log {}/log/*.log 2>/dev/null", graph.home().display(), graph.home().display())).output().unwrap();
-    let logs = format!("{rosout}{}", String::from_utf8_lossy(&logs.stdout));
+    let logs = std::fs::read_to_string(graph.home().join("log/latest/rosout.log")).unwrap_or_default();
     for said in ["dropped a malformed", "refused a frame of 33554432 bytes", "an array claims"] {
         assert!(logs.contains(said), "no node logged {said:?}; logs in {}", graph.home().display());
     }

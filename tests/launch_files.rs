@@ -4,17 +4,15 @@
 //! acknowledged.
 //! (replay.launch is what every replay test runs.)
 
+use terrain_tests::Sample;
 use std::time::Duration;
 use terrain_replay::{sample, RosGraph, GRAPH_INPUTS};
-use terrain_sim::truth::TruthSet;
 
 #[test]
 fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
-    let work = std::env::temp_dir().join(format!("terrain_nav_launch_{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
-    let model = work.join("model.json");
-    sample::teach_model(&bag, &TruthSet::open(&truth_dir).unwrap(), sample::TEACH_FRAME).unwrap().save(&model).unwrap();
+    let s = Sample::open("launch");
+    let model = s.save(&sample::teach_model(&s.bag, &s.truth, sample::TEACH_FRAME).unwrap(), "model.json");
+    let work = s.work;
 
     let mut g = RosGraph::start(&work).unwrap();
     // On the GPU path (Mesa's lavapipe in CI, the robot's GPU on a robot).

@@ -3,6 +3,7 @@
 //! stereo-only map, the planner's paths and the motor's commands against the simulator's truth.
 //! Scenarios (a) tall grass and (b) flat mud come from the same replay.
 
+use terrain_tests::Sample;
 use terrain_bag::BagReader;
 use terrain_map::inflate::InflationParams;
 use terrain_replay::map_eval::{map_error, path_error, Navigation};
@@ -10,7 +11,6 @@ use terrain_replay::{replay, sample, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::geometry_msgs::Twist;
 use terrain_ros::msgs::std_msgs::String as RosString;
-use terrain_sim::truth::TruthSet;
 
 const COSTMAP: &str = "/terrain_costmap/costmap";
 const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
@@ -18,12 +18,9 @@ const PATH: &str = "/terrain_planner/path";
 
 #[test]
 fn taught_graph_maps_plans_and_drives() {
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
-    let truth = TruthSet::open(&truth_dir).unwrap();
-    let work = std::env::temp_dir().join(format!("terrain_nav_navigation_{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
-    let model_path = work.join("model.json");
-    sample::teach_model(&bag, &truth, sample::TEACH_FRAME).unwrap().save(&model_path).unwrap();
+    let s = Sample::open("navigation");
+    let model_path = s.save(&sample::teach_model(&s.bag, &s.truth, sample::TEACH_FRAME).unwrap(), "model.json");
+    let Sample { bag, truth, work } = s;
     let goal = sample::sample_goal();
     let topics = [COSTMAP, STEREO_ONLY, PATH, "/terrain_motor/cmd_vel", "/terrain_motor/status"];
     let opts = ReplayOptions { push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };

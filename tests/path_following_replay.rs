@@ -2,19 +2,16 @@
 //! the planner keeps to a gravel path that stereo cannot tell from the grass around it. The
 //! same planner on the same replay's stereo-only maps is the baseline.
 
+use terrain_tests::Sample;
 use terrain_map::inflate::InflationParams;
 use terrain_replay::map_eval::{path_error, Navigation};
 use terrain_replay::{replay, sample, ReplayOptions};
-use terrain_sim::truth::TruthSet;
 
 #[test]
 fn taught_planner_keeps_to_the_path() {
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
-    let truth = TruthSet::open(&truth_dir).unwrap();
-    let work = std::env::temp_dir().join(format!("terrain_nav_path_following_{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
-    let model_path = work.join("path_model.json");
-    sample::teach_path_model(&bag, &truth, sample::TEACH_FRAME).unwrap().save(&model_path).unwrap();
+    let s = Sample::open("path_following");
+    let model_path = s.save(&sample::teach_path_model(&s.bag, &s.truth, sample::TEACH_FRAME).unwrap(), "path_model.json");
+    let Sample { bag, truth, work } = s;
     let goal = sample::sample_goal();
     let topics = ["/terrain_costmap/costmap", "/terrain_costmap/stereo_only", "/terrain_planner/path"];
     let opts = ReplayOptions { push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };

@@ -6,13 +6,13 @@
 //! camera); the cost map fuses each stereo frame with the classifier's frame of its stamp
 //! whatever the order, so the maps do not depend on it.
 
+use terrain_tests::Sample;
 use std::collections::BTreeMap;
 use std::path::Path;
 use terrain_bag::BagReader;
 use terrain_replay::{replay, sample, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path as RosPath};
-use terrain_sim::truth::TruthSet;
 
 const COSTMAP: &str = "/terrain_costmap/costmap";
 const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
@@ -51,12 +51,9 @@ fn published(recorded: &Path) -> Published {
 
 #[test]
 fn two_replays_give_bit_identical_cost_maps() {
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
-    let truth = TruthSet::open(&truth_dir).unwrap();
-    let work = std::env::temp_dir().join(format!("terrain_nav_determinism_{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
-    let model_path = work.join("model.json");
-    sample::teach_model_on(&bag, &truth, sample::TEACH_FRAME, BACKBONE).unwrap().save(&model_path).unwrap();
+    let s = Sample::open("determinism");
+    let model_path = s.save(&sample::teach_model_on(&s.bag, &s.truth, sample::TEACH_FRAME, BACKBONE).unwrap(), "model.json");
+    let Sample { bag, work, .. } = s;
     let topics = [COSTMAP, STEREO_ONLY, PATH, COST];
     let runs: Vec<Published> = (0..2)
         .map(|k| {

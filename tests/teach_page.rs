@@ -4,6 +4,7 @@
 //! another frame against the simulator's truth, presses Push, and checks that the running
 //! classifier node reports the new model version. Screenshot: `target/tmp/teach_page.png`.
 
+use terrain_tests::Sample;
 use serde_json::{json, Value};
 use std::net::TcpListener;
 use std::process::{Child, Command, Stdio};
@@ -11,7 +12,6 @@ use std::time::{Duration, Instant};
 use terrain_replay::{sample, RosGraph};
 use terrain_sim::scene::Class;
 use terrain_sim::strokes::teach_label;
-use terrain_sim::truth::TruthSet;
 
 const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 
@@ -134,10 +134,7 @@ fn iou(labels: &[u8], truth: &[u8], label: u8) -> f64 {
 
 #[test]
 fn teach_in_the_browser_and_push_to_the_robot() {
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
-    let truth = TruthSet::open(&truth_dir).unwrap();
-    let work = std::env::temp_dir().join(format!("terrain_nav_teach_page_{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
+    let Sample { bag, truth, work } = Sample::open("teach_page");
     let mut g = RosGraph::start(&work).unwrap();
     g.spawn("classifier", "rosrun", &["terrain_nav", "terrain_classifier"]).unwrap();
     let port = free_port();
