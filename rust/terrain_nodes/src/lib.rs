@@ -2,6 +2,7 @@
 //! in-memory bus; `src/bin/` holds the thin `main`s that run it on a real master.
 
 pub mod guard;
+pub mod move_base_action;
 pub mod report;
 pub mod run;
 pub mod stereo_ground;

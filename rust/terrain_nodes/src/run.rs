@@ -2,7 +2,26 @@
 //! (exiting with a clear message when they are invalid; `~max_message_bytes` is every node's),
 //! then spin.
 
-use terrain_ros::params::{ParamError, Params, RosParams};
+use terrain_ros::params::{ParamError, ParamSpec, Params, RosParams};
+use terrain_ros::reconfigure::Tuning;
+use terrain_ros::reconfigure_server::ReconfigureServer;
+use terrain_ros::Subscription;
+
+/// How new parameters reach a running node's logic (live tuning; see [`tune`]).
+pub type Retune<P> = Box<dyn Fn(P) + Send + Sync>;
+
+/// A tunable node's logic as its `start` wires it: what must stay alive, and its [`Retune`].
+pub struct Started<P> {
+    pub subscriptions: Vec<Subscription>,
+    pub retune: Retune<P>,
+}
+
+/// The [`Retune`] of a node kept behind a mutex: `set` stores the new parameters in it; the next
+/// message the node handles uses them.
+pub fn retune_by<N: Send + 'static, P: 'static>(node: &std::sync::Arc<std::sync::Mutex<N>>, set: fn(&mut N, P)) -> Retune<P> {
+    let node = node.clone();
+    Box::new(move |p| set(&mut node.lock().unwrap_or_else(std::sync::PoisonError::into_inner), p))
+}
 
 /// The default of every node's `~max_message_bytes` [bytes]: 256 MiB holds a 1920x1080 cloud of
 /// 32-byte points four times over; the wire decoder refuses a frame beyond it before allocating.
@@ -12,15 +31,21 @@ pub const DEFAULT_MAX_MESSAGE_BYTES: i64 = 256 << 20;
 /// Invalid parameters are logged as one error listing every problem, and the process exits 2:
 /// a node must not run on a configuration its operator did not mean.
 pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
+    start_declared(node, read).0
+}
+
+/// As [`start`], also returning every parameter as declared and read (for [`tune`]).
+pub fn start_declared<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> (P, Vec<ParamSpec>) {
     rosrust::init(node);
     let mut params = Params::new(&RosParams);
     let max_message_bytes = params.i64("max_message_bytes", DEFAULT_MAX_MESSAGE_BYTES, "largest message any subscriber accepts [bytes]; a larger one is skipped unread and logged", (1024, 1_000_000_000));
     rosrust::set_max_message_bytes(max_message_bytes as usize);
     let value = read(&mut params);
+    let specs = params.specs().to_vec();
     match params.finish() {
         Ok(echo) => {
             rosrust::ros_info!("{} starting with parameters:\n  {}", rosrust::name(), echo.join("\n  "));
-            value
+            (value, specs)
         }
         Err(ParamError(errors)) => {
             rosrust::ros_err!("{}: invalid parameters, not starting:\n  {}", rosrust::name(), errors.join("\n  "));
@@ -31,18 +56,49 @@ pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
     }
 }
 
+/// Serves live tuning (dynamic_reconfigure: `rosrun dynamic_reconfigure dynparam set`,
+/// rqt_reconfigure) of the parameters named `tunable`, each change validated by `read` as at
+/// start-up and handed to `retune`. Keep the server alive while the node runs. A server that
+/// cannot start is logged and the process exits 1, as for any wiring failure.
+pub fn tune<P: 'static>(read: fn(&mut Params) -> P, specs: &[ParamSpec], tunable: &[&str], retune: Retune<P>) -> ReconfigureServer {
+    let server = Tuning::new(Box::new(read), specs, tunable).map_err(|e| e.to_string()).and_then(|t| terrain_ros::reconfigure_server::serve(t, retune).map_err(|e| e.to_string()));
+    match server {
+        Ok(s) => {
+            rosrust::ros_info!("tunable while running (dynamic_reconfigure): {}", tunable.join(", "));
+            s
+        }
+        Err(e) => {
+            rosrust::ros_err!("{}: live tuning cannot start: {e}", rosrust::name());
+            std::thread::sleep(std::time::Duration::from_millis(500));
+            std::process::exit(1);
+        }
+    }
+}
+
+/// [`serve`] for a node with live-tunable parameters: `wire` returns its [`Started`], and
+/// the parameters named `tunable` are served over dynamic_reconfigure (see [`tune`]).
+pub fn serve_tunable<P: 'static, E: std::fmt::Display>(node: &str, read: fn(&mut Params) -> P, tunable: &[&str], wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<Started<P>, E>) {
+    let (params, specs) = start_declared(node, read);
+    let started = wired(node, wire(&terrain_ros::RosBus, params));
+    let _alive = started.subscriptions;
+    let _server = tune(read, &specs, tunable, started.retune);
+    rosrust::spin();
+}
+
 /// A node's whole `main`: start (init, parameters), wire the logic to a real master with
 /// `wire`, and spin. A wiring failure (a topic that cannot be advertised, a model that cannot be
 /// loaded) is logged and the process exits 1.
 pub fn serve<P, S, E: std::fmt::Display>(node: &str, read: impl FnOnce(&mut Params) -> P, wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<S, E>) {
     let params = start(node, read);
-    let _alive = match wire(&terrain_ros::RosBus, params) {
-        Ok(s) => s,
-        Err(e) => {
-            rosrust::ros_err!("{node}: {e}");
-            std::thread::sleep(std::time::Duration::from_millis(500));
-            std::process::exit(1);
-        }
-    };
+    let _alive = wired(node, wire(&terrain_ros::RosBus, params));
     rosrust::spin();
+}
+
+/// What wiring returned, or (logged) exit 1: a node that cannot wire itself must not linger.
+pub fn wired<S, E: std::fmt::Display>(node: &str, wiring: Result<S, E>) -> S {
+    wiring.unwrap_or_else(|e| {
+        rosrust::ros_err!("{node}: {e}");
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        std::process::exit(1);
+    })
 }

@@ -14,6 +14,7 @@
 //! keeps precedence (see `terrain_learn::self_labels`). A new push starts over from it.
 
 use crate::report::{kv, LogOnChange, Reporter};
+use crate::run::{retune_by, Started};
 use std::time::Instant;
 use terrain_features::backbone;
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
@@ -75,6 +76,9 @@ pub struct ClassifierParams {
     pub self_labels: Option<SelfLabelParams>,
     pub self_label_every: usize,
 }
+
+/// Parameters tunable while the node runs (dynamic_reconfigure): when a pixel is left unknown.
+pub const TUNABLE: &[&str] = &["min_confidence", "max_novelty"];
 
 impl ClassifierParams {
     pub fn read(p: &mut Params) -> Self {
@@ -324,6 +328,11 @@ pub enum StartError {
 
 /// Wires the classifier to `bus`; keep the returned subscriptions alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscription>, StartError> {
+    start_tunable(bus, params).map(|s| s.subscriptions)
+}
+
+/// As [`start`], with the way new [`TUNABLE`] values reach the node: the next frame uses them.
+pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Started<ClassifierParams>, StartError> {
     let weights = if params.backbone_weights.is_empty() { backbone::default_weights_for(&params.backbone) } else { params.backbone_weights.clone().into() };
     let backbone = backbone::by_name(&params.backbone, &weights)?;
     let (labeller, path) = DenseLabeller::new(backbone, params.device, Backends::PRIMARY)?;
@@ -366,11 +375,11 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
         bus.subscribe(TOPIC_MODEL, 2, move |m: RosString| crate::guard::call(&n2, &b2, "a model push", |n| n.on_model(&b2, m)))?,
     ];
     if self_labels {
-        let (b3, b4, n3, n4) = (bus.clone(), bus.clone(), node.clone(), node);
+        let (b3, b4, n3, n4) = (bus.clone(), bus.clone(), node.clone(), node.clone());
         subs.push(bus.subscribe(TOPIC_LABELLED, 4, move |m: PointCloud2| crate::guard::call(&n3, &b3, "a labelled cloud", |n| n.on_cloud(&b3, m)))?);
         subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| crate::guard::call(&n4, &b4, "a camera info", |n| n.on_camera_info(&b4, m)))?);
     }
-    Ok(subs)
+    Ok(Started { subscriptions: subs, retune: retune_by(&node, |n: &mut Classifier, p| n.params = p) })
 }
 
 #[cfg(test)]

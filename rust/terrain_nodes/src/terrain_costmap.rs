@@ -18,6 +18,7 @@
 //! bit for bit.
 
 use crate::report::{kv, LogOnChange, Reporter};
+use crate::run::{retune_by, Started};
 use nalgebra::{Point3, Vector3};
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
@@ -89,6 +90,10 @@ pub struct CostmapParams {
     /// Newer clouds a map may wait behind for the classifier's frame of its stamp (0: none).
     pub classifier_wait_frames: usize,
 }
+
+/// Parameters tunable while the node runs (dynamic_reconfigure): how heights, the classifier's
+/// labels and the robot's size become costs. The map's size, frames and matching are fixed.
+pub const TUNABLE: &[&str] = &["stereo_obstacle_height_m", "override_height_m", "min_confidence", "max_novelty", "robot_half_width_m", "inflation_radius_m", "cost_scaling_factor"];
 
 impl CostmapParams {
     pub fn read(p: &mut Params) -> Self {
@@ -515,6 +520,12 @@ fn novelty_part(m: &Image) -> Result<Part, String> {
 
 /// Wires the node to `bus`; keep the returned subscriptions alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>, BusError> {
+    start_tunable(bus, params).map(|s| s.subscriptions)
+}
+
+/// As [`start`], with the way new [`TUNABLE`] values reach the node: the next map is made with
+/// them (the cells keep what they observed, so the whole map shows the change at once).
+pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<CostmapParams>, BusError> {
     let mut tf = TfBuffer::default();
     tf.tolerance_s = params.tf_tolerance_s;
     let node = Arc::new(Mutex::new(CostmapNode {
@@ -554,7 +565,7 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
         let (n, b) = wire(&node);
         subs.push(bus.subscribe(topic, 2, move |m: Image| crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part)))?);
     }
-    Ok(subs)
+    Ok(Started { subscriptions: subs, retune: retune_by(&node, |n: &mut CostmapNode, p| n.params = p) })
 }
 
 #[cfg(test)]
@@ -682,6 +693,38 @@ mod tests {
         assert_eq!(cost_at(m, 2.0, 5.0), UNKNOWN, "never seen");
         assert_eq!(cost_at(&bus.published::<OccupancyGrid>(TOPIC_STEREO_ONLY)[0], 5.02, 0.0), LETHAL);
         assert!(status(&bus)[0].starts_with("OK: 300x300 map at 0.05 m/cell"), "{:?}", status(&bus));
+    }
+
+    #[test]
+    fn live_tuning_shows_in_the_next_map() {
+        use terrain_ros::params::ParamValue;
+        use terrain_ros::reconfigure::Tuning;
+        let bus = MemoryBus::new();
+        let unset = std::collections::HashMap::new();
+        let mut p = Params::new(&unset);
+        let params = CostmapParams { classifier_wait_frames: 0, ..CostmapParams::read(&mut p) };
+        let mut tuning = Tuning::new(Box::new(CostmapParams::read), p.specs(), TUNABLE).unwrap();
+        let started = start_tunable(&bus, params).unwrap();
+        let frame = |t: f64| {
+            bus.inject(TOPIC_TF, tfs(t, 2.0));
+            bus.inject(TOPIC_LABELLED, cloud(t));
+            bus.inject(TOPIC_PLANE, plane(t));
+            bus.spin();
+            bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap()
+        };
+        let m = frame(10.0);
+        // The box's side is at y = 0.25; 0.35 m beyond it, inflated but not inscribed.
+        let beside = cost_at(&m, 5.02, 0.6);
+        assert!(beside > FREE && beside < INSCRIBED, "0.35 m from the box with a 0.15 m half-width: {beside}");
+        // As the dynamic_reconfigure server does it: validated by the node's own read, then handed over.
+        let (p, changed) = tuning.set(&[("robot_half_width_m".into(), ParamValue::Float(0.5))]).unwrap();
+        assert_eq!(changed.len(), 1);
+        (started.retune)(CostmapParams { classifier_wait_frames: 0, ..p });
+        let m = frame(10.1);
+        assert_eq!(cost_at(&m, 5.02, 0.6), INSCRIBED, "within the new 0.5 m half-width");
+        // A frame-level setting is not tunable; a height out of range is refused.
+        assert!(tuning.set(&[("size_m".into(), ParamValue::Float(30.0))]).is_err());
+        assert!(tuning.set(&[("override_height_m".into(), ParamValue::Float(-1.0))]).unwrap_err()[0].contains("outside [0.01, 5]"));
     }
 
     #[test]

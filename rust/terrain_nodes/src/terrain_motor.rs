@@ -18,7 +18,8 @@ pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
 
 /// The planner's path (remap to `/terrain_planner/path`).
 pub const TOPIC_PATH: &str = "path";
-/// The goal in odom (remap to `/terrain_planner/goal`).
+/// The goal in odom (remap to `/terrain_planner/goal`). A goal with an empty frame is no goal:
+/// the planner sends it when its goal is cancelled, and the motor stops, waiting for the next.
 pub const TOPIC_GOAL: &str = "goal";
 pub const TOPIC_ODOM: &str = "odom";
 pub const TOPIC_CMD_VEL: &str = "cmd_vel";
@@ -29,6 +30,10 @@ pub struct MotorParams {
     pub drive: DriveParams,
     pub rate_hz: f64,
 }
+
+/// Parameters tunable while the motor runs (dynamic_reconfigure): the limits people adjust on
+/// the field. The command rate and frames are fixed at start-up.
+pub const TUNABLE: &[&str] = &["max_speed_mps", "max_turn_rate_radps", "lookahead_m", "turn_in_place_deg", "goal_tolerance_m"];
 
 impl MotorParams {
     pub fn read(p: &mut Params) -> Self {
@@ -106,6 +111,10 @@ impl Motor {
 
     fn on_goal<B: Bus>(&mut self, bus: &B, m: PoseStamped) {
         let p = &m.pose.position;
+        if m.header.frame_id.is_empty() {
+            self.goal = None;
+            return;
+        }
         if !self.frame_ok(&m.header.frame_id) || !(p.x.is_finite() && p.y.is_finite()) {
             return self.reject(bus, m.header.stamp, format!("goal rejected: ({}, {}) in frame {:?}", p.x, p.y, m.header.frame_id));
         }
@@ -143,6 +152,13 @@ impl Motor {
         };
         self.reporter.report(bus, now, "", level, &message, vec![crate::report::kv("linear_mps", format!("{:.2}", c.linear_mps)), crate::report::kv("angular_radps", format!("{:.2}", c.angular_radps))]);
         c
+    }
+}
+
+impl Motor {
+    /// New limits from live tuning; the next command obeys them.
+    pub fn retune(&mut self, params: MotorParams) {
+        self.params = params;
     }
 }
 
@@ -276,6 +292,11 @@ mod tests {
         // At the goal.
         bus.inject(TOPIC_ODOM, odom(2.6, 2.9));
         assert_eq!(tick(&bus, &m, 2.6).1, "OK: stopped: goal reached");
+        // The planner's goal cancelled: a goal without a frame is none.
+        bus.inject(TOPIC_ODOM, odom(2.7, 0.0));
+        bus.inject(TOPIC_GOAL, PoseStamped::default());
+        let (c, s) = tick(&bus, &m, 2.7);
+        assert_eq!((c.linear_mps, s.as_str()), (0.0, "OK: stopped: no goal yet"));
     }
 
     #[test]

@@ -3,7 +3,13 @@
 //! a GPS fix (`sensor_msgs/NavSatFix`, through the `gps_datum` param). Publishes the path
 //! (`nav_msgs/Path`, empty when there is no safe one), the drive direction (a pose at the robot
 //! facing the path's lookahead point) and the goal in odom (latched, for the motor node).
+//!
+//! Mission executives and scripts use the `move_base` action instead (`move_base_msgs/MoveBase`
+//! under `move_base/`, as move_base serves it): a goal, feedback (the robot's pose; the distance
+//! left in the status text), a result when the robot is within `~goal_tolerance_m`, cancel
+//! (the path empties and the motor stops), preemption by any newer goal.
 
+use crate::move_base_action::{ActionGoals, ActiveGoal, Ended};
 use crate::report::{kv, LogOnChange, Reporter};
 use nalgebra::{Point3, UnitQuaternion};
 use std::sync::{Arc, Mutex};
@@ -11,7 +17,9 @@ use terrain_core::grid::GridGeometry;
 use terrain_map::geo::GeoDatum;
 use terrain_map::planner::{plan, PlannerParams};
 use terrain_ros::bus::Level;
+use terrain_ros::msgs::actionlib_msgs::{GoalID, GoalStatus, GoalStatusArray};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
+use terrain_ros::msgs::move_base_msgs::{MoveBaseActionFeedback, MoveBaseActionGoal, MoveBaseActionResult, MoveBaseFeedback};
 use terrain_ros::msgs::geometry_msgs::PoseStamped;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path};
 use terrain_ros::msgs::sensor_msgs::{NavSatFix, NavSatStatus};
@@ -33,8 +41,17 @@ pub const TOPIC_TF: &str = "/tf";
 pub const TOPIC_TF_STATIC: &str = "/tf_static";
 pub const TOPIC_PATH: &str = "~path";
 pub const TOPIC_DIRECTION: &str = "~direction";
-/// Latched: the goal in the odom frame.
+/// Latched: the goal in the odom frame; after a cancel, a pose with an empty frame (no goal).
 pub const TOPIC_GOAL_ODOM: &str = "~goal";
+/// The `move_base` action (actionlib's five topics under its name).
+pub const TOPIC_ACTION_GOAL: &str = "move_base/goal";
+pub const TOPIC_ACTION_CANCEL: &str = "move_base/cancel";
+pub const TOPIC_ACTION_STATUS: &str = "move_base/status";
+pub const TOPIC_ACTION_FEEDBACK: &str = "move_base/feedback";
+pub const TOPIC_ACTION_RESULT: &str = "move_base/result";
+/// How often the action's status list goes out even when nothing happens [s] (actionlib's
+/// clients take a silent status topic for a server that is gone; 5 Hz as actionlib's servers).
+const ACTION_STATUS_PERIOD_S: f64 = 0.2;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannerNodeParams {
@@ -43,6 +60,8 @@ pub struct PlannerNodeParams {
     pub planner: PlannerParams,
     pub lookahead_m: f64,
     pub gps_datum: Option<GeoDatum>,
+    /// A `move_base` action goal succeeds with the robot this close to it [m].
+    pub goal_tolerance_m: f64,
 }
 
 impl PlannerNodeParams {
@@ -69,6 +88,7 @@ impl PlannerNodeParams {
             },
             lookahead_m: p.f64("lookahead_m", 1.0, "the drive direction points at the path this far ahead [m]", (0.05, 20.0)),
             gps_datum,
+            goal_tolerance_m: p.f64("goal_tolerance_m", terrain_map::drive::DriveParams::default().goal_tolerance_m, "a move_base action goal succeeds with the robot this close (the motor stops at its own ~goal_tolerance_m: set both alike) [m]", (0.01, 10.0)),
         }
     }
 }
@@ -84,6 +104,12 @@ struct PlannerNode {
     direction: Box<dyn Publisher<PoseStamped>>,
     goal_odom: Box<dyn Publisher<PoseStamped>>,
     reporter: Reporter,
+    action: ActionGoals,
+    /// What the active action goal's status says (distance left, or why the robot waits).
+    action_text: String,
+    action_status: Box<dyn Publisher<GoalStatusArray>>,
+    action_feedback: Box<dyn Publisher<MoveBaseActionFeedback>>,
+    action_result: Box<dyn Publisher<MoveBaseActionResult>>,
 }
 
 fn pose(header: &Header, x: f64, y: f64, yaw: f64) -> PoseStamped {
@@ -126,10 +152,39 @@ impl PlannerNode {
         self.reporter.problem(bus, header.stamp, &header.frame_id, level, what);
     }
 
-    fn set_goal<B: Bus>(&mut self, bus: &B, header: &Header, x: f64, y: f64, from: &str) {
+    fn check_goal(&self, x: f64, y: f64, from: &str) -> Result<(f64, f64), String> {
         if !(x.abs() <= MAX_GOAL_M && y.abs() <= MAX_GOAL_M) {
-            return self.warn(bus, header, DiagnosticStatus::ERROR, &format!("goal rejected: ({x:.3e}, {y:.3e}) from {from} is beyond ±{MAX_GOAL_M:.0e} m of the {} origin", self.params.odom_frame));
+            return Err(format!("goal rejected: ({x:.3e}, {y:.3e}) from {from} is beyond ±{MAX_GOAL_M:.0e} m of the {} origin", self.params.odom_frame));
         }
+        Ok((x, y))
+    }
+
+    /// A goal pose in the odom frame, or why it cannot be one.
+    fn goal_in_odom(&self, msg: &PoseStamped, from: &str) -> Result<(f64, f64), String> {
+        let p = &msg.pose.position;
+        if ![p.x, p.y, p.z].iter().all(|v| v.is_finite()) {
+            return Err("goal rejected: its position is not finite".into());
+        }
+        let frame = msg.header.frame_id.trim_start_matches('/');
+        if frame == self.params.odom_frame {
+            return self.check_goal(p.x, p.y, from);
+        }
+        // Stamp 0 means "latest", as rviz sends it: use the latest map's time.
+        let t = if msg.header.stamp.nanos() == 0 { self.map.as_ref().map_or(0.0, |m| m.header.stamp.seconds()) } else { msg.header.stamp.seconds() };
+        let odom_from = self.tf.lookup(&self.params.odom_frame, frame, t).map_err(|e| format!("goal rejected: {e}"))?;
+        let q = odom_from * Point3::new(p.x, p.y, p.z);
+        self.check_goal(q.x, q.y, from)
+    }
+
+    /// A goal that is not the action's replaces the action's goal: it ends preempted.
+    fn preempt_action<B: Bus>(&mut self, bus: &B, by: &str) {
+        let now = bus.now();
+        if let Some(e) = self.action.end(GoalStatus::PREEMPTED, &format!("preempted by {by}"), now.seconds()) {
+            self.publish_result(bus, now, e);
+        }
+    }
+
+    fn set_goal<B: Bus>(&mut self, bus: &B, header: &Header, x: f64, y: f64, from: &str) {
         self.goal = Some((x, y));
         let h = Header { frame_id: self.params.odom_frame.clone(), ..header.clone() };
         if let Err(e) = self.goal_odom.publish(pose(&h, x, y, 0.0)) {
@@ -140,25 +195,91 @@ impl PlannerNode {
     }
 
     fn on_goal<B: Bus>(&mut self, bus: &B, msg: PoseStamped) {
-        let p = &msg.pose.position;
-        if ![p.x, p.y, p.z].iter().all(|v| v.is_finite()) {
-            return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, "goal rejected: its position is not finite");
-        }
-        let frame = msg.header.frame_id.trim_start_matches('/');
-        let (x, y) = if frame == self.params.odom_frame {
-            (p.x, p.y)
-        } else {
-            // Stamp 0 means "latest", as rviz sends it: use the latest map's time.
-            let t = if msg.header.stamp.nanos() == 0 { self.map.as_ref().map_or(0.0, |m| m.header.stamp.seconds()) } else { msg.header.stamp.seconds() };
-            match self.tf.lookup(&self.params.odom_frame, frame, t) {
-                Ok(odom_from) => {
-                    let q = odom_from * Point3::new(p.x, p.y, p.z);
-                    (q.x, q.y)
-                }
-                Err(e) => return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("goal rejected: {e}")),
+        match self.goal_in_odom(&msg, "a goal pose") {
+            Ok((x, y)) => {
+                self.preempt_action(bus, &format!("a goal on {TOPIC_GOAL}"));
+                self.set_goal(bus, &msg.header, x, y, "a goal pose");
             }
+            Err(e) => self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &e),
+        }
+    }
+
+    fn on_action_goal<B: Bus>(&mut self, bus: &B, msg: MoveBaseActionGoal) {
+        let now = bus.now();
+        let id = self.action.fill_id(msg.goal_id, now);
+        let from = format!("move_base goal {}", id.id);
+        match self.goal_in_odom(&msg.goal.target_pose, &from) {
+            Ok((x, y)) => {
+                if let Some(e) = self.action.accept(ActiveGoal { id, x, y }, now.seconds()) {
+                    self.publish_result(bus, now, e);
+                }
+                self.action_text = "accepted: waiting for a map".into();
+                self.set_goal(bus, &msg.goal.target_pose.header, x, y, &from);
+            }
+            Err(e) => {
+                let ended = self.action.reject(id, &e, now.seconds());
+                self.publish_result(bus, now, ended);
+                self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("{from}: {e}"));
+            }
+        }
+        self.publish_action_status(bus);
+    }
+
+    fn on_action_cancel<B: Bus>(&mut self, bus: &B, msg: GoalID) {
+        if !self.action.cancels_active(&msg) {
+            return bus.log(Level::Info, &format!("move_base cancel {:?} names no active goal", msg.id));
+        }
+        let now = bus.now();
+        if let Some(e) = self.action.end(GoalStatus::PREEMPTED, "cancelled", now.seconds()) {
+            bus.log(Level::Info, &format!("move_base goal {} cancelled: the path is cleared and the robot stops", e.status.goal_id.id));
+            self.publish_result(bus, now, e);
+        }
+        self.goal = None;
+        if let Err(e) = self.goal_odom.publish(PoseStamped { header: Header { stamp: now, ..Default::default() }, ..Default::default() }) {
+            bus.log(Level::Warn, &e.to_string());
+        }
+        let header = Header { frame_id: self.params.odom_frame.clone(), stamp: now, ..Default::default() };
+        self.publish_path(bus, &header, &[]);
+        self.reporter.report(bus, now, "", DiagnosticStatus::OK, "goal cancelled: no path, the robot stops", vec![]);
+        self.publish_action_status(bus);
+    }
+
+    fn publish_result<B: Bus>(&self, bus: &B, now: rosrust::Time, ended: Ended) {
+        let header = Header { stamp: now, ..Default::default() };
+        if let Err(e) = self.action_result.publish(MoveBaseActionResult { header, status: ended.status, ..Default::default() }) {
+            bus.log(Level::Warn, &e.to_string());
+        }
+    }
+
+    fn publish_action_status<B: Bus>(&mut self, bus: &B) {
+        let header = Header { stamp: bus.now(), ..Default::default() };
+        let msg = self.action.status_array(header, &self.action_text);
+        if let Err(e) = self.action_status.publish(msg) {
+            bus.log(Level::Warn, &e.to_string());
+        }
+    }
+
+    /// The action's part of a replan: success once the robot is close enough, else feedback
+    /// with its pose (and in the text the distance left along the path).
+    fn action_progress<B: Bus>(&mut self, bus: &B, header: &Header, robot: (f64, f64, f64), left_m: Option<f64>) {
+        let Some(goal) = self.action.active().cloned() else { return };
+        let off_m = (goal.x - robot.0).hypot(goal.y - robot.1);
+        if off_m <= self.params.goal_tolerance_m {
+            if let Some(e) = self.action.end(GoalStatus::SUCCEEDED, &format!("reached: {off_m:.2} m from the goal"), header.stamp.seconds()) {
+                bus.log(Level::Info, &format!("move_base goal {} reached", e.status.goal_id.id));
+                self.publish_result(bus, header.stamp, e);
+            }
+            return self.publish_action_status(bus);
+        }
+        self.action_text = match left_m {
+            Some(m) => format!("{m:.2} m left along the path"),
+            None => format!("no safe path yet: {off_m:.2} m from the goal"),
         };
-        self.set_goal(bus, &msg.header, x, y, "a goal pose");
+        let status = GoalStatus { goal_id: goal.id, status: GoalStatus::ACTIVE, text: self.action_text.clone() };
+        let feedback = MoveBaseFeedback { base_position: pose(header, robot.0, robot.1, robot.2) };
+        if let Err(e) = self.action_feedback.publish(MoveBaseActionFeedback { header: header.clone(), status, feedback }) {
+            bus.log(Level::Warn, &e.to_string());
+        }
     }
 
     fn on_fix<B: Bus>(&mut self, bus: &B, msg: NavSatFix) {
@@ -169,7 +290,14 @@ impl PlannerNode {
             return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("GPS goal rejected: no valid fix (status {}, {} {})", msg.status.status, msg.latitude, msg.longitude));
         }
         let (x, y) = datum.to_local(msg.latitude, msg.longitude);
-        self.set_goal(bus, &msg.header, x, y, &format!("GPS {:.7} {:.7}", msg.latitude, msg.longitude));
+        let from = format!("GPS {:.7} {:.7}", msg.latitude, msg.longitude);
+        match self.check_goal(x, y, &from) {
+            Ok((x, y)) => {
+                self.preempt_action(bus, "a GPS goal");
+                self.set_goal(bus, &msg.header, x, y, &from);
+            }
+            Err(e) => self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &e),
+        }
     }
 
     fn on_map<B: Bus>(&mut self, bus: &B, msg: OccupancyGrid) {
@@ -199,7 +327,11 @@ impl PlannerNode {
             }
         };
         let start = (robot.translation.x, robot.translation.y);
-        match plan(&map.data, &g, start, goal, &self.params.planner) {
+        let robot_yaw = robot.rotation.euler_angles().2;
+        let planned = plan(&map.data, &g, start, goal, &self.params.planner);
+        let left_m = planned.as_ref().ok().map(|p| p.path.windows(2).map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1)).sum::<f64>());
+        self.action_progress(bus, &header, (start.0, start.1, robot_yaw), left_m);
+        match planned {
             Ok(p) => {
                 self.publish_path(bus, &header, &p.path);
                 let ahead = p.path.iter().find(|(x, y)| (x - start.0).hypot(y - start.1) >= self.params.lookahead_m).or(p.path.last()).copied().unwrap_or(start);
@@ -207,7 +339,7 @@ impl PlannerNode {
                 if let Err(e) = self.direction.publish(pose(&header, start.0, start.1, yaw)) {
                     bus.log(Level::Warn, &e.to_string());
                 }
-                let length: f64 = p.path.windows(2).map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1)).sum();
+                let length = left_m.unwrap_or(0.0);
                 let to = if p.reaches_goal { "to the goal" } else { "towards the goal (beyond the map)" };
                 let out = if p.escapes { ", first leaving the obstacle the robot stands in" } else { "" };
                 let message = format!("path {length:.1} m {to} ({:.1}, {:.1}){out}", goal.0, goal.1);
@@ -249,6 +381,11 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
         direction: bus.publisher(TOPIC_DIRECTION, 2, false)?,
         goal_odom: bus.publisher(TOPIC_GOAL_ODOM, 1, true)?,
         reporter: Reporter::new(bus, "terrain_nav: planner")?,
+        action: ActionGoals::default(),
+        action_text: String::new(),
+        action_status: bus.publisher(TOPIC_ACTION_STATUS, 5, false)?,
+        action_feedback: bus.publisher(TOPIC_ACTION_FEEDBACK, 5, false)?,
+        action_result: bus.publisher(TOPIC_ACTION_RESULT, 5, false)?,
     }));
     let mut subs = Vec::new();
     for (topic, fixed) in [(TOPIC_TF, false), (TOPIC_TF_STATIC, true)] {
@@ -268,6 +405,23 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
     subs.push(bus.subscribe(TOPIC_GOAL, 1, move |m: PoseStamped| crate::guard::call(&n, &b, "a goal", |n| n.on_goal(&b, m)))?);
     let (n, b) = (node.clone(), bus.clone());
     subs.push(bus.subscribe(TOPIC_FIX, 1, move |m: NavSatFix| crate::guard::call(&n, &b, "a GPS goal", |n| n.on_fix(&b, m)))?);
+    let (n, b) = (node.clone(), bus.clone());
+    subs.push(bus.subscribe(TOPIC_ACTION_GOAL, 5, move |m: MoveBaseActionGoal| crate::guard::call(&n, &b, "a move_base goal", |n| n.on_action_goal(&b, m)))?);
+    let (n, b) = (node.clone(), bus.clone());
+    subs.push(bus.subscribe(TOPIC_ACTION_CANCEL, 5, move |m: GoalID| crate::guard::call(&n, &b, "a move_base cancel", |n| n.on_action_cancel(&b, m)))?);
+    // The status list's heartbeat, on wall-clock time (under sim time a paused bag stops ROS
+    // time, and a client must still see the server). It ends with the node.
+    let (weak, b) = (Arc::downgrade(&node), bus.clone());
+    std::thread::Builder::new()
+        .name("move_base-status".into())
+        .spawn(move || {
+            while let Some(n) = weak.upgrade() {
+                crate::guard::call(&n, &b, "the move_base status", |n| n.publish_action_status(&b));
+                drop(n);
+                std::thread::sleep(std::time::Duration::from_secs_f64(ACTION_STATUS_PERIOD_S));
+            }
+        })
+        .map_err(|e| BusError::Advertise { topic: TOPIC_ACTION_STATUS.into(), reason: e.to_string() })?;
     Ok(subs)
 }
 
@@ -401,6 +555,73 @@ mod tests {
         }
         let paths = bus.published::<Path>(TOPIC_PATH);
         assert!(paths[0].poses.is_empty(), "no tf: an empty path, so the motor stops");
+    }
+
+    fn action_goal(id: &str, t: f64, x: f64) -> MoveBaseActionGoal {
+        let mut target = PoseStamped { header: header("odom", 0.0), ..Default::default() };
+        target.pose.position.x = x;
+        target.pose.orientation.w = 1.0;
+        MoveBaseActionGoal { goal_id: GoalID { id: id.into(), stamp: header("", t).stamp }, goal: terrain_ros::msgs::move_base_msgs::MoveBaseGoal { target_pose: target }, ..Default::default() }
+    }
+
+    fn results(bus: &MemoryBus) -> Vec<(String, u8, String)> {
+        bus.published::<MoveBaseActionResult>(TOPIC_ACTION_RESULT).into_iter().map(|r| (r.status.goal_id.id, r.status.status, r.status.text)).collect()
+    }
+
+    #[test]
+    fn the_move_base_action_succeeds_preempts_cancels_and_rejects() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus, None);
+        bus.set_now(1.0);
+        bus.inject(TOPIC_TF, robot_at(1.0, 0.0, 0.0));
+        bus.inject(TOPIC_MAP, map(1.0, false));
+        bus.inject(TOPIC_ACTION_GOAL, action_goal("a", 1.0, 4.0));
+        bus.spin();
+        let fb = bus.published::<MoveBaseActionFeedback>(TOPIC_ACTION_FEEDBACK).pop().unwrap();
+        assert_eq!((fb.status.goal_id.id.as_str(), fb.status.status), ("a", GoalStatus::ACTIVE));
+        let left_m: f64 = fb.status.text.strip_suffix(" m left along the path").and_then(|m| m.parse().ok()).unwrap_or_else(|| panic!("{}", fb.status.text));
+        assert!((left_m - 4.0).abs() < 0.2, "{left_m} m left of 4");
+        assert_eq!(fb.feedback.base_position.pose.position.x, 0.0);
+        assert_eq!(bus.published::<PoseStamped>(TOPIC_GOAL_ODOM).pop().unwrap().pose.position.x, 4.0, "the motor gets the goal");
+        let listed = bus.published::<GoalStatusArray>(TOPIC_ACTION_STATUS).pop().unwrap();
+        assert!(listed.status_list.iter().any(|s| s.goal_id.id == "a" && s.status == GoalStatus::ACTIVE), "{listed:?}");
+
+        // A newer goal preempts; the robot reaching it (within 0.3 m) succeeds it.
+        bus.inject(TOPIC_ACTION_GOAL, action_goal("b", 2.0, 3.0));
+        bus.inject(TOPIC_TF, robot_at(2.0, 2.8, 0.0));
+        bus.inject(TOPIC_MAP, map(2.0, false));
+        bus.spin();
+        assert_eq!(results(&bus)[0], ("a".into(), GoalStatus::PREEMPTED, "preempted by goal b".into()));
+        assert_eq!((results(&bus)[1].0.as_str(), results(&bus)[1].1), ("b", GoalStatus::SUCCEEDED));
+
+        // A cancel stops the robot: the path empties; a cancel naming another goal does nothing.
+        bus.inject(TOPIC_ACTION_GOAL, action_goal("c", 3.0, -3.0));
+        bus.inject(TOPIC_TF, robot_at(3.0, 2.8, 0.0));
+        bus.inject(TOPIC_MAP, map(3.0, false));
+        bus.inject(TOPIC_ACTION_CANCEL, GoalID { id: "zzz".into(), ..Default::default() });
+        bus.spin();
+        assert_eq!(results(&bus).len(), 2, "{:?}", results(&bus));
+        assert!(!bus.published::<Path>(TOPIC_PATH).pop().unwrap().poses.is_empty());
+        bus.inject(TOPIC_ACTION_CANCEL, GoalID::default());
+        bus.inject(TOPIC_MAP, map(3.1, false));
+        bus.spin();
+        assert_eq!(results(&bus)[2], ("c".into(), GoalStatus::PREEMPTED, "cancelled".into()));
+        assert!(bus.published::<Path>(TOPIC_PATH).pop().unwrap().poses.is_empty(), "no path after a cancel, and no replanning");
+        assert_eq!(bus.published::<PoseStamped>(TOPIC_GOAL_ODOM).pop().unwrap().header.frame_id, "", "the motor is told there is no goal");
+        assert!(status(&bus).last().unwrap().contains("no goal"), "{:?}", status(&bus).last());
+
+        // A goal the planner cannot use is rejected, and a simple goal preempts an action goal.
+        let mut bad = action_goal("d", 4.0, f64::NAN);
+        bad.goal_id.id.clear();
+        bus.inject(TOPIC_ACTION_GOAL, bad);
+        bus.inject(TOPIC_ACTION_GOAL, action_goal("e", 4.0, 2.0));
+        let mut simple = PoseStamped { header: header("odom", 4.0), ..Default::default() };
+        simple.pose.position.x = -2.0;
+        bus.inject(TOPIC_GOAL, simple);
+        bus.spin();
+        let r = results(&bus);
+        assert!(r[3].0.starts_with("/terrain_planner-1-") && r[3].1 == GoalStatus::REJECTED && r[3].2.contains("not finite"), "{r:?}");
+        assert_eq!(r[4], ("e".into(), GoalStatus::PREEMPTED, format!("preempted by a goal on {TOPIC_GOAL}")));
     }
 
     #[test]

@@ -4,13 +4,16 @@
 //! - [`bus`]: the small publish/subscribe trait node logic is written against, with a rosrust
 //!   implementation ([`RosBus`]) and an in-memory one ([`MemoryBus`]) for tests without a master;
 //! - [`params`]: declared, validated, echoed ROS parameters;
-//! - [`convert`]: message ↔ `terrain_core` conversions.
+//! - [`convert`]: message ↔ `terrain_core` conversions;
+//! - [`reconfigure`], [`reconfigure_server`]: live tuning of parameters (dynamic_reconfigure).
 
 pub mod bus;
 pub mod convert;
 mod memory;
 pub mod msgs;
 pub mod params;
+pub mod reconfigure;
+pub mod reconfigure_server;
 mod rosbus;
 pub mod tf;
 

@@ -23,5 +23,14 @@ rosrust::rosmsg_include!(
     pcl_msgs / ModelCoefficients,
     diagnostic_msgs / DiagnosticArray,
     diagnostic_msgs / DiagnosticStatus,
-    diagnostic_msgs / KeyValue
+    diagnostic_msgs / KeyValue,
+    dynamic_reconfigure / Config,
+    dynamic_reconfigure / ConfigDescription,
+    dynamic_reconfigure / Reconfigure,
+    actionlib_msgs / GoalID,
+    actionlib_msgs / GoalStatus,
+    actionlib_msgs / GoalStatusArray,
+    move_base_msgs / MoveBaseActionGoal,
+    move_base_msgs / MoveBaseActionFeedback,
+    move_base_msgs / MoveBaseActionResult
 );

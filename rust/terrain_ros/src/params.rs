@@ -56,21 +56,44 @@ impl ParamSource for RosParams {
 #[error("invalid parameters:\n  {}", .0.join("\n  "))]
 pub struct ParamError(pub Vec<String>);
 
+/// One parameter as declared and read: what live tuning ([`crate::reconfigure`]) describes to
+/// its clients, from the same declaration that read it at start-up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamSpec {
+    pub name: String,
+    pub doc: String,
+    pub default: ParamValue,
+    /// The value in force (the default where none was set).
+    pub value: ParamValue,
+    /// The allowed range of a number (inclusive).
+    pub range: Option<(f64, f64)>,
+}
+
 /// Reads a node's parameters one by one, collecting the echo and every error.
 pub struct Params<'a> {
     source: &'a dyn ParamSource,
     echo: Vec<String>,
     errors: Vec<String>,
+    specs: Vec<ParamSpec>,
 }
 
 impl<'a> Params<'a> {
     pub fn new(source: &'a dyn ParamSource) -> Self {
-        Params { source, echo: Vec::new(), errors: Vec::new() }
+        Params { source, echo: Vec::new(), errors: Vec::new(), specs: Vec::new() }
     }
 
     fn record(&mut self, name: &str, value: &ParamValue, set: bool, doc: &str) {
         let origin = if set { "set" } else { "default" };
         self.echo.push(format!("~{name} = {value} ({origin}): {doc}"));
+    }
+
+    fn declare(&mut self, name: &str, doc: &str, default: ParamValue, value: &ParamValue, range: Option<(f64, f64)>) {
+        self.specs.push(ParamSpec { name: name.into(), doc: doc.into(), default, value: value.clone(), range });
+    }
+
+    /// Every parameter read so far, in the order read.
+    pub fn specs(&self) -> &[ParamSpec] {
+        &self.specs
     }
 
     /// A float; an integer value is accepted (YAML `1` for `1.0`). `valid` names the allowed range.
@@ -90,6 +113,7 @@ impl<'a> Params<'a> {
             self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
         }
         self.record(name, &ParamValue::Float(v), value.is_some(), doc);
+        self.declare(name, doc, ParamValue::Float(default), &ParamValue::Float(v), Some(valid));
         v
     }
 
@@ -108,6 +132,7 @@ impl<'a> Params<'a> {
             self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
         }
         self.record(name, &ParamValue::Int(v), value.is_some(), doc);
+        self.declare(name, doc, ParamValue::Int(default), &ParamValue::Int(v), Some((lo as f64, hi as f64)));
         v
     }
 
@@ -122,6 +147,7 @@ impl<'a> Params<'a> {
         };
         let v = value.unwrap_or(default);
         self.record(name, &ParamValue::Bool(v), value.is_some(), doc);
+        self.declare(name, doc, ParamValue::Bool(default), &ParamValue::Bool(v), None);
         v
     }
 
@@ -136,6 +162,7 @@ impl<'a> Params<'a> {
         };
         let v = value.clone().unwrap_or_else(|| default.to_string());
         self.record(name, &ParamValue::Str(v.clone()), value.is_some(), doc);
+        self.declare(name, doc, ParamValue::Str(default.into()), &ParamValue::Str(v.clone()), None);
         v
     }
 

@@ -3,5 +3,5 @@
 use terrain_nodes::{run, terrain_classifier};
 
 fn main() {
-    run::serve("terrain_classifier", terrain_classifier::ClassifierParams::read, terrain_classifier::start);
+    run::serve_tunable("terrain_classifier", terrain_classifier::ClassifierParams::read, terrain_classifier::TUNABLE, terrain_classifier::start_tunable);
 }

@@ -3,5 +3,5 @@
 use terrain_nodes::{run, terrain_costmap};
 
 fn main() {
-    run::serve("terrain_costmap", terrain_costmap::CostmapParams::read, terrain_costmap::start);
+    run::serve_tunable("terrain_costmap", terrain_costmap::CostmapParams::read, terrain_costmap::TUNABLE, terrain_costmap::start_tunable);
 }

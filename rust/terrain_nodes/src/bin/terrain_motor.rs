@@ -3,16 +3,11 @@
 use terrain_nodes::{run, terrain_motor};
 
 fn main() {
-    let params = run::start("terrain_motor", terrain_motor::MotorParams::read);
+    let read = terrain_motor::MotorParams::read;
+    let (params, specs) = run::start_declared("terrain_motor", read);
     let rate_hz = params.rate_hz;
-    let (motor, _subs) = match terrain_motor::start(&terrain_ros::RosBus, params) {
-        Ok(x) => x,
-        Err(e) => {
-            rosrust::ros_err!("terrain_motor: {e}");
-            std::thread::sleep(std::time::Duration::from_millis(500));
-            std::process::exit(1);
-        }
-    };
+    let (motor, _subs) = run::wired("terrain_motor", terrain_motor::start(&terrain_ros::RosBus, params));
+    let _tuning = run::tune(read, &specs, terrain_motor::TUNABLE, run::retune_by(&motor, terrain_motor::Motor::retune));
     // Commands go out at a fixed rate on ROS time, so stale inputs stop the robot even when no
     // message arrives at all. The loop itself waits in short wall-clock steps: under sim time a
     // finished bag stops the clock, and a ROS-time sleep would then never return to see the
