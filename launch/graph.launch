@@ -6,7 +6,10 @@
        /terrain_classifier/labels | cost | overlay | confidence | novelty,
        /terrain_costmap/costmap (fused, inflated OccupancyGrid) | stereo_only,
        /terrain_planner/path | direction | goal, /cmd_vel, /diagnostics, /<node>/status
-  Goals: rviz's 2D Nav Goal (/move_base_simple/goal) or a NavSatFix on /goal_fix
+  Goals: rviz's 2D Nav Goal (/move_base_simple/goal), a NavSatFix on /goal_fix, or the
+         move_base action (actionlib: /move_base/goal, cancel, status, feedback, result)
+  Live tuning: rosrun dynamic_reconfigure dynparam set /terrain_costmap robot_half_width_m 0.3
+         (also /terrain_classifier, /terrain_motor; see each node's "tune" row in the README)
   Model push: rosrun terrain_nav push_model MODEL.json  (or publish it on /terrain_classifier/model)
 -->
 <launch>
@@ -22,6 +25,7 @@
   <arg name="gps_datum" default="" doc="LAT,LON[,YAW_DEG] of odom's origin, for GPS goals; empty: none"/>
   <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
   <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>
+  <arg name="goal_tolerance_m" default="0.3" doc="the motor stops, and a move_base action goal succeeds, this close to the goal [m]"/>
   <arg name="cmd_vel" default="/cmd_vel" doc="where the base takes its Twist commands"/>
   <arg name="classifier_threads" default="1" doc="the classifier's worker threads (0: every core); 1 leaves a core to stereo on a 2-core computer"/>
   <arg name="self_labels" default="false" doc="the classifier also trains online from stereo self-labels (human teaching keeps precedence)"/>
@@ -76,6 +80,7 @@
   <node pkg="terrain_nav" type="terrain_planner" name="terrain_planner" output="screen">
     <remap from="costmap" to="/terrain_costmap/costmap"/>
     <param name="gps_datum" value="$(arg gps_datum)"/>
+    <param name="goal_tolerance_m" value="$(arg goal_tolerance_m)"/>
   </node>
 
   <node pkg="terrain_nav" type="terrain_motor" name="terrain_motor" output="screen">
@@ -85,5 +90,6 @@
     <remap from="cmd_vel" to="$(arg cmd_vel)"/>
     <param name="max_speed_mps" value="$(arg max_speed_mps)"/>
     <param name="max_turn_rate_radps" value="$(arg max_turn_rate_radps)"/>
+    <param name="goal_tolerance_m" value="$(arg goal_tolerance_m)"/>
   </node>
 </launch>

@@ -23,7 +23,10 @@ fn taught_graph_maps_plans_and_drives() {
     let Sample { bag, truth, work } = s;
     let goal = sample::sample_goal();
     let topics = [COSTMAP, STEREO_ONLY, PATH, "/terrain_motor/cmd_vel", "/terrain_motor/status"];
-    let opts = ReplayOptions { push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };
+    // Half speed: this test judges what the maps and paths say, not how many a loaded 2-core
+    // machine makes at full speed (real time gave 94-147 maps from day to day; throughput is
+    // `replay_bench`'s to measure).
+    let opts = ReplayOptions { rate: 0.5, push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };
     let recorded = replay(&opts, |s| eprintln!("[navigation] {s}")).unwrap();
     let tm = truth.map().unwrap();
 

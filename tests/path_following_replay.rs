@@ -14,7 +14,8 @@ fn taught_planner_keeps_to_the_path() {
     let Sample { bag, truth, work } = s;
     let goal = sample::sample_goal();
     let topics = ["/terrain_costmap/costmap", "/terrain_costmap/stereo_only", "/terrain_planner/path"];
-    let opts = ReplayOptions { push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };
+    // Half speed, as navigation_replay: the paths' course is judged here, not their count.
+    let opts = ReplayOptions { rate: 0.5, push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };
     let recorded = replay(&opts, |s| eprintln!("[path] {s}")).unwrap();
     let nav = Navigation::read(&recorded, topics[0], topics[1], topics[2]).unwrap();
     let p = path_error(&nav, &truth.map().unwrap(), goal, &InflationParams::default(), 0.15);

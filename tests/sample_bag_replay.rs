@@ -3,21 +3,19 @@
 //! replay, two verdicts, so CI pays for the replay once.
 
 use terrain_replay::eval::{depth_error, ground_error};
-use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_replay::{replay, ReplayOptions};
 use terrain_sim::scene::Class;
-use terrain_sim::truth::TruthSet;
+use terrain_tests::Sample;
 
 #[test]
 fn sample_bag_replay_matches_truth() {
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {}).unwrap();
-    let work = std::env::temp_dir().join(format!("terrain_nav_replay_{}", std::process::id()));
+    let Sample { bag, truth, work } = Sample::open("replay");
     let topics = ["/stereo/points2", "/stereo_ground/labelled_cloud", "/stereo_ground/ground_plane"];
-    // Half speed: recording every full cloud (~15 MB a frame with the labelled one) beside the
-    // whole graph saturates 2 cores at 10 Hz; this test is about accuracy, and throughput is
-    // measured by `replay_bench` (which records only small topics).
-    let opts = ReplayOptions { rate: 0.5, ..ReplayOptions::new(&bag, &work, &topics) };
+    // 0.3x: recording every full cloud (~20 MB a frame with the labelled one) beside the whole
+    // graph saturates 2 cores at 10 Hz, and at 0.5x a CI run still lost 35 of 201 clouds. This
+    // test is about accuracy; throughput is `replay_bench`'s (which records only small topics).
+    let opts = ReplayOptions { rate: 0.3, ..ReplayOptions::new(&bag, &work, &topics) };
     let recorded = replay(&opts, |step| eprintln!("[replay] {step}")).unwrap();
-    let truth = TruthSet::open(&truth_dir).unwrap();
 
     // stereo_image_proc's points2 against the truth depth on textured ground within 8 m.
     let ground = [Class::Gravel as u8, Class::ShortGrass as u8, Class::Mud as u8];

@@ -56,3 +56,58 @@ fn every_node_param_is_documented_in_its_readme_section() {
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
+
+/// The topic names a node module declares (`pub const TOPIC_X: &str = "name";`, and the
+/// report's two when it re-exports them), read from its source: a new topic cannot be missed.
+fn declared_topics(source: &str) -> BTreeSet<String> {
+    let report = include_str!("../src/report.rs");
+    let mut text = source.to_string();
+    if source.contains("pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS}") {
+        text.push_str(report);
+    }
+    text.lines()
+        .filter_map(|l| l.trim().strip_prefix("pub const TOPIC_"))
+        .filter_map(|l| l.split('"').nth(1))
+        .map(str::to_string)
+        .collect()
+}
+
+/// The names in a section's rows of the given kind (`sub`, `pub`, `tune`).
+fn rows(section: &str, kind: &str) -> BTreeSet<String> {
+    section
+        .lines()
+        .filter(|l| l.starts_with(&format!("| {kind} ")))
+        .flat_map(|l| l.split('|').nth(2).unwrap_or("").split('`').skip(1).step_by(2).map(str::to_string).collect::<Vec<_>>())
+        .collect()
+}
+
+#[test]
+fn every_node_topic_and_tunable_is_documented_in_its_readme_section() {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+    let nodes: [(&str, &str, &[&str]); 7] = [
+        ("stereo_monitor", include_str!("../src/stereo_monitor.rs"), &[]),
+        ("stereo_ground", include_str!("../src/stereo_ground.rs"), &[]),
+        ("terrain_classifier", include_str!("../src/terrain_classifier.rs"), terrain_classifier::TUNABLE),
+        ("terrain_costmap", include_str!("../src/terrain_costmap.rs"), terrain_costmap::TUNABLE),
+        ("terrain_planner", include_str!("../src/terrain_planner.rs"), &[]),
+        ("terrain_motor", include_str!("../src/terrain_motor.rs"), terrain_motor::TUNABLE),
+        ("terrain_teach", include_str!("../src/terrain_teach.rs"), &[]),
+    ];
+    let mut problems = Vec::new();
+    for (node, source, tunable) in nodes {
+        let s = section(&readme, node);
+        let documented: BTreeSet<String> = rows(&s, "sub").union(&rows(&s, "pub")).cloned().collect();
+        let declared = declared_topics(source);
+        for missing in declared.difference(&documented) {
+            problems.push(format!("{node} uses topic {missing}, which its README section does not list"));
+        }
+        for extra in documented.difference(&declared) {
+            problems.push(format!("{node}'s README section lists topic {extra}, which the node does not use"));
+        }
+        let tunable: BTreeSet<String> = tunable.iter().map(|t| format!("~{t}")).collect();
+        if rows(&s, "tune") != tunable {
+            problems.push(format!("{node}'s README tune row says {:?}; the node tunes {tunable:?}", rows(&s, "tune")));
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}

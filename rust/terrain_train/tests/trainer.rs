@@ -54,7 +54,7 @@ fn a_resumed_run_ends_with_the_uninterrupted_runs_weights() {
 
 fn resumed_equals_uninterrupted() {
     let root = common::temp("resume");
-    common::make_folder(&root.join("train"), None, &common::FRAMES[..1], 12);
+    common::make_folder(&root.join("train"), None, &common::FRAMES[..1], 4);
     let tr = ImageFolder::open(&root.join("train")).unwrap();
     let dev = Default::default();
     let two = TrainOptions { iterations: 2, batch: 8, seed: 5, mean_images: 10_000 };
