@@ -45,14 +45,17 @@
     <param name="max_depth_m" value="$(arg max_depth_m)"/>
   </node>
 
-  <node pkg="terrain_nav" type="stereo_ground" name="stereo_ground" output="screen">
+  <!-- required: a node of the robot's chain that cannot start (invalid parameters, a model or
+       backbone that cannot load) ends the launch, saying why, instead of leaving a graph that
+       silently never maps. The monitor only reports, and Debian's stereo_image_proc is not ours. -->
+  <node pkg="terrain_nav" type="stereo_ground" name="stereo_ground" output="screen" required="true">
     <remap from="points2" to="$(arg camera)/points2"/>
     <param name="camera_pitch_deg" value="$(arg camera_pitch_deg)"/>
     <param name="obstacle_height_m" value="$(arg obstacle_height_m)"/>
     <param name="max_range_m" value="$(arg max_depth_m)"/>
   </node>
 
-  <node pkg="terrain_nav" type="terrain_classifier" name="terrain_classifier" output="screen">
+  <node pkg="terrain_nav" type="terrain_classifier" name="terrain_classifier" output="screen" required="true">
     <remap from="image" to="$(arg camera)/left/image_rect_color"/>
     <param name="model_path" value="$(arg model)"/>
     <param name="self_labels" value="$(arg self_labels)"/>
@@ -63,7 +66,7 @@
     <remap from="camera_info" to="$(arg camera)/left/camera_info"/>
   </node>
 
-  <node pkg="terrain_nav" type="terrain_costmap" name="terrain_costmap" output="screen">
+  <node pkg="terrain_nav" type="terrain_costmap" name="terrain_costmap" output="screen" required="true">
     <remap from="labelled_cloud" to="/stereo_ground/labelled_cloud"/>
     <remap from="ground_plane" to="/stereo_ground/ground_plane"/>
     <remap from="cost" to="/terrain_classifier/cost"/>
@@ -77,13 +80,13 @@
     <param name="resolution_m" value="$(arg map_resolution_m)"/>
   </node>
 
-  <node pkg="terrain_nav" type="terrain_planner" name="terrain_planner" output="screen">
+  <node pkg="terrain_nav" type="terrain_planner" name="terrain_planner" output="screen" required="true">
     <remap from="costmap" to="/terrain_costmap/costmap"/>
     <param name="gps_datum" value="$(arg gps_datum)"/>
     <param name="goal_tolerance_m" value="$(arg goal_tolerance_m)"/>
   </node>
 
-  <node pkg="terrain_nav" type="terrain_motor" name="terrain_motor" output="screen">
+  <node pkg="terrain_nav" type="terrain_motor" name="terrain_motor" output="screen" required="true">
     <remap from="path" to="/terrain_planner/path"/>
     <remap from="goal" to="/terrain_planner/goal"/>
     <remap from="odom" to="/odom"/>

@@ -11,6 +11,12 @@
   <arg name="cmd_vel" default="/cmd_vel" doc="the base's Twist input"/>
   <arg name="classifier_device" default="auto" doc="cpu, gpu or auto (a hardware GPU, e.g. a Jetson's, if there is one)"/>
   <arg name="backbone" default="efficientnet-lite0" doc="the classifier's features (efficientnet-lite0/2 for a CPU that cannot keep up at full resolution); the model must be trained on the same"/>
+  <arg name="obstacle_height_m" default="0.04" doc="stereo-only obstacle height: the robot's clearance [m]"/>
+  <arg name="override_height_m" default="0.15" doc="stereo above this is lethal whatever the classifier says (paper 5.2) [m]"/>
+  <arg name="robot_half_width_m" default="0.15" doc="obstacles are inflated by this (paper 5.2.1) [m]"/>
+  <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
+  <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>
+  <arg name="goal_tolerance_m" default="0.3" doc="the motor stops, and a move_base action goal succeeds, this close to the goal [m]"/>
   <param name="/use_sim_time" value="false"/>
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
@@ -21,5 +27,11 @@
     <arg name="cmd_vel" value="$(arg cmd_vel)"/>
     <arg name="classifier_device" value="$(arg classifier_device)"/>
     <arg name="backbone" value="$(arg backbone)"/>
+    <arg name="obstacle_height_m" value="$(arg obstacle_height_m)"/>
+    <arg name="override_height_m" value="$(arg override_height_m)"/>
+    <arg name="robot_half_width_m" value="$(arg robot_half_width_m)"/>
+    <arg name="max_speed_mps" value="$(arg max_speed_mps)"/>
+    <arg name="max_turn_rate_radps" value="$(arg max_turn_rate_radps)"/>
+    <arg name="goal_tolerance_m" value="$(arg goal_tolerance_m)"/>
   </include>
 </launch>

@@ -1,7 +1,7 @@
 //! The launch files through `roslaunch terrain_nav …` on a real master: robot.launch brings up
 //! the whole graph (every node registered and subscribed where its remaps say), and teach.launch
 //! — the laptop side — pushes a trained model into that running classifier (on the GPU path),
-//! acknowledged.
+//! acknowledged. A node of the robot's graph that cannot start ends the launch.
 //! (replay.launch is what every replay test runs.)
 
 use terrain_tests::Sample;
@@ -59,6 +59,26 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     let again = g.output("rosrun", &["terrain_nav", "push_model", &model_arg]).unwrap();
     let v2 = again.split("acknowledged: model ").nth(1).and_then(|s| s.split_whitespace().next()).unwrap_or_else(|| panic!("{again}"));
     assert_ne!(v2, version.as_str(), "each push has its own version");
+    drop(g);
+    std::fs::remove_dir_all(&work).ok();
+}
+
+#[test]
+fn a_robot_node_that_cannot_start_ends_the_launch() {
+    let work = std::env::temp_dir().join(format!("terrain_nav_launch_required_{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let mut g = RosGraph::start(&work).unwrap();
+    // An out-of-range half-width: the cost map refuses to start (exit 2), and roslaunch, whose
+    // node it is `required`, takes the rest of the graph down instead of running it map-less.
+    g.launch("terrain_nav", "robot.launch", &[("robot_half_width_m", "99")]).unwrap();
+    let end = std::time::Instant::now() + Duration::from_secs(90);
+    while g.exit_status("roslaunch robot.launch").is_none() {
+        assert!(std::time::Instant::now() < end, "roslaunch still runs a graph without its cost map:\n{}", g.log_of("roslaunch_robot.launch"));
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let said = g.log_of("roslaunch_robot.launch");
+    assert!(said.contains("~robot_half_width_m = 99 is outside [0, 5]"), "{said}");
+    assert!(said.contains("REQUIRED process [terrain_costmap"), "{said}");
     drop(g);
     std::fs::remove_dir_all(&work).ok();
 }
