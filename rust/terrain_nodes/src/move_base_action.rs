@@ -1,14 +1,29 @@
-//! The `move_base` action's goal bookkeeping (actionlib's server side, for one goal at a time as
-//! move_base runs it): which goal is active, which have ended and how, and what each status,
-//! feedback and result message says. The planner node drives it; this part publishes nothing.
+//! The `move_base` action's server side (actionlib's, for one goal at a time as move_base runs
+//! it): [`ActionGoals`] keeps which goal is active and which have ended and how (pure);
+//! [`MoveBaseServer`] publishes the status list, feedback and results on a [`Bus`]. The planner
+//! node turns goals into targets and tells the server what happens to them.
 //!
 //! Semantics are actionlib's: a new goal preempts the active one; a cancel names one goal by
 //! id, every goal stamped at or before a time, or (empty id, zero stamp) all of them; ended goals
 //! stay in the status list for [`KEEP_ENDED_S`] so clients that poll late still see how theirs
 //! ended.
 
+use terrain_ros::bus::Level;
 use terrain_ros::msgs::actionlib_msgs::{GoalID, GoalStatus, GoalStatusArray};
+use terrain_ros::msgs::geometry_msgs::PoseStamped;
+use terrain_ros::msgs::move_base_msgs::{MoveBaseActionFeedback, MoveBaseActionResult, MoveBaseFeedback};
 use terrain_ros::msgs::std_msgs::Header;
+use terrain_ros::{Bus, BusError, Publisher};
+
+/// The action's topics, under its name (actionlib's five).
+pub const TOPIC_ACTION_GOAL: &str = "move_base/goal";
+pub const TOPIC_ACTION_CANCEL: &str = "move_base/cancel";
+pub const TOPIC_ACTION_STATUS: &str = "move_base/status";
+pub const TOPIC_ACTION_FEEDBACK: &str = "move_base/feedback";
+pub const TOPIC_ACTION_RESULT: &str = "move_base/result";
+/// How often the status list goes out even when nothing happens [s] (actionlib's clients take a
+/// silent status topic for a server that is gone; 5 Hz as actionlib's servers).
+pub const STATUS_PERIOD_S: f64 = 0.2;
 
 /// How long an ended goal stays in the status list [s] (actionlib's default status_list_timeout).
 pub const KEEP_ENDED_S: f64 = 5.0;
@@ -101,6 +116,113 @@ impl ActionGoals {
             status_list.push(status(&g.id, GoalStatus::ACTIVE, active_text));
         }
         GoalStatusArray { header, status_list }
+    }
+}
+
+/// The action's publishing side, over [`ActionGoals`].
+pub struct MoveBaseServer {
+    goals: ActionGoals,
+    /// What the active goal's status says (distance left, or why the robot waits).
+    text: String,
+    status: Box<dyn Publisher<GoalStatusArray>>,
+    feedback: Box<dyn Publisher<MoveBaseActionFeedback>>,
+    result: Box<dyn Publisher<MoveBaseActionResult>>,
+}
+
+fn publish_or_log<B: Bus, T>(bus: &B, p: &dyn Publisher<T>, msg: T) {
+    if let Err(e) = p.publish(msg) {
+        bus.log(Level::Warn, &e.to_string());
+    }
+}
+
+impl MoveBaseServer {
+    pub fn new<B: Bus>(bus: &B) -> Result<Self, BusError> {
+        Ok(MoveBaseServer {
+            goals: ActionGoals::default(),
+            text: String::new(),
+            status: bus.publisher(TOPIC_ACTION_STATUS, 5, false)?,
+            feedback: bus.publisher(TOPIC_ACTION_FEEDBACK, 5, false)?,
+            result: bus.publisher(TOPIC_ACTION_RESULT, 5, false)?,
+        })
+    }
+
+    pub fn active(&self) -> Option<&ActiveGoal> {
+        self.goals.active()
+    }
+
+    /// The id a goal goes by (its own, or one of the server's for a goal sent without).
+    pub fn goal_id<B: Bus>(&mut self, bus: &B, id: GoalID) -> GoalID {
+        self.goals.fill_id(id, bus.now())
+    }
+
+    fn publish_result<B: Bus>(&self, bus: &B, ended: Ended) {
+        let header = Header { stamp: bus.now(), ..Default::default() };
+        publish_or_log(bus, self.result.as_ref(), MoveBaseActionResult { header, status: ended.status, ..Default::default() });
+    }
+
+    /// The status list, now (also the heartbeat's).
+    pub fn publish_status<B: Bus>(&mut self, bus: &B) {
+        let msg = self.goals.status_array(Header { stamp: bus.now(), ..Default::default() }, &self.text);
+        publish_or_log(bus, self.status.as_ref(), msg);
+    }
+
+    /// `goal` runs; the one it replaces ends preempted.
+    pub fn accept<B: Bus>(&mut self, bus: &B, goal: ActiveGoal) {
+        if let Some(e) = self.goals.accept(goal, bus.now().seconds()) {
+            self.publish_result(bus, e);
+        }
+        self.text = "accepted: waiting for a map".into();
+        self.publish_status(bus);
+    }
+
+    pub fn reject<B: Bus>(&mut self, bus: &B, id: GoalID, why: &str) {
+        let e = self.goals.reject(id, why, bus.now().seconds());
+        self.publish_result(bus, e);
+        self.publish_status(bus);
+    }
+
+    /// The running goal (if any) ends preempted `by` a goal from elsewhere.
+    pub fn preempt<B: Bus>(&mut self, bus: &B, by: &str) {
+        if let Some(e) = self.goals.end(GoalStatus::PREEMPTED, &format!("preempted by {by}"), bus.now().seconds()) {
+            self.publish_result(bus, e);
+        }
+    }
+
+    /// Cancels the running goal if `cancel` names it (actionlib's rules); the goal it ended.
+    pub fn cancel<B: Bus>(&mut self, bus: &B, cancel: &GoalID) -> Option<GoalID> {
+        if !self.goals.cancels_active(cancel) {
+            return None;
+        }
+        let e = self.goals.end(GoalStatus::PREEMPTED, "cancelled", bus.now().seconds())?;
+        let id = e.status.goal_id.clone();
+        self.publish_result(bus, e);
+        self.publish_status(bus);
+        Some(id)
+    }
+
+    /// A replan's news for the running goal: SUCCEEDED once the robot at `robot` (x, y, yaw in
+    /// odom) is within `tolerance_m`, else feedback with its pose and, in the text, the path
+    /// length left (`None`: no safe path now).
+    pub fn progress<B: Bus>(&mut self, bus: &B, header: &Header, robot: (f64, f64, f64), left_m: Option<f64>, tolerance_m: f64) {
+        let Some(goal) = self.goals.active().cloned() else { return };
+        let off_m = (goal.x - robot.0).hypot(goal.y - robot.1);
+        if off_m <= tolerance_m {
+            if let Some(e) = self.goals.end(GoalStatus::SUCCEEDED, &format!("reached: {off_m:.2} m from the goal"), header.stamp.seconds()) {
+                bus.log(Level::Info, &format!("move_base goal {} reached", e.status.goal_id.id));
+                self.publish_result(bus, e);
+            }
+            return self.publish_status(bus);
+        }
+        self.text = match left_m {
+            Some(m) => format!("{m:.2} m left along the path"),
+            None => format!("no safe path yet: {off_m:.2} m from the goal"),
+        };
+        let (q, p) = (nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, robot.2), &mut PoseStamped { header: header.clone(), ..Default::default() });
+        (p.pose.position.x, p.pose.position.y) = (robot.0, robot.1);
+        (p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w) = (q.i, q.j, q.k, q.w);
+        let status = GoalStatus { goal_id: goal.id, status: GoalStatus::ACTIVE, text: self.text.clone() };
+        let msg = MoveBaseActionFeedback { header: header.clone(), status, feedback: MoveBaseFeedback { base_position: p.clone() } };
+        publish_or_log(bus, self.feedback.as_ref(), msg);
     }
 }
 

@@ -9,7 +9,7 @@
 //! left in the status text), a result when the robot is within `~goal_tolerance_m`, cancel
 //! (the path empties and the motor stops), preemption by any newer goal.
 
-use crate::move_base_action::{ActionGoals, ActiveGoal, Ended};
+use crate::move_base_action::{ActiveGoal, MoveBaseServer, STATUS_PERIOD_S};
 use crate::report::{kv, LogOnChange, Reporter};
 use nalgebra::{Point3, UnitQuaternion};
 use std::sync::{Arc, Mutex};
@@ -17,9 +17,9 @@ use terrain_core::grid::GridGeometry;
 use terrain_map::geo::GeoDatum;
 use terrain_map::planner::{plan, PlannerParams};
 use terrain_ros::bus::Level;
-use terrain_ros::msgs::actionlib_msgs::{GoalID, GoalStatus, GoalStatusArray};
+use terrain_ros::msgs::actionlib_msgs::GoalID;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
-use terrain_ros::msgs::move_base_msgs::{MoveBaseActionFeedback, MoveBaseActionGoal, MoveBaseActionResult, MoveBaseFeedback};
+use terrain_ros::msgs::move_base_msgs::MoveBaseActionGoal;
 use terrain_ros::msgs::geometry_msgs::PoseStamped;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path};
 use terrain_ros::msgs::sensor_msgs::{NavSatFix, NavSatStatus};
@@ -43,15 +43,8 @@ pub const TOPIC_PATH: &str = "~path";
 pub const TOPIC_DIRECTION: &str = "~direction";
 /// Latched: the goal in the odom frame; after a cancel, a pose with an empty frame (no goal).
 pub const TOPIC_GOAL_ODOM: &str = "~goal";
-/// The `move_base` action (actionlib's five topics under its name).
-pub const TOPIC_ACTION_GOAL: &str = "move_base/goal";
-pub const TOPIC_ACTION_CANCEL: &str = "move_base/cancel";
-pub const TOPIC_ACTION_STATUS: &str = "move_base/status";
-pub const TOPIC_ACTION_FEEDBACK: &str = "move_base/feedback";
-pub const TOPIC_ACTION_RESULT: &str = "move_base/result";
-/// How often the action's status list goes out even when nothing happens [s] (actionlib's
-/// clients take a silent status topic for a server that is gone; 5 Hz as actionlib's servers).
-const ACTION_STATUS_PERIOD_S: f64 = 0.2;
+/// The `move_base` action's topics (see [`crate::move_base_action`]).
+pub use crate::move_base_action::{TOPIC_ACTION_CANCEL, TOPIC_ACTION_FEEDBACK, TOPIC_ACTION_GOAL, TOPIC_ACTION_RESULT, TOPIC_ACTION_STATUS};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannerNodeParams {
@@ -104,12 +97,7 @@ struct PlannerNode {
     direction: Box<dyn Publisher<PoseStamped>>,
     goal_odom: Box<dyn Publisher<PoseStamped>>,
     reporter: Reporter,
-    action: ActionGoals,
-    /// What the active action goal's status says (distance left, or why the robot waits).
-    action_text: String,
-    action_status: Box<dyn Publisher<GoalStatusArray>>,
-    action_feedback: Box<dyn Publisher<MoveBaseActionFeedback>>,
-    action_result: Box<dyn Publisher<MoveBaseActionResult>>,
+    action: MoveBaseServer,
 }
 
 fn pose(header: &Header, x: f64, y: f64, yaw: f64) -> PoseStamped {
@@ -176,14 +164,6 @@ impl PlannerNode {
         self.check_goal(q.x, q.y, from)
     }
 
-    /// A goal that is not the action's replaces the action's goal: it ends preempted.
-    fn preempt_action<B: Bus>(&mut self, bus: &B, by: &str) {
-        let now = bus.now();
-        if let Some(e) = self.action.end(GoalStatus::PREEMPTED, &format!("preempted by {by}"), now.seconds()) {
-            self.publish_result(bus, now, e);
-        }
-    }
-
     fn set_goal<B: Bus>(&mut self, bus: &B, header: &Header, x: f64, y: f64, from: &str) {
         self.goal = Some((x, y));
         let h = Header { frame_id: self.params.odom_frame.clone(), ..header.clone() };
@@ -197,7 +177,7 @@ impl PlannerNode {
     fn on_goal<B: Bus>(&mut self, bus: &B, msg: PoseStamped) {
         match self.goal_in_odom(&msg, "a goal pose") {
             Ok((x, y)) => {
-                self.preempt_action(bus, &format!("a goal on {TOPIC_GOAL}"));
+                self.action.preempt(bus, &format!("a goal on {TOPIC_GOAL}"));
                 self.set_goal(bus, &msg.header, x, y, "a goal pose");
             }
             Err(e) => self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &e),
@@ -205,81 +185,35 @@ impl PlannerNode {
     }
 
     fn on_action_goal<B: Bus>(&mut self, bus: &B, msg: MoveBaseActionGoal) {
-        let now = bus.now();
-        let id = self.action.fill_id(msg.goal_id, now);
+        let id = self.action.goal_id(bus, msg.goal_id);
         let from = format!("move_base goal {}", id.id);
         match self.goal_in_odom(&msg.goal.target_pose, &from) {
             Ok((x, y)) => {
-                if let Some(e) = self.action.accept(ActiveGoal { id, x, y }, now.seconds()) {
-                    self.publish_result(bus, now, e);
-                }
-                self.action_text = "accepted: waiting for a map".into();
+                self.action.accept(bus, ActiveGoal { id, x, y });
                 self.set_goal(bus, &msg.goal.target_pose.header, x, y, &from);
             }
             Err(e) => {
-                let ended = self.action.reject(id, &e, now.seconds());
-                self.publish_result(bus, now, ended);
+                self.action.reject(bus, id, &e);
                 self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("{from}: {e}"));
             }
         }
-        self.publish_action_status(bus);
     }
 
+    /// A cancel of the running action goal clears the goal: the path empties and the motor is
+    /// told there is no goal (a pose without a frame), so the robot stops.
     fn on_action_cancel<B: Bus>(&mut self, bus: &B, msg: GoalID) {
-        if !self.action.cancels_active(&msg) {
+        let Some(id) = self.action.cancel(bus, &msg) else {
             return bus.log(Level::Info, &format!("move_base cancel {:?} names no active goal", msg.id));
-        }
-        let now = bus.now();
-        if let Some(e) = self.action.end(GoalStatus::PREEMPTED, "cancelled", now.seconds()) {
-            bus.log(Level::Info, &format!("move_base goal {} cancelled: the path is cleared and the robot stops", e.status.goal_id.id));
-            self.publish_result(bus, now, e);
-        }
+        };
+        bus.log(Level::Info, &format!("move_base goal {} cancelled: the path is cleared and the robot stops", id.id));
         self.goal = None;
+        let now = bus.now();
         if let Err(e) = self.goal_odom.publish(PoseStamped { header: Header { stamp: now, ..Default::default() }, ..Default::default() }) {
             bus.log(Level::Warn, &e.to_string());
         }
         let header = Header { frame_id: self.params.odom_frame.clone(), stamp: now, ..Default::default() };
         self.publish_path(bus, &header, &[]);
         self.reporter.report(bus, now, "", DiagnosticStatus::OK, "goal cancelled: no path, the robot stops", vec![]);
-        self.publish_action_status(bus);
-    }
-
-    fn publish_result<B: Bus>(&self, bus: &B, now: rosrust::Time, ended: Ended) {
-        let header = Header { stamp: now, ..Default::default() };
-        if let Err(e) = self.action_result.publish(MoveBaseActionResult { header, status: ended.status, ..Default::default() }) {
-            bus.log(Level::Warn, &e.to_string());
-        }
-    }
-
-    fn publish_action_status<B: Bus>(&mut self, bus: &B) {
-        let header = Header { stamp: bus.now(), ..Default::default() };
-        let msg = self.action.status_array(header, &self.action_text);
-        if let Err(e) = self.action_status.publish(msg) {
-            bus.log(Level::Warn, &e.to_string());
-        }
-    }
-
-    /// The action's part of a replan: success once the robot is close enough, else feedback
-    /// with its pose (and in the text the distance left along the path).
-    fn action_progress<B: Bus>(&mut self, bus: &B, header: &Header, robot: (f64, f64, f64), left_m: Option<f64>) {
-        let Some(goal) = self.action.active().cloned() else { return };
-        let off_m = (goal.x - robot.0).hypot(goal.y - robot.1);
-        if off_m <= self.params.goal_tolerance_m {
-            if let Some(e) = self.action.end(GoalStatus::SUCCEEDED, &format!("reached: {off_m:.2} m from the goal"), header.stamp.seconds()) {
-                bus.log(Level::Info, &format!("move_base goal {} reached", e.status.goal_id.id));
-                self.publish_result(bus, header.stamp, e);
-            }
-            return self.publish_action_status(bus);
-        }
-        self.action_text = match left_m {
-            Some(m) => format!("{m:.2} m left along the path"),
-            None => format!("no safe path yet: {off_m:.2} m from the goal"),
-        };
-        let status = GoalStatus { goal_id: goal.id, status: GoalStatus::ACTIVE, text: self.action_text.clone() };
-        let feedback = MoveBaseFeedback { base_position: pose(header, robot.0, robot.1, robot.2) };
-        if let Err(e) = self.action_feedback.publish(MoveBaseActionFeedback { header: header.clone(), status, feedback }) {
-            bus.log(Level::Warn, &e.to_string());
-        }
     }
 
     fn on_fix<B: Bus>(&mut self, bus: &B, msg: NavSatFix) {
@@ -293,7 +227,7 @@ impl PlannerNode {
         let from = format!("GPS {:.7} {:.7}", msg.latitude, msg.longitude);
         match self.check_goal(x, y, &from) {
             Ok((x, y)) => {
-                self.preempt_action(bus, "a GPS goal");
+                self.action.preempt(bus, "a GPS goal");
                 self.set_goal(bus, &msg.header, x, y, &from);
             }
             Err(e) => self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &e),
@@ -330,7 +264,7 @@ impl PlannerNode {
         let robot_yaw = robot.rotation.euler_angles().2;
         let planned = plan(&map.data, &g, start, goal, &self.params.planner);
         let left_m = planned.as_ref().ok().map(|p| p.path.windows(2).map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1)).sum::<f64>());
-        self.action_progress(bus, &header, (start.0, start.1, robot_yaw), left_m);
+        self.action.progress(bus, &header, (start.0, start.1, robot_yaw), left_m, self.params.goal_tolerance_m);
         match planned {
             Ok(p) => {
                 self.publish_path(bus, &header, &p.path);
@@ -381,11 +315,7 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
         direction: bus.publisher(TOPIC_DIRECTION, 2, false)?,
         goal_odom: bus.publisher(TOPIC_GOAL_ODOM, 1, true)?,
         reporter: Reporter::new(bus, "terrain_nav: planner")?,
-        action: ActionGoals::default(),
-        action_text: String::new(),
-        action_status: bus.publisher(TOPIC_ACTION_STATUS, 5, false)?,
-        action_feedback: bus.publisher(TOPIC_ACTION_FEEDBACK, 5, false)?,
-        action_result: bus.publisher(TOPIC_ACTION_RESULT, 5, false)?,
+        action: MoveBaseServer::new(bus)?,
     }));
     let mut subs = Vec::new();
     for (topic, fixed) in [(TOPIC_TF, false), (TOPIC_TF_STATIC, true)] {
@@ -416,9 +346,9 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
         .name("move_base-status".into())
         .spawn(move || {
             while let Some(n) = weak.upgrade() {
-                crate::guard::call(&n, &b, "the move_base status", |n| n.publish_action_status(&b));
+                crate::guard::call(&n, &b, "the move_base status", |n| n.action.publish_status(&b));
                 drop(n);
-                std::thread::sleep(std::time::Duration::from_secs_f64(ACTION_STATUS_PERIOD_S));
+                std::thread::sleep(std::time::Duration::from_secs_f64(STATUS_PERIOD_S));
             }
         })
         .map_err(|e| BusError::Advertise { topic: TOPIC_ACTION_STATUS.into(), reason: e.to_string() })?;
@@ -429,6 +359,8 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
 mod tests {
     use super::*;
     use terrain_core::cost::{FREE, LETHAL};
+    use terrain_ros::msgs::actionlib_msgs::{GoalStatus, GoalStatusArray};
+    use terrain_ros::msgs::move_base_msgs::{MoveBaseActionFeedback, MoveBaseActionResult};
     use terrain_ros::convert::occupancy_grid_msg;
     use terrain_ros::msgs::geometry_msgs::{Transform, TransformStamped};
     use terrain_ros::msgs::std_msgs::String as RosString;

@@ -57,13 +57,15 @@ fn every_node_param_is_documented_in_its_readme_section() {
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
 
-/// The topic names a node module declares (`pub const TOPIC_X: &str = "name";`, and the
-/// report's two when it re-exports them), read from its source: a new topic cannot be missed.
+/// The topic names a node module declares (`pub const TOPIC_X: &str = "name";`, and those of
+/// the shared modules it re-exports them from), read from its source: a new topic cannot be missed.
 fn declared_topics(source: &str) -> BTreeSet<String> {
-    let report = include_str!("../src/report.rs");
+    let shared = [("pub use crate::report::", include_str!("../src/report.rs")), ("pub use crate::move_base_action::", include_str!("../src/move_base_action.rs"))];
     let mut text = source.to_string();
-    if source.contains("pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS}") {
-        text.push_str(report);
+    for (marker, module) in shared {
+        if source.contains(marker) {
+            text.push_str(module);
+        }
     }
     text.lines()
         .filter_map(|l| l.trim().strip_prefix("pub const TOPIC_"))
