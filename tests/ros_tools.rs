@@ -12,8 +12,9 @@ use terrain_ros::convert::decode;
 use terrain_ros::msgs::nav_msgs::Odometry;
 use terrain_tests::Sample;
 
-/// Slow enough for every step below to happen while the bag plays, on a loaded 2-core machine.
-const RATE: &str = "0.3";
+/// Slow enough for every step below to happen while the bag plays (80 s), on a loaded 2-core
+/// machine: they take about 25 s here.
+const RATE: &str = "0.25";
 const CLIENT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/ros_clients/move_base_client.py");
 /// Half-resolution features: this test is about the tools, and leaves the cores to the graph.
 const BACKBONE: &str = "efficientnet-lite0/2";
@@ -45,9 +46,10 @@ fn dynparam(g: &RosGraph, args: &[&str]) -> Result<String, String> {
 fn dynparam_retunes_and_actionlib_drives_the_running_graph() {
     let s = Sample::open("ros_tools");
     let model = s.save(&sample::teach_model_on(&s.bag, &s.truth, sample::TEACH_FRAME, BACKBONE).unwrap(), "model.json");
-    // A goal the drive passes through: where the robot is three quarters of the way.
+    // A goal the drive reaches: where the robot ends, so however late the goal is sent while
+    // the bag plays, the robot still gets there.
     let odom: Vec<Odometry> = BagReader::open(&s.bag).unwrap().map(|m| m.unwrap()).filter(|m| m.topic == "/odom").map(|m| decode::<Odometry>(&m.data).unwrap()).collect();
-    let at = &odom[odom.len() * 3 / 4].pose.pose.position;
+    let at = &odom.last().expect("odometry in the sample bag").pose.pose.position;
     let (gx, gy) = (format!("{:.3}", at.x), format!("{:.3}", at.y));
 
     let mut g = RosGraph::start(&s.work).unwrap();

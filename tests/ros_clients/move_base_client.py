@@ -81,6 +81,8 @@ def preempt_and_cancel(x, y):
     wait("feedback", lambda: len(feedback) >= 2, 30)
     fb = feedback[-1]
     print("FEEDBACK", fb.base_position.header.frame_id, fb.base_position.pose.position.x, fb.base_position.pose.position.y, flush=True)
+    # The status list carries the distance left once the planner has planned for this goal.
+    wait("the distance left in the status", lambda: "left along the path" in second.get_goal_status_text() or "no safe path" in second.get_goal_status_text(), 20)
     print("SECOND_TEXT", second.get_goal_status_text(), flush=True)
     with motor.lock:
         motor.max_linear = 0.0

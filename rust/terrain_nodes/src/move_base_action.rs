@@ -223,6 +223,8 @@ impl MoveBaseServer {
         let status = GoalStatus { goal_id: goal.id, status: GoalStatus::ACTIVE, text: self.text.clone() };
         let msg = MoveBaseActionFeedback { header: header.clone(), status, feedback: MoveBaseFeedback { base_position: p.clone() } };
         publish_or_log(bus, self.feedback.as_ref(), msg);
+        // The status list says it too, at once rather than at the next heartbeat.
+        self.publish_status(bus);
     }
 }
 

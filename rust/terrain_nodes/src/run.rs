@@ -61,18 +61,10 @@ pub fn start_declared<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> (P,
 /// start-up and handed to `retune`. Keep the server alive while the node runs. A server that
 /// cannot start is logged and the process exits 1, as for any wiring failure.
 pub fn tune<P: 'static>(read: fn(&mut Params) -> P, specs: &[ParamSpec], tunable: &[&str], retune: Retune<P>) -> ReconfigureServer {
-    let server = Tuning::new(Box::new(read), specs, tunable).map_err(|e| e.to_string()).and_then(|t| terrain_ros::reconfigure_server::serve(t, retune).map_err(|e| e.to_string()));
-    match server {
-        Ok(s) => {
-            rosrust::ros_info!("tunable while running (dynamic_reconfigure): {}", tunable.join(", "));
-            s
-        }
-        Err(e) => {
-            rosrust::ros_err!("{}: live tuning cannot start: {e}", rosrust::name());
-            std::thread::sleep(std::time::Duration::from_millis(500));
-            std::process::exit(1);
-        }
-    }
+    let server = Tuning::new(Box::new(read), specs, tunable).and_then(|t| terrain_ros::reconfigure_server::serve(t, retune).map_err(|e| e.to_string()));
+    let server = wired(&rosrust::name(), server.map_err(|e| format!("live tuning cannot start: {e}")));
+    rosrust::ros_info!("tunable while running (dynamic_reconfigure): {}", tunable.join(", "));
+    server
 }
 
 /// [`serve`] for a node with live-tunable parameters: `wire` returns its [`Started`], and

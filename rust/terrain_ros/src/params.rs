@@ -82,13 +82,11 @@ impl<'a> Params<'a> {
         Params { source, echo: Vec::new(), errors: Vec::new(), specs: Vec::new() }
     }
 
-    fn record(&mut self, name: &str, value: &ParamValue, set: bool, doc: &str) {
+    /// Echoes a parameter read (`set`: given rather than defaulted) and declares it.
+    fn record(&mut self, name: &str, doc: &str, default: ParamValue, value: ParamValue, set: bool, range: Option<(f64, f64)>) {
         let origin = if set { "set" } else { "default" };
         self.echo.push(format!("~{name} = {value} ({origin}): {doc}"));
-    }
-
-    fn declare(&mut self, name: &str, doc: &str, default: ParamValue, value: &ParamValue, range: Option<(f64, f64)>) {
-        self.specs.push(ParamSpec { name: name.into(), doc: doc.into(), default, value: value.clone(), range });
+        self.specs.push(ParamSpec { name: name.into(), doc: doc.into(), default, value, range });
     }
 
     /// Every parameter read so far, in the order read.
@@ -112,8 +110,7 @@ impl<'a> Params<'a> {
         if value.is_some() && !(v.is_finite() && v >= lo && v <= hi) {
             self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
         }
-        self.record(name, &ParamValue::Float(v), value.is_some(), doc);
-        self.declare(name, doc, ParamValue::Float(default), &ParamValue::Float(v), Some(valid));
+        self.record(name, doc, ParamValue::Float(default), ParamValue::Float(v), value.is_some(), Some(valid));
         v
     }
 
@@ -131,8 +128,7 @@ impl<'a> Params<'a> {
         if value.is_some() && !(lo..=hi).contains(&v) {
             self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
         }
-        self.record(name, &ParamValue::Int(v), value.is_some(), doc);
-        self.declare(name, doc, ParamValue::Int(default), &ParamValue::Int(v), Some((lo as f64, hi as f64)));
+        self.record(name, doc, ParamValue::Int(default), ParamValue::Int(v), value.is_some(), Some((lo as f64, hi as f64)));
         v
     }
 
@@ -146,8 +142,7 @@ impl<'a> Params<'a> {
             }
         };
         let v = value.unwrap_or(default);
-        self.record(name, &ParamValue::Bool(v), value.is_some(), doc);
-        self.declare(name, doc, ParamValue::Bool(default), &ParamValue::Bool(v), None);
+        self.record(name, doc, ParamValue::Bool(default), ParamValue::Bool(v), value.is_some(), None);
         v
     }
 
@@ -161,8 +156,7 @@ impl<'a> Params<'a> {
             }
         };
         let v = value.clone().unwrap_or_else(|| default.to_string());
-        self.record(name, &ParamValue::Str(v.clone()), value.is_some(), doc);
-        self.declare(name, doc, ParamValue::Str(default.into()), &ParamValue::Str(v.clone()), None);
+        self.record(name, doc, ParamValue::Str(default.into()), ParamValue::Str(v.clone()), value.is_some(), None);
         v
     }
 
