@@ -1,11 +1,13 @@
 //! The whole graph on the shipped bag, as the paper runs it (§2, §5.2): teach on one frame,
-//! push the model, give a goal with rviz's topic, replay — then judge the fused cost map, the
-//! stereo-only map, the planner's paths and the motor's commands against the simulator's truth.
-//! Scenarios (a) tall grass and (b) flat mud come from the same replay.
+//! push the model over ROS (`push_model`, acknowledged on `~model_info`), give a goal with rviz's
+//! topic, replay — then judge the classifier's label images, the fused cost map, the stereo-only
+//! map, the planner's paths and the motor's commands against the simulator's truth. Scenarios
+//! (a) tall grass and (b) flat mud come from the same replay: one replay, every verdict.
 
 use terrain_tests::Sample;
 use terrain_bag::BagReader;
 use terrain_map::inflate::InflationParams;
+use terrain_replay::eval::label_error;
 use terrain_replay::map_eval::{map_error, path_error, Navigation};
 use terrain_replay::{replay, sample, ReplayOptions};
 use terrain_ros::convert::decode;
@@ -15,6 +17,8 @@ use terrain_ros::msgs::std_msgs::String as RosString;
 const COSTMAP: &str = "/terrain_costmap/costmap";
 const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
 const PATH: &str = "/terrain_planner/path";
+const LABELS: &str = "/terrain_classifier/labels";
+const MODEL_INFO: &str = "/terrain_classifier/model_info";
 
 #[test]
 fn taught_graph_maps_plans_and_drives() {
@@ -22,12 +26,31 @@ fn taught_graph_maps_plans_and_drives() {
     let model_path = s.save(&sample::teach_model(&s.bag, &s.truth, sample::TEACH_FRAME).unwrap(), "model.json");
     let Sample { bag, truth, work } = s;
     let goal = sample::sample_goal();
-    let topics = [COSTMAP, STEREO_ONLY, PATH, "/terrain_motor/cmd_vel", "/terrain_motor/status"];
+    let topics = [COSTMAP, STEREO_ONLY, PATH, "/terrain_motor/cmd_vel", "/terrain_motor/status", LABELS, MODEL_INFO];
     // Half speed: this test judges what the maps and paths say, not how many a loaded 2-core
     // machine makes at full speed (real time gave 94-147 maps from day to day; throughput is
     // `replay_bench`'s to measure).
     let opts = ReplayOptions { rate: 0.5, push_model: Some(&model_path), goal: Some(goal), ..ReplayOptions::new(&bag, &work, &topics) };
-    let recorded = replay(&opts, |s| eprintln!("[navigation] {s}")).unwrap();
+    let mut said = Vec::new();
+    let recorded = replay(&opts, |s| {
+        eprintln!("[navigation] {s}");
+        said.push(s.to_string());
+    })
+    .unwrap();
+
+    // The classifier ran the pushed model: the version acknowledged is the digest of what this
+    // push sent (the file plus its nonce), and its labels match the truth.
+    let info: Vec<String> = BagReader::open(&recorded).unwrap().filter_map(|m| m.ok()).filter(|m| m.topic == MODEL_INFO).map(|m| decode::<RosString>(&m.data).unwrap().data).collect();
+    let ack = said.iter().find_map(|s| s.strip_prefix("acknowledged: ")).expect("push_model said acknowledged");
+    let version = ack.split_whitespace().nth(1).unwrap();
+    assert!(info.iter().any(|i| i.starts_with(&format!("model {version} "))), "the classifier never reported the pushed model {version}: {info:?}");
+    let labels = label_error(&recorded, LABELS, &truth).unwrap();
+    eprintln!("[navigation] labels: {labels:?}");
+    // Measured 2026-12-12 at full speed: 134 frames, drivable 0.994, mud 0.924.
+    assert!(labels.frames >= 20, "only {} labelled frames", labels.frames);
+    assert!(labels.drivable_iou > 0.97, "{labels:?}");
+    assert!(labels.mud_iou > 0.85, "{labels:?}");
+
     let tm = truth.map().unwrap();
 
     let nav = Navigation::read(&recorded, COSTMAP, STEREO_ONLY, PATH).unwrap();
