@@ -200,14 +200,15 @@ impl MoveBaseServer {
         Some(id)
     }
 
-    /// A replan's news for the running goal: SUCCEEDED once the robot at `robot` (x, y, yaw in
-    /// odom) is within `tolerance_m`, else feedback with its pose and, in the text, the path
-    /// length left (`None`: no safe path now).
-    pub fn progress<B: Bus>(&mut self, bus: &B, header: &Header, robot: (f64, f64, f64), left_m: Option<f64>, tolerance_m: f64) {
+    /// A replan's news for the running goal: SUCCEEDED once the robot (its pose in odom, stamped
+    /// as the map) is within `tolerance_m`, else feedback with that pose and, in the text, the
+    /// path length left (`None`: no safe path now).
+    pub fn progress<B: Bus>(&mut self, bus: &B, robot: &PoseStamped, left_m: Option<f64>, tolerance_m: f64) {
         let Some(goal) = self.goals.active().cloned() else { return };
-        let off_m = (goal.x - robot.0).hypot(goal.y - robot.1);
+        let at = &robot.pose.position;
+        let off_m = (goal.x - at.x).hypot(goal.y - at.y);
         if off_m <= tolerance_m {
-            if let Some(e) = self.goals.end(GoalStatus::SUCCEEDED, &format!("reached: {off_m:.2} m from the goal"), header.stamp.seconds()) {
+            if let Some(e) = self.goals.end(GoalStatus::SUCCEEDED, &format!("reached: {off_m:.2} m from the goal"), robot.header.stamp.seconds()) {
                 bus.log(Level::Info, &format!("move_base goal {} reached", e.status.goal_id.id));
                 self.publish_result(bus, e);
             }
@@ -217,11 +218,8 @@ impl MoveBaseServer {
             Some(m) => format!("{m:.2} m left along the path"),
             None => format!("no safe path yet: {off_m:.2} m from the goal"),
         };
-        let (q, p) = (nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, robot.2), &mut PoseStamped { header: header.clone(), ..Default::default() });
-        (p.pose.position.x, p.pose.position.y) = (robot.0, robot.1);
-        (p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w) = (q.i, q.j, q.k, q.w);
         let status = GoalStatus { goal_id: goal.id, status: GoalStatus::ACTIVE, text: self.text.clone() };
-        let msg = MoveBaseActionFeedback { header: header.clone(), status, feedback: MoveBaseFeedback { base_position: p.clone() } };
+        let msg = MoveBaseActionFeedback { header: robot.header.clone(), status, feedback: MoveBaseFeedback { base_position: robot.clone() } };
         publish_or_log(bus, self.feedback.as_ref(), msg);
         // The status list says it too, at once rather than at the next heartbeat.
         self.publish_status(bus);

@@ -264,7 +264,7 @@ impl PlannerNode {
         let robot_yaw = robot.rotation.euler_angles().2;
         let planned = plan(&map.data, &g, start, goal, &self.params.planner);
         let left_m = planned.as_ref().ok().map(|p| p.path.windows(2).map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1)).sum::<f64>());
-        self.action.progress(bus, &header, (start.0, start.1, robot_yaw), left_m, self.params.goal_tolerance_m);
+        self.action.progress(bus, &pose(&header, start.0, start.1, robot_yaw), left_m, self.params.goal_tolerance_m);
         match planned {
             Ok(p) => {
                 self.publish_path(bus, &header, &p.path);
