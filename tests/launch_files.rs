@@ -4,7 +4,7 @@
 //! acknowledged. A node of the robot's graph that cannot start ends the launch.
 //! (replay.launch is what every replay test runs.)
 
-use terrain_tests::Sample;
+use terrain_tests::{acknowledged_version, Sample};
 use std::time::Duration;
 use terrain_replay::{sample, RosGraph, GRAPH_INPUTS};
 
@@ -33,7 +33,7 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     let mut version = String::new();
     g.wait_until(Duration::from_secs(60), "push_model's acknowledgement", || {
         let said = g.log_of("roslaunch_teach.launch");
-        version = said.split("acknowledged: model ").nth(1).and_then(|s| s.split_whitespace().next()).unwrap_or("").to_string();
+        version = acknowledged_version(&said).unwrap_or("").to_string();
         !version.is_empty()
     })
     .unwrap();
@@ -57,7 +57,7 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     assert!(stderr.contains("no acknowledgement of this push") && stderr.contains("ROS_IP"), "{stderr}");
     // The same file pushed properly is acknowledged again, with a version of its own.
     let again = g.output("rosrun", &["terrain_nav", "push_model", &model_arg]).unwrap();
-    let v2 = again.split("acknowledged: model ").nth(1).and_then(|s| s.split_whitespace().next()).unwrap_or_else(|| panic!("{again}"));
+    let v2 = acknowledged_version(&again).unwrap_or_else(|| panic!("{again}"));
     assert_ne!(v2, version.as_str(), "each push has its own version");
     drop(g);
     std::fs::remove_dir_all(&work).ok();

@@ -5,6 +5,12 @@ use std::path::PathBuf;
 use terrain_replay::sample;
 use terrain_sim::truth::TruthSet;
 
+/// The model version `push_model` says was acknowledged ("acknowledged: model <version> …"),
+/// wherever that line is in `text`.
+pub fn acknowledged_version(text: &str) -> Option<&str> {
+    text.split("acknowledged: model ").nth(1)?.split_whitespace().next()
+}
+
 /// What a replay test opens with: the sample bag (simulated first if missing), its truth, and a
 /// fresh work folder of the test's own.
 pub struct Sample {

@@ -4,7 +4,7 @@
 //! map, the planner's paths and the motor's commands against the simulator's truth. Scenarios
 //! (a) tall grass and (b) flat mud come from the same replay: one replay, every verdict.
 
-use terrain_tests::Sample;
+use terrain_tests::{acknowledged_version, Sample};
 use terrain_bag::BagReader;
 use terrain_map::inflate::InflationParams;
 use terrain_replay::eval::label_error;
@@ -41,8 +41,7 @@ fn taught_graph_maps_plans_and_drives() {
     // The classifier ran the pushed model: the version acknowledged is the digest of what this
     // push sent (the file plus its nonce), and its labels match the truth.
     let info: Vec<String> = BagReader::open(&recorded).unwrap().filter_map(|m| m.ok()).filter(|m| m.topic == MODEL_INFO).map(|m| decode::<RosString>(&m.data).unwrap().data).collect();
-    let ack = said.iter().find_map(|s| s.strip_prefix("acknowledged: ")).expect("push_model said acknowledged");
-    let version = ack.split_whitespace().nth(1).unwrap();
+    let version = said.iter().find_map(|s| acknowledged_version(s)).expect("push_model said acknowledged");
     assert!(info.iter().any(|i| i.starts_with(&format!("model {version} "))), "the classifier never reported the pushed model {version}: {info:?}");
     let labels = label_error(&recorded, LABELS, &truth).unwrap();
     eprintln!("[navigation] labels: {labels:?}");

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 use terrain_replay::sample;
-use terrain_tests::Sample;
+use terrain_tests::{acknowledged_version, Sample};
 
 const MASTER_PORT: u16 = 11311;
 const PAGE_PORT: u16 = 8765;
@@ -149,7 +149,7 @@ fn robot_and_laptop_on_two_hosts() {
     let pushed = h.run(false, true, &["rosrun", "terrain_nav", "push_model", &model, "--timeout=30"]);
     let (out, err) = text(&pushed);
     assert!(pushed.status.success(), "push with ROS_IP failed: {out} {err}");
-    let version = out.split("acknowledged: model ").nth(1).and_then(|v| v.split_whitespace().next()).unwrap_or_else(|| panic!("{out}")).to_string();
+    let version = acknowledged_version(&out).unwrap_or_else(|| panic!("{out}")).to_string();
     eprintln!("[two_hosts] laptop {} -> robot {}: {}", h.ip(false), h.ip(true), out.trim());
     let info = h.run(false, true, &["timeout", "20", "rostopic", "echo", "-n", "1", "/terrain_classifier/model_info"]);
     assert!(text(&info).0.contains(&format!("model {version} backbone {BACKBONE}")), "the laptop reads the robot's acknowledgement: {:?}", text(&info));

@@ -8,6 +8,7 @@
 //! stay in the status list for [`KEEP_ENDED_S`] so clients that poll late still see how theirs
 //! ended.
 
+use crate::report::publish_or_log;
 use terrain_ros::bus::Level;
 use terrain_ros::msgs::actionlib_msgs::{GoalID, GoalStatus, GoalStatusArray};
 use terrain_ros::msgs::geometry_msgs::PoseStamped;
@@ -127,12 +128,6 @@ pub struct MoveBaseServer {
     status: Box<dyn Publisher<GoalStatusArray>>,
     feedback: Box<dyn Publisher<MoveBaseActionFeedback>>,
     result: Box<dyn Publisher<MoveBaseActionResult>>,
-}
-
-fn publish_or_log<B: Bus, T>(bus: &B, p: &dyn Publisher<T>, msg: T) {
-    if let Err(e) = p.publish(msg) {
-        bus.log(Level::Warn, &e.to_string());
-    }
 }
 
 impl MoveBaseServer {

@@ -16,6 +16,14 @@ pub struct Reporter {
     last: String,
 }
 
+/// Publishes `msg`; a publisher that cannot send is logged (WARN) and the node goes on: an output
+/// nobody can receive must not stop the inputs being handled.
+pub fn publish_or_log<B: Bus, T>(bus: &B, publisher: &dyn Publisher<T>, msg: T) {
+    if let Err(e) = publisher.publish(msg) {
+        bus.log(Level::Warn, &e.to_string());
+    }
+}
+
 pub fn kv(key: &str, value: impl ToString) -> KeyValue {
     KeyValue { key: key.into(), value: value.to_string() }
 }
@@ -40,16 +48,12 @@ impl Reporter {
         let status = DiagnosticStatus { level, name: self.name.clone(), message: message.into(), hardware_id: hardware_id.into(), values };
         let mut array = DiagnosticArray { status: vec![status], ..Default::default() };
         array.header.stamp = stamp;
-        if let Err(e) = self.diagnostics.publish(array) {
-            bus.log(Level::Warn, &e.to_string());
-        }
+        publish_or_log(bus, self.diagnostics.as_ref(), array);
         let line = format!("{}: {message}", ["OK", "WARN", "ERROR", "STALE"].get(level as usize).unwrap_or(&"?"));
         if line == self.last {
             return false;
         }
-        if let Err(e) = self.status.publish(RosString { data: line.clone() }) {
-            bus.log(Level::Warn, &e.to_string());
-        }
+        publish_or_log(bus, self.status.as_ref(), RosString { data: line.clone() });
         self.last = line;
         true
     }

@@ -13,7 +13,7 @@
 //! human model's own sure labels, so it labels terrain stereo cannot reach while human teaching
 //! keeps precedence (see `terrain_learn::self_labels`). A new push starts over from it.
 
-use crate::report::{kv, LogOnChange, Reporter};
+use crate::report::{kv, publish_or_log, LogOnChange, Reporter};
 use crate::run::{retune_by, Started};
 use std::time::Instant;
 use terrain_features::backbone;
@@ -224,9 +224,7 @@ impl Classifier {
                     "model {version} backbone {} trained on {} pixels: human model {} plus {} stereo self-labels ({} deferred to human teaching)",
                     model.backbone.name, model.trained_pixels, sl.human_version, training.self_samples(), training.deferred
                 );
-                if let Err(e) = self.info.publish(RosString { data: info.clone() }) {
-                    bus.log(Level::Warn, &e.to_string());
-                }
+                publish_or_log(bus, self.info.as_ref(), RosString { data: info.clone() });
                 bus.log(Level::Info, &format!("now running {info}"));
                 self.running = Some(Running::new(model, version));
             }

@@ -3,11 +3,10 @@
 //! side), at a fixed rate. It stops — zero twist — and says why on `~status` when there is no
 //! goal or no safe path, the goal is reached, or odometry or the path go stale.
 
-use crate::report::Reporter;
+use crate::report::{publish_or_log, Reporter};
 use nalgebra::{Quaternion, UnitQuaternion};
 use std::sync::{Arc, Mutex};
 use terrain_map::drive::{command, DriveCommand, DriveParams, StopReason};
-use terrain_ros::bus::Level;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::geometry_msgs::{PoseStamped, Twist};
 use terrain_ros::msgs::nav_msgs::{Odometry, Path};
@@ -136,9 +135,7 @@ impl Motor {
         let mut twist = Twist::default();
         twist.linear.x = c.linear_mps;
         twist.angular.z = c.angular_radps;
-        if let Err(e) = self.cmd.publish(twist) {
-            bus.log(Level::Warn, &e.to_string());
-        }
+        publish_or_log(bus, self.cmd.as_ref(), twist);
         let (level, message) = match c.stopped {
             Some(StopReason::GoalReached) => (DiagnosticStatus::OK, c.stopped.unwrap().to_string()),
             Some(r @ StopReason::Waiting(_)) => (DiagnosticStatus::OK, r.to_string()),

@@ -10,7 +10,7 @@
 //! (the path empties and the motor stops), preemption by any newer goal.
 
 use crate::move_base_action::{ActiveGoal, MoveBaseServer, STATUS_PERIOD_S};
-use crate::report::{kv, LogOnChange, Reporter};
+use crate::report::{kv, publish_or_log, LogOnChange, Reporter};
 use nalgebra::{Point3, UnitQuaternion};
 use std::sync::{Arc, Mutex};
 use terrain_core::grid::GridGeometry;
@@ -167,9 +167,7 @@ impl PlannerNode {
     fn set_goal<B: Bus>(&mut self, bus: &B, header: &Header, x: f64, y: f64, from: &str) {
         self.goal = Some((x, y));
         let h = Header { frame_id: self.params.odom_frame.clone(), ..header.clone() };
-        if let Err(e) = self.goal_odom.publish(pose(&h, x, y, 0.0)) {
-            bus.log(Level::Warn, &e.to_string());
-        }
+        publish_or_log(bus, self.goal_odom.as_ref(), pose(&h, x, y, 0.0));
         bus.log(Level::Info, &format!("new goal ({x:.2}, {y:.2}) in {} from {from}", self.params.odom_frame));
         self.replan(bus);
     }
@@ -208,9 +206,7 @@ impl PlannerNode {
         bus.log(Level::Info, &format!("move_base goal {} cancelled: the path is cleared and the robot stops", id.id));
         self.goal = None;
         let now = bus.now();
-        if let Err(e) = self.goal_odom.publish(PoseStamped { header: Header { stamp: now, ..Default::default() }, ..Default::default() }) {
-            bus.log(Level::Warn, &e.to_string());
-        }
+        publish_or_log(bus, self.goal_odom.as_ref(), PoseStamped { header: Header { stamp: now, ..Default::default() }, ..Default::default() });
         let header = Header { frame_id: self.params.odom_frame.clone(), stamp: now, ..Default::default() };
         self.publish_path(bus, &header, &[]);
         self.reporter.report(bus, now, "", DiagnosticStatus::OK, "goal cancelled: no path, the robot stops", vec![]);
@@ -270,9 +266,7 @@ impl PlannerNode {
                 self.publish_path(bus, &header, &p.path);
                 let ahead = p.path.iter().find(|(x, y)| (x - start.0).hypot(y - start.1) >= self.params.lookahead_m).or(p.path.last()).copied().unwrap_or(start);
                 let yaw = (ahead.1 - start.1).atan2(ahead.0 - start.0);
-                if let Err(e) = self.direction.publish(pose(&header, start.0, start.1, yaw)) {
-                    bus.log(Level::Warn, &e.to_string());
-                }
+                publish_or_log(bus, self.direction.as_ref(), pose(&header, start.0, start.1, yaw));
                 let length = left_m.unwrap_or(0.0);
                 let to = if p.reaches_goal { "to the goal" } else { "towards the goal (beyond the map)" };
                 let out = if p.escapes { ", first leaving the obstacle the robot stands in" } else { "" };
@@ -297,9 +291,7 @@ impl PlannerNode {
                 pose(header, x, y, yaw)
             })
             .collect();
-        if let Err(e) = self.path.publish(Path { header: header.clone(), poses }) {
-            bus.log(Level::Warn, &e.to_string());
-        }
+        publish_or_log(bus, self.path.as_ref(), Path { header: header.clone(), poses });
     }
 }
 
