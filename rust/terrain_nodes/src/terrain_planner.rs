@@ -19,8 +19,8 @@ use terrain_map::planner::{plan, PlannerParams};
 use terrain_ros::bus::Level;
 use terrain_ros::msgs::actionlib_msgs::GoalID;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
-use terrain_ros::msgs::move_base_msgs::MoveBaseActionGoal;
 use terrain_ros::msgs::geometry_msgs::PoseStamped;
+use terrain_ros::msgs::move_base_msgs::MoveBaseActionGoal;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path};
 use terrain_ros::msgs::sensor_msgs::{NavSatFix, NavSatStatus};
 use terrain_ros::msgs::std_msgs::Header;
@@ -44,7 +44,9 @@ pub const TOPIC_DIRECTION: &str = "~direction";
 /// Latched: the goal in the odom frame; after a cancel, a pose with an empty frame (no goal).
 pub const TOPIC_GOAL_ODOM: &str = "~goal";
 /// The `move_base` action's topics (see [`crate::move_base_action`]).
-pub use crate::move_base_action::{TOPIC_ACTION_CANCEL, TOPIC_ACTION_FEEDBACK, TOPIC_ACTION_GOAL, TOPIC_ACTION_RESULT, TOPIC_ACTION_STATUS};
+pub use crate::move_base_action::{
+    TOPIC_ACTION_CANCEL, TOPIC_ACTION_FEEDBACK, TOPIC_ACTION_GOAL, TOPIC_ACTION_RESULT, TOPIC_ACTION_STATUS,
+};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannerNodeParams {
@@ -60,7 +62,12 @@ pub struct PlannerNodeParams {
 impl PlannerNodeParams {
     pub fn read(p: &mut Params) -> Self {
         let d = PlannerParams::default();
-        let unknown = p.i64("unknown_cost", d.unknown_cost.map_or(-1, |c| c as i64), "cost assumed for unknown cells; -1: never enter them [0..98]", (-1, 98));
+        let unknown = p.i64(
+            "unknown_cost",
+            d.unknown_cost.map_or(-1, |c| c as i64),
+            "cost assumed for unknown cells; -1: never enter them [0..98]",
+            (-1, 98),
+        );
         let datum = p.string("gps_datum", "", "LAT,LON[,YAW_DEG] of odom's origin (yaw: odom x from east, counter-clockwise); empty: GPS goals are refused");
         let gps_datum = match datum.trim() {
             "" => None,
@@ -125,10 +132,19 @@ fn geometry(m: &OccupancyGrid) -> Result<GridGeometry, String> {
     if let Some((at, c)) = m.data.iter().enumerate().find(|(_, &c)| !terrain_core::cost::is_cost(c)) {
         return Err(format!("cell {at} holds {c}: not a cost (-1 unknown, 0..100)"));
     }
-    if (o.x.abs() + o.y.abs() + o.z.abs()) > 1e-6 || !i.origin.position.x.is_finite() || !i.origin.position.y.is_finite() {
+    if (o.x.abs() + o.y.abs() + o.z.abs()) > 1e-6
+        || !i.origin.position.x.is_finite()
+        || !i.origin.position.y.is_finite()
+    {
         return Err("map origin is rotated or not finite: only axis-aligned maps are supported".into());
     }
-    Ok(GridGeometry { resolution_m: i.resolution as f64, width: i.width as usize, height: i.height as usize, origin_x_m: i.origin.position.x, origin_y_m: i.origin.position.y })
+    Ok(GridGeometry {
+        resolution_m: i.resolution as f64,
+        width: i.width as usize,
+        height: i.height as usize,
+        origin_x_m: i.origin.position.x,
+        origin_y_m: i.origin.position.y,
+    })
 }
 
 /// Goals are refused beyond this distance from the odom origin on either axis [m] (1000 km:
@@ -142,7 +158,10 @@ impl PlannerNode {
 
     fn check_goal(&self, x: f64, y: f64, from: &str) -> Result<(f64, f64), String> {
         if !(x.abs() <= MAX_GOAL_M && y.abs() <= MAX_GOAL_M) {
-            return Err(format!("goal rejected: ({x:.3e}, {y:.3e}) from {from} is beyond ±{MAX_GOAL_M:.0e} m of the {} origin", self.params.odom_frame));
+            return Err(format!(
+                "goal rejected: ({x:.3e}, {y:.3e}) from {from} is beyond ±{MAX_GOAL_M:.0e} m of the {} origin",
+                self.params.odom_frame
+            ));
         }
         Ok((x, y))
     }
@@ -158,7 +177,11 @@ impl PlannerNode {
             return self.check_goal(p.x, p.y, from);
         }
         // Stamp 0 means "latest", as rviz sends it: use the latest map's time.
-        let t = if msg.header.stamp.nanos() == 0 { self.map.as_ref().map_or(0.0, |m| m.header.stamp.seconds()) } else { msg.header.stamp.seconds() };
+        let t = if msg.header.stamp.nanos() == 0 {
+            self.map.as_ref().map_or(0.0, |m| m.header.stamp.seconds())
+        } else {
+            msg.header.stamp.seconds()
+        };
         let odom_from = self.tf.lookup(&self.params.odom_frame, frame, t).map_err(|e| format!("goal rejected: {e}"))?;
         let q = odom_from * Point3::new(p.x, p.y, p.z);
         self.check_goal(q.x, q.y, from)
@@ -206,7 +229,11 @@ impl PlannerNode {
         bus.log(Level::Info, &format!("move_base goal {} cancelled: the path is cleared and the robot stops", id.id));
         self.goal = None;
         let now = bus.now();
-        publish_or_log(bus, self.goal_odom.as_ref(), PoseStamped { header: Header { stamp: now, ..Default::default() }, ..Default::default() });
+        publish_or_log(
+            bus,
+            self.goal_odom.as_ref(),
+            PoseStamped { header: Header { stamp: now, ..Default::default() }, ..Default::default() },
+        );
         let header = Header { frame_id: self.params.odom_frame.clone(), stamp: now, ..Default::default() };
         self.publish_path(bus, &header, &[]);
         self.reporter.report(bus, now, "", DiagnosticStatus::OK, "goal cancelled: no path, the robot stops", vec![]);
@@ -216,8 +243,19 @@ impl PlannerNode {
         let Some(datum) = self.params.gps_datum else {
             return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, "GPS goal rejected: no ~gps_datum set");
         };
-        if msg.status.status < NavSatStatus::STATUS_FIX || !(msg.latitude.is_finite() && msg.longitude.is_finite()) || msg.latitude.abs() > 90.0 {
-            return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("GPS goal rejected: no valid fix (status {}, {} {})", msg.status.status, msg.latitude, msg.longitude));
+        if msg.status.status < NavSatStatus::STATUS_FIX
+            || !(msg.latitude.is_finite() && msg.longitude.is_finite())
+            || msg.latitude.abs() > 90.0
+        {
+            return self.warn(
+                bus,
+                &msg.header,
+                DiagnosticStatus::ERROR,
+                &format!(
+                    "GPS goal rejected: no valid fix (status {}, {} {})",
+                    msg.status.status, msg.latitude, msg.longitude
+                ),
+            );
         }
         let (x, y) = datum.to_local(msg.latitude, msg.longitude);
         let from = format!("GPS {:.7} {:.7}", msg.latitude, msg.longitude);
@@ -232,7 +270,12 @@ impl PlannerNode {
 
     fn on_map<B: Bus>(&mut self, bus: &B, msg: OccupancyGrid) {
         if msg.header.frame_id.trim_start_matches('/') != self.params.odom_frame {
-            return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("map rejected: it is in frame {:?}, not {:?}", msg.header.frame_id, self.params.odom_frame));
+            return self.warn(
+                bus,
+                &msg.header,
+                DiagnosticStatus::ERROR,
+                &format!("map rejected: it is in frame {:?}, not {:?}", msg.header.frame_id, self.params.odom_frame),
+            );
         }
         if let Err(e) = geometry(&msg) {
             return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("map rejected: {e}"));
@@ -245,7 +288,14 @@ impl PlannerNode {
         let Some(map) = &self.map else { return };
         let header = Header { frame_id: self.params.odom_frame.clone(), ..map.header.clone() };
         let Some(goal) = self.goal else {
-            self.reporter.report(bus, header.stamp, "", DiagnosticStatus::OK, "no goal: send one with rviz's 2D Nav Goal", vec![]);
+            self.reporter.report(
+                bus,
+                header.stamp,
+                "",
+                DiagnosticStatus::OK,
+                "no goal: send one with rviz's 2D Nav Goal",
+                vec![],
+            );
             return;
         };
         let g = geometry(map).expect("checked on arrival");
@@ -253,25 +303,44 @@ impl PlannerNode {
             Ok(t) => t,
             Err(e) => {
                 self.publish_path(bus, &header, &[]);
-                return self.warn(bus, &header, DiagnosticStatus::WARN, &format!("not planning: stale or missing tf: {e}"));
+                return self.warn(
+                    bus,
+                    &header,
+                    DiagnosticStatus::WARN,
+                    &format!("not planning: stale or missing tf: {e}"),
+                );
             }
         };
         let start = (robot.translation.x, robot.translation.y);
         let robot_yaw = robot.rotation.euler_angles().2;
         let planned = plan(&map.data, &g, start, goal, &self.params.planner);
-        let left_m = planned.as_ref().ok().map(|p| p.path.windows(2).map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1)).sum::<f64>());
+        let left_m = planned
+            .as_ref()
+            .ok()
+            .map(|p| p.path.windows(2).map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1)).sum::<f64>());
         self.action.progress(bus, &pose(&header, start.0, start.1, robot_yaw), left_m, self.params.goal_tolerance_m);
         match planned {
             Ok(p) => {
                 self.publish_path(bus, &header, &p.path);
-                let ahead = p.path.iter().find(|(x, y)| (x - start.0).hypot(y - start.1) >= self.params.lookahead_m).or(p.path.last()).copied().unwrap_or(start);
+                let ahead = p
+                    .path
+                    .iter()
+                    .find(|(x, y)| (x - start.0).hypot(y - start.1) >= self.params.lookahead_m)
+                    .or(p.path.last())
+                    .copied()
+                    .unwrap_or(start);
                 let yaw = (ahead.1 - start.1).atan2(ahead.0 - start.0);
                 publish_or_log(bus, self.direction.as_ref(), pose(&header, start.0, start.1, yaw));
                 let length = left_m.unwrap_or(0.0);
-                let to = if p.reaches_goal { "to the goal" } else { "towards the goal (beyond the map)" };
+                // The goal is always named the same way ("goal (x, y)"), wherever it lies.
+                let (to, beyond) = if p.reaches_goal { ("to", "") } else { ("towards", ", which lies beyond the map") };
                 let out = if p.escapes { ", first leaving the obstacle the robot stands in" } else { "" };
-                let message = format!("path {length:.1} m {to} ({:.1}, {:.1}){out}", goal.0, goal.1);
-                let values = vec![kv("length_m", format!("{length:.2}")), kv("reaches_goal", p.reaches_goal), kv("direction_deg", format!("{:.1}", yaw.to_degrees()))];
+                let message = format!("path {length:.1} m {to} the goal ({:.1}, {:.1}){beyond}{out}", goal.0, goal.1);
+                let values = vec![
+                    kv("length_m", format!("{length:.2}")),
+                    kv("reaches_goal", p.reaches_goal),
+                    kv("direction_deg", format!("{:.1}", yaw.to_degrees())),
+                ];
                 self.reporter.report(bus, header.stamp, "", DiagnosticStatus::OK, &message, values);
             }
             Err(e) => {
@@ -287,7 +356,8 @@ impl PlannerNode {
             .enumerate()
             .map(|(i, &(x, y))| {
                 let next = path.get(i + 1).or(path.get(i.saturating_sub(1))).copied().unwrap_or((x, y));
-                let yaw = if i + 1 < path.len() { (next.1 - y).atan2(next.0 - x) } else { (y - next.1).atan2(x - next.0) };
+                let yaw =
+                    if i + 1 < path.len() { (next.1 - y).atan2(next.0 - x) } else { (y - next.1).atan2(x - next.0) };
                 pose(header, x, y, yaw)
             })
             .collect();
@@ -322,15 +392,25 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
         })?);
     }
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_MAP, 1, move |m: OccupancyGrid| crate::guard::call(&n, &b, "a map", |n| n.on_map(&b, m)))?);
+    subs.push(
+        bus.subscribe(TOPIC_MAP, 1, move |m: OccupancyGrid| crate::guard::call(&n, &b, "a map", |n| n.on_map(&b, m)))?,
+    );
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_GOAL, 1, move |m: PoseStamped| crate::guard::call(&n, &b, "a goal", |n| n.on_goal(&b, m)))?);
+    subs.push(
+        bus.subscribe(TOPIC_GOAL, 1, move |m: PoseStamped| crate::guard::call(&n, &b, "a goal", |n| n.on_goal(&b, m)))?,
+    );
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_FIX, 1, move |m: NavSatFix| crate::guard::call(&n, &b, "a GPS goal", |n| n.on_fix(&b, m)))?);
+    subs.push(
+        bus.subscribe(TOPIC_FIX, 1, move |m: NavSatFix| crate::guard::call(&n, &b, "a GPS goal", |n| n.on_fix(&b, m)))?,
+    );
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_ACTION_GOAL, 5, move |m: MoveBaseActionGoal| crate::guard::call(&n, &b, "a move_base goal", |n| n.on_action_goal(&b, m)))?);
+    subs.push(bus.subscribe(TOPIC_ACTION_GOAL, 5, move |m: MoveBaseActionGoal| {
+        crate::guard::call(&n, &b, "a move_base goal", |n| n.on_action_goal(&b, m))
+    })?);
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_ACTION_CANCEL, 5, move |m: GoalID| crate::guard::call(&n, &b, "a move_base cancel", |n| n.on_action_cancel(&b, m)))?);
+    subs.push(bus.subscribe(TOPIC_ACTION_CANCEL, 5, move |m: GoalID| {
+        crate::guard::call(&n, &b, "a move_base cancel", |n| n.on_action_cancel(&b, m))
+    })?);
     // The status list's heartbeat, on wall-clock time (under sim time a paused bag stops ROS
     // time, and a client must still see the server). It ends with the node.
     let (weak, b) = (Arc::downgrade(&node), bus.clone());
@@ -351,10 +431,10 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
 mod tests {
     use super::*;
     use terrain_core::cost::{FREE, LETHAL};
-    use terrain_ros::msgs::actionlib_msgs::{GoalStatus, GoalStatusArray};
-    use terrain_ros::msgs::move_base_msgs::{MoveBaseActionFeedback, MoveBaseActionResult};
     use terrain_ros::convert::occupancy_grid_msg;
+    use terrain_ros::msgs::actionlib_msgs::{GoalStatus, GoalStatusArray};
     use terrain_ros::msgs::geometry_msgs::{Transform, TransformStamped};
+    use terrain_ros::msgs::move_base_msgs::{MoveBaseActionFeedback, MoveBaseActionResult};
     use terrain_ros::msgs::std_msgs::String as RosString;
     use terrain_ros::MemoryBus;
 
@@ -367,7 +447,13 @@ mod tests {
         tr.translation.x = x;
         tr.translation.y = y;
         tr.rotation.w = 1.0;
-        TFMessage { transforms: vec![TransformStamped { header: header("odom", t), child_frame_id: "base_link".into(), transform: tr }] }
+        TFMessage {
+            transforms: vec![TransformStamped {
+                header: header("odom", t),
+                child_frame_id: "base_link".into(),
+                transform: tr,
+            }],
+        }
     }
 
     /// 10 m x 10 m at 0.1 m around the origin with a wall at x = 2 from y = -3 to 3.
@@ -420,17 +506,30 @@ mod tests {
         let end = &around.poses.last().unwrap().pose.position;
         assert!((end.x - 4.0).abs() < 0.1 && end.y.abs() < 0.1, "reaches the goal");
         assert!(around.poses.iter().any(|p| p.pose.position.y.abs() > 3.0), "goes around the wall's end");
-        assert!(around.poses.iter().all(|p| (p.pose.position.x - 2.0).abs() >= 0.2 || p.pose.position.y.abs() >= 3.0), "never through the wall");
-        assert!(status(&bus).last().unwrap().starts_with("OK: path") && status(&bus).last().unwrap().contains("to the goal (4.0, 0.0)"));
+        assert!(
+            around.poses.iter().all(|p| (p.pose.position.x - 2.0).abs() >= 0.2 || p.pose.position.y.abs() >= 3.0),
+            "never through the wall"
+        );
+        assert!(
+            status(&bus).last().unwrap().starts_with("OK: path")
+                && status(&bus).last().unwrap().contains("to the goal (4.0, 0.0)")
+        );
         let dir = bus.published::<PoseStamped>(TOPIC_DIRECTION).pop().unwrap();
         assert!(dir.pose.orientation.z.abs() > 0.1, "the drive direction turns towards the gap");
 
         // A GPS goal 0.0001 deg north of the datum: 11.1 m north, beyond the 10 m map.
-        bus.inject(TOPIC_FIX, NavSatFix { header: header("gps", 1.2), latitude: 47.0001, longitude: 8.0, ..Default::default() });
+        bus.inject(
+            TOPIC_FIX,
+            NavSatFix { header: header("gps", 1.2), latitude: 47.0001, longitude: 8.0, ..Default::default() },
+        );
         bus.spin();
         let g = bus.published::<PoseStamped>(TOPIC_GOAL_ODOM).pop().unwrap();
         assert!((g.pose.position.y - 11.13).abs() < 0.01 && g.pose.position.x.abs() < 1e-6, "{:?}", g.pose.position);
-        assert!(status(&bus).last().unwrap().contains("towards the goal (beyond the map)"), "{:?}", status(&bus));
+        assert!(
+            status(&bus).last().unwrap().contains("towards the goal (0.0, 11.1), which lies beyond the map"),
+            "{:?}",
+            status(&bus)
+        );
     }
 
     #[test]
@@ -485,11 +584,18 @@ mod tests {
         let mut target = PoseStamped { header: header("odom", 0.0), ..Default::default() };
         target.pose.position.x = x;
         target.pose.orientation.w = 1.0;
-        MoveBaseActionGoal { goal_id: GoalID { id: id.into(), stamp: header("", t).stamp }, goal: terrain_ros::msgs::move_base_msgs::MoveBaseGoal { target_pose: target }, ..Default::default() }
+        MoveBaseActionGoal {
+            goal_id: GoalID { id: id.into(), stamp: header("", t).stamp },
+            goal: terrain_ros::msgs::move_base_msgs::MoveBaseGoal { target_pose: target },
+            ..Default::default()
+        }
     }
 
     fn results(bus: &MemoryBus) -> Vec<(String, u8, String)> {
-        bus.published::<MoveBaseActionResult>(TOPIC_ACTION_RESULT).into_iter().map(|r| (r.status.goal_id.id, r.status.status, r.status.text)).collect()
+        bus.published::<MoveBaseActionResult>(TOPIC_ACTION_RESULT)
+            .into_iter()
+            .map(|r| (r.status.goal_id.id, r.status.status, r.status.text))
+            .collect()
     }
 
     #[test]
@@ -503,10 +609,19 @@ mod tests {
         bus.spin();
         let fb = bus.published::<MoveBaseActionFeedback>(TOPIC_ACTION_FEEDBACK).pop().unwrap();
         assert_eq!((fb.status.goal_id.id.as_str(), fb.status.status), ("a", GoalStatus::ACTIVE));
-        let left_m: f64 = fb.status.text.strip_suffix(" m left along the path").and_then(|m| m.parse().ok()).unwrap_or_else(|| panic!("{}", fb.status.text));
+        let left_m: f64 = fb
+            .status
+            .text
+            .strip_suffix(" m left along the path")
+            .and_then(|m| m.parse().ok())
+            .unwrap_or_else(|| panic!("{}", fb.status.text));
         assert!((left_m - 4.0).abs() < 0.2, "{left_m} m left of 4");
         assert_eq!(fb.feedback.base_position.pose.position.x, 0.0);
-        assert_eq!(bus.published::<PoseStamped>(TOPIC_GOAL_ODOM).pop().unwrap().pose.position.x, 4.0, "the motor gets the goal");
+        assert_eq!(
+            bus.published::<PoseStamped>(TOPIC_GOAL_ODOM).pop().unwrap().pose.position.x,
+            4.0,
+            "the motor gets the goal"
+        );
         let listed = bus.published::<GoalStatusArray>(TOPIC_ACTION_STATUS).pop().unwrap();
         assert!(listed.status_list.iter().any(|s| s.goal_id.id == "a" && s.status == GoalStatus::ACTIVE), "{listed:?}");
 
@@ -530,8 +645,15 @@ mod tests {
         bus.inject(TOPIC_MAP, map(3.1, false));
         bus.spin();
         assert_eq!(results(&bus)[2], ("c".into(), GoalStatus::PREEMPTED, "cancelled".into()));
-        assert!(bus.published::<Path>(TOPIC_PATH).pop().unwrap().poses.is_empty(), "no path after a cancel, and no replanning");
-        assert_eq!(bus.published::<PoseStamped>(TOPIC_GOAL_ODOM).pop().unwrap().header.frame_id, "", "the motor is told there is no goal");
+        assert!(
+            bus.published::<Path>(TOPIC_PATH).pop().unwrap().poses.is_empty(),
+            "no path after a cancel, and no replanning"
+        );
+        assert_eq!(
+            bus.published::<PoseStamped>(TOPIC_GOAL_ODOM).pop().unwrap().header.frame_id,
+            "",
+            "the motor is told there is no goal"
+        );
         assert!(status(&bus).last().unwrap().contains("no goal"), "{:?}", status(&bus).last());
 
         // A goal the planner cannot use is rejected, and a simple goal preempts an action goal.
@@ -544,13 +666,21 @@ mod tests {
         bus.inject(TOPIC_GOAL, simple);
         bus.spin();
         let r = results(&bus);
-        assert!(r[3].0.starts_with("/terrain_planner-1-") && r[3].1 == GoalStatus::REJECTED && r[3].2.contains("not finite"), "{r:?}");
+        assert!(
+            r[3].0.starts_with("/terrain_planner-1-")
+                && r[3].1 == GoalStatus::REJECTED
+                && r[3].2.contains("not finite"),
+            "{r:?}"
+        );
         assert_eq!(r[4], ("e".into(), GoalStatus::PREEMPTED, format!("preempted by a goal on {TOPIC_GOAL}")));
     }
 
     #[test]
     fn a_bad_datum_is_a_parameter_error() {
-        let set = std::collections::HashMap::from([("gps_datum".to_string(), terrain_ros::params::ParamValue::Str("north".into()))]);
+        let set = std::collections::HashMap::from([(
+            "gps_datum".to_string(),
+            terrain_ros::params::ParamValue::Str("north".into()),
+        )]);
         let mut p = Params::new(&set);
         PlannerNodeParams::read(&mut p);
         assert!(p.finish().unwrap_err().0[0].starts_with("~gps_datum \"north\""));
