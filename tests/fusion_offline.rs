@@ -47,20 +47,35 @@ fn fused_map_against_the_truth_map() {
         let odom_from_left = odom_from_g * g_from_left;
         positions.push((odom_from_left.translation.x, odom_from_left.translation.y));
         let right = g_from_left * cfg.camera_from_optical(false).inverse() * cfg.camera_from_optical(true);
-        let (l, r) = (render(&scene, &stereo.left, &g_from_left, cfg.seed), render(&scene, &stereo.left, &right, cfg.seed));
+        let (l, r) =
+            (render(&scene, &stereo.left, &g_from_left, cfg.seed), render(&scene, &stereo.left, &right, cfg.seed));
         let d = disparity(&grey(&l.rgb), &grey(&r.rgb), cfg.width, cfg.height, &SgbmParams::default()).unwrap();
         let cloud = cloud_from_disparity(&d, &stereo, 8.0);
-        let ground = GroundPlane::fit(&cloud, &GroundParams::for_camera_pitch(cfg.camera_pitch_deg), prior.as_ref()).unwrap();
+        let ground =
+            GroundPlane::fit(&cloud, &GroundParams::for_camera_pitch(cfg.camera_pitch_deg), prior.as_ref()).unwrap();
         let hs = heights(&cloud, &ground);
         let pts: Vec<[f32; 3]> = cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
         add_stereo_points(&mut grid, &odom_from_left, &pts, &hs);
-        let labels = classify(&model, &FrameFeatures::describe(&backbone, &model.recipe, &l.rgb, w, h), Abstain::default());
-        let depth: Vec<f32> = d.iter().map(|&disp| if disp > 0.0 { (stereo.left.fx * stereo.baseline_m) as f32 / disp } else { f32::NAN }).collect();
-        let place = Placement { camera: &stereo.left, ground_normal: ground.normal, ground_d: ground.height_m, depth_m: Some(&depth) };
+        let labels =
+            classify(&model, &FrameFeatures::describe(&backbone, &model.recipe, &l.rgb, w, h), Abstain::default());
+        let depth: Vec<f32> = d
+            .iter()
+            .map(|&disp| if disp > 0.0 { (stereo.left.fx * stereo.baseline_m) as f32 / disp } else { f32::NAN })
+            .collect();
+        let place = Placement {
+            camera: &stereo.left,
+            ground_normal: ground.normal,
+            ground_d: ground.height_m,
+            depth_m: Some(&depth),
+        };
         add_classifier_votes(&mut grid, &odom_from_left, &place, 2, 12.0, |u, v| {
             let k = v * w + u;
             let id = labels.label[k];
-            (id != NO_LABEL).then(|| ClassifierVote { cost: model.class(id).unwrap().cost, confidence: labels.confidence[k], novelty: labels.novelty[k] })
+            (id != NO_LABEL).then(|| ClassifierVote {
+                cost: model.class(id).unwrap().cost,
+                confidence: labels.confidence[k],
+                novelty: labels.novelty[k],
+            })
         });
         prior = Some(ground);
     }
@@ -70,7 +85,11 @@ fn fused_map_against_the_truth_map() {
     // The truth map (odom, row 0 at the top = max y).
     let truth = TruthSet::open(&sample::ensure_sample(|_, _| {}).unwrap().1).unwrap();
     let m = &truth.meta["map"];
-    let (res, mw, mh) = (m["resolution_m"].as_f64().unwrap(), m["width"].as_u64().unwrap() as usize, m["height"].as_u64().unwrap() as usize);
+    let (res, mw, mh) = (
+        m["resolution_m"].as_f64().unwrap(),
+        m["width"].as_u64().unwrap() as usize,
+        m["height"].as_u64().unwrap() as usize,
+    );
     let (ox, oy) = (m["origin_x_m"].as_f64().unwrap(), m["origin_y_m"].as_f64().unwrap());
     let dir = truth_dir();
     let tclass = image::open(dir.join("map_class.png")).unwrap().to_luma8().into_raw();
@@ -89,7 +108,8 @@ fn fused_map_against_the_truth_map() {
                 continue;
             }
             let (c, hm) = (tclass[k], theight[k] as f32 / 1000.0);
-            let raised = matches!(Class::ALL[c as usize], Class::Box | Class::Rock | Class::Post | Class::Bush) && hm > 0.15;
+            let raised =
+                matches!(Class::ALL[c as usize], Class::Box | Class::Rock | Class::Post | Class::Bush) && hm > 0.15;
             if raised || c == Class::Mud as u8 {
                 obst += 1;
                 obst_unknown += (costs[i] == UNKNOWN) as usize;
@@ -127,11 +147,23 @@ fn fused_map_against_the_truth_map() {
     // lethal in 0.836, fused drivable in 0.931 (0.625 passable once specks over the override
     // are inflated); mud: stereo alone drivable in 0.887, fused lethal in 0.879. The same
     // through the ROS graph: tests/navigation_replay.rs.
-    assert!(seen > 1000 && frac(obst_lethal, seen) >= 0.85, "lethal {:.3} of {seen} seen obstacle cells", frac(obst_lethal, seen));
+    assert!(
+        seen > 1000 && frac(obst_lethal, seen) >= 0.85,
+        "lethal {:.3} of {seen} seen obstacle cells",
+        frac(obst_lethal, seen)
+    );
     assert!(grass > 1000 && frac(grass_stereo_lethal, grass) > 0.8, "stereo alone calls tall grass an obstacle");
-    assert!(frac(grass_free, grass) > 0.75, "teaching makes tall grass drivable in {:.3} of its cells", frac(grass_free, grass));
+    assert!(
+        frac(grass_free, grass) > 0.75,
+        "teaching makes tall grass drivable in {:.3} of its cells",
+        frac(grass_free, grass)
+    );
     assert!(mud > 1000 && frac(mud_stereo_free, mud) > 0.7, "stereo alone calls flat mud drivable");
-    assert!(frac(mud_lethal, mud) > 0.85, "teaching makes mud an obstacle in {:.3} of its cells", frac(mud_lethal, mud));
+    assert!(
+        frac(mud_lethal, mud) > 0.85,
+        "teaching makes mud an obstacle in {:.3} of its cells",
+        frac(mud_lethal, mud)
+    );
 }
 
 fn truth_dir() -> std::path::PathBuf {

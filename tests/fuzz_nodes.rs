@@ -7,23 +7,31 @@
 //! the graph still maps a stretch of the sample bag end to end: labelled clouds, classifier
 //! labels, cost maps, paths and motor commands all come out.
 
-use terrain_tests::Sample;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
 use terrain_bag::BagReader;
 use terrain_replay::graph::RosGraph;
 use terrain_replay::{sample, GRAPH_INPUTS};
+use terrain_tests::Sample;
 
 /// The nodes whose inputs are fuzzed and which must survive.
-const NODES: &[&str] = &["terrain_classifier", "terrain_costmap", "terrain_planner", "terrain_motor", "stereo_ground", "stereo_monitor"];
+const NODES: &[&str] =
+    &["terrain_classifier", "terrain_costmap", "terrain_planner", "terrain_motor", "stereo_ground", "stereo_monitor"];
 /// Each node's `~max_message_bytes` here [bytes]: above the sample's clouds (9.8 MB), below the
 /// fuzzer's oversized frame (32 MiB), so the refusal path runs.
 const MAX_MESSAGE_BYTES: &str = "16777216";
 /// Messages per topic and subscriber in each family.
 const COUNT: &str = "300";
 /// Outputs of every stage, counted in each stretch of the bag.
-const OUTPUTS: &[&str] = &["/stereo/points2", "/stereo_ground/labelled_cloud", "/terrain_classifier/labels", "/terrain_costmap/costmap", "/terrain_planner/path", "/terrain_motor/cmd_vel"];
+const OUTPUTS: &[&str] = &[
+    "/stereo/points2",
+    "/stereo_ground/labelled_cloud",
+    "/terrain_classifier/labels",
+    "/terrain_costmap/costmap",
+    "/terrain_planner/path",
+    "/terrain_motor/cmd_vel",
+];
 /// Memory bound: a node's resident set after a family may exceed the one it had after the first
 /// stretch of the bag by at most this factor plus [`RSS_SLACK_KB`].
 const RSS_FACTOR: f64 = 1.5;
@@ -37,16 +45,33 @@ fn rss_kb(pid: i32) -> Option<u64> {
 /// pid of each node, found by its `__name:=` among the processes of this graph.
 fn node_pids(graph: &RosGraph) -> BTreeMap<&'static str, i32> {
     let procs = graph.survivors();
-    NODES.iter().filter_map(|&n| procs.iter().find(|(_, cmd)| cmd.split_whitespace().any(|a| a == format!("__name:={n}"))).map(|(pid, _)| (n, *pid))).collect()
+    NODES
+        .iter()
+        .filter_map(|&n| {
+            procs
+                .iter()
+                .find(|(_, cmd)| cmd.split_whitespace().any(|a| a == format!("__name:={n}")))
+                .map(|(pid, _)| (n, *pid))
+        })
+        .collect()
 }
 
 fn send_goal(graph: &mut RosGraph, n: usize) {
     let (x, y) = sample::sample_goal();
-    let msg = format!("{{header: {{frame_id: odom}}, pose: {{position: {{x: {x}, y: {y}}}, orientation: {{w: 1.0}}}}}}");
+    let msg =
+        format!("{{header: {{frame_id: odom}}, pose: {{position: {{x: {x}, y: {y}}}, orientation: {{w: 1.0}}}}}}");
     // A new latched publisher each time: the planner connects to it and gets the goal back,
     // whatever goal a family left it with.
-    graph.spawn(&format!("goal_{n}"), "rostopic", &["pub", "-l", "/move_base_simple/goal", "geometry_msgs/PoseStamped", &msg]).unwrap();
-    if let Err(e) = graph.wait_for_message("/terrain_planner/goal", Duration::from_secs(30), |m| m.contains(&format!("x: {x}"))) {
+    graph
+        .spawn(
+            &format!("goal_{n}"),
+            "rostopic",
+            &["pub", "-l", "/move_base_simple/goal", "geometry_msgs/PoseStamped", &msg],
+        )
+        .unwrap();
+    if let Err(e) =
+        graph.wait_for_message("/terrain_planner/goal", Duration::from_secs(30), |m| m.contains(&format!("x: {x}")))
+    {
         hold_for_a_look(graph);
         panic!("the planner did not take the goal: {e:#}");
     }
@@ -88,7 +113,13 @@ fn no_malformed_message_stops_a_node() {
         graph.output("rosparam", &["set", &format!("/{node}/max_message_bytes"), MAX_MESSAGE_BYTES]).unwrap();
     }
     let model_arg = model.display().to_string();
-    graph.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false"), ("model", &model_arg), ("goal", "false"), ("backbone", backbone)]).unwrap();
+    graph
+        .launch(
+            "terrain_nav",
+            "replay.launch",
+            &[("play", "false"), ("rviz", "false"), ("model", &model_arg), ("goal", "false"), ("backbone", backbone)],
+        )
+        .unwrap();
     for (topic, node) in GRAPH_INPUTS {
         graph.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap();
     }
@@ -105,7 +136,10 @@ fn no_malformed_message_stops_a_node() {
     let mut total = 0usize;
     // TERRAIN_NAV_FUZZ_FAMILIES=wire,frames runs only those (to chase one finding).
     let chosen = std::env::var("TERRAIN_NAV_FUZZ_FAMILIES").unwrap_or_default();
-    let families: Vec<&str> = ["values", "wire", "truncated", "frames"].into_iter().filter(|f| chosen.is_empty() || chosen.split(',').any(|c| c == *f)).collect();
+    let families: Vec<&str> = ["values", "wire", "truncated", "frames"]
+        .into_iter()
+        .filter(|f| chosen.is_empty() || chosen.split(',').any(|c| c == *f))
+        .collect();
     for (i, family) in families.into_iter().enumerate() {
         let out = graph
             .command("timeout")
@@ -122,7 +156,19 @@ fn no_malformed_message_stops_a_node() {
         let topics: Vec<&str> = lines.iter().map(|l| l["topic"].as_str().unwrap()).collect();
         eprintln!("{family}: {sent} messages on {} topics {topics:?}", topics.len());
         // Each node's camera, map and command inputs were reached.
-        for t in ["/stereo/points2", "/stereo/left/image_rect_color", "/stereo_ground/labelled_cloud", "/stereo_ground/ground_plane", "/stereo/left/camera_info", "/tf", "/terrain_costmap/costmap", "/move_base_simple/goal", "/terrain_planner/path", "/odom", "/terrain_classifier/model"] {
+        for t in [
+            "/stereo/points2",
+            "/stereo/left/image_rect_color",
+            "/stereo_ground/labelled_cloud",
+            "/stereo_ground/ground_plane",
+            "/stereo/left/camera_info",
+            "/tf",
+            "/terrain_costmap/costmap",
+            "/move_base_simple/goal",
+            "/terrain_planner/path",
+            "/odom",
+            "/terrain_classifier/model",
+        ] {
             assert!(topics.contains(&t), "{family} did not reach {t}: {topics:?}");
         }
         if family != "frames" {
@@ -138,12 +184,22 @@ fn no_malformed_message_stops_a_node() {
         eprintln!("after {family}: {counts:?}");
         for t in OUTPUTS {
             // Half of the first stretch's count: the same bag, a busier machine at worst.
-            assert!(counts[*t] * 2 >= first[*t], "after the {family} family {t} published {} (first stretch {}); logs in {}", counts[*t], first[*t], graph.home().display());
+            assert!(
+                counts[*t] * 2 >= first[*t],
+                "after the {family} family {t} published {} (first stretch {}); logs in {}",
+                counts[*t],
+                first[*t],
+                graph.home().display()
+            );
         }
         for (n, p) in &pids {
             let rss = rss_kb(*p).unwrap();
             eprintln!("  {n}: {} MiB (first stretch {} MiB)", rss / 1024, rss0[n] / 1024);
-            assert!(rss as f64 <= rss0[n] as f64 * RSS_FACTOR + RSS_SLACK_KB as f64, "{n} grew to {rss} kB from {} kB after {family}", rss0[n]);
+            assert!(
+                rss as f64 <= rss0[n] as f64 * RSS_FACTOR + RSS_SLACK_KB as f64,
+                "{n} grew to {rss} kB from {} kB after {family}",
+                rss0[n]
+            );
         }
     }
     eprintln!("{total} malformed messages and frames in all");

@@ -4,9 +4,9 @@
 //! acknowledged. A node of the robot's graph that cannot start ends the launch.
 //! (replay.launch is what every replay test runs.)
 
-use terrain_tests::{acknowledged_version, Sample};
 use std::time::Duration;
 use terrain_replay::{sample, RosGraph, GRAPH_INPUTS};
+use terrain_tests::{acknowledged_version, Sample};
 
 #[test]
 fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
@@ -19,14 +19,20 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     g.launch("terrain_nav", "robot.launch", &[("classifier_device", "gpu")]).unwrap();
     // Each node, subscribed to what robot.launch wires into it.
     for &(topic, node) in GRAPH_INPUTS.iter().chain(&[("/move_base_simple/goal", "/terrain_planner")]) {
-        g.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap_or_else(|e| panic!("{node} on {topic}: {e}"));
+        g.wait_for_subscriber(topic, node, Duration::from_secs(60))
+            .unwrap_or_else(|e| panic!("{node} on {topic}: {e}"));
     }
     let info = g.output("rostopic", &["info", "/cmd_vel"]).unwrap();
     assert!(info.contains("/terrain_motor"), "the motor publishes /cmd_vel on the robot: {info}");
     let status = g.wait_for_message("/terrain_motor/status", Duration::from_secs(30), |_| true).unwrap();
     assert!(status.contains("stopped: no odometry yet"), "{status}");
 
-    g.launch("terrain_nav", "teach.launch", &[("model", model.to_str().unwrap()), ("rviz", "false"), ("bind", "127.0.0.1:0")]).unwrap();
+    g.launch(
+        "terrain_nav",
+        "teach.launch",
+        &[("model", model.to_str().unwrap()), ("rviz", "false"), ("bind", "127.0.0.1:0")],
+    )
+    .unwrap();
     // push_model says which version it saw acknowledged: the digest of this push's bytes (the
     // file and a nonce), so neither the file's own digest nor the start-up model's.
     let file_version = &terrain_features::weights::sha256_hex(&std::fs::read(&model).unwrap())[..16];
@@ -39,7 +45,9 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     .unwrap();
     assert_ne!(&version, file_version, "a push's version carries its nonce");
     let version = &version;
-    let ack = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(60), |s| s.contains(version.as_str())).unwrap();
+    let ack = g
+        .wait_for_message("/terrain_classifier/model_info", Duration::from_secs(60), |s| s.contains(version.as_str()))
+        .unwrap();
     assert!(ack.contains(&format!("model {version} backbone efficientnet-lite0")), "{ack}");
     assert!(ack.contains("labelling on the GPU"), "classifier_device:=gpu: {ack}");
     // The teaching page came up with it, subscribed to the robot's camera and acknowledgements.
@@ -50,7 +58,12 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     // as a laptop without ROS_IP does) is not acknowledged, though the classifier's latched
     // acknowledgement of the same file's earlier push is there to be read (#17: it was taken).
     let model_arg = model.display().to_string();
-    let out = g.command("rosrun").args(["terrain_nav", "push_model", &model_arg, "--timeout=8"]).env("ROS_HOSTNAME", "unreachable.invalid").output().unwrap();
+    let out = g
+        .command("rosrun")
+        .args(["terrain_nav", "push_model", &model_arg, "--timeout=8"])
+        .env("ROS_HOSTNAME", "unreachable.invalid")
+        .output()
+        .unwrap();
     let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert_eq!(out.status.code(), Some(1), "an unfetchable push must fail: {stdout} {stderr}");
     assert!(!stdout.contains("acknowledged"), "{stdout}");
@@ -73,7 +86,11 @@ fn a_robot_node_that_cannot_start_ends_the_launch() {
     g.launch("terrain_nav", "robot.launch", &[("robot_half_width_m", "99")]).unwrap();
     let end = std::time::Instant::now() + Duration::from_secs(90);
     while g.exit_status("roslaunch robot.launch").is_none() {
-        assert!(std::time::Instant::now() < end, "roslaunch still runs a graph without its cost map:\n{}", g.log_of("roslaunch_robot.launch"));
+        assert!(
+            std::time::Instant::now() < end,
+            "roslaunch still runs a graph without its cost map:\n{}",
+            g.log_of("roslaunch_robot.launch")
+        );
         std::thread::sleep(Duration::from_millis(200));
     }
     let said = g.log_of("roslaunch_robot.launch");
@@ -92,5 +109,10 @@ fn replay_launch_defaults_to_the_sample_goal() {
         text[at..].split('"').next().unwrap().parse().unwrap()
     };
     let (x, y) = sample::sample_goal();
-    assert!((default("goal_x") - x).abs() < 0.01 && (default("goal_y") - y).abs() < 0.01, "replay.launch's goal ({}, {}) is not the sample's ({x:.3}, {y:.3})", default("goal_x"), default("goal_y"));
+    assert!(
+        (default("goal_x") - x).abs() < 0.01 && (default("goal_y") - y).abs() < 0.01,
+        "replay.launch's goal ({}, {}) is not the sample's ({x:.3}, {y:.3})",
+        default("goal_x"),
+        default("goal_y")
+    );
 }

@@ -31,7 +31,14 @@ fn random_cloud(rng: &mut Rng) -> PointCloud2 {
         let f = |name: &str, offset| PointField { name: name.into(), offset, datatype: PointField::FLOAT32, count: 1 };
         let full = (w * h * 16) as usize;
         let len = rng.pick(&[full, full, full / 2, full.saturating_sub(1)]);
-        let mut msg = PointCloud2 { width: w, height: h, point_step: 16, row_step: 16 * w, fields: vec![f("x", 0), f("y", 4), f("z", 8)], ..Default::default() };
+        let mut msg = PointCloud2 {
+            width: w,
+            height: h,
+            point_step: 16,
+            row_step: 16 * w,
+            fields: vec![f("x", 0), f("y", 4), f("z", 8)],
+            ..Default::default()
+        };
         msg.data = junk(rng, len);
         return msg;
     }
@@ -54,9 +61,21 @@ fn random_cloud(rng: &mut Rng) -> PointCloud2 {
             });
         }
     }
-    let len = rng.pick(&[0usize, 3, 12, 100, 4096, 200_000]).min((width as usize).saturating_mul(height as usize).saturating_mul(16).min(1 << 22));
+    let len = rng
+        .pick(&[0usize, 3, 12, 100, 4096, 200_000])
+        .min((width as usize).saturating_mul(height as usize).saturating_mul(16).min(1 << 22));
     let data = junk(rng, len);
-    PointCloud2 { width, height, point_step, row_step, fields, data, is_bigendian: rng.below(4) == 0, is_dense: false, ..Default::default() }
+    PointCloud2 {
+        width,
+        height,
+        point_step,
+        row_step,
+        fields,
+        data,
+        is_bigendian: rng.below(4) == 0,
+        is_dense: false,
+        ..Default::default()
+    }
 }
 
 /// Bytes that read as NaN, infinities, arbitrary bit patterns or plausible coordinates.
@@ -110,11 +129,14 @@ fn degenerate_clouds_report_no_ground() {
     assert!(GroundPlane::fit(&empty, &params, None).is_err());
     assert!(GroundPlane::fit_ransac(&empty, &params, 100).is_err());
     // All points on one vertical wall: a plane, but not one the ground can be.
-    let wall: Vec<_> = (0..2000).map(|i| terrain_core::Point3f::new((i % 50) as f32 * 0.05, (i / 50) as f32 * 0.05 - 1.0, 3.0)).collect();
+    let wall: Vec<_> = (0..2000)
+        .map(|i| terrain_core::Point3f::new((i % 50) as f32 * 0.05, (i / 50) as f32 * 0.05 - 1.0, 3.0))
+        .collect();
     let wall = terrain_core::PointCloud { points: wall, ..Default::default() };
     let err = GroundPlane::fit(&wall, &params, None).unwrap_err();
     assert!(err.to_string().starts_with("no ground found"), "{err}");
     // A single point, and two: nothing to fit.
-    let few = terrain_core::PointCloud { points: vec![terrain_core::Point3f::new(0.0, 1.0, 2.0); 2], ..Default::default() };
+    let few =
+        terrain_core::PointCloud { points: vec![terrain_core::Point3f::new(0.0, 1.0, 2.0); 2], ..Default::default() };
     assert!(GroundPlane::fit(&few, &params, None).is_err());
 }

@@ -6,13 +6,13 @@
 //! camera); the cost map fuses each stereo frame with the classifier's frame of its stamp
 //! whatever the order, so the maps do not depend on it.
 
-use terrain_tests::Sample;
 use std::collections::BTreeMap;
 use std::path::Path;
 use terrain_bag::BagReader;
 use terrain_replay::{replay, sample, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path as RosPath};
+use terrain_tests::Sample;
 
 const COSTMAP: &str = "/terrain_costmap/costmap";
 const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
@@ -52,31 +52,59 @@ fn published(recorded: &Path) -> Published {
 #[test]
 fn two_replays_give_bit_identical_cost_maps() {
     let s = Sample::open("determinism");
-    let model_path = s.save(&sample::teach_model_on(&s.bag, &s.truth, sample::TEACH_FRAME, BACKBONE).unwrap(), "model.json");
+    let model_path =
+        s.save(&sample::teach_model_on(&s.bag, &s.truth, sample::TEACH_FRAME, BACKBONE).unwrap(), "model.json");
     let Sample { bag, work, .. } = s;
     let topics = [COSTMAP, STEREO_ONLY, PATH, COST];
     let runs: Vec<Published> = (0..2)
         .map(|k| {
             let dir = work.join(format!("run{k}"));
-            let opts = ReplayOptions { rate: RATE, seconds: Some(SECONDS), push_model: Some(&model_path), goal: Some(sample::sample_goal()), backbone: BACKBONE, ..ReplayOptions::new(&bag, &dir, &topics) };
+            let opts = ReplayOptions {
+                rate: RATE,
+                seconds: Some(SECONDS),
+                push_model: Some(&model_path),
+                goal: Some(sample::sample_goal()),
+                backbone: BACKBONE,
+                ..ReplayOptions::new(&bag, &dir, &topics)
+            };
             published(&replay(&opts, |s| eprintln!("[determinism {k}] {s}")).unwrap())
         })
         .collect();
     let count = |r: &Published, t: &str| r.get(t).map_or(0, |m| m.len());
     for (k, r) in runs.iter().enumerate() {
-        eprintln!("[determinism] run {k}: {} maps, {} stereo-only, {} paths, {} classifier frames", count(r, COSTMAP), count(r, STEREO_ONLY), count(r, PATH), count(r, COST));
+        eprintln!(
+            "[determinism] run {k}: {} maps, {} stereo-only, {} paths, {} classifier frames",
+            count(r, COSTMAP),
+            count(r, STEREO_ONLY),
+            count(r, PATH),
+            count(r, COST)
+        );
     }
     let maps = count(&runs[0], COSTMAP);
     assert!(maps >= 90, "only {maps} maps from {SECONDS} s of 10 Hz stereo");
     assert!(count(&runs[0], PATH) >= 80, "only {} paths", count(&runs[0], PATH));
     for r in &runs {
-        assert!(count(r, COST) >= maps, "the classifier labelled {} of {maps} frames: played too fast for this machine to compare", count(r, COST));
+        assert!(
+            count(r, COST) >= maps,
+            "the classifier labelled {} of {maps} frames: played too fast for this machine to compare",
+            count(r, COST)
+        );
     }
     for topic in topics {
         let (a, b) = (&runs[0][topic], &runs[1][topic]);
-        assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>(), "{topic}: the replays published different stamps");
+        assert_eq!(
+            a.keys().collect::<Vec<_>>(),
+            b.keys().collect::<Vec<_>>(),
+            "{topic}: the replays published different stamps"
+        );
         let differing: Vec<_> = a.iter().filter(|(t, m)| b[*t] != **m).map(|(t, _)| *t as f64 * 1e-9).collect();
-        assert!(differing.is_empty(), "{topic}: {} of {} messages differ, first at t = {:.3} s", differing.len(), a.len(), differing[0]);
+        assert!(
+            differing.is_empty(),
+            "{topic}: {} of {} messages differ, first at t = {:.3} s",
+            differing.len(),
+            a.len(),
+            differing[0]
+        );
     }
     std::fs::remove_dir_all(&work).ok();
 }

@@ -22,7 +22,11 @@ const BACKBONE: &str = "efficientnet-lite0/2";
 /// The cost map published after this call (not the latched one from before): its cells.
 fn next_map(g: &RosGraph) -> Vec<i8> {
     let text = g.output("timeout", &["30", "rostopic", "echo", "-n", "2", "/terrain_costmap/costmap"]).unwrap();
-    let data = text.lines().filter_map(|l| l.trim().strip_prefix("data: [")).last().unwrap_or_else(|| panic!("no map in {text:.300}"));
+    let data = text
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("data: ["))
+        .last()
+        .unwrap_or_else(|| panic!("no map in {text:.300}"));
     data.trim_end_matches(']').split(',').map(|v| v.trim().parse().unwrap()).collect()
 }
 
@@ -33,7 +37,9 @@ fn impassable_and_lethal(map: &[i8]) -> (usize, usize) {
 
 /// `KEY value...` lines the client printed, by key.
 fn fact<'a>(out: &'a str, key: &str) -> &'a str {
-    out.lines().find_map(|l| l.strip_prefix(key)?.strip_prefix(' ').map(str::trim)).unwrap_or_else(|| panic!("no {key} in:\n{out}"))
+    out.lines()
+        .find_map(|l| l.strip_prefix(key)?.strip_prefix(' ').map(str::trim))
+        .unwrap_or_else(|| panic!("no {key} in:\n{out}"))
 }
 
 fn dynparam(g: &RosGraph, args: &[&str]) -> Result<String, String> {
@@ -48,13 +54,23 @@ fn dynparam_retunes_and_actionlib_drives_the_running_graph() {
     let model = s.save(&sample::teach_model_on(&s.bag, &s.truth, sample::TEACH_FRAME, BACKBONE).unwrap(), "model.json");
     // A goal the drive reaches: where the robot ends, so however late the goal is sent while
     // the bag plays, the robot still gets there.
-    let odom: Vec<Odometry> = BagReader::open(&s.bag).unwrap().map(|m| m.unwrap()).filter(|m| m.topic == "/odom").map(|m| decode::<Odometry>(&m.data).unwrap()).collect();
+    let odom: Vec<Odometry> = BagReader::open(&s.bag)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.topic == "/odom")
+        .map(|m| decode::<Odometry>(&m.data).unwrap())
+        .collect();
     let at = &odom.last().expect("odometry in the sample bag").pose.pose.position;
     let (gx, gy) = (format!("{:.3}", at.x), format!("{:.3}", at.y));
 
     let mut g = RosGraph::start(&s.work).unwrap();
     let model = model.display().to_string();
-    g.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false"), ("goal", "false"), ("model", &model), ("backbone", BACKBONE)]).unwrap();
+    g.launch(
+        "terrain_nav",
+        "replay.launch",
+        &[("play", "false"), ("rviz", "false"), ("goal", "false"), ("model", &model), ("backbone", BACKBONE)],
+    )
+    .unwrap();
     for (topic, node) in GRAPH_INPUTS {
         g.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap();
     }
@@ -109,7 +125,11 @@ fn dynparam_retunes_and_actionlib_drives_the_running_graph() {
         assert!(g.output("rosnode", &["list"]).unwrap().lines().any(|l| l == node), "{node} gone");
     }
     let logs = std::fs::read_to_string(g.home().join("log/latest/rosout.log")).unwrap_or_default();
-    assert!(logs.contains("reconfiguration refused, nothing changed") && logs.contains("~robot_half_width_m = 9 is outside [0, 5]"), "the refusal is logged with why");
+    assert!(
+        logs.contains("reconfiguration refused, nothing changed")
+            && logs.contains("~robot_half_width_m = 9 is outside [0, 5]"),
+        "the refusal is logged with why"
+    );
     g.shut_down().unwrap();
     std::fs::remove_dir_all(&s.work).ok();
 }

@@ -40,7 +40,7 @@ fn rviz_shows_the_height_labels_and_the_cost_map() {
     std::fs::create_dir_all(&work).unwrap();
     let mut g = RosGraph::start(&work).unwrap();
     std::env::set_var("DISPLAY", &x.1); // inherited by roslaunch's rviz
-    // As a user starts it: the sample's taught model and goal from the launch file's defaults.
+                                        // As a user starts it: the sample's taught model and goal from the launch file's defaults.
     g.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "true")]).unwrap();
     g.wait_for_subscriber("/stereo_ground/labelled_cloud", "/rviz", Duration::from_secs(60)).unwrap();
     g.wait_for_subscriber("/terrain_costmap/costmap", "/rviz", Duration::from_secs(60)).unwrap();
@@ -51,17 +51,23 @@ fn rviz_shows_the_height_labels_and_the_cost_map() {
     let start = std::time::Instant::now();
     let counts = loop {
         std::thread::sleep(Duration::from_secs(2));
-        let ok = Command::new("import").args(["-display", &x.1, "-window", "root", shot.to_str().unwrap()]).status().unwrap();
+        let ok = Command::new("import")
+            .args(["-display", &x.1, "-window", "root", shot.to_str().unwrap()])
+            .status()
+            .unwrap();
         assert!(ok.success(), "screenshot failed");
         let c = colours(&image::open(&shot).unwrap().to_rgb8());
         let (green, red, magenta, cyan) = c;
-        if (green > 20_000 && red > 2_000 && magenta > 2_000 && cyan > 500) || start.elapsed() > Duration::from_secs(60) {
+        if (green > 20_000 && red > 2_000 && magenta > 2_000 && cyan > 500) || start.elapsed() > Duration::from_secs(60)
+        {
             break c;
         }
     };
     // The launch file's goal and model reached the planner and the classifier.
-    let planner = g.wait_for_message("/terrain_planner/status", Duration::from_secs(30), |s| s.contains("path")).unwrap();
-    let info = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(30), |s| s.contains("model")).unwrap();
+    let planner =
+        g.wait_for_message("/terrain_planner/status", Duration::from_secs(30), |s| s.contains("path")).unwrap();
+    let info =
+        g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(30), |s| s.contains("model")).unwrap();
     let launch_log = g.log_of("roslaunch_replay.launch");
     drop(g);
     let rviz_lines: Vec<&str> = launch_log.lines().filter(|l| l.contains("rviz")).collect();
@@ -73,7 +79,11 @@ fn rviz_shows_the_height_labels_and_the_cost_map() {
     let (green, red, magenta, cyan) = counts;
     eprintln!("rviz screenshot {}: {green} green and {red} red label pixels; cost map {magenta} lethal, {cyan} inscribed pixels", shot.display());
     assert!(green > 20_000 && red > 2_000, "{green} green, {red} red pixels in {}; {why}", shot.display());
-    assert!(magenta > 2_000 && cyan > 500, "cost map: {magenta} lethal and {cyan} inscribed pixels in {}; {why}", shot.display());
+    assert!(
+        magenta > 2_000 && cyan > 500,
+        "cost map: {magenta} lethal and {cyan} inscribed pixels in {}; {why}",
+        shot.display()
+    );
     std::fs::remove_dir_all(&work).ok();
 }
 

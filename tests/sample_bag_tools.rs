@@ -46,7 +46,9 @@ fn rostopic_reads_the_calibration_and_tf_chain() {
     // P carries Tx = -fx * baseline = -525 * 0.12.
     assert!(right.contains("P: [525.0, 0.0, 319.5, -63.0"), "{right}");
     let tf = g.output("rostopic", &["echo", "-b", bag, "-n", "1", "/tf"]).unwrap();
-    for frame in ["child_frame_id: \"base_link\"", "child_frame_id: \"camera_link\"", "child_frame_id: \"camera_left_optical\""] {
+    for frame in
+        ["child_frame_id: \"base_link\"", "child_frame_id: \"camera_link\"", "child_frame_id: \"camera_left_optical\""]
+    {
         assert!(tf.contains(frame), "{frame} missing:\n{tf}");
     }
     drop(g);

@@ -4,7 +4,6 @@
 //! another frame against the simulator's truth, presses Push, and checks that the running
 //! classifier node reports the new model version. Screenshot: `target/tmp/teach_page.png`.
 
-use terrain_tests::Sample;
 use serde_json::{json, Value};
 use std::net::TcpListener;
 use std::process::{Child, Command, Stdio};
@@ -12,6 +11,7 @@ use std::time::{Duration, Instant};
 use terrain_replay::{sample, RosGraph};
 use terrain_sim::scene::Class;
 use terrain_sim::strokes::teach_label;
+use terrain_tests::Sample;
 
 const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 
@@ -39,22 +39,35 @@ struct Browser {
 impl Browser {
     fn start() -> Browser {
         let port = free_port();
-        let driver = Command::new("chromedriver").arg(format!("--port={port}")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("chromedriver (scripts/setup.sh installs chromium-driver)");
+        let driver = Command::new("chromedriver")
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver (scripts/setup.sh installs chromium-driver)");
         let root = format!("http://127.0.0.1:{port}");
         wait_for("chromedriver", Duration::from_secs(30), || ureq::get(&format!("{root}/status")).call().ok());
         let caps = json!({ "capabilities": { "alwaysMatch": { "browserName": "chrome", "goog:chromeOptions": {
             "binary": "/usr/bin/chromium",
             "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-dev-shm-usage", "--window-size=1700,1300"] } } } });
-        let r: Value = ureq::post(&format!("{root}/session")).send_json(caps).expect("a chromium session").into_json().unwrap();
+        let r: Value =
+            ureq::post(&format!("{root}/session")).send_json(caps).expect("a chromium session").into_json().unwrap();
         let id = r["value"]["sessionId"].as_str().expect("session id").to_string();
         Browser { base: format!("{root}/session/{id}"), driver }
     }
     fn post(&self, path: &str, body: Value) -> Value {
-        let r = ureq::post(&format!("{}{path}", self.base)).send_json(body).unwrap_or_else(|e| panic!("webdriver {path}: {e}"));
+        let r = ureq::post(&format!("{}{path}", self.base))
+            .send_json(body)
+            .unwrap_or_else(|e| panic!("webdriver {path}: {e}"));
         r.into_json::<Value>().unwrap()["value"].clone()
     }
     fn get(&self, path: &str) -> Value {
-        ureq::get(&format!("{}{path}", self.base)).call().unwrap_or_else(|e| panic!("webdriver {path}: {e}")).into_json::<Value>().unwrap()["value"].clone()
+        ureq::get(&format!("{}{path}", self.base))
+            .call()
+            .unwrap_or_else(|e| panic!("webdriver {path}: {e}"))
+            .into_json::<Value>()
+            .unwrap()["value"]
+            .clone()
     }
     fn script(&self, js: &str) -> Value {
         self.post("/execute/sync", json!({ "script": js, "args": [] }))
@@ -119,7 +132,8 @@ fn segments(class: &[u8], w: usize, h: usize, label: u8, n: usize) -> Vec<((i64,
 
 /// IoU of a class set between the page's labels and the truth, over the ground surfaces.
 fn iou(labels: &[u8], truth: &[u8], label: u8) -> f64 {
-    let ground = |c: u8| matches!(Class::ALL[c as usize], Class::Gravel | Class::ShortGrass | Class::TallGrass | Class::Mud);
+    let ground =
+        |c: u8| matches!(Class::ALL[c as usize], Class::Gravel | Class::ShortGrass | Class::TallGrass | Class::Mud);
     let (mut inter, mut union) = (0, 0);
     for (&l, &t) in labels.iter().zip(truth) {
         if !ground(t) {
@@ -138,10 +152,31 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     let mut g = RosGraph::start(&work).unwrap();
     g.spawn("classifier", "rosrun", &["terrain_nav", "terrain_classifier"]).unwrap();
     let port = free_port();
-    let (bind, bag_arg, store) = (format!("_bind:=127.0.0.1:{port}"), format!("_bag:={}", bag.display()), format!("_store_dir:={}", work.join("store").display()));
-    g.spawn("teach", "rosrun", &["terrain_nav", "terrain_teach", &bind, &bag_arg, "_bag_every:=20", "_max_frames:=11", &store, "model:=/terrain_classifier/model", "model_info:=/terrain_classifier/model_info"]).unwrap();
+    let (bind, bag_arg, store) = (
+        format!("_bind:=127.0.0.1:{port}"),
+        format!("_bag:={}", bag.display()),
+        format!("_store_dir:={}", work.join("store").display()),
+    );
+    g.spawn(
+        "teach",
+        "rosrun",
+        &[
+            "terrain_nav",
+            "terrain_teach",
+            &bind,
+            &bag_arg,
+            "_bag_every:=20",
+            "_max_frames:=11",
+            &store,
+            "model:=/terrain_classifier/model",
+            "model_info:=/terrain_classifier/model_info",
+        ],
+    )
+    .unwrap();
     let page = format!("http://127.0.0.1:{port}");
-    let state: Value = wait_for("the teaching page", Duration::from_secs(90), || ureq::get(&format!("{page}/api/state")).call().ok().and_then(|r| r.into_json().ok()));
+    let state: Value = wait_for("the teaching page", Duration::from_secs(90), || {
+        ureq::get(&format!("{page}/api/state")).call().ok().and_then(|r| r.into_json().ok())
+    });
     let frames = state["frames"].as_array().unwrap();
     assert_eq!(frames.len(), 11, "every 20th of the bag's 201 frames: {state}");
     g.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60)).unwrap();
@@ -157,12 +192,16 @@ fn teach_in_the_browser_and_push_to_the_robot() {
 
     let b = Browser::start();
     b.post("/url", json!({ "url": page }));
-    wait_for("the frame strip", Duration::from_secs(30), || (b.script("return document.querySelectorAll('#frames img').length").as_u64() == Some(11)).then_some(()));
+    wait_for("the frame strip", Duration::from_secs(30), || {
+        (b.script("return document.querySelectorAll('#frames img').length").as_u64() == Some(11)).then_some(())
+    });
     b.click("#frames img[data-id=\"2\"]");
     b.script("const s = document.getElementById('brush'); s.value = 6; s.dispatchEvent(new Event('input'));");
     let canvas = b.find("#canvas");
     let (w, h) = (truth.width as usize, truth.height as usize);
-    wait_for("the frame on the canvas", Duration::from_secs(10), || (b.script("return document.getElementById('canvas').width").as_u64() == Some(w as u64)).then_some(()));
+    wait_for("the frame on the canvas", Duration::from_secs(10), || {
+        (b.script("return document.getElementById('canvas').width").as_u64() == Some(w as u64)).then_some(())
+    });
     let class = truth.class(teach_frame).unwrap();
     let mut painted = 0;
     for label in [1u8, 2] {
@@ -183,22 +222,31 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     let strokes = get_png(&format!("{page}/api/strokes/2.png"));
     let on_class = strokes.iter().zip(&class).filter(|(&s, &c)| s != 0 && teach_label(c) == Some(s)).count();
     let stroked = strokes.iter().filter(|&&s| s != 0).count();
-    assert!(stroked as u64 == strokes_px && on_class as f64 >= 0.98 * stroked as f64, "{on_class} of {stroked} stroked pixels on their class");
+    assert!(
+        stroked as u64 == strokes_px && on_class as f64 >= 0.98 * stroked as f64,
+        "{on_class} of {stroked} stroked pixels on their class"
+    );
     b.click("#train");
-    let status = wait_for("training", Duration::from_secs(60), || Some(b.text("#status")).filter(|t| t.starts_with("trained") || t.starts_with("training failed")));
+    let status = wait_for("training", Duration::from_secs(60), || {
+        Some(b.text("#status")).filter(|t| t.starts_with("trained") || t.starts_with("training failed"))
+    });
     assert!(status.starts_with("trained in"), "{status}");
     wait_for("the overlays", Duration::from_secs(30), || {
         (b.script("return [...document.querySelectorAll('#overlays img')].filter(i => i.complete && i.naturalWidth > 0).length").as_u64() >= Some(2)).then_some(())
     });
     // Hover: per-class probability and novelty of the pixel under the pointer.
     b.hover(&canvas, (w as i64, h as i64), (320, 400));
-    let probe = wait_for("the probe panel", Duration::from_secs(20), || Some(b.text("#probe")).filter(|t| t.starts_with("(")));
+    let probe =
+        wait_for("the probe panel", Duration::from_secs(20), || Some(b.text("#probe")).filter(|t| t.starts_with("(")));
     assert!(probe.starts_with("(320, 400)") && probe.contains("drivable: ") && probe.contains("obstacle: "), "{probe}");
     eprintln!("[teach] {painted} strokes, {strokes_px} px; {status}; probe panel: {probe:?}");
 
     // A few strokes on a second frame: strokes accumulate over frames and Train uses them all.
     b.click("#frames img[data-id=\"3\"]");
-    wait_for("frame 3 on the canvas", Duration::from_secs(10), || (b.script("return document.querySelector('#frames img.current').dataset.id").as_str() == Some("3")).then_some(()));
+    wait_for("frame 3 on the canvas", Duration::from_secs(10), || {
+        (b.script("return document.querySelector('#frames img.current').dataset.id").as_str() == Some("3"))
+            .then_some(())
+    });
     let class3 = truth.class(truth.frame_at(stamp_of(&frames[2])).unwrap()).unwrap();
     for label in [1u8, 2] {
         b.click(&format!("button.class[data-id=\"{label}\"]"));
@@ -211,14 +259,18 @@ fn teach_in_the_browser_and_push_to_the_robot() {
         (s["frames"][2]["painted"].as_u64()? > 0).then_some(())
     });
     // Undo takes back the last stroke, on the page and on the server.
-    let painted_on_3 = |page: &str| -> Option<u64> { ureq::get(&format!("{page}/api/state")).call().ok()?.into_json::<Value>().ok()?["frames"][2]["painted"].as_u64() };
+    let painted_on_3 = |page: &str| -> Option<u64> {
+        ureq::get(&format!("{page}/api/state")).call().ok()?.into_json::<Value>().ok()?["frames"][2]["painted"].as_u64()
+    };
     let before = wait_for("frame 3's count", Duration::from_secs(10), || painted_on_3(&page));
     b.drag(&canvas, (w as i64, h as i64), (100, 300), (300, 300));
     wait_for("the extra stroke", Duration::from_secs(10), || painted_on_3(&page).filter(|&n| n > before));
     b.click("#undo");
     wait_for("the undo", Duration::from_secs(10), || painted_on_3(&page).filter(|&n| n == before));
     b.click("#train");
-    let status = wait_for("training on two frames", Duration::from_secs(60), || Some(b.text("#status")).filter(|t| t.contains("of 2 frame(s)") || t.starts_with("training failed")));
+    let status = wait_for("training on two frames", Duration::from_secs(60), || {
+        Some(b.text("#status")).filter(|t| t.contains("of 2 frame(s)") || t.starts_with("training failed"))
+    });
     assert!(status.starts_with("trained in") && status.contains("of 2 frame(s)"), "{status}");
     let version = status.rsplit(' ').next().unwrap().to_string();
     eprintln!("[teach] {status}");
@@ -238,17 +290,29 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     let (drivable, obstacle) = (iou(&labels, &t, 1), iou(&labels, &t, 2));
     let own = get_png(&format!("{page}/api/labels/2.png"));
     let hist = |l: &[u8]| (0..3u8).map(|c| l.iter().filter(|&&x| x == c).count()).collect::<Vec<_>>();
-    eprintln!("[teach] taught frame: drivable IoU {:.3}, mud IoU {:.3}; label histograms {:?} {:?}", iou(&own, &class, 1), iou(&own, &class, 2), hist(&own), hist(&labels));
-    eprintln!("[teach] frame {id} (truth frame {k}, {mud} mud pixels): drivable IoU {drivable:.3}, mud IoU {obstacle:.3}");
+    eprintln!(
+        "[teach] taught frame: drivable IoU {:.3}, mud IoU {:.3}; label histograms {:?} {:?}",
+        iou(&own, &class, 1),
+        iou(&own, &class, 2),
+        hist(&own),
+        hist(&labels)
+    );
+    eprintln!(
+        "[teach] frame {id} (truth frame {k}, {mud} mud pixels): drivable IoU {drivable:.3}, mud IoU {obstacle:.3}"
+    );
     // Measured 2026-12-13: 28 strokes (7532 px) on one frame trained in ~240 ms, 8 more on a
     // second in ~110 ms (features cached); on truth frame 60 drivable IoU 0.989, mud IoU 0.954.
     assert!(drivable > 0.95, "drivable IoU {drivable:.3}");
     assert!(mud > 2000 && obstacle > 0.85, "mud IoU {obstacle:.3} over {mud} truth pixels");
 
     b.click("#push");
-    let robot = wait_for("the robot's acknowledgement", Duration::from_secs(60), || Some(b.text("#robot")).filter(|t| t.contains('✓')));
+    let robot = wait_for("the robot's acknowledgement", Duration::from_secs(60), || {
+        Some(b.text("#robot")).filter(|t| t.contains('✓'))
+    });
     assert_eq!(robot, format!("robot runs {version} ✓"));
-    let info = g.wait_for_message("/terrain_classifier/model_info", Duration::from_secs(30), |s| s.contains(&version)).unwrap();
+    let info = g
+        .wait_for_message("/terrain_classifier/model_info", Duration::from_secs(30), |s| s.contains(&version))
+        .unwrap();
     assert!(info.contains(&format!("model {version} backbone efficientnet-lite0")), "{info}");
 
     // Save the label set and model by name.
@@ -256,7 +320,10 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     b.post(&format!("/element/{name}/value"), json!({ "text": "sample-path" }));
     b.click("#save");
     wait_for("the save", Duration::from_secs(20), || Some(b.text("#status")).filter(|t| t == "saved sample-path"));
-    assert!(work.join("store/sample-path/model.json").is_file() && work.join("store/sample-path/frame_2_strokes.png").is_file());
+    assert!(
+        work.join("store/sample-path/model.json").is_file()
+            && work.join("store/sample-path/frame_2_strokes.png").is_file()
+    );
 
     let shot = b.get("/screenshot");
     let png = base64_decode(shot.as_str().unwrap());
@@ -280,9 +347,11 @@ fn off_loopback_the_page_needs_a_token() {
     assert!(g.log_of("open").contains("refusing to serve on 0.0.0.0"), "{}", g.log_of("open"));
     g.spawn("guarded", "rosrun", &["terrain_nav", "terrain_teach", &bind, "_token:=s3cret"]).unwrap();
     let page = format!("http://127.0.0.1:{port}");
-    let refused = wait_for("the guarded page", Duration::from_secs(90), || match ureq::get(&format!("{page}/api/state")).call() {
-        Err(ureq::Error::Status(code, _)) => Some(code),
-        _ => None,
+    let refused = wait_for("the guarded page", Duration::from_secs(90), || {
+        match ureq::get(&format!("{page}/api/state")).call() {
+            Err(ureq::Error::Status(code, _)) => Some(code),
+            _ => None,
+        }
     });
     assert_eq!(refused, 401);
     assert!(ureq::get(&format!("{page}/api/state?token=s3cret")).call().is_ok());
@@ -312,9 +381,11 @@ fn base64_decode(s: &str) -> Vec<u8> {
         _ => 255,
     };
     let v: Vec<u8> = s.bytes().map(val).filter(|&x| x != 255).collect();
-    v.chunks(4).flat_map(|c| {
-        let n = c.iter().enumerate().fold(0u32, |a, (i, &x)| a | (x as u32) << (18 - 6 * i));
-        let bytes = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
-        bytes.into_iter().take(c.len().saturating_sub(1))
-    }).collect()
+    v.chunks(4)
+        .flat_map(|c| {
+            let n = c.iter().enumerate().fold(0u32, |a, (i, &x)| a | (x as u32) << (18 - 6 * i));
+            let bytes = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
+            bytes.into_iter().take(c.len().saturating_sub(1))
+        })
+        .collect()
 }

@@ -36,7 +36,13 @@ impl Hosts {
         let id = std::process::id() % 100_000;
         let (robot, laptop) = (format!("tn_robot_{id}"), format!("tn_laptop_{id}"));
         let subnet = format!("10.231.{}", id % 250);
-        let hosts = Hosts { robot: robot.clone(), laptop: laptop.clone(), subnet: subnet.clone(), dir: dir.to_path_buf(), children: Vec::new() };
+        let hosts = Hosts {
+            robot: robot.clone(),
+            laptop: laptop.clone(),
+            subnet: subnet.clone(),
+            dir: dir.to_path_buf(),
+            children: Vec::new(),
+        };
         let (vr, vl) = (format!("tnr{id}"), format!("tnl{id}"));
         sh(&["ip", "netns", "add", &robot]);
         sh(&["ip", "netns", "add", &laptop]);
@@ -61,7 +67,12 @@ impl Hosts {
         let home = self.dir.join(if robot { "robot" } else { "laptop" });
         let mut c = Command::new("ip");
         c.args(["netns", "exec", ns]).args(args);
-        c.env("ROS_MASTER_URI", format!("http://{}:{MASTER_PORT}", self.ip(true))).env("ROS_HOME", &home).env("ROS_LOG_DIR", home.join("log")).env_remove("ROS_HOSTNAME").env_remove("ROS_NAMESPACE").stdin(Stdio::null());
+        c.env("ROS_MASTER_URI", format!("http://{}:{MASTER_PORT}", self.ip(true)))
+            .env("ROS_HOME", &home)
+            .env("ROS_LOG_DIR", home.join("log"))
+            .env_remove("ROS_HOSTNAME")
+            .env_remove("ROS_NAMESPACE")
+            .stdin(Stdio::null());
         if ros_ip {
             c.env("ROS_IP", self.ip(robot));
         } else {
@@ -89,7 +100,11 @@ impl Drop for Hosts {
     fn drop(&mut self) {
         for ns in [&self.robot, &self.laptop] {
             // Everything still running in the namespace (roscore's children too), then the namespace.
-            let pids = Command::new("ip").args(["netns", "pids", ns]).output().map(|o| String::from_utf8_lossy(&o.stdout).into_owned()).unwrap_or_default();
+            let pids = Command::new("ip")
+                .args(["netns", "pids", ns])
+                .output()
+                .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+                .unwrap_or_default();
             for pid in pids.split_whitespace() {
                 let _ = Command::new("kill").args(["-INT", pid]).status();
             }
@@ -100,7 +115,11 @@ impl Drop for Hosts {
             let _ = c.wait();
         }
         for ns in [&self.robot, &self.laptop] {
-            let pids = Command::new("ip").args(["netns", "pids", ns]).output().map(|o| String::from_utf8_lossy(&o.stdout).into_owned()).unwrap_or_default();
+            let pids = Command::new("ip")
+                .args(["netns", "pids", ns])
+                .output()
+                .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+                .unwrap_or_default();
             for pid in pids.split_whitespace() {
                 let _ = Command::new("kill").args(["-KILL", pid]).status();
             }
@@ -139,8 +158,21 @@ fn robot_and_laptop_on_two_hosts() {
     let mut h = Hosts::new(&s.work);
 
     h.spawn(true, "roscore", &["roscore", "-p", &MASTER_PORT.to_string()]);
-    wait_until("the robot's master, from the laptop", Duration::from_secs(60), || h.run(false, true, &["rostopic", "list"]).status.success());
-    h.spawn(true, "classifier", &["rosrun", "terrain_nav", "terrain_classifier", &format!("_backbone:={BACKBONE}"), "_threads:=1", "_device:=cpu"]);
+    wait_until("the robot's master, from the laptop", Duration::from_secs(60), || {
+        h.run(false, true, &["rostopic", "list"]).status.success()
+    });
+    h.spawn(
+        true,
+        "classifier",
+        &[
+            "rosrun",
+            "terrain_nav",
+            "terrain_classifier",
+            &format!("_backbone:={BACKBONE}"),
+            "_threads:=1",
+            "_device:=cpu",
+        ],
+    );
     wait_until("the classifier to subscribe to its model topic", Duration::from_secs(90), || {
         text(&h.run(false, true, &["rostopic", "info", "/terrain_classifier/model"])).0.contains("/terrain_classifier")
     });
@@ -152,22 +184,35 @@ fn robot_and_laptop_on_two_hosts() {
     let version = acknowledged_version(&out).unwrap_or_else(|| panic!("{out}")).to_string();
     eprintln!("[two_hosts] laptop {} -> robot {}: {}", h.ip(false), h.ip(true), out.trim());
     let info = h.run(false, true, &["timeout", "20", "rostopic", "echo", "-n", "1", "/terrain_classifier/model_info"]);
-    assert!(text(&info).0.contains(&format!("model {version} backbone {BACKBONE}")), "the laptop reads the robot's acknowledgement: {:?}", text(&info));
+    assert!(
+        text(&info).0.contains(&format!("model {version} backbone {BACKBONE}")),
+        "the laptop reads the robot's acknowledgement: {:?}",
+        text(&info)
+    );
 
     // Without ROS_IP the laptop advertises a name the robot cannot reach: the push fails,
     // though the acknowledgement of the same file's first push is latched there to be read.
     let lost = h.run(false, false, &["rosrun", "terrain_nav", "push_model", &model, "--timeout=8"]);
     let (out, err) = text(&lost);
     assert_eq!(lost.status.code(), Some(1), "a push without ROS_IP must fail: {out} {err}");
-    assert!(!out.contains("acknowledged") && err.contains("no acknowledgement of this push") && err.contains("ROS_IP"), "{out} {err}");
+    assert!(
+        !out.contains("acknowledged") && err.contains("no acknowledgement of this push") && err.contains("ROS_IP"),
+        "{out} {err}"
+    );
     eprintln!("[two_hosts] without ROS_IP: {}", err.trim());
 
     // The laptop's teaching page: off loopback, no token, no page; with one, token-less
     // requests from the robot are refused.
     let bind = format!("_bind:={}:{PAGE_PORT}", h.ip(false));
     h.spawn(false, "page_open", &["rosrun", "terrain_nav", "terrain_teach", &bind]);
-    wait_until("the token-less page to refuse to start", Duration::from_secs(60), || h.log_of("page_open").contains("not starting"));
-    assert!(h.log_of("page_open").contains(&format!("refusing to serve on {}", h.ip(false))), "{}", h.log_of("page_open"));
+    wait_until("the token-less page to refuse to start", Duration::from_secs(60), || {
+        h.log_of("page_open").contains("not starting")
+    });
+    assert!(
+        h.log_of("page_open").contains(&format!("refusing to serve on {}", h.ip(false))),
+        "{}",
+        h.log_of("page_open")
+    );
     h.spawn(false, "page", &["rosrun", "terrain_nav", "terrain_teach", &bind, "_token:=s3cret"]);
     let page = format!("http://{}:{PAGE_PORT}/api/state", h.ip(false));
     wait_until("the page to answer the robot", Duration::from_secs(90), || http_status_from_robot(&h, &page) != 0);
@@ -176,6 +221,9 @@ fn robot_and_laptop_on_two_hosts() {
     eprintln!("[two_hosts] the laptop's page from the robot: 401 without the token, 200 with it");
     drop(h);
     let left = Command::new("ip").args(["netns", "list"]).output().unwrap();
-    assert!(!String::from_utf8_lossy(&left.stdout).contains(&format!("tn_robot_{}", std::process::id() % 100_000)), "the namespaces are gone");
+    assert!(
+        !String::from_utf8_lossy(&left.stdout).contains(&format!("tn_robot_{}", std::process::id() % 100_000)),
+        "the namespaces are gone"
+    );
     std::fs::remove_dir_all(&s.work).ok();
 }

@@ -13,7 +13,18 @@ fn main() {
         .flag_if_supported("-Wno-deprecated-declarations")
         .flag_if_supported("-Wno-unused-parameter")
         .compile("terrain_geometry_cpp");
-    for lib in ["pcl_common", "pcl_filters", "pcl_sample_consensus", "pcl_segmentation", "pcl_io", "pcl_search", "pcl_kdtree", "pcl_octree", "opencv_core", "opencv_calib3d"] {
+    for lib in [
+        "pcl_common",
+        "pcl_filters",
+        "pcl_sample_consensus",
+        "pcl_segmentation",
+        "pcl_io",
+        "pcl_search",
+        "pcl_kdtree",
+        "pcl_octree",
+        "opencv_core",
+        "opencv_calib3d",
+    ] {
         println!("cargo:rustc-link-lib={lib}");
     }
     println!("cargo:rerun-if-changed=src/bridge.rs");

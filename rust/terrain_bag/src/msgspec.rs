@@ -6,8 +6,8 @@ use md5::{Digest, Md5};
 use std::collections::HashMap;
 
 const BUILTINS: &[&str] = &[
-    "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
-    "float32", "float64", "string", "time", "duration",
+    "bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "float32",
+    "float64", "string", "time", "duration",
 ];
 
 #[derive(Debug, thiserror::Error)]
@@ -80,11 +80,7 @@ fn base_type(ty: &str) -> &str {
     ty.split('[').next().unwrap_or(ty)
 }
 
-fn md5_of(
-    name: &str,
-    texts: &HashMap<&str, &str>,
-    memo: &mut HashMap<String, String>,
-) -> Result<String, MsgSpecError> {
+fn md5_of(name: &str, texts: &HashMap<&str, &str>, memo: &mut HashMap<String, String>) -> Result<String, MsgSpecError> {
     if let Some(m) = memo.get(name) {
         return Ok(m.clone());
     }
@@ -111,11 +107,7 @@ fn md5_of(
 }
 
 /// Message types a type depends on, depth-first in order of first use (as `genmsg` lists them).
-fn dependencies(
-    name: &str,
-    texts: &HashMap<&str, &str>,
-    seen: &mut Vec<String>,
-) -> Result<(), MsgSpecError> {
+fn dependencies(name: &str, texts: &HashMap<&str, &str>, seen: &mut Vec<String>) -> Result<(), MsgSpecError> {
     let text = texts.get(name).ok_or_else(|| MsgSpecError::Missing(name.to_string()))?;
     for l in parse(name, text)? {
         if let Line::Field { ty, .. } = l {

@@ -72,11 +72,8 @@ impl BagReader {
         let id = rec.u32_field("conn")?;
         let header = parse_fields(rec.data)?;
         let text = |k: &str| header.get(k).map(|v| String::from_utf8_lossy(v).into_owned()).unwrap_or_default();
-        let topic = rec
-            .fields
-            .get("topic")
-            .map(|v| String::from_utf8_lossy(v).into_owned())
-            .unwrap_or_else(|| text("topic"));
+        let topic =
+            rec.fields.get("topic").map(|v| String::from_utf8_lossy(v).into_owned()).unwrap_or_else(|| text("topic"));
         self.connections.insert(
             id,
             Connection {

@@ -49,9 +49,8 @@ pub(crate) fn parse_fields(mut buf: &[u8]) -> Result<HashMap<String, Vec<u8>>, B
     let mut map = HashMap::new();
     while !buf.is_empty() {
         let len = read_u32(buf, 0)? as usize;
-        let field = buf
-            .get(4..4 + len)
-            .ok_or_else(|| BagError::Malformed("header field runs past its header".into()))?;
+        let field =
+            buf.get(4..4 + len).ok_or_else(|| BagError::Malformed("header field runs past its header".into()))?;
         let eq = field
             .iter()
             .position(|&b| b == b'=')
@@ -93,13 +92,9 @@ impl RawRecord<'_> {
 
 pub(crate) fn parse_record(buf: &[u8]) -> Result<RawRecord<'_>, BagError> {
     let header_len = read_u32(buf, 0)? as usize;
-    let header = buf
-        .get(4..4 + header_len)
-        .ok_or_else(|| BagError::Malformed("record header truncated".into()))?;
+    let header = buf.get(4..4 + header_len).ok_or_else(|| BagError::Malformed("record header truncated".into()))?;
     let data_len = read_u32(buf, 4 + header_len)? as usize;
     let start = 8 + header_len;
-    let data = buf
-        .get(start..start + data_len)
-        .ok_or_else(|| BagError::Malformed("record data truncated".into()))?;
+    let data = buf.get(start..start + data_len).ok_or_else(|| BagError::Malformed("record data truncated".into()))?;
     Ok(RawRecord { fields: parse_fields(header)?, data, len: start + data_len })
 }

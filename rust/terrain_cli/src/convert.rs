@@ -17,7 +17,13 @@ pub struct ConvertArgs {
 }
 
 pub fn run(a: ConvertArgs) -> anyhow::Result<()> {
-    let n = convert::efficientnet_lite0(&a.pth, &a.out, a.blocks).with_context(|| format!("converting {}", a.pth.display()))?;
-    println!("wrote {} ({n} tensors, stem + {} blocks{})", a.out.display(), a.blocks, if a.blocks == 16 { " + head" } else { "" });
+    let n = convert::efficientnet_lite0(&a.pth, &a.out, a.blocks)
+        .with_context(|| format!("converting {}", a.pth.display()))?;
+    println!(
+        "wrote {} ({n} tensors, stem + {} blocks{})",
+        a.out.display(),
+        a.blocks,
+        if a.blocks == 16 { " + head" } else { "" }
+    );
     Ok(())
 }

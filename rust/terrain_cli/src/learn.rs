@@ -9,8 +9,8 @@ use terrain_core::raster::{save_png_atomic, write_atomic};
 use terrain_features::backbone::{self, Backbone};
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
 use terrain_learn::classify::{overlay, Abstain};
-use terrain_learn::model::{default_classes, ClassInfo, Model};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
+use terrain_learn::model::{default_classes, ClassInfo, Model};
 use terrain_learn::samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 use terrain_yardstick::report::{plot_lines, Series};
@@ -85,7 +85,13 @@ pub struct TrainArgs {
 }
 
 /// Samples from image/stroke pairs.
-fn gather(bb: &dyn Backbone, recipe: &Recipe, images: &[PathBuf], strokes: &[PathBuf], max_per_class: usize) -> Result<Samples> {
+fn gather(
+    bb: &dyn Backbone,
+    recipe: &Recipe,
+    images: &[PathBuf],
+    strokes: &[PathBuf],
+    max_per_class: usize,
+) -> Result<Samples> {
     if images.len() != strokes.len() {
         bail!("{} --image but {} --strokes", images.len(), strokes.len());
     }
@@ -121,7 +127,15 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let model = Model::fit(bb.as_ref(), &samples, classes, warm.as_ref())?;
     let dt = t0.elapsed();
     model.save(&a.out)?;
-    println!("trained ({} recipe) on {} samples of {} image(s) in {:.1} ms; classes {:?}; wrote {}", recipe.name(), samples.len(), a.image.len(), dt.as_secs_f64() * 1e3, model.head.classes, a.out.display());
+    println!(
+        "trained ({} recipe) on {} samples of {} image(s) in {:.1} ms; classes {:?}; wrote {}",
+        recipe.name(),
+        samples.len(),
+        a.image.len(),
+        dt.as_secs_f64() * 1e3,
+        model.head.classes,
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -159,17 +173,32 @@ pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
         let img = load_rgb(p)?;
         let (w, h) = (img.width() as usize, img.height() as usize);
         let t0 = std::time::Instant::now();
-        let done = labeller.label(&model, img.as_raw(), w, h, Abstain { min_confidence: a.min_confidence, max_novelty: a.max_novelty }, false);
+        let done = labeller.label(
+            &model,
+            img.as_raw(),
+            w,
+            h,
+            Abstain { min_confidence: a.min_confidence, max_novelty: a.max_novelty },
+            false,
+        );
         if let Some(why) = &done.fell_back {
             eprintln!("{why}");
         }
         let labels = done.labels;
         let dt = t0.elapsed();
         let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("image");
-        save_png_atomic(&GrayImage::from_raw(w as u32, h as u32, labels.label.clone()).unwrap(), &a.out_dir.join(format!("{stem}_labels.png")))?;
+        save_png_atomic(
+            &GrayImage::from_raw(w as u32, h as u32, labels.label.clone()).unwrap(),
+            &a.out_dir.join(format!("{stem}_labels.png")),
+        )?;
         let tinted = RgbImage::from_raw(w as u32, h as u32, overlay(img.as_raw(), &labels, &model)).expect("size");
         save_png_atomic(&tinted, &a.out_dir.join(format!("{stem}_overlay.png")))?;
-        println!("{}: labelled in {:.0} ms -> {}/{stem}_labels.png, _overlay.png", p.display(), dt.as_secs_f64() * 1e3, a.out_dir.display());
+        println!(
+            "{}: labelled in {:.0} ms -> {}/{stem}_labels.png, _overlay.png",
+            p.display(),
+            dt.as_secs_f64() * 1e3,
+            a.out_dir.display()
+        );
     }
     Ok(())
 }
@@ -214,11 +243,18 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         let img = load_rgb(i)?;
         let truth = load_mask(t, img.width(), img.height())?.into_raw();
         let (width, height) = (img.width() as usize, img.height() as usize);
-        frames.push(EvalFrame { frame: FrameFeatures::describe(bb.as_ref(), &recipe, img.as_raw(), width, height), truth });
+        frames.push(EvalFrame {
+            frame: FrameFeatures::describe(bb.as_ref(), &recipe, img.as_raw(), width, height),
+            truth,
+        });
     }
     if let Some(model) = &model {
         let s = evaluate(model, &frames);
-        println!("accuracy {:.4}; IoU per class: {}", s.accuracy, s.iou.iter().map(|(c, v)| format!("{c}: {v:.4}")).collect::<Vec<_>>().join(", "));
+        println!(
+            "accuracy {:.4}; IoU per class: {}",
+            s.accuracy,
+            s.iou.iter().map(|(c, v)| format!("{c}: {v:.4}")).collect::<Vec<_>>().join(", ")
+        );
     }
     if let Some(out) = &a.curve {
         let all = gather(bb.as_ref(), &recipe, &a.train_image, &a.train_strokes, usize::MAX)?;
@@ -230,16 +266,22 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         }
         let bar = ProgressBar::new(8).with_message("learning curve");
         bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}").unwrap());
-        let rows: Vec<(usize, f64, f64)> = learning_curve(bb.as_ref(), &all, &classes, &frames, |d, _| bar.set_position(d as u64))
-            .into_iter()
-            .map(|p| (p.labelled_pixels, p.scores.mean_iou(), p.scores.accuracy))
-            .collect();
+        let rows: Vec<(usize, f64, f64)> =
+            learning_curve(bb.as_ref(), &all, &classes, &frames, |d, _| bar.set_position(d as u64))
+                .into_iter()
+                .map(|p| (p.labelled_pixels, p.scores.mean_iou(), p.scores.accuracy))
+                .collect();
         bar.finish_and_clear();
         write_curve(out, &rows)?;
         for (n, iou, acc) in &rows {
             println!("  {n:>7} labelled pixels: mean IoU {iou:.4}, accuracy {acc:.4}");
         }
-        println!("learning curve ({} points) -> {}, {}", rows.len(), out.with_extension("csv").display(), out.with_extension("png").display());
+        println!(
+            "learning curve ({} points) -> {}, {}",
+            rows.len(),
+            out.with_extension("csv").display(),
+            out.with_extension("png").display()
+        );
     }
     Ok(())
 }
@@ -252,7 +294,18 @@ pub fn write_curve(out: &Path, rows: &[(usize, f64, f64)]) -> Result<()> {
         csv.push_str(&format!("{n},{iou:.5},{acc:.5}\n"));
     }
     write_atomic(&out.with_extension("csv"), csv.as_bytes())?;
-    let line = |name: &str, f: fn(&(usize, f64, f64)) -> f64| Series { name: name.into(), points: rows.iter().map(|r| (r.0.max(1) as f64, f(r), f(r), f(r))).collect() };
+    let line = |name: &str, f: fn(&(usize, f64, f64)) -> f64| Series {
+        name: name.into(),
+        points: rows.iter().map(|r| (r.0.max(1) as f64, f(r), f(r), f(r))).collect(),
+    };
     let series = [line("mean IoU over classes", |r| r.1), line("pixel accuracy", |r| r.2)];
-    plot_lines(&out.with_extension("png"), "Learning curve: more labelled pixels, better labels", "labelled pixels (log scale)", "score on the truth frames", &series, true).map_err(anyhow::Error::msg)
+    plot_lines(
+        &out.with_extension("png"),
+        "Learning curve: more labelled pixels, better labels",
+        "labelled pixels (log scale)",
+        "score on the truth frames",
+        &series,
+        true,
+    )
+    .map_err(anyhow::Error::msg)
 }

@@ -17,14 +17,18 @@ use terrain_train::train::{train, TrainOptions, EXPORTED};
 fn check_device(device: &str) -> Result<()> {
     match device {
         "cpu" => Ok(()),
-        "gpu" => terrain_gpu::Gpu::new(terrain_gpu::Backends::PRIMARY).map(|g| eprintln!("training on {}", g.describe())).context("--device gpu"),
+        "gpu" => terrain_gpu::Gpu::new(terrain_gpu::Backends::PRIMARY)
+            .map(|g| eprintln!("training on {}", g.describe()))
+            .context("--device gpu"),
         other => bail!("--device {other:?}: expected cpu or gpu"),
     }
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
     let b = ProgressBar::new(len);
-    b.set_style(ProgressStyle::with_template(&format!("{what} [{{bar:30}}] {{pos}}/{{len}} {{msg}} ({{eta}} left)")).unwrap());
+    b.set_style(
+        ProgressStyle::with_template(&format!("{what} [{{bar:30}}] {{pos}}/{{len}} {{msg}} ({{eta}} left)")).unwrap(),
+    );
     b
 }
 
@@ -55,7 +59,12 @@ pub fn train_paper(a: TrainPaperArgs) -> Result<()> {
     check_device(&a.device)?;
     let tr = ImageFolder::open(&a.train)?;
     let val = a.val.as_ref().map(|v| ImageFolder::open_like(v, &tr)).transpose()?;
-    eprintln!("{} images in {} classes{}", tr.items.len(), tr.classes.len(), val.as_ref().map_or(String::new(), |v| format!("; validating on {}", v.items.len())));
+    eprintln!(
+        "{} images in {} classes{}",
+        tr.items.len(),
+        tr.classes.len(),
+        val.as_ref().map_or(String::new(), |v| format!("; validating on {}", v.items.len()))
+    );
     let opt = TrainOptions { iterations: a.iterations, batch: a.batch, seed: a.seed, ..Default::default() };
     let per_iteration = (tr.items.len() * terrain_train::schedule::SUBSETS) as u64;
     let b = bar(per_iteration, "iteration");
@@ -64,17 +73,38 @@ pub fn train_paper(a: TrainPaperArgs) -> Result<()> {
         b.set_message(format!("iteration {} subset {} loss {loss:.3}", it + 1, subset + 1));
     };
     let on_iteration = |s: &terrain_train::train::IterationStats| {
-        let val = s.val_top1.map_or(String::new(), |t1| format!(", validation top-1 {t1:.3} top-5 {:.3}", s.val_top5.unwrap_or(0.0)));
+        let val = s
+            .val_top1
+            .map_or(String::new(), |t1| format!(", validation top-1 {t1:.3} top-5 {:.3}", s.val_top5.unwrap_or(0.0)));
         // Also when the bar is hidden (not a terminal: a log file, CI).
-        b.suspend(|| eprintln!("iteration {}: lr {:.5}, loss {:.4}, train top-1 {:.3}{val}, {} images ({} skipped), {:.0} s", s.iteration + 1, s.learning_rate, s.loss, s.train_top1, s.images, s.skipped, s.seconds));
+        b.suspend(|| {
+            eprintln!(
+                "iteration {}: lr {:.5}, loss {:.4}, train top-1 {:.3}{val}, {} images ({} skipped), {:.0} s",
+                s.iteration + 1,
+                s.learning_rate,
+                s.loss,
+                s.train_top1,
+                s.images,
+                s.skipped,
+                s.seconds
+            )
+        });
         b.reset();
     };
     let progress = match a.device.as_str() {
-        "gpu" => train::<Autodiff<Wgpu>>(&tr, val.as_ref(), &a.out, &opt, &WgpuDevice::default(), on_batch, on_iteration)?.1,
-        _ => train::<Autodiff<NdArray>>(&tr, val.as_ref(), &a.out, &opt, &Default::default(), on_batch, on_iteration)?.1,
+        "gpu" => {
+            train::<Autodiff<Wgpu>>(&tr, val.as_ref(), &a.out, &opt, &WgpuDevice::default(), on_batch, on_iteration)?.1
+        }
+        _ => {
+            train::<Autodiff<NdArray>>(&tr, val.as_ref(), &a.out, &opt, &Default::default(), on_batch, on_iteration)?.1
+        }
     };
     b.finish_and_clear();
-    println!("{} iterations done; weights {} (use --backbone paper --weights it)", progress.done, a.out.join(EXPORTED).display());
+    println!(
+        "{} iterations done; weights {} (use --backbone paper --weights it)",
+        progress.done,
+        a.out.join(EXPORTED).display()
+    );
     Ok(())
 }
 
@@ -130,11 +160,19 @@ pub fn run_distil(a: DistilArgs) -> Result<()> {
             }
             k += 1;
             if (k - 1) % a.every.max(1) == 0 {
-                frames.push(crate::bag_image::decode(&m.data).with_context(|| format!("bag {} topic {}", bag.display(), a.topic))?);
+                frames.push(
+                    crate::bag_image::decode(&m.data)
+                        .with_context(|| format!("bag {} topic {}", bag.display(), a.topic))?,
+                );
             }
         }
     }
-    eprintln!("distilling on {} frames ({} files{})", frames.len(), files.len(), a.bag.as_ref().map_or(String::new(), |b| format!(", {}", b.display())));
+    eprintln!(
+        "distilling on {} frames ({} files{})",
+        frames.len(),
+        files.len(),
+        a.bag.as_ref().map_or(String::new(), |b| format!(", {}", b.display()))
+    );
     let teacher = EfficientNetFeatures::load(&backbone::default_weights())?;
     let opt = DistilOptions { steps: a.steps, crops: a.crops, seed: a.seed, ..Default::default() };
     let b = bar(1, "distil");
@@ -153,7 +191,12 @@ pub fn run_distil(a: DistilArgs) -> Result<()> {
     b.finish_and_clear();
     println!(
         "{} frames, {} steps in {:.0} s: standardised mse {:.3} -> {:.3}; weights {}",
-        report.frames, report.steps, report.seconds, report.first_loss, report.last_loss, a.out.display()
+        report.frames,
+        report.steps,
+        report.seconds,
+        report.first_loss,
+        report.last_loss,
+        a.out.display()
     );
     Ok(())
 }

@@ -30,11 +30,20 @@ pub struct SimArgs {
 }
 
 pub fn run(a: SimArgs) -> anyhow::Result<()> {
-    if a.if_stale && a.out.join(format!("{}.bag", a.name)).exists() && terrain_sim::truth::is_current(&a.out.join(format!("{}_truth", a.name))) {
+    if a.if_stale
+        && a.out.join(format!("{}.bag", a.name)).exists()
+        && terrain_sim::truth::is_current(&a.out.join(format!("{}_truth", a.name)))
+    {
         println!("{}/{}.bag is current ({})", a.out.display(), a.name, terrain_sim::GENERATOR);
         return Ok(());
     }
-    let cfg = SimConfig { seed: a.seed, duration_s: a.duration, rate_hz: a.rate, ground_pitch_deg: a.ground_pitch_deg, ..SimConfig::default() };
+    let cfg = SimConfig {
+        seed: a.seed,
+        duration_s: a.duration,
+        rate_hz: a.rate,
+        ground_pitch_deg: a.ground_pitch_deg,
+        ..SimConfig::default()
+    };
     let bar = ProgressBar::new(cfg.frame_count() as u64).with_message("rendering stereo frames");
     bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})").unwrap());
     let out = simulate(&cfg, &a.out, &a.name, |done, _| bar.set_position(done as u64))

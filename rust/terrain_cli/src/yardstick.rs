@@ -63,7 +63,15 @@ fn overlay(rgb: &[u8], labels: &[u8], truth: &[u8], strokes: Option<&[u8]>) -> V
         let wrong = matches!(truth[k], 1 | 2) && truth[k] != labels[k];
         for c in 0..3 {
             let v = (px[c] as u16 + tint[c]) / 2;
-            px[c] = if wrong { if c == 2 { v.max(200) as u8 } else { (v / 2) as u8 } } else { v as u8 };
+            px[c] = if wrong {
+                if c == 2 {
+                    v.max(200) as u8
+                } else {
+                    (v / 2) as u8
+                }
+            } else {
+                v as u8
+            };
         }
         match strokes.map(|s| s[k]) {
             Some(1) => px.copy_from_slice(&[0, 255, 0]),
@@ -80,7 +88,11 @@ pub fn run(a: YardstickArgs) -> Result<()> {
     }
     let bb = a.backbone.load()?;
     let scenes = scenes::load(&a.scenes)?;
-    let mut methods: Vec<Method> = a.recipe.iter().map(|r| Recipe::by_name(r).map(Method::Classifier).map_err(anyhow::Error::msg)).collect::<Result<_>>()?;
+    let mut methods: Vec<Method> = a
+        .recipe
+        .iter()
+        .map(|r| Recipe::by_name(r).map(Method::Classifier).map_err(anyhow::Error::msg))
+        .collect::<Result<_>>()?;
     if !a.no_baseline {
         methods.push(Method::ColourTexture);
     }
@@ -92,8 +104,23 @@ pub fn run(a: YardstickArgs) -> Result<()> {
     };
     let frames: usize = scenes.iter().map(|s| s.frames.len()).sum();
     let budgets: Vec<f64> = a.budgets.iter().map(|b| b / 100.0).collect();
-    println!("yardstick: {} scenes, {frames} frames; budgets {:?} % × seeds {:?}; strokes by {}; backbone {}", scenes.len(), a.budgets, a.seeds, strokes.describe(), bb.name());
-    let opts = Options { budgets, seeds: a.seeds.clone(), strokes, drivable: a.gt_drivable.clone(), obstacle: a.gt_obstacle.clone(), max_per_class: a.max_per_class, work_dir: a.out.join("strokes") };
+    println!(
+        "yardstick: {} scenes, {frames} frames; budgets {:?} % × seeds {:?}; strokes by {}; backbone {}",
+        scenes.len(),
+        a.budgets,
+        a.seeds,
+        strokes.describe(),
+        bb.name()
+    );
+    let opts = Options {
+        budgets,
+        seeds: a.seeds.clone(),
+        strokes,
+        drivable: a.gt_drivable.clone(),
+        obstacle: a.gt_obstacle.clone(),
+        max_per_class: a.max_per_class,
+        work_dir: a.out.join("strokes"),
+    };
     let bar = ProgressBar::new(0).with_message("scenes × budgets × seeds");
     bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {elapsed}").unwrap());
     let overlays = a.out.join("overlays");
@@ -115,8 +142,13 @@ pub fn run(a: YardstickArgs) -> Result<()> {
             }
             let f = &l.scene.frames[l.frame];
             let strokes = (l.frame == l.task.stroked).then_some(l.strokes);
-            let img = RgbImage::from_raw(f.width as u32, f.height as u32, overlay(&f.rgb, l.labels, &f.truth, strokes)).expect("size");
-            saved = save_png_atomic(&img, &overlays.join(format!("{}_{}pct_seed{}.png", l.scene.name, l.budget * 100.0, l.seed))).map_err(Into::into);
+            let img = RgbImage::from_raw(f.width as u32, f.height as u32, overlay(&f.rgb, l.labels, &f.truth, strokes))
+                .expect("size");
+            saved = save_png_atomic(
+                &img,
+                &overlays.join(format!("{}_{}pct_seed{}.png", l.scene.name, l.budget * 100.0, l.seed)),
+            )
+            .map_err(Into::into);
         },
     )?;
     bar.finish_and_clear();
@@ -127,7 +159,12 @@ pub fn run(a: YardstickArgs) -> Result<()> {
     write("table.txt", &text)?;
     write("cells.csv", &report::csv(&results))?;
     let curve = a.out.join("learning_curve.png");
-    report::plot(&results, &curve, &format!("Strokes on one real frame per scene ({} scenes, seeds {:?})", scenes.len(), a.seeds)).map_err(anyhow::Error::msg)?;
+    report::plot(
+        &results,
+        &curve,
+        &format!("Strokes on one real frame per scene ({} scenes, seeds {:?})", scenes.len(), a.seeds),
+    )
+    .map_err(anyhow::Error::msg)?;
     println!("wrote {}/{{table.txt, cells.csv, learning_curve.png}} and overlays/", a.out.display());
     Ok(())
 }
@@ -152,11 +189,21 @@ pub fn truth_cmd(a: TruthArgs) -> Result<()> {
         let dir = a.out.join(&s.name);
         std::fs::create_dir_all(&dir)?;
         for f in &s.frames {
-            save_png_atomic(&GrayImage::from_raw(f.width as u32, f.height as u32, f.truth.clone()).expect("size"), &dir.join(format!("{}.png", f.name)))?;
+            save_png_atomic(
+                &GrayImage::from_raw(f.width as u32, f.height as u32, f.truth.clone()).expect("size"),
+                &dir.join(format!("{}.png", f.name)),
+            )?;
             let o = truth::overlay(&f.rgb, &f.truth, f.width);
             let n = if f.width >= 640 { a.shrink.max(1) } else { 1 };
-            let (o, w, h) = if n > 1 { terrain_features::backbone::shrink(&o, f.width, f.height, n) } else { (o, f.width, f.height) };
-            save_png_atomic(&RgbImage::from_raw(w as u32, h as u32, o).expect("size"), &dir.join(format!("{}_overlay.png", f.name)))?;
+            let (o, w, h) = if n > 1 {
+                terrain_features::backbone::shrink(&o, f.width, f.height, n)
+            } else {
+                (o, f.width, f.height)
+            };
+            save_png_atomic(
+                &RgbImage::from_raw(w as u32, h as u32, o).expect("size"),
+                &dir.join(format!("{}_overlay.png", f.name)),
+            )?;
         }
         println!("{}: {} frames -> {}", s.name, s.frames.len(), dir.display());
     }

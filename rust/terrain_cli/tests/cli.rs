@@ -22,11 +22,29 @@ fn train_classify_eval_and_learning_curve() {
     std::fs::create_dir_all(&dir).unwrap();
     let (f1, f2) = ("frame_20121214T142255.814212", "frame_20121214T142256.068683");
     let model = dir.join("floor.json");
-    let (ok, out) = run(&["train", "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&model)]);
+    let (ok, out) = run(&[
+        "train",
+        "--image",
+        s(&data(&format!("{f1}.png"))),
+        "--strokes",
+        s(&data(&format!("{f1}_strokes.png"))),
+        "--out",
+        s(&model),
+    ]);
     assert!(ok, "{out}");
     assert!(out.contains("trained (regions recipe) on") && out.contains("of 1 image(s)"), "{out}");
 
-    let (ok, out) = run(&["classify", "--device", "cpu", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&dir)]);
+    let (ok, out) = run(&[
+        "classify",
+        "--device",
+        "cpu",
+        "--model",
+        s(&model),
+        "--image",
+        s(&data(&format!("{f2}.png"))),
+        "--out-dir",
+        s(&dir),
+    ]);
     assert!(ok && out.contains("labelling on the CPU"), "{out}");
     let labels = image::open(dir.join(format!("{f2}_labels.png"))).unwrap().to_luma8();
     let overlay = image::open(dir.join(format!("{f2}_overlay.png"))).unwrap().to_rgb8();
@@ -36,34 +54,105 @@ fn train_classify_eval_and_learning_curve() {
     assert_eq!(labels.get_pixel(100, 60).0[0], 2);
     // The GPU path (Mesa's lavapipe in CI) writes the same labels.
     let gpu_dir = dir.join("gpu");
-    let (ok, out) = run(&["classify", "--device", "gpu", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&gpu_dir)]);
+    let (ok, out) = run(&[
+        "classify",
+        "--device",
+        "gpu",
+        "--model",
+        s(&model),
+        "--image",
+        s(&data(&format!("{f2}.png"))),
+        "--out-dir",
+        s(&gpu_dir),
+    ]);
     assert!(ok && out.contains("labelling on the GPU"), "{out}");
-    assert_eq!(image::open(gpu_dir.join(format!("{f2}_labels.png"))).unwrap().to_luma8(), labels, "GPU labels differ from the CPU's");
-    let (ok, out) = run(&["classify", "--device", "cuda", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&gpu_dir)]);
+    assert_eq!(
+        image::open(gpu_dir.join(format!("{f2}_labels.png"))).unwrap().to_luma8(),
+        labels,
+        "GPU labels differ from the CPU's"
+    );
+    let (ok, out) = run(&[
+        "classify",
+        "--device",
+        "cuda",
+        "--model",
+        s(&model),
+        "--image",
+        s(&data(&format!("{f2}.png"))),
+        "--out-dir",
+        s(&gpu_dir),
+    ]);
     assert!(!ok && out.contains("expected cpu, gpu or auto"), "{out}");
 
     let curve = dir.join("curve");
     let (ok, out) = run(&[
-        "eval", "--model", s(&model), "--image", s(&data(&format!("{f2}.png"))), "--truth", s(&data(&format!("{f2}_truth.png"))),
-        "--curve", s(&curve), "--train-image", s(&data(&format!("{f1}.png"))), "--train-strokes", s(&data(&format!("{f1}_strokes.png"))),
+        "eval",
+        "--model",
+        s(&model),
+        "--image",
+        s(&data(&format!("{f2}.png"))),
+        "--truth",
+        s(&data(&format!("{f2}_truth.png"))),
+        "--curve",
+        s(&curve),
+        "--train-image",
+        s(&data(&format!("{f1}.png"))),
+        "--train-strokes",
+        s(&data(&format!("{f1}_strokes.png"))),
     ]);
     assert!(ok, "{out}");
-    let acc: f64 = out.split("accuracy ").nth(1).and_then(|r| r.split(';').next()).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("{out}"));
+    let acc: f64 = out
+        .split("accuracy ")
+        .nth(1)
+        .and_then(|r| r.split(';').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{out}"));
     assert!(acc > 0.94, "{out}");
     let csv = std::fs::read_to_string(curve.with_extension("csv")).unwrap();
     assert!(csv.starts_with("labelled_pixels,mean_iou,accuracy\n") && csv.lines().count() >= 7, "{csv}");
     assert_eq!(image::open(curve.with_extension("png")).unwrap().to_rgb8().dimensions(), (900, 560));
 
     // Bad input is a clear error, not a crash.
-    let (ok, out) = run(&["classify", "--model", s(&data(&format!("{f2}.png"))), "--image", s(&data(&format!("{f2}.png"))), "--out-dir", s(&dir)]);
+    let (ok, out) = run(&[
+        "classify",
+        "--model",
+        s(&data(&format!("{f2}.png"))),
+        "--image",
+        s(&data(&format!("{f2}.png"))),
+        "--out-dir",
+        s(&dir),
+    ]);
     assert!(!ok && out.contains("not a terrain_nav model file"), "{out}");
     // The paper's network runs on the shipped distilled weights; weights of another backbone
     // are refused, naming both.
     let paper_model = dir.join("paper.json");
-    let (ok, out) = run(&["train", "--backbone", "paper", "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&paper_model)]);
+    let (ok, out) = run(&[
+        "train",
+        "--backbone",
+        "paper",
+        "--image",
+        s(&data(&format!("{f1}.png"))),
+        "--strokes",
+        s(&data(&format!("{f1}_strokes.png"))),
+        "--out",
+        s(&paper_model),
+    ]);
     assert!(ok && out.contains("trained (regions recipe) on"), "{out}");
-    let weights = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/efficientnet-lite0-blocks8.safetensors");
-    let (ok, out) = run(&["train", "--backbone", "paper", "--weights", s(&weights), "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&paper_model)]);
+    let weights =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/efficientnet-lite0-blocks8.safetensors");
+    let (ok, out) = run(&[
+        "train",
+        "--backbone",
+        "paper",
+        "--weights",
+        s(&weights),
+        "--image",
+        s(&data(&format!("{f1}.png"))),
+        "--strokes",
+        s(&data(&format!("{f1}_strokes.png"))),
+        "--out",
+        s(&paper_model),
+    ]);
     assert!(!ok && out.contains("weights are for \"efficientnet-lite0\", not \"paper\""), "{out}");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -80,27 +169,82 @@ fn train_paper_and_distil_write_weights_the_classifier_loads() {
     for (class, y) in [("far", 40u32), ("near", 400)] {
         std::fs::create_dir_all(dir.join("folder").join(class)).unwrap();
         for i in 0..6u32 {
-            image::imageops::crop_imm(&img, 40 + 90 * i, y, 64, 64).to_image().save(dir.join("folder").join(class).join(format!("{i}.png"))).unwrap();
+            image::imageops::crop_imm(&img, 40 + 90 * i, y, 64, 64)
+                .to_image()
+                .save(dir.join("folder").join(class).join(format!("{i}.png")))
+                .unwrap();
         }
     }
-    let (ok, out) = run(&["train-paper", "--train", s(&dir.join("folder")), "--out", s(&dir.join("run")), "--iterations", "1", "--batch", "4", "--device", "cpu"]);
+    let (ok, out) = run(&[
+        "train-paper",
+        "--train",
+        s(&dir.join("folder")),
+        "--out",
+        s(&dir.join("run")),
+        "--iterations",
+        "1",
+        "--batch",
+        "4",
+        "--device",
+        "cpu",
+    ]);
     assert!(ok && out.contains("iteration 1: lr 0.00884") && out.contains("1 iterations done"), "{out}");
     // Run again with one more iteration: it resumes (iteration 2 only).
-    let (ok, out) = run(&["train-paper", "--train", s(&dir.join("folder")), "--out", s(&dir.join("run")), "--iterations", "2", "--batch", "4", "--device", "cpu"]);
+    let (ok, out) = run(&[
+        "train-paper",
+        "--train",
+        s(&dir.join("folder")),
+        "--out",
+        s(&dir.join("run")),
+        "--iterations",
+        "2",
+        "--batch",
+        "4",
+        "--device",
+        "cpu",
+    ]);
     assert!(ok && !out.contains("iteration 1:") && out.contains("iteration 2: lr 0.00849"), "{out}");
 
     std::fs::create_dir_all(dir.join("frames")).unwrap();
     std::fs::copy(data(&format!("{f1}.png")), dir.join("frames/a.png")).unwrap();
     let distilled = dir.join("distilled.safetensors");
-    let (ok, out) = run(&["distil", "--images", s(&dir.join("frames")), "--out", s(&distilled), "--steps", "3", "--crops", "2"]);
+    let (ok, out) =
+        run(&["distil", "--images", s(&dir.join("frames")), "--out", s(&distilled), "--steps", "3", "--crops", "2"]);
     assert!(ok && out.contains("2 frames, 3 steps"), "{out}");
     for weights in [dir.join("run/paper.safetensors"), distilled] {
-        let (ok, out) = run(&["train", "--backbone", "paper", "--weights", s(&weights), "--image", s(&data(&format!("{f1}.png"))), "--strokes", s(&data(&format!("{f1}_strokes.png"))), "--out", s(&dir.join("m.json"))]);
+        let (ok, out) = run(&[
+            "train",
+            "--backbone",
+            "paper",
+            "--weights",
+            s(&weights),
+            "--image",
+            s(&data(&format!("{f1}.png"))),
+            "--strokes",
+            s(&data(&format!("{f1}_strokes.png"))),
+            "--out",
+            s(&dir.join("m.json")),
+        ]);
         assert!(ok, "{}: {out}", weights.display());
-        let (ok, out) = run(&["classify", "--device", "cpu", "--backbone", "paper", "--weights", s(&weights), "--model", s(&dir.join("m.json")), "--image", s(&data(&format!("{f1}.png"))), "--out-dir", s(&dir.join("labels"))]);
+        let (ok, out) = run(&[
+            "classify",
+            "--device",
+            "cpu",
+            "--backbone",
+            "paper",
+            "--weights",
+            s(&weights),
+            "--model",
+            s(&dir.join("m.json")),
+            "--image",
+            s(&data(&format!("{f1}.png"))),
+            "--out-dir",
+            s(&dir.join("labels")),
+        ]);
         assert!(ok, "{}: {out}", weights.display());
     }
-    let (ok, out) = run(&["train-paper", "--train", s(&dir.join("nothing")), "--out", s(&dir.join("run2")), "--device", "cpu"]);
+    let (ok, out) =
+        run(&["train-paper", "--train", s(&dir.join("nothing")), "--out", s(&dir.join("run2")), "--device", "cpu"]);
     assert!(!ok && out.contains("nothing"), "{out}");
     std::fs::remove_dir_all(&dir).ok();
 }

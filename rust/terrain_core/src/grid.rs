@@ -15,13 +15,17 @@ pub struct GridGeometry {
 impl GridGeometry {
     /// Index of the cell containing odom point (x, y), row-major from the lower-left.
     pub fn cell_of(&self, x: f64, y: f64) -> Option<usize> {
-        let (cx, cy) = (((x - self.origin_x_m) / self.resolution_m).floor(), ((y - self.origin_y_m) / self.resolution_m).floor());
-        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < self.width && (cy as usize) < self.height).then(|| cy as usize * self.width + cx as usize)
+        let (cx, cy) =
+            (((x - self.origin_x_m) / self.resolution_m).floor(), ((y - self.origin_y_m) / self.resolution_m).floor());
+        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < self.width && (cy as usize) < self.height)
+            .then(|| cy as usize * self.width + cx as usize)
     }
     /// Odom coordinates of a cell's centre.
     pub fn centre_of(&self, i: usize) -> (f64, f64) {
         let (cx, cy) = (i % self.width, i / self.width);
-        (self.origin_x_m + (cx as f64 + 0.5) * self.resolution_m, self.origin_y_m + (cy as f64 + 0.5) * self.resolution_m)
+        (
+            self.origin_x_m + (cx as f64 + 0.5) * self.resolution_m,
+            self.origin_y_m + (cy as f64 + 0.5) * self.resolution_m,
+        )
     }
 }
-

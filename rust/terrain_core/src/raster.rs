@@ -71,7 +71,13 @@ pub enum PixelsError {
 
 /// Interleaved RGB from an image's pixel bytes in a ROS encoding (`rgb8`, `bgr8`, `mono8`; rows
 /// `step` bytes apart, as `sensor_msgs/Image` has them).
-pub fn rgb_from_pixels(encoding: &str, width: usize, height: usize, step: usize, data: &[u8]) -> Result<Vec<u8>, PixelsError> {
+pub fn rgb_from_pixels(
+    encoding: &str,
+    width: usize,
+    height: usize,
+    step: usize,
+    data: &[u8],
+) -> Result<Vec<u8>, PixelsError> {
     let channels = match encoding {
         "rgb8" | "bgr8" => 3,
         "mono8" => 1,
@@ -80,7 +86,9 @@ pub fn rgb_from_pixels(encoding: &str, width: usize, height: usize, step: usize,
     if width == 0 || height == 0 {
         return Err(PixelsError::Empty { width, height });
     }
-    if width.checked_mul(channels).is_none_or(|row| step < row) || step.checked_mul(height).is_none_or(|n| n > data.len()) {
+    if width.checked_mul(channels).is_none_or(|row| step < row)
+        || step.checked_mul(height).is_none_or(|n| n > data.len())
+    {
         return Err(PixelsError::Size { width, height, step, len: data.len() });
     }
     let mut out = Vec::with_capacity(width * height * 3);
@@ -104,7 +112,10 @@ mod tests {
         assert_eq!(rgb_from_pixels("bgr8", 2, 1, 6, &[1, 2, 3, 4, 5, 6]).unwrap(), vec![3, 2, 1, 6, 5, 4]);
         assert_eq!(rgb_from_pixels("mono8", 0, 480, 0, &[]), Err(PixelsError::Empty { width: 0, height: 480 }));
         assert_eq!(rgb_from_pixels("rgb8", 640, 0, 1920, &[]).unwrap_err().to_string(), "image 640x0 has no pixels");
-        assert!(matches!(rgb_from_pixels("rgb8", usize::MAX / 2, 1, 3, &[0; 3]), Err(PixelsError::Size { .. })), "a width whose row overflows");
+        assert!(
+            matches!(rgb_from_pixels("rgb8", usize::MAX / 2, 1, 3, &[0; 3]), Err(PixelsError::Size { .. })),
+            "a width whose row overflows"
+        );
         assert!(matches!(rgb_from_pixels("rgb8", 2, 2, 6, &[0; 11]), Err(PixelsError::Size { .. })), "one byte short");
     }
 }

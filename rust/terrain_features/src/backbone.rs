@@ -45,7 +45,11 @@ impl FeatureGrid {
 
     /// [`Self::bilinear`] from each axis's [`Self::axis`], so a caller walking rows and
     /// columns computes each axis once and gets the very same weights.
-    pub fn corners(cols: usize, (x0, x1, fx): (usize, usize, f32), (y0, y1, fy): (usize, usize, f32)) -> [(usize, f32); 4] {
+    pub fn corners(
+        cols: usize,
+        (x0, x1, fx): (usize, usize, f32),
+        (y0, y1, fy): (usize, usize, f32),
+    ) -> [(usize, f32); 4] {
         [
             (y0 * cols + x0, (1.0 - fx) * (1.0 - fy)),
             (y0 * cols + x1, fx * (1.0 - fy)),
@@ -117,9 +121,16 @@ impl EfficientNetFeatures {
         let w = weights::load(path)?;
         let found = w.metadata.get("backbone").cloned().unwrap_or_default();
         if found != efficientnet::NAME {
-            return Err(BackboneError::WrongWeights { path: path.display().to_string(), found, wanted: efficientnet::NAME.into() });
+            return Err(BackboneError::WrongWeights {
+                path: path.display().to_string(),
+                found,
+                wanted: efficientnet::NAME.into(),
+            });
         }
-        Ok(EfficientNetFeatures { net: EfficientNetLite0::from_weights(&w.tensors, TAPS[TAPS.len() - 1] + 1)?, sha256: w.sha256 })
+        Ok(EfficientNetFeatures {
+            net: EfficientNetLite0::from_weights(&w.tensors, TAPS[TAPS.len() - 1] + 1)?,
+            sha256: w.sha256,
+        })
     }
 
     /// The truncated network whose taps [`TAPS`] make the hypercolumn.
@@ -127,7 +138,6 @@ impl EfficientNetFeatures {
         &self.net
     }
 }
-
 
 /// The hypercolumn on the grid of `base` (stride `sb` px): each cell's channels are, in the
 /// order of `taps`, a finer tap averaged over the block of its cells inside the base cell,
@@ -148,7 +158,8 @@ pub fn hypercolumn(base: (usize, usize), sb: usize, taps: &[(&Map, usize)]) -> M
             })
             .collect()
     };
-    let coarse: Vec<Option<(Vec<_>, Vec<_>)>> = taps.iter().map(|&(m, s)| (s > sb).then(|| (axis(w, m.w, s), axis(h, m.h, s)))).collect();
+    let coarse: Vec<Option<(Vec<_>, Vec<_>)>> =
+        taps.iter().map(|&(m, s)| (s > sb).then(|| (axis(w, m.w, s), axis(h, m.h, s)))).collect();
     let mut out = Map::zeros(h, w, c);
     out.data.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
         for x in 0..w {
@@ -203,7 +214,8 @@ impl Backbone for EfficientNetFeatures {
         // keep their own cells; deeper taps are upsampled onto it, block 0 averaged into it.
         let stride = self.stride();
         let base = &taps[TAPS.iter().position(|&t| t == BASE_TAP).expect("the base is a tap")];
-        let with_strides: Vec<(&Map, usize)> = taps.iter().zip(TAPS).map(|(m, t)| (m, efficientnet::geometry_after(t).0)).collect();
+        let with_strides: Vec<(&Map, usize)> =
+            taps.iter().zip(TAPS).map(|(m, t)| (m, efficientnet::geometry_after(t).0)).collect();
         let m = hypercolumn((base.h, base.w), stride, &with_strides);
         // A SAME-padded stride-s stack centres cell j at about s·j + (s − 1)/2.
         FeatureGrid { rows: m.h, cols: m.w, dim: m.c, stride, offset: (stride as f32 - 1.0) / 2.0, data: m.data }
@@ -292,7 +304,11 @@ impl Backbone for Downscaled {
 /// ([`Downscaled`]), with `<name>`'s weights.
 pub fn by_name(name: &str, weights: &Path) -> Result<Box<dyn Backbone>, BackboneError> {
     if let Some((inner, factor)) = name.rsplit_once('/') {
-        let factor = factor.parse::<usize>().ok().filter(|f| (2..=MAX_DOWNSCALE).contains(f)).ok_or_else(|| BackboneError::Unknown(name.into()))?;
+        let factor = factor
+            .parse::<usize>()
+            .ok()
+            .filter(|f| (2..=MAX_DOWNSCALE).contains(f))
+            .ok_or_else(|| BackboneError::Unknown(name.into()))?;
         return Ok(Box::new(Downscaled::new(by_name(inner, weights)?, factor)));
     }
     match name {
@@ -329,7 +345,8 @@ mod tests {
     fn reference(base: &Map, sb: usize, fine: &Map, coarse: &Map, sc: usize) -> Map {
         let f = fine.h.div_ceil(base.h).max(1);
         let centre = |j: usize, s: usize| s as f32 * j as f32 + (s as f32 - 1.0) / 2.0;
-        let coord = |j: usize, n: usize| ((centre(j, sb) - (sc as f32 - 1.0) / 2.0) / sc as f32).clamp(0.0, (n - 1) as f32);
+        let coord =
+            |j: usize, n: usize| ((centre(j, sb) - (sc as f32 - 1.0) / 2.0) / sc as f32).clamp(0.0, (n - 1) as f32);
         let mut out = Vec::new();
         for y in 0..base.h {
             for x in 0..base.w {
@@ -348,7 +365,10 @@ mod tests {
                 let (y1, x1) = ((y0 + 1).min(coarse.h - 1), (x0 + 1).min(coarse.w - 1));
                 let (fy, fx) = (gy - gy.floor(), gx - gx.floor());
                 for k in 0..coarse.c {
-                    out.push((1.0 - fy) * ((1.0 - fx) * coarse.at(y0, x0)[k] + fx * coarse.at(y0, x1)[k]) + fy * ((1.0 - fx) * coarse.at(y1, x0)[k] + fx * coarse.at(y1, x1)[k]));
+                    out.push(
+                        (1.0 - fy) * ((1.0 - fx) * coarse.at(y0, x0)[k] + fx * coarse.at(y0, x1)[k])
+                            + fy * ((1.0 - fx) * coarse.at(y1, x0)[k] + fx * coarse.at(y1, x1)[k]),
+                    );
                 }
             }
         }
@@ -394,7 +414,11 @@ mod tests {
         let rgb: Vec<u8> = (0..w * h).flat_map(|i| [(i % w) as u8, 7, 9]).collect();
         let (small, sw, sh) = shrink(&rgb, w, h, 2);
         assert_eq!((sw, sh), (17, 8), "the odd last row and column dropped");
-        assert_eq!((small[0], small[1], small[2], small[3 * 5]), (1, 7, 9, 11), "(0 + 1 + 0 + 1) / 4 rounds to 1 (0.5 up)");
+        assert_eq!(
+            (small[0], small[1], small[2], small[3 * 5]),
+            (1, 7, 9, 11),
+            "(0 + 1 + 0 + 1) / 4 rounds to 1 (0.5 up)"
+        );
         let d = Downscaled::new(Box::new(Corner), 2);
         assert_eq!((d.name(), d.stride(), d.receptive_field(), d.dim()), ("corner/2", 8, 8, 1));
         let g = d.features(&rgb, w, h);
@@ -402,7 +426,11 @@ mod tests {
         // Small cell 0 centres on small pixel 1.5, i.e. full pixels 3 and 4: 3.5.
         assert_eq!(g.offset, 3.5);
         assert_eq!(g.data[1], small[4 * 3] as f32, "cell 1 is small pixel 4's red");
-        assert!(by_name("efficientnet-lite0/9", Path::new("/none")).err().unwrap().to_string().contains("unknown backbone \"efficientnet-lite0/9\""));
+        assert!(by_name("efficientnet-lite0/9", Path::new("/none"))
+            .err()
+            .unwrap()
+            .to_string()
+            .contains("unknown backbone \"efficientnet-lite0/9\""));
         assert!(by_name("efficientnet-lite0/x", Path::new("/none")).is_err());
         assert_eq!(default_weights_for("paper/2"), default_weights_for("paper"));
     }

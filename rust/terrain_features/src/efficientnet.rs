@@ -103,9 +103,18 @@ impl EfficientNetLite0 {
         for (i, &(e, k, s, cin, cout)) in BLOCKS[..blocks].iter().enumerate() {
             let p = format!("_blocks.{i}");
             let mid = cin * e;
-            let expand = if e != 1 { Some(l.conv(&format!("{p}._expand_conv.weight"), [mid, cin, 1, 1], 1, &format!("{p}._bn0"))?) } else { None };
+            let expand = if e != 1 {
+                Some(l.conv(&format!("{p}._expand_conv.weight"), [mid, cin, 1, 1], 1, &format!("{p}._bn0"))?)
+            } else {
+                None
+            };
             let dw_shape = [mid, 1, k, k];
-            let depthwise = Depthwise::from_torch(l.get(&format!("{p}._depthwise_conv.weight"), &dw_shape)?, &dw_shape, s, &l.bn(&format!("{p}._bn1"), mid)?);
+            let depthwise = Depthwise::from_torch(
+                l.get(&format!("{p}._depthwise_conv.weight"), &dw_shape)?,
+                &dw_shape,
+                s,
+                &l.bn(&format!("{p}._bn1"), mid)?,
+            );
             let project = l.conv(&format!("{p}._project_conv.weight"), [cout, mid, 1, 1], 1, &format!("{p}._bn2"))?;
             out.push(Block { expand, depthwise, project, skip: s == 1 && cin == cout });
         }
@@ -186,7 +195,14 @@ impl EfficientNetLite0 {
         relu6(&mut y);
         let n = (y.h * y.w) as f32;
         let pooled: Vec<f32> = (0..y.c).map(|c| y.data.iter().skip(c).step_by(y.c).sum::<f32>() / n).collect();
-        Some((0..1000).map(|o| head.fc_b[o] + head.fc_w[o * 1280..(o + 1) * 1280].iter().zip(&pooled).map(|(a, b)| a * b).sum::<f32>()).collect())
+        Some(
+            (0..1000)
+                .map(|o| {
+                    head.fc_b[o]
+                        + head.fc_w[o * 1280..(o + 1) * 1280].iter().zip(&pooled).map(|(a, b)| a * b).sum::<f32>()
+                })
+                .collect(),
+        )
     }
 }
 

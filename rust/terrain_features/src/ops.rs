@@ -43,7 +43,22 @@ fn gemm_bias(a: &[f32], rows: usize, k: usize, b: &[f32], n: usize, bias: &[f32]
         }
         // SAFETY: the slices hold exactly r×k, k×n and r×n f32s with the strides given.
         unsafe {
-            matrixmultiply::sgemm(r, k, n, 1.0, a[r0 * k..].as_ptr(), k as isize, 1, b.as_ptr(), n as isize, 1, 1.0, o.as_mut_ptr(), n as isize, 1);
+            matrixmultiply::sgemm(
+                r,
+                k,
+                n,
+                1.0,
+                a[r0 * k..].as_ptr(),
+                k as isize,
+                1,
+                b.as_ptr(),
+                n as isize,
+                1,
+                1.0,
+                o.as_mut_ptr(),
+                n as isize,
+                1,
+            );
         }
     });
     out
@@ -89,8 +104,11 @@ impl Conv {
             return Map { h: x.h, w: x.w, c: self.cout, data };
         }
         let valid = |i: usize| if i >= self.k { ((i - self.k) / self.stride + 1, 0) } else { (0, 0) };
-        let ((oh, pt), (ow, pl)) =
-            if self.same { (same_padding(x.h, self.k, self.stride), same_padding(x.w, self.k, self.stride)) } else { (valid(x.h), valid(x.w)) };
+        let ((oh, pt), (ow, pl)) = if self.same {
+            (same_padding(x.h, self.k, self.stride), same_padding(x.w, self.k, self.stride))
+        } else {
+            (valid(x.h), valid(x.w))
+        };
         let kk = self.k * self.k * self.cin;
         let mut cols = vec![0.0f32; oh * ow * kk];
         cols.par_chunks_mut(ow * kk).enumerate().for_each(|(oy, row)| {
@@ -269,7 +287,8 @@ mod tests {
                     for i in 0..2 {
                         for ky in 0..3 {
                             for kx in 0..3 {
-                                let (iy, ix) = ((oy * 2 + ky) as isize - pt as isize, (ox * 2 + kx) as isize - pl as isize);
+                                let (iy, ix) =
+                                    ((oy * 2 + ky) as isize - pt as isize, (ox * 2 + kx) as isize - pl as isize);
                                 if iy >= 0 && ix >= 0 && iy < 5 && ix < 4 {
                                     s += w[((o * 2 + i) * 3 + ky) * 3 + kx] * x.at(iy as usize, ix as usize)[i];
                                 }
@@ -302,13 +321,20 @@ mod tests {
                         let mut s = 0.5f32;
                         for ky in 0..k {
                             for kx in 0..k {
-                                let (iy, ix) = ((oy * stride + ky) as isize - pt as isize, (ox * stride + kx) as isize - pl as isize);
+                                let (iy, ix) = (
+                                    (oy * stride + ky) as isize - pt as isize,
+                                    (ox * stride + kx) as isize - pl as isize,
+                                );
                                 if iy >= 0 && ix >= 0 && (iy as usize) < h && (ix as usize) < w {
                                     s += x.at(iy as usize, ix as usize)[ch] * wt[ch * k * k + ky * k + kx];
                                 }
                             }
                         }
-                        assert_eq!(y.at(oy, ox)[ch].to_bits(), s.to_bits(), "k {k} stride {stride} {h}x{w} at ({oy},{ox},{ch})");
+                        assert_eq!(
+                            y.at(oy, ox)[ch].to_bits(),
+                            s.to_bits(),
+                            "k {k} stride {stride} {h}x{w} at ({oy},{ox},{ch})"
+                        );
                     }
                 }
             }

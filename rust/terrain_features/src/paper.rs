@@ -25,7 +25,11 @@ pub struct PaperNet {
 fn tensor<'a>(w: &'a BTreeMap<String, Tensor>, name: &str, shape: &[usize]) -> Result<&'a [f32], BackboneError> {
     let t = w.get(name).ok_or_else(|| BackboneError::Net(crate::efficientnet::NetError::Missing(name.into())))?;
     if t.shape != shape {
-        return Err(BackboneError::Net(crate::efficientnet::NetError::Shape { name: name.into(), got: t.shape.clone(), want: shape.to_vec() }));
+        return Err(BackboneError::Net(crate::efficientnet::NetError::Shape {
+            name: name.into(),
+            got: t.shape.clone(),
+            want: shape.to_vec(),
+        }));
     }
     Ok(&t.data)
 }
@@ -44,7 +48,12 @@ impl PaperNet {
         let m = tensor(w, "input_mean_rgb", &[3])?;
         Ok(PaperNet {
             conv1: valid(tensor(w, "conv1.weight", &[64, 3, 8, 8])?, tensor(w, "conv1.bias", &[64])?, [64, 3, 8, 8], 4),
-            conv2: valid(tensor(w, "conv2.weight", &[96, 64, 5, 5])?, tensor(w, "conv2.bias", &[96])?, [96, 64, 5, 5], 1),
+            conv2: valid(
+                tensor(w, "conv2.weight", &[96, 64, 5, 5])?,
+                tensor(w, "conv2.bias", &[96])?,
+                [96, 64, 5, 5],
+                1,
+            ),
             mean_rgb: [m[0], m[1], m[2]],
         })
     }
@@ -59,7 +68,12 @@ impl PaperNet {
     }
 
     pub fn features(&self, rgb: &[u8], width: usize, height: usize) -> Map {
-        let x = Map { h: height, w: width, c: 3, data: rgb.iter().enumerate().map(|(i, &v)| v as f32 - self.mean_rgb[i % 3]).collect() };
+        let x = Map {
+            h: height,
+            w: width,
+            c: 3,
+            data: rgb.iter().enumerate().map(|(i, &v)| v as f32 - self.mean_rgb[i % 3]).collect(),
+        };
         let mut y = self.conv1.forward(&x);
         relu(&mut y);
         let mut y = self.conv2.forward(&max_pool2(&y));
@@ -128,10 +142,16 @@ mod tests {
             let n = shape.iter().product();
             Tensor { shape, data: (0..n).map(|i| ((i * 2654435761usize) % 1000) as f32 / 1000.0 - 0.5).collect() }
         };
-        [("conv1.weight", vec![64, 3, 8, 8]), ("conv1.bias", vec![64]), ("conv2.weight", vec![96, 64, 5, 5]), ("conv2.bias", vec![96]), ("input_mean_rgb", vec![3])]
-            .into_iter()
-            .map(|(k, s)| (k.to_string(), t(s)))
-            .collect()
+        [
+            ("conv1.weight", vec![64, 3, 8, 8]),
+            ("conv1.bias", vec![64]),
+            ("conv2.weight", vec![96, 64, 5, 5]),
+            ("conv2.bias", vec![96]),
+            ("input_mean_rgb", vec![3]),
+        ]
+        .into_iter()
+        .map(|(k, s)| (k.to_string(), t(s)))
+        .collect()
     }
 
     #[test]
@@ -147,7 +167,8 @@ mod tests {
 
     #[test]
     fn untrained_is_refused() {
-        let err = crate::backbone::by_name("paper", Path::new("/nonexistent/paper.safetensors")).err().unwrap().to_string();
+        let err =
+            crate::backbone::by_name("paper", Path::new("/nonexistent/paper.safetensors")).err().unwrap().to_string();
         assert!(err.contains("no trained weights yet"), "{err}");
     }
 }

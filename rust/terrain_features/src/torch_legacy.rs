@@ -93,7 +93,9 @@ fn half_to_f32(h: u16) -> f32 {
 
 fn ints(v: &Value) -> Option<Vec<usize>> {
     match v {
-        Value::Tuple(items) => items.iter().map(|i| if let Value::Int(n) = i { usize::try_from(*n).ok() } else { None }).collect(),
+        Value::Tuple(items) => {
+            items.iter().map(|i| if let Value::Int(n) = i { usize::try_from(*n).ok() } else { None }).collect()
+        }
         _ => None,
     }
 }
@@ -124,11 +126,15 @@ fn tensor_refs(state: &Value) -> Result<Vec<TensorRef>, TorchError> {
             return Err(bad("not built by torch._utils._rebuild_tensor_v2"));
         }
         let Value::Tuple(a) = args.as_ref() else { return Err(bad("arguments are not a tuple")) };
-        let (Some(Value::Persistent(pid)), Some(Value::Int(offset)), Some(shape), Some(strides)) = (a.first(), a.get(1), a.get(2).and_then(ints), a.get(3).and_then(ints)) else {
+        let (Some(Value::Persistent(pid)), Some(Value::Int(offset)), Some(shape), Some(strides)) =
+            (a.first(), a.get(1), a.get(2).and_then(ints), a.get(3).and_then(ints))
+        else {
             return Err(bad("unexpected _rebuild_tensor_v2 arguments"));
         };
         let Value::Tuple(p) = pid.as_ref() else { return Err(bad("storage id is not a tuple")) };
-        let (Some(Value::Global(_, ty)), Some(Value::Str(key))) = (p.get(1), p.get(2)) else { return Err(bad("storage id lacks type or key")) };
+        let (Some(Value::Global(_, ty)), Some(Value::Str(key))) = (p.get(1), p.get(2)) else {
+            return Err(bad("storage id lacks type or key"));
+        };
         let elem = StorageType::from_name(ty).ok_or_else(|| bad(&format!("storage type {ty} not supported")))?;
         out.push((name.clone(), StorageRef { key: key.clone(), elem }, *offset as usize, shape, strides));
     }
@@ -145,7 +151,11 @@ pub fn load(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, TorchError> {
     };
     match next(&mut at)? {
         Value::BigInt(b) if b == MAGIC => {}
-        other => return Err(fmt_err(format!("magic number is {other:?} (a zip-format checkpoint? this reads the legacy format)"))),
+        other => {
+            return Err(fmt_err(format!(
+                "magic number is {other:?} (a zip-format checkpoint? this reads the legacy format)"
+            )))
+        }
     }
     match next(&mut at)? {
         Value::Int(PROTOCOL_VERSION) => {}
@@ -185,7 +195,11 @@ pub fn load(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, TorchError> {
         let mut idx = vec![0usize; shape.len()];
         for _ in 0..n {
             let at = offset + idx.iter().zip(&strides).map(|(i, s)| i * s).sum::<usize>();
-            t.push(*data.get(at).ok_or_else(|| TorchError::Tensor { name: name.clone(), why: "indexes past its storage".into() })?);
+            t.push(
+                *data
+                    .get(at)
+                    .ok_or_else(|| TorchError::Tensor { name: name.clone(), why: "indexes past its storage".into() })?,
+            );
             for d in (0..shape.len()).rev() {
                 idx[d] += 1;
                 if idx[d] < shape[d] {

@@ -31,14 +31,23 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 /// Writes `tensors` with `metadata` to `path` via `<path>.tmp` and a rename.
-pub fn save(path: &Path, tensors: &BTreeMap<String, Tensor>, metadata: &BTreeMap<String, String>) -> Result<(), WeightsError> {
+pub fn save(
+    path: &Path,
+    tensors: &BTreeMap<String, Tensor>,
+    metadata: &BTreeMap<String, String>,
+) -> Result<(), WeightsError> {
     let io = |source| WeightsError::Io { path: path.display().to_string(), source };
-    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> =
-        tensors.iter().map(|(k, t)| (k.clone(), t.data.iter().flat_map(|v| v.to_le_bytes()).collect(), t.shape.clone())).collect();
-    let views: Vec<(String, TensorView)> =
-        bytes.iter().map(|(k, b, s)| (k.clone(), TensorView::new(Dtype::F32, s.clone(), b).expect("shape matches data"))).collect();
+    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = tensors
+        .iter()
+        .map(|(k, t)| (k.clone(), t.data.iter().flat_map(|v| v.to_le_bytes()).collect(), t.shape.clone()))
+        .collect();
+    let views: Vec<(String, TensorView)> = bytes
+        .iter()
+        .map(|(k, b, s)| (k.clone(), TensorView::new(Dtype::F32, s.clone(), b).expect("shape matches data")))
+        .collect();
     let meta: HashMap<String, String> = metadata.clone().into_iter().collect();
-    let out = safetensors::serialize(views, &Some(meta)).map_err(|e| WeightsError::Format { path: path.display().to_string(), why: e.to_string() })?;
+    let out = safetensors::serialize(views, &Some(meta))
+        .map_err(|e| WeightsError::Format { path: path.display().to_string(), why: e.to_string() })?;
     let tmp = path.with_extension("safetensors.tmp");
     std::fs::write(&tmp, out).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)

@@ -20,8 +20,17 @@ fn full_network_classifies_the_check_images() {
     let w = full_weights();
     assert_eq!(w.metadata["backbone"], "efficientnet-lite0");
     let net = EfficientNetLite0::from_weights(&w.tensors, 16).unwrap();
-    let labels: Vec<String> = std::fs::read_to_string(repo("data/imagenet_check/imagenet_labels.txt")).unwrap().lines().map(String::from).collect();
-    for (file, want) in [("cat.bmp", "Egyptian cat"), ("bird.bmp", "chickadee"), ("dragonfly.bmp", "dragonfly"), ("hot_dog.jpg", "hotdog")] {
+    let labels: Vec<String> = std::fs::read_to_string(repo("data/imagenet_check/imagenet_labels.txt"))
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    for (file, want) in [
+        ("cat.bmp", "Egyptian cat"),
+        ("bird.bmp", "chickadee"),
+        ("dragonfly.bmp", "dragonfly"),
+        ("hot_dog.jpg", "hotdog"),
+    ] {
         let img = image::open(repo(&format!("data/imagenet_check/{file}"))).unwrap().to_rgb8();
         let img = image::imageops::resize(&img, 224, 224, image::imageops::FilterType::Triangle);
         let logits = net.classify(&EfficientNetLite0::input(img.as_raw(), 224, 224)).unwrap();

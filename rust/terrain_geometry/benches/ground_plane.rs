@@ -30,11 +30,18 @@ fn main() {
     }
     let params = GroundParams::for_camera_pitch(cfg.camera_pitch_deg);
     let points: usize = frames.iter().map(|(c, _)| c.len()).sum::<usize>() / frames.len();
-    println!("ground plane on {} simulated 640x480 stereo clouds, {points} points each on average, one thread", frames.len());
+    println!(
+        "ground plane on {} simulated 640x480 stereo clouds, {points} points each on average, one thread",
+        frames.len()
+    );
     let runs = 15;
     let mut report = Vec::new();
     for (name, fit) in [
-        ("hough (ours)", &(|c: &_| GroundPlane::fit(c, &params, None)) as &dyn Fn(&terrain_core::PointCloud) -> Result<GroundPlane, _>),
+        (
+            "hough (ours)",
+            &(|c: &_| GroundPlane::fit(c, &params, None))
+                as &dyn Fn(&terrain_core::PointCloud) -> Result<GroundPlane, _>,
+        ),
         ("pcl ransac 1000 it", &|c: &_| GroundPlane::fit_ransac(c, &params, 1000)),
     ] {
         let mut times = Vec::new();

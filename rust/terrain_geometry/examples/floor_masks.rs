@@ -14,11 +14,20 @@ use terrain_geometry::{GroundParams, GroundPlane};
 fn main() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     // (frame, strip's y at x = 0 and at x = 640) as read off the images.
-    let frames = [("frame_20121214T142255.814212", 142.0, 160.0), ("frame_20121214T142256.068683", 134.0, 152.0), ("frame_20121214T142256.332395", 135.0, 148.0)];
+    let frames = [
+        ("frame_20121214T142255.814212", 142.0, 160.0),
+        ("frame_20121214T142256.068683", 134.0, 152.0),
+        ("frame_20121214T142256.332395", 135.0, 148.0),
+    ];
     for (name, y0, y1) in frames {
         let pcd = Pcd::load(&root.join(format!("data/pcl_testdata/grabber_sequences/{name}.pcd"))).unwrap();
         let cloud = pcd.cloud();
-        let ground = GroundPlane::fit(&cloud, &GroundParams { max_tilt_deg: 25.0, ..GroundParams::for_camera_pitch(45.0) }, None).unwrap();
+        let ground = GroundPlane::fit(
+            &cloud,
+            &GroundParams { max_tilt_deg: 25.0, ..GroundParams::for_camera_pitch(45.0) },
+            None,
+        )
+        .unwrap();
         let h = heights(&cloud, &ground);
         let (w, hgt) = (pcd.width as usize, pcd.height as usize);
         let mut height = vec![f32::NAN; w * hgt];
@@ -34,7 +43,10 @@ fn main() {
                     continue;
                 }
                 // Keep 8 px away from object outlines: depth edges blur both ways.
-                let near_edge = (v.saturating_sub(8)..(v + 9).min(hgt)).any(|vv| (u.saturating_sub(8)..(u + 9).min(w)).any(|uu| !height[vv * w + uu].is_nan() && raised(uu, vv) != raised(u, v)));
+                let near_edge = (v.saturating_sub(8)..(v + 9).min(hgt)).any(|vv| {
+                    (u.saturating_sub(8)..(u + 9).min(w))
+                        .any(|uu| !height[vv * w + uu].is_nan() && raised(uu, vv) != raised(u, v))
+                });
                 if near_edge {
                     continue;
                 }
@@ -48,10 +60,22 @@ fn main() {
                 };
             }
         }
-        image::GrayImage::from_raw(w as u32, hgt as u32, truth.clone()).unwrap().save(root.join(format!("data/rgbd_floor/{name}_truth.png"))).unwrap();
+        image::GrayImage::from_raw(w as u32, hgt as u32, truth.clone())
+            .unwrap()
+            .save(root.join(format!("data/rgbd_floor/{name}_truth.png")))
+            .unwrap();
         if name.ends_with("814212") {
             // (x0, y0, x1, y1, class): carpet in three places, hard floor twice, laptop, box, cartons.
-            let bars = [(100, 380, 300, 386, 1), (400, 420, 600, 426, 1), (30, 200, 36, 300, 1), (50, 80, 200, 86, 2), (300, 100, 420, 106, 2), (170, 200, 330, 206, 2), (400, 230, 480, 236, 2), (460, 40, 520, 46, 2)];
+            let bars = [
+                (100, 380, 300, 386, 1),
+                (400, 420, 600, 426, 1),
+                (30, 200, 36, 300, 1),
+                (50, 80, 200, 86, 2),
+                (300, 100, 420, 106, 2),
+                (170, 200, 330, 206, 2),
+                (400, 230, 480, 236, 2),
+                (460, 40, 520, 46, 2),
+            ];
             let mut strokes = vec![0u8; w * hgt];
             for (x0, ya, x1, yb, c) in bars {
                 for v in ya..yb {
@@ -60,8 +84,15 @@ fn main() {
                     }
                 }
             }
-            image::GrayImage::from_raw(w as u32, hgt as u32, strokes).unwrap().save(root.join(format!("data/rgbd_floor/{name}_strokes.png"))).unwrap();
+            image::GrayImage::from_raw(w as u32, hgt as u32, strokes)
+                .unwrap()
+                .save(root.join(format!("data/rgbd_floor/{name}_strokes.png")))
+                .unwrap();
         }
-        println!("{name}: truth {} drivable, {} obstacle", truth.iter().filter(|&&t| t == 1).count(), truth.iter().filter(|&&t| t == 2).count());
+        println!(
+            "{name}: truth {} drivable, {} obstacle",
+            truth.iter().filter(|&&t| t == 1).count(),
+            truth.iter().filter(|&&t| t == 2).count()
+        );
     }
 }

@@ -21,7 +21,10 @@ pub struct CloudStats {
 pub enum StereoHealth {
     Ok,
     /// Too little of the image has depth.
-    Sparse { valid_fraction: f64, min_valid_fraction: f64 },
+    Sparse {
+        valid_fraction: f64,
+        min_valid_fraction: f64,
+    },
     /// Nothing usable at all.
     Empty,
 }
@@ -73,7 +76,10 @@ mod tests {
         assert!((s.depth_median_m - 2.55).abs() < 0.051, "{s:?}"); // nearest rank of 50 values
         assert!((s.depth_p05_m - 0.3).abs() < 0.051 && (s.depth_p95_m - 4.8).abs() < 0.051, "{s:?}");
         assert_eq!(CloudStats::health(Some(&s), 0.2), StereoHealth::Ok);
-        assert_eq!(CloudStats::health(Some(&s), 0.3), StereoHealth::Sparse { valid_fraction: 0.25, min_valid_fraction: 0.3 });
+        assert_eq!(
+            CloudStats::health(Some(&s), 0.3),
+            StereoHealth::Sparse { valid_fraction: 0.25, min_valid_fraction: 0.3 }
+        );
     }
 
     #[test]

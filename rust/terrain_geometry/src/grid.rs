@@ -40,7 +40,15 @@ impl GroundFrame {
 impl HeightGrid {
     /// Bins `cloud` (with its `heights` above `ground`) into a `length_m` × `width_m` grid ahead
     /// of the camera; a cell is an obstacle when its highest point exceeds `threshold_m`.
-    pub fn build(cloud: &PointCloud, heights: &[f32], ground: &GroundPlane, resolution_m: f64, length_m: f64, width_m: f64, threshold_m: f32) -> HeightGrid {
+    pub fn build(
+        cloud: &PointCloud,
+        heights: &[f32],
+        ground: &GroundPlane,
+        resolution_m: f64,
+        length_m: f64,
+        width_m: f64,
+        threshold_m: f32,
+    ) -> HeightGrid {
         let (length, width) = ((length_m / resolution_m).ceil() as usize, (width_m / resolution_m).ceil() as usize);
         let mut g = HeightGrid {
             resolution_m,
@@ -93,11 +101,18 @@ mod tests {
     #[test]
     fn bins_a_box_ahead_of_a_level_camera() {
         // Optical frame, camera 1 m above level ground (normal = -y), looking straight ahead.
-        let ground = GroundPlane { normal: Vector3::new(0.0, -1.0, 0.0), height_m: 1.0, inliers: 0, points: 0, used_prior: false };
+        let ground = GroundPlane {
+            normal: Vector3::new(0.0, -1.0, 0.0),
+            height_m: 1.0,
+            inliers: 0,
+            points: 0,
+            used_prior: false,
+        };
         let mut pts = Vec::new();
         for i in 0..20 {
             for j in 0..20 {
-                pts.push(Point3f::new(-1.0 + i as f32 * 0.1, 1.0, 1.0 + j as f32 * 0.25)); // ground, 1-6 m ahead
+                pts.push(Point3f::new(-1.0 + i as f32 * 0.1, 1.0, 1.0 + j as f32 * 0.25));
+                // ground, 1-6 m ahead
             }
         }
         pts.push(Point3f::new(0.5, 0.7, 3.0)); // 30 cm high, 3 m ahead, 0.5 m to the right

@@ -120,7 +120,11 @@ fn plane(fit: ffi::PlaneFit) -> Result<GroundPlane, NoGround> {
 
 impl GroundPlane {
     /// The ground by the 3D Hough transform; `prior` (the previous frame's plane) is tried first.
-    pub fn fit(cloud: &PointCloud, params: &GroundParams, prior: Option<&GroundPlane>) -> Result<GroundPlane, NoGround> {
+    pub fn fit(
+        cloud: &PointCloud,
+        params: &GroundParams,
+        prior: Option<&GroundPlane>,
+    ) -> Result<GroundPlane, NoGround> {
         plane(ffi::hough_ground_plane(&flat(cloud), &params.ffi(prior)))
     }
 

@@ -3,8 +3,8 @@
 
 mod bridge;
 pub mod cloud_stats;
-pub mod ground;
 pub mod grid;
+pub mod ground;
 pub mod pcd;
 pub mod stereo;
 

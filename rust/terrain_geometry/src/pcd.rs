@@ -26,7 +26,11 @@ impl Pcd {
     /// The finite points, with their pixels when the file is organized.
     pub fn cloud(&self) -> PointCloud {
         let organized = self.height > 1;
-        let mut cloud = PointCloud { organized: organized.then_some((self.width, self.height)), pixel: organized.then(Vec::new), ..Default::default() };
+        let mut cloud = PointCloud {
+            organized: organized.then_some((self.width, self.height)),
+            pixel: organized.then(Vec::new),
+            ..Default::default()
+        };
         for (i, p) in self.xyz.chunks_exact(3).enumerate() {
             if p.iter().all(|v| v.is_finite()) {
                 cloud.points.push(Point3f::new(p[0], p[1], p[2]));

@@ -25,7 +25,15 @@ pub struct SgbmParams {
 
 impl Default for SgbmParams {
     fn default() -> Self {
-        SgbmParams { min_disparity: 0, num_disparities: 96, block_size: 15, uniqueness_ratio: 10, speckle_window_size: 100, speckle_range: 2, block_matching: true }
+        SgbmParams {
+            min_disparity: 0,
+            num_disparities: 96,
+            block_size: 15,
+            uniqueness_ratio: 10,
+            speckle_window_size: 100,
+            speckle_range: 2,
+            block_matching: true,
+        }
     }
 }
 

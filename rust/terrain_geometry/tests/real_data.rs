@@ -9,7 +9,8 @@ fn data(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/pcl_testdata").join(rel)
 }
 
-const FLOOR_FRAMES: [&str; 3] = ["frame_20121214T142255.814212.pcd", "frame_20121214T142256.068683.pcd", "frame_20121214T142256.332395.pcd"];
+const FLOOR_FRAMES: [&str; 3] =
+    ["frame_20121214T142255.814212.pcd", "frame_20121214T142256.068683.pcd", "frame_20121214T142256.332395.pcd"];
 
 /// The RGB-D camera looks down at the floor at roughly 45°.
 fn floor_params() -> GroundParams {
@@ -17,10 +18,16 @@ fn floor_params() -> GroundParams {
 }
 
 /// Fraction of the points whose pixel lies in `[u0, u1) x [v0, v1)` that get `want`.
-fn fraction(cloud: &terrain_core::PointCloud, h: &[f32], rect: (u32, u32, u32, u32), want: HeightLabel) -> (f64, usize) {
+fn fraction(
+    cloud: &terrain_core::PointCloud,
+    h: &[f32],
+    rect: (u32, u32, u32, u32),
+    want: HeightLabel,
+) -> (f64, usize) {
     let (u0, u1, v0, v1) = rect;
     let px = cloud.pixel.as_ref().unwrap();
-    let inside: Vec<usize> = (0..px.len()).filter(|&i| (u0..u1).contains(&px[i].0) && (v0..v1).contains(&px[i].1)).collect();
+    let inside: Vec<usize> =
+        (0..px.len()).filter(|&i| (u0..u1).contains(&px[i].0) && (v0..v1).contains(&px[i].1)).collect();
     let hits = inside.iter().filter(|&&i| label(h[i], 0.04) == want).count();
     (hits as f64 / inside.len().max(1) as f64, inside.len())
 }
@@ -33,7 +40,12 @@ fn floor_frames_plane_agrees_with_pcl_ransac_and_objects_are_obstacles() {
         let hough = GroundPlane::fit(&cloud, &floor_params(), prior.as_ref()).unwrap();
         let ransac = GroundPlane::fit_ransac(&cloud, &floor_params(), 1000).unwrap();
         let angle = hough.angle_deg(&ransac);
-        eprintln!("{f}: hough {:?} h {:.3}, ransac h {:.3}, angle {angle:.3} deg", hough.normal.as_slice(), hough.height_m, ransac.height_m);
+        eprintln!(
+            "{f}: hough {:?} h {:.3}, ransac h {:.3}, angle {angle:.3} deg",
+            hough.normal.as_slice(),
+            hough.height_m,
+            ransac.height_m
+        );
         assert!(angle < 1.0, "{f}: Hough and PCL RANSAC planes differ by {angle:.2} deg");
         assert!((hough.height_m - ransac.height_m).abs() < 0.02, "{f}");
         let h = heights(&cloud, &hough);
@@ -70,7 +82,10 @@ fn mug_stands_on_the_table() {
     let (open_table, n1) = fraction(&cloud, &h, (150, 620, 390, 470), HeightLabel::Traversable);
     let (mug, n2) = fraction(&cloud, &h, (345, 430, 245, 330), HeightLabel::Obstacle);
     let px = cloud.pixel.as_ref().unwrap();
-    let mug_top = (0..h.len()).filter(|&i| (345..430).contains(&px[i].0) && (245..330).contains(&px[i].1)).map(|i| h[i]).fold(f32::MIN, f32::max);
+    let mug_top = (0..h.len())
+        .filter(|&i| (345..430).contains(&px[i].0) && (245..330).contains(&px[i].1))
+        .map(|i| h[i])
+        .fold(f32::MIN, f32::max);
     eprintln!("table {:?} at {:.3} m; open table {open_table:.3} of {n1} traversable; mug {mug:.3} of {n2} obstacle, top {mug_top:.3} m", table.normal.as_slice(), table.height_m);
     assert!(n1 > 10000 && open_table > 0.97, "open table: {open_table} of {n1}");
     assert!(n2 > 2000 && mug > 0.8, "mug: {mug} of {n2}");

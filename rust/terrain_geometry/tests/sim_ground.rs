@@ -36,7 +36,15 @@ fn frame(cfg: &SimConfig, scene: &Scene, t: f64) -> Frame {
             g_from_left * Point3::from(stereo.left.ray(u, v) * l.depth_m[k as usize] as f64)
         })
         .collect();
-    Frame { cloud, truth_normal, truth_height_m: g_from_left.translation.vector.z, height: l.height_m, class: l.class, depth: l.depth_m, world }
+    Frame {
+        cloud,
+        truth_normal,
+        truth_height_m: g_from_left.translation.vector.z,
+        height: l.height_m,
+        class: l.class,
+        depth: l.depth_m,
+        world,
+    }
 }
 
 fn params(cfg: &SimConfig) -> GroundParams {
@@ -52,7 +60,10 @@ fn plane_within_half_a_degree_and_a_centimetre() {
         let f = frame(&cfg, &scene, t);
         let g = GroundPlane::fit(&f.cloud, &params(&cfg), prior.as_ref()).unwrap();
         let err_deg = g.normal.dot(&f.truth_normal).clamp(-1.0, 1.0).acos().to_degrees();
-        eprintln!("t={t}: normal error {err_deg:.3} deg, height {:.4} vs {:.4} m, prior {}", g.height_m, f.truth_height_m, g.used_prior);
+        eprintln!(
+            "t={t}: normal error {err_deg:.3} deg, height {:.4} vs {:.4} m, prior {}",
+            g.height_m, f.truth_height_m, g.used_prior
+        );
         assert!(err_deg < 0.5, "t={t}: normal off by {err_deg:.3} deg");
         assert!((g.height_m - f.truth_height_m).abs() < 0.01, "t={t}: height {} vs {}", g.height_m, f.truth_height_m);
         prior = Some(g);
@@ -77,7 +88,10 @@ fn heights_and_labels_match_truth() {
         // Heights of obstacle surfaces 2.5-3.5 m away, per pixel.
         for (i, &hs) in h.iter().enumerate() {
             let k = pixel(i);
-            let obstacle = matches!(Class::ALL[f.class[k] as usize], Class::Box | Class::Rock | Class::Post | Class::Bush | Class::TallGrass);
+            let obstacle = matches!(
+                Class::ALL[f.class[k] as usize],
+                Class::Box | Class::Rock | Class::Post | Class::Bush | Class::TallGrass
+            );
             if obstacle && (2.5..3.5).contains(&f.depth[k]) {
                 near_err.push((hs - f.height[k]).abs());
             }
@@ -104,7 +118,11 @@ fn heights_and_labels_match_truth() {
     }
     near_err.sort_by(f32::total_cmp);
     let median = near_err[near_err.len() / 2];
-    eprintln!("{} obstacle pixels at 2.5-3.5 m: median height error {:.4} m; {visible} obstacles seen, missed {missed:?}", near_err.len(), median);
+    eprintln!(
+        "{} obstacle pixels at 2.5-3.5 m: median height error {:.4} m; {visible} obstacles seen, missed {missed:?}",
+        near_err.len(),
+        median
+    );
     assert!(near_err.len() > 500);
     assert!(median < 0.01, "median obstacle height error at 3 m: {median} m");
     assert!(visible >= 5, "only {visible} obstacles in view");

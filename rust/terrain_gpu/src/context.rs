@@ -94,28 +94,31 @@ impl Gpu {
     pub fn for_adapter(adapter: wgpu::Adapter) -> Result<Gpu, GpuError> {
         let info = adapter.get_info();
         let limits = adapter.limits();
-        let (device, queue) = pollster::block_on(adapter.request_device(
-            &wgpu::DeviceDescriptor {
-                label: Some("terrain_gpu"),
-                required_features: wgpu::Features::empty(),
-                // The adapter's own limits: activations of a 640x480 frame need storage
-                // bindings of ~30 MB, and larger frames more than the 128 MB default.
-                required_limits: limits,
-                memory_hints: wgpu::MemoryHints::Performance,
-                trace: wgpu::Trace::Off,
-            },
-        ))
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("terrain_gpu"),
+            required_features: wgpu::Features::empty(),
+            // The adapter's own limits: activations of a 640x480 frame need storage
+            // bindings of ~30 MB, and larger frames more than the 128 MB default.
+            required_limits: limits,
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
         .map_err(|e| GpuError::Device { adapter: info.name.clone(), why: e.to_string() })?;
         let errors = Arc::new(Mutex::new(Vec::new()));
         let lost = Arc::new(Mutex::new(None));
         let e = errors.clone();
         device.on_uncaptured_error(Box::new(move |err| e.lock().unwrap().push(err.to_string())));
         let l = lost.clone();
-        device.set_device_lost_callback(move |reason, msg| *l.lock().unwrap() = Some(if msg.is_empty() { format!("{reason:?}") } else { format!("{reason:?}: {msg}") }));
+        device.set_device_lost_callback(move |reason, msg| {
+            *l.lock().unwrap() = Some(if msg.is_empty() { format!("{reason:?}") } else { format!("{reason:?}: {msg}") })
+        });
         let pipelines = KERNELS
             .iter()
             .map(|(k, src, entry)| {
-                let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(&format!("{k:?}")), source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(src)) });
+                let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some(&format!("{k:?}")),
+                    source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(src)),
+                });
                 device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                     label: Some(&format!("{k:?}")),
                     layout: None,
@@ -138,7 +141,9 @@ impl Gpu {
     /// "NVIDIA GeForce RTX 3060 (DiscreteGpu, Vulkan, driver 550.54)".
     pub fn describe(&self) -> String {
         let i = &self.info;
-        format!("{} ({:?}, {:?}, driver {} {})", i.name, i.device_type, i.backend, i.driver, i.driver_info).replace("  ", " ").replace(" )", ")")
+        format!("{} ({:?}, {:?}, driver {} {})", i.name, i.device_type, i.backend, i.driver, i.driver_info)
+            .replace("  ", " ")
+            .replace(" )", ")")
     }
 
     pub(crate) fn pipeline(&self, k: Kernel) -> &wgpu::ComputePipeline {
@@ -176,12 +181,20 @@ impl Gpu {
 
     pub(crate) fn floats(&self, label: &str, data: &[f32]) -> wgpu::Buffer {
         let data: &[f32] = if data.is_empty() { &[0.0] } else { data };
-        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytemuck::cast_slice(data), usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST })
+        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytemuck::cast_slice(data),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        })
     }
 
     pub(crate) fn words(&self, label: &str, data: &[u32]) -> wgpu::Buffer {
         let data: &[u32] = if data.is_empty() { &[0] } else { data };
-        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytemuck::cast_slice(data), usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST })
+        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytemuck::cast_slice(data),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        })
     }
 
     pub(crate) fn staging(&self, bytes: u64) -> wgpu::Buffer {
@@ -204,10 +217,23 @@ impl Gpu {
         let groups = (gx as u32, groups.div_ceil(gx) as u32);
         let mut words = params.to_vec();
         words.resize(params.len().next_multiple_of(4), 0);
-        let uniform = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::cast_slice(&words), usage: wgpu::BufferUsages::UNIFORM });
+        let uniform = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params"),
+            contents: bytemuck::cast_slice(&words),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
         let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }];
-        entries.extend(buffers.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32 + 1, resource: b.as_entire_binding() }));
-        let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(&format!("{kernel:?}")), layout: &self.pipeline(kernel).get_bind_group_layout(0), entries: &entries });
+        entries.extend(
+            buffers
+                .iter()
+                .enumerate()
+                .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32 + 1, resource: b.as_entire_binding() }),
+        );
+        let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(&format!("{kernel:?}")),
+            layout: &self.pipeline(kernel).get_bind_group_layout(0),
+            entries: &entries,
+        });
         Step { kernel, bind, groups }
     }
 
@@ -221,9 +247,11 @@ impl Gpu {
         let mut out: Vec<(Kernel, f64)> = Vec::new();
         for s in steps {
             let t0 = std::time::Instant::now();
-            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
+            let mut enc =
+                self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
             {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+                let mut pass =
+                    enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
                 pass.set_pipeline(self.pipeline(s.kernel));
                 pass.set_bind_group(0, &s.bind, &[]);
                 pass.dispatch_workgroups(s.groups.0, s.groups.1, 1);
@@ -241,7 +269,14 @@ impl Gpu {
 
     /// Uploads `upload` into `frame`, runs `steps` in one pass, copies each `(buffer, bytes)` of
     /// `results` one after another into `staging` and reads it back: one upload, one download.
-    pub(crate) fn run(&self, frame: &wgpu::Buffer, upload: &[u8], steps: &[&Step], results: &[(&wgpu::Buffer, u64)], staging: &wgpu::Buffer) -> Result<Vec<f32>, GpuError> {
+    pub(crate) fn run(
+        &self,
+        frame: &wgpu::Buffer,
+        upload: &[u8],
+        steps: &[&Step],
+        results: &[(&wgpu::Buffer, u64)],
+        staging: &wgpu::Buffer,
+    ) -> Result<Vec<f32>, GpuError> {
         self.check()?;
         self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         self.device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -250,7 +285,8 @@ impl Gpu {
         self.queue.write_buffer(frame, 0, &padded);
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("dense"), timestamp_writes: None });
+            let mut pass =
+                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("dense"), timestamp_writes: None });
             for s in steps {
                 pass.set_pipeline(self.pipeline(s.kernel));
                 pass.set_bind_group(0, &s.bind, &[]);

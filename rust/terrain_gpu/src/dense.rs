@@ -114,10 +114,16 @@ impl GpuDense {
         let (h, nov) = (&model.head, &model.novelty);
         let k = h.classes.len();
         if k == 0 || k > MAX_CLASSES {
-            return Err(GpuError::Unsupported(format!("a model of {k} classes (the GPU path takes 1..={MAX_CLASSES})")));
+            return Err(GpuError::Unsupported(format!(
+                "a model of {k} classes (the GPU path takes 1..={MAX_CLASSES})"
+            )));
         }
         if h.dim() != self.dim || nov.prototypes.iter().any(|p| p.len() != self.dim) {
-            return Err(GpuError::Unsupported(format!("a head of dimension {} on {}-dimensional features", h.dim(), self.dim)));
+            return Err(GpuError::Unsupported(format!(
+                "a head of dimension {} on {}-dimensional features",
+                h.dim(),
+                self.dim
+            )));
         }
         let m = nov.prototypes.len();
         let mut columns = vec![0.0f32; self.dim * (k + m)];
@@ -152,7 +158,15 @@ impl GpuDense {
 
     /// Per-pixel labels exactly as `terrain_learn::classify` gives them on the CPU path, and
     /// with `with_features` the feature grid too (in the same download).
-    pub fn classify(&mut self, model: &Model, rgb: &[u8], width: usize, height: usize, abstain: Abstain, with_features: bool) -> Result<(LabelImage, Option<FeatureGrid>), GpuError> {
+    pub fn classify(
+        &mut self,
+        model: &Model,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+        abstain: Abstain,
+        with_features: bool,
+    ) -> Result<(LabelImage, Option<FeatureGrid>), GpuError> {
         check_frame(rgb, width, height)?;
         self.upload_head(model)?;
         self.frame_plan(width, height);
@@ -173,10 +187,25 @@ impl GpuDense {
             let cells_buf = gpu.storage("cells", cells as u64 * (k as u64 + 1) * 4);
             let gemm = [cells, dim as u32, (k + m) as u32, 0, 0];
             let head_steps = vec![
-                gpu.step(Kernel::Standardise, &[f.len() as u32, dim as u32], &[&f.buf, &head.mean, &head.std, &z], f.len() as u64),
+                gpu.step(
+                    Kernel::Standardise,
+                    &[f.len() as u32, dim as u32],
+                    &[&f.buf, &head.mean, &head.std, &z],
+                    f.len() as u64,
+                ),
                 // The pointwise kernel's GEMM; its residual binding is unread (residual 0).
-                gpu.step(Kernel::Pointwise, &gemm, &[&z, &head.columns, &head.column_bias, &z, &scores], ((k + m) as u64).div_ceil(4) * (cells as u64).div_ceil(4)),
-                gpu.step(Kernel::Head, &[cells, dim as u32, k as u32, m as u32, head.novelty.scale.to_bits()], &[&z, &scores, &head.prototype_norms, &cells_buf], cells as u64),
+                gpu.step(
+                    Kernel::Pointwise,
+                    &gemm,
+                    &[&z, &head.columns, &head.column_bias, &z, &scores],
+                    ((k + m) as u64).div_ceil(4) * (cells as u64).div_ceil(4),
+                ),
+                gpu.step(
+                    Kernel::Head,
+                    &[cells, dim as u32, k as u32, m as u32, head.novelty.scale.to_bits()],
+                    &[&z, &scores, &head.prototype_norms, &cells_buf],
+                    cells as u64,
+                ),
             ];
             let n = width * height;
             let pixel_floats = n * (3 + k);
@@ -184,7 +213,17 @@ impl GpuDense {
             // Room for all one frame downloads: the pixel planes, then the features.
             let staging = gpu.staging((pixel_floats + f.len()) as u64 * 4);
             let b = |v: f32| v.to_bits();
-            let params = [width as u32, height as u32, rows as u32, cols as u32, k as u32, b(plan.net.stride as f32), b(plan.net.offset), wanted.0, wanted.1];
+            let params = [
+                width as u32,
+                height as u32,
+                rows as u32,
+                cols as u32,
+                k as u32,
+                b(plan.net.stride as f32),
+                b(plan.net.offset),
+                wanted.0,
+                wanted.1,
+            ];
             let pixel_step = gpu.step(Kernel::Pixels, &params, &[&cells_buf, &head.classes, &pixels], n as u64);
             plan.labels = Some(LabelPlan { head_steps, pixels, pixel_floats, staging, abstain: wanted, pixel_step });
         }

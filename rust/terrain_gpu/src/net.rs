@@ -24,7 +24,15 @@ struct ConvW {
 
 impl ConvW {
     fn upload(gpu: &Gpu, c: &Conv) -> ConvW {
-        ConvW { k: c.k, stride: c.stride, cin: c.cin, cout: c.cout, same: c.same, weight: gpu.floats("conv weight", &c.weight), bias: gpu.floats("conv bias", &c.bias) }
+        ConvW {
+            k: c.k,
+            stride: c.stride,
+            cin: c.cin,
+            cout: c.cout,
+            same: c.same,
+            weight: gpu.floats("conv weight", &c.weight),
+            bias: gpu.floats("conv bias", &c.bias),
+        }
     }
 }
 
@@ -95,7 +103,13 @@ impl GpuNet {
                     let d: &Depthwise = &b.depthwise;
                     BlockW {
                         expand: b.expand.as_ref().map(|c| ConvW::upload(gpu, c)),
-                        depthwise: DepthwiseW { k: d.k, stride: d.stride, c: d.c, weight: gpu.floats("dw weight", &d.weight), bias: gpu.floats("dw bias", &d.bias) },
+                        depthwise: DepthwiseW {
+                            k: d.k,
+                            stride: d.stride,
+                            c: d.c,
+                            weight: gpu.floats("dw weight", &d.weight),
+                            bias: gpu.floats("dw bias", &d.bias),
+                        },
                         project: ConvW::upload(gpu, &b.project),
                         skip: b.skip,
                     }
@@ -106,7 +120,11 @@ impl GpuNet {
         }
         if let Some(p) = any.downcast_ref::<PaperFeatures>() {
             let [c1, c2] = p.net().convs();
-            return Ok(GpuNet { layers: Layers::Paper { conv1: ConvW::upload(gpu, c1), conv2: ConvW::upload(gpu, c2) }, sub: p.net().mean_rgb(), mul: [1.0; 3] });
+            return Ok(GpuNet {
+                layers: Layers::Paper { conv1: ConvW::upload(gpu, c1), conv2: ConvW::upload(gpu, c2) },
+                sub: p.net().mean_rgb(),
+                mul: [1.0; 3],
+            });
         }
         Err(GpuError::Unsupported(format!("backbone {:?} has no GPU layers", backbone.name())))
     }
@@ -133,14 +151,19 @@ impl GpuNet {
                     }
                     let t = depthwise(gpu, &mut steps, &maps[maps.len() - 1], &b.depthwise);
                     maps.push(t);
-                    let t = conv(gpu, &mut steps, &maps[maps.len() - 1], &b.project, NONE, b.skip.then(|| &maps[input]));
+                    let t =
+                        conv(gpu, &mut steps, &maps[maps.len() - 1], &b.project, NONE, b.skip.then(|| &maps[input]));
                     maps.push(t);
                     if TAPS.contains(&i) {
                         taps.push(maps.len() - 1);
                     }
                 }
                 let stride = efficientnet::geometry_after(BASE_TAP).0;
-                let out = hypercolumn(gpu, &mut steps, &TAPS.iter().zip(&taps).map(|(&t, &m)| (t, &maps[m])).collect::<Vec<_>>());
+                let out = hypercolumn(
+                    gpu,
+                    &mut steps,
+                    &TAPS.iter().zip(&taps).map(|(&t, &m)| (t, &maps[m])).collect::<Vec<_>>(),
+                );
                 (out, stride, (stride as f32 - 1.0) / 2.0)
             }
             Layers::Paper { conv1, conv2 } => {
@@ -169,10 +192,19 @@ fn conv(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor, c: &ConvW, act: u32, resid
     }
     assert!(residual.is_none(), "skips only follow 1x1 projections");
     let valid = |i: usize| if i >= c.k { ((i - c.k) / c.stride + 1, 0) } else { (0, 0) };
-    let ((oh, pt), (ow, pl)) = if c.same { (same_padding(x.h, c.k, c.stride), same_padding(x.w, c.k, c.stride)) } else { (valid(x.h), valid(x.w)) };
+    let ((oh, pt), (ow, pl)) = if c.same {
+        (same_padding(x.h, c.k, c.stride), same_padding(x.w, c.k, c.stride))
+    } else {
+        (valid(x.h), valid(x.w))
+    };
     let y = Tensor::new(gpu, oh, ow, c.cout);
     let params = [x.h, x.w, c.cin, oh, ow, c.cout, c.k, c.stride, pt, pl, act as usize].map(|v| v as u32);
-    steps.push(gpu.step(Kernel::Conv, &params, &[&x.buf, &c.weight, &c.bias, &y.buf], (oh * ow * c.cout.div_ceil(4)) as u64));
+    steps.push(gpu.step(
+        Kernel::Conv,
+        &params,
+        &[&x.buf, &c.weight, &c.bias, &y.buf],
+        (oh * ow * c.cout.div_ceil(4)) as u64,
+    ));
     y
 }
 
@@ -183,7 +215,12 @@ fn depthwise(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor, d: &DepthwiseW) -> Te
     let (ow, pl) = same_padding(x.w, d.k, d.stride);
     let y = Tensor::new(gpu, oh, ow, d.c);
     let params = [x.h, x.w, d.c, oh, ow, d.k, d.stride, pt, pl, RELU6 as usize].map(|v| v as u32);
-    steps.push(gpu.step(Kernel::Depthwise, &params, &[&x.buf, &d.weight, &d.bias, &y.buf], (oh * ow * d.c.div_ceil(4)) as u64));
+    steps.push(gpu.step(
+        Kernel::Depthwise,
+        &params,
+        &[&x.buf, &d.weight, &d.bias, &y.buf],
+        (oh * ow * d.c.div_ceil(4)) as u64,
+    ));
     y
 }
 

@@ -55,9 +55,16 @@ pub struct Labelled {
 
 impl DenseLabeller {
     /// The labeller, and the line to log saying which path runs and why.
-    pub fn new(backbone: Box<dyn Backbone>, choice: ComputeChoice, backends: wgpu::Backends) -> Result<(DenseLabeller, String), GpuError> {
+    pub fn new(
+        backbone: Box<dyn Backbone>,
+        choice: ComputeChoice,
+        backends: wgpu::Backends,
+    ) -> Result<(DenseLabeller, String), GpuError> {
         if choice == ComputeChoice::Cpu {
-            return Ok((DenseLabeller { backbone, gpu: None, unsupported: None }, "labelling on the CPU (device cpu)".into()));
+            return Ok((
+                DenseLabeller { backbone, gpu: None, unsupported: None },
+                "labelling on the CPU (device cpu)".into(),
+            ));
         }
         let opened = Gpu::new(backends).and_then(|gpu| {
             if choice == ComputeChoice::Auto && !is_hardware(gpu.adapter()) {
@@ -67,8 +74,14 @@ impl DenseLabeller {
             Ok((GpuDense::new(gpu, backbone.as_ref())?, what))
         });
         match (opened, choice) {
-            (Ok((dense, what)), _) => Ok((DenseLabeller { backbone, gpu: Some(dense), unsupported: None }, format!("labelling on the GPU: {what}"))),
-            (Err(e), ComputeChoice::Auto) => Ok((DenseLabeller { backbone, gpu: None, unsupported: None }, format!("labelling on the CPU (device auto: {e})"))),
+            (Ok((dense, what)), _) => Ok((
+                DenseLabeller { backbone, gpu: Some(dense), unsupported: None },
+                format!("labelling on the GPU: {what}"),
+            )),
+            (Err(e), ComputeChoice::Auto) => Ok((
+                DenseLabeller { backbone, gpu: None, unsupported: None },
+                format!("labelling on the CPU (device auto: {e})"),
+            )),
             (Err(e), _) => Err(e),
         }
     }
@@ -89,11 +102,21 @@ impl DenseLabeller {
     /// Labels one frame. The CPU path runs in the caller's rayon pool. For the regions recipe
     /// the GPU computes the backbone's features and the CPU the rest (segments, head,
     /// smoothing: a few milliseconds), so both paths share that code and its labels.
-    pub fn label(&mut self, model: &Model, rgb: &[u8], width: usize, height: usize, abstain: Abstain, with_frame: bool) -> Labelled {
+    pub fn label(
+        &mut self,
+        model: &Model,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+        abstain: Abstain,
+        with_frame: bool,
+    ) -> Labelled {
         let mut fell_back = None;
         if let Some(gpu) = self.gpu.as_mut() {
             let done = match model.recipe {
-                Recipe::Pixels => gpu.classify(model, rgb, width, height, abstain, with_frame).map(|(labels, grid)| (labels, grid.map(|g| FrameFeatures::new(&model.recipe, g, rgb, width, height)))),
+                Recipe::Pixels => gpu.classify(model, rgb, width, height, abstain, with_frame).map(|(labels, grid)| {
+                    (labels, grid.map(|g| FrameFeatures::new(&model.recipe, g, rgb, width, height)))
+                }),
                 Recipe::Regions(_) => gpu.features(rgb, width, height).map(|grid| {
                     let frame = FrameFeatures::new(&model.recipe, grid, rgb, width, height);
                     (classify(model, &frame, abstain), Some(frame))

@@ -15,7 +15,8 @@ use terrain_learn::model::{default_classes, Model};
 use terrain_learn::samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 
-const FRAMES: [&str; 3] = ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
+const FRAMES: [&str; 3] =
+    ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
 
 fn data(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/rgbd_floor").join(rel)
@@ -28,7 +29,9 @@ fn rgb(name: &str) -> (Vec<u8>, usize, usize) {
 }
 
 fn gpu() -> Gpu {
-    Gpu::new(Backends::PRIMARY).unwrap_or_else(|e| panic!("{e}: these tests need a Vulkan adapter; lavapipe comes with mesa-vulkan-drivers (scripts/setup.sh)"))
+    Gpu::new(Backends::PRIMARY).unwrap_or_else(|e| {
+        panic!("{e}: these tests need a Vulkan adapter; lavapipe comes with mesa-vulkan-drivers (scripts/setup.sh)")
+    })
 }
 
 /// Per feature channel, the largest |gpu − cpu| relative to the channel's largest magnitude
@@ -45,7 +48,11 @@ fn max_relative_error(gpu: &FeatureGrid, cpu: &FeatureGrid) -> f64 {
                 err = err.max((*g as f64 - *v as f64).abs());
                 top = top.max((*v as f64).abs());
             }
-            if top == 0.0 { err } else { err / top }
+            if top == 0.0 {
+                err
+            } else {
+                err / top
+            }
         })
         .fold(0.0, f64::max)
 }
@@ -78,7 +85,8 @@ fn efficientnet_features_and_labels_match_the_cpu_path() {
     // Taught on frame 0's strokes, as the real-image test teaches; frames 1 and 2 labelled.
     let strokes = image::open(data(&format!("{}_strokes.png", FRAMES[0]))).unwrap().to_luma8().into_raw();
     let mut samples = Samples::default();
-    let pixels = |i: usize| FrameFeatures::new(&Recipe::Pixels, grids[i].3.clone(), &grids[i].0, grids[i].1, grids[i].2);
+    let pixels =
+        |i: usize| FrameFeatures::new(&Recipe::Pixels, grids[i].3.clone(), &grids[i].0, grids[i].1, grids[i].2);
     samples.add_frame(&pixels(0), &strokes, usize::MAX);
     let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
     for abstain in [Abstain::default(), Abstain { min_confidence: 0.8, max_novelty: 1.5 }] {
@@ -89,8 +97,14 @@ fn efficientnet_features_and_labels_match_the_cpu_path() {
             let unknown = cpu.label.iter().filter(|&&l| l == 0).count();
             eprintln!("{} ({abstain:?}): {differ} of {} labels differ; {unknown} unknown", FRAMES[i], cpu.label.len());
             assert_eq!(differ, 0, "labels must be identical");
-            let close = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).abs() / x.abs().max(1e-2)).fold(0.0f32, f32::max);
-            assert!(close(&cpu.confidence, &gpu.confidence) < 1e-4, "confidence {}", close(&cpu.confidence, &gpu.confidence));
+            let close = |a: &[f32], b: &[f32]| {
+                a.iter().zip(b).map(|(x, y)| (x - y).abs() / x.abs().max(1e-2)).fold(0.0f32, f32::max)
+            };
+            assert!(
+                close(&cpu.confidence, &gpu.confidence) < 1e-4,
+                "confidence {}",
+                close(&cpu.confidence, &gpu.confidence)
+            );
             assert!(close(&cpu.novelty, &gpu.novelty) < 1e-3, "novelty {}", close(&cpu.novelty, &gpu.novelty));
             for (a, b) in cpu.probabilities.iter().zip(&gpu.probabilities) {
                 assert!(close(a, b) < 1e-4);
@@ -101,7 +115,8 @@ fn efficientnet_features_and_labels_match_the_cpu_path() {
     }
     // A retrained model (new head, new prototypes) is uploaded and used.
     let mut fewer = Samples::default();
-    let half: Vec<u8> = strokes.iter().enumerate().map(|(i, &s)| if (i / grids[0].1) % 2 == 0 { s } else { 0 }).collect();
+    let half: Vec<u8> =
+        strokes.iter().enumerate().map(|(i, &s)| if (i / grids[0].1) % 2 == 0 { s } else { 0 }).collect();
     fewer.add_frame(&pixels(0), &half, usize::MAX);
     let other = Model::fit(&bb, &fewer, default_classes(), None).unwrap();
     let (px, w, h, _) = &grids[2];
@@ -135,7 +150,10 @@ fn paper_net_features_match_the_cpu_path() {
     let gpu = dense.features(&px, w, h).unwrap();
     let err = max_relative_error(&gpu, &cpu);
     eprintln!("paper net: {}x{}x{}, max relative error {err:.2e}", cpu.rows, cpu.cols, cpu.dim);
-    assert!(cpu.data.iter().filter(|&&v| v > 0.0).count() > cpu.data.len() / 10, "the arbitrary weights leave most ReLUs dead");
+    assert!(
+        cpu.data.iter().filter(|&&v| v > 0.0).count() > cpu.data.len() / 10,
+        "the arbitrary weights leave most ReLUs dead"
+    );
     assert!(err <= 1e-4, "max relative error {err:.2e}");
 }
 
@@ -189,7 +207,12 @@ fn taught_on_the_first_floor_frame(recipe: &Recipe) -> Taught {
 #[test]
 fn the_regions_recipe_labels_as_the_cpu_path_does() {
     let Taught { bb, model, .. } = taught_on_the_first_floor_frame(&Recipe::default());
-    let (mut l, line) = DenseLabeller::new(Box::new(EfficientNetFeatures::load(&default_weights()).unwrap()), ComputeChoice::Gpu, Backends::PRIMARY).unwrap();
+    let (mut l, line) = DenseLabeller::new(
+        Box::new(EfficientNetFeatures::load(&default_weights()).unwrap()),
+        ComputeChoice::Gpu,
+        Backends::PRIMARY,
+    )
+    .unwrap();
     assert!(l.on_gpu(), "{line}");
     for name in &FRAMES[1..] {
         let (px, w, h) = rgb(name);
@@ -248,5 +271,8 @@ fn what_the_gpu_path_does_not_support_goes_to_the_cpu_frame_by_frame() {
     let back = l.label(&model, &px, w, h, Abstain::default(), false);
     assert!(back.fell_back.is_none() && l.on_gpu());
     assert_eq!(back.labels.label, cpu.label);
-    assert!(l.label(&big, &px, w, h, Abstain::default(), false).fell_back.is_some(), "said again after the GPU ran in between");
+    assert!(
+        l.label(&big, &px, w, h, Abstain::default(), false).fell_back.is_some(),
+        "said again after the GPU ran in between"
+    );
 }

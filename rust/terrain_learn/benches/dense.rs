@@ -33,11 +33,15 @@ fn median(mut v: Vec<Duration>) -> f64 {
 
 fn time<T>(runs: usize, mut f: impl FnMut() -> T) -> f64 {
     f();
-    median((0..runs).map(|_| {
-        let t0 = Instant::now();
-        std::hint::black_box(f());
-        t0.elapsed()
-    }).collect())
+    median(
+        (0..runs)
+            .map(|_| {
+                let t0 = Instant::now();
+                std::hint::black_box(f());
+                t0.elapsed()
+            })
+            .collect(),
+    )
 }
 
 fn main() {
@@ -65,7 +69,15 @@ fn main() {
         let prefix = dir.join("peer");
         let peer = Command::new(&python)
             .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/onnx_peer.py"))
-            .args([weights_path.to_str().unwrap(), img.to_str().unwrap(), &w.to_string(), &h.to_string(), &threads.to_string(), "10", prefix.to_str().unwrap()])
+            .args([
+                weights_path.to_str().unwrap(),
+                img.to_str().unwrap(),
+                &w.to_string(),
+                &h.to_string(),
+                &threads.to_string(),
+                "10",
+                prefix.to_str().unwrap(),
+            ])
             .output();
         match peer {
             Ok(o) if o.status.success() => {
@@ -76,14 +88,19 @@ fn main() {
                 let mut worst: f32 = 0.0;
                 for (t, m) in [0, 2, 4, 7].iter().zip(&ours_maps) {
                     let raw = std::fs::read(format!("{}.tap{t}.f32", prefix.display())).unwrap();
-                    let theirs: Vec<f32> = raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+                    let theirs: Vec<f32> =
+                        raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
                     assert_eq!(theirs.len(), m.data.len(), "tap {t} sizes");
                     let scale = theirs.iter().map(|v| v.abs()).fold(0.0f32, f32::max).max(1e-6);
-                    worst = worst.max(m.data.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max) / scale);
+                    worst =
+                        worst.max(m.data.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max) / scale);
                 }
                 println!("  {threads} thread(s): ours {ours:7.1} ms, onnxruntime {} {peer_ms:7.1} ms; ratio onnxruntime/ours = {:.2}x; max |diff| / max |value| = {worst:.1e}", j["onnxruntime"], peer_ms / ours);
             }
-            Ok(o) => println!("  {threads} thread(s): ours {ours:7.1} ms; peer failed: {}", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")),
+            Ok(o) => println!(
+                "  {threads} thread(s): ours {ours:7.1} ms; peer failed: {}",
+                String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+            ),
             Err(e) => println!("  {threads} thread(s): ours {ours:7.1} ms; peer unavailable ({e})"),
         }
         std::fs::remove_dir_all(&dir).ok();
@@ -91,7 +108,22 @@ fn main() {
 
     // Training: 10 000 stroked pixels of this frame (5 000 a class), two classes, one thread.
     let grid = bb.features(&view.rgb, w, h);
-    let mask: Vec<u8> = view.class.iter().enumerate().map(|(k, &c)| if k % 7 != 0 { 0 } else if c == 1 || c == 2 || c == 4 { 1 } else if c == 0 { 0 } else { 2 }).collect();
+    let mask: Vec<u8> = view
+        .class
+        .iter()
+        .enumerate()
+        .map(|(k, &c)| {
+            if k % 7 != 0 {
+                0
+            } else if c == 1 || c == 2 || c == 4 {
+                1
+            } else if c == 0 {
+                0
+            } else {
+                2
+            }
+        })
+        .collect();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let mut classify_ms = Vec::new();
     for recipe in [Recipe::Pixels, Recipe::default()] {
@@ -110,8 +142,15 @@ fn main() {
         let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
         for threads in [1, cores] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-            let ms = pool.install(|| time(5, || classify(&model, &FrameFeatures::describe(&bb, &model.recipe, &view.rgb, w, h), Abstain::default())));
-            println!("  full classify of a 640x480 frame, {threads} thread(s): median {ms:.1} ms ({:.1} Hz)", 1000.0 / ms);
+            let ms = pool.install(|| {
+                time(5, || {
+                    classify(&model, &FrameFeatures::describe(&bb, &model.recipe, &view.rgb, w, h), Abstain::default())
+                })
+            });
+            println!(
+                "  full classify of a 640x480 frame, {threads} thread(s): median {ms:.1} ms ({:.1} Hz)",
+                1000.0 / ms
+            );
             classify_ms.push((recipe.name(), threads, ms));
         }
     }

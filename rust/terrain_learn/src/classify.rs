@@ -48,7 +48,14 @@ pub fn classify(model: &Model, frame: &FrameFeatures, abstain: Abstain) -> Label
     }
 }
 
-fn classify_regions(model: &Model, regions: &Regions, width: usize, height: usize, abstain: Abstain, recipe: &RegionRecipe) -> LabelImage {
+fn classify_regions(
+    model: &Model,
+    regions: &Regions,
+    width: usize,
+    height: usize,
+    abstain: Abstain,
+    recipe: &RegionRecipe,
+) -> LabelImage {
     let (k, n, d) = (model.head.classes.len(), regions.count(), regions.dim);
     let novelty_seg = model.novelty.score_all(&model.head, &regions.descriptors, d);
     let mut probs = vec![0.0f32; n * k];
@@ -65,7 +72,11 @@ fn classify_regions(model: &Model, regions: &Regions, width: usize, height: usiz
         .map(|s| {
             let p = &probs[s * k..(s + 1) * k];
             let (best, &conf) = p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("a model has classes");
-            let label = if conf >= abstain.min_confidence && novelty_seg[s] <= abstain.max_novelty { model.head.classes[best] } else { UNKNOWN };
+            let label = if conf >= abstain.min_confidence && novelty_seg[s] <= abstain.max_novelty {
+                model.head.classes[best]
+            } else {
+                UNKNOWN
+            };
             (label, conf)
         })
         .collect();
@@ -75,13 +86,18 @@ fn classify_regions(model: &Model, regions: &Regions, width: usize, height: usiz
     let mut confidence = vec![0.0f32; width * height];
     let mut novelty = vec![0.0f32; width * height];
     let mut probabilities = vec![vec![0.0f32; width * height]; k];
-    label.par_chunks_mut(width).zip(confidence.par_chunks_mut(width)).zip(novelty.par_chunks_mut(width)).enumerate().for_each(|(v, ((l, c), nv))| {
-        for (u, s) in segment_row(v).into_iter().enumerate() {
-            let s = s as usize;
-            (l[u], c[u]) = decided[s];
-            nv[u] = novelty_seg[s];
-        }
-    });
+    label
+        .par_chunks_mut(width)
+        .zip(confidence.par_chunks_mut(width))
+        .zip(novelty.par_chunks_mut(width))
+        .enumerate()
+        .for_each(|(v, ((l, c), nv))| {
+            for (u, s) in segment_row(v).into_iter().enumerate() {
+                let s = s as usize;
+                (l[u], c[u]) = decided[s];
+                nv[u] = novelty_seg[s];
+            }
+        });
     probabilities.par_iter_mut().enumerate().for_each(|(class, plane)| {
         for (row, v) in plane.chunks_mut(width).zip(0..) {
             for (u, s) in segment_row(v).into_iter().enumerate() {
@@ -114,8 +130,13 @@ pub fn classify_pixels(model: &Model, grid: &FeatureGrid, width: usize, height: 
     let mut novelty = vec![0.0f32; width * height];
     let mut label = vec![UNKNOWN; width * height];
     let mut confidence = vec![0.0f32; width * height];
-    interleaved.par_chunks_mut(width * k).zip(novelty.par_chunks_mut(width)).zip(label.par_chunks_mut(width)).zip(confidence.par_chunks_mut(width)).enumerate().for_each(
-        |(v, (((probs, novelty), label), confidence))| {
+    interleaved
+        .par_chunks_mut(width * k)
+        .zip(novelty.par_chunks_mut(width))
+        .zip(label.par_chunks_mut(width))
+        .zip(confidence.par_chunks_mut(width))
+        .enumerate()
+        .for_each(|(v, (((probs, novelty), label), confidence))| {
             let row = grid.axis(v as f32, grid.rows);
             let mut acc = vec![0.0f32; k + 1];
             for (u, &column) in columns.iter().enumerate() {
@@ -131,8 +152,7 @@ pub fn classify_pixels(model: &Model, grid: &FeatureGrid, width: usize, height: 
                     label[u] = model.head.classes[best];
                 }
             }
-        },
-    );
+        });
     let probabilities = (0..k).map(|c| interleaved.iter().skip(c).step_by(k).copied().collect()).collect();
     LabelImage { width, height, label, confidence, probabilities, novelty }
 }

@@ -50,14 +50,18 @@ pub fn lab(rgb: &[u8]) -> Vec<f32> {
 /// Magnitude of the 3×3 Sobel gradient of the L channel of `lab` (width × height), edges
 /// replicated.
 pub fn lightness_gradient(lab: &[f32], width: usize, height: usize) -> Vec<f32> {
-    let l = |x: isize, y: isize| lab[3 * ((y.clamp(0, height as isize - 1) as usize) * width + x.clamp(0, width as isize - 1) as usize)];
+    let l = |x: isize, y: isize| {
+        lab[3 * ((y.clamp(0, height as isize - 1) as usize) * width + x.clamp(0, width as isize - 1) as usize)]
+    };
     let mut out = vec![0.0f32; width * height];
     out.par_chunks_mut(width.max(1)).enumerate().for_each(|(y, row)| {
         let y = y as isize;
         for (x, o) in row.iter_mut().enumerate() {
             let x = x as isize;
-            let gx = (l(x + 1, y - 1) + 2.0 * l(x + 1, y) + l(x + 1, y + 1)) - (l(x - 1, y - 1) + 2.0 * l(x - 1, y) + l(x - 1, y + 1));
-            let gy = (l(x - 1, y + 1) + 2.0 * l(x, y + 1) + l(x + 1, y + 1)) - (l(x - 1, y - 1) + 2.0 * l(x, y - 1) + l(x + 1, y - 1));
+            let gx = (l(x + 1, y - 1) + 2.0 * l(x + 1, y) + l(x + 1, y + 1))
+                - (l(x - 1, y - 1) + 2.0 * l(x - 1, y) + l(x - 1, y + 1));
+            let gy = (l(x - 1, y + 1) + 2.0 * l(x, y + 1) + l(x + 1, y + 1))
+                - (l(x - 1, y - 1) + 2.0 * l(x, y - 1) + l(x + 1, y - 1));
             *o = (gx * gx + gy * gy).sqrt();
         }
     });
@@ -75,7 +79,11 @@ mod tests {
         assert!(near(l[0], 100.0) && near(l[1], 0.0) && near(l[2], 0.0), "white {:?}", &l[..3]);
         assert!(near(l[3], 0.0) && near(l[4], 0.0) && near(l[5], 0.0), "black {:?}", &l[3..6]);
         // sRGB red: L 53.24, a 80.09, b 67.20 (the usual published values).
-        assert!((l[6] - 53.24).abs() < 0.1 && (l[7] - 80.09).abs() < 0.2 && (l[8] - 67.20).abs() < 0.2, "red {:?}", &l[6..9]);
+        assert!(
+            (l[6] - 53.24).abs() < 0.1 && (l[7] - 80.09).abs() < 0.2 && (l[8] - 67.20).abs() < 0.2,
+            "red {:?}",
+            &l[6..9]
+        );
         assert!((l[9] - 53.59).abs() < 0.1 && l[10].abs() < 0.05 && l[11].abs() < 0.05, "grey {:?}", &l[9..]);
     }
 

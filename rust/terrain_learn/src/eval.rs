@@ -45,7 +45,10 @@ pub fn evaluate(model: &Model, frames: &[EvalFrame]) -> Scores {
             }
         }
     }
-    Scores { accuracy: correct as f64 / total.max(1) as f64, iou: classes.iter().enumerate().map(|(k, &c)| (c, inter[k] as f64 / union[k].max(1) as f64)).collect() }
+    Scores {
+        accuracy: correct as f64 / total.max(1) as f64,
+        iou: classes.iter().enumerate().map(|(k, &c)| (c, inter[k] as f64 / union[k].max(1) as f64)).collect(),
+    }
 }
 
 /// One point of the learning curve.
@@ -56,7 +59,13 @@ pub struct CurvePoint {
 }
 
 /// Trains on nested, evenly thinned subsets of `all` (2 % … 100 %) and scores each.
-pub fn learning_curve(backbone: &dyn Backbone, all: &Samples, classes: &[ClassInfo], frames: &[EvalFrame], mut progress: impl FnMut(usize, usize)) -> Vec<CurvePoint> {
+pub fn learning_curve(
+    backbone: &dyn Backbone,
+    all: &Samples,
+    classes: &[ClassInfo],
+    frames: &[EvalFrame],
+    mut progress: impl FnMut(usize, usize),
+) -> Vec<CurvePoint> {
     let shares: [f64; 8] = [0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0];
     let mut out = Vec::new();
     for (i, s) in shares.iter().enumerate() {

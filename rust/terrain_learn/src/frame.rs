@@ -55,7 +55,13 @@ impl FrameFeatures {
     }
 
     /// `backbone`'s features over `rgb`, described under `recipe`.
-    pub fn describe(backbone: &dyn terrain_features::backbone::Backbone, recipe: &Recipe, rgb: &[u8], width: usize, height: usize) -> FrameFeatures {
+    pub fn describe(
+        backbone: &dyn terrain_features::backbone::Backbone,
+        recipe: &Recipe,
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+    ) -> FrameFeatures {
         FrameFeatures::new(recipe, backbone.features(rgb, width, height), rgb, width, height)
     }
 
@@ -110,9 +116,17 @@ impl Regions {
         }
         // Backbone features pooled per segment: each working pixel takes its nearest cell's
         // features; (segment, cell) pairs counted once, then summed per segment in parallel.
-        let cell_of = |p: usize, n: usize| ((((p * f) as f32 + (f as f32 - 1.0) / 2.0 - grid.offset) / grid.stride as f32).round().max(0.0) as usize).min(n - 1);
+        let cell_of = |p: usize, n: usize| {
+            ((((p * f) as f32 + (f as f32 - 1.0) / 2.0 - grid.offset) / grid.stride as f32).round().max(0.0) as usize)
+                .min(n - 1)
+        };
         let cols: Vec<usize> = (0..w).map(|x| cell_of(x, grid.cols)).collect();
-        let mut pairs: Vec<u64> = sp.label.iter().enumerate().map(|(k, &l)| ((l as u64) << 32) | (cell_of(k / w, grid.rows) * grid.cols + cols[k % w]) as u64).collect();
+        let mut pairs: Vec<u64> = sp
+            .label
+            .iter()
+            .enumerate()
+            .map(|(k, &l)| ((l as u64) << 32) | (cell_of(k / w, grid.rows) * grid.cols + cols[k % w]) as u64)
+            .collect();
         pairs.par_sort_unstable();
         let mut runs: Vec<(usize, usize, f32)> = Vec::new();
         for p in pairs {
@@ -166,7 +180,10 @@ fn touching(sp: &Superpixels) -> Vec<(u32, u32, f32)> {
     for y in 0..h {
         for x in 0..w {
             let a = sp.label[y * w + x];
-            for b in [(x + 1 < w).then(|| sp.label[y * w + x + 1]), (y + 1 < h).then(|| sp.label[(y + 1) * w + x])].into_iter().flatten() {
+            for b in [(x + 1 < w).then(|| sp.label[y * w + x + 1]), (y + 1 < h).then(|| sp.label[(y + 1) * w + x])]
+                .into_iter()
+                .flatten()
+            {
                 if a != b {
                     keys.push(((a.min(b) as u64) << 32) | a.max(b) as u64);
                 }
@@ -192,15 +209,26 @@ mod tests {
     /// A grid whose one feature is the cell's column index.
     fn column_grid(w: usize, h: usize) -> FeatureGrid {
         let (rows, cols) = (h / 4, w / 4);
-        FeatureGrid { rows, cols, dim: 1, stride: 4, offset: 1.5, data: (0..rows * cols).map(|k| (k % cols) as f32).collect() }
+        FeatureGrid {
+            rows,
+            cols,
+            dim: 1,
+            stride: 4,
+            offset: 1.5,
+            data: (0..rows * cols).map(|k| (k % cols) as f32).collect(),
+        }
     }
 
     #[test]
     fn descriptors_pool_the_segment_and_pixels_share_their_segments_colour() {
         // Left half dark, right half bright: no segment crosses the middle.
         let (w, h) = (64, 48);
-        let rgb: Vec<u8> = (0..w * h).flat_map(|i| if i % w < w / 2 { [20u8, 20, 20] } else { [220u8, 220, 220] }).collect();
-        let recipe = Recipe::Regions(RegionRecipe { slic: crate::superpixels::SlicParams { segments: 12, ..Default::default() }, ..Default::default() });
+        let rgb: Vec<u8> =
+            (0..w * h).flat_map(|i| if i % w < w / 2 { [20u8, 20, 20] } else { [220u8, 220, 220] }).collect();
+        let recipe = Recipe::Regions(RegionRecipe {
+            slic: crate::superpixels::SlicParams { segments: 12, ..Default::default() },
+            ..Default::default()
+        });
         let f = FrameFeatures::new(&recipe, column_grid(w, h), &rgb, w, h);
         let r = f.regions.as_ref().unwrap();
         assert_eq!((f.dim(), r.dim), (1 + COLOUR_DIM + 1, 10));
@@ -209,7 +237,8 @@ mod tests {
             let d = r.descriptor(s);
             let members: Vec<usize> = (0..w * h).filter(|&k| r.superpixels.label[k] == s as u32).collect();
             // Its backbone value: the mean of its pixels' nearest cells' column indices.
-            let want = members.iter().map(|&k| (((k % w) as f32 - 1.5) / 4.0).round().clamp(0.0, 15.0)).sum::<f32>() / members.len() as f32;
+            let want = members.iter().map(|&k| (((k % w) as f32 - 1.5) / 4.0).round().clamp(0.0, 15.0)).sum::<f32>()
+                / members.len() as f32;
             assert!((d[0] - want).abs() < 1e-4, "segment {s}: {} vs {want}", d[0]);
             // Flat colour: no spread; lightness dark or bright by side.
             let left = members[0] % w < w / 2;

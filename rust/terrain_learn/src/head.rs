@@ -111,7 +111,9 @@ fn lbfgs(f: &Objective, w: &mut [f32], iterations: usize) {
             alpha[i] = rho * dot(&s_hist[i], &q);
             q.iter_mut().zip(&y_hist[i]).for_each(|(q, y)| *q -= alpha[i] * y);
         }
-        let gamma = s_hist.last().map_or(1.0, |s| dot(s, y_hist.last().unwrap()) / dot(y_hist.last().unwrap(), y_hist.last().unwrap()));
+        let gamma = s_hist
+            .last()
+            .map_or(1.0, |s| dot(s, y_hist.last().unwrap()) / dot(y_hist.last().unwrap(), y_hist.last().unwrap()));
         q.iter_mut().for_each(|v| *v *= gamma);
         for i in 0..s_hist.len() {
             let rho = 1.0 / dot(&y_hist[i], &s_hist[i]);
@@ -194,7 +196,12 @@ impl Head {
 
     /// [`Head::train`] with a prior: the frames' own spread to standardise by, and per-feature
     /// penalties.
-    pub fn train_with(samples: &Samples, warm: Option<&Head>, opt: &TrainOptions, prior: &Prior) -> Result<Head, TrainError> {
+    pub fn train_with(
+        samples: &Samples,
+        warm: Option<&Head>,
+        opt: &TrainOptions,
+        prior: &Prior,
+    ) -> Result<Head, TrainError> {
         if samples.is_empty() {
             return Err(TrainError::Empty);
         }
@@ -208,7 +215,9 @@ impl Head {
         let warm = warm.filter(|h| h.classes == classes && h.mean.len() == d);
         let (mean, std) = match (warm, prior.standardise) {
             (Some(h), _) => (h.mean.clone(), h.std.clone()),
-            (None, Some((m, s))) if m.len() == d && s.len() == d => (m.to_vec(), s.iter().map(|s| s.max(1e-3)).collect()),
+            (None, Some((m, s))) if m.len() == d && s.len() == d => {
+                (m.to_vec(), s.iter().map(|s| s.max(1e-3)).collect())
+            }
             _ => {
                 let mut mean = vec![0.0f64; d];
                 let mut sq = vec![0.0f64; d];
@@ -219,11 +228,17 @@ impl Head {
                     }
                 }
                 let mean: Vec<f32> = mean.iter().map(|m| (m / n as f64) as f32).collect();
-                let std = sq.iter().zip(&mean).map(|(s, &m)| ((s / n as f64 - (m as f64).powi(2)).max(0.0).sqrt() as f32).max(1e-3)).collect();
+                let std = sq
+                    .iter()
+                    .zip(&mean)
+                    .map(|(s, &m)| ((s / n as f64 - (m as f64).powi(2)).max(0.0).sqrt() as f32).max(1e-3))
+                    .collect();
                 (mean, std)
             }
         };
-        let x: Vec<f32> = (0..n).flat_map(|i| samples.row(i).iter().enumerate().map(|(j, &v)| (v - mean[j]) / std[j]).collect::<Vec<_>>()).collect();
+        let x: Vec<f32> = (0..n)
+            .flat_map(|i| samples.row(i).iter().enumerate().map(|(j, &v)| (v - mean[j]) / std[j]).collect::<Vec<_>>())
+            .collect();
         // One-hot targets and class-balancing sample weights: each class weighs the same in total.
         let idx: Vec<usize> = samples.labels.iter().map(|l| classes.binary_search(l).unwrap()).collect();
         let mut count = vec![0usize; k];
@@ -257,7 +272,14 @@ impl Head {
     pub fn probabilities(&self, f: &[f32], out: &mut Vec<f32>) {
         out.clear();
         for (w, b) in self.weights.iter().zip(&self.bias) {
-            out.push(b + w.iter().zip(f).zip(self.mean.iter().zip(&self.std)).map(|((w, x), (m, s))| w * (x - m) / s).sum::<f32>());
+            out.push(
+                b + w
+                    .iter()
+                    .zip(f)
+                    .zip(self.mean.iter().zip(&self.std))
+                    .map(|((w, x), (m, s))| w * (x - m) / s)
+                    .sum::<f32>(),
+            );
         }
         softmax_rows(out, self.classes.len());
     }
@@ -296,7 +318,10 @@ mod tests {
             correct[c] += (pred == s.labels[i]) as usize;
         }
         // The minority class is recalled as well as the majority.
-        assert!(correct[0] as f64 / total[0] as f64 > 0.97 && correct[1] as f64 / total[1] as f64 > 0.97, "{correct:?} of {total:?}");
+        assert!(
+            correct[0] as f64 / total[0] as f64 > 0.97 && correct[1] as f64 / total[1] as f64 > 0.97,
+            "{correct:?} of {total:?}"
+        );
     }
 
     #[test]

@@ -20,7 +20,7 @@ pub mod superpixels;
 
 pub use classify::{classify, LabelImage};
 pub use frame::FrameFeatures;
-pub use recipe::Recipe;
 pub use head::{Head, TrainOptions};
 pub use model::{ClassInfo, Model};
+pub use recipe::Recipe;
 pub use samples::Samples;

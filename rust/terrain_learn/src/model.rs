@@ -76,11 +76,23 @@ pub fn default_classes() -> Vec<ClassInfo> {
 }
 
 impl Model {
-    pub fn new(backbone: &dyn Backbone, recipe: Recipe, classes: Vec<ClassInfo>, head: Head, novelty: Novelty, trained_pixels: usize) -> Model {
+    pub fn new(
+        backbone: &dyn Backbone,
+        recipe: Recipe,
+        classes: Vec<ClassInfo>,
+        head: Head,
+        novelty: Novelty,
+        trained_pixels: usize,
+    ) -> Model {
         Model {
             format: FORMAT.into(),
             version: VERSION,
-            backbone: BackboneInfo { name: backbone.name().into(), weights_sha256: backbone.weights_sha256().into(), dim: backbone.dim(), stride: backbone.stride() },
+            backbone: BackboneInfo {
+                name: backbone.name().into(),
+                weights_sha256: backbone.weights_sha256().into(),
+                dim: backbone.dim(),
+                stride: backbone.stride(),
+            },
             normalisation: "rgb, (x - 127) / 128".into(),
             recipe,
             classes,
@@ -92,12 +104,20 @@ impl Model {
 
     /// Trains the head (warm-started from `warm`'s when it has the same recipe) and fits
     /// novelty on `samples`, under the recipe of the frames they come from.
-    pub fn fit(backbone: &dyn Backbone, samples: &crate::samples::Samples, classes: Vec<ClassInfo>, warm: Option<&Model>) -> Result<Model, FitError> {
+    pub fn fit(
+        backbone: &dyn Backbone,
+        samples: &crate::samples::Samples,
+        classes: Vec<ClassInfo>,
+        warm: Option<&Model>,
+    ) -> Result<Model, FitError> {
         let recipe = samples.recipe.clone().unwrap_or_default();
         let warm = warm.filter(|m| m.recipe == recipe);
         let penalty = recipe.penalty(backbone.dim());
         let moments = samples.context_moments();
-        let prior = Prior { standardise: moments.as_ref().map(|(m, s)| (m.as_slice(), s.as_slice())), penalty: penalty.as_deref() };
+        let prior = Prior {
+            standardise: moments.as_ref().map(|(m, s)| (m.as_slice(), s.as_slice())),
+            penalty: penalty.as_deref(),
+        };
         let head = Head::train_with(samples, warm.map(|m| &m.head), &recipe.train_options(), &prior)?;
         if let Some(c) = head.classes.iter().find(|c| !classes.iter().any(|k| k.id == **c)) {
             return Err(FitError::UnknownClass(*c));
@@ -116,8 +136,17 @@ impl Model {
         if !same || self.backbone.dim != backbone.dim() || self.backbone.stride != backbone.stride() {
             let b = &self.backbone;
             return Err(ModelError::Backbone {
-                model: format!("{} (weights sha256 {}, {} features every {} px)", b.name, b.weights_sha256, b.dim, b.stride),
-                loaded: format!("{} (weights sha256 {}, {} features every {} px)", backbone.name(), backbone.weights_sha256(), backbone.dim(), backbone.stride()),
+                model: format!(
+                    "{} (weights sha256 {}, {} features every {} px)",
+                    b.name, b.weights_sha256, b.dim, b.stride
+                ),
+                loaded: format!(
+                    "{} (weights sha256 {}, {} features every {} px)",
+                    backbone.name(),
+                    backbone.weights_sha256(),
+                    backbone.dim(),
+                    backbone.stride()
+                ),
             });
         }
         Ok(())
@@ -130,7 +159,11 @@ impl Model {
             return Err(format!("format is {:?}", self.format));
         }
         if self.head.mean.len() != d || self.head.std.len() != d {
-            return Err(format!("head standardisation has {} / {} values for {d}-dimensional features", self.head.mean.len(), self.head.std.len()));
+            return Err(format!(
+                "head standardisation has {} / {} values for {d}-dimensional features",
+                self.head.mean.len(),
+                self.head.std.len()
+            ));
         }
         if k == 0 {
             return Err("head has no classes".into());
@@ -138,10 +171,15 @@ impl Model {
         if self.head.weights.len() != k || self.head.bias.len() != k || self.head.weights.iter().any(|w| w.len() != d) {
             return Err("head weights do not match its classes and dimension".into());
         }
-        if self.head.std.iter().any(|s| !(s.is_finite() && *s > 0.0)) || self.head.weights.iter().flatten().chain(&self.head.bias).any(|v| !v.is_finite()) {
+        if self.head.std.iter().any(|s| !(s.is_finite() && *s > 0.0))
+            || self.head.weights.iter().flatten().chain(&self.head.bias).any(|v| !v.is_finite())
+        {
             return Err("head holds non-finite values".into());
         }
-        if self.novelty.prototypes.iter().any(|p| p.len() != d) || self.novelty.scale.is_nan() || self.novelty.scale <= 0.0 {
+        if self.novelty.prototypes.iter().any(|p| p.len() != d)
+            || self.novelty.scale.is_nan()
+            || self.novelty.scale <= 0.0
+        {
             return Err("novelty prototypes do not match the feature dimension".into());
         }
         for c in &self.head.classes {
@@ -174,7 +212,8 @@ impl Model {
     }
 
     pub fn load(path: &Path) -> Result<Model, ModelError> {
-        let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.display().to_string(), source })?;
+        let bytes =
+            std::fs::read(path).map_err(|source| ModelError::Io { path: path.display().to_string(), source })?;
         Model::from_bytes(&bytes, &path.display().to_string())
     }
 

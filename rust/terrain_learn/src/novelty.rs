@@ -31,7 +31,9 @@ impl Novelty {
             let mut t = 0.0;
             while (t as usize) < rows.len() {
                 let f = samples.row(rows[t as usize]);
-                prototypes.push(f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, s))| (x - m) / s).collect::<Vec<f32>>());
+                prototypes.push(
+                    f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, s))| (x - m) / s).collect::<Vec<f32>>(),
+                );
                 t += step;
             }
         }
@@ -70,7 +72,10 @@ impl Novelty {
         if m == 0 {
             return vec![f32::INFINITY; n];
         }
-        let z: Vec<f32> = features.chunks_exact(d).flat_map(|f| f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (mu, s))| (x - mu) / s)).collect();
+        let z: Vec<f32> = features
+            .chunks_exact(d)
+            .flat_map(|f| f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (mu, s))| (x - mu) / s))
+            .collect();
         let p: Vec<f32> = self.prototypes.iter().flatten().copied().collect();
         let pn: Vec<f32> = self.prototypes.iter().map(|q| q.iter().map(|v| v * v).sum()).collect();
         use rayon::prelude::*;
@@ -81,10 +86,31 @@ impl Novelty {
             let zb = &z[b * BLOCK * d..(b * BLOCK + rows) * d];
             let mut dots = vec![0.0f32; rows * m];
             // SAFETY: zb is rows×d, p is m×d read transposed (d×m), dots is rows×m.
-            unsafe { matrixmultiply::sgemm(rows, d, m, 1.0, zb.as_ptr(), d as isize, 1, p.as_ptr(), 1, d as isize, 0.0, dots.as_mut_ptr(), m as isize, 1) };
+            unsafe {
+                matrixmultiply::sgemm(
+                    rows,
+                    d,
+                    m,
+                    1.0,
+                    zb.as_ptr(),
+                    d as isize,
+                    1,
+                    p.as_ptr(),
+                    1,
+                    d as isize,
+                    0.0,
+                    dots.as_mut_ptr(),
+                    m as isize,
+                    1,
+                )
+            };
             for (r, o) in o.iter_mut().enumerate() {
                 let zn: f32 = zb[r * d..(r + 1) * d].iter().map(|v| v * v).sum();
-                let best = dots[r * m..(r + 1) * m].iter().zip(&pn).map(|(dot, pn)| zn + pn - 2.0 * dot).fold(f32::INFINITY, f32::min);
+                let best = dots[r * m..(r + 1) * m]
+                    .iter()
+                    .zip(&pn)
+                    .map(|(dot, pn)| zn + pn - 2.0 * dot)
+                    .fold(f32::INFINITY, f32::min);
                 *o = best.max(0.0).sqrt() / self.scale;
             }
         });
@@ -108,7 +134,12 @@ mod tests {
         let probe: Vec<f32> = (0..30).map(|i| (i as f32 * 0.37).sin() * 4.0).collect();
         let all = nov.score_all(&head, &probe, 3);
         for (i, f) in probe.chunks(3).enumerate() {
-            assert!((all[i] - nov.score(&head, f)).abs() < 1e-3 * all[i].max(1.0), "{} vs {}", all[i], nov.score(&head, f));
+            assert!(
+                (all[i] - nov.score(&head, f)).abs() < 1e-3 * all[i].max(1.0),
+                "{} vs {}",
+                all[i],
+                nov.score(&head, f)
+            );
         }
         // Far from everything labelled scores high; a labelled point scores ~0.
         assert!(nov.score(&head, &[100.0, 100.0, 100.0]) > 10.0);

@@ -42,7 +42,16 @@ pub struct RegionRecipe {
 
 impl Default for RegionRecipe {
     fn default() -> Self {
-        RegionRecipe { slic: SlicParams { segments: 2000, compactness: 5.0, ..SlicParams::default() }, position_weight: 15.0, smoothing: 30.0, smoothing_colour: 10.0, feature_scale: 0.25, spread_confidence: 0.8, l2: 1e-2, iterations: 50 }
+        RegionRecipe {
+            slic: SlicParams { segments: 2000, compactness: 5.0, ..SlicParams::default() },
+            position_weight: 15.0,
+            smoothing: 30.0,
+            smoothing_colour: 10.0,
+            feature_scale: 0.25,
+            spread_confidence: 0.8,
+            l2: 1e-2,
+            iterations: 50,
+        }
     }
 }
 
@@ -76,7 +85,8 @@ impl Recipe {
             Recipe::Pixels => None,
             Recipe::Regions(r) => {
                 let mut p = vec![1.0f32; self.dim(backbone_dim)];
-                *p.last_mut().expect("the row is the last value") = 1.0 / (r.position_weight * r.position_weight).max(1e-6);
+                *p.last_mut().expect("the row is the last value") =
+                    1.0 / (r.position_weight * r.position_weight).max(1e-6);
                 Some(p)
             }
         }
@@ -98,7 +108,11 @@ impl Recipe {
         match base {
             "pixels" | "paper" if changes.is_empty() => return Ok(Recipe::Pixels),
             "regions" => {}
-            other => return Err(format!("unknown recipe {other:?} (regions: superpixels, the default; pixels: the paper's per-pixel head)")),
+            other => {
+                return Err(format!(
+                    "unknown recipe {other:?} (regions: superpixels, the default; pixels: the paper's per-pixel head)"
+                ))
+            }
         }
         let mut r = RegionRecipe::default();
         for kv in changes.split(':').filter(|s| !s.is_empty()) {
@@ -135,14 +149,21 @@ impl Recipe {
     pub fn validate(&self) -> Result<(), String> {
         if let Recipe::Regions(r) = self {
             let s = &r.slic;
-            if !(1..=100_000).contains(&s.segments) || !(1..=100).contains(&s.iterations) || !(8..=10_000).contains(&s.work_width) {
+            if !(1..=100_000).contains(&s.segments)
+                || !(1..=100).contains(&s.iterations)
+                || !(8..=10_000).contains(&s.work_width)
+            {
                 return Err(format!("recipe's superpixels out of range: {s:?}"));
             }
             let finite_pos = |v: f32| v.is_finite() && v > 0.0;
             let weights = [s.compactness, r.position_weight, r.smoothing_colour, r.l2];
             let at_least_0 = [r.smoothing, r.feature_scale];
             let sure = r.spread_confidence.is_finite() && (0.5..=1.0).contains(&r.spread_confidence);
-            if !weights.iter().all(|&v| finite_pos(v)) || !at_least_0.iter().all(|v| v.is_finite() && *v >= 0.0) || !sure || !(1..=1000).contains(&r.iterations) {
+            if !weights.iter().all(|&v| finite_pos(v))
+                || !at_least_0.iter().all(|v| v.is_finite() && *v >= 0.0)
+                || !sure
+                || !(1..=1000).contains(&r.iterations)
+            {
                 return Err(format!("recipe's weights must be finite and positive: {r:?}"));
             }
         }

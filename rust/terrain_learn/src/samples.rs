@@ -86,8 +86,15 @@ impl Samples {
         let spread = regions.recipe.spread_confidence;
         if spread < 1.0 && by_class.len() > 1 {
             let classes: Vec<u8> = by_class.keys().copied().collect();
-            let seeds: Vec<Option<usize>> = stroked.iter().map(|c| c.flatten().and_then(|c| classes.iter().position(|&x| x == c))).collect();
-            let p = crate::smooth::propagate(regions, &seeds, classes.len(), regions.recipe.smoothing_colour, regions.recipe.feature_scale);
+            let seeds: Vec<Option<usize>> =
+                stroked.iter().map(|c| c.flatten().and_then(|c| classes.iter().position(|&x| x == c))).collect();
+            let p = crate::smooth::propagate(
+                regions,
+                &seeds,
+                classes.len(),
+                regions.recipe.smoothing_colour,
+                regions.recipe.feature_scale,
+            );
             for s in 0..regions.count() {
                 if seeds[s].is_some() {
                     continue;
@@ -140,7 +147,8 @@ impl Samples {
 
     /// An evenly thinned subset: every `step`-th sample (context and recipe kept).
     pub fn every(&self, step: usize) -> Samples {
-        let mut sub = Samples { dim: self.dim, recipe: self.recipe.clone(), context: self.context.clone(), ..Default::default() };
+        let mut sub =
+            Samples { dim: self.dim, recipe: self.recipe.clone(), context: self.context.clone(), ..Default::default() };
         for r in (0..self.len()).step_by(step.max(1)) {
             sub.features.extend_from_slice(self.row(r));
             sub.labels.push(self.labels[r]);

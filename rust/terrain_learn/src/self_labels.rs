@@ -9,10 +9,10 @@
 //!   so what it was taught is not forgotten, and each retrain starts from the human model.
 
 use crate::classify::LabelImage;
+use crate::frame::FrameFeatures;
 use crate::model::{ClassInfo, Model};
 use crate::samples::Samples;
 use terrain_core::PinholeCamera;
-use crate::frame::FrameFeatures;
 use terrain_features::backbone::Backbone;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,7 +33,15 @@ pub struct SelfLabelParams {
 
 impl Default for SelfLabelParams {
     fn default() -> Self {
-        SelfLabelParams { obstacle_above_m: 0.3, flat_below_m: 0.02, max_range_m: 6.0, human_confidence: 0.8, human_max_novelty: 1.5, per_frame: 300, max_samples: 6000 }
+        SelfLabelParams {
+            obstacle_above_m: 0.3,
+            flat_below_m: 0.02,
+            max_range_m: 6.0,
+            human_confidence: 0.8,
+            human_max_novelty: 1.5,
+            per_frame: 300,
+            max_samples: 6000,
+        }
     }
 }
 
@@ -46,7 +54,13 @@ pub fn self_label_classes(classes: &[ClassInfo]) -> Option<(u8, u8)> {
 }
 
 /// A label mask (0 none) from stereo points in the camera frame with their heights.
-pub fn stereo_mask(camera: &PinholeCamera, points: &[[f32; 3]], heights: &[f32], p: &SelfLabelParams, (drivable, obstacle): (u8, u8)) -> Vec<u8> {
+pub fn stereo_mask(
+    camera: &PinholeCamera,
+    points: &[[f32; 3]],
+    heights: &[f32],
+    p: &SelfLabelParams,
+    (drivable, obstacle): (u8, u8),
+) -> Vec<u8> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut mask = vec![0u8; w * h];
     for (q, &ht) in points.iter().zip(heights) {
@@ -77,7 +91,9 @@ pub fn stereo_mask(camera: &PinholeCamera, points: &[[f32; 3]], heights: &[f32],
 
 /// Where the human model is sure (confident and familiar) of a pixel.
 fn human_sure(human: &LabelImage, k: usize, p: &SelfLabelParams) -> bool {
-    human.label[k] != crate::classify::UNKNOWN && human.confidence[k] >= p.human_confidence && human.novelty[k] <= p.human_max_novelty
+    human.label[k] != crate::classify::UNKNOWN
+        && human.confidence[k] >= p.human_confidence
+        && human.novelty[k] <= p.human_max_novelty
 }
 
 /// Drops self-labels where the human model is sure; returns how many were dropped.
@@ -113,19 +129,34 @@ impl SelfTraining {
     /// `None` if the model has no free and no lethal class to self-label with.
     pub fn new(human: Model, params: SelfLabelParams) -> Option<SelfTraining> {
         let classes = self_label_classes(&human.classes)?;
-        Some(SelfTraining { params, human, classes, self_samples: Samples::default(), anchor_samples: Samples::default(), deferred: 0, retrains: 0 })
+        Some(SelfTraining {
+            params,
+            human,
+            classes,
+            self_samples: Samples::default(),
+            anchor_samples: Samples::default(),
+            deferred: 0,
+            retrains: 0,
+        })
     }
 
     /// Adds one frame: its features, the human model's labels of it, and its stereo points.
     /// Returns the number of self-labelled pixels kept.
     /// `frame` is described under the human model's recipe; `camera` is its camera (same size).
-    pub fn add_frame(&mut self, frame: &FrameFeatures, human: &LabelImage, camera: &PinholeCamera, points: &[[f32; 3]], heights: &[f32]) -> usize {
+    pub fn add_frame(
+        &mut self,
+        frame: &FrameFeatures,
+        human: &LabelImage,
+        camera: &PinholeCamera,
+        points: &[[f32; 3]],
+        heights: &[f32],
+    ) -> usize {
         let mut mask = stereo_mask(camera, points, heights, &self.params, self.classes);
         self.deferred += defer_to_human(&mut mask, human, &self.params);
         let kept = mask.iter().filter(|&&m| m != 0).count();
         self.self_samples.add_frame(frame, &mask, self.params.per_frame);
         self.anchor_samples = Samples::default(); // the latest frame's anchors: the present scene
-        // Anchors outnumber self-labels several to one: the human model's decisions weigh more.
+                                                  // Anchors outnumber self-labels several to one: the human model's decisions weigh more.
         self.anchor_samples.add_frame(frame, &anchors(human, &self.params), self.params.per_frame * 6);
         trim(&mut self.self_samples, self.params.max_samples);
         kept
@@ -172,7 +203,14 @@ mod tests {
         assert_eq!(mask.iter().filter(|&&m| m != 0).count(), 2);
         // The human model is sure pixel (2, 2) is an obstacle (mud, say): the self-label goes.
         let n = 32;
-        let mut human = LabelImage { width: 8, height: 4, label: vec![0; n], confidence: vec![0.0; n], probabilities: vec![], novelty: vec![5.0; n] };
+        let mut human = LabelImage {
+            width: 8,
+            height: 4,
+            label: vec![0; n],
+            confidence: vec![0.0; n],
+            probabilities: vec![],
+            novelty: vec![5.0; n],
+        };
         human.label[2 * 8 + 2] = 2;
         human.confidence[2 * 8 + 2] = 0.95;
         human.novelty[2 * 8 + 2] = 0.5;

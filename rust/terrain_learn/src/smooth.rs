@@ -37,7 +37,8 @@ pub fn edge_weights(regions: &Regions, colour_scale: f32, feature_scale: f32) ->
             let mut w = len as f64 * (-d2 / sigma2).exp();
             if feature_scale > 0.0 {
                 let (da, db) = (regions.descriptor(a as usize), regions.descriptor(b as usize));
-                let z2 = da.iter().zip(db).zip(&inv_std).map(|((x, y), s)| ((x - y) as f64 * s).powi(2)).sum::<f64>() / d as f64;
+                let z2 = da.iter().zip(db).zip(&inv_std).map(|((x, y), s)| ((x - y) as f64 * s).powi(2)).sum::<f64>()
+                    / d as f64;
                 w *= (-z2 / feature_scale as f64).exp();
             }
             w
@@ -85,7 +86,12 @@ pub fn smooth(regions: &Regions, probs: &mut [f32], k: usize, strength: f32, col
     for c in 0..k {
         let rhs: Vec<f64> = (0..n).map(|s| data[s] * probs[s * k + c] as f64).collect();
         let start = (0..n).map(|s| probs[s * k + c] as f64).collect();
-        let x = conjugate_gradients(&|x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, lambda, x, out), &rhs, &diag, start);
+        let x = conjugate_gradients(
+            &|x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, lambda, x, out),
+            &rhs,
+            &diag,
+            start,
+        );
         for s in 0..n {
             probs[s * k + c] = x[s].clamp(0.0, 1.0) as f32;
         }
@@ -96,7 +102,13 @@ pub fn smooth(regions: &Regions, probs: &mut [f32], k: usize, strength: f32, col
 /// label propagation, Zhu et al. 2003): `seeds[s]` is the index of the class stroked in
 /// segment s. Returns per segment the spread probabilities (segments × k); a segment no
 /// stroke reaches keeps about 1/k each, so it is not taken as sure of anything.
-pub fn propagate(regions: &Regions, seeds: &[Option<usize>], k: usize, colour_scale: f32, feature_scale: f32) -> Vec<f32> {
+pub fn propagate(
+    regions: &Regions,
+    seeds: &[Option<usize>],
+    k: usize,
+    colour_scale: f32,
+    feature_scale: f32,
+) -> Vec<f32> {
     let n = regions.count();
     let weights = edge_weights(regions, colour_scale, feature_scale);
     let degree = degrees(regions, &weights);
@@ -108,7 +120,12 @@ pub fn propagate(regions: &Regions, seeds: &[Option<usize>], k: usize, colour_sc
     for c in 0..k {
         let target: Vec<f64> = seeds.iter().map(|s| s.map_or(1.0 / k as f64, |x| (x == c) as u8 as f64)).collect();
         let rhs: Vec<f64> = target.iter().zip(&data).map(|(t, d)| t * d).collect();
-        let x = conjugate_gradients(&|x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, 1.0, x, out), &rhs, &diag, target);
+        let x = conjugate_gradients(
+            &|x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, 1.0, x, out),
+            &rhs,
+            &diag,
+            target,
+        );
         for s in 0..n {
             out[s * k + c] = x[s].clamp(0.0, 1.0) as f32;
         }

@@ -68,7 +68,8 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
     // Centres (L, a, b, x, y) on the grid, each moved to the lowest-gradient pixel of its 3×3
     // neighbourhood so it does not start on an edge.
     let grad = |x: usize, y: usize| {
-        let (xl, xr, yu, yd) = (x.saturating_sub(1), (x + 1).min(width - 1), y.saturating_sub(1), (y + 1).min(height - 1));
+        let (xl, xr, yu, yd) =
+            (x.saturating_sub(1), (x + 1).min(width - 1), y.saturating_sub(1), (y + 1).min(height - 1));
         let d = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
         d(px(xr, y), px(xl, y)) + d(px(x, yd), px(x, yu))
     };
@@ -92,7 +93,8 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
     let spatial = (p.compactness as f64 / step).powi(2) as f32;
     // Each pixel compares itself with the centres of its grid cell and the eight around it.
     let cell_of = |v: usize, size: f64, n: usize| ((v as f64 / size) as usize).min(n - 1);
-    let col_cells: Vec<(usize, usize)> = (0..width).map(|x| cell_of(x, sx, gx)).map(|c| (c.saturating_sub(1), (c + 1).min(gx - 1))).collect();
+    let col_cells: Vec<(usize, usize)> =
+        (0..width).map(|x| cell_of(x, sx, gx)).map(|c| (c.saturating_sub(1), (c + 1).min(gx - 1))).collect();
     let mut label = vec![0u32; n];
     for _ in 0..p.iterations.max(1) {
         label.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
@@ -170,14 +172,23 @@ fn connect(label: &[u32], width: usize, height: usize, min_size: usize) -> Vec<u
             continue;
         }
         // An already numbered neighbour of the start (above, else left) adopts a small piece.
-        let adopt = [start.checked_sub(width), (start % width > 0).then(|| start - 1)].into_iter().flatten().map(|k| out[k]).find(|&l| l != NONE);
+        let adopt = [start.checked_sub(width), (start % width > 0).then(|| start - 1)]
+            .into_iter()
+            .flatten()
+            .map(|k| out[k])
+            .find(|&l| l != NONE);
         piece.clear();
         stack.push(start);
         out[start] = next;
         while let Some(k) = stack.pop() {
             piece.push(k);
             let (x, y) = (k % width, k / width);
-            let around = [(x > 0).then(|| k - 1), (x + 1 < width).then(|| k + 1), (y > 0).then(|| k - width), (y + 1 < height).then(|| k + width)];
+            let around = [
+                (x > 0).then(|| k - 1),
+                (x + 1 < width).then(|| k + 1),
+                (y > 0).then(|| k - width),
+                (y + 1 < height).then(|| k + width),
+            ];
             for q in around.into_iter().flatten() {
                 if out[q] == NONE && label[q] == label[start] {
                     out[q] = next;
@@ -198,7 +209,11 @@ fn connect(label: &[u32], width: usize, height: usize, min_size: usize) -> Vec<u
 /// CIELAB working image for the colour descriptors.
 pub fn segment(rgb: &[u8], width: usize, height: usize, p: &SlicParams) -> (Superpixels, Vec<f32>) {
     let factor = work_factor(width, p.work_width).min(width.max(1)).min(height.max(1));
-    let (small, w, h) = if factor > 1 { terrain_features::backbone::shrink(rgb, width, height, factor) } else { (rgb.to_vec(), width, height) };
+    let (small, w, h) = if factor > 1 {
+        terrain_features::backbone::shrink(rgb, width, height, factor)
+    } else {
+        (rgb.to_vec(), width, height)
+    };
     let lab = crate::colour::lab(&small);
     let label = slic(&lab, w, h, p);
     let count = label.iter().max().map_or(0, |&m| m as usize + 1);

@@ -88,7 +88,11 @@ fn round_trip_and_failures() {
     small.novelty.prototypes.iter_mut().for_each(|p| p.truncate(4));
     let back = Model::from_bytes(&small.to_bytes(), "small").unwrap();
     let err = back.check_backbone(&bb).unwrap_err().to_string();
-    assert!(err.contains("4 features every 4 px), but the loaded backbone is efficientnet-lite0") && err.contains("160 features"), "{err}");
+    assert!(
+        err.contains("4 features every 4 px), but the loaded backbone is efficientnet-lite0")
+            && err.contains("160 features"),
+        "{err}"
+    );
 
     let missing = Model::load(&dir.join("nope.json")).unwrap_err();
     assert!(matches!(missing, ModelError::Io { .. }));

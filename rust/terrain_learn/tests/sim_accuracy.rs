@@ -73,7 +73,8 @@ fn strokes_on_one_frame_label_other_frames() {
     let (mut all_i, mut all_u) = ([0usize; 2], [0usize; 2]);
     for t in (3..=20).map(|s| s as f64) {
         let v = view(&cfg, &scene, t);
-        let labels = classify(&model, &FrameFeatures::describe(&backbone, &model.recipe, &v.rgb, w, h), Abstain::default());
+        let labels =
+            classify(&model, &FrameFeatures::describe(&backbone, &model.recipe, &v.rgb, w, h), Abstain::default());
         let (i, u) = counts(&v, &labels.label, f32::INFINITY);
         (0..2).for_each(|k| {
             all_i[k] += i[k];
@@ -85,7 +86,11 @@ fn strokes_on_one_frame_label_other_frames() {
             let px: Vec<usize> = (0..v.class.len()).filter(|&p| v.class[p] == c).collect();
             if !px.is_empty() {
                 let ok = px.iter().filter(|&&p| Some(labels.label[p]) == teach_class(c)).count();
-                per.push((Class::ALL[c as usize].name(), px.len(), (ok as f64 / px.len() as f64 * 1000.0).round() / 1000.0));
+                per.push((
+                    Class::ALL[c as usize].name(),
+                    px.len(),
+                    (ok as f64 / px.len() as f64 * 1000.0).round() / 1000.0,
+                ));
             }
         }
         eprintln!("t={t}: recall by truth class {per:?}");
@@ -116,7 +121,8 @@ fn the_half_resolution_backbone_keeps_most_of_the_accuracy() {
         let (mut all_i, mut all_u) = ([0usize; 2], [0usize; 2]);
         for t in (3..=20).step_by(3).map(|s| s as f64) {
             let v = view(&cfg, &scene, t);
-            let labels = classify(&model, &FrameFeatures::describe(bb, &model.recipe, &v.rgb, w, h), Abstain::default());
+            let labels =
+                classify(&model, &FrameFeatures::describe(bb, &model.recipe, &v.rgb, w, h), Abstain::default());
             let (i, u) = counts(&v, &labels.label, f32::INFINITY);
             (0..2).for_each(|k| {
                 all_i[k] += i[k];

@@ -18,14 +18,23 @@ pub struct DriveParams {
 
 impl Default for DriveParams {
     fn default() -> Self {
-        DriveParams { max_speed_mps: 0.5, max_turn_rate_radps: 1.0, lookahead_m: 1.0, turn_in_place_rad: 1.0, stale_after_s: 1.0, goal_tolerance_m: 0.3 }
+        DriveParams {
+            max_speed_mps: 0.5,
+            max_turn_rate_radps: 1.0,
+            lookahead_m: 1.0,
+            turn_in_place_rad: 1.0,
+            stale_after_s: 1.0,
+            goal_tolerance_m: 0.3,
+        }
     }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StopReason {
     NoPath,
-    StaleInputs { age_s: f64 },
+    StaleInputs {
+        age_s: f64,
+    },
     GoalReached,
     /// An input has never arrived (its name).
     Waiting(&'static str),
@@ -58,7 +67,13 @@ impl DriveCommand {
 
 /// The command for a robot at (x, y) facing `yaw` [rad] in odom, following `path`, whose inputs
 /// are `input_age_s` old.
-pub fn command(pose: (f64, f64, f64), path: Option<&[(f64, f64)]>, goal: (f64, f64), input_age_s: f64, p: &DriveParams) -> DriveCommand {
+pub fn command(
+    pose: (f64, f64, f64),
+    path: Option<&[(f64, f64)]>,
+    goal: (f64, f64),
+    input_age_s: f64,
+    p: &DriveParams,
+) -> DriveCommand {
     if !(input_age_s <= p.stale_after_s) {
         return DriveCommand::stop(StopReason::StaleInputs { age_s: input_age_s });
     }
@@ -92,9 +107,20 @@ mod tests {
         assert_eq!(c.linear_mps, 0.0, "90 deg off: turn in place");
         assert_eq!(c.angular_radps, p.max_turn_rate_radps);
         assert_eq!(command((0.0, 0.0, 0.0), None, (3.0, 0.0), 0.1, &p).stopped, Some(StopReason::NoPath));
-        assert_eq!(command((0.0, 0.0, 0.0), Some(&straight), (3.0, 0.0), 5.0, &p).stopped, Some(StopReason::StaleInputs { age_s: 5.0 }));
-        assert_eq!(command((0.0, 0.0, 0.0), Some(&straight), (3.0, 0.0), f64::NAN, &p).stopped.map(|r| matches!(r, StopReason::StaleInputs { .. })), Some(true));
-        assert_eq!(command((2.9, 0.0, 0.0), Some(&straight), (3.0, 0.0), 0.1, &p).stopped, Some(StopReason::GoalReached));
+        assert_eq!(
+            command((0.0, 0.0, 0.0), Some(&straight), (3.0, 0.0), 5.0, &p).stopped,
+            Some(StopReason::StaleInputs { age_s: 5.0 })
+        );
+        assert_eq!(
+            command((0.0, 0.0, 0.0), Some(&straight), (3.0, 0.0), f64::NAN, &p)
+                .stopped
+                .map(|r| matches!(r, StopReason::StaleInputs { .. })),
+            Some(true)
+        );
+        assert_eq!(
+            command((2.9, 0.0, 0.0), Some(&straight), (3.0, 0.0), 0.1, &p).stopped,
+            Some(StopReason::GoalReached)
+        );
         assert_eq!(StopReason::NoPath.to_string(), "stopped: no safe path to the goal");
     }
 }

@@ -89,7 +89,10 @@ mod tests {
     fn the_papers_rule() {
         let p = FusionParams::default();
         // A 30 cm box is lethal even if the ConvNet calls it drivable.
-        assert_eq!(fuse(&CellEvidence { stereo_height_m: Some(0.30), classifier: vote(0) }, &p), (LETHAL, Decision::StereoOverride));
+        assert_eq!(
+            fuse(&CellEvidence { stereo_height_m: Some(0.30), classifier: vote(0) }, &p),
+            (LETHAL, Decision::StereoOverride)
+        );
         // Tall grass (10 cm: an obstacle to stereo alone) taught drivable is free.
         let grass = CellEvidence { stereo_height_m: Some(0.10), classifier: vote(0) };
         assert_eq!(fuse(&grass, &p), (FREE, Decision::Classifier));
@@ -99,7 +102,10 @@ mod tests {
         assert_eq!(fuse(&mud, &p), (LETHAL, Decision::Classifier));
         assert_eq!(stereo_only(&mud, &p), FREE);
         // Textureless ground: no stereo height, the ConvNet decides.
-        assert_eq!(fuse(&CellEvidence { stereo_height_m: None, classifier: vote(0) }, &p), (FREE, Decision::Classifier));
+        assert_eq!(
+            fuse(&CellEvidence { stereo_height_m: None, classifier: vote(0) }, &p),
+            (FREE, Decision::Classifier)
+        );
         // Neither: unknown.
         assert_eq!(fuse(&CellEvidence::default(), &p), (UNKNOWN, Decision::Unknown));
     }
@@ -112,6 +118,9 @@ mod tests {
         assert_eq!(fuse(&CellEvidence { stereo_height_m: None, classifier: unsure }, &p), (UNKNOWN, Decision::Unknown));
         assert_eq!(fuse(&CellEvidence { stereo_height_m: None, classifier: novel }, &p).0, UNKNOWN);
         // With stereo there, the stereo-only rule takes over.
-        assert_eq!(fuse(&CellEvidence { stereo_height_m: Some(0.08), classifier: novel }, &p), (LETHAL, Decision::StereoOnly));
+        assert_eq!(
+            fuse(&CellEvidence { stereo_height_m: Some(0.08), classifier: novel }, &p),
+            (LETHAL, Decision::StereoOnly)
+        );
     }
 }

@@ -17,7 +17,10 @@ pub struct GeoDatum {
 impl GeoDatum {
     /// Parses "LAT,LON" or "LAT,LON,YAW_DEG".
     pub fn parse(s: &str) -> Result<GeoDatum, String> {
-        let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}"))).collect::<Result<_, _>>()?;
+        let v: Vec<f64> = s
+            .split(',')
+            .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+            .collect::<Result<_, _>>()?;
         let d = match v[..] {
             [lat, lon] => GeoDatum { latitude_deg: lat, longitude_deg: lon, yaw_deg: 0.0 },
             [lat, lon, yaw] => GeoDatum { latitude_deg: lat, longitude_deg: lon, yaw_deg: yaw },

@@ -86,7 +86,10 @@ impl RollingGrid {
     pub fn recenter(&mut self, x: f64, y: f64) {
         let g = self.geometry;
         let (ox, oy) = (self.aligned(x), self.aligned(y));
-        let (dx, dy) = (((ox - g.origin_x_m) / g.resolution_m).round() as i64, ((oy - g.origin_y_m) / g.resolution_m).round() as i64);
+        let (dx, dy) = (
+            ((ox - g.origin_x_m) / g.resolution_m).round() as i64,
+            ((oy - g.origin_y_m) / g.resolution_m).round() as i64,
+        );
         if dx == 0 && dy == 0 {
             return;
         }
@@ -133,7 +136,10 @@ impl RollingGrid {
         let Some(i) = self.geometry.cell_of(x, y) else { return };
         let b = band(range_m);
         let c = &mut self.cells[i].classifier;
-        if b < self.vote_band[i] || (b == self.vote_band[i] && c.is_none_or(|old| (vote.confidence, vote.cost) >= (old.confidence, old.cost))) {
+        if b < self.vote_band[i]
+            || (b == self.vote_band[i]
+                && c.is_none_or(|old| (vote.confidence, vote.cost) >= (old.confidence, old.cost)))
+        {
             *c = Some(vote);
             self.vote_band[i] = b;
         }
@@ -158,7 +164,12 @@ impl RollingGrid {
                 let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
                 let supported = (-1..=1i64).flat_map(|dy| (-1..=1i64).map(move |dx| (dx, dy))).any(|(dx, dy)| {
                     let (nx, ny) = (x + dx, y + dy);
-                    (dx, dy) != (0, 0) && nx >= 0 && ny >= 0 && nx < g.width as i64 && ny < g.height as i64 && above(ny as usize * g.width + nx as usize)
+                    (dx, dy) != (0, 0)
+                        && nx >= 0
+                        && ny >= 0
+                        && nx < g.width as i64
+                        && ny < g.height as i64
+                        && above(ny as usize * g.width + nx as usize)
                 });
                 if supported {
                     fuse(c, p)
@@ -222,8 +233,15 @@ mod tests {
         }
         let (costs, decisions) = g.costs(&p);
         let at = |x, y| g.geometry.cell_of(x, y).unwrap();
-        assert_eq!((costs[at(-0.55, -0.55)], decisions[at(-0.55, -0.55)]), (0, Decision::Classifier), "the speck is grass");
-        assert_eq!((costs[at(0.45, 0.45)], costs[at(0.55, 0.45)]), (terrain_core::cost::LETHAL, terrain_core::cost::LETHAL));
+        assert_eq!(
+            (costs[at(-0.55, -0.55)], decisions[at(-0.55, -0.55)]),
+            (0, Decision::Classifier),
+            "the speck is grass"
+        );
+        assert_eq!(
+            (costs[at(0.45, 0.45)], costs[at(0.55, 0.45)]),
+            (terrain_core::cost::LETHAL, terrain_core::cost::LETHAL)
+        );
         assert_eq!(costs.iter().filter(|&&c| c != 0).count(), 2);
     }
 

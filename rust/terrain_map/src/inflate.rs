@@ -124,7 +124,10 @@ mod tests {
         let fast = inflate(&costs, &g, &p);
         for i in 0..3600 {
             let (x, y) = ((i % 60) as f64, (i / 60) as f64);
-            let d = (0..3600).filter(|&j| costs[j] == LETHAL).map(|j| (((j % 60) as f64 - x).powi(2) + ((j / 60) as f64 - y).powi(2)).sqrt() * 0.05).fold(f64::INFINITY, f64::min);
+            let d = (0..3600)
+                .filter(|&j| costs[j] == LETHAL)
+                .map(|j| (((j % 60) as f64 - x).powi(2) + ((j / 60) as f64 - y).powi(2)).sqrt() * 0.05)
+                .fold(f64::INFINITY, f64::min);
             let v = if d.is_finite() { inflated_cost(d, &p) } else { 0 };
             let want = if v > 0 && (costs[i] == UNKNOWN || v > costs[i]) { v } else { costs[i] };
             assert_eq!(fast[i], want, "cell {i}");

@@ -79,7 +79,13 @@ fn step_cost(c: i8, p: &PlannerParams) -> Option<f64> {
 /// far, once the squares overflow), and the search loses its order.
 pub const MAX_GOAL_DISTANCE_M: f64 = 1e5;
 
-pub fn plan(costs: &[i8], g: &GridGeometry, start: (f64, f64), goal: (f64, f64), p: &PlannerParams) -> Result<Plan, PlanError> {
+pub fn plan(
+    costs: &[i8],
+    g: &GridGeometry,
+    start: (f64, f64),
+    goal: (f64, f64),
+    p: &PlannerParams,
+) -> Result<Plan, PlanError> {
     let s = g.cell_of(start.0, start.1).ok_or(PlanError::StartOutside)?;
     if !(goal.0.is_finite() && goal.1.is_finite()) {
         return Err(PlanError::NoPath);
@@ -144,7 +150,11 @@ pub fn plan(costs: &[i8], g: &GridGeometry, start: (f64, f64), goal: (f64, f64),
         cells.push(parent[*cells.last().unwrap()]);
     }
     cells.reverse();
-    Ok(Plan { path: cells.into_iter().map(|c| g.centre_of(c)).collect(), reaches_goal: goal_cell == Some(closest), escapes: !escaping.is_empty() })
+    Ok(Plan {
+        path: cells.into_iter().map(|c| g.centre_of(c)).collect(),
+        reaches_goal: goal_cell == Some(closest),
+        escapes: !escaping.is_empty(),
+    })
 }
 
 /// The impassable cells connected to the start cell within [`ESCAPE_RADIUS_M`] of it (empty if
@@ -162,7 +172,12 @@ fn escape_region(costs: &[i8], g: &GridGeometry, s: usize, p: &PlannerParams) ->
         let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
         for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
             let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 || nx >= g.width as i64 || ny >= g.height as i64 || (nx - sx).pow(2) + (ny - sy).pow(2) > r * r {
+            if nx < 0
+                || ny < 0
+                || nx >= g.width as i64
+                || ny >= g.height as i64
+                || (nx - sx).pow(2) + (ny - sy).pow(2) > r * r
+            {
                 continue;
             }
             let j = (ny * g.width as i64 + nx) as usize;
@@ -210,7 +225,10 @@ mod tests {
         let end = *p.path.last().unwrap();
         assert!(end.0 > 14.0 && end.1 < 1.0, "heads for the lower-right corner: {end:?}");
         assert!(t0.elapsed() < std::time::Duration::from_secs(5), "took {:?}", t0.elapsed());
-        assert_eq!(plan(&costs, &g, (7.5, 7.5), (f64::INFINITY, 0.0), &PlannerParams::default()).unwrap_err(), PlanError::NoPath);
+        assert_eq!(
+            plan(&costs, &g, (7.5, 7.5), (f64::INFINITY, 0.0), &PlannerParams::default()).unwrap_err(),
+            PlanError::NoPath
+        );
     }
 
     #[test]
@@ -224,7 +242,10 @@ mod tests {
         let p = plan(&costs, &g, (0.05, 2.05), (3.95, 2.05), &PlannerParams::default()).unwrap();
         assert!(p.reaches_goal);
         assert!(p.path.iter().all(|&(_, y)| (y - 2.05).abs() < 0.06), "kept to the free row: {:?}", p.path);
-        assert!(plan(&vec![127i8; 40 * 40], &g, (2.0, 2.0), (3.0, 3.0), &PlannerParams::default()).is_err(), "127 is no cost either");
+        assert!(
+            plan(&vec![127i8; 40 * 40], &g, (2.0, 2.0), (3.0, 3.0), &PlannerParams::default()).is_err(),
+            "127 is no cost either"
+        );
     }
 
     #[test]
@@ -244,15 +265,29 @@ mod tests {
         assert!(!p.reaches_goal && p.path.iter().all(|&(x, y)| x < 0.5 && y < 0.5));
         // Standing on the wall: the way out is the shortest one, here to the far side.
         let out = plan(&boxed, &g, (0.55, 0.2), (1.5, 1.5), &PlannerParams::default()).unwrap();
-        assert!(out.escapes && out.path[1].0 > 0.55 && step_cost(boxed[g.cell_of(out.path[1].0, out.path[1].1).unwrap()], &PlannerParams::default()).is_some(), "{:?}", out.path);
+        assert!(
+            out.escapes
+                && out.path[1].0 > 0.55
+                && step_cost(boxed[g.cell_of(out.path[1].0, out.path[1].1).unwrap()], &PlannerParams::default())
+                    .is_some(),
+            "{:?}",
+            out.path
+        );
         // Deep inside an obstacle: no way out within reach.
         let solid = vec![LETHAL; 400];
-        assert_eq!(plan(&solid, &g, (1.05, 1.05), (1.9, 1.9), &PlannerParams::default()).unwrap_err(), PlanError::StartBlocked(LETHAL));
+        assert_eq!(
+            plan(&solid, &g, (1.05, 1.05), (1.9, 1.9), &PlannerParams::default()).unwrap_err(),
+            PlanError::StartBlocked(LETHAL)
+        );
         // Nowhere to go at all: every neighbour is blocked.
         let mut pocket = vec![0; 400];
         for (x, y) in [(9, 9), (10, 9), (11, 9), (9, 10), (11, 10), (9, 11), (10, 11), (11, 11)] {
             pocket[y * 20 + x] = LETHAL;
         }
-        assert_eq!(plan(&pocket, &g, (1.05, 1.05), (1.9, 1.9), &PlannerParams { unknown_cost: None, ..Default::default() }).unwrap_err(), PlanError::NoPath);
+        assert_eq!(
+            plan(&pocket, &g, (1.05, 1.05), (1.9, 1.9), &PlannerParams { unknown_cost: None, ..Default::default() })
+                .unwrap_err(),
+            PlanError::NoPath
+        );
     }
 }

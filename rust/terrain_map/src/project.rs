@@ -7,7 +7,12 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use terrain_core::PinholeCamera;
 
 /// Adds stereo points given in the camera frame with their heights above the ground.
-pub fn add_stereo_points(grid: &mut RollingGrid, odom_from_camera: &Isometry3<f64>, points: &[[f32; 3]], heights: &[f32]) {
+pub fn add_stereo_points(
+    grid: &mut RollingGrid,
+    odom_from_camera: &Isometry3<f64>,
+    points: &[[f32; 3]],
+    heights: &[f32],
+) {
     for (p, &h) in points.iter().zip(heights) {
         let c = Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         let w = odom_from_camera * c;
@@ -34,7 +39,14 @@ pub struct Placement<'a> {
 ///    to — unless stereo saw something nearer along that pixel (a raised surface, placed by
 ///    pass 1). Going from cells to pixels leaves no gaps far away, where one pixel row covers
 ///    many cells of ground.
-pub fn add_classifier_votes(grid: &mut RollingGrid, odom_from_camera: &Isometry3<f64>, place: &Placement, step: usize, max_range_m: f64, mut vote: impl FnMut(usize, usize) -> Option<ClassifierVote>) {
+pub fn add_classifier_votes(
+    grid: &mut RollingGrid,
+    odom_from_camera: &Isometry3<f64>,
+    place: &Placement,
+    step: usize,
+    max_range_m: f64,
+    mut vote: impl FnMut(usize, usize) -> Option<ClassifierVote>,
+) {
     let camera = place.camera;
     let (w, h) = (camera.width as usize, camera.height as usize);
     let depth_at = |u: usize, v: usize| place.depth_m.map(|d| d[v * w + u]).filter(|z| z.is_finite() && *z > 0.0);

@@ -12,8 +12,15 @@ use terrain_ros::Bus;
 pub fn call<T, B: Bus>(node: &Mutex<T>, bus: &B, what: &str, f: impl FnOnce(&mut T)) {
     let mut locked = node.lock().unwrap_or_else(PoisonError::into_inner);
     if let Err(p) = catch_unwind(AssertUnwindSafe(|| f(&mut locked))) {
-        let why = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_else(|| "no message".into());
-        bus.log(Level::Error, &format!("bug: handling {what} panicked ({why}); that message is dropped and the node goes on"));
+        let why = p
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "no message".into());
+        bus.log(
+            Level::Error,
+            &format!("bug: handling {what} panicked ({why}); that message is dropped and the node goes on"),
+        );
     }
 }
 

@@ -152,7 +152,11 @@ impl MoveBaseServer {
 
     fn publish_result<B: Bus>(&self, bus: &B, ended: Ended) {
         let header = Header { stamp: bus.now(), ..Default::default() };
-        publish_or_log(bus, self.result.as_ref(), MoveBaseActionResult { header, status: ended.status, ..Default::default() });
+        publish_or_log(
+            bus,
+            self.result.as_ref(),
+            MoveBaseActionResult { header, status: ended.status, ..Default::default() },
+        );
     }
 
     /// The status list, now (also the heartbeat's).
@@ -203,7 +207,11 @@ impl MoveBaseServer {
         let at = &robot.pose.position;
         let off_m = (goal.x - at.x).hypot(goal.y - at.y);
         if off_m <= tolerance_m {
-            if let Some(e) = self.goals.end(GoalStatus::SUCCEEDED, &format!("reached: {off_m:.2} m from the goal"), robot.header.stamp.seconds()) {
+            if let Some(e) = self.goals.end(
+                GoalStatus::SUCCEEDED,
+                &format!("reached: {off_m:.2} m from the goal"),
+                robot.header.stamp.seconds(),
+            ) {
                 bus.log(Level::Info, &format!("move_base goal {} reached", e.status.goal_id.id));
                 self.publish_result(bus, e);
             }
@@ -214,7 +222,11 @@ impl MoveBaseServer {
             None => format!("no safe path yet: {off_m:.2} m from the goal"),
         };
         let status = GoalStatus { goal_id: goal.id, status: GoalStatus::ACTIVE, text: self.text.clone() };
-        let msg = MoveBaseActionFeedback { header: robot.header.clone(), status, feedback: MoveBaseFeedback { base_position: robot.clone() } };
+        let msg = MoveBaseActionFeedback {
+            header: robot.header.clone(),
+            status,
+            feedback: MoveBaseFeedback { base_position: robot.clone() },
+        };
         publish_or_log(bus, self.feedback.as_ref(), msg);
         // The status list says it too, at once rather than at the next heartbeat.
         self.publish_status(bus);
@@ -242,7 +254,10 @@ mod tests {
         let mut g = ActionGoals::default();
         assert!(g.accept(goal("a", 1), 1.0).is_none());
         let pre = g.accept(goal("b", 2), 2.0).unwrap();
-        assert_eq!((pre.status.goal_id.id.as_str(), pre.status.status, pre.status.text.as_str()), ("a", GoalStatus::PREEMPTED, "preempted by goal b"));
+        assert_eq!(
+            (pre.status.goal_id.id.as_str(), pre.status.status, pre.status.text.as_str()),
+            ("a", GoalStatus::PREEMPTED, "preempted by goal b")
+        );
         let s = g.status_array(header(3.0), "3.0 m left");
         let listed: Vec<(&str, u8)> = s.status_list.iter().map(|s| (s.goal_id.id.as_str(), s.status)).collect();
         assert_eq!(listed, [("a", GoalStatus::PREEMPTED), ("b", GoalStatus::ACTIVE)]);

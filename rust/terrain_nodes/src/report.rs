@@ -31,7 +31,12 @@ pub fn kv(key: &str, value: impl ToString) -> KeyValue {
 impl Reporter {
     /// `name` is the diagnostic's name, e.g. "terrain_nav: stereo".
     pub fn new<B: Bus>(bus: &B, name: &str) -> Result<Self, BusError> {
-        Ok(Reporter { name: name.into(), diagnostics: bus.publisher(TOPIC_DIAGNOSTICS, 10, false)?, status: bus.publisher(TOPIC_STATUS, 1, true)?, last: String::new() })
+        Ok(Reporter {
+            name: name.into(),
+            diagnostics: bus.publisher(TOPIC_DIAGNOSTICS, 10, false)?,
+            status: bus.publisher(TOPIC_STATUS, 1, true)?,
+            last: String::new(),
+        })
     }
 
     /// A problem with one input: reported, and logged (WARN or ERROR by `level`) when the status
@@ -44,8 +49,22 @@ impl Reporter {
 
     /// Publishes one verdict; `level` is a `DiagnosticStatus` level (OK, WARN, ERROR). Returns
     /// whether the status line changed.
-    pub fn report<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, hardware_id: &str, level: i8, message: &str, values: Vec<KeyValue>) -> bool {
-        let status = DiagnosticStatus { level, name: self.name.clone(), message: message.into(), hardware_id: hardware_id.into(), values };
+    pub fn report<B: Bus>(
+        &mut self,
+        bus: &B,
+        stamp: rosrust::Time,
+        hardware_id: &str,
+        level: i8,
+        message: &str,
+        values: Vec<KeyValue>,
+    ) -> bool {
+        let status = DiagnosticStatus {
+            level,
+            name: self.name.clone(),
+            message: message.into(),
+            hardware_id: hardware_id.into(),
+            values,
+        };
         let mut array = DiagnosticArray { status: vec![status], ..Default::default() };
         array.header.stamp = stamp;
         publish_or_log(bus, self.diagnostics.as_ref(), array);
@@ -84,7 +103,9 @@ mod tests {
     fn a_fault_is_logged_once_until_another_comes() {
         let bus = MemoryBus::new();
         let mut log = LogOnChange::default();
-        for line in ["cloud of 3 points is short", "cloud of 12 points is short", "no x field", "cloud of 5 points is short"] {
+        for line in
+            ["cloud of 3 points is short", "cloud of 12 points is short", "no x field", "cloud of 5 points is short"]
+        {
             log.log(&bus, Level::Error, line.into());
         }
         let logged: Vec<String> = bus.logs().into_iter().map(|(_, l)| l).collect();

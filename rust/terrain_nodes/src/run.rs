@@ -18,7 +18,10 @@ pub struct Started<P> {
 
 /// The [`Retune`] of a node kept behind a mutex: `set` stores the new parameters in it; the next
 /// message the node handles uses them.
-pub fn retune_by<N: Send + 'static, P: 'static>(node: &std::sync::Arc<std::sync::Mutex<N>>, set: fn(&mut N, P)) -> Retune<P> {
+pub fn retune_by<N: Send + 'static, P: 'static>(
+    node: &std::sync::Arc<std::sync::Mutex<N>>,
+    set: fn(&mut N, P),
+) -> Retune<P> {
     let node = node.clone();
     Box::new(move |p| set(&mut node.lock().unwrap_or_else(std::sync::PoisonError::into_inner), p))
 }
@@ -38,7 +41,12 @@ pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
 pub fn start_declared<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> (P, Vec<ParamSpec>) {
     rosrust::init(node);
     let mut params = Params::new(&RosParams);
-    let max_message_bytes = params.i64("max_message_bytes", DEFAULT_MAX_MESSAGE_BYTES, "largest message any subscriber accepts [bytes]; a larger one is skipped unread and logged", (1024, 1_000_000_000));
+    let max_message_bytes = params.i64(
+        "max_message_bytes",
+        DEFAULT_MAX_MESSAGE_BYTES,
+        "largest message any subscriber accepts [bytes]; a larger one is skipped unread and logged",
+        (1024, 1_000_000_000),
+    );
     rosrust::set_max_message_bytes(max_message_bytes as usize);
     let value = read(&mut params);
     let specs = params.specs().to_vec();
@@ -60,8 +68,14 @@ pub fn start_declared<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> (P,
 /// rqt_reconfigure) of the parameters named `tunable`, each change validated by `read` as at
 /// start-up and handed to `retune`. Keep the server alive while the node runs. A server that
 /// cannot start is logged and the process exits 1, as for any wiring failure.
-pub fn tune<P: 'static>(read: fn(&mut Params) -> P, specs: &[ParamSpec], tunable: &[&str], retune: Retune<P>) -> ReconfigureServer {
-    let server = Tuning::new(Box::new(read), specs, tunable).and_then(|t| terrain_ros::reconfigure_server::serve(t, retune).map_err(|e| e.to_string()));
+pub fn tune<P: 'static>(
+    read: fn(&mut Params) -> P,
+    specs: &[ParamSpec],
+    tunable: &[&str],
+    retune: Retune<P>,
+) -> ReconfigureServer {
+    let server = Tuning::new(Box::new(read), specs, tunable)
+        .and_then(|t| terrain_ros::reconfigure_server::serve(t, retune).map_err(|e| e.to_string()));
     let server = wired(&rosrust::name(), server.map_err(|e| format!("live tuning cannot start: {e}")));
     rosrust::ros_info!("tunable while running (dynamic_reconfigure): {}", tunable.join(", "));
     server
@@ -69,7 +83,12 @@ pub fn tune<P: 'static>(read: fn(&mut Params) -> P, specs: &[ParamSpec], tunable
 
 /// [`serve`] for a node with live-tunable parameters: `wire` returns its [`Started`], and
 /// the parameters named `tunable` are served over dynamic_reconfigure (see [`tune`]).
-pub fn serve_tunable<P: 'static, E: std::fmt::Display>(node: &str, read: fn(&mut Params) -> P, tunable: &[&str], wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<Started<P>, E>) {
+pub fn serve_tunable<P: 'static, E: std::fmt::Display>(
+    node: &str,
+    read: fn(&mut Params) -> P,
+    tunable: &[&str],
+    wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<Started<P>, E>,
+) {
     let (params, specs) = start_declared(node, read);
     let started = wired(node, wire(&terrain_ros::RosBus, params));
     let _alive = started.subscriptions;
@@ -80,7 +99,11 @@ pub fn serve_tunable<P: 'static, E: std::fmt::Display>(node: &str, read: fn(&mut
 /// A node's whole `main`: start (init, parameters), wire the logic to a real master with
 /// `wire`, and spin. A wiring failure (a topic that cannot be advertised, a model that cannot be
 /// loaded) is logged and the process exits 1.
-pub fn serve<P, S, E: std::fmt::Display>(node: &str, read: impl FnOnce(&mut Params) -> P, wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<S, E>) {
+pub fn serve<P, S, E: std::fmt::Display>(
+    node: &str,
+    read: impl FnOnce(&mut Params) -> P,
+    wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<S, E>,
+) {
     let params = start(node, read);
     let _alive = wired(node, wire(&terrain_ros::RosBus, params));
     rosrust::spin();

@@ -30,15 +30,45 @@ pub struct GroundNodeParams {
 
 impl GroundNodeParams {
     pub fn read(p: &mut Params) -> Self {
-        let pitch = p.f64("camera_pitch_deg", 20.0, "camera's downward pitch: sets the expected ground normal [deg]", (-30.0, 90.0));
+        let pitch = p.f64(
+            "camera_pitch_deg",
+            20.0,
+            "camera's downward pitch: sets the expected ground normal [deg]",
+            (-30.0, 90.0),
+        );
         let d = GroundParams::for_camera_pitch(pitch);
         let ground = GroundParams {
-            max_tilt_deg: p.f64("max_tilt_deg", d.max_tilt_deg, "ground may tilt this far from the expected normal [deg]", (1.0, 60.0)),
-            min_height_m: p.f64("min_camera_height_m", d.min_height_m, "lowest plausible camera height above ground [m]", (0.0, 10.0)),
-            max_height_m: p.f64("max_camera_height_m", d.max_height_m, "highest plausible camera height above ground [m]", (0.1, 20.0)),
+            max_tilt_deg: p.f64(
+                "max_tilt_deg",
+                d.max_tilt_deg,
+                "ground may tilt this far from the expected normal [deg]",
+                (1.0, 60.0),
+            ),
+            min_height_m: p.f64(
+                "min_camera_height_m",
+                d.min_height_m,
+                "lowest plausible camera height above ground [m]",
+                (0.0, 10.0),
+            ),
+            max_height_m: p.f64(
+                "max_camera_height_m",
+                d.max_height_m,
+                "highest plausible camera height above ground [m]",
+                (0.1, 20.0),
+            ),
             voxel_m: p.f64("voxel_m", d.voxel_m as f64, "voxel grid leaf before Hough voting [m]", (0.005, 1.0)) as f32,
-            inlier_band_m: p.f64("inlier_band_m", d.inlier_band_m, "points this close to the plane support it [m]", (0.002, 0.5)),
-            min_inlier_fraction: p.f64("min_inlier_fraction", d.min_inlier_fraction, "support below this fraction of points is no ground [0..1]", (0.0, 1.0)),
+            inlier_band_m: p.f64(
+                "inlier_band_m",
+                d.inlier_band_m,
+                "points this close to the plane support it [m]",
+                (0.002, 0.5),
+            ),
+            min_inlier_fraction: p.f64(
+                "min_inlier_fraction",
+                d.min_inlier_fraction,
+                "support below this fraction of points is no ground [0..1]",
+                (0.0, 1.0),
+            ),
             ..d
         };
         GroundNodeParams {
@@ -72,7 +102,14 @@ impl GroundNode {
             Ok(c) => c,
             Err(e) => {
                 self.malformed.log(bus, terrain_ros::bus::Level::Error, format!("dropping malformed cloud: {e}"));
-                self.reporter.report(bus, stamp, &frame, DiagnosticStatus::ERROR, &format!("malformed cloud: {e}"), vec![]);
+                self.reporter.report(
+                    bus,
+                    stamp,
+                    &frame,
+                    DiagnosticStatus::ERROR,
+                    &format!("malformed cloud: {e}"),
+                    vec![],
+                );
                 return;
             }
         };
@@ -83,21 +120,39 @@ impl GroundNode {
             Ok(g) => g,
             Err(e) => {
                 self.prior = None;
-                self.reporter.report(bus, stamp, &frame, DiagnosticStatus::WARN, &e.to_string(), vec![kv("points", cloud.len())]);
+                self.reporter.report(
+                    bus,
+                    stamp,
+                    &frame,
+                    DiagnosticStatus::WARN,
+                    &e.to_string(),
+                    vec![kv("points", cloud.len())],
+                );
                 return;
             }
         };
         let h = heights(&cloud, &ground);
         let threshold = self.params.obstacle_height_m as f32;
-        let labels: Vec<u8> = h.iter().map(|&v| if label(v, threshold) == HeightLabel::Obstacle { LABEL_OBSTACLE } else { LABEL_TRAVERSABLE }).collect();
+        let labels: Vec<u8> = h
+            .iter()
+            .map(|&v| if label(v, threshold) == HeightLabel::Obstacle { LABEL_OBSTACLE } else { LABEL_TRAVERSABLE })
+            .collect();
         let obstacles = labels.iter().filter(|&&l| l == LABEL_OBSTACLE).count();
         let out = labelled_cloud_msg(&cloud, &h, &labels, msg.header.clone());
         let n = ground.normal;
-        let coeff = ModelCoefficients { header: msg.header.clone(), values: vec![n.x as f32, n.y as f32, n.z as f32, ground.height_m as f32] };
+        let coeff = ModelCoefficients {
+            header: msg.header.clone(),
+            values: vec![n.x as f32, n.y as f32, n.z as f32, ground.height_m as f32],
+        };
         for e in [self.labelled.publish(out).err(), self.plane.publish(coeff).err()].into_iter().flatten() {
             bus.log(terrain_ros::bus::Level::Warn, &e.to_string());
         }
-        let message = format!("ground {:.2} m below the camera, {:.0}% of {} points obstacle", ground.height_m, 100.0 * obstacles as f64 / cloud.len().max(1) as f64, cloud.len());
+        let message = format!(
+            "ground {:.2} m below the camera, {:.0}% of {} points obstacle",
+            ground.height_m,
+            100.0 * obstacles as f64 / cloud.len().max(1) as f64,
+            cloud.len()
+        );
         let values = vec![
             kv("camera_height_m", format!("{:.3}", ground.height_m)),
             kv("normal", format!("{:.4} {:.4} {:.4}", n.x, n.y, n.z)),
@@ -150,11 +205,22 @@ mod tests {
         }
         let data = pts.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
         let f = |name: &str, offset| PointField { name: name.into(), offset, datatype: PointField::FLOAT32, count: 1 };
-        PointCloud2 { height: 1, width: pts.len() as u32, point_step: 12, row_step: 12 * pts.len() as u32, fields: vec![f("x", 0), f("y", 4), f("z", 8)], data, ..Default::default() }
+        PointCloud2 {
+            height: 1,
+            width: pts.len() as u32,
+            point_step: 12,
+            row_step: 12 * pts.len() as u32,
+            fields: vec![f("x", 0), f("y", 4), f("z", 8)],
+            data,
+            ..Default::default()
+        }
     }
 
     fn node(bus: &MemoryBus) -> Subscription {
-        let unset = std::collections::HashMap::from([("camera_pitch_deg".to_string(), terrain_ros::params::ParamValue::Float(0.0))]);
+        let unset = std::collections::HashMap::from([(
+            "camera_pitch_deg".to_string(),
+            terrain_ros::params::ParamValue::Float(0.0),
+        )]);
         let mut p = Params::new(&unset);
         let params = GroundNodeParams::read(&mut p);
         p.finish().unwrap();

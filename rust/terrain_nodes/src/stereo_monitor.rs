@@ -2,10 +2,10 @@
 //! `~status` how much of the image has depth and how far it reaches. Malformed clouds are
 //! reported as errors; the node keeps running.
 
+use crate::report::{kv, LogOnChange, Reporter};
 use terrain_geometry::{CloudStats, StereoHealth};
 use terrain_ros::bus::Level;
 use terrain_ros::convert::cloud_from_msg;
-use crate::report::{kv, LogOnChange, Reporter};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_ros::params::Params;
@@ -63,16 +63,31 @@ impl Monitor {
                     None => vec![kv("points", 0)],
                 };
                 match CloudStats::health(stats.as_ref(), self.params.min_valid_fraction) {
-                    StereoHealth::Empty => (DiagnosticStatus::WARN, format!("no points within {} m", self.params.max_depth_m), values),
+                    StereoHealth::Empty => {
+                        (DiagnosticStatus::WARN, format!("no points within {} m", self.params.max_depth_m), values)
+                    }
                     StereoHealth::Sparse { valid_fraction, min_valid_fraction } => (
                         DiagnosticStatus::WARN,
-                        format!("only {:.0}% of pixels have depth (minimum {:.0}%)", valid_fraction * 100.0, min_valid_fraction * 100.0),
+                        format!(
+                            "only {:.0}% of pixels have depth (minimum {:.0}%)",
+                            valid_fraction * 100.0,
+                            min_valid_fraction * 100.0
+                        ),
                         values,
                     ),
                     StereoHealth::Ok => {
                         let s = stats.expect("Ok health has stats");
-                        let coverage = s.valid_fraction.map_or(format!("{} points", s.points), |f| format!("{:.0}% of pixels have depth", f * 100.0));
-                        (DiagnosticStatus::OK, format!("{coverage}, median {:.1} m ({:.1}-{:.1} m)", s.depth_median_m, s.depth_p05_m, s.depth_p95_m), values)
+                        let coverage = s.valid_fraction.map_or(format!("{} points", s.points), |f| {
+                            format!("{:.0}% of pixels have depth", f * 100.0)
+                        });
+                        (
+                            DiagnosticStatus::OK,
+                            format!(
+                                "{coverage}, median {:.1} m ({:.1}-{:.1} m)",
+                                s.depth_median_m, s.depth_p05_m, s.depth_p95_m
+                            ),
+                            values,
+                        )
                     }
                 }
             }
@@ -83,7 +98,8 @@ impl Monitor {
 
 /// Wires the monitor to `bus`; keep the returned subscription alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<Subscription, BusError> {
-    let mut monitor = Monitor { params, reporter: Reporter::new(bus, "terrain_nav: stereo")?, malformed: LogOnChange::default() };
+    let mut monitor =
+        Monitor { params, reporter: Reporter::new(bus, "terrain_nav: stereo")?, malformed: LogOnChange::default() };
     let b = bus.clone();
     bus.subscribe(TOPIC_CLOUD, 2, move |msg: PointCloud2| monitor.on_cloud(&b, msg))
 }
@@ -106,7 +122,15 @@ mod tests {
             }
         }
         let f = |name: &str, offset| PointField { name: name.into(), offset, datatype: PointField::FLOAT32, count: 1 };
-        PointCloud2 { width: w, height: h, point_step: 12, row_step: 12 * w, fields: vec![f("x", 0), f("y", 4), f("z", 8)], data, ..Default::default() }
+        PointCloud2 {
+            width: w,
+            height: h,
+            point_step: 12,
+            row_step: 12 * w,
+            fields: vec![f("x", 0), f("y", 4), f("z", 8)],
+            data,
+            ..Default::default()
+        }
     }
 
     fn run(clouds: Vec<PointCloud2>) -> (MemoryBus, Vec<DiagnosticArray>, Vec<String>) {

@@ -15,22 +15,22 @@
 
 use crate::report::{kv, publish_or_log, LogOnChange, Reporter};
 use crate::run::{retune_by, Started};
+use std::collections::VecDeque;
 use std::time::Instant;
-use terrain_features::backbone;
-use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
-use terrain_features::weights::sha256_hex;
 use terrain_core::cost::NO_COST_PIXEL;
+use terrain_core::PinholeCamera;
+use terrain_features::backbone;
+use terrain_features::weights::sha256_hex;
+use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
 use terrain_learn::classify::{classify, overlay, Abstain, UNKNOWN as UNKNOWN_ID};
 use terrain_learn::model::Model;
-use terrain_ros::bus::Level;
-use std::collections::VecDeque;
-use terrain_core::PinholeCamera;
 use terrain_learn::self_labels::{SelfLabelParams, SelfTraining};
 use terrain_learn::{FrameFeatures, LabelImage};
+use terrain_ros::bus::Level;
 use terrain_ros::convert::{camera_from_info, image_msg, labelled_from_msg, rgb_from_image};
-use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::Image;
+use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};
 use terrain_ros::msgs::std_msgs::String as RosString;
 use terrain_ros::params::Params;
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
@@ -167,7 +167,13 @@ impl Classifier {
         model.check_backbone(self.labeller.backbone()).map_err(|e| e.to_string())?;
         let version = sha256_hex(bytes)[..16].to_string();
         let classes: Vec<String> = model.classes.iter().map(|c| format!("{}:{}:{}", c.id, c.name, c.cost)).collect();
-        let info = format!("model {version} backbone {} classes {} trained on {} pixels; {}", model.backbone.name, classes.join(","), model.trained_pixels, self.path);
+        let info = format!(
+            "model {version} backbone {} classes {} trained on {} pixels; {}",
+            model.backbone.name,
+            classes.join(","),
+            model.trained_pixels,
+            self.path
+        );
         if let Err(e) = self.info.publish(RosString { data: info.clone() }) {
             return Err(e.to_string());
         }
@@ -192,7 +198,11 @@ impl Classifier {
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
         match labelled_from_msg(&msg) {
             Ok((cloud, heights)) => {
-                self.selfl.clouds.push_back((msg.header.stamp, cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect(), heights));
+                self.selfl.clouds.push_back((
+                    msg.header.stamp,
+                    cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+                    heights,
+                ));
                 while self.selfl.clouds.len() > 4 {
                     self.selfl.clouds.pop_front();
                 }
@@ -205,11 +215,21 @@ impl Classifier {
     /// Learns from the pending frame once its own cloud is here; retrains every n frames.
     fn self_label<B: Bus>(&mut self, bus: &B) {
         let sl = &mut self.selfl;
-        let (Some(training), Some(camera), Some((stamp, _, _))) = (sl.training.as_mut(), sl.camera, sl.pending.as_ref()) else { return };
+        let (Some(training), Some(camera), Some((stamp, _, _))) =
+            (sl.training.as_mut(), sl.camera, sl.pending.as_ref())
+        else {
+            return;
+        };
         let Some((_, pts, hs)) = sl.clouds.iter().find(|(s, _, _)| s == stamp) else { return };
         let (_, frame, human) = sl.pending.take().unwrap();
         if (camera.width as usize, camera.height as usize) != (human.width, human.height) {
-            bus.log(Level::Error, &format!("self-labels: camera_info is {}x{} but images are {}x{}", camera.width, camera.height, human.width, human.height));
+            bus.log(
+                Level::Error,
+                &format!(
+                    "self-labels: camera_info is {}x{} but images are {}x{}",
+                    camera.width, camera.height, human.width, human.height
+                ),
+            );
             return;
         }
         training.add_frame(&frame, &human, &camera, pts, hs);
@@ -243,9 +263,19 @@ impl Classifier {
                 // Named by the digest of what came, as an acknowledgement is: push_model waits
                 // for the verdict on its own push, not an old one.
                 let pushed = &sha256_hex(msg.data.as_bytes())[..16];
-                let keep = self.running.as_ref().map_or("no model yet".to_string(), |r| format!("keeping model {}", r.version));
+                let keep = self
+                    .running
+                    .as_ref()
+                    .map_or("no model yet".to_string(), |r| format!("keeping model {}", r.version));
                 bus.log(Level::Error, &format!("rejected pushed model {pushed}: {e}; {keep}"));
-                self.reporter.report(bus, now, "", DiagnosticStatus::ERROR, &format!("rejected pushed model {pushed}: {e}; {keep}"), vec![]);
+                self.reporter.report(
+                    bus,
+                    now,
+                    "",
+                    DiagnosticStatus::ERROR,
+                    &format!("rejected pushed model {pushed}: {e}; {keep}"),
+                    vec![],
+                );
             }
         }
     }
@@ -258,7 +288,9 @@ impl Classifier {
         };
         let checked = rgb_from_image(&msg).map_err(|e| e.to_string()).and_then(|(w, h, rgb)| {
             if w < MIN_FRAME_PX || h < MIN_FRAME_PX {
-                Err(format!("image {w}x{h} is smaller than the {MIN_FRAME_PX}x{MIN_FRAME_PX} pixels the classifier labels"))
+                Err(format!(
+                    "image {w}x{h} is smaller than the {MIN_FRAME_PX}x{MIN_FRAME_PX} pixels the classifier labels"
+                ))
             } else {
                 Ok((w, h, rgb))
             }
@@ -272,7 +304,8 @@ impl Classifier {
             }
         };
         let t0 = Instant::now();
-        let abstain = Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
+        let abstain =
+            Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
         // Self-labelling learns from this frame's features: only then do they come down.
         let with_frame = self.selfl.training.is_some();
         let labeller = &mut self.labeller;
@@ -287,13 +320,21 @@ impl Classifier {
         let labels = done.labels;
         if let (Some(training), Some(frame)) = (&self.selfl.training, done.frame) {
             // Precedence is judged by the human model itself, not by its self-trained successor.
-            let human = if running.version == self.selfl.human_version { labels.clone() } else { classify(&training.human, &frame, Abstain::default()) };
+            let human = if running.version == self.selfl.human_version {
+                labels.clone()
+            } else {
+                classify(&training.human, &frame, Abstain::default())
+            };
             self.selfl.pending = Some((stamp, frame, human));
         }
         let tinted = overlay(&rgb, &labels, &running.model);
         let hd = msg.header.clone();
         let unknown = labels.label.iter().filter(|&&l| l == UNKNOWN_ID).count();
-        let cost = labels.label.iter().map(|&id| if id == UNKNOWN_ID { NO_COST_PIXEL } else { running.class_cost[id as usize] }).collect();
+        let cost = labels
+            .label
+            .iter()
+            .map(|&id| if id == UNKNOWN_ID { NO_COST_PIXEL } else { running.class_cost[id as usize] })
+            .collect();
         let results = [
             self.cost.publish(image_msg(hd.clone(), w, h, "mono8", cost)),
             self.labels.publish(image_msg(hd.clone(), w, h, "mono8", labels.label)),
@@ -307,7 +348,19 @@ impl Classifier {
         let version = running.version.clone();
         let message = format!("labelled {w}x{h} in {ms:.0} ms with model {version}");
         let device = if self.labeller.on_gpu() { "gpu" } else { "cpu" };
-        self.reporter.report(bus, stamp, &frame, DiagnosticStatus::OK, &message, vec![kv("model", &version), kv("latency_ms", format!("{ms:.1}")), kv("unknown_pixels", unknown), kv("device", device)]);
+        self.reporter.report(
+            bus,
+            stamp,
+            &frame,
+            DiagnosticStatus::OK,
+            &message,
+            vec![
+                kv("model", &version),
+                kv("latency_ms", format!("{ms:.1}")),
+                kv("unknown_pixels", unknown),
+                kv("device", device),
+            ],
+        );
         self.self_label(bus);
     }
 }
@@ -331,7 +384,11 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
 
 /// As [`start`], with the way new [`TUNABLE`] values reach the node: the next frame uses them.
 pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Started<ClassifierParams>, StartError> {
-    let weights = if params.backbone_weights.is_empty() { backbone::default_weights_for(&params.backbone) } else { params.backbone_weights.clone().into() };
+    let weights = if params.backbone_weights.is_empty() {
+        backbone::default_weights_for(&params.backbone)
+    } else {
+        params.backbone_weights.clone().into()
+    };
     let backbone = backbone::by_name(&params.backbone, &weights)?;
     let (labeller, path) = DenseLabeller::new(backbone, params.device, Backends::PRIMARY)?;
     bus.log(Level::Info, &path);
@@ -348,7 +405,11 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
         reporter: Reporter::new(bus, "terrain_nav: classifier")?,
         input_errors: LogOnChange::default(),
         selfl: SelfLabelling::default(),
-        pool: rayon::ThreadPoolBuilder::new().num_threads(params.threads).thread_name(|i| format!("classifier-{i}")).build().map_err(|e| StartError::Threads(e.to_string()))?,
+        pool: rayon::ThreadPoolBuilder::new()
+            .num_threads(params.threads)
+            .thread_name(|i| format!("classifier-{i}"))
+            .build()
+            .map_err(|e| StartError::Threads(e.to_string()))?,
         params,
     };
     if !matches!(node.params.model_path.as_str(), "" | "none") {
@@ -369,13 +430,21 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
     let (b1, b2, n1, n2) = (bus.clone(), bus.clone(), node.clone(), node.clone());
     let mut subs = vec![
         // Queue 1: when classifying is slower than the camera, the newest frame wins.
-        bus.subscribe(TOPIC_IMAGE, 1, move |m: Image| crate::guard::call(&n1, &b1, "an image", |n| n.on_image(&b1, m)))?,
-        bus.subscribe(TOPIC_MODEL, 2, move |m: RosString| crate::guard::call(&n2, &b2, "a model push", |n| n.on_model(&b2, m)))?,
+        bus.subscribe(TOPIC_IMAGE, 1, move |m: Image| {
+            crate::guard::call(&n1, &b1, "an image", |n| n.on_image(&b1, m))
+        })?,
+        bus.subscribe(TOPIC_MODEL, 2, move |m: RosString| {
+            crate::guard::call(&n2, &b2, "a model push", |n| n.on_model(&b2, m))
+        })?,
     ];
     if self_labels {
         let (b3, b4, n3, n4) = (bus.clone(), bus.clone(), node.clone(), node.clone());
-        subs.push(bus.subscribe(TOPIC_LABELLED, 4, move |m: PointCloud2| crate::guard::call(&n3, &b3, "a labelled cloud", |n| n.on_cloud(&b3, m)))?);
-        subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| crate::guard::call(&n4, &b4, "a camera info", |n| n.on_camera_info(&b4, m)))?);
+        subs.push(bus.subscribe(TOPIC_LABELLED, 4, move |m: PointCloud2| {
+            crate::guard::call(&n3, &b3, "a labelled cloud", |n| n.on_cloud(&b3, m))
+        })?);
+        subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| {
+            crate::guard::call(&n4, &b4, "a camera info", |n| n.on_camera_info(&b4, m))
+        })?);
     }
     Ok(Started { subscriptions: subs, retune: retune_by(&node, |n: &mut Classifier, p| n.params = p) })
 }
@@ -454,11 +523,24 @@ mod tests {
         let full = backbone::by_name("efficientnet-lite0", &backbone::default_weights()).unwrap();
         let wrong = dir.join("half.json");
         std::fs::write(&wrong, model_json(half.as_ref())).unwrap();
-        for (path, why) in [(wrong.clone(), "model was trained on backbone efficientnet-lite0/2"), (dir.join("missing.json"), "No such file")] {
+        for (path, why) in [
+            (wrong.clone(), "model was trained on backbone efficientnet-lite0/2"),
+            (dir.join("missing.json"), "No such file"),
+        ] {
             let bus = MemoryBus::new();
-            let _subs = start(&bus, ClassifierParams { model_path: path.display().to_string(), device: ComputeChoice::Cpu, ..params() }).unwrap();
+            let _subs = start(
+                &bus,
+                ClassifierParams { model_path: path.display().to_string(), device: ComputeChoice::Cpu, ..params() },
+            )
+            .unwrap();
             let s = status(&bus);
-            assert!(s.len() == 1 && s[0].starts_with(&format!("ERROR: ~model_path {} not loaded: ", path.display())) && s[0].contains(why) && s[0].ends_with("waiting for a push on ~model"), "{s:?}");
+            assert!(
+                s.len() == 1
+                    && s[0].starts_with(&format!("ERROR: ~model_path {} not loaded: ", path.display()))
+                    && s[0].contains(why)
+                    && s[0].ends_with("waiting for a push on ~model"),
+                "{s:?}"
+            );
             bus.inject(TOPIC_MODEL, RosString { data: model_json(full.as_ref()) });
             bus.spin();
             assert!(status(&bus).last().unwrap().starts_with("OK: loaded model "), "{:?}", status(&bus));
@@ -496,8 +578,11 @@ mod tests {
         let json = String::from_utf8(model.to_bytes()).unwrap();
         // What the human model makes of the untaught blue third (its guess: strokes never said):
         // stereo will say the opposite.
-        let human = classify(&model, &FrameFeatures::describe(bb.as_ref(), &model.recipe, &rgb, W, H), Abstain::default());
-        let blue_drivable = (0..H).flat_map(|y| (2 * THIRD..W).map(move |x| y * W + x)).filter(|&k| human.label[k] == 1).count() as f64 / (H * THIRD) as f64;
+        let human =
+            classify(&model, &FrameFeatures::describe(bb.as_ref(), &model.recipe, &rgb, W, H), Abstain::default());
+        let blue_drivable =
+            (0..H).flat_map(|y| (2 * THIRD..W).map(move |x| y * W + x)).filter(|&k| human.label[k] == 1).count() as f64
+                / (H * THIRD) as f64;
         let (blue_height, blue_label) = if blue_drivable > 0.5 { (0.5, 2u8) } else { (0.0, 1u8) };
 
         let bus = MemoryBus::new();
@@ -519,27 +604,69 @@ mod tests {
         let (mut pts, mut heights) = (Vec::new(), Vec::new());
         for v in (0..H).step_by(2) {
             for u in (0..W).step_by(2).filter(|u| !(THIRD..2 * THIRD).contains(u)) {
-                pts.push(terrain_core::Point3f::new(((u as f64 - cx) * 3.0 / f) as f32, ((v as f64 - cy) * 3.0 / f) as f32, 3.0));
+                pts.push(terrain_core::Point3f::new(
+                    ((u as f64 - cx) * 3.0 / f) as f32,
+                    ((v as f64 - cy) * 3.0 / f) as f32,
+                    3.0,
+                ));
                 heights.push(if u < THIRD { 0.5 } else { blue_height });
             }
         }
         let n = pts.len();
-        let header = terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(5_000_000_000), ..Default::default() };
-        let cloud = terrain_ros::convert::labelled_cloud_msg(&terrain_core::PointCloud { points: pts, ..Default::default() }, &heights, &vec![1; n], header.clone());
-        let img = Image { header: header.clone(), width: W as u32, height: H as u32, encoding: "rgb8".into(), step: (W * 3) as u32, data: rgb, ..Default::default() };
+        let header = terrain_ros::msgs::std_msgs::Header {
+            stamp: rosrust::Time::from_nanos(5_000_000_000),
+            ..Default::default()
+        };
+        let cloud = terrain_ros::convert::labelled_cloud_msg(
+            &terrain_core::PointCloud { points: pts, ..Default::default() },
+            &heights,
+            &vec![1; n],
+            header.clone(),
+        );
+        let img = Image {
+            header: header.clone(),
+            width: W as u32,
+            height: H as u32,
+            encoding: "rgb8".into(),
+            step: (W * 3) as u32,
+            data: rgb,
+            ..Default::default()
+        };
         bus.inject(TOPIC_IMAGE, img.clone());
         bus.inject(TOPIC_LABELLED, cloud);
         bus.spin();
         let before = bus.published::<Image>(TOPIC_LABELS).pop().unwrap();
-        let floats = |im: Image| im.data.chunks(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect::<Vec<f32>>();
-        let (conf, nov) = (floats(bus.published::<Image>(TOPIC_CONFIDENCE).pop().unwrap()), floats(bus.published::<Image>(TOPIC_NOVELTY).pop().unwrap()));
-        let sure: Vec<usize> = (0..H).flat_map(|y| (0..THIRD).map(move |x| y * W + x)).filter(|&k| conf[k] >= 0.8 && nov[k] <= 1.5).collect();
+        let floats =
+            |im: Image| im.data.chunks(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect::<Vec<f32>>();
+        let (conf, nov) = (
+            floats(bus.published::<Image>(TOPIC_CONFIDENCE).pop().unwrap()),
+            floats(bus.published::<Image>(TOPIC_NOVELTY).pop().unwrap()),
+        );
+        let sure: Vec<usize> = (0..H)
+            .flat_map(|y| (0..THIRD).map(move |x| y * W + x))
+            .filter(|&k| conf[k] >= 0.8 && nov[k] <= 1.5)
+            .collect();
         let info = bus.published::<RosString>(TOPIC_MODEL_INFO).pop().unwrap().data;
         assert!(info.contains("+self1") && info.contains("deferred to human teaching"), "{info}");
-        bus.inject(TOPIC_IMAGE, Image { header: terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(5_100_000_000), ..header }, ..img });
+        bus.inject(
+            TOPIC_IMAGE,
+            Image {
+                header: terrain_ros::msgs::std_msgs::Header {
+                    stamp: rosrust::Time::from_nanos(5_100_000_000),
+                    ..header
+                },
+                ..img
+            },
+        );
         bus.spin();
         let after = bus.published::<Image>(TOPIC_LABELS).pop().unwrap();
-        let frac = |im: &Image, third: usize, id: u8| (0..H).flat_map(|y| (third * THIRD..(third + 1) * THIRD).map(move |x| y * W + x)).filter(|&k| im.data[k] == id).count() as f64 / (H * THIRD) as f64;
+        let frac = |im: &Image, third: usize, id: u8| {
+            (0..H)
+                .flat_map(|y| (third * THIRD..(third + 1) * THIRD).map(move |x| y * W + x))
+                .filter(|&k| im.data[k] == id)
+                .count() as f64
+                / (H * THIRD) as f64
+        };
         let sure_kept = sure.iter().filter(|&&k| after.data[k] == 1).count() as f64 / sure.len().max(1) as f64;
         eprintln!(
             "{info}\nblue third as stereo says ({blue_label}) before {:.3} after {:.3}; green third drivable before {:.3} after {:.3}, where the human model was sure ({} px) {sure_kept:.3}",
@@ -549,8 +676,14 @@ mod tests {
         // blue drivable 0.008 -> 1.000; green where the human model was sure 0.996 kept drivable
         // (the rest of the green third, image borders where the backbone sees padding and the
         // human model is unsure, stereo may teach: 0.755 of it overall).
-        assert!(frac(&before, 2, blue_label) < 0.1 && frac(&after, 2, blue_label) > 0.9, "stereo teaches the untaught blue third what the human model could only guess");
-        assert!(sure.len() > H * THIRD / 2 && sure_kept > 0.99, "where the human model was sure, its grass stays drivable against stereo's word");
+        assert!(
+            frac(&before, 2, blue_label) < 0.1 && frac(&after, 2, blue_label) > 0.9,
+            "stereo teaches the untaught blue third what the human model could only guess"
+        );
+        assert!(
+            sure.len() > H * THIRD / 2 && sure_kept > 0.99,
+            "where the human model was sure, its grass stays drivable against stereo's word"
+        );
         assert!(frac(&after, 1, 2) > 0.95, "and the human's mud stays an obstacle");
     }
 
@@ -560,7 +693,8 @@ mod tests {
         let _subs = start(&bus, params()).unwrap();
         let bb = backbone::by_name("efficientnet-lite0", &backbone::default_weights()).unwrap();
         let (rgb, _) = picture();
-        let img = Image { width: 96, height: 64, encoding: "rgb8".into(), step: 96 * 3, data: rgb, ..Default::default() };
+        let img =
+            Image { width: 96, height: 64, encoding: "rgb8".into(), step: 96 * 3, data: rgb, ..Default::default() };
 
         bus.inject(TOPIC_IMAGE, img.clone());
         bus.spin();
@@ -568,14 +702,22 @@ mod tests {
 
         bus.inject(TOPIC_MODEL, RosString { data: "{ not a model".into() });
         bus.spin();
-        assert!(status(&bus).last().unwrap().starts_with("ERROR: rejected pushed model ") && status(&bus).last().unwrap().ends_with("no model yet"));
+        assert!(
+            status(&bus).last().unwrap().starts_with("ERROR: rejected pushed model ")
+                && status(&bus).last().unwrap().ends_with("no model yet")
+        );
 
         let json = model_json(bb.as_ref());
         bus.inject(TOPIC_MODEL, RosString { data: json.clone() });
         bus.spin();
         let info = bus.published::<RosString>(TOPIC_MODEL_INFO);
         let version = &sha256_hex(json.as_bytes())[..16];
-        assert!(info.last().unwrap().data.starts_with(&format!("model {version} backbone efficientnet-lite0 classes 1:drivable:0,2:obstacle:100")), "{info:?}");
+        assert!(
+            info.last().unwrap().data.starts_with(&format!(
+                "model {version} backbone efficientnet-lite0 classes 1:drivable:0,2:obstacle:100"
+            )),
+            "{info:?}"
+        );
 
         bus.inject(TOPIC_IMAGE, img.clone());
         bus.spin();
@@ -585,7 +727,11 @@ mod tests {
         let right = labels[0].data[32 * 96 + 85];
         assert_eq!((left, right), (1, 2), "grass half drivable, grey half obstacle");
         let cost = &bus.published::<Image>(TOPIC_COST)[0];
-        assert_eq!((cost.encoding.as_str(), cost.data[32 * 96 + 10], cost.data[32 * 96 + 85]), ("mono8", 0, 100), "the classes' costs");
+        assert_eq!(
+            (cost.encoding.as_str(), cost.data[32 * 96 + 10], cost.data[32 * 96 + 85]),
+            ("mono8", 0, 100),
+            "the classes' costs"
+        );
         assert_eq!(bus.published::<Image>(TOPIC_OVERLAY)[0].data.len(), 96 * 64 * 3);
         assert_eq!(bus.published::<Image>(TOPIC_NOVELTY)[0].data.len(), 96 * 64 * 4);
 
@@ -611,7 +757,10 @@ mod tests {
         bus.inject(TOPIC_IMAGE, Image { width: 0, step: 0, data: vec![], ..img.clone() });
         bus.inject(TOPIC_IMAGE, Image { width: 0, height: 0, step: 0, data: vec![], ..img.clone() });
         bus.inject(TOPIC_IMAGE, Image { width: 1, step: 3, data: vec![7; 3 * 64], ..img.clone() });
-        bus.inject(TOPIC_IMAGE, Image { width: 16, height: 16, step: 48, data: img.data[..48 * 16].to_vec(), ..img.clone() });
+        bus.inject(
+            TOPIC_IMAGE,
+            Image { width: 16, height: 16, step: 48, data: img.data[..48 * 16].to_vec(), ..img.clone() },
+        );
         bus.inject(TOPIC_IMAGE, img);
         bus.spin();
         let s = status(&bus);

@@ -93,11 +93,20 @@ pub struct CostmapParams {
 
 /// Parameters tunable while the node runs (dynamic_reconfigure): how heights, the classifier's
 /// labels and the robot's size become costs. The map's size, frames and matching are fixed.
-pub const TUNABLE: &[&str] = &["stereo_obstacle_height_m", "override_height_m", "min_confidence", "max_novelty", "robot_half_width_m", "inflation_radius_m", "cost_scaling_factor"];
+pub const TUNABLE: &[&str] = &[
+    "stereo_obstacle_height_m",
+    "override_height_m",
+    "min_confidence",
+    "max_novelty",
+    "robot_half_width_m",
+    "inflation_radius_m",
+    "cost_scaling_factor",
+];
 
 impl CostmapParams {
     pub fn read(p: &mut Params) -> Self {
-        let size_m = p.f64("size_m", 15.0, "side of the square rolling map around the robot (paper: ~15 m) [m]", (1.0, 200.0));
+        let size_m =
+            p.f64("size_m", 15.0, "side of the square rolling map around the robot (paper: ~15 m) [m]", (1.0, 200.0));
         let resolution_m = p.f64("resolution_m", 0.05, "map cell size [m/cell]", (0.01, 1.0));
         let d = FusionParams::default();
         let fusion = FusionParams {
@@ -108,9 +117,24 @@ impl CostmapParams {
         };
         let i = InflationParams::default();
         let inflation = InflationParams {
-            inscribed_radius_m: p.f64("robot_half_width_m", i.inscribed_radius_m, "the robot's half-width: cells this close to an obstacle are inscribed (paper §5.2.1: 15 cm) [m]", (0.0, 5.0)),
-            inflation_radius_m: p.f64("inflation_radius_m", i.inflation_radius_m, "cost decays out to this distance from obstacles [m]", (0.0, 10.0)),
-            cost_scaling: p.f64("cost_scaling_factor", i.cost_scaling, "exponential decay rate of inflated cost, as costmap_2d [1/m]", (0.0, 100.0)),
+            inscribed_radius_m: p.f64(
+                "robot_half_width_m",
+                i.inscribed_radius_m,
+                "the robot's half-width: cells this close to an obstacle are inscribed (paper §5.2.1: 15 cm) [m]",
+                (0.0, 5.0),
+            ),
+            inflation_radius_m: p.f64(
+                "inflation_radius_m",
+                i.inflation_radius_m,
+                "cost decays out to this distance from obstacles [m]",
+                (0.0, 10.0),
+            ),
+            cost_scaling: p.f64(
+                "cost_scaling_factor",
+                i.cost_scaling,
+                "exponential decay rate of inflated cost, as costmap_2d [1/m]",
+                (0.0, 100.0),
+            ),
         };
         CostmapParams {
             odom_frame: p.string("odom_frame", "odom", "the map's fixed frame"),
@@ -212,7 +236,12 @@ impl CostmapNode {
         if self.tf.jumps_back != jumps {
             self.start_over();
             let header = msg.transforms.first().map(|t| t.header.clone()).unwrap_or_default();
-            self.error(bus, &header, DiagnosticStatus::WARN, "time jumped back (a bag played again?): tf, the map and the frames waiting were cleared");
+            self.error(
+                bus,
+                &header,
+                DiagnosticStatus::WARN,
+                "time jumped back (a bag played again?): tf, the map and the frames waiting were cleared",
+            );
         }
         for e in errors {
             self.tf_errors.log(bus, Level::Error, format!("ignoring {e}"));
@@ -240,13 +269,20 @@ impl CostmapNode {
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
         let (cloud, heights) = match labelled_from_msg(&msg) {
             Ok(x) => x,
-            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}")),
+            Err(e) => {
+                return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}"))
+            }
         };
         self.waiting.push_back(Cloud { header: msg.header, points: cloud.points, heights });
         if self.waiting.len() > WAITING_CLOUDS {
             let old = self.waiting.pop_front().unwrap();
             if self.tf_state(&old.header) == TfState::NotYet {
-                self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("cloud not mapped: tf did not reach its stamp while {WAITING_CLOUDS} newer clouds came"));
+                self.error(
+                    bus,
+                    &old.header,
+                    DiagnosticStatus::WARN,
+                    &format!("cloud not mapped: tf did not reach its stamp while {WAITING_CLOUDS} newer clouds came"),
+                );
             } else {
                 self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("no ground plane came with the cloud while {WAITING_CLOUDS} newer clouds came (is ground_plane remapped to stereo_ground's?): mapped without it"));
                 self.ready.push_back(old);
@@ -307,7 +343,8 @@ impl CostmapNode {
                 let late = self.labelled.pop_front().unwrap();
                 self.fuse_reporting(bus, &late);
             }
-            self.clouds_without_classifier = if own.is_some() { 0 } else { self.clouds_without_classifier.saturating_add(1) };
+            self.clouds_without_classifier =
+                if own.is_some() { 0 } else { self.clouds_without_classifier.saturating_add(1) };
             let t0 = Instant::now();
             let Some(points) = self.map_cloud(bus, &cloud) else { continue };
             self.mapped.push_back(t);
@@ -335,12 +372,23 @@ impl CostmapNode {
 
     fn on_plane<B: Bus>(&mut self, bus: &B, msg: ModelCoefficients) {
         let v = &msg.values;
-        let ok = v.len() == 4 && v.iter().all(|x| x.is_finite()) && ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() - 1.0).abs() < 1e-3;
+        let ok = v.len() == 4
+            && v.iter().all(|x| x.is_finite())
+            && ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() - 1.0).abs() < 1e-3;
         if !ok {
-            self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("bad ground plane {v:?}: expected a unit normal and an offset"));
+            self.error(
+                bus,
+                &msg.header,
+                DiagnosticStatus::ERROR,
+                &format!("bad ground plane {v:?}: expected a unit normal and an offset"),
+            );
             return;
         }
-        self.planes.push_back(Plane { stamp: msg.header.stamp, normal: Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64), d: v[3] as f64 });
+        self.planes.push_back(Plane {
+            stamp: msg.header.stamp,
+            normal: Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64),
+            d: v[3] as f64,
+        });
         while self.planes.len() > RECENT_PLANES {
             self.planes.pop_front();
         }
@@ -349,7 +397,10 @@ impl CostmapNode {
 
     /// The grid, centred on the robot at `stamp` (created on first use).
     fn grid_at(&mut self, stamp: f64) -> Result<&mut RollingGrid, String> {
-        let odom_from_base = self.tf.lookup(&self.params.odom_frame, &self.params.base_frame, stamp).map_err(|e| format!("stale or missing tf: {e}"))?;
+        let odom_from_base = self
+            .tf
+            .lookup(&self.params.odom_frame, &self.params.base_frame, stamp)
+            .map_err(|e| format!("stale or missing tf: {e}"))?;
         let (x, y) = (odom_from_base.translation.x, odom_from_base.translation.y);
         let p = &self.params;
         let grid = self.grid.get_or_insert_with(|| RollingGrid::new(p.size_m, p.resolution_m, x, y));
@@ -364,12 +415,23 @@ impl CostmapNode {
         let odom_from_cam = match self.tf.lookup(&self.params.odom_frame, &msg.header.frame_id, stamp) {
             Ok(t) => t,
             Err(e) => {
-                self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("stale or missing tf, cloud not mapped: {e}"));
+                self.error(
+                    bus,
+                    &msg.header,
+                    DiagnosticStatus::WARN,
+                    &format!("stale or missing tf, cloud not mapped: {e}"),
+                );
                 return None;
             }
         };
         let r2 = (self.params.max_stereo_range_m * self.params.max_stereo_range_m) as f32;
-        let (pts, hs): (Vec<[f32; 3]>, Vec<f32>) = msg.points.iter().zip(&msg.heights).filter(|(p, _)| p.coords.norm_squared() <= r2).map(|(p, &h)| ([p.x, p.y, p.z], h)).unzip();
+        let (pts, hs): (Vec<[f32; 3]>, Vec<f32>) = msg
+            .points
+            .iter()
+            .zip(&msg.heights)
+            .filter(|(p, _)| p.coords.norm_squared() <= r2)
+            .map(|(p, &h)| ([p.x, p.y, p.z], h))
+            .unzip();
         let grid = match self.grid_at(stamp) {
             Ok(g) => g,
             Err(e) => {
@@ -389,18 +451,31 @@ impl CostmapNode {
         let Some(grid) = &self.grid else { return };
         let (fused, _) = grid.costs(&self.params.fusion);
         let inflated = inflate(&fused, &grid.geometry, &self.params.inflation);
-        let stereo: Vec<i8> = grid.cells.iter().map(|c| terrain_map::fusion::stereo_only(c, &self.params.fusion)).collect();
-        let header = Header { seq: cloud_header.seq, stamp: cloud_header.stamp, frame_id: self.params.odom_frame.clone() };
+        let stereo: Vec<i8> =
+            grid.cells.iter().map(|c| terrain_map::fusion::stereo_only(c, &self.params.fusion)).collect();
+        let header =
+            Header { seq: cloud_header.seq, stamp: cloud_header.stamp, frame_id: self.params.odom_frame.clone() };
         let n = fused.len();
-        let (lethal, unknown) = (fused.iter().filter(|&&c| c == LETHAL).count(), fused.iter().filter(|&&c| c == UNKNOWN).count());
+        let (lethal, unknown) =
+            (fused.iter().filter(|&&c| c == LETHAL).count(), fused.iter().filter(|&&c| c == UNKNOWN).count());
         let g = grid.geometry;
-        for r in [self.costmap.publish(occupancy_grid_msg(&inflated, &g, header.clone())), self.stereo_only.publish(occupancy_grid_msg(&stereo, &g, header))] {
+        for r in [
+            self.costmap.publish(occupancy_grid_msg(&inflated, &g, header.clone())),
+            self.stereo_only.publish(occupancy_grid_msg(&stereo, &g, header)),
+        ] {
             if let Err(e) = r {
                 bus.log(Level::Warn, &e.to_string());
             }
         }
         let ms = t0.elapsed().as_secs_f64() * 1e3;
-        let message = format!("{}x{} map at {} m/cell: {:.1}% lethal, {:.0}% unknown", g.width, g.height, g.resolution_m, percent(lethal, n), percent(unknown, n));
+        let message = format!(
+            "{}x{} map at {} m/cell: {:.1}% lethal, {:.0}% unknown",
+            g.width,
+            g.height,
+            g.resolution_m,
+            percent(lethal, n),
+            percent(unknown, n)
+        );
         let values = vec![
             kv("stereo_points", points),
             kv("classifier_frames", self.fused_frames),
@@ -414,13 +489,27 @@ impl CostmapNode {
     fn on_classifier_part<B: Bus>(&mut self, bus: &B, msg: Image, part: fn(&Image) -> Result<Part, String>) {
         let part = match part(&msg) {
             Ok(p) => p,
-            Err(e) => return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping classifier image: {e}")),
+            Err(e) => {
+                return self.error(
+                    bus,
+                    &msg.header,
+                    DiagnosticStatus::ERROR,
+                    &format!("dropping classifier image: {e}"),
+                )
+            }
         };
         let size = (msg.width, msg.height);
         let at = match self.classifier.iter().position(|f| f.stamp == msg.header.stamp) {
             Some(i) => i,
             None => {
-                self.classifier.push_back(ClassifierFrame { stamp: msg.header.stamp, frame_id: msg.header.frame_id.clone(), size, cost: None, confidence: None, novelty: None });
+                self.classifier.push_back(ClassifierFrame {
+                    stamp: msg.header.stamp,
+                    frame_id: msg.header.frame_id.clone(),
+                    size,
+                    cost: None,
+                    confidence: None,
+                    novelty: None,
+                });
                 // Frames whose images never all arrive are dropped, oldest first.
                 while self.classifier.len() > 3 {
                     self.classifier.pop_front();
@@ -458,19 +547,33 @@ impl CostmapNode {
 
     fn fuse_reporting<B: Bus>(&mut self, bus: &B, f: &ClassifierFrame) {
         if let Err(e) = self.fuse_classifier(f) {
-            self.error(bus, &Header { stamp: f.stamp, frame_id: f.frame_id.clone(), ..Default::default() }, DiagnosticStatus::WARN, &format!("classifier frame not mapped: {e}"));
+            self.error(
+                bus,
+                &Header { stamp: f.stamp, frame_id: f.frame_id.clone(), ..Default::default() },
+                DiagnosticStatus::WARN,
+                &format!("classifier frame not mapped: {e}"),
+            );
         }
     }
 
     fn fuse_classifier(&mut self, f: &ClassifierFrame) -> Result<(), String> {
         let camera = self.camera.ok_or("no camera_info yet")?;
         if (camera.width, camera.height) != f.size {
-            return Err(format!("camera_info is {}x{} but the classifier's images are {}x{}", camera.width, camera.height, f.size.0, f.size.1));
+            return Err(format!(
+                "camera_info is {}x{} but the classifier's images are {}x{}",
+                camera.width, camera.height, f.size.0, f.size.1
+            ));
         }
         let t = f.stamp.seconds();
-        let plane = self.planes.iter().rev().find(|p| p.stamp <= f.stamp && t - p.stamp.seconds() <= PLANE_MAX_AGE_S).ok_or("no ground plane at or shortly before its stamp")?;
+        let plane = self
+            .planes
+            .iter()
+            .rev()
+            .find(|p| p.stamp <= f.stamp && t - p.stamp.seconds() <= PLANE_MAX_AGE_S)
+            .ok_or("no ground plane at or shortly before its stamp")?;
         let (normal, d) = (plane.normal, plane.d);
-        let odom_from_cam = self.tf.lookup(&self.params.odom_frame, &f.frame_id, t).map_err(|e| format!("stale or missing tf: {e}"))?;
+        let odom_from_cam =
+            self.tf.lookup(&self.params.odom_frame, &f.frame_id, t).map_err(|e| format!("stale or missing tf: {e}"))?;
         // Stereo depth per pixel from the same frame's cloud, where it came.
         let (w, h) = (camera.width as usize, camera.height as usize);
         let depth = self.clouds.iter().find(|(s, _)| *s == f.stamp).map(|(_, pts)| {
@@ -552,18 +655,32 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
     let mut subs = Vec::new();
     for (topic, fixed) in [(TOPIC_TF, false), (TOPIC_TF_STATIC, true)] {
         let (n, b) = wire(&node);
-        subs.push(bus.subscribe(topic, 100, move |m: TFMessage| crate::guard::call(&n, &b, "a tf message", |n| n.on_tf(&b, m, fixed)))?);
+        subs.push(bus.subscribe(topic, 100, move |m: TFMessage| {
+            crate::guard::call(&n, &b, "a tf message", |n| n.on_tf(&b, m, fixed))
+        })?);
     }
     let (n, b) = wire(&node);
-    subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| crate::guard::call(&n, &b, "a camera info", |n| n.on_camera_info(&b, m)))?);
+    subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| {
+        crate::guard::call(&n, &b, "a camera info", |n| n.on_camera_info(&b, m))
+    })?);
     let (n, b) = wire(&node);
-    subs.push(bus.subscribe(TOPIC_PLANE, 10, move |m: ModelCoefficients| crate::guard::call(&n, &b, "a ground plane", |n| n.on_plane(&b, m)))?);
+    subs.push(bus.subscribe(TOPIC_PLANE, 10, move |m: ModelCoefficients| {
+        crate::guard::call(&n, &b, "a ground plane", |n| n.on_plane(&b, m))
+    })?);
     let (n, b) = wire(&node);
     // Queue 5, as stereo_ground: a hiccup must not drop a frame of the map.
-    subs.push(bus.subscribe(TOPIC_LABELLED, 5, move |m: PointCloud2| crate::guard::call(&n, &b, "a labelled cloud", |n| n.on_cloud(&b, m)))?);
-    for (topic, part) in [(TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>), (TOPIC_CONFIDENCE, confidence_part), (TOPIC_NOVELTY, novelty_part)] {
+    subs.push(bus.subscribe(TOPIC_LABELLED, 5, move |m: PointCloud2| {
+        crate::guard::call(&n, &b, "a labelled cloud", |n| n.on_cloud(&b, m))
+    })?);
+    for (topic, part) in [
+        (TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>),
+        (TOPIC_CONFIDENCE, confidence_part),
+        (TOPIC_NOVELTY, novelty_part),
+    ] {
         let (n, b) = wire(&node);
-        subs.push(bus.subscribe(topic, 2, move |m: Image| crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part)))?);
+        subs.push(bus.subscribe(topic, 2, move |m: Image| {
+            crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part))
+        })?);
     }
     Ok(Started { subscriptions: subs, retune: retune_by(&node, |n: &mut CostmapNode, p| n.params = p) })
 }
@@ -587,7 +704,14 @@ mod tests {
 
     fn tf(parent: &str, child: &str, t: f64, iso: Isometry3<f64>) -> TransformStamped {
         let (v, q) = (iso.translation.vector, iso.rotation);
-        TransformStamped { header: header(parent, t), child_frame_id: child.into(), transform: Transform { translation: V3 { x: v.x, y: v.y, z: v.z }, rotation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } } }
+        TransformStamped {
+            header: header(parent, t),
+            child_frame_id: child.into(),
+            transform: Transform {
+                translation: V3 { x: v.x, y: v.y, z: v.z },
+                rotation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
+            },
+        }
     }
 
     /// odom → base_link (robot at x = `x`) → optical frame 1 m up, looking along base x.
@@ -619,7 +743,8 @@ mod tests {
     }
 
     fn info() -> CameraInfo {
-        let mut i = CameraInfo { header: header("cam", 0.0), width: CAM.width, height: CAM.height, ..Default::default() };
+        let mut i =
+            CameraInfo { header: header("cam", 0.0), width: CAM.width, height: CAM.height, ..Default::default() };
         i.P = [CAM.fx, 0.0, CAM.cx, 0.0, 0.0, CAM.fy, CAM.cy, 0.0, 0.0, 0.0, 1.0, 0.0];
         i
     }
@@ -664,7 +789,10 @@ mod tests {
     }
 
     fn cost_at(m: &OccupancyGrid, x: f64, y: f64) -> i8 {
-        let (col, row) = (((x - m.info.origin.position.x) / m.info.resolution as f64) as usize, ((y - m.info.origin.position.y) / m.info.resolution as f64) as usize);
+        let (col, row) = (
+            ((x - m.info.origin.position.x) / m.info.resolution as f64) as usize,
+            ((y - m.info.origin.position.y) / m.info.resolution as f64) as usize,
+        );
         m.data[row * m.info.width as usize + col]
     }
 
@@ -684,7 +812,10 @@ mod tests {
         bus.spin();
         let maps = bus.published::<OccupancyGrid>(TOPIC_COSTMAP);
         let m = &maps[0];
-        assert_eq!((m.info.width, m.info.height, m.info.resolution, m.header.frame_id.as_str()), (300, 300, 0.05, "odom"));
+        assert_eq!(
+            (m.info.width, m.info.height, m.info.resolution, m.header.frame_id.as_str()),
+            (300, 300, 0.05, "odom")
+        );
         // Centred on the robot at x = 2; the box 3 m ahead of it.
         assert!((m.info.origin.position.x - (2.0 - 7.5)).abs() < 1e-9);
         assert_eq!(cost_at(m, 5.02, 0.0), LETHAL);
@@ -724,7 +855,8 @@ mod tests {
         assert_eq!(cost_at(&m, 5.02, 0.6), INSCRIBED, "within the new 0.5 m half-width");
         // A frame-level setting is not tunable; a height out of range is refused.
         assert!(tuning.set(&[("size_m".into(), ParamValue::Float(30.0))]).is_err());
-        assert!(tuning.set(&[("override_height_m".into(), ParamValue::Float(-1.0))]).unwrap_err()[0].contains("outside [0.01, 5]"));
+        assert!(tuning.set(&[("override_height_m".into(), ParamValue::Float(-1.0))]).unwrap_err()[0]
+            .contains("outside [0.01, 5]"));
     }
 
     #[test]
@@ -758,7 +890,10 @@ mod tests {
         bus.inject(TOPIC_CAMERA_INFO, info());
         stereo(&bus, 10.0);
         bus.spin();
-        assert!(bus.published::<OccupancyGrid>(TOPIC_COSTMAP).is_empty(), "the map waits for the classifier's frame of its stamp");
+        assert!(
+            bus.published::<OccupancyGrid>(TOPIC_COSTMAP).is_empty(),
+            "the map waits for the classifier's frame of its stamp"
+        );
         classifier(&bus, 10.0, 100); // "mud" everywhere
         bus.spin();
         let m = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
@@ -793,7 +928,8 @@ mod tests {
         // Stereo frames at 10.0 … 10.4; the classifier labels 10.0 to 10.2 as mud everywhere,
         // then 10.3 and 10.4 as drivable, surer.
         let costs = [(10.0, 100), (10.1, 100), (10.2, 100), (10.3, 0), (10.4, 0)];
-        let classifier = |bus: &MemoryBus, t: f64, cost: u8| classifier_with(bus, t, cost, if cost == 0 { 0.99 } else { 0.95 });
+        let classifier =
+            |bus: &MemoryBus, t: f64, cost: u8| classifier_with(bus, t, cost, if cost == 0 { 0.99 } else { 0.95 });
         let in_order = MemoryBus::new();
         let _a = node(&in_order);
         in_order.inject(TOPIC_CAMERA_INFO, info());
@@ -826,15 +962,26 @@ mod tests {
         classifier(&late, 10.4, 0);
         late.spin();
         let (a, b) = (maps(&in_order), maps(&late));
-        assert_eq!(a.iter().map(|m| m.0).collect::<Vec<_>>(), (0..5).map(|k| 10_000_000_000 + k * 100_000_000).collect::<Vec<_>>());
+        assert_eq!(
+            a.iter().map(|m| m.0).collect::<Vec<_>>(),
+            (0..5).map(|k| 10_000_000_000 + k * 100_000_000).collect::<Vec<_>>()
+        );
         assert!(a == b, "the same frames give the same maps, bit for bit, whatever order they arrive in");
-        assert_eq!(cost_at(&in_order.published::<OccupancyGrid>(TOPIC_COSTMAP)[2], 2.0, 0.0), LETHAL, "map 10.2 has its classifier frame");
+        assert_eq!(
+            cost_at(&in_order.published::<OccupancyGrid>(TOPIC_COSTMAP)[2], 2.0, 0.0),
+            LETHAL,
+            "map 10.2 has its classifier frame"
+        );
         assert_eq!(cost_at(&in_order.published::<OccupancyGrid>(TOPIC_COSTMAP)[3], 2.0, 0.0), FREE, "and 10.3 its own");
         // Each map fused exactly its own classifier frame.
         let fused: Vec<String> = in_order
             .published::<terrain_ros::msgs::diagnostic_msgs::DiagnosticArray>(TOPIC_DIAGNOSTICS)
             .iter()
-            .flat_map(|d| d.status.iter().flat_map(|s| s.values.iter().filter(|v| v.key == "classifier_frames").map(|v| v.value.clone())))
+            .flat_map(|d| {
+                d.status
+                    .iter()
+                    .flat_map(|s| s.values.iter().filter(|v| v.key == "classifier_frames").map(|v| v.value.clone()))
+            })
             .collect();
         assert_eq!(fused, ["1"; 5]);
     }
@@ -884,14 +1031,28 @@ mod tests {
             bus.spin();
             published.push(maps(&bus).len());
         }
-        let expect: Vec<usize> = (0..12).map(|k| if k < wait { 0 } else if k < 3 * wait { k + 1 - wait } else { k + 1 }).collect();
+        let expect: Vec<usize> = (0..12)
+            .map(|k| {
+                if k < wait {
+                    0
+                } else if k < 3 * wait {
+                    k + 1 - wait
+                } else {
+                    k + 1
+                }
+            })
+            .collect();
         assert_eq!(published, expect);
         // A classifier frame brings the wait back.
         classifier(&bus, 11.2, 100);
         stereo(&bus, 11.2);
         stereo(&bus, 11.3);
         bus.spin();
-        assert_eq!(maps(&bus).len(), 14, "11.2 with its frame, and 11.3 at once: the classifier has yet to show that it keeps up");
+        assert_eq!(
+            maps(&bus).len(),
+            14,
+            "11.2 with its frame, and 11.3 at once: the classifier has yet to show that it keeps up"
+        );
     }
 
     #[test]
@@ -971,7 +1132,10 @@ mod tests {
         for (got, want) in s.iter().zip(expect) {
             assert!(got.starts_with(want), "{got:?} should start with {want:?}\nall: {s:#?}");
         }
-        assert!(bus.logs().iter().any(|(l, t)| *l == Level::Error && t.contains("is not a valid transform")), "NaN tf logged");
+        assert!(
+            bus.logs().iter().any(|(l, t)| *l == Level::Error && t.contains("is not a valid transform")),
+            "NaN tf logged"
+        );
         let last = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
         assert_eq!(cost_at(&last, 2.0, 0.0), LETHAL, "the good classifier frame was fused");
     }

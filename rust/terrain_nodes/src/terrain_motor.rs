@@ -32,7 +32,8 @@ pub struct MotorParams {
 
 /// Parameters tunable while the motor runs (dynamic_reconfigure): the limits people adjust on
 /// the field. The command rate and frames are fixed at start-up.
-pub const TUNABLE: &[&str] = &["max_speed_mps", "max_turn_rate_radps", "lookahead_m", "turn_in_place_deg", "goal_tolerance_m"];
+pub const TUNABLE: &[&str] =
+    &["max_speed_mps", "max_turn_rate_radps", "lookahead_m", "turn_in_place_deg", "goal_tolerance_m"];
 
 impl MotorParams {
     pub fn read(p: &mut Params) -> Self {
@@ -41,11 +42,38 @@ impl MotorParams {
             odom_frame: p.string("odom_frame", "odom", "the frame of odometry, path and goal"),
             drive: DriveParams {
                 max_speed_mps: p.f64("max_speed_mps", d.max_speed_mps, "forward speed limit [m/s]", (0.0, 10.0)),
-                max_turn_rate_radps: p.f64("max_turn_rate_radps", d.max_turn_rate_radps, "turn-rate limit [rad/s]", (0.0, 10.0)),
-                lookahead_m: p.f64("lookahead_m", d.lookahead_m, "pure-pursuit lookahead along the path [m]", (0.05, 20.0)),
-                turn_in_place_rad: p.f64("turn_in_place_deg", d.turn_in_place_rad.to_degrees(), "heading error beyond which the base turns on the spot [deg]", (1.0, 180.0)).to_radians(),
-                stale_after_s: p.f64("stale_after_s", d.stale_after_s, "odometry or a path older than this stops the robot [s]", (0.01, 60.0)),
-                goal_tolerance_m: p.f64("goal_tolerance_m", d.goal_tolerance_m, "the goal counts as reached this close [m]", (0.01, 10.0)),
+                max_turn_rate_radps: p.f64(
+                    "max_turn_rate_radps",
+                    d.max_turn_rate_radps,
+                    "turn-rate limit [rad/s]",
+                    (0.0, 10.0),
+                ),
+                lookahead_m: p.f64(
+                    "lookahead_m",
+                    d.lookahead_m,
+                    "pure-pursuit lookahead along the path [m]",
+                    (0.05, 20.0),
+                ),
+                turn_in_place_rad: p
+                    .f64(
+                        "turn_in_place_deg",
+                        d.turn_in_place_rad.to_degrees(),
+                        "heading error beyond which the base turns on the spot [deg]",
+                        (1.0, 180.0),
+                    )
+                    .to_radians(),
+                stale_after_s: p.f64(
+                    "stale_after_s",
+                    d.stale_after_s,
+                    "odometry or a path older than this stops the robot [s]",
+                    (0.01, 60.0),
+                ),
+                goal_tolerance_m: p.f64(
+                    "goal_tolerance_m",
+                    d.goal_tolerance_m,
+                    "the goal counts as reached this close [m]",
+                    (0.01, 10.0),
+                ),
             },
             rate_hz: p.f64("rate_hz", 10.0, "command rate [Hz]", (0.5, 200.0)),
         }
@@ -91,15 +119,26 @@ impl Motor {
             return self.reject(bus, m.header.stamp, "odometry rejected: NaN or zero-quaternion pose".into());
         }
         if !self.frame_ok(&m.header.frame_id) {
-            return self.reject(bus, m.header.stamp, format!("odometry rejected: frame {:?} is not {:?}", m.header.frame_id, self.params.odom_frame));
+            return self.reject(
+                bus,
+                m.header.stamp,
+                format!("odometry rejected: frame {:?} is not {:?}", m.header.frame_id, self.params.odom_frame),
+            );
         }
-        let yaw = terrain_ros::tf::heading(&nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(p.x, p.y, p.z), UnitQuaternion::from_quaternion(q)));
+        let yaw = terrain_ros::tf::heading(&nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(p.x, p.y, p.z),
+            UnitQuaternion::from_quaternion(q),
+        ));
         self.odom = Some(Pose { stamp: m.header.stamp.seconds(), x: p.x, y: p.y, yaw });
     }
 
     fn on_path<B: Bus>(&mut self, bus: &B, m: Path) {
         if !self.frame_ok(&m.header.frame_id) && !m.poses.is_empty() {
-            return self.reject(bus, m.header.stamp, format!("path rejected: frame {:?} is not {:?}", m.header.frame_id, self.params.odom_frame));
+            return self.reject(
+                bus,
+                m.header.stamp,
+                format!("path rejected: frame {:?} is not {:?}", m.header.frame_id, self.params.odom_frame),
+            );
         }
         let pts: Vec<(f64, f64)> = m.poses.iter().map(|p| (p.pose.position.x, p.pose.position.y)).collect();
         if pts.iter().any(|(x, y)| !x.is_finite() || !y.is_finite()) {
@@ -115,7 +154,11 @@ impl Motor {
             return;
         }
         if !self.frame_ok(&m.header.frame_id) || !(p.x.is_finite() && p.y.is_finite()) {
-            return self.reject(bus, m.header.stamp, format!("goal rejected: ({}, {}) in frame {:?}", p.x, p.y, m.header.frame_id));
+            return self.reject(
+                bus,
+                m.header.stamp,
+                format!("goal rejected: ({}, {}) in frame {:?}", p.x, p.y, m.header.frame_id),
+            );
         }
         self.goal = Some((p.x, p.y));
     }
@@ -139,15 +182,34 @@ impl Motor {
         let (level, message) = match c.stopped {
             Some(StopReason::GoalReached) => (DiagnosticStatus::OK, c.stopped.unwrap().to_string()),
             Some(r @ StopReason::Waiting(_)) => (DiagnosticStatus::OK, r.to_string()),
-            Some(r @ StopReason::StaleInputs { .. }) => (DiagnosticStatus::WARN, format!("stopped: odometry or path is stale (older than {:.1} s: {:.1} s)", self.params.drive.stale_after_s, if let StopReason::StaleInputs { age_s } = r { age_s } else { 0.0 })),
+            Some(r @ StopReason::StaleInputs { .. }) => (
+                DiagnosticStatus::WARN,
+                format!(
+                    "stopped: odometry or path is stale (older than {:.1} s: {:.1} s)",
+                    self.params.drive.stale_after_s,
+                    if let StopReason::StaleInputs { age_s } = r { age_s } else { 0.0 }
+                ),
+            ),
             Some(r) => (DiagnosticStatus::WARN, r.to_string()),
             None => (DiagnosticStatus::OK, "driving".to_string()),
         };
         let (level, message) = match &self.rejected {
-            Some((at, what)) if t - at <= SHOW_REJECTION_S => (level.max(DiagnosticStatus::WARN), format!("{message}; input rejected: {what}")),
+            Some((at, what)) if t - at <= SHOW_REJECTION_S => {
+                (level.max(DiagnosticStatus::WARN), format!("{message}; input rejected: {what}"))
+            }
             _ => (level, message),
         };
-        self.reporter.report(bus, now, "", level, &message, vec![crate::report::kv("linear_mps", format!("{:.2}", c.linear_mps)), crate::report::kv("angular_radps", format!("{:.2}", c.angular_radps))]);
+        self.reporter.report(
+            bus,
+            now,
+            "",
+            level,
+            &message,
+            vec![
+                crate::report::kv("linear_mps", format!("{:.2}", c.linear_mps)),
+                crate::report::kv("angular_radps", format!("{:.2}", c.angular_radps)),
+            ],
+        );
         c
     }
 }
@@ -162,14 +224,28 @@ impl Motor {
 /// Wires the node to `bus`. The caller ticks the returned motor at `rate_hz` (the binary does,
 /// on ROS time); keep the subscriptions alive while it runs.
 pub fn start<B: Bus>(bus: &B, params: MotorParams) -> Result<(Arc<Mutex<Motor>>, Vec<Subscription>), BusError> {
-    let motor = Arc::new(Mutex::new(Motor { params, odom: None, path: None, goal: None, cmd: bus.publisher(TOPIC_CMD_VEL, 1, false)?, reporter: Reporter::new(bus, "terrain_nav: motor")?, rejected: None }));
+    let motor = Arc::new(Mutex::new(Motor {
+        params,
+        odom: None,
+        path: None,
+        goal: None,
+        cmd: bus.publisher(TOPIC_CMD_VEL, 1, false)?,
+        reporter: Reporter::new(bus, "terrain_nav: motor")?,
+        rejected: None,
+    }));
     let mut subs = Vec::new();
     let (m, b) = (motor.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_ODOM, 5, move |msg: Odometry| crate::guard::call(&m, &b, "an odometry message", |m| m.on_odom(&b, msg)))?);
+    subs.push(bus.subscribe(TOPIC_ODOM, 5, move |msg: Odometry| {
+        crate::guard::call(&m, &b, "an odometry message", |m| m.on_odom(&b, msg))
+    })?);
     let (m, b) = (motor.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_PATH, 1, move |msg: Path| crate::guard::call(&m, &b, "a path", |m| m.on_path(&b, msg)))?);
+    subs.push(
+        bus.subscribe(TOPIC_PATH, 1, move |msg: Path| crate::guard::call(&m, &b, "a path", |m| m.on_path(&b, msg)))?,
+    );
     let (m, b) = (motor.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_GOAL, 1, move |msg: PoseStamped| crate::guard::call(&m, &b, "a goal", |m| m.on_goal(&b, msg)))?);
+    subs.push(bus.subscribe(TOPIC_GOAL, 1, move |msg: PoseStamped| {
+        crate::guard::call(&m, &b, "a goal", |m| m.on_goal(&b, msg))
+    })?);
     Ok((motor, subs))
 }
 
@@ -310,9 +386,20 @@ mod tests {
         bus.inject(TOPIC_PATH, Path { header: header("base_link", 1.05), ..path(1.05, &[(0.0, 0.0), (0.0, 3.0)]) });
         bus.spin();
         let s: Vec<String> = bus.published::<RosString>(TOPIC_STATUS).into_iter().map(|s| s.data).collect();
-        assert_eq!(s, ["ERROR: odometry rejected: NaN or zero-quaternion pose", "ERROR: odometry rejected: frame \"map\" is not \"odom\"", "ERROR: path rejected: frame \"base_link\" is not \"odom\""]);
+        assert_eq!(
+            s,
+            [
+                "ERROR: odometry rejected: NaN or zero-quaternion pose",
+                "ERROR: odometry rejected: frame \"map\" is not \"odom\"",
+                "ERROR: path rejected: frame \"base_link\" is not \"odom\""
+            ]
+        );
         let (c, s) = tick(&bus, &m, 1.1);
-        assert_eq!((c.linear_mps, s.as_str()), (0.5, "WARN: driving; input rejected: path rejected: frame \"base_link\" is not \"odom\""), "the last good inputs still drive");
+        assert_eq!(
+            (c.linear_mps, s.as_str()),
+            (0.5, "WARN: driving; input rejected: path rejected: frame \"base_link\" is not \"odom\""),
+            "the last good inputs still drive"
+        );
         bus.inject(TOPIC_ODOM, odom(7.0, 0.0));
         bus.inject(TOPIC_PATH, path(7.0, &[(0.0, 0.0), (3.0, 0.0)]));
         assert_eq!(tick(&bus, &m, 7.0).1, "OK: driving", "the rejection shows for 5 s");

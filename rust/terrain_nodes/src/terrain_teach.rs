@@ -35,19 +35,37 @@ pub struct TeachParams {
 
 impl TeachParams {
     pub fn read(p: &mut Params) -> Self {
-        let home = std::env::var("ROS_HOME").or_else(|_| std::env::var("HOME").map(|h| format!("{h}/.ros"))).unwrap_or_else(|_| ".".into());
+        let home = std::env::var("ROS_HOME")
+            .or_else(|_| std::env::var("HOME").map(|h| format!("{h}/.ros")))
+            .unwrap_or_else(|_| ".".into());
         let server = ServerConfig {
-            bind: p.string("bind", "127.0.0.1:8765", "address of the teaching page (IP:PORT); anything but loopback needs ~token"),
-            token: p.string("token", "", "secret every request must carry (?token= or X-Terrain-Token); required off loopback"),
+            bind: p.string(
+                "bind",
+                "127.0.0.1:8765",
+                "address of the teaching page (IP:PORT); anything but loopback needs ~token",
+            ),
+            token: p.string(
+                "token",
+                "",
+                "secret every request must carry (?token= or X-Terrain-Token); required off loopback",
+            ),
         };
         if let Err(e) = server.address() {
             p.invalid(format!("~bind: {e}"));
         }
         TeachParams {
             server,
-            store_dir: p.string("store_dir", &format!("{home}/terrain_teach"), "where label sets and models are saved by name"),
+            store_dir: p.string(
+                "store_dir",
+                &format!("{home}/terrain_teach"),
+                "where label sets and models are saved by name",
+            ),
             backbone: p.string("backbone", "efficientnet-lite0", "feature extractor: must be the robot classifier's"),
-            backbone_weights: p.string("backbone_weights", "", "backbone weights (.safetensors); empty: the shipped ones"),
+            backbone_weights: p.string(
+                "backbone_weights",
+                "",
+                "backbone weights (.safetensors); empty: the shipped ones",
+            ),
             bag: p.string("bag", "", "a bag to take frames from; empty: none"),
             bag_topic: p.string("bag_topic", "/stereo/left/image_raw", "the bag's (rectified) left image topic"),
             bag_every: p.i64("bag_every", 20, "take every n-th image of the bag", (1, 100_000)) as usize,
@@ -72,7 +90,9 @@ fn load_frames(state: &mut TeachState, p: &TeachParams) -> Result<usize, String>
     if !p.bag.is_empty() {
         let name = std::path::Path::new(&p.bag).file_name().map_or(p.bag.clone(), |f| f.to_string_lossy().into_owned());
         let mut k = 0;
-        for m in terrain_bag::BagReader::open(std::path::Path::new(&p.bag)).map_err(|e| format!("bag {}: {e}", p.bag))? {
+        for m in
+            terrain_bag::BagReader::open(std::path::Path::new(&p.bag)).map_err(|e| format!("bag {}: {e}", p.bag))?
+        {
             let m = m.map_err(|e| format!("bag {}: {e}", p.bag))?;
             if m.topic != p.bag_topic {
                 continue;
@@ -83,7 +103,13 @@ fn load_frames(state: &mut TeachState, p: &TeachParams) -> Result<usize, String>
             }
             let img: Image = decode(&m.data).map_err(|e| format!("bag {}: {e}", p.bag))?;
             let (w, h, rgb) = rgb_from_image(&img).map_err(|e| format!("bag {}: {e}", p.bag))?;
-            state.add_frame(rgb, w, h, format!("bag {name} stamp {}.{:09}", img.header.stamp.sec, img.header.stamp.nsec), false);
+            state.add_frame(
+                rgb,
+                w,
+                h,
+                format!("bag {name} stamp {}.{:09}", img.header.stamp.sec, img.header.stamp.nsec),
+                false,
+            );
             n += 1;
             if n >= p.max_frames {
                 break;
@@ -91,7 +117,12 @@ fn load_frames(state: &mut TeachState, p: &TeachParams) -> Result<usize, String>
         }
     }
     if !p.frames_dir.is_empty() {
-        let mut files: Vec<_> = std::fs::read_dir(&p.frames_dir).map_err(|e| format!("{}: {e}", p.frames_dir))?.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "png")).collect();
+        let mut files: Vec<_> = std::fs::read_dir(&p.frames_dir)
+            .map_err(|e| format!("{}: {e}", p.frames_dir))?
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "png"))
+            .collect();
         files.sort();
         for f in files.into_iter().take(p.max_frames) {
             let img = image::open(&f).map_err(|e| format!("{}: {e}", f.display()))?.into_rgb8();
@@ -106,14 +137,22 @@ fn load_frames(state: &mut TeachState, p: &TeachParams) -> Result<usize, String>
 /// Starts the page and wires it to `bus`; keep the subscriptions alive while the node runs.
 /// Returns them and the page's address.
 pub fn start<B: Bus>(bus: &B, params: TeachParams) -> Result<(Vec<Subscription>, std::net::SocketAddr), String> {
-    let weights = if params.backbone_weights.is_empty() { terrain_features::backbone::default_weights_for(&params.backbone) } else { params.backbone_weights.clone().into() };
-    let backbone = terrain_features::backbone::by_name(&params.backbone, &weights).map_err(|e| format!("backbone: {e}"))?;
+    let weights = if params.backbone_weights.is_empty() {
+        terrain_features::backbone::default_weights_for(&params.backbone)
+    } else {
+        params.backbone_weights.clone().into()
+    };
+    let backbone =
+        terrain_features::backbone::by_name(&params.backbone, &weights).map_err(|e| format!("backbone: {e}"))?;
     let mut state = TeachState::new(backbone, params.store_dir.clone().into());
     let loaded = load_frames(&mut state, &params)?;
     let state = Arc::new(Mutex::new(state));
     let robot = Arc::new(BusRobot(Mutex::new(bus.publisher(TOPIC_MODEL, 1, false).map_err(|e| e.to_string())?)));
     let addr = terrain_teach::serve(&params.server, state.clone(), robot)?;
-    bus.log(Level::Info, &format!("teaching page at http://{addr}/ ({loaded} frames loaded; label sets in {})", params.store_dir));
+    bus.log(
+        Level::Info,
+        &format!("teaching page at http://{addr}/ ({loaded} frames loaded; label sets in {})", params.store_dir),
+    );
     let (s1, b1) = (state.clone(), bus.clone());
     let mut last_live = f64::NEG_INFINITY;
     let every = params.live_every_s;
@@ -126,13 +165,21 @@ pub fn start<B: Bus>(bus: &B, params: TeachParams) -> Result<(Vec<Subscription>,
             match rgb_from_image(&m) {
                 Ok((w, h, rgb)) => {
                     last_live = t;
-                    s1.lock().unwrap().add_frame(rgb, w, h, format!("live {}.{:09}", m.header.stamp.sec, m.header.stamp.nsec), true);
+                    s1.lock().unwrap().add_frame(
+                        rgb,
+                        w,
+                        h,
+                        format!("live {}.{:09}", m.header.stamp.sec, m.header.stamp.nsec),
+                        true,
+                    );
                 }
                 Err(e) => b1.log(Level::Error, &format!("dropping live frame: {e}")),
             }
         })
         .map_err(|e| e.to_string())?;
     let s2 = state;
-    let ack = bus.subscribe(TOPIC_MODEL_INFO, 2, move |m: RosString| s2.lock().unwrap().robot = Some(m.data)).map_err(|e| e.to_string())?;
+    let ack = bus
+        .subscribe(TOPIC_MODEL_INFO, 2, move |m: RosString| s2.lock().unwrap().robot = Some(m.data))
+        .map_err(|e| e.to_string())?;
     Ok((vec![live, ack], addr))
 }

@@ -3,7 +3,9 @@
 //! code cannot drift. The names come from the nodes' own readers, run on an empty parameter set.
 
 use std::collections::{BTreeSet, HashMap};
-use terrain_nodes::{stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_teach};
+use terrain_nodes::{
+    stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_teach,
+};
 use terrain_ros::params::{ParamValue, Params};
 
 /// The `~name`s a reader asks for, from its echo ("~name = value (default): doc").
@@ -60,7 +62,10 @@ fn every_node_param_is_documented_in_its_readme_section() {
 /// The topic names a node module declares (`pub const TOPIC_X: &str = "name";`, and those of
 /// the shared modules it re-exports them from), read from its source: a new topic cannot be missed.
 fn declared_topics(source: &str) -> BTreeSet<String> {
-    let shared = [("pub use crate::report::", include_str!("../src/report.rs")), ("pub use crate::move_base_action::", include_str!("../src/move_base_action.rs"))];
+    let shared = [
+        ("pub use crate::report::", include_str!("../src/report.rs")),
+        ("pub use crate::move_base_action::", include_str!("../src/move_base_action.rs")),
+    ];
     let mut text = source.to_string();
     for (marker, module) in shared {
         if source.contains(marker) {
@@ -79,7 +84,9 @@ fn rows(section: &str, kind: &str) -> BTreeSet<String> {
     section
         .lines()
         .filter(|l| l.starts_with(&format!("| {kind} ")))
-        .flat_map(|l| l.split('|').nth(2).unwrap_or("").split('`').skip(1).step_by(2).map(str::to_string).collect::<Vec<_>>())
+        .flat_map(|l| {
+            l.split('|').nth(2).unwrap_or("").split('`').skip(1).step_by(2).map(str::to_string).collect::<Vec<_>>()
+        })
         .collect()
 }
 

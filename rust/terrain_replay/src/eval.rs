@@ -46,7 +46,13 @@ fn percentile(hist: &[u64], total: u64, q: f64) -> f64 {
 
 /// Compares every `topic` cloud in `recorded` to the truth depth of the frame with its stamp,
 /// on pixels whose truth class is in `classes` and depth is in (0, `max_depth_m`].
-pub fn depth_error(recorded: &Path, topic: &str, truth: &TruthSet, classes: &[u8], max_depth_m: f32) -> Result<DepthReport> {
+pub fn depth_error(
+    recorded: &Path,
+    topic: &str,
+    truth: &TruthSet,
+    classes: &[u8],
+    max_depth_m: f32,
+) -> Result<DepthReport> {
     let mut hist = vec![0u64; BINS + 1];
     let (mut clouds, mut matched, mut considered, mut covered) = (0, 0, 0u64, 0u64);
     let (w, h) = (truth.width as usize, truth.height as usize);
@@ -58,7 +64,8 @@ pub fn depth_error(recorded: &Path, topic: &str, truth: &TruthSet, classes: &[u8
         clouds += 1;
         let msg: PointCloud2 = decode(&m.data).context("decoding a recorded PointCloud2")?;
         let Some(frame) = truth.frame_at(stamp(&msg.header)) else { continue };
-        let (cw, ch, stereo) = crate::snapshots::depth_image(&msg).with_context(|| format!("{topic} cannot be compared per pixel"))?;
+        let (cw, ch, stereo) =
+            crate::snapshots::depth_image(&msg).with_context(|| format!("{topic} cannot be compared per pixel"))?;
         anyhow::ensure!((cw as usize, ch as usize) == (w, h), "cloud is {cw}x{ch}, truth {w}x{h}");
         matched += 1;
         let depth = truth.depth_m(frame)?;
@@ -109,7 +116,14 @@ pub struct GroundReport {
 
 /// Compares the stereo ground node's planes and labelled clouds with the truth: labelled points
 /// are projected into the left image to look up the truth of their pixel.
-pub fn ground_error(recorded: &Path, plane_topic: &str, labelled_topic: &str, truth: &TruthSet, obstacle_truth_m: f32, max_range_m: f32) -> Result<GroundReport> {
+pub fn ground_error(
+    recorded: &Path,
+    plane_topic: &str,
+    labelled_topic: &str,
+    truth: &TruthSet,
+    obstacle_truth_m: f32,
+    max_range_m: f32,
+) -> Result<GroundReport> {
     use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
     let (fx, fy, cx, cy) = truth.intrinsics();
     let (w, h) = (truth.width as usize, truth.height as usize);
@@ -177,7 +191,13 @@ pub fn label_error(recorded: &Path, topic: &str, truth: &TruthSet) -> Result<Lab
         }
         let img: Image = decode(&m.data)?;
         let Some(frame) = truth.frame_at(stamp(&img.header)) else { continue };
-        anyhow::ensure!(img.encoding == "mono8" && img.data.len() == (truth.width * truth.height) as usize, "label image {}x{} {}", img.width, img.height, img.encoding);
+        anyhow::ensure!(
+            img.encoding == "mono8" && img.data.len() == (truth.width * truth.height) as usize,
+            "label image {}x{} {}",
+            img.width,
+            img.height,
+            img.encoding
+        );
         frames += 1;
         let class = truth.class(frame)?;
         for (k, &c) in class.iter().enumerate() {
@@ -192,5 +212,9 @@ pub fn label_error(recorded: &Path, topic: &str, truth: &TruthSet) -> Result<Lab
             }
         }
     }
-    Ok(LabelReport { frames, drivable_iou: inter[0] as f64 / union[0].max(1) as f64, mud_iou: inter[1] as f64 / union[1].max(1) as f64 })
+    Ok(LabelReport {
+        frames,
+        drivable_iou: inter[0] as f64 / union[0].max(1) as f64,
+        mud_iou: inter[1] as f64 / union[1].max(1) as f64,
+    })
 }

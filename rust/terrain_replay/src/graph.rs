@@ -164,7 +164,9 @@ impl RosGraph {
     /// Waits until `node` subscribes to `topic` (e.g. a node of the launch file to its input).
     pub fn wait_for_subscriber(&self, topic: &str, node: &str, timeout: Duration) -> Result<()> {
         self.wait_until(timeout, &format!("{node} to subscribe to {topic}"), || {
-            self.output("rostopic", &["info", topic]).map(|info| subscribers(&info).iter().any(|s| s == node)).unwrap_or(false)
+            self.output("rostopic", &["info", topic])
+                .map(|info| subscribers(&info).iter().any(|s| s == node))
+                .unwrap_or(false)
         })
     }
 
@@ -212,7 +214,10 @@ impl RosGraph {
 
     fn dead_child(&self) -> Option<String> {
         // try_wait needs &mut; peek through /proc instead so waiting stays &self.
-        self.children.iter().find(|(_, c)| !Path::new(&format!("/proc/{}", c.id())).exists() || is_zombie(c.id())).map(|(w, _)| w.clone())
+        self.children
+            .iter()
+            .find(|(_, c)| !Path::new(&format!("/proc/{}", c.id())).exists() || is_zombie(c.id()))
+            .map(|(w, _)| w.clone())
     }
 }
 
@@ -264,14 +269,25 @@ impl RosGraph {
         // for this machine): the port is what identifies the master.
         let ours = |v: &[u8]| {
             let v = String::from_utf8_lossy(v);
-            v.strip_prefix("ROS_MASTER_URI=http://").and_then(|rest| rest.split_once(':')).is_some_and(|(_, port)| port.trim_end_matches('/') == self.port.to_string())
+            v.strip_prefix("ROS_MASTER_URI=http://")
+                .and_then(|rest| rest.split_once(':'))
+                .is_some_and(|(_, port)| port.trim_end_matches('/') == self.port.to_string())
         };
         let me = std::process::id() as i32;
         let Ok(dir) = std::fs::read_dir("/proc") else { return Vec::new() };
         dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<i32>().ok())
             .filter(|&pid| pid != me)
-            .filter(|pid| std::fs::read(format!("/proc/{pid}/environ")).is_ok_and(|env| env.split(|&b| b == 0).any(ours)))
-            .map(|pid| (pid, std::fs::read(format!("/proc/{pid}/cmdline")).map(|c| String::from_utf8_lossy(&c).replace('\0', " ").trim().to_string()).unwrap_or_default()))
+            .filter(|pid| {
+                std::fs::read(format!("/proc/{pid}/environ")).is_ok_and(|env| env.split(|&b| b == 0).any(ours))
+            })
+            .map(|pid| {
+                (
+                    pid,
+                    std::fs::read(format!("/proc/{pid}/cmdline"))
+                        .map(|c| String::from_utf8_lossy(&c).replace('\0', " ").trim().to_string())
+                        .unwrap_or_default(),
+                )
+            })
             .collect()
     }
 

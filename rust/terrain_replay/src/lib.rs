@@ -2,8 +2,8 @@
 //! measuring what it produced against the simulator's truth.
 
 pub mod eval;
-pub mod map_eval;
 pub mod graph;
+pub mod map_eval;
 pub mod replay;
 pub mod sample;
 pub mod snapshots;

@@ -27,7 +27,13 @@ pub struct Map {
 impl Map {
     pub fn from_msg(m: &OccupancyGrid) -> Map {
         let i = &m.info;
-        let geometry = GridGeometry { resolution_m: i.resolution as f64, width: i.width as usize, height: i.height as usize, origin_x_m: i.origin.position.x, origin_y_m: i.origin.position.y };
+        let geometry = GridGeometry {
+            resolution_m: i.resolution as f64,
+            width: i.width as usize,
+            height: i.height as usize,
+            origin_x_m: i.origin.position.x,
+            origin_y_m: i.origin.position.y,
+        };
         Map { stamp: crate::eval::stamp(&m.header), geometry, data: m.data.clone() }
     }
     pub fn centre(&self) -> (f64, f64) {
@@ -58,7 +64,10 @@ impl Navigation {
                 n.stereo_only.push(Map::from_msg(&decode::<OccupancyGrid>(&m.data)?));
             } else if m.topic == path_topic {
                 let p: PathMsg = decode(&m.data)?;
-                n.paths.push((crate::eval::stamp(&p.header), p.poses.iter().map(|q| (q.pose.position.x, q.pose.position.y)).collect()));
+                n.paths.push((
+                    crate::eval::stamp(&p.header),
+                    p.poses.iter().map(|q| (q.pose.position.x, q.pose.position.y)).collect(),
+                ));
             }
         }
         Ok(n)
@@ -130,7 +139,8 @@ pub fn map_error(nav: &Navigation, truth: &TruthMap, near_m: f64, override_heigh
     let fused = verdicts(fused_maps, &cells, near_m);
     let stereo = verdicts(&nav.stereo_only, &cells, near_m);
     let mut r = MapReport { maps: fused_maps.len(), ..Default::default() };
-    let (mut tall_lethal, mut mud_lethal, mut mud_sfree, mut grass_pass, mut grass_slethal, mut grass_ok) = (0, 0, 0, 0, 0, 0);
+    let (mut tall_lethal, mut mud_lethal, mut mud_sfree, mut grass_pass, mut grass_slethal, mut grass_ok) =
+        (0, 0, 0, 0, 0, 0);
     let (mut mud_stereo_seen, mut grass_stereo_seen) = (0, 0);
     for (k, &(x, y, kind)) in cells.iter().enumerate() {
         let near = fused_maps.iter().any(|m| (x - m.centre().0).hypot(y - m.centre().1) <= near_m);
@@ -205,12 +215,21 @@ pub struct PathReport {
 /// Judges the planner's paths: against the fused map each was planned on and against the truth;
 /// and, for the paper's path-following scenario (§5.2.2), how much of them keeps to the gravel
 /// path, compared with what the same planner does on the stereo-only map.
-pub fn path_error(nav: &Navigation, truth: &TruthMap, goal: (f64, f64), inflation: &InflationParams, override_height_m: f32) -> PathReport {
+pub fn path_error(
+    nav: &Navigation,
+    truth: &TruthMap,
+    goal: (f64, f64),
+    inflation: &InflationParams,
+    override_height_m: f32,
+) -> PathReport {
     let fused: HashMap<Time, &Map> = nav.fused.iter().map(|m| (m.stamp, m)).collect();
     let stereo: HashMap<Time, &Map> = nav.stereo_only.iter().map(|m| (m.stamp, m)).collect();
     let mut r = PathReport::default();
     let (mut gravel, mut stereo_gravel, mut stereo_planned) = (0.0, 0.0, 0usize);
-    let on_gravel = |pts: &[(f64, f64)]| pts.iter().filter(|&&(x, y)| truth.class_at(x, y) == Some(Class::Gravel as u8)).count() as f64 / pts.len().max(1) as f64;
+    let on_gravel = |pts: &[(f64, f64)]| {
+        pts.iter().filter(|&&(x, y)| truth.class_at(x, y) == Some(Class::Gravel as u8)).count() as f64
+            / pts.len().max(1) as f64
+    };
     let tall_at = |x: f64, y: f64| {
         let g = truth.geometry;
         let (col, up) = ((x - g.origin_x_m) / g.resolution_m, (y - g.origin_y_m) / g.resolution_m);
@@ -218,7 +237,8 @@ pub fn path_error(nav: &Navigation, truth: &TruthMap, goal: (f64, f64), inflatio
             return false;
         }
         let k = (g.height as usize - 1 - up as usize) * g.width as usize + col as usize;
-        matches!(Class::ALL[truth.class[k] as usize], Class::Box | Class::Rock | Class::Post | Class::Bush) && truth.height_m[k] > override_height_m
+        matches!(Class::ALL[truth.class[k] as usize], Class::Box | Class::Rock | Class::Post | Class::Bush)
+            && truth.height_m[k] > override_height_m
     };
     let mut last_end = None;
     for (stamp, pts) in &nav.paths {

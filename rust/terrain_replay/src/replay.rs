@@ -68,7 +68,16 @@ pub struct ReplayOptions<'a> {
 impl<'a> ReplayOptions<'a> {
     /// Plays `bag` at real time, recording `topics`, with no model and no goal.
     pub fn new(bag: &'a Path, work_dir: &'a Path, topics: &'a [&'a str]) -> Self {
-        ReplayOptions { bag, work_dir, topics, rate: 1.0, seconds: None, push_model: None, goal: None, backbone: "efficientnet-lite0" }
+        ReplayOptions {
+            bag,
+            work_dir,
+            topics,
+            rate: 1.0,
+            seconds: None,
+            push_model: None,
+            goal: None,
+            backbone: "efficientnet-lite0",
+        }
     }
 }
 
@@ -82,7 +91,11 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     let mut graph = RosGraph::start(opts.work_dir)?;
     progress("launching terrain_nav replay.launch");
     // No model and no goal from the launch file's defaults: the options say what this replay gets.
-    graph.launch("terrain_nav", "replay.launch", &[("play", "false"), ("rviz", "false"), ("model", "none"), ("goal", "false"), ("backbone", opts.backbone)])?;
+    graph.launch(
+        "terrain_nav",
+        "replay.launch",
+        &[("play", "false"), ("rviz", "false"), ("model", "none"), ("goal", "false"), ("backbone", opts.backbone)],
+    )?;
     let recorded = opts.work_dir.join("recorded.bag");
     progress("starting rosbag record");
     let recorder = graph.record(opts.topics, &recorded)?;
@@ -100,7 +113,8 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     }
     if let Some((x, y)) = opts.goal {
         graph.wait_for_subscriber("/move_base_simple/goal", "/terrain_planner", Duration::from_secs(60))?;
-        let msg = format!("{{header: {{frame_id: odom}}, pose: {{position: {{x: {x}, y: {y}}}, orientation: {{w: 1.0}}}}}}");
+        let msg =
+            format!("{{header: {{frame_id: odom}}, pose: {{position: {{x: {x}, y: {y}}}, orientation: {{w: 1.0}}}}}}");
         // Latched and left running (under sim time `rostopic pub -1` would wait for /clock).
         graph.spawn("goal", "rostopic", &["pub", "-l", "/move_base_simple/goal", "geometry_msgs/PoseStamped", &msg])?;
         graph.wait_for_message("/terrain_planner/goal", Duration::from_secs(30), |_| true)?;

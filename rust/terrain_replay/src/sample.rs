@@ -34,15 +34,31 @@ pub fn teach_model(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usiz
 }
 
 /// [`teach_model`] on the features of the backbone named `backbone` (with its shipped weights).
-pub fn teach_model_on(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize, backbone: &str) -> Result<terrain_learn::Model> {
+pub fn teach_model_on(
+    bag: &Path,
+    truth: &terrain_sim::truth::TruthSet,
+    frame: usize,
+    backbone: &str,
+) -> Result<terrain_learn::Model> {
     let bb = terrain_features::backbone::by_name(backbone, &terrain_features::backbone::default_weights_for(backbone))?;
-    teach_model_with_backbone(bb.as_ref(), bag, truth, frame, terrain_sim::strokes::teach_label, terrain_learn::model::default_classes())
+    teach_model_with_backbone(
+        bb.as_ref(),
+        bag,
+        truth,
+        frame,
+        terrain_sim::strokes::teach_label,
+        terrain_learn::model::default_classes(),
+    )
 }
 
 /// The path-following teacher of the paper's §5.2.2: the gravel path is drivable, grass beside
 /// it (short and tall, which stereo cannot tell from the path) is costly but passable, mud and
 /// raised things are obstacles.
-pub fn teach_path_model(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize) -> Result<terrain_learn::Model> {
+pub fn teach_path_model(
+    bag: &Path,
+    truth: &terrain_sim::truth::TruthSet,
+    frame: usize,
+) -> Result<terrain_learn::Model> {
     use terrain_learn::model::ClassInfo;
     use terrain_sim::scene::Class;
     let label = |c: u8| match Class::ALL.get(c as usize)? {
@@ -64,12 +80,26 @@ pub fn teach_path_model(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame:
 pub const PATH_MODEL_GRASS_COST: u8 = 70;
 
 /// Teaches `classes` from strokes painted by `label_of` (a truth class → mask value).
-pub fn teach_model_with(bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize, label_of: impl Fn(u8) -> Option<u8>, classes: Vec<terrain_learn::model::ClassInfo>) -> Result<terrain_learn::Model> {
-    let backbone = terrain_features::backbone::EfficientNetFeatures::load(&terrain_features::backbone::default_weights())?;
+pub fn teach_model_with(
+    bag: &Path,
+    truth: &terrain_sim::truth::TruthSet,
+    frame: usize,
+    label_of: impl Fn(u8) -> Option<u8>,
+    classes: Vec<terrain_learn::model::ClassInfo>,
+) -> Result<terrain_learn::Model> {
+    let backbone =
+        terrain_features::backbone::EfficientNetFeatures::load(&terrain_features::backbone::default_weights())?;
     teach_model_with_backbone(&backbone, bag, truth, frame, label_of, classes)
 }
 
-fn teach_model_with_backbone(backbone: &dyn terrain_features::backbone::Backbone, bag: &Path, truth: &terrain_sim::truth::TruthSet, frame: usize, label_of: impl Fn(u8) -> Option<u8>, classes: Vec<terrain_learn::model::ClassInfo>) -> Result<terrain_learn::Model> {
+fn teach_model_with_backbone(
+    backbone: &dyn terrain_features::backbone::Backbone,
+    bag: &Path,
+    truth: &terrain_sim::truth::TruthSet,
+    frame: usize,
+    label_of: impl Fn(u8) -> Option<u8>,
+    classes: Vec<terrain_learn::model::ClassInfo>,
+) -> Result<terrain_learn::Model> {
     use terrain_ros::msgs::sensor_msgs::Image;
     let stamp = truth.stamp(frame);
     let mut rgb = None;
@@ -84,7 +114,11 @@ fn teach_model_with_backbone(backbone: &dyn terrain_features::backbone::Backbone
     let Some((w, h, rgb)) = rgb else { anyhow::bail!("{} has no left image at frame {frame}", bag.display()) };
     let mask = terrain_sim::strokes::strokes_labelled(&truth.class(frame)?, w, 0.02, 12345, label_of);
     let mut samples = terrain_learn::Samples::default();
-    samples.add_frame(&terrain_learn::FrameFeatures::describe(backbone, &terrain_learn::Recipe::default(), &rgb, w, h), &mask, 5000);
+    samples.add_frame(
+        &terrain_learn::FrameFeatures::describe(backbone, &terrain_learn::Recipe::default(), &rgb, w, h),
+        &mask,
+        5000,
+    );
     Ok(terrain_learn::Model::fit(backbone, &samples, classes, None)?)
 }
 
@@ -97,10 +131,21 @@ pub fn sample_goal() -> (f64, f64) {
     let length = cfg.speed_mps * cfg.duration_s;
     let scene = Scene::generate(cfg.seed, length);
     let clear = |x: f64, y: f64| {
-        let ring = (0..16).flat_map(|k| [0.5, 1.0].map(|r| (x + r * (k as f64 * std::f64::consts::FRAC_PI_8).cos(), y + r * (k as f64 * std::f64::consts::FRAC_PI_8).sin())));
-        scene.obstacles.iter().all(|o| (o.x_m - x).hypot(o.y_m - y) > 1.5) && std::iter::once((x, y)).chain(ring).all(|(a, b)| scene.ground_class(a, b) != Class::Mud)
+        let ring = (0..16).flat_map(|k| {
+            [0.5, 1.0].map(|r| {
+                (
+                    x + r * (k as f64 * std::f64::consts::FRAC_PI_8).cos(),
+                    y + r * (k as f64 * std::f64::consts::FRAC_PI_8).sin(),
+                )
+            })
+        });
+        scene.obstacles.iter().all(|o| (o.x_m - x).hypot(o.y_m - y) > 1.5)
+            && std::iter::once((x, y)).chain(ring).all(|(a, b)| scene.ground_class(a, b) != Class::Mud)
     };
-    let x = (0..40).map(|k| length + 0.5 + k as f64 * 0.1).find(|&x| clear(x, scene.path_center_y(x))).unwrap_or(length + 0.5);
+    let x = (0..40)
+        .map(|k| length + 0.5 + k as f64 * 0.1)
+        .find(|&x| clear(x, scene.path_center_y(x)))
+        .unwrap_or(length + 0.5);
     let p = cfg.odom_from_ground() * nalgebra::Point3::new(x, scene.path_center_y(x), 0.0);
     (p.x, p.y)
 }

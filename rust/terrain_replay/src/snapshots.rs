@@ -37,7 +37,13 @@ pub fn save_colormap(path: &Path, w: u32, h: u32, values: &[f32], lo: f32, hi: f
 /// The labelled cloud's points (x y z label, as `stereo_ground` publishes) projected into a
 /// `width` × `height` image through intrinsics (fx, fy, cx, cy): (pixel index, is obstacle) for
 /// each point in front of the camera, within `max_range_m` of depth and inside the image.
-pub fn labelled_pixels(labelled: &PointCloud2, intrinsics: (f64, f64, f64, f64), width: usize, height: usize, max_range_m: f64) -> Result<Vec<(usize, bool)>> {
+pub fn labelled_pixels(
+    labelled: &PointCloud2,
+    intrinsics: (f64, f64, f64, f64),
+    width: usize,
+    height: usize,
+    max_range_m: f64,
+) -> Result<Vec<(usize, bool)>> {
     let (fx, fy, cx, cy) = intrinsics;
     let label_at = labelled.fields.iter().find(|f| f.name == "label").map(|f| f.offset as usize);
     let Some(label_at) = label_at else { bail!("cloud has no label field") };
@@ -84,7 +90,12 @@ pub fn label_overlay(image: &RgbImage, labelled: &PointCloud2, intrinsics: (f64,
 /// A cost map as people look at it from above (x right, y up; colours from
 /// [`terrain_core::raster::cost_colour`]), `scale` pixels per cell, with a path in blue and the
 /// goal, where it falls inside the map, as a magenta dot.
-pub fn costmap_image(map: &crate::map_eval::Map, path: &[(f64, f64)], goal: Option<(f64, f64)>, scale: u32) -> RgbImage {
+pub fn costmap_image(
+    map: &crate::map_eval::Map,
+    path: &[(f64, f64)],
+    goal: Option<(f64, f64)>,
+    scale: u32,
+) -> RgbImage {
     let g = &map.geometry;
     let (w, h) = (g.width as u32, g.height as u32);
     let mut img = RgbImage::from_fn(w * scale, h * scale, |px, py| {
@@ -92,7 +103,10 @@ pub fn costmap_image(map: &crate::map_eval::Map, path: &[(f64, f64)], goal: Opti
         image::Rgb(terrain_core::raster::cost_colour(map.data[row * g.width + col]))
     });
     let mut dot = |x: f64, y: f64, r: i64, c: [u8; 3]| {
-        let (u, v) = (((x - g.origin_x_m) / g.resolution_m * scale as f64) as i64, ((h as f64) * scale as f64 - (y - g.origin_y_m) / g.resolution_m * scale as f64) as i64);
+        let (u, v) = (
+            ((x - g.origin_x_m) / g.resolution_m * scale as f64) as i64,
+            ((h as f64) * scale as f64 - (y - g.origin_y_m) / g.resolution_m * scale as f64) as i64,
+        );
         for dv in -r..=r {
             for du in -r..=r {
                 let (a, b) = (u + du, v + dv);

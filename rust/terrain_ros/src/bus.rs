@@ -32,8 +32,18 @@ pub enum Level {
 
 pub trait Bus: Clone + Send + 'static {
     /// `latched`: late subscribers get the last message (for status topics).
-    fn publisher<T: Message>(&self, topic: &str, queue: usize, latched: bool) -> Result<Box<dyn Publisher<T>>, BusError>;
-    fn subscribe<T: Message>(&self, topic: &str, queue: usize, callback: impl FnMut(T) + Send + 'static) -> Result<Subscription, BusError>;
+    fn publisher<T: Message>(
+        &self,
+        topic: &str,
+        queue: usize,
+        latched: bool,
+    ) -> Result<Box<dyn Publisher<T>>, BusError>;
+    fn subscribe<T: Message>(
+        &self,
+        topic: &str,
+        queue: usize,
+        callback: impl FnMut(T) + Send + 'static,
+    ) -> Result<Subscription, BusError>;
     /// Logs through the node's logger (rosout on ROS), so tests can assert on what a user sees.
     fn log(&self, level: Level, text: &str);
     /// The node's clock: ROS time (sim time from `/clock` under `use_sim_time`).

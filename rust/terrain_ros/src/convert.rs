@@ -163,7 +163,6 @@ pub fn decode<T: rosrust::Message>(bytes: &[u8]) -> std::io::Result<T> {
     <T as rosrust::RosMsg>::decode(std::io::Cursor::new(bytes))
 }
 
-
 /// Label codes in the labelled cloud's `label` field (uint8).
 pub const LABEL_TRAVERSABLE: u8 = 0;
 pub const LABEL_OBSTACLE: u8 = 1;
@@ -171,7 +170,12 @@ pub const LABEL_OBSTACLE: u8 = 1;
 /// A `sensor_msgs/PointCloud2` of x, y, z, `height` (float32, above the ground [m]) and `label`
 /// (uint8: [`LABEL_TRAVERSABLE`] or [`LABEL_OBSTACLE`]), unorganized, little-endian — what the
 /// stereo ground node publishes for rviz and the cost map.
-pub fn labelled_cloud_msg(cloud: &PointCloud, heights: &[f32], labels: &[u8], header: crate::msgs::std_msgs::Header) -> PointCloud2 {
+pub fn labelled_cloud_msg(
+    cloud: &PointCloud,
+    heights: &[f32],
+    labels: &[u8],
+    header: crate::msgs::std_msgs::Header,
+) -> PointCloud2 {
     const STEP: u32 = 20; // 4 x float32 + uint8, padded to a multiple of 4
     let f = |name: &str, offset, datatype| PointField { name: name.into(), offset, datatype, count: 1 };
     let n = cloud.points.len().min(heights.len()).min(labels.len());
@@ -207,7 +211,11 @@ pub fn labelled_cloud_msg(cloud: &PointCloud, heights: &[f32], labels: &[u8], he
 pub fn labelled_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<f32>), ConvertError> {
     let mut cloud = cloud_from_msg(msg)?;
     let fh = find(&msg.fields, "height", msg.point_step)?;
-    let [fx, fy, fz] = [find(&msg.fields, "x", msg.point_step)?, find(&msg.fields, "y", msg.point_step)?, find(&msg.fields, "z", msg.point_step)?];
+    let [fx, fy, fz] = [
+        find(&msg.fields, "x", msg.point_step)?,
+        find(&msg.fields, "y", msg.point_step)?,
+        find(&msg.fields, "z", msg.point_step)?,
+    ];
     // Walk the points again, keeping the same finite ones `cloud_from_msg` kept.
     let mut heights = Vec::with_capacity(cloud.points.len());
     let mut keep = Vec::with_capacity(cloud.points.len());
@@ -240,7 +248,10 @@ mod labelled_tests {
 
     #[test]
     fn labelled_cloud_reads_back() {
-        let cloud = PointCloud { points: vec![Point3f::new(1.0, 2.0, 3.0), Point3f::new(-1.0, 0.5, 7.0)], ..Default::default() };
+        let cloud = PointCloud {
+            points: vec![Point3f::new(1.0, 2.0, 3.0), Point3f::new(-1.0, 0.5, 7.0)],
+            ..Default::default()
+        };
         let msg = labelled_cloud_msg(&cloud, &[0.01, 0.4], &[LABEL_TRAVERSABLE, LABEL_OBSTACLE], Default::default());
         assert_eq!(msg.data.len(), 40);
         let back = cloud_from_msg(&msg).unwrap();
@@ -275,7 +286,9 @@ pub enum ImageError {
 }
 
 /// The rectified pinhole camera of a `CameraInfo` (from its projection matrix P).
-pub fn camera_from_info(info: &crate::msgs::sensor_msgs::CameraInfo) -> Result<terrain_core::PinholeCamera, ImageError> {
+pub fn camera_from_info(
+    info: &crate::msgs::sensor_msgs::CameraInfo,
+) -> Result<terrain_core::PinholeCamera, ImageError> {
     let (fx, fy) = (info.P[0], info.P[5]);
     if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
         return Err(ImageError::BadInfo(fx, fy));
@@ -297,7 +310,11 @@ pub fn f32_image(img: &crate::msgs::sensor_msgs::Image) -> Result<Vec<f32>, Imag
     let be = img.is_bigendian != 0;
     pixel_f32(img, 4, |b| {
         let a: [u8; 4] = b.try_into().unwrap();
-        if be { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) }
+        if be {
+            f32::from_be_bytes(a)
+        } else {
+            f32::from_le_bytes(a)
+        }
     })
 }
 
@@ -313,7 +330,11 @@ pub fn mono8_image(img: &crate::msgs::sensor_msgs::Image) -> Result<Vec<u8>, Ima
     Ok((0..h).flat_map(|v| img.data[v * step..v * step + w].iter().copied()).collect())
 }
 
-fn pixel_f32(img: &crate::msgs::sensor_msgs::Image, bytes_per: usize, decode: impl Fn(&[u8]) -> f32) -> Result<Vec<f32>, ImageError> {
+fn pixel_f32(
+    img: &crate::msgs::sensor_msgs::Image,
+    bytes_per: usize,
+    decode: impl Fn(&[u8]) -> f32,
+) -> Result<Vec<f32>, ImageError> {
     let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
     let bad = || ImageError::Size { width: img.width, height: img.height, step: img.step, len: img.data.len() };
     if step < w * bytes_per || step.checked_mul(h).is_none_or(|n| n > img.data.len()) {
@@ -330,7 +351,12 @@ fn pixel_f32(img: &crate::msgs::sensor_msgs::Image, bytes_per: usize, decode: im
 }
 
 fn organized_from_depth(depth: &[f32], cam: &terrain_core::PinholeCamera, frame_id: &str) -> PointCloud {
-    let mut cloud = PointCloud { frame_id: frame_id.into(), organized: Some((cam.width, cam.height)), pixel: Some(Vec::new()), ..Default::default() };
+    let mut cloud = PointCloud {
+        frame_id: frame_id.into(),
+        organized: Some((cam.width, cam.height)),
+        pixel: Some(Vec::new()),
+        ..Default::default()
+    };
     for v in 0..cam.height {
         for u in 0..cam.width {
             let z = depth[(v * cam.width + u) as usize];
@@ -346,7 +372,10 @@ fn organized_from_depth(depth: &[f32], cam: &terrain_core::PinholeCamera, frame_
 
 /// Points from a depth image (`32FC1` in metres or `16UC1` in millimetres, as ROS depth
 /// cameras publish) through its camera's intrinsics. 0 and NaN are "no depth".
-pub fn cloud_from_depth_image(img: &crate::msgs::sensor_msgs::Image, info: &crate::msgs::sensor_msgs::CameraInfo) -> Result<PointCloud, ImageError> {
+pub fn cloud_from_depth_image(
+    img: &crate::msgs::sensor_msgs::Image,
+    info: &crate::msgs::sensor_msgs::CameraInfo,
+) -> Result<PointCloud, ImageError> {
     let cam = camera_from_info(info)?;
     if (cam.width, cam.height) != (img.width, img.height) {
         return Err(ImageError::InfoMismatch(cam.width, cam.height, img.width, img.height));
@@ -355,7 +384,11 @@ pub fn cloud_from_depth_image(img: &crate::msgs::sensor_msgs::Image, info: &crat
     let depth = match img.encoding.as_str() {
         "32FC1" => pixel_f32(img, 4, |b| {
             let a: [u8; 4] = b.try_into().unwrap();
-            if be { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) }
+            if be {
+                f32::from_be_bytes(a)
+            } else {
+                f32::from_le_bytes(a)
+            }
         })?,
         "16UC1" | "mono16" => pixel_f32(img, 2, |b| {
             let a: [u8; 2] = b.try_into().unwrap();
@@ -368,7 +401,10 @@ pub fn cloud_from_depth_image(img: &crate::msgs::sensor_msgs::Image, info: &crat
 
 /// Points from a `stereo_msgs/DisparityImage`: z = f·T / d, with the left camera's centre from
 /// its `CameraInfo`. Disparities outside [min_disparity, max_disparity] are "no depth".
-pub fn cloud_from_disparity_image(msg: &crate::msgs::stereo_msgs::DisparityImage, info: &crate::msgs::sensor_msgs::CameraInfo) -> Result<PointCloud, ImageError> {
+pub fn cloud_from_disparity_image(
+    msg: &crate::msgs::stereo_msgs::DisparityImage,
+    info: &crate::msgs::sensor_msgs::CameraInfo,
+) -> Result<PointCloud, ImageError> {
     let cam = camera_from_info(info)?;
     let img = &msg.image;
     if (cam.width, cam.height) != (img.width, img.height) {
@@ -380,10 +416,23 @@ pub fn cloud_from_disparity_image(msg: &crate::msgs::stereo_msgs::DisparityImage
     let be = img.is_bigendian != 0;
     let disp = pixel_f32(img, 4, |b| {
         let a: [u8; 4] = b.try_into().unwrap();
-        if be { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) }
+        if be {
+            f32::from_be_bytes(a)
+        } else {
+            f32::from_le_bytes(a)
+        }
     })?;
     let ft = msg.f * msg.T;
-    let depth: Vec<f32> = disp.iter().map(|&d| if d.is_finite() && d > 0.0 && d >= msg.min_disparity && d <= msg.max_disparity { ft / d } else { f32::NAN }).collect();
+    let depth: Vec<f32> = disp
+        .iter()
+        .map(|&d| {
+            if d.is_finite() && d > 0.0 && d >= msg.min_disparity && d <= msg.max_disparity {
+                ft / d
+            } else {
+                f32::NAN
+            }
+        })
+        .collect();
     Ok(organized_from_depth(&depth, &cam, &img.header.frame_id))
 }
 
@@ -401,11 +450,25 @@ mod image_tests {
 
     #[test]
     fn depth_images_in_metres_and_millimetres() {
-        let f32img = Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: [2.0f32, 0.0, f32::NAN, 4.0, 1.0, 1.0, 1.0, 1.0].iter().flat_map(|v| v.to_le_bytes()).collect(), ..Default::default() };
+        let f32img = Image {
+            width: 4,
+            height: 2,
+            encoding: "32FC1".into(),
+            step: 16,
+            data: [2.0f32, 0.0, f32::NAN, 4.0, 1.0, 1.0, 1.0, 1.0].iter().flat_map(|v| v.to_le_bytes()).collect(),
+            ..Default::default()
+        };
         let c = cloud_from_depth_image(&f32img, &info(4, 2)).unwrap();
         assert_eq!(c.len(), 6);
         assert_eq!(c.points[0], Point3f::new(-0.03, -0.02, 2.0)); // (0 - 1.5)/100 * 2, (0 - 1)/100 * 2
-        let mm = Image { width: 2, height: 1, encoding: "16UC1".into(), step: 4, data: [1500u16, 0].iter().flat_map(|v| v.to_le_bytes()).collect(), ..Default::default() };
+        let mm = Image {
+            width: 2,
+            height: 1,
+            encoding: "16UC1".into(),
+            step: 4,
+            data: [1500u16, 0].iter().flat_map(|v| v.to_le_bytes()).collect(),
+            ..Default::default()
+        };
         let mut i = info(2, 1);
         i.P[2] = 0.0;
         i.P[6] = 0.0;
@@ -414,8 +477,22 @@ mod image_tests {
 
     #[test]
     fn disparity_image_to_depth() {
-        let img = Image { width: 2, height: 1, encoding: "32FC1".into(), step: 8, data: [10.0f32, -1.0].iter().flat_map(|v| v.to_le_bytes()).collect(), ..Default::default() };
-        let msg = DisparityImage { image: img, f: 100.0, T: 0.12, min_disparity: 0.0, max_disparity: 64.0, ..Default::default() };
+        let img = Image {
+            width: 2,
+            height: 1,
+            encoding: "32FC1".into(),
+            step: 8,
+            data: [10.0f32, -1.0].iter().flat_map(|v| v.to_le_bytes()).collect(),
+            ..Default::default()
+        };
+        let msg = DisparityImage {
+            image: img,
+            f: 100.0,
+            T: 0.12,
+            min_disparity: 0.0,
+            max_disparity: 64.0,
+            ..Default::default()
+        };
         let c = cloud_from_disparity_image(&msg, &info(2, 1)).unwrap();
         assert_eq!(c.len(), 1);
         assert!((c.points[0].z - 1.2).abs() < 1e-6);
@@ -423,13 +500,19 @@ mod image_tests {
 
     #[test]
     fn bad_images_are_errors() {
-        let img = Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: vec![0; 20], ..Default::default() };
+        let img =
+            Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: vec![0; 20], ..Default::default() };
         assert!(matches!(cloud_from_depth_image(&img, &info(4, 2)), Err(ImageError::Size { .. })));
-        let img = Image { width: 4, height: 2, encoding: "rgb8".into(), step: 12, data: vec![0; 24], ..Default::default() };
+        let img =
+            Image { width: 4, height: 2, encoding: "rgb8".into(), step: 12, data: vec![0; 24], ..Default::default() };
         assert!(matches!(cloud_from_depth_image(&img, &info(4, 2)), Err(ImageError::Encoding(..))));
-        let img = Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: vec![0; 32], ..Default::default() };
+        let img =
+            Image { width: 4, height: 2, encoding: "32FC1".into(), step: 16, data: vec![0; 32], ..Default::default() };
         assert_eq!(cloud_from_depth_image(&img, &info(5, 2)).unwrap_err(), ImageError::InfoMismatch(5, 2, 4, 2));
-        assert!(matches!(cloud_from_depth_image(&img, &CameraInfo { width: 4, height: 2, ..Default::default() }), Err(ImageError::BadInfo(..))));
+        assert!(matches!(
+            cloud_from_depth_image(&img, &CameraInfo { width: 4, height: 2, ..Default::default() }),
+            Err(ImageError::BadInfo(..))
+        ));
     }
 
     #[test]
@@ -437,7 +520,10 @@ mod image_tests {
         // #17: accepted silently before.
         let mut nan = info(640, 480);
         nan.P[2] = f64::NAN;
-        assert_eq!(camera_from_info(&nan).unwrap_err().to_string(), "camera_info's principal point (NaN, 1) is not finite");
+        assert_eq!(
+            camera_from_info(&nan).unwrap_err().to_string(),
+            "camera_info's principal point (NaN, 1) is not finite"
+        );
         nan.P[6] = f64::INFINITY;
         nan.P[2] = 320.0;
         assert!(matches!(camera_from_info(&nan), Err(ImageError::BadCentre(..))));
@@ -454,19 +540,35 @@ pub fn rgb_from_image(msg: &crate::msgs::sensor_msgs::Image) -> Result<(usize, u
     match rgb_from_pixels(&msg.encoding, w, h, msg.step as usize, &msg.data) {
         Ok(rgb) => Ok((w, h, rgb)),
         Err(PixelsError::Encoding(e)) => Err(ImageError::Encoding(e, "rgb8, bgr8 or mono8")),
-        Err(PixelsError::Size { .. }) => Err(ImageError::Size { width: msg.width, height: msg.height, step: msg.step, len: msg.data.len() }),
+        Err(PixelsError::Size { .. }) => {
+            Err(ImageError::Size { width: msg.width, height: msg.height, step: msg.step, len: msg.data.len() })
+        }
         Err(PixelsError::Empty { .. }) => Err(ImageError::Empty(msg.width, msg.height)),
     }
 }
 
 /// An image message of `encoding` (`mono8`, `rgb8` or `32FC1`) from raw row-major bytes.
-pub fn image_msg(header: crate::msgs::std_msgs::Header, width: usize, height: usize, encoding: &str, data: Vec<u8>) -> crate::msgs::sensor_msgs::Image {
+pub fn image_msg(
+    header: crate::msgs::std_msgs::Header,
+    width: usize,
+    height: usize,
+    encoding: &str,
+    data: Vec<u8>,
+) -> crate::msgs::sensor_msgs::Image {
     let bpp = match encoding {
         "rgb8" => 3,
         "32FC1" => 4,
         _ => 1,
     };
-    crate::msgs::sensor_msgs::Image { header, width: width as u32, height: height as u32, encoding: encoding.into(), is_bigendian: 0, step: (width * bpp) as u32, data }
+    crate::msgs::sensor_msgs::Image {
+        header,
+        width: width as u32,
+        height: height as u32,
+        encoding: encoding.into(),
+        is_bigendian: 0,
+        step: (width * bpp) as u32,
+        data,
+    }
 }
 
 #[cfg(test)]
@@ -477,13 +579,23 @@ mod rgb_tests {
     #[test]
     fn encodings_and_padding() {
         // 2x1 bgr8 with a 2-byte row padding.
-        let img = Image { width: 2, height: 1, encoding: "bgr8".into(), step: 8, data: vec![1, 2, 3, 4, 5, 6, 0, 0], ..Default::default() };
+        let img = Image {
+            width: 2,
+            height: 1,
+            encoding: "bgr8".into(),
+            step: 8,
+            data: vec![1, 2, 3, 4, 5, 6, 0, 0],
+            ..Default::default()
+        };
         assert_eq!(rgb_from_image(&img).unwrap(), (2, 1, vec![3, 2, 1, 6, 5, 4]));
-        let bad = Image { width: 2, height: 1, encoding: "bgr8".into(), step: 6, data: vec![1, 2, 3], ..Default::default() };
+        let bad =
+            Image { width: 2, height: 1, encoding: "bgr8".into(), step: 6, data: vec![1, 2, 3], ..Default::default() };
         assert!(matches!(rgb_from_image(&bad), Err(ImageError::Size { .. })));
-        let yuv = Image { width: 2, height: 1, encoding: "yuv422".into(), step: 4, data: vec![0; 4], ..Default::default() };
+        let yuv =
+            Image { width: 2, height: 1, encoding: "yuv422".into(), step: 4, data: vec![0; 4], ..Default::default() };
         assert!(matches!(rgb_from_image(&yuv), Err(ImageError::Encoding(..))));
-        let empty = crate::msgs::sensor_msgs::Image { width: 0, height: 480, encoding: "rgb8".into(), ..Default::default() };
+        let empty =
+            crate::msgs::sensor_msgs::Image { width: 0, height: 480, encoding: "rgb8".into(), ..Default::default() };
         assert_eq!(rgb_from_image(&empty).unwrap_err().to_string(), "image 0x480 has no pixels");
     }
 
@@ -495,7 +607,14 @@ mod rgb_tests {
         assert!(matches!(mono8_image(&img), Err(ImageError::Encoding(..))));
         let short = Image { data: vec![0; 4], ..img.clone() };
         assert!(matches!(f32_image(&short), Err(ImageError::Size { .. })));
-        let m = Image { width: 2, height: 2, encoding: "mono8".into(), step: 3, data: vec![1, 2, 0, 3, 4, 0], ..Default::default() };
+        let m = Image {
+            width: 2,
+            height: 2,
+            encoding: "mono8".into(),
+            step: 3,
+            data: vec![1, 2, 0, 3, 4, 0],
+            ..Default::default()
+        };
         assert_eq!(mono8_image(&m).unwrap(), vec![1, 2, 3, 4]);
         assert!(matches!(mono8_image(&Image { step: 1, ..m }), Err(ImageError::Size { .. })));
     }
@@ -503,8 +622,13 @@ mod rgb_tests {
 
 /// A cost grid (costmap_2d scale, row-major from the lower-left corner) as a
 /// `nav_msgs/OccupancyGrid` in `header.frame_id` (the odom frame for the rolling map).
-pub fn occupancy_grid_msg(costs: &[i8], g: &terrain_core::grid::GridGeometry, header: crate::msgs::std_msgs::Header) -> crate::msgs::nav_msgs::OccupancyGrid {
-    let mut m = crate::msgs::nav_msgs::OccupancyGrid { header: header.clone(), data: costs.to_vec(), ..Default::default() };
+pub fn occupancy_grid_msg(
+    costs: &[i8],
+    g: &terrain_core::grid::GridGeometry,
+    header: crate::msgs::std_msgs::Header,
+) -> crate::msgs::nav_msgs::OccupancyGrid {
+    let mut m =
+        crate::msgs::nav_msgs::OccupancyGrid { header: header.clone(), data: costs.to_vec(), ..Default::default() };
     m.info.map_load_time = header.stamp;
     m.info.resolution = g.resolution_m as f32;
     m.info.width = g.width as u32;
@@ -525,7 +649,11 @@ mod grid_tests {
     fn occupancy_grid_layout() {
         let g = GridGeometry { resolution_m: 0.1, width: 3, height: 2, origin_x_m: -0.15, origin_y_m: 2.0 };
         let costs = [0, 0, LETHAL, UNKNOWN, 0, 0];
-        let m = occupancy_grid_msg(&costs, &g, crate::msgs::std_msgs::Header { frame_id: "odom".into(), ..Default::default() });
+        let m = occupancy_grid_msg(
+            &costs,
+            &g,
+            crate::msgs::std_msgs::Header { frame_id: "odom".into(), ..Default::default() },
+        );
         assert_eq!((m.info.width, m.info.height, m.info.resolution), (3, 2, 0.1));
         assert_eq!(m.data, costs);
         // Cell (x = 2, y = 0) holds the obstacle at odom x = origin + 2.5 cells.

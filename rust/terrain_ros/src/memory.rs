@@ -96,11 +96,21 @@ impl MemoryBus {
 }
 
 impl Bus for MemoryBus {
-    fn publisher<T: Message>(&self, topic: &str, _queue: usize, latched: bool) -> Result<Box<dyn Publisher<T>>, BusError> {
+    fn publisher<T: Message>(
+        &self,
+        topic: &str,
+        _queue: usize,
+        latched: bool,
+    ) -> Result<Box<dyn Publisher<T>>, BusError> {
         Ok(Box::new(MemoryPublisher { bus: self.clone(), topic: topic.to_string(), latched }))
     }
 
-    fn subscribe<T: Message>(&self, topic: &str, _queue: usize, mut callback: impl FnMut(T) + Send + 'static) -> Result<Subscription, BusError> {
+    fn subscribe<T: Message>(
+        &self,
+        topic: &str,
+        _queue: usize,
+        mut callback: impl FnMut(T) + Send + 'static,
+    ) -> Result<Subscription, BusError> {
         let cb: Callback = Box::new(move |p: &Payload| {
             if let Some(m) = p.downcast_ref::<T>() {
                 callback(m.clone());
@@ -136,7 +146,8 @@ mod tests {
     fn delivers_in_order_and_lets_callbacks_publish() {
         let bus = MemoryBus::new();
         let echo = bus.publisher::<RosString>("out", 1, false).unwrap();
-        let _sub = bus.subscribe("in", 1, move |m: RosString| echo.publish(s(&format!("echo {}", m.data))).unwrap()).unwrap();
+        let _sub =
+            bus.subscribe("in", 1, move |m: RosString| echo.publish(s(&format!("echo {}", m.data))).unwrap()).unwrap();
         bus.inject("in", s("a"));
         bus.inject("in", s("b"));
         bus.spin();

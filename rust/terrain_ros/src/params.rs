@@ -83,7 +83,15 @@ impl<'a> Params<'a> {
     }
 
     /// Echoes a parameter read (`set`: given rather than defaulted) and declares it.
-    fn record(&mut self, name: &str, doc: &str, default: ParamValue, value: ParamValue, set: bool, range: Option<(f64, f64)>) {
+    fn record(
+        &mut self,
+        name: &str,
+        doc: &str,
+        default: ParamValue,
+        value: ParamValue,
+        set: bool,
+        range: Option<(f64, f64)>,
+    ) {
         let origin = if set { "set" } else { "default" };
         self.echo.push(format!("~{name} = {value} ({origin}): {doc}"));
         self.specs.push(ParamSpec { name: name.into(), doc: doc.into(), default, value, range });
@@ -128,7 +136,14 @@ impl<'a> Params<'a> {
         if value.is_some() && !(lo..=hi).contains(&v) {
             self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
         }
-        self.record(name, doc, ParamValue::Int(default), ParamValue::Int(v), value.is_some(), Some((lo as f64, hi as f64)));
+        self.record(
+            name,
+            doc,
+            ParamValue::Int(default),
+            ParamValue::Int(v),
+            value.is_some(),
+            Some((lo as f64, hi as f64)),
+        );
         v
     }
 
@@ -196,7 +211,11 @@ mod tests {
 
     #[test]
     fn every_bad_value_is_reported() {
-        let s = src(&[("rate_hz", ParamValue::Float(-1.0)), ("enabled", ParamValue::Str("yes".into())), ("n", ParamValue::Float(2.5))]);
+        let s = src(&[
+            ("rate_hz", ParamValue::Float(-1.0)),
+            ("enabled", ParamValue::Str("yes".into())),
+            ("n", ParamValue::Float(2.5)),
+        ]);
         let mut p = Params::new(&s);
         p.f64("rate_hz", 10.0, "output rate [Hz]", (0.1, 100.0));
         p.bool("enabled", true, "switch");

@@ -44,7 +44,10 @@ impl<P> Tuning<P> {
         let values = specs.iter().map(|s| (s.name.clone(), s.value.clone())).collect();
         let mut tunable = Vec::new();
         for name in names {
-            let spec = specs.iter().find(|s| s.name == *name).ok_or_else(|| format!("~{name} is named tunable but the node reads no such parameter"))?;
+            let spec = specs
+                .iter()
+                .find(|s| s.name == *name)
+                .ok_or_else(|| format!("~{name} is named tunable but the node reads no such parameter"))?;
             if matches!(spec.value, ParamValue::Str(_)) {
                 return Err(format!("~{name} is a string: only numbers and switches are tunable live"));
             }
@@ -71,7 +74,8 @@ impl<P> Tuning<P> {
                 }
                 None => {
                     let known: Vec<&str> = self.tunable.iter().map(|s| s.name.as_str()).collect();
-                    errors.push(format!("~{name} cannot be changed while the node runs (tunable: {})", known.join(", ")));
+                    errors
+                        .push(format!("~{name} cannot be changed while the node runs (tunable: {})", known.join(", ")));
                 }
             }
         }
@@ -137,7 +141,10 @@ mod tests {
         let mut t = tuning();
         let (p, changed) = t.set(&[("speed_mps".into(), ParamValue::Int(1))]).unwrap();
         assert_eq!(p, Limits { speed_mps: 1.0, turn_radps: 1.0, frame: "map".into() });
-        assert_eq!(changed, [Change { name: "speed_mps".into(), old: ParamValue::Float(0.5), new: ParamValue::Float(1.0) }]);
+        assert_eq!(
+            changed,
+            [Change { name: "speed_mps".into(), old: ParamValue::Float(0.5), new: ParamValue::Float(1.0) }]
+        );
         assert_eq!(changed[0].to_string(), "~speed_mps = 1 (was 0.5)");
         assert_eq!(t.tunables()[0].value, ParamValue::Float(1.0));
         assert_eq!(t.tunables()[0].default, ParamValue::Float(0.5));
@@ -148,9 +155,14 @@ mod tests {
     #[test]
     fn a_bad_request_changes_nothing_and_names_every_problem() {
         let mut t = tuning();
-        let err = t.set(&[("speed_mps".into(), ParamValue::Float(9.0)), ("frame".into(), ParamValue::Str("x".into()))]).unwrap_err();
+        let err = t
+            .set(&[("speed_mps".into(), ParamValue::Float(9.0)), ("frame".into(), ParamValue::Str("x".into()))])
+            .unwrap_err();
         assert_eq!(err.len(), 3, "{err:?}");
-        assert!(err[0].contains("~frame cannot be changed while the node runs (tunable: speed_mps, turn_radps)"), "{err:?}");
+        assert!(
+            err[0].contains("~frame cannot be changed while the node runs (tunable: speed_mps, turn_radps)"),
+            "{err:?}"
+        );
         assert!(err.iter().any(|e| e.contains("~speed_mps = 9 is outside [0, 2]")), "{err:?}");
         // The node's own cross-check runs too: 9 m/s would exceed the turn limit.
         assert!(err.iter().any(|e| e.contains("below ~speed_mps")), "{err:?}");

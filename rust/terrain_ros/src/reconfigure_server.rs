@@ -6,7 +6,8 @@
 
 use crate::bus::BusError;
 use crate::msgs::dynamic_reconfigure::{
-    BoolParameter, Config, ConfigDescription, DoubleParameter, Group, GroupState, IntParameter, ParamDescription, Reconfigure, ReconfigureReq, ReconfigureRes, StrParameter,
+    BoolParameter, Config, ConfigDescription, DoubleParameter, Group, GroupState, IntParameter, ParamDescription,
+    Reconfigure, ReconfigureReq, ReconfigureRes, StrParameter,
 };
 use crate::params::{ParamSpec, ParamValue};
 use crate::reconfigure::Tuning;
@@ -25,13 +26,19 @@ pub struct ReconfigureServer {
 
 /// Serves `tuning`; each accepted request's parameters go to `apply` (the node's logic) before
 /// the reply, so a client that saw its change acknowledged sees it in the node's next output.
-pub fn serve<P: 'static>(tuning: Tuning<P>, apply: impl Fn(P) + Send + Sync + 'static) -> Result<ReconfigureServer, BusError> {
-    let advertise = |topic: &str, e: rosrust::error::Error| BusError::Advertise { topic: topic.into(), reason: e.to_string() };
-    let mut descriptions = rosrust::publish::<ConfigDescription>(TOPIC_DESCRIPTIONS, 1).map_err(|e| advertise(TOPIC_DESCRIPTIONS, e))?;
+pub fn serve<P: 'static>(
+    tuning: Tuning<P>,
+    apply: impl Fn(P) + Send + Sync + 'static,
+) -> Result<ReconfigureServer, BusError> {
+    let advertise =
+        |topic: &str, e: rosrust::error::Error| BusError::Advertise { topic: topic.into(), reason: e.to_string() };
+    let mut descriptions =
+        rosrust::publish::<ConfigDescription>(TOPIC_DESCRIPTIONS, 1).map_err(|e| advertise(TOPIC_DESCRIPTIONS, e))?;
     descriptions.set_latching(true);
     let mut updates = rosrust::publish::<Config>(TOPIC_UPDATES, 1).map_err(|e| advertise(TOPIC_UPDATES, e))?;
     updates.set_latching(true);
-    let publish_error = |topic: &str, e: rosrust::error::Error| BusError::Publish { topic: topic.into(), reason: e.to_string() };
+    let publish_error =
+        |topic: &str, e: rosrust::error::Error| BusError::Publish { topic: topic.into(), reason: e.to_string() };
     descriptions.send(description(tuning.tunables())).map_err(|e| publish_error(TOPIC_DESCRIPTIONS, e))?;
     updates.send(config(tuning.tunables(), |s| s.value.clone())).map_err(|e| publish_error(TOPIC_UPDATES, e))?;
     let updates = Arc::new(updates);
@@ -51,7 +58,10 @@ pub fn serve<P: 'static>(tuning: Tuning<P>, apply: impl Fn(P) + Send + Sync + 's
                             ParamValue::Str(s) => p.set(s),
                         };
                         if let Err(e) = written {
-                            rosrust::ros_warn!("reconfigured ~{} but could not write it to the parameter server: {e}", c.name);
+                            rosrust::ros_warn!(
+                                "reconfigured ~{} but could not write it to the parameter server: {e}",
+                                c.name
+                            );
                         }
                     }
                 }
@@ -96,7 +106,9 @@ fn config(specs: &[ParamSpec], pick: impl Fn(&ParamSpec) -> ParamValue) -> Confi
         let name = s.name.clone();
         match pick(s) {
             ParamValue::Bool(value) => c.bools.push(BoolParameter { name, value }),
-            ParamValue::Int(i) => c.ints.push(IntParameter { name, value: i.clamp(i32::MIN as i64, i32::MAX as i64) as i32 }),
+            ParamValue::Int(i) => {
+                c.ints.push(IntParameter { name, value: i.clamp(i32::MIN as i64, i32::MAX as i64) as i32 })
+            }
             ParamValue::Float(value) => c.doubles.push(DoubleParameter { name, value }),
             ParamValue::Str(value) => c.strs.push(StrParameter { name, value }),
         }
@@ -128,7 +140,13 @@ fn bound(s: &ParamSpec, end: usize) -> ParamValue {
 fn description(specs: &[ParamSpec]) -> ConfigDescription {
     let parameters = specs
         .iter()
-        .map(|s| ParamDescription { name: s.name.clone(), type_: type_name(&s.value).into(), level: 0, description: s.doc.clone(), edit_method: String::new() })
+        .map(|s| ParamDescription {
+            name: s.name.clone(),
+            type_: type_name(&s.value).into(),
+            level: 0,
+            description: s.doc.clone(),
+            edit_method: String::new(),
+        })
         .collect();
     ConfigDescription {
         groups: vec![Group { name: "Default".into(), type_: String::new(), parameters, parent: 0, id: 0 }],
@@ -148,7 +166,11 @@ mod tests {
 
     #[test]
     fn descriptions_carry_kind_range_default_and_doc_in_group_zero() {
-        let specs = [spec("height_m", ParamValue::Float(0.15), Some((0.01, 5.0))), spec("n", ParamValue::Int(3), Some((1.0, 1e12))), spec("on", ParamValue::Bool(true), None)];
+        let specs = [
+            spec("height_m", ParamValue::Float(0.15), Some((0.01, 5.0))),
+            spec("n", ParamValue::Int(3), Some((1.0, 1e12))),
+            spec("on", ParamValue::Bool(true), None),
+        ];
         let d = description(&specs);
         assert_eq!(d.groups.len(), 1);
         assert_eq!((d.groups[0].id, d.groups[0].name.as_str()), (0, "Default"));
@@ -169,6 +191,13 @@ mod tests {
             bools: vec![BoolParameter { name: "c".into(), value: true }],
             ..Default::default()
         };
-        assert_eq!(requested(&c), [("c".into(), ParamValue::Bool(true)), ("b".into(), ParamValue::Int(-2)), ("a".into(), ParamValue::Float(0.5))]);
+        assert_eq!(
+            requested(&c),
+            [
+                ("c".into(), ParamValue::Bool(true)),
+                ("b".into(), ParamValue::Int(-2)),
+                ("a".into(), ParamValue::Float(0.5))
+            ]
+        );
     }
 }

@@ -22,14 +22,24 @@ impl<T: Message> Publisher<T> for RosPublisher<T> {
 }
 
 impl Bus for RosBus {
-    fn publisher<T: Message>(&self, topic: &str, queue: usize, latched: bool) -> Result<Box<dyn Publisher<T>>, BusError> {
+    fn publisher<T: Message>(
+        &self,
+        topic: &str,
+        queue: usize,
+        latched: bool,
+    ) -> Result<Box<dyn Publisher<T>>, BusError> {
         let mut inner = rosrust::publish::<T>(topic, queue)
             .map_err(|e| BusError::Advertise { topic: topic.into(), reason: e.to_string() })?;
         inner.set_latching(latched);
         Ok(Box::new(RosPublisher { inner, topic: topic.to_string() }))
     }
 
-    fn subscribe<T: Message>(&self, topic: &str, queue: usize, callback: impl FnMut(T) + Send + 'static) -> Result<Subscription, BusError> {
+    fn subscribe<T: Message>(
+        &self,
+        topic: &str,
+        queue: usize,
+        callback: impl FnMut(T) + Send + 'static,
+    ) -> Result<Subscription, BusError> {
         // rosrust wants Fn; callbacks of one subscriber run one at a time anyway.
         let callback = Mutex::new(callback);
         let sub = rosrust::subscribe(topic, queue, move |m: T| (callback.lock().unwrap())(m))

@@ -15,7 +15,9 @@ pub enum TfError {
     UnknownFrame(String),
     #[error("no tf chain connects {0:?} and {1:?}")]
     NoChain(String, String),
-    #[error("tf {parent} -> {child} has nothing within {tolerance_s} s of t = {stamp:.3} (have {first:.3} .. {last:.3})")]
+    #[error(
+        "tf {parent} -> {child} has nothing within {tolerance_s} s of t = {stamp:.3} (have {first:.3} .. {last:.3})"
+    )]
     Stale { parent: String, child: String, stamp: f64, first: f64, last: f64, tolerance_s: f64 },
     #[error("tf {parent} -> {child} is not a valid transform (NaN or zero quaternion)")]
     Invalid { parent: String, child: String },
@@ -90,7 +92,10 @@ impl TfBuffer {
     fn insert_as(&mut self, msg: &TFMessage, fixed: bool) -> Vec<TfError> {
         let mut errors = Vec::new();
         for t in &msg.transforms {
-            let (parent, child) = (t.header.frame_id.trim_start_matches('/').to_string(), t.child_frame_id.trim_start_matches('/').to_string());
+            let (parent, child) = (
+                t.header.frame_id.trim_start_matches('/').to_string(),
+                t.child_frame_id.trim_start_matches('/').to_string(),
+            );
             if parent.is_empty() || child.is_empty() || parent == child {
                 errors.push(TfError::BadFrames { parent, child });
                 continue;
@@ -107,13 +112,15 @@ impl TfBuffer {
             }
             let stamp = stamp_s(&t.header.stamp);
             // A zero stamp ("latest", some drivers' way with fixed joints) is no clock reading.
-            let edge_newest = self.edges.get(&child).filter(|e| !e.fixed).and_then(|e| e.history.last()).map(|s| s.stamp);
+            let edge_newest =
+                self.edges.get(&child).filter(|e| !e.fixed).and_then(|e| e.history.last()).map(|s| s.stamp);
             if !fixed && stamp > 0.0 && edge_newest.is_some_and(|n| stamp < n - JUMP_BACK_S) {
                 // Static transforms hold at every time: only the dynamic history goes.
                 self.edges.retain(|_, e| e.fixed);
                 self.jumps_back += 1;
             }
-            let e = self.edges.entry(child).or_insert_with(|| Edge { parent: parent.clone(), history: Vec::new(), fixed });
+            let e =
+                self.edges.entry(child).or_insert_with(|| Edge { parent: parent.clone(), history: Vec::new(), fixed });
             e.parent = parent;
             if fixed {
                 e.history.clear();
@@ -134,7 +141,14 @@ impl TfBuffer {
             return Ok(h[h.len() - 1].parent_from_child);
         }
         let (first, last) = (h[0].stamp, h[h.len() - 1].stamp);
-        let stale = || TfError::Stale { parent: e.parent.clone(), child: child.into(), stamp, first, last, tolerance_s: self.tolerance_s };
+        let stale = || TfError::Stale {
+            parent: e.parent.clone(),
+            child: child.into(),
+            stamp,
+            first,
+            last,
+            tolerance_s: self.tolerance_s,
+        };
         if stamp < first - self.tolerance_s || stamp > last + self.tolerance_s {
             return Err(stale());
         }
@@ -198,7 +212,8 @@ impl TfBuffer {
             }
         }
         let (up_s, up_t) = (self.chain(source), self.chain(target));
-        let common = up_s.iter().position(|f| up_t.contains(f)).ok_or_else(|| TfError::NoChain(target.into(), source.into()))?;
+        let common =
+            up_s.iter().position(|f| up_t.contains(f)).ok_or_else(|| TfError::NoChain(target.into(), source.into()))?;
         let root = &up_s[common];
         // root ← frame, composed edge by edge.
         let to_root = |chain: &[String]| -> Result<Isometry3<f64>, TfError> {
@@ -229,17 +244,34 @@ mod tests {
     fn tf(parent: &str, child: &str, t: f64, xyz: [f64; 3], yaw: f64) -> TransformStamped {
         let q = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
         TransformStamped {
-            header: Header { frame_id: parent.into(), stamp: rosrust::Time { sec: t.floor() as u32, nsec: ((t - t.floor()) * 1e9) as u32 }, ..Default::default() },
+            header: Header {
+                frame_id: parent.into(),
+                stamp: rosrust::Time { sec: t.floor() as u32, nsec: ((t - t.floor()) * 1e9) as u32 },
+                ..Default::default()
+            },
             child_frame_id: child.into(),
-            transform: Transform { translation: V { x: xyz[0], y: xyz[1], z: xyz[2] }, rotation: Q { x: q.i, y: q.j, z: q.k, w: q.w } },
+            transform: Transform {
+                translation: V { x: xyz[0], y: xyz[1], z: xyz[2] },
+                rotation: Q { x: q.i, y: q.j, z: q.k, w: q.w },
+            },
         }
     }
 
     #[test]
     fn chains_and_interpolates() {
         let mut b = TfBuffer::default();
-        b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 10.0, [0.0, 0.0, 0.0], 0.0), tf("base_link", "camera", 10.0, [0.1, 0.0, 1.0], 0.0)] });
-        b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 11.0, [1.0, 0.0, 0.0], std::f64::consts::FRAC_PI_2), tf("base_link", "camera", 11.0, [0.1, 0.0, 1.0], 0.0)] });
+        b.insert(&TFMessage {
+            transforms: vec![
+                tf("odom", "base_link", 10.0, [0.0, 0.0, 0.0], 0.0),
+                tf("base_link", "camera", 10.0, [0.1, 0.0, 1.0], 0.0),
+            ],
+        });
+        b.insert(&TFMessage {
+            transforms: vec![
+                tf("odom", "base_link", 11.0, [1.0, 0.0, 0.0], std::f64::consts::FRAC_PI_2),
+                tf("base_link", "camera", 11.0, [0.1, 0.0, 1.0], 0.0),
+            ],
+        });
         let odom_from_cam = b.lookup("odom", "camera", 10.5).unwrap();
         let p = odom_from_cam * nalgebra::Point3::origin();
         // Base halfway (0.5, 0) and turned 45°: the camera 0.1 ahead of it.
@@ -268,12 +300,25 @@ mod tests {
     #[test]
     fn loops_and_unnamed_frames_are_refused() {
         let mut b = TfBuffer::default();
-        assert!(b.insert(&TFMessage { transforms: vec![tf("odom", "base_link", 1.0, [1.0, 0.0, 0.0], 0.0), tf("base_link", "camera", 1.0, [0.0; 3], 0.0)] }).is_empty());
+        assert!(b
+            .insert(&TFMessage {
+                transforms: vec![
+                    tf("odom", "base_link", 1.0, [1.0, 0.0, 0.0], 0.0),
+                    tf("base_link", "camera", 1.0, [0.0; 3], 0.0)
+                ]
+            })
+            .is_empty());
         // odom as a child of base_link, or of camera: each would close a loop.
-        let errs = b.insert_static(&TFMessage { transforms: vec![tf("base_link", "odom", 0.0, [0.0; 3], 0.0), tf("camera", "odom", 0.0, [0.0; 3], 0.0)] });
+        let errs = b.insert_static(&TFMessage {
+            transforms: vec![tf("base_link", "odom", 0.0, [0.0; 3], 0.0), tf("camera", "odom", 0.0, [0.0; 3], 0.0)],
+        });
         assert_eq!(errs.len(), 2, "{errs:?}");
-        assert_eq!(errs[0].to_string(), "tf \"base_link\" -> \"odom\" would close a loop (\"odom\" is already above \"base_link\")");
-        let errs = b.insert(&TFMessage { transforms: vec![tf("", "x", 1.0, [0.0; 3], 0.0), tf("a", "a", 1.0, [0.0; 3], 0.0)] });
+        assert_eq!(
+            errs[0].to_string(),
+            "tf \"base_link\" -> \"odom\" would close a loop (\"odom\" is already above \"base_link\")"
+        );
+        let errs = b
+            .insert(&TFMessage { transforms: vec![tf("", "x", 1.0, [0.0; 3], 0.0), tf("a", "a", 1.0, [0.0; 3], 0.0)] });
         assert!(errs.iter().all(|e| matches!(e, TfError::BadFrames { .. })), "{errs:?}");
         // The tree is as it was.
         let t = b.lookup("odom", "camera", 1.0).unwrap();
@@ -306,7 +351,9 @@ mod tests {
     #[test]
     fn time_jumping_back_clears_the_dynamic_history() {
         let mut b = TfBuffer::default();
-        let tf = |parent: &str, child: &str, t: f64, x: f64| TFMessage { transforms: vec![tf(parent, child, t, [x, 0.0, 0.0], 0.0)] };
+        let tf = |parent: &str, child: &str, t: f64, x: f64| TFMessage {
+            transforms: vec![tf(parent, child, t, [x, 0.0, 0.0], 0.0)],
+        };
         b.insert_static(&tf("base_link", "camera", 0.0, 0.5));
         for k in 0..50 {
             b.insert(&tf("odom", "base_link", 100.0 + k as f64 * 0.1, k as f64));

@@ -55,12 +55,23 @@ fn a_length_prefix_of_0xffffffff_is_an_error_not_an_abort() {
 
 #[test]
 fn every_truncation_and_many_corruptions_of_real_messages_decode_or_fail_cleanly() {
-    let image = Image { header: Header { frame_id: "left".into(), ..Default::default() }, height: 4, width: 4, encoding: "rgb8".into(), step: 12, data: (0..48).collect(), ..Default::default() };
+    let image = Image {
+        header: Header { frame_id: "left".into(), ..Default::default() },
+        height: 4,
+        width: 4,
+        encoding: "rgb8".into(),
+        step: 12,
+        data: (0..48).collect(),
+        ..Default::default()
+    };
     let wires = [camera_info().encode_vec().unwrap(), image.encode_vec().unwrap()];
     for wire in &wires {
         for len in 4..wire.len() {
             let cut = &wire[..len];
-            assert!(CameraInfo::decode_slice(cut).is_err() || Image::decode_slice(cut).is_err(), "a message cut at {len} bytes must not decode as both");
+            assert!(
+                CameraInfo::decode_slice(cut).is_err() || Image::decode_slice(cut).is_err(),
+                "a message cut at {len} bytes must not decode as both"
+            );
             let _ = CameraInfo::decode_slice(cut);
             let _ = Image::decode_slice(cut);
         }

@@ -108,7 +108,8 @@ impl SimConfig {
     }
     /// Odom (world) from ground frame G: the tilt of the terrain.
     pub fn odom_from_ground(&self) -> Isometry3<f64> {
-        let r = Rotation3::from_euler_angles(self.ground_roll_deg.to_radians(), self.ground_pitch_deg.to_radians(), 0.0);
+        let r =
+            Rotation3::from_euler_angles(self.ground_roll_deg.to_radians(), self.ground_pitch_deg.to_radians(), 0.0);
         Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_rotation_matrix(&r))
     }
     pub fn base_from_camera(&self) -> Isometry3<f64> {
@@ -160,7 +161,12 @@ pub enum SimError {
 /// Renders every frame and writes `<out_dir>/<name>.bag` and `<out_dir>/<name>_truth/`.
 /// `progress(done, total)` is called after each frame. Output appears atomically: the bag and the
 /// truth folder are written under temporary names and renamed when complete.
-pub fn simulate(cfg: &SimConfig, out_dir: &Path, name: &str, mut progress: impl FnMut(usize, usize)) -> Result<SimOutput, SimError> {
+pub fn simulate(
+    cfg: &SimConfig,
+    out_dir: &Path,
+    name: &str,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<SimOutput, SimError> {
     if !(cfg.rate_hz > 0.0 && cfg.duration_s > 0.0 && cfg.width >= 16 && cfg.height >= 16 && cfg.baseline_m > 0.0) {
         return Err(SimError::Config(format!("invalid simulation config {cfg:?}")));
     }
@@ -170,7 +176,12 @@ pub fn simulate(cfg: &SimConfig, out_dir: &Path, name: &str, mut progress: impl 
     let n = cfg.frame_count();
     let mut truth = truth::TruthWriter::create(out_dir, name)?;
     let mut bag = BagWriter::create(out_dir.join(format!("{name}.bag")))?;
-    let (img, info, tf, odom) = (rosmsg::spec("sensor_msgs/Image"), rosmsg::spec("sensor_msgs/CameraInfo"), rosmsg::spec("tf2_msgs/TFMessage"), rosmsg::spec("nav_msgs/Odometry"));
+    let (img, info, tf, odom) = (
+        rosmsg::spec("sensor_msgs/Image"),
+        rosmsg::spec("sensor_msgs/CameraInfo"),
+        rosmsg::spec("tf2_msgs/TFMessage"),
+        rosmsg::spec("nav_msgs/Odometry"),
+    );
     let c_limg = bag.add_connection(topics::LEFT_IMAGE, &img, false);
     let c_linfo = bag.add_connection(topics::LEFT_INFO, &info, false);
     let c_rimg = bag.add_connection(topics::RIGHT_IMAGE, &img, false);
@@ -207,13 +218,25 @@ pub fn simulate(cfg: &SimConfig, out_dir: &Path, name: &str, mut progress: impl 
             rosmsg::Tf { parent: frames::CAMERA, child: frames::RIGHT_OPTICAL, parent_from_child: cam_from_right },
         ];
         bag.write(c_tf, stamp, &rosmsg::tf_message(stamp, &tfs))?;
-        bag.write(c_odom, stamp, &rosmsg::odometry(seq, stamp, frames::ODOM, frames::BASE, &odom_from_base, linear, angular))?;
+        bag.write(
+            c_odom,
+            stamp,
+            &rosmsg::odometry(seq, stamp, frames::ODOM, frames::BASE, &odom_from_base, linear, angular),
+        )?;
         // Left and right carry the same stamp, as a hardware-synchronised stereo camera does
         // (stereo_image_proc pairs them by exact time). Both carry the left optical frame: ROS's
         // StereoCameraModel requires it, the right camera's offset lives in its P matrix.
-        bag.write(c_limg, stamp, &rosmsg::image_rgb8(seq, stamp, frames::LEFT_OPTICAL, cfg.width, cfg.height, &left.rgb))?;
+        bag.write(
+            c_limg,
+            stamp,
+            &rosmsg::image_rgb8(seq, stamp, frames::LEFT_OPTICAL, cfg.width, cfg.height, &left.rgb),
+        )?;
         bag.write(c_linfo, stamp, &rosmsg::camera_info(seq, stamp, frames::LEFT_OPTICAL, &stereo, false))?;
-        bag.write(c_rimg, stamp, &rosmsg::image_rgb8(seq, stamp, frames::LEFT_OPTICAL, cfg.width, cfg.height, &right.rgb))?;
+        bag.write(
+            c_rimg,
+            stamp,
+            &rosmsg::image_rgb8(seq, stamp, frames::LEFT_OPTICAL, cfg.width, cfg.height, &right.rgb),
+        )?;
         bag.write(c_rinfo, stamp, &rosmsg::camera_info(seq, stamp, frames::LEFT_OPTICAL, &stereo, true))?;
         truth.frame(i, stamp, &(odom_from_g * g_from_left), &left)?;
         progress(i + 1, n);

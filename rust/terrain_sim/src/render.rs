@@ -137,7 +137,14 @@ fn to_srgb8(v: f64) -> u8 {
 /// Renders `camera` placed at `g_from_optical` (optical frame → G).
 pub fn render(scene: &Scene, camera: &PinholeCamera, g_from_optical: &Isometry3<f64>, texture_seed: u64) -> View {
     let (w, h) = (camera.width as usize, camera.height as usize);
-    let mut view = View { width: camera.width, height: camera.height, rgb: vec![0; w * h * 3], class: vec![0; w * h], height_m: vec![0.0; w * h], depth_m: vec![0.0; w * h] };
+    let mut view = View {
+        width: camera.width,
+        height: camera.height,
+        rgb: vec![0; w * h * 3],
+        class: vec![0; w * h],
+        height_m: vec![0.0; w * h],
+        depth_m: vec![0.0; w * h],
+    };
     let origin = Point3::from(g_from_optical.translation.vector);
     let sun = Vector3::from(SUN).normalize();
     view.rgb

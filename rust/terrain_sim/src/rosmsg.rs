@@ -151,7 +151,9 @@ mod tests {
     #[test]
     fn full_definition_lists_every_dependency_once() {
         let d = spec("nav_msgs/Odometry").full_definition().to_string();
-        for dep in ["std_msgs/Header", "geometry_msgs/PoseWithCovariance", "geometry_msgs/Quaternion", "geometry_msgs/Vector3"] {
+        for dep in
+            ["std_msgs/Header", "geometry_msgs/PoseWithCovariance", "geometry_msgs/Quaternion", "geometry_msgs/Vector3"]
+        {
             assert_eq!(d.matches(&format!("MSG: {dep}\n")).count(), 1, "{dep}");
         }
     }

@@ -143,7 +143,7 @@ impl Scene {
             obstacles: Vec::new(),
         };
         let view_m = length_m + 14.0; // the camera sees ~12 m ahead of the last pose
-        // Mud: one puddle on the path ahead, one beside it, then more every ~7 m.
+                                      // Mud: one puddle on the path ahead, one beside it, then more every ~7 m.
         let mut x = 4.0;
         let mut on_path = true;
         while x < view_m {
@@ -192,11 +192,19 @@ impl Scene {
             let (shape, height, r) = match class {
                 Class::Box => {
                     let (hx, hy) = (rng.uniform(0.15, 0.3), rng.uniform(0.15, 0.3));
-                    (Shape::Box { half_x_m: hx, half_y_m: hy, yaw_rad: rng.uniform(0.0, 1.5) }, rng.uniform(0.25, 0.5), hx.hypot(hy))
+                    (
+                        Shape::Box { half_x_m: hx, half_y_m: hy, yaw_rad: rng.uniform(0.0, 1.5) },
+                        rng.uniform(0.25, 0.5),
+                        hx.hypot(hy),
+                    )
                 }
                 Class::Rock => {
                     let r = rng.uniform(0.2, 0.35);
-                    (Shape::Ellipsoid { radius_x_m: r, radius_y_m: r * rng.uniform(0.7, 1.0) }, rng.uniform(0.18, 0.35), r)
+                    (
+                        Shape::Ellipsoid { radius_x_m: r, radius_y_m: r * rng.uniform(0.7, 1.0) },
+                        rng.uniform(0.18, 0.35),
+                        r,
+                    )
                 }
                 Class::Post => (Shape::Cylinder { radius_m: rng.uniform(0.05, 0.09) }, rng.uniform(0.7, 1.2), 0.1),
                 _ => {

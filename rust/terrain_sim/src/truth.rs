@@ -38,7 +38,10 @@ fn gray16(w: u32, h: u32, data: impl Iterator<Item = u16>) -> ImageBuffer<Luma<u
     ImageBuffer::from_raw(w, h, data.collect()).expect("size matches")
 }
 
-fn save<P: image::PixelWithColorType, C: std::ops::Deref<Target = [P::Subpixel]>>(img: &ImageBuffer<P, C>, p: &Path) -> io::Result<()>
+fn save<P: image::PixelWithColorType, C: std::ops::Deref<Target = [P::Subpixel]>>(
+    img: &ImageBuffer<P, C>,
+    p: &Path,
+) -> io::Result<()>
 where
     [P::Subpixel]: image::EncodableLayout,
 {
@@ -60,12 +63,26 @@ impl TruthWriter {
     pub fn frame(&mut self, i: usize, stamp: Time, odom_from_left: &Isometry3<f64>, view: &View) -> io::Result<()> {
         let base = self.partial.join("frames").join(format!("{i:06}"));
         let (w, h) = (view.width, view.height);
-        save(&GrayImage::from_raw(w, h, view.class.clone()).expect("size"), &base.with_file_name(format!("{i:06}_class.png")))?;
-        save(&gray16(w, h, view.height_m.iter().map(|&m| to_mm(m))), &base.with_file_name(format!("{i:06}_height_mm.png")))?;
-        save(&gray16(w, h, view.depth_m.iter().map(|&m| to_mm(m))), &base.with_file_name(format!("{i:06}_depth_mm.png")))?;
+        save(
+            &GrayImage::from_raw(w, h, view.class.clone()).expect("size"),
+            &base.with_file_name(format!("{i:06}_class.png")),
+        )?;
+        save(
+            &gray16(w, h, view.height_m.iter().map(|&m| to_mm(m))),
+            &base.with_file_name(format!("{i:06}_height_mm.png")),
+        )?;
+        save(
+            &gray16(w, h, view.depth_m.iter().map(|&m| to_mm(m))),
+            &base.with_file_name(format!("{i:06}_depth_mm.png")),
+        )?;
         let t = odom_from_left.translation.vector;
         let q = odom_from_left.rotation.coords;
-        writeln!(self.csv, "{i},{},{},{:.6},{:.6},{:.6},{:.9},{:.9},{:.9},{:.9}", stamp.sec, stamp.nsec, t.x, t.y, t.z, q.x, q.y, q.z, q.w).unwrap();
+        writeln!(
+            self.csv,
+            "{i},{},{},{:.6},{:.6},{:.6},{:.9},{:.9},{:.9},{:.9}",
+            stamp.sec, stamp.nsec, t.x, t.y, t.z, q.x, q.y, q.z, q.w
+        )
+        .unwrap();
         Ok(())
     }
 
@@ -73,9 +90,15 @@ impl TruthWriter {
         std::fs::write(self.partial.join("frames.csv"), &self.csv)?;
         let geom = map_geometry(cfg);
         let (classes, heights) = top_down(scene, cfg, &geom);
-        save(&GrayImage::from_raw(geom.width, geom.height, classes).expect("size"), &self.partial.join("map_class.png"))?;
+        save(
+            &GrayImage::from_raw(geom.width, geom.height, classes).expect("size"),
+            &self.partial.join("map_class.png"),
+        )?;
         save(&gray16(geom.width, geom.height, heights.into_iter()), &self.partial.join("map_height_mm.png"))?;
-        let classes: Vec<_> = Class::ALL.iter().map(|c| serde_json::json!({"id": *c as u8, "name": c.name(), "drivable": c.drivable()})).collect();
+        let classes: Vec<_> = Class::ALL
+            .iter()
+            .map(|c| serde_json::json!({"id": *c as u8, "name": c.name(), "drivable": c.drivable()}))
+            .collect();
         let meta = serde_json::json!({
             "format": "terrain_sim truth v1",
             "generator": crate::GENERATOR,
@@ -87,7 +110,10 @@ impl TruthWriter {
             "scene": scene,
             "map": geom,
         });
-        std::fs::write(self.partial.join("scene.json"), serde_json::to_string_pretty(&meta).map_err(io::Error::other)?)?;
+        std::fs::write(
+            self.partial.join("scene.json"),
+            serde_json::to_string_pretty(&meta).map_err(io::Error::other)?,
+        )?;
         if self.done.exists() {
             std::fs::remove_dir_all(&self.done)?;
         }
@@ -104,7 +130,13 @@ fn to_mm(m: f32) -> u16 {
 pub fn map_geometry(cfg: &SimConfig) -> MapGeometry {
     let res = cfg.map_resolution_m;
     let (x0, x1, y0, y1) = (-2.0, cfg.speed_mps * cfg.duration_s + 14.0, -8.0, 8.0);
-    MapGeometry { origin_x_m: x0, origin_y_m: y0, resolution_m: res, width: ((x1 - x0) / res).round() as u32, height: ((y1 - y0) / res).round() as u32 }
+    MapGeometry {
+        origin_x_m: x0,
+        origin_y_m: y0,
+        resolution_m: res,
+        width: ((x1 - x0) / res).round() as u32,
+        height: ((y1 - y0) / res).round() as u32,
+    }
 }
 
 /// Class and height [mm] of the top surface at each map cell centre, by casting straight down.
@@ -153,8 +185,11 @@ fn bad(dir: &Path, what: impl std::fmt::Display) -> io::Error {
 
 impl TruthSet {
     pub fn open(dir: &Path) -> io::Result<Self> {
-        let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("scene.json"))?).map_err(|e| bad(dir, e))?;
-        let dim = |k: &str| meta["camera"][k].as_u64().map(|v| v as u32).ok_or_else(|| bad(dir, format!("scene.json lacks camera.{k}")));
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("scene.json"))?).map_err(|e| bad(dir, e))?;
+        let dim = |k: &str| {
+            meta["camera"][k].as_u64().map(|v| v as u32).ok_or_else(|| bad(dir, format!("scene.json lacks camera.{k}")))
+        };
         let (width, height) = (dim("width")?, dim("height")?);
         let (mut stamps, mut poses) = (Vec::new(), Vec::new());
         for line in std::fs::read_to_string(dir.join("frames.csv"))?.lines().skip(1) {
@@ -164,7 +199,10 @@ impl TruthSet {
             let real = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).ok_or_else(err);
             stamps.push(Time { sec: num(1)?, nsec: num(2)? });
             let q = nalgebra::Quaternion::new(real(9)?, real(6)?, real(7)?, real(8)?);
-            poses.push(Isometry3::from_parts(nalgebra::Translation3::new(real(3)?, real(4)?, real(5)?), nalgebra::UnitQuaternion::from_quaternion(q)));
+            poses.push(Isometry3::from_parts(
+                nalgebra::Translation3::new(real(3)?, real(4)?, real(5)?),
+                nalgebra::UnitQuaternion::from_quaternion(q),
+            ));
         }
         Ok(TruthSet { dir: dir.to_path_buf(), stamps, poses, width, height, meta })
     }
@@ -184,8 +222,12 @@ impl TruthSet {
     }
     /// The true ground plane in the left optical frame at `frame`: (unit up normal, camera height [m]).
     pub fn ground_in_camera(&self, frame: usize) -> io::Result<(Vector3<f64>, f64)> {
-        let n = self.meta["ground_normal_odom"].as_array().filter(|a| a.len() == 3).ok_or_else(|| bad(&self.dir, "scene.json lacks ground_normal_odom"))?;
-        let n_odom = Vector3::new(n[0].as_f64().unwrap_or(0.0), n[1].as_f64().unwrap_or(0.0), n[2].as_f64().unwrap_or(1.0));
+        let n = self.meta["ground_normal_odom"]
+            .as_array()
+            .filter(|a| a.len() == 3)
+            .ok_or_else(|| bad(&self.dir, "scene.json lacks ground_normal_odom"))?;
+        let n_odom =
+            Vector3::new(n[0].as_f64().unwrap_or(0.0), n[1].as_f64().unwrap_or(0.0), n[2].as_f64().unwrap_or(1.0));
         let pose = self.poses[frame];
         // The ground plane passes through the odom origin (the drive starts on it).
         Ok((pose.rotation.inverse() * n_odom, n_odom.dot(&pose.translation.vector)))
@@ -213,10 +255,16 @@ impl TruthSet {
     }
     /// The top-down truth map.
     pub fn map(&self) -> io::Result<TruthMap> {
-        let geometry: MapGeometry = serde_json::from_value(self.meta["map"].clone()).map_err(|e| bad(&self.dir, format!("scene.json map: {e}")))?;
+        let geometry: MapGeometry = serde_json::from_value(self.meta["map"].clone())
+            .map_err(|e| bad(&self.dir, format!("scene.json map: {e}")))?;
         let open = |name: &str| image::open(self.dir.join(name)).map_err(|e| bad(&self.dir, format!("{name}: {e}")));
         let class = open("map_class.png")?.into_luma8().into_raw();
-        let height_m = open("map_height_mm.png")?.into_luma16().into_raw().into_iter().map(|mm| mm as f32 / 1000.0).collect::<Vec<_>>();
+        let height_m = open("map_height_mm.png")?
+            .into_luma16()
+            .into_raw()
+            .into_iter()
+            .map(|mm| mm as f32 / 1000.0)
+            .collect::<Vec<_>>();
         let n = (geometry.width * geometry.height) as usize;
         if class.len() != n || height_m.len() != n {
             return Err(bad(&self.dir, "map images do not match the map geometry"));

@@ -48,7 +48,8 @@ fn bag_reads_back_every_message_in_time_order() {
         }
         *counts.entry(m.topic).or_default() += 1;
     }
-    for t in [topics::LEFT_IMAGE, topics::LEFT_INFO, topics::RIGHT_IMAGE, topics::RIGHT_INFO, topics::TF, topics::ODOM] {
+    for t in [topics::LEFT_IMAGE, topics::LEFT_INFO, topics::RIGHT_IMAGE, topics::RIGHT_INFO, topics::TF, topics::ODOM]
+    {
         assert_eq!(counts.get(t), Some(&3), "{t}: {counts:?}");
     }
 }

@@ -28,7 +28,8 @@ pub struct ServerConfig {
 impl ServerConfig {
     /// The address, refusing a non-loopback one without a token.
     pub fn address(&self) -> Result<SocketAddr, String> {
-        let addr: SocketAddr = self.bind.parse().map_err(|e| format!("bind address {:?}: {e} (expected IP:PORT)", self.bind))?;
+        let addr: SocketAddr =
+            self.bind.parse().map_err(|e| format!("bind address {:?}: {e} (expected IP:PORT)", self.bind))?;
         let loopback = match addr.ip() {
             IpAddr::V4(ip) => ip.is_loopback(),
             IpAddr::V6(ip) => ip.is_loopback(),
@@ -69,7 +70,8 @@ fn unescape(s: &str) -> String {
         match b[i] {
             b'+' => out.push(b' '),
             b'%' if i + 2 < b.len() => {
-                if let Some(v) = std::str::from_utf8(&b[i + 1..i + 3]).ok().and_then(|h| u8::from_str_radix(h, 16).ok()) {
+                if let Some(v) = std::str::from_utf8(&b[i + 1..i + 3]).ok().and_then(|h| u8::from_str_radix(h, 16).ok())
+                {
                     out.push(v);
                     i += 3;
                     continue;
@@ -86,7 +88,9 @@ fn unescape(s: &str) -> String {
 type Reply = Response<std::io::Cursor<Vec<u8>>>;
 
 fn json(code: u16, v: serde_json::Value) -> Reply {
-    Response::from_data(v.to_string().into_bytes()).with_status_code(StatusCode(code)).with_header(Header::from_bytes("Content-Type", "application/json").unwrap())
+    Response::from_data(v.to_string().into_bytes())
+        .with_status_code(StatusCode(code))
+        .with_header(Header::from_bytes("Content-Type", "application/json").unwrap())
 }
 
 fn error(code: u16, what: impl ToString) -> Reply {
@@ -110,7 +114,9 @@ fn png(w: usize, h: usize, data: Vec<u8>, rgb: bool) -> Reply {
         image::GrayImage::from_raw(w as u32, h as u32, data).expect("size").write_to(&mut out, image::ImageFormat::Png)
     };
     match r {
-        Ok(()) => Response::from_data(out.into_inner()).with_header(Header::from_bytes("Content-Type", "image/png").unwrap()).with_header(Header::from_bytes("Cache-Control", "no-store").unwrap()),
+        Ok(()) => Response::from_data(out.into_inner())
+            .with_header(Header::from_bytes("Content-Type", "image/png").unwrap())
+            .with_header(Header::from_bytes("Cache-Control", "no-store").unwrap()),
         Err(e) => error(500, e),
     }
 }
@@ -124,7 +130,8 @@ fn handle(mut req: Request, token: &str, state: &Mutex<TeachState>, robot: &dyn 
     let url = req.url().to_string();
     let path = url.split('?').next().unwrap_or("").to_string();
     if !token.is_empty() {
-        let header = req.headers().iter().find(|h| h.field.equiv("X-Terrain-Token")).map(|h| h.value.as_str().to_string());
+        let header =
+            req.headers().iter().find(|h| h.field.equiv("X-Terrain-Token")).map(|h| h.value.as_str().to_string());
         if header.as_deref() != Some(token) && query(&url, "token") != Some(token) {
             let _ = req.respond(error(401, "this teaching page needs its token"));
             return;
@@ -152,21 +159,32 @@ fn handle(mut req: Request, token: &str, state: &Mutex<TeachState>, robot: &dyn 
 fn route(method: &Method, path: &str, url: &str, body: Vec<u8>, state: &Mutex<TeachState>, robot: &dyn Robot) -> Reply {
     let mut s = state.lock().unwrap();
     match (method, path) {
-        (Method::Get, "/") | (Method::Get, "/index.html") => Response::from_data(PAGE.as_bytes().to_vec()).with_header(Header::from_bytes("Content-Type", "text/html; charset=utf-8").unwrap()),
+        (Method::Get, "/") | (Method::Get, "/index.html") => Response::from_data(PAGE.as_bytes().to_vec())
+            .with_header(Header::from_bytes("Content-Type", "text/html; charset=utf-8").unwrap()),
         (Method::Get, "/api/state") => json(200, s.summary()),
-        (Method::Get, p) if p.starts_with("/api/frame/") => match id_in(p, "/api/frame/").ok_or(TeachError::NoFrame(0)).and_then(|id| s.frame(id)) {
-            Ok(f) => png(f.width, f.height, f.rgb.clone(), true),
-            Err(e) => teach_error(e),
-        },
-        (Method::Get, p) if p.starts_with("/api/overlay/") => match id_in(p, "/api/overlay/").ok_or(TeachError::NoFrame(0)).and_then(|id| s.overlay(id)) {
-            Ok((w, h, rgb)) => png(w, h, rgb, true),
-            Err(e) => teach_error(e),
-        },
-        (Method::Get, p) if p.starts_with("/api/labels/") => match id_in(p, "/api/labels/").ok_or(TeachError::NoFrame(0)).and_then(|id| s.labels(id).map(|l| (l.width, l.height, l.label.clone()))) {
+        (Method::Get, p) if p.starts_with("/api/frame/") => {
+            match id_in(p, "/api/frame/").ok_or(TeachError::NoFrame(0)).and_then(|id| s.frame(id)) {
+                Ok(f) => png(f.width, f.height, f.rgb.clone(), true),
+                Err(e) => teach_error(e),
+            }
+        }
+        (Method::Get, p) if p.starts_with("/api/overlay/") => {
+            match id_in(p, "/api/overlay/").ok_or(TeachError::NoFrame(0)).and_then(|id| s.overlay(id)) {
+                Ok((w, h, rgb)) => png(w, h, rgb, true),
+                Err(e) => teach_error(e),
+            }
+        }
+        (Method::Get, p) if p.starts_with("/api/labels/") => match id_in(p, "/api/labels/")
+            .ok_or(TeachError::NoFrame(0))
+            .and_then(|id| s.labels(id).map(|l| (l.width, l.height, l.label.clone())))
+        {
             Ok((w, h, l)) => png(w, h, l, false),
             Err(e) => teach_error(e),
         },
-        (Method::Get, p) if p.starts_with("/api/strokes/") => match id_in(p, "/api/strokes/").ok_or(TeachError::NoFrame(0)).and_then(|id| s.frame(id)) {
+        (Method::Get, p) if p.starts_with("/api/strokes/") => match id_in(p, "/api/strokes/")
+            .ok_or(TeachError::NoFrame(0))
+            .and_then(|id| s.frame(id))
+        {
             Ok(f) => png(f.width, f.height, f.strokes.clone().unwrap_or_else(|| vec![0; f.width * f.height]), false),
             Err(e) => teach_error(e),
         },
@@ -178,11 +196,16 @@ fn route(method: &Method, path: &str, url: &str, body: Vec<u8>, state: &Mutex<Te
             }
         }
         (Method::Post | Method::Put, p) if p.starts_with("/api/strokes/") => match id_in(p, "/api/strokes/") {
-            Some(id) => s.set_strokes(id, body).map_or_else(teach_error, |n| json(200, serde_json::json!({ "frame": id, "painted": n }))),
+            Some(id) => s
+                .set_strokes(id, body)
+                .map_or_else(teach_error, |n| json(200, serde_json::json!({ "frame": id, "painted": n }))),
             None => error(400, "strokes go to /api/strokes/ID"),
         },
         (Method::Post, "/api/train") => match s.train() {
-            Ok(r) => json(200, serde_json::json!({ "version": r.version, "ms": r.ms, "pixels": r.pixels, "frames": r.frames })),
+            Ok(r) => json(
+                200,
+                serde_json::json!({ "version": r.version, "ms": r.ms, "pixels": r.pixels, "frames": r.frames }),
+            ),
             Err(e) => teach_error(e),
         },
         (Method::Post, "/api/push") => match s.model_bytes() {
@@ -197,9 +220,15 @@ fn route(method: &Method, path: &str, url: &str, body: Vec<u8>, state: &Mutex<Te
             json(200, serde_json::json!({ "paused": s.paused }))
         }
         (Method::Post, "/api/class") => {
-            let (id, name, cost) = (query(url, "id").and_then(|v| v.parse().ok()), query(url, "name").map(unescape), query(url, "cost").and_then(|v| v.parse().ok()));
+            let (id, name, cost) = (
+                query(url, "id").and_then(|v| v.parse().ok()),
+                query(url, "name").map(unescape),
+                query(url, "cost").and_then(|v| v.parse().ok()),
+            );
             match (id, name, cost) {
-                (Some(id), Some(name), Some(cost)) => s.set_class(id, &name, cost).map_or_else(teach_error, |_| json(200, s.summary()["classes"].clone())),
+                (Some(id), Some(name), Some(cost)) => {
+                    s.set_class(id, &name, cost).map_or_else(teach_error, |_| json(200, s.summary()["classes"].clone()))
+                }
                 _ => error(400, "class needs id, name and cost (0..100)"),
             }
         }
@@ -208,7 +237,9 @@ fn route(method: &Method, path: &str, url: &str, body: Vec<u8>, state: &Mutex<Te
             None => error(400, "save needs a name"),
         },
         (Method::Post, "/api/load") => match query(url, "name").map(unescape) {
-            Some(n) => s.load(&n).map_or_else(teach_error, |k| json(200, serde_json::json!({ "loaded": n, "frames": k }))),
+            Some(n) => {
+                s.load(&n).map_or_else(teach_error, |k| json(200, serde_json::json!({ "loaded": n, "frames": k })))
+            }
             None => error(400, "load needs a name"),
         },
         _ => error(404, format!("no {method} {path}")),
@@ -238,10 +269,13 @@ mod tests {
 
     #[test]
     fn api_answers_and_refuses() {
-        let bb = terrain_features::backbone::by_name("efficientnet-lite0", &terrain_features::backbone::default_weights()).unwrap();
+        let bb =
+            terrain_features::backbone::by_name("efficientnet-lite0", &terrain_features::backbone::default_weights())
+                .unwrap();
         let state = Arc::new(Mutex::new(TeachState::new(bb, std::env::temp_dir().join("terrain_teach_api"))));
         state.lock().unwrap().add_frame(vec![100; 64 * 64 * 3], 64, 64, "test".into(), false);
-        let addr = serve(&ServerConfig { bind: "127.0.0.1:0".into(), token: "tok".into() }, state, Arc::new(NoRobot)).unwrap();
+        let addr =
+            serve(&ServerConfig { bind: "127.0.0.1:0".into(), token: "tok".into() }, state, Arc::new(NoRobot)).unwrap();
         let url = |p: &str| format!("http://{addr}{p}");
         assert!(matches!(ureq::get(&url("/api/state")).call(), Err(ureq::Error::Status(401, _))));
         let page = ureq::get(&url("/?token=tok")).call().unwrap().into_string().unwrap();
@@ -256,7 +290,10 @@ mod tests {
         assert_eq!(code, 400);
         assert!(body.contains("strokes are 2 bytes; frame 1 needs 4096"), "{body}");
         assert_eq!(err(ureq::post(&url("/api/train?token=tok")).send_bytes(&[])).0, 400);
-        assert_eq!(err(ureq::post(&url("/api/push?token=tok")).send_bytes(&[])).1, "{\"error\":\"no model yet: train first\"}");
+        assert_eq!(
+            err(ureq::post(&url("/api/push?token=tok")).send_bytes(&[])).1,
+            "{\"error\":\"no model yet: train first\"}"
+        );
         assert_eq!(err(ureq::get(&url("/api/frame/9.png?token=tok")).call()).0, 404);
         let big = vec![0u8; MAX_BODY + 10];
         assert_eq!(err(ureq::post(&url("/api/strokes/1?token=tok")).send_bytes(&big)).0, 413);

@@ -5,12 +5,12 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use terrain_core::raster::save_png_atomic;
 use terrain_features::backbone::Backbone;
-use terrain_learn::{FrameFeatures, Recipe};
 use terrain_learn::classify::{classify, overlay, Abstain, LabelImage};
 use terrain_learn::model::{ClassInfo, Model};
 use terrain_learn::samples::Samples;
-use terrain_core::raster::save_png_atomic;
+use terrain_learn::{FrameFeatures, Recipe};
 
 /// Live frames kept when not paused; frames with strokes are always kept.
 pub const LIVE_FRAMES: usize = 6;
@@ -81,20 +81,37 @@ pub fn version_of(bytes: &[u8]) -> String {
 }
 
 fn valid_name(name: &str) -> Result<(), TeachError> {
-    let ok = !name.is_empty() && name.len() <= 64 && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-    if ok { Ok(()) } else { Err(TeachError::BadName(name.into())) }
+    let ok =
+        !name.is_empty() && name.len() <= 64 && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if ok {
+        Ok(())
+    } else {
+        Err(TeachError::BadName(name.into()))
+    }
 }
 
 /// Writes `bytes` to `path` through a temp file and a rename: never half a file.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TeachError> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path)).map_err(|e| TeachError::Io(format!("{}: {e}", path.display())))
+    std::fs::write(&tmp, bytes)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| TeachError::Io(format!("{}: {e}", path.display())))
 }
 
 impl TeachState {
     /// `store`: where label sets and models are saved by name.
     pub fn new(backbone: Box<dyn Backbone>, store: PathBuf) -> TeachState {
-        TeachState { backbone, recipe: Recipe::default(), frames: Vec::new(), next_id: 1, classes: terrain_learn::model::default_classes(), model: None, paused: false, robot: None, store }
+        TeachState {
+            backbone,
+            recipe: Recipe::default(),
+            frames: Vec::new(),
+            next_id: 1,
+            classes: terrain_learn::model::default_classes(),
+            model: None,
+            paused: false,
+            robot: None,
+            store,
+        }
     }
 
     pub fn frames(&self) -> &[Frame] {
@@ -119,8 +136,11 @@ impl TeachState {
         self.next_id += 1;
         self.frames.push(Frame { id, source, width, height, rgb, strokes: None, features: None, labels: None });
         if live {
-            while self.frames.iter().filter(|f| f.strokes.is_none() && f.source.starts_with("live")).count() > LIVE_FRAMES {
-                let oldest = self.frames.iter().position(|f| f.strokes.is_none() && f.source.starts_with("live")).unwrap();
+            while self.frames.iter().filter(|f| f.strokes.is_none() && f.source.starts_with("live")).count()
+                > LIVE_FRAMES
+            {
+                let oldest =
+                    self.frames.iter().position(|f| f.strokes.is_none() && f.source.starts_with("live")).unwrap();
                 self.frames.remove(oldest);
             }
         }
@@ -145,7 +165,10 @@ impl TeachState {
     /// Adds a class of the user's (or renames one), with its cost on costmap_2d's 0..100 scale.
     pub fn set_class(&mut self, id: u8, name: &str, cost: u8) -> Result<(), TeachError> {
         if id == 0 || cost > 100 || name.is_empty() || name.len() > 32 {
-            return Err(TeachError::BadClass(name.into(), "ids are 1..255, costs 0..100, names 1..32 characters".into()));
+            return Err(TeachError::BadClass(
+                name.into(),
+                "ids are 1..255, costs 0..100, names 1..32 characters".into(),
+            ));
         }
         match self.classes.iter_mut().find(|c| c.id == id) {
             Some(c) => {
@@ -179,10 +202,19 @@ impl TeachState {
         if distinct.len() < 2 {
             return Err(TeachError::NoStrokes);
         }
-        let warm = self.model.as_ref().map(|(_, m)| m).filter(|m| m.head.classes.iter().all(|c| distinct.contains(c)) && m.head.classes.len() == distinct.len());
-        let model = Model::fit(backbone, &samples, self.classes.clone(), warm).map_err(|e| TeachError::Fit(e.to_string()))?;
+        let warm =
+            self.model.as_ref().map(|(_, m)| m).filter(|m| {
+                m.head.classes.iter().all(|c| distinct.contains(c)) && m.head.classes.len() == distinct.len()
+            });
+        let model =
+            Model::fit(backbone, &samples, self.classes.clone(), warm).map_err(|e| TeachError::Fit(e.to_string()))?;
         let version = version_of(&model.to_bytes());
-        let report = TrainReport { ms: t0.elapsed().as_secs_f64() * 1e3, pixels: samples.len(), frames, version: version.clone() };
+        let report = TrainReport {
+            ms: t0.elapsed().as_secs_f64() * 1e3,
+            pixels: samples.len(),
+            frames,
+            version: version.clone(),
+        };
         self.model = Some((version, model));
         Ok(report)
     }
@@ -242,11 +274,20 @@ impl TeachState {
         let io = |e: std::io::Error| TeachError::Io(e.to_string());
         for f in self.frames.iter().filter(|f| f.strokes.is_some()) {
             let (w, h) = (f.width as u32, f.height as u32);
-            save_png_atomic(&image::RgbImage::from_raw(w, h, f.rgb.clone()).expect("frame size"), &dir.join(format!("frame_{}.png", f.id))).map_err(io)?;
-            save_png_atomic(&image::GrayImage::from_raw(w, h, f.strokes.clone().unwrap()).expect("stroke size"), &dir.join(format!("frame_{}_strokes.png", f.id))).map_err(io)?;
+            save_png_atomic(
+                &image::RgbImage::from_raw(w, h, f.rgb.clone()).expect("frame size"),
+                &dir.join(format!("frame_{}.png", f.id)),
+            )
+            .map_err(io)?;
+            save_png_atomic(
+                &image::GrayImage::from_raw(w, h, f.strokes.clone().unwrap()).expect("stroke size"),
+                &dir.join(format!("frame_{}_strokes.png", f.id)),
+            )
+            .map_err(io)?;
             frames.push(serde_json::json!({ "id": f.id, "source": f.source }));
         }
-        let classes: Vec<serde_json::Value> = self.classes.iter().map(|c| serde_json::json!({ "id": c.id, "name": c.name, "cost": c.cost })).collect();
+        let classes: Vec<serde_json::Value> =
+            self.classes.iter().map(|c| serde_json::json!({ "id": c.id, "name": c.name, "cost": c.cost })).collect();
         let set = serde_json::json!({ "format": "terrain_nav label set", "version": 1, "classes": classes, "frames": frames, "model": self.model.as_ref().map(|(v, _)| v) });
         if let Some((_, model)) = &self.model {
             model.save(&dir.join("model.json")).map_err(|e| TeachError::Io(e.to_string()))?;
@@ -260,7 +301,8 @@ impl TeachState {
         valid_name(name)?;
         let dir = self.store.join(name);
         let io = |e: &dyn std::fmt::Display| TeachError::Io(format!("label set {name:?}: {e}"));
-        let set: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("labels.json")).map_err(|e| io(&e))?).map_err(|e| io(&e))?;
+        let set: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("labels.json")).map_err(|e| io(&e))?).map_err(|e| io(&e))?;
         if set["format"] != "terrain_nav label set" {
             return Err(io(&"not a terrain_nav label set"));
         }
@@ -301,7 +343,12 @@ impl TeachState {
     /// Names of the saved label sets.
     pub fn saved(&self) -> Vec<String> {
         let mut names: Vec<String> = std::fs::read_dir(&self.store)
-            .map(|d| d.filter_map(|e| e.ok()).filter(|e| e.path().join("labels.json").is_file()).filter_map(|e| e.file_name().into_string().ok()).collect())
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .filter(|e| e.path().join("labels.json").is_file())
+                    .filter_map(|e| e.file_name().into_string().ok())
+                    .collect()
+            })
             .unwrap_or_default();
         names.sort();
         names
@@ -314,8 +361,10 @@ impl TeachState {
             .iter()
             .map(|f| serde_json::json!({ "id": f.id, "source": f.source, "width": f.width, "height": f.height, "painted": f.strokes.as_ref().map_or(0, |s| s.iter().filter(|&&c| c != 0).count()) }))
             .collect();
-        let classes: Vec<serde_json::Value> = self.classes.iter().map(|c| serde_json::json!({ "id": c.id, "name": c.name, "cost": c.cost })).collect();
-        let by_version: BTreeMap<&str, usize> = self.model.iter().map(|(v, m)| (v.as_str(), m.trained_pixels)).collect();
+        let classes: Vec<serde_json::Value> =
+            self.classes.iter().map(|c| serde_json::json!({ "id": c.id, "name": c.name, "cost": c.cost })).collect();
+        let by_version: BTreeMap<&str, usize> =
+            self.model.iter().map(|(v, m)| (v.as_str(), m.trained_pixels)).collect();
         serde_json::json!({
             "frames": frames,
             "classes": classes,
@@ -344,7 +393,9 @@ mod tests {
     }
 
     fn state(dir: &Path) -> TeachState {
-        let bb = terrain_features::backbone::by_name("efficientnet-lite0", &terrain_features::backbone::default_weights()).unwrap();
+        let bb =
+            terrain_features::backbone::by_name("efficientnet-lite0", &terrain_features::backbone::default_weights())
+                .unwrap();
         TeachState::new(bb, dir.to_path_buf())
     }
 
@@ -366,7 +417,10 @@ mod tests {
         let a = s.add_frame(picture(), 192, 96, "test".into(), false).unwrap();
         let b = s.add_frame(picture(), 192, 96, "test 2".into(), false).unwrap();
         assert_eq!(s.train().unwrap_err(), TeachError::NoStrokes);
-        assert_eq!(s.set_strokes(a, vec![1; 10]).unwrap_err(), TeachError::StrokeSize { id: a, got: 10, need: 192 * 96 });
+        assert_eq!(
+            s.set_strokes(a, vec![1; 10]).unwrap_err(),
+            TeachError::StrokeSize { id: a, got: 10, need: 192 * 96 }
+        );
         let mut bad = strokes();
         bad[0] = 9;
         assert_eq!(s.set_strokes(a, bad).unwrap_err(), TeachError::UnknownClass(9));

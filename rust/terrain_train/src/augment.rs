@@ -60,7 +60,10 @@ impl Augment {
         for y in 0..PATCH {
             for x in 0..PATCH {
                 // dst = c_dst + shift + s·R·F·(src − c_src); inverted.
-                let (dx, dy) = ((x as f64 - c_dst - self.shift_px.0) / self.scale, (y as f64 - c_dst - self.shift_px.1) / self.scale);
+                let (dx, dy) = (
+                    (x as f64 - c_dst - self.shift_px.0) / self.scale,
+                    (y as f64 - c_dst - self.shift_px.1) / self.scale,
+                );
                 let (rx, ry) = (cos * dx + sin * dy, -sin * dx + cos * dy);
                 let (sx, sy) = (c_src + fx * rx, c_src + fy * ry);
                 bilinear(src, sx, sy, &mut out[(y * PATCH + x) * 3..(y * PATCH + x + 1) * 3]);
@@ -153,6 +156,9 @@ mod tests {
         let r = Augment { rotation_deg: 30.0, ..Augment::IDENTITY }.apply(&src);
         let (x, y) = at(&r, 79, 59);
         let (want_x, want_y) = (63.5 + 20.0 * 30f64.to_radians().cos(), 63.5 - 20.0 * 30f64.to_radians().sin());
-        assert!((x as f64 - want_x).abs() < 1e-3 && (y as f64 - want_y).abs() < 1e-3, "({x}, {y}) vs ({want_x}, {want_y})");
+        assert!(
+            (x as f64 - want_x).abs() < 1e-3 && (y as f64 - want_y).abs() < 1e-3,
+            "({x}, {y}) vs ({want_x}, {want_y})"
+        );
     }
 }

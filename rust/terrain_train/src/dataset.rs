@@ -30,12 +30,16 @@ pub struct ImageFolder {
 
 /// Whether a file is an image the trainers read (by extension: JPEG, PNG, BMP).
 pub fn is_image(p: &Path) -> bool {
-    matches!(p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref(), Some("jpg" | "jpeg" | "png" | "bmp" | "jpe"))
+    matches!(
+        p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref(),
+        Some("jpg" | "jpeg" | "png" | "bmp" | "jpe")
+    )
 }
 
 fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     let io = |e| DatasetError::Io(dir.display().to_string(), e);
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir).map_err(io)?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>().map_err(io)?;
+    let mut v: Vec<PathBuf> =
+        std::fs::read_dir(dir).map_err(io)?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>().map_err(io)?;
     v.sort();
     Ok(v)
 }
@@ -58,7 +62,8 @@ impl ImageFolder {
         let mut classes = Vec::new();
         let mut items = Vec::new();
         for dir in sorted_entries(root)?.into_iter().filter(|p| p.is_dir()) {
-            let files: Vec<PathBuf> = sorted_entries(&dir)?.into_iter().filter(|p| p.is_file() && is_image(p)).collect();
+            let files: Vec<PathBuf> =
+                sorted_entries(&dir)?.into_iter().filter(|p| p.is_file() && is_image(p)).collect();
             if files.is_empty() {
                 continue;
             }
@@ -80,7 +85,11 @@ impl ImageFolder {
             return Err(DatasetError::Classes(root.display().to_string(), format!("{} classes", train.classes.len())));
         }
         // Re-index to the training classes (a validation folder may lack some).
-        let items = v.items.iter().map(|(p, c)| (p.clone(), train.classes.iter().position(|t| *t == v.classes[*c]).unwrap())).collect();
+        let items = v
+            .items
+            .iter()
+            .map(|(p, c)| (p.clone(), train.classes.iter().position(|t| *t == v.classes[*c]).unwrap()))
+            .collect();
         Ok(ImageFolder { classes: train.classes.clone(), items, ..v })
     }
 
@@ -88,7 +97,15 @@ impl ImageFolder {
     pub fn load(&self, i: usize) -> Option<Vec<u8>> {
         let path = &self.items[i].0;
         match image::open(path) {
-            Ok(img) => Some(image::imageops::resize(&img.to_rgb8(), SOURCE as u32, SOURCE as u32, image::imageops::FilterType::Triangle).into_raw()),
+            Ok(img) => Some(
+                image::imageops::resize(
+                    &img.to_rgb8(),
+                    SOURCE as u32,
+                    SOURCE as u32,
+                    image::imageops::FilterType::Triangle,
+                )
+                .into_raw(),
+            ),
             Err(e) => {
                 if self.warned.lock().unwrap().insert(path.clone()) {
                     eprintln!("warning: skipping {}: {e}", path.display());
@@ -110,15 +127,22 @@ impl ImageFolder {
     pub fn mean_rgb(&self, seed: u64, n: usize) -> [f32; 3] {
         use rayon::prelude::*;
         let order = self.shuffled(&mut Rng::keyed(seed, &[0xA11]));
-        let sums: Vec<([f64; 3], u64)> = order.iter().take(n).collect::<Vec<_>>().par_iter().filter_map(|&&i| self.load(i)).map(|px| {
-            let mut s = [0.0f64; 3];
-            for p in px.chunks_exact(3) {
-                for c in 0..3 {
-                    s[c] += p[c] as f64;
+        let sums: Vec<([f64; 3], u64)> = order
+            .iter()
+            .take(n)
+            .collect::<Vec<_>>()
+            .par_iter()
+            .filter_map(|&&i| self.load(i))
+            .map(|px| {
+                let mut s = [0.0f64; 3];
+                for p in px.chunks_exact(3) {
+                    for c in 0..3 {
+                        s[c] += p[c] as f64;
+                    }
                 }
-            }
-            (s, (px.len() / 3) as u64)
-        }).collect();
+                (s, (px.len() / 3) as u64)
+            })
+            .collect();
         let total: u64 = sums.iter().map(|s| s.1).sum::<u64>().max(1);
         [0, 1, 2].map(|c| (sums.iter().map(|s| s.0[c]).sum::<f64>() / total as f64) as f32)
     }

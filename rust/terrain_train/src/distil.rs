@@ -130,7 +130,11 @@ pub fn distil<B: AutodiffBackend>(
     if cr == 0 {
         return Err(DistilError::Crop(opt.crop_px));
     }
-    let frames: Vec<Frame> = frames.iter().filter(|f| f.width >= opt.crop_px && f.height >= opt.crop_px).flat_map(|f| [f.clone(), f.mirrored()]).collect();
+    let frames: Vec<Frame> = frames
+        .iter()
+        .filter(|f| f.width >= opt.crop_px && f.height >= opt.crop_px)
+        .flat_map(|f| [f.clone(), f.mirrored()])
+        .collect();
     if frames.is_empty() {
         return Err(DistilError::NoFrames(opt.crop_px));
     }
@@ -193,7 +197,11 @@ pub fn distil<B: AutodiffBackend>(
     }
 
     B::seed(opt.seed);
-    let mut student = Student { net: PaperNet::new(1, device), norm: BatchNormConfig::new(96).init(device), projection: LinearConfig::new(96, dim).init(device) };
+    let mut student = Student {
+        net: PaperNet::new(1, device),
+        norm: BatchNormConfig::new(96).init(device),
+        projection: LinearConfig::new(96, dim).init(device),
+    };
     let mut adam = AdamConfig::new().init::<B, Student<B>>();
     let (mut first, mut last) = (f64::NAN, f64::NAN);
     let mut recent = Vec::new();
@@ -218,7 +226,12 @@ pub fn distil<B: AutodiffBackend>(
         }
         let x = input::<B>(&imgs, opt.crop_px, opt.crop_px, mean_rgb, PIXEL_SCALE, device);
         let y = Tensor::<B, 2>::from_data(TensorData::new(want, [opt.crops * cr * cc, dim]), device);
-        let f = student.norm.forward(student.net.features(x)).swap_dims(1, 2).swap_dims(2, 3).reshape([opt.crops * cr * cc, 96]);
+        let f = student
+            .norm
+            .forward(student.net.features(x))
+            .swap_dims(1, 2)
+            .swap_dims(2, 3)
+            .reshape([opt.crops * cr * cc, 96]);
         let loss = (student.projection.forward(f) - y).powi_scalar(2).mean();
         let l = loss.clone().into_scalar().elem::<f64>();
         let grads = GradientsParams::from_grads(loss.backward(), &student);
@@ -234,9 +247,18 @@ pub fn distil<B: AutodiffBackend>(
         last = smooth;
         progress("student", step + 1, opt.steps, smooth);
     }
-    let report = DistilReport { frames: frames.len(), steps: opt.steps, first_loss: first, last_loss: last, seconds: t0.elapsed().as_secs_f64() };
+    let report = DistilReport {
+        frames: frames.len(),
+        steps: opt.steps,
+        first_loss: first,
+        last_loss: last,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
     let meta: BTreeMap<String, String> = [
-        ("trained_by", "terrain_nav distil (paper conv layers reproducing an ImageNet backbone's features)".to_string()),
+        (
+            "trained_by",
+            "terrain_nav distil (paper conv layers reproducing an ImageNet backbone's features)".to_string(),
+        ),
         ("teacher", teacher.name().to_string()),
         ("teacher_weights_sha256", teacher.weights_sha256().to_string()),
         ("frames", format!("{} (with mirror images)", frames.len())),

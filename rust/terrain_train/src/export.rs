@@ -17,7 +17,13 @@ fn tensor<B: Backend, const D: usize>(t: Tensor<B, D>) -> WTensor {
 
 /// Writes the feature extractor of `net`, trained on (pixel − mean) · `pixel_scale`, to `path`
 /// (temp file + rename); `provenance` goes into the metadata beside `backbone = paper`.
-pub fn export<B: Backend>(net: &PaperNet<B>, mean_rgb: [f32; 3], pixel_scale: f32, path: &Path, provenance: &BTreeMap<String, String>) -> Result<(), WeightsError> {
+pub fn export<B: Backend>(
+    net: &PaperNet<B>,
+    mean_rgb: [f32; 3],
+    pixel_scale: f32,
+    path: &Path,
+    provenance: &BTreeMap<String, String>,
+) -> Result<(), WeightsError> {
     let mut t = BTreeMap::new();
     // Trained on scaled pixels; the classifier feeds 0–255 − mean: conv1 takes the scale.
     t.insert("conv1.weight".to_string(), tensor(net.conv1.weight.val().mul_scalar(pixel_scale)));

@@ -87,7 +87,14 @@ pub const PIXEL_SCALE: f32 = 1.0 / 255.0;
 /// A batch of interleaved-RGB images (0–255, `h`×`w`) as the network's input: NCHW, the mean
 /// RGB (0–255) subtracted (§3.1.1: the only pre-processing), times `scale` ([`PIXEL_SCALE`] in
 /// the §3.1 training; the export folds it into conv1 whatever it is).
-pub fn input<B: Backend>(images: &[Vec<f32>], h: usize, w: usize, mean_rgb: [f32; 3], scale: f32, device: &B::Device) -> Tensor<B, 4> {
+pub fn input<B: Backend>(
+    images: &[Vec<f32>],
+    h: usize,
+    w: usize,
+    mean_rgb: [f32; 3],
+    scale: f32,
+    device: &B::Device,
+) -> Tensor<B, 4> {
     let hw = h * w;
     let mut data = vec![0.0f32; images.len() * 3 * hw];
     for (i, img) in images.iter().enumerate() {

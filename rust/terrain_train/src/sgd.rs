@@ -58,7 +58,10 @@ impl<B: AutodiffBackend> MomentumSgd<B> {
     }
 
     pub fn set_velocities(&mut self, v: &[Vec<f32>], device: &<B::InnerBackend as Backend>::Device) {
-        self.velocity = v.iter().map(|d| (!d.is_empty()).then(|| Tensor::from_data(TensorData::new(d.clone(), [d.len()]), device))).collect();
+        self.velocity = v
+            .iter()
+            .map(|d| (!d.is_empty()).then(|| Tensor::from_data(TensorData::new(d.clone(), [d.len()]), device)))
+            .collect();
     }
 }
 
@@ -94,10 +97,16 @@ impl<B: Backend> ModuleMapper<B> for Replace<'_> {
         match self.values.get(i) {
             Some((shape, data)) if shape[..] == tensor.dims()[..] => {
                 let t = Tensor::from_data(TensorData::new(data.clone(), tensor.dims()), &tensor.device());
-                if tensor.is_require_grad() { t.require_grad() } else { t }
+                if tensor.is_require_grad() {
+                    t.require_grad()
+                } else {
+                    t
+                }
             }
             other => {
-                self.error.get_or_insert_with(|| format!("parameter {i}: {:?} in the file, {:?} in the network", other.map(|o| &o.0), tensor.dims()));
+                self.error.get_or_insert_with(|| {
+                    format!("parameter {i}: {:?} in the file, {:?} in the network", other.map(|o| &o.0), tensor.dims())
+                });
                 tensor
             }
         }
@@ -111,7 +120,9 @@ pub fn load_parameters<B: Backend, M: Module<B>>(module: M, values: &[(Vec<usize
     let m = module.map(&mut r);
     match r.error {
         Some(e) => Err(e),
-        None if r.index != values.len() => Err(format!("{} parameters in the file, {} in the network", values.len(), r.index)),
+        None if r.index != values.len() => {
+            Err(format!("{} parameters in the file, {} in the network", values.len(), r.index))
+        }
         None => Ok(m),
     }
 }

@@ -91,10 +91,17 @@ fn io(p: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
 /// The checkpoint directory to resume from, if any: `checkpoint/`, or the previous one if a
 /// crash came between the two renames that replace it.
 fn existing_checkpoint(out: &Path) -> Option<PathBuf> {
-    [out.join(CHECKPOINT), out.join(format!(".{CHECKPOINT}.old"))].into_iter().find(|d| d.join("progress.json").is_file())
+    [out.join(CHECKPOINT), out.join(format!(".{CHECKPOINT}.old"))]
+        .into_iter()
+        .find(|d| d.join("progress.json").is_file())
 }
 
-fn save_checkpoint<B: AutodiffBackend>(out: &Path, model: &PaperNet<B>, sgd: &MomentumSgd<B>, progress: &Progress) -> Result<(), TrainError> {
+fn save_checkpoint<B: AutodiffBackend>(
+    out: &Path,
+    model: &PaperNet<B>,
+    sgd: &MomentumSgd<B>,
+    progress: &Progress,
+) -> Result<(), TrainError> {
     let tmp = out.join(format!(".{CHECKPOINT}.tmp"));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
@@ -118,11 +125,21 @@ fn save_checkpoint<B: AutodiffBackend>(out: &Path, model: &PaperNet<B>, sgd: &Mo
     Ok(())
 }
 
-fn load_checkpoint<B: AutodiffBackend>(dir: &Path, classes: usize, device: &B::Device) -> Result<(PaperNet<B>, MomentumSgd<B>, Progress), TrainError> {
+fn load_checkpoint<B: AutodiffBackend>(
+    dir: &Path,
+    classes: usize,
+    device: &B::Device,
+) -> Result<(PaperNet<B>, MomentumSgd<B>, Progress), TrainError> {
     let ck = |e: String| TrainError::Checkpoint(dir.display().to_string(), e);
-    let progress: Progress = serde_json::from_slice(&std::fs::read(dir.join("progress.json")).map_err(io(dir))?).map_err(|e| ck(e.to_string()))?;
+    let progress: Progress = serde_json::from_slice(&std::fs::read(dir.join("progress.json")).map_err(io(dir))?)
+        .map_err(|e| ck(e.to_string()))?;
     let w = terrain_features::weights::load(&dir.join("state.safetensors"))?;
-    let params: Vec<(Vec<usize>, Vec<f32>)> = w.tensors.iter().filter(|(k, _)| k.starts_with("param.")).map(|(_, t)| (t.shape.clone(), t.data.clone())).collect();
+    let params: Vec<(Vec<usize>, Vec<f32>)> = w
+        .tensors
+        .iter()
+        .filter(|(k, _)| k.starts_with("param."))
+        .map(|(_, t)| (t.shape.clone(), t.data.clone()))
+        .collect();
     let model = load_parameters(PaperNet::new(classes, device), &params).map_err(ck)?;
     let mut velocities = vec![Vec::new(); params.len()];
     for (k, t) in w.tensors.iter().filter(|(k, _)| k.starts_with("velocity.")) {
@@ -156,17 +173,26 @@ pub fn target_ranks(scores: &[f32], classes: usize, targets: &[usize]) -> Vec<us
 }
 
 /// Top-1 and top-5 accuracy on `folder`'s centre crops.
-pub fn evaluate<B: Backend>(model: &PaperNet<B>, folder: &ImageFolder, mean_rgb: [f32; 3], device: &B::Device) -> (f64, f64) {
+pub fn evaluate<B: Backend>(
+    model: &PaperNet<B>,
+    folder: &ImageFolder,
+    mean_rgb: [f32; 3],
+    device: &B::Device,
+) -> (f64, f64) {
     let (mut top1, mut top5, mut n) = (0usize, 0usize, 0usize);
     let classes = folder.classes.len();
     for chunk in (0..folder.items.len()).collect::<Vec<_>>().chunks(64) {
-        let loaded: Vec<(Vec<f32>, usize)> = chunk.par_iter().filter_map(|&i| folder.load(i).map(|px| (Augment::IDENTITY.apply(&px), folder.items[i].1))).collect();
+        let loaded: Vec<(Vec<f32>, usize)> = chunk
+            .par_iter()
+            .filter_map(|&i| folder.load(i).map(|px| (Augment::IDENTITY.apply(&px), folder.items[i].1)))
+            .collect();
         if loaded.is_empty() {
             continue;
         }
         let imgs: Vec<Vec<f32>> = loaded.iter().map(|l| l.0.clone()).collect();
         let targets: Vec<usize> = loaded.iter().map(|l| l.1).collect();
-        let scores = model.forward(patches::<B>(&imgs, mean_rgb, device)).into_data().convert::<f32>().to_vec::<f32>().unwrap();
+        let scores =
+            model.forward(patches::<B>(&imgs, mean_rgb, device)).into_data().convert::<f32>().to_vec::<f32>().unwrap();
         let ranks = target_ranks(&scores, classes, &targets);
         top1 += ranks.iter().filter(|&&r| r == 0).count();
         top5 += ranks.iter().filter(|&&r| r < 5).count();
@@ -201,7 +227,14 @@ pub fn train<B: AutodiffBackend>(
         }
         None => {
             let mean_rgb = train.mean_rgb(opt.seed, opt.mean_images);
-            let progress = Progress { classes: train.classes.clone(), mean_rgb, seed: opt.seed, batch: opt.batch, done: 0, history: Vec::new() };
+            let progress = Progress {
+                classes: train.classes.clone(),
+                mean_rgb,
+                seed: opt.seed,
+                batch: opt.batch,
+                done: 0,
+                history: Vec::new(),
+            };
             (PaperNet::seeded(train.classes.len(), opt.seed, device), MomentumSgd::new(MOMENTUM), progress)
         }
     };
@@ -226,7 +259,10 @@ pub fn train<B: AutodiffBackend>(
                     continue;
                 }
                 let x = patches::<B>(&imgs, progress.mean_rgb, device);
-                let y = Tensor::<B, 1, Int>::from_data(TensorData::new(targets.iter().map(|&t| t as i64).collect::<Vec<_>>(), [targets.len()]), device);
+                let y = Tensor::<B, 1, Int>::from_data(
+                    TensorData::new(targets.iter().map(|&t| t as i64).collect::<Vec<_>>(), [targets.len()]),
+                    device,
+                );
                 let logits = model.forward(x);
                 let scores = logits.clone().detach().into_data().convert::<f32>().to_vec::<f32>().unwrap();
                 let loss = nll(logits, y);
@@ -276,4 +312,3 @@ pub fn train<B: AutodiffBackend>(
     }
     Ok((model, progress))
 }
-

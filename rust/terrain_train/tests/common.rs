@@ -4,7 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-pub const FRAMES: [&str; 3] = ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
+pub const FRAMES: [&str; 3] =
+    ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
 
 pub fn data(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/rgbd_floor").join(rel)

@@ -24,7 +24,12 @@ fn the_student_learns_the_teachers_features_and_loads_as_paper() {
     let out = dir.join("paper.safetensors");
     let opt = DistilOptions { steps: 60, crops: 2, crop_px: 128, learning_rate: 2e-3, seed: 2 };
     let mut losses = Vec::new();
-    let r = distil::<Autodiff<NdArray>>(&teacher, &frames, &out, &opt, &Default::default(), |what, _, _, l| if what == "student" { losses.push(l) }).unwrap();
+    let r = distil::<Autodiff<NdArray>>(&teacher, &frames, &out, &opt, &Default::default(), |what, _, _, l| {
+        if what == "student" {
+            losses.push(l)
+        }
+    })
+    .unwrap();
     eprintln!("{r:?}\n{:?}", losses.iter().step_by(5).map(|l| (l * 1000.0).round() / 1000.0).collect::<Vec<_>>());
     assert_eq!(r.frames, 4, "two frames and their mirror images");
     assert!(r.first_loss > 0.8, "an untrained student explains little: {}", r.first_loss);
@@ -33,7 +38,12 @@ fn the_student_learns_the_teachers_features_and_loads_as_paper() {
     let w = weights::load(&out).unwrap();
     assert_eq!(w.metadata["teacher"], "efficientnet-lite0");
     let mean = &w.tensors["input_mean_rgb"].data;
-    let want: Vec<f64> = (0..3).map(|c| frames.iter().flat_map(|f| f.rgb.iter().skip(c).step_by(3)).map(|&v| v as f64).sum::<f64>() / (2 * 640 * 480) as f64).collect();
+    let want: Vec<f64> = (0..3)
+        .map(|c| {
+            frames.iter().flat_map(|f| f.rgb.iter().skip(c).step_by(3)).map(|&v| v as f64).sum::<f64>()
+                / (2 * 640 * 480) as f64
+        })
+        .collect();
     assert!(mean.iter().zip(&want).all(|(m, w)| (*m as f64 - w).abs() < 0.01), "{mean:?} vs {want:?}");
     let bb = PaperFeatures::load(&out).unwrap();
     assert_eq!(bb.features(&frames[0].rgb, 640, 480).rows, 27);

@@ -28,7 +28,8 @@ fn floor(bb: &dyn Backbone) -> (f64, f64) {
         EvalFrame { frame: FrameFeatures::describe(bb, &Recipe::default(), img.as_raw(), width, height), truth }
     };
     let teach = frame(common::FRAMES[0]);
-    let strokes = image::open(common::data(&format!("{}_strokes.png", common::FRAMES[0]))).unwrap().to_luma8().into_raw();
+    let strokes =
+        image::open(common::data(&format!("{}_strokes.png", common::FRAMES[0]))).unwrap().to_luma8().into_raw();
     let mut samples = Samples::default();
     samples.add_frame(&teach.frame, &strokes, usize::MAX);
     let model = Model::fit(bb, &samples, default_classes(), None).unwrap();
@@ -41,7 +42,14 @@ fn drive(bb: &dyn Backbone) -> (f64, f64) {
     let cfg = SimConfig::default();
     let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
     let (w, h) = (cfg.width as usize, cfg.height as usize);
-    let view = |t: f64| render(&scene, &cfg.stereo().left, &(ground_from_base(&scene, &cfg, t) * cfg.base_from_camera() * cfg.camera_from_optical(false)), cfg.seed);
+    let view = |t: f64| {
+        render(
+            &scene,
+            &cfg.stereo().left,
+            &(ground_from_base(&scene, &cfg, t) * cfg.base_from_camera() * cfg.camera_from_optical(false)),
+            cfg.seed,
+        )
+    };
     let teach = view(2.0);
     let mask = strokes(&teach.class, w, 0.02, 12345);
     let mut samples = Samples::default();

@@ -24,7 +24,16 @@ fn loss_falls_accuracy_rises_and_corrupt_images_are_skipped() {
     assert_eq!(tr.classes, ["carpet", "obstacle"]);
     let opt = TrainOptions { iterations: 4, batch: 16, seed: 3, mean_images: 10_000 };
     let mut log = Vec::new();
-    let (_, progress) = train::<B>(&tr, Some(&va), &root.join("out"), &opt, &Default::default(), |_, _, _, _| {}, |s| log.push(s.clone())).unwrap();
+    let (_, progress) = train::<B>(
+        &tr,
+        Some(&va),
+        &root.join("out"),
+        &opt,
+        &Default::default(),
+        |_, _, _, _| {},
+        |s| log.push(s.clone()),
+    )
+    .unwrap();
     for s in &log {
         eprintln!("{s:?}");
     }
@@ -63,7 +72,18 @@ fn resumed_equals_uninterrupted() {
     let one = TrainOptions { iterations: 1, ..two.clone() };
     train::<B>(&tr, None, &root.join("split"), &one, &dev, |_, _, _, _| {}, |_| {}).unwrap();
     let mut resumed_from = None;
-    let (_, p) = train::<B>(&tr, None, &root.join("split"), &two, &dev, |it, _, _, _| { resumed_from.get_or_insert(it); }, |_| {}).unwrap();
+    let (_, p) = train::<B>(
+        &tr,
+        None,
+        &root.join("split"),
+        &two,
+        &dev,
+        |it, _, _, _| {
+            resumed_from.get_or_insert(it);
+        },
+        |_| {},
+    )
+    .unwrap();
     assert_eq!(resumed_from, Some(1), "the second run starts at iteration 1");
     assert_eq!(p.history.len(), 2);
     let a = weights::load(&root.join("whole").join(EXPORTED)).unwrap();
@@ -73,7 +93,8 @@ fn resumed_equals_uninterrupted() {
     }
     // Resuming with another seed would not be the same run: refused, naming why.
     let other = TrainOptions { seed: 6, ..two };
-    let err = train::<B>(&tr, None, &root.join("split"), &other, &dev, |_, _, _, _| {}, |_| {}).err().unwrap().to_string();
+    let err =
+        train::<B>(&tr, None, &root.join("split"), &other, &dev, |_, _, _, _| {}, |_| {}).err().unwrap().to_string();
     assert!(err.contains("seed 5") && err.contains("seed 6"), "{err}");
     std::fs::remove_dir_all(&root).ok();
 }

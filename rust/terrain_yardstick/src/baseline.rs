@@ -62,7 +62,13 @@ pub struct ColourTexture {
 impl ColourTexture {
     /// Trains on the stroked pixels (`mask`: class ids, 0 none), at most `max_per_class` of a
     /// class, evenly spread.
-    pub fn train(rgb: &[u8], width: usize, height: usize, mask: &[u8], max_per_class: usize) -> Result<ColourTexture, TrainError> {
+    pub fn train(
+        rgb: &[u8],
+        width: usize,
+        height: usize,
+        mask: &[u8],
+        max_per_class: usize,
+    ) -> Result<ColourTexture, TrainError> {
         let f = features(rgb, width, height);
         let mut s = Samples { dim: DIM, ..Default::default() };
         for class in 1..=255u8 {
@@ -108,8 +114,15 @@ mod tests {
         assert_eq!((m[7], m[0]), (7.0, 3.0));
         // Green left, grey right, a few strokes each: every pixel right.
         let (w, h) = (64, 32);
-        let rgb: Vec<u8> = (0..w * h).flat_map(|k| if k % w < 32 { [40u8, 160, 40] } else { [128u8, 128, 128] }).collect();
-        let mask: Vec<u8> = (0..w * h).map(|k| match (k % w, k / w) { (8, 10..=20) => 1, (50, 10..=20) => 2, _ => 0 }).collect();
+        let rgb: Vec<u8> =
+            (0..w * h).flat_map(|k| if k % w < 32 { [40u8, 160, 40] } else { [128u8, 128, 128] }).collect();
+        let mask: Vec<u8> = (0..w * h)
+            .map(|k| match (k % w, k / w) {
+                (8, 10..=20) => 1,
+                (50, 10..=20) => 2,
+                _ => 0,
+            })
+            .collect();
         let m = ColourTexture::train(&rgb, w, h, &mask, 1000).unwrap();
         let l = m.label(&rgb, w, h);
         assert!(l.iter().enumerate().all(|(k, &c)| c == if k % w < 32 { 1 } else { 2 }));

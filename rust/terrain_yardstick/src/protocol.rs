@@ -89,7 +89,12 @@ impl Results {
     /// (mean over seeds, spread = max − min over seeds) of the scene means.
     pub fn summary(&self, m: usize, b: usize) -> Option<(f64, f64)> {
         let v: Vec<f64> = (0..self.seeds.len()).filter_map(|s| self.over_scenes(m, b, s)).collect();
-        (!v.is_empty()).then(|| (v.iter().sum::<f64>() / v.len() as f64, v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)))
+        (!v.is_empty()).then(|| {
+            (
+                v.iter().sum::<f64>() / v.len() as f64,
+                v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min),
+            )
+        })
     }
 
     /// One scene's mean over seeds.
@@ -124,7 +129,15 @@ pub fn task(scene: &Scene) -> Task {
     }
 }
 
-fn eval_kit_strokes(dir: &Path, work: &Path, scene: &Scene, t: &Task, opts: &Options, budget: f64, seed: u64) -> Result<Vec<u8>, ProtocolError> {
+fn eval_kit_strokes(
+    dir: &Path,
+    work: &Path,
+    scene: &Scene,
+    t: &Task,
+    opts: &Options,
+    budget: f64,
+    seed: u64,
+) -> Result<Vec<u8>, ProtocolError> {
     let f = &scene.frames[t.stroked];
     let io = |e: &dyn std::fmt::Display| ProtocolError::Io(e.to_string());
     std::fs::create_dir_all(work).map_err(|e| io(&e))?;
@@ -136,7 +149,12 @@ fn eval_kit_strokes(dir: &Path, work: &Path, scene: &Scene, t: &Task, opts: &Opt
     let out = work.join(format!("{}_{budget}_{seed}_strokes.png", scene.name));
     let ids = |v: &[u8]| v.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(",");
     let mut cmd = std::process::Command::new("python3");
-    cmd.arg(dir.join("make_strokes.py")).arg("--gt").arg(&truth).args(["--gt-drivable", &ids(&opts.drivable), "--gt-obstacle", &ids(&opts.obstacle)]);
+    cmd.arg(dir.join("make_strokes.py")).arg("--gt").arg(&truth).args([
+        "--gt-drivable",
+        &ids(&opts.drivable),
+        "--gt-obstacle",
+        &ids(&opts.obstacle),
+    ]);
     cmd.args(["--budget", &budget.to_string(), "--seed", &seed.to_string()]).arg("--out").arg(&out);
     if let Some(r) = t.stroke_roi {
         cmd.args(["--roi", &r.arg()]);
@@ -144,7 +162,10 @@ fn eval_kit_strokes(dir: &Path, work: &Path, scene: &Scene, t: &Task, opts: &Opt
     let shown = format!("{cmd:?}");
     let done = cmd.output().map_err(|e| ProtocolError::EvalKit { cmd: shown.clone(), stderr: e.to_string() })?;
     if !done.status.success() {
-        return Err(ProtocolError::EvalKit { cmd: shown, stderr: String::from_utf8_lossy(&done.stderr).trim().to_string() });
+        return Err(ProtocolError::EvalKit {
+            cmd: shown,
+            stderr: String::from_utf8_lossy(&done.stderr).trim().to_string(),
+        });
     }
     let m = image::open(&out).map_err(|e| io(&e))?.to_luma8();
     Ok(m.into_raw())
@@ -165,19 +186,40 @@ pub struct Labelled<'a> {
 
 /// Runs every method on every scene at every budget and seed. `progress(done, total)` after
 /// each (scene, budget, seed); `look` sees every scored frame's labels.
-pub fn run(backbone: &dyn Backbone, scenes: &[Scene], methods: &[Method], opts: &Options, mut progress: impl FnMut(usize, usize), mut look: impl FnMut(Labelled)) -> Result<Results, ProtocolError> {
-    let mut r = Results { methods: methods.to_vec(), scenes: scenes.iter().map(|s| s.name.clone()).collect(), budgets: opts.budgets.clone(), seeds: opts.seeds.clone(), cells: Vec::new() };
+pub fn run(
+    backbone: &dyn Backbone,
+    scenes: &[Scene],
+    methods: &[Method],
+    opts: &Options,
+    mut progress: impl FnMut(usize, usize),
+    mut look: impl FnMut(Labelled),
+) -> Result<Results, ProtocolError> {
+    let mut r = Results {
+        methods: methods.to_vec(),
+        scenes: scenes.iter().map(|s| s.name.clone()).collect(),
+        budgets: opts.budgets.clone(),
+        seeds: opts.seeds.clone(),
+        cells: Vec::new(),
+    };
     r.cells = vec![None; methods.len() * scenes.len() * r.budgets.len() * r.seeds.len()];
     let total = scenes.len() * r.budgets.len() * r.seeds.len();
     let mut done = 0;
     for (si, scene) in scenes.iter().enumerate() {
         let t = task(scene);
-        let grids: Vec<FeatureGrid> = scene.frames.iter().map(|f| backbone.features(&f.rgb, f.width, f.height)).collect();
+        let grids: Vec<FeatureGrid> =
+            scene.frames.iter().map(|f| backbone.features(&f.rgb, f.width, f.height)).collect();
         // Each frame described once per recipe.
         let described: Vec<Option<Vec<FrameFeatures>>> = methods
             .iter()
             .map(|m| match m {
-                Method::Classifier(recipe) => Some(scene.frames.iter().zip(&grids).map(|(f, g)| FrameFeatures::new(recipe, g.clone(), &f.rgb, f.width, f.height)).collect()),
+                Method::Classifier(recipe) => Some(
+                    scene
+                        .frames
+                        .iter()
+                        .zip(&grids)
+                        .map(|(f, g)| FrameFeatures::new(recipe, g.clone(), &f.rgb, f.width, f.height))
+                        .collect(),
+                ),
                 Method::ColourTexture => None,
             })
             .collect();
@@ -185,7 +227,15 @@ pub fn run(backbone: &dyn Backbone, scenes: &[Scene], methods: &[Method], opts: 
         for (bi, &budget) in r.budgets.clone().iter().enumerate() {
             for (ki, &seed) in r.seeds.clone().iter().enumerate() {
                 let strokes = match &opts.strokes {
-                    StrokeSource::Port(p) => make_strokes(&stroked.truth, stroked.width, Ids { drivable: &opts.drivable, obstacle: &opts.obstacle }, budget, seed, t.stroke_roi, p),
+                    StrokeSource::Port(p) => make_strokes(
+                        &stroked.truth,
+                        stroked.width,
+                        Ids { drivable: &opts.drivable, obstacle: &opts.obstacle },
+                        budget,
+                        seed,
+                        t.stroke_roi,
+                        p,
+                    ),
                     StrokeSource::EvalKit(dir) => eval_kit_strokes(dir, &opts.work_dir, scene, &t, opts, budget, seed)?,
                 };
                 for (mi, m) in methods.iter().enumerate() {
@@ -193,16 +243,39 @@ pub fn run(backbone: &dyn Backbone, scenes: &[Scene], methods: &[Method], opts: 
                         (Method::Classifier(_), Some(frames)) => {
                             let mut samples = Samples::default();
                             samples.add_frame(&frames[t.stroked], &strokes, opts.max_per_class);
-                            let model = Model::fit(backbone, &samples, default_classes(), None).map_err(|e| ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name)))?;
+                            let model = Model::fit(backbone, &samples, default_classes(), None).map_err(|e| {
+                                ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name))
+                            })?;
                             t.scored.iter().map(|&i| classify(&model, &frames[i], Abstain::default()).label).collect()
                         }
                         _ => {
-                            let b = ColourTexture::train(&stroked.rgb, stroked.width, stroked.height, &strokes, opts.max_per_class).map_err(|e| ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name)))?;
-                            t.scored.iter().map(|&i| b.label(&scene.frames[i].rgb, scene.frames[i].width, scene.frames[i].height)).collect()
+                            let b = ColourTexture::train(
+                                &stroked.rgb,
+                                stroked.width,
+                                stroked.height,
+                                &strokes,
+                                opts.max_per_class,
+                            )
+                            .map_err(|e| {
+                                ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name))
+                            })?;
+                            t.scored
+                                .iter()
+                                .map(|&i| b.label(&scene.frames[i].rgb, scene.frames[i].width, scene.frames[i].height))
+                                .collect()
                         }
                     };
                     for (&i, l) in t.scored.iter().zip(&labels) {
-                        look(Labelled { method: mi, scene, budget, seed, frame: i, labels: l, strokes: &strokes, task: &t });
+                        look(Labelled {
+                            method: mi,
+                            scene,
+                            budget,
+                            seed,
+                            frame: i,
+                            labels: l,
+                            strokes: &strokes,
+                            task: &t,
+                        });
                     }
                     let per_frame = t.scored.iter().zip(&labels).map(|(&i, l)| {
                         let f = &scene.frames[i];
@@ -238,9 +311,26 @@ mod tests {
             answer.display()
         );
         std::fs::write(dir.join("make_strokes.py"), script).unwrap();
-        let scene = Scene { name: "one".into(), frames: vec![Frame { name: "f".into(), width: 4, height: 2, rgb: vec![0; 24], truth: vec![1, 1, 2, 2, 1, 1, 2, 2] }] };
+        let scene = Scene {
+            name: "one".into(),
+            frames: vec![Frame {
+                name: "f".into(),
+                width: 4,
+                height: 2,
+                rgb: vec![0; 24],
+                truth: vec![1, 1, 2, 2, 1, 1, 2, 2],
+            }],
+        };
         let t = task(&scene);
-        let opts = Options { budgets: vec![0.005], seeds: vec![2], strokes: StrokeSource::EvalKit(dir.clone()), drivable: vec![1, 3], obstacle: vec![2], max_per_class: 10, work_dir: dir.join("work") };
+        let opts = Options {
+            budgets: vec![0.005],
+            seeds: vec![2],
+            strokes: StrokeSource::EvalKit(dir.clone()),
+            drivable: vec![1, 3],
+            obstacle: vec![2],
+            max_per_class: 10,
+            work_dir: dir.join("work"),
+        };
         let mask = eval_kit_strokes(&dir, &opts.work_dir, &scene, &t, &opts, 0.005, 2).unwrap();
         assert_eq!(mask, vec![0, 1, 2, 0, 0, 1, 2, 0]);
         let args = std::fs::read_to_string(dir.join("args.txt")).unwrap();

@@ -9,7 +9,11 @@ use std::path::Path;
 
 fn pct(b: f64) -> String {
     let p = b * 100.0;
-    if (p - p.round()).abs() < 1e-9 { format!("{p:.0} %") } else { format!("{p} %") }
+    if (p - p.round()).abs() < 1e-9 {
+        format!("{p:.0} %")
+    } else {
+        format!("{p} %")
+    }
 }
 
 fn cell(v: Option<f64>) -> String {
@@ -25,11 +29,17 @@ pub fn table(r: &Results) -> String {
         let _ = writeln!(s, "  budget  {seeds}    mean  spread");
         for b in 0..r.budgets.len() {
             let per_seed: String = (0..r.seeds.len()).map(|k| format!("   {}", cell(r.over_scenes(m, b, k)))).collect();
-            let (mean, spread) = r.summary(m, b).map_or(("    –".into(), "    –".into()), |(a, b)| (format!("{a:.3}"), format!("{b:.3}")));
+            let (mean, spread) = r
+                .summary(m, b)
+                .map_or(("    –".into(), "    –".into()), |(a, b)| (format!("{a:.3}"), format!("{b:.3}")));
             let _ = writeln!(s, "  {:>6}{per_seed}   {mean}   {spread}", pct(r.budgets[b]));
         }
     }
-    let _ = writeln!(s, "\nper scene, mean over seeds ({}):", r.budgets.iter().map(|&b| pct(b)).collect::<Vec<_>>().join(" / "));
+    let _ = writeln!(
+        s,
+        "\nper scene, mean over seeds ({}):",
+        r.budgets.iter().map(|&b| pct(b)).collect::<Vec<_>>().join(" / ")
+    );
     let width = r.scenes.iter().map(|n| n.len()).max().unwrap_or(5).max(5);
     for (si, name) in r.scenes.iter().enumerate() {
         let mut line = format!("  {name:<width$}");
@@ -65,9 +75,13 @@ fn register_font() -> Result<(), String> {
     use std::sync::OnceLock;
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
-        let path = std::env::var("TERRAIN_NAV_FONT").unwrap_or_else(|_| "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf".into());
-        let bytes = std::fs::read(&path).map_err(|e| format!("the plot's font {path}: {e} (install fonts-dejavu-core, or set TERRAIN_NAV_FONT to a .ttf)"))?;
-        plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(bytes.into_boxed_slice())).map_err(|_| format!("{path} is not a font plotters can read"))
+        let path = std::env::var("TERRAIN_NAV_FONT")
+            .unwrap_or_else(|_| "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf".into());
+        let bytes = std::fs::read(&path).map_err(|e| {
+            format!("the plot's font {path}: {e} (install fonts-dejavu-core, or set TERRAIN_NAV_FONT to a .ttf)")
+        })?;
+        plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(bytes.into_boxed_slice()))
+            .map_err(|_| format!("{path} is not a font plotters can read"))
     })
     .clone()
 }
@@ -80,7 +94,14 @@ pub struct Series {
 
 /// Lines with spread bars over x (log scale when `log_x`) and y in 0..1, lettered; written
 /// atomically as PNG.
-pub fn plot_lines(path: &Path, title: &str, x_desc: &str, y_desc: &str, series: &[Series], log_x: bool) -> Result<(), String> {
+pub fn plot_lines(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[Series],
+    log_x: bool,
+) -> Result<(), String> {
     register_font()?;
     let (w, h) = (900u32, 560u32);
     let mut pixels = vec![255u8; (w * h * 3) as usize];
@@ -89,14 +110,29 @@ pub fn plot_lines(path: &Path, title: &str, x_desc: &str, y_desc: &str, series: 
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
         let (lo, hi) = xs.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
-        let (lo, hi) = if lo > hi { (1.0, 2.0) } else if lo == hi { (lo * 0.5, hi * 2.0) } else { (lo, hi) };
+        let (lo, hi) = if lo > hi {
+            (1.0, 2.0)
+        } else if lo == hi {
+            (lo * 0.5, hi * 2.0)
+        } else {
+            (lo, hi)
+        };
         let colours = [RGBColor(30, 90, 200), RGBColor(200, 40, 40), RGBColor(40, 150, 60), RGBColor(120, 60, 160)];
         let mut builder = ChartBuilder::on(&root);
         builder.caption(title, ("sans-serif", 22)).margin(16).x_label_area_size(48).y_label_area_size(64);
         macro_rules! draw {
             ($chart:expr) => {{
                 let mut chart = $chart;
-                chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).x_labels(8).y_labels(11).label_style(("sans-serif", 15)).axis_desc_style(("sans-serif", 17)).draw().map_err(|e| e.to_string())?;
+                chart
+                    .configure_mesh()
+                    .x_desc(x_desc)
+                    .y_desc(y_desc)
+                    .x_labels(8)
+                    .y_labels(11)
+                    .label_style(("sans-serif", 15))
+                    .axis_desc_style(("sans-serif", 17))
+                    .draw()
+                    .map_err(|e| e.to_string())?;
                 for (i, s) in series.iter().enumerate() {
                     let c = colours[i % colours.len()];
                     chart
@@ -104,14 +140,32 @@ pub fn plot_lines(path: &Path, title: &str, x_desc: &str, y_desc: &str, series: 
                         .map_err(|e| e.to_string())?
                         .label(s.name.clone())
                         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
-                    chart.draw_series(s.points.iter().map(|p| Circle::new((p.0, p.1), 4, c.filled()))).map_err(|e| e.to_string())?;
-                    chart.draw_series(s.points.iter().filter(|p| p.3 > p.2).map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(2)))).map_err(|e| e.to_string())?;
+                    chart
+                        .draw_series(s.points.iter().map(|p| Circle::new((p.0, p.1), 4, c.filled())))
+                        .map_err(|e| e.to_string())?;
+                    chart
+                        .draw_series(
+                            s.points
+                                .iter()
+                                .filter(|p| p.3 > p.2)
+                                .map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(2))),
+                        )
+                        .map_err(|e| e.to_string())?;
                 }
-                chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).background_style(WHITE.mix(0.9)).border_style(BLACK).label_font(("sans-serif", 15)).draw().map_err(|e| e.to_string())?;
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::LowerRight)
+                    .background_style(WHITE.mix(0.9))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 15))
+                    .draw()
+                    .map_err(|e| e.to_string())?;
             }};
         }
         if log_x {
-            draw!(builder.build_cartesian_2d((lo / 1.3..hi * 1.3).log_scale(), 0.0..1.0f64).map_err(|e| e.to_string())?);
+            draw!(builder
+                .build_cartesian_2d((lo / 1.3..hi * 1.3).log_scale(), 0.0..1.0f64)
+                .map_err(|e| e.to_string())?);
         } else {
             let pad = (hi - lo) * 0.05;
             draw!(builder.build_cartesian_2d(lo - pad..hi + pad, 0.0..1.0f64).map_err(|e| e.to_string())?);
@@ -135,10 +189,22 @@ pub fn plot(r: &Results, path: &Path, title: &str) -> Result<(), String> {
                 .filter_map(|b| {
                     let seeds: Vec<f64> = (0..r.seeds.len()).filter_map(|k| r.over_scenes(m, b, k)).collect();
                     let (mean, _) = r.summary(m, b)?;
-                    Some((r.budgets[b] * 100.0, mean, seeds.iter().cloned().fold(f64::MAX, f64::min), seeds.iter().cloned().fold(f64::MIN, f64::max)))
+                    Some((
+                        r.budgets[b] * 100.0,
+                        mean,
+                        seeds.iter().cloned().fold(f64::MAX, f64::min),
+                        seeds.iter().cloned().fold(f64::MIN, f64::max),
+                    ))
                 })
                 .collect(),
         })
         .collect();
-    plot_lines(path, title, "labelled share of the stroked frame [%] (log scale)", "mIoU of drivable and obstacle, mean over scenes", &series, true)
+    plot_lines(
+        path,
+        title,
+        "labelled share of the stroked frame [%] (log scale)",
+        "mIoU of drivable and obstacle, mean over scenes",
+        &series,
+        true,
+    )
 }

@@ -45,7 +45,8 @@ fn is_frame(p: &Path) -> bool {
 }
 
 fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, SceneError> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir).map_err(|e| io(dir, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    let mut v: Vec<PathBuf> =
+        std::fs::read_dir(dir).map_err(|e| io(dir, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
     v.sort();
     Ok(v)
 }
@@ -56,9 +57,12 @@ const TRUTH_FOLDERS: [&str; 4] = ["truth", "gt", "labels", "masks"];
 /// Where a frame's truth is, if anywhere.
 fn truth_of(frame: &Path) -> Option<PathBuf> {
     let (dir, stem) = (frame.parent()?, frame.file_stem()?.to_str()?);
-    let up = if dir.file_name().is_some_and(|n| n == "images") { dir.parent()?.to_path_buf() } else { dir.to_path_buf() };
+    let up =
+        if dir.file_name().is_some_and(|n| n == "images") { dir.parent()?.to_path_buf() } else { dir.to_path_buf() };
     let beside = [dir.join(format!("{stem}.truth")), dir.join(format!("{stem}_truth.png"))];
-    let folders = TRUTH_FOLDERS.iter().flat_map(|f| [dir.join(f).join(format!("{stem}.png")), up.join(f).join(format!("{stem}.png"))]);
+    let folders = TRUTH_FOLDERS
+        .iter()
+        .flat_map(|f| [dir.join(f).join(format!("{stem}.png")), up.join(f).join(format!("{stem}.png"))]);
     beside.into_iter().chain(folders).find(|p| p.is_file())
 }
 
@@ -74,7 +78,11 @@ fn load_frame(path: &Path, truth_path: &Path) -> Result<Frame, SceneError> {
         (m.into_raw(), size)
     };
     if size != (width, height) {
-        return Err(SceneError::Size { frame: path.display().to_string(), frame_size: (width, height), truth_size: size });
+        return Err(SceneError::Size {
+            frame: path.display().to_string(),
+            frame_size: (width, height),
+            truth_size: size,
+        });
     }
     let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or("frame").to_string();
     Ok(Frame { name, width, height, rgb: img.into_raw(), truth })
@@ -102,7 +110,10 @@ pub fn load(dirs: &[PathBuf]) -> Result<Vec<Scene>, SceneError> {
             continue;
         }
         let before = scenes.len();
-        for sub in sorted_entries(d)?.into_iter().filter(|p| p.is_dir() && !p.file_name().is_some_and(|n| TRUTH_FOLDERS.iter().any(|f| n == *f))) {
+        for sub in sorted_entries(d)?
+            .into_iter()
+            .filter(|p| p.is_dir() && !p.file_name().is_some_and(|n| TRUTH_FOLDERS.iter().any(|f| n == *f)))
+        {
             scenes.extend(load_scene(&sub)?);
         }
         if scenes.len() == before {
@@ -137,9 +148,13 @@ mod tests {
         frame(&b.join("images/x.png"));
         mask(&b.join("gt/x.png"), 7);
         let scenes = load(std::slice::from_ref(&root)).unwrap();
-        let names: Vec<(String, Vec<String>)> = scenes.iter().map(|s| (s.name.clone(), s.frames.iter().map(|f| f.name.clone()).collect())).collect();
+        let names: Vec<(String, Vec<String>)> =
+            scenes.iter().map(|s| (s.name.clone(), s.frames.iter().map(|f| f.name.clone()).collect())).collect();
         assert_eq!(names, vec![("a".into(), vec!["f1".into(), "f2".into()]), ("b".into(), vec!["x".into()])]);
-        assert_eq!((scenes[0].frames[0].truth[0], scenes[0].frames[1].truth[0], scenes[1].frames[0].truth[0]), (2, 1, 7));
+        assert_eq!(
+            (scenes[0].frames[0].truth[0], scenes[0].frames[1].truth[0], scenes[1].frames[0].truth[0]),
+            (2, 1, 7)
+        );
         // A truth of another size is refused, naming both.
         mask(&b.join("gt/x.png"), 7);
         image::GrayImage::from_pixel(3, 2, image::Luma([1])).save(b.join("gt/x.png")).unwrap();

@@ -141,7 +141,14 @@ fn count_union(a: &[bool], b: &[bool]) -> usize {
 }
 
 /// Strokes for one class inside `region` until about `target` pixels are painted.
-fn strokes_for_class(region: &[bool], width: usize, height: usize, target: f64, rng: &mut Rng, p: &StrokeParams) -> Vec<bool> {
+fn strokes_for_class(
+    region: &[bool],
+    width: usize,
+    height: usize,
+    target: f64,
+    rng: &mut Rng,
+    p: &StrokeParams,
+) -> Vec<bool> {
     let n_px = width * height;
     let mut painted = vec![false; n_px];
     let dist = distance_inside(region, width, height);
@@ -162,7 +169,9 @@ fn strokes_for_class(region: &[bool], width: usize, height: usize, target: f64, 
     let safe_px: Vec<usize> = (0..n_px).filter(|&k| safe[k]).collect();
     let mut centres: Vec<(usize, usize)> = Vec::new();
     let mut taken = vec![false; n_px];
-    let inside = |y: isize, x: isize, safe: &[bool]| y >= 0 && x >= 0 && (y as usize) < height && (x as usize) < width && safe[y as usize * width + x as usize];
+    let inside = |y: isize, x: isize, safe: &[bool]| {
+        y >= 0 && x >= 0 && (y as usize) < height && (x as usize) < width && safe[y as usize * width + x as usize]
+    };
     let mut k = 0;
     while k < n + p.max_extra {
         let remaining = target - painted.iter().filter(|&&b| b).count() as f64;
@@ -172,12 +181,19 @@ fn strokes_for_class(region: &[bool], width: usize, height: usize, target: f64, 
         let per = remaining / n.saturating_sub(k).max(1) as f64;
         let length = ((per - disk_area) / brush_width).max(0.0);
         // Start: the best of the candidates, farthest from this class's earlier strokes.
-        let cands: Vec<(usize, usize)> = (0..p.candidates).map(|_| safe_px[rng.below(safe_px.len())]).map(|q| (q / width, q % width)).collect();
+        let cands: Vec<(usize, usize)> =
+            (0..p.candidates).map(|_| safe_px[rng.below(safe_px.len())]).map(|q| (q / width, q % width)).collect();
         let start = if centres.is_empty() {
             cands[rng.below(cands.len())]
         } else {
             let every = (centres.len() / 400).max(1);
-            let score = |c: &(usize, usize)| centres.iter().step_by(every).map(|e| (c.0 as f64 - e.0 as f64).powi(2) + (c.1 as f64 - e.1 as f64).powi(2)).fold(f64::INFINITY, f64::min);
+            let score = |c: &(usize, usize)| {
+                centres
+                    .iter()
+                    .step_by(every)
+                    .map(|e| (c.0 as f64 - e.0 as f64).powi(2) + (c.1 as f64 - e.1 as f64).powi(2))
+                    .fold(f64::INFINITY, f64::min)
+            };
             let jittered: Vec<f64> = cands.iter().map(|c| score(c) + rng.unit()).collect();
             cands[(0..cands.len()).max_by(|&a, &b| jittered[a].total_cmp(&jittered[b])).unwrap()]
         };
@@ -187,7 +203,10 @@ fn strokes_for_class(region: &[bool], width: usize, height: usize, target: f64, 
         let free_run = |h: f64| {
             let mut run = length as usize;
             for s in 1..=length as usize {
-                let (y, x) = ((start.0 as f64 + s as f64 * h.sin()).round() as isize, (start.1 as f64 + s as f64 * h.cos()).round() as isize);
+                let (y, x) = (
+                    (start.0 as f64 + s as f64 * h.sin()).round() as isize,
+                    (start.1 as f64 + s as f64 * h.cos()).round() as isize,
+                );
                 if !inside(y, x, &safe) {
                     run = s - 1;
                     break;
@@ -199,7 +218,11 @@ fn strokes_for_class(region: &[bool], width: usize, height: usize, target: f64, 
         // (As the eval-kit has it: a run is counted in whole pixels, so a stroke of fractional
         // length never has "room" and takes the roomiest direction.)
         let good: Vec<usize> = (0..12).filter(|&i| runs[i] as f64 >= length).collect();
-        let mut heading = if good.is_empty() { heads[(0..12).max_by_key(|&i| (runs[i], std::cmp::Reverse(i))).unwrap()] } else { heads[good[rng.below(good.len())]] };
+        let mut heading = if good.is_empty() {
+            heads[(0..12).max_by_key(|&i| (runs[i], std::cmp::Reverse(i))).unwrap()]
+        } else {
+            heads[good[rng.below(good.len())]]
+        };
         // The walk: a gentle curve, at most about ±0.8 rad over the stroke.
         let turn = rng.uniform(-0.8, 0.8) / length.max(20.0);
         let (mut y, mut x) = (start.0 as f64, start.1 as f64);
@@ -259,14 +282,24 @@ pub struct Ids<'a> {
 
 /// A stroke mask (0 unlabelled, 1 drivable, 2 obstacle) from `truth` (class ids, `width` wide):
 /// `budget` is the share of the whole frame painted, half of it for each class, inside `roi`.
-pub fn make_strokes(truth: &[u8], width: usize, ids: Ids, budget: f64, seed: u64, roi: Option<Roi>, p: &StrokeParams) -> Vec<u8> {
+pub fn make_strokes(
+    truth: &[u8],
+    width: usize,
+    ids: Ids,
+    budget: f64,
+    seed: u64,
+    roi: Option<Roi>,
+    p: &StrokeParams,
+) -> Vec<u8> {
     let (drivable, obstacle) = (ids.drivable, ids.obstacle);
     let height = truth.len() / width.max(1);
     let mut rng = Rng::keyed(seed, &[0x5717_0c5e]);
     let total = budget * (width * height) as f64;
     let mut out = vec![0u8; truth.len()];
     for (id, ids, share) in [(1u8, drivable, p.split), (2u8, obstacle, 1.0 - p.split)] {
-        let region: Vec<bool> = (0..truth.len()).map(|k| ids.contains(&truth[k]) && roi.is_none_or(|r| r.contains(k % width, k / width, width, height))).collect();
+        let region: Vec<bool> = (0..truth.len())
+            .map(|k| ids.contains(&truth[k]) && roi.is_none_or(|r| r.contains(k % width, k / width, width, height)))
+            .collect();
         let painted = strokes_for_class(&region, width, height, total * share, &mut rng, p);
         painted.iter().zip(out.iter_mut()).filter(|(p, _)| **p).for_each(|(_, o)| *o = id);
     }
@@ -295,7 +328,8 @@ mod tests {
             let mut best = f64::INFINITY;
             for yy in -1..=h as i64 {
                 for xx in -1..=w as i64 {
-                    let out = yy < 0 || xx < 0 || yy >= h as i64 || xx >= w as i64 || !region[yy as usize * w + xx as usize];
+                    let out =
+                        yy < 0 || xx < 0 || yy >= h as i64 || xx >= w as i64 || !region[yy as usize * w + xx as usize];
                     if out {
                         best = best.min(((x - xx as f64).powi(2) + (y - yy as f64).powi(2)).sqrt());
                     }
@@ -311,12 +345,21 @@ mod tests {
     fn strokes_stay_inside_their_class_and_the_roi_within_budget() {
         // Left third drivable, a strip of ignore, the rest obstacle.
         let (w, h) = (240, 160);
-        let truth: Vec<u8> = (0..w * h).map(|k| match k % w { x if x < 80 => 1, x if x < 90 => 0, _ => 2 }).collect();
+        let truth: Vec<u8> = (0..w * h)
+            .map(|k| match k % w {
+                x if x < 80 => 1,
+                x if x < 90 => 0,
+                _ => 2,
+            })
+            .collect();
         for (budget, seed) in [(0.0025, 0), (0.01, 1), (0.02, 2)] {
             let m = make_strokes(&truth, w, IDS, budget, seed, None, &StrokeParams::default());
             let painted = m.iter().filter(|&&v| v != 0).count() as f64;
             let target = budget * (w * h) as f64;
-            assert!(painted <= 1.06 * target && painted >= 0.5 * target, "budget {budget}: {painted} painted for {target}");
+            assert!(
+                painted <= 1.06 * target && painted >= 0.5 * target,
+                "budget {budget}: {painted} painted for {target}"
+            );
             for (k, &v) in m.iter().enumerate() {
                 if v != 0 {
                     assert_eq!(v, truth[k], "a stroke of class {v} on truth {}", truth[k]);
@@ -330,7 +373,11 @@ mod tests {
         }
         let m = make_strokes(&truth, w, IDS, 0.01, 0, Some(Roi::LEFT_HALF), &StrokeParams::default());
         assert!(m.iter().enumerate().all(|(k, &v)| v == 0 || k % w < w / 2), "strokes outside the ROI");
-        assert_ne!(m, make_strokes(&truth, w, IDS, 0.01, 1, Some(Roi::LEFT_HALF), &StrokeParams::default()), "seeds differ");
+        assert_ne!(
+            m,
+            make_strokes(&truth, w, IDS, 0.01, 1, Some(Roi::LEFT_HALF), &StrokeParams::default()),
+            "seeds differ"
+        );
     }
 
     #[test]

@@ -51,24 +51,38 @@ impl Truth {
             let Some(first) = words.next() else { continue };
             match first {
                 "size" => {
-                    let dims: Vec<usize> = words.map(|w| w.parse().map_err(|_| err(format!("size wants two whole numbers, got {w:?}")))).collect::<Result<_, _>>()?;
+                    let dims: Vec<usize> = words
+                        .map(|w| w.parse().map_err(|_| err(format!("size wants two whole numbers, got {w:?}"))))
+                        .collect::<Result<_, _>>()?;
                     match dims[..] {
                         [w, h] if w > 0 && h > 0 && w * h <= 1 << 26 => size = Some((w, h)),
                         _ => return Err(err(format!("size wants a width and a height, got {dims:?}"))),
                     }
                 }
                 "class" => {
-                    let id = words.next().and_then(|w| w.parse::<u8>().ok()).ok_or_else(|| err("class wants an id 0-255 and a name".into()))?;
+                    let id = words
+                        .next()
+                        .and_then(|w| w.parse::<u8>().ok())
+                        .ok_or_else(|| err("class wants an id 0-255 and a name".into()))?;
                     names.push((id, words.collect::<Vec<_>>().join(" ")));
                 }
                 class => {
-                    let class: u8 = class.parse().map_err(|_| err(format!("expected `size`, `class` or a class id, got {class:?}")))?;
+                    let class: u8 = class
+                        .parse()
+                        .map_err(|_| err(format!("expected `size`, `class` or a class id, got {class:?}")))?;
                     size.ok_or_else(|| TruthError::NoSize { origin: origin.into() })?;
                     let corners = words
                         .map(|w| {
                             let (x, y) = w.split_once(',').ok_or_else(|| err(format!("corner {w:?} is not x,y")))?;
-                            let (x, y): (f64, f64) = (x.parse().map_err(|_| err(format!("bad x in {w:?}")))?, y.parse().map_err(|_| err(format!("bad y in {w:?}")))?);
-                            if x.is_finite() && y.is_finite() { Ok((x, y)) } else { Err(err(format!("corner {w:?} is not finite"))) }
+                            let (x, y): (f64, f64) = (
+                                x.parse().map_err(|_| err(format!("bad x in {w:?}")))?,
+                                y.parse().map_err(|_| err(format!("bad y in {w:?}")))?,
+                            );
+                            if x.is_finite() && y.is_finite() {
+                                Ok((x, y))
+                            } else {
+                                Err(err(format!("corner {w:?} is not finite")))
+                            }
                         })
                         .collect::<Result<Vec<_>, _>>()?;
                     if corners.len() < 3 {
@@ -148,7 +162,11 @@ mod tests {
 
     #[test]
     fn polygons_paint_in_order_by_pixel_centres() {
-        let t = Truth::parse("size 8 4 # tiny\nclass 1 road\n2 0,0 8,0 8,4 0,4\n1 2,1 6,1 6,3 2,3\n0 5,0 8,0 8,1 5,1\n", "t").unwrap();
+        let t = Truth::parse(
+            "size 8 4 # tiny\nclass 1 road\n2 0,0 8,0 8,4 0,4\n1 2,1 6,1 6,3 2,3\n0 5,0 8,0 8,1 5,1\n",
+            "t",
+        )
+        .unwrap();
         assert_eq!((t.width, t.height, t.names.clone()), (8, 4, vec![(1, "road".to_string())]));
         let m = t.rasterise();
         #[rustfmt::skip]
@@ -171,7 +189,10 @@ mod tests {
         assert_eq!(e("size 4 4\n1 0,0 1,0"), "f.truth line 2: a polygon needs 3 corners or more, got 2");
         assert_eq!(e("size 4 4\n\n1 0,0 1;0 1,1"), "f.truth line 3: corner \"1;0\" is not x,y");
         assert_eq!(e("size 4\n"), "f.truth line 1: size wants a width and a height, got [4]");
-        assert_eq!(e("size 4 4\nroad 0,0 1,0 1,1"), "f.truth line 2: expected `size`, `class` or a class id, got \"road\"");
+        assert_eq!(
+            e("size 4 4\nroad 0,0 1,0 1,1"),
+            "f.truth line 2: expected `size`, `class` or a class id, got \"road\""
+        );
         assert_eq!(e("size 4 4\n1 0,0 nan,0 1,1"), "f.truth line 2: corner \"nan,0\" is not finite");
     }
 }

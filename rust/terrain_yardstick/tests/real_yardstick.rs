@@ -25,7 +25,12 @@ fn the_truth_polygons_cover_their_frames() {
             let n = f.truth.len() as f64;
             let share = |c: u8| f.truth.iter().filter(|&&t| t == c).count() as f64 / n;
             let (drivable, obstacle, unscored) = (share(1), share(2), share(0));
-            assert!(drivable > 0.1 && obstacle > 0.1, "{}/{}: drivable {drivable:.2}, obstacle {obstacle:.2}", s.name, f.name);
+            assert!(
+                drivable > 0.1 && obstacle > 0.1,
+                "{}/{}: drivable {drivable:.2}, obstacle {obstacle:.2}",
+                s.name,
+                f.name
+            );
             assert!(unscored < 0.2, "{}/{}: {unscored:.2} not scored", s.name, f.name);
             assert!(f.truth.iter().all(|&t| t <= 2), "{}/{}: classes beyond 0-2", s.name, f.name);
         }
@@ -38,7 +43,15 @@ fn a_few_strokes_label_real_frames_better_than_the_paper_and_colour() {
     let bb = EfficientNetFeatures::load(&default_weights()).unwrap();
     let methods = [Method::Classifier(Recipe::default()), Method::Classifier(Recipe::Pixels), Method::ColourTexture];
     let work = std::env::temp_dir().join(format!("terrain_yardstick_{}", std::process::id()));
-    let opts = Options { budgets: BUDGETS.to_vec(), seeds: SEEDS.to_vec(), strokes: StrokeSource::Port(StrokeParams::default()), drivable: vec![1], obstacle: vec![2], max_per_class: 5000, work_dir: work };
+    let opts = Options {
+        budgets: BUDGETS.to_vec(),
+        seeds: SEEDS.to_vec(),
+        strokes: StrokeSource::Port(StrokeParams::default()),
+        drivable: vec![1],
+        obstacle: vec![2],
+        max_per_class: 5000,
+        work_dir: work,
+    };
     let r = run(&bb, &scenes, &methods, &opts, |_, _| {}, |_| {}).unwrap();
     eprintln!("{}", terrain_yardstick::report::table(&r));
     let summary = |m: usize| -> Vec<(f64, f64)> { (0..BUDGETS.len()).map(|b| r.summary(m, b).unwrap()).collect() };
@@ -54,7 +67,13 @@ fn a_few_strokes_label_real_frames_better_than_the_paper_and_colour() {
             assert!(spread <= 0.1, "budget {}: spread between seeds {spread:.3}", BUDGETS[b]);
         }
         if b > 0 {
-            assert!(m >= regions[b - 1].0 - 0.02, "more strokes, worse labels: {:.3} at {} after {:.3}", m, BUDGETS[b], regions[b - 1].0);
+            assert!(
+                m >= regions[b - 1].0 - 0.02,
+                "more strokes, worse labels: {:.3} at {} after {:.3}",
+                m,
+                BUDGETS[b],
+                regions[b - 1].0
+            );
         }
     }
 }

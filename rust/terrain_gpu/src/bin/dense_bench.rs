@@ -19,11 +19,15 @@ use terrain_learn::model::{default_classes, Model};
 use terrain_learn::samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 
-const FRAMES: [&str; 3] = ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
+const FRAMES: [&str; 3] =
+    ["frame_20121214T142255.814212", "frame_20121214T142256.068683", "frame_20121214T142256.332395"];
 
 fn arg(name: &str, default: usize) -> usize {
     let args: Vec<String> = std::env::args().collect();
-    args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).map_or(default, |v| v.parse().unwrap_or_else(|_| panic!("{name} takes a number")))
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .map_or(default, |v| v.parse().unwrap_or_else(|_| panic!("{name} takes a number")))
 }
 
 fn median_ms(n: usize, mut f: impl FnMut(usize)) -> f64 {
@@ -64,16 +68,30 @@ fn main() {
         })
         .collect();
     let frame = |i: usize| &frames[i % frames.len()];
-    let label_cpu = |model: &Model, i: usize| classify(model, &FrameFeatures::describe(&bb, &model.recipe, &frame(i).0, *w, *h), Abstain::default());
-    println!("dense labelling, {w}x{h}, backbone {}, {} classes, median of {n} frames", bb.name(), models[0].head.classes.len());
+    let label_cpu = |model: &Model, i: usize| {
+        classify(model, &FrameFeatures::describe(&bb, &model.recipe, &frame(i).0, *w, *h), Abstain::default())
+    };
+    println!(
+        "dense labelling, {w}x{h}, backbone {}, {} classes, median of {n} frames",
+        bb.name(),
+        models[0].head.classes.len()
+    );
     let cores = pool.current_num_threads();
     let cpu_features = pool.install(|| median_ms(n, |i| drop(bb.features(&frame(i).0, *w, *h))));
-    let cpu_labels: Vec<f64> = models.iter().map(|m| pool.install(|| median_ms(n, |i| drop(label_cpu(m, i))))).collect();
-    let row = |what: &str, f: f64, l: f64, vs: f64| println!("{what:<62} features {f:>8.1} ms   labels {l:>8.1} ms = {:>6.2} fps   ({:.2}x the CPU path)", 1e3 / l, vs / l);
+    let cpu_labels: Vec<f64> =
+        models.iter().map(|m| pool.install(|| median_ms(n, |i| drop(label_cpu(m, i))))).collect();
+    let row = |what: &str, f: f64, l: f64, vs: f64| {
+        println!(
+            "{what:<62} features {f:>8.1} ms   labels {l:>8.1} ms = {:>6.2} fps   ({:.2}x the CPU path)",
+            1e3 / l,
+            vs / l
+        )
+    };
     for (m, &l) in models.iter().zip(&cpu_labels) {
         row(&format!("CPU path ({cores} threads), {} recipe", m.recipe.name()), cpu_features, l, l);
     }
-    let instance = wgpu::Instance::new(&wgpu::InstanceDescriptor { backends: wgpu::Backends::PRIMARY, ..Default::default() });
+    let instance =
+        wgpu::Instance::new(&wgpu::InstanceDescriptor { backends: wgpu::Backends::PRIMARY, ..Default::default() });
     let adapters = instance.enumerate_adapters(wgpu::Backends::PRIMARY);
     if adapters.is_empty() {
         println!("GPU path: no adapter (install mesa-vulkan-drivers for lavapipe, or a GPU driver)");
@@ -102,7 +120,8 @@ fn main() {
         };
         let l = pool.install(|| median_ms(n, |i| drop(regions_on_gpu(i))));
         row(&format!("{what}, regions recipe"), f, l, cpu_labels[1]);
-        let per_kernel: Vec<String> = dense.profile(&frame(0).0).iter().map(|(k, ms)| format!("{k:?} {ms:.1}")).collect();
+        let per_kernel: Vec<String> =
+            dense.profile(&frame(0).0).iter().map(|(k, ms)| format!("{k:?} {ms:.1}")).collect();
         println!("    per kernel [ms, each dispatch waited for]: {}", per_kernel.join(", "));
     }
 }

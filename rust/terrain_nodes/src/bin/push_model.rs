@@ -25,7 +25,9 @@ fn main() {
         match f.strip_prefix("--timeout=").and_then(|s| s.parse::<f64>().ok()).filter(|s| *s > 0.0) {
             Some(s) => timeout_s = s,
             None => {
-                eprintln!("push_model: unknown flag {f} (usage: push_model MODEL.json [CLASSIFIER_NODE] [--timeout=SECONDS])");
+                eprintln!(
+                    "push_model: unknown flag {f} (usage: push_model MODEL.json [CLASSIFIER_NODE] [--timeout=SECONDS])"
+                );
                 std::process::exit(2);
             }
         }
@@ -62,13 +64,17 @@ fn main() {
         }
     })
     .expect("subscribe to model_info");
-    let _status = rosrust::subscribe(&format!("{node}/status"), 2, move |m: RosString| *s.lock().unwrap() = m.data).expect("subscribe to status");
+    let _status = rosrust::subscribe(&format!("{node}/status"), 2, move |m: RosString| *s.lock().unwrap() = m.data)
+        .expect("subscribe to status");
     let mut publisher = rosrust::publish::<RosString>(&format!("{node}/model"), 1).expect("advertise model");
     publisher.set_latching(true);
     let deadline = Instant::now() + Duration::from_secs_f64(timeout_s);
     publisher.wait_for_subscribers(Some(Duration::from_secs(10))).ok();
     publisher.send(RosString { data }).expect("publish model");
-    println!("pushed {path} (model {version}, {} bytes) to {node}", std::fs::metadata(path).map(|m| m.len()).unwrap_or(0));
+    println!(
+        "pushed {path} (model {version}, {} bytes) to {node}",
+        std::fs::metadata(path).map(|m| m.len()).unwrap_or(0)
+    );
     while Instant::now() < deadline && rosrust::is_ok() {
         if let Some(info) = acked.lock().unwrap().clone() {
             println!("acknowledged: {info}");

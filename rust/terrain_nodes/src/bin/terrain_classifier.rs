@@ -3,5 +3,10 @@
 use terrain_nodes::{run, terrain_classifier};
 
 fn main() {
-    run::serve_tunable("terrain_classifier", terrain_classifier::ClassifierParams::read, terrain_classifier::TUNABLE, terrain_classifier::start_tunable);
+    run::serve_tunable(
+        "terrain_classifier",
+        terrain_classifier::ClassifierParams::read,
+        terrain_classifier::TUNABLE,
+        terrain_classifier::start_tunable,
+    );
 }

@@ -3,5 +3,10 @@
 use terrain_nodes::{run, terrain_costmap};
 
 fn main() {
-    run::serve_tunable("terrain_costmap", terrain_costmap::CostmapParams::read, terrain_costmap::TUNABLE, terrain_costmap::start_tunable);
+    run::serve_tunable(
+        "terrain_costmap",
+        terrain_costmap::CostmapParams::read,
+        terrain_costmap::TUNABLE,
+        terrain_costmap::start_tunable,
+    );
 }

@@ -44,7 +44,9 @@ fn main() -> Result<()> {
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         match a.as_str() {
-            "--rates" => rates = it.next().context("--rates R1,R2")?.split(',').map(|r| r.parse()).collect::<Result<_, _>>()?,
+            "--rates" => {
+                rates = it.next().context("--rates R1,R2")?.split(',').map(|r| r.parse()).collect::<Result<_, _>>()?
+            }
             "--out" => out = it.next().context("--out DIR")?.into(),
             "--backbone" => backbone = it.next().context("--backbone NAME")?,
             "--bench" => {} // cargo bench passes it
@@ -55,7 +57,8 @@ fn main() -> Result<()> {
     let (bag, truth_dir) = sample::ensure_sample(|_, _| {})?;
     let model = out.join("bench_model.json");
     sample::teach_model_on(&bag, &TruthSet::open(&truth_dir)?, sample::TEACH_FRAME, &backbone)?.save(&model)?;
-    let frames = BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == terrain_sim::topics::LEFT_IMAGE)).count();
+    let frames =
+        BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == terrain_sim::topics::LEFT_IMAGE)).count();
     let topics = [CAMERA, "/diagnostics", "/terrain_planner/path"];
     let mut report = serde_json::Map::new();
     for rate in rates {
@@ -63,7 +66,13 @@ fn main() -> Result<()> {
         if work.exists() {
             std::fs::remove_dir_all(&work)?;
         }
-        let opts = ReplayOptions { rate, push_model: Some(&model), goal: Some(sample::sample_goal()), backbone: &backbone, ..ReplayOptions::new(&bag, &work, &topics) };
+        let opts = ReplayOptions {
+            rate,
+            push_model: Some(&model),
+            goal: Some(sample::sample_goal()),
+            backbone: &backbone,
+            ..ReplayOptions::new(&bag, &work, &topics)
+        };
         let recorded = replay(&opts, |s| eprintln!("[bench {rate}x] {s}"))?;
         // Wall time [s] each frame's camera_info reached the recorder, by stamp; then each
         // stage's first verdict on the frame.
@@ -84,7 +93,9 @@ fn main() -> Result<()> {
                         if let Some(&(stage, _)) = STAGES.iter().find(|x| x.0 == s.name && s.level == 0) {
                             done.entry((stage, stamp_of(&d.header))).or_insert(at);
                         }
-                        if let Some(ms) = s.values.iter().find(|k| k.key == "latency_ms").and_then(|k| k.value.parse::<f64>().ok()) {
+                        if let Some(ms) =
+                            s.values.iter().find(|k| k.key == "latency_ms").and_then(|k| k.value.parse::<f64>().ok())
+                        {
                             processing.entry(s.name.clone()).or_default().push(ms);
                         }
                     }

@@ -25,6 +25,11 @@ fn main() -> Result<()> {
     }
     let model = sample::teach_model(&bag, &TruthSet::open(&truth_dir)?, sample::TEACH_FRAME)?;
     model.save(&out).with_context(|| format!("writing {}", out.display()))?;
-    println!("taught the sample model on frame {} ({} stroked pixels): {}", sample::TEACH_FRAME, model.trained_pixels, out.display());
+    println!(
+        "taught the sample model on frame {} ({} stroked pixels): {}",
+        sample::TEACH_FRAME,
+        model.trained_pixels,
+        out.display()
+    );
     Ok(())
 }

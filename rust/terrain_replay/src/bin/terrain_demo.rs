@@ -8,8 +8,8 @@
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use terrain_bag::BagReader;
-use terrain_replay::eval::{depth_error, ground_error, label_error};
 use terrain_map::inflate::InflationParams;
+use terrain_replay::eval::{depth_error, ground_error, label_error};
 use terrain_replay::map_eval::{map_error, path_error, Navigation};
 use terrain_replay::snapshots::{costmap_image, depth_image, label_overlay, rgb_from_msg, save_colormap};
 use terrain_replay::{replay, sample, ReplayOptions, OUTPUT_TOPICS};
@@ -95,13 +95,26 @@ fn main() -> Result<()> {
             let model = sample::teach_model(&bag, &truth, sample::TEACH_FRAME)?;
             let p = a.out.join("sample_model.json");
             model.save(&p)?;
-            eprintln!("taught a model on frame {} of the sample ({} stroked pixels): {}", sample::TEACH_FRAME, model.trained_pixels, p.display());
+            eprintln!(
+                "taught a model on frame {} of the sample ({} stroked pixels): {}",
+                sample::TEACH_FRAME,
+                model.trained_pixels,
+                p.display()
+            );
             Some(p)
         }
         (None, None) => None,
     };
     let t0 = std::time::Instant::now();
-    let recorded = replay(&ReplayOptions { rate: a.rate, push_model: model_path.as_deref(), goal: a.goal, ..ReplayOptions::new(&bag, &work, OUTPUT_TOPICS) }, |s| eprintln!("replay: {s}"))?;
+    let recorded = replay(
+        &ReplayOptions {
+            rate: a.rate,
+            push_model: model_path.as_deref(),
+            goal: a.goal,
+            ..ReplayOptions::new(&bag, &work, OUTPUT_TOPICS)
+        },
+        |s| eprintln!("replay: {s}"),
+    )?;
     let replay_s = t0.elapsed().as_secs_f64();
 
     // Pick three evenly spaced clouds for snapshots and gather the monitor's verdicts.
@@ -122,8 +135,13 @@ fn main() -> Result<()> {
     if cloud_stamps.is_empty() {
         bail!("the graph produced no /stereo/points2 cloud; logs in {}", work.display());
     }
-    let picks: Vec<_> = [0.25, 0.5, 0.75].iter().map(|q| cloud_stamps[((cloud_stamps.len() - 1) as f64 * q) as usize]).collect();
-    let overlay_picks: Vec<_> = if overlay_stamps.is_empty() { vec![] } else { [0.25, 0.5, 0.75].iter().map(|q| overlay_stamps[((overlay_stamps.len() - 1) as f64 * q) as usize]).collect() };
+    let picks: Vec<_> =
+        [0.25, 0.5, 0.75].iter().map(|q| cloud_stamps[((cloud_stamps.len() - 1) as f64 * q) as usize]).collect();
+    let overlay_picks: Vec<_> = if overlay_stamps.is_empty() {
+        vec![]
+    } else {
+        [0.25, 0.5, 0.75].iter().map(|q| overlay_stamps[((overlay_stamps.len() - 1) as f64 * q) as usize]).collect()
+    };
     let truth = truth_dir.as_deref().map(TruthSet::open).transpose()?;
     let nav = Navigation::read(&recorded, COSTMAP, STEREO_ONLY, PATH)?;
     let mut written = Vec::new();
@@ -166,7 +184,11 @@ fn main() -> Result<()> {
                 if let Some(t) = &truth {
                     if let Some(f) = t.frame_at(terrain_replay::eval::stamp(&msg.header)) {
                         let td = t.depth_m(f)?;
-                        let err: Vec<f32> = depth.iter().zip(&td).map(|(&s, &d)| if d > 0.0 && s.is_finite() { (s - d).abs() / d } else { f32::NAN }).collect();
+                        let err: Vec<f32> = depth
+                            .iter()
+                            .zip(&td)
+                            .map(|(&s, &d)| if d > 0.0 && s.is_finite() { (s - d).abs() / d } else { f32::NAN })
+                            .collect();
                         let p = a.out.join(format!("depth_error_{k}.png"));
                         save_colormap(&p, w, h, &err, 0.0, 0.05)?;
                         written.push(p);
@@ -184,7 +206,8 @@ fn main() -> Result<()> {
             written.push(p);
         }
     }
-    let frames_in = BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == "/stereo/left/image_raw")).count();
+    let frames_in =
+        BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == "/stereo/left/image_raw")).count();
     println!("terrain_nav demo: {} replayed through stereo_image_proc, stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_planner and terrain_motor in {replay_s:.1} s", bag.display());
     println!("  stereo frames in bag:     {frames_in}");
     println!("  point clouds produced:    {}", cloud_stamps.len());
@@ -221,12 +244,17 @@ fn main() -> Result<()> {
         }
     }
     // The cost maps people look at: halfway and at the end, with the path planned on each.
-    let paths: std::collections::HashMap<terrain_bag::Time, &Vec<(f64, f64)>> = nav.paths.iter().map(|(t, p)| (*t, p)).collect();
+    let paths: std::collections::HashMap<terrain_bag::Time, &Vec<(f64, f64)>> =
+        nav.paths.iter().map(|(t, p)| (*t, p)).collect();
     let (fused, stereo) = (&nav.fused, &nav.stereo_only);
     for (name, list) in [("costmap", fused), ("stereo_only_map", stereo)] {
         for (tag, q) in [("half", 0.5), ("end", 1.0)] {
             if let Some(map) = list.get(((list.len().max(1) - 1) as f64 * q) as usize) {
-                let path = if name == "costmap" { paths.get(&map.stamp).map(|p| p.to_vec()).unwrap_or_default() } else { vec![] };
+                let path = if name == "costmap" {
+                    paths.get(&map.stamp).map(|p| p.to_vec()).unwrap_or_default()
+                } else {
+                    vec![]
+                };
                 let p = a.out.join(format!("{name}_{tag}.png"));
                 terrain_core::raster::save_png_atomic(&costmap_image(map, &path, a.goal, 2), &p)?;
                 written.push(p);

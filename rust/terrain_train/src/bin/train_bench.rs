@@ -41,11 +41,16 @@ fn bench<B: AutodiffBackend>(device: &B::Device, batch: &[Vec<f32>], steps: usiz
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let steps = args.iter().position(|a| a == "--steps").and_then(|i| args.get(i + 1)).map_or(3, |v| v.parse().expect("--steps N"));
+    let steps = args
+        .iter()
+        .position(|a| a == "--steps")
+        .and_then(|i| args.get(i + 1))
+        .map_or(3, |v| v.parse().expect("--steps N"));
     // 64 augmented patches of a real frame (PCL's RGB-D floor), as the trainer makes them.
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/rgbd_floor");
     let img = image::open(dir.join("frame_20121214T142255.814212.png")).unwrap().to_rgb8();
-    let src = image::imageops::resize(&img, SOURCE as u32, SOURCE as u32, image::imageops::FilterType::Triangle).into_raw();
+    let src =
+        image::imageops::resize(&img, SOURCE as u32, SOURCE as u32, image::imageops::FilterType::Triangle).into_raw();
     let batch: Vec<Vec<f32>> = (0..BATCH).map(|i| Augment::draw(&mut Rng::keyed(1, &[i as u64])).apply(&src)).collect();
     println!("paper net training step, batch {BATCH} of 119x119, 1000 classes, {steps} steps after a warm-up");
     let cpu = bench::<Autodiff<NdArray>>(&Default::default(), &batch, steps);
@@ -53,7 +58,11 @@ fn main() {
     match terrain_gpu::Gpu::new(terrain_gpu::Backends::PRIMARY) {
         Ok(g) => {
             let gpu = bench::<Autodiff<Wgpu>>(&WgpuDevice::default(), &batch, steps);
-            println!("{:<70} {gpu:>8.1} images/s ({:.2}x the CPU)", format!("GPU (burn wgpu): {}", g.describe()), gpu / cpu);
+            println!(
+                "{:<70} {gpu:>8.1} images/s ({:.2}x the CPU)",
+                format!("GPU (burn wgpu): {}", g.describe()),
+                gpu / cpu
+            );
         }
         Err(e) => println!("GPU: {e}"),
     }
