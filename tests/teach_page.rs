@@ -5,7 +5,6 @@
 //! classifier node reports the new model version. Screenshot: `target/tmp/teach_page.png`.
 
 use serde_json::{json, Value};
-use std::net::TcpListener;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use terrain_replay::{sample, RosGraph};
@@ -16,7 +15,7 @@ use terrain_tests::Sample;
 const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    terrain_replay::graph::free_port().unwrap()
 }
 
 fn wait_for<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
@@ -372,20 +371,6 @@ fn get_png(url: &str) -> Vec<u8> {
 
 /// Standard base64 (the WebDriver screenshot).
 fn base64_decode(s: &str) -> Vec<u8> {
-    let val = |c: u8| match c {
-        b'A'..=b'Z' => c - b'A',
-        b'a'..=b'z' => c - b'a' + 26,
-        b'0'..=b'9' => c - b'0' + 52,
-        b'+' => 62,
-        b'/' => 63,
-        _ => 255,
-    };
-    let v: Vec<u8> = s.bytes().map(val).filter(|&x| x != 255).collect();
-    v.chunks(4)
-        .flat_map(|c| {
-            let n = c.iter().enumerate().fold(0u32, |a, (i, &x)| a | (x as u32) << (18 - 6 * i));
-            let bytes = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
-            bytes.into_iter().take(c.len().saturating_sub(1))
-        })
-        .collect()
+    use base64::Engine;
+    base64::engine::general_purpose::STANDARD.decode(s).expect("WebDriver sends standard base64")
 }

@@ -1,13 +1,23 @@
 // Builds cpp/ground_plane.cc (PCL) behind the cxx bridge in src/bridge.rs.
 fn main() {
     let cpp = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../cpp");
-    cxx_build::bridge("src/bridge.rs")
-        .file(cpp.join("ground_plane.cc"))
-        .file(cpp.join("stereo_sgbm.cc"))
-        .include(&cpp)
-        .include("/usr/include/pcl-1.13")
-        .include("/usr/include/eigen3")
-        .include("/usr/include/opencv4")
+    // Header folders from pkg-config (PCL's version is in its folder name, and other distros
+    // put OpenCV elsewhere); the libraries are named below, only those we call (PCL's .pc files
+    // would also link OpenNI, HDF5 and MPI).
+    let mut bridge = cxx_build::bridge("src/bridge.rs");
+    bridge.file(cpp.join("ground_plane.cc")).file(cpp.join("stereo_sgbm.cc")).include(&cpp);
+    for package in ["pcl_common", "eigen3", "opencv4"] {
+        let found = pkg_config::Config::new().cargo_metadata(false).probe(package).unwrap_or_else(|e| {
+            panic!("pkg-config cannot find {package} ({e}); scripts/setup.sh installs libpcl-dev and libopencv-dev")
+        });
+        for dir in found.include_paths {
+            bridge.include(dir);
+        }
+        for dir in found.link_paths {
+            println!("cargo:rustc-link-search=native={}", dir.display());
+        }
+    }
+    bridge
         .std("c++17")
         .opt_level(2)
         .flag_if_supported("-Wno-deprecated-declarations")

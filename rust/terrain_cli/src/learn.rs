@@ -5,7 +5,7 @@ use clap::Args;
 use image::{GrayImage, RgbImage};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use terrain_core::raster::{save_png_atomic, write_atomic};
+use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_features::backbone::{self, Backbone};
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
 use terrain_learn::classify::{overlay, Abstain};

@@ -7,7 +7,7 @@ use clap::Args;
 use image::{GrayImage, RgbImage};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
-use terrain_core::raster::{save_png_atomic, write_atomic};
+use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_learn::Recipe;
 use terrain_yardstick::protocol::{self, Method, Options, StrokeSource};
 use terrain_yardstick::strokes::StrokeParams;

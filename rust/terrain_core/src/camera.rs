@@ -24,6 +24,14 @@ impl PinholeCamera {
     pub fn project(&self, p: &Point3<f64>) -> Option<(f64, f64)> {
         (p.z > 1e-9).then(|| (self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
     }
+    /// The pixel (column, row) whose centre is nearest to `p`'s projection, or `None` when `p` is
+    /// behind the camera or projects outside the image. The project's one point → pixel rule
+    /// (stereo depth images, ground votes, self-supervised labels and their evaluation).
+    pub fn pixel_of(&self, p: &Point3<f64>) -> Option<(usize, usize)> {
+        let (u, v) = self.project(p)?;
+        let (u, v) = (u.round(), v.round());
+        (u >= 0.0 && v >= 0.0 && u < self.width as f64 && v < self.height as f64).then_some((u as usize, v as usize))
+    }
     /// Row-major 3x3 intrinsic matrix, as `sensor_msgs/CameraInfo.K`.
     pub fn k(&self) -> [f64; 9] {
         [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0]

@@ -1,6 +1,7 @@
 //! Shared types for terrain_nav. Knows nothing of ROS: nodes convert messages to these types in
 //! `terrain_ros` and hand them to the algorithm crates.
 
+pub mod atomic;
 pub mod camera;
 pub mod cloud;
 pub mod cost;

@@ -1,30 +1,5 @@
-//! Writing images people look at (PNG snapshots) atomically: write a temp file, then rename;
-//! and camera pixels in ROS's encodings as interleaved RGB.
-
-use std::path::Path;
-
-/// Writes `bytes` to `path` through `<path>.tmp` and a rename, so a reader never sees half a
-/// file (CSV, tables, JSON).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(|e| std::io::Error::other(format!("{}: {e}", tmp.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))
-}
-
-/// Saves any `image` buffer as PNG via `<path>.tmp` + rename, so a reader never sees half a file.
-pub fn save_png_atomic<P, C>(img: &image::ImageBuffer<P, C>, path: &Path) -> std::io::Result<()>
-where
-    P: image::PixelWithColorType,
-    [P::Subpixel]: image::EncodableLayout,
-    C: std::ops::Deref<Target = [P::Subpixel]>,
-{
-    let tmp = path.with_extension("png.tmp");
-    img.save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
-    std::fs::rename(&tmp, path)
-}
+//! Pixels people look at: colour maps for depth and camera pixels in ROS's encodings as
+//! interleaved RGB. (Saving them: `crate::atomic`.)
 
 /// Maps `value` in [lo, hi] to a perceptual-ish blue→green→yellow→red colour (for depth maps).
 pub fn colormap(value: f32, lo: f32, hi: f32) -> [u8; 3] {

@@ -8,6 +8,10 @@ use std::collections::BTreeMap;
 
 pub const NAME: &str = "efficientnet-lite0";
 pub const BN_EPS: f32 = 1e-3;
+/// The network's input scaling, `(x − INPUT_MEAN) × INPUT_SCALE` for each RGB byte x, for the
+/// CPU path here and the GPU path alike (1/128 is a power of two: the same as dividing).
+pub const INPUT_MEAN: f32 = 127.0;
+pub const INPUT_SCALE: f32 = 1.0 / 128.0;
 pub const BLOCK_COUNT: usize = 16;
 
 /// (expand ratio, kernel, stride, in, out) of the 16 MBConv blocks.
@@ -148,9 +152,9 @@ impl EfficientNetLite0 {
         BLOCKS[self.blocks.len() - 1].4
     }
 
-    /// The network's input: RGB bytes scaled (x − 127) / 128.
+    /// The network's input: RGB bytes scaled by [`INPUT_MEAN`] and [`INPUT_SCALE`].
     pub fn input(rgb: &[u8], width: usize, height: usize) -> Map {
-        Map { h: height, w: width, c: 3, data: rgb.iter().map(|&v| (v as f32 - 127.0) / 128.0).collect() }
+        Map { h: height, w: width, c: 3, data: rgb.iter().map(|&v| (v as f32 - INPUT_MEAN) * INPUT_SCALE).collect() }
     }
 
     /// Stem and kept blocks, fully convolutional over the whole input.

@@ -30,7 +30,7 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// Writes `tensors` with `metadata` to `path` via `<path>.tmp` and a rename.
+/// Writes `tensors` with `metadata` to `path` atomically (`terrain_core::atomic`).
 pub fn save(
     path: &Path,
     tensors: &BTreeMap<String, Tensor>,
@@ -48,9 +48,7 @@ pub fn save(
     let meta: HashMap<String, String> = metadata.clone().into_iter().collect();
     let out = safetensors::serialize(views, &Some(meta))
         .map_err(|e| WeightsError::Format { path: path.display().to_string(), why: e.to_string() })?;
-    let tmp = path.with_extension("safetensors.tmp");
-    std::fs::write(&tmp, out).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    terrain_core::atomic::write_atomic(path, &out).map_err(io)
 }
 
 pub fn load(path: &Path) -> Result<Weights, WeightsError> {

@@ -116,7 +116,8 @@ impl GpuNet {
                 })
                 .collect();
             let layers = Layers::EfficientNet { stem: ConvW::upload(gpu, net.stem()), blocks };
-            return Ok(GpuNet { layers, sub: [127.0; 3], mul: [1.0 / 128.0; 3] });
+            use terrain_features::efficientnet::{INPUT_MEAN, INPUT_SCALE};
+            return Ok(GpuNet { layers, sub: [INPUT_MEAN; 3], mul: [INPUT_SCALE; 3] });
         }
         if let Some(p) = any.downcast_ref::<PaperFeatures>() {
             let [c1, c2] = p.net().convs();

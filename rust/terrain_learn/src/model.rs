@@ -217,11 +217,10 @@ impl Model {
         Model::from_bytes(&bytes, &path.display().to_string())
     }
 
-    /// Writes `<path>.tmp`, then renames it over `path`.
+    /// Writes the model atomically (`terrain_core::atomic`): a node loading it, or a push
+    /// replacing it, never sees half a file.
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
         let io = |source| ModelError::Io { path: path.display().to_string(), source };
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, self.to_bytes()).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        terrain_core::atomic::write_atomic(path, &self.to_bytes()).map_err(io)
     }
 }

@@ -75,14 +75,11 @@ pub fn stereo_mask(
         } else {
             continue;
         };
-        if let Some((u, v)) = camera.project(&nalgebra::Point3::new(q[0] as f64, q[1] as f64, q[2] as f64)) {
-            let (u, v) = (u.round(), v.round());
-            if u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h {
-                let k = v as usize * w + u as usize;
-                // An obstacle point wins over ground in the same pixel.
-                if mask[k] != obstacle {
-                    mask[k] = label;
-                }
+        if let Some((u, v)) = camera.pixel_of(&nalgebra::Point3::new(q[0] as f64, q[1] as f64, q[2] as f64)) {
+            let k = v * w + u;
+            // An obstacle point wins over ground in the same pixel.
+            if mask[k] != obstacle {
+                mask[k] = label;
             }
         }
     }

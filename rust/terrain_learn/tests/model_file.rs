@@ -28,7 +28,8 @@ fn round_trip_and_failures() {
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("m.json");
     m.save(&p).unwrap();
-    assert!(!dir.join("m.tmp").exists(), "temp file left behind");
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left, ["m.json"], "only the model, no temp file left behind");
     let back = Model::load(&p).unwrap();
     assert_eq!(back, m);
     back.check_backbone(&bb).unwrap();

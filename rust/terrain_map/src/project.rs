@@ -81,12 +81,7 @@ pub fn add_classifier_votes(
         if p.coords.norm() > max_range_m {
             continue;
         }
-        let Some((u, v)) = camera.project(&p) else { continue };
-        let (u, v) = (u.round(), v.round());
-        if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
-            continue;
-        }
-        let (u, v) = (u as usize, v as usize);
+        let Some((u, v)) = camera.pixel_of(&p) else { continue };
         if depth_at(u, v).is_some_and(|s| (s as f64) < 0.95 * p.z) {
             continue; // something stands in front of this ground
         }

@@ -579,13 +579,10 @@ impl CostmapNode {
         let depth = self.clouds.iter().find(|(s, _)| *s == f.stamp).map(|(_, pts)| {
             let mut depth = vec![f32::NAN; w * h];
             for p in pts {
-                if let Some((u, v)) = camera.project(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)) {
-                    let (u, v) = (u.round(), v.round());
-                    if u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h {
-                        let k = v as usize * w + u as usize;
-                        if !(depth[k] <= p[2]) {
-                            depth[k] = p[2];
-                        }
+                if let Some((u, v)) = camera.pixel_of(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)) {
+                    let k = v * w + u;
+                    if !(depth[k] <= p[2]) {
+                        depth[k] = p[2];
                     }
                 }
             }

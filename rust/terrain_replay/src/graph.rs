@@ -26,7 +26,8 @@ pub struct Recorder {
     bag: PathBuf,
 }
 
-fn free_port() -> Result<u16> {
+/// A TCP port on loopback that nothing listens on now (for a roscore, a page, a driver).
+pub fn free_port() -> Result<u16> {
     Ok(TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
 }
 

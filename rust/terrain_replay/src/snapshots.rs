@@ -3,8 +3,10 @@
 use anyhow::{bail, Result};
 use image::RgbImage;
 use std::path::Path;
-use terrain_core::raster::{colormap, save_png_atomic};
-use terrain_ros::convert::cloud_from_msg;
+use terrain_core::atomic::save_png_atomic;
+use terrain_core::raster::colormap;
+use terrain_core::PinholeCamera;
+use terrain_ros::convert::{cloud_from_msg, labels_from_msg, LABEL_OBSTACLE};
 use terrain_ros::msgs::sensor_msgs::{Image, PointCloud2};
 
 /// An `rgb8`/`bgr8`/`mono8` image message as an RGB image.
@@ -45,25 +47,14 @@ pub fn labelled_pixels(
     max_range_m: f64,
 ) -> Result<Vec<(usize, bool)>> {
     let (fx, fy, cx, cy) = intrinsics;
-    let label_at = labelled.fields.iter().find(|f| f.name == "label").map(|f| f.offset as usize);
-    let Some(label_at) = label_at else { bail!("cloud has no label field") };
-    let step = labelled.point_step as usize;
-    if step < 12 || label_at >= step {
-        bail!("labelled cloud point_step {step} too small");
-    }
-    let mut out = Vec::new();
-    for p in labelled.data.chunks_exact(step) {
-        let f = |k: usize| f32::from_le_bytes(p[4 * k..4 * k + 4].try_into().unwrap()) as f64;
-        let (x, y, z) = (f(0), f(1), f(2));
-        if z <= 0.0 || z > max_range_m {
-            continue;
-        }
-        let (u, v) = ((fx * x / z + cx).round(), (fy * y / z + cy).round());
-        if u >= 0.0 && v >= 0.0 && (u as usize) < width && (v as usize) < height {
-            out.push((v as usize * width + u as usize, p[label_at] == terrain_ros::convert::LABEL_OBSTACLE));
-        }
-    }
-    Ok(out)
+    let camera = PinholeCamera { width: width as u32, height: height as u32, fx, fy, cx, cy };
+    // The nodes' own decoder (layout checked, either byte order), not a second reading of it.
+    let (cloud, labels) = labels_from_msg(labelled)?;
+    let pixels = cloud.points.iter().zip(labels).filter(|(p, _)| p.z as f64 <= max_range_m).filter_map(|(p, label)| {
+        let (u, v) = camera.pixel_of(&nalgebra::Point3::new(p.x as f64, p.y as f64, p.z as f64))?;
+        Some((v * width + u, label == LABEL_OBSTACLE))
+    });
+    Ok(pixels.collect())
 }
 
 /// The paper's stereo labelling view (its Fig. 2, left): the rectified left image tinted green

@@ -16,6 +16,8 @@ pub enum ConvertError {
     RowStep { row_step: u32, width: u32, point_step: u32 },
     #[error("PointCloud2 data is {got} bytes; {width}x{height} points need {need}")]
     Truncated { got: usize, need: usize, width: u32, height: u32 },
+    #[error("PointCloud2 field \"label\" has datatype {datatype} at offset {offset} (point_step {point_step}); expected UINT8 (2) inside the point")]
+    LabelField { datatype: u8, offset: u32, point_step: u32 },
 }
 
 #[derive(Clone, Copy)]
@@ -54,6 +56,12 @@ fn read(bytes: &[u8], f: Field, big_endian: bool) -> f32 {
 /// The finite x, y, z points of a cloud, with each point's pixel when the cloud is organized
 /// (`height > 1`, as `stereo_image_proc` publishes: NaN where disparity was missing).
 pub fn cloud_from_msg(msg: &PointCloud2) -> Result<PointCloud, ConvertError> {
+    Ok(finite_points(msg, |_| ())?.0)
+}
+
+/// The one walk over a cloud's bytes: every layout claim checked first, then the finite x, y, z
+/// points (with their pixels when organized) and `extra` of each such point's bytes.
+fn finite_points<T>(msg: &PointCloud2, mut extra: impl FnMut(&[u8]) -> T) -> Result<(PointCloud, Vec<T>), ConvertError> {
     let (w, h, step) = (msg.width, msg.height, msg.point_step);
     let [fx, fy, fz] = [find(&msg.fields, "x", step)?, find(&msg.fields, "y", step)?, find(&msg.fields, "z", step)?];
     let row_bytes = (w as u64) * (step as u64);
@@ -71,6 +79,7 @@ pub fn cloud_from_msg(msg: &PointCloud2) -> Result<PointCloud, ConvertError> {
         pixel: organized.then(Vec::new),
         organized: organized.then_some((w, h)),
     };
+    let mut extras = Vec::new();
     let big = msg.is_bigendian;
     for row in 0..h as usize {
         let base = row * msg.row_step as usize;
@@ -83,10 +92,21 @@ pub fn cloud_from_msg(msg: &PointCloud2) -> Result<PointCloud, ConvertError> {
                 if let Some(px) = cloud.pixel.as_mut() {
                     px.push((col as u32, row as u32));
                 }
+                extras.push(extra(p));
             }
         }
     }
-    Ok(cloud)
+    Ok((cloud, extras))
+}
+
+/// Keeps the points (and their pixels) where `keep` is true.
+fn retain_points(cloud: &mut PointCloud, keep: &[bool]) {
+    let mut k = keep.iter();
+    cloud.points.retain(|_| *k.next().unwrap());
+    if let Some(px) = cloud.pixel.as_mut() {
+        let mut k = keep.iter();
+        px.retain(|_| *k.next().unwrap());
+    }
 }
 
 #[cfg(test)]
@@ -209,37 +229,22 @@ pub fn labelled_cloud_msg(
 /// The finite points of a labelled cloud with their heights above the ground [m] (the inverse
 /// of [`labelled_cloud_msg`]; any cloud with x, y, z and a float `height` field will do).
 pub fn labelled_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<f32>), ConvertError> {
-    let mut cloud = cloud_from_msg(msg)?;
     let fh = find(&msg.fields, "height", msg.point_step)?;
-    let [fx, fy, fz] = [
-        find(&msg.fields, "x", msg.point_step)?,
-        find(&msg.fields, "y", msg.point_step)?,
-        find(&msg.fields, "z", msg.point_step)?,
-    ];
-    // Walk the points again, keeping the same finite ones `cloud_from_msg` kept.
-    let mut heights = Vec::with_capacity(cloud.points.len());
-    let mut keep = Vec::with_capacity(cloud.points.len());
-    let step = msg.point_step as usize;
-    for row in 0..msg.height as usize {
-        for col in 0..msg.width as usize {
-            let at = row * msg.row_step as usize + col * step;
-            let p = &msg.data[at..at + step];
-            let big = msg.is_bigendian;
-            if [fx, fy, fz].iter().all(|&f| read(p, f, big).is_finite()) {
-                let h = read(p, fh, big);
-                keep.push(h.is_finite());
-                heights.push(h);
-            }
-        }
-    }
-    let mut k = keep.iter();
-    cloud.points.retain(|_| *k.next().unwrap());
-    if let Some(px) = cloud.pixel.as_mut() {
-        let mut k = keep.iter();
-        px.retain(|_| *k.next().unwrap());
-    }
+    let (mut cloud, mut heights) = finite_points(msg, |p| read(p, fh, msg.is_bigendian))?;
+    retain_points(&mut cloud, &heights.iter().map(|h| h.is_finite()).collect::<Vec<_>>());
     heights.retain(|h| h.is_finite());
     Ok((cloud, heights))
+}
+
+/// The finite points of a labelled cloud with their `label` codes ([`LABEL_TRAVERSABLE`],
+/// [`LABEL_OBSTACLE`]), for tools that look at what stereo labelled (overlays, evaluation).
+pub fn labels_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<u8>), ConvertError> {
+    let f = msg.fields.iter().find(|f| f.name == "label").ok_or(ConvertError::MissingField("label"))?;
+    if f.datatype != PointField::UINT8 || f.offset >= msg.point_step {
+        return Err(ConvertError::LabelField { datatype: f.datatype, offset: f.offset, point_step: msg.point_step });
+    }
+    let at = f.offset as usize;
+    finite_points(msg, |p| p[at])
 }
 
 #[cfg(test)]
@@ -260,6 +265,27 @@ mod labelled_tests {
         assert_eq!(msg.data[36], LABEL_OBSTACLE);
         let (c, h) = labelled_from_msg(&msg).unwrap();
         assert_eq!((c.points, h), (cloud.points.clone(), vec![0.01, 0.4]));
+        let (c, l) = labels_from_msg(&msg).unwrap();
+        assert_eq!((c.points, l), (cloud.points.clone(), vec![LABEL_TRAVERSABLE, LABEL_OBSTACLE]));
+        // A big-endian cloud with the label elsewhere reads the same points and labels.
+        let mut be = msg.clone();
+        be.is_bigendian = true;
+        be.fields[4].offset = 0; // the label field now sits in x's first byte: still a u8
+        for p in be.data.chunks_exact_mut(20) {
+            for k in 0..4 {
+                let v = f32::from_le_bytes(p[4 * k..4 * k + 4].try_into().unwrap());
+                p[4 * k..4 * k + 4].copy_from_slice(&v.to_be_bytes());
+            }
+        }
+        let (c, l) = labels_from_msg(&be).unwrap();
+        assert_eq!(c.points, cloud.points);
+        assert_eq!(l, [1.0f32.to_be_bytes()[0], (-1.0f32).to_be_bytes()[0]]);
+        let mut wrong = msg.clone();
+        wrong.fields[4].datatype = PointField::FLOAT32;
+        assert!(matches!(labels_from_msg(&wrong), Err(ConvertError::LabelField { datatype: 7, .. })));
+        let mut outside = msg.clone();
+        outside.fields[4].offset = 20;
+        assert!(matches!(labels_from_msg(&outside), Err(ConvertError::LabelField { offset: 20, .. })));
         // A plain stereo cloud has no heights: an error, not zeros.
         let plain = PointCloud2 { fields: msg.fields[..3].to_vec(), ..msg };
         assert_eq!(labelled_from_msg(&plain).unwrap_err(), ConvertError::MissingField("height"));

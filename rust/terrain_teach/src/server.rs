@@ -58,31 +58,11 @@ pub fn serve(cfg: &ServerConfig, state: Arc<Mutex<TeachState>>, robot: Arc<dyn R
     Ok(bound)
 }
 
-fn query<'a>(url: &'a str, key: &str) -> Option<&'a str> {
-    url.split_once('?')?.1.split('&').filter_map(|kv| kv.split_once('=')).find(|(k, _)| *k == key).map(|(_, v)| v)
-}
-
-/// `%xx` and `+` decoding for query values (names of saved label sets, class names).
-fn unescape(s: &str) -> String {
-    let (mut out, b) = (Vec::new(), s.as_bytes());
-    let mut i = 0;
-    while i < b.len() {
-        match b[i] {
-            b'+' => out.push(b' '),
-            b'%' if i + 2 < b.len() => {
-                if let Some(v) = std::str::from_utf8(&b[i + 1..i + 3]).ok().and_then(|h| u8::from_str_radix(h, 16).ok())
-                {
-                    out.push(v);
-                    i += 3;
-                    continue;
-                }
-                out.push(b'%');
-            }
-            c => out.push(c),
-        }
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
+/// A query value, decoded as browsers encode them (`+`, `%xx`): names of saved label sets,
+/// class names, the token.
+fn query(url: &str, key: &str) -> Option<String> {
+    let (_, q) = url.split_once('?')?;
+    form_urlencoded::parse(q.as_bytes()).find(|(k, _)| k == key).map(|(_, v)| v.into_owned())
 }
 
 type Reply = Response<std::io::Cursor<Vec<u8>>>;
@@ -132,7 +112,7 @@ fn handle(mut req: Request, token: &str, state: &Mutex<TeachState>, robot: &dyn 
     if !token.is_empty() {
         let header =
             req.headers().iter().find(|h| h.field.equiv("X-Terrain-Token")).map(|h| h.value.as_str().to_string());
-        if header.as_deref() != Some(token) && query(&url, "token") != Some(token) {
+        if header.as_deref() != Some(token) && query(&url, "token").as_deref() != Some(token) {
             let _ = req.respond(error(401, "this teaching page needs its token"));
             return;
         }
@@ -216,13 +196,13 @@ fn route(method: &Method, path: &str, url: &str, body: Vec<u8>, state: &Mutex<Te
             Err(e) => teach_error(e),
         },
         (Method::Post, "/api/pause") => {
-            s.paused = query(url, "on") != Some("false");
+            s.paused = query(url, "on").as_deref() != Some("false");
             json(200, serde_json::json!({ "paused": s.paused }))
         }
         (Method::Post, "/api/class") => {
             let (id, name, cost) = (
                 query(url, "id").and_then(|v| v.parse().ok()),
-                query(url, "name").map(unescape),
+                query(url, "name"),
                 query(url, "cost").and_then(|v| v.parse().ok()),
             );
             match (id, name, cost) {
@@ -232,11 +212,11 @@ fn route(method: &Method, path: &str, url: &str, body: Vec<u8>, state: &Mutex<Te
                 _ => error(400, "class needs id, name and cost (0..100)"),
             }
         }
-        (Method::Post, "/api/save") => match query(url, "name").map(unescape) {
+        (Method::Post, "/api/save") => match query(url, "name") {
             Some(n) => s.save(&n).map_or_else(teach_error, |d| json(200, serde_json::json!({ "saved": n, "dir": d }))),
             None => error(400, "save needs a name"),
         },
-        (Method::Post, "/api/load") => match query(url, "name").map(unescape) {
+        (Method::Post, "/api/load") => match query(url, "name") {
             Some(n) => {
                 s.load(&n).map_or_else(teach_error, |k| json(200, serde_json::json!({ "loaded": n, "frames": k })))
             }
@@ -264,7 +244,9 @@ mod tests {
         assert!(open.starts_with("refusing to serve on 0.0.0.0:8765 without a token"), "{open}");
         assert!(ServerConfig { bind: "0.0.0.0:8765".into(), token: "t".into() }.address().is_ok());
         assert!(ServerConfig { bind: "localhost".into(), token: String::new() }.address().is_err());
-        assert_eq!(unescape("a%20b+c%2"), "a b c%2");
+        assert_eq!(query("/api/save?x=1&name=a%20b+c%2", "name").as_deref(), Some("a b c%2"));
+        assert_eq!(query("/api/save?name=%C3%A9t%C3%A9", "name").as_deref(), Some("été"));
+        assert_eq!(query("/api/save", "name"), None);
     }
 
     #[test]

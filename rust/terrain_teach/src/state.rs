@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use terrain_core::raster::save_png_atomic;
+use terrain_core::atomic::save_png_atomic;
 use terrain_features::backbone::Backbone;
 use terrain_learn::classify::{classify, overlay, Abstain, LabelImage};
 use terrain_learn::model::{ClassInfo, Model};
@@ -90,12 +90,9 @@ fn valid_name(name: &str) -> Result<(), TeachError> {
     }
 }
 
-/// Writes `bytes` to `path` through a temp file and a rename: never half a file.
+/// `terrain_core`'s atomic write, its error as the teaching page reports I/O.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TeachError> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| TeachError::Io(format!("{}: {e}", path.display())))
+    terrain_core::atomic::write_atomic(path, bytes).map_err(|e| TeachError::Io(e.to_string()))
 }
 
 impl TeachState {

@@ -144,7 +144,7 @@ fn eval_kit_strokes(
     let truth = work.join(format!("{}_{}_truth.png", scene.name, f.name));
     if !truth.exists() {
         let mask = image::GrayImage::from_raw(f.width as u32, f.height as u32, f.truth.clone()).expect("size");
-        terrain_core::raster::save_png_atomic(&mask, &truth).map_err(|e| io(&e))?;
+        terrain_core::atomic::save_png_atomic(&mask, &truth).map_err(|e| io(&e))?;
     }
     let out = work.join(format!("{}_{budget}_{seed}_strokes.png", scene.name));
     let ids = |v: &[u8]| v.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(",");

@@ -173,7 +173,7 @@ pub fn plot_lines(
         root.present().map_err(|e| e.to_string())?;
     }
     let img = image::RgbImage::from_raw(w, h, pixels).expect("the plot's size");
-    terrain_core::raster::save_png_atomic(&img, path).map_err(|e| e.to_string())
+    terrain_core::atomic::save_png_atomic(&img, path).map_err(|e| e.to_string())
 }
 
 /// The learning curve: per method, mean mIoU over scenes against the share of the frame

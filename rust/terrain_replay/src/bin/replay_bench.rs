@@ -132,9 +132,7 @@ fn main() -> Result<()> {
         report.insert(format!("{backbone} {rate}"), rows.into());
     }
     let path = out.join("replay_bench.json");
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&report)?)?;
-    std::fs::rename(&tmp, &path)?;
+    terrain_core::atomic::write_atomic(&path, serde_json::to_string_pretty(&report)?.as_bytes())?;
     println!("wrote {}", path.display());
     Ok(())
 }

@@ -157,7 +157,7 @@ fn main() -> Result<()> {
         if m.topic == "/terrain_classifier/overlay" {
             if let Some(k) = overlay_picks.iter().position(|&t| t == stamp_of(&m.data).unwrap_or_default()) {
                 let p = a.out.join(format!("terrain_labels_{k}.png"));
-                terrain_core::raster::save_png_atomic(&rgb_from_msg(&decode::<Image>(&m.data)?)?, &p)?;
+                terrain_core::atomic::save_png_atomic(&rgb_from_msg(&decode::<Image>(&m.data)?)?, &p)?;
                 written.push(p);
             }
             continue;
@@ -170,7 +170,7 @@ fn main() -> Result<()> {
             "/stereo/left/image_rect_color" => {
                 let p = a.out.join(format!("left_rect_{k}.png"));
                 let img = rgb_from_msg(&decode::<Image>(&m.data)?)?;
-                terrain_core::raster::save_png_atomic(&img, &p)?;
+                terrain_core::atomic::save_png_atomic(&img, &p)?;
                 written.push(p);
                 left_images[k] = Some(img);
             }
@@ -202,7 +202,7 @@ fn main() -> Result<()> {
     for k in 0..picks.len() {
         if let (Some(img), Some(cloud), Some(intr)) = (&left_images[k], &labelled[k], intrinsics) {
             let p = a.out.join(format!("stereo_labels_{k}.png"));
-            terrain_core::raster::save_png_atomic(&label_overlay(img, cloud, intr)?, &p)?;
+            terrain_core::atomic::save_png_atomic(&label_overlay(img, cloud, intr)?, &p)?;
             written.push(p);
         }
     }
@@ -256,7 +256,7 @@ fn main() -> Result<()> {
                     vec![]
                 };
                 let p = a.out.join(format!("{name}_{tag}.png"));
-                terrain_core::raster::save_png_atomic(&costmap_image(map, &path, a.goal, 2), &p)?;
+                terrain_core::atomic::save_png_atomic(&costmap_image(map, &path, a.goal, 2), &p)?;
                 written.push(p);
             }
         }
@@ -268,9 +268,7 @@ fn main() -> Result<()> {
         println!("  stereo_ground status:     {last}");
     }
     let summary_path = a.out.join("summary.json");
-    let tmp = a.out.join("summary.json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&summary)?)?;
-    std::fs::rename(&tmp, &summary_path)?;
+    terrain_core::atomic::write_atomic(&summary_path, serde_json::to_string_pretty(&summary)?.as_bytes())?;
     println!("  wrote {} and:", summary_path.display());
     for p in &written {
         println!("    {}", p.display());
