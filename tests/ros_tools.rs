@@ -24,8 +24,8 @@ fn next_map(g: &RosGraph) -> Vec<i8> {
     let text = g.output("timeout", &["30", "rostopic", "echo", "-n", "2", "/terrain_costmap/costmap"]).unwrap();
     let data = text
         .lines()
-        .filter_map(|l| l.trim().strip_prefix("data: ["))
-        .last()
+        .rev()
+        .find_map(|l| l.trim().strip_prefix("data: ["))
         .unwrap_or_else(|| panic!("no map in {text:.300}"));
     data.trim_end_matches(']').split(',').map(|v| v.trim().parse().unwrap()).collect()
 }

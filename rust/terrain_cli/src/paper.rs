@@ -180,7 +180,7 @@ pub fn run_distil(a: DistilArgs) -> Result<()> {
         b.set_length(n as u64);
         b.set_position(i as u64);
         b.set_message(if loss.is_nan() { what.to_string() } else { format!("{what} mse {loss:.3}") });
-        if b.is_hidden() && (i == n || i % (n / 10).max(1) == 0) {
+        if b.is_hidden() && (i == n || i.is_multiple_of((n / 10).max(1))) {
             eprintln!("{what} {i}/{n}{}", if loss.is_nan() { String::new() } else { format!(", mse {loss:.3}") });
         }
     };

@@ -64,7 +64,7 @@ pub fn cloud_from_disparity(disparity: &[f32], camera: &StereoCamera, max_depth_
     for v in 0..h {
         for u in 0..w {
             let d = disparity[(v * w + u) as usize];
-            if !(d > 0.0) {
+            if d.is_nan() || d <= 0.0 {
                 continue;
             }
             let z = fb / d;

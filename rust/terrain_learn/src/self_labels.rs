@@ -65,7 +65,7 @@ pub fn stereo_mask(
     let mut mask = vec![0u8; w * h];
     for (q, &ht) in points.iter().zip(heights) {
         let r2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
-        if !(r2 <= p.max_range_m * p.max_range_m) {
+        if r2.is_nan() || r2 > p.max_range_m * p.max_range_m {
             continue;
         }
         let label = if ht > p.obstacle_above_m {

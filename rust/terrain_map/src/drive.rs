@@ -74,7 +74,7 @@ pub fn command(
     input_age_s: f64,
     p: &DriveParams,
 ) -> DriveCommand {
-    if !(input_age_s <= p.stale_after_s) {
+    if input_age_s.is_nan() || input_age_s > p.stale_after_s {
         return DriveCommand::stop(StopReason::StaleInputs { age_s: input_age_s });
     }
     let (x, y, yaw) = pose;

@@ -581,7 +581,7 @@ impl CostmapNode {
             for p in pts {
                 if let Some((u, v)) = camera.pixel_of(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)) {
                     let k = v * w + u;
-                    if !(depth[k] <= p[2]) {
+                    if depth[k].is_nan() || depth[k] > p[2] {
                         depth[k] = p[2];
                     }
                 }

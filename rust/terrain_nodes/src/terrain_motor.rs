@@ -153,7 +153,7 @@ impl Motor {
             self.goal = None;
             return;
         }
-        if !self.frame_ok(&m.header.frame_id) || !(p.x.is_finite() && p.y.is_finite()) {
+        if !(self.frame_ok(&m.header.frame_id) && p.x.is_finite() && p.y.is_finite()) {
             return self.reject(
                 bus,
                 m.header.stamp,

@@ -461,10 +461,10 @@ mod tests {
         let g = GridGeometry { resolution_m: 0.1, width: 100, height: 100, origin_x_m: -5.0, origin_y_m: -5.0 };
         let mut costs = vec![FREE; 100 * 100];
         if wall {
-            for i in 0..costs.len() {
+            for (i, cost) in costs.iter_mut().enumerate() {
                 let (x, y) = g.centre_of(i);
                 if (x - 2.0).abs() < 0.2 && y.abs() < 3.0 {
-                    costs[i] = LETHAL;
+                    *cost = LETHAL;
                 }
             }
         }

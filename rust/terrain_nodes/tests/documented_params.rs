@@ -38,8 +38,18 @@ fn documented(section: &str) -> BTreeSet<String> {
 fn every_node_param_is_documented_in_its_readme_section() {
     let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
     let nodes: Vec<(&str, BTreeSet<String>)> = vec![
-        ("stereo_monitor", names(|p| drop(stereo_monitor::MonitorParams::read(p)))),
-        ("stereo_ground", names(|p| drop(stereo_ground::GroundNodeParams::read(p)))),
+        (
+            "stereo_monitor",
+            names(|p| {
+                stereo_monitor::MonitorParams::read(p);
+            }),
+        ),
+        (
+            "stereo_ground",
+            names(|p| {
+                stereo_ground::GroundNodeParams::read(p);
+            }),
+        ),
         ("terrain_classifier", names(|p| drop(terrain_classifier::ClassifierParams::read(p)))),
         ("terrain_costmap", names(|p| drop(terrain_costmap::CostmapParams::read(p)))),
         ("terrain_planner", names(|p| drop(terrain_planner::PlannerNodeParams::read(p)))),

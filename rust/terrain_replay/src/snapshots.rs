@@ -70,8 +70,8 @@ pub fn label_overlay(image: &RgbImage, labelled: &PointCloud2, intrinsics: (f64,
     for (i, px) in out.pixels_mut().enumerate() {
         if let Some(obstacle) = tint[i] {
             let c = if obstacle { [230u16, 30, 30] } else { [30, 200, 60] };
-            for k in 0..3 {
-                px.0[k] = ((px.0[k] as u16 + c[k]) / 2) as u8;
+            for (channel, tint) in px.0.iter_mut().zip(c) {
+                *channel = ((*channel as u16 + tint) / 2) as u8;
             }
         }
     }

@@ -61,7 +61,10 @@ pub fn cloud_from_msg(msg: &PointCloud2) -> Result<PointCloud, ConvertError> {
 
 /// The one walk over a cloud's bytes: every layout claim checked first, then the finite x, y, z
 /// points (with their pixels when organized) and `extra` of each such point's bytes.
-fn finite_points<T>(msg: &PointCloud2, mut extra: impl FnMut(&[u8]) -> T) -> Result<(PointCloud, Vec<T>), ConvertError> {
+fn finite_points<T>(
+    msg: &PointCloud2,
+    mut extra: impl FnMut(&[u8]) -> T,
+) -> Result<(PointCloud, Vec<T>), ConvertError> {
     let (w, h, step) = (msg.width, msg.height, msg.point_step);
     let [fx, fy, fz] = [find(&msg.fields, "x", step)?, find(&msg.fields, "y", step)?, find(&msg.fields, "z", step)?];
     let row_bytes = (w as u64) * (step as u64);
