@@ -5,6 +5,7 @@ pub mod guard;
 pub mod move_base_action;
 pub mod report;
 pub mod run;
+pub mod stamp_sync;
 pub mod stereo_ground;
 pub mod stereo_monitor;
 pub mod terrain_classifier;

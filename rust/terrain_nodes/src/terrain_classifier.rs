@@ -15,7 +15,7 @@
 
 use crate::report::{kv, publish_or_log, LogOnChange, Reporter};
 use crate::run::{retune_by, Started};
-use std::collections::VecDeque;
+use crate::stamp_sync::Recent;
 use std::time::Instant;
 use terrain_core::cost::NO_COST_PIXEL;
 use terrain_core::PinholeCamera;
@@ -128,14 +128,30 @@ impl Running {
 
 /// Self-labelling state: the human model's trainer, the camera, recent clouds, and the latest
 /// frame's features waiting for its cloud.
-#[derive(Default)]
 struct SelfLabelling {
     training: Option<SelfTraining>,
     human_version: String,
     camera: Option<PinholeCamera>,
-    clouds: VecDeque<(rosrust::Time, Vec<[f32; 3]>, Vec<f32>)>,
+    /// The last few labelled clouds (points, heights [m]), for the pending frame of their stamp.
+    clouds: Recent<rosrust::Time, (Vec<[f32; 3]>, Vec<f32>)>,
     pending: Option<(rosrust::Time, FrameFeatures, LabelImage)>,
     frames: usize,
+}
+
+/// Labelled clouds kept for a frame whose features wait for the cloud of their stamp.
+const SELF_LABEL_CLOUDS: usize = 4;
+
+impl SelfLabelling {
+    fn new() -> Self {
+        SelfLabelling {
+            training: None,
+            human_version: String::new(),
+            camera: None,
+            clouds: Recent::new(SELF_LABEL_CLOUDS),
+            pending: None,
+            frames: 0,
+        }
+    }
 }
 
 struct Classifier {
@@ -198,14 +214,8 @@ impl Classifier {
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
         match labelled_from_msg(&msg) {
             Ok((cloud, heights)) => {
-                self.selfl.clouds.push_back((
-                    msg.header.stamp,
-                    cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect(),
-                    heights,
-                ));
-                while self.selfl.clouds.len() > 4 {
-                    self.selfl.clouds.pop_front();
-                }
+                let points = cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+                self.selfl.clouds.push(msg.header.stamp, (points, heights));
                 self.self_label(bus);
             }
             Err(e) => self.input_errors.log(bus, Level::Error, format!("self-labels: dropping labelled cloud: {e}")),
@@ -220,7 +230,7 @@ impl Classifier {
         else {
             return;
         };
-        let Some((_, pts, hs)) = sl.clouds.iter().find(|(s, _, _)| s == stamp) else { return };
+        let Some((pts, hs)) = sl.clouds.get(*stamp) else { return };
         let (_, frame, human) = sl.pending.take().unwrap();
         if (camera.width as usize, camera.height as usize) != (human.width, human.height) {
             bus.log(
@@ -404,7 +414,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
         info: bus.publisher(TOPIC_MODEL_INFO, 1, true)?,
         reporter: Reporter::new(bus, "terrain_nav: classifier")?,
         input_errors: LogOnChange::default(),
-        selfl: SelfLabelling::default(),
+        selfl: SelfLabelling::new(),
         pool: rayon::ThreadPoolBuilder::new()
             .num_threads(params.threads)
             .thread_name(|i| format!("classifier-{i}"))

@@ -15,10 +15,11 @@
 //! classifier's frame once the classifier has labelled a later frame (it dropped this one) or
 //! `classifier_wait_frames` newer clouds are ready (it is slow), and at once while it skips
 //! frames or is gone. So when the classifier keeps up, replaying a bag twice gives the same maps
-//! bit for bit.
+//! bit for bit. The bookkeeping of that rule is [`crate::stamp_sync`]'s, unit-tested there.
 
 use crate::report::{kv, LogOnChange, Reporter};
 use crate::run::{retune_by, Started};
+use crate::stamp_sync::{Assembler, KeepUp, Ordered, Recent};
 use nalgebra::{Point3, Vector3};
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
@@ -70,6 +71,8 @@ const PLANE_MAX_AGE_S: f64 = 1.0;
 const WAITING_CLOUDS: usize = 5;
 /// Complete classifier frames kept waiting for their cloud.
 const WAITING_CLASSIFIER_FRAMES: usize = 10;
+/// Classifier frames gathering their three images at once; the oldest incomplete one goes.
+const INCOMPLETE_CLASSIFIER_FRAMES: usize = 3;
 /// Maps whose classifier frames tell whether the classifier keeps up: one it skipped among the
 /// last this many, and maps stop waiting for it (waiting buys nothing once frames are dropped,
 /// and would hold stereo's obstacles back by the classifier's latency).
@@ -176,7 +179,6 @@ struct Cloud {
 }
 
 struct Plane {
-    stamp: rosrust::Time,
     normal: Vector3<f64>,
     d: f64,
 }
@@ -186,21 +188,16 @@ struct CostmapNode {
     tf: TfBuffer,
     grid: Option<RollingGrid>,
     camera: Option<PinholeCamera>,
-    planes: VecDeque<Plane>,
-    clouds: VecDeque<(rosrust::Time, Vec<[f32; 3]>)>,
+    planes: Recent<rosrust::Time, Plane>,
+    /// Points of the clouds mapped lately, for the depth of the classifier frame of their stamp.
+    clouds: Recent<rosrust::Time, Vec<[f32; 3]>>,
     /// Classifier frames whose three images have not all arrived.
-    classifier: VecDeque<ClassifierFrame>,
+    classifier: Assembler<rosrust::Time, ClassifierFrame>,
     /// Complete classifier frames waiting for their cloud, in stamp order.
-    labelled: VecDeque<ClassifierFrame>,
-    /// Clouds mapped without a classifier frame since the last one came; beyond twice the wait
-    /// the classifier counts as gone and clouds no longer wait for it. Counted in frames, not
-    /// seconds, so that the maps do not depend on timing.
-    clouds_without_classifier: usize,
-    /// Stamps of the last [`KEEP_UP_WINDOW`] clouds mapped.
-    mapped: VecDeque<rosrust::Time>,
-    /// Stamps of the complete classifier frames received lately (twice the window); the newest
-    /// of them is where the classifier has got to.
-    labelled_stamps: VecDeque<rosrust::Time>,
+    labelled: Ordered<rosrust::Time, ClassifierFrame>,
+    /// Whether a ready cloud still waits for the classifier's frame of its stamp (counted in
+    /// frames, not seconds, so that the maps do not depend on timing).
+    keep_up: KeepUp<rosrust::Time>,
     /// Clouds whose stamp tf has not reached yet or whose plane has not come, oldest first.
     waiting: VecDeque<Cloud>,
     /// Clouds with tf and plane, waiting for the classifier's frame of their stamp.
@@ -257,9 +254,7 @@ impl CostmapNode {
         self.clouds.clear();
         self.classifier.clear();
         self.labelled.clear();
-        self.clouds_without_classifier = 0;
-        self.mapped.clear();
-        self.labelled_stamps.clear();
+        self.keep_up.clear();
         self.waiting.clear();
         self.ready.clear();
     }
@@ -306,17 +301,6 @@ impl CostmapNode {
         state
     }
 
-    /// Whether a map should wait for the classifier's frame of `stamp`: the classifier may
-    /// still send it (it has not labelled a later frame), it is there (frames came lately), and
-    /// it keeps up (it labelled every recent frame it has moved past).
-    fn classifier_pending(&self, stamp: rosrust::Time) -> bool {
-        let wait = self.params.classifier_wait_frames;
-        // The classifier labels in order: an older cloud's frame will not come.
-        let newest = self.labelled_stamps.iter().max().copied();
-        let keeping_up = self.mapped.iter().all(|s| newest.is_none_or(|n| *s >= n) || self.labelled_stamps.contains(s));
-        wait > 0 && self.clouds_without_classifier <= 2 * wait && newest.is_none_or(|n| n < stamp) && keeping_up
-    }
-
     /// Moves clouds along, oldest first: waiting (tf, plane) → ready (the classifier's frame)
     /// → mapped, fused with the classifier's frame of their stamp, published.
     fn advance<B: Bus>(&mut self, bus: &B) {
@@ -324,7 +308,7 @@ impl CostmapNode {
             let t = front.header.stamp;
             match self.tf_state(&front.header) {
                 TfState::NotYet => break,
-                TfState::Reached if !self.planes.iter().any(|p| p.stamp >= t) => break,
+                TfState::Reached if !self.planes.has_at_or_after(t) => break,
                 _ => {}
             }
             let cloud = self.waiting.pop_front().unwrap();
@@ -332,27 +316,22 @@ impl CostmapNode {
         }
         while let Some(front) = self.ready.front() {
             let t = front.header.stamp;
-            let own = self.labelled.iter().position(|f| f.stamp == t);
-            if own.is_none() && self.classifier_pending(t) && self.ready.len() <= self.params.classifier_wait_frames {
+            let own = self.labelled.contains(t);
+            if !own && self.keep_up.should_wait(t, self.ready.len()) {
                 return;
             }
             let cloud = self.ready.pop_front().unwrap();
             // Classifier frames older than this cloud came after their own map (or their cloud
             // never did): fused now, they show from this map on.
-            while self.labelled.front().is_some_and(|f| f.stamp < t) {
-                let late = self.labelled.pop_front().unwrap();
+            while let Some((_, late)) = self.labelled.pop_older_than(t) {
                 self.fuse_reporting(bus, &late);
             }
-            self.clouds_without_classifier =
-                if own.is_some() { 0 } else { self.clouds_without_classifier.saturating_add(1) };
+            self.keep_up.primary_taken(own);
             let t0 = Instant::now();
             let Some(points) = self.map_cloud(bus, &cloud) else { continue };
-            self.mapped.push_back(t);
-            if self.mapped.len() > KEEP_UP_WINDOW {
-                self.mapped.pop_front();
-            }
-            if own.is_some() {
-                let f = self.labelled.pop_front().expect("the frame of this stamp is the oldest left");
+            self.keep_up.primary_used(t);
+            if own {
+                let f = self.labelled.pop_at(t).expect("the frame of this stamp is the oldest left");
                 self.fuse_reporting(bus, &f);
             }
             let mapped_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -384,14 +363,10 @@ impl CostmapNode {
             );
             return;
         }
-        self.planes.push_back(Plane {
-            stamp: msg.header.stamp,
-            normal: Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64),
-            d: v[3] as f64,
-        });
-        while self.planes.len() > RECENT_PLANES {
-            self.planes.pop_front();
-        }
+        self.planes.push(
+            msg.header.stamp,
+            Plane { normal: Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64), d: v[3] as f64 },
+        );
         self.advance(bus);
     }
 
@@ -440,10 +415,7 @@ impl CostmapNode {
             }
         };
         add_stereo_points(grid, &odom_from_cam, &pts, &hs);
-        self.clouds.push_back((msg.header.stamp, msg.points.iter().map(|p| [p.x, p.y, p.z]).collect()));
-        while self.clouds.len() > RECENT_CLOUDS {
-            self.clouds.pop_front();
-        }
+        self.clouds.push(msg.header.stamp, msg.points.iter().map(|p| [p.x, p.y, p.z]).collect());
         Some(pts.len())
     }
 
@@ -498,29 +470,18 @@ impl CostmapNode {
                 )
             }
         };
-        let size = (msg.width, msg.height);
-        let at = match self.classifier.iter().position(|f| f.stamp == msg.header.stamp) {
-            Some(i) => i,
-            None => {
-                self.classifier.push_back(ClassifierFrame {
-                    stamp: msg.header.stamp,
-                    frame_id: msg.header.frame_id.clone(),
-                    size,
-                    cost: None,
-                    confidence: None,
-                    novelty: None,
-                });
-                // Frames whose images never all arrive are dropped, oldest first.
-                while self.classifier.len() > 3 {
-                    self.classifier.pop_front();
-                }
-                self.classifier.len() - 1
-            }
-        };
-        let f = &mut self.classifier[at];
+        let (size, stamp) = ((msg.width, msg.height), msg.header.stamp);
+        let f = self.classifier.entry(stamp, || ClassifierFrame {
+            stamp,
+            frame_id: msg.header.frame_id.clone(),
+            size,
+            cost: None,
+            confidence: None,
+            novelty: None,
+        });
         if f.size != size {
             let what = format!("classifier images of one frame differ in size: {:?} and {:?}", f.size, size);
-            self.classifier.remove(at);
+            self.classifier.take(stamp);
             return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &what);
         }
         match part {
@@ -529,16 +490,9 @@ impl CostmapNode {
             Part::Novelty(n) => f.novelty = Some(n),
         }
         if f.cost.is_some() && f.confidence.is_some() && f.novelty.is_some() {
-            let f = self.classifier.remove(at).unwrap();
-            self.clouds_without_classifier = 0;
-            self.labelled_stamps.push_back(f.stamp);
-            if self.labelled_stamps.len() > 2 * KEEP_UP_WINDOW {
-                self.labelled_stamps.pop_front();
-            }
-            let at = self.labelled.iter().position(|g| g.stamp > f.stamp).unwrap_or(self.labelled.len());
-            self.labelled.insert(at, f);
-            if self.labelled.len() > WAITING_CLASSIFIER_FRAMES {
-                let old = self.labelled.pop_front().unwrap();
+            let f = self.classifier.take(stamp).expect("the frame just completed");
+            self.keep_up.secondary_came(stamp);
+            if let Some((_, old)) = self.labelled.insert(stamp, f) {
                 self.error(bus, &Header { stamp: old.stamp, frame_id: old.frame_id, ..Default::default() }, DiagnosticStatus::WARN, &format!("classifier frame not mapped: no cloud of its stamp while {WAITING_CLASSIFIER_FRAMES} newer classifier frames came"));
             }
             self.advance(bus);
@@ -565,18 +519,18 @@ impl CostmapNode {
             ));
         }
         let t = f.stamp.seconds();
-        let plane = self
+        let (_, plane) = self
             .planes
             .iter()
             .rev()
-            .find(|p| p.stamp <= f.stamp && t - p.stamp.seconds() <= PLANE_MAX_AGE_S)
+            .find(|(s, _)| *s <= f.stamp && t - s.seconds() <= PLANE_MAX_AGE_S)
             .ok_or("no ground plane at or shortly before its stamp")?;
         let (normal, d) = (plane.normal, plane.d);
         let odom_from_cam =
             self.tf.lookup(&self.params.odom_frame, &f.frame_id, t).map_err(|e| format!("stale or missing tf: {e}"))?;
         // Stereo depth per pixel from the same frame's cloud, where it came.
         let (w, h) = (camera.width as usize, camera.height as usize);
-        let depth = self.clouds.iter().find(|(s, _)| *s == f.stamp).map(|(_, pts)| {
+        let depth = self.clouds.get(f.stamp).map(|pts| {
             let mut depth = vec![f32::NAN; w * h];
             for p in pts {
                 if let Some((u, v)) = camera.pixel_of(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)) {
@@ -628,18 +582,17 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
 pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<CostmapParams>, BusError> {
     let mut tf = TfBuffer::default();
     tf.tolerance_s = params.tf_tolerance_s;
+    let wait = params.classifier_wait_frames;
     let node = Arc::new(Mutex::new(CostmapNode {
         params,
         tf,
         grid: None,
         camera: None,
-        planes: VecDeque::new(),
-        clouds: VecDeque::new(),
-        classifier: VecDeque::new(),
-        labelled: VecDeque::new(),
-        clouds_without_classifier: 0,
-        mapped: VecDeque::new(),
-        labelled_stamps: VecDeque::new(),
+        planes: Recent::new(RECENT_PLANES),
+        clouds: Recent::new(RECENT_CLOUDS),
+        classifier: Assembler::new(INCOMPLETE_CLASSIFIER_FRAMES),
+        labelled: Ordered::new(WAITING_CLASSIFIER_FRAMES),
+        keep_up: KeepUp::new(wait, KEEP_UP_WINDOW),
         waiting: VecDeque::new(),
         ready: VecDeque::new(),
         tf_errors: LogOnChange::default(),
@@ -679,7 +632,13 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
             crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part))
         })?);
     }
-    Ok(Started { subscriptions: subs, retune: retune_by(&node, |n: &mut CostmapNode, p| n.params = p) })
+    Ok(Started {
+        subscriptions: subs,
+        retune: retune_by(&node, |n: &mut CostmapNode, p| {
+            n.keep_up.set_wait(p.classifier_wait_frames);
+            n.params = p
+        }),
+    })
 }
 
 #[cfg(test)]
