@@ -1,6 +1,7 @@
 //! ConvNet backbones: weight conversion, the weight format, dense inference. No ROS.
 
 pub mod backbone;
+pub mod contract;
 pub mod convert;
 pub mod efficientnet;
 pub mod ops;

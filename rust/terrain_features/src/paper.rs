@@ -7,7 +7,7 @@
 //! Its ImageNet training (or distillation) is separate work; until a file of trained weights
 //! exists, [`crate::backbone::by_name`] refuses "paper" rather than run random weights.
 
-use crate::backbone::{Backbone, BackboneError, FeatureGrid};
+use crate::contract::{Backbone, BackboneError, FeatureGrid};
 use crate::ops::{max_pool2, relu, Conv, Map};
 use crate::weights::{self, Tensor};
 use std::collections::BTreeMap;

@@ -1,17 +1,13 @@
 //! Measured agreement between what the graph produced and the simulator's truth.
 
+use crate::stamp::bag_time;
 use anyhow::{Context, Result};
 use std::path::Path;
-use terrain_bag::{BagReader, Time};
+use terrain_bag::BagReader;
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_sim::scene::Class;
 use terrain_sim::truth::TruthSet;
-
-/// A message header's stamp as bag time, to look up its truth frame.
-pub fn stamp(h: &terrain_ros::msgs::std_msgs::Header) -> Time {
-    Time { sec: h.stamp.sec, nsec: h.stamp.nsec }
-}
 
 /// Relative depth error histogram resolution: bins of 1e-4 up to 100 %.
 const BINS: usize = 10_000;
@@ -63,7 +59,7 @@ pub fn depth_error(
         }
         clouds += 1;
         let msg: PointCloud2 = decode(&m.data).context("decoding a recorded PointCloud2")?;
-        let Some(frame) = truth.frame_at(stamp(&msg.header)) else { continue };
+        let Some(frame) = truth.frame_at(bag_time(&msg.header)) else { continue };
         let (cw, ch, stereo) =
             crate::snapshots::depth_image(&msg).with_context(|| format!("{topic} cannot be compared per pixel"))?;
         anyhow::ensure!((cw as usize, ch as usize) == (w, h), "cloud is {cw}x{ch}, truth {w}x{h}");
@@ -135,7 +131,7 @@ pub fn ground_error(
         let m = m?;
         if m.topic == plane_topic {
             let c: ModelCoefficients = decode(&m.data)?;
-            let Some(frame) = truth.frame_at(stamp(&c.header)) else { continue };
+            let Some(frame) = truth.frame_at(bag_time(&c.header)) else { continue };
             anyhow::ensure!(c.values.len() == 4, "plane with {} coefficients", c.values.len());
             let (n_true, h_true) = truth.ground_in_camera(frame)?;
             let n = nalgebra::Vector3::new(c.values[0] as f64, c.values[1] as f64, c.values[2] as f64);
@@ -143,7 +139,7 @@ pub fn ground_error(
             height_err = height_err.max((c.values[3] as f64 - h_true).abs());
         } else if m.topic == labelled_topic {
             let msg: PointCloud2 = decode(&m.data)?;
-            let Some(frame) = truth.frame_at(stamp(&msg.header)) else { continue };
+            let Some(frame) = truth.frame_at(bag_time(&msg.header)) else { continue };
             let (class, theight) = (truth.class(frame)?, truth.height_m(frame)?);
             for (k, obstacle) in crate::snapshots::labelled_pixels(&msg, (fx, fy, cx, cy), w, h, max_range_m as f64)? {
                 if theight[k] > obstacle_truth_m {
@@ -190,7 +186,7 @@ pub fn label_error(recorded: &Path, topic: &str, truth: &TruthSet) -> Result<Lab
             continue;
         }
         let img: Image = decode(&m.data)?;
-        let Some(frame) = truth.frame_at(stamp(&img.header)) else { continue };
+        let Some(frame) = truth.frame_at(bag_time(&img.header)) else { continue };
         anyhow::ensure!(
             img.encoding == "mono8" && img.data.len() == (truth.width * truth.height) as usize,
             "label image {}x{} {}",

@@ -7,6 +7,7 @@ pub mod map_eval;
 pub mod replay;
 pub mod sample;
 pub mod snapshots;
+pub mod stamp;
 
 pub use graph::RosGraph;
 pub use replay::{replay, ReplayOptions, GRAPH_INPUTS, OUTPUT_TOPICS};

@@ -34,7 +34,7 @@ impl Map {
             origin_x_m: i.origin.position.x,
             origin_y_m: i.origin.position.y,
         };
-        Map { stamp: crate::eval::stamp(&m.header), geometry, data: m.data.clone() }
+        Map { stamp: crate::stamp::bag_time(&m.header), geometry, data: m.data.clone() }
     }
     pub fn centre(&self) -> (f64, f64) {
         let g = &self.geometry;
@@ -65,7 +65,7 @@ impl Navigation {
             } else if m.topic == path_topic {
                 let p: PathMsg = decode(&m.data)?;
                 n.paths.push((
-                    crate::eval::stamp(&p.header),
+                    crate::stamp::bag_time(&p.header),
                     p.poses.iter().map(|q| (q.pose.position.x, q.pose.position.y)).collect(),
                 ));
             }

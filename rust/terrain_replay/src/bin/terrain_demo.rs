@@ -62,7 +62,7 @@ fn args() -> Result<Args> {
 
 /// The header stamp of a stamped message (the header is serialized first, so it decodes alone).
 fn stamp_of(data: &[u8]) -> Result<terrain_bag::Time> {
-    Ok(terrain_replay::eval::stamp(&decode::<Header>(data)?))
+    Ok(terrain_replay::stamp::bag_time(&decode::<Header>(data)?))
 }
 
 fn main() -> Result<()> {
@@ -182,7 +182,7 @@ fn main() -> Result<()> {
                 save_colormap(&p, w, h, &depth, 0.0, 15.0)?;
                 written.push(p);
                 if let Some(t) = &truth {
-                    if let Some(f) = t.frame_at(terrain_replay::eval::stamp(&msg.header)) {
+                    if let Some(f) = t.frame_at(terrain_replay::stamp::bag_time(&msg.header)) {
                         let td = t.depth_m(f)?;
                         let err: Vec<f32> = depth
                             .iter()

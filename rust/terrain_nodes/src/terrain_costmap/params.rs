@@ -1,0 +1,83 @@
+//! The cost map's parameters: declared once (default, unit, range, doc) and read once at
+//! start-up; the names in [`TUNABLE`] may change while it runs.
+
+use terrain_map::fusion::FusionParams;
+use terrain_map::inflate::InflationParams;
+use terrain_ros::params::Params;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CostmapParams {
+    pub odom_frame: String,
+    pub base_frame: String,
+    pub size_m: f64,
+    pub resolution_m: f64,
+    pub fusion: FusionParams,
+    pub inflation: InflationParams,
+    pub max_stereo_range_m: f64,
+    pub max_vote_range_m: f64,
+    pub vote_step_px: usize,
+    pub tf_tolerance_s: f64,
+    /// Newer clouds a map may wait behind for the classifier's frame of its stamp (0: none).
+    pub classifier_wait_frames: usize,
+}
+
+/// Parameters tunable while the node runs (dynamic_reconfigure): how heights, the classifier's
+/// labels and the robot's size become costs. The map's size, frames and matching are fixed.
+pub const TUNABLE: &[&str] = &[
+    "stereo_obstacle_height_m",
+    "override_height_m",
+    "min_confidence",
+    "max_novelty",
+    "robot_half_width_m",
+    "inflation_radius_m",
+    "cost_scaling_factor",
+];
+
+impl CostmapParams {
+    pub fn read(p: &mut Params) -> Self {
+        let size_m =
+            p.f64("size_m", 15.0, "side of the square rolling map around the robot (paper: ~15 m) [m]", (1.0, 200.0));
+        let resolution_m = p.f64("resolution_m", 0.05, "map cell size [m/cell]", (0.01, 1.0));
+        let d = FusionParams::default();
+        let fusion = FusionParams {
+            stereo_obstacle_height_m: p.f64("stereo_obstacle_height_m", d.stereo_obstacle_height_m as f64, "stereo-only obstacle height, for the stereo-only map and where the classifier is silent (paper §2: 4 cm) [m]", (0.005, 2.0)) as f32,
+            override_height_m: p.f64("override_height_m", d.override_height_m as f64, "stereo above this is lethal whatever the classifier says (paper §5.2: 15 cm) [m]", (0.01, 5.0)) as f32,
+            min_confidence: p.f64("min_confidence", d.min_confidence as f64, "classifier pixels less confident than this are not used [0..1]", (0.0, 1.0)) as f32,
+            max_novelty: p.f64("max_novelty", d.max_novelty as f64, "classifier pixels more novel than this are not used (1 = typical distance between labelled pixels)", (0.0, 1e9)) as f32,
+        };
+        let i = InflationParams::default();
+        let inflation = InflationParams {
+            inscribed_radius_m: p.f64(
+                "robot_half_width_m",
+                i.inscribed_radius_m,
+                "the robot's half-width: cells this close to an obstacle are inscribed (paper §5.2.1: 15 cm) [m]",
+                (0.0, 5.0),
+            ),
+            inflation_radius_m: p.f64(
+                "inflation_radius_m",
+                i.inflation_radius_m,
+                "cost decays out to this distance from obstacles [m]",
+                (0.0, 10.0),
+            ),
+            cost_scaling: p.f64(
+                "cost_scaling_factor",
+                i.cost_scaling,
+                "exponential decay rate of inflated cost, as costmap_2d [1/m]",
+                (0.0, 100.0),
+            ),
+        };
+        CostmapParams {
+            odom_frame: p.string("odom_frame", "odom", "the map's fixed frame"),
+            base_frame: p.string("base_frame", "base_link", "the robot's frame: the map rolls with it"),
+            size_m,
+            resolution_m,
+            fusion,
+            inflation,
+            max_stereo_range_m: p.f64("max_stereo_range_m", 8.0, "stereo points farther than this are not mapped: height error grows with range squared [m]", (0.5, 100.0)),
+            max_vote_range_m: p.f64("max_classifier_range_m", 12.0, "classifier pixels landing farther than this are not mapped [m]", (0.5, 100.0)),
+            vote_step_px: p.i64("classifier_step_px", 2, "every n-th pixel of the classifier's images is placed on the map", (1, 64)) as usize,
+            tf_tolerance_s: p.f64("tf_tolerance_s", 0.2, "tf may be this far from a message's stamp before it counts as stale [s]", (0.0, 10.0)),
+            classifier_wait_frames: p.i64("classifier_wait_frames", 3, "a stereo frame's map waits for the classifier's frame of the same stamp while fewer than this many newer clouds are ready (0: publish at once; maps then depend on timing) [frames]", (0, 50)) as usize,
+        }
+    }
+}
