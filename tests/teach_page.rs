@@ -7,6 +7,7 @@
 use serde_json::{json, Value};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use terrain_replay::eval::SurfaceIou;
 use terrain_replay::{sample, RosGraph};
 use terrain_sim::scene::Class;
 use terrain_sim::strokes::teach_label;
@@ -127,22 +128,6 @@ fn segments(class: &[u8], w: usize, h: usize, label: u8, n: usize) -> Vec<((i64,
         }
     }
     out
-}
-
-/// IoU of a class set between the page's labels and the truth, over the ground surfaces.
-fn iou(labels: &[u8], truth: &[u8], label: u8) -> f64 {
-    let ground =
-        |c: u8| matches!(Class::ALL[c as usize], Class::Gravel | Class::ShortGrass | Class::TallGrass | Class::Mud);
-    let (mut inter, mut union) = (0, 0);
-    for (&l, &t) in labels.iter().zip(truth) {
-        if !ground(t) {
-            continue;
-        }
-        let (a, b) = (l == label, teach_label(t) == Some(label));
-        inter += (a && b) as usize;
-        union += (a || b) as usize;
-    }
-    inter as f64 / union.max(1) as f64
 }
 
 #[test]
@@ -286,13 +271,14 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     let (id, mud, k) = best.unwrap();
     let labels = get_png(&format!("{page}/api/labels/{id}.png"));
     let t = truth.class(k).unwrap();
-    let (drivable, obstacle) = (iou(&labels, &t, 1), iou(&labels, &t, 2));
+    let other = SurfaceIou::of(&labels, &t);
+    let (drivable, obstacle) = (other.drivable(), other.mud());
     let own = get_png(&format!("{page}/api/labels/2.png"));
     let hist = |l: &[u8]| (0..3u8).map(|c| l.iter().filter(|&&x| x == c).count()).collect::<Vec<_>>();
     eprintln!(
         "[teach] taught frame: drivable IoU {:.3}, mud IoU {:.3}; label histograms {:?} {:?}",
-        iou(&own, &class, 1),
-        iou(&own, &class, 2),
+        SurfaceIou::of(&own, &class).drivable(),
+        SurfaceIou::of(&own, &class).mud(),
         hist(&own),
         hist(&labels)
     );

@@ -174,12 +174,52 @@ pub struct LabelReport {
     pub mud_iou: f64,
 }
 
+/// IoU of the classifier's labels (1 drivable, 2 obstacle) against the truth over the ground
+/// surfaces the classifier is for (gravel, short and tall grass: drivable; mud: not), summed
+/// over the images added. Raised objects are stereo's and not counted.
+#[derive(Debug, Clone, Default)]
+pub struct SurfaceIou {
+    inter: [u64; 2],
+    union: [u64; 2],
+}
+
+impl SurfaceIou {
+    pub fn of(labels: &[u8], class: &[u8]) -> Self {
+        let mut s = SurfaceIou::default();
+        s.add(labels, class);
+        s
+    }
+
+    /// Adds one label image and its truth class image (same size).
+    pub fn add(&mut self, labels: &[u8], class: &[u8]) {
+        const SURFACES: [Class; 4] = [Class::Gravel, Class::ShortGrass, Class::TallGrass, Class::Mud];
+        for (&label, &c) in labels.iter().zip(class) {
+            if !SURFACES.iter().any(|s| *s as u8 == c) {
+                continue;
+            }
+            let t = if c == Class::Mud as u8 { 2 } else { 1 };
+            for (i, cls) in [1u8, 2].into_iter().enumerate() {
+                let (a, b) = (t == cls, label == cls);
+                self.inter[i] += (a && b) as u64;
+                self.union[i] += (a || b) as u64;
+            }
+        }
+    }
+
+    pub fn drivable(&self) -> f64 {
+        self.inter[0] as f64 / self.union[0].max(1) as f64
+    }
+
+    pub fn mud(&self) -> f64 {
+        self.inter[1] as f64 / self.union[1].max(1) as f64
+    }
+}
+
 /// Compares the classifier's `mono8` label images (1 drivable, 2 obstacle) with the truth, over
 /// the ground surfaces the classifier is for; raised objects are stereo's.
 pub fn label_error(recorded: &Path, topic: &str, truth: &TruthSet) -> Result<LabelReport> {
     use terrain_ros::msgs::sensor_msgs::Image;
-    let surfaces = [Class::Gravel as u8, Class::ShortGrass as u8, Class::TallGrass as u8, Class::Mud as u8];
-    let (mut frames, mut inter, mut union) = (0, [0u64; 2], [0u64; 2]);
+    let (mut frames, mut iou) = (0, SurfaceIou::default());
     for m in BagReader::open(recorded)? {
         let m = m?;
         if m.topic != topic {
@@ -195,22 +235,25 @@ pub fn label_error(recorded: &Path, topic: &str, truth: &TruthSet) -> Result<Lab
             img.encoding
         );
         frames += 1;
-        let class = truth.class(frame)?;
-        for (k, &c) in class.iter().enumerate() {
-            if !surfaces.contains(&c) {
-                continue;
-            }
-            let t = if c == Class::Mud as u8 { 2 } else { 1 };
-            for (i, cls) in [1u8, 2].into_iter().enumerate() {
-                let (a, b) = (t == cls, img.data[k] == cls);
-                inter[i] += (a && b) as u64;
-                union[i] += (a || b) as u64;
-            }
-        }
+        iou.add(&img.data, &truth.class(frame)?);
     }
-    Ok(LabelReport {
-        frames,
-        drivable_iou: inter[0] as f64 / union[0].max(1) as f64,
-        mud_iou: inter[1] as f64 / union[1].max(1) as f64,
-    })
+    Ok(LabelReport { frames, drivable_iou: iou.drivable(), mud_iou: iou.mud() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn surface_iou_counts_ground_surfaces_only() {
+        let (g, m, r) = (Class::Gravel as u8, Class::Mud as u8, Class::Rock as u8);
+        // Truth: gravel, gravel, mud, mud, rock. Labels: right, wrong, right, wrong, (ignored).
+        let s = SurfaceIou::of(&[1, 2, 2, 1, 2], &[g, g, m, m, r]);
+        // Drivable: truth {0,1}, labelled {0,3}: 1 of 3. Mud: truth {2,3}, labelled {1,2}: 1 of 3.
+        assert!((s.drivable() - 1.0 / 3.0).abs() < 1e-12 && (s.mud() - 1.0 / 3.0).abs() < 1e-12);
+        let mut sum = s.clone();
+        sum.add(&[1, 2], &[g, m]);
+        assert!((sum.drivable() - 0.5).abs() < 1e-12 && (sum.mud() - 0.5).abs() < 1e-12);
+        assert_eq!(SurfaceIou::default().drivable(), 0.0, "nothing seen: 0, not NaN");
+    }
 }
