@@ -32,3 +32,6 @@ foreach(node ${TERRAIN_NAV_NODES})
   install(PROGRAMS "${TERRAIN_NAV_ROOT}/target/release/${node}" DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endforeach()
 install(DIRECTORY launch rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+# The shipped backbone weights, where an installed node looks for them
+# (terrain_features::backbone::models_dir; TERRAIN_NAV_MODELS overrides).
+install(DIRECTORY "${TERRAIN_NAV_ROOT}/models" DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

@@ -231,9 +231,35 @@ pub fn by_name(name: &str, weights: &Path) -> Result<Box<dyn Backbone>, Backbone
 /// networks' receptive fields.
 pub const MAX_DOWNSCALE: usize = 8;
 
-/// The shipped default weights (stem + blocks 0-7, in the repository).
+/// The shipped default weights' file name (stem + blocks 0-7) in [`models_dir`].
+pub const DEFAULT_WEIGHTS_FILE: &str = "efficientnet-lite0-blocks8.safetensors";
+
+/// The environment variable naming the folder of the shipped weights, for installs that keep
+/// them elsewhere.
+pub const MODELS_ENV: &str = "TERRAIN_NAV_MODELS";
+
+/// Where the shipped weights are, looked up at run time (not fixed when compiled, so an
+/// installed node does not read the build machine's checkout): [`MODELS_ENV`] if set; else
+/// `<prefix>/share/terrain_nav/models` for a node installed by catkin as
+/// `<prefix>/lib/terrain_nav/<node>`, if the weights are there; else the checkout's `models/`.
+pub fn models_dir() -> std::path::PathBuf {
+    models_dir_from(std::env::var_os(MODELS_ENV), std::env::current_exe().ok())
+}
+
+fn models_dir_from(env: Option<std::ffi::OsString>, exe: Option<std::path::PathBuf>) -> std::path::PathBuf {
+    if let Some(dir) = env.filter(|d| !d.is_empty()) {
+        return dir.into();
+    }
+    let installed = exe
+        .as_deref()
+        .and_then(|e| e.parent()?.parent()?.parent().map(|prefix| prefix.join("share/terrain_nav/models")))
+        .filter(|d| d.join(DEFAULT_WEIGHTS_FILE).is_file());
+    installed.unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models"))
+}
+
+/// The shipped default weights (stem + blocks 0-7).
 pub fn default_weights() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/efficientnet-lite0-blocks8.safetensors")
+    models_dir().join(DEFAULT_WEIGHTS_FILE)
 }
 
 /// The shipped weights of the backbone `name` (a `<name>/<n>` uses `<name>`'s):
@@ -248,6 +274,23 @@ pub fn default_weights_for(name: &str) -> std::path::PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_models_folder_is_found_at_run_time() {
+        let checkout = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+        assert_eq!(models_dir_from(Some("/opt/w".into()), None), Path::new("/opt/w"), "the variable wins");
+        assert_eq!(models_dir_from(Some("".into()), None), checkout, "an empty variable is unset");
+        // An installed node: <prefix>/lib/terrain_nav/<node> with <prefix>/share/terrain_nav/models.
+        let prefix = std::env::temp_dir().join(format!("terrain_models_{}", std::process::id()));
+        let share = prefix.join("share/terrain_nav/models");
+        let exe = prefix.join("lib/terrain_nav/terrain_classifier");
+        assert_eq!(models_dir_from(None, Some(exe.clone())), checkout, "nothing installed there yet");
+        std::fs::create_dir_all(&share).unwrap();
+        std::fs::write(share.join(DEFAULT_WEIGHTS_FILE), b"w").unwrap();
+        assert_eq!(models_dir_from(None, Some(exe)), share);
+        std::fs::remove_dir_all(&prefix).ok();
+        assert!(default_weights().is_file(), "{}", default_weights().display());
+    }
 
     /// The hypercolumn as separate maps, the way it was first written: `fine` averaged over
     /// blocks, `coarse` upsampled, concatenated.
