@@ -270,7 +270,8 @@ mod labelled_tests {
         assert_eq!((c.points, h), (cloud.points.clone(), vec![0.01, 0.4]));
         let (c, l) = labels_from_msg(&msg).unwrap();
         assert_eq!((c.points, l), (cloud.points.clone(), vec![LABEL_TRAVERSABLE, LABEL_OBSTACLE]));
-        // A big-endian cloud with the label elsewhere reads the same points and labels.
+        // A big-endian cloud reads the same points, and a label field at another offset is read
+        // there (here it overlaps x's first byte, so the "labels" are those bytes).
         let mut be = msg.clone();
         be.is_bigendian = true;
         be.fields[4].offset = 0; // the label field now sits in x's first byte: still a u8
