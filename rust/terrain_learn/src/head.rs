@@ -16,19 +16,7 @@ pub struct Head {
     pub bias: Vec<f32>,
 }
 
-#[derive(Debug, Clone, Copy)]
-pub struct TrainOptions {
-    /// L-BFGS iterations at most (it stops earlier once the gradient vanishes).
-    pub iterations: usize,
-    /// L2 penalty on the weights (not the biases), per unit of total sample weight.
-    pub l2: f32,
-}
-
-impl Default for TrainOptions {
-    fn default() -> Self {
-        TrainOptions { iterations: 12, l2: 1e-2 }
-    }
-}
+pub use crate::train_options::TrainOptions;
 
 /// Class-weighted cross-entropy + L2 of a softmax layer, and its gradient.
 struct Objective<'a> {

@@ -17,6 +17,7 @@ pub mod samples;
 pub mod self_labels;
 pub mod smooth;
 pub mod superpixels;
+pub mod train_options;
 
 pub use classify::{classify, LabelImage};
 pub use frame::FrameFeatures;

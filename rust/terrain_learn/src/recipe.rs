@@ -93,10 +93,10 @@ impl Recipe {
     }
 
     /// How the head trains under this recipe.
-    pub fn train_options(&self) -> crate::head::TrainOptions {
+    pub fn train_options(&self) -> crate::train_options::TrainOptions {
         match self {
-            Recipe::Pixels => crate::head::TrainOptions::default(),
-            Recipe::Regions(r) => crate::head::TrainOptions { iterations: r.iterations, l2: r.l2 },
+            Recipe::Pixels => crate::train_options::TrainOptions::default(),
+            Recipe::Regions(r) => crate::train_options::TrainOptions { iterations: r.iterations, l2: r.l2 },
         }
     }
 
