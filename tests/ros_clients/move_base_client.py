@@ -62,7 +62,9 @@ def wait(what, cond, timeout_s):
         if cond():
             return
         time.sleep(0.05)
-    print("GAVE_UP waiting for", what, flush=True)
+    # Say which it was: the time ran out, or rospy shut down (then the wait ended at once).
+    why = "rospy shut down" if rospy.is_shutdown() else "after %.0f s" % timeout_s
+    print("GAVE_UP waiting for", what, "(%s)" % why, flush=True)
     sys.exit(3)
 
 

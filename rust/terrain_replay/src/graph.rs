@@ -105,7 +105,11 @@ impl RosGraph {
     pub fn output(&self, program: &str, args: &[&str]) -> Result<String> {
         let out = self.command(program).args(args).output().with_context(|| format!("running {program}"))?;
         if !out.status.success() {
-            bail!("{program} {args:?} failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
+            // Both streams: clients print why they gave up on stdout, tools complain on stderr.
+            let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+            let tail =
+                |s: &str| s.lines().rev().take(20).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n");
+            bail!("{program} {args:?} failed ({}): {}\n(last of stdout: {})", out.status, stderr.trim(), tail(&stdout));
         }
         Ok(String::from_utf8_lossy(&out.stdout).into_owned())
     }
