@@ -275,10 +275,11 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     let (drivable, obstacle) = (other.drivable(), other.mud());
     let own = get_png(&format!("{page}/api/labels/2.png"));
     let hist = |l: &[u8]| (0..3u8).map(|c| l.iter().filter(|&&x| x == c).count()).collect::<Vec<_>>();
+    let taught = SurfaceIou::of(&own, &class);
     eprintln!(
         "[teach] taught frame: drivable IoU {:.3}, mud IoU {:.3}; label histograms {:?} {:?}",
-        SurfaceIou::of(&own, &class).drivable(),
-        SurfaceIou::of(&own, &class).mud(),
+        taught.drivable(),
+        taught.mud(),
         hist(&own),
         hist(&labels)
     );

@@ -107,8 +107,10 @@ impl RosGraph {
         if !out.status.success() {
             // Both streams: clients print why they gave up on stdout, tools complain on stderr.
             let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-            let tail =
-                |s: &str| s.lines().rev().take(20).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n");
+            let tail = |s: &str| {
+                let lines: Vec<&str> = s.lines().collect();
+                lines[lines.len().saturating_sub(20)..].join("\n")
+            };
             bail!("{program} {args:?} failed ({}): {}\n(last of stdout: {})", out.status, stderr.trim(), tail(&stdout));
         }
         Ok(String::from_utf8_lossy(&out.stdout).into_owned())
