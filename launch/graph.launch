@@ -4,7 +4,7 @@
   Out: <camera>/points2, <camera>/disparity, <camera>/left/image_rect_color,
        /stereo_ground/labelled_cloud, /stereo_ground/ground_plane,
        /terrain_classifier/labels | cost | overlay | confidence | novelty,
-       /terrain_costmap/costmap (fused, inflated OccupancyGrid) | stereo_only,
+       /terrain_costmap/costmap (OccupancyGrid of costmap_layers) | stereo_only,
        /terrain_planner/path | direction | goal, /cmd_vel, /diagnostics, /<node>/status
   Goals: rviz's 2D Nav Goal (/move_base_simple/goal), a NavSatFix on /goal_fix, or the
          move_base action (actionlib: /move_base/goal, cancel, status, feedback, result)
@@ -22,6 +22,7 @@
   <arg name="robot_half_width_m" default="0.15" doc="obstacles are inflated by this (paper 5.2.1) [m]"/>
   <arg name="map_size_m" default="15.0" doc="side of the rolling cost map [m]"/>
   <arg name="map_resolution_m" default="0.05" doc="cost map cell size [m/cell]"/>
+  <arg name="costmap_layers" default="fusion,inflation" doc="the cost map's layers in order: fusion (the paper's rule), stereo_only (its stereo-only baseline), inflation"/>
   <arg name="gps_datum" default="" doc="LAT,LON[,YAW_DEG] of odom's origin, for GPS goals; empty: none"/>
   <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
   <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>
@@ -78,6 +79,7 @@
     <param name="robot_half_width_m" value="$(arg robot_half_width_m)"/>
     <param name="size_m" value="$(arg map_size_m)"/>
     <param name="resolution_m" value="$(arg map_resolution_m)"/>
+    <param name="layers" value="$(arg costmap_layers)"/>
   </node>
 
   <node pkg="terrain_nav" type="terrain_planner" name="terrain_planner" output="screen" required="true">

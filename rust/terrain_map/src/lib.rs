@@ -8,5 +8,6 @@ pub mod fusion;
 pub mod geo;
 pub mod grid;
 pub mod inflate;
+pub mod layers;
 pub mod planner;
 pub mod project;

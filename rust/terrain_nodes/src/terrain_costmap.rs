@@ -1,6 +1,7 @@
 //! Cost map fusion (§2, §5.2): stereo heights from the labelled cloud and the classifier's
-//! per-pixel costs, placed in a rolling odom grid through tf and the camera model, fused by the
-//! paper's rule, inflated by the robot's half-width and published as a costmap_2d-style
+//! per-pixel costs, placed in a rolling odom grid through tf and the camera model, turned into
+//! costs by the layers of `~layers` (by default the paper's fusion rule, then inflation by the
+//! robot's half-width: `terrain_map::layers`) and published as a costmap_2d-style
 //! `nav_msgs/OccupancyGrid` after every stereo frame.
 //!
 //! Classifier frames are matched to stereo by stamp: the cost, confidence and novelty images of
@@ -28,7 +29,8 @@ use terrain_core::cost::{LETHAL, NO_COST_PIXEL, UNKNOWN};
 use terrain_core::PinholeCamera;
 use terrain_map::fusion::ClassifierVote;
 use terrain_map::grid::RollingGrid;
-use terrain_map::inflate::inflate;
+use terrain_map::layers::stereo_only::StereoOnly;
+use terrain_map::layers::CostLayer;
 use terrain_map::project::{add_classifier_votes, add_stereo_points, Placement};
 use terrain_ros::bus::Level;
 use terrain_ros::convert::{camera_from_info, f32_image, labelled_from_msg, mono8_image, occupancy_grid_msg};
@@ -53,7 +55,8 @@ pub const TOPIC_NOVELTY: &str = "novelty";
 pub const TOPIC_CAMERA_INFO: &str = "camera_info";
 pub const TOPIC_TF: &str = "/tf";
 pub const TOPIC_TF_STATIC: &str = "/tf_static";
-/// The fused, inflated cost map (what the planner and `move_base` consume).
+/// The cost map of `~layers` (by default fused and inflated: what the planner and `move_base`
+/// consume).
 pub const TOPIC_COSTMAP: &str = "~costmap";
 /// The stereo-only map (§2's rule: obstacle above the stereo-only height), not inflated: the
 /// baseline the paper compares against.
@@ -333,18 +336,18 @@ impl CostmapNode {
 
     fn publish<B: Bus>(&mut self, bus: &B, cloud_header: &Header, points: usize, mapped_ms: f64, t0: Instant) {
         let Some(grid) = &self.grid else { return };
-        let (fused, _) = grid.costs(&self.params.fusion);
-        let inflated = inflate(&fused, &grid.geometry, &self.params.inflation);
-        let stereo: Vec<i8> =
-            grid.cells.iter().map(|c| terrain_map::fusion::stereo_only(c, &self.params.fusion)).collect();
+        let p = self.params.layer_params();
+        let costs = self.params.layers.costs(grid, &p);
+        let mut stereo = vec![UNKNOWN; grid.cells.len()];
+        StereoOnly.update(grid, &p, &mut stereo);
         let header =
             Header { seq: cloud_header.seq, stamp: cloud_header.stamp, frame_id: self.params.odom_frame.clone() };
-        let n = fused.len();
+        let n = costs.len();
         let (lethal, unknown) =
-            (fused.iter().filter(|&&c| c == LETHAL).count(), fused.iter().filter(|&&c| c == UNKNOWN).count());
+            (costs.iter().filter(|&&c| c == LETHAL).count(), costs.iter().filter(|&&c| c == UNKNOWN).count());
         let g = grid.geometry;
         for r in [
-            self.costmap.publish(occupancy_grid_msg(&inflated, &g, header.clone())),
+            self.costmap.publish(occupancy_grid_msg(&costs, &g, header.clone())),
             self.stereo_only.publish(occupancy_grid_msg(&stereo, &g, header)),
         ] {
             if let Err(e) = r {

@@ -3,6 +3,7 @@
 
 use terrain_map::fusion::FusionParams;
 use terrain_map::inflate::InflationParams;
+use terrain_map::layers::{LayerParams, LayerStack};
 use terrain_ros::params::Params;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -13,6 +14,8 @@ pub struct CostmapParams {
     pub resolution_m: f64,
     pub fusion: FusionParams,
     pub inflation: InflationParams,
+    /// The `~costmap`'s layers, in order (`terrain_map::layers`).
+    pub layers: LayerStack,
     pub max_stereo_range_m: f64,
     pub max_vote_range_m: f64,
     pub vote_step_px: usize,
@@ -33,7 +36,15 @@ pub const TUNABLE: &[&str] = &[
     "cost_scaling_factor",
 ];
 
+/// The paper's map: fused, then inflated.
+pub const DEFAULT_LAYERS: &str = "fusion,inflation";
+
 impl CostmapParams {
+    /// What the layers read.
+    pub fn layer_params(&self) -> LayerParams {
+        LayerParams { fusion: self.fusion, inflation: self.inflation }
+    }
+
     pub fn read(p: &mut Params) -> Self {
         let size_m =
             p.f64("size_m", 15.0, "side of the square rolling map around the robot (paper: ~15 m) [m]", (1.0, 200.0));
@@ -66,6 +77,15 @@ impl CostmapParams {
                 (0.0, 100.0),
             ),
         };
+        let names = p.string(
+            "layers",
+            DEFAULT_LAYERS,
+            "the ~costmap's layers in order, comma-separated: fusion (the paper's rule), stereo_only (its stereo-only baseline), inflation",
+        );
+        let layers = LayerStack::parse(&names).unwrap_or_else(|e| {
+            p.invalid(format!("~layers = {names:?}: {e}"));
+            LayerStack::parse(DEFAULT_LAYERS).expect("the default layers exist")
+        });
         CostmapParams {
             odom_frame: p.string("odom_frame", "odom", "the map's fixed frame"),
             base_frame: p.string("base_frame", "base_link", "the robot's frame: the map rolls with it"),
@@ -73,6 +93,7 @@ impl CostmapParams {
             resolution_m,
             fusion,
             inflation,
+            layers,
             max_stereo_range_m: p.f64("max_stereo_range_m", 8.0, "stereo points farther than this are not mapped: height error grows with range squared [m]", (0.5, 100.0)),
             max_vote_range_m: p.f64("max_classifier_range_m", 12.0, "classifier pixels landing farther than this are not mapped [m]", (0.5, 100.0)),
             vote_step_px: p.i64("classifier_step_px", 2, "every n-th pixel of the classifier's images is placed on the map", (1, 64)) as usize,

@@ -137,6 +137,30 @@ fn stereo_obstacles_are_lethal_and_inflated() {
 }
 
 #[test]
+fn the_layers_param_picks_the_map() {
+    use terrain_ros::params::ParamValue;
+    let read = |layers: &str| {
+        let set = std::collections::HashMap::from([("layers".to_string(), ParamValue::Str(layers.into()))]);
+        let mut p = Params::new(&set);
+        let params = CostmapParams::read(&mut p);
+        p.finish().map(|_| params)
+    };
+    // Without inflation the box is lethal and its neighbour, inside the robot's half-width, free.
+    let bus = MemoryBus::new();
+    let params = read("fusion").unwrap();
+    let _s = start(&bus, CostmapParams { classifier_wait_frames: 0, ..params }).unwrap();
+    bus.inject(TOPIC_TF, tfs(10.0, 2.0));
+    bus.inject(TOPIC_LABELLED, cloud(10.0));
+    bus.inject(TOPIC_PLANE, plane(10.0));
+    bus.spin();
+    let m = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
+    assert_eq!((cost_at(&m, 5.02, 0.0), cost_at(&m, 5.02, 0.27)), (LETHAL, FREE));
+    // An unknown layer is a parameter error naming the known ones.
+    let e = read("fusion,lidar").unwrap_err().0.join("\n");
+    assert!(e.contains("~layers") && e.contains("\"lidar\"") && e.contains("stereo_only"), "{e}");
+}
+
+#[test]
 fn live_tuning_shows_in_the_next_map() {
     use terrain_ros::params::ParamValue;
     use terrain_ros::reconfigure::Tuning;
