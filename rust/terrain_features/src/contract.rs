@@ -3,6 +3,7 @@
 //! (`backbone::by_name`) picks one, without either importing the other.
 
 use crate::efficientnet;
+use crate::graph::NetGraph;
 use crate::weights::WeightsError;
 
 /// Features on a regular grid over the image: cell (i, j) is centred on pixel
@@ -80,8 +81,11 @@ pub trait Backbone: Send + Sync {
     fn receptive_field(&self) -> usize;
     /// Dense features over a whole RGB frame (interleaved, row-major).
     fn features(&self, rgb: &[u8], width: usize, height: usize) -> FeatureGrid;
-    /// The concrete backbone, for other compute paths (the GPU one) that run the same layers.
-    fn as_any(&self) -> &dyn std::any::Any;
+    /// The layers as data, for other compute paths (the GPU one) to run the same network;
+    /// `None` where there is no such description (that path then falls back or refuses).
+    fn graph(&self) -> Option<NetGraph<'_>> {
+        None
+    }
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -3,7 +3,10 @@
 pub mod backbone;
 pub mod contract;
 pub mod convert;
+pub mod downscaled;
 pub mod efficientnet;
+pub mod efficientnet_features;
+pub mod graph;
 pub mod ops;
 pub mod paper;
 pub mod pickle;

@@ -8,6 +8,7 @@
 //! exists, [`crate::backbone::by_name`] refuses "paper" rather than run random weights.
 
 use crate::contract::{Backbone, BackboneError, FeatureGrid};
+use crate::graph::{Activation, NetGraph, Op};
 use crate::ops::{max_pool2, relu, Conv, Map};
 use crate::weights::{self, Tensor};
 use std::collections::BTreeMap;
@@ -127,8 +128,15 @@ impl Backbone for PaperFeatures {
         // Output cell j pools conv2 cells 2j, 2j+1, which see input pixels 16j … 16j + 59.
         FeatureGrid { rows: m.h, cols: m.w, dim: m.c, stride: 16, offset: 29.0, data: m.data }
     }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
+    fn graph(&self) -> Option<NetGraph<'_>> {
+        let [conv1, conv2] = self.net.convs();
+        let ops = vec![
+            Op::Conv { input: 0, conv: conv1, act: Activation::Relu, skip: None },
+            Op::MaxPool2 { input: 1 },
+            Op::Conv { input: 2, conv: conv2, act: Activation::Relu, skip: None },
+            Op::MaxPool2 { input: 3 },
+        ];
+        Some(NetGraph { input_sub: self.net.mean_rgb(), input_mul: [1.0; 3], ops, stride: 16, offset: 29.0 })
     }
 }
 

@@ -1,11 +1,11 @@
-//! The shipped backbones' layers on the GPU: weights uploaded once, and for each frame size a
-//! recorded list of dispatches (every intermediate map its own buffer, allocated once per size).
+//! A backbone's layers on the GPU, from the graph it describes (`terrain_features::graph`):
+//! weights uploaded once, and for each frame size a recorded list of dispatches (every
+//! intermediate map its own buffer, allocated once per size).
 
 use crate::context::{Gpu, GpuError, Kernel, Step};
-use terrain_features::backbone::{Backbone, EfficientNetFeatures, BASE_TAP, TAPS};
-use terrain_features::efficientnet;
-use terrain_features::ops::{same_padding, Conv, Depthwise};
-use terrain_features::paper::PaperFeatures;
+use terrain_features::backbone::Backbone;
+use terrain_features::graph::{Activation, Op};
+use terrain_features::ops::{same_padding, Conv};
 
 /// Activation codes the kernels take.
 const NONE: u32 = 0;
@@ -44,24 +44,31 @@ struct DepthwiseW {
     bias: wgpu::Buffer,
 }
 
-struct BlockW {
-    expand: Option<ConvW>,
-    depthwise: DepthwiseW,
-    project: ConvW,
-    skip: bool,
+/// One step of the backbone's [`NetGraph`] with its weights on the device.
+enum OpW {
+    Conv { input: usize, w: ConvW, act: u32, skip: Option<usize> },
+    Depthwise { input: usize, w: DepthwiseW, act: u32 },
+    MaxPool2 { input: usize },
+    Hypercolumn { taps: Vec<(usize, usize)>, base_stride: usize },
 }
 
-enum Layers {
-    EfficientNet { stem: ConvW, blocks: Vec<BlockW> },
-    Paper { conv1: ConvW, conv2: ConvW },
+fn act_code(a: Activation) -> u32 {
+    match a {
+        Activation::None => NONE,
+        Activation::Relu => RELU,
+        Activation::Relu6 => RELU6,
+    }
 }
 
 /// A backbone's weights on the device.
 pub struct GpuNet {
-    layers: Layers,
+    ops: Vec<OpW>,
     /// Input scaling: (v − sub) · mul per channel.
     sub: [f32; 3],
     mul: [f32; 3],
+    /// The last map's grid: stride [px], cell 0's centre [px].
+    stride: usize,
+    offset: f32,
 }
 
 /// A map on the device, height × width × channels, channels innermost.
@@ -92,42 +99,37 @@ pub(crate) struct NetPlan {
 }
 
 impl GpuNet {
-    /// The same layers as `backbone`'s CPU path; an unknown backbone type is unsupported.
+    /// The layers `backbone` describes ([`Backbone::graph`]), as its CPU path runs them; a
+    /// backbone without a description is unsupported.
     pub fn upload(gpu: &Gpu, backbone: &dyn Backbone) -> Result<GpuNet, GpuError> {
-        let any = backbone.as_any();
-        if let Some(e) = any.downcast_ref::<EfficientNetFeatures>() {
-            let net = e.net();
-            let blocks = (0..net.blocks())
-                .map(|i| {
-                    let b = net.block(i);
-                    let d: &Depthwise = &b.depthwise;
-                    BlockW {
-                        expand: b.expand.as_ref().map(|c| ConvW::upload(gpu, c)),
-                        depthwise: DepthwiseW {
-                            k: d.k,
-                            stride: d.stride,
-                            c: d.c,
-                            weight: gpu.floats("dw weight", &d.weight),
-                            bias: gpu.floats("dw bias", &d.bias),
-                        },
-                        project: ConvW::upload(gpu, &b.project),
-                        skip: b.skip,
-                    }
-                })
-                .collect();
-            let layers = Layers::EfficientNet { stem: ConvW::upload(gpu, net.stem()), blocks };
-            use terrain_features::efficientnet::{INPUT_MEAN, INPUT_SCALE};
-            return Ok(GpuNet { layers, sub: [INPUT_MEAN; 3], mul: [INPUT_SCALE; 3] });
-        }
-        if let Some(p) = any.downcast_ref::<PaperFeatures>() {
-            let [c1, c2] = p.net().convs();
-            return Ok(GpuNet {
-                layers: Layers::Paper { conv1: ConvW::upload(gpu, c1), conv2: ConvW::upload(gpu, c2) },
-                sub: p.net().mean_rgb(),
-                mul: [1.0; 3],
-            });
-        }
-        Err(GpuError::Unsupported(format!("backbone {:?} has no GPU layers", backbone.name())))
+        let unsupported = |why: String| GpuError::Unsupported(format!("backbone {:?} {why}", backbone.name()));
+        let graph = backbone.graph().ok_or_else(|| unsupported("has no GPU layers".into()))?;
+        graph.check().map_err(|e| unsupported(format!("describes a broken graph: {e}")))?;
+        let ops = graph
+            .ops
+            .iter()
+            .map(|op| match op {
+                Op::Conv { input, conv, act, skip } => {
+                    OpW::Conv { input: *input, w: ConvW::upload(gpu, conv), act: act_code(*act), skip: *skip }
+                }
+                Op::Depthwise { input, conv, act } => OpW::Depthwise {
+                    input: *input,
+                    w: DepthwiseW {
+                        k: conv.k,
+                        stride: conv.stride,
+                        c: conv.c,
+                        weight: gpu.floats("dw weight", &conv.weight),
+                        bias: gpu.floats("dw bias", &conv.bias),
+                    },
+                    act: act_code(*act),
+                },
+                Op::MaxPool2 { input } => OpW::MaxPool2 { input: *input },
+                Op::Hypercolumn { taps, base_stride } => {
+                    OpW::Hypercolumn { taps: taps.clone(), base_stride: *base_stride }
+                }
+            })
+            .collect();
+        Ok(GpuNet { ops, sub: graph.input_sub, mul: graph.input_mul, stride: graph.stride, offset: graph.offset })
     }
 
     pub(crate) fn plan(&self, gpu: &Gpu, width: usize, height: usize) -> NetPlan {
@@ -138,43 +140,26 @@ impl GpuNet {
         let f = |v: f32| v.to_bits();
         let params = [x.len() as u32, 0, 0, 0, f(s[0]), f(s[1]), f(s[2]), 0, f(m[0]), f(m[1]), f(m[2]), 0];
         steps.push(gpu.step(Kernel::Input, &params, &[&frame, &x.buf], x.len() as u64));
-        let (features, stride, offset) = match &self.layers {
-            Layers::EfficientNet { stem, blocks } => {
-                // Every map kept (an arena indexed by position): a block's skip reads its input,
-                // and the hypercolumn reads four taps.
-                let mut maps = vec![conv(gpu, &mut steps, &x, stem, RELU6, None)];
-                let mut taps = Vec::new();
-                for (i, b) in blocks.iter().enumerate().take(TAPS[TAPS.len() - 1] + 1) {
-                    let input = maps.len() - 1;
-                    if let Some(e) = &b.expand {
-                        let t = conv(gpu, &mut steps, &maps[input], e, RELU6, None);
-                        maps.push(t);
-                    }
-                    let t = depthwise(gpu, &mut steps, &maps[maps.len() - 1], &b.depthwise);
-                    maps.push(t);
-                    let t =
-                        conv(gpu, &mut steps, &maps[maps.len() - 1], &b.project, NONE, b.skip.then(|| &maps[input]));
-                    maps.push(t);
-                    if TAPS.contains(&i) {
-                        taps.push(maps.len() - 1);
-                    }
+        // Every map kept (an arena indexed as the graph's): skips and taps read earlier maps.
+        let mut maps = vec![x];
+        for op in &self.ops {
+            let y = match op {
+                OpW::Conv { input, w, act, skip } => {
+                    conv(gpu, &mut steps, &maps[*input], w, *act, skip.map(|k| &maps[k]))
                 }
-                let stride = efficientnet::geometry_after(BASE_TAP).0;
-                let out = hypercolumn(
+                OpW::Depthwise { input, w, act } => depthwise(gpu, &mut steps, &maps[*input], w, *act),
+                OpW::MaxPool2 { input } => maxpool2(gpu, &mut steps, &maps[*input]),
+                OpW::Hypercolumn { taps, base_stride } => hypercolumn(
                     gpu,
                     &mut steps,
-                    &TAPS.iter().zip(&taps).map(|(&t, &m)| (t, &maps[m])).collect::<Vec<_>>(),
-                );
-                (out, stride, (stride as f32 - 1.0) / 2.0)
-            }
-            Layers::Paper { conv1, conv2 } => {
-                let y = conv(gpu, &mut steps, &x, conv1, RELU, None);
-                let y = maxpool2(gpu, &mut steps, &y);
-                let y = conv(gpu, &mut steps, &y, conv2, RELU, None);
-                (maxpool2(gpu, &mut steps, &y), 16, 29.0)
-            }
-        };
-        NetPlan { frame, steps, features, stride, offset }
+                    &taps.iter().map(|&(k, s)| (s, &maps[k])).collect::<Vec<_>>(),
+                    *base_stride,
+                ),
+            };
+            maps.push(y);
+        }
+        let features = maps.pop().expect("the input map at least");
+        NetPlan { frame, steps, features, stride: self.stride, offset: self.offset }
     }
 }
 
@@ -209,13 +194,13 @@ fn conv(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor, c: &ConvW, act: u32, resid
     y
 }
 
-/// Depthwise, SAME padding, ReLU6 (MBConv's).
-fn depthwise(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor, d: &DepthwiseW) -> Tensor {
+/// Depthwise, SAME padding, then the activation.
+fn depthwise(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor, d: &DepthwiseW, act: u32) -> Tensor {
     assert_eq!(x.c, d.c, "depthwise channels");
     let (oh, pt) = same_padding(x.h, d.k, d.stride);
     let (ow, pl) = same_padding(x.w, d.k, d.stride);
     let y = Tensor::new(gpu, oh, ow, d.c);
-    let params = [x.h, x.w, d.c, oh, ow, d.k, d.stride, pt, pl, RELU6 as usize].map(|v| v as u32);
+    let params = [x.h, x.w, d.c, oh, ow, d.k, d.stride, pt, pl, act as usize].map(|v| v as u32);
     steps.push(gpu.step(
         Kernel::Depthwise,
         &params,
@@ -232,22 +217,22 @@ fn maxpool2(gpu: &Gpu, steps: &mut Vec<Step>, x: &Tensor) -> Tensor {
     y
 }
 
-/// The hypercolumn of `taps` ((block, map), ascending) on the grid of [`BASE_TAP`]'s map:
-/// finer taps averaged into its cells, coarser ones upsampled, channel blocks in tap order.
-fn hypercolumn(gpu: &Gpu, steps: &mut Vec<Step>, taps: &[(usize, &Tensor)]) -> Tensor {
-    let base = taps.iter().find(|(t, _)| *t == BASE_TAP).expect("the base tap is tapped").1;
+/// The hypercolumn of `taps` ((stride [px], map), channel blocks in this order) on the grid of
+/// the tap with stride `base_stride`: finer taps averaged into its cells, coarser ones
+/// upsampled.
+fn hypercolumn(gpu: &Gpu, steps: &mut Vec<Step>, taps: &[(usize, &Tensor)], base_stride: usize) -> Tensor {
+    let base = taps.iter().find(|(s, _)| *s == base_stride).expect("checked: a tap has the base stride").1;
     let total: usize = taps.iter().map(|(_, m)| m.c).sum();
     let out = Tensor::new(gpu, base.h, base.w, total);
-    let stride = |t: usize| efficientnet::geometry_after(t).0;
     let mut off = 0;
-    for &(t, m) in taps {
-        let kernel = match t.cmp(&BASE_TAP) {
+    for &(s, m) in taps {
+        let kernel = match s.cmp(&base_stride) {
             std::cmp::Ordering::Less => Kernel::PoolInto,
             std::cmp::Ordering::Equal => Kernel::CopyInto,
             std::cmp::Ordering::Greater => Kernel::UpsampleInto,
         };
         let f = m.h.div_ceil(base.h).max(1);
-        let params = [base.h, base.w, total, off, m.h, m.w, m.c, f, stride(BASE_TAP), stride(t)].map(|v| v as u32);
+        let params = [base.h, base.w, total, off, m.h, m.w, m.c, f, base_stride, s].map(|v| v as u32);
         steps.push(gpu.step(kernel, &params, &[&m.buf, &out.buf], (base.h * base.w * m.c) as u64));
         off += m.c;
     }
