@@ -61,7 +61,9 @@ pub const TOPIC_LABELLED: &str = "labelled_cloud";
 pub const TOPIC_CAMERA_INFO: &str = "camera_info";
 
 mod params;
+mod self_labelling;
 pub use params::{ClassifierParams, TUNABLE};
+use self_labelling::SelfLabelling;
 
 struct Running {
     model: Model,
@@ -74,34 +76,6 @@ impl Running {
     fn new(model: Model, version: String) -> Running {
         let class_cost = std::array::from_fn(|id| model.class(id as u8).map_or(NO_COST_PIXEL, |c| c.cost.min(100)));
         Running { model, version, class_cost }
-    }
-}
-
-/// Self-labelling state: the human model's trainer, the camera, recent clouds, and the latest
-/// frame's features waiting for its cloud.
-struct SelfLabelling {
-    training: Option<SelfTraining>,
-    human_version: String,
-    camera: Option<PinholeCamera>,
-    /// The last few labelled clouds (points, heights [m]), for the pending frame of their stamp.
-    clouds: Recent<rosrust::Time, (Vec<[f32; 3]>, Vec<f32>)>,
-    pending: Option<(rosrust::Time, FrameFeatures, LabelImage)>,
-    frames: usize,
-}
-
-/// Labelled clouds kept for a frame whose features wait for the cloud of their stamp.
-const SELF_LABEL_CLOUDS: usize = 4;
-
-impl SelfLabelling {
-    fn new() -> Self {
-        SelfLabelling {
-            training: None,
-            human_version: String::new(),
-            camera: None,
-            clouds: Recent::new(SELF_LABEL_CLOUDS),
-            pending: None,
-            frames: 0,
-        }
     }
 }
 
@@ -159,57 +133,6 @@ impl Classifier {
         match camera_from_info(&msg) {
             Ok(c) => self.selfl.camera = Some(c),
             Err(e) => self.input_errors.log(bus, Level::Error, format!("self-labels: bad camera_info: {e}")),
-        }
-    }
-
-    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
-        match labelled_from_msg(&msg) {
-            Ok((cloud, heights)) => {
-                let points = cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
-                self.selfl.clouds.push(msg.header.stamp, (points, heights));
-                self.self_label(bus);
-            }
-            Err(e) => self.input_errors.log(bus, Level::Error, format!("self-labels: dropping labelled cloud: {e}")),
-        }
-    }
-
-    /// Learns from the pending frame once its own cloud is here; retrains every n frames.
-    fn self_label<B: Bus>(&mut self, bus: &B) {
-        let sl = &mut self.selfl;
-        let (Some(training), Some(camera), Some((stamp, _, _))) =
-            (sl.training.as_mut(), sl.camera, sl.pending.as_ref())
-        else {
-            return;
-        };
-        let Some((pts, hs)) = sl.clouds.get(*stamp) else { return };
-        let (_, frame, human) = sl.pending.take().unwrap();
-        if (camera.width as usize, camera.height as usize) != (human.width, human.height) {
-            bus.log(
-                Level::Error,
-                &format!(
-                    "self-labels: camera_info is {}x{} but images are {}x{}",
-                    camera.width, camera.height, human.width, human.height
-                ),
-            );
-            return;
-        }
-        training.add_frame(&frame, &human, &camera, pts, hs);
-        sl.frames += 1;
-        if !sl.frames.is_multiple_of(self.params.self_label_every) || training.self_samples() == 0 {
-            return;
-        }
-        match training.retrain(self.labeller.backbone()) {
-            Ok(model) => {
-                let version = format!("{}+self{}", sl.human_version, training.retrains);
-                let info = format!(
-                    "model {version} backbone {} trained on {} pixels: human model {} plus {} stereo self-labels ({} deferred to human teaching)",
-                    model.backbone.name, model.trained_pixels, sl.human_version, training.self_samples(), training.deferred
-                );
-                publish_or_log(bus, self.info.as_ref(), RosString { data: info.clone() });
-                bus.log(Level::Info, &format!("now running {info}"));
-                self.running = Some(Running::new(model, version));
-            }
-            Err(e) => bus.log(Level::Warn, &format!("self-labels: retraining failed, keeping the model: {e}")),
         }
     }
 

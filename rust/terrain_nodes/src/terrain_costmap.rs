@@ -84,6 +84,8 @@ mod params;
 pub use params::{CostmapParams, TUNABLE};
 
 mod classifier_frames;
+mod mapping;
+mod publish;
 use classifier_frames::{confidence_part, cost_part, novelty_part, ClassifierFrame, Part};
 
 /// A labelled cloud, decoded when it arrived (a malformed one is reported at once).
@@ -131,10 +133,6 @@ enum TfState {
     Reached,
     NotYet,
     Failed,
-}
-
-fn percent(n: usize, of: usize) -> f64 {
-    100.0 * n as f64 / of.max(1) as f64
 }
 
 impl CostmapNode {
@@ -283,94 +281,6 @@ impl CostmapNode {
             Plane { normal: Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64), d: v[3] as f64 },
         );
         self.advance(bus);
-    }
-
-    /// The grid, centred on the robot at `stamp` (created on first use).
-    fn grid_at(&mut self, stamp: f64) -> Result<&mut RollingGrid, String> {
-        let odom_from_base = self
-            .tf
-            .lookup(&self.params.odom_frame, &self.params.base_frame, stamp)
-            .map_err(|e| format!("stale or missing tf: {e}"))?;
-        let (x, y) = (odom_from_base.translation.x, odom_from_base.translation.y);
-        let p = &self.params;
-        let grid = self.grid.get_or_insert_with(|| RollingGrid::new(p.size_m, p.resolution_m, x, y));
-        grid.recenter(x, y);
-        Ok(grid)
-    }
-
-    /// Adds a cloud's stereo heights to the grid (rolled to the robot at its stamp); the number
-    /// of points mapped, or `None` (reported) when it could not be.
-    fn map_cloud<B: Bus>(&mut self, bus: &B, msg: &Cloud) -> Option<usize> {
-        let stamp = msg.header.stamp.seconds();
-        let odom_from_cam = match self.tf.lookup(&self.params.odom_frame, &msg.header.frame_id, stamp) {
-            Ok(t) => t,
-            Err(e) => {
-                self.error(
-                    bus,
-                    &msg.header,
-                    DiagnosticStatus::WARN,
-                    &format!("stale or missing tf, cloud not mapped: {e}"),
-                );
-                return None;
-            }
-        };
-        let r2 = (self.params.max_stereo_range_m * self.params.max_stereo_range_m) as f32;
-        let (pts, hs): (Vec<[f32; 3]>, Vec<f32>) = msg
-            .points
-            .iter()
-            .zip(&msg.heights)
-            .filter(|(p, _)| p.coords.norm_squared() <= r2)
-            .map(|(p, &h)| ([p.x, p.y, p.z], h))
-            .unzip();
-        let grid = match self.grid_at(stamp) {
-            Ok(g) => g,
-            Err(e) => {
-                self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("{e}; cloud not mapped"));
-                return None;
-            }
-        };
-        add_stereo_points(grid, &odom_from_cam, &pts, &hs);
-        self.clouds.push(msg.header.stamp, msg.points.iter().map(|p| [p.x, p.y, p.z]).collect());
-        Some(pts.len())
-    }
-
-    fn publish<B: Bus>(&mut self, bus: &B, cloud_header: &Header, points: usize, mapped_ms: f64, t0: Instant) {
-        let Some(grid) = &self.grid else { return };
-        let p = self.params.layer_params();
-        let costs = self.params.layers.costs(grid, &p);
-        let mut stereo = vec![UNKNOWN; grid.cells.len()];
-        StereoOnly.update(grid, &p, &mut stereo);
-        let header =
-            Header { seq: cloud_header.seq, stamp: cloud_header.stamp, frame_id: self.params.odom_frame.clone() };
-        let n = costs.len();
-        let (lethal, unknown) =
-            (costs.iter().filter(|&&c| c == LETHAL).count(), costs.iter().filter(|&&c| c == UNKNOWN).count());
-        let g = grid.geometry;
-        for r in [
-            self.costmap.publish(occupancy_grid_msg(&costs, &g, header.clone())),
-            self.stereo_only.publish(occupancy_grid_msg(&stereo, &g, header)),
-        ] {
-            if let Err(e) = r {
-                bus.log(Level::Warn, &e.to_string());
-            }
-        }
-        let ms = t0.elapsed().as_secs_f64() * 1e3;
-        let message = format!(
-            "{}x{} map at {} m/cell: {:.1}% lethal, {:.0}% unknown",
-            g.width,
-            g.height,
-            g.resolution_m,
-            percent(lethal, n),
-            percent(unknown, n)
-        );
-        let values = vec![
-            kv("stereo_points", points),
-            kv("classifier_frames", self.fused_frames),
-            kv("map_ms", format!("{mapped_ms:.1}")),
-            kv("latency_ms", format!("{ms:.1}")),
-        ];
-        self.fused_frames = 0;
-        self.reporter.report(bus, cloud_header.stamp, &cloud_header.frame_id, DiagnosticStatus::OK, &message, values);
     }
 }
 
