@@ -175,10 +175,13 @@ Peak vote(const Soa &pts, const std::vector<Eigen::Vector3d> &normals, double d_
     std::fill(acc.begin(), acc.end(), 0u);
     const float nx = static_cast<float>(nrm.x()), ny = static_cast<float>(nrm.y()), nz = static_cast<float>(nrm.z());
     const float inv = static_cast<float>(1.0 / d_step), off = static_cast<float>(d_min);
+    const float top = static_cast<float>(bins);
     for (size_t i = 0; i < n; ++i) {
       const float d = -(nx * pts.x[i] + ny * pts.y[i] + nz * pts.z[i]);
-      const int b = static_cast<int>(std::floor((d - off) * inv));
-      if (b >= 0 && b < bins) ++acc[b];
+      // Truncation is floor for t >= 0, and t < 0 is out of range: no libm floor per vote
+      // (baseline x86-64 has no SSE4.1 rounding instruction, so std::floor is a call).
+      const float t = (d - off) * inv;
+      if (t >= 0.0f && t < top) ++acc[static_cast<int>(t)];
     }
     for (int b = 0; b < bins; ++b) {
       const uint32_t score = acc[b] + (b > 0 ? acc[b - 1] : 0) + (b + 1 < bins ? acc[b + 1] : 0);
@@ -199,24 +202,34 @@ Peak vote(const Soa &pts, const std::vector<Eigen::Vector3d> &normals, double d_
 PlaneFit refine(const Soa &pts, Eigen::Vector3d n, double d, double band_m, const Eigen::Vector3d &towards) {
   PlaneFit fit{};
   for (const double shrink : {1.0, 0.66, 0.5, 0.5}) {
-    const double band = band_m * shrink;
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
-    double wsum = 0.0;
+    // The band test in float and the six distinct moments accumulated in double: the
+    // per-point work of an Eigen outer product, without its temporaries.
+    const float nx = n.x(), ny = n.y(), nz = n.z(), fd = d, band = band_m * shrink;
+    double w0 = 0, sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
     uint32_t count = 0;
     for (size_t i = 0; i < pts.size(); ++i) {
-      const Eigen::Vector3d p(pts.x[i], pts.y[i], pts.z[i]);
-      if (std::abs(n.dot(p) + d) <= band) {
-        const double w = 1.0 / std::max(p.squaredNorm(), 0.25);
-        sum += w * p;
-        outer += w * p * p.transpose();
-        wsum += w;
-        ++count;
-      }
+      const float x = pts.x[i], y = pts.y[i], z = pts.z[i];
+      if (std::abs(nx * x + ny * y + nz * z + fd) > band) continue;
+      const double px = x, py = y, pz = z;
+      const double w = 1.0 / std::max(px * px + py * py + pz * pz, 0.25);
+      const double wx = w * px, wy = w * py, wz = w * pz;
+      w0 += w;
+      sx += wx;
+      sy += wy;
+      sz += wz;
+      sxx += wx * px;
+      sxy += wx * py;
+      sxz += wx * pz;
+      syy += wy * py;
+      syz += wy * pz;
+      szz += wz * pz;
+      ++count;
     }
     if (count < 3) break;
-    const Eigen::Vector3d mean = sum / wsum;
-    const Eigen::Matrix3d cov = outer / wsum - mean * mean.transpose();
+    const Eigen::Vector3d mean(sx / w0, sy / w0, sz / w0);
+    Eigen::Matrix3d outer;
+    outer << sxx, sxy, sxz, sxy, syy, syz, sxz, syz, szz;
+    const Eigen::Matrix3d cov = outer / w0 - mean * mean.transpose();
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
     Eigen::Vector3d m = eig.eigenvectors().col(0);  // smallest eigenvalue first
     if (m.dot(towards) < 0) m = -m;

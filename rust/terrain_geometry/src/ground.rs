@@ -101,8 +101,9 @@ pub struct NoGround {
     pub inliers: u32,
 }
 
-fn flat(cloud: &PointCloud) -> Vec<f32> {
-    cloud.points.iter().flat_map(|p| [p.x, p.y, p.z]).collect()
+/// The cloud's points as x y z floats, without a copy (a `Point3<f32>` is three `f32`s).
+fn flat(cloud: &PointCloud) -> &[f32] {
+    bytemuck::cast_slice(&cloud.points)
 }
 
 fn plane(fit: ffi::PlaneFit) -> Result<GroundPlane, NoGround> {
@@ -125,13 +126,13 @@ impl GroundPlane {
         params: &GroundParams,
         prior: Option<&GroundPlane>,
     ) -> Result<GroundPlane, NoGround> {
-        plane(ffi::hough_ground_plane(&flat(cloud), &params.ffi(prior)))
+        plane(ffi::hough_ground_plane(flat(cloud), &params.ffi(prior)))
     }
 
     /// PCL's RANSAC (perpendicular-plane model, same voxel grid, band and orientation limit):
     /// the reference the Hough fit is tested and benchmarked against.
     pub fn fit_ransac(cloud: &PointCloud, params: &GroundParams, iterations: i32) -> Result<GroundPlane, NoGround> {
-        plane(ffi::ransac_ground_plane(&flat(cloud), &params.ffi(None), iterations))
+        plane(ffi::ransac_ground_plane(flat(cloud), &params.ffi(None), iterations))
     }
 
     /// Signed height of a point above the plane [m].
