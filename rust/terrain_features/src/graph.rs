@@ -3,16 +3,8 @@
 //! A backbone describes itself through [`crate::contract::Backbone::graph`]; a new backbone
 //! built from these ops runs on the GPU with no change outside this crate.
 
+pub use crate::ops::Activation;
 use crate::ops::{Conv, Depthwise};
-
-/// What follows a convolution.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Activation {
-    None,
-    Relu,
-    /// min(max(x, 0), 6): MobileNet's and EfficientNet-Lite's.
-    Relu6,
-}
 
 /// One step. Steps read maps by index: map 0 is the scaled input, and step i makes map i + 1.
 #[derive(Debug)]

@@ -31,8 +31,29 @@ pub fn same_padding(input: usize, kernel: usize, stride: usize) -> (usize, usize
     (out, total / 2)
 }
 
-/// `out[rows × n] = a[rows × k] · b[k × n] + bias`, rows split across threads.
-fn gemm_bias(a: &[f32], rows: usize, k: usize, b: &[f32], n: usize, bias: &[f32]) -> Vec<f32> {
+/// What follows a convolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Activation {
+    None,
+    Relu,
+    /// min(max(x, 0), 6): MobileNet's and EfficientNet-Lite's.
+    Relu6,
+}
+
+impl Activation {
+    fn apply(self, v: &mut [f32]) {
+        match self {
+            Activation::None => {}
+            Activation::Relu => v.iter_mut().for_each(|x| *x = x.max(0.0)),
+            Activation::Relu6 => v.iter_mut().for_each(|x| *x = x.clamp(0.0, 6.0)),
+        }
+    }
+}
+
+/// `out[rows × n] = act(a[rows × k] · b[k × n] + bias) + residual`, rows split across threads
+/// in blocks; the activation and the residual are applied to each block while it is in cache,
+/// not in passes of their own over the whole map.
+fn gemm_bias(a: &[f32], rows: usize, k: usize, b: &[f32], n: usize, bias: &[f32], epilogue: Epilogue) -> Vec<f32> {
     let mut out = vec![0.0f32; rows * n];
     const BLOCK: usize = 256;
     out.par_chunks_mut(BLOCK * n).enumerate().for_each(|(i, o)| {
@@ -60,8 +81,24 @@ fn gemm_bias(a: &[f32], rows: usize, k: usize, b: &[f32], n: usize, bias: &[f32]
                 1,
             );
         }
+        epilogue.act.apply(o);
+        if let Some(res) = epilogue.residual {
+            o.iter_mut().zip(&res[r0 * n..]).for_each(|(o, i)| *o += i);
+        }
     });
     out
+}
+
+/// What [`Conv::forward_fused`] does to its output after the sums.
+#[derive(Debug, Clone, Copy)]
+pub struct Epilogue<'a> {
+    pub act: Activation,
+    /// Added after the activation (an MBConv skip: the block's input, same shape as the output).
+    pub residual: Option<&'a [f32]>,
+}
+
+impl Epilogue<'_> {
+    pub const NONE: Epilogue<'static> = Epilogue { act: Activation::None, residual: None };
 }
 
 /// A convolution with weights laid out `[ky][kx][cin][cout]` (the GEMM's right-hand side).
@@ -98,9 +135,17 @@ impl Conv {
 
     /// SAME-padded convolution. 1×1 stride-1 layers skip im2col.
     pub fn forward(&self, x: &Map) -> Map {
+        self.forward_fused(x, Epilogue::NONE)
+    }
+
+    /// [`Self::forward`], then the activation and residual of `then`, in one pass.
+    pub fn forward_fused(&self, x: &Map, then: Epilogue) -> Map {
         assert_eq!(x.c, self.cin, "conv input channels");
         if self.k == 1 && self.stride == 1 {
-            let data = gemm_bias(&x.data, x.h * x.w, self.cin, &self.weight, self.cout, &self.bias);
+            if let Some(r) = then.residual {
+                assert_eq!(r.len(), x.h * x.w * self.cout, "residual shape");
+            }
+            let data = gemm_bias(&x.data, x.h * x.w, self.cin, &self.weight, self.cout, &self.bias, then);
             return Map { h: x.h, w: x.w, c: self.cout, data };
         }
         let valid = |i: usize| if i >= self.k { ((i - self.k) / self.stride + 1, 0) } else { (0, 0) };
@@ -126,7 +171,8 @@ impl Conv {
                 }
             }
         });
-        let data = gemm_bias(&cols, oh * ow, kk, &self.weight, self.cout, &self.bias);
+        assert!(then.residual.is_none(), "skips only follow 1x1 projections");
+        let data = gemm_bias(&cols, oh * ow, kk, &self.weight, self.cout, &self.bias, then);
         Map { h: oh, w: ow, c: self.cout, data }
     }
 }
@@ -154,68 +200,90 @@ impl Depthwise {
         Depthwise { k, stride, c, weight, bias: bn.shift.clone() }
     }
 
-    /// Each output row: the bias, then each tap (ky, kx) in turn added over the row's pixels
-    /// it reaches — per output value the same sums in the same order as a per-pixel loop, with
-    /// the bounds worked out once a row and tap instead of once a pixel.
+    /// Per output pixel and block of [`DW_LANES`] channels, the bias then every tap (ky, kx)
+    /// inside the image in turn, summed in registers and stored once: the same sums in the
+    /// same order as a per-pixel loop (equal to the bit), without reading and writing the
+    /// output k² times.
     pub fn forward(&self, x: &Map) -> Map {
+        self.forward_fused(x, Activation::None)
+    }
+
+    /// [`Self::forward`] with `act` applied to each row as it is made.
+    pub fn forward_fused(&self, x: &Map, act: Activation) -> Map {
         assert_eq!(x.c, self.c, "depthwise channels");
         let (oh, pt) = same_padding(x.h, self.k, self.stride);
         let (ow, pl) = same_padding(x.w, self.k, self.stride);
-        let (c, s) = (self.c, self.stride);
-        let mut out = Map::zeros(oh, ow, c);
-        out.data.par_chunks_mut(ow * c).enumerate().for_each(|(oy, row)| {
-            for acc in row.chunks_exact_mut(c) {
-                acc.copy_from_slice(&self.bias);
-            }
-            for ky in 0..self.k {
-                let iy = (oy * s + ky) as isize - pt as isize;
-                if iy < 0 || iy as usize >= x.h {
-                    continue;
-                }
-                let src_row = &x.data[iy as usize * x.w * c..(iy as usize + 1) * x.w * c];
-                for kx in 0..self.k {
-                    // Output columns whose input column ox·s + kx − pl lies inside the image.
-                    let first = pl.saturating_sub(kx).div_ceil(s);
-                    let end = ((x.w + pl).saturating_sub(kx)).div_ceil(s).min(ow);
-                    if first >= end {
-                        continue;
-                    }
-                    let w = &self.weight[(ky * self.k + kx) * c..(ky * self.k + kx + 1) * c];
-                    let ix0 = first * s + kx - pl;
-                    add_tap(&mut row[first * c..end * c], &src_row[ix0 * c..], w, s);
-                }
-            }
+        let mut out = Map::zeros(oh, ow, self.c);
+        out.data.par_chunks_mut(ow * self.c).enumerate().for_each(|(oy, row)| {
+            depthwise_row(self, x, oy, (pt, pl), row);
+            act.apply(row);
         });
         out
     }
 }
 
-/// `acc[pixel] += src[pixel · stride] * w`, channel by channel (c = `w.len()`).
+/// Channels summed together in [`Depthwise::forward`]: two AVX2 registers.
+const DW_LANES: usize = 16;
+
+/// The taps of a kernel of `k` along one axis that land inside `0..len` from output `o`:
+/// `o · stride + t − pad` for t in the returned range.
+fn taps_inside(o: usize, stride: usize, pad: usize, k: usize, len: usize) -> std::ops::Range<usize> {
+    let at = o * stride;
+    let first = pad.saturating_sub(at);
+    let end = (len + pad).saturating_sub(at).min(k);
+    first..end.max(first)
+}
+
+/// One output row of a depthwise convolution (see [`Depthwise::forward`]).
 #[inline(always)]
-fn add_tap_body(acc: &mut [f32], src: &[f32], w: &[f32], stride: usize) {
-    let c = w.len();
-    for (acc, px) in acc.chunks_exact_mut(c).zip(src.chunks_exact(c).step_by(stride)) {
-        for ((a, v), w) in acc.iter_mut().zip(px).zip(w) {
-            *a += v * w;
+fn depthwise_row_body(d: &Depthwise, x: &Map, oy: usize, (pt, pl): (usize, usize), row: &mut [f32]) {
+    let (k, s, c) = (d.k, d.stride, d.c);
+    let rows = taps_inside(oy, s, pt, k, x.h);
+    for (ox, out) in row.chunks_exact_mut(c).enumerate() {
+        let cols = taps_inside(ox, s, pl, k, x.w);
+        let pixel = |ky: usize, kx: usize| ((oy * s + ky - pt) * x.w + ox * s + kx - pl) * c;
+        let mut c0 = 0;
+        while c0 + DW_LANES <= c {
+            let mut acc: [f32; DW_LANES] = d.bias[c0..c0 + DW_LANES].try_into().expect("a block of lanes");
+            for ky in rows.clone() {
+                for kx in cols.clone() {
+                    let v = &x.data[pixel(ky, kx) + c0..][..DW_LANES];
+                    let w = &d.weight[(ky * k + kx) * c + c0..][..DW_LANES];
+                    for l in 0..DW_LANES {
+                        acc[l] += v[l] * w[l];
+                    }
+                }
+            }
+            out[c0..c0 + DW_LANES].copy_from_slice(&acc);
+            c0 += DW_LANES;
+        }
+        for (ch, o) in out.iter_mut().enumerate().skip(c0) {
+            let mut acc = d.bias[ch];
+            for ky in rows.clone() {
+                for kx in cols.clone() {
+                    acc += x.data[pixel(ky, kx) + ch] * d.weight[(ky * k + kx) * c + ch];
+                }
+            }
+            *o = acc;
         }
     }
 }
 
-/// [`add_tap_body`] compiled for AVX2 (8 lanes instead of SSE2's 4). Multiplies and adds stay
-/// separate (no FMA), so the result is the same to the bit on either path.
+/// [`depthwise_row_body`] compiled for AVX2 (8 lanes instead of SSE2's 4). Multiplies and adds
+/// stay separate (no FMA), so the result is the same to the bit on either path.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn add_tap_avx2(acc: &mut [f32], src: &[f32], w: &[f32], stride: usize) {
-    add_tap_body(acc, src, w, stride)
+unsafe fn depthwise_row_avx2(d: &Depthwise, x: &Map, oy: usize, pad: (usize, usize), row: &mut [f32]) {
+    depthwise_row_body(d, x, oy, pad, row)
 }
 
-fn add_tap(acc: &mut [f32], src: &[f32], w: &[f32], stride: usize) {
+fn depthwise_row(d: &Depthwise, x: &Map, oy: usize, pad: (usize, usize), row: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just now.
-        return unsafe { add_tap_avx2(acc, src, w, stride) };
+        return unsafe { depthwise_row_avx2(d, x, oy, pad, row) };
     }
-    add_tap_body(acc, src, w, stride)
+    depthwise_row_body(d, x, oy, pad, row)
 }
 
 /// Inference batch-norm as a per-channel affine map: y = scale·x + shift.
@@ -305,8 +373,10 @@ mod tests {
     fn depthwise_matches_a_naive_loop_bit_for_bit() {
         // The same sums in the same order as the per-pixel loop: equal to the bit. Kernels 3
         // and 5, strides 1 and 2, images narrower than the kernel too.
-        for (k, stride, h, w) in [(5, 2, 6, 5), (3, 1, 7, 9), (5, 1, 4, 3), (3, 2, 9, 12), (5, 2, 2, 2)] {
-            let c = 3;
+        // 3 channels: the scalar tail alone; 35: two blocks of lanes and a tail.
+        for (k, stride, h, w, c) in
+            [(5, 2, 6, 5, 3), (3, 1, 7, 9, 3), (5, 1, 4, 3, 35), (3, 2, 9, 12, 35), (5, 2, 2, 2, 3), (3, 1, 5, 6, 32)]
+        {
             let x = Map { h, w, c, data: (0..h * w * c).map(|i| (i as f32 * 0.21).sin()).collect() };
             let wt: Vec<f32> = (0..c * k * k).map(|i| (i as f32 * 0.07).cos()).collect();
             let bn = BatchNorm { scale: vec![1.0; c], shift: vec![0.5; c] };
