@@ -6,6 +6,7 @@ pub mod cloud_stats;
 pub mod grid;
 pub mod ground;
 pub mod pcd;
+pub mod rectify;
 pub mod stereo;
 
 pub use cloud_stats::{CloudStats, StereoHealth};

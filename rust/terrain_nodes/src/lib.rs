@@ -12,4 +12,5 @@ pub mod terrain_classifier;
 pub mod terrain_costmap;
 pub mod terrain_motor;
 pub mod terrain_planner;
+pub mod terrain_stereo;
 pub mod terrain_teach;

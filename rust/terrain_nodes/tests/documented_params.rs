@@ -4,7 +4,8 @@
 
 use std::collections::{BTreeSet, HashMap};
 use terrain_nodes::{
-    stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_teach,
+    stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_stereo,
+    terrain_teach,
 };
 use terrain_ros::params::{ParamValue, Params};
 
@@ -38,6 +39,12 @@ fn documented(section: &str) -> BTreeSet<String> {
 fn every_node_param_is_documented_in_its_readme_section() {
     let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
     let nodes: Vec<(&str, BTreeSet<String>)> = vec![
+        (
+            "terrain_stereo",
+            names(|p| {
+                terrain_stereo::StereoParams::read(p);
+            }),
+        ),
         (
             "stereo_monitor",
             names(|p| {
@@ -103,7 +110,8 @@ fn rows(section: &str, kind: &str) -> BTreeSet<String> {
 #[test]
 fn every_node_topic_and_tunable_is_documented_in_its_readme_section() {
     let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
-    let nodes: [(&str, &str, &[&str]); 7] = [
+    let nodes: [(&str, &str, &[&str]); 8] = [
+        ("terrain_stereo", include_str!("../src/terrain_stereo.rs"), &[]),
         ("stereo_monitor", include_str!("../src/stereo_monitor.rs"), &[]),
         ("stereo_ground", include_str!("../src/stereo_ground.rs"), &[]),
         ("terrain_classifier", include_str!("../src/terrain_classifier.rs"), terrain_classifier::TUNABLE),

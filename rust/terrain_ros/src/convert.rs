@@ -229,6 +229,37 @@ pub fn labelled_cloud_msg(
     }
 }
 
+/// An organized `sensor_msgs/PointCloud2` of x, y, z (float32, little-endian), one point per
+/// pixel of the cloud's `organized` size and NaN where it has none — the layout
+/// `stereo_image_proc` publishes as `points2`. A cloud without pixels is sent unorganized.
+pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::Header) -> PointCloud2 {
+    const STEP: u32 = 12;
+    let f = |name: &str, offset| PointField { name: name.into(), offset, datatype: PointField::FLOAT32, count: 1 };
+    let (w, h) = match (cloud.organized, &cloud.pixel) {
+        (Some(size), Some(_)) => size,
+        _ => (cloud.points.len() as u32, 1),
+    };
+    let mut xyz = vec![f32::NAN; (w * h * 3) as usize];
+    for (i, p) in cloud.points.iter().enumerate() {
+        let k = match (&cloud.pixel, cloud.organized) {
+            (Some(px), Some(_)) => (px[i].1 * w + px[i].0) as usize,
+            _ => i,
+        };
+        xyz[3 * k..3 * k + 3].copy_from_slice(&[p.x, p.y, p.z]);
+    }
+    PointCloud2 {
+        header,
+        height: h,
+        width: w,
+        fields: vec![f("x", 0), f("y", 4), f("z", 8)],
+        is_bigendian: false,
+        point_step: STEP,
+        row_step: STEP * w,
+        data: xyz.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        is_dense: false,
+    }
+}
+
 /// The finite points of a labelled cloud with their heights above the ground [m] (the inverse
 /// of [`labelled_cloud_msg`]; any cloud with x, y, z and a float `height` field will do).
 pub fn labelled_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<f32>), ConvertError> {

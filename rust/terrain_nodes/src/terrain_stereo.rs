@@ -1,0 +1,223 @@
+//! In-process stereo (#15): the left and right `image_raw` with their `camera_info`, rectified
+//! (`terrain_geometry::rectify`), matched by OpenCV's block matcher as `stereo_image_proc` does
+//! (or semi-global matching), and published as an organized `points2` cloud in the left optical
+//! frame, NaN where there is no depth — the same cloud the rest of the graph takes from
+//! Debian's `stereo_image_proc`, without its nodelets. The four inputs are paired by exact
+//! stamp (message_filters' exact-time policy, [`crate::stamp_sync::Assembler`]); bad input is
+//! reported and the node goes on.
+
+use crate::report::{kv, LogOnChange, Reporter};
+use crate::stamp_sync::Assembler;
+use std::sync::{Arc, Mutex};
+use terrain_core::{PointCloud, StereoCamera};
+use terrain_geometry::rectify::{Calibration, RectifyMap};
+use terrain_geometry::stereo::{cloud_from_disparity, disparity, grey, SgbmParams};
+use terrain_ros::bus::Level;
+use terrain_ros::convert::{camera_from_info, organized_cloud_msg, rgb_from_image};
+use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
+use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
+use terrain_ros::params::Params;
+use terrain_ros::{Bus, BusError, Publisher, Subscription};
+
+pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
+
+pub const TOPIC_LEFT_IMAGE: &str = "left/image_raw";
+pub const TOPIC_LEFT_INFO: &str = "left/camera_info";
+pub const TOPIC_RIGHT_IMAGE: &str = "right/image_raw";
+pub const TOPIC_RIGHT_INFO: &str = "right/camera_info";
+/// The cloud, as `stereo_image_proc`'s `points2`.
+pub const TOPIC_POINTS: &str = "points2";
+
+/// Stamps whose four parts may be incomplete at once.
+const INCOMPLETE_FRAMES: usize = 4;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct StereoParams {
+    pub matching: SgbmParams,
+    pub max_depth_m: f64,
+}
+
+impl StereoParams {
+    pub fn read(p: &mut Params) -> Self {
+        let d = SgbmParams::default();
+        let algorithm = p.string(
+            "algorithm",
+            "bm",
+            "bm: block matching, as stereo_image_proc; sgbm: semi-global matching (fills weak texture, bends slanted ground)",
+        );
+        if !matches!(algorithm.as_str(), "bm" | "sgbm") {
+            p.invalid(format!("~algorithm = {algorithm:?}: bm or sgbm"));
+        }
+        let num_disparities = p.i64(
+            "disparity_range",
+            d.num_disparities as i64,
+            "disparities searched, a multiple of 16 [px]",
+            (16, 512),
+        ) as i32;
+        if num_disparities % 16 != 0 {
+            p.invalid(format!("~disparity_range = {num_disparities}: a multiple of 16"));
+        }
+        let block_size =
+            p.i64("correlation_window_size", d.block_size as i64, "matching window, odd [px]", (5, 255)) as i32;
+        if block_size % 2 == 0 {
+            p.invalid(format!("~correlation_window_size = {block_size}: odd"));
+        }
+        StereoParams {
+            matching: SgbmParams {
+                min_disparity: p.i64(
+                    "min_disparity",
+                    d.min_disparity as i64,
+                    "smallest disparity searched [px]",
+                    (-128, 128),
+                ) as i32,
+                num_disparities,
+                block_size,
+                uniqueness_ratio: p.i64(
+                    "uniqueness_ratio",
+                    d.uniqueness_ratio as i64,
+                    "a match must beat the next best by this much [%]",
+                    (0, 100),
+                ) as i32,
+                speckle_window_size: p.i64(
+                    "speckle_size",
+                    d.speckle_window_size as i64,
+                    "disparity blobs smaller than this are removed [px]",
+                    (0, 10000),
+                ) as i32,
+                speckle_range: p.i64(
+                    "speckle_range",
+                    d.speckle_range as i64,
+                    "disparity spread within one blob [px]",
+                    (0, 64),
+                ) as i32,
+                block_matching: algorithm != "sgbm",
+            },
+            max_depth_m: p.f64("max_depth_m", 30.0, "points farther than this are not published [m]", (0.5, 1000.0)),
+        }
+    }
+}
+
+/// One stamp's four parts.
+#[derive(Default)]
+struct Frame {
+    left: Option<Image>,
+    right: Option<Image>,
+    left_info: Option<CameraInfo>,
+    right_info: Option<CameraInfo>,
+}
+
+impl Frame {
+    fn complete(&self) -> bool {
+        self.left.is_some() && self.right.is_some() && self.left_info.is_some() && self.right_info.is_some()
+    }
+}
+
+/// A calibration's rectification maps, kept while the calibration stays the same.
+struct Rectifiers {
+    infos: (CameraInfo, CameraInfo),
+    left: RectifyMap,
+    right: RectifyMap,
+}
+
+fn calibration(i: &CameraInfo) -> Calibration {
+    Calibration { width: i.width, height: i.height, k: i.K, d: i.D.clone(), r: i.R, p: i.P }
+}
+
+struct StereoNode {
+    params: StereoParams,
+    frames: Assembler<rosrust::Time, Frame>,
+    rectifiers: Option<Rectifiers>,
+    points: Box<dyn Publisher<PointCloud2>>,
+    reporter: Reporter,
+    faults: LogOnChange,
+}
+
+impl StereoNode {
+    fn part<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, put: impl FnOnce(&mut Frame)) {
+        put(self.frames.entry(stamp, Frame::default));
+        if self.frames.entry(stamp, Frame::default).complete() {
+            let frame = self.frames.take(stamp).expect("just completed");
+            if let Err(e) = self.process(bus, frame) {
+                self.faults.log(bus, Level::Error, format!("dropping stereo frame: {e}"));
+                self.reporter.report(bus, stamp, "stereo", DiagnosticStatus::ERROR, &e, vec![]);
+            }
+        }
+    }
+
+    fn process<B: Bus>(&mut self, bus: &B, f: Frame) -> Result<(), String> {
+        let t0 = std::time::Instant::now();
+        let (left, right) = (f.left.unwrap(), f.right.unwrap());
+        let (li, ri) = (f.left_info.unwrap(), f.right_info.unwrap());
+        let camera = camera_from_info(&li).map_err(|e| format!("left camera_info: {e}"))?;
+        let (fx, tx) = (ri.P[0], ri.P[3]);
+        let baseline_m = -tx / fx;
+        if !(baseline_m.is_finite() && baseline_m > 0.0) {
+            return Err(format!("right camera_info has no baseline (P[3] = {tx}, fx = {fx})"));
+        }
+        let (w, h, rgb) = rgb_from_image(&left).map_err(|e| format!("left image: {e}"))?;
+        let (rw, rh, rgb_r) = rgb_from_image(&right).map_err(|e| format!("right image: {e}"))?;
+        for (what, iw, ih, info) in [("left", w, h, &li), ("right", rw, rh, &ri)] {
+            if (iw as u32, ih as u32) != (info.width, info.height) {
+                return Err(format!("{what} image is {iw}x{ih} but its camera_info {}x{}", info.width, info.height));
+            }
+        }
+        if self.rectifiers.as_ref().is_none_or(|r| r.infos != (li.clone(), ri.clone())) {
+            let map = |i: &CameraInfo| RectifyMap::new(&calibration(i), &i.distortion_model).map_err(|e| e.to_string());
+            self.rectifiers = Some(Rectifiers { left: map(&li)?, right: map(&ri)?, infos: (li.clone(), ri.clone()) });
+        }
+        let r = self.rectifiers.as_ref().expect("just made");
+        let (gl, gr) = (r.left.apply(&grey(&rgb)), r.right.apply(&grey(&rgb_r)));
+        let d = disparity(&gl, &gr, w as u32, h as u32, &self.params.matching).map_err(|e| e.to_string())?;
+        let stereo = StereoCamera { left: camera, baseline_m };
+        let cloud: PointCloud = cloud_from_disparity(&d, &stereo, self.params.max_depth_m as f32);
+        let valid = cloud.len();
+        let mut header = left.header.clone();
+        header.frame_id = li.header.frame_id.clone();
+        if let Err(e) = self.points.publish(organized_cloud_msg(&cloud, header)) {
+            bus.log(Level::Warn, &e.to_string());
+        }
+        let message = format!("{:.0}% of pixels with depth", 100.0 * valid as f64 / (w * h) as f64);
+        let values = vec![
+            kv("points", valid),
+            kv("rectified", !(r.left.is_identity() && r.right.is_identity())),
+            kv("latency_ms", format!("{:.1}", t0.elapsed().as_secs_f64() * 1e3)),
+        ];
+        self.reporter.report(bus, left.header.stamp, "stereo", DiagnosticStatus::OK, &message, values);
+        Ok(())
+    }
+}
+
+/// Wires the node to `bus`; keep the returned subscriptions alive while it runs.
+pub fn start<B: Bus>(bus: &B, params: StereoParams) -> Result<Vec<Subscription>, BusError> {
+    let node = Arc::new(Mutex::new(StereoNode {
+        params,
+        frames: Assembler::new(INCOMPLETE_FRAMES),
+        rectifiers: None,
+        points: bus.publisher(TOPIC_POINTS, 2, false)?,
+        reporter: Reporter::new(bus, "terrain_nav: stereo")?,
+        faults: LogOnChange::default(),
+    }));
+    let (n1, n2, n3, n4) = (node.clone(), node.clone(), node.clone(), node);
+    let (b1, b2, b3, b4) = (bus.clone(), bus.clone(), bus.clone(), bus.clone());
+    Ok(vec![
+        bus.subscribe(TOPIC_LEFT_IMAGE, 5, move |m: Image| {
+            crate::guard::call(&n1, &b1, "a left image", |n| n.part(&b1, m.header.stamp, |f| f.left = Some(m)))
+        })?,
+        bus.subscribe(TOPIC_RIGHT_IMAGE, 5, move |m: Image| {
+            crate::guard::call(&n2, &b2, "a right image", |n| n.part(&b2, m.header.stamp, |f| f.right = Some(m)))
+        })?,
+        bus.subscribe(TOPIC_LEFT_INFO, 5, move |m: CameraInfo| {
+            crate::guard::call(&n3, &b3, "a left camera_info", |n| {
+                n.part(&b3, m.header.stamp, |f| f.left_info = Some(m))
+            })
+        })?,
+        bus.subscribe(TOPIC_RIGHT_INFO, 5, move |m: CameraInfo| {
+            crate::guard::call(&n4, &b4, "a right camera_info", |n| {
+                n.part(&b4, m.header.stamp, |f| f.right_info = Some(m))
+            })
+        })?,
+    ])
+}
+
+#[cfg(test)]
+mod tests;

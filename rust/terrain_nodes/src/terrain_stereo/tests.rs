@@ -1,0 +1,102 @@
+//! `terrain_stereo`'s unit tests: a simulated stereo pair through the node on the in-memory bus.
+
+use super::*;
+use terrain_ros::convert::{cloud_from_msg, decode, image_msg};
+use terrain_ros::msgs::std_msgs::String as RosString;
+use terrain_ros::MemoryBus;
+use terrain_sim::render::render;
+use terrain_sim::scene::Scene;
+use terrain_sim::{frames, ground_from_base, rosmsg, SimConfig};
+
+/// The simulator's left and right images and camera_infos at `t` [s], and the left depth [m].
+fn pair(t: f64) -> (Image, Image, CameraInfo, CameraInfo, Vec<f32>) {
+    let cfg = SimConfig { width: 320, height: 240, ..SimConfig::default() };
+    let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
+    let stereo = cfg.stereo();
+    let g = ground_from_base(&scene, &cfg, t) * cfg.base_from_camera();
+    let (l, r) = (
+        render(&scene, &stereo.left, &(g * cfg.camera_from_optical(false)), cfg.seed),
+        render(&scene, &stereo.left, &(g * cfg.camera_from_optical(true)), cfg.seed),
+    );
+    let stamp = rosrust::Time::from_nanos((t * 1e9) as i64);
+    let header = terrain_ros::msgs::std_msgs::Header { stamp, frame_id: frames::LEFT_OPTICAL.into(), seq: 1 };
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    let time = terrain_bag::Time::from_secs_f64(t);
+    let info =
+        |right| decode::<CameraInfo>(&rosmsg::camera_info(1, time, frames::LEFT_OPTICAL, &stereo, right)).unwrap();
+    (
+        image_msg(header.clone(), w, h, "rgb8", l.rgb),
+        image_msg(header, w, h, "rgb8", r.rgb),
+        info(false),
+        info(true),
+        l.depth_m,
+    )
+}
+
+fn node(bus: &MemoryBus) -> Vec<Subscription> {
+    let unset = std::collections::HashMap::new();
+    let mut p = Params::new(&unset);
+    let params = StereoParams::read(&mut p);
+    p.finish().unwrap();
+    start(bus, params).unwrap()
+}
+
+#[test]
+fn a_simulated_pair_gives_the_depth_the_simulator_rendered() {
+    let bus = MemoryBus::new();
+    let _s = node(&bus);
+    let (l, r, li, ri, depth) = pair(5.0);
+    // Parts in any order; nothing until all four of the stamp are in.
+    bus.inject(TOPIC_RIGHT_INFO, ri);
+    bus.inject(TOPIC_LEFT_IMAGE, l);
+    bus.inject(TOPIC_LEFT_INFO, li);
+    bus.spin();
+    assert!(bus.published::<PointCloud2>(TOPIC_POINTS).is_empty());
+    bus.inject(TOPIC_RIGHT_IMAGE, r);
+    bus.spin();
+    let msg = bus.published::<PointCloud2>(TOPIC_POINTS).pop().expect("a cloud");
+    assert_eq!((msg.width, msg.height, msg.header.frame_id.as_str()), (320, 240, frames::LEFT_OPTICAL));
+    let cloud = cloud_from_msg(&msg).unwrap();
+    let px = cloud.pixel.as_ref().unwrap();
+    assert!(cloud.len() > 320 * 240 / 3, "only {} points", cloud.len());
+    // Depth within 3 % of the rendered depth for nine in ten points nearer than 8 m.
+    let near: Vec<f32> = cloud
+        .points
+        .iter()
+        .zip(px)
+        .filter_map(|(p, &(u, v))| {
+            let truth = depth[(v * 320 + u) as usize];
+            (truth < 8.0).then(|| (p.z - truth).abs() / truth)
+        })
+        .collect();
+    let good = near.iter().filter(|&&e| e < 0.03).count();
+    assert!(good as f64 > 0.9 * near.len() as f64, "{good} of {} within 3 %", near.len());
+    let status = bus.published::<RosString>(TOPIC_STATUS);
+    assert!(status[0].data.starts_with("OK: ") && status[0].data.contains("% of pixels with depth"), "{status:?}");
+}
+
+#[test]
+fn bad_pairs_are_reported_and_the_node_goes_on() {
+    let bus = MemoryBus::new();
+    let _s = node(&bus);
+    let (l, r, li, mut ri, _) = pair(5.0);
+    ri.P[3] = 0.0; // no baseline
+    let frame = |l: Image, r: Image, li: CameraInfo, ri: CameraInfo| {
+        bus.inject(TOPIC_LEFT_IMAGE, l);
+        bus.inject(TOPIC_RIGHT_IMAGE, r);
+        bus.inject(TOPIC_LEFT_INFO, li);
+        bus.inject(TOPIC_RIGHT_INFO, ri);
+        bus.spin();
+    };
+    frame(l, r, li, ri);
+    assert!(bus.published::<PointCloud2>(TOPIC_POINTS).is_empty());
+    assert!(bus.logs().iter().any(|(_, m)| m.contains("no baseline")), "{:?}", bus.logs());
+    // A wrong encoding at the next stamp, then a good frame.
+    let (mut l2, r2, li2, ri2, _) = pair(5.1);
+    l2.encoding = "16UC1".into();
+    frame(l2, r2, li2, ri2);
+    assert!(bus.logs().iter().any(|(_, m)| m.contains("left image")), "{:?}", bus.logs());
+    let (l3, r3, li3, ri3, _) = pair(5.2);
+    frame(l3, r3, li3, ri3);
+    assert_eq!(bus.published::<PointCloud2>(TOPIC_POINTS).len(), 1, "the good frame after the bad ones");
+}
