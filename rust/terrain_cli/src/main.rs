@@ -4,6 +4,7 @@ mod bag_image;
 mod convert;
 mod learn;
 mod paper;
+mod run_bag;
 mod sim;
 mod yardstick;
 
@@ -37,6 +38,9 @@ enum Command {
     Yardstick(yardstick::YardstickArgs),
     /// Truth polygons (NAME.truth) to class-id masks and overlays.
     Truth(yardstick::TruthArgs),
+    /// The whole graph in one process on a bag, without a roscore: cost maps, path, overlay,
+    /// summary.
+    Run(run_bag::RunArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -50,5 +54,6 @@ fn main() -> anyhow::Result<()> {
         Command::Distil(args) => paper::run_distil(args),
         Command::Yardstick(args) => yardstick::run(args),
         Command::Truth(args) => yardstick::truth_cmd(args),
+        Command::Run(args) => run_bag::run(args),
     }
 }

@@ -13,7 +13,7 @@ use terrain_core::{PointCloud, StereoCamera};
 use terrain_geometry::rectify::{Calibration, RectifyMap};
 use terrain_geometry::stereo::{cloud_from_disparity, disparity, grey, SgbmParams};
 use terrain_ros::bus::Level;
-use terrain_ros::convert::{camera_from_info, organized_cloud_msg, rgb_from_image};
+use terrain_ros::convert::{camera_from_info, image_msg, organized_cloud_msg, rgb_from_image};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
 use terrain_ros::params::Params;
@@ -27,6 +27,9 @@ pub const TOPIC_RIGHT_IMAGE: &str = "right/image_raw";
 pub const TOPIC_RIGHT_INFO: &str = "right/camera_info";
 /// The cloud, as `stereo_image_proc`'s `points2`.
 pub const TOPIC_POINTS: &str = "points2";
+/// The rectified left image in colour (`rgb8`), as `stereo_image_proc`'s: what the classifier
+/// labels.
+pub const TOPIC_LEFT_RECT: &str = "left/image_rect_color";
 
 /// Stamps whose four parts may be incomplete at once.
 const INCOMPLETE_FRAMES: usize = 4;
@@ -128,6 +131,7 @@ struct StereoNode {
     frames: Assembler<rosrust::Time, Frame>,
     rectifiers: Option<Rectifiers>,
     points: Box<dyn Publisher<PointCloud2>>,
+    left_rect: Box<dyn Publisher<Image>>,
     reporter: Reporter,
     faults: LogOnChange,
 }
@@ -173,7 +177,19 @@ impl StereoNode {
         let valid = cloud.len();
         let mut header = left.header.clone();
         header.frame_id = li.header.frame_id.clone();
-        if let Err(e) = self.points.publish(organized_cloud_msg(&cloud, header)) {
+        // The rectified colour image: each channel through the same map.
+        let rect_rgb = if r.left.is_identity() {
+            rgb
+        } else {
+            let planes: Vec<Vec<u8>> =
+                (0..3).map(|k| r.left.apply(&rgb.iter().skip(k).step_by(3).copied().collect::<Vec<u8>>())).collect();
+            (0..w * h).flat_map(|i| [planes[0][i], planes[1][i], planes[2][i]]).collect()
+        };
+        let rect = image_msg(header.clone(), w, h, "rgb8", rect_rgb);
+        for e in [self.points.publish(organized_cloud_msg(&cloud, header)).err(), self.left_rect.publish(rect).err()]
+            .into_iter()
+            .flatten()
+        {
             bus.log(Level::Warn, &e.to_string());
         }
         let message = format!("{:.0}% of pixels with depth", 100.0 * valid as f64 / (w * h) as f64);
@@ -194,6 +210,7 @@ pub fn start<B: Bus>(bus: &B, params: StereoParams) -> Result<Vec<Subscription>,
         frames: Assembler::new(INCOMPLETE_FRAMES),
         rectifiers: None,
         points: bus.publisher(TOPIC_POINTS, 2, false)?,
+        left_rect: bus.publisher(TOPIC_LEFT_RECT, 2, false)?,
         reporter: Reporter::new(bus, "terrain_nav: stereo")?,
         faults: LogOnChange::default(),
     }));

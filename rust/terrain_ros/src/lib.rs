@@ -5,12 +5,14 @@
 //!   implementation ([`RosBus`]) and an in-memory one ([`MemoryBus`]) for tests without a master;
 //! - [`params`]: declared, validated, echoed ROS parameters;
 //! - [`convert`]: message ↔ `terrain_core` conversions;
+//! - [`names`]: ROS name resolution for nodes sharing one bus in one process;
 //! - [`reconfigure`], [`reconfigure_server`]: live tuning of parameters (dynamic_reconfigure).
 
 pub mod bus;
 pub mod convert;
 mod memory;
 pub mod msgs;
+pub mod names;
 pub mod params;
 pub mod reconfigure;
 pub mod reconfigure_server;

@@ -85,6 +85,19 @@ impl MemoryBus {
             .unwrap_or_default()
     }
 
+    /// Takes every message of type `T` published on `topic` so far, oldest first, and forgets
+    /// what else was published, so a long run keeps only what its caller takes.
+    pub fn drain_published<T: Message>(&self, topic: &str) -> Vec<T> {
+        let taken = self.published::<T>(topic);
+        self.0.lock().unwrap().published.remove(topic);
+        taken
+    }
+
+    /// Forgets every publication kept for [`Self::published`] (latched messages stay latched).
+    pub fn forget_published(&self) {
+        self.0.lock().unwrap().published.clear();
+    }
+
     /// Sets the clock nodes read with [`Bus::now`] (starts at 0, like sim time before `/clock`).
     pub fn set_now(&self, seconds: f64) {
         self.0.lock().unwrap().now = rosrust::Time::from_nanos((seconds * 1e9).round() as i64);

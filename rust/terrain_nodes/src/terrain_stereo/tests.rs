@@ -46,6 +46,7 @@ fn a_simulated_pair_gives_the_depth_the_simulator_rendered() {
     let bus = MemoryBus::new();
     let _s = node(&bus);
     let (l, r, li, ri, depth) = pair(5.0);
+    let raw = l.data.clone();
     // Parts in any order; nothing until all four of the stamp are in.
     bus.inject(TOPIC_RIGHT_INFO, ri);
     bus.inject(TOPIC_LEFT_IMAGE, l);
@@ -71,6 +72,10 @@ fn a_simulated_pair_gives_the_depth_the_simulator_rendered() {
         .collect();
     let good = near.iter().filter(|&&e| e < 0.03).count();
     assert!(good as f64 > 0.9 * near.len() as f64, "{good} of {} within 3 %", near.len());
+    // The rectified left image for the classifier: the ideal camera's raw pixels themselves.
+    let rect = bus.published::<Image>(TOPIC_LEFT_RECT).pop().expect("a rectified image");
+    assert_eq!((rect.encoding.as_str(), rect.header.stamp, rect.data.len()), ("rgb8", msg.header.stamp, 320 * 240 * 3));
+    assert!(rect.data == raw);
     let status = bus.published::<RosString>(TOPIC_STATUS);
     assert!(status[0].data.starts_with("OK: ") && status[0].data.contains("% of pixels with depth"), "{status:?}");
 }

@@ -1,0 +1,219 @@
+//! `terrain_nav run --bag X.bag --out DIR`: the whole graph in one process without a roscore
+//! (`terrain_nodes::pipeline` on an in-memory bus), fed from a bag as fast as the CPU allows.
+//! Every frame is finished before the next message is read, so every stereo frame is labelled
+//! and the maps depend on the bag alone. Writes the last cost map with the last path
+//! (`costmap.png`), the classifier's last overlay (`overlay.png`), the last path (`path.csv`)
+//! and what each stage made (`summary.json`).
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use terrain_core::atomic::{save_png_atomic, write_atomic};
+use terrain_nodes::pipeline::{self, PipelineParams};
+use terrain_ros::bus::Level;
+use terrain_ros::convert::{decode, rgb_from_image};
+use terrain_ros::msgs::geometry_msgs::PoseStamped;
+use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Odometry, Path};
+use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, NavSatFix, PointCloud2};
+use terrain_ros::msgs::tf2_msgs::TFMessage;
+use terrain_ros::params::ParamValue;
+use terrain_ros::{Bus, MemoryBus};
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// The bag: the stereo pair's image_raw and camera_info under --camera, /tf, /odom.
+    #[arg(long)]
+    bag: PathBuf,
+    /// Where the cost map, overlay, path and summary go.
+    #[arg(long)]
+    out: PathBuf,
+    /// Terrain model to classify with (`terrain_nav train`, the teaching page); without one the
+    /// classifier waits and the maps are stereo's alone.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The classifier's backbone; the model must be trained on the same.
+    #[arg(long, default_value = "efficientnet-lite0")]
+    backbone: String,
+    /// Goal in the odom frame, "X,Y" [m]: the planner plans towards it.
+    #[arg(long)]
+    goal: Option<String>,
+    /// Namespace of the camera's topics in the bag.
+    #[arg(long, default_value = "/stereo")]
+    camera: String,
+    /// Only the first this many seconds of the bag [s].
+    #[arg(long)]
+    seconds: Option<f64>,
+}
+
+/// The stages' outputs counted, and the last of those that are written out.
+#[derive(Default)]
+struct Outputs {
+    counts: BTreeMap<&'static str, usize>,
+    costmap: Option<OccupancyGrid>,
+    path: Option<Path>,
+    overlay: Option<Image>,
+}
+
+const COSTMAP: &str = "/terrain_costmap/costmap";
+const PATH: &str = "/terrain_planner/path";
+const OVERLAY: &str = "/terrain_classifier/overlay";
+
+impl Outputs {
+    fn take(&mut self, bus: &MemoryBus) {
+        let mut count = |topic: &'static str, n: usize| *self.counts.entry(topic).or_default() += n;
+        let maps = bus.drain_published::<OccupancyGrid>(COSTMAP);
+        count(COSTMAP, maps.len());
+        let paths = bus.drain_published::<Path>(PATH);
+        count(PATH, paths.len());
+        let overlays = bus.drain_published::<Image>(OVERLAY);
+        count(OVERLAY, overlays.len());
+        for (topic, n) in [
+            ("/stereo/points2", bus.drain_published::<PointCloud2>("/stereo/points2").len()),
+            (
+                "/stereo_ground/labelled_cloud",
+                bus.drain_published::<PointCloud2>("/stereo_ground/labelled_cloud").len(),
+            ),
+            ("/terrain_classifier/labels", bus.drain_published::<Image>("/terrain_classifier/labels").len()),
+            ("/cmd_vel", bus.drain_published::<terrain_ros::msgs::geometry_msgs::Twist>("/cmd_vel").len()),
+        ] {
+            count(topic, n);
+        }
+        self.costmap = maps.into_iter().last().or(self.costmap.take());
+        self.path = paths.into_iter().last().or(self.path.take());
+        self.overlay = overlays.into_iter().last().or(self.overlay.take());
+        // Nothing else is kept: a long bag must not pile up clouds in memory.
+        bus.forget_published();
+    }
+}
+
+/// A bag message onto the bus by its type; false for a type the graph does not take.
+fn inject(bus: &MemoryBus, topic: &str, msg_type: &str, data: &[u8]) -> Result<bool> {
+    let what = || format!("{topic} ({msg_type})");
+    match msg_type {
+        "sensor_msgs/Image" => bus.inject(topic, decode::<Image>(data).with_context(what)?),
+        "sensor_msgs/CameraInfo" => bus.inject(topic, decode::<CameraInfo>(data).with_context(what)?),
+        "tf2_msgs/TFMessage" => bus.inject(topic, decode::<TFMessage>(data).with_context(what)?),
+        "nav_msgs/Odometry" => bus.inject(topic, decode::<Odometry>(data).with_context(what)?),
+        "sensor_msgs/NavSatFix" => bus.inject(topic, decode::<NavSatFix>(data).with_context(what)?),
+        _ => return Ok(false),
+    }
+    Ok(true)
+}
+
+/// The cost map as a picture, north up: free white, cost darker, lethal black, unknown blue;
+/// `path` in green.
+fn costmap_png(map: &OccupancyGrid, path: Option<&Path>) -> image::RgbImage {
+    let (w, h) = (map.info.width, map.info.height);
+    let mut img = image::RgbImage::from_fn(w, h, |x, y| {
+        let c = map.data[((h - 1 - y) * w + x) as usize];
+        if c < 0 {
+            image::Rgb([70, 90, 160])
+        } else {
+            let v = 255 - (c.min(100) as u32 * 255 / 100) as u8;
+            image::Rgb([v, v, v])
+        }
+    });
+    for pose in path.map_or(&[][..], |p| &p.poses[..]) {
+        let o = &map.info.origin.position;
+        let r = map.info.resolution as f64;
+        let (cx, cy) = ((pose.pose.position.x - o.x) / r, (pose.pose.position.y - o.y) / r);
+        if cx >= 0.0 && cy >= 0.0 && (cx as u32) < w && (cy as u32) < h {
+            img.put_pixel(cx as u32, h - 1 - cy as u32, image::Rgb([0, 200, 0]));
+        }
+    }
+    img
+}
+
+pub fn run(a: RunArgs) -> Result<()> {
+    let mut classifier = vec![("backbone", ParamValue::Str(a.backbone.clone()))];
+    if let Some(m) = &a.model {
+        classifier.push(("model_path", ParamValue::Str(m.display().to_string())));
+    }
+    let params = PipelineParams::with_classifier(&classifier).map_err(anyhow::Error::msg)?;
+    let bus = MemoryBus::new();
+    let mut graph = pipeline::start(&bus, &a.camera, params).map_err(anyhow::Error::msg)?;
+    if let Some(goal) = &a.goal {
+        let Some((x, y)) =
+            goal.split_once(',').and_then(|(x, y)| Some((x.trim().parse().ok()?, y.trim().parse().ok()?)))
+        else {
+            bail!("--goal {goal:?}: expected X,Y in metres, e.g. 10.5,-0.7");
+        };
+        let mut g = PoseStamped::default();
+        g.header.frame_id = "odom".into();
+        (g.pose.position.x, g.pose.position.y, g.pose.orientation.w) = (x, y, 1.0);
+        bus.inject("/move_base_simple/goal", g);
+        bus.spin();
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
+    let bar = ProgressBar::new_spinner().with_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]")?);
+    let (mut outputs, mut read, mut skipped) = (Outputs::default(), 0usize, BTreeMap::<String, usize>::new());
+    let (mut logs_seen, mut start, mut last_t) = (0usize, None::<f64>, 0.0f64);
+    let t_wall = std::time::Instant::now();
+    for m in terrain_bag::BagReader::open(&a.bag).with_context(|| a.bag.display().to_string())? {
+        let m = m.with_context(|| a.bag.display().to_string())?;
+        let t = m.time.as_secs_f64();
+        let t0 = *start.get_or_insert(t);
+        if a.seconds.is_some_and(|s| t - t0 > s) {
+            break;
+        }
+        bus.set_now(t);
+        if !inject(&bus, &m.topic, &m.msg_type, &m.data)? {
+            *skipped.entry(m.msg_type).or_default() += 1;
+            continue;
+        }
+        read += 1;
+        last_t = t - t0;
+        bus.spin();
+        graph.tick(bus.now());
+        bus.spin();
+        outputs.take(&bus);
+        let logs = bus.logs();
+        for (level, text) in &logs[logs_seen..] {
+            if *level != Level::Info {
+                bar.println(format!("{level:?}: {text}"));
+            }
+        }
+        logs_seen = logs.len();
+        let maps = outputs.counts.get(COSTMAP).copied().unwrap_or(0);
+        bar.set_message(format!("{last_t:.1} s of the bag, {read} messages, {maps} cost maps"));
+        bar.tick();
+    }
+    bar.finish_and_clear();
+    let wall_s = t_wall.elapsed().as_secs_f64();
+    if let Some(map) = &outputs.costmap {
+        save_png_atomic(&costmap_png(map, outputs.path.as_ref()), &a.out.join("costmap.png"))?;
+    }
+    if let Some(img) = &outputs.overlay {
+        let (w, h, rgb) = rgb_from_image(img)?;
+        let img = image::RgbImage::from_raw(w as u32, h as u32, rgb).context("overlay size")?;
+        save_png_atomic(&img, &a.out.join("overlay.png"))?;
+    }
+    if let Some(path) = &outputs.path {
+        let csv: String = std::iter::once("x_m,y_m\n".to_string())
+            .chain(path.poses.iter().map(|p| format!("{:.3},{:.3}\n", p.pose.position.x, p.pose.position.y)))
+            .collect();
+        write_atomic(&a.out.join("path.csv"), csv.as_bytes())?;
+    }
+    let summary = serde_json::json!({
+        "bag": a.bag.display().to_string(),
+        "bag_seconds": last_t,
+        "wall_seconds": wall_s,
+        "messages": read,
+        "skipped_types": skipped,
+        "published": outputs.counts,
+        "warnings": bus.logs().iter().filter(|(l, _)| *l != Level::Info).count(),
+    });
+    write_atomic(&a.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    println!(
+        "{last_t:.1} s of the bag in {wall_s:.1} s: {} clouds, {} labelled clouds, {} classified frames, {} cost maps, {} paths -> {}",
+        outputs.counts.get("/stereo/points2").unwrap_or(&0),
+        outputs.counts.get("/stereo_ground/labelled_cloud").unwrap_or(&0),
+        outputs.counts.get("/terrain_classifier/labels").unwrap_or(&0),
+        outputs.counts.get(COSTMAP).unwrap_or(&0),
+        outputs.counts.get(PATH).unwrap_or(&0),
+        a.out.display()
+    );
+    Ok(())
+}
