@@ -14,6 +14,7 @@
 -->
 <launch>
   <arg name="camera" default="stereo" doc="namespace of the stereo camera's topics"/>
+  <arg name="stereo_in_process" default="false" doc="true: terrain_nav's terrain_stereo (rectify + block matching in one process) in place of Debian's stereo_image_proc, on the same topics"/>
   <arg name="max_depth_m" default="15.0" doc="stereo points farther than this are ignored [m]"/>
   <arg name="camera_pitch_deg" default="20.0" doc="the camera's downward pitch on the robot [deg]"/>
   <arg name="obstacle_height_m" default="0.04" doc="stereo-only obstacle height: the robot's clearance [m]"/>
@@ -35,9 +36,13 @@
 
   <group ns="$(arg camera)">
     <!-- Debian's stereo_image_proc, unchanged: debayer, rectify, block matching, point cloud. -->
-    <node pkg="stereo_image_proc" type="stereo_image_proc" name="stereo_image_proc" output="log">
+    <node unless="$(arg stereo_in_process)" pkg="stereo_image_proc" type="stereo_image_proc" name="stereo_image_proc" output="log">
       <param name="queue_size" value="10"/>
       <param name="approximate_sync" value="false"/>
+    </node>
+    <!-- Or terrain_nav's own: the same rectify and block matching in one process, the same topics. -->
+    <node if="$(arg stereo_in_process)" pkg="terrain_nav" type="terrain_stereo" name="terrain_stereo" output="screen" required="true">
+      <param name="max_depth_m" value="$(arg max_depth_m)"/>
     </node>
   </group>
 

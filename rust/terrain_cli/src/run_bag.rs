@@ -5,21 +5,20 @@
 //! (`costmap.png`), the classifier's last overlay (`overlay.png`), the last path (`path.csv`)
 //! and what each stage made (`summary.json`).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use terrain_core::atomic::{save_png_atomic, write_atomic};
-use terrain_nodes::pipeline::{self, PipelineParams};
+use terrain_nodes::offline::{self, OfflineOptions};
+use terrain_nodes::pipeline::PipelineParams;
 use terrain_ros::bus::Level;
-use terrain_ros::convert::{decode, rgb_from_image};
-use terrain_ros::msgs::geometry_msgs::PoseStamped;
-use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Odometry, Path};
-use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, NavSatFix, PointCloud2};
-use terrain_ros::msgs::tf2_msgs::TFMessage;
+use terrain_ros::convert::rgb_from_image;
+use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path};
+use terrain_ros::msgs::sensor_msgs::{Image, PointCloud2};
 use terrain_ros::params::ParamValue;
-use terrain_ros::{Bus, MemoryBus};
+use terrain_ros::MemoryBus;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -83,23 +82,7 @@ impl Outputs {
         self.costmap = maps.into_iter().last().or(self.costmap.take());
         self.path = paths.into_iter().last().or(self.path.take());
         self.overlay = overlays.into_iter().last().or(self.overlay.take());
-        // Nothing else is kept: a long bag must not pile up clouds in memory.
-        bus.forget_published();
     }
-}
-
-/// A bag message onto the bus by its type; false for a type the graph does not take.
-fn inject(bus: &MemoryBus, topic: &str, msg_type: &str, data: &[u8]) -> Result<bool> {
-    let what = || format!("{topic} ({msg_type})");
-    match msg_type {
-        "sensor_msgs/Image" => bus.inject(topic, decode::<Image>(data).with_context(what)?),
-        "sensor_msgs/CameraInfo" => bus.inject(topic, decode::<CameraInfo>(data).with_context(what)?),
-        "tf2_msgs/TFMessage" => bus.inject(topic, decode::<TFMessage>(data).with_context(what)?),
-        "nav_msgs/Odometry" => bus.inject(topic, decode::<Odometry>(data).with_context(what)?),
-        "sensor_msgs/NavSatFix" => bus.inject(topic, decode::<NavSatFix>(data).with_context(what)?),
-        _ => return Ok(false),
-    }
-    Ok(true)
 }
 
 /// The cost map as a picture, north up: free white, cost darker, lethal black, unknown blue;
@@ -132,56 +115,35 @@ pub fn run(a: RunArgs) -> Result<()> {
         classifier.push(("model_path", ParamValue::Str(m.display().to_string())));
     }
     let params = PipelineParams::with_classifier(&classifier).map_err(anyhow::Error::msg)?;
-    let bus = MemoryBus::new();
-    let mut graph = pipeline::start(&bus, &a.camera, params).map_err(anyhow::Error::msg)?;
-    if let Some(goal) = &a.goal {
-        let Some((x, y)) =
-            goal.split_once(',').and_then(|(x, y)| Some((x.trim().parse().ok()?, y.trim().parse().ok()?)))
-        else {
-            bail!("--goal {goal:?}: expected X,Y in metres, e.g. 10.5,-0.7");
-        };
-        let mut g = PoseStamped::default();
-        g.header.frame_id = "odom".into();
-        (g.pose.position.x, g.pose.position.y, g.pose.orientation.w) = (x, y, 1.0);
-        bus.inject("/move_base_simple/goal", g);
-        bus.spin();
-    }
+    let goal = match &a.goal {
+        None => None,
+        Some(g) => Some(
+            g.split_once(',')
+                .and_then(|(x, y)| Some((x.trim().parse().ok()?, y.trim().parse().ok()?)))
+                .with_context(|| format!("--goal {g:?}: expected X,Y in metres, e.g. 10.5,-0.7"))?,
+        ),
+    };
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let bar = ProgressBar::new_spinner().with_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]")?);
-    let (mut outputs, mut read, mut skipped) = (Outputs::default(), 0usize, BTreeMap::<String, usize>::new());
-    let (mut logs_seen, mut start, mut last_t) = (0usize, None::<f64>, 0.0f64);
+    let (mut outputs, mut logs_seen, mut warnings) = (Outputs::default(), 0usize, 0usize);
     let t_wall = std::time::Instant::now();
-    for m in terrain_bag::BagReader::open(&a.bag).with_context(|| a.bag.display().to_string())? {
-        let m = m.with_context(|| a.bag.display().to_string())?;
-        let t = m.time.as_secs_f64();
-        let t0 = *start.get_or_insert(t);
-        if a.seconds.is_some_and(|s| t - t0 > s) {
-            break;
-        }
-        bus.set_now(t);
-        if !inject(&bus, &m.topic, &m.msg_type, &m.data)? {
-            *skipped.entry(m.msg_type).or_default() += 1;
-            continue;
-        }
-        read += 1;
-        last_t = t - t0;
-        bus.spin();
-        graph.tick(bus.now());
-        bus.spin();
-        outputs.take(&bus);
+    let opts = OfflineOptions { bag: &a.bag, camera: &a.camera, goal, seconds: a.seconds };
+    let report = offline::run_bag(&opts, params, |bus, t| {
+        outputs.take(bus);
         let logs = bus.logs();
-        for (level, text) in &logs[logs_seen..] {
-            if *level != Level::Info {
-                bar.println(format!("{level:?}: {text}"));
-            }
+        for (level, text) in logs[logs_seen..].iter().filter(|(l, _)| *l != Level::Info) {
+            bar.println(format!("{level:?}: {text}"));
+            warnings += 1;
         }
         logs_seen = logs.len();
         let maps = outputs.counts.get(COSTMAP).copied().unwrap_or(0);
-        bar.set_message(format!("{last_t:.1} s of the bag, {read} messages, {maps} cost maps"));
+        bar.set_message(format!("{t:.1} s of the bag, {maps} cost maps"));
         bar.tick();
-    }
+    })
+    .map_err(anyhow::Error::msg)?;
     bar.finish_and_clear();
     let wall_s = t_wall.elapsed().as_secs_f64();
+    let last_t = report.bag_seconds;
     if let Some(map) = &outputs.costmap {
         save_png_atomic(&costmap_png(map, outputs.path.as_ref()), &a.out.join("costmap.png"))?;
     }
@@ -200,10 +162,10 @@ pub fn run(a: RunArgs) -> Result<()> {
         "bag": a.bag.display().to_string(),
         "bag_seconds": last_t,
         "wall_seconds": wall_s,
-        "messages": read,
-        "skipped_types": skipped,
+        "messages": report.messages,
+        "skipped_types": report.skipped,
         "published": outputs.counts,
-        "warnings": bus.logs().iter().filter(|(l, _)| *l != Level::Info).count(),
+        "warnings": warnings,
     });
     write_atomic(&a.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     println!(

@@ -3,6 +3,7 @@
 
 pub mod guard;
 pub mod move_base_action;
+pub mod offline;
 pub mod pipeline;
 pub mod report;
 pub mod run;

@@ -63,6 +63,8 @@ pub struct ReplayOptions<'a> {
     pub goal: Option<(f64, f64)>,
     /// The classifier's backbone (`backbone:=`); the pushed model must be trained on it.
     pub backbone: &'a str,
+    /// terrain_stereo in place of Debian's stereo_image_proc (`stereo_in_process:=true`).
+    pub stereo_in_process: bool,
 }
 
 impl<'a> ReplayOptions<'a> {
@@ -77,6 +79,7 @@ impl<'a> ReplayOptions<'a> {
             push_model: None,
             goal: None,
             backbone: "efficientnet-lite0",
+            stereo_in_process: false,
         }
     }
 }
@@ -94,7 +97,14 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     graph.launch(
         "terrain_nav",
         "replay.launch",
-        &[("play", "false"), ("rviz", "false"), ("model", "none"), ("goal", "false"), ("backbone", opts.backbone)],
+        &[
+            ("play", "false"),
+            ("rviz", "false"),
+            ("model", "none"),
+            ("goal", "false"),
+            ("backbone", opts.backbone),
+            ("stereo_in_process", if opts.stereo_in_process { "true" } else { "false" }),
+        ],
     )?;
     let recorded = opts.work_dir.join("recorded.bag");
     progress("starting rosbag record");
@@ -102,8 +112,18 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     // Every node subscribed to its inputs before the first frame: a message published before a
     // subscriber has connected is lost to it, and a map missing the first cloud or plane would
     // differ from one replay to the next.
-    for (topic, node) in GRAPH_INPUTS {
+    for &(topic, node) in GRAPH_INPUTS {
+        let node = match node {
+            "/stereo/stereo_image_proc" if opts.stereo_in_process => "/stereo/terrain_stereo",
+            other => other,
+        };
         graph.wait_for_subscriber(topic, node, Duration::from_secs(60))?;
+    }
+    if opts.stereo_in_process {
+        // It pairs each image with its camera_info, so it must hear those from the first frame.
+        for topic in ["/stereo/left/camera_info", "/stereo/right/camera_info"] {
+            graph.wait_for_subscriber(topic, "/stereo/terrain_stereo", Duration::from_secs(60))?;
+        }
     }
     if let Some(model) = opts.push_model {
         progress("pushing the model to the classifier");
