@@ -211,7 +211,7 @@ pub fn start<B: Bus>(bus: &B, params: StereoParams) -> Result<Vec<Subscription>,
         rectifiers: None,
         points: bus.publisher(TOPIC_POINTS, 2, false)?,
         left_rect: bus.publisher(TOPIC_LEFT_RECT, 2, false)?,
-        reporter: Reporter::new(bus, "terrain_nav: stereo")?,
+        reporter: Reporter::new(bus, "terrain_nav: stereo matching")?,
         faults: LogOnChange::default(),
     }));
     let (n1, n2, n3, n4) = (node.clone(), node.clone(), node.clone(), node);

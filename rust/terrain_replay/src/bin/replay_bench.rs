@@ -5,9 +5,11 @@
 //! p50/p99), and per node its own processing time from `/diagnostics`. Only small topics are
 //! recorded so the recorder does not eat the CPU it measures. The peer, measured in the same
 //! run, is Debian's stereo_image_proc (through stereo_monitor's verdict on its points2): each
-//! stage's latency is printed as a ratio of that.
+//! stage's latency is printed as a ratio of that. Both stereo stages run, one after the other
+//! in the same run: Debian's stereo_image_proc and terrain_nav's terrain_stereo
+//! (`stereo_in_process:=true`), each graph `--runs` times per rate.
 //!
-//!   cargo run --release -p terrain_replay --bin replay_bench [-- --rates 1.0,1.5 --out target/bench --backbone efficientnet-lite0/2]
+//!   cargo run --release -p terrain_replay --bin replay_bench [-- --rates 1.0,1.5 --runs 3 --out target/bench --backbone efficientnet-lite0/2 --graphs debian,terrain]
 
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
@@ -41,6 +43,8 @@ fn main() -> Result<()> {
     let mut rates = vec![1.0, 1.5];
     let mut out = PathBuf::from("target/bench");
     let mut backbone = "efficientnet-lite0".to_string();
+    let mut graphs = vec![false, true];
+    let mut runs = 1usize;
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -49,6 +53,19 @@ fn main() -> Result<()> {
             }
             "--out" => out = it.next().context("--out DIR")?.into(),
             "--backbone" => backbone = it.next().context("--backbone NAME")?,
+            "--runs" => runs = it.next().context("--runs N")?.parse()?,
+            "--graphs" => {
+                graphs = it
+                    .next()
+                    .context("--graphs debian,terrain")?
+                    .split(',')
+                    .map(|g| match g {
+                        "debian" => Ok(false),
+                        "terrain" => Ok(true),
+                        other => anyhow::bail!("--graphs: {other:?} is neither debian nor terrain"),
+                    })
+                    .collect::<Result<_>>()?
+            }
             "--bench" => {} // cargo bench passes it
             _ => anyhow::bail!("unknown argument {a:?}"),
         }
@@ -61,8 +78,11 @@ fn main() -> Result<()> {
         BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == terrain_sim::topics::LEFT_IMAGE)).count();
     let topics = [CAMERA, "/diagnostics", "/terrain_planner/path"];
     let mut report = serde_json::Map::new();
-    for rate in rates {
-        let work = out.join(format!("replay_{rate}"));
+    for (rate, in_process, run) in
+        rates.iter().flat_map(|&r| graphs.iter().flat_map(move |&g| (0..runs).map(move |k| (r, g, k))))
+    {
+        let graph_name = if in_process { "terrain_stereo" } else { "stereo_image_proc" };
+        let work = out.join(format!("replay_{rate}_{graph_name}_{run}"));
         if work.exists() {
             std::fs::remove_dir_all(&work)?;
         }
@@ -71,6 +91,7 @@ fn main() -> Result<()> {
             push_model: Some(&model),
             goal: Some(sample::sample_goal()),
             backbone: &backbone,
+            stereo_in_process: in_process,
             ..ReplayOptions::new(&bag, &work, &topics)
         };
         let recorded = replay(&opts, |s| eprintln!("[bench {rate}x] {s}"))?;
@@ -114,10 +135,11 @@ fn main() -> Result<()> {
             }
         }
         let input_hz = 10.0 * rate;
-        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, 640x480), classifier backbone {backbone}, this machine ({} cores):", std::thread::available_parallelism().map_or(0, |n| n.get()));
+        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, 640x480), stereo by {graph_name}, run {}, classifier backbone {backbone}, this machine ({} cores):", run + 1, std::thread::available_parallelism().map_or(0, |n| n.get()));
         let peer = percentile(latency.get_mut(STAGES[0].0).map_or(&mut [][..], |v| &mut v[..]), 0.5);
         let mut rows = Vec::new();
-        for (stage, who) in STAGES {
+        for &(stage, who) in STAGES {
+            let who = if in_process && stage == STAGES[0].0 { "terrain_stereo" } else { who };
             let v = latency.entry(stage).or_default();
             let n = v.len();
             let (p50, p99) = (percentile(v, 0.5), percentile(v, 0.99));
@@ -129,7 +151,7 @@ fn main() -> Result<()> {
             println!("  processing in {name:<30} p50 {p50:>6.1} ms  p99 {p99:>6.1} ms  ({} samples)", v.len());
             rows.push(serde_json::json!({ "node": name, "processing_p50_ms": p50, "processing_p99_ms": p99 }));
         }
-        report.insert(format!("{backbone} {rate}"), rows.into());
+        report.insert(format!("{backbone} {rate} {graph_name} run {}", run + 1), rows.into());
     }
     let path = out.join("replay_bench.json");
     terrain_core::atomic::write_atomic(&path, serde_json::to_string_pretty(&report)?.as_bytes())?;
