@@ -115,15 +115,18 @@ impl Frame {
     }
 }
 
-/// A calibration's rectification maps, kept while the calibration stays the same.
+/// A calibration's rectification maps, kept while the calibration stays the same (a
+/// camera_info comes with every frame; the maps are made once).
 struct Rectifiers {
-    infos: (CameraInfo, CameraInfo),
+    calibrations: [(Calibration, String); 2],
     left: RectifyMap,
     right: RectifyMap,
 }
 
-fn calibration(i: &CameraInfo) -> Calibration {
-    Calibration { width: i.width, height: i.height, k: i.K, d: i.D.clone(), r: i.R, p: i.P }
+/// What of a camera_info rectification depends on: the calibration and its distortion model.
+fn calibration(i: &CameraInfo) -> (Calibration, String) {
+    let c = Calibration { width: i.width, height: i.height, k: i.K, d: i.D.clone(), r: i.R, p: i.P };
+    (c, i.distortion_model.clone())
 }
 
 struct StereoNode {
@@ -165,9 +168,11 @@ impl StereoNode {
                 return Err(format!("{what} image is {iw}x{ih} but its camera_info {}x{}", info.width, info.height));
             }
         }
-        if self.rectifiers.as_ref().is_none_or(|r| r.infos != (li.clone(), ri.clone())) {
-            let map = |i: &CameraInfo| RectifyMap::new(&calibration(i), &i.distortion_model).map_err(|e| e.to_string());
-            self.rectifiers = Some(Rectifiers { left: map(&li)?, right: map(&ri)?, infos: (li.clone(), ri.clone()) });
+        let calibrations = [calibration(&li), calibration(&ri)];
+        if self.rectifiers.as_ref().is_none_or(|r| r.calibrations != calibrations) {
+            let map = |(c, model): &(Calibration, String)| RectifyMap::new(c, model).map_err(|e| e.to_string());
+            let (left, right) = (map(&calibrations[0])?, map(&calibrations[1])?);
+            self.rectifiers = Some(Rectifiers { calibrations, left, right });
         }
         let r = self.rectifiers.as_ref().expect("just made");
         let (gl, gr) = (r.left.apply(&grey(&rgb)), r.right.apply(&grey(&rgb_r)));
