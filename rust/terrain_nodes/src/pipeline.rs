@@ -26,7 +26,8 @@ pub struct PipelineParams {
 }
 
 impl PipelineParams {
-    /// Every node's defaults, with `classifier` values set (e.g. `model_path`, `backbone`);
+    /// Every node's defaults (they are `graph.launch`'s defaults too, so a ROS replay and the
+    /// offline run map alike: `tests/offline_matches_ros.rs`), with `classifier` values set (e.g. `model_path`, `backbone`);
     /// an invalid value is an error naming it.
     pub fn with_classifier(classifier: &[(&str, ParamValue)]) -> Result<PipelineParams, String> {
         fn read<P>(

@@ -95,7 +95,7 @@ impl StereoParams {
                 ) as i32,
                 block_matching: algorithm != "sgbm",
             },
-            max_depth_m: p.f64("max_depth_m", 30.0, "points farther than this are not published [m]", (0.5, 1000.0)),
+            max_depth_m: p.f64("max_depth_m", 15.0, "points farther than this are not published [m]", (0.5, 1000.0)),
         }
     }
 }
