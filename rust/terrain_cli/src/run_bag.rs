@@ -47,9 +47,10 @@ pub struct RunArgs {
 }
 
 /// The stages' outputs counted, and the last of those that are written out.
-#[derive(Default)]
 struct Outputs {
-    counts: BTreeMap<&'static str, usize>,
+    /// The camera's cloud topic.
+    points: String,
+    counts: BTreeMap<String, usize>,
     costmap: Option<OccupancyGrid>,
     path: Option<Path>,
     overlay: Option<Image>,
@@ -60,8 +61,13 @@ const PATH: &str = "/terrain_planner/path";
 const OVERLAY: &str = "/terrain_classifier/overlay";
 
 impl Outputs {
+    fn new(camera: &str) -> Outputs {
+        let points = format!("{camera}/points2");
+        Outputs { points, counts: BTreeMap::new(), costmap: None, path: None, overlay: None }
+    }
+
     fn take(&mut self, bus: &MemoryBus) {
-        let mut count = |topic: &'static str, n: usize| *self.counts.entry(topic).or_default() += n;
+        let mut count = |topic: &str, n: usize| *self.counts.entry(topic.to_string()).or_default() += n;
         let maps = bus.drain_published::<OccupancyGrid>(COSTMAP);
         count(COSTMAP, maps.len());
         let paths = bus.drain_published::<Path>(PATH);
@@ -69,7 +75,7 @@ impl Outputs {
         let overlays = bus.drain_published::<Image>(OVERLAY);
         count(OVERLAY, overlays.len());
         for (topic, n) in [
-            ("/stereo/points2", bus.drain_published::<PointCloud2>("/stereo/points2").len()),
+            (self.points.as_str(), bus.drain_published::<PointCloud2>(&self.points).len()),
             (
                 "/stereo_ground/labelled_cloud",
                 bus.drain_published::<PointCloud2>("/stereo_ground/labelled_cloud").len(),
@@ -125,17 +131,15 @@ pub fn run(a: RunArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let bar = ProgressBar::new_spinner().with_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]")?);
-    let (mut outputs, mut logs_seen, mut warnings) = (Outputs::default(), 0usize, 0usize);
+    let (mut outputs, mut warnings) = (Outputs::new(&a.camera), 0usize);
     let t_wall = std::time::Instant::now();
     let opts = OfflineOptions { bag: &a.bag, camera: &a.camera, goal, seconds: a.seconds };
     let report = offline::run_bag(&opts, params, |bus, t| {
         outputs.take(bus);
-        let logs = bus.logs();
-        for (level, text) in logs[logs_seen..].iter().filter(|(l, _)| *l != Level::Info) {
+        for (level, text) in bus.drain_logs().iter().filter(|(l, _)| *l != Level::Info) {
             bar.println(format!("{level:?}: {text}"));
             warnings += 1;
         }
-        logs_seen = logs.len();
         let maps = outputs.counts.get(COSTMAP).copied().unwrap_or(0);
         bar.set_message(format!("{t:.1} s of the bag, {maps} cost maps"));
         bar.tick();
@@ -170,7 +174,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     write_atomic(&a.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     println!(
         "{last_t:.1} s of the bag in {wall_s:.1} s: {} clouds, {} labelled clouds, {} classified frames, {} cost maps, {} paths -> {}",
-        outputs.counts.get("/stereo/points2").unwrap_or(&0),
+        outputs.counts.get(&outputs.points).unwrap_or(&0),
         outputs.counts.get("/stereo_ground/labelled_cloud").unwrap_or(&0),
         outputs.counts.get("/terrain_classifier/labels").unwrap_or(&0),
         outputs.counts.get(COSTMAP).unwrap_or(&0),

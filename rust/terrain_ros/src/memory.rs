@@ -106,6 +106,11 @@ impl MemoryBus {
     pub fn logs(&self) -> Vec<(Level, String)> {
         self.0.lock().unwrap().logs.clone()
     }
+
+    /// Takes the log lines kept so far, so a long run does not keep them all.
+    pub fn drain_logs(&self) -> Vec<(Level, String)> {
+        std::mem::take(&mut self.0.lock().unwrap().logs)
+    }
 }
 
 impl Bus for MemoryBus {
