@@ -1,8 +1,8 @@
 //! `terrain_nav run --bag X.bag --out DIR`: the whole graph in one process without a roscore
 //! (`terrain_nodes::pipeline` on an in-memory bus), fed from a bag as fast as the CPU allows.
 //! Every frame is finished before the next message is read, so every stereo frame is labelled
-//! and the maps depend on the bag alone. Writes the last cost map with the last path
-//! (`costmap.png`), the classifier's last overlay (`overlay.png`), the last path (`path.csv`)
+//! and the maps depend on the bag alone. Writes the last cost map with the last path and the
+//! goal (`costmap.png`, drawn as `terrain_demo` draws its maps), the classifier's last overlay (`overlay.png`), the last path (`path.csv`)
 //! and what each stage made (`summary.json`).
 
 use anyhow::{Context, Result};
@@ -13,10 +13,12 @@ use std::path::PathBuf;
 use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_nodes::offline::{self, OfflineOptions};
 use terrain_nodes::pipeline::PipelineParams;
+use terrain_replay::map_eval::Map;
+use terrain_replay::snapshots::costmap_image;
 use terrain_ros::bus::Level;
 use terrain_ros::convert::rgb_from_image;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path};
-use terrain_ros::msgs::sensor_msgs::{Image, PointCloud2};
+use terrain_ros::msgs::sensor_msgs::Image;
 use terrain_ros::params::ParamValue;
 use terrain_ros::MemoryBus;
 
@@ -74,45 +76,14 @@ impl Outputs {
         count(PATH, paths.len());
         let overlays = bus.drain_published::<Image>(OVERLAY);
         count(OVERLAY, overlays.len());
-        for (topic, n) in [
-            (self.points.as_str(), bus.drain_published::<PointCloud2>(&self.points).len()),
-            (
-                "/stereo_ground/labelled_cloud",
-                bus.drain_published::<PointCloud2>("/stereo_ground/labelled_cloud").len(),
-            ),
-            ("/terrain_classifier/labels", bus.drain_published::<Image>("/terrain_classifier/labels").len()),
-            ("/cmd_vel", bus.drain_published::<terrain_ros::msgs::geometry_msgs::Twist>("/cmd_vel").len()),
-        ] {
-            count(topic, n);
+        // Clouds, label images and commands are counted, not copied out.
+        for topic in [self.points.as_str(), "/stereo_ground/labelled_cloud", "/terrain_classifier/labels", "/cmd_vel"] {
+            count(topic, bus.published_count(topic));
         }
         self.costmap = maps.into_iter().last().or(self.costmap.take());
         self.path = paths.into_iter().last().or(self.path.take());
         self.overlay = overlays.into_iter().last().or(self.overlay.take());
     }
-}
-
-/// The cost map as a picture, north up: free white, cost darker, lethal black, unknown blue;
-/// `path` in green.
-fn costmap_png(map: &OccupancyGrid, path: Option<&Path>) -> image::RgbImage {
-    let (w, h) = (map.info.width, map.info.height);
-    let mut img = image::RgbImage::from_fn(w, h, |x, y| {
-        let c = map.data[((h - 1 - y) * w + x) as usize];
-        if c < 0 {
-            image::Rgb([70, 90, 160])
-        } else {
-            let v = 255 - (c.min(100) as u32 * 255 / 100) as u8;
-            image::Rgb([v, v, v])
-        }
-    });
-    for pose in path.map_or(&[][..], |p| &p.poses[..]) {
-        let o = &map.info.origin.position;
-        let r = map.info.resolution as f64;
-        let (cx, cy) = ((pose.pose.position.x - o.x) / r, (pose.pose.position.y - o.y) / r);
-        if cx >= 0.0 && cy >= 0.0 && (cx as u32) < w && (cy as u32) < h {
-            img.put_pixel(cx as u32, h - 1 - cy as u32, image::Rgb([0, 200, 0]));
-        }
-    }
-    img
 }
 
 pub fn run(a: RunArgs) -> Result<()> {
@@ -149,7 +120,9 @@ pub fn run(a: RunArgs) -> Result<()> {
     let wall_s = t_wall.elapsed().as_secs_f64();
     let last_t = report.bag_seconds;
     if let Some(map) = &outputs.costmap {
-        save_png_atomic(&costmap_png(map, outputs.path.as_ref()), &a.out.join("costmap.png"))?;
+        let path: Vec<(f64, f64)> =
+            outputs.path.iter().flat_map(|p| &p.poses).map(|p| (p.pose.position.x, p.pose.position.y)).collect();
+        save_png_atomic(&costmap_image(&Map::from_msg(map), &path, goal, 2), &a.out.join("costmap.png"))?;
     }
     if let Some(img) = &outputs.overlay {
         let (w, h, rgb) = rgb_from_image(img)?;

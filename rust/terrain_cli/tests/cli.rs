@@ -300,8 +300,10 @@ fn the_sample_bag_runs_offline_every_frame_labelled_and_mapped_the_same_twice() 
     assert!(ma == mb, "the two runs' last cost maps differ");
     // The map holds free ground and obstacles, and the overlay and path are written.
     let map = image::load_from_memory(&ma).unwrap().to_rgb8();
+    use terrain_core::raster::cost_colour;
+    let (free_px, lethal_px) = (cost_colour(terrain_core::cost::FREE), cost_colour(terrain_core::cost::LETHAL));
     let (free, lethal) =
-        map.pixels().fold((0, 0), |(f, l), p| (f + (p.0 == [255; 3]) as usize, l + (p.0 == [0; 3]) as usize));
+        map.pixels().fold((0, 0), |(f, l), p| (f + (p.0 == free_px) as usize, l + (p.0 == lethal_px) as usize));
     assert!(free > 1000 && lethal > 20, "free {free}, lethal {lethal} pixels");
     assert!(outs[0].join("overlay.png").is_file() && outs[0].join("path.csv").is_file());
     std::fs::remove_dir_all(&dir).ok();

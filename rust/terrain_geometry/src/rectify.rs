@@ -77,25 +77,28 @@ impl RectifyMap {
         self.map.is_none()
     }
 
-    /// The rectified image of a raw single-channel one (`width` × `height`, no padding); pixels
-    /// that see outside the raw image are 0, as OpenCV's constant border.
-    pub fn apply(&self, raw: &[u8]) -> Vec<u8> {
+    /// The rectified image of a raw one (`width` × `height` pixels of `channels` interleaved
+    /// bytes, no padding), each channel sampled bilinearly at the same raw point; pixels that
+    /// see outside the raw image are 0, as OpenCV's constant border.
+    pub fn apply(&self, raw: &[u8], channels: usize) -> Vec<u8> {
         let Some(map) = &self.map else { return raw.to_vec() };
-        let (w, h) = (self.width, self.height);
-        let at = |x: usize, y: usize| raw[y * w + x] as f32;
-        map.iter()
-            .map(|&(x, y)| {
-                if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32) {
-                    return 0;
-                }
-                let (x0, y0) = (x as usize, y as usize);
-                let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-                let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-                let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
-                let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
-                (top * (1.0 - fy) + bottom * fy).round() as u8
-            })
-            .collect()
+        let (w, h, n) = (self.width, self.height, channels);
+        let at = |x: usize, y: usize, c: usize| raw[(y * w + x) * n + c] as f32;
+        let mut out = vec![0u8; map.len() * n];
+        for (px, &(x, y)) in out.chunks_exact_mut(n).zip(map) {
+            if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32) {
+                continue;
+            }
+            let (x0, y0) = (x as usize, y as usize);
+            let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+            let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+            for (c, o) in px.iter_mut().enumerate() {
+                let top = at(x0, y0, c) * (1.0 - fx) + at(x1, y0, c) * fx;
+                let bottom = at(x0, y1, c) * (1.0 - fx) + at(x1, y1, c) * fx;
+                *o = (top * (1.0 - fy) + bottom * fy).round() as u8;
+            }
+        }
+        out
     }
 }
 
@@ -120,7 +123,7 @@ mod tests {
         let m = RectifyMap::new(&calibration(vec![0.0; 5]), "plumb_bob").unwrap();
         assert!(m.is_identity());
         let raw: Vec<u8> = (0..320 * 240).map(|i| (i % 251) as u8).collect();
-        assert_eq!(m.apply(&raw), raw);
+        assert_eq!(m.apply(&raw, 1), raw);
         assert!(RectifyMap::new(&calibration(vec![]), "equidistant").is_err());
     }
 
@@ -139,7 +142,15 @@ mod tests {
         assert!(edge_at(0) < edge_at(120) - 3.0, "the edge is bent in the raw image");
         let raw: Vec<u8> =
             (0..320 * 240).map(|i| if (i % 320) as f64 >= edge_at(i / 320) { 200 } else { 20 }).collect();
-        let rect = m.apply(&raw);
+        let rect = m.apply(&raw, 1);
+        // Interleaved channels go through the same map, each as if it were alone.
+        let planes: [Vec<u8>; 3] =
+            [raw.clone(), raw.iter().map(|v| 255 - v).collect(), raw.iter().map(|v| v / 2).collect()];
+        let rgb: Vec<u8> = (0..raw.len()).flat_map(|i| planes.iter().map(move |p| p[i])).collect();
+        let rect_rgb = m.apply(&rgb, 3);
+        for (c, plane) in planes.iter().enumerate() {
+            assert!(rect_rgb.iter().skip(c).step_by(3).eq(m.apply(plane, 1).iter()), "channel {c}");
+        }
         // In the rectified image the edge is straight: at column 300 on every row.
         for v in [5, 60, 120, 180, 235] {
             let row = &rect[v * 320..(v + 1) * 320];

@@ -141,8 +141,9 @@ struct StereoNode {
 
 impl StereoNode {
     fn part<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, put: impl FnOnce(&mut Frame)) {
-        put(self.frames.entry(stamp, Frame::default));
-        if self.frames.entry(stamp, Frame::default).complete() {
+        let frame = self.frames.entry(stamp, Frame::default);
+        put(frame);
+        if frame.complete() {
             let frame = self.frames.take(stamp).expect("just completed");
             if let Err(e) = self.process(bus, frame) {
                 self.faults.log(bus, Level::Error, format!("dropping stereo frame: {e}"));
@@ -175,21 +176,16 @@ impl StereoNode {
             self.rectifiers = Some(Rectifiers { calibrations, left, right });
         }
         let r = self.rectifiers.as_ref().expect("just made");
-        let (gl, gr) = (r.left.apply(&grey(&rgb)), r.right.apply(&grey(&rgb_r)));
+        let (gl, gr) = (r.left.apply(&grey(&rgb), 1), r.right.apply(&grey(&rgb_r), 1));
         let d = disparity(&gl, &gr, w as u32, h as u32, &self.params.matching).map_err(|e| e.to_string())?;
         let stereo = StereoCamera { left: camera, baseline_m };
         let cloud: PointCloud = cloud_from_disparity(&d, &stereo, self.params.max_depth_m as f32);
         let valid = cloud.len();
         let mut header = left.header.clone();
         header.frame_id = li.header.frame_id.clone();
-        // The rectified colour image: each channel through the same map.
-        let rect_rgb = if r.left.is_identity() {
-            rgb
-        } else {
-            let planes: Vec<Vec<u8>> =
-                (0..3).map(|k| r.left.apply(&rgb.iter().skip(k).step_by(3).copied().collect::<Vec<u8>>())).collect();
-            (0..w * h).flat_map(|i| [planes[0][i], planes[1][i], planes[2][i]]).collect()
-        };
+        // The rectified colour image, in one pass of the left map (the raw pixels themselves
+        // when rectifying changes nothing).
+        let rect_rgb = if r.left.is_identity() { rgb } else { r.left.apply(&rgb, 3) };
         let rect = image_msg(header.clone(), w, h, "rgb8", rect_rgb);
         for e in [self.points.publish(organized_cloud_msg(&cloud, header)).err(), self.left_rect.publish(rect).err()]
             .into_iter()

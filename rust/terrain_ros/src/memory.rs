@@ -88,9 +88,14 @@ impl MemoryBus {
     /// Takes every message of type `T` published on `topic` so far, oldest first, and forgets
     /// what else was published, so a long run keeps only what its caller takes.
     pub fn drain_published<T: Message>(&self, topic: &str) -> Vec<T> {
-        let taken = self.published::<T>(topic);
-        self.0.lock().unwrap().published.remove(topic);
-        taken
+        let taken = self.0.lock().unwrap().published.remove(topic).unwrap_or_default();
+        taken.iter().filter_map(|p| p.downcast_ref::<T>().cloned()).collect()
+    }
+
+    /// How many messages were published on `topic` since it was last drained or forgotten
+    /// (for counting large messages without copying them).
+    pub fn published_count(&self, topic: &str) -> usize {
+        self.0.lock().unwrap().published.get(topic).map_or(0, Vec::len)
     }
 
     /// Forgets every publication kept for [`Self::published`] (latched messages stay latched).
