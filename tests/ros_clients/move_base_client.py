@@ -68,6 +68,15 @@ def wait(what, cond, timeout_s):
     sys.exit(3)
 
 
+def wait_for_ros_time():
+    """Wait, on the wall clock, until ROS time has started.
+
+    Under use_sim_time ROS time is 0 until the first /clock, and actionlib's timeouts are in
+    ROS time: a 30 s wait begun at 0 ends the moment the bag's clock (years past 0) arrives.
+    """
+    wait("the ROS clock (/clock under use_sim_time)", lambda: not rospy.get_rostime().is_zero(), 30)
+
+
 def preempt_and_cancel(x, y):
     motor = Motor()
     client = actionlib.ActionClient("move_base", MoveBaseAction)
@@ -128,6 +137,7 @@ def reach(x, y, timeout_s):
 
 def main():
     rospy.init_node("move_base_client", anonymous=True, disable_signals=True)
+    wait_for_ros_time()
     mode, x, y = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
     if mode == "preempt_and_cancel":
         preempt_and_cancel(x, y)
