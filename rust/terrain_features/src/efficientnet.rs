@@ -171,15 +171,14 @@ impl EfficientNetLite0 {
         let relu6 = Epilogue { act: Activation::Relu6, residual: None };
         let mut y = self.stem.forward_fused(x, relu6);
         for (i, b) in self.blocks[..=last].iter().enumerate() {
-            let h = match &b.expand {
-                Some(e) => b.depthwise.forward_fused(&e.forward_fused(&y, relu6), Activation::Relu6),
-                None => b.depthwise.forward_fused(&y, Activation::Relu6),
-            };
-            let skip = Epilogue { act: Activation::None, residual: b.skip.then_some(&y.data[..]) };
-            y = b.project.forward_fused(&h, skip);
-            if taps.contains(&i) {
-                out.push(y.clone());
+            let next = b.forward(&y);
+            let done = std::mem::replace(&mut y, next);
+            if i > 0 && taps.contains(&(i - 1)) {
+                out.push(done);
             }
+        }
+        if taps.contains(&last) {
+            out.push(y);
         }
         out
     }

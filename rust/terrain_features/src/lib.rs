@@ -7,6 +7,7 @@ pub mod downscaled;
 pub mod efficientnet;
 pub mod efficientnet_features;
 pub mod graph;
+pub mod mbconv;
 pub mod ops;
 pub mod paper;
 pub mod pickle;

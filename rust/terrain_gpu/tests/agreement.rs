@@ -1,7 +1,8 @@
 //! The GPU path against the CPU path on the real test images (PCL's RGB-D floor frames,
 //! 640×480), on whatever adapter wgpu finds: Mesa's lavapipe in CI (`mesa-vulkan-drivers`,
 //! installed by scripts/setup.sh), a real GPU elsewhere. Features agree to float rounding;
-//! the paper's per-pixel labels exactly (their head runs in WGSL too); the regions recipe's
+//! the paper's per-pixel labels (their head runs in WGSL too) everywhere but at the odd pixel
+//! whose decision is within rounding of a threshold or a tie; the regions recipe's
 //! labels (GPU features, then the CPU's segments and head) on all but near-tie segments.
 
 use std::collections::BTreeMap;
@@ -93,10 +94,25 @@ fn efficientnet_features_and_labels_match_the_cpu_path() {
         for (i, (px, w, h, grid)) in grids.iter().enumerate().skip(1) {
             let cpu = classify(&model, &pixels(i), abstain);
             let (gpu, features) = dense.classify(&model, px, *w, *h, abstain, true).unwrap();
-            let differ = cpu.label.iter().zip(&gpu.label).filter(|(a, b)| a != b).count();
+            // The features agree to float rounding, not to the bit: a label may differ only
+            // where the CPU's own decision is within rounding of a threshold or a tie.
+            let borderline = |k: usize| {
+                let mut p: Vec<f32> = cpu.probabilities.iter().map(|plane| plane[k]).collect();
+                p.sort_by(|a, b| b.total_cmp(a));
+                (cpu.confidence[k] - abstain.min_confidence).abs() < 1e-4
+                    || (cpu.novelty[k] - abstain.max_novelty).abs() < 1e-3 * abstain.max_novelty.abs().max(1.0)
+                    || p.len() > 1 && p[0] - p[1] < 1e-4
+            };
+            let differ: Vec<usize> = (0..cpu.label.len()).filter(|&k| cpu.label[k] != gpu.label[k]).collect();
             let unknown = cpu.label.iter().filter(|&&l| l == 0).count();
-            eprintln!("{} ({abstain:?}): {differ} of {} labels differ; {unknown} unknown", FRAMES[i], cpu.label.len());
-            assert_eq!(differ, 0, "labels must be identical");
+            eprintln!(
+                "{} ({abstain:?}): {} of {} labels differ; {unknown} unknown",
+                FRAMES[i],
+                differ.len(),
+                cpu.label.len()
+            );
+            assert!(differ.iter().all(|&k| borderline(k)), "a label differs away from any threshold: {differ:?}");
+            assert!(differ.len() <= 10, "{} labels differ", differ.len());
             let close = |a: &[f32], b: &[f32]| {
                 a.iter().zip(b).map(|(x, y)| (x - y).abs() / x.abs().max(1e-2)).fold(0.0f32, f32::max)
             };

@@ -44,6 +44,17 @@ fn time<T>(runs: usize, mut f: impl FnMut() -> T) -> f64 {
     )
 }
 
+/// Runs the calling thread on `core` alone.
+fn pin_to(core: usize) {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET stays within it for a core
+    // number below the machine's count.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(core, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
 fn main() {
     let cfg = SimConfig::default();
     let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
@@ -59,50 +70,92 @@ fn main() {
     println!("dense features, 640x480 frame, EfficientNet-Lite0 stem + blocks 0-7 (taps 0, 2, 4, 7):");
     let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.bench-venv/bin/python3");
     let python = if venv.exists() { venv.display().to_string() } else { "python3".into() };
+    let mut peer_version = String::new();
+    // Ours and the peer take turns, five rounds a thread count, and the ratio is the median
+    // of the rounds': this VM's speed drifts by up to 2x over minutes, and one of its cores
+    // can be much slower than the other for a while, which would bias one long measurement
+    // of each. On one thread both run on the same core in a round (`taskset` for the peer),
+    // the core changing from round to round.
+    const ROUNDS: usize = 5;
     for threads in [1, cores] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        let ours = pool.install(|| time(10, || net.features_at(&input, &[0, 2, 4, 7])));
         let dir = std::env::temp_dir().join(format!("terrain_bench_{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let img = dir.join("frame.rgb");
         std::fs::write(&img, &view.rgb).unwrap();
         let prefix = dir.join("peer");
-        let peer = Command::new(&python)
-            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/onnx_peer.py"))
-            .args([
-                weights_path.to_str().unwrap(),
-                img.to_str().unwrap(),
-                &w.to_string(),
-                &h.to_string(),
-                &threads.to_string(),
-                "10",
-                prefix.to_str().unwrap(),
-            ])
-            .output();
-        match peer {
-            Ok(o) if o.status.success() => {
-                let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-                let peer_ms = j["median_ms"].as_f64().unwrap();
-                // Agreement: the worst relative error over each tap.
-                let ours_maps = net.features_at(&input, &[0, 2, 4, 7]);
-                let mut worst: f32 = 0.0;
-                for (t, m) in [0, 2, 4, 7].iter().zip(&ours_maps) {
-                    let raw = std::fs::read(format!("{}.tap{t}.f32", prefix.display())).unwrap();
-                    let theirs: Vec<f32> =
-                        raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
-                    assert_eq!(theirs.len(), m.data.len(), "tap {t} sizes");
-                    let scale = theirs.iter().map(|v| v.abs()).fold(0.0f32, f32::max).max(1e-6);
-                    worst =
-                        worst.max(m.data.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max) / scale);
-                }
-                println!("  {threads} thread(s): ours {ours:7.1} ms, onnxruntime {} {peer_ms:7.1} ms; ratio onnxruntime/ours = {:.2}x; max |diff| / max |value| = {worst:.1e}", j["onnxruntime"], peer_ms / ours);
+        let mut rounds: Vec<(f64, f64)> = Vec::new();
+        let mut worst: f32 = 0.0;
+        let mut failed = None;
+        for round in 0..ROUNDS {
+            let core = (threads == 1).then_some(round % cores);
+            let mut pool = rayon::ThreadPoolBuilder::new().num_threads(threads);
+            if let Some(core) = core {
+                pool = pool.start_handler(move |_| pin_to(core));
             }
-            Ok(o) => println!(
-                "  {threads} thread(s): ours {ours:7.1} ms; peer failed: {}",
-                String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
-            ),
-            Err(e) => println!("  {threads} thread(s): ours {ours:7.1} ms; peer unavailable ({e})"),
+            let ours = pool.build().unwrap().install(|| time(10, || net.features_at(&input, &[0, 2, 4, 7])));
+            let mut peer = Command::new("taskset");
+            match core {
+                Some(core) => peer.args(["-c", &core.to_string(), &python]),
+                None => peer.args(["-c", &format!("0-{}", cores - 1), &python]),
+            };
+            let peer = peer
+                .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/onnx_peer.py"))
+                .args([
+                    weights_path.to_str().unwrap(),
+                    img.to_str().unwrap(),
+                    &w.to_string(),
+                    &h.to_string(),
+                    &threads.to_string(),
+                    "10",
+                    prefix.to_str().unwrap(),
+                ])
+                .output();
+            match peer {
+                Ok(o) if o.status.success() => {
+                    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+                    rounds.push((ours, j["median_ms"].as_f64().unwrap()));
+                    peer_version = j["onnxruntime"].to_string();
+                }
+                Ok(o) => {
+                    failed = Some(format!(
+                        "peer failed: {}",
+                        String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+                    ));
+                    rounds.push((ours, f64::NAN));
+                }
+                Err(e) => {
+                    failed = Some(format!("peer unavailable ({e})"));
+                    rounds.push((ours, f64::NAN));
+                }
+            }
+            if failed.is_some() {
+                break;
+            }
         }
+        if let Some(why) = failed {
+            println!("  {threads} thread(s): ours {:7.1} ms; {why}", rounds[0].0);
+            std::fs::remove_dir_all(&dir).ok();
+            continue;
+        }
+        // Agreement: the worst relative error over each tap (the peer's last outputs).
+        let ours_maps = net.features_at(&input, &[0, 2, 4, 7]);
+        for (t, m) in [0, 2, 4, 7].iter().zip(&ours_maps) {
+            let raw = std::fs::read(format!("{}.tap{t}.f32", prefix.display())).unwrap();
+            let theirs: Vec<f32> = raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+            assert_eq!(theirs.len(), m.data.len(), "tap {t} sizes");
+            let scale = theirs.iter().map(|v| v.abs()).fold(0.0f32, f32::max).max(1e-6);
+            worst = worst.max(m.data.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max) / scale);
+        }
+        let each: Vec<String> = rounds.iter().map(|(o, p)| format!("{o:.1}/{p:.1}")).collect();
+        let mut ratios: Vec<f64> = rounds.iter().map(|(o, p)| p / o).collect();
+        ratios.sort_by(f64::total_cmp);
+        println!(
+            "  {threads} thread(s), ours/onnxruntime {peer_version} [ms] by round: {}; ratio onnxruntime/ours = {:.2}x (median of rounds, {:.2}-{:.2}); max |diff| / max |value| = {worst:.1e}",
+            each.join(", "),
+            ratios[ratios.len() / 2],
+            ratios[0],
+            ratios[ratios.len() - 1]
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 

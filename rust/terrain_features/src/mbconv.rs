@@ -1,0 +1,149 @@
+//! An MBConv block (1×1 expand, depthwise, 1×1 project, skip) run as one pass over bands of
+//! rows: the expanded map, six times the block's input, never exists whole. Each thread walks
+//! its share of output rows keeping only the expanded rows its next depthwise rows read, so
+//! expand, depthwise and project work on data in cache and each expanded row is made once
+//! (bar one kernel's height at each thread's first rows). Every value is the same to the bit
+//! as running the three layers one after another over whole maps.
+
+use crate::efficientnet::Block;
+use crate::ops::{depthwise_row, gemm_bias_into, same_padding, Activation, Epilogue, Map, MapView, BAND_BYTES};
+use rayon::prelude::*;
+
+impl Block {
+    /// The block's output for input `x` (ReLU6 after expand and depthwise, the skip added
+    /// after the projection).
+    pub fn forward(&self, x: &Map) -> Map {
+        let dw = &self.depthwise;
+        let (k, s, ce) = (dw.k, dw.stride, dw.c);
+        let (oh, pt) = same_padding(x.h, k, s);
+        let (ow, pl) = same_padding(x.w, k, s);
+        let cout = self.project.cout;
+        assert_eq!(self.expand.as_ref().map_or(x.c, |e| e.cout), ce, "block channels");
+        if let Some(e) = &self.expand {
+            assert!(e.k == 1 && e.stride == 1 && e.cin == x.c, "an expansion is a 1x1 convolution of the input");
+        }
+        assert!(self.project.k == 1 && self.project.stride == 1 && self.project.cin == ce, "a 1x1 projection");
+        if self.skip {
+            assert!((oh, ow, cout) == (x.h, x.w, x.c), "a skip keeps the shape");
+        }
+        let mut out = Map::zeros(oh, ow, cout);
+        if out.data.is_empty() {
+            return out;
+        }
+        // Output rows per step: what one step's expanded input rows and depthwise rows take
+        // stays within a band of cache.
+        let step = (BAND_BYTES / (4 * ce * (x.w * s + ow))).max(1);
+        // Two shares a thread, so an uneven share does not leave a core idle for long.
+        let share = oh.div_ceil(rayon::current_num_threads() * 2).max(step);
+        let out_row = ow * cout;
+        out.data.par_chunks_mut(share * out_row).enumerate().for_each(|(i, o)| {
+            let first = i * share;
+            let mut expanded = Expanded { lo: 0, hi: 0, rows: Vec::new() };
+            let mut depthwise = vec![0.0f32; step * ow * ce];
+            for (j, o) in o.chunks_mut(step * out_row).enumerate() {
+                let (a, n) = (first + j * step, o.len() / out_row);
+                // Input rows the depthwise rows a..a+n read.
+                let lo = (a * s).saturating_sub(pt);
+                let hi = ((a + n - 1) * s + k - pt).min(x.h);
+                let input = match &self.expand {
+                    Some(e) => expanded.rows(e, x, lo, hi),
+                    None => x.rows(lo, hi),
+                };
+                let d = &mut depthwise[..n * ow * ce];
+                for (r, row) in d.chunks_mut(ow * ce).enumerate() {
+                    // `input` starts at row lo; row a's window starts at a·s − pt.
+                    depthwise_row(dw, input, r, (pt + lo - a * s, pl), row);
+                    Activation::Relu6.apply(row);
+                }
+                let residual = self.skip.then(|| &x.data[a * out_row..(a + n) * out_row]);
+                let p = &self.project;
+                gemm_bias_into(d, ce, &p.weight, cout, &p.bias, Epilogue { act: Activation::None, residual }, o);
+            }
+        });
+        out
+    }
+}
+
+/// Expanded input rows `lo..hi`, kept between steps.
+struct Expanded {
+    lo: usize,
+    hi: usize,
+    rows: Vec<f32>,
+}
+
+impl Expanded {
+    /// Rows `lo..hi` of ReLU6(expand(x)): those already made are kept, those above `lo`
+    /// dropped, the rest made now. `lo` and `hi` never go back.
+    fn rows<'a>(&'a mut self, expand: &crate::ops::Conv, x: &Map, lo: usize, hi: usize) -> MapView<'a> {
+        let (row_in, row_out) = (x.w * x.c, x.w * expand.cout);
+        if lo >= self.hi {
+            self.rows.clear();
+            (self.lo, self.hi) = (lo, lo);
+        } else {
+            self.rows.drain(..(lo - self.lo) * row_out);
+            self.lo = lo;
+        }
+        let made = self.rows.len();
+        self.rows.resize((hi - lo) * row_out, 0.0);
+        let relu6 = Epilogue { act: Activation::Relu6, residual: None };
+        let input = &x.data[self.hi * row_in..hi * row_in];
+        gemm_bias_into(input, x.c, &expand.weight, expand.cout, &expand.bias, relu6, &mut self.rows[made..]);
+        self.hi = hi;
+        MapView { h: hi - lo, w: x.w, c: expand.cout, data: &self.rows }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::efficientnet::Block;
+    use crate::ops::{Activation, BatchNorm, Conv, Depthwise, Epilogue, Map};
+
+    fn wave(n: usize, f: f32) -> Vec<f32> {
+        (0..n).map(|i| (i as f32 * f).sin()).collect()
+    }
+
+    fn block(cin: usize, ce: usize, cout: usize, k: usize, stride: usize, expand: bool, skip: bool) -> Block {
+        let bn =
+            |c: usize| BatchNorm { scale: wave(c, 0.3).iter().map(|v| 1.0 + 0.2 * v).collect(), shift: wave(c, 0.7) };
+        Block {
+            expand: expand.then(|| Conv::from_torch(&wave(ce * cin, 0.13), &[ce, cin, 1, 1], 1, Some(&bn(ce)))),
+            depthwise: Depthwise::from_torch(&wave(ce * k * k, 0.29), &[ce, 1, k, k], stride, &bn(ce)),
+            project: Conv::from_torch(&wave(cout * ce, 0.17), &[cout, ce, 1, 1], 1, Some(&bn(cout))),
+            skip,
+        }
+    }
+
+    /// The three layers over whole maps, one after another.
+    fn layer_by_layer(b: &Block, x: &Map) -> Map {
+        let relu6 = Epilogue { act: Activation::Relu6, residual: None };
+        let e = b.expand.as_ref().map_or_else(|| x.clone(), |e| e.forward_fused(x, relu6));
+        let d = b.depthwise.forward_fused(&e, Activation::Relu6);
+        b.project.forward_fused(&d, Epilogue { act: Activation::None, residual: b.skip.then_some(&x.data[..]) })
+    }
+
+    #[test]
+    fn the_banded_block_equals_its_layers_to_the_bit() {
+        // Strides 1 and 2, kernels 3 and 5, odd sizes, with and without expansion and skip;
+        // wide enough maps that a step is one row, and on one, two and three threads (shares
+        // that start mid-way through the image).
+        for (h, w, cin, ce, cout, k, s, expand, skip) in [
+            (17, 23, 8, 48, 8, 3, 1, true, true),
+            (17, 23, 8, 48, 12, 5, 2, true, false),
+            (9, 6, 16, 16, 8, 3, 1, false, false),
+            (40, 700, 4, 24, 4, 5, 1, true, true),
+            (33, 900, 4, 96, 6, 3, 2, true, false),
+            (2, 3, 4, 8, 4, 5, 2, true, false),
+        ] {
+            let x = Map { h, w, c: cin, data: wave(h * w * cin, 0.011).iter().map(|v| 3.0 * v).collect() };
+            let b = block(cin, ce, cout, k, s, expand, skip);
+            let want = layer_by_layer(&b, &x);
+            for threads in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let got = pool.install(|| b.forward(&x));
+                assert_eq!((got.h, got.w, got.c), (want.h, want.w, want.c));
+                let same = got.data.iter().zip(&want.data).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{h}x{w} k{k} s{s} expand {expand} skip {skip}, {threads} threads");
+            }
+        }
+    }
+}
