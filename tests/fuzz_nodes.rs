@@ -5,24 +5,84 @@
 //! prefixes and flipped bytes, truncated bodies, lying and oversized frames). After each
 //! family every node is still running, its memory has not grown beyond the stated bound, and
 //! the graph still maps a stretch of the sample bag end to end: labelled clouds, classifier
-//! labels, cost maps, paths and motor commands all come out.
+//! labels, cost maps, paths and motor commands all come out. Two graphs: the nodes behind
+//! Debian's stereo_image_proc, and terrain_stereo's raw-pair inputs in the graph that uses it
+//! (`stereo_in_process:=true`); one at a time, as each fills the machine.
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Mutex;
 use std::time::Duration;
 use terrain_bag::BagReader;
 use terrain_replay::graph::RosGraph;
-use terrain_replay::{sample, GRAPH_INPUTS};
+use terrain_replay::{graph_inputs, sample, STEREO_IN_PROCESS_NODE};
 use terrain_tests::Sample;
 
-/// The nodes whose inputs are fuzzed and which must survive.
-const NODES: &[&str] =
-    &["terrain_classifier", "terrain_costmap", "terrain_planner", "terrain_motor", "stereo_ground", "stereo_monitor"];
+/// One graph on the machine at a time.
+static ONE_GRAPH: Mutex<()> = Mutex::new(());
+
+/// A fuzzed graph: which stereo stage, whose inputs are fuzzed (each must survive), what the
+/// fuzzer must reach, and how many messages a topic gets per family.
+struct Campaign {
+    name: &'static str,
+    stereo_in_process: bool,
+    nodes: &'static [&'static str],
+    reached: &'static [&'static str],
+    count: &'static str,
+    /// Messages and frames sent over all families, at least.
+    min_total: usize,
+    /// What the nodes must have logged about the malformed input.
+    said: &'static [&'static str],
+}
+
+/// terrain_nav's nodes behind the stereo stage, on every input they take.
+const NODES_BEHIND_STEREO: Campaign = Campaign {
+    name: "fuzz",
+    stereo_in_process: false,
+    nodes: &[
+        "terrain_classifier",
+        "terrain_costmap",
+        "terrain_planner",
+        "terrain_motor",
+        "stereo_ground",
+        "stereo_monitor",
+    ],
+    reached: &[
+        "/stereo/points2",
+        "/stereo/left/image_rect_color",
+        "/stereo_ground/labelled_cloud",
+        "/stereo_ground/ground_plane",
+        "/stereo/left/camera_info",
+        "/tf",
+        "/terrain_costmap/costmap",
+        "/move_base_simple/goal",
+        "/terrain_planner/path",
+        "/odom",
+        "/terrain_classifier/model",
+    ],
+    count: "300",
+    min_total: 10_000,
+    said: &["dropped a malformed", "refused a frame of 33554432 bytes", "an array claims"],
+};
+
+/// terrain_stereo, on the raw pair and both camera_infos.
+const IN_PROCESS_STEREO: Campaign = Campaign {
+    name: "fuzz_stereo",
+    stereo_in_process: true,
+    nodes: &["terrain_stereo"],
+    reached: &[
+        "/stereo/left/image_raw",
+        "/stereo/right/image_raw",
+        "/stereo/left/camera_info",
+        "/stereo/right/camera_info",
+    ],
+    count: "150",
+    min_total: 1_500,
+    said: &["dropped a malformed", "refused a frame of 33554432 bytes"],
+};
 /// Each node's `~max_message_bytes` here [bytes]: above the sample's clouds (9.8 MB), below the
 /// fuzzer's oversized frame (32 MiB), so the refusal path runs.
 const MAX_MESSAGE_BYTES: &str = "16777216";
-/// Messages per topic and subscriber in each family.
-const COUNT: &str = "300";
 /// Outputs of every stage, counted in each stretch of the bag.
 const OUTPUTS: &[&str] = &[
     "/stereo/points2",
@@ -42,10 +102,10 @@ fn rss_kb(pid: i32) -> Option<u64> {
     status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.split_whitespace().next()?.parse().ok())
 }
 
-/// pid of each node, found by its `__name:=` among the processes of this graph.
-fn node_pids(graph: &RosGraph) -> BTreeMap<&'static str, i32> {
+/// pid of each of `nodes`, found by its `__name:=` among the processes of this graph.
+fn node_pids(graph: &RosGraph, nodes: &[&'static str]) -> BTreeMap<&'static str, i32> {
     let procs = graph.survivors();
-    NODES
+    nodes
         .iter()
         .filter_map(|&n| {
             procs
@@ -81,7 +141,7 @@ fn send_goal(graph: &mut RosGraph, n: usize) {
 /// debugger to the node that stopped.
 fn hold_for_a_look(graph: &RosGraph) {
     if std::env::var_os("TERRAIN_NAV_FUZZ_HOLD").is_some() {
-        eprintln!("holding the graph (master {}) for 10 minutes: {:?}", graph.master_uri(), node_pids(graph));
+        eprintln!("holding the graph (master {}) for 10 minutes: {:?}", graph.master_uri(), graph.survivors());
         std::thread::sleep(Duration::from_secs(600));
     }
 }
@@ -103,24 +163,43 @@ fn map_a_stretch(graph: &mut RosGraph, bag: &Path, work: &Path, n: usize) -> BTr
 
 #[test]
 fn no_malformed_message_stops_a_node() {
+    fuzz(&NODES_BEHIND_STEREO);
+}
+
+#[test]
+fn no_malformed_message_stops_terrain_stereo() {
+    fuzz(&IN_PROCESS_STEREO);
+}
+
+fn fuzz(campaign: &Campaign) {
+    let _one = ONE_GRAPH.lock().unwrap_or_else(|e| e.into_inner());
     let backbone = "efficientnet-lite0/2";
-    let s = Sample::open("fuzz");
+    let s = Sample::open(campaign.name);
     let model = s.save(&sample::teach_model_on(&s.bag, &s.truth, sample::TEACH_FRAME, backbone).unwrap(), "model.json");
     let Sample { bag, work, .. } = s;
 
     let mut graph = RosGraph::start(&work).unwrap();
-    for node in NODES {
-        graph.output("rosparam", &["set", &format!("/{node}/max_message_bytes"), MAX_MESSAGE_BYTES]).unwrap();
+    for node in campaign.nodes {
+        let name = if *node == "terrain_stereo" { STEREO_IN_PROCESS_NODE.to_string() } else { format!("/{node}") };
+        graph.output("rosparam", &["set", &format!("{name}/max_message_bytes"), MAX_MESSAGE_BYTES]).unwrap();
     }
     let model_arg = model.display().to_string();
+    let stereo = if campaign.stereo_in_process { "true" } else { "false" };
     graph
         .launch(
             "terrain_nav",
             "replay.launch",
-            &[("play", "false"), ("rviz", "false"), ("model", &model_arg), ("goal", "false"), ("backbone", backbone)],
+            &[
+                ("play", "false"),
+                ("rviz", "false"),
+                ("model", &model_arg),
+                ("goal", "false"),
+                ("backbone", backbone),
+                ("stereo_in_process", stereo),
+            ],
         )
         .unwrap();
-    for (topic, node) in GRAPH_INPUTS {
+    for (topic, node) in graph_inputs(campaign.stereo_in_process) {
         graph.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap();
     }
     graph.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60)).unwrap();
@@ -128,11 +207,17 @@ fn no_malformed_message_stops_a_node() {
     let first = map_a_stretch(&mut graph, &bag, &work, 0);
     eprintln!("before fuzzing: {first:?}");
     assert!(first.values().all(|&c| c > 0), "every stage publishes on the sample bag: {first:?}");
-    let pids = node_pids(&graph);
-    assert_eq!(pids.len(), NODES.len(), "every node runs: {pids:?}");
+    let pids = node_pids(&graph, campaign.nodes);
+    assert_eq!(pids.len(), campaign.nodes.len(), "every node runs: {pids:?}");
     let rss0: BTreeMap<&str, u64> = pids.iter().map(|(&n, &p)| (n, rss_kb(p).unwrap())).collect();
 
     let fuzzer = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/tcpros_fuzz.py");
+    let fuzzed: Vec<String> = campaign
+        .nodes
+        .iter()
+        .map(|n| if *n == "terrain_stereo" { STEREO_IN_PROCESS_NODE.to_string() } else { format!("/{n}") })
+        .collect();
+    let fuzzed = fuzzed.join(",");
     let mut total = 0usize;
     // TERRAIN_NAV_FUZZ_FAMILIES=wire,frames runs only those (to chase one finding).
     let chosen = std::env::var("TERRAIN_NAV_FUZZ_FAMILIES").unwrap_or_default();
@@ -145,7 +230,17 @@ fn no_malformed_message_stops_a_node() {
             .command("timeout")
             .args(["600", "/usr/bin/python3"])
             .arg(&fuzzer)
-            .args(["--family", family, "--count", COUNT, "--seed", "17", "--template-text"])
+            .args([
+                "--family",
+                family,
+                "--count",
+                campaign.count,
+                "--seed",
+                "17",
+                "--nodes",
+                &fuzzed,
+                "--template-text",
+            ])
             .arg(&model)
             .output()
             .unwrap();
@@ -156,27 +251,16 @@ fn no_malformed_message_stops_a_node() {
         let topics: Vec<&str> = lines.iter().map(|l| l["topic"].as_str().unwrap()).collect();
         eprintln!("{family}: {sent} messages on {} topics {topics:?}", topics.len());
         // Each node's camera, map and command inputs were reached.
-        for t in [
-            "/stereo/points2",
-            "/stereo/left/image_rect_color",
-            "/stereo_ground/labelled_cloud",
-            "/stereo_ground/ground_plane",
-            "/stereo/left/camera_info",
-            "/tf",
-            "/terrain_costmap/costmap",
-            "/move_base_simple/goal",
-            "/terrain_planner/path",
-            "/odom",
-            "/terrain_classifier/model",
-        ] {
-            assert!(topics.contains(&t), "{family} did not reach {t}: {topics:?}");
+        for t in campaign.reached {
+            assert!(topics.contains(t), "{family} did not reach {t}: {topics:?}");
         }
         if family != "frames" {
-            assert!(sent >= topics.len() * 300, "{family}: {sent} sent");
+            let count: usize = campaign.count.parse().unwrap();
+            assert!(sent >= topics.len() * count, "{family}: {sent} sent");
         }
         total += sent;
 
-        let now = node_pids(&graph);
+        let now = node_pids(&graph, campaign.nodes);
         for (n, p) in &pids {
             assert_eq!(now.get(n), Some(p), "{n} died during the {family} family; logs in {}", graph.home().display());
         }
@@ -203,10 +287,10 @@ fn no_malformed_message_stops_a_node() {
         }
     }
     eprintln!("{total} malformed messages and frames in all");
-    assert!(total > 10_000, "thousands of messages: {total}");
+    assert!(total >= campaign.min_total, "{total} messages, fewer than {}", campaign.min_total);
     // The nodes said what was wrong: the wire decoder's reports reached rosout.
     let logs = std::fs::read_to_string(graph.home().join("log/latest/rosout.log")).unwrap_or_default();
-    for said in ["dropped a malformed", "refused a frame of 33554432 bytes", "an array claims"] {
+    for said in campaign.said {
         assert!(logs.contains(said), "no node logged {said:?}; logs in {}", graph.home().display());
     }
     graph.shut_down().unwrap();

@@ -10,4 +10,4 @@ pub mod snapshots;
 pub mod stamp;
 
 pub use graph::RosGraph;
-pub use replay::{replay, ReplayOptions, GRAPH_INPUTS, OUTPUT_TOPICS};
+pub use replay::{graph_inputs, replay, ReplayOptions, GRAPH_INPUTS, OUTPUT_TOPICS, STEREO_IN_PROCESS_NODE};

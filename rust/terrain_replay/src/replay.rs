@@ -29,7 +29,8 @@ pub const OUTPUT_TOPICS: &[&str] = &[
 ];
 
 /// (topic, node): what graph.launch (in replay.launch and robot.launch) wires into each node
-/// from the camera and from the other nodes; a replay waits for all of them before playback.
+/// from the camera and from the other nodes, with Debian's stereo_image_proc as the stereo
+/// stage; a replay waits for all of them before playback. [`graph_inputs`] gives either graph's.
 pub const GRAPH_INPUTS: &[(&str, &str)] = &[
     ("/stereo/left/image_raw", "/stereo/stereo_image_proc"),
     ("/stereo/right/image_raw", "/stereo/stereo_image_proc"),
@@ -48,6 +49,27 @@ pub const GRAPH_INPUTS: &[(&str, &str)] = &[
     ("/terrain_planner/path", "/terrain_motor"),
     ("/odom", "/terrain_motor"),
 ];
+
+/// terrain_stereo's node name in graph.launch with `stereo_in_process:=true`.
+pub const STEREO_IN_PROCESS_NODE: &str = "/stereo/terrain_stereo";
+
+/// What terrain_stereo takes in stereo_image_proc's place: the raw pair and, since it pairs
+/// each image with its calibration, both camera_infos from the first frame.
+const STEREO_IN_PROCESS_INPUTS: &[(&str, &str)] = &[
+    ("/stereo/left/image_raw", STEREO_IN_PROCESS_NODE),
+    ("/stereo/right/image_raw", STEREO_IN_PROCESS_NODE),
+    ("/stereo/left/camera_info", STEREO_IN_PROCESS_NODE),
+    ("/stereo/right/camera_info", STEREO_IN_PROCESS_NODE),
+];
+
+/// [`GRAPH_INPUTS`] of the graph with either stereo stage (`stereo_in_process`: terrain_stereo).
+pub fn graph_inputs(stereo_in_process: bool) -> Vec<(&'static str, &'static str)> {
+    if !stereo_in_process {
+        return GRAPH_INPUTS.to_vec();
+    }
+    let downstream = GRAPH_INPUTS.iter().filter(|(_, node)| *node != "/stereo/stereo_image_proc");
+    STEREO_IN_PROCESS_INPUTS.iter().chain(downstream).copied().collect()
+}
 
 pub struct ReplayOptions<'a> {
     pub bag: &'a Path,
@@ -112,18 +134,8 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     // Every node subscribed to its inputs before the first frame: a message published before a
     // subscriber has connected is lost to it, and a map missing the first cloud or plane would
     // differ from one replay to the next.
-    for &(topic, node) in GRAPH_INPUTS {
-        let node = match node {
-            "/stereo/stereo_image_proc" if opts.stereo_in_process => "/stereo/terrain_stereo",
-            other => other,
-        };
+    for (topic, node) in graph_inputs(opts.stereo_in_process) {
         graph.wait_for_subscriber(topic, node, Duration::from_secs(60))?;
-    }
-    if opts.stereo_in_process {
-        // It pairs each image with its camera_info, so it must hear those from the first frame.
-        for topic in ["/stereo/left/camera_info", "/stereo/right/camera_info"] {
-            graph.wait_for_subscriber(topic, "/stereo/terrain_stereo", Duration::from_secs(60))?;
-        }
     }
     if let Some(model) = opts.push_model {
         progress("pushing the model to the classifier");
