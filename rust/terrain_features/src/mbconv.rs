@@ -3,10 +3,11 @@
 //! its share of output rows keeping only the expanded rows its next depthwise rows read, so
 //! expand, depthwise and project work on data in cache and each expanded row is made once
 //! (bar one kernel's height at each thread's first rows). Every value is the same to the bit
-//! as running the three layers one after another over whole maps.
+//! as running the three layers one after another over whole maps (the same kernels, the same
+//! sums in the same order).
 
 use crate::efficientnet::Block;
-use crate::ops::{depthwise_row, gemm_bias_into, same_padding, Activation, Epilogue, Map, MapView, BAND_BYTES};
+use crate::ops::{depthwise_row, same_padding, Activation, Epilogue, Map, MapView, BAND_BYTES};
 use rayon::prelude::*;
 
 impl Block {
@@ -52,19 +53,18 @@ impl Block {
                 let d = &mut depthwise[..n * ow * ce];
                 for (r, row) in d.chunks_mut(ow * ce).enumerate() {
                     // `input` starts at row lo; row a's window starts at a·s − pt.
-                    depthwise_row(dw, input, r, (pt + lo - a * s, pl), row);
-                    Activation::Relu6.apply(row);
+                    depthwise_row(dw, input, r, (pt + lo - a * s, pl), Activation::Relu6, row);
                 }
                 let residual = self.skip.then(|| &x.data[a * out_row..(a + n) * out_row]);
-                let p = &self.project;
-                gemm_bias_into(d, ce, &p.weight, cout, &p.bias, Epilogue { act: Activation::None, residual }, o);
+                self.project.pointwise_into(d, Epilogue { act: Activation::None, residual }, o);
             }
         });
         out
     }
 }
 
-/// Expanded input rows `lo..hi`, kept between steps.
+/// Expanded input rows `lo..hi`, kept between steps in one buffer, made once a share (kept
+/// rows move to its front; new ones are written after them).
 struct Expanded {
     lo: usize,
     hi: usize,
@@ -76,20 +76,20 @@ impl Expanded {
     /// dropped, the rest made now. `lo` and `hi` never go back.
     fn rows<'a>(&'a mut self, expand: &crate::ops::Conv, x: &Map, lo: usize, hi: usize) -> MapView<'a> {
         let (row_in, row_out) = (x.w * x.c, x.w * expand.cout);
-        if lo >= self.hi {
-            self.rows.clear();
-            (self.lo, self.hi) = (lo, lo);
+        let start = if lo >= self.hi {
+            lo
         } else {
-            self.rows.drain(..(lo - self.lo) * row_out);
-            self.lo = lo;
+            self.rows.copy_within((lo - self.lo) * row_out..(self.hi - self.lo) * row_out, 0);
+            self.hi
+        };
+        if self.rows.len() < (hi - lo) * row_out {
+            self.rows.resize((hi - lo) * row_out, 0.0);
         }
-        let made = self.rows.len();
-        self.rows.resize((hi - lo) * row_out, 0.0);
         let relu6 = Epilogue { act: Activation::Relu6, residual: None };
-        let input = &x.data[self.hi * row_in..hi * row_in];
-        gemm_bias_into(input, x.c, &expand.weight, expand.cout, &expand.bias, relu6, &mut self.rows[made..]);
-        self.hi = hi;
-        MapView { h: hi - lo, w: x.w, c: expand.cout, data: &self.rows }
+        let made = &mut self.rows[(start - lo) * row_out..(hi - lo) * row_out];
+        expand.pointwise_into(&x.data[start * row_in..hi * row_in], relu6, made);
+        (self.lo, self.hi) = (lo, hi);
+        MapView { h: hi - lo, w: x.w, c: expand.cout, data: &self.rows[..(hi - lo) * row_out] }
     }
 }
 

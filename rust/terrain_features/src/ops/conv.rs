@@ -1,8 +1,9 @@
-//! Convolutions over channels-last maps: 1×1 as one GEMM, larger kernels by im2col in bands, or
-//! directly where the patch is small (a stem over RGB).
+//! Convolutions over channels-last maps: 1×1 as one GEMM of the input's pixels, larger kernels
+//! by im2col in bands of rows, each band's GEMM run while its patches are in cache. Both on the
+//! packed-weight kernel of `pointwise`.
 
-use super::gemm::{finish_row, gemm_bias, gemm_bias_into};
-use super::{same_padding, Activation, BatchNorm, Epilogue, Map, BAND_BYTES};
+use super::pointwise::{pointwise_into, Panels};
+use super::{same_padding, BatchNorm, Epilogue, Map, BAND_BYTES};
 use rayon::prelude::*;
 
 /// A convolution with weights laid out `[ky][kx][cin][cout]` (the GEMM's right-hand side).
@@ -16,6 +17,9 @@ pub struct Conv {
     pub bias: Vec<f32>,
     /// TensorFlow SAME padding (EfficientNet); `false` is VALID, no padding (the paper's net).
     pub same: bool,
+    /// `weight` packed for [`pointwise_into`], made by [`Conv::from_torch`] (so `weight` is
+    /// not to change after).
+    packed: Panels,
 }
 
 impl Conv {
@@ -34,7 +38,8 @@ impl Conv {
             }
         }
         let bias = (0..cout).map(|o| bn.map_or(0.0, |b| b.shift[o])).collect();
-        Conv { k, stride, cin, cout, weight, bias, same: true }
+        let packed = Panels::pack(&weight, k * k * cin, cout);
+        Conv { k, stride, cin, cout, weight, bias, same: true, packed }
     }
 
     /// SAME-padded convolution. 1×1 stride-1 layers skip im2col.
@@ -49,7 +54,14 @@ impl Conv {
             if let Some(r) = then.residual {
                 assert_eq!(r.len(), x.h * x.w * self.cout, "residual shape");
             }
-            let data = gemm_bias(&x.data, x.h * x.w, self.cin, &self.weight, self.cout, &self.bias, then);
+            let mut data = vec![0.0f32; x.h * x.w * self.cout];
+            const BLOCK: usize = 256;
+            let n = self.cout;
+            data.par_chunks_mut(BLOCK * n).enumerate().for_each(|(i, o)| {
+                let r0 = i * BLOCK;
+                let residual = then.residual.map(|r| &r[r0 * n..]);
+                self.pointwise_into(&x.data[r0 * self.cin..], Epilogue { residual, ..then }, o);
+            });
             return Map { h: x.h, w: x.w, c: self.cout, data };
         }
         let valid = |i: usize| if i >= self.k { ((i - self.k) / self.stride + 1, 0) } else { (0, 0) };
@@ -71,12 +83,6 @@ impl Conv {
         out.data.par_chunks_mut(band * ow * n).enumerate().for_each_init(Vec::new, |cols, (b, o)| {
             let oy0 = b * band;
             let rows = o.len() / (ow * n);
-            if kk <= DIRECT_MAX {
-                for (r, row) in o.chunks_mut(ow * n).enumerate() {
-                    self.direct_row(x, oy0 + r, (pt, pl), then.act, row);
-                }
-                return;
-            }
             cols.clear();
             cols.resize(rows * ow * kk, 0.0);
             for (r, row) in cols.chunks_mut(ow * kk).enumerate() {
@@ -84,116 +90,42 @@ impl Conv {
                     self.patch(x, (oy0 + r, ox), (pt, pl), dst);
                 }
             }
-            gemm_bias_into(cols, kk, &self.weight, n, &self.bias, then, o);
+            self.pointwise_into(cols, then, o);
         });
         out
     }
 
-    /// The input under output pixel (oy, ox), `[ky][kx][cin]`, zero outside the image.
+    /// The convolution as a GEMM of rows of `x` (a 1×1's input pixels, `cin` values each, or
+    /// im2col patches, k·k·cin) into `out`, on this thread, `then` applied (its residual
+    /// starting at the first row).
+    pub(crate) fn pointwise_into(&self, x: &[f32], then: Epilogue, out: &mut [f32]) {
+        pointwise_into(x, &self.packed, &self.weight, &self.bias, then, out);
+    }
+
+    /// The input under output pixel (oy, ox), `[ky][kx][cin]`, zero outside the image (a
+    /// kernel row inside the image is one contiguous run of the input).
     fn patch(&self, x: &Map, (oy, ox): (usize, usize), (pt, pl): (usize, usize), dst: &mut [f32]) {
-        for ky in 0..self.k {
+        let (k, c) = (self.k, self.cin);
+        let ix0 = (ox * self.stride) as isize - pl as isize;
+        for (ky, dst) in dst.chunks_mut(k * c).enumerate() {
             let iy = (oy * self.stride + ky) as isize - pt as isize;
-            for kx in 0..self.k {
-                let ix = (ox * self.stride + kx) as isize - pl as isize;
-                let at = (ky * self.k + kx) * self.cin;
-                if iy >= 0 && ix >= 0 && (iy as usize) < x.h && (ix as usize) < x.w {
-                    dst[at..at + self.cin].copy_from_slice(x.at(iy as usize, ix as usize));
-                } else {
-                    dst[at..at + self.cin].fill(0.0);
+            if iy < 0 || iy as usize >= x.h {
+                dst.fill(0.0);
+            } else if ix0 >= 0 && ix0 as usize + k <= x.w {
+                let at = (iy as usize * x.w + ix0 as usize) * c;
+                dst.copy_from_slice(&x.data[at..at + k * c]);
+            } else {
+                for (kx, dst) in dst.chunks_mut(c).enumerate() {
+                    let ix = ix0 + kx as isize;
+                    if ix >= 0 && (ix as usize) < x.w {
+                        dst.copy_from_slice(x.at(iy as usize, ix as usize));
+                    } else {
+                        dst.fill(0.0);
+                    }
                 }
             }
         }
     }
-
-    /// One output row of a convolution whose patches are small (a stem over RGB: 27 values),
-    /// made directly, [`DIRECT_PIXELS`] pixels at a time: a GEMM's packing and im2col would
-    /// cost more than the sums.
-    fn direct_row(&self, x: &Map, oy: usize, pad: (usize, usize), act: Activation, row: &mut [f32]) {
-        let (kk, n) = (self.k * self.k * self.cin, self.cout);
-        let ow = row.len() / n;
-        let mut patches = [[0.0f32; DIRECT_MAX]; DIRECT_PIXELS];
-        for ox0 in (0..ow).step_by(DIRECT_PIXELS) {
-            let px = DIRECT_PIXELS.min(ow - ox0);
-            for (p, patch) in patches[..px].iter_mut().enumerate() {
-                self.patch(x, (oy, ox0 + p), pad, &mut patch[..kk]);
-            }
-            let out = &mut row[ox0 * n..(ox0 + px) * n];
-            direct_pixels(&self.weight, kk, n, &patches, out);
-            for o in out.chunks_mut(n) {
-                finish_row(o, &self.bias, act, &[]);
-            }
-        }
-    }
-}
-
-/// Output pixels [`Conv::direct_row`] sums side by side.
-const DIRECT_PIXELS: usize = 4;
-/// The largest patch (k·k·cin) made directly.
-const DIRECT_MAX: usize = 32;
-/// Output channels summed together: one AVX-512 register.
-const LANES: usize = 16;
-
-/// `out[p][o] = Σ_t patches[p][t] · w[t][o]`, t in order, for the pixels `out` holds.
-#[inline(always)]
-fn direct_pixels_body(w: &[f32], kk: usize, n: usize, patches: &[[f32; DIRECT_MAX]; DIRECT_PIXELS], out: &mut [f32]) {
-    let px = out.len() / n;
-    let mut c0 = 0;
-    while c0 + LANES <= n {
-        let mut acc = [[0.0f32; LANES]; DIRECT_PIXELS];
-        for t in 0..kk {
-            let wt: &[f32; LANES] = w[t * n + c0..][..LANES].try_into().expect("a block of lanes");
-            for (acc, patch) in acc.iter_mut().zip(patches) {
-                let v = patch[t];
-                for l in 0..LANES {
-                    acc[l] += v * wt[l];
-                }
-            }
-        }
-        for (p, acc) in acc[..px].iter().enumerate() {
-            out[p * n + c0..][..LANES].copy_from_slice(acc);
-        }
-        c0 += LANES;
-    }
-    for (p, patch) in patches[..px].iter().enumerate() {
-        for ch in c0..n {
-            out[p * n + ch] = (0..kk).fold(0.0, |acc, t| acc + patch[t] * w[t * n + ch]);
-        }
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn direct_pixels_avx512(
-    w: &[f32],
-    kk: usize,
-    n: usize,
-    p: &[[f32; DIRECT_MAX]; DIRECT_PIXELS],
-    out: &mut [f32],
-) {
-    direct_pixels_body(w, kk, n, p, out)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn direct_pixels_avx2(w: &[f32], kk: usize, n: usize, p: &[[f32; DIRECT_MAX]; DIRECT_PIXELS], out: &mut [f32]) {
-    direct_pixels_body(w, kk, n, p, out)
-}
-
-/// [`direct_pixels_body`] for the widest vectors the CPU has; no FMA, so every path gives the
-/// same bits.
-fn direct_pixels(w: &[f32], kk: usize, n: usize, p: &[[f32; DIRECT_MAX]; DIRECT_PIXELS], out: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F, checked just now.
-            return unsafe { direct_pixels_avx512(w, kk, n, p, out) };
-        }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just now.
-            return unsafe { direct_pixels_avx2(w, kk, n, p, out) };
-        }
-    }
-    direct_pixels_body(w, kk, n, p, out)
 }
 
 #[cfg(test)]

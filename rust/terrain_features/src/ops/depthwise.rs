@@ -28,8 +28,7 @@ impl Depthwise {
 
     /// Per output pixel and block of [`DW_LANES`] channels, the bias then every tap (ky, kx)
     /// inside the image in turn, summed in registers and stored once: the same sums in the
-    /// same order as a per-pixel loop (equal to the bit), without reading and writing the
-    /// output k² times.
+    /// same order as a per-pixel loop, without reading and writing the output k² times.
     pub fn forward(&self, x: &Map) -> Map {
         self.forward_fused(x, Activation::None)
     }
@@ -41,8 +40,7 @@ impl Depthwise {
         let (ow, pl) = same_padding(x.w, self.k, self.stride);
         let mut out = Map::zeros(oh, ow, self.c);
         out.data.par_chunks_mut(ow * self.c).enumerate().for_each(|(oy, row)| {
-            depthwise_row(self, x.view(), oy, (pt, pl), row);
-            act.apply(row);
+            depthwise_row(self, x.view(), oy, (pt, pl), act, row);
         });
         out
     }
@@ -66,7 +64,14 @@ const DW_PIXELS: usize = 4;
 
 /// One output row of a depthwise convolution (see [`Depthwise::forward`]).
 #[inline(always)]
-fn depthwise_row_body(d: &Depthwise, x: MapView, oy: usize, (pt, pl): (usize, usize), row: &mut [f32]) {
+fn depthwise_row_body<const FMA: bool, const AVX512: bool>(
+    d: &Depthwise,
+    x: MapView,
+    oy: usize,
+    (pt, pl): (usize, usize),
+    act: Activation,
+    row: &mut [f32],
+) {
     let (k, s, c) = (d.k, d.stride, d.c);
     debug_assert_eq!(x.c, c, "depthwise channels");
     let rows = taps_inside(oy, s, pt, k, x.h);
@@ -76,24 +81,51 @@ fn depthwise_row_body(d: &Depthwise, x: MapView, oy: usize, (pt, pl): (usize, us
         if rows == (0..k) && x.w + pl >= k { pl.div_ceil(s)..((x.w + pl - k) / s + 1).min(ow) } else { 0..0 };
     let mut ox = 0;
     while ox < ow {
+        #[cfg(target_arch = "x86_64")]
+        if AVX512 && c % 16 == 0 && interior.contains(&ox) && ox + x86::PIXELS <= interior.end && (k == 3 || k == 5) {
+            let out = &mut row[ox * c..(ox + x86::PIXELS) * c];
+            let at = ((oy * s - pt) * x.w + ox * s - pl) * c;
+            let run = x86::Run { x: &x.data[at..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
+            // SAFETY: only AVX512 callers (depthwise_row_avx512) pass true; `run` holds the
+            // taps of PIXELS pixels inside the image (they are interior), checked in `pixels`.
+            unsafe {
+                match k {
+                    3 => run.pixels::<3>(out),
+                    _ => run.pixels::<5>(out),
+                }
+            }
+            ox += x86::PIXELS;
+            continue;
+        }
         if interior.contains(&ox) && ox + DW_PIXELS <= interior.end && (k == 3 || k == 5) {
             let out = &mut row[ox * c..(ox + DW_PIXELS) * c];
             let at = ((oy * s - pt) * x.w + ox * s - pl) * c;
             match k {
-                3 => depthwise_pixels_inside::<3>(d, x, at, out),
-                _ => depthwise_pixels_inside::<5>(d, x, at, out),
+                3 => depthwise_pixels_inside::<3, FMA>(d, x, at, out),
+                _ => depthwise_pixels_inside::<5, FMA>(d, x, at, out),
             }
             ox += DW_PIXELS;
         } else {
-            depthwise_pixel(d, x, (oy, ox), (pt, pl), rows.clone(), &mut row[ox * c..(ox + 1) * c]);
+            depthwise_pixel::<FMA>(d, x, (oy, ox), (pt, pl), rows.clone(), &mut row[ox * c..(ox + 1) * c]);
             ox += 1;
         }
+    }
+    act.apply(row);
+}
+
+/// `acc + v · w`, fused (one rounding) with `FMA`.
+#[inline(always)]
+fn madd<const FMA: bool>(acc: f32, v: f32, w: f32) -> f32 {
+    if FMA {
+        v.mul_add(w, acc)
+    } else {
+        acc + v * w
     }
 }
 
 /// One output pixel, the taps inside the image only.
 #[inline(always)]
-fn depthwise_pixel(
+fn depthwise_pixel<const FMA: bool>(
     d: &Depthwise,
     x: MapView,
     (oy, ox): (usize, usize),
@@ -112,7 +144,7 @@ fn depthwise_pixel(
                 let v = &x.data[pixel(ky, kx) + c0..][..DW_LANES];
                 let w = &d.weight[(ky * k + kx) * c + c0..][..DW_LANES];
                 for l in 0..DW_LANES {
-                    acc[l] += v[l] * w[l];
+                    acc[l] = madd::<FMA>(acc[l], v[l], w[l]);
                 }
             }
         }
@@ -123,7 +155,7 @@ fn depthwise_pixel(
         let mut acc = d.bias[ch];
         for ky in rows.clone() {
             for kx in cols.clone() {
-                acc += x.data[pixel(ky, kx) + ch] * d.weight[(ky * k + kx) * c + ch];
+                acc = madd::<FMA>(acc, x.data[pixel(ky, kx) + ch], d.weight[(ky * k + kx) * c + ch]);
             }
         }
         *o = acc;
@@ -134,7 +166,7 @@ fn depthwise_pixel(
 /// tap of the first at `at` in `x`: per pixel the same sums in the same order as
 /// [`depthwise_pixel`], with the kernel's loops unrolled and each weight loaded once for all.
 #[inline(always)]
-fn depthwise_pixels_inside<const K: usize>(d: &Depthwise, x: MapView, at: usize, out: &mut [f32]) {
+fn depthwise_pixels_inside<const K: usize, const FMA: bool>(d: &Depthwise, x: MapView, at: usize, out: &mut [f32]) {
     let (s, c) = (d.stride, d.c);
     let row = x.w * c;
     let mut c0 = 0;
@@ -149,7 +181,7 @@ fn depthwise_pixels_inside<const K: usize>(d: &Depthwise, x: MapView, at: usize,
                     let i = at + ky * row + (p * s + kx) * c + c0;
                     let v: &[f32; DW_LANES] = x.data[i..i + DW_LANES].try_into().expect("a block of lanes");
                     for l in 0..DW_LANES {
-                        acc[l] += v[l] * w[l];
+                        acc[l] = madd::<FMA>(acc[l], v[l], w[l]);
                     }
                 }
             }
@@ -164,7 +196,11 @@ fn depthwise_pixels_inside<const K: usize>(d: &Depthwise, x: MapView, at: usize,
             let mut acc = d.bias[ch];
             for ky in 0..K {
                 for kx in 0..K {
-                    acc += x.data[at + ky * row + (p * s + kx) * c + ch] * d.weight[(ky * K + kx) * c + ch];
+                    acc = madd::<FMA>(
+                        acc,
+                        x.data[at + ky * row + (p * s + kx) * c + ch],
+                        d.weight[(ky * K + kx) * c + ch],
+                    );
                 }
             }
             out[p * c + ch] = acc;
@@ -172,36 +208,112 @@ fn depthwise_pixels_inside<const K: usize>(d: &Depthwise, x: MapView, at: usize,
     }
 }
 
-/// [`depthwise_row_body`] compiled for AVX-512 (a block of lanes is one register). Multiplies
-/// and adds stay separate (no FMA), so the result is the same to the bit on every path.
+/// [`depthwise_row_body`] compiled for AVX-512 (a block of lanes is one register), with FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn depthwise_row_avx512(d: &Depthwise, x: MapView, oy: usize, pad: (usize, usize), row: &mut [f32]) {
-    depthwise_row_body(d, x, oy, pad, row)
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn depthwise_row_avx512(
+    d: &Depthwise,
+    x: MapView,
+    oy: usize,
+    pad: (usize, usize),
+    act: Activation,
+    row: &mut [f32],
+) {
+    depthwise_row_body::<true, true>(d, x, oy, pad, act, row)
 }
 
-/// [`depthwise_row_body`] compiled for AVX2 (8 lanes instead of SSE2's 4).
+/// [`depthwise_row_body`] compiled for AVX2 (8 lanes instead of SSE2's 4), with FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn depthwise_row_avx2(d: &Depthwise, x: MapView, oy: usize, pad: (usize, usize), row: &mut [f32]) {
-    depthwise_row_body(d, x, oy, pad, row)
+#[target_feature(enable = "avx2,fma")]
+unsafe fn depthwise_row_avx2(
+    d: &Depthwise,
+    x: MapView,
+    oy: usize,
+    pad: (usize, usize),
+    act: Activation,
+    row: &mut [f32],
+) {
+    depthwise_row_body::<true, false>(d, x, oy, pad, act, row)
 }
 
 /// One output row `oy` of `d` over `x`, whose first row sits `pad.0` rows below the padded
-/// top (so `x` may be a band of a larger map).
-pub(crate) fn depthwise_row(d: &Depthwise, x: MapView, oy: usize, pad: (usize, usize), row: &mut [f32]) {
+/// top (so `x` may be a band of a larger map), `act` applied. The sums use FMA where the CPU
+/// has it (one rounding a tap), plain multiply-adds elsewhere: the same to float rounding.
+pub(crate) fn depthwise_row(
+    d: &Depthwise,
+    x: MapView,
+    oy: usize,
+    pad: (usize, usize),
+    act: Activation,
+    row: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F, checked just now.
-            return unsafe { depthwise_row_avx512(d, x, oy, pad, row) };
+        let fma = std::is_x86_feature_detected!("fma");
+        if fma && std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F and FMA, checked just now.
+            return unsafe { depthwise_row_avx512(d, x, oy, pad, act, row) };
         }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just now.
-            return unsafe { depthwise_row_avx2(d, x, oy, pad, row) };
+        if fma && std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 and FMA, checked just now.
+            return unsafe { depthwise_row_avx2(d, x, oy, pad, act, row) };
         }
     }
-    depthwise_row_body(d, x, oy, pad, row)
+    depthwise_row_body::<false, false>(d, x, oy, pad, act, row)
+}
+
+/// The interior of a row on AVX-512, [`x86::PIXELS`] pixels and 16 channels at a time, in
+/// intrinsics: each tap's weights loaded once for all the pixels, the sums in registers, no
+/// bounds checks in the loop (one for the whole run). Per pixel the same sums in the same order
+/// as [`depthwise_pixels_inside`] with FMA.
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    pub(super) const PIXELS: usize = 8;
+
+    /// The input from a run's first tap on, and what the taps need.
+    pub(super) struct Run<'a> {
+        pub x: &'a [f32],
+        /// Floats a row of the input [floats].
+        pub row: usize,
+        pub stride: usize,
+        pub c: usize,
+        pub weight: &'a [f32],
+        pub bias: &'a [f32],
+    }
+
+    impl Run<'_> {
+        /// SAFETY: the CPU has AVX-512F and FMA; `c` is a multiple of 16.
+        #[target_feature(enable = "avx512f,fma")]
+        #[inline]
+        pub(super) unsafe fn pixels<const K: usize>(&self, out: &mut [f32]) {
+            let (row, s, c) = (self.row, self.stride, self.c);
+            // The last value read: tap (K−1, K−1) of the last pixel, its last channel.
+            let last = (K - 1) * row + ((PIXELS - 1) * s + K - 1) * c + c;
+            assert!(c % 16 == 0 && self.x.len() >= last && out.len() == PIXELS * c, "an interior run");
+            assert!(self.weight.len() >= K * K * c && self.bias.len() >= c, "depthwise weights");
+            let (x, w, b, o) = (self.x.as_ptr(), self.weight.as_ptr(), self.bias.as_ptr(), out.as_mut_ptr());
+            for c0 in (0..c).step_by(16) {
+                // SAFETY: every offset below is under `last`, K·K·c or c (asserted above).
+                unsafe {
+                    let mut acc = [_mm512_loadu_ps(b.add(c0)); PIXELS];
+                    for ky in 0..K {
+                        for kx in 0..K {
+                            let wt = _mm512_loadu_ps(w.add((ky * K + kx) * c + c0));
+                            let tap = x.add(ky * row + kx * c + c0);
+                            for (p, acc) in acc.iter_mut().enumerate() {
+                                *acc = _mm512_fmadd_ps(_mm512_loadu_ps(tap.add(p * s * c)), wt, *acc);
+                            }
+                        }
+                    }
+                    for (p, acc) in acc.iter().enumerate() {
+                        _mm512_storeu_ps(o.add(p * c + c0), *acc);
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -210,11 +322,13 @@ mod tests {
     use crate::ops::{same_padding, BatchNorm};
 
     #[test]
-    fn depthwise_matches_a_naive_loop_bit_for_bit() {
-        // The same sums in the same order as the per-pixel loop: equal to the bit. Kernels 3
+    fn depthwise_matches_a_naive_loop() {
+        // The same sums in the same order as the per-pixel loop (to float rounding: the
+        // kernels fuse each multiply-add where the CPU can). Kernels 3
         // and 5, strides 1 and 2, images narrower than the kernel too.
         // 3 channels: the scalar tail alone; 35: two blocks of lanes and a tail. Rows wide
-        // enough for whole runs of interior pixels, and with a run cut short at the edge.
+        // enough for whole runs of interior pixels (4 generic, 8 on AVX-512 with channels in 16s), and
+        // with a run cut short at the edge.
         for (k, stride, h, w, c) in [
             (5, 2, 6, 5, 3),
             (3, 1, 7, 9, 3),
@@ -225,6 +339,8 @@ mod tests {
             (5, 1, 9, 14, 35),
             (5, 2, 12, 23, 19),
             (3, 2, 8, 31, 48),
+            (5, 1, 7, 40, 32),
+            (5, 2, 9, 41, 16),
         ] {
             let x = Map { h, w, c, data: (0..h * w * c).map(|i| (i as f32 * 0.21).sin()).collect() };
             let wt: Vec<f32> = (0..c * k * k).map(|i| (i as f32 * 0.07).cos()).collect();
@@ -249,10 +365,54 @@ mod tests {
                                 }
                             }
                         }
-                        assert_eq!(
-                            y.at(oy, ox)[ch].to_bits(),
-                            s.to_bits(),
-                            "k {k} stride {stride} {h}x{w} at ({oy},{ox},{ch})"
+                        let got = y.at(oy, ox)[ch];
+                        assert!(
+                            (got - s).abs() <= 1e-5 * (1.0 + s.abs()),
+                            "k {k} stride {stride} {h}x{w} at ({oy},{ox},{ch}): {got} vs {s}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_kernel_variant_gives_the_same_rows_to_float_rounding() {
+        // Each variant this CPU can run, row by row, against the plain one: interior runs of
+        // 4 and 8 pixels, edges, strides 1 and 2, channels in 16s and not.
+        type Row = fn(&Depthwise, MapView, usize, (usize, usize), Activation, &mut [f32]);
+        let mut variants: Vec<(&str, Row)> = vec![("picked", depthwise_row)];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU has AVX-512F and FMA.
+                variants.push(("avx512", |d, x, oy, pad, act, row| unsafe {
+                    depthwise_row_avx512(d, x, oy, pad, act, row)
+                }));
+            }
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU has AVX2 and FMA.
+                variants
+                    .push(("avx2", |d, x, oy, pad, act, row| unsafe { depthwise_row_avx2(d, x, oy, pad, act, row) }));
+            }
+        }
+        for (k, stride, h, w, c) in [(3, 1, 6, 37, 32), (5, 2, 11, 45, 48), (3, 2, 7, 29, 19), (5, 1, 6, 30, 16)] {
+            let x = Map { h, w, c, data: (0..h * w * c).map(|i| (i as f32 * 0.13).sin() * 2.0).collect() };
+            let wt: Vec<f32> = (0..c * k * k).map(|i| (i as f32 * 0.07).cos()).collect();
+            let bn = BatchNorm { scale: vec![1.0; c], shift: (0..c).map(|i| i as f32 * 0.1).collect() };
+            let dw = Depthwise::from_torch(&wt, &[c, 1, k, k], stride, &bn);
+            let (oh, pt) = same_padding(h, k, stride);
+            let (ow, pl) = same_padding(w, k, stride);
+            for oy in 0..oh {
+                let mut want = vec![0.0f32; ow * c];
+                depthwise_row_body::<false, false>(&dw, x.view(), oy, (pt, pl), Activation::Relu6, &mut want);
+                for (name, row_of) in &variants {
+                    let mut got = vec![f32::NAN; ow * c];
+                    row_of(&dw, x.view(), oy, (pt, pl), Activation::Relu6, &mut got);
+                    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                        assert!(
+                            (g - w).abs() <= 1e-5 * (1.0 + w.abs()),
+                            "{name} k{k} s{stride} row {oy} [{i}]: {g} vs {w}"
                         );
                     }
                 }

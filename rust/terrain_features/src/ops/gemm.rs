@@ -1,32 +1,12 @@
-//! The GEMMs of the convolutions with more than one input channel per output: matrixmultiply's
-//! sgemm with a bias, activation and skip fused into one pass over each block of rows.
+//! The GEMM of the im2col convolutions (the paper's net): matrixmultiply's sgemm with a bias,
+//! activation and skip fused into one pass over each block of rows; and that pass, which the
+//! other kernels end with too.
 
 use super::{Activation, Epilogue};
-use rayon::prelude::*;
 
-/// `out[rows × n] = act(a[rows × k] · b[k × n] + bias) + residual`, rows split across threads
-/// in blocks; the activation and the residual are applied to each block while it is in cache,
-/// not in passes of their own over the whole map.
-pub(super) fn gemm_bias(
-    a: &[f32],
-    rows: usize,
-    k: usize,
-    b: &[f32],
-    n: usize,
-    bias: &[f32],
-    epilogue: Epilogue,
-) -> Vec<f32> {
-    let mut out = vec![0.0f32; rows * n];
-    const BLOCK: usize = 256;
-    out.par_chunks_mut(BLOCK * n).enumerate().for_each(|(i, o)| {
-        let r0 = i * BLOCK;
-        let residual = epilogue.residual.map(|r| &r[r0 * n..]);
-        gemm_bias_into(&a[r0 * k..], k, b, n, bias, Epilogue { residual, ..epilogue }, o);
-    });
-    out
-}
-
-/// [`gemm_bias`] on this thread, into `out` (its length gives the rows): `a` holds at least
+/// `out[rows × n] = act(a[rows × k] · b[k × n] + bias) + residual` on this thread, the
+/// activation and the residual applied while the block is in cache; `out`'s length gives the
+/// rows, `a` holds at least
 /// those rows, `epilogue.residual` starts at the first of them. Each output value is the same
 /// to the bit however the rows are split, so callers may split them as suits their caches.
 pub(crate) fn gemm_bias_into(

@@ -1,18 +1,20 @@
-//! The layers the backbones use, on channels-last (HWC) f32 maps: convolutions (`conv`: GEMMs
-//! with `matrixmultiply`'s sgemm, or direct for small patches), depthwise convolutions
-//! (`depthwise`: direct loops vectorised over channels), and what the GEMMs share (`gemm`).
-//! Our kernels are compiled for AVX-512 and AVX2 as well as the baseline and picked at run time;
-//! they use no FMA, so each gives the same bits on every CPU (the GEMMs are matrixmultiply's,
-//! which fuse where the CPU can). [`crate::mbconv`] runs whole blocks in bands of rows on these.
+//! The layers the backbones use, on channels-last (HWC) f32 maps: convolutions (`conv`: 1×1 by
+//! our own GEMM on packed weights, `pointwise`; larger kernels by im2col and matrixmultiply's
+//! sgemm, `gemm`, or directly where the patch is small) and depthwise convolutions
+//! (`depthwise`: direct loops vectorised over channels). The kernels are compiled for AVX-512
+//! and AVX2 as well as the baseline and picked at run time, and fuse multiply-adds where the
+//! CPU can (the stem's direct kernel aside): results agree with the definition to float
+//! rounding, and are the same to the bit run to run, and however a layer's rows are split.
+//! [`crate::mbconv`] runs whole blocks in bands of rows on these.
 
 mod conv;
 mod depthwise;
 mod gemm;
+mod pointwise;
 
 pub use conv::Conv;
 pub(crate) use depthwise::depthwise_row;
 pub use depthwise::Depthwise;
-pub(crate) use gemm::gemm_bias_into;
 
 use rayon::prelude::*;
 
@@ -72,6 +74,7 @@ pub enum Activation {
 }
 
 impl Activation {
+    #[inline]
     pub(crate) fn apply(self, v: &mut [f32]) {
         match self {
             Activation::None => {}
