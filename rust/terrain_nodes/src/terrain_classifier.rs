@@ -211,7 +211,6 @@ impl Classifier {
             };
             self.selfl.pending = Some((stamp, frame, human));
         }
-        let tinted = overlay(&rgb, &labels, &running.model);
         let hd = msg.header.clone();
         let unknown = labels.label.iter().filter(|&&l| l == UNKNOWN_ID).count();
         let cost = labels
@@ -219,14 +218,16 @@ impl Classifier {
             .iter()
             .map(|&id| if id == UNKNOWN_ID { NO_COST_PIXEL } else { running.class_cost[id as usize] })
             .collect();
+        // The overlay is for people (rviz, recording): tinted only while someone takes it.
+        let tinted = self.overlay.has_subscribers().then(|| overlay(&rgb, &labels, &running.model));
         let results = [
-            self.cost.publish(image_msg(hd.clone(), w, h, "mono8", cost)),
-            self.labels.publish(image_msg(hd.clone(), w, h, "mono8", labels.label)),
-            self.overlay.publish(image_msg(hd.clone(), w, h, "rgb8", tinted)),
-            self.confidence.publish(image_msg(hd.clone(), w, h, "32FC1", floats(&labels.confidence))),
-            self.novelty.publish(image_msg(hd, w, h, "32FC1", floats(&labels.novelty))),
+            Some(self.cost.publish(image_msg(hd.clone(), w, h, "mono8", cost))),
+            Some(self.labels.publish(image_msg(hd.clone(), w, h, "mono8", labels.label))),
+            tinted.map(|t| self.overlay.publish(image_msg(hd.clone(), w, h, "rgb8", t))),
+            Some(self.confidence.publish(image_msg(hd.clone(), w, h, "32FC1", floats(&labels.confidence)))),
+            Some(self.novelty.publish(image_msg(hd, w, h, "32FC1", floats(&labels.novelty)))),
         ];
-        for e in results.into_iter().filter_map(Result::err) {
+        for e in results.into_iter().flatten().filter_map(Result::err) {
             bus.log(Level::Warn, &e.to_string());
         }
         let version = running.version.clone();

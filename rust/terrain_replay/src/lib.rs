@@ -2,6 +2,7 @@
 //! measuring what it produced against the simulator's truth.
 
 pub mod eval;
+pub mod freshness;
 pub mod graph;
 pub mod map_eval;
 pub mod replay;

@@ -17,6 +17,11 @@ pub enum BusError {
 pub trait Publisher<T>: Send {
     fn publish(&self, msg: T) -> Result<(), BusError>;
     fn topic(&self) -> &str;
+    /// Whether a message published now would reach anyone: a node may skip building a costly
+    /// one nobody takes (an overlay with rviz closed). True unless the bus knows better.
+    fn has_subscribers(&self) -> bool {
+        true
+    }
 }
 
 /// Keeps a subscription alive; dropping it unsubscribes.

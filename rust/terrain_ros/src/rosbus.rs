@@ -10,14 +10,23 @@ pub struct RosBus;
 struct RosPublisher<T: Message> {
     inner: rosrust::Publisher<T>,
     topic: String,
+    latched: bool,
 }
 
 impl<T: Message> Publisher<T> for RosPublisher<T> {
     fn publish(&self, msg: T) -> Result<(), BusError> {
+        // rosrust serialises every message it is given, subscribers or not; one nobody is
+        // connected for now would be lost anyway (a latched one is kept for later ones).
+        if !self.has_subscribers() {
+            return Ok(());
+        }
         self.inner.send(msg).map_err(|e| BusError::Publish { topic: self.topic.clone(), reason: e.to_string() })
     }
     fn topic(&self) -> &str {
         &self.topic
+    }
+    fn has_subscribers(&self) -> bool {
+        self.latched || self.inner.subscriber_count() > 0
     }
 }
 
@@ -31,7 +40,7 @@ impl Bus for RosBus {
         let mut inner = rosrust::publish::<T>(topic, queue)
             .map_err(|e| BusError::Advertise { topic: topic.into(), reason: e.to_string() })?;
         inner.set_latching(latched);
-        Ok(Box::new(RosPublisher { inner, topic: topic.to_string() }))
+        Ok(Box::new(RosPublisher { inner, topic: topic.to_string(), latched }))
     }
 
     fn subscribe<T: Message>(

@@ -9,7 +9,7 @@
 //! in the same run: Debian's stereo_image_proc and terrain_nav's terrain_stereo
 //! (`stereo_in_process:=true`), each graph `--runs` times per rate.
 //!
-//!   cargo run --release -p terrain_replay --bin replay_bench [-- --rates 1.0,1.5 --runs 3 --out target/bench --backbone efficientnet-lite0/2 --graphs debian,terrain]
+//!   cargo build --release --workspace --bins && ./target/release/replay_bench [--rates 1.0,1.5 --runs 3 --out target/bench --backbone efficientnet-lite0/2 --graphs debian,terrain]
 
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
@@ -69,6 +69,18 @@ fn main() -> Result<()> {
             "--bench" => {} // cargo bench passes it
             _ => anyhow::bail!("unknown argument {a:?}"),
         }
+    }
+    // roslaunch runs target/release's node binaries, which building this bench does not rebuild.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = root.canonicalize().unwrap_or(root);
+    let stale = terrain_replay::freshness::stale_nodes(&root);
+    if !stale.is_empty() {
+        let list: Vec<String> = stale.iter().map(|s| s.to_string()).collect();
+        anyhow::bail!(
+            "the nodes roslaunch would run are not built from these sources ({}): build them first with \
+             cargo build --release --workspace --bins",
+            list.join("; ")
+        );
     }
     std::fs::create_dir_all(&out)?;
     let (bag, truth_dir) = sample::ensure_sample(|_, _| {})?;
