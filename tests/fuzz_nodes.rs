@@ -97,6 +97,15 @@ const OUTPUTS: &[&str] = &[
 const RSS_FACTOR: f64 = 1.5;
 const RSS_SLACK_KB: u64 = 64 * 1024;
 
+/// A node's full name in graph.launch (terrain_stereo runs in the camera's namespace).
+fn node_path(node: &str) -> String {
+    if node == "terrain_stereo" {
+        STEREO_IN_PROCESS_NODE.to_string()
+    } else {
+        format!("/{node}")
+    }
+}
+
 fn rss_kb(pid: i32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.split_whitespace().next()?.parse().ok())
@@ -180,8 +189,9 @@ fn fuzz(campaign: &Campaign) {
 
     let mut graph = RosGraph::start(&work).unwrap();
     for node in campaign.nodes {
-        let name = if *node == "terrain_stereo" { STEREO_IN_PROCESS_NODE.to_string() } else { format!("/{node}") };
-        graph.output("rosparam", &["set", &format!("{name}/max_message_bytes"), MAX_MESSAGE_BYTES]).unwrap();
+        graph
+            .output("rosparam", &["set", &format!("{}/max_message_bytes", node_path(node)), MAX_MESSAGE_BYTES])
+            .unwrap();
     }
     let model_arg = model.display().to_string();
     let stereo = if campaign.stereo_in_process { "true" } else { "false" };
@@ -212,12 +222,7 @@ fn fuzz(campaign: &Campaign) {
     let rss0: BTreeMap<&str, u64> = pids.iter().map(|(&n, &p)| (n, rss_kb(p).unwrap())).collect();
 
     let fuzzer = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/tcpros_fuzz.py");
-    let fuzzed: Vec<String> = campaign
-        .nodes
-        .iter()
-        .map(|n| if *n == "terrain_stereo" { STEREO_IN_PROCESS_NODE.to_string() } else { format!("/{n}") })
-        .collect();
-    let fuzzed = fuzzed.join(",");
+    let fuzzed = campaign.nodes.iter().map(|n| node_path(n)).collect::<Vec<_>>().join(",");
     let mut total = 0usize;
     // TERRAIN_NAV_FUZZ_FAMILIES=wire,frames runs only those (to chase one finding).
     let chosen = std::env::var("TERRAIN_NAV_FUZZ_FAMILIES").unwrap_or_default();
