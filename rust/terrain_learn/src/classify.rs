@@ -80,8 +80,14 @@ fn classify_regions(
             (label, conf)
         })
         .collect();
+    // Each frame column's working column once; per row, its working row once: every pixel's
+    // segment by lookup (no division, nothing allocated a row).
     let sp = &regions.superpixels;
-    let segment_row = |v: usize| -> Vec<u32> { (0..width).map(|u| sp.at(u, v)).collect() };
+    let columns: Vec<usize> = (0..width).map(|u| sp.work_pixel(u, 0)).collect();
+    let segments = |v: usize| {
+        let row = &sp.label[sp.work_pixel(0, v)..];
+        columns.iter().map(move |&c| row[c] as usize)
+    };
     let mut label = vec![UNKNOWN; width * height];
     let mut confidence = vec![0.0f32; width * height];
     let mut novelty = vec![0.0f32; width * height];
@@ -92,16 +98,15 @@ fn classify_regions(
         .zip(novelty.par_chunks_mut(width))
         .enumerate()
         .for_each(|(v, ((l, c), nv))| {
-            for (u, s) in segment_row(v).into_iter().enumerate() {
-                let s = s as usize;
+            for (u, s) in segments(v).enumerate() {
                 (l[u], c[u]) = decided[s];
                 nv[u] = novelty_seg[s];
             }
         });
     probabilities.par_iter_mut().enumerate().for_each(|(class, plane)| {
         for (row, v) in plane.chunks_mut(width).zip(0..) {
-            for (u, s) in segment_row(v).into_iter().enumerate() {
-                row[u] = probs[s as usize * k + class];
+            for (o, s) in row.iter_mut().zip(segments(v)) {
+                *o = probs[s * k + class];
             }
         }
     });
