@@ -1,7 +1,8 @@
 //! Dense terrain classification, measured against a peer in the same run:
 //! - dense features of a 640×480 frame (EfficientNet-Lite0 stem + blocks 0-7): ours vs ONNX
 //!   Runtime on the same truncated network built from the same weights (`benches/onnx_peer.py`),
-//!   at the same thread count, with the outputs' agreement checked;
+//!   at the same thread count, taking turns over five rounds (on the same core for one
+//!   thread), with the outputs' agreement checked;
 //! - training a model on 10 000 stroked pixels of the frame, one thread, under the paper's
 //!   recipe (the head alone) and the regions recipe (segments, spread strokes, head; target
 //!   under 1 s);

@@ -76,11 +76,16 @@ fn newest(dir: &Path) -> Option<(SystemTime, PathBuf)> {
 }
 
 /// The nodes (`rust/terrain_nodes/src/bin/*.rs`) whose `target/release` binary is missing or
-/// older than the newest file of the crates they are built from (see [`node_crates`]) under
-/// `root`; empty when every one is current.
+/// older than the newest library source, build script or manifest of the crates they are built
+/// from (see [`node_crates`]) under `root`; empty when every one is current.
 pub fn stale_nodes(root: &Path) -> Vec<Stale> {
-    let crate_dirs = node_crates(root).into_iter().map(|c| root.join("rust").join(c));
-    let newest_source = crate_dirs
+    // A crate's library and build script and manifest; its tests, benches and examples do not
+    // go into the nodes (cargo does not relink them for those).
+    let crate_parts = node_crates(root).into_iter().flat_map(|c| {
+        let dir = root.join("rust").join(c);
+        ["src", "build.rs", "Cargo.toml"].map(|part| dir.join(part))
+    });
+    let newest_source = crate_parts
         .chain(SHARED_SOURCES.iter().map(|s| root.join(s)))
         .filter_map(|d| newest(&d))
         .max_by(|a, b| a.0.cmp(&b.0));
@@ -129,9 +134,12 @@ mod tests {
         std::fs::File::options().write(true).open(&a).unwrap().set_modified(past).unwrap();
         std::fs::write(bin_dir.join("node_c.rs"), "fn main() {}").unwrap();
         std::fs::write(root.join("target/release/node_b"), "").unwrap();
-        // A crate the nodes are not built from (a dev-dependency's), changed after: no matter.
+        // A crate the nodes are not built from (a dev-dependency's), and a bench of one they
+        // are, changed after: no matter.
         std::fs::create_dir_all(root.join("rust/terrain_sim/src")).unwrap();
         std::fs::write(root.join("rust/terrain_sim/src/lib.rs"), "").unwrap();
+        std::fs::create_dir_all(root.join("rust/terrain_core/benches")).unwrap();
+        std::fs::write(root.join("rust/terrain_core/benches/b.rs"), "").unwrap();
         assert_eq!(node_crates(&root), ["terrain_nodes", "terrain_core"]);
         let stale = stale_nodes(&root);
         let names: Vec<String> =
