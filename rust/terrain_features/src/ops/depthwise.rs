@@ -61,6 +61,8 @@ fn taps_inside(o: usize, stride: usize, pad: usize, k: usize, len: usize) -> std
 /// Output pixels of a row summed side by side where the whole kernel is inside the image:
 /// independent sums, so the adds' latency is hidden.
 const DW_PIXELS: usize = 4;
+/// The same on AVX-512 (`x86::Run::pixels`), whose 32 registers hold 8.
+const WIDE_PIXELS: usize = 8;
 
 /// One output row of a depthwise convolution (see [`Depthwise::forward`]).
 #[inline(always)]
@@ -79,30 +81,33 @@ fn depthwise_row_body<const FMA: bool, const AVX512: bool>(
     // Columns whose taps are all inside: ox·s ≥ pl and ox·s − pl + k ≤ w.
     let interior =
         if rows == (0..k) && x.w + pl >= k { pl.div_ceil(s)..((x.w + pl - k) / s + 1).min(ow) } else { 0..0 };
+    // Interior runs: 8 pixels × 16 channels in AVX-512 intrinsics where the caller is the
+    // AVX-512 variant and the channels come in 16s, 4 pixels in plain loops, else one by one.
+    let fits = |ox: usize, n: usize| interior.contains(&ox) && ox + n <= interior.end && (k == 3 || k == 5);
+    let first_tap = |ox: usize| ((oy * s - pt) * x.w + ox * s - pl) * c;
     let mut ox = 0;
     while ox < ow {
         #[cfg(target_arch = "x86_64")]
-        if AVX512 && c % 16 == 0 && interior.contains(&ox) && ox + x86::PIXELS <= interior.end && (k == 3 || k == 5) {
-            let out = &mut row[ox * c..(ox + x86::PIXELS) * c];
-            let at = ((oy * s - pt) * x.w + ox * s - pl) * c;
-            let run = x86::Run { x: &x.data[at..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
-            // SAFETY: only AVX512 callers (depthwise_row_avx512) pass true; `run` holds the
-            // taps of PIXELS pixels inside the image (they are interior), checked in `pixels`.
+        if AVX512 && c % 16 == 0 && fits(ox, WIDE_PIXELS) {
+            let out = &mut row[ox * c..(ox + WIDE_PIXELS) * c];
+            let run =
+                x86::Run { x: &x.data[first_tap(ox)..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
+            // SAFETY: only the AVX-512 variant (depthwise_row_avx512) passes AVX512; `run` holds
+            // the taps of its pixels inside the image (they are interior), checked in `pixels`.
             unsafe {
                 match k {
                     3 => run.pixels::<3>(out),
                     _ => run.pixels::<5>(out),
                 }
             }
-            ox += x86::PIXELS;
+            ox += WIDE_PIXELS;
             continue;
         }
-        if interior.contains(&ox) && ox + DW_PIXELS <= interior.end && (k == 3 || k == 5) {
+        if fits(ox, DW_PIXELS) {
             let out = &mut row[ox * c..(ox + DW_PIXELS) * c];
-            let at = ((oy * s - pt) * x.w + ox * s - pl) * c;
             match k {
-                3 => depthwise_pixels_inside::<3, FMA>(d, x, at, out),
-                _ => depthwise_pixels_inside::<5, FMA>(d, x, at, out),
+                3 => depthwise_pixels_inside::<3, FMA>(d, x, first_tap(ox), out),
+                _ => depthwise_pixels_inside::<5, FMA>(d, x, first_tap(ox), out),
             }
             ox += DW_PIXELS;
         } else {
@@ -270,7 +275,7 @@ pub(crate) fn depthwise_row(
 mod x86 {
     use std::arch::x86_64::*;
 
-    pub(super) const PIXELS: usize = 8;
+    pub(super) const PIXELS: usize = super::WIDE_PIXELS;
 
     /// The input from a run's first tap on, and what the taps need.
     pub(super) struct Run<'a> {

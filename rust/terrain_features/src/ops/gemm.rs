@@ -1,13 +1,12 @@
-//! The GEMM of the im2col convolutions (the paper's net): matrixmultiply's sgemm with a bias,
-//! activation and skip fused into one pass over each block of rows; and that pass, which the
-//! other kernels end with too.
+//! The convolutions' GEMM on a CPU without AVX2 and FMA (`pointwise`'s fallback):
+//! matrixmultiply's sgemm with a bias, activation and skip fused into one pass over each block
+//! of rows; and that pass, which the AVX2 kernel ends with too.
 
 use super::{Activation, Epilogue};
 
 /// `out[rows × n] = act(a[rows × k] · b[k × n] + bias) + residual` on this thread, the
 /// activation and the residual applied while the block is in cache; `out`'s length gives the
-/// rows, `a` holds at least
-/// those rows, `epilogue.residual` starts at the first of them. Each output value is the same
+/// rows, `a` holds at least those rows, `epilogue.residual` starts at the first of them. Each output value is the same
 /// to the bit however the rows are split, so callers may split them as suits their caches.
 pub(crate) fn gemm_bias_into(
     a: &[f32],

@@ -1,10 +1,10 @@
-//! The layers the backbones use, on channels-last (HWC) f32 maps: convolutions (`conv`: 1×1 by
-//! our own GEMM on packed weights, `pointwise`; larger kernels by im2col and matrixmultiply's
-//! sgemm, `gemm`, or directly where the patch is small) and depthwise convolutions
-//! (`depthwise`: direct loops vectorised over channels). The kernels are compiled for AVX-512
-//! and AVX2 as well as the baseline and picked at run time, and fuse multiply-adds where the
-//! CPU can (the stem's direct kernel aside): results agree with the definition to float
-//! rounding, and are the same to the bit run to run, and however a layer's rows are split.
+//! The layers the backbones use, on channels-last (HWC) f32 maps: convolutions (`conv`: 1×1
+//! over the input's pixels, larger kernels over im2col patches, both by our own GEMM on packed
+//! weights, `pointwise`, with matrixmultiply's sgemm, `gemm`, where the CPU lacks AVX2 and FMA)
+//! and depthwise convolutions (`depthwise`: direct loops vectorised over channels). The kernels
+//! are compiled for AVX-512 and AVX2 as well as the baseline and picked at run time, and fuse
+//! multiply-adds where the CPU can: results agree with the definition to float rounding, and
+//! are the same to the bit run to run, and however a layer's rows are split.
 //! [`crate::mbconv`] runs whole blocks in bands of rows on these.
 
 mod conv;
