@@ -15,7 +15,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 use terrain_bag::BagReader;
 use terrain_replay::graph::RosGraph;
-use terrain_replay::{graph_inputs, sample, STEREO_IN_PROCESS_NODE};
+use terrain_replay::{graph_inputs, sample, Graph, ONE_PROCESS_NODE, STEREO_IN_PROCESS_NODE};
 use terrain_tests::Sample;
 
 /// One graph on the machine at a time.
@@ -25,7 +25,7 @@ static ONE_GRAPH: Mutex<()> = Mutex::new(());
 /// fuzzer must reach, and how many messages a topic gets per family.
 struct Campaign {
     name: &'static str,
-    stereo_in_process: bool,
+    graph: Graph,
     nodes: &'static [&'static str],
     reached: &'static [&'static str],
     count: &'static str,
@@ -38,7 +38,7 @@ struct Campaign {
 /// terrain_nav's nodes behind the stereo stage, on every input they take.
 const NODES_BEHIND_STEREO: Campaign = Campaign {
     name: "fuzz",
-    stereo_in_process: false,
+    graph: Graph::StereoImageProc,
     nodes: &[
         "terrain_classifier",
         "terrain_costmap",
@@ -68,7 +68,7 @@ const NODES_BEHIND_STEREO: Campaign = Campaign {
 /// terrain_stereo, on the raw pair and both camera_infos.
 const IN_PROCESS_STEREO: Campaign = Campaign {
     name: "fuzz_stereo",
-    stereo_in_process: true,
+    graph: Graph::TerrainStereo,
     nodes: &["terrain_stereo"],
     reached: &[
         "/stereo/left/image_raw",
@@ -99,10 +99,10 @@ const RSS_SLACK_KB: u64 = 64 * 1024;
 
 /// A node's full name in graph.launch (terrain_stereo runs in the camera's namespace).
 fn node_path(node: &str) -> String {
-    if node == "terrain_stereo" {
-        STEREO_IN_PROCESS_NODE.to_string()
-    } else {
-        format!("/{node}")
+    match node {
+        "terrain_stereo" => STEREO_IN_PROCESS_NODE.to_string(),
+        "terrain_perception" => ONE_PROCESS_NODE.to_string(),
+        _ => format!("/{node}"),
     }
 }
 
@@ -194,25 +194,15 @@ fn fuzz(campaign: &Campaign) {
             .unwrap();
     }
     let model_arg = model.display().to_string();
-    let stereo = if campaign.stereo_in_process { "true" } else { "false" };
-    graph
-        .launch(
-            "terrain_nav",
-            "replay.launch",
-            &[
-                ("play", "false"),
-                ("rviz", "false"),
-                ("model", &model_arg),
-                ("goal", "false"),
-                ("backbone", backbone),
-                ("stereo_in_process", stereo),
-            ],
-        )
-        .unwrap();
-    for (topic, node) in graph_inputs(campaign.stereo_in_process) {
+    let mut args =
+        vec![("play", "false"), ("rviz", "false"), ("model", &model_arg), ("goal", "false"), ("backbone", backbone)];
+    args.extend(campaign.graph.launch_args());
+    graph.launch("terrain_nav", "replay.launch", &args).unwrap();
+    for (topic, node) in graph_inputs(campaign.graph) {
         graph.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap();
     }
-    graph.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60)).unwrap();
+    let classifier = campaign.graph.node("/terrain_classifier");
+    graph.wait_for_subscriber("/terrain_classifier/model", classifier, Duration::from_secs(60)).unwrap();
 
     let first = map_a_stretch(&mut graph, &bag, &work, 0);
     eprintln!("before fuzzing: {first:?}");

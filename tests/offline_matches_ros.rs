@@ -1,13 +1,15 @@
 //! The offline pipeline (`terrain_nav run --bag`: every node's logic in one process on an
 //! in-memory bus, no roscore) gives the same cost maps and paths, stamp by stamp and to the
-//! byte, as the separate nodes on a real master replaying the bag slowly enough to label every
-//! frame, both with terrain_stereo (`stereo_in_process:=true`) as the stereo stage.
+//! byte, as a real master replaying the bag slowly enough to label every frame through either
+//! graph with terrain_stereo as the stereo stage: the separate nodes (`stereo_in_process:=true`)
+//! and the one process (`one_process:=true`, the offline run's stages on a bus that passes
+//! frames between threads).
 
 use std::collections::BTreeMap;
 use terrain_bag::BagReader;
 use terrain_nodes::offline::{run_bag, OfflineOptions};
 use terrain_nodes::pipeline::PipelineParams;
-use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_replay::{replay, sample, Graph, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path as RosPath};
 use terrain_ros::params::ParamValue;
@@ -47,19 +49,32 @@ fn the_offline_pipeline_gives_the_ros_graphs_maps_to_the_byte() {
     })
     .unwrap();
 
-    // The separate nodes on a real master, terrain_stereo in place of stereo_image_proc.
-    let work = s.work.join("ros");
+    for graph in [Graph::TerrainStereo, Graph::OneProcess] {
+        ros_matches(&s, &model_path, graph, &offline_maps, &offline_paths);
+    }
+}
+
+/// The same bag's first seconds through `graph` on a real master map as the offline run did.
+fn ros_matches(
+    s: &Sample,
+    model_path: &std::path::Path,
+    graph: Graph,
+    offline_maps: &BTreeMap<i64, OccupancyGrid>,
+    offline_paths: &BTreeMap<i64, RosPath>,
+) {
+    let goal = sample::sample_goal();
+    let work = s.work.join(graph.name());
     let topics = [COSTMAP, PATH, COST];
     let ropts = ReplayOptions {
         rate: RATE,
         seconds: Some(SECONDS),
-        push_model: Some(&model_path),
+        push_model: Some(model_path),
         goal: Some(goal),
         backbone: BACKBONE,
-        stereo_in_process: true,
+        graph,
         ..ReplayOptions::new(&s.bag, &work, &topics)
     };
-    let recorded = replay(&ropts, |m| eprintln!("[offline vs ros] {m}")).unwrap();
+    let recorded = replay(&ropts, |m| eprintln!("[offline vs {}] {m}", graph.name())).unwrap();
     let (mut ros_maps, mut ros_paths, mut labelled) = (BTreeMap::new(), BTreeMap::new(), 0);
     for m in BagReader::open(&recorded).unwrap() {
         let m = m.unwrap();
@@ -77,7 +92,8 @@ fn the_offline_pipeline_gives_the_ros_graphs_maps_to_the_byte() {
         }
     }
     eprintln!(
-        "[offline vs ros] offline: {} maps, {} paths; ROS: {} maps, {} paths, {labelled} classified frames",
+        "[offline vs {}] offline: {} maps, {} paths; ROS: {} maps, {} paths, {labelled} classified frames",
+        graph.name(),
         offline_maps.len(),
         offline_paths.len(),
         ros_maps.len(),
@@ -92,11 +108,18 @@ fn the_offline_pipeline_gives_the_ros_graphs_maps_to_the_byte() {
     assert_eq!(
         offline_maps.keys().collect::<Vec<_>>(),
         ros_maps.keys().collect::<Vec<_>>(),
-        "offline and ROS mapped different stereo frames"
+        "offline and ROS ({}) mapped different stereo frames",
+        graph.describe()
     );
     let differing: Vec<f64> =
         offline_maps.iter().filter(|(t, m)| ros_maps[*t] != **m).map(|(t, _)| *t as f64 * 1e-9).collect();
-    assert!(differing.is_empty(), "{} of {} maps differ, at {differing:?} s", differing.len(), offline_maps.len());
+    assert!(
+        differing.is_empty(),
+        "{}: {} of {} maps differ, at {differing:?} s",
+        graph.describe(),
+        differing.len(),
+        offline_maps.len()
+    );
     assert!(!offline_paths.is_empty());
-    assert_eq!(offline_paths, ros_paths, "the planner's paths differ");
+    assert_eq!(*offline_paths, ros_paths, "{}: the planner's paths differ", graph.describe());
 }

@@ -1,5 +1,6 @@
 //! Two replays of the same bag through the whole graph (taught model, goal) give the same cost
-//! maps, stereo-only maps and paths, bit for bit, stamp by stamp. The classifier runs on the
+//! maps, stereo-only maps and paths, bit for bit, stamp by stamp: the separate nodes (with
+//! Debian's stereo_image_proc) and the one process (terrain_perception), each twice. The classifier runs on the
 //! frame shrunk twice (`efficientnet-lite0/2`, ~50 ms a frame here) and the bag plays at 0.4×
 //! speed, so it labels every frame on 2 cores. Its frames then reach the cost map sometimes
 //! before, sometimes after the stereo frame of the same stamp (both take ~60 ms from the
@@ -9,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 use terrain_bag::BagReader;
-use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_replay::{replay, sample, Graph, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path as RosPath};
 use terrain_tests::Sample;
@@ -49,9 +50,22 @@ fn published(recorded: &Path) -> Published {
     out
 }
 
+/// One graph on the machine at a time: two at once would share its 2 cores and drop frames.
+static ONE_GRAPH: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
-fn two_replays_give_bit_identical_cost_maps() {
-    let s = Sample::open("determinism");
+fn two_replays_of_the_separate_nodes_give_bit_identical_cost_maps() {
+    two_replays_give_bit_identical_cost_maps(Graph::StereoImageProc, "determinism");
+}
+
+#[test]
+fn two_replays_of_the_one_process_give_bit_identical_cost_maps() {
+    two_replays_give_bit_identical_cost_maps(Graph::OneProcess, "determinism_one_process");
+}
+
+fn two_replays_give_bit_identical_cost_maps(graph: Graph, name: &str) {
+    let _one = ONE_GRAPH.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let s = Sample::open(name);
     let model_path =
         s.save(&sample::teach_model_on(&s.bag, &s.truth, sample::TEACH_FRAME, BACKBONE).unwrap(), "model.json");
     let Sample { bag, work, .. } = s;
@@ -65,15 +79,16 @@ fn two_replays_give_bit_identical_cost_maps() {
                 push_model: Some(&model_path),
                 goal: Some(sample::sample_goal()),
                 backbone: BACKBONE,
+                graph,
                 ..ReplayOptions::new(&bag, &dir, &topics)
             };
-            published(&replay(&opts, |s| eprintln!("[determinism {k}] {s}")).unwrap())
+            published(&replay(&opts, |s| eprintln!("[{name} {k}] {s}")).unwrap())
         })
         .collect();
     let count = |r: &Published, t: &str| r.get(t).map_or(0, |m| m.len());
     for (k, r) in runs.iter().enumerate() {
         eprintln!(
-            "[determinism] run {k}: {} maps, {} stereo-only, {} paths, {} classifier frames",
+            "[{name}] run {k}: {} maps, {} stereo-only, {} paths, {} classifier frames",
             count(r, COSTMAP),
             count(r, STEREO_ONLY),
             count(r, PATH),

@@ -7,7 +7,7 @@ catkin_package()
 # The nodes are Rust binaries built by cargo from the repository root; catkin only places them
 # where rosrun/roslaunch look (devel/lib/terrain_nav). Keep this list in step with
 # rust/terrain_nodes/src/bin/.
-set(TERRAIN_NAV_NODES stereo_monitor terrain_stereo stereo_ground terrain_classifier terrain_costmap terrain_planner terrain_motor terrain_teach push_model)
+set(TERRAIN_NAV_NODES stereo_monitor terrain_stereo stereo_ground terrain_classifier terrain_costmap terrain_planner terrain_motor terrain_perception terrain_teach push_model)
 
 get_filename_component(TERRAIN_NAV_ROOT "${CMAKE_CURRENT_SOURCE_DIR}/../../.." ABSOLUTE)
 set(TERRAIN_NAV_BIN_DIR "${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}")

@@ -13,6 +13,7 @@ pub mod stereo_monitor;
 pub mod terrain_classifier;
 pub mod terrain_costmap;
 pub mod terrain_motor;
+pub mod terrain_perception;
 pub mod terrain_planner;
 pub mod terrain_stereo;
 pub mod terrain_teach;

@@ -5,12 +5,13 @@
 //! reference, every frame is processed before the next is read, and the maps depend on the
 //! bag alone.
 
+use crate::run::{retune_by, Retune};
 use crate::{
     stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_stereo,
 };
 use std::collections::HashMap;
 use terrain_ros::names::Named;
-use terrain_ros::params::{ParamValue, Params};
+use terrain_ros::params::{ParamSource, ParamSpec, ParamValue, Params};
 use terrain_ros::{Bus, Subscription};
 
 /// Every node's parameters.
@@ -25,32 +26,83 @@ pub struct PipelineParams {
     pub motor: terrain_motor::MotorParams,
 }
 
+/// The stages in graph order, by their node names (`/terrain_classifier`) less the slash: each
+/// reads its parameters under that name in the one-process node (`~terrain_classifier/model_path`).
+pub const STAGES: &[&str] = &[
+    "terrain_stereo",
+    "stereo_monitor",
+    "stereo_ground",
+    "terrain_classifier",
+    "terrain_costmap",
+    "terrain_planner",
+    "terrain_motor",
+];
+
+/// Every stage's parameters as read, and every problem found (all of them, for one report).
+pub struct ReadParams {
+    pub params: Result<PipelineParams, Vec<String>>,
+    /// `~<stage>/<name> = value (set|default): doc`, every stage's, in graph order.
+    pub echo: Vec<String>,
+    /// What each tunable stage declared, for live tuning: (stage, its specs).
+    pub specs: Vec<(&'static str, Vec<ParamSpec>)>,
+}
+
 impl PipelineParams {
-    /// Every node's defaults (they are `graph.launch`'s defaults too, so a ROS replay and the
-    /// offline run map alike: `tests/offline_matches_ros.rs`), with `classifier` values set (e.g. `model_path`, `backbone`);
-    /// an invalid value is an error naming it.
-    pub fn with_classifier(classifier: &[(&str, ParamValue)]) -> Result<PipelineParams, String> {
-        fn read<P>(
-            set: &HashMap<String, ParamValue>,
-            node: &str,
-            f: impl FnOnce(&mut Params) -> P,
-        ) -> Result<P, String> {
-            let mut p = Params::new(set);
-            let v = f(&mut p);
-            p.finish().map(|_| v).map_err(|e| format!("{node}: {e}"))
-        }
-        let none = HashMap::new();
-        let set: HashMap<String, ParamValue> = classifier.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
-        Ok(PipelineParams {
-            stereo: read(&none, "terrain_stereo", terrain_stereo::StereoParams::read)?,
-            monitor: read(&none, "stereo_monitor", stereo_monitor::MonitorParams::read)?,
-            ground: read(&none, "stereo_ground", stereo_ground::GroundNodeParams::read)?,
-            classifier: read(&set, "terrain_classifier", terrain_classifier::ClassifierParams::read)?,
-            costmap: read(&none, "terrain_costmap", terrain_costmap::CostmapParams::read)?,
-            planner: read(&none, "terrain_planner", terrain_planner::PlannerNodeParams::read)?,
-            motor: read(&none, "terrain_motor", terrain_motor::MotorParams::read)?,
-        })
+    /// Every stage's parameters from `source`, each under its stage's name (see [`STAGES`]).
+    /// Unset ones take their defaults, which are `graph.launch`'s too, so a ROS replay and the
+    /// offline run map alike (`tests/offline_matches_ros.rs`).
+    pub fn read(source: &dyn ParamSource) -> ReadParams {
+        let (mut echo, mut errors, mut specs) = (Vec::new(), Vec::new(), Vec::new());
+        let mut stage = |name: &'static str, read: &mut dyn FnMut(&mut Params)| {
+            let mut p = Params::scoped(source, &format!("{name}/"));
+            read(&mut p);
+            specs.push((name, p.specs().to_vec()));
+            match p.finish() {
+                Ok(lines) => echo.extend(lines),
+                Err(e) => errors.extend(e.0),
+            }
+        };
+        let (mut stereo, mut monitor, mut ground, mut classifier, mut costmap, mut planner, mut motor) =
+            (None, None, None, None, None, None, None);
+        stage(STAGES[0], &mut |p| stereo = Some(terrain_stereo::StereoParams::read(p)));
+        stage(STAGES[1], &mut |p| monitor = Some(stereo_monitor::MonitorParams::read(p)));
+        stage(STAGES[2], &mut |p| ground = Some(stereo_ground::GroundNodeParams::read(p)));
+        stage(STAGES[3], &mut |p| classifier = Some(terrain_classifier::ClassifierParams::read(p)));
+        stage(STAGES[4], &mut |p| costmap = Some(terrain_costmap::CostmapParams::read(p)));
+        stage(STAGES[5], &mut |p| planner = Some(terrain_planner::PlannerNodeParams::read(p)));
+        stage(STAGES[6], &mut |p| motor = Some(terrain_motor::MotorParams::read(p)));
+        let params = match (stereo, monitor, ground, classifier, costmap, planner, motor) {
+            (
+                Some(stereo),
+                Some(monitor),
+                Some(ground),
+                Some(classifier),
+                Some(costmap),
+                Some(planner),
+                Some(motor),
+            ) if errors.is_empty() => {
+                Ok(PipelineParams { stereo, monitor, ground, classifier, costmap, planner, motor })
+            }
+            _ => Err(errors),
+        };
+        specs.retain(|(name, _)| matches!(*name, "terrain_classifier" | "terrain_costmap" | "terrain_motor"));
+        ReadParams { params, echo, specs }
     }
+
+    /// Every stage's defaults with `classifier` values set (e.g. `model_path`, `backbone`); an
+    /// invalid value is an error naming it.
+    pub fn with_classifier(classifier: &[(&str, ParamValue)]) -> Result<PipelineParams, String> {
+        let set: HashMap<String, ParamValue> =
+            classifier.iter().map(|(k, v)| (format!("terrain_classifier/{k}"), v.clone())).collect();
+        PipelineParams::read(&set).params.map_err(|e| e.join("; "))
+    }
+}
+
+/// How new parameters reach the tunable stages while they run (see [`crate::run::tune`]).
+pub struct Retunes {
+    pub classifier: Retune<terrain_classifier::ClassifierParams>,
+    pub costmap: Retune<terrain_costmap::CostmapParams>,
+    pub motor: Retune<terrain_motor::MotorParams>,
 }
 
 /// The running nodes: keep it alive, and [`Pipeline::tick`] it as time passes (the motor
@@ -60,6 +112,8 @@ pub struct Pipeline<B: Bus> {
     motor: std::sync::Arc<std::sync::Mutex<terrain_motor::Motor>>,
     motor_bus: Named<B>,
     ticker: terrain_motor::Ticker,
+    /// Taken by a process that serves live tuning (the one-process node).
+    pub retunes: Option<Retunes>,
 }
 
 impl<B: Bus> Pipeline<B> {
@@ -106,7 +160,9 @@ pub fn start<B: Bus>(bus: &B, camera: &str, p: PipelineParams) -> Result<Pipelin
         "/terrain_classifier",
         &[("image", &rect), ("labelled_cloud", "/stereo_ground/labelled_cloud"), ("camera_info", &left_info)],
     );
-    subs.extend(terrain_classifier::start(&classifier, p.classifier).map_err(|x| failed("terrain_classifier", x))?);
+    let classifier =
+        terrain_classifier::start_tunable(&classifier, p.classifier).map_err(|x| failed("terrain_classifier", x))?;
+    subs.extend(classifier.subscriptions);
     let costmap = named(
         "/terrain_costmap",
         &[
@@ -118,12 +174,56 @@ pub fn start<B: Bus>(bus: &B, camera: &str, p: PipelineParams) -> Result<Pipelin
             ("camera_info", &left_info),
         ],
     );
-    subs.extend(terrain_costmap::start(&costmap, p.costmap).map_err(|x| failed("terrain_costmap", x))?);
+    let costmap = terrain_costmap::start_tunable(&costmap, p.costmap).map_err(|x| failed("terrain_costmap", x))?;
+    subs.extend(costmap.subscriptions);
     let planner = named("/terrain_planner", &[("costmap", "/terrain_costmap/costmap")]);
     subs.extend(terrain_planner::start(&planner, p.planner).map_err(|x| failed("terrain_planner", x))?);
     let motor_bus = named("/terrain_motor", &[("path", "/terrain_planner/path"), ("goal", "/terrain_planner/goal")]);
     let ticker = terrain_motor::Ticker::new(p.motor.rate_hz, bus.now().seconds());
     let (motor, s) = terrain_motor::start(&motor_bus, p.motor).map_err(|x| failed("terrain_motor", x))?;
     subs.extend(s);
-    Ok(Pipeline { _subscriptions: subs, motor, motor_bus, ticker })
+    let retunes = Retunes {
+        classifier: classifier.retune,
+        costmap: costmap.retune,
+        motor: retune_by(&motor, terrain_motor::Motor::retune),
+    };
+    Ok(Pipeline { _subscriptions: subs, motor, motor_bus, ticker, retunes: Some(retunes) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_stage_reads_its_parameters_under_its_name_and_every_problem_is_reported() {
+        let set: HashMap<String, ParamValue> = [
+            ("terrain_costmap/size_m", ParamValue::Float(20.0)),
+            ("terrain_classifier/threads", ParamValue::Int(2)),
+            ("terrain_stereo/max_depth_m", ParamValue::Float(9.0)),
+            // Another stage's name: no stage reads it.
+            ("size_m", ParamValue::Float(3.0)),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        let read = PipelineParams::read(&set);
+        let p = read.params.unwrap();
+        assert_eq!((p.costmap.size_m, p.classifier.threads, p.stereo.max_depth_m), (20.0, 2, 9.0));
+        assert!(read.echo.iter().any(|l| l.starts_with("~terrain_costmap/size_m = 20 (set)")), "{:?}", read.echo);
+        assert!(read.echo.iter().any(|l| l.starts_with("~terrain_planner/")), "every stage is echoed");
+        let tunable: Vec<&str> = read.specs.iter().map(|(s, _)| *s).collect();
+        assert_eq!(tunable, ["terrain_classifier", "terrain_costmap", "terrain_motor"]);
+
+        let bad: HashMap<String, ParamValue> = [
+            ("terrain_motor/max_speed_mps", ParamValue::Float(-1.0)),
+            ("terrain_costmap/size_m", ParamValue::Str("big".into())),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        let errors = PipelineParams::read(&bad).params.err().unwrap();
+        assert_eq!(errors.len(), 2, "{errors:?}");
+        assert!(errors.iter().any(|e| e.starts_with("~terrain_motor/max_speed_mps = -1 is outside")), "{errors:?}");
+        assert!(errors.iter().any(|e| e.starts_with("~terrain_costmap/size_m must be a number")), "{errors:?}");
+    }
 }

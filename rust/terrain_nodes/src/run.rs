@@ -30,6 +30,17 @@ pub fn retune_by<N: Send + 'static, P: 'static>(
 /// 32-byte points four times over; the wire decoder refuses a frame beyond it before allocating.
 pub const DEFAULT_MAX_MESSAGE_BYTES: i64 = 256 << 20;
 
+/// Reads every node's `~max_message_bytes` and has rosrust's subscribers refuse larger messages.
+pub fn limit_message_bytes(params: &mut Params) {
+    let max_message_bytes = params.i64(
+        "max_message_bytes",
+        DEFAULT_MAX_MESSAGE_BYTES,
+        "largest message any subscriber accepts [bytes]; a larger one is skipped unread and logged",
+        (1024, 1_000_000_000),
+    );
+    rosrust::set_max_message_bytes(max_message_bytes as usize);
+}
+
 /// Initialises the node, reads its parameters with `read`, logs them, and returns them.
 /// Invalid parameters are logged as one error listing every problem, and the process exits 2:
 /// a node must not run on a configuration its operator did not mean.
@@ -41,13 +52,7 @@ pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
 pub fn start_declared<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> (P, Vec<ParamSpec>) {
     rosrust::init(node);
     let mut params = Params::new(&RosParams);
-    let max_message_bytes = params.i64(
-        "max_message_bytes",
-        DEFAULT_MAX_MESSAGE_BYTES,
-        "largest message any subscriber accepts [bytes]; a larger one is skipped unread and logged",
-        (1024, 1_000_000_000),
-    );
-    rosrust::set_max_message_bytes(max_message_bytes as usize);
+    limit_message_bytes(&mut params);
     let value = read(&mut params);
     let specs = params.specs().to_vec();
     match params.finish() {
@@ -74,10 +79,21 @@ pub fn tune<P: 'static>(
     tunable: &[&str],
     retune: Retune<P>,
 ) -> ReconfigureServer {
+    tune_in("~", read, specs, tunable, retune)
+}
+
+/// [`tune`] under the namespace `ns` (`~terrain_costmap/`, a stage of the one-process node).
+pub fn tune_in<P: 'static>(
+    ns: &str,
+    read: fn(&mut Params) -> P,
+    specs: &[ParamSpec],
+    tunable: &[&str],
+    retune: Retune<P>,
+) -> ReconfigureServer {
     let server = Tuning::new(Box::new(read), specs, tunable)
-        .and_then(|t| terrain_ros::reconfigure_server::serve(t, retune).map_err(|e| e.to_string()));
+        .and_then(|t| terrain_ros::reconfigure_server::serve_in(ns, t, retune).map_err(|e| e.to_string()));
     let server = wired(&rosrust::name(), server.map_err(|e| format!("live tuning cannot start: {e}")));
-    rosrust::ros_info!("tunable while running (dynamic_reconfigure): {}", tunable.join(", "));
+    rosrust::ros_info!("tunable while running (dynamic_reconfigure, {ns}): {}", tunable.join(", "));
     server
 }
 

@@ -11,4 +11,6 @@ pub mod snapshots;
 pub mod stamp;
 
 pub use graph::RosGraph;
-pub use replay::{graph_inputs, replay, ReplayOptions, GRAPH_INPUTS, OUTPUT_TOPICS, STEREO_IN_PROCESS_NODE};
+pub use replay::{
+    graph_inputs, replay, Graph, ReplayOptions, GRAPH_INPUTS, ONE_PROCESS_NODE, OUTPUT_TOPICS, STEREO_IN_PROCESS_NODE,
+};

@@ -62,13 +62,82 @@ const STEREO_IN_PROCESS_INPUTS: &[(&str, &str)] = &[
     ("/stereo/right/camera_info", STEREO_IN_PROCESS_NODE),
 ];
 
-/// [`GRAPH_INPUTS`] of the graph with either stereo stage (`stereo_in_process`: terrain_stereo).
-pub fn graph_inputs(stereo_in_process: bool) -> Vec<(&'static str, &'static str)> {
-    if !stereo_in_process {
-        return GRAPH_INPUTS.to_vec();
+/// The one-process node's name in graph.launch with `one_process:=true`.
+pub const ONE_PROCESS_NODE: &str = "/terrain_perception";
+
+/// What the one process takes from ROS: the camera and the robot's motion; every topic between
+/// its stages stays inside it.
+const ONE_PROCESS_INPUTS: &[(&str, &str)] = &[
+    ("/stereo/left/image_raw", ONE_PROCESS_NODE),
+    ("/stereo/right/image_raw", ONE_PROCESS_NODE),
+    ("/stereo/left/camera_info", ONE_PROCESS_NODE),
+    ("/stereo/right/camera_info", ONE_PROCESS_NODE),
+    ("/tf", ONE_PROCESS_NODE),
+    ("/odom", ONE_PROCESS_NODE),
+];
+
+/// Which of graph.launch's graphs runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Graph {
+    /// Separate nodes, Debian's stereo_image_proc as the stereo stage (the launch default).
+    StereoImageProc,
+    /// Separate nodes, terrain_stereo as the stereo stage (`stereo_in_process:=true`).
+    TerrainStereo,
+    /// Every stage in one process, terrain_perception (`one_process:=true`).
+    OneProcess,
+}
+
+impl Graph {
+    pub const ALL: [Graph; 3] = [Graph::StereoImageProc, Graph::TerrainStereo, Graph::OneProcess];
+
+    /// Its name on command lines and in reports: `debian`, `terrain`, `process`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Graph::StereoImageProc => "debian",
+            Graph::TerrainStereo => "terrain",
+            Graph::OneProcess => "process",
+        }
     }
-    let downstream = GRAPH_INPUTS.iter().filter(|(_, node)| *node != "/stereo/stereo_image_proc");
-    STEREO_IN_PROCESS_INPUTS.iter().chain(downstream).copied().collect()
+
+    pub fn by_name(name: &str) -> Option<Graph> {
+        Graph::ALL.into_iter().find(|g| g.name() == name)
+    }
+
+    /// What it is, for people.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Graph::StereoImageProc => "separate nodes, stereo by stereo_image_proc",
+            Graph::TerrainStereo => "separate nodes, stereo by terrain_stereo",
+            Graph::OneProcess => "one process (terrain_perception), stereo by terrain_stereo",
+        }
+    }
+
+    /// graph.launch's arguments that choose it.
+    pub fn launch_args(self) -> [(&'static str, &'static str); 2] {
+        let b = |x: bool| if x { "true" } else { "false" };
+        [("one_process", b(self == Graph::OneProcess)), ("stereo_in_process", b(self == Graph::TerrainStereo))]
+    }
+
+    /// The ROS node that runs the separate graph's node `node` (`/terrain_classifier`).
+    pub fn node(self, node: &'static str) -> &'static str {
+        if self == Graph::OneProcess {
+            ONE_PROCESS_NODE
+        } else {
+            node
+        }
+    }
+}
+
+/// (topic, ROS node) that `graph` must have subscribed before the first frame is played.
+pub fn graph_inputs(graph: Graph) -> Vec<(&'static str, &'static str)> {
+    match graph {
+        Graph::StereoImageProc => GRAPH_INPUTS.to_vec(),
+        Graph::TerrainStereo => {
+            let downstream = GRAPH_INPUTS.iter().filter(|(_, node)| *node != "/stereo/stereo_image_proc");
+            STEREO_IN_PROCESS_INPUTS.iter().chain(downstream).copied().collect()
+        }
+        Graph::OneProcess => ONE_PROCESS_INPUTS.to_vec(),
+    }
 }
 
 pub struct ReplayOptions<'a> {
@@ -85,8 +154,8 @@ pub struct ReplayOptions<'a> {
     pub goal: Option<(f64, f64)>,
     /// The classifier's backbone (`backbone:=`); the pushed model must be trained on it.
     pub backbone: &'a str,
-    /// terrain_stereo in place of Debian's stereo_image_proc (`stereo_in_process:=true`).
-    pub stereo_in_process: bool,
+    /// Which graph runs.
+    pub graph: Graph,
 }
 
 impl<'a> ReplayOptions<'a> {
@@ -101,7 +170,7 @@ impl<'a> ReplayOptions<'a> {
             push_model: None,
             goal: None,
             backbone: "efficientnet-lite0",
-            stereo_in_process: false,
+            graph: Graph::StereoImageProc,
         }
     }
 }
@@ -116,35 +185,32 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
     let mut graph = RosGraph::start(opts.work_dir)?;
     progress("launching terrain_nav replay.launch");
     // No model and no goal from the launch file's defaults: the options say what this replay gets.
-    graph.launch(
-        "terrain_nav",
-        "replay.launch",
-        &[
-            ("play", "false"),
-            ("rviz", "false"),
-            ("model", "none"),
-            ("goal", "false"),
-            ("backbone", opts.backbone),
-            ("stereo_in_process", if opts.stereo_in_process { "true" } else { "false" }),
-        ],
-    )?;
+    let mut args =
+        vec![("play", "false"), ("rviz", "false"), ("model", "none"), ("goal", "false"), ("backbone", opts.backbone)];
+    args.extend(opts.graph.launch_args());
+    graph.launch("terrain_nav", "replay.launch", &args)?;
     let recorded = opts.work_dir.join("recorded.bag");
     progress("starting rosbag record");
     let recorder = graph.record(opts.topics, &recorded)?;
     // Every node subscribed to its inputs before the first frame: a message published before a
     // subscriber has connected is lost to it, and a map missing the first cloud or plane would
     // differ from one replay to the next.
-    for (topic, node) in graph_inputs(opts.stereo_in_process) {
+    for (topic, node) in graph_inputs(opts.graph) {
         graph.wait_for_subscriber(topic, node, Duration::from_secs(60))?;
     }
     if let Some(model) = opts.push_model {
         progress("pushing the model to the classifier");
-        graph.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60))?;
+        let classifier = opts.graph.node("/terrain_classifier");
+        graph.wait_for_subscriber("/terrain_classifier/model", classifier, Duration::from_secs(60))?;
         let ack = graph.output("rosrun", &["terrain_nav", "push_model", &model.display().to_string()])?;
         progress(ack.lines().last().unwrap_or("pushed"));
     }
     if let Some((x, y)) = opts.goal {
-        graph.wait_for_subscriber("/move_base_simple/goal", "/terrain_planner", Duration::from_secs(60))?;
+        graph.wait_for_subscriber(
+            "/move_base_simple/goal",
+            opts.graph.node("/terrain_planner"),
+            Duration::from_secs(60),
+        )?;
         let msg =
             format!("{{header: {{frame_id: odom}}, pose: {{position: {{x: {x}, y: {y}}}, orientation: {{w: 1.0}}}}}}");
         // Latched and left running (under sim time `rostopic pub -1` would wait for /clock).

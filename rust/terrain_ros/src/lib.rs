@@ -5,11 +5,13 @@
 //!   implementation ([`RosBus`]) and an in-memory one ([`MemoryBus`]) for tests without a master;
 //! - [`params`]: declared, validated, echoed ROS parameters;
 //! - [`convert`]: message ↔ `terrain_core` conversions;
-//! - [`names`]: ROS name resolution for nodes sharing one bus in one process;
+//! - [`names`]: ROS name resolution for nodes sharing one bus in one process, and
+//!   [`InProcessBus`], the bus they share (frames by reference, the world through a real master);
 //! - [`reconfigure`], [`reconfigure_server`]: live tuning of parameters (dynamic_reconfigure).
 
 pub mod bus;
 pub mod convert;
+mod in_process;
 mod memory;
 pub mod msgs;
 pub mod names;
@@ -20,6 +22,7 @@ mod rosbus;
 pub mod tf;
 
 pub use bus::{Bus, BusError, Publisher, Subscription};
+pub use in_process::InProcessBus;
 pub use memory::MemoryBus;
 pub use rosbus::RosBus;
 pub use rosrust::Message;

@@ -72,6 +72,8 @@ pub struct ParamSpec {
 /// Reads a node's parameters one by one, collecting the echo and every error.
 pub struct Params<'a> {
     source: &'a dyn ParamSource,
+    /// Prepended to every name looked up, echoed and reported (`terrain_classifier/`).
+    prefix: String,
     echo: Vec<String>,
     errors: Vec<String>,
     specs: Vec<ParamSpec>,
@@ -79,7 +81,18 @@ pub struct Params<'a> {
 
 impl<'a> Params<'a> {
     pub fn new(source: &'a dyn ParamSource) -> Self {
-        Params { source, echo: Vec::new(), errors: Vec::new(), specs: Vec::new() }
+        Params::scoped(source, "")
+    }
+
+    /// Reads the parameters under `prefix` (`terrain_classifier/`: `~terrain_classifier/model_path`),
+    /// for a stage of a process that runs several; each is declared under its own name.
+    pub fn scoped(source: &'a dyn ParamSource, prefix: &str) -> Self {
+        Params { source, prefix: prefix.to_string(), echo: Vec::new(), errors: Vec::new(), specs: Vec::new() }
+    }
+
+    /// The value set for `name`, if any.
+    fn get(&self, name: &str) -> Option<ParamValue> {
+        self.source.get(&format!("{}{name}", self.prefix))
     }
 
     /// Echoes a parameter read (`set`: given rather than defaulted) and declares it.
@@ -93,7 +106,7 @@ impl<'a> Params<'a> {
         range: Option<(f64, f64)>,
     ) {
         let origin = if set { "set" } else { "default" };
-        self.echo.push(format!("~{name} = {value} ({origin}): {doc}"));
+        self.echo.push(format!("~{}{name} = {value} ({origin}): {doc}", self.prefix));
         self.specs.push(ParamSpec { name: name.into(), doc: doc.into(), default, value, range });
     }
 
@@ -105,18 +118,18 @@ impl<'a> Params<'a> {
     /// A float; an integer value is accepted (YAML `1` for `1.0`). `valid` names the allowed range.
     pub fn f64(&mut self, name: &str, default: f64, doc: &str, valid: (f64, f64)) -> f64 {
         let (lo, hi) = valid;
-        let value = match self.source.get(name) {
+        let value = match self.get(name) {
             None => None,
             Some(ParamValue::Float(x)) => Some(x),
             Some(ParamValue::Int(i)) => Some(i as f64),
             Some(other) => {
-                self.errors.push(format!("~{name} must be a number, got {other}"));
+                self.errors.push(format!("~{}{name} must be a number, got {other}", self.prefix));
                 None
             }
         };
         let v = value.unwrap_or(default);
         if value.is_some() && !(v.is_finite() && v >= lo && v <= hi) {
-            self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
+            self.errors.push(format!("~{}{name} = {v} is outside [{lo}, {hi}]: {doc}", self.prefix));
         }
         self.record(name, doc, ParamValue::Float(default), ParamValue::Float(v), value.is_some(), Some(valid));
         v
@@ -124,17 +137,17 @@ impl<'a> Params<'a> {
 
     pub fn i64(&mut self, name: &str, default: i64, doc: &str, valid: (i64, i64)) -> i64 {
         let (lo, hi) = valid;
-        let value = match self.source.get(name) {
+        let value = match self.get(name) {
             None => None,
             Some(ParamValue::Int(i)) => Some(i),
             Some(other) => {
-                self.errors.push(format!("~{name} must be an integer, got {other}"));
+                self.errors.push(format!("~{}{name} must be an integer, got {other}", self.prefix));
                 None
             }
         };
         let v = value.unwrap_or(default);
         if value.is_some() && !(lo..=hi).contains(&v) {
-            self.errors.push(format!("~{name} = {v} is outside [{lo}, {hi}]: {doc}"));
+            self.errors.push(format!("~{}{name} = {v} is outside [{lo}, {hi}]: {doc}", self.prefix));
         }
         self.record(
             name,
@@ -148,11 +161,11 @@ impl<'a> Params<'a> {
     }
 
     pub fn bool(&mut self, name: &str, default: bool, doc: &str) -> bool {
-        let value = match self.source.get(name) {
+        let value = match self.get(name) {
             None => None,
             Some(ParamValue::Bool(b)) => Some(b),
             Some(other) => {
-                self.errors.push(format!("~{name} must be true or false, got {other}"));
+                self.errors.push(format!("~{}{name} must be true or false, got {other}", self.prefix));
                 None
             }
         };
@@ -162,11 +175,11 @@ impl<'a> Params<'a> {
     }
 
     pub fn string(&mut self, name: &str, default: &str, doc: &str) -> String {
-        let value = match self.source.get(name) {
+        let value = match self.get(name) {
             None => None,
             Some(ParamValue::Str(s)) => Some(s),
             Some(other) => {
-                self.errors.push(format!("~{name} must be a string, got {other}"));
+                self.errors.push(format!("~{}{name} must be a string, got {other}", self.prefix));
                 None
             }
         };
@@ -225,5 +238,18 @@ mod tests {
         assert!(err.to_string().contains("~rate_hz = -1 is outside [0.1, 100]"), "{err}");
         assert!(err.to_string().contains("~enabled must be true or false"), "{err}");
         assert!(err.to_string().contains("~n must be an integer, got 2.5"), "{err}");
+    }
+
+    #[test]
+    fn a_scoped_reader_reads_echoes_and_reports_under_its_prefix() {
+        let s = src(&[("terrain_costmap/size_m", ParamValue::Float(20.0)), ("size_m", ParamValue::Float(1.0))]);
+        let mut p = Params::scoped(&s, "terrain_costmap/");
+        assert_eq!(p.f64("size_m", 15.0, "map side [m]", (1.0, 100.0)), 20.0);
+        assert_eq!(p.specs()[0].name, "size_m", "declared under its own name, for live tuning");
+        assert_eq!(p.finish().unwrap()[0], "~terrain_costmap/size_m = 20 (set): map side [m]");
+        let bad = src(&[("terrain_costmap/size_m", ParamValue::Float(0.0))]);
+        let mut p = Params::scoped(&bad, "terrain_costmap/");
+        p.f64("size_m", 15.0, "map side [m]", (1.0, 100.0));
+        assert!(p.finish().unwrap_err().to_string().contains("~terrain_costmap/size_m = 0 is outside"));
     }
 }

@@ -13,9 +13,9 @@ use crate::params::{ParamSpec, ParamValue};
 use crate::reconfigure::Tuning;
 use std::sync::{Arc, Mutex};
 
-const TOPIC_DESCRIPTIONS: &str = "~parameter_descriptions";
-const TOPIC_UPDATES: &str = "~parameter_updates";
-const SERVICE_SET: &str = "~set_parameters";
+const TOPIC_DESCRIPTIONS: &str = "parameter_descriptions";
+const TOPIC_UPDATES: &str = "parameter_updates";
+const SERVICE_SET: &str = "set_parameters";
 
 /// Serves the node's live tuning while it is kept alive.
 pub struct ReconfigureServer {
@@ -30,27 +30,41 @@ pub fn serve<P: 'static>(
     tuning: Tuning<P>,
     apply: impl Fn(P) + Send + Sync + 'static,
 ) -> Result<ReconfigureServer, BusError> {
+    serve_in("~", tuning, apply)
+}
+
+/// [`serve`] under the namespace `ns` instead of the node's own (`~terrain_costmap/`: one stage
+/// of a process that runs several, tuned with `dynparam set /<node>/terrain_costmap ...`); the
+/// values are written back under the same namespace.
+pub fn serve_in<P: 'static>(
+    ns: &str,
+    tuning: Tuning<P>,
+    apply: impl Fn(P) + Send + Sync + 'static,
+) -> Result<ReconfigureServer, BusError> {
+    let (topic_descriptions, topic_updates, service_set) =
+        (format!("{ns}{TOPIC_DESCRIPTIONS}"), format!("{ns}{TOPIC_UPDATES}"), format!("{ns}{SERVICE_SET}"));
+    let ns = ns.to_string();
     let advertise =
         |topic: &str, e: rosrust::error::Error| BusError::Advertise { topic: topic.into(), reason: e.to_string() };
     let mut descriptions =
-        rosrust::publish::<ConfigDescription>(TOPIC_DESCRIPTIONS, 1).map_err(|e| advertise(TOPIC_DESCRIPTIONS, e))?;
+        rosrust::publish::<ConfigDescription>(&topic_descriptions, 1).map_err(|e| advertise(&topic_descriptions, e))?;
     descriptions.set_latching(true);
-    let mut updates = rosrust::publish::<Config>(TOPIC_UPDATES, 1).map_err(|e| advertise(TOPIC_UPDATES, e))?;
+    let mut updates = rosrust::publish::<Config>(&topic_updates, 1).map_err(|e| advertise(&topic_updates, e))?;
     updates.set_latching(true);
     let publish_error =
         |topic: &str, e: rosrust::error::Error| BusError::Publish { topic: topic.into(), reason: e.to_string() };
-    descriptions.send(description(tuning.tunables())).map_err(|e| publish_error(TOPIC_DESCRIPTIONS, e))?;
-    updates.send(config(tuning.tunables(), |s| s.value.clone())).map_err(|e| publish_error(TOPIC_UPDATES, e))?;
+    descriptions.send(description(tuning.tunables())).map_err(|e| publish_error(&topic_descriptions, e))?;
+    updates.send(config(tuning.tunables(), |s| s.value.clone())).map_err(|e| publish_error(&topic_updates, e))?;
     let updates = Arc::new(updates);
     // One request at a time: each is validated against the values the one before it left.
     let (tuning, out) = (Mutex::new(tuning), updates.clone());
-    let service = rosrust::service::<Reconfigure, _>(SERVICE_SET, move |req: ReconfigureReq| {
+    let service = rosrust::service::<Reconfigure, _>(&service_set, move |req: ReconfigureReq| {
         let mut tuning = tuning.lock().unwrap_or_else(|p| p.into_inner());
         match tuning.set(&requested(&req.config)) {
             Ok((params, changed)) => {
                 apply(params);
                 for c in &changed {
-                    if let Some(p) = rosrust::param(&format!("~{}", c.name)) {
+                    if let Some(p) = rosrust::param(&format!("{ns}{}", c.name)) {
                         let written = match &c.new {
                             ParamValue::Float(x) => p.set(x),
                             ParamValue::Int(i) => p.set(&(*i as i32)),
@@ -59,7 +73,7 @@ pub fn serve<P: 'static>(
                         };
                         if let Err(e) = written {
                             rosrust::ros_warn!(
-                                "reconfigured ~{} but could not write it to the parameter server: {e}",
+                                "reconfigured {ns}{} but could not write it to the parameter server: {e}",
                                 c.name
                             );
                         }
@@ -71,7 +85,7 @@ pub fn serve<P: 'static>(
                 }
                 let now = config(tuning.tunables(), |s| s.value.clone());
                 if let Err(e) = out.send(now.clone()) {
-                    rosrust::ros_warn!("cannot publish {TOPIC_UPDATES}: {e}");
+                    rosrust::ros_warn!("cannot publish {topic_updates}: {e}");
                 }
                 Ok(ReconfigureRes { config: now })
             }
@@ -81,7 +95,7 @@ pub fn serve<P: 'static>(
             }
         }
     })
-    .map_err(|e| BusError::Advertise { topic: SERVICE_SET.into(), reason: e.to_string() })?;
+    .map_err(|e| BusError::Advertise { topic: service_set.clone(), reason: e.to_string() })?;
     Ok(ReconfigureServer { _service: service, _descriptions: descriptions, _updates: updates })
 }
 

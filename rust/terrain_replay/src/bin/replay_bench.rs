@@ -5,17 +5,19 @@
 //! p50/p99), and per node its own processing time from `/diagnostics`. Only small topics are
 //! recorded so the recorder does not eat the CPU it measures. The peer, measured in the same
 //! run, is Debian's stereo_image_proc (through stereo_monitor's verdict on its points2): each
-//! stage's latency is printed as a ratio of that. Both stereo stages run, one after the other
-//! in the same run: Debian's stereo_image_proc and terrain_nav's terrain_stereo
-//! (`stereo_in_process:=true`), each graph `--runs` times per rate.
+//! stage's latency is printed as a ratio of that. The graphs run one after the other in the
+//! same run, each `--runs` times per rate: `debian`, separate nodes with Debian's
+//! stereo_image_proc, and `process`, the whole graph in one process (terrain_perception,
+//! `one_process:=true`, stereo by terrain_stereo); `terrain`, separate nodes with terrain_stereo
+//! (`stereo_in_process:=true`), on request.
 //!
-//!   cargo build --release --workspace --bins && ./target/release/replay_bench [--rates 1.0,1.5 --runs 3 --out target/bench --backbone efficientnet-lite0/2 --graphs debian,terrain]
+//!   cargo build --release --workspace --bins && ./target/release/replay_bench [--rates 1.0,1.5 --runs 3 --out target/bench --backbone efficientnet-lite0/2 --graphs debian,process,terrain]
 
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use terrain_bag::BagReader;
-use terrain_replay::{replay, sample, ReplayOptions};
+use terrain_replay::{replay, sample, Graph, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
 use terrain_ros::msgs::std_msgs::Header;
@@ -43,7 +45,7 @@ fn main() -> Result<()> {
     let mut rates = vec![1.0, 1.5];
     let mut out = PathBuf::from("target/bench");
     let mut backbone = "efficientnet-lite0".to_string();
-    let mut graphs = vec![false, true];
+    let mut graphs = vec![Graph::StereoImageProc, Graph::OneProcess];
     let mut runs = 1usize;
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -57,12 +59,11 @@ fn main() -> Result<()> {
             "--graphs" => {
                 graphs = it
                     .next()
-                    .context("--graphs debian,terrain")?
+                    .context("--graphs debian,process,terrain")?
                     .split(',')
-                    .map(|g| match g {
-                        "debian" => Ok(false),
-                        "terrain" => Ok(true),
-                        other => anyhow::bail!("--graphs: {other:?} is neither debian nor terrain"),
+                    .map(|g| {
+                        Graph::by_name(g)
+                            .with_context(|| format!("--graphs: {g:?} is none of debian, process, terrain"))
                     })
                     .collect::<Result<_>>()?
             }
@@ -90,10 +91,10 @@ fn main() -> Result<()> {
         BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == terrain_sim::topics::LEFT_IMAGE)).count();
     let topics = [CAMERA, "/diagnostics", "/terrain_planner/path"];
     let mut report = serde_json::Map::new();
-    for (rate, in_process, run) in
+    for (rate, graph, run) in
         rates.iter().flat_map(|&r| graphs.iter().flat_map(move |&g| (0..runs).map(move |k| (r, g, k))))
     {
-        let graph_name = if in_process { "terrain_stereo" } else { "stereo_image_proc" };
+        let graph_name = graph.name();
         let work = out.join(format!("replay_{rate}_{graph_name}_{run}"));
         if work.exists() {
             std::fs::remove_dir_all(&work)?;
@@ -103,7 +104,7 @@ fn main() -> Result<()> {
             push_model: Some(&model),
             goal: Some(sample::sample_goal()),
             backbone: &backbone,
-            stereo_in_process: in_process,
+            graph,
             ..ReplayOptions::new(&bag, &work, &topics)
         };
         let recorded = replay(&opts, |s| eprintln!("[bench {rate}x] {s}"))?;
@@ -147,11 +148,11 @@ fn main() -> Result<()> {
             }
         }
         let input_hz = 10.0 * rate;
-        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, 640x480), stereo by {graph_name}, run {}, classifier backbone {backbone}, this machine ({} cores):", run + 1, std::thread::available_parallelism().map_or(0, |n| n.get()));
+        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, 640x480), {}, run {}, classifier backbone {backbone}, this machine ({} cores):", graph.describe(), run + 1, std::thread::available_parallelism().map_or(0, |n| n.get()));
         let peer = percentile(latency.get_mut(STAGES[0].0).map_or(&mut [][..], |v| &mut v[..]), 0.5);
         let mut rows = Vec::new();
         for &(stage, who) in STAGES {
-            let who = if in_process && stage == STAGES[0].0 { "terrain_stereo" } else { who };
+            let who = if graph != Graph::StereoImageProc && stage == STAGES[0].0 { "terrain_stereo" } else { who };
             let v = latency.entry(stage).or_default();
             let n = v.len();
             let (p50, p99) = (percentile(v, 0.5), percentile(v, 0.99));

@@ -1,0 +1,101 @@
+//! The one perception process (#15; `graph.launch one_process:=true`): the whole graph of
+//! [`crate::pipeline`] (terrain_stereo, stereo_monitor, stereo_ground, the classifier, the cost map,
+//! the planner, the motor) in one ROS node, as a nodelet manager runs nodelets. The stages are the
+//! separate nodes' own logic on an [`InProcessBus`]: frames pass between them by reference, each
+//! stage's callbacks on worker threads of their own, and the topics between them keep the separate
+//! graph's names (`/stereo_ground/labelled_cloud`, `/terrain_costmap/costmap`, …) but go out to
+//! ROS only while someone there subscribes (rviz, `rosbag record`). The camera, `/tf`, `/odom`,
+//! goals and model pushes come from ROS as before.
+//!
+//! Parameters: each stage's under its name (`~terrain_classifier/model_path`,
+//! `~terrain_costmap/robot_half_width_m`), with the separate node's defaults; `~camera` (the
+//! camera's namespace) and `~max_message_bytes` are the process's own. Live tuning per stage:
+//! `rosrun dynamic_reconfigure dynparam set /terrain_perception/terrain_costmap robot_half_width_m 0.3`.
+
+use crate::pipeline::{self, PipelineParams, Retunes};
+use crate::run::{self, limit_message_bytes};
+use crate::{terrain_classifier, terrain_costmap, terrain_motor};
+use terrain_ros::params::{Params, RosParams};
+use terrain_ros::reconfigure_server::ReconfigureServer;
+use terrain_ros::{InProcessBus, RosBus};
+
+const NODE: &str = "terrain_perception";
+
+/// The process's own parameters (each stage's are read by [`PipelineParams::read`]).
+fn read_own(p: &mut Params) -> String {
+    limit_message_bytes(p);
+    let camera = p.string("camera", "stereo", "namespace of the stereo camera's topics (relative names are global)");
+    format!("/{}", camera.trim_matches('/'))
+}
+
+/// Live tuning of the tunable stages, each under `~<stage>/`.
+fn tune(retunes: Retunes, specs: &[(&'static str, Vec<terrain_ros::params::ParamSpec>)]) -> Vec<ReconfigureServer> {
+    let specs_of = |stage: &str| specs.iter().find(|(s, _)| *s == stage).map(|(_, v)| v.clone()).unwrap_or_default();
+    vec![
+        run::tune_in(
+            "~terrain_classifier/",
+            terrain_classifier::ClassifierParams::read,
+            &specs_of("terrain_classifier"),
+            terrain_classifier::TUNABLE,
+            retunes.classifier,
+        ),
+        run::tune_in(
+            "~terrain_costmap/",
+            terrain_costmap::CostmapParams::read,
+            &specs_of("terrain_costmap"),
+            terrain_costmap::TUNABLE,
+            retunes.costmap,
+        ),
+        run::tune_in(
+            "~terrain_motor/",
+            terrain_motor::MotorParams::read,
+            &specs_of("terrain_motor"),
+            terrain_motor::TUNABLE,
+            retunes.motor,
+        ),
+    ]
+}
+
+/// The node's whole `main`: parameters read, validated and echoed (invalid ones: logged, exit 2),
+/// the stages wired (a failure: logged, exit 1), the inputs bridged from ROS, and the motor ticked
+/// at its rate until shutdown.
+pub fn main() {
+    rosrust::init(NODE);
+    let mut own = Params::new(&RosParams);
+    let camera = read_own(&mut own);
+    let stages = PipelineParams::read(&RosParams);
+    let params = match (own.finish(), stages.params) {
+        (Ok(echo), Ok(params)) => {
+            rosrust::ros_info!(
+                "{} starting with parameters:\n  {}",
+                rosrust::name(),
+                echo.iter().chain(&stages.echo).cloned().collect::<Vec<_>>().join("\n  ")
+            );
+            params
+        }
+        (own, stage) => {
+            let mut errors = own.err().map(|e| e.0).unwrap_or_default();
+            errors.extend(stage.err().unwrap_or_default());
+            rosrust::ros_err!("{}: invalid parameters, not starting:\n  {}", rosrust::name(), errors.join("\n  "));
+            // Give rosout a moment to carry the message before the process goes.
+            std::thread::sleep(std::time::Duration::from_millis(500));
+            std::process::exit(2);
+        }
+    };
+    let bus = InProcessBus::new(RosBus);
+    let mut graph = run::wired(NODE, pipeline::start(&bus, &camera, params));
+    let inputs = run::wired(NODE, bus.bridge_inputs());
+    rosrust::ros_info!(
+        "{} stages in one process ({}); taken from ROS: {}",
+        pipeline::STAGES.len(),
+        pipeline::STAGES.join(" → "),
+        inputs.join(", ")
+    );
+    let _tuning = graph.retunes.take().map(|r| tune(r, &stages.specs));
+    // The motor's commands go out at its rate on ROS time, in short wall-clock waits (see the
+    // terrain_motor binary: under sim time a finished bag stops the clock).
+    while rosrust::is_ok() {
+        graph.tick(rosrust::now());
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
