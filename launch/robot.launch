@@ -1,8 +1,12 @@
 <!--
   On the robot: the stereo camera driver publishes <camera>/left|right/image_raw + camera_info;
   this starts the terrain_nav graph on them.   roslaunch terrain_nav robot.launch camera:=stereo
+  By default in one process (terrain_perception); one_process:=false starts the separate nodes
+  (stereo_in_process:=true for terrain_stereo in place of Debian's stereo_image_proc there).
 -->
 <launch>
+  <arg name="one_process" default="true" doc="the whole graph in one process (frames passed by reference between its stages); false: the separate nodes"/>
+  <arg name="stereo_in_process" default="false" doc="separate nodes only: terrain_stereo in place of Debian's stereo_image_proc"/>
   <arg name="self_labels" default="false" doc="classifier trains online from stereo self-labels too"/>
   <arg name="camera" default="stereo" doc="namespace of the stereo camera's topics"/>
   <arg name="model" default="" doc="terrain model to start with; empty: wait for one pushed from teach.launch"/>
@@ -20,6 +24,8 @@
   <param name="/use_sim_time" value="false"/>
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
+    <arg name="one_process" value="$(arg one_process)"/>
+    <arg name="stereo_in_process" value="$(arg stereo_in_process)"/>
     <arg name="self_labels" value="$(arg self_labels)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="camera_pitch_deg" value="$(arg camera_pitch_deg)"/>

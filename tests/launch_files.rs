@@ -5,7 +5,7 @@
 //! (replay.launch is what every replay test runs.)
 
 use std::time::Duration;
-use terrain_replay::{sample, RosGraph, GRAPH_INPUTS};
+use terrain_replay::{graph_inputs, sample, Graph, RosGraph, ONE_PROCESS_NODE};
 use terrain_tests::{acknowledged_version, Sample};
 
 #[test]
@@ -15,15 +15,21 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
     let work = s.work;
 
     let mut g = RosGraph::start(&work).unwrap();
-    // On the GPU path (Mesa's lavapipe in CI, the robot's GPU on a robot).
+    // On the GPU path (Mesa's lavapipe in CI, the robot's GPU on a robot); the one process, as
+    // robot.launch starts by default.
     g.launch("terrain_nav", "robot.launch", &[("classifier_device", "gpu")]).unwrap();
-    // Each node, subscribed to what robot.launch wires into it.
-    for &(topic, node) in GRAPH_INPUTS.iter().chain(&[("/move_base_simple/goal", "/terrain_planner")]) {
+    // Subscribed to what robot.launch wires into it from the robot.
+    let goal = ("/move_base_simple/goal", ONE_PROCESS_NODE);
+    for (topic, node) in graph_inputs(Graph::OneProcess).into_iter().chain([goal]) {
         g.wait_for_subscriber(topic, node, Duration::from_secs(60))
             .unwrap_or_else(|e| panic!("{node} on {topic}: {e}"));
     }
     let info = g.output("rostopic", &["info", "/cmd_vel"]).unwrap();
-    assert!(info.contains("/terrain_motor"), "the motor publishes /cmd_vel on the robot: {info}");
+    assert!(info.contains(ONE_PROCESS_NODE), "the motor stage publishes /cmd_vel on the robot: {info}");
+    // A topic between stages is advertised under the separate graph's name, for rviz and
+    // recording, but the stages take it in the process: nobody takes it from ROS.
+    let info = g.output("rostopic", &["info", "/stereo_ground/labelled_cloud"]).unwrap();
+    assert!(info.contains(ONE_PROCESS_NODE) && info.contains("Subscribers: None"), "{info}");
     let status = g.wait_for_message("/terrain_motor/status", Duration::from_secs(30), |_| true).unwrap();
     assert!(status.contains("stopped: no odometry yet"), "{status}");
 
@@ -78,26 +84,33 @@ fn robot_launch_runs_the_graph_and_teach_launch_pushes_a_model() {
 
 #[test]
 fn a_robot_node_that_cannot_start_ends_the_launch() {
-    let work = std::env::temp_dir().join(format!("terrain_nav_launch_required_{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
-    let mut g = RosGraph::start(&work).unwrap();
-    // An out-of-range half-width: the cost map refuses to start (exit 2), and roslaunch, whose
-    // node it is `required`, takes the rest of the graph down instead of running it map-less.
-    g.launch("terrain_nav", "robot.launch", &[("robot_half_width_m", "99")]).unwrap();
-    let end = std::time::Instant::now() + Duration::from_secs(90);
-    while g.exit_status("roslaunch robot.launch").is_none() {
-        assert!(
-            std::time::Instant::now() < end,
-            "roslaunch still runs a graph without its cost map:\n{}",
-            g.log_of("roslaunch_robot.launch")
-        );
-        std::thread::sleep(Duration::from_millis(200));
+    // (one_process, what refuses, the parameter as it names it)
+    for (one_process, refuser, param) in [
+        ("false", "terrain_costmap", "~robot_half_width_m"),
+        ("true", "terrain_perception", "~terrain_costmap/robot_half_width_m"),
+    ] {
+        let work =
+            std::env::temp_dir().join(format!("terrain_nav_launch_required_{one_process}_{}", std::process::id()));
+        std::fs::create_dir_all(&work).unwrap();
+        let mut g = RosGraph::start(&work).unwrap();
+        // An out-of-range half-width: the cost map refuses to start (exit 2), and roslaunch, whose
+        // node it is `required`, takes the rest of the graph down instead of running it map-less.
+        g.launch("terrain_nav", "robot.launch", &[("robot_half_width_m", "99"), ("one_process", one_process)]).unwrap();
+        let end = std::time::Instant::now() + Duration::from_secs(90);
+        while g.exit_status("roslaunch robot.launch").is_none() {
+            assert!(
+                std::time::Instant::now() < end,
+                "roslaunch still runs a graph without its cost map:\n{}",
+                g.log_of("roslaunch_robot.launch")
+            );
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        let said = g.log_of("roslaunch_robot.launch");
+        assert!(said.contains(&format!("{param} = 99 is outside [0, 5]")), "{said}");
+        assert!(said.contains(&format!("REQUIRED process [{refuser}")), "{said}");
+        drop(g);
+        std::fs::remove_dir_all(&work).ok();
     }
-    let said = g.log_of("roslaunch_robot.launch");
-    assert!(said.contains("~robot_half_width_m = 99 is outside [0, 5]"), "{said}");
-    assert!(said.contains("REQUIRED process [terrain_costmap"), "{said}");
-    drop(g);
-    std::fs::remove_dir_all(&work).ok();
 }
 
 #[test]

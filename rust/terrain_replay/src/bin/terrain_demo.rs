@@ -1,7 +1,9 @@
 //! The main job: replay the sample bag (simulated on first use) through the terrain_nav ROS
 //! graph on a private roscore, then print a summary and write PNG snapshots to the output folder.
 //!
-//!   terrain_demo [--out out] [--bag B --truth T] [--rate 1.0] [--goal X,Y] [--keep-recording]
+//!   terrain_demo [--out out] [--bag B --truth T] [--rate 1.0] [--goal X,Y] [--graph process|debian|terrain] [--keep-recording]
+//!
+//! The graph is the one process (terrain_perception) unless `--graph` names another.
 //!
 //! On the sample, the goal defaults to the end of the drive (`sample::sample_goal`).
 
@@ -12,7 +14,7 @@ use terrain_map::inflate::InflationParams;
 use terrain_replay::eval::{depth_error, ground_error, label_error};
 use terrain_replay::map_eval::{map_error, path_error, Navigation};
 use terrain_replay::snapshots::{costmap_image, depth_image, label_overlay, rgb_from_msg, save_colormap};
-use terrain_replay::{replay, sample, ReplayOptions, OUTPUT_TOPICS};
+use terrain_replay::{replay, sample, Graph, ReplayOptions, OUTPUT_TOPICS};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
 use terrain_ros::msgs::std_msgs::{Header, String as RosString};
@@ -31,10 +33,20 @@ struct Args {
     rate: f64,
     keep: bool,
     goal: Option<(f64, f64)>,
+    graph: Graph,
 }
 
 fn args() -> Result<Args> {
-    let mut a = Args { out: "out".into(), bag: None, truth: None, model: None, rate: 1.0, keep: false, goal: None };
+    let mut a = Args {
+        out: "out".into(),
+        bag: None,
+        truth: None,
+        model: None,
+        rate: 1.0,
+        keep: false,
+        goal: None,
+        graph: Graph::OneProcess,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         let mut val = || it.next().with_context(|| format!("{k} needs a value"));
@@ -45,13 +57,18 @@ fn args() -> Result<Args> {
             "--model" => a.model = Some(val()?.into()),
             "--rate" => a.rate = val()?.parse().context("--rate")?,
             "--keep-recording" => a.keep = true,
+            "--graph" => {
+                let g = val()?;
+                a.graph = Graph::by_name(&g)
+                    .with_context(|| format!("--graph: {g:?} is none of process, debian, terrain"))?;
+            }
             "--goal" => {
                 let v = val()?;
                 let (x, y) = v.split_once(',').with_context(|| format!("--goal X,Y, got {v:?}"))?;
                 a.goal = Some((x.trim().parse().context("--goal x")?, y.trim().parse().context("--goal y")?));
             }
             "-h" | "--help" => {
-                println!("terrain_demo [--out DIR] [--bag BAG [--truth TRUTH_DIR] [--model MODEL.json]] [--rate R] [--goal X,Y] [--keep-recording]");
+                println!("terrain_demo [--out DIR] [--bag BAG [--truth TRUTH_DIR] [--model MODEL.json]] [--rate R] [--goal X,Y] [--graph process|debian|terrain] [--keep-recording]");
                 std::process::exit(0);
             }
             _ => bail!("unknown argument {k:?} (try --help)"),
@@ -111,6 +128,7 @@ fn main() -> Result<()> {
             rate: a.rate,
             push_model: model_path.as_deref(),
             goal: a.goal,
+            graph: a.graph,
             ..ReplayOptions::new(&bag, &work, OUTPUT_TOPICS)
         },
         |s| eprintln!("replay: {s}"),
@@ -208,7 +226,7 @@ fn main() -> Result<()> {
     }
     let frames_in =
         BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == "/stereo/left/image_raw")).count();
-    println!("terrain_nav demo: {} replayed through stereo_image_proc, stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_planner and terrain_motor in {replay_s:.1} s", bag.display());
+    println!("terrain_nav demo: {} replayed through the whole graph ({}: stereo, stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_planner and terrain_motor) in {replay_s:.1} s", bag.display(), a.graph.describe());
     println!("  stereo frames in bag:     {frames_in}");
     println!("  point clouds produced:    {}", cloud_stamps.len());
     let mut summary = serde_json::json!({ "bag": bag, "frames_in_bag": frames_in, "clouds": cloud_stamps.len(), "replay_s": replay_s, "status": statuses });
