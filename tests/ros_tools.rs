@@ -3,11 +3,13 @@
 //! while they run (the next cost map shows it; a value out of range is refused and changes
 //! nothing), and Debian's Python actionlib client drives the planner's `move_base` action:
 //! preemption by a newer goal, feedback, a cancel that stops the motor, a goal driven to success.
+//! On the one process, as robot.launch starts it: each tunable stage is its own dynparam server
+//! (`/terrain_perception/terrain_costmap`), the action's topics are the separate graph's.
 
 use std::time::Duration;
 use terrain_bag::BagReader;
 use terrain_replay::graph::RosGraph;
-use terrain_replay::{sample, GRAPH_INPUTS};
+use terrain_replay::{graph_inputs, sample, Graph, ONE_PROCESS_NODE};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::nav_msgs::Odometry;
 use terrain_tests::Sample;
@@ -42,6 +44,11 @@ fn fact<'a>(out: &'a str, key: &str) -> &'a str {
         .unwrap_or_else(|| panic!("no {key} in:\n{out}"))
 }
 
+/// The dynparam server (and parameter namespace) of the one process's stage `stage`.
+fn server(stage: &str) -> String {
+    format!("{ONE_PROCESS_NODE}/{stage}")
+}
+
 fn dynparam(g: &RosGraph, args: &[&str]) -> Result<String, String> {
     let mut all = vec!["30", "rosrun", "dynamic_reconfigure", "dynparam"];
     all.extend_from_slice(args);
@@ -68,10 +75,17 @@ fn dynparam_retunes_and_actionlib_drives_the_running_graph() {
     g.launch(
         "terrain_nav",
         "replay.launch",
-        &[("play", "false"), ("rviz", "false"), ("goal", "false"), ("model", &model), ("backbone", BACKBONE)],
+        &[
+            ("play", "false"),
+            ("rviz", "false"),
+            ("goal", "false"),
+            ("model", &model),
+            ("backbone", BACKBONE),
+            ("one_process", "true"),
+        ],
     )
     .unwrap();
-    for (topic, node) in GRAPH_INPUTS {
+    for (topic, node) in graph_inputs(Graph::OneProcess) {
         g.wait_for_subscriber(topic, node, Duration::from_secs(60)).unwrap();
     }
     let bag = s.bag.display().to_string();
@@ -79,13 +93,15 @@ fn dynparam_retunes_and_actionlib_drives_the_running_graph() {
 
     // --- dynparam: the cost map's robot half-width, live.
     let listed = dynparam(&g, &["list"]).unwrap();
-    for node in ["/terrain_costmap", "/terrain_classifier", "/terrain_motor"] {
+    let (costmap, classifier, motor) =
+        (server("terrain_costmap"), server("terrain_classifier"), server("terrain_motor"));
+    for node in [&costmap, &classifier, &motor] {
         assert!(listed.lines().any(|l| l.trim() == node), "{node} not among dynparam's servers:\n{listed}");
     }
     let before = impassable_and_lethal(&next_map(&g));
-    let said = dynparam(&g, &["get", "/terrain_costmap"]).unwrap();
+    let said = dynparam(&g, &["get", &costmap]).unwrap();
     assert!(said.contains("'robot_half_width_m': 0.15"), "{said}");
-    dynparam(&g, &["set", "/terrain_costmap", "robot_half_width_m", "0.6"]).unwrap();
+    dynparam(&g, &["set", &costmap, "robot_half_width_m", "0.6"]).unwrap();
     let after = impassable_and_lethal(&next_map(&g));
     eprintln!("[ros_tools] impassable/lethal cells: {before:?} at 0.15 m, {after:?} at 0.6 m");
     assert!(before.1 > 20 && after.1 > 20, "obstacles in view: {before:?} {after:?}");
@@ -93,11 +109,11 @@ fn dynparam_retunes_and_actionlib_drives_the_running_graph() {
     let ratio = |(imp, leth): (usize, usize)| imp as f64 / leth as f64;
     assert!(ratio(after) > 2.0 * ratio(before), "half-width 0.6 m: {after:?}, 0.15 m: {before:?}");
     // Out of range: refused, nothing changed, and the parameter server agrees with the node.
-    assert!(dynparam(&g, &["set", "/terrain_costmap", "robot_half_width_m", "9"]).is_err(), "9 m accepted");
-    assert!(dynparam(&g, &["get", "/terrain_costmap"]).unwrap().contains("'robot_half_width_m': 0.6"));
-    assert_eq!(g.output("rosparam", &["get", "/terrain_costmap/robot_half_width_m"]).unwrap().trim(), "0.6");
-    dynparam(&g, &["set", "/terrain_classifier", "min_confidence", "0.2"]).unwrap();
-    assert_eq!(g.output("rosparam", &["get", "/terrain_classifier/min_confidence"]).unwrap().trim(), "0.2");
+    assert!(dynparam(&g, &["set", &costmap, "robot_half_width_m", "9"]).is_err(), "9 m accepted");
+    assert!(dynparam(&g, &["get", &costmap]).unwrap().contains("'robot_half_width_m': 0.6"));
+    assert_eq!(g.output("rosparam", &["get", &format!("{costmap}/robot_half_width_m")]).unwrap().trim(), "0.6");
+    dynparam(&g, &["set", &classifier, "min_confidence", "0.2"]).unwrap();
+    assert_eq!(g.output("rosparam", &["get", &format!("{classifier}/min_confidence")]).unwrap().trim(), "0.2");
 
     // --- actionlib: preemption, feedback, a cancel that stops the motor.
     let out = g.output("timeout", &["120", "/usr/bin/python3", CLIENT, "preempt_and_cancel", &gx, &gy]).unwrap();
@@ -113,7 +129,7 @@ fn dynparam_retunes_and_actionlib_drives_the_running_graph() {
     assert!(fact(&out, "MOTOR_STATUS").contains("stopped: no goal"), "{out}");
 
     // --- the motor's speed limit, live; then a goal the drive reaches.
-    dynparam(&g, &["set", "/terrain_motor", "max_speed_mps", "0.2"]).unwrap();
+    dynparam(&g, &["set", &motor, "max_speed_mps", "0.2"]).unwrap();
     let out = g.output("timeout", &["300", "/usr/bin/python3", CLIENT, "reach", &gx, &gy, "200"]).unwrap();
     eprintln!("[ros_tools] reach ({gx}, {gy}):\n{out}");
     assert!(fact(&out, "RESULT").starts_with("SUCCEEDED reached:"), "{out}");
@@ -121,9 +137,7 @@ fn dynparam_retunes_and_actionlib_drives_the_running_graph() {
     let fastest: f64 = fact(&out, "MAX_LINEAR").parse().unwrap();
     assert!(fastest > 0.0 && fastest <= 0.2 + 1e-9, "commands up to {fastest} m/s under a 0.2 m/s limit");
 
-    for node in ["/terrain_costmap", "/terrain_planner", "/terrain_motor", "/terrain_classifier"] {
-        assert!(g.output("rosnode", &["list"]).unwrap().lines().any(|l| l == node), "{node} gone");
-    }
+    assert!(g.output("rosnode", &["list"]).unwrap().lines().any(|l| l == ONE_PROCESS_NODE), "{ONE_PROCESS_NODE} gone");
     let logs = std::fs::read_to_string(g.home().join("log/latest/rosout.log")).unwrap_or_default();
     assert!(
         logs.contains("reconfiguration refused, nothing changed")
