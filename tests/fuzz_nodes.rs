@@ -6,8 +6,9 @@
 //! family every node is still running, its memory has not grown beyond the stated bound, and
 //! the graph still maps a stretch of the sample bag end to end: labelled clouds, classifier
 //! labels, cost maps, paths and motor commands all come out. Two graphs: the nodes behind
-//! Debian's stereo_image_proc, and terrain_stereo's raw-pair inputs in the graph that uses it
-//! (`stereo_in_process:=true`); one at a time, as each fills the machine.
+//! Debian's stereo_image_proc, and the one process (`one_process:=true`) on every input it takes
+//! from ROS: the raw pair and camera_infos its terrain_stereo stage takes (the terrain_stereo
+//! node's logic), `/tf`, `/odom`, goals and model pushes; one at a time, as each fills the machine.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -15,7 +16,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 use terrain_bag::BagReader;
 use terrain_replay::graph::RosGraph;
-use terrain_replay::{graph_inputs, sample, Graph, ONE_PROCESS_NODE, STEREO_IN_PROCESS_NODE};
+use terrain_replay::{graph_inputs, sample, Graph, ONE_PROCESS_NODE};
 use terrain_tests::Sample;
 
 /// One graph on the machine at a time.
@@ -65,19 +66,23 @@ const NODES_BEHIND_STEREO: Campaign = Campaign {
     said: &["dropped a malformed", "refused a frame of 33554432 bytes", "an array claims"],
 };
 
-/// terrain_stereo, on the raw pair and both camera_infos.
-const IN_PROCESS_STEREO: Campaign = Campaign {
-    name: "fuzz_stereo",
-    graph: Graph::TerrainStereo,
-    nodes: &["terrain_stereo"],
+/// The one process, on everything it takes from ROS (its stages pass the rest by reference).
+const ONE_PROCESS: Campaign = Campaign {
+    name: "fuzz_one_process",
+    graph: Graph::OneProcess,
+    nodes: &["terrain_perception"],
     reached: &[
         "/stereo/left/image_raw",
         "/stereo/right/image_raw",
         "/stereo/left/camera_info",
         "/stereo/right/camera_info",
+        "/tf",
+        "/odom",
+        "/move_base_simple/goal",
+        "/terrain_classifier/model",
     ],
-    count: "150",
-    min_total: 1_500,
+    count: "100",
+    min_total: 3_000,
     said: &["dropped a malformed", "refused a frame of 33554432 bytes"],
 };
 /// Each node's `~max_message_bytes` here [bytes]: above the sample's clouds (9.8 MB), below the
@@ -97,12 +102,12 @@ const OUTPUTS: &[&str] = &[
 const RSS_FACTOR: f64 = 1.5;
 const RSS_SLACK_KB: u64 = 64 * 1024;
 
-/// A node's full name in graph.launch (terrain_stereo runs in the camera's namespace).
+/// A node's full name in graph.launch.
 fn node_path(node: &str) -> String {
-    match node {
-        "terrain_stereo" => STEREO_IN_PROCESS_NODE.to_string(),
-        "terrain_perception" => ONE_PROCESS_NODE.to_string(),
-        _ => format!("/{node}"),
+    if node == "terrain_perception" {
+        ONE_PROCESS_NODE.to_string()
+    } else {
+        format!("/{node}")
     }
 }
 
@@ -176,8 +181,8 @@ fn no_malformed_message_stops_a_node() {
 }
 
 #[test]
-fn no_malformed_message_stops_terrain_stereo() {
-    fuzz(&IN_PROCESS_STEREO);
+fn no_malformed_message_stops_the_one_process() {
+    fuzz(&ONE_PROCESS);
 }
 
 fn fuzz(campaign: &Campaign) {
