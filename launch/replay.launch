@@ -15,7 +15,7 @@
   <arg name="classifier_device" default="auto" doc="cpu, gpu or auto (a hardware GPU if there is one, else the CPU)"/>
   <arg name="backbone" default="efficientnet-lite0" doc="the classifier's features (efficientnet-lite0/2 for a CPU that cannot keep up at full resolution); the model must be trained on the same"/>
   <arg name="camera" default="stereo"/>
-  <arg name="one_process" default="false" doc="the whole graph in one process (terrain_perception) instead of separate nodes"/>
+  <arg name="one_process" default="true" doc="the whole graph in one process (terrain_perception), as robot.launch runs it; false: separate nodes"/>
   <arg name="stereo_in_process" default="false" doc="separate nodes: terrain_stereo in place of stereo_image_proc"/>
   <arg name="model" default="$(find terrain_nav)/data/generated/sample_model.json" doc="terrain model for the classifier (default: the sample's, made by setup); none: push one later"/>
   <arg name="goal" default="true" doc="send goal_x, goal_y (odom) as a 2D Nav Goal once the planner is up"/>

@@ -36,14 +36,21 @@ impl CloudStats {
         if z.is_empty() {
             return None;
         }
-        z.sort_unstable_by(f32::total_cmp);
-        let pct = |q: f64| z[((z.len() - 1) as f64 * q).round() as usize] as f64;
+        // Three order statistics by selection, not a sort of every depth (linear, not n log n,
+        // on ~200 000 points a frame): the median first, then each tail within its side.
+        let n = z.len();
+        let rank = |q: f64| ((n - 1) as f64 * q).round() as usize;
+        let (r05, r50, r95) = (rank(0.05), rank(0.5), rank(0.95));
+        let (below, median, above) = z.select_nth_unstable_by(r50, f32::total_cmp);
+        let median = *median;
+        let p05 = if r05 < r50 { *below.select_nth_unstable_by(r05, f32::total_cmp).1 } else { median };
+        let p95 = if r95 > r50 { *above.select_nth_unstable_by(r95 - r50 - 1, f32::total_cmp).1 } else { median };
         Some(CloudStats {
-            points: z.len(),
-            valid_fraction: cloud.organized.map(|(w, h)| z.len() as f64 / (w as f64 * h as f64)),
-            depth_p05_m: pct(0.05),
-            depth_median_m: pct(0.5),
-            depth_p95_m: pct(0.95),
+            points: n,
+            valid_fraction: cloud.organized.map(|(w, h)| n as f64 / (w as f64 * h as f64)),
+            depth_p05_m: p05 as f64,
+            depth_median_m: median as f64,
+            depth_p95_m: p95 as f64,
         })
     }
 
@@ -86,5 +93,18 @@ mod tests {
     fn nothing_in_range_is_empty() {
         assert_eq!(CloudStats::compute(&cloud(&[20.0, -1.0], None), 15.0), None);
         assert_eq!(CloudStats::health(None, 0.2), StereoHealth::Empty);
+    }
+
+    #[test]
+    fn percentiles_are_the_sorted_depths_order_statistics() {
+        for n in [1usize, 2, 3, 19, 20, 21, 1000, 4097] {
+            // A scrambled but deterministic set of depths, with repeats.
+            let zs: Vec<f32> = (0..n).map(|k| 0.5 + ((k * 7919) % 613) as f32 * 0.01).collect();
+            let s = CloudStats::compute(&cloud(&zs, None), 100.0).unwrap();
+            let mut sorted = zs.clone();
+            sorted.sort_unstable_by(f32::total_cmp);
+            let pct = |q: f64| sorted[((n - 1) as f64 * q).round() as usize] as f64;
+            assert_eq!((s.depth_p05_m, s.depth_median_m, s.depth_p95_m), (pct(0.05), pct(0.5), pct(0.95)), "n = {n}");
+        }
     }
 }

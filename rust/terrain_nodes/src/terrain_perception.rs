@@ -21,10 +21,11 @@ use terrain_ros::{InProcessBus, RosBus};
 
 const NODE: &str = "terrain_perception";
 
-/// The process's own parameters (each stage's are read by [`PipelineParams::read`]).
-fn read_own(p: &mut Params) -> String {
-    limit_message_bytes(p);
-    let camera = p.string("camera", "stereo", "namespace of the stereo camera's topics (relative names are global)");
+/// The process's own parameter (each stage's are read by [`PipelineParams::read`]; every
+/// node's `~max_message_bytes` by [`limit_message_bytes`]): the camera's namespace, global.
+pub fn read_camera(p: &mut Params) -> String {
+    let camera =
+        p.string("camera", "stereo", "namespace of the stereo camera's topics (a relative one is taken as global)");
     format!("/{}", camera.trim_matches('/'))
 }
 
@@ -62,7 +63,8 @@ fn tune(retunes: Retunes, specs: &[(&'static str, Vec<terrain_ros::params::Param
 pub fn main() {
     rosrust::init(NODE);
     let mut own = Params::new(&RosParams);
-    let camera = read_own(&mut own);
+    limit_message_bytes(&mut own);
+    let camera = read_camera(&mut own);
     let stages = PipelineParams::read(&RosParams);
     let params = match (own.finish(), stages.params) {
         (Ok(echo), Ok(params)) => {

@@ -4,8 +4,8 @@
 
 use std::collections::{BTreeSet, HashMap};
 use terrain_nodes::{
-    stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_stereo,
-    terrain_teach,
+    stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_perception,
+    terrain_planner, terrain_stereo, terrain_teach,
 };
 use terrain_ros::params::{ParamValue, Params};
 
@@ -62,6 +62,8 @@ fn every_node_param_is_documented_in_its_readme_section() {
         ("terrain_planner", names(|p| drop(terrain_planner::PlannerNodeParams::read(p)))),
         ("terrain_motor", names(|p| drop(terrain_motor::MotorParams::read(p)))),
         ("terrain_teach", names(|p| drop(terrain_teach::TeachParams::read(p)))),
+        // Its stages' parameters are the nodes' above, under `~<stage>/`.
+        ("terrain_perception", names(|p| drop(terrain_perception::read_camera(p)))),
     ];
     let mut problems = Vec::new();
     for (node, read) in &nodes {
