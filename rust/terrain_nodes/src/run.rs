@@ -60,12 +60,27 @@ pub fn start_declared<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> (P,
             rosrust::ros_info!("{} starting with parameters:\n  {}", rosrust::name(), echo.join("\n  "));
             (value, specs)
         }
-        Err(ParamError(errors)) => {
-            rosrust::ros_err!("{}: invalid parameters, not starting:\n  {}", rosrust::name(), errors.join("\n  "));
-            // Give rosout a moment to carry the message before the process goes.
-            std::thread::sleep(std::time::Duration::from_millis(500));
-            std::process::exit(2);
-        }
+        Err(ParamError(errors)) => refuse_to_start(&errors),
+    }
+}
+
+/// Logs every parameter problem as one error and exits 2: a node must not run on a
+/// configuration its operator did not mean.
+pub fn refuse_to_start(errors: &[String]) -> ! {
+    rosrust::ros_err!("{}: invalid parameters, not starting:\n  {}", rosrust::name(), errors.join("\n  "));
+    // Give rosout a moment to carry the message before the process goes.
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    std::process::exit(2);
+}
+
+/// Calls `tick` with ROS time every few milliseconds until shutdown (the motor's fixed-rate
+/// commands). The waits are on the wall clock: under sim time a finished bag stops the clock,
+/// and a ROS-time sleep would then never return to see the shutdown (roslaunch's Ctrl-C),
+/// leaving the node running.
+pub fn tick_until_shutdown(mut tick: impl FnMut(rosrust::Time)) {
+    while rosrust::is_ok() {
+        tick(rosrust::now());
+        std::thread::sleep(std::time::Duration::from_millis(5));
     }
 }
 

@@ -78,10 +78,7 @@ pub fn main() {
         (own, stage) => {
             let mut errors = own.err().map(|e| e.0).unwrap_or_default();
             errors.extend(stage.err().unwrap_or_default());
-            rosrust::ros_err!("{}: invalid parameters, not starting:\n  {}", rosrust::name(), errors.join("\n  "));
-            // Give rosout a moment to carry the message before the process goes.
-            std::thread::sleep(std::time::Duration::from_millis(500));
-            std::process::exit(2);
+            run::refuse_to_start(&errors)
         }
     };
     let bus = InProcessBus::new(RosBus);
@@ -94,10 +91,6 @@ pub fn main() {
         inputs.join(", ")
     );
     let _tuning = graph.retunes.take().map(|r| tune(r, &stages.specs));
-    // The motor's commands go out at its rate on ROS time, in short wall-clock waits (see the
-    // terrain_motor binary: under sim time a finished bag stops the clock).
-    while rosrust::is_ok() {
-        graph.tick(rosrust::now());
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
+    // The motor stage's commands go out at its rate, as the terrain_motor binary's do.
+    run::tick_until_shutdown(|now| graph.tick(now));
 }

@@ -9,15 +9,11 @@ fn main() {
     let (motor, _subs) = run::wired("terrain_motor", terrain_motor::start(&terrain_ros::RosBus, params));
     let _tuning = run::tune(read, &specs, terrain_motor::TUNABLE, run::retune_by(&motor, terrain_motor::Motor::retune));
     // Commands go out at a fixed rate on ROS time, so stale inputs stop the robot even when no
-    // message arrives at all. The loop itself waits in short wall-clock steps: under sim time a
-    // finished bag stops the clock, and a ROS-time sleep would then never return to see the
-    // shutdown (roslaunch's Ctrl-C), leaving the node running.
+    // message arrives at all.
     let mut ticker = terrain_motor::Ticker::new(rate_hz, rosrust::now().seconds());
-    while rosrust::is_ok() {
-        let now = rosrust::now();
+    run::tick_until_shutdown(|now| {
         if ticker.due(now.seconds()) {
             motor.lock().unwrap_or_else(std::sync::PoisonError::into_inner).tick(&terrain_ros::RosBus, now);
         }
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
+    });
 }
