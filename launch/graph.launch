@@ -11,6 +11,9 @@
   Live tuning: rosrun dynamic_reconfigure dynparam set /terrain_costmap robot_half_width_m 0.3
          (also /terrain_classifier, /terrain_motor; see each node's "tune" row in the README)
   Model push: rosrun terrain_nav push_model MODEL.json  (or publish it on /terrain_classifier/model)
+  one_process:=true: all of it in one node, terrain_perception, on the same topics (no
+         <camera>/disparity), each sent only while someone subscribes; its tunable stages are
+         /terrain_perception/terrain_costmap, .../terrain_classifier, .../terrain_motor
 -->
 <launch>
   <arg name="camera" default="stereo" doc="namespace of the stereo camera's topics"/>

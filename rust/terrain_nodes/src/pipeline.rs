@@ -1,9 +1,10 @@
 //! The graph of `launch/graph.launch` in one process (#15): each node's logic, unchanged, on
 //! one bus, each seeing it as roslaunch would wire it (`terrain_ros::names::Named`, the launch
-//! file's remaps), with `terrain_stereo` in place of Debian's `stereo_image_proc`. On a
-//! `MemoryBus` this is the offline pipeline (`terrain_nav run --bag`): messages pass by
-//! reference, every frame is processed before the next is read, and the maps depend on the
-//! bag alone.
+//! file's remaps), with `terrain_stereo` in place of Debian's `stereo_image_proc`. On an
+//! `InProcessBus` over ROS this is the one-process node (`terrain_perception`): stages on
+//! threads of their own, frames between them by reference. On a `MemoryBus` it is the offline
+//! pipeline (`terrain_nav run --bag`): every frame is processed before the next is read, and the
+//! maps depend on the bag alone.
 
 use crate::run::{retune_by, Retune};
 use crate::{

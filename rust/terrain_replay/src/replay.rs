@@ -79,7 +79,8 @@ const ONE_PROCESS_INPUTS: &[(&str, &str)] = &[
 /// Which of graph.launch's graphs runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Graph {
-    /// Separate nodes, Debian's stereo_image_proc as the stereo stage (the launch default).
+    /// Separate nodes, Debian's stereo_image_proc as the stereo stage (graph.launch's default;
+    /// robot.launch and replay.launch start the one process unless told `one_process:=false`).
     StereoImageProc,
     /// Separate nodes, terrain_stereo as the stereo stage (`stereo_in_process:=true`).
     TerrainStereo,
