@@ -100,8 +100,12 @@ impl Graph {
         }
     }
 
-    pub fn by_name(name: &str) -> Option<Graph> {
-        Graph::ALL.into_iter().find(|g| g.name() == name)
+    /// The graph of that [`Graph::name`]; an error naming every graph otherwise.
+    pub fn by_name(name: &str) -> Result<Graph, String> {
+        Graph::ALL.into_iter().find(|g| g.name() == name).ok_or_else(|| {
+            let all: Vec<&str> = Graph::ALL.iter().map(|g| g.name()).collect();
+            format!("{name:?} is none of {}", all.join(", "))
+        })
     }
 
     /// What it is, for people.

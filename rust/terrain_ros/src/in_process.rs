@@ -112,7 +112,8 @@ impl<B: Bus> Router<B> {
     /// Hands `payload` to every live subscription of `topic` (and keeps it if latched).
     fn deliver(&self, topic: &str, payload: Payload, latched: bool) {
         let mut topics = lock(&self.topics);
-        let t = topics.entry(topic.to_string()).or_default();
+        // Every topic delivered on was registered by its publisher or its bridged subscriber.
+        let Some(t) = topics.get_mut(topic) else { return };
         t.subscribers.retain(|q| !q.is_closed());
         for q in &t.subscribers {
             q.push(payload.clone());
@@ -155,19 +156,18 @@ struct InProcessPublisher<T, B> {
 
 impl<T: Message, B: Bus> Publisher<T> for InProcessPublisher<T, B> {
     fn publish(&self, msg: T) -> Result<(), BusError> {
-        let local = self.latched || self.router.has_local_subscribers(&self.topic);
+        // Only a message that goes both out and to a stage here is copied; the common case (no
+        // one outside) costs one look at the topic, in `deliver`.
         {
             let outer = lock(&self.outer);
             if outer.has_subscribers() {
-                if !local {
+                if !(self.latched || self.router.has_local_subscribers(&self.topic)) {
                     return outer.publish(msg);
                 }
                 outer.publish(msg.clone())?;
             }
         }
-        if local {
-            self.router.deliver(&self.topic, Arc::new(msg), self.latched);
-        }
+        self.router.deliver(&self.topic, Arc::new(msg), self.latched);
         Ok(())
     }
     fn topic(&self) -> &str {

@@ -6,8 +6,9 @@ use super::{Activation, Epilogue};
 
 /// `out[rows × n] = act(a[rows × k] · b[k × n] + bias) + residual` on this thread, the
 /// activation and the residual applied while the block is in cache; `out`'s length gives the
-/// rows, `a` holds at least those rows, `epilogue.residual` starts at the first of them. Each output value is the same
-/// to the bit however the rows are split, so callers may split them as suits their caches.
+/// rows, `a` holds at least those rows, `epilogue.residual` starts at the first of them. Each
+/// output value is the same to the bit however the rows are split, so callers may split them as
+/// suits their caches.
 pub(crate) fn gemm_bias_into(
     a: &[f32],
     k: usize,

@@ -61,10 +61,7 @@ fn main() -> Result<()> {
                     .next()
                     .context("--graphs debian,process,terrain")?
                     .split(',')
-                    .map(|g| {
-                        Graph::by_name(g)
-                            .with_context(|| format!("--graphs: {g:?} is none of debian, process, terrain"))
-                    })
+                    .map(|g| Graph::by_name(g).map_err(|e| anyhow::anyhow!("--graphs: {e}")))
                     .collect::<Result<_>>()?
             }
             "--bench" => {} // cargo bench passes it

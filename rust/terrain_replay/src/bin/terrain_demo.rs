@@ -59,8 +59,7 @@ fn args() -> Result<Args> {
             "--keep-recording" => a.keep = true,
             "--graph" => {
                 let g = val()?;
-                a.graph = Graph::by_name(&g)
-                    .with_context(|| format!("--graph: {g:?} is none of process, debian, terrain"))?;
+                a.graph = Graph::by_name(&g).map_err(|e| anyhow::anyhow!("--graph: {e}"))?;
             }
             "--goal" => {
                 let v = val()?;
