@@ -2,26 +2,25 @@
 //! folder, or distilled from the shipped ImageNet backbone on unlabelled frames. Both write the
 //! classifier's weight format (`--backbone paper --weights OUT`).
 
-use anyhow::{bail, Context, Result};
-use burn::backend::wgpu::WgpuDevice;
-use burn::backend::{Autodiff, NdArray, Wgpu};
+use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use terrain_features::backbone::{self, EfficientNetFeatures};
+use terrain_train::backend::{distil_on, train_on, TrainDevice};
 use terrain_train::dataset::{images_under, ImageFolder};
-use terrain_train::distil::{distil, DistilOptions, Frame};
-use terrain_train::train::{train, TrainOptions, EXPORTED};
+use terrain_train::distil::{DistilOptions, Frame};
+use terrain_train::train::{TrainOptions, EXPORTED};
 
-/// Where burn computes: `cpu` (ndarray, every core) or `gpu` (wgpu: Vulkan, Metal, DX12).
-fn check_device(device: &str) -> Result<()> {
-    match device {
-        "cpu" => Ok(()),
-        "gpu" => terrain_gpu::Gpu::new(terrain_gpu::Backends::PRIMARY)
-            .map(|g| eprintln!("training on {}", g.describe()))
-            .context("--device gpu"),
-        other => bail!("--device {other:?}: expected cpu or gpu"),
+/// Where burn computes: `cpu` (ndarray, every core) or `gpu` (wgpu: Vulkan, Metal, DX12), and
+/// that the GPU is there before a run starts.
+fn check_device(device: &str) -> Result<TrainDevice> {
+    let device = TrainDevice::by_name(device).map_err(anyhow::Error::msg)?;
+    if device == TrainDevice::Gpu {
+        let g = terrain_gpu::Gpu::new(terrain_gpu::Backends::PRIMARY).context("--device gpu")?;
+        eprintln!("training on {}", g.describe());
     }
+    Ok(device)
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
@@ -56,7 +55,7 @@ pub struct TrainPaperArgs {
 }
 
 pub fn train_paper(a: TrainPaperArgs) -> Result<()> {
-    check_device(&a.device)?;
+    let device = check_device(&a.device)?;
     let tr = ImageFolder::open(&a.train)?;
     let val = a.val.as_ref().map(|v| ImageFolder::open_like(v, &tr)).transpose()?;
     eprintln!(
@@ -68,11 +67,11 @@ pub fn train_paper(a: TrainPaperArgs) -> Result<()> {
     let opt = TrainOptions { iterations: a.iterations, batch: a.batch, seed: a.seed, ..Default::default() };
     let per_iteration = (tr.items.len() * terrain_train::schedule::SUBSETS) as u64;
     let b = bar(per_iteration, "iteration");
-    let on_batch = |it: usize, subset: usize, images: usize, loss: f64| {
+    let mut on_batch = |it: usize, subset: usize, images: usize, loss: f64| {
         b.set_position(images as u64);
         b.set_message(format!("iteration {} subset {} loss {loss:.3}", it + 1, subset + 1));
     };
-    let on_iteration = |s: &terrain_train::train::IterationStats| {
+    let mut on_iteration = |s: &terrain_train::train::IterationStats| {
         let val = s
             .val_top1
             .map_or(String::new(), |t1| format!(", validation top-1 {t1:.3} top-5 {:.3}", s.val_top5.unwrap_or(0.0)));
@@ -91,14 +90,7 @@ pub fn train_paper(a: TrainPaperArgs) -> Result<()> {
         });
         b.reset();
     };
-    let progress = match a.device.as_str() {
-        "gpu" => {
-            train::<Autodiff<Wgpu>>(&tr, val.as_ref(), &a.out, &opt, &WgpuDevice::default(), on_batch, on_iteration)?.1
-        }
-        _ => {
-            train::<Autodiff<NdArray>>(&tr, val.as_ref(), &a.out, &opt, &Default::default(), on_batch, on_iteration)?.1
-        }
-    };
+    let progress = train_on(device, &tr, val.as_ref(), &a.out, &opt, &mut on_batch, &mut on_iteration)?;
     b.finish_and_clear();
     println!(
         "{} iterations done; weights {} (use --backbone paper --weights it)",
@@ -136,7 +128,7 @@ pub struct DistilArgs {
 }
 
 pub fn run_distil(a: DistilArgs) -> Result<()> {
-    check_device(&a.device)?;
+    let device = check_device(&a.device)?;
     let mut frames = Vec::new();
     let mut files = Vec::new();
     for d in &a.images {
@@ -176,7 +168,7 @@ pub fn run_distil(a: DistilArgs) -> Result<()> {
     let teacher = EfficientNetFeatures::load(&backbone::default_weights())?;
     let opt = DistilOptions { steps: a.steps, crops: a.crops, seed: a.seed, ..Default::default() };
     let b = bar(1, "distil");
-    let progress = |what: &str, i: usize, n: usize, loss: f64| {
+    let mut progress = |what: &str, i: usize, n: usize, loss: f64| {
         b.set_length(n as u64);
         b.set_position(i as u64);
         b.set_message(if loss.is_nan() { what.to_string() } else { format!("{what} mse {loss:.3}") });
@@ -184,10 +176,7 @@ pub fn run_distil(a: DistilArgs) -> Result<()> {
             eprintln!("{what} {i}/{n}{}", if loss.is_nan() { String::new() } else { format!(", mse {loss:.3}") });
         }
     };
-    let report = match a.device.as_str() {
-        "gpu" => distil::<Autodiff<Wgpu>>(&teacher, &frames, &a.out, &opt, &WgpuDevice::default(), progress)?,
-        _ => distil::<Autodiff<NdArray>>(&teacher, &frames, &a.out, &opt, &Default::default(), progress)?,
-    };
+    let report = distil_on(device, &teacher, &frames, &a.out, &opt, &mut progress)?;
     b.finish_and_clear();
     println!(
         "{} frames, {} steps in {:.0} s: standardised mse {:.3} -> {:.3}; weights {}",

@@ -3,6 +3,7 @@
 //! burn on the CPU (ndarray) or any wgpu GPU. Knows nothing of ROS.
 
 pub mod augment;
+pub mod backend;
 pub mod dataset;
 pub mod distil;
 pub mod export;

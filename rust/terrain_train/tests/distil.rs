@@ -4,11 +4,11 @@
 
 mod common;
 
-use burn::backend::{Autodiff, NdArray};
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
 use terrain_features::paper::PaperFeatures;
 use terrain_features::weights;
-use terrain_train::distil::{distil, DistilOptions, Frame};
+use terrain_train::backend::{distil_on, TrainDevice};
+use terrain_train::distil::{DistilOptions, Frame};
 
 #[test]
 fn the_student_learns_the_teachers_features_and_loads_as_paper() {
@@ -24,7 +24,7 @@ fn the_student_learns_the_teachers_features_and_loads_as_paper() {
     let out = dir.join("paper.safetensors");
     let opt = DistilOptions { steps: 60, crops: 2, crop_px: 128, learning_rate: 2e-3, seed: 2 };
     let mut losses = Vec::new();
-    let r = distil::<Autodiff<NdArray>>(&teacher, &frames, &out, &opt, &Default::default(), |what, _, _, l| {
+    let r = distil_on(TrainDevice::Cpu, &teacher, &frames, &out, &opt, &mut |what, _, _, l| {
         if what == "student" {
             losses.push(l)
         }

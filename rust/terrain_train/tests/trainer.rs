@@ -5,14 +5,12 @@
 
 mod common;
 
-use burn::backend::{Autodiff, NdArray};
 use terrain_features::backbone::Backbone;
 use terrain_features::paper::PaperFeatures;
 use terrain_features::weights;
+use terrain_train::backend::{train_on, TrainDevice};
 use terrain_train::dataset::ImageFolder;
-use terrain_train::train::{train, TrainOptions, EXPORTED};
-
-type B = Autodiff<NdArray>;
+use terrain_train::train::{TrainOptions, EXPORTED};
 
 #[test]
 fn loss_falls_accuracy_rises_and_corrupt_images_are_skipped() {
@@ -24,16 +22,11 @@ fn loss_falls_accuracy_rises_and_corrupt_images_are_skipped() {
     assert_eq!(tr.classes, ["carpet", "obstacle"]);
     let opt = TrainOptions { iterations: 4, batch: 16, seed: 3, mean_images: 10_000 };
     let mut log = Vec::new();
-    let (_, progress) = train::<B>(
-        &tr,
-        Some(&va),
-        &root.join("out"),
-        &opt,
-        &Default::default(),
-        |_, _, _, _| {},
-        |s| log.push(s.clone()),
-    )
-    .unwrap();
+    let progress =
+        train_on(TrainDevice::Cpu, &tr, Some(&va), &root.join("out"), &opt, &mut |_, _, _, _| {}, &mut |s| {
+            log.push(s.clone())
+        })
+        .unwrap();
     for s in &log {
         eprintln!("{s:?}");
     }
@@ -65,23 +58,22 @@ fn resumed_equals_uninterrupted() {
     let root = common::temp("resume");
     common::make_folder(&root.join("train"), None, &common::FRAMES[..1], 4);
     let tr = ImageFolder::open(&root.join("train")).unwrap();
-    let dev = Default::default();
     let two = TrainOptions { iterations: 2, batch: 8, seed: 5, mean_images: 10_000 };
-    train::<B>(&tr, None, &root.join("whole"), &two, &dev, |_, _, _, _| {}, |_| {}).unwrap();
+    train_on(TrainDevice::Cpu, &tr, None, &root.join("whole"), &two, &mut |_, _, _, _| {}, &mut |_| {}).unwrap();
     // Interrupted after one iteration, then run again to two: it resumes from the checkpoint.
     let one = TrainOptions { iterations: 1, ..two.clone() };
-    train::<B>(&tr, None, &root.join("split"), &one, &dev, |_, _, _, _| {}, |_| {}).unwrap();
+    train_on(TrainDevice::Cpu, &tr, None, &root.join("split"), &one, &mut |_, _, _, _| {}, &mut |_| {}).unwrap();
     let mut resumed_from = None;
-    let (_, p) = train::<B>(
+    let p = train_on(
+        TrainDevice::Cpu,
         &tr,
         None,
         &root.join("split"),
         &two,
-        &dev,
-        |it, _, _, _| {
+        &mut |it, _, _, _| {
             resumed_from.get_or_insert(it);
         },
-        |_| {},
+        &mut |_| {},
     )
     .unwrap();
     assert_eq!(resumed_from, Some(1), "the second run starts at iteration 1");
@@ -93,8 +85,10 @@ fn resumed_equals_uninterrupted() {
     }
     // Resuming with another seed would not be the same run: refused, naming why.
     let other = TrainOptions { seed: 6, ..two };
-    let err =
-        train::<B>(&tr, None, &root.join("split"), &other, &dev, |_, _, _, _| {}, |_| {}).err().unwrap().to_string();
+    let err = train_on(TrainDevice::Cpu, &tr, None, &root.join("split"), &other, &mut |_, _, _, _| {}, &mut |_| {})
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("seed 5") && err.contains("seed 6"), "{err}");
     std::fs::remove_dir_all(&root).ok();
 }
