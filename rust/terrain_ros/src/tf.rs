@@ -104,13 +104,23 @@ impl TfBuffer {
                 errors.push(TfError::Invalid { parent, child });
                 continue;
             };
-            // A tree, as tf2 keeps: an edge that makes a frame its own ancestor is refused (a
-            // static `base_link -> odom` beside the odometry's `odom -> base_link`, say).
-            if self.chain(&parent).contains(&child) {
-                errors.push(TfError::Loop { parent, child });
-                continue;
-            }
             let stamp = stamp_s(&t.header.stamp);
+            // A tree, as tf2 keeps: an edge that makes a frame its own ancestor is refused (a
+            // static `base_link -> odom` beside the odometry's `odom -> base_link`, say)...
+            if self.chain(&parent).contains(&child) {
+                // ...unless a moving edge of that loop is stale by this transform's clock: then
+                // it goes and this one is taken. One stray `x -> odom` (a bad publisher, a
+                // fuzzer) would otherwise refuse every odometry transform after it for good.
+                match (!fixed && stamp > 0.0).then(|| self.stale_in_loop(&parent, &child, stamp)).flatten() {
+                    Some(stale) => {
+                        self.edges.remove(&stale);
+                    }
+                    None => {
+                        errors.push(TfError::Loop { parent, child });
+                        continue;
+                    }
+                }
+            }
             // A zero stamp ("latest", some drivers' way with fixed joints) is no clock reading.
             let edge_newest =
                 self.edges.get(&child).filter(|e| !e.fixed).and_then(|e| e.history.last()).map(|s| s.stamp);
@@ -166,6 +176,15 @@ impl TfBuffer {
             (Some(a), _) => a.parent_from_child,
             (None, Some(b)) => b.parent_from_child,
             (None, None) => return Err(stale()),
+        })
+    }
+
+    /// Of the moving edges from `parent` up to `child` (the loop an edge `parent -> child` would
+    /// close), one with nothing within [`TfBuffer::keep_s`] of `stamp` [s], if any.
+    fn stale_in_loop(&self, parent: &str, child: &str, stamp: f64) -> Option<String> {
+        self.chain(parent).into_iter().take_while(|f| f != child).find(|f| {
+            let e = &self.edges[f.as_str()];
+            !e.fixed && e.history.iter().all(|s| (s.stamp - stamp).abs() > self.keep_s)
         })
     }
 
@@ -323,6 +342,34 @@ mod tests {
         // The tree is as it was.
         let t = b.lookup("odom", "camera", 1.0).unwrap();
         assert!((t.translation.vector.x - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_stale_stray_edge_gives_way_to_the_odometry() {
+        let mut b = TfBuffer::default();
+        let odometry = |t: f64| TFMessage {
+            transforms: vec![
+                tf("odom", "base_link", t, [t - 1000.0, 0.0, 0.0], 0.0),
+                tf("base_link", "camera", t, [0.1, 0.0, 1.0], 0.0),
+            ],
+        };
+        assert!(b.insert(&odometry(1000.0)).is_empty());
+        // Strays stamped long before (what the fuzzer sent): odom made a child of stray, stray of
+        // base_link. The first is taken (nothing of a loop yet); the second closes one and the
+        // odometry's edge, stale by its clock, gives way.
+        let strays = TFMessage {
+            transforms: vec![tf("base_link", "stray", 7.0, [0.0; 3], 0.0), tf("stray", "odom", 7.0, [0.0; 3], 0.0)],
+        };
+        assert!(b.insert(&strays).is_empty());
+        // The odometry goes on: its next transform would close the loop the other way, and the
+        // stray edge is the stale one now.
+        assert!(b.insert(&odometry(1000.1)).is_empty());
+        assert!(b.insert(&odometry(1000.2)).is_empty());
+        let t = b.lookup("odom", "camera", 1000.2).unwrap();
+        assert!((t.translation.vector.x - 0.3).abs() < 1e-9, "{t}");
+        // A loop of fresh edges is still refused.
+        let errs = b.insert(&TFMessage { transforms: vec![tf("camera", "odom", 1000.2, [0.0; 3], 0.0)] });
+        assert!(matches!(errs[..], [TfError::Loop { .. }]), "{errs:?}");
     }
 
     #[test]
