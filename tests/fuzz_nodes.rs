@@ -3,9 +3,10 @@
 //! nodes subscribe to, registers its own publishers and writes malformed messages straight
 //! onto the TCPROS connections, family by family (hostile field values, lying length
 //! prefixes and flipped bytes, truncated bodies, lying and oversized frames). After each
-//! family every node is still running, its memory has not grown beyond the stated bound, and
-//! the graph still maps a stretch of the sample bag end to end: labelled clouds, classifier
-//! labels, cost maps, paths and motor commands all come out. Two graphs: the nodes behind
+//! family every node is still running and its memory has not grown beyond the stated bound;
+//! after the last the graph still maps a stretch of the sample bag end to end: labelled clouds,
+//! classifier labels, cost maps, paths and motor commands all come out. (One stretch at the
+//! end, not one per family: a node a family wedged stays wedged, and a stretch costs ~25 s.) Two graphs: the nodes behind
 //! Debian's stereo_image_proc, and the one process (`one_process:=true`) on every input it takes
 //! from ROS: the raw pair and camera_infos its terrain_stereo stage takes (the terrain_stereo
 //! node's logic), `/tf`, `/odom`, goals and model pushes; one at a time, as each fills the machine.
@@ -225,7 +226,8 @@ fn fuzz(campaign: &Campaign) {
         .into_iter()
         .filter(|f| chosen.is_empty() || chosen.split(',').any(|c| c == *f))
         .collect();
-    for (i, family) in families.into_iter().enumerate() {
+    let mut ran = Vec::new();
+    for family in families {
         let out = graph
             .command("timeout")
             .args(["600", "/usr/bin/python3"])
@@ -264,27 +266,28 @@ fn fuzz(campaign: &Campaign) {
         for (n, p) in &pids {
             assert_eq!(now.get(n), Some(p), "{n} died during the {family} family; logs in {}", graph.home().display());
         }
-        let counts = map_a_stretch(&mut graph, &bag, &work, i + 1);
-        eprintln!("after {family}: {counts:?}");
-        for t in OUTPUTS {
-            // Half of the first stretch's count: the same bag, a busier machine at worst.
-            assert!(
-                counts[*t] * 2 >= first[*t],
-                "after the {family} family {t} published {} (first stretch {}); logs in {}",
-                counts[*t],
-                first[*t],
-                graph.home().display()
-            );
-        }
         for (n, p) in &pids {
             let rss = rss_kb(*p).unwrap();
-            eprintln!("  {n}: {} MiB (first stretch {} MiB)", rss / 1024, rss0[n] / 1024);
+            eprintln!("  after {family}, {n}: {} MiB (first stretch {} MiB)", rss / 1024, rss0[n] / 1024);
             assert!(
                 rss as f64 <= rss0[n] as f64 * RSS_FACTOR + RSS_SLACK_KB as f64,
                 "{n} grew to {rss} kB from {} kB after {family}",
                 rss0[n]
             );
         }
+        ran.push(family);
+    }
+    let counts = map_a_stretch(&mut graph, &bag, &work, 1);
+    eprintln!("after {ran:?}: {counts:?}");
+    for t in OUTPUTS {
+        // Half of the first stretch's count: the same bag, a busier machine at worst.
+        assert!(
+            counts[*t] * 2 >= first[*t],
+            "after the families {ran:?} {t} published {} (first stretch {}); logs in {}",
+            counts[*t],
+            first[*t],
+            graph.home().display()
+        );
     }
     eprintln!("{total} malformed messages and frames in all");
     assert!(total >= campaign.min_total, "{total} messages, fewer than {}", campaign.min_total);

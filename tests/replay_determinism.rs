@@ -24,8 +24,9 @@ const BACKBONE: &str = "efficientnet-lite0/2";
 /// at half speed one run of five here dropped a frame (100 of 101) on a loaded 2-core VM, which
 /// makes the comparison impossible, so 0.4 leaves a wider margin.
 const RATE: f64 = 0.4;
-/// The bag's first 10 s (100 stereo frames) as the robot drives into the scene.
-const SECONDS: f64 = 10.0;
+/// The bag's first 6 s (61 stereo frames) as the robot drives into the scene, the stretch
+/// `offline_matches_ros` plays: four replays of 10 s cost CI ~40 s more for no other verdict.
+const SECONDS: f64 = 6.0;
 
 /// What one replay published, keyed by topic and stamp [ns]: the message bytes.
 type Published = BTreeMap<&'static str, BTreeMap<i64, Vec<u8>>>;
@@ -96,8 +97,8 @@ fn two_replays_give_bit_identical_cost_maps(graph: Graph, name: &str) {
         );
     }
     let maps = count(&runs[0], COSTMAP);
-    assert!(maps >= 90, "only {maps} maps from {SECONDS} s of 10 Hz stereo");
-    assert!(count(&runs[0], PATH) >= 80, "only {} paths", count(&runs[0], PATH));
+    assert!(maps >= 55, "only {maps} maps from {SECONDS} s of 10 Hz stereo");
+    assert!(count(&runs[0], PATH) >= 50, "only {} paths", count(&runs[0], PATH));
     for r in &runs {
         assert!(
             count(r, COST) >= maps,
