@@ -5,6 +5,7 @@ use anyhow::{Context, Result};
 use std::path::Path;
 use terrain_bag::BagReader;
 use terrain_ros::convert::decode;
+use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_sim::scene::Class;
 use terrain_sim::truth::TruthSet;
@@ -49,46 +50,81 @@ pub fn depth_error(
     classes: &[u8],
     max_depth_m: f32,
 ) -> Result<DepthReport> {
-    let mut hist = vec![0u64; BINS + 1];
-    let (mut clouds, mut matched, mut considered, mut covered) = (0, 0, 0u64, 0u64);
-    let (w, h) = (truth.width as usize, truth.height as usize);
+    let mut acc = DepthError::new(truth, classes, max_depth_m);
     for m in BagReader::open(recorded)? {
         let m = m?;
-        if m.topic != topic {
-            continue;
+        if m.topic == topic {
+            acc.add(&decode(&m.data).context("decoding a recorded PointCloud2")?)
+                .with_context(|| format!("{topic} cannot be compared per pixel"))?;
         }
-        clouds += 1;
-        let msg: PointCloud2 = decode(&m.data).context("decoding a recorded PointCloud2")?;
-        let Some(frame) = truth.frame_at(bag_time(&msg.header)) else { continue };
-        let (cw, ch, stereo) =
-            crate::snapshots::depth_image(&msg).with_context(|| format!("{topic} cannot be compared per pixel"))?;
+    }
+    Ok(acc.report())
+}
+
+/// [`depth_error`] one cloud at a time, for clouds that never touch a disk (the main job's
+/// offline pass).
+pub struct DepthError<'t> {
+    truth: &'t TruthSet,
+    classes: Vec<u8>,
+    max_depth_m: f32,
+    hist: Vec<u64>,
+    clouds: usize,
+    matched: usize,
+    considered: u64,
+    covered: u64,
+}
+
+impl<'t> DepthError<'t> {
+    pub fn new(truth: &'t TruthSet, classes: &[u8], max_depth_m: f32) -> Self {
+        DepthError {
+            truth,
+            classes: classes.to_vec(),
+            max_depth_m,
+            hist: vec![0; BINS + 1],
+            clouds: 0,
+            matched: 0,
+            considered: 0,
+            covered: 0,
+        }
+    }
+
+    pub fn add(&mut self, msg: &PointCloud2) -> Result<()> {
+        let truth = self.truth;
+        let (w, h) = (truth.width as usize, truth.height as usize);
+        self.clouds += 1;
+        let Some(frame) = truth.frame_at(bag_time(&msg.header)) else { return Ok(()) };
+        let (cw, ch, stereo) = crate::snapshots::depth_image(msg)?;
         anyhow::ensure!((cw as usize, ch as usize) == (w, h), "cloud is {cw}x{ch}, truth {w}x{h}");
-        matched += 1;
+        self.matched += 1;
         let depth = truth.depth_m(frame)?;
         let class = truth.class(frame)?;
         for k in 0..w * h {
             let d = depth[k];
-            if d <= 0.0 || d > max_depth_m || !classes.contains(&class[k]) {
+            if d <= 0.0 || d > self.max_depth_m || !self.classes.contains(&class[k]) {
                 continue;
             }
-            considered += 1;
+            self.considered += 1;
             if stereo[k].is_finite() {
-                covered += 1;
+                self.covered += 1;
                 let e = ((stereo[k] - d).abs() / d) as f64;
-                hist[((e * BINS as f64) as usize).min(BINS)] += 1;
+                self.hist[((e * BINS as f64) as usize).min(BINS)] += 1;
             }
         }
+        Ok(())
     }
-    let gross: u64 = hist[(BINS / 10)..].iter().sum();
-    Ok(DepthReport {
-        clouds,
-        matched_frames: matched,
-        truth_pixels: considered,
-        coverage: covered as f64 / considered.max(1) as f64,
-        median_rel_error: percentile(&hist, covered, 0.5),
-        p90_rel_error: percentile(&hist, covered, 0.9),
-        gross_fraction: gross as f64 / covered.max(1) as f64,
-    })
+
+    pub fn report(&self) -> DepthReport {
+        let gross: u64 = self.hist[(BINS / 10)..].iter().sum();
+        DepthReport {
+            clouds: self.clouds,
+            matched_frames: self.matched,
+            truth_pixels: self.considered,
+            coverage: self.covered as f64 / self.considered.max(1) as f64,
+            median_rel_error: percentile(&self.hist, self.covered, 0.5),
+            p90_rel_error: percentile(&self.hist, self.covered, 0.9),
+            gross_fraction: gross as f64 / self.covered.max(1) as f64,
+        }
+    }
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -120,49 +156,89 @@ pub fn ground_error(
     obstacle_truth_m: f32,
     max_range_m: f32,
 ) -> Result<GroundReport> {
-    use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
-    let (fx, fy, cx, cy) = truth.intrinsics();
-    let (w, h) = (truth.width as usize, truth.height as usize);
-    let mut normal_err = Vec::new();
-    let mut height_err: f64 = 0.0;
-    let (mut obst, mut obst_hit, mut ground, mut ground_ok) = (0u64, 0u64, 0u64, 0u64);
-    let bare = [Class::Gravel as u8, Class::ShortGrass as u8, Class::Mud as u8];
+    let mut acc = GroundError::new(truth, obstacle_truth_m, max_range_m);
     for m in BagReader::open(recorded)? {
         let m = m?;
         if m.topic == plane_topic {
-            let c: ModelCoefficients = decode(&m.data)?;
-            let Some(frame) = truth.frame_at(bag_time(&c.header)) else { continue };
-            anyhow::ensure!(c.values.len() == 4, "plane with {} coefficients", c.values.len());
-            let (n_true, h_true) = truth.ground_in_camera(frame)?;
-            let n = nalgebra::Vector3::new(c.values[0] as f64, c.values[1] as f64, c.values[2] as f64);
-            normal_err.push(n.normalize().dot(&n_true).clamp(-1.0, 1.0).acos().to_degrees());
-            height_err = height_err.max((c.values[3] as f64 - h_true).abs());
+            acc.add_plane(&decode(&m.data)?)?;
         } else if m.topic == labelled_topic {
-            let msg: PointCloud2 = decode(&m.data)?;
-            let Some(frame) = truth.frame_at(bag_time(&msg.header)) else { continue };
-            let (class, theight) = (truth.class(frame)?, truth.height_m(frame)?);
-            for (k, obstacle) in crate::snapshots::labelled_pixels(&msg, (fx, fy, cx, cy), w, h, max_range_m as f64)? {
-                if theight[k] > obstacle_truth_m {
-                    obst += 1;
-                    obst_hit += obstacle as u64;
-                } else if theight[k] < 0.01 && bare.contains(&class[k]) {
-                    ground += 1;
-                    ground_ok += (!obstacle) as u64;
-                }
-            }
+            acc.add_labelled(&decode(&m.data)?)?;
         }
     }
-    normal_err.sort_by(f64::total_cmp);
-    Ok(GroundReport {
-        frames: normal_err.len(),
-        median_normal_error_deg: normal_err.get(normal_err.len() / 2).copied().unwrap_or(f64::NAN),
-        max_normal_error_deg: normal_err.last().copied().unwrap_or(f64::NAN),
-        max_height_error_m: height_err,
-        obstacle_points: obst,
-        obstacle_recall: obst_hit as f64 / obst.max(1) as f64,
-        ground_points: ground,
-        ground_traversable: ground_ok as f64 / ground.max(1) as f64,
-    })
+    Ok(acc.report())
+}
+
+/// [`ground_error`] one plane and labelled cloud at a time.
+pub struct GroundError<'t> {
+    truth: &'t TruthSet,
+    obstacle_truth_m: f32,
+    max_range_m: f32,
+    normal_err_deg: Vec<f64>,
+    height_err_m: f64,
+    obstacles: u64,
+    obstacles_hit: u64,
+    ground: u64,
+    ground_ok: u64,
+}
+
+impl<'t> GroundError<'t> {
+    pub fn new(truth: &'t TruthSet, obstacle_truth_m: f32, max_range_m: f32) -> Self {
+        GroundError {
+            truth,
+            obstacle_truth_m,
+            max_range_m,
+            normal_err_deg: Vec::new(),
+            height_err_m: 0.0,
+            obstacles: 0,
+            obstacles_hit: 0,
+            ground: 0,
+            ground_ok: 0,
+        }
+    }
+
+    pub fn add_plane(&mut self, c: &ModelCoefficients) -> Result<()> {
+        let Some(frame) = self.truth.frame_at(bag_time(&c.header)) else { return Ok(()) };
+        anyhow::ensure!(c.values.len() == 4, "plane with {} coefficients", c.values.len());
+        let (n_true, h_true) = self.truth.ground_in_camera(frame)?;
+        let n = nalgebra::Vector3::new(c.values[0] as f64, c.values[1] as f64, c.values[2] as f64);
+        self.normal_err_deg.push(n.normalize().dot(&n_true).clamp(-1.0, 1.0).acos().to_degrees());
+        self.height_err_m = self.height_err_m.max((c.values[3] as f64 - h_true).abs());
+        Ok(())
+    }
+
+    pub fn add_labelled(&mut self, msg: &PointCloud2) -> Result<()> {
+        let truth = self.truth;
+        let Some(frame) = truth.frame_at(bag_time(&msg.header)) else { return Ok(()) };
+        let (w, h) = (truth.width as usize, truth.height as usize);
+        let (class, theight) = (truth.class(frame)?, truth.height_m(frame)?);
+        let bare = [Class::Gravel as u8, Class::ShortGrass as u8, Class::Mud as u8];
+        for (k, obstacle) in crate::snapshots::labelled_pixels(msg, truth.intrinsics(), w, h, self.max_range_m as f64)?
+        {
+            if theight[k] > self.obstacle_truth_m {
+                self.obstacles += 1;
+                self.obstacles_hit += obstacle as u64;
+            } else if theight[k] < 0.01 && bare.contains(&class[k]) {
+                self.ground += 1;
+                self.ground_ok += (!obstacle) as u64;
+            }
+        }
+        Ok(())
+    }
+
+    pub fn report(&self) -> GroundReport {
+        let mut normal_err = self.normal_err_deg.clone();
+        normal_err.sort_by(f64::total_cmp);
+        GroundReport {
+            frames: normal_err.len(),
+            median_normal_error_deg: normal_err.get(normal_err.len() / 2).copied().unwrap_or(f64::NAN),
+            max_normal_error_deg: normal_err.last().copied().unwrap_or(f64::NAN),
+            max_height_error_m: self.height_err_m,
+            obstacle_points: self.obstacles,
+            obstacle_recall: self.obstacles_hit as f64 / self.obstacles.max(1) as f64,
+            ground_points: self.ground,
+            ground_traversable: self.ground_ok as f64 / self.ground.max(1) as f64,
+        }
+    }
 }
 
 #[derive(Debug, Clone, serde::Serialize)]

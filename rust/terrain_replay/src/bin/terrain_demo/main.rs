@@ -11,16 +11,21 @@ use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use terrain_bag::BagReader;
 use terrain_map::inflate::InflationParams;
-use terrain_replay::eval::{depth_error, ground_error, label_error};
+use terrain_replay::eval::label_error;
 use terrain_replay::map_eval::{map_error, path_error, Navigation};
-use terrain_replay::snapshots::{costmap_image, depth_image, label_overlay, rgb_from_msg, save_colormap};
+use terrain_replay::snapshots::costmap_image;
 use terrain_replay::{replay, sample, Graph, ReplayOptions, OUTPUT_TOPICS};
 use terrain_ros::convert::decode;
-use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
+use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
+use terrain_ros::msgs::sensor_msgs::CameraInfo;
 use terrain_ros::msgs::std_msgs::{Header, String as RosString};
-use terrain_sim::scene::Class;
 use terrain_sim::truth::TruthSet;
 
+mod evidence;
+use evidence::Evidence;
+
+/// stereo_monitor's diagnostic: one per cloud it judged (as `replay_bench` counts clouds).
+const MONITOR_DIAGNOSTIC: &str = "terrain_nav: stereo";
 const COSTMAP: &str = "/terrain_costmap/costmap";
 const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
 const PATH: &str = "/terrain_planner/path";
@@ -121,6 +126,14 @@ fn main() -> Result<()> {
         }
         (None, None) => None,
     };
+    // A full cloud and its labelled copy are ~20 MB a frame: recording them beside the graph
+    // took ~70 % of a core from it, and the classifier labelled fewer frames than the robot
+    // would. Where the stereo stage is terrain_nav's own, the clouds and images are left out of
+    // the recording and made again by the offline pass: the same stages on the same bag give
+    // the graph's clouds and maps to the byte (`tests/offline_matches_ros.rs`).
+    let offline = a.graph != Graph::StereoImageProc;
+    let topics: Vec<&str> =
+        OUTPUT_TOPICS.iter().copied().filter(|t| !(offline && evidence::HEAVY_TOPICS.contains(t))).collect();
     let t0 = std::time::Instant::now();
     let recorded = replay(
         &ReplayOptions {
@@ -128,101 +141,67 @@ fn main() -> Result<()> {
             push_model: model_path.as_deref(),
             goal: a.goal,
             graph: a.graph,
-            ..ReplayOptions::new(&bag, &work, OUTPUT_TOPICS)
+            ..ReplayOptions::new(&bag, &work, &topics)
         },
         |s| eprintln!("replay: {s}"),
     )?;
     let replay_s = t0.elapsed().as_secs_f64();
 
-    // Pick three evenly spaced clouds for snapshots and gather the monitor's verdicts.
-    let mut cloud_stamps = Vec::new();
+    // The clouds the graph made (each one recorded or judged by the monitor), its verdicts, the
+    // camera's intrinsics; three evenly spaced clouds and overlays to snapshot.
+    let mut cloud_stamps = std::collections::BTreeSet::new();
     let mut overlay_stamps = Vec::new();
     let mut statuses = Vec::new();
     let mut ground_status = None;
+    let mut intrinsics = None;
     for m in BagReader::open(&recorded)? {
         let m = m?;
         match m.topic.as_str() {
-            "/stereo/points2" => cloud_stamps.push(stamp_of(&m.data)?),
-            "/terrain_classifier/overlay" => overlay_stamps.push(stamp_of(&m.data)?),
+            "/diagnostics" => {
+                let d: DiagnosticArray = decode(&m.data)?;
+                if d.status.iter().any(|s| s.name == MONITOR_DIAGNOSTIC) {
+                    cloud_stamps.insert(terrain_replay::stamp::bag_time(&d.header));
+                }
+            }
+            // Recorded only where the offline pass cannot make them again.
+            evidence::POINTS => {
+                cloud_stamps.insert(stamp_of(&m.data)?);
+            }
+            evidence::OVERLAY => overlay_stamps.push(stamp_of(&m.data)?),
+            "/stereo/left/camera_info" if intrinsics.is_none() => {
+                let info: CameraInfo = decode(&m.data)?;
+                intrinsics = Some((info.P[0], info.P[5], info.P[2], info.P[6]));
+            }
             "/stereo_monitor/status" => statuses.push(decode::<RosString>(&m.data)?.data),
             "/stereo_ground/status" => ground_status = Some(decode::<RosString>(&m.data)?.data),
             _ => {}
         }
     }
     if cloud_stamps.is_empty() {
-        bail!("the graph produced no /stereo/points2 cloud; logs in {}", work.display());
+        bail!("the graph produced no /stereo/points2 cloud that stereo_monitor saw; logs in {}", work.display());
     }
-    let picks: Vec<_> =
-        [0.25, 0.5, 0.75].iter().map(|q| cloud_stamps[((cloud_stamps.len() - 1) as f64 * q) as usize]).collect();
-    let overlay_picks: Vec<_> = if overlay_stamps.is_empty() {
-        vec![]
-    } else {
-        [0.25, 0.5, 0.75].iter().map(|q| overlay_stamps[((overlay_stamps.len() - 1) as f64 * q) as usize]).collect()
+    let cloud_stamps: Vec<_> = cloud_stamps.into_iter().collect();
+    let spaced = |v: &[terrain_bag::Time]| -> Vec<terrain_bag::Time> {
+        if v.is_empty() {
+            return vec![];
+        }
+        [0.25, 0.5, 0.75].iter().map(|q| v[((v.len() - 1) as f64 * q) as usize]).collect()
     };
+    let picks = spaced(&cloud_stamps);
+    // Offline every frame is labelled: the overlays of the picked clouds themselves.
+    let overlay_picks = if offline { picks.clone() } else { spaced(&overlay_stamps) };
     let truth = truth_dir.as_deref().map(TruthSet::open).transpose()?;
     let nav = Navigation::read(&recorded, COSTMAP, STEREO_ONLY, PATH)?;
-    let mut written = Vec::new();
-    let mut intrinsics = None;
-    let mut left_images: Vec<Option<image::RgbImage>> = vec![None; picks.len()];
-    let mut labelled: Vec<Option<PointCloud2>> = vec![None; picks.len()];
-    for m in BagReader::open(&recorded)? {
-        let m = m?;
-        if m.topic == "/stereo/left/camera_info" && intrinsics.is_none() {
-            let info: CameraInfo = decode(&m.data)?;
-            intrinsics = Some((info.P[0], info.P[5], info.P[2], info.P[6]));
-        }
-        if m.topic == "/terrain_classifier/overlay" {
-            if let Some(k) = overlay_picks.iter().position(|&t| t == stamp_of(&m.data).unwrap_or_default()) {
-                let p = a.out.join(format!("terrain_labels_{k}.png"));
-                terrain_core::atomic::save_png_atomic(&rgb_from_msg(&decode::<Image>(&m.data)?)?, &p)?;
-                written.push(p);
-            }
-            continue;
-        }
-        if !m.topic.starts_with("/stereo") {
-            continue;
-        }
-        let Some(k) = picks.iter().position(|&t| t == stamp_of(&m.data).unwrap_or_default()) else { continue };
-        match m.topic.as_str() {
-            "/stereo/left/image_rect_color" => {
-                let p = a.out.join(format!("left_rect_{k}.png"));
-                let img = rgb_from_msg(&decode::<Image>(&m.data)?)?;
-                terrain_core::atomic::save_png_atomic(&img, &p)?;
-                written.push(p);
-                left_images[k] = Some(img);
-            }
-            "/stereo_ground/labelled_cloud" => labelled[k] = Some(decode(&m.data)?),
-            "/stereo/points2" => {
-                let msg: PointCloud2 = decode(&m.data)?;
-                let (w, h, depth) = depth_image(&msg)?;
-                let p = a.out.join(format!("stereo_depth_{k}.png"));
-                save_colormap(&p, w, h, &depth, 0.0, 15.0)?;
-                written.push(p);
-                if let Some(t) = &truth {
-                    if let Some(f) = t.frame_at(terrain_replay::stamp::bag_time(&msg.header)) {
-                        let td = t.depth_m(f)?;
-                        let err: Vec<f32> = depth
-                            .iter()
-                            .zip(&td)
-                            .map(|(&s, &d)| if d > 0.0 && s.is_finite() { (s - d).abs() / d } else { f32::NAN })
-                            .collect();
-                        let p = a.out.join(format!("depth_error_{k}.png"));
-                        save_colormap(&p, w, h, &err, 0.0, 0.05)?;
-                        written.push(p);
-                    }
-                }
-            }
-            _ => {}
-        }
+    let mut ev = Evidence::new(&a.out, picks, overlay_picks, truth.as_ref(), intrinsics);
+    if offline {
+        let t1 = std::time::Instant::now();
+        evidence::offline_pass(&bag, model_path.as_deref(), a.goal, &mut ev)?;
+        eprintln!("offline pass: {:.1} s", t1.elapsed().as_secs_f64());
+    } else {
+        evidence::from_recording(&recorded, &mut ev)?;
     }
+    let (mut written, depth, ground) = ev.finish()?;
 
-    for k in 0..picks.len() {
-        if let (Some(img), Some(cloud), Some(intr)) = (&left_images[k], &labelled[k], intrinsics) {
-            let p = a.out.join(format!("stereo_labels_{k}.png"));
-            terrain_core::atomic::save_png_atomic(&label_overlay(img, cloud, intr)?, &p)?;
-            written.push(p);
-        }
-    }
     let frames_in =
         BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == "/stereo/left/image_raw")).count();
     println!("terrain_nav demo: {} replayed through the whole graph ({}: stereo, stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_planner and terrain_motor) in {replay_s:.1} s", bag.display(), a.graph.describe());
@@ -230,12 +209,14 @@ fn main() -> Result<()> {
     println!("  point clouds produced:    {}", cloud_stamps.len());
     let mut summary = serde_json::json!({ "bag": bag, "frames_in_bag": frames_in, "clouds": cloud_stamps.len(), "replay_s": replay_s, "status": statuses });
     if let Some(t) = &truth {
-        let ground = [Class::Gravel as u8, Class::ShortGrass as u8, Class::Mud as u8];
-        let r = depth_error(&recorded, "/stereo/points2", t, &ground, 8.0)?;
+        if offline {
+            println!("  (depth, plane and height labels: every cloud of the same stages run offline on the bag, which the replay did not record)");
+        }
+        let r = depth.context("no depth figures")?;
         println!("  depth vs truth (textured ground within 8 m): median error {:.2} %, p90 {:.2} %, coverage {:.0} %, gross (>10 %) {:.2} %",
             r.median_rel_error * 100.0, r.p90_rel_error * 100.0, r.coverage * 100.0, r.gross_fraction * 100.0);
         summary["depth_vs_truth"] = serde_json::to_value(&r)?;
-        let g = ground_error(&recorded, "/stereo_ground/ground_plane", "/stereo_ground/labelled_cloud", t, 0.19, 8.0)?;
+        let g = ground.context("no ground figures")?;
         println!("  ground plane vs truth:    {} planes, normal error median {:.3} deg (max {:.3}), camera height within {:.1} mm",
             g.frames, g.median_normal_error_deg, g.max_normal_error_deg, g.max_height_error_m * 1000.0);
         println!("  height labels vs truth (within 8 m): {:.1} % of obstacle points (> 19 cm) obstacle, {:.1} % of bare ground traversable",
