@@ -20,7 +20,9 @@ fn loss_falls_accuracy_rises_and_corrupt_images_are_skipped() {
     let tr = ImageFolder::open(&root.join("train")).unwrap();
     let va = ImageFolder::open_like(&root.join("val"), &tr).unwrap();
     assert_eq!(tr.classes, ["carpet", "obstacle"]);
-    let opt = TrainOptions { iterations: 4, batch: 16, seed: 3, mean_images: 10_000 };
+    // Three iterations (of 4 subsets each): the run is seeded, and its loss falls to 0.77 of the
+    // first iteration's (measured); a fourth cost CI ~45 s for 0.58.
+    let opt = TrainOptions { iterations: 3, batch: 16, seed: 3, mean_images: 10_000 };
     let mut log = Vec::new();
     let progress =
         train_on(TrainDevice::Cpu, &tr, Some(&va), &root.join("out"), &opt, &mut |_, _, _, _| {}, &mut |s| {
@@ -37,7 +39,7 @@ fn loss_falls_accuracy_rises_and_corrupt_images_are_skipped() {
     let val = last.val_top1.unwrap();
     assert!(val > 0.8, "validation top-1 {val} (chance 0.5)");
     assert!(last.train_top1 > 0.8);
-    assert_eq!(progress.done, 4);
+    assert_eq!(progress.done, 3);
     // The export is a `paper` backbone the classifier loads, with the mean it was trained on.
     let bb = PaperFeatures::load(&root.join("out").join(EXPORTED)).unwrap();
     let g = bb.features(&vec![128u8; 119 * 119 * 3], 119, 119);
