@@ -167,11 +167,17 @@ pub fn from_recording(recorded: &Path, ev: &mut Evidence) -> Result<()> {
 }
 
 /// Feeds `ev` from the one process's stages run on `bag` without a roscore
-/// (`terrain_nav run --bag`'s pipeline), with the model and goal the ROS pass had; every frame
-/// is labelled there, so it takes about as long as the bag plays. Shows its progress.
-pub fn offline_pass(bag: &Path, model: Option<&Path>, goal: Option<(f64, f64)>, ev: &mut Evidence) -> Result<()> {
-    let classifier: Vec<(&str, ParamValue)> =
-        model.map(|m| ("model_path", ParamValue::Str(m.display().to_string()))).into_iter().collect();
+/// (`terrain_nav run --bag`'s pipeline), with the model, backbone and goal the ROS pass had;
+/// every frame is labelled there, so it takes about as long as the bag plays. Shows its progress.
+pub fn offline_pass(
+    bag: &Path,
+    model: Option<&Path>,
+    backbone: &str,
+    goal: Option<(f64, f64)>,
+    ev: &mut Evidence,
+) -> Result<()> {
+    let mut classifier = vec![("backbone", ParamValue::Str(backbone.into()))];
+    classifier.extend(model.map(|m| ("model_path", ParamValue::Str(m.display().to_string()))));
     let params = PipelineParams::with_classifier(&classifier).map_err(anyhow::Error::msg)?;
     let opts = OfflineOptions { bag, camera: "/stereo", goal, seconds: None };
     let mut failed: Option<anyhow::Error> = None;

@@ -135,16 +135,14 @@ fn main() -> Result<()> {
     let topics: Vec<&str> =
         OUTPUT_TOPICS.iter().copied().filter(|t| !(offline && evidence::HEAVY_TOPICS.contains(t))).collect();
     let t0 = std::time::Instant::now();
-    let recorded = replay(
-        &ReplayOptions {
-            rate: a.rate,
-            push_model: model_path.as_deref(),
-            goal: a.goal,
-            graph: a.graph,
-            ..ReplayOptions::new(&bag, &work, &topics)
-        },
-        |s| eprintln!("replay: {s}"),
-    )?;
+    let opts = ReplayOptions {
+        rate: a.rate,
+        push_model: model_path.as_deref(),
+        goal: a.goal,
+        graph: a.graph,
+        ..ReplayOptions::new(&bag, &work, &topics)
+    };
+    let recorded = replay(&opts, |s| eprintln!("replay: {s}"))?;
     let replay_s = t0.elapsed().as_secs_f64();
 
     // The clouds the graph made (each one recorded or judged by the monitor), its verdicts, the
@@ -195,7 +193,7 @@ fn main() -> Result<()> {
     let mut ev = Evidence::new(&a.out, picks, overlay_picks, truth.as_ref(), intrinsics);
     if offline {
         let t1 = std::time::Instant::now();
-        evidence::offline_pass(&bag, model_path.as_deref(), a.goal, &mut ev)?;
+        evidence::offline_pass(&bag, model_path.as_deref(), opts.backbone, a.goal, &mut ev)?;
         eprintln!("offline pass: {:.1} s", t1.elapsed().as_secs_f64());
     } else {
         evidence::from_recording(&recorded, &mut ev)?;
@@ -207,7 +205,7 @@ fn main() -> Result<()> {
     println!("terrain_nav demo: {} replayed through the whole graph ({}: stereo, stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_planner and terrain_motor) in {replay_s:.1} s", bag.display(), a.graph.describe());
     println!("  stereo frames in bag:     {frames_in}");
     println!("  point clouds produced:    {}", cloud_stamps.len());
-    let mut summary = serde_json::json!({ "bag": bag, "frames_in_bag": frames_in, "clouds": cloud_stamps.len(), "replay_s": replay_s, "status": statuses });
+    let mut summary = serde_json::json!({ "bag": bag, "frames_in_bag": frames_in, "clouds": cloud_stamps.len(), "replay_s": replay_s, "status": statuses, "clouds_judged_offline": offline });
     if let Some(t) = &truth {
         if offline {
             println!("  (depth, plane and height labels: every cloud of the same stages run offline on the bag, which the replay did not record)");
