@@ -5,8 +5,10 @@
 //! prefixes and flipped bytes, truncated bodies, lying and oversized frames). After each
 //! family every node is still running and its memory has not grown beyond the stated bound;
 //! after the last the graph still maps a stretch of the sample bag end to end: labelled clouds,
-//! classifier labels, cost maps, paths and motor commands all come out. (One stretch at the
-//! end, not one per family: a node a family wedged stays wedged, and a stretch costs ~25 s.) Two graphs: the nodes behind
+//! classifier labels, cost maps, paths and motor commands all come out. One stretch at the
+//! end, not one per family: a family that wedges a node still shows there, what one family
+//! leaves behind meets the next (how a stray `/tf` edge was found that a stretch between
+//! families had hidden), and each stretch cost ~25 s. Two graphs: the nodes behind
 //! Debian's stereo_image_proc, and the one process (`one_process:=true`) on every input it takes
 //! from ROS: the raw pair and camera_infos its terrain_stereo stage takes (the terrain_stereo
 //! node's logic), `/tf`, `/odom`, goals and model pushes; one at a time, as each fills the machine.
