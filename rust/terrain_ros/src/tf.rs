@@ -183,8 +183,9 @@ impl TfBuffer {
     /// close), one with nothing within [`TfBuffer::keep_s`] of `stamp` [s], if any.
     fn stale_in_loop(&self, parent: &str, child: &str, stamp: f64) -> Option<String> {
         self.chain(parent).into_iter().take_while(|f| f != child).find(|f| {
-            let e = &self.edges[f.as_str()];
-            !e.fixed && e.history.iter().all(|s| (s.stamp - stamp).abs() > self.keep_s)
+            self.edges
+                .get(f.as_str())
+                .is_some_and(|e| !e.fixed && e.history.iter().all(|s| (s.stamp - stamp).abs() > self.keep_s))
         })
     }
 
