@@ -14,6 +14,9 @@ use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_ros::params::Params;
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
+/// The name of its `/diagnostics` entry, one per input it judged (what `replay_bench` and the
+/// main job count frames by).
+pub const DIAGNOSTIC: &str = "terrain_nav: stereo ground";
 /// Input: the stereo cloud in the camera's optical frame (remap to e.g. `/stereo/points2`).
 pub const TOPIC_CLOUD: &str = "points2";
 /// x y z + `height` [m] + `label` (0 traversable, 1 obstacle), in the input's frame.
@@ -172,7 +175,7 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Subscription, 
         params,
         labelled: bus.publisher(TOPIC_LABELLED, 2, false)?,
         plane: bus.publisher(TOPIC_PLANE, 2, false)?,
-        reporter: Reporter::new(bus, "terrain_nav: stereo ground")?,
+        reporter: Reporter::new(bus, DIAGNOSTIC)?,
         prior: None,
         malformed: LogOnChange::default(),
     };

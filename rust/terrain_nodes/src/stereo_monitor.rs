@@ -13,6 +13,9 @@ use terrain_ros::{Bus, BusError, Subscription};
 
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
 
+/// The name of its `/diagnostics` entry, one per input it judged (what `replay_bench` and the
+/// main job count frames by).
+pub const DIAGNOSTIC: &str = "terrain_nav: stereo";
 /// Input: the stereo cloud (remap to e.g. `/stereo/points2`).
 pub const TOPIC_CLOUD: &str = "points2";
 
@@ -98,8 +101,7 @@ impl Monitor {
 
 /// Wires the monitor to `bus`; keep the returned subscription alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<Subscription, BusError> {
-    let mut monitor =
-        Monitor { params, reporter: Reporter::new(bus, "terrain_nav: stereo")?, malformed: LogOnChange::default() };
+    let mut monitor = Monitor { params, reporter: Reporter::new(bus, DIAGNOSTIC)?, malformed: LogOnChange::default() };
     let b = bus.clone();
     bus.subscribe(TOPIC_CLOUD, 2, move |msg: PointCloud2| monitor.on_cloud(&b, msg))
 }

@@ -36,6 +36,9 @@ use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
 
+/// The name of its `/diagnostics` entry, one per input it judged (what `replay_bench` and the
+/// main job count frames by).
+pub const DIAGNOSTIC: &str = "terrain_nav: classifier";
 /// Input: the rectified left colour image (remap to e.g. `/stereo/left/image_rect_color`).
 pub const TOPIC_IMAGE: &str = "image";
 /// Smallest frame side the classifier labels [px]: below it a downscaled backbone has no
@@ -287,7 +290,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
         confidence: bus.publisher(TOPIC_CONFIDENCE, 1, false)?,
         novelty: bus.publisher(TOPIC_NOVELTY, 1, false)?,
         info: bus.publisher(TOPIC_MODEL_INFO, 1, true)?,
-        reporter: Reporter::new(bus, "terrain_nav: classifier")?,
+        reporter: Reporter::new(bus, DIAGNOSTIC)?,
         input_errors: LogOnChange::default(),
         selfl: SelfLabelling::new(),
         pool: rayon::ThreadPoolBuilder::new()

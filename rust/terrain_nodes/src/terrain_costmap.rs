@@ -45,6 +45,9 @@ use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
 
+/// The name of its `/diagnostics` entry, one per input it judged (what `replay_bench` and the
+/// main job count frames by).
+pub const DIAGNOSTIC: &str = "terrain_nav: cost map";
 /// Inputs (remap to the stereo ground node's and the classifier's topics).
 pub const TOPIC_LABELLED: &str = "labelled_cloud";
 pub const TOPIC_PLANE: &str = "ground_plane";
@@ -310,7 +313,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
         tf_errors: LogOnChange::default(),
         costmap: bus.publisher(TOPIC_COSTMAP, 2, true)?,
         stereo_only: bus.publisher(TOPIC_STEREO_ONLY, 2, true)?,
-        reporter: Reporter::new(bus, "terrain_nav: cost map")?,
+        reporter: Reporter::new(bus, DIAGNOSTIC)?,
         fused_frames: 0,
     }));
     let wire = |n: &Arc<Mutex<CostmapNode>>| (n.clone(), bus.clone());

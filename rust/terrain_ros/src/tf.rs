@@ -107,11 +107,12 @@ impl TfBuffer {
             let stamp = stamp_s(&t.header.stamp);
             // A tree, as tf2 keeps: an edge that makes a frame its own ancestor is refused (a
             // static `base_link -> odom` beside the odometry's `odom -> base_link`, say)...
-            if self.chain(&parent).contains(&child) {
+            let above = self.chain(&parent);
+            if above.contains(&child) {
                 // ...unless a moving edge of that loop is stale by this transform's clock: then
                 // it goes and this one is taken. One stray `x -> odom` (a bad publisher, a
                 // fuzzer) would otherwise refuse every odometry transform after it for good.
-                match (!fixed && stamp > 0.0).then(|| self.stale_in_loop(&parent, &child, stamp)).flatten() {
+                match (!fixed && stamp > 0.0).then(|| self.stale_in_loop(&above, &child, stamp)).flatten() {
                     Some(stale) => {
                         self.edges.remove(&stale);
                     }
@@ -179,14 +180,19 @@ impl TfBuffer {
         })
     }
 
-    /// Of the moving edges from `parent` up to `child` (the loop an edge `parent -> child` would
-    /// close), one with nothing within [`TfBuffer::keep_s`] of `stamp` [s], if any.
-    fn stale_in_loop(&self, parent: &str, child: &str, stamp: f64) -> Option<String> {
-        self.chain(parent).into_iter().take_while(|f| f != child).find(|f| {
-            self.edges
-                .get(f.as_str())
-                .is_some_and(|e| !e.fixed && e.history.iter().all(|s| (s.stamp - stamp).abs() > self.keep_s))
-        })
+    /// Of the moving edges on `above` (a parent's chain) up to `child` (the loop an edge
+    /// `parent -> child` would close), one with nothing within [`TfBuffer::keep_s`] of `stamp`
+    /// [s], if any.
+    fn stale_in_loop(&self, above: &[String], child: &str, stamp: f64) -> Option<String> {
+        above
+            .iter()
+            .take_while(|f| *f != child)
+            .find(|f| {
+                self.edges
+                    .get(f.as_str())
+                    .is_some_and(|e| !e.fixed && e.history.iter().all(|s| (s.stamp - stamp).abs() > self.keep_s))
+            })
+            .cloned()
     }
 
     /// `frame ← root` chain: the frames from `frame` up to its root.

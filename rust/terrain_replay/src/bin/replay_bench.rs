@@ -17,6 +17,7 @@ use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use terrain_bag::BagReader;
+use terrain_nodes::{stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap};
 use terrain_replay::{replay, sample, Graph, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
@@ -25,10 +26,10 @@ use terrain_sim::truth::TruthSet;
 
 /// Stages in graph order: the diagnostic name (or topic) that marks a frame done, and its node.
 const STAGES: &[(&str, &str)] = &[
-    ("terrain_nav: stereo", "stereo_image_proc (peer)"),
-    ("terrain_nav: stereo ground", "stereo_ground"),
-    ("terrain_nav: classifier", "terrain_classifier"),
-    ("terrain_nav: cost map", "terrain_costmap"),
+    (stereo_monitor::DIAGNOSTIC, "stereo_image_proc (peer)"),
+    (stereo_ground::DIAGNOSTIC, "stereo_ground"),
+    (terrain_classifier::DIAGNOSTIC, "terrain_classifier"),
+    (terrain_costmap::DIAGNOSTIC, "terrain_costmap"),
     ("/terrain_planner/path", "terrain_planner"),
 ];
 const CAMERA: &str = "/stereo/left/camera_info";

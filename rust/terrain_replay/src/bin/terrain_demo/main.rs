@@ -24,8 +24,6 @@ use terrain_sim::truth::TruthSet;
 mod evidence;
 use evidence::Evidence;
 
-/// stereo_monitor's diagnostic: one per cloud it judged (as `replay_bench` counts clouds).
-const MONITOR_DIAGNOSTIC: &str = "terrain_nav: stereo";
 const COSTMAP: &str = "/terrain_costmap/costmap";
 const STEREO_ONLY: &str = "/terrain_costmap/stereo_only";
 const PATH: &str = "/terrain_planner/path";
@@ -157,7 +155,7 @@ fn main() -> Result<()> {
         match m.topic.as_str() {
             "/diagnostics" => {
                 let d: DiagnosticArray = decode(&m.data)?;
-                if d.status.iter().any(|s| s.name == MONITOR_DIAGNOSTIC) {
+                if d.status.iter().any(|s| s.name == terrain_nodes::stereo_monitor::DIAGNOSTIC) {
                     cloud_stamps.insert(terrain_replay::stamp::bag_time(&d.header));
                 }
             }
