@@ -44,6 +44,7 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
+    terrain_core::memory::keep_freed_buffers();
     match Cli::parse().command {
         Command::Sim(args) => sim::run(args),
         Command::ConvertWeights(args) => convert::run(args),

@@ -6,6 +6,7 @@ pub mod camera;
 pub mod cloud;
 pub mod cost;
 pub mod grid;
+pub mod memory;
 pub mod raster;
 pub mod rng;
 

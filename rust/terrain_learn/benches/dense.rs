@@ -57,6 +57,8 @@ fn pin_to(core: usize) {
 }
 
 fn main() {
+    // As the nodes run (ONNX Runtime keeps its own arena of buffers between runs).
+    terrain_core::memory::keep_freed_buffers();
     let cfg = SimConfig::default();
     let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
     let g = ground_from_base(&scene, &cfg, 5.0) * cfg.base_from_camera() * cfg.camera_from_optical(false);

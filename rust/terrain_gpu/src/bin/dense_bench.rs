@@ -44,6 +44,8 @@ fn median_ms(n: usize, mut f: impl FnMut(usize)) -> f64 {
 }
 
 fn main() {
+    // As the nodes run.
+    terrain_core::memory::keep_freed_buffers();
     let n = arg("--frames", 20);
     let threads = arg("--threads", 0);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();

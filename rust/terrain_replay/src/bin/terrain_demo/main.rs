@@ -85,6 +85,8 @@ fn stamp_of(data: &[u8]) -> Result<terrain_bag::Time> {
 }
 
 fn main() -> Result<()> {
+    // The offline pass runs the stages in this process.
+    terrain_core::memory::keep_freed_buffers();
     let mut a = args()?;
     let (bag, truth_dir) = match (&a.bag, &a.truth) {
         (Some(b), t) => (b.clone(), t.clone()),
