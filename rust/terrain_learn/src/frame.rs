@@ -115,41 +115,43 @@ impl Regions {
             m[9] += 1.0;
         }
         // Backbone features pooled per segment: each working pixel takes its nearest cell's
-        // features; (segment, cell) pairs counted once, then summed per segment in parallel.
+        // features. The working pixels' cells are grouped by segment (a counting sort, scan
+        // order kept), each segment's sorted and counted per cell, and the segment's descriptor
+        // summed cell by cell in ascending cell order, segments in parallel.
         let cell_of = |p: usize, n: usize| {
             ((((p * f) as f32 + (f as f32 - 1.0) / 2.0 - grid.offset) / grid.stride as f32).round().max(0.0) as usize)
                 .min(n - 1)
         };
-        let cols: Vec<usize> = (0..w).map(|x| cell_of(x, grid.cols)).collect();
-        let mut pairs: Vec<u64> = sp
-            .label
-            .iter()
-            .enumerate()
-            .map(|(k, &l)| ((l as u64) << 32) | (cell_of(k / w, grid.rows) * grid.cols + cols[k % w]) as u64)
-            .collect();
-        pairs.par_sort_unstable();
-        let mut runs: Vec<(usize, usize, f32)> = Vec::new();
-        for p in pairs {
-            let (s, c) = ((p >> 32) as usize, (p & 0xffff_ffff) as usize);
-            match runs.last_mut() {
-                Some(r) if r.0 == s && r.1 == c => r.2 += 1.0,
-                _ => runs.push((s, c, 1.0)),
-            }
-        }
+        let cols: Vec<u32> = (0..w).map(|x| cell_of(x, grid.cols) as u32).collect();
+        let rows: Vec<u32> = (0..h).map(|y| (cell_of(y, grid.rows) * grid.cols) as u32).collect();
         let mut starts = vec![0usize; n + 1];
-        for r in &runs {
-            starts[r.0 + 1] += 1;
+        for &l in &sp.label {
+            starts[l as usize + 1] += 1;
         }
         for s in 0..n {
             starts[s + 1] += starts[s];
         }
+        let mut cells = vec![0u32; sp.label.len()];
+        let mut next = starts.clone();
+        for (k, &l) in sp.label.iter().enumerate() {
+            cells[next[l as usize]] = rows[k / w] + cols[k % w];
+            next[l as usize] += 1;
+        }
         let mut descriptors = vec![0.0f32; n * dim];
-        descriptors.par_chunks_mut(dim).enumerate().for_each(|(s, out)| {
+        let mut by_segment: Vec<&mut [u32]> = Vec::with_capacity(n);
+        let mut rest = &mut cells[..];
+        for s in 0..n {
+            let (mine, after) = rest.split_at_mut(starts[s + 1] - starts[s]);
+            by_segment.push(mine);
+            rest = after;
+        }
+        descriptors.par_chunks_mut(dim).zip(by_segment).enumerate().for_each(|(s, (out, cells))| {
             let m = &moments[s];
             let count = m[9].max(1.0);
             let (feat, rest) = out.split_at_mut(cnn);
-            for &(_, c, wgt) in &runs[starts[s]..starts[s + 1]] {
-                let wgt = wgt / count as f32;
+            cells.sort_unstable();
+            for run in cells.chunk_by(|a, b| a == b) {
+                let (c, wgt) = (run[0] as usize, run.len() as f32 / count as f32);
                 feat.iter_mut().zip(&grid.data[c * cnn..(c + 1) * cnn]).for_each(|(o, v)| *o += wgt * v);
             }
             for i in 0..4 {

@@ -93,31 +93,17 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
     let spatial = (p.compactness as f64 / step).powi(2) as f32;
     // Each pixel compares itself with the centres of its grid cell and the eight around it.
     let cell_of = |v: usize, size: f64, n: usize| ((v as f64 / size) as usize).min(n - 1);
-    let col_cells: Vec<(usize, usize)> =
-        (0..width).map(|x| cell_of(x, sx, gx)).map(|c| (c.saturating_sub(1), (c + 1).min(gx - 1))).collect();
+    let col_cells: Vec<usize> = (0..width).map(|x| cell_of(x, sx, gx)).collect();
     let mut label = vec![0u32; n];
+    let mut near = vec![Near::default(); gx * gy];
     for _ in 0..p.iterations.max(1) {
+        for (cell, nb) in near.iter_mut().enumerate() {
+            nb.gather(&centres, gx, gy, cell % gx, cell / gx);
+        }
         label.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
-            let cy = cell_of(y, sy, gy);
-            let (j0, j1) = (cy.saturating_sub(1), (cy + 1).min(gy - 1));
             let line = &lab[3 * y * width..3 * (y + 1) * width];
-            let yf = y as f32;
-            for (x, l) in row.iter_mut().enumerate() {
-                let (i0, i1) = col_cells[x];
-                let c = &line[3 * x..3 * x + 3];
-                let xf = x as f32;
-                let mut best = (f32::INFINITY, 0u32);
-                for j in j0..=j1 {
-                    for (k, m) in centres[j * gx + i0..=j * gx + i1].iter().enumerate() {
-                        let dc = (c[0] - m[0]).powi(2) + (c[1] - m[1]).powi(2) + (c[2] - m[2]).powi(2);
-                        let d = dc + spatial * ((xf - m[3]).powi(2) + (yf - m[4]).powi(2));
-                        if d < best.0 {
-                            best = (d, (j * gx + i0 + k) as u32);
-                        }
-                    }
-                }
-                *l = best.1;
-            }
+            let cells = &near[cell_of(y, sy, gy) * gx..][..gx];
+            assign_row(row, line, y as f32, &col_cells, cells, spatial);
         });
         // Centre updates: per block of rows in parallel, summed in block order (the same
         // segmentation whatever the number of threads).
@@ -155,6 +141,119 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
         }
     }
     connect(&label, width, height, ((step * step) / 4.0) as usize)
+}
+
+/// The centres a pixel of one grid cell compares itself with (its cell's and the eight
+/// around it, fewer at the frame's edge), in SLIC's scan order (rows of cells, then columns),
+/// laid out one array per value so the distances to all of them are computed side by side.
+#[derive(Clone, Default)]
+struct Near {
+    l: [f32; NEAR],
+    a: [f32; NEAR],
+    b: [f32; NEAR],
+    x: [f32; NEAR],
+    y: [f32; NEAR],
+    id: [u32; NEAR],
+    count: usize,
+}
+
+/// Lanes per [`Near`]: nine candidates padded to a whole AVX-512 register.
+const NEAR: usize = 16;
+
+impl Near {
+    fn gather(&mut self, centres: &[[f32; 5]], gx: usize, gy: usize, cx: usize, cy: usize) {
+        self.count = 0;
+        for j in cy.saturating_sub(1)..=(cy + 1).min(gy - 1) {
+            for i in cx.saturating_sub(1)..=(cx + 1).min(gx - 1) {
+                let (q, m) = (self.count, &centres[j * gx + i]);
+                (self.l[q], self.a[q], self.b[q], self.x[q], self.y[q]) = (m[0], m[1], m[2], m[3], m[4]);
+                self.id[q] = (j * gx + i) as u32;
+                self.count += 1;
+            }
+        }
+    }
+}
+
+/// One row's SLIC assignment: each pixel to its nearest candidate centre by
+/// |Δlab|² + spatial·|Δxy|², the first of equals winning (the order of [`Near`]).
+fn assign_row(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            return unsafe { assign_row_avx512(row, line, y, col_cells, cells, spatial) };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { assign_row_avx2(row, line, y, col_cells, cells, spatial) };
+        }
+    }
+    assign_row_body(row, line, y, col_cells, cells, spatial)
+}
+
+/// [`assign_row_body`] in AVX-512 registers, its nearest centre found without branches: the
+/// lanes' minimum, then the first lane that holds it (the first of equals, as the scalar scan).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn assign_row_avx512(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
+    use std::arch::x86_64::*;
+    let (spatial, yv, far) = (_mm512_set1_ps(spatial), _mm512_set1_ps(y), _mm512_set1_ps(f32::INFINITY));
+    for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
+        let nb = &cells[col_cells[x]];
+        // SAFETY: each array of `nb` holds NEAR = 16 floats, one register's worth.
+        let (cl, ca, cb, cx, cy) = unsafe {
+            (
+                _mm512_loadu_ps(nb.l.as_ptr()),
+                _mm512_loadu_ps(nb.a.as_ptr()),
+                _mm512_loadu_ps(nb.b.as_ptr()),
+                _mm512_loadu_ps(nb.x.as_ptr()),
+                _mm512_loadu_ps(nb.y.as_ptr()),
+            )
+        };
+        let dl = _mm512_sub_ps(_mm512_set1_ps(c[0]), cl);
+        let da = _mm512_sub_ps(_mm512_set1_ps(c[1]), ca);
+        let db = _mm512_sub_ps(_mm512_set1_ps(c[2]), cb);
+        let dx = _mm512_sub_ps(_mm512_set1_ps(x as f32), cx);
+        let dy = _mm512_sub_ps(yv, cy);
+        let colour = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dl, dl), _mm512_mul_ps(da, da)), _mm512_mul_ps(db, db));
+        let place = _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy));
+        let valid: __mmask16 = ((1u32 << nb.count) - 1) as __mmask16;
+        let d = _mm512_mask_blend_ps(valid, far, _mm512_add_ps(colour, _mm512_mul_ps(spatial, place)));
+        let hit = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d, far)
+            & _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(d, _mm512_set1_ps(_mm512_reduce_min_ps(d)));
+        // No lane below infinity: the scalar scan keeps centre 0.
+        *l = if hit == 0 { 0 } else { nb.id[hit.trailing_zeros() as usize] };
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn assign_row_avx2(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
+    assign_row_body(row, line, y, col_cells, cells, spatial)
+}
+
+/// Compiled once per instruction set above: the distance lanes vectorise. Separate multiplies
+/// and adds (no fused multiply-add) in the order of the scalar formula, so every instruction
+/// set gives the same distances, bit for bit, and so the same segments.
+#[inline(always)]
+fn assign_row_body(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
+    for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
+        let nb = &cells[col_cells[x]];
+        let xf = x as f32;
+        let mut d = [0.0f32; NEAR];
+        for (q, dq) in d.iter_mut().enumerate() {
+            let (dl, da, db) = (c[0] - nb.l[q], c[1] - nb.a[q], c[2] - nb.b[q]);
+            let (dx, dy) = (xf - nb.x[q], y - nb.y[q]);
+            *dq = (dl * dl + da * da + db * db) + spatial * (dx * dx + dy * dy);
+        }
+        let mut best = (f32::INFINITY, 0u32);
+        for (&dq, &id) in d[..nb.count].iter().zip(&nb.id) {
+            if dq < best.0 {
+                best = (dq, id);
+            }
+        }
+        *l = best.1;
+    }
 }
 
 /// Every segment one 4-connected piece, numbered 0.. in scan order: a piece smaller than
@@ -283,6 +382,32 @@ mod tests {
         let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         let (again, _) = one.install(|| segment(&rgb, w, h, &p));
         assert_eq!(sp, again);
+    }
+
+    #[test]
+    fn every_instruction_set_assigns_as_the_scalar_scan() {
+        // Centres on a coarse grid of few colours, pixels of the same few colours: many exact
+        // ties, which must go to the first candidate in scan order on every path.
+        let (gx, gy, width) = (5, 3, 40);
+        let centres: Vec<[f32; 5]> = (0..gx * gy)
+            .map(|k| [(k % 3) as f32 * 10.0, 0.0, (k % 2) as f32, (k % gx) as f32 * 8.0 + 4.0, 4.0])
+            .collect();
+        let cells: Vec<Near> = (0..gx)
+            .map(|cx| {
+                let mut nb = Near::default();
+                nb.gather(&centres, gx, gy, cx, 1);
+                nb
+            })
+            .collect();
+        let line: Vec<f32> = (0..width).flat_map(|x| [(x % 3) as f32 * 10.0, 0.0, ((x / 3) % 2) as f32]).collect();
+        let col_cells: Vec<usize> = (0..width).map(|x| x / 8).collect();
+        let (mut fast, mut scalar) = (vec![0u32; width], vec![0u32; width]);
+        for y in [0.0, 4.0, 6.5] {
+            assign_row(&mut fast, &line, y, &col_cells, &cells, 0.3);
+            assign_row_body(&mut scalar, &line, y, &col_cells, &cells, 0.3);
+            assert_eq!(fast, scalar, "row at y = {y}");
+        }
+        assert!(scalar.iter().any(|&l| l != scalar[0]), "the rows take several centres");
     }
 
     #[test]
