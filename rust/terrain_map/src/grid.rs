@@ -52,6 +52,23 @@ impl Tops {
     }
 }
 
+/// A `w` × `h` row-major layer with the window moved by (`dx`, `dy`) cells: cell (x, y) takes
+/// what was at (x + dx, y + dy), each kept row's overlap copied as one slice; what comes into
+/// view is `empty`.
+fn shifted<T: Copy>(v: &[T], empty: T, (w, h): (usize, usize), (dx, dy): (i64, i64)) -> Vec<T> {
+    let (w, h) = (w as i64, h as i64);
+    let mut out = vec![empty; v.len()];
+    let (x0, x1) = (0.max(-dx), w.min(w - dx));
+    if x0 < x1 {
+        let n = (x1 - x0) as usize;
+        for y in 0.max(-dy)..h.min(h - dy) {
+            let (to, from) = ((y * w + x0) as usize, ((y + dy) * w + x0 + dx) as usize);
+            out[to..to + n].copy_from_slice(&v[from..from + n]);
+        }
+    }
+    out
+}
+
 #[derive(Debug, Clone)]
 pub struct RollingGrid {
     pub geometry: GridGeometry,
@@ -93,23 +110,10 @@ impl RollingGrid {
         if dx == 0 && dy == 0 {
             return;
         }
-        let mut cells = vec![CellEvidence::default(); self.cells.len()];
-        let mut tops = vec![Tops::default(); self.cells.len()];
-        let mut vote_band = vec![u8::MAX; self.cells.len()];
-        for ny in 0..g.height as i64 {
-            for nx in 0..g.width as i64 {
-                let (sx, sy) = (nx + dx, ny + dy);
-                if sx >= 0 && sy >= 0 && sx < g.width as i64 && sy < g.height as i64 {
-                    let (to, from) = ((ny as usize) * g.width + nx as usize, (sy as usize) * g.width + sx as usize);
-                    cells[to] = self.cells[from];
-                    tops[to] = self.tops[from];
-                    vote_band[to] = self.vote_band[from];
-                }
-            }
-        }
-        self.cells = cells;
-        self.tops = tops;
-        self.vote_band = vote_band;
+        let (w, h) = (g.width, g.height);
+        self.cells = shifted(&self.cells, CellEvidence::default(), (w, h), (dx, dy));
+        self.tops = shifted(&self.tops, Tops::default(), (w, h), (dx, dy));
+        self.vote_band = shifted(&self.vote_band, u8::MAX, (w, h), (dx, dy));
         self.geometry.origin_x_m = ox;
         self.geometry.origin_y_m = oy;
     }
@@ -133,7 +137,13 @@ impl RollingGrid {
     /// the cell's vote; within its band the cell keeps the more confident one, and of equally
     /// confident ones the costlier, so the result does not depend on the order of the votes.
     pub fn add_vote(&mut self, x: f64, y: f64, vote: ClassifierVote, range_m: f64) {
-        let Some(i) = self.geometry.cell_of(x, y) else { return };
+        if let Some(i) = self.geometry.cell_of(x, y) {
+            self.add_vote_at(i, vote, range_m);
+        }
+    }
+
+    /// [`Self::add_vote`] on cell `i` (row-major, as [`GridGeometry::cell_of`] numbers them).
+    pub fn add_vote_at(&mut self, i: usize, vote: ClassifierVote, range_m: f64) {
         let b = band(range_m);
         let c = &mut self.cells[i].classifier;
         if b < self.vote_band[i]
@@ -195,6 +205,23 @@ mod tests {
         let (x, y) = g.geometry.centre_of(i);
         assert!((x - 1.25).abs() < 1e-9 && (y + 4.55).abs() < 1e-9);
         assert_eq!(g.geometry.cell_of(7.6, 0.0), None);
+    }
+
+    #[test]
+    fn a_shift_moves_each_cell_by_the_offset() {
+        let (w, h) = (7usize, 5usize);
+        let v: Vec<u32> = (0..(w * h) as u32).collect();
+        for (dx, dy) in [(0, 1), (2, -1), (-3, 2), (-1, -4), (7, 0), (0, -5), (9, 9)] {
+            let out = shifted(&v, u32::MAX, (w, h), (dx, dy));
+            for y in 0..h as i64 {
+                for x in 0..w as i64 {
+                    let (sx, sy) = (x + dx, y + dy);
+                    let inside = (0..w as i64).contains(&sx) && (0..h as i64).contains(&sy);
+                    let want = if inside { v[(sy * w as i64 + sx) as usize] } else { u32::MAX };
+                    assert_eq!(out[(y * w as i64 + x) as usize], want, "({x}, {y}) after ({dx}, {dy})");
+                }
+            }
+        }
     }
 
     #[test]

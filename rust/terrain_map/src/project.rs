@@ -13,10 +13,13 @@ pub fn add_stereo_points(
     points: &[[f32; 3]],
     heights: &[f32],
 ) {
+    // The rotation as a matrix once: a matrix-vector product per point instead of a
+    // quaternion rotation.
+    let (r, t) = (odom_from_camera.rotation.to_rotation_matrix(), odom_from_camera.translation.vector);
     for (p, &h) in points.iter().zip(heights) {
-        let c = Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-        let w = odom_from_camera * c;
-        grid.add_stereo(w.x, w.y, h, c.coords.norm());
+        let c = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let w = r * c + t;
+        grid.add_stereo(w.x, w.y, h, c.norm());
     }
 }
 
@@ -68,25 +71,37 @@ pub fn add_classifier_votes(
     if n.z.abs() < 1e-3 {
         return; // a vertical "ground": nothing to put on the map
     }
+    // A cell centre's ground point (x, y, z(x, y)) is affine in (x, y), and so is its camera
+    // point: p = base + x·ex + y·ey, a few adds a cell instead of a transform.
     let camera_from_odom = odom_from_camera.inverse();
+    let r = camera_from_odom.rotation.to_rotation_matrix();
+    let base = r * Vector3::new(0.0, 0.0, -d / n.z) + camera_from_odom.translation.vector;
+    let (ex, ey) = (r * Vector3::new(1.0, 0.0, -n.x / n.z), r * Vector3::new(0.0, 1.0, -n.y / n.z));
     let g = grid.geometry;
     let (cx, cy) = (odom_from_camera.translation.x, odom_from_camera.translation.y);
-    for i in 0..g.width * g.height {
-        let (x, y) = g.centre_of(i);
-        if (x - cx).hypot(y - cy) > max_range_m {
+    let range2 = max_range_m * max_range_m;
+    for row in 0..g.height {
+        let y = g.origin_y_m + (row as f64 + 0.5) * g.resolution_m;
+        if (y - cy).abs() > max_range_m {
             continue;
         }
-        let z = -(d + n.x * x + n.y * y) / n.z;
-        let p = camera_from_odom * Point3::new(x, y, z);
-        if p.coords.norm() > max_range_m {
-            continue;
-        }
-        let Some((u, v)) = camera.pixel_of(&p) else { continue };
-        if depth_at(u, v).is_some_and(|s| (s as f64) < 0.95 * p.z) {
-            continue; // something stands in front of this ground
-        }
-        if let Some(vt) = vote(u, v) {
-            grid.add_vote(x, y, vt, p.coords.norm());
+        let along = base + y * ey;
+        for col in 0..g.width {
+            let x = g.origin_x_m + (col as f64 + 0.5) * g.resolution_m;
+            if (x - cx).powi(2) + (y - cy).powi(2) > range2 {
+                continue;
+            }
+            let p = Point3::from(along + x * ex);
+            if p.coords.norm_squared() > range2 {
+                continue;
+            }
+            let Some((u, v)) = camera.pixel_of(&p) else { continue };
+            if depth_at(u, v).is_some_and(|s| (s as f64) < 0.95 * p.z) {
+                continue; // something stands in front of this ground
+            }
+            if let Some(vt) = vote(u, v) {
+                grid.add_vote_at(row * g.width + col, vt, p.coords.norm());
+            }
         }
     }
 }
