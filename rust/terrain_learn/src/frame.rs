@@ -1,11 +1,16 @@
 //! One frame as the head sees it: the backbone's feature grid and, for the regions recipe, the
 //! frame's superpixels with a descriptor each. Built once per frame; training (strokes to
 //! samples) and labelling both read it, so the two always describe a pixel the same way.
+//!
+//! The regions (SLIC, colour, pooling) and their labels are computed on one thread: each pass
+//! is a few milliseconds of memory-bound work, and split over two threads it took as long
+//! while costing ~24 ms more CPU a frame (sample frame, 640×480, 2 threads: label 61-62 ms
+//! wall / 94-96 ms CPU with them in parallel, 53-55 / 71-72 with them on one thread), CPU the
+//! rest of the graph needs. The backbone, whose layers are long, keeps its threads.
 
 use crate::colour::lightness_gradient;
 use crate::recipe::{Recipe, RegionRecipe, COLOUR_DIM};
 use crate::superpixels::{segment, Superpixels};
-use rayon::prelude::*;
 use terrain_features::backbone::FeatureGrid;
 
 pub struct FrameFeatures {
@@ -117,7 +122,7 @@ impl Regions {
         // Backbone features pooled per segment: each working pixel takes its nearest cell's
         // features. The working pixels' cells are grouped by segment (a counting sort, scan
         // order kept), each segment's sorted and counted per cell, and the segment's descriptor
-        // summed cell by cell in ascending cell order, segments in parallel.
+        // summed cell by cell in ascending cell order.
         let cell_of = |p: usize, n: usize| {
             ((((p * f) as f32 + (f as f32 - 1.0) / 2.0 - grid.offset) / grid.stride as f32).round().max(0.0) as usize)
                 .min(n - 1)
@@ -145,7 +150,7 @@ impl Regions {
             by_segment.push(mine);
             rest = after;
         }
-        descriptors.par_chunks_mut(dim).zip(by_segment).enumerate().for_each(|(s, (out, cells))| {
+        descriptors.chunks_mut(dim).zip(by_segment).enumerate().for_each(|(s, (out, cells))| {
             let m = &moments[s];
             let count = m[9].max(1.0);
             let (feat, rest) = out.split_at_mut(cnn);
