@@ -177,20 +177,20 @@ impl StereoNode {
         }
         let r = self.rectifiers.as_ref().expect("just made");
         let (gl, gr) = (r.left.apply(&grey(&rgb), 1), r.right.apply(&grey(&rgb_r), 1));
+        let mut header = left.header.clone();
+        header.frame_id = li.header.frame_id.clone();
+        // The rectified colour image (one pass of the left map; the raw pixels themselves when
+        // rectifying changes nothing) goes out before matching: the classifier, which needs
+        // only it, labels the frame while the pair is matched.
+        let rect_rgb = if r.left.is_identity() { rgb } else { r.left.apply(&rgb, 3) };
+        if let Err(e) = self.left_rect.publish(image_msg(header.clone(), w, h, "rgb8", rect_rgb)) {
+            bus.log(Level::Warn, &e.to_string());
+        }
         let d = disparity(&gl, &gr, w as u32, h as u32, &self.params.matching).map_err(|e| e.to_string())?;
         let stereo = StereoCamera { left: camera, baseline_m };
         let cloud: PointCloud = cloud_from_disparity(&d, &stereo, self.params.max_depth_m as f32);
         let valid = cloud.len();
-        let mut header = left.header.clone();
-        header.frame_id = li.header.frame_id.clone();
-        // The rectified colour image, in one pass of the left map (the raw pixels themselves
-        // when rectifying changes nothing).
-        let rect_rgb = if r.left.is_identity() { rgb } else { r.left.apply(&rgb, 3) };
-        let rect = image_msg(header.clone(), w, h, "rgb8", rect_rgb);
-        for e in [self.points.publish(organized_cloud_msg(&cloud, header)).err(), self.left_rect.publish(rect).err()]
-            .into_iter()
-            .flatten()
-        {
+        if let Err(e) = self.points.publish(organized_cloud_msg(&cloud, header)) {
             bus.log(Level::Warn, &e.to_string());
         }
         let message = format!("{:.0}% of pixels with depth", 100.0 * valid as f64 / (w * h) as f64);
