@@ -120,9 +120,9 @@ impl Regions {
             m[9] += 1.0;
         }
         // Backbone features pooled per segment: each working pixel takes its nearest cell's
-        // features. The working pixels' cells are grouped by segment (a counting sort, scan
-        // order kept), each segment's sorted and counted per cell, and the segment's descriptor
-        // summed cell by cell in ascending cell order.
+        // features. The working pixels' cells are grouped by segment (a counting sort), each
+        // segment's sorted and counted per cell, and its descriptor summed cell by cell in
+        // ascending cell order.
         let cell_of = |p: usize, n: usize| {
             ((((p * f) as f32 + (f as f32 - 1.0) / 2.0 - grid.offset) / grid.stride as f32).round().max(0.0) as usize)
                 .min(n - 1)
@@ -143,14 +143,8 @@ impl Regions {
             next[l as usize] += 1;
         }
         let mut descriptors = vec![0.0f32; n * dim];
-        let mut by_segment: Vec<&mut [u32]> = Vec::with_capacity(n);
-        let mut rest = &mut cells[..];
-        for s in 0..n {
-            let (mine, after) = rest.split_at_mut(starts[s + 1] - starts[s]);
-            by_segment.push(mine);
-            rest = after;
-        }
-        descriptors.chunks_mut(dim).zip(by_segment).enumerate().for_each(|(s, (out, cells))| {
+        descriptors.chunks_mut(dim).enumerate().for_each(|(s, out)| {
+            let cells = &mut cells[starts[s]..starts[s + 1]];
             let m = &moments[s];
             let count = m[9].max(1.0);
             let (feat, rest) = out.split_at_mut(cnn);
