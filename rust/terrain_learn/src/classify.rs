@@ -3,8 +3,7 @@
 //!   probabilities by bilinear upsampling of the cell probabilities (and novelty), argmax per
 //!   pixel;
 //! - regions: the head and novelty on every superpixel's descriptor, the probabilities smoothed
-//!   between touching segments of like colour, and each pixel given its segment's. On one
-//!   thread, as the segments and their descriptors are (see [`crate::frame`]).
+//!   between touching segments of like colour, and each pixel given its segment's.
 
 use crate::frame::{FrameFeatures, Regions};
 use crate::model::Model;
@@ -60,11 +59,13 @@ fn classify_regions(
     let (k, n, d) = (model.head.classes.len(), regions.count(), regions.dim);
     let novelty_seg = model.novelty.score_all(&model.head, &regions.descriptors, d);
     let mut probs = vec![0.0f32; n * k];
-    let mut p = Vec::with_capacity(k);
-    for (s, out) in probs.chunks_mut(k).enumerate() {
-        model.head.probabilities(regions.descriptor(s), &mut p);
-        out.copy_from_slice(&p);
-    }
+    probs.par_chunks_mut(k).enumerate().for_each_init(
+        || Vec::with_capacity(k),
+        |p, (s, out)| {
+            model.head.probabilities(regions.descriptor(s), p);
+            out.copy_from_slice(p);
+        },
+    );
     crate::smooth::smooth(regions, &mut probs, k, recipe.smoothing, recipe.smoothing_colour, recipe.feature_scale);
     // Per segment: label and confidence, then every pixel takes its segment's.
     let decided: Vec<(u8, f32)> = (0..n)
@@ -91,15 +92,18 @@ fn classify_regions(
     let mut confidence = vec![0.0f32; width * height];
     let mut novelty = vec![0.0f32; width * height];
     let mut probabilities = vec![vec![0.0f32; width * height]; k];
-    label.chunks_mut(width).zip(confidence.chunks_mut(width)).zip(novelty.chunks_mut(width)).enumerate().for_each(
-        |(v, ((l, c), nv))| {
+    label
+        .par_chunks_mut(width)
+        .zip(confidence.par_chunks_mut(width))
+        .zip(novelty.par_chunks_mut(width))
+        .enumerate()
+        .for_each(|(v, ((l, c), nv))| {
             for (u, s) in segments(v).enumerate() {
                 (l[u], c[u]) = decided[s];
                 nv[u] = novelty_seg[s];
             }
-        },
-    );
-    probabilities.iter_mut().enumerate().for_each(|(class, plane)| {
+        });
+    probabilities.par_iter_mut().enumerate().for_each(|(class, plane)| {
         for (row, v) in plane.chunks_mut(width).zip(0..) {
             for (o, s) in row.iter_mut().zip(segments(v)) {
                 *o = probs[s * k + class];

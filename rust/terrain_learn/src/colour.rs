@@ -3,6 +3,8 @@
 //! segment surfaces and that, beside the ConvNet's, tell a person's classes apart at low label
 //! budgets.
 
+use rayon::prelude::*;
+
 /// sRGB gamma decoded, per 8-bit value.
 fn linear_table() -> [f32; 256] {
     std::array::from_fn(|v| {
@@ -29,7 +31,7 @@ fn lab_f(t: f32) -> f32 {
 pub fn lab(rgb: &[u8]) -> Vec<f32> {
     let lin = linear_table();
     let mut out = vec![0.0f32; rgb.len()];
-    out.chunks_mut(3 * 1024).zip(rgb.chunks(3 * 1024)).for_each(|(o, px)| {
+    out.par_chunks_mut(3 * 1024).zip(rgb.par_chunks(3 * 1024)).for_each(|(o, px)| {
         for (o, p) in o.chunks_exact_mut(3).zip(px.chunks_exact(3)) {
             let (r, g, b) = (lin[p[0] as usize], lin[p[1] as usize], lin[p[2] as usize]);
             // sRGB → XYZ, each divided by the D65 white's.
@@ -52,7 +54,7 @@ pub fn lightness_gradient(lab: &[f32], width: usize, height: usize) -> Vec<f32> 
         lab[3 * ((y.clamp(0, height as isize - 1) as usize) * width + x.clamp(0, width as isize - 1) as usize)]
     };
     let mut out = vec![0.0f32; width * height];
-    out.chunks_mut(width.max(1)).enumerate().for_each(|(y, row)| {
+    out.par_chunks_mut(width.max(1)).enumerate().for_each(|(y, row)| {
         let y = y as isize;
         for (x, o) in row.iter_mut().enumerate() {
             let x = x as isize;

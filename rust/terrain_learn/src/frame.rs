@@ -1,16 +1,11 @@
 //! One frame as the head sees it: the backbone's feature grid and, for the regions recipe, the
 //! frame's superpixels with a descriptor each. Built once per frame; training (strokes to
 //! samples) and labelling both read it, so the two always describe a pixel the same way.
-//!
-//! The regions (SLIC, colour, pooling) and their labels are computed on one thread: each pass
-//! is a few milliseconds of memory-bound work, and split over two threads it took as long
-//! while costing ~24 ms more CPU a frame (sample frame, 640×480, 2 threads: label 61-62 ms
-//! wall / 94-96 ms CPU with them in parallel, 53-55 / 71-72 with them on one thread), CPU the
-//! rest of the graph needs. The backbone, whose layers are long, keeps its threads.
 
 use crate::colour::lightness_gradient;
 use crate::recipe::{Recipe, RegionRecipe, COLOUR_DIM};
 use crate::superpixels::{segment, Superpixels};
+use rayon::prelude::*;
 use terrain_features::backbone::FeatureGrid;
 
 pub struct FrameFeatures {
@@ -122,7 +117,7 @@ impl Regions {
         // Backbone features pooled per segment: each working pixel takes its nearest cell's
         // features. The working pixels' cells are grouped by segment (a counting sort), each
         // segment's sorted and counted per cell, and its descriptor summed cell by cell in
-        // ascending cell order.
+        // ascending cell order, segments in parallel.
         let cell_of = |p: usize, n: usize| {
             ((((p * f) as f32 + (f as f32 - 1.0) / 2.0 - grid.offset) / grid.stride as f32).round().max(0.0) as usize)
                 .min(n - 1)
@@ -142,14 +137,15 @@ impl Regions {
             cells[next[l as usize]] = rows[k / w] + cols[k % w];
             next[l as usize] += 1;
         }
+        for s in 0..n {
+            cells[starts[s]..starts[s + 1]].sort_unstable();
+        }
         let mut descriptors = vec![0.0f32; n * dim];
-        descriptors.chunks_mut(dim).enumerate().for_each(|(s, out)| {
-            let cells = &mut cells[starts[s]..starts[s + 1]];
+        descriptors.par_chunks_mut(dim).enumerate().for_each(|(s, out)| {
             let m = &moments[s];
             let count = m[9].max(1.0);
             let (feat, rest) = out.split_at_mut(cnn);
-            cells.sort_unstable();
-            for run in cells.chunk_by(|a, b| a == b) {
+            for run in cells[starts[s]..starts[s + 1]].chunk_by(|a, b| a == b) {
                 let (c, wgt) = (run[0] as usize, run.len() as f32 / count as f32);
                 feat.iter_mut().zip(&grid.data[c * cnn..(c + 1) * cnn]).for_each(|(o, v)| *o += wgt * v);
             }

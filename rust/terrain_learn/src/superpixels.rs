@@ -7,6 +7,8 @@
 //! The frame is first box-shrunk to about `work_width` pixels wide: segments of a few hundred
 //! pixels do not need every pixel, and it keeps segmentation a few milliseconds a frame.
 
+use rayon::prelude::*;
+
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SlicParams {
     /// Segments wanted over the frame (SLIC's K).
@@ -98,15 +100,15 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
         for (cell, nb) in near.iter_mut().enumerate() {
             nb.gather(&centres, gx, gy, cell % gx, cell / gx);
         }
-        label.chunks_mut(width).enumerate().for_each(|(y, row)| {
+        label.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
             let line = &lab[3 * y * width..3 * (y + 1) * width];
             let cells = &near[cell_of(y, sy, gy) * gx..][..gx];
             assign_row(row, line, y as f32, &col_cells, cells, spatial);
         });
-        // Centre updates: sums per block of 16 rows, added in block order (the order they were
-        // summed in when blocks ran in parallel, so the segments stay those models were taught on).
+        // Centre updates: per block of rows in parallel, summed in block order (the same
+        // segmentation whatever the number of threads).
         let partial: Vec<Vec<[f64; 6]>> = label
-            .chunks(width * 16)
+            .par_chunks(width * 16)
             .enumerate()
             .map(|(b, rows)| {
                 let mut s = vec![[0.0f64; 6]; centres.len()];
