@@ -29,8 +29,11 @@ impl PinholeCamera {
     /// (stereo depth images, ground votes, self-supervised labels and their evaluation).
     pub fn pixel_of(&self, p: &Point3<f64>) -> Option<(usize, usize)> {
         let (u, v) = self.project(p)?;
-        let (u, v) = (u.round(), v.round());
-        (u >= 0.0 && v >= 0.0 && u < self.width as f64 && v < self.height as f64).then_some((u as usize, v as usize))
+        // round(u) lies in 0..width exactly when u lies in (-0.5, width - 0.5) (halves round
+        // away from zero); the test also turns NaN away before it is rounded.
+        let inside = |x: f64, n: u32| x > -0.5 && x < n as f64 - 0.5;
+        (inside(u, self.width) && inside(v, self.height))
+            .then(|| (crate::round::round_i64(u) as usize, crate::round::round_i64(v) as usize))
     }
     /// Row-major 3x3 intrinsic matrix, as `sensor_msgs/CameraInfo.K`.
     pub fn k(&self) -> [f64; 9] {
@@ -72,6 +75,28 @@ mod tests {
         assert!((u - 100.0).abs() < 1e-9 && (v - 400.0).abs() < 1e-9);
         assert!((p.z - 3.5).abs() < 1e-12);
         assert!(c.project(&Point3::new(0.0, 0.0, -1.0)).is_none());
+    }
+
+    #[test]
+    fn a_point_takes_the_pixel_nearest_its_projection() {
+        let c = PinholeCamera { width: 640, height: 480, fx: 500.0, fy: 510.0, cx: 320.5, cy: 240.0 };
+        let rounded = |p: &Point3<f64>| {
+            let (u, v) = c.project(p)?;
+            let (u, v) = (u.round(), v.round());
+            (u >= 0.0 && v >= 0.0 && u < 640.0 && v < 480.0).then_some((u as usize, v as usize))
+        };
+        // Pixel edges and halves, just inside and outside the image, then points all round it.
+        let mut pixels: Vec<(f64, f64)> = [-0.5f64, 0.5, 639.5, 479.5, -0.6, 640.0, 0.0]
+            .iter()
+            .flat_map(|&u| [-0.5f64, 0.5, 479.5, 480.0, 3.0].map(|v| (u, v)))
+            .flat_map(|(u, v)| [(u, v), (u.next_up(), v.next_down()), (u.next_down(), v.next_up())])
+            .collect();
+        pixels.extend((0..20_000).map(|i| ((i * 37 % 1400) as f64 * 0.5 - 20.25, (i * 53 % 1100) as f64 * 0.5 - 30.0)));
+        for (u, v) in pixels {
+            let p = Point3::from(c.ray(u, v) * 2.0);
+            assert_eq!(c.pixel_of(&p), rounded(&p), "pixel ({u}, {v})");
+        }
+        assert_eq!(c.pixel_of(&Point3::new(f64::NAN, 0.0, 1.0)), None);
     }
 
     #[test]

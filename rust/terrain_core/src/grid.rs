@@ -15,9 +15,10 @@ pub struct GridGeometry {
 impl GridGeometry {
     /// Index of the cell containing odom point (x, y), row-major from the lower-left.
     pub fn cell_of(&self, x: f64, y: f64) -> Option<usize> {
-        let (cx, cy) =
-            (((x - self.origin_x_m) / self.resolution_m).floor(), ((y - self.origin_y_m) / self.resolution_m).floor());
-        (cx >= 0.0 && cy >= 0.0 && (cx as usize) < self.width && (cy as usize) < self.height)
+        // In cells from the corner; the cell is the floor, which for a value in [0, width) is
+        // its truncation (no libm floor call, as baseline x86-64 has no rounding instruction).
+        let (cx, cy) = ((x - self.origin_x_m) / self.resolution_m, (y - self.origin_y_m) / self.resolution_m);
+        (cx >= 0.0 && cy >= 0.0 && cx < self.width as f64 && cy < self.height as f64)
             .then(|| cy as usize * self.width + cx as usize)
     }
     /// Odom coordinates of a cell's centre.

@@ -9,6 +9,7 @@ pub mod grid;
 pub mod memory;
 pub mod raster;
 pub mod rng;
+pub mod round;
 
 pub use camera::{PinholeCamera, StereoCamera};
 pub use cloud::{Point3f, PointCloud};

@@ -39,7 +39,7 @@ impl Block {
         let out_row = ow * cout;
         out.data.par_chunks_mut(share * out_row).enumerate().for_each(|(i, o)| {
             let first = i * share;
-            let mut expanded = Expanded { lo: 0, hi: 0, rows: Vec::new() };
+            let mut expanded = Expanded::new();
             let mut depthwise = vec![0.0f32; step * ow * ce];
             for (j, o) in o.chunks_mut(step * out_row).enumerate() {
                 let (a, n) = (first + j * step, o.len() / out_row);
@@ -63,33 +63,53 @@ impl Block {
     }
 }
 
-/// Expanded input rows `lo..hi`, kept between steps in one buffer, made once a share (kept
-/// rows move to its front; new ones are written after them).
+/// Expanded input rows `lo..hi`, kept between steps in one buffer, made once a share. New rows
+/// are written after the kept ones; the kept rows move to the buffer's front only when it would
+/// outgrow [`KEEP_BYTES`], not every step (a 3x3 kernel keeps two of every three rows it reads,
+/// and moving them each step copied twice the expanded map).
 struct Expanded {
-    lo: usize,
+    /// Row `base` sits at the front of `rows`; rows up to `hi` are made.
+    base: usize,
     hi: usize,
     rows: Vec<f32>,
 }
 
+/// How far the buffer of expanded rows may grow before its kept rows move to the front [bytes]:
+/// a few steps' rows, so what a step touches still fits the core's cache.
+const KEEP_BYTES: usize = 2 * BAND_BYTES;
+
 impl Expanded {
+    fn new() -> Expanded {
+        Expanded { base: 0, hi: 0, rows: Vec::new() }
+    }
+
     /// Rows `lo..hi` of ReLU6(expand(x)): those already made are kept, those above `lo`
     /// dropped, the rest made now. `lo` and `hi` never go back.
     fn rows<'a>(&'a mut self, expand: &crate::ops::Conv, x: &Map, lo: usize, hi: usize) -> MapView<'a> {
         let (row_in, row_out) = (x.w * x.c, x.w * expand.cout);
         let start = if lo >= self.hi {
+            self.base = lo;
             lo
         } else {
-            self.rows.copy_within((lo - self.lo) * row_out..(self.hi - self.lo) * row_out, 0);
+            if (hi - self.base) * row_out * 4 > KEEP_BYTES.max(2 * (hi - lo) * row_out * 4) {
+                self.rows.copy_within((lo - self.base) * row_out..(self.hi - self.base) * row_out, 0);
+                self.base = lo;
+            }
             self.hi
         };
-        if self.rows.len() < (hi - lo) * row_out {
-            self.rows.resize((hi - lo) * row_out, 0.0);
+        if self.rows.len() < (hi - self.base) * row_out {
+            self.rows.resize((hi - self.base) * row_out, 0.0);
         }
         let relu6 = Epilogue { act: Activation::Relu6, residual: None };
-        let made = &mut self.rows[(start - lo) * row_out..(hi - lo) * row_out];
+        let made = &mut self.rows[(start - self.base) * row_out..(hi - self.base) * row_out];
         expand.pointwise_into(&x.data[start * row_in..hi * row_in], relu6, made);
-        (self.lo, self.hi) = (lo, hi);
-        MapView { h: hi - lo, w: x.w, c: expand.cout, data: &self.rows[..(hi - lo) * row_out] }
+        self.hi = hi;
+        MapView {
+            h: hi - lo,
+            w: x.w,
+            c: expand.cout,
+            data: &self.rows[(lo - self.base) * row_out..(hi - self.base) * row_out],
+        }
     }
 }
 
@@ -125,7 +145,8 @@ mod tests {
     fn the_banded_block_equals_its_layers_to_the_bit() {
         // Strides 1 and 2, kernels 3 and 5, odd sizes, with and without expansion and skip;
         // wide enough maps that a step is one row, and on one, two and three threads (shares
-        // that start mid-way through the image).
+        // that start mid-way through the image, and shares long enough that the kept rows move
+        // to the front of their buffer).
         for (h, w, cin, ce, cout, k, s, expand, skip) in [
             (17, 23, 8, 48, 8, 3, 1, true, true),
             (17, 23, 8, 48, 12, 5, 2, true, false),

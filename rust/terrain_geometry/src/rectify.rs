@@ -95,7 +95,7 @@ impl RectifyMap {
             for (c, o) in px.iter_mut().enumerate() {
                 let top = at(x0, y0, c) * (1.0 - fx) + at(x1, y0, c) * fx;
                 let bottom = at(x0, y1, c) * (1.0 - fx) + at(x1, y1, c) * fx;
-                *o = (top * (1.0 - fy) + bottom * fy).round() as u8;
+                *o = terrain_core::round::round_i64((top * (1.0 - fy) + bottom * fy) as f64) as u8;
             }
         }
         out

@@ -52,8 +52,9 @@ pub enum PlanError {
     NoPath,
 }
 
+/// A heap entry: the cell's estimated total cost, the cost it was reached at, the cell.
 #[derive(PartialEq)]
-struct Node(f64, usize);
+struct Node(f64, f64, usize);
 impl Eq for Node {}
 impl Ord for Node {
     fn cmp(&self, o: &Self) -> Ordering {
@@ -109,10 +110,15 @@ pub fn plan(
     let mut parent = vec![usize::MAX; n];
     let mut heap = BinaryHeap::new();
     best[s] = 0.0;
-    heap.push(Node(dist_to_goal(s), s));
+    heap.push(Node(dist_to_goal(s), 0.0, s));
     let mut closest = s;
     let w = g.width as i64;
-    while let Some(Node(_, i)) = heap.pop() {
+    while let Some(Node(_, reached, i)) = heap.pop() {
+        // An entry left from before the cell was reached more cheaply: the cheaper entry came
+        // off the heap first and expanded the cell at its best cost already.
+        if reached > best[i] {
+            continue;
+        }
         if Some(i) == goal_cell {
             closest = i;
             break;
@@ -134,7 +140,7 @@ pub fn plan(
             if nb < best[j] {
                 best[j] = nb;
                 parent[j] = i;
-                heap.push(Node(nb + dist_to_goal(j), j));
+                heap.push(Node(nb + dist_to_goal(j), nb, j));
             }
         }
     }

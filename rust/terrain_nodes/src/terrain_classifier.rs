@@ -27,7 +27,7 @@ use terrain_learn::model::Model;
 use terrain_learn::self_labels::SelfTraining;
 use terrain_learn::{FrameFeatures, LabelImage};
 use terrain_ros::bus::Level;
-use terrain_ros::convert::{camera_from_info, image_msg, labelled_from_msg, rgb_from_image};
+use terrain_ros::convert::{camera_from_info, image_msg, labelled_from_msg, le_bytes, rgb_from_image};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::Image;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};
@@ -99,10 +99,6 @@ struct Classifier {
     /// A stream of bad images or clouds is logged once per kind of fault.
     input_errors: LogOnChange,
     selfl: SelfLabelling,
-}
-
-fn floats(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 impl Classifier {
@@ -227,8 +223,8 @@ impl Classifier {
             Some(self.cost.publish(image_msg(hd.clone(), w, h, "mono8", cost))),
             Some(self.labels.publish(image_msg(hd.clone(), w, h, "mono8", labels.label))),
             tinted.map(|t| self.overlay.publish(image_msg(hd.clone(), w, h, "rgb8", t))),
-            Some(self.confidence.publish(image_msg(hd.clone(), w, h, "32FC1", floats(&labels.confidence)))),
-            Some(self.novelty.publish(image_msg(hd, w, h, "32FC1", floats(&labels.novelty)))),
+            Some(self.confidence.publish(image_msg(hd.clone(), w, h, "32FC1", le_bytes(&labels.confidence)))),
+            Some(self.novelty.publish(image_msg(hd, w, h, "32FC1", le_bytes(&labels.novelty)))),
         ];
         for e in results.into_iter().flatten().filter_map(Result::err) {
             bus.log(Level::Warn, &e.to_string());

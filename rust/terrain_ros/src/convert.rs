@@ -79,27 +79,60 @@ fn finite_points<T>(
     let mut cloud = PointCloud {
         frame_id: msg.header.frame_id.clone(),
         points: Vec::with_capacity((w as usize) * (h as usize)),
-        pixel: organized.then(Vec::new),
+        pixel: organized.then(|| Vec::with_capacity((w as usize) * (h as usize))),
         organized: organized.then_some((w, h)),
     };
-    let mut extras = Vec::new();
+    let mut extras = Vec::with_capacity((w as usize) * (h as usize));
     let big = msg.is_bigendian;
-    for row in 0..h as usize {
-        let base = row * msg.row_step as usize;
-        for col in 0..w as usize {
-            let at = base + col * step as usize;
-            let p = &msg.data[at..at + step as usize];
-            let (x, y, z) = (read(p, fx, big), read(p, fy, big), read(p, fz, big));
-            if x.is_finite() && y.is_finite() && z.is_finite() {
-                cloud.points.push(Point3f::new(x, y, z));
+    if !big && !fx.f64 && !fy.f64 && !fz.f64 {
+        // What camera drivers and stereo_image_proc send: little-endian float32 x, y, z.
+        let le = |p: &[u8], at: usize| f32::from_le_bytes(p[at..at + 4].try_into().unwrap());
+        walk(
+            msg,
+            row_bytes as usize,
+            |p| (le(p, fx.offset), le(p, fy.offset), le(p, fz.offset)),
+            |col, row, p| {
+                cloud.points.push(Point3f::new(p.0, p.1, p.2));
                 if let Some(px) = cloud.pixel.as_mut() {
-                    px.push((col as u32, row as u32));
+                    px.push((col, row));
                 }
-                extras.push(extra(p));
+                extras.push(extra(p.3));
+            },
+        );
+    } else {
+        walk(
+            msg,
+            row_bytes as usize,
+            |p| (read(p, fx, big), read(p, fy, big), read(p, fz, big)),
+            |col, row, p| {
+                cloud.points.push(Point3f::new(p.0, p.1, p.2));
+                if let Some(px) = cloud.pixel.as_mut() {
+                    px.push((col, row));
+                }
+                extras.push(extra(p.3));
+            },
+        );
+    }
+    Ok((cloud, extras))
+}
+
+/// Each point of a checked cloud whose x, y, z (read by `xyz`) are finite: its column, row,
+/// coordinates and bytes. One function for both readers, so each is compiled into its loop.
+fn walk<'m>(
+    msg: &'m PointCloud2,
+    row_bytes: usize,
+    xyz: impl Fn(&[u8]) -> (f32, f32, f32),
+    mut each: impl FnMut(u32, u32, (f32, f32, f32, &'m [u8])),
+) {
+    for row in 0..msg.height as usize {
+        let base = row * msg.row_step as usize;
+        for (col, p) in msg.data[base..base + row_bytes].chunks_exact(msg.point_step as usize).enumerate() {
+            let (x, y, z) = xyz(p);
+            if x.is_finite() && y.is_finite() && z.is_finite() {
+                each(col as u32, row as u32, (x, y, z, p));
             }
         }
     }
-    Ok((cloud, extras))
 }
 
 /// Keeps the points (and their pixels) where `keep` is true.
@@ -202,13 +235,12 @@ pub fn labelled_cloud_msg(
     const STEP: u32 = 20; // 4 x float32 + uint8, padded to a multiple of 4
     let f = |name: &str, offset, datatype| PointField { name: name.into(), offset, datatype, count: 1 };
     let n = cloud.points.len().min(heights.len()).min(labels.len());
-    let mut data = Vec::with_capacity(n * STEP as usize);
-    for i in 0..n {
-        let p = cloud.points[i];
-        for v in [p.x, p.y, p.z, heights[i]] {
-            data.extend_from_slice(&v.to_le_bytes());
+    let mut data = vec![0u8; n * STEP as usize];
+    for (((out, p), h), &l) in data.chunks_exact_mut(STEP as usize).zip(&cloud.points).zip(heights).zip(labels) {
+        for (o, v) in out.chunks_exact_mut(4).zip([p.x, p.y, p.z, *h]) {
+            o.copy_from_slice(&v.to_le_bytes());
         }
-        data.extend_from_slice(&[labels[i], 0, 0, 0]);
+        out[16] = l;
     }
     PointCloud2 {
         header,
@@ -255,9 +287,18 @@ pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::He
         is_bigendian: false,
         point_step: STEP,
         row_step: STEP * w,
-        data: xyz.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        data: le_bytes(&xyz),
         is_dense: false,
     }
+}
+
+/// Float32 values as little-endian bytes, the layout every message here declares.
+pub fn le_bytes(values: &[f32]) -> Vec<u8> {
+    let mut out = vec![0u8; values.len() * 4];
+    for (o, v) in out.chunks_exact_mut(4).zip(values) {
+        o.copy_from_slice(&v.to_le_bytes());
+    }
+    out
 }
 
 /// The finite points of a labelled cloud with their heights above the ground [m] (the inverse
@@ -265,8 +306,10 @@ pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::He
 pub fn labelled_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<f32>), ConvertError> {
     let fh = find(&msg.fields, "height", msg.point_step)?;
     let (mut cloud, mut heights) = finite_points(msg, |p| read(p, fh, msg.is_bigendian))?;
-    retain_points(&mut cloud, &heights.iter().map(|h| h.is_finite()).collect::<Vec<_>>());
-    heights.retain(|h| h.is_finite());
+    if !heights.iter().all(|h| h.is_finite()) {
+        retain_points(&mut cloud, &heights.iter().map(|h| h.is_finite()).collect::<Vec<_>>());
+        heights.retain(|h| h.is_finite());
+    }
     Ok((cloud, heights))
 }
 
@@ -403,10 +446,7 @@ fn pixel_f32(
     }
     let mut out = Vec::with_capacity(w * h);
     for v in 0..h {
-        for u in 0..w {
-            let at = v * step + u * bytes_per;
-            out.push(decode(&img.data[at..at + bytes_per]));
-        }
+        out.extend(img.data[v * step..v * step + w * bytes_per].chunks_exact(bytes_per).map(&decode));
     }
     Ok(out)
 }
