@@ -3,6 +3,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -20,6 +21,10 @@ rust::Vec<float> sgbm_disparity(rust::Slice<const uint8_t> left, rust::Slice<con
   // OpenCV does not write through these headers; const_cast only satisfies the Mat constructor.
   const cv::Mat l(static_cast<int>(height), static_cast<int>(width), CV_8UC1, const_cast<uint8_t *>(left.data()));
   const cv::Mat r(static_cast<int>(height), static_cast<int>(width), CV_8UC1, const_cast<uint8_t *>(right.data()));
+  // OpenCV's thread count is process-wide: set when it changes, not every frame. Sequential
+  // for 1 (no hand-over to a thread pool), OpenCV's default (every core) for 0.
+  static std::atomic<int32_t> applied{-1};
+  if (applied.exchange(p.threads) != p.threads) cv::setNumThreads(p.threads == 0 ? -1 : p.threads == 1 ? 0 : p.threads);
   const int b = p.block_size;
   cv::Mat disp16;
   if (p.block_matching) {

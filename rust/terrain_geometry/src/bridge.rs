@@ -65,6 +65,8 @@ pub(crate) mod ffi {
         speckle_range: i32,
         /// Plain block matching (cv::StereoBM) instead of SGBM.
         block_matching: bool,
+        /// OpenCV's threads (process-wide; 0: every core).
+        threads: i32,
     }
 
     unsafe extern "C++" {

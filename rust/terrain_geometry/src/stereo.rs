@@ -21,6 +21,10 @@ pub struct SgbmParams {
     pub speckle_range: i32,
     /// Plain block matching (OpenCV StereoBM, as stereo_image_proc) instead of semi-global.
     pub block_matching: bool,
+    /// Threads OpenCV matches on (0: every core). OpenCV's setting is process-wide, so the last
+    /// call's value holds for all. One by default: on the sample pair one core takes 21–23 ms, two
+    /// take 17–19 ms of wall time for 27–33 ms of CPU, which the classifier beside it needs more.
+    pub threads: i32,
 }
 
 impl Default for SgbmParams {
@@ -33,6 +37,7 @@ impl Default for SgbmParams {
             speckle_window_size: 100,
             speckle_range: 2,
             block_matching: true,
+            threads: 1,
         }
     }
 }
@@ -51,6 +56,7 @@ pub fn disparity(left: &[u8], right: &[u8], width: u32, height: u32, p: &SgbmPar
         speckle_window_size: p.speckle_window_size,
         speckle_range: p.speckle_range,
         block_matching: p.block_matching,
+        threads: p.threads,
     };
     ffi::sgbm_disparity(left, right, width, height, &fp).map_err(|e| StereoError(e.what().to_string()))
 }

@@ -38,17 +38,26 @@ impl Default for Tops {
 }
 
 impl Tops {
+    /// Adds a (finite) height and gives the `ROBUST_RANK`-th highest so far (the lowest kept
+    /// while fewer came). The kept heights stay sorted, highest first: the new one goes in at
+    /// the end and moves up past the lower ones, once per point and with no sort call.
     fn add(&mut self, h: f32) -> f32 {
         let k = self.n.min(ROBUST_RANK);
-        if k < ROBUST_RANK {
+        let mut at = if k < ROBUST_RANK {
             self.highest[k] = h;
+            k
         } else if h > self.highest[ROBUST_RANK - 1] {
             self.highest[ROBUST_RANK - 1] = h;
+            ROBUST_RANK - 1
+        } else {
+            0
+        };
+        while at > 0 && self.highest[at - 1].total_cmp(&self.highest[at]).is_lt() {
+            self.highest.swap(at - 1, at);
+            at -= 1;
         }
         self.n += 1;
-        let k = self.n.min(ROBUST_RANK);
-        self.highest[..k].sort_by(|a, b| b.total_cmp(a));
-        self.highest[k - 1]
+        self.highest[self.n.min(ROBUST_RANK) - 1]
     }
 }
 
@@ -195,6 +204,25 @@ impl RollingGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cell_keeps_the_robust_rank_of_its_heights() {
+        // Against sorting all heights so far, highest first, over runs with ties.
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..200 {
+            let (mut tops, mut all) = (Tops::default(), Vec::new());
+            for _ in 0..12 {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                let h = (s % 7) as f32 * 0.05 - 0.1;
+                all.push(h);
+                all.sort_by(|a: &f32, b| b.total_cmp(a));
+                let want = all[all.len().min(ROBUST_RANK) - 1];
+                assert_eq!(tops.add(h).to_bits(), want.to_bits(), "{all:?}");
+            }
+        }
+    }
 
     #[test]
     fn cells_and_centres() {

@@ -94,6 +94,12 @@ impl StereoParams {
                     (0, 64),
                 ) as i32,
                 block_matching: algorithm != "sgbm",
+                threads: p.i64(
+                    "matching_threads",
+                    d.threads as i64,
+                    "threads OpenCV matches on (0: every core); one leaves the other cores to the classifier, as a second costs more CPU than the time it saves",
+                    (0, 256),
+                ) as i32,
             },
             max_depth_m: p.f64("max_depth_m", 15.0, "points farther than this are not published [m]", (0.5, 1000.0)),
         }
