@@ -30,6 +30,42 @@ fn wait_for<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) 
     }
 }
 
+/// The page's state, or `None` while it does not answer (a request gives up after 10 s, so a
+/// port some other server holds cannot stall the test).
+fn page_state(page: &str) -> Option<Value> {
+    ureq::get(&format!("{page}/api/state")).timeout(Duration::from_secs(10)).call().ok()?.into_json().ok()
+}
+
+/// Starts terrain_teach on a free loopback port with `args` and returns its page's URL once it
+/// answers. Another process can take the port between `free_port` and the node's bind (a ROS
+/// node's XML-RPC server binds port 0 too); the node then exits with "Address already in use"
+/// and is started again on another port.
+fn start_teach(g: &mut RosGraph, args: &[&str]) -> String {
+    for attempt in 0..3 {
+        let (name, port) = (format!("teach_{attempt}"), free_port());
+        let bind = format!("_bind:=127.0.0.1:{port}");
+        let mut all = vec!["terrain_nav", "terrain_teach", bind.as_str()];
+        all.extend_from_slice(args);
+        g.spawn(&name, "rosrun", &all).unwrap();
+        let page = format!("http://127.0.0.1:{port}");
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(90) {
+            if page_state(&page).is_some() {
+                return page;
+            }
+            if g.exit_status(&name).is_some() {
+                let log = g.log_of(&name);
+                assert!(log.contains("Address already in use"), "terrain_teach exited: {log}");
+                eprintln!("[teach] port {port} was taken before terrain_teach bound it; another");
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(250));
+        }
+        assert!(start.elapsed() < Duration::from_secs(90), "timed out waiting for the teaching page");
+    }
+    panic!("three free ports in turn were taken before terrain_teach bound them");
+}
+
 /// A W3C WebDriver session, just the calls this test needs.
 struct Browser {
     base: String,
@@ -135,19 +171,11 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     let Sample { bag, truth, work } = Sample::open("teach_page");
     let mut g = RosGraph::start(&work).unwrap();
     g.spawn("classifier", "rosrun", &["terrain_nav", "terrain_classifier"]).unwrap();
-    let port = free_port();
-    let (bind, bag_arg, store) = (
-        format!("_bind:=127.0.0.1:{port}"),
-        format!("_bag:={}", bag.display()),
-        format!("_store_dir:={}", work.join("store").display()),
-    );
-    g.spawn(
-        "teach",
-        "rosrun",
+    let (bag_arg, store) =
+        (format!("_bag:={}", bag.display()), format!("_store_dir:={}", work.join("store").display()));
+    let page = start_teach(
+        &mut g,
         &[
-            "terrain_nav",
-            "terrain_teach",
-            &bind,
             &bag_arg,
             "_bag_every:=20",
             "_max_frames:=11",
@@ -155,12 +183,8 @@ fn teach_in_the_browser_and_push_to_the_robot() {
             "model:=/terrain_classifier/model",
             "model_info:=/terrain_classifier/model_info",
         ],
-    )
-    .unwrap();
-    let page = format!("http://127.0.0.1:{port}");
-    let state: Value = wait_for("the teaching page", Duration::from_secs(90), || {
-        ureq::get(&format!("{page}/api/state")).call().ok().and_then(|r| r.into_json().ok())
-    });
+    );
+    let state = page_state(&page).expect("the page answered a moment ago");
     let frames = state["frames"].as_array().unwrap();
     assert_eq!(frames.len(), 11, "every 20th of the bag's 201 frames: {state}");
     g.wait_for_subscriber("/terrain_classifier/model", "/terrain_classifier", Duration::from_secs(60)).unwrap();

@@ -171,7 +171,7 @@ impl GroundNode {
 
 /// Wires the node to `bus`; keep the returned subscription alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Subscription, BusError> {
-    let mut node = GroundNode {
+    let node = GroundNode {
         params,
         labelled: bus.publisher(TOPIC_LABELLED, 2, false)?,
         plane: bus.publisher(TOPIC_PLANE, 2, false)?,
@@ -179,10 +179,12 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Subscription, 
         prior: None,
         malformed: LogOnChange::default(),
     };
-    let b = bus.clone();
+    let (b, node) = (bus.clone(), std::sync::Mutex::new(node));
     // Queue 5: a scheduling hiccup on a small computer must not drop a cloud (each one adds
     // to the map); a sustained overload still drops, oldest first.
-    bus.subscribe(TOPIC_CLOUD, 5, move |msg: PointCloud2| node.on_cloud(&b, msg))
+    bus.subscribe(TOPIC_CLOUD, 5, move |msg: PointCloud2| {
+        crate::guard::call(&node, &b, "a cloud", |n| n.on_cloud(&b, msg))
+    })
 }
 
 #[cfg(test)]

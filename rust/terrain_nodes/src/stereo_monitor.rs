@@ -101,9 +101,11 @@ impl Monitor {
 
 /// Wires the monitor to `bus`; keep the returned subscription alive while the node runs.
 pub fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<Subscription, BusError> {
-    let mut monitor = Monitor { params, reporter: Reporter::new(bus, DIAGNOSTIC)?, malformed: LogOnChange::default() };
-    let b = bus.clone();
-    bus.subscribe(TOPIC_CLOUD, 2, move |msg: PointCloud2| monitor.on_cloud(&b, msg))
+    let monitor = Monitor { params, reporter: Reporter::new(bus, DIAGNOSTIC)?, malformed: LogOnChange::default() };
+    let (b, monitor) = (bus.clone(), std::sync::Mutex::new(monitor));
+    bus.subscribe(TOPIC_CLOUD, 2, move |msg: PointCloud2| {
+        crate::guard::call(&monitor, &b, "a cloud", |m| m.on_cloud(&b, msg))
+    })
 }
 
 #[cfg(test)]

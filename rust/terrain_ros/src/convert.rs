@@ -124,6 +124,11 @@ fn walk<'m>(
     xyz: impl Fn(&[u8]) -> (f32, f32, f32),
     mut each: impl FnMut(u32, u32, (f32, f32, f32, &'m [u8])),
 ) {
+    // No points in a row: the layout check asked for no bytes, so no row may be sliced (a
+    // zero-width cloud may claim any height and row_step over empty data).
+    if row_bytes == 0 {
+        return;
+    }
     for row in 0..msg.height as usize {
         let base = row * msg.row_step as usize;
         for (col, p) in msg.data[base..base + row_bytes].chunks_exact(msg.point_step as usize).enumerate() {
@@ -209,6 +214,11 @@ mod tests {
     #[test]
     fn empty_cloud_is_fine() {
         let m = PointCloud2 { fields: cloud().fields, point_step: 16, ..Default::default() };
+        assert!(cloud_from_msg(&m).unwrap().is_empty());
+        // No points in a row but many rows over no data (a fuzz campaign's): empty, not a panic.
+        let m = PointCloud2 { height: 480, width: 0, row_step: 7680, ..m };
+        assert!(cloud_from_msg(&m).unwrap().is_empty());
+        let m = PointCloud2 { height: 0, width: 640, row_step: 10240, ..m };
         assert!(cloud_from_msg(&m).unwrap().is_empty());
     }
 }
