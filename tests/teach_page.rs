@@ -222,8 +222,7 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     assert!(painted >= 20, "only {painted} strokes fit the regions");
     // Every stroke reached the server.
     let strokes_px = wait_for("the strokes upload", Duration::from_secs(20), || {
-        let s: Value = ureq::get(&format!("{page}/api/state")).call().ok()?.into_json().ok()?;
-        let n = s["frames"][1]["painted"].as_u64()?;
+        let n = page_state(&page)?["frames"][1]["painted"].as_u64()?;
         (n > 0).then_some(n)
     });
     // The strokes landed where they were drawn: on pixels of their own class.
@@ -263,13 +262,10 @@ fn teach_in_the_browser_and_push_to_the_robot() {
         }
     }
     wait_for("frame 3's strokes", Duration::from_secs(20), || {
-        let s: Value = ureq::get(&format!("{page}/api/state")).call().ok()?.into_json().ok()?;
-        (s["frames"][2]["painted"].as_u64()? > 0).then_some(())
+        (page_state(&page)?["frames"][2]["painted"].as_u64()? > 0).then_some(())
     });
     // Undo takes back the last stroke, on the page and on the server.
-    let painted_on_3 = |page: &str| -> Option<u64> {
-        ureq::get(&format!("{page}/api/state")).call().ok()?.into_json::<Value>().ok()?["frames"][2]["painted"].as_u64()
-    };
+    let painted_on_3 = |page: &str| -> Option<u64> { page_state(page)?["frames"][2]["painted"].as_u64() };
     let before = wait_for("frame 3's count", Duration::from_secs(10), || painted_on_3(&page));
     b.drag(&canvas, (w as i64, h as i64), (100, 300), (300, 300));
     wait_for("the extra stroke", Duration::from_secs(10), || painted_on_3(&page).filter(|&n| n > before));

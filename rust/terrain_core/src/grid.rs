@@ -23,10 +23,14 @@ impl GridGeometry {
     }
     /// Odom coordinates of a cell's centre.
     pub fn centre_of(&self, i: usize) -> (f64, f64) {
-        let (cx, cy) = (i % self.width, i / self.width);
+        self.centre_at(i % self.width, i / self.width)
+    }
+    /// Odom coordinates of the centre of the cell in column `col`, row `row` (for loops that
+    /// walk the grid by rows and columns: no division per cell).
+    pub fn centre_at(&self, col: usize, row: usize) -> (f64, f64) {
         (
-            self.origin_x_m + (cx as f64 + 0.5) * self.resolution_m,
-            self.origin_y_m + (cy as f64 + 0.5) * self.resolution_m,
+            self.origin_x_m + (col as f64 + 0.5) * self.resolution_m,
+            self.origin_y_m + (row as f64 + 0.5) * self.resolution_m,
         )
     }
 }

@@ -81,13 +81,13 @@ pub fn add_classifier_votes(
     let (cx, cy) = (odom_from_camera.translation.x, odom_from_camera.translation.y);
     let range2 = max_range_m * max_range_m;
     for row in 0..g.height {
-        let (_, y) = g.centre_of(row * g.width);
+        let (_, y) = g.centre_at(0, row);
         if (y - cy).abs() > max_range_m {
             continue;
         }
         let along = base + y * ey;
-        for i in row * g.width..(row + 1) * g.width {
-            let (x, _) = g.centre_of(i);
+        for col in 0..g.width {
+            let (x, _) = g.centre_at(col, row);
             if (x - cx).powi(2) + (y - cy).powi(2) > range2 {
                 continue;
             }
@@ -100,7 +100,7 @@ pub fn add_classifier_votes(
                 continue; // something stands in front of this ground
             }
             if let Some(vt) = vote(u, v) {
-                grid.add_vote_at(i, vt, p.coords.norm());
+                grid.add_vote_at(row * g.width + col, vt, p.coords.norm());
             }
         }
     }

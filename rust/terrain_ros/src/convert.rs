@@ -84,34 +84,19 @@ fn finite_points<T>(
     };
     let mut extras = Vec::with_capacity((w as usize) * (h as usize));
     let big = msg.is_bigendian;
+    let mut keep = |col, row, p: (f32, f32, f32, &[u8])| {
+        cloud.points.push(Point3f::new(p.0, p.1, p.2));
+        if let Some(px) = cloud.pixel.as_mut() {
+            px.push((col, row));
+        }
+        extras.push(extra(p.3));
+    };
     if !big && !fx.f64 && !fy.f64 && !fz.f64 {
         // What camera drivers and stereo_image_proc send: little-endian float32 x, y, z.
         let le = |p: &[u8], at: usize| f32::from_le_bytes(p[at..at + 4].try_into().unwrap());
-        walk(
-            msg,
-            row_bytes as usize,
-            |p| (le(p, fx.offset), le(p, fy.offset), le(p, fz.offset)),
-            |col, row, p| {
-                cloud.points.push(Point3f::new(p.0, p.1, p.2));
-                if let Some(px) = cloud.pixel.as_mut() {
-                    px.push((col, row));
-                }
-                extras.push(extra(p.3));
-            },
-        );
+        walk(msg, row_bytes as usize, |p| (le(p, fx.offset), le(p, fy.offset), le(p, fz.offset)), &mut keep);
     } else {
-        walk(
-            msg,
-            row_bytes as usize,
-            |p| (read(p, fx, big), read(p, fy, big), read(p, fz, big)),
-            |col, row, p| {
-                cloud.points.push(Point3f::new(p.0, p.1, p.2));
-                if let Some(px) = cloud.pixel.as_mut() {
-                    px.push((col, row));
-                }
-                extras.push(extra(p.3));
-            },
-        );
+        walk(msg, row_bytes as usize, |p| (read(p, fx, big), read(p, fy, big), read(p, fz, big)), &mut keep);
     }
     Ok((cloud, extras))
 }
