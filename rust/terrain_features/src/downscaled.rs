@@ -32,6 +32,20 @@ pub fn shrink(rgb: &[u8], width: usize, height: usize, f: usize) -> (Vec<u8>, us
     }
     let mut out = vec![0u8; w * h * 3];
     let n = (f * f) as u32;
+    if f == 2 {
+        // The usual factor, with the block's rows and the divisor known to the compiler: the
+        // same sums and the same rounding, without a division per value.
+        out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+            let (top, bottom) = (&rgb[2 * y * width * 3..][..2 * w * 3], &rgb[(2 * y + 1) * width * 3..][..2 * w * 3]);
+            for ((o, t), b) in row.chunks_exact_mut(3).zip(top.chunks_exact(6)).zip(bottom.chunks_exact(6)) {
+                for c in 0..3 {
+                    let sum = t[c] as u32 + t[3 + c] as u32 + b[c] as u32 + b[3 + c] as u32;
+                    o[c] = ((sum + 2) / 4) as u8;
+                }
+            }
+        });
+        return (out, w, h);
+    }
     out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
         for x in 0..w {
             for c in 0..3 {
@@ -122,5 +136,21 @@ mod tests {
         // Small cell 0 centres on small pixel 1.5, i.e. full pixels 3 and 4: 3.5.
         assert_eq!(g.offset, 3.5);
         assert_eq!(g.data[1], small[4 * 3] as f32, "cell 1 is small pixel 4's red");
+    }
+
+    #[test]
+    fn every_factor_is_the_rounded_mean_of_its_block() {
+        let (w, h) = (37, 23);
+        let rgb: Vec<u8> = (0..w * h * 3).map(|i| ((i * 7919 + i / 5) % 256) as u8).collect();
+        for f in 1..=4 {
+            let (small, sw, sh) = shrink(&rgb, w, h, f);
+            assert_eq!((sw, sh), (w / f, h / f));
+            for (k, &got) in small.iter().enumerate() {
+                let (x, y, c) = ((k / 3) % sw, (k / 3) / sw, k % 3);
+                let sum: u32 = (0..f * f).map(|i| rgb[((y * f + i / f) * w + x * f + i % f) * 3 + c] as u32).sum();
+                let n = (f * f) as u32;
+                assert_eq!(got as u32, (sum + n / 2) / n, "factor {f}, small pixel ({x}, {y}), channel {c}");
+            }
+        }
     }
 }

@@ -175,10 +175,14 @@ impl EfficientNetLite0 {
             let done = std::mem::replace(&mut y, next);
             if i > 0 && taps.contains(&(i - 1)) {
                 out.push(done);
+            } else {
+                done.recycle();
             }
         }
         if taps.contains(&last) {
             out.push(y);
+        } else {
+            y.recycle();
         }
         out
     }

@@ -68,36 +68,48 @@ pub fn hypercolumn(base: (usize, usize), sb: usize, taps: &[(&Map, usize)]) -> M
     };
     let coarse: Vec<Option<(Vec<_>, Vec<_>)>> =
         taps.iter().map(|&(m, s)| (s > sb).then(|| (axis(w, m.w, s), axis(h, m.h, s)))).collect();
-    let mut out = Map::zeros(h, w, c);
-    out.data.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
-        for x in 0..w {
-            let mut dst = &mut row[x * c..(x + 1) * c];
-            for (&(m, s), axes) in taps.iter().zip(&coarse) {
-                let (here, rest) = dst.split_at_mut(m.c);
-                dst = rest;
-                if let Some((cols, rows)) = axes {
-                    let ((x0, x1, fx), (y0, y1, fy)) = (cols[x], rows[y]);
-                    let (a, b, cc, d) = (m.at(y0, x0), m.at(y0, x1), m.at(y1, x0), m.at(y1, x1));
-                    for (k, o) in here.iter_mut().enumerate() {
-                        *o = (1.0 - fy) * ((1.0 - fx) * a[k] + fx * b[k]) + fy * ((1.0 - fx) * cc[k] + fx * d[k]);
-                    }
-                } else if s == sb {
-                    here.copy_from_slice(m.at(y, x));
-                } else {
-                    let f = m.h.div_ceil(h).max(1);
-                    let mut n = 0.0f32;
-                    for fy in y * f..((y + 1) * f).min(m.h) {
-                        for fx in x * f..((x + 1) * f).min(m.w) {
-                            here.iter_mut().zip(m.at(fy, fx)).for_each(|(o, v)| *o += v);
-                            n += 1.0;
+    // Every value is written once below, so the 160 channels a cell are not zeroed first.
+    let mut data: Vec<f32> = Vec::with_capacity(h * w * c);
+    data.spare_capacity_mut()[..h * w * c].par_chunks_mut(w * c).enumerate().for_each_init(
+        Vec::new,
+        |sum, (y, row)| {
+            for x in 0..w {
+                let mut dst = &mut row[x * c..(x + 1) * c];
+                for (&(m, s), axes) in taps.iter().zip(&coarse) {
+                    let (here, rest) = dst.split_at_mut(m.c);
+                    dst = rest;
+                    if let Some((cols, rows)) = axes {
+                        let ((x0, x1, fx), (y0, y1, fy)) = (cols[x], rows[y]);
+                        let (a, b, cc, d) = (m.at(y0, x0), m.at(y0, x1), m.at(y1, x0), m.at(y1, x1));
+                        for (k, o) in here.iter_mut().enumerate() {
+                            o.write(
+                                (1.0 - fy) * ((1.0 - fx) * a[k] + fx * b[k]) + fy * ((1.0 - fx) * cc[k] + fx * d[k]),
+                            );
                         }
+                    } else if s == sb {
+                        here.iter_mut().zip(m.at(y, x)).for_each(|(o, &v)| _ = o.write(v));
+                    } else {
+                        // The mean over the finer cells inside this one, summed from zero in scan order.
+                        let f = m.h.div_ceil(h).max(1);
+                        sum.clear();
+                        sum.resize(m.c, 0.0f32);
+                        let mut n = 0.0f32;
+                        for fy in y * f..((y + 1) * f).min(m.h) {
+                            for fx in x * f..((x + 1) * f).min(m.w) {
+                                sum.iter_mut().zip(m.at(fy, fx)).for_each(|(o, v)| *o += v);
+                                n += 1.0;
+                            }
+                        }
+                        here.iter_mut().zip(sum.iter()).for_each(|(o, &v)| _ = o.write(v / n.max(1.0)));
                     }
-                    here.iter_mut().for_each(|o| *o /= n.max(1.0));
                 }
             }
-        }
-    });
-    out
+        },
+    );
+    // SAFETY: the loop above wrote all h·w·c values: every row, every cell, every tap's
+    // channels (each branch writes its whole `here`).
+    unsafe { data.set_len(h * w * c) };
+    Map { h, w, c, data }
 }
 
 impl Backbone for EfficientNetFeatures {
@@ -125,6 +137,7 @@ impl Backbone for EfficientNetFeatures {
         let with_strides: Vec<(&Map, usize)> =
             taps.iter().zip(TAPS).map(|(m, t)| (m, efficientnet::geometry_after(t).0)).collect();
         let m = hypercolumn((base.h, base.w), stride, &with_strides);
+        taps.into_iter().for_each(Map::recycle);
         // A SAME-padded stride-s stack centres cell j at about s·j + (s − 1)/2.
         FeatureGrid { rows: m.h, cols: m.w, dim: m.c, stride, offset: (stride as f32 - 1.0) / 2.0, data: m.data }
     }

@@ -27,7 +27,8 @@ impl Block {
         if self.skip {
             assert!((oh, ow, cout) == (x.h, x.w, x.c), "a skip keeps the shape");
         }
-        let mut out = Map::zeros(oh, ow, cout);
+        // Every value is written by a step's projection.
+        let mut out = Map::for_overwrite(oh, ow, cout);
         if out.data.is_empty() {
             return out;
         }

@@ -103,16 +103,18 @@ impl Regions {
         let dim = cnn + COLOUR_DIM + 1;
         // Colour moments and rows per segment.
         let mut moments = vec![[0.0f64; 10]; n];
-        for (k, &l) in sp.label.iter().enumerate() {
-            let m = &mut moments[l as usize];
-            let vals = [lab[3 * k], lab[3 * k + 1], lab[3 * k + 2], grad[k]];
-            for (i, v) in vals.iter().enumerate() {
-                m[i] += *v as f64;
-                m[4 + i] += (*v as f64) * (*v as f64);
+        for (y, row) in sp.label.chunks_exact(w).enumerate() {
+            let position = row_position((y * f) as f32 + (f as f32 - 1.0) / 2.0, height) as f64;
+            for (x, &l) in row.iter().enumerate() {
+                let (k, m) = (y * w + x, &mut moments[l as usize]);
+                let vals = [lab[3 * k], lab[3 * k + 1], lab[3 * k + 2], grad[k]];
+                for (i, v) in vals.iter().enumerate() {
+                    m[i] += *v as f64;
+                    m[4 + i] += (*v as f64) * (*v as f64);
+                }
+                m[8] += position;
+                m[9] += 1.0;
             }
-            let v = ((k / w) * f) as f32 + (f as f32 - 1.0) / 2.0;
-            m[8] += row_position(v, height) as f64;
-            m[9] += 1.0;
         }
         // Backbone features pooled per segment: each working pixel takes its nearest cell's
         // features. The working pixels' cells are grouped by segment (a counting sort), each
@@ -133,9 +135,11 @@ impl Regions {
         }
         let mut cells = vec![0u32; sp.label.len()];
         let mut next = starts.clone();
-        for (k, &l) in sp.label.iter().enumerate() {
-            cells[next[l as usize]] = rows[k / w] + cols[k % w];
-            next[l as usize] += 1;
+        for (row, labels) in rows.iter().zip(sp.label.chunks_exact(w)) {
+            for (col, &l) in cols.iter().zip(labels) {
+                cells[next[l as usize]] = row + col;
+                next[l as usize] += 1;
+            }
         }
         for s in 0..n {
             cells[starts[s]..starts[s + 1]].sort_unstable();

@@ -112,16 +112,19 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
             .enumerate()
             .map(|(b, rows)| {
                 let mut s = vec![[0.0f64; 6]; centres.len()];
-                for (i, &l) in rows.iter().enumerate() {
-                    let (x, y) = (i % width, b * 16 + i / width);
-                    let c = px(x, y);
-                    let t = &mut s[l as usize];
-                    t[0] += c[0] as f64;
-                    t[1] += c[1] as f64;
-                    t[2] += c[2] as f64;
-                    t[3] += x as f64;
-                    t[4] += y as f64;
-                    t[5] += 1.0;
+                // Row by row, in scan order: no division per pixel for its place.
+                for (r, row) in rows.chunks(width).enumerate() {
+                    let y = b * 16 + r;
+                    let line = &lab[3 * y * width..3 * (y + 1) * width];
+                    for (x, (&l, c)) in row.iter().zip(line.chunks_exact(3)).enumerate() {
+                        let t = &mut s[l as usize];
+                        t[0] += c[0] as f64;
+                        t[1] += c[1] as f64;
+                        t[2] += c[2] as f64;
+                        t[3] += x as f64;
+                        t[4] += y as f64;
+                        t[5] += 1.0;
+                    }
                 }
                 s
             })

@@ -54,7 +54,8 @@ impl Conv {
             if let Some(r) = then.residual {
                 assert_eq!(r.len(), x.h * x.w * self.cout, "residual shape");
             }
-            let mut data = vec![0.0f32; x.h * x.w * self.cout];
+            // Every value is written by the GEMM below.
+            let mut data = super::recycled::take(x.h * x.w * self.cout);
             const BLOCK: usize = 256;
             let n = self.cout;
             data.par_chunks_mut(BLOCK * n).enumerate().for_each(|(i, o)| {
@@ -74,7 +75,8 @@ impl Conv {
         // im2col a band of output rows at a time, each band's GEMM run while its columns are
         // in cache (the whole image's columns are 9× the input).
         let kk = self.k * self.k * self.cin;
-        let mut out = Map::zeros(oh, ow, self.cout);
+        // Every value is written by a band's GEMM.
+        let mut out = Map::for_overwrite(oh, ow, self.cout);
         if out.data.is_empty() {
             return out;
         }

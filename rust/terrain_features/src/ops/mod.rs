@@ -11,6 +11,7 @@ mod conv;
 mod depthwise;
 mod gemm;
 mod pointwise;
+mod recycled;
 
 pub use conv::Conv;
 pub(crate) use depthwise::depthwise_row;
@@ -49,6 +50,17 @@ impl Map {
 
     pub fn zeros(h: usize, w: usize, c: usize) -> Map {
         Map { h, w, c, data: vec![0.0; h * w * c] }
+    }
+
+    /// A map whose every value the caller writes: a recycled buffer, not zeroed first, holding
+    /// whatever an earlier map left in it.
+    pub(crate) fn for_overwrite(h: usize, w: usize, c: usize) -> Map {
+        Map { h, w, c, data: recycled::take(h * w * c) }
+    }
+
+    /// Done with: its buffer is kept for a later [`Map::for_overwrite`].
+    pub fn recycle(self) {
+        recycled::give(self.data)
     }
     pub fn at(&self, y: usize, x: usize) -> &[f32] {
         let i = (y * self.w + x) * self.c;
