@@ -91,7 +91,6 @@ fn classify_regions(
     let mut label = vec![UNKNOWN; width * height];
     let mut confidence = vec![0.0f32; width * height];
     let mut novelty = vec![0.0f32; width * height];
-    let mut probabilities = vec![vec![0.0f32; width * height]; k];
     label
         .par_chunks_mut(width)
         .zip(confidence.par_chunks_mut(width))
@@ -103,13 +102,17 @@ fn classify_regions(
                 nv[u] = novelty_seg[s];
             }
         });
-    probabilities.par_iter_mut().enumerate().for_each(|(class, plane)| {
-        for (row, v) in plane.chunks_mut(width).zip(0..) {
-            for (o, s) in row.iter_mut().zip(segments(v)) {
-                *o = probs[s * k + class];
+    // Each class's plane written once as it is built (not zeroed, nor cloned from the first).
+    let probabilities: Vec<Vec<f32>> = (0..k)
+        .into_par_iter()
+        .map(|class| {
+            let mut plane = Vec::with_capacity(width * height);
+            for v in 0..height {
+                plane.extend(segments(v).map(|s| probs[s * k + class]));
             }
-        }
-    });
+            plane
+        })
+        .collect();
     LabelImage { width, height, label, confidence, probabilities, novelty }
 }
 

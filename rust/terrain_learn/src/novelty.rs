@@ -5,6 +5,7 @@
 use crate::head::Head;
 use crate::samples::Samples;
 use serde::{Deserialize, Serialize};
+use terrain_features::ops::PackedMatrix;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Novelty {
@@ -65,7 +66,8 @@ impl Novelty {
 
 impl Novelty {
     /// Novelty of every row of `features` (n × d, raw), as one GEMM:
-    /// |z − p|² = |z|² + |p|² − 2 z·p over all prototypes p.
+    /// |z − p|² = |z|² + (|p|² − 2 z·p) over all prototypes p, the bracket summed by the
+    /// convolutions' packed GEMM (FMA) from |p|² as its bias.
     pub fn score_all(&self, head: &Head, features: &[f32], d: usize) -> Vec<f32> {
         let n = features.len() / d;
         let m = self.prototypes.len();
@@ -76,42 +78,26 @@ impl Novelty {
             .chunks_exact(d)
             .flat_map(|f| f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (mu, s))| (x - mu) / s))
             .collect();
-        let p: Vec<f32> = self.prototypes.iter().flatten().copied().collect();
+        // −2·prototypes, transposed to d × m.
+        let mut minus_2p = vec![0.0f32; d * m];
+        for (j, q) in self.prototypes.iter().enumerate() {
+            for (i, v) in q.iter().enumerate() {
+                minus_2p[i * m + j] = -2.0 * v;
+            }
+        }
+        let weights = PackedMatrix::new(&minus_2p, d, m);
         let pn: Vec<f32> = self.prototypes.iter().map(|q| q.iter().map(|v| v * v).sum()).collect();
         use rayon::prelude::*;
-        const BLOCK: usize = 512;
+        const BLOCK: usize = 256;
         let mut out = vec![0.0f32; n];
-        out.par_chunks_mut(BLOCK).enumerate().for_each(|(b, o)| {
-            let rows = o.len();
-            let zb = &z[b * BLOCK * d..(b * BLOCK + rows) * d];
-            let mut dots = vec![0.0f32; rows * m];
-            // SAFETY: zb is rows×d, p is m×d read transposed (d×m), dots is rows×m.
-            unsafe {
-                matrixmultiply::sgemm(
-                    rows,
-                    d,
-                    m,
-                    1.0,
-                    zb.as_ptr(),
-                    d as isize,
-                    1,
-                    p.as_ptr(),
-                    1,
-                    d as isize,
-                    0.0,
-                    dots.as_mut_ptr(),
-                    m as isize,
-                    1,
-                )
-            };
+        out.par_chunks_mut(BLOCK).enumerate().for_each_init(Vec::new, |part, (b, o)| {
+            let zb = &z[b * BLOCK * d..(b * BLOCK + o.len()) * d];
+            part.resize(o.len() * m, 0.0);
+            weights.multiply_into(zb, &pn, part);
             for (r, o) in o.iter_mut().enumerate() {
                 let zn: f32 = zb[r * d..(r + 1) * d].iter().map(|v| v * v).sum();
-                let best = dots[r * m..(r + 1) * m]
-                    .iter()
-                    .zip(&pn)
-                    .map(|(dot, pn)| zn + pn - 2.0 * dot)
-                    .fold(f32::INFINITY, f32::min);
-                *o = best.max(0.0).sqrt() / self.scale;
+                let best = part[r * m..(r + 1) * m].iter().fold(f32::INFINITY, |a, &v| a.min(v));
+                *o = (zn + best).max(0.0).sqrt() / self.scale;
             }
         });
         out

@@ -106,18 +106,22 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
             assign_row(row, line, y as f32, &col_cells, cells, spatial);
         });
         // Centre updates: per block of rows in parallel, summed in block order (the same
-        // segmentation whatever the number of threads).
-        let partial: Vec<Vec<[f64; 6]>> = label
+        // segmentation whatever the number of threads). A block's pixels belong to the few
+        // centres around its rows: its sums cover only the span of centre ids it holds (the
+        // others would add zeros, which change no sum).
+        let partial: Vec<(usize, Vec<[f64; 6]>)> = label
             .par_chunks(width * 16)
             .enumerate()
             .map(|(b, rows)| {
-                let mut s = vec![[0.0f64; 6]; centres.len()];
+                let (lo, hi) = rows.iter().fold((u32::MAX, 0), |(lo, hi), &l| (lo.min(l), hi.max(l)));
+                let lo = lo as usize;
+                let mut s = vec![[0.0f64; 6]; hi as usize + 1 - lo];
                 // Row by row, in scan order: no division per pixel for its place.
                 for (r, row) in rows.chunks(width).enumerate() {
                     let y = b * 16 + r;
                     let line = &lab[3 * y * width..3 * (y + 1) * width];
                     for (x, (&l, c)) in row.iter().zip(line.chunks_exact(3)).enumerate() {
-                        let t = &mut s[l as usize];
+                        let t = &mut s[l as usize - lo];
                         t[0] += c[0] as f64;
                         t[1] += c[1] as f64;
                         t[2] += c[2] as f64;
@@ -126,12 +130,12 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
                         t[5] += 1.0;
                     }
                 }
-                s
+                (lo, s)
             })
             .collect();
         let mut sums = vec![[0.0f64; 6]; centres.len()];
-        for part in partial {
-            for (s, p) in sums.iter_mut().zip(part) {
+        for (lo, part) in partial {
+            for (s, p) in sums[lo..].iter_mut().zip(part) {
                 for k in 0..6 {
                     s[k] += p[k];
                 }

@@ -16,6 +16,7 @@ mod recycled;
 pub use conv::Conv;
 pub(crate) use depthwise::depthwise_row;
 pub use depthwise::Depthwise;
+pub use pointwise::PackedMatrix;
 
 use rayon::prelude::*;
 

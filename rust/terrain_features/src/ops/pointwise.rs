@@ -41,6 +41,26 @@ impl Panels {
     }
 }
 
+/// A `k × n` matrix packed for the 1×1 convolutions' GEMM, for other products of the same
+/// shape (many rows of `k` against `n` columns: the classifier's distances to prototypes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackedMatrix {
+    packed: Panels,
+    unpacked: Vec<f32>,
+}
+
+impl PackedMatrix {
+    /// From `w`, `k` rows of `n`, row-major.
+    pub fn new(w: &[f32], k: usize, n: usize) -> PackedMatrix {
+        PackedMatrix { packed: Panels::pack(w, k, n), unpacked: w.to_vec() }
+    }
+
+    /// `out[rows × n] = a[rows × k] · w + bias` on this thread (`out`'s length gives the rows).
+    pub fn multiply_into(&self, a: &[f32], bias: &[f32], out: &mut [f32]) {
+        pointwise_into(a, &self.packed, &self.unpacked, bias, super::Epilogue::NONE, out)
+    }
+}
+
 /// `out[rows × n] = act(a[rows × k] · w + bias) + residual` on this thread; `out`'s length
 /// gives the rows, `a` holds at least as many, `epilogue.residual` starts at the first. On a
 /// CPU without AVX2 and FMA, matrixmultiply's sgemm on `unpacked` (the same `k × n` weights).
