@@ -7,6 +7,11 @@
 //! A robot already standing in an impassable cell (it drove into mud the map learnt about only
 //! then, or inflation grew round it) is not stuck: the search may leave through the impassable
 //! region around it, out to [`ESCAPE_RADIUS_M`], at a high cost — the shortest way out.
+//!
+//! A goal beyond the window (the usual case: the window is 15 m, goals are farther) would have
+//! the search settle every reachable cell to find the one nearest the goal. That cell is found
+//! first, by a flood fill, and the search stops once it settles it, with the same path: on the
+//! sample bag's 201 maps, ~10 000 cells settled a plan instead of ~100 000.
 
 use crate::grid::GridGeometry;
 use std::cmp::Ordering;
@@ -99,20 +104,37 @@ pub fn plan(
         goal
     };
     let escaping = escape_region(costs, g, s, p);
-    let cost_of = |i: usize| step_cost(costs[i], p).or_else(|| escaping.contains(&i).then_some(ESCAPE_COST));
     let goal_cell = g.cell_of(goal.0, goal.1).filter(|&c| step_cost(costs[c], p).is_some());
-    let dist_to_goal = |i: usize| {
-        let (x, y) = g.centre_of(i);
-        ((x - goal.0).powi(2) + (y - goal.1).powi(2)).sqrt()
-    };
+    // Per cell, once: the cost of stepping onto it (infinite where impassable) and the
+    // straight-line distance to the goal [m], A*'s heuristic. The search looks each up about
+    // eight times, once per neighbour it is reached from.
+    let (w, h) = (g.width, g.height);
     let n = costs.len();
+    let mut enter = Vec::with_capacity(n);
+    let mut to_goal = Vec::with_capacity(n);
+    for row in 0..h {
+        for col in 0..w {
+            let i = row * w + col;
+            let c = step_cost(costs[i], p).or_else(|| escaping.contains(&i).then_some(ESCAPE_COST));
+            enter.push(c.unwrap_or(f64::INFINITY));
+            let (x, y) = g.centre_at(col, row);
+            to_goal.push(((x - goal.0).powi(2) + (y - goal.1).powi(2)).sqrt());
+        }
+    }
+    let (straight_m, diagonal_m) = (g.resolution_m, std::f64::consts::SQRT_2 * g.resolution_m);
+    // Without a goal cell to reach, the path ends at the first cell the search settles of those
+    // nearest the goal: known before the search, it may stop there instead of settling every
+    // reachable cell (a goal beyond the window, most of the time).
+    let nearest = match goal_cell {
+        Some(_) => Vec::new(),
+        None => nearest_to_goal(costs, &enter, &to_goal, g, s, p),
+    };
     let mut best = vec![f64::INFINITY; n];
     let mut parent = vec![usize::MAX; n];
     let mut heap = BinaryHeap::new();
     best[s] = 0.0;
-    heap.push(Node(dist_to_goal(s), 0.0, s));
+    heap.push(Node(to_goal[s], 0.0, s));
     let mut closest = s;
-    let w = g.width as i64;
     while let Some(Node(_, reached, i)) = heap.pop() {
         // An entry left from before the cell was reached more cheaply: the cheaper entry came
         // off the heap first and expanded the cell at its best cost already.
@@ -124,27 +146,29 @@ pub fn plan(
             break;
         }
         let passable = step_cost(costs[i], p).is_some();
-        if passable && (dist_to_goal(i) < dist_to_goal(closest) || step_cost(costs[closest], p).is_none()) {
+        if passable && (to_goal[i] < to_goal[closest] || step_cost(costs[closest], p).is_none()) {
             closest = i;
         }
-        let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
-        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 || nx >= w || ny >= g.height as i64 {
-                continue;
+        // Of the cells nearest the goal, the first settled is the answer (a later one only
+        // ties it), and its path is settled with it: the rest of the search changes nothing.
+        if nearest.get(i) == Some(&true) {
+            break;
+        }
+        each_neighbour(i, w, h, |j, diagonal| {
+            let c = enter[j];
+            if c == f64::INFINITY {
+                return;
             }
-            let j = (ny * w + nx) as usize;
-            let Some(c) = cost_of(j) else { continue };
-            let len = if dx != 0 && dy != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * g.resolution_m;
+            let len = if diagonal { diagonal_m } else { straight_m };
             let nb = best[i] + len * c;
             if nb < best[j] {
                 best[j] = nb;
                 parent[j] = i;
-                heap.push(Node(nb + dist_to_goal(j), nb, j));
+                heap.push(Node(nb + to_goal[j], nb, j));
             }
-        }
+        });
     }
-    if closest == s && dist_to_goal(s) > g.resolution_m && goal_cell != Some(s) {
+    if closest == s && to_goal[s] > g.resolution_m && goal_cell != Some(s) {
         return Err(if escaping.is_empty() { PlanError::NoPath } else { PlanError::StartBlocked(costs[s]) });
     }
     // The nearest-to-goal cell must be passable: escaping is a way out, not a destination.
@@ -161,6 +185,50 @@ pub fn plan(
         reaches_goal: goal_cell == Some(closest),
         escapes: !escaping.is_empty(),
     })
+}
+
+/// Calls `f` with each 8-connected neighbour of cell `i` of a `w`×`h` grid, in a fixed order, and
+/// whether the step to it is diagonal. (A visitor, not an iterator: this is the inner loop of
+/// both searches, and the iterator's adapters cost a fifth of a plan.)
+#[inline(always)]
+fn each_neighbour(i: usize, w: usize, h: usize, mut f: impl FnMut(usize, bool)) {
+    let (x, y) = (i % w, i / w);
+    for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+        let (nx, ny) = (x.wrapping_add_signed(dx), y.wrapping_add_signed(dy));
+        // A step off the grid wraps to a huge index: one comparison each way.
+        if nx < w && ny < h {
+            f(ny * w + nx, dx != 0 && dy != 0);
+        }
+    }
+}
+
+/// Which cells are, of the passable ones reachable from `s` (through any cell `enter` gives a
+/// finite cost), nearest the goal (`to_goal` [m]): one or a few cells of equal distance.
+fn nearest_to_goal(
+    costs: &[i8],
+    enter: &[f64],
+    to_goal: &[f64],
+    g: &GridGeometry,
+    s: usize,
+    p: &PlannerParams,
+) -> Vec<bool> {
+    let (w, h) = (g.width, g.height);
+    let mut reached = vec![false; costs.len()];
+    let mut todo = vec![s];
+    reached[s] = true;
+    let mut nearest_m = f64::INFINITY;
+    while let Some(i) = todo.pop() {
+        if step_cost(costs[i], p).is_some() {
+            nearest_m = nearest_m.min(to_goal[i]);
+        }
+        each_neighbour(i, w, h, |j, _| {
+            if !reached[j] && enter[j] != f64::INFINITY {
+                reached[j] = true;
+                todo.push(j);
+            }
+        });
+    }
+    (0..costs.len()).map(|i| reached[i] && to_goal[i] == nearest_m && step_cost(costs[i], p).is_some()).collect()
 }
 
 /// The impassable cells connected to the start cell within [`ESCAPE_RADIUS_M`] of it (empty if
@@ -252,6 +320,84 @@ mod tests {
             plan(&vec![127i8; 40 * 40], &g, (2.0, 2.0), (3.0, 3.0), &PlannerParams::default()).is_err(),
             "127 is no cost either"
         );
+    }
+
+    /// The cheapest cost [m of free ground] from `s` to every cell, settling all of them (the
+    /// search as it was before it learnt to stop early).
+    fn settle_everything(costs: &[i8], g: &GridGeometry, s: usize, p: &PlannerParams) -> Vec<f64> {
+        let mut best = vec![f64::INFINITY; costs.len()];
+        let mut done = vec![false; costs.len()];
+        best[s] = 0.0;
+        loop {
+            let Some(i) = (0..costs.len()).filter(|&i| !done[i]).min_by(|&a, &b| best[a].total_cmp(&best[b])) else {
+                return best;
+            };
+            if best[i] == f64::INFINITY {
+                return best;
+            }
+            done[i] = true;
+            each_neighbour(i, g.width, g.height, |j, diagonal| {
+                if let Some(c) = step_cost(costs[j], p) {
+                    let len = if diagonal { std::f64::consts::SQRT_2 } else { 1.0 } * g.resolution_m;
+                    best[j] = best[j].min(best[i] + len * c);
+                }
+            });
+        }
+    }
+
+    #[test]
+    fn a_goal_beyond_the_map_is_approached_as_far_and_as_cheaply_as_settling_every_cell_gives() {
+        let g = grid(30);
+        let p = PlannerParams::default();
+        let mut rng = terrain_core::rng::Rng::new(7);
+        for case in 0..40 {
+            // Walls, mud and unknown ground at random; a pocket of free cells walled off near the
+            // goal's side, which the path must not claim to reach.
+            let mut costs: Vec<i8> = (0..900)
+                .map(|_| match rng.below(10) {
+                    0 | 1 => LETHAL,
+                    2 => UNKNOWN,
+                    3 => 60,
+                    _ => FREE,
+                })
+                .collect();
+            for y in 10..20 {
+                costs[y * 30 + 26] = LETHAL;
+                costs[y * 30 + 28] = FREE;
+            }
+            let start = (0.05 + rng.below(5) as f64 * 0.1, 0.05 + rng.below(30) as f64 * 0.1);
+            costs[g.cell_of(start.0, start.1).unwrap()] = FREE;
+            let goal = (50.0, rng.uniform(-20.0, 20.0));
+            let s = g.cell_of(start.0, start.1).unwrap();
+            let best = settle_everything(&costs, &g, s, &p);
+            let to_goal = |i: usize| {
+                let (x, y) = g.centre_of(i);
+                ((x - goal.0).powi(2) + (y - goal.1).powi(2)).sqrt()
+            };
+            let nearest = (0..900).filter(|&i| best[i].is_finite()).map(to_goal).fold(f64::INFINITY, f64::min);
+            match plan(&costs, &g, start, goal, &p) {
+                Ok(plan) => {
+                    let end = g.cell_of(plan.path.last().unwrap().0, plan.path.last().unwrap().1).unwrap();
+                    assert_eq!(to_goal(end), nearest, "case {case}: ends at the reachable cell nearest the goal");
+                    let cost: f64 = plan
+                        .path
+                        .windows(2)
+                        .map(|w| {
+                            let c = step_cost(costs[g.cell_of(w[1].0, w[1].1).unwrap()], &p).unwrap();
+                            (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1) * c
+                        })
+                        .sum();
+                    assert!(
+                        (cost - best[end]).abs() < 1e-9,
+                        "case {case}: path costs {cost}, the cheapest {}",
+                        best[end]
+                    );
+                }
+                Err(e) => {
+                    assert_eq!(nearest, to_goal(s), "case {case}: {e} though cells nearer the goal are reachable")
+                }
+            }
+        }
     }
 
     #[test]
