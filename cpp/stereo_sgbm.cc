@@ -12,10 +12,11 @@
 
 namespace terrain {
 
-rust::Vec<float> sgbm_disparity(rust::Slice<const uint8_t> left, rust::Slice<const uint8_t> right, uint32_t width, uint32_t height,
-                                const SgbmParams &p) {
+void sgbm_disparity(rust::Slice<const uint8_t> left, rust::Slice<const uint8_t> right, uint32_t width, uint32_t height,
+                    const SgbmParams &p, rust::Slice<float> disparity) {
   const size_t n = static_cast<size_t>(width) * height;
-  if (left.size() != n || right.size() != n) throw std::invalid_argument("sgbm: image sizes do not match width x height");
+  if (left.size() != n || right.size() != n || disparity.size() != n)
+    throw std::invalid_argument("sgbm: image or disparity sizes do not match width x height");
   if (p.num_disparities <= 0 || p.num_disparities % 16 != 0) throw std::invalid_argument("sgbm: num_disparities must be a positive multiple of 16");
   if (p.block_size < 1 || p.block_size % 2 == 0) throw std::invalid_argument("sgbm: block_size must be odd");
   // OpenCV does not write through these headers; const_cast only satisfies the Mat constructor.
@@ -43,16 +44,17 @@ rust::Vec<float> sgbm_disparity(rust::Slice<const uint8_t> left, rust::Slice<con
                                        p.speckle_window_size, p.speckle_range, cv::StereoSGBM::MODE_SGBM);
     sgbm->compute(l, r, disp16);
   }
-  rust::Vec<float> out;
-  out.reserve(n);
+  // Written through the slice, not pushed onto a rust::Vec: each push_back crosses into Rust
+  // twice (length, capacity), which cost as much as the conversion itself.
+  if (disp16.type() != CV_16S || disp16.total() != n) throw std::runtime_error("sgbm: OpenCV returned a disparity of another size");
   const float invalid = static_cast<float>(p.min_disparity * 16 - 1);
+  float *out = disparity.data();
   for (int y = 0; y < disp16.rows; ++y) {
     const int16_t *row = disp16.ptr<int16_t>(y);
     for (int x = 0; x < disp16.cols; ++x) {
-      out.push_back(row[x] <= invalid || row[x] <= 0 ? std::numeric_limits<float>::quiet_NaN() : row[x] / 16.0f);
+      *out++ = row[x] <= invalid || row[x] <= 0 ? std::numeric_limits<float>::quiet_NaN() : row[x] / 16.0f;
     }
   }
-  return out;
 }
 
 }  // namespace terrain

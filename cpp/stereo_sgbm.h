@@ -7,8 +7,8 @@
 namespace terrain {
 struct SgbmParams;
 
-// `left`/`right`: 8-bit grey, row-major, `width` x `height`. Returns disparity [px] per left
-// pixel, NaN where SGBM found none.
-rust::Vec<float> sgbm_disparity(rust::Slice<const uint8_t> left, rust::Slice<const uint8_t> right, uint32_t width, uint32_t height,
-                                const SgbmParams &params);
+// `left`/`right`: 8-bit grey, row-major, `width` x `height`. Writes the disparity [px] of each
+// left pixel into `disparity` (as many), NaN where matching found none.
+void sgbm_disparity(rust::Slice<const uint8_t> left, rust::Slice<const uint8_t> right, uint32_t width, uint32_t height,
+                    const SgbmParams &params, rust::Slice<float> disparity);
 }  // namespace terrain

@@ -71,7 +71,14 @@ pub(crate) mod ffi {
 
     unsafe extern "C++" {
         include!("stereo_sgbm.h");
-        fn sgbm_disparity(left: &[u8], right: &[u8], width: u32, height: u32, params: &SgbmParams) -> Result<Vec<f32>>;
+        fn sgbm_disparity(
+            left: &[u8],
+            right: &[u8],
+            width: u32,
+            height: u32,
+            params: &SgbmParams,
+            disparity: &mut [f32],
+        ) -> Result<()>;
     }
 
     unsafe extern "C++" {

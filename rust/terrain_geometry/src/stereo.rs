@@ -58,18 +58,25 @@ pub fn disparity(left: &[u8], right: &[u8], width: u32, height: u32, p: &SgbmPar
         block_matching: p.block_matching,
         threads: p.threads,
     };
-    ffi::sgbm_disparity(left, right, width, height, &fp).map_err(|e| StereoError(e.what().to_string()))
+    let mut out = vec![f32::NAN; width as usize * height as usize];
+    ffi::sgbm_disparity(left, right, width, height, &fp, &mut out).map_err(|e| StereoError(e.what().to_string()))?;
+    Ok(out)
 }
 
 /// Points from a disparity image: z = fx·b / d, organized (each point keeps its pixel).
 pub fn cloud_from_disparity(disparity: &[f32], camera: &StereoCamera, max_depth_m: f32) -> PointCloud {
     let c = &camera.left;
     let (w, h) = (c.width, c.height);
-    let mut cloud = PointCloud { organized: Some((w, h)), pixel: Some(Vec::new()), ..Default::default() };
     let fb = (c.fx * camera.baseline_m) as f32;
+    // The ray's x depends on the column alone and its y on the row alone: each is worked out
+    // once (the same division `PinholeCamera::ray` makes), not once per pixel.
+    let ray_x: Vec<f32> = (0..w).map(|u| c.ray(u as f64, 0.0).x as f32).collect();
+    let valid = disparity.iter().filter(|d| **d > 0.0).count();
+    let (mut points, mut pixel) = (Vec::with_capacity(valid), Vec::with_capacity(valid));
     for v in 0..h {
-        for u in 0..w {
-            let d = disparity[(v * w + u) as usize];
+        let ray_y = c.ray(0.0, v as f64).y as f32;
+        let row = &disparity[(v * w) as usize..((v + 1) * w) as usize];
+        for (u, (&d, &rx)) in (0..w).zip(row.iter().zip(&ray_x)) {
             if d.is_nan() || d <= 0.0 {
                 continue;
             }
@@ -77,12 +84,11 @@ pub fn cloud_from_disparity(disparity: &[f32], camera: &StereoCamera, max_depth_
             if z > max_depth_m {
                 continue;
             }
-            let ray = c.ray(u as f64, v as f64);
-            cloud.points.push(Point3f::new(ray.x as f32 * z, ray.y as f32 * z, z));
-            cloud.pixel.as_mut().unwrap().push((u, v));
+            points.push(Point3f::new(rx * z, ray_y * z, z));
+            pixel.push((u, v));
         }
     }
-    cloud
+    PointCloud { organized: Some((w, h)), pixel: Some(pixel), points, ..Default::default() }
 }
 
 /// Rec. 601 luma of interleaved RGB.

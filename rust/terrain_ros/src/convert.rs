@@ -266,13 +266,22 @@ pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::He
         (Some(size), Some(_)) => size,
         _ => (cloud.points.len() as u32, 1),
     };
-    let mut xyz = vec![f32::NAN; (w * h * 3) as usize];
+    // Written as bytes at once (NaN, then each point at its pixel): no float copy of the whole
+    // cloud to convert afterwards.
+    let mut data = vec![0u8; (w * h) as usize * STEP as usize];
+    let nan = [f32::NAN.to_le_bytes(); 3].concat();
+    for point in data.chunks_exact_mut(STEP as usize) {
+        point.copy_from_slice(&nan);
+    }
     for (i, p) in cloud.points.iter().enumerate() {
         let k = match (&cloud.pixel, cloud.organized) {
             (Some(px), Some(_)) => (px[i].1 * w + px[i].0) as usize,
             _ => i,
         };
-        xyz[3 * k..3 * k + 3].copy_from_slice(&[p.x, p.y, p.z]);
+        let at = k * STEP as usize;
+        for (o, v) in data[at..at + STEP as usize].chunks_exact_mut(4).zip([p.x, p.y, p.z]) {
+            o.copy_from_slice(&v.to_le_bytes());
+        }
     }
     PointCloud2 {
         header,
@@ -282,7 +291,7 @@ pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::He
         is_bigendian: false,
         point_step: STEP,
         row_step: STEP * w,
-        data: le_bytes(&xyz),
+        data,
         is_dense: false,
     }
 }
@@ -322,6 +331,29 @@ pub fn labels_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<u8>), Conve
 #[cfg(test)]
 mod labelled_tests {
     use super::*;
+
+    #[test]
+    fn organized_cloud_reads_back_with_nan_where_no_point_is() {
+        let cloud = PointCloud {
+            points: vec![Point3f::new(1.0, 2.0, 3.0), Point3f::new(-1.0, 0.5, 7.0)],
+            pixel: Some(vec![(2, 0), (0, 1)]),
+            organized: Some((3, 2)),
+            ..Default::default()
+        };
+        let msg = organized_cloud_msg(&cloud, Default::default());
+        assert_eq!((msg.width, msg.height, msg.point_step, msg.row_step, msg.data.len()), (3, 2, 12, 36, 72));
+        let xyz: Vec<f32> = msg.data.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+        assert_eq!(&xyz[6..9], &[1.0, 2.0, 3.0]);
+        assert_eq!(&xyz[9..12], &[-1.0, 0.5, 7.0]);
+        assert_eq!(xyz.iter().filter(|v| v.is_nan()).count(), 12, "the four pixels without a point");
+        let back = cloud_from_msg(&msg).unwrap();
+        assert_eq!((back.points, back.pixel), (cloud.points.clone(), cloud.pixel.clone()));
+        // Without pixels it goes out unorganized, in order.
+        let flat = PointCloud { points: cloud.points.clone(), ..Default::default() };
+        let msg = organized_cloud_msg(&flat, Default::default());
+        assert_eq!((msg.width, msg.height), (2, 1));
+        assert_eq!(cloud_from_msg(&msg).unwrap().points, cloud.points);
+    }
 
     #[test]
     fn labelled_cloud_reads_back() {
