@@ -1,19 +1,19 @@
 //! 1×1 convolutions (an MBConv's expand and project) as a GEMM written for their shape: 16–480
 //! input channels and 16–480 outputs over tens of thousands of pixels. The weights are packed
-//! once, in panels of [`PANEL`] outputs; the pixels are read where they lie, a few rows at a
-//! time, each input value broadcast against a panel's row and summed in registers with FMA
+//! once, in groups of [`GROUP`] outputs; the pixels are read where they lie, a few rows at a
+//! time, each input value broadcast against a group's row and summed in registers with FMA
 //! (AVX-512 or AVX2 intrinsics). A general sgemm packs the pixels again on every call, a copy
 //! as large as the layer's input; here nothing is copied but the weights, once. Without AVX2
 //! and FMA it is matrixmultiply's sgemm.
 
-use super::gemm::finish_row;
 use super::Epilogue;
 
-/// Output channels a panel holds: two AVX-512 registers.
-pub const PANEL: usize = 32;
+/// Output channels a group of packed weights holds: one AVX-512 register, two AVX2 ones. The
+/// AVX-512 kernel sums two groups a pass, the AVX2 kernel one.
+pub const GROUP: usize = 16;
 
-/// A `k × n` weight matrix in panels of [`PANEL`] columns, each panel's `k` rows contiguous
-/// (the last panel zero-padded).
+/// A `k × n` weight matrix in groups of [`GROUP`] columns, each group's `k` rows contiguous (the
+/// last group zero-padded): what the kernels read, in the order they read it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Panels {
     pub k: usize,
@@ -25,19 +25,20 @@ impl Panels {
     /// From `w`, `k` rows of `n`, row-major.
     pub fn pack(w: &[f32], k: usize, n: usize) -> Panels {
         assert_eq!(w.len(), k * n, "weights k x n");
-        let panels = n.div_ceil(PANEL);
-        let mut data = vec![0.0; panels * k * PANEL];
-        for (j, panel) in data.chunks_mut(k * PANEL).enumerate() {
-            for (t, row) in panel.chunks_mut(PANEL).enumerate() {
-                let (c0, c1) = (j * PANEL, ((j + 1) * PANEL).min(n));
+        let groups = n.div_ceil(GROUP);
+        let mut data = vec![0.0; groups * k * GROUP];
+        for (j, group) in data.chunks_mut(k * GROUP).enumerate() {
+            for (t, row) in group.chunks_mut(GROUP).enumerate() {
+                let (c0, c1) = (j * GROUP, ((j + 1) * GROUP).min(n));
                 row[..c1 - c0].copy_from_slice(&w[t * n + c0..t * n + c1]);
             }
         }
         Panels { k, n, data }
     }
 
-    fn panel(&self, j: usize) -> &[f32] {
-        &self.data[j * self.k * PANEL..(j + 1) * self.k * PANEL]
+    /// Group `j`'s `k` rows of [`GROUP`] weights.
+    fn group(&self, j: usize) -> &[f32] {
+        &self.data[j * self.k * GROUP..(j + 1) * self.k * GROUP]
     }
 }
 
@@ -91,37 +92,16 @@ pub(crate) fn pointwise_into(
     super::gemm::gemm_bias_into(a, w.k, unpacked, w.n, bias, epilogue, out)
 }
 
-/// The stored sums of a block: per row, one panel's [`PANEL`] values, then the epilogue.
-fn store_block(
-    sums: &[[f32; PANEL]],
-    r0: usize,
-    j: usize,
-    w: &Panels,
-    bias: &[f32],
-    epilogue: Epilogue,
-    out: &mut [f32],
-) {
-    let n = w.n;
-    let (c0, c1) = (j * PANEL, ((j + 1) * PANEL).min(n));
-    for (p, s) in sums.iter().enumerate() {
-        let at = (r0 + p) * n;
-        let o = &mut out[at + c0..at + c1];
-        o.copy_from_slice(&s[..c1 - c0]);
-        let residual = epilogue.residual.map_or(&[][..], |r| &r[at + c0..at + c1]);
-        finish_row(o, &bias[c0..c1], epilogue.act, residual);
-    }
-}
-
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{store_block, Panels, PANEL};
+    use super::{Panels, GROUP};
     use crate::ops::{Activation, Epilogue};
     use std::arch::x86_64::*;
 
     /// Rows summed together on AVX-512: 8 rows × 2 registers of 16 = 16 of its 32 registers.
     const MR512: usize = 8;
-    /// On AVX2: 3 rows × 4 registers of 8 = 12 of its 16, 4 left for a panel's row.
-    const MR256: usize = 3;
+    /// On AVX2: 6 rows × 2 registers of 8 = 12 of its 16, 2 for a group's row, 1 broadcast.
+    const MR256: usize = 6;
 
     /// The rows a block reads (a short last block repeats its last row; only its own rows are
     /// stored).
@@ -134,17 +114,17 @@ mod x86 {
 
     /// SAFETY: the CPU has AVX-512F; `a` holds `rows × k`, `out` and any residual `rows × n`.
     ///
-    /// Panel by panel (it stays in cache while every row passes), 8 rows at a time; the sums
-    /// start from the bias, and the activation and skip are applied in registers before a
-    /// masked store, so a panel past the last output writes nothing there. A tail of at most
-    /// 16 outputs takes one register a row instead of two.
+    /// Two groups (32 outputs) at a time, each pair staying in cache while every row passes, 8
+    /// rows at a time; the sums start from the bias, and the activation and skip are applied in
+    /// registers before a masked store, so lanes past the last output write nothing. A tail of
+    /// at most 16 outputs takes one register a row instead of two.
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn pointwise_avx512(a: &[f32], w: &Panels, bias: &[f32], epilogue: Epilogue, out: &mut [f32]) {
         let (k, n) = (w.k, w.n);
         let rows = out.len() / n;
-        for j in 0..n.div_ceil(PANEL) {
-            let c0 = j * PANEL;
-            let valid = (n - c0).min(PANEL);
+        for j in 0..n.div_ceil(2 * GROUP) {
+            let c0 = j * 2 * GROUP;
+            let valid = (n - c0).min(2 * GROUP);
             let mask = |lanes: usize| -> __mmask16 { ((1u32 << lanes.min(16)) - 1) as __mmask16 };
             let masks = [mask(valid), mask(valid.saturating_sub(16))];
             // SAFETY: masked-off lanes are not read; `bias` holds n values.
@@ -154,15 +134,17 @@ mod x86 {
                     _mm512_maskz_loadu_ps(masks[1], bias.as_ptr().add(c0 + 16)),
                 ]
             };
-            let panel = w.panel(j).as_ptr();
+            // The second group exists when more than 16 outputs are left (then `run::<2>`).
+            let groups =
+                [w.group(2 * j).as_ptr(), if valid > GROUP { w.group(2 * j + 1).as_ptr() } else { std::ptr::null() }];
             for r0 in (0..rows).step_by(MR512) {
                 let mr = MR512.min(rows - r0);
                 let src = unsafe { block_rows::<MR512>(a, k, r0, rows) };
                 let at: [usize; MR512] = std::array::from_fn(|p| (r0 + p.min(mr - 1)) * n + c0);
-                let block = Block512 { src, k, panel, bias: b, masks, at, rows: mr };
+                let block = Block512 { src, k, groups, bias: b, masks, at, rows: mr };
                 // SAFETY: as this function's.
                 unsafe {
-                    if valid > 16 {
+                    if valid > GROUP {
                         block.run::<2>(epilogue, out);
                     } else {
                         block.run::<1>(epilogue, out);
@@ -172,22 +154,22 @@ mod x86 {
         }
     }
 
-    /// One block of up to [`MR512`] rows against one panel.
+    /// One block of up to [`MR512`] rows against two groups of weights.
     struct Block512 {
         src: [*const f32; MR512],
         k: usize,
-        panel: *const f32,
+        groups: [*const f32; 2],
         bias: [__m512; 2],
         masks: [__mmask16; 2],
-        /// Where each row's outputs for this panel start in `out` (and in the residual).
+        /// Where each row's outputs for these groups start in `out` (and in the residual).
         at: [usize; MR512],
         rows: usize,
     }
 
     impl Block512 {
-        /// `R` registers a row (2: a whole panel; 1: its first 16 outputs).
+        /// `R` registers a row (2: both groups; 1: the first).
         ///
-        /// SAFETY: AVX-512F; the pointers and offsets are within `a`, the panel and `out`.
+        /// SAFETY: AVX-512F; the pointers and offsets are within `a`, the groups and `out`.
         #[inline(always)]
         unsafe fn run<const R: usize>(&self, epilogue: Epilogue, out: &mut [f32]) {
             let mut c = [_mm512_setzero_ps(); 2 * MR512];
@@ -197,10 +179,11 @@ mod x86 {
                 }
             }
             for t in 0..self.k {
-                // SAFETY: the panel holds k rows of PANEL values; each source row k values.
+                // SAFETY: a group holds k rows of GROUP values (the second is read only for R =
+                // 2, when it exists); each source row k values.
                 unsafe {
-                    let w0 = _mm512_loadu_ps(self.panel.add(t * PANEL));
-                    let w1 = if R == 2 { _mm512_loadu_ps(self.panel.add(t * PANEL + 16)) } else { w0 };
+                    let w0 = _mm512_loadu_ps(self.groups[0].add(t * GROUP));
+                    let w1 = if R == 2 { _mm512_loadu_ps(self.groups[1].add(t * GROUP)) } else { w0 };
                     for p in 0..MR512 {
                         let v = _mm512_set1_ps(*self.src[p].add(t));
                         c[2 * p] = _mm512_fmadd_ps(v, w0, c[2 * p]);
@@ -233,35 +216,129 @@ mod x86 {
         }
     }
 
-    /// SAFETY: the CPU has AVX2 and FMA; `a` holds `rows × k`, `out` `rows × n`.
+    /// SAFETY: the CPU has AVX2 and FMA; `a` holds `rows × k`, `out` and any residual `rows × n`.
+    ///
+    /// [`MC256`] rows at a time (they stay in the core's L2 cache), and over them one group of
+    /// weights at a time (it stays in L1 while those rows pass), [`MR256`] rows a block: each
+    /// weight loaded serves six rows, where a block of three rows against 32 outputs streamed
+    /// twice the weights from L2 for the same sums. The sums start from zero and run over the
+    /// inputs in order; the bias, activation and skip follow in registers, as the scalar
+    /// finish would (so the outputs are the same to the bit as that kernel's).
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn pointwise_avx2(a: &[f32], w: &Panels, bias: &[f32], epilogue: Epilogue, out: &mut [f32]) {
         let (k, n) = (w.k, w.n);
         let rows = out.len() / n;
-        let mut sums = [[0.0f32; PANEL]; MR256];
-        for r0 in (0..rows).step_by(MR256) {
-            let src = unsafe { block_rows::<MR256>(a, k, r0, rows) };
-            for j in 0..n.div_ceil(PANEL) {
-                let panel = w.panel(j).as_ptr();
-                let mut c = [_mm256_setzero_ps(); 4 * MR256];
-                for t in 0..k {
-                    // SAFETY: the panel holds k rows of PANEL; each row of `a` k values.
-                    let wt: [__m256; 4] =
-                        std::array::from_fn(|q| unsafe { _mm256_loadu_ps(panel.add(t * PANEL + 8 * q)) });
-                    for p in 0..MR256 {
-                        let v = _mm256_set1_ps(unsafe { *src[p].add(t) });
-                        for q in 0..4 {
-                            c[4 * p + q] = _mm256_fmadd_ps(v, wt[q], c[4 * p + q]);
+        for c0 in (0..rows).step_by(MC256) {
+            let c1 = (c0 + MC256).min(rows);
+            for j in 0..n.div_ceil(GROUP) {
+                let col = j * GROUP;
+                let valid = (n - col).min(GROUP);
+                let group = w.group(j).as_ptr();
+                for r0 in (c0..c1).step_by(MR256) {
+                    // SAFETY: `a` holds rows × k values, and c1 ≤ rows.
+                    let src = unsafe { block_rows::<MR256>(a, k, r0, c1) };
+                    let block = Block256 { src, k, group, col, valid, rows: MR256.min(c1 - r0), r0, n };
+                    // SAFETY: as this function's.
+                    unsafe {
+                        if valid > 8 {
+                            block.run::<2>(bias, epilogue, out);
+                        } else {
+                            block.run::<1>(bias, epilogue, out);
                         }
                     }
                 }
-                for (p, s) in sums.iter_mut().enumerate() {
-                    for q in 0..4 {
-                        // SAFETY: each row of `sums` holds 32 floats.
-                        unsafe { _mm256_storeu_ps(s.as_mut_ptr().add(8 * q), c[4 * p + q]) };
+            }
+        }
+    }
+
+    /// Rows an AVX2 chunk holds: 96 rows of up to 480 inputs are 184 KB, within a 512 KB L2.
+    const MC256: usize = 16 * MR256;
+
+    /// One block of up to [`MR256`] rows against one group of weights.
+    struct Block256 {
+        src: [*const f32; MR256],
+        k: usize,
+        group: *const f32,
+        /// The group's first output, and how many of its outputs are real (≤ GROUP).
+        col: usize,
+        valid: usize,
+        /// Rows of the block to store, from row `r0` of `out` (`n` outputs a row).
+        rows: usize,
+        r0: usize,
+        n: usize,
+    }
+
+    impl Block256 {
+        /// `R` registers a row (2: the whole group; 1: its first 8 outputs).
+        ///
+        /// SAFETY: AVX2 and FMA; the pointers are within `a` and the group; `out` and any
+        /// residual hold `(r0 + rows) × n` values.
+        #[inline(always)]
+        unsafe fn run<const R: usize>(&self, bias: &[f32], epilogue: Epilogue, out: &mut [f32]) {
+            let mut c = [_mm256_setzero_ps(); 2 * MR256];
+            for t in 0..self.k {
+                // SAFETY: the group holds k rows of GROUP values; each source row k values.
+                unsafe {
+                    let w0 = _mm256_loadu_ps(self.group.add(t * GROUP));
+                    let w1 = if R == 2 { _mm256_loadu_ps(self.group.add(t * GROUP + 8)) } else { w0 };
+                    for p in 0..MR256 {
+                        let v = _mm256_broadcast_ss(&*self.src[p].add(t));
+                        c[2 * p] = _mm256_fmadd_ps(v, w0, c[2 * p]);
+                        if R == 2 {
+                            c[2 * p + 1] = _mm256_fmadd_ps(v, w1, c[2 * p + 1]);
+                        }
                     }
                 }
-                store_block(&sums[..MR256.min(rows - r0)], r0, j, w, bias, epilogue, out);
+            }
+            // Lanes of each register that are real outputs: all of them but in the last group.
+            let lanes = |q: usize| self.valid.saturating_sub(8 * q).min(8);
+            let mask = |q: usize| {
+                let l = lanes(q) as i32;
+                _mm256_setr_epi32(
+                    -((l > 0) as i32),
+                    -((l > 1) as i32),
+                    -((l > 2) as i32),
+                    -((l > 3) as i32),
+                    -((l > 4) as i32),
+                    -((l > 5) as i32),
+                    -((l > 6) as i32),
+                    -((l > 7) as i32),
+                )
+            };
+            let masks = [mask(0), mask(1)];
+            let full = self.valid == GROUP;
+            // SAFETY: masked-off lanes are neither read nor written; the rest are within `bias`,
+            // `out` and the residual.
+            unsafe {
+                let load = |p: *const f32, q: usize| {
+                    if full {
+                        _mm256_loadu_ps(p)
+                    } else {
+                        _mm256_maskload_ps(p, masks[q])
+                    }
+                };
+                let b = [load(bias.as_ptr().add(self.col), 0), load(bias.as_ptr().add(self.col + 8), 1)];
+                let (zero, six) = (_mm256_setzero_ps(), _mm256_set1_ps(6.0));
+                for p in 0..self.rows {
+                    for q in 0..R {
+                        let mut x = _mm256_add_ps(c[2 * p + q], b[q]);
+                        // As f32::max and clamp: NaN and -0 pass as they would there.
+                        x = match epilogue.act {
+                            Activation::None => x,
+                            Activation::Relu => _mm256_max_ps(x, zero),
+                            Activation::Relu6 => _mm256_min_ps(six, _mm256_max_ps(zero, x)),
+                        };
+                        let at = (self.r0 + p) * self.n + self.col + 8 * q;
+                        if let Some(r) = epilogue.residual {
+                            x = _mm256_add_ps(x, load(r.as_ptr().add(at), q));
+                        }
+                        if full {
+                            _mm256_storeu_ps(out.as_mut_ptr().add(at), x);
+                        } else {
+                            _mm256_maskstore_ps(out.as_mut_ptr().add(at), masks[q], x);
+                        }
+                    }
+                }
             }
         }
     }
@@ -274,8 +351,10 @@ mod tests {
 
     #[test]
     fn pointwise_agrees_with_the_definition() {
-        // Rows not a multiple of any block, outputs not a multiple of a panel, k from 1 up.
-        for (rows, k, n) in [(1, 1, 1), (7, 3, 5), (17, 16, 96), (33, 96, 24), (9, 480, 80), (40, 24, 33)] {
+        // Rows not a multiple of any block or chunk, outputs not a multiple of a group, k from 1 up.
+        for (rows, k, n) in
+            [(1, 1, 1), (7, 3, 5), (17, 16, 96), (33, 96, 24), (9, 480, 80), (40, 24, 33), (203, 40, 20)]
+        {
             let a: Vec<f32> = (0..rows * k).map(|i| (i as f32 * 0.37).sin()).collect();
             let w: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
             let bias: Vec<f32> = (0..n).map(|i| i as f32 * 0.01 - 0.2).collect();
