@@ -63,10 +63,13 @@ fn taps_inside(o: usize, stride: usize, pad: usize, k: usize, len: usize) -> std
 const DW_PIXELS: usize = 4;
 /// The same on AVX-512 (`x86::Run::pixels`), whose 32 registers hold 8.
 const WIDE_PIXELS: usize = 8;
+/// The same on AVX2 (`x86::Run::pixels_avx2`): 6 pixels × 2 registers of sums and a tap's 2 of
+/// weights are 14 of its 16 registers.
+const AVX2_PIXELS: usize = 6;
 
 /// One output row of a depthwise convolution (see [`Depthwise::forward`]).
 #[inline(always)]
-fn depthwise_row_body<const FMA: bool, const AVX512: bool>(
+fn depthwise_row_body<const FMA: bool, const AVX2: bool, const AVX512: bool>(
     d: &Depthwise,
     x: MapView,
     oy: usize,
@@ -82,7 +85,8 @@ fn depthwise_row_body<const FMA: bool, const AVX512: bool>(
     let interior =
         if rows == (0..k) && x.w + pl >= k { pl.div_ceil(s)..((x.w + pl - k) / s + 1).min(ow) } else { 0..0 };
     // Interior runs: 8 pixels × 16 channels in AVX-512 intrinsics where the caller is the
-    // AVX-512 variant and the channels come in 16s, 4 pixels in plain loops, else one by one.
+    // AVX-512 variant and the channels come in 16s (6 pixels in AVX2 intrinsics for the AVX2
+    // one), 4 pixels in plain loops, else one by one.
     let fits = |ox: usize, n: usize| interior.contains(&ox) && ox + n <= interior.end && (k == 3 || k == 5);
     let first_tap = |ox: usize| ((oy * s - pt) * x.w + ox * s - pl) * c;
     let mut ox = 0;
@@ -101,6 +105,22 @@ fn depthwise_row_body<const FMA: bool, const AVX512: bool>(
                 }
             }
             ox += WIDE_PIXELS;
+            continue;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 && c % 16 == 0 && fits(ox, AVX2_PIXELS) {
+            let out = &mut row[ox * c..(ox + AVX2_PIXELS) * c];
+            let run =
+                x86::Run { x: &x.data[first_tap(ox)..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
+            // SAFETY: only the AVX2 variant (depthwise_row_avx2) passes AVX2; `run` holds the
+            // taps of its pixels inside the image (they are interior), checked in `pixels_avx2`.
+            unsafe {
+                match k {
+                    3 => run.pixels_avx2::<3>(out),
+                    _ => run.pixels_avx2::<5>(out),
+                }
+            }
+            ox += AVX2_PIXELS;
             continue;
         }
         if fits(ox, DW_PIXELS) {
@@ -224,7 +244,7 @@ unsafe fn depthwise_row_avx512(
     act: Activation,
     row: &mut [f32],
 ) {
-    depthwise_row_body::<true, true>(d, x, oy, pad, act, row)
+    depthwise_row_body::<true, false, true>(d, x, oy, pad, act, row)
 }
 
 /// [`depthwise_row_body`] compiled for AVX2 (8 lanes instead of SSE2's 4), with FMA.
@@ -238,7 +258,7 @@ unsafe fn depthwise_row_avx2(
     act: Activation,
     row: &mut [f32],
 ) {
-    depthwise_row_body::<true, false>(d, x, oy, pad, act, row)
+    depthwise_row_body::<true, true, false>(d, x, oy, pad, act, row)
 }
 
 /// One output row `oy` of `d` over `x`, whose first row sits `pad.0` rows below the padded
@@ -264,15 +284,16 @@ pub(crate) fn depthwise_row(
             return unsafe { depthwise_row_avx2(d, x, oy, pad, act, row) };
         }
     }
-    depthwise_row_body::<false, false>(d, x, oy, pad, act, row)
+    depthwise_row_body::<false, false, false>(d, x, oy, pad, act, row)
 }
 
-/// The interior of a row on AVX-512, [`x86::PIXELS`] pixels and 16 channels at a time, in
-/// intrinsics: each tap's weights loaded once for all the pixels, the sums in registers, no
-/// bounds checks in the loop (one for the whole run). Per pixel the same sums in the same order
-/// as [`depthwise_pixels_inside`] with FMA.
+/// The interior of a row on AVX-512 ([`x86::PIXELS`] pixels) and AVX2 ([`AVX2_PIXELS`]), 16
+/// channels at a time, in intrinsics: each tap's weights loaded once for all the pixels, the
+/// sums in registers, no bounds checks in the loop (one for the whole run). Per pixel the same
+/// sums in the same order as [`depthwise_pixels_inside`] with FMA.
 #[cfg(target_arch = "x86_64")]
 mod x86 {
+    use super::AVX2_PIXELS;
     use std::arch::x86_64::*;
 
     pub(super) const PIXELS: usize = super::WIDE_PIXELS;
@@ -318,6 +339,46 @@ mod x86 {
                 }
             }
         }
+
+        /// [`Self::pixels`] on AVX2: [`AVX2_PIXELS`] pixels, 16 channels as two registers.
+        ///
+        /// SAFETY: the CPU has AVX2 and FMA; `c` is a multiple of 16.
+        #[target_feature(enable = "avx2,fma")]
+        #[inline]
+        pub(super) unsafe fn pixels_avx2<const K: usize>(&self, out: &mut [f32]) {
+            const P: usize = AVX2_PIXELS;
+            let (row, s, c) = (self.row, self.stride, self.c);
+            // The last value read: tap (K−1, K−1) of the last pixel, its last channel.
+            let last = (K - 1) * row + ((P - 1) * s + K - 1) * c + c;
+            assert!(c % 16 == 0 && self.x.len() >= last && out.len() == P * c, "an interior run");
+            assert!(self.weight.len() >= K * K * c && self.bias.len() >= c, "depthwise weights");
+            let (x, w, b, o) = (self.x.as_ptr(), self.weight.as_ptr(), self.bias.as_ptr(), out.as_mut_ptr());
+            for c0 in (0..c).step_by(16) {
+                // SAFETY: every offset below is under `last`, K·K·c or c (asserted above).
+                unsafe {
+                    let bias = [_mm256_loadu_ps(b.add(c0)), _mm256_loadu_ps(b.add(c0 + 8))];
+                    let mut acc = [bias; P];
+                    for ky in 0..K {
+                        for kx in 0..K {
+                            let at = (ky * K + kx) * c + c0;
+                            let wt = [_mm256_loadu_ps(w.add(at)), _mm256_loadu_ps(w.add(at + 8))];
+                            let tap = x.add(ky * row + kx * c + c0);
+                            for (p, acc) in acc.iter_mut().enumerate() {
+                                for q in 0..2 {
+                                    let v = _mm256_loadu_ps(tap.add(p * s * c + 8 * q));
+                                    acc[q] = _mm256_fmadd_ps(v, wt[q], acc[q]);
+                                }
+                            }
+                        }
+                    }
+                    for (p, acc) in acc.iter().enumerate() {
+                        for (q, a) in acc.iter().enumerate() {
+                            _mm256_storeu_ps(o.add(p * c + c0 + 8 * q), *a);
+                        }
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -332,7 +393,7 @@ mod tests {
         // kernels fuse each multiply-add where the CPU can). Kernels 3
         // and 5, strides 1 and 2, images narrower than the kernel too.
         // 3 channels: the scalar tail alone; 35: two blocks of lanes and a tail. Rows wide
-        // enough for whole runs of interior pixels (4 generic, 8 on AVX-512 with channels in 16s), and
+        // enough for whole runs of interior pixels (4 generic, 6 on AVX2 and 8 on AVX-512 with channels in 16s), and
         // with a run cut short at the edge.
         for (k, stride, h, w, c) in [
             (5, 2, 6, 5, 3),
@@ -384,7 +445,7 @@ mod tests {
     #[test]
     fn every_kernel_variant_gives_the_same_rows_to_float_rounding() {
         // Each variant this CPU can run, row by row, against the plain one: interior runs of
-        // 4 and 8 pixels, edges, strides 1 and 2, channels in 16s and not.
+        // 4, 6 and 8 pixels, edges, strides 1 and 2, channels in 16s and not.
         type Row = fn(&Depthwise, MapView, usize, (usize, usize), Activation, &mut [f32]);
         let mut variants: Vec<(&str, Row)> = vec![("picked", depthwise_row)];
         #[cfg(target_arch = "x86_64")]
@@ -410,7 +471,7 @@ mod tests {
             let (ow, pl) = same_padding(w, k, stride);
             for oy in 0..oh {
                 let mut want = vec![0.0f32; ow * c];
-                depthwise_row_body::<false, false>(&dw, x.view(), oy, (pt, pl), Activation::Relu6, &mut want);
+                depthwise_row_body::<false, false, false>(&dw, x.view(), oy, (pt, pl), Activation::Relu6, &mut want);
                 for (name, row_of) in &variants {
                     let mut got = vec![f32::NAN; ow * c];
                     row_of(&dw, x.view(), oy, (pt, pl), Activation::Relu6, &mut got);
