@@ -233,15 +233,57 @@ unsafe fn assign_row_avx512(row: &mut [u32], line: &[f32], y: f32, col_cells: &[
     }
 }
 
+/// [`assign_row_avx512`] in two AVX2 registers: the same distances, the minimum of both
+/// registers' lanes, then the first lane that holds it.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn assign_row_avx2(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
-    assign_row_body(row, line, y, col_cells, cells, spatial)
+    use std::arch::x86_64::*;
+    let (spatial, yv, far) = (_mm256_set1_ps(spatial), _mm256_set1_ps(y), _mm256_set1_ps(f32::INFINITY));
+    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
+        let nb = &cells[col_cells[x]];
+        let (pl, pa, pb, px) =
+            (_mm256_set1_ps(c[0]), _mm256_set1_ps(c[1]), _mm256_set1_ps(c[2]), _mm256_set1_ps(x as f32));
+        // The distances to candidates h..h + 8, infinite past the last.
+        let dist = |h: usize| {
+            // SAFETY: each array of `nb` holds NEAR = 16 floats, and h is 0 or 8.
+            let (cl, ca, cb, cx, cy) = unsafe {
+                (
+                    _mm256_loadu_ps(nb.l.as_ptr().add(h)),
+                    _mm256_loadu_ps(nb.a.as_ptr().add(h)),
+                    _mm256_loadu_ps(nb.b.as_ptr().add(h)),
+                    _mm256_loadu_ps(nb.x.as_ptr().add(h)),
+                    _mm256_loadu_ps(nb.y.as_ptr().add(h)),
+                )
+            };
+            let (dl, da, db) = (_mm256_sub_ps(pl, cl), _mm256_sub_ps(pa, ca), _mm256_sub_ps(pb, cb));
+            let (dx, dy) = (_mm256_sub_ps(px, cx), _mm256_sub_ps(yv, cy));
+            let colour =
+                _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dl, dl), _mm256_mul_ps(da, da)), _mm256_mul_ps(db, db));
+            let place = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+            let d = _mm256_add_ps(colour, _mm256_mul_ps(spatial, place));
+            let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32(nb.count as i32 - h as i32), lane);
+            _mm256_blendv_ps(far, d, _mm256_castsi256_ps(valid))
+        };
+        let (d0, d1) = (dist(0), dist(8));
+        let mut m = _mm256_min_ps(d0, d1);
+        m = _mm256_min_ps(m, _mm256_permute2f128_ps::<1>(m, m));
+        m = _mm256_min_ps(m, _mm256_shuffle_ps::<0b01_00_11_10>(m, m));
+        m = _mm256_min_ps(m, _mm256_shuffle_ps::<0b10_11_00_01>(m, m));
+        let hits = |d: __m256| {
+            let at_min = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d, far), _mm256_cmp_ps::<_CMP_EQ_OQ>(d, m));
+            _mm256_movemask_ps(at_min) as u32
+        };
+        let hit = hits(d0) | hits(d1) << 8;
+        // No lane below infinity: the scalar scan keeps centre 0.
+        *l = if hit == 0 { 0 } else { nb.id[hit.trailing_zeros() as usize] };
+    }
 }
 
-/// Compiled once per instruction set above: the distance lanes vectorise. Separate multiplies
-/// and adds (no fused multiply-add) in the order of the scalar formula, so every instruction
-/// set gives the same distances, bit for bit, and so the same segments.
+/// The plain variant. Separate multiplies and adds (no fused multiply-add) in the order of the
+/// intrinsics above, so every instruction set gives the same distances, bit for bit, and so
+/// the same segments.
 #[inline(always)]
 fn assign_row_body(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
     for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
