@@ -233,51 +233,56 @@ unsafe fn assign_row_avx512(row: &mut [u32], line: &[f32], y: f32, col_cells: &[
     }
 }
 
-/// [`assign_row_avx512`] in two AVX2 registers: the same distances, the minimum of both
-/// registers' lanes, then the first lane that holds it.
+/// [`assign_row_avx512`] on AVX2: the first eight candidates' distances in one register, the
+/// ninth (there are at most nine) by itself, in the same formula; the nearest is the first
+/// lane holding the register's minimum unless the ninth is strictly nearer.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn assign_row_avx2(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
     use std::arch::x86_64::*;
-    let (spatial, yv, far) = (_mm256_set1_ps(spatial), _mm256_set1_ps(y), _mm256_set1_ps(f32::INFINITY));
+    const _: () = assert!(NEAR >= 9, "a cell and its eight neighbours");
+    let (spatial_v, yv, far) = (_mm256_set1_ps(spatial), _mm256_set1_ps(y), _mm256_set1_ps(f32::INFINITY));
     let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
         let nb = &cells[col_cells[x]];
-        let (pl, pa, pb, px) =
-            (_mm256_set1_ps(c[0]), _mm256_set1_ps(c[1]), _mm256_set1_ps(c[2]), _mm256_set1_ps(x as f32));
-        // The distances to candidates h..h + 8, infinite past the last.
-        let dist = |h: usize| {
-            // SAFETY: each array of `nb` holds NEAR = 16 floats, and h is 0 or 8.
-            let (cl, ca, cb, cx, cy) = unsafe {
-                (
-                    _mm256_loadu_ps(nb.l.as_ptr().add(h)),
-                    _mm256_loadu_ps(nb.a.as_ptr().add(h)),
-                    _mm256_loadu_ps(nb.b.as_ptr().add(h)),
-                    _mm256_loadu_ps(nb.x.as_ptr().add(h)),
-                    _mm256_loadu_ps(nb.y.as_ptr().add(h)),
-                )
-            };
-            let (dl, da, db) = (_mm256_sub_ps(pl, cl), _mm256_sub_ps(pa, ca), _mm256_sub_ps(pb, cb));
-            let (dx, dy) = (_mm256_sub_ps(px, cx), _mm256_sub_ps(yv, cy));
-            let colour =
-                _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dl, dl), _mm256_mul_ps(da, da)), _mm256_mul_ps(db, db));
-            let place = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
-            let d = _mm256_add_ps(colour, _mm256_mul_ps(spatial, place));
-            let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32(nb.count as i32 - h as i32), lane);
-            _mm256_blendv_ps(far, d, _mm256_castsi256_ps(valid))
+        let xf = x as f32;
+        // SAFETY: each array of `nb` holds NEAR ≥ 8 floats.
+        let (cl, ca, cb, cx, cy) = unsafe {
+            (
+                _mm256_loadu_ps(nb.l.as_ptr()),
+                _mm256_loadu_ps(nb.a.as_ptr()),
+                _mm256_loadu_ps(nb.b.as_ptr()),
+                _mm256_loadu_ps(nb.x.as_ptr()),
+                _mm256_loadu_ps(nb.y.as_ptr()),
+            )
         };
-        let (d0, d1) = (dist(0), dist(8));
-        let mut m = _mm256_min_ps(d0, d1);
-        m = _mm256_min_ps(m, _mm256_permute2f128_ps::<1>(m, m));
+        let dl = _mm256_sub_ps(_mm256_set1_ps(c[0]), cl);
+        let da = _mm256_sub_ps(_mm256_set1_ps(c[1]), ca);
+        let db = _mm256_sub_ps(_mm256_set1_ps(c[2]), cb);
+        let (dx, dy) = (_mm256_sub_ps(_mm256_set1_ps(xf), cx), _mm256_sub_ps(yv, cy));
+        let colour = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dl, dl), _mm256_mul_ps(da, da)), _mm256_mul_ps(db, db));
+        let place = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+        let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32(nb.count as i32), lane);
+        let d =
+            _mm256_blendv_ps(far, _mm256_add_ps(colour, _mm256_mul_ps(spatial_v, place)), _mm256_castsi256_ps(valid));
+        let mut m = _mm256_min_ps(d, _mm256_permute2f128_ps::<1>(d, d));
         m = _mm256_min_ps(m, _mm256_shuffle_ps::<0b01_00_11_10>(m, m));
         m = _mm256_min_ps(m, _mm256_shuffle_ps::<0b10_11_00_01>(m, m));
-        let hits = |d: __m256| {
-            let at_min = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d, far), _mm256_cmp_ps::<_CMP_EQ_OQ>(d, m));
-            _mm256_movemask_ps(at_min) as u32
+        let nearest = _mm256_cvtss_f32(m);
+        let ninth = (nb.count > 8).then(|| {
+            let (dl, da, db) = (c[0] - nb.l[8], c[1] - nb.a[8], c[2] - nb.b[8]);
+            let (dx, dy) = (xf - nb.x[8], y - nb.y[8]);
+            (dl * dl + da * da + db * db) + spatial * (dx * dx + dy * dy)
+        });
+        *l = match ninth {
+            Some(d8) if d8 < nearest => nb.id[8],
+            // No lane below infinity: the scalar scan keeps centre 0.
+            _ if nearest == f32::INFINITY => 0,
+            _ => {
+                let at_min = _mm256_cmp_ps::<_CMP_EQ_OQ>(d, m);
+                nb.id[(_mm256_movemask_ps(at_min) as u32).trailing_zeros() as usize]
+            }
         };
-        let hit = hits(d0) | hits(d1) << 8;
-        // No lane below infinity: the scalar scan keeps centre 0.
-        *l = if hit == 0 { 0 } else { nb.id[hit.trailing_zeros() as usize] };
     }
 }
 
