@@ -37,20 +37,36 @@ fn page_state(page: &str) -> Option<Value> {
 }
 
 /// Starts terrain_teach on a free loopback port with `args` and returns its page's URL once it
-/// answers. Another process can take the port between `free_port` and the node's bind (a ROS
-/// node's XML-RPC server binds port 0 too); the node then exits with "Address already in use"
-/// and is started again on another port.
+/// answers.
 fn start_teach(g: &mut RosGraph, args: &[&str]) -> String {
+    start_teach_on(g, "127.0.0.1", args, |page| page_state(page).is_some())
+}
+
+/// The HTTP status the page gives `/api/state` without a token, or `None` while it does not
+/// answer (as [`page_state`], a request gives up after 10 s).
+fn state_status(page: &str) -> Option<u16> {
+    match ureq::get(&format!("{page}/api/state")).timeout(Duration::from_secs(10)).call() {
+        Ok(r) => Some(r.status()),
+        Err(ureq::Error::Status(code, _)) => Some(code),
+        Err(_) => None,
+    }
+}
+
+/// Starts terrain_teach bound to `host` on a free port with `args` and returns its page's
+/// loopback URL once `answers` says it does. Another process can take the port between
+/// `free_port` and the node's bind (a ROS node's XML-RPC server binds port 0 too); the node
+/// then exits with "Address already in use" and is started again on another port.
+fn start_teach_on(g: &mut RosGraph, host: &str, args: &[&str], answers: impl Fn(&str) -> bool) -> String {
     for attempt in 0..3 {
-        let (name, port) = (format!("teach_{attempt}"), free_port());
-        let bind = format!("_bind:=127.0.0.1:{port}");
+        let (name, port) = (format!("teach_{host}_{attempt}"), free_port());
+        let bind = format!("_bind:={host}:{port}");
         let mut all = vec!["terrain_nav", "terrain_teach", bind.as_str()];
         all.extend_from_slice(args);
         g.spawn(&name, "rosrun", &all).unwrap();
         let page = format!("http://127.0.0.1:{port}");
         let start = Instant::now();
         while start.elapsed() < Duration::from_secs(90) {
-            if page_state(&page).is_some() {
+            if answers(&page) {
                 return page;
             }
             if g.exit_status(&name).is_some() {
@@ -351,15 +367,9 @@ fn off_loopback_the_page_needs_a_token() {
     g.spawn("open", "rosrun", &["terrain_nav", "terrain_teach", &bind]).unwrap();
     g.wait_until(Duration::from_secs(60), "the refusal", || g.log_of("open").contains("not starting")).unwrap();
     assert!(g.log_of("open").contains("refusing to serve on 0.0.0.0"), "{}", g.log_of("open"));
-    g.spawn("guarded", "rosrun", &["terrain_nav", "terrain_teach", &bind, "_token:=s3cret"]).unwrap();
-    let page = format!("http://127.0.0.1:{port}");
-    let refused = wait_for("the guarded page", Duration::from_secs(90), || {
-        match ureq::get(&format!("{page}/api/state")).call() {
-            Err(ureq::Error::Status(code, _)) => Some(code),
-            _ => None,
-        }
-    });
-    assert_eq!(refused, 401);
+    // With a token it serves off the loopback (on a fresh port: the refused node bound none).
+    let page = start_teach_on(&mut g, "0.0.0.0", &["_token:=s3cret"], |page| state_status(page).is_some());
+    assert_eq!(state_status(&page), Some(401), "no token, no page");
     assert!(ureq::get(&format!("{page}/api/state?token=s3cret")).call().is_ok());
     assert!(ureq::get(&format!("{page}/api/state")).set("X-Terrain-Token", "s3cret").call().is_ok());
     // Strokes for a frame that is not there are refused.
