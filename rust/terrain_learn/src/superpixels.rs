@@ -168,6 +168,16 @@ struct Near {
 const NEAR: usize = 16;
 
 impl Near {
+    /// SLIC's distance from a pixel (`lab` colour, at `x`, `y`) to candidate `q`:
+    /// |Δlab|² + spatial·|Δxy|², separate multiplies and adds in this order (the vector variants
+    /// compute the same, lane by lane).
+    #[inline(always)]
+    fn distance(&self, q: usize, lab: &[f32], x: f32, y: f32, spatial: f32) -> f32 {
+        let (dl, da, db) = (lab[0] - self.l[q], lab[1] - self.a[q], lab[2] - self.b[q]);
+        let (dx, dy) = (x - self.x[q], y - self.y[q]);
+        (dl * dl + da * da + db * db) + spatial * (dx * dx + dy * dy)
+    }
+
     fn gather(&mut self, centres: &[[f32; 5]], gx: usize, gy: usize, cx: usize, cy: usize) {
         self.count = 0;
         for j in cy.saturating_sub(1)..=(cy + 1).min(gy - 1) {
@@ -269,11 +279,7 @@ unsafe fn assign_row_avx2(row: &mut [u32], line: &[f32], y: f32, col_cells: &[us
         m = _mm256_min_ps(m, _mm256_shuffle_ps::<0b01_00_11_10>(m, m));
         m = _mm256_min_ps(m, _mm256_shuffle_ps::<0b10_11_00_01>(m, m));
         let nearest = _mm256_cvtss_f32(m);
-        let ninth = (nb.count > 8).then(|| {
-            let (dl, da, db) = (c[0] - nb.l[8], c[1] - nb.a[8], c[2] - nb.b[8]);
-            let (dx, dy) = (xf - nb.x[8], y - nb.y[8]);
-            (dl * dl + da * da + db * db) + spatial * (dx * dx + dy * dy)
-        });
+        let ninth = (nb.count > 8).then(|| nb.distance(8, c, xf, y, spatial));
         *l = match ninth {
             Some(d8) if d8 < nearest => nb.id[8],
             // No lane below infinity: the scalar scan keeps centre 0.
@@ -294,12 +300,7 @@ fn assign_row_body(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], c
     for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
         let nb = &cells[col_cells[x]];
         let xf = x as f32;
-        let mut d = [0.0f32; NEAR];
-        for (q, dq) in d.iter_mut().enumerate() {
-            let (dl, da, db) = (c[0] - nb.l[q], c[1] - nb.a[q], c[2] - nb.b[q]);
-            let (dx, dy) = (xf - nb.x[q], y - nb.y[q]);
-            *dq = (dl * dl + da * da + db * db) + spatial * (dx * dx + dy * dy);
-        }
+        let d: [f32; NEAR] = std::array::from_fn(|q| nb.distance(q, c, xf, y, spatial));
         let mut best = (f32::INFINITY, 0u32);
         for (&dq, &id) in d[..nb.count].iter().zip(&nb.id) {
             if dq < best.0 {

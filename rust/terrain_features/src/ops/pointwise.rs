@@ -220,10 +220,10 @@ mod x86 {
     ///
     /// [`MC256`] rows at a time (they stay in the core's L2 cache), and over them one group of
     /// weights at a time (it stays in L1 while those rows pass), [`MR256`] rows a block: each
-    /// weight loaded serves six rows, where a block of three rows against 32 outputs streamed
-    /// twice the weights from L2 for the same sums. The sums start from zero and run over the
-    /// inputs in order; the bias, activation and skip follow in registers, as the scalar
-    /// finish would (so the outputs are the same to the bit as that kernel's).
+    /// weight loaded serves six rows (three rows against 32 outputs would stream twice the
+    /// weights from L2 for the same sums). The sums start from zero and run over the inputs in
+    /// order; then the bias, the activation and the skip, each rounded once, in registers, and
+    /// one store (masked in the last group).
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn pointwise_avx2(a: &[f32], w: &Panels, bias: &[f32], epilogue: Epilogue, out: &mut [f32]) {
         let (k, n) = (w.k, w.n);
