@@ -91,36 +91,26 @@ fn depthwise_row_body<const FMA: bool, const AVX2: bool, const AVX512: bool>(
     let first_tap = |ox: usize| ((oy * s - pt) * x.w + ox * s - pl) * c;
     let mut ox = 0;
     while ox < ow {
+        // Interior runs in intrinsics: 8 pixels on the AVX-512 variant, 6 on the AVX2 one.
         #[cfg(target_arch = "x86_64")]
-        if AVX512 && c % 16 == 0 && fits(ox, WIDE_PIXELS) {
-            let out = &mut row[ox * c..(ox + WIDE_PIXELS) * c];
+        let pixels = if AVX512 { WIDE_PIXELS } else { AVX2_PIXELS };
+        #[cfg(target_arch = "x86_64")]
+        if (AVX512 || AVX2) && c % 16 == 0 && fits(ox, pixels) {
+            let out = &mut row[ox * c..(ox + pixels) * c];
             let run =
                 x86::Run { x: &x.data[first_tap(ox)..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
-            // SAFETY: only the AVX-512 variant (depthwise_row_avx512) passes AVX512; `run` holds
-            // the taps of its pixels inside the image (they are interior), checked in `pixels`.
+            // SAFETY: only the AVX-512 variant (depthwise_row_avx512) passes AVX512 and only the
+            // AVX2 one (depthwise_row_avx2) AVX2; `run` holds the taps of its pixels inside the
+            // image (they are interior), checked in `pixels` / `pixels_avx2`.
             unsafe {
-                match k {
-                    3 => run.pixels::<3>(out),
-                    _ => run.pixels::<5>(out),
+                match (AVX512, k) {
+                    (true, 3) => run.pixels::<3>(out),
+                    (true, _) => run.pixels::<5>(out),
+                    (false, 3) => run.pixels_avx2::<3>(out),
+                    (false, _) => run.pixels_avx2::<5>(out),
                 }
             }
-            ox += WIDE_PIXELS;
-            continue;
-        }
-        #[cfg(target_arch = "x86_64")]
-        if AVX2 && c % 16 == 0 && fits(ox, AVX2_PIXELS) {
-            let out = &mut row[ox * c..(ox + AVX2_PIXELS) * c];
-            let run =
-                x86::Run { x: &x.data[first_tap(ox)..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
-            // SAFETY: only the AVX2 variant (depthwise_row_avx2) passes AVX2; `run` holds the
-            // taps of its pixels inside the image (they are interior), checked in `pixels_avx2`.
-            unsafe {
-                match k {
-                    3 => run.pixels_avx2::<3>(out),
-                    _ => run.pixels_avx2::<5>(out),
-                }
-            }
-            ox += AVX2_PIXELS;
+            ox += pixels;
             continue;
         }
         if fits(ox, DW_PIXELS) {
