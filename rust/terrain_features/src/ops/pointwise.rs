@@ -292,18 +292,9 @@ mod x86 {
             }
             // Lanes of each register that are real outputs: all of them but in the last group.
             let lanes = |q: usize| self.valid.saturating_sub(8 * q).min(8);
+            // Lane i is real when i < lanes(q), as SLIC's AVX2 assignment masks its candidates.
             let mask = |q: usize| {
-                let l = lanes(q) as i32;
-                _mm256_setr_epi32(
-                    -((l > 0) as i32),
-                    -((l > 1) as i32),
-                    -((l > 2) as i32),
-                    -((l > 3) as i32),
-                    -((l > 4) as i32),
-                    -((l > 5) as i32),
-                    -((l > 6) as i32),
-                    -((l > 7) as i32),
-                )
+                _mm256_cmpgt_epi32(_mm256_set1_epi32(lanes(q) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7))
             };
             let masks = [mask(0), mask(1)];
             let full = self.valid == GROUP;
