@@ -140,7 +140,7 @@ impl DenseLabeller {
                 }
             }
         }
-        let frame = FrameFeatures::new(&model.recipe, self.backbone.features(rgb, width, height), rgb, width, height);
+        let frame = FrameFeatures::describe(self.backbone.as_ref(), &model.recipe, rgb, width, height);
         let labels = classify(model, &frame, abstain);
         Labelled { labels, frame: with_frame.then_some(frame), fell_back }
     }

@@ -54,7 +54,11 @@ impl FrameFeatures {
         }
     }
 
-    /// `backbone`'s features over `rgb`, described under `recipe`.
+    /// `backbone`'s features over `rgb`, described under `recipe`: the same frame as
+    /// [`FrameFeatures::new`] on the backbone's grid. The superpixels do not depend on the
+    /// features, so for the regions recipe they are segmented while the backbone runs (on
+    /// another thread of the pool where there is one): SLIC's serial parts then fill the gaps
+    /// the network's parallel layers leave instead of waiting for them.
     pub fn describe(
         backbone: &dyn terrain_features::backbone::Backbone,
         recipe: &Recipe,
@@ -62,7 +66,16 @@ impl FrameFeatures {
         width: usize,
         height: usize,
     ) -> FrameFeatures {
-        FrameFeatures::new(recipe, backbone.features(rgb, width, height), rgb, width, height)
+        let regions = match recipe {
+            Recipe::Pixels => {
+                return FrameFeatures::new(recipe, backbone.features(rgb, width, height), rgb, width, height)
+            }
+            Recipe::Regions(r) => r,
+        };
+        let (grid, segmented) =
+            rayon::join(|| backbone.features(rgb, width, height), || Segmented::new(regions, rgb, width, height));
+        let regions = Some(Regions::from_segments(regions, segmented, &grid));
+        FrameFeatures { width, height, rgb: rgb.to_vec(), grid, regions }
     }
 
     /// The recipe it was built for.
@@ -93,16 +106,24 @@ fn row_position(v: f32, height: usize) -> f32 {
     (v + 0.5) / height.max(1) as f32
 }
 
-impl Regions {
-    fn new(recipe: &RegionRecipe, grid: &FeatureGrid, rgb: &[u8], width: usize, height: usize) -> Regions {
+/// What a frame's regions take from its pixels alone, before the backbone's features are
+/// pooled into them: its superpixels, their colour moments and which of them touch.
+struct Segmented {
+    superpixels: Superpixels,
+    /// Per segment: the sums of CIELAB L, a, b and the lightness gradient, of their squares,
+    /// of the row position, and the pixel count.
+    moments: Vec<[f64; 10]>,
+    edges: Vec<(u32, u32, f32)>,
+}
+
+impl Segmented {
+    /// `rgb` (interleaved, `width` × `height`) segmented under `recipe`.
+    fn new(recipe: &RegionRecipe, rgb: &[u8], width: usize, height: usize) -> Segmented {
         let (sp, lab) = segment(rgb, width, height, &recipe.slic);
-        let (w, h, f) = (sp.width, sp.height, sp.factor);
-        let grad = lightness_gradient(&lab, w, h);
-        let n = sp.count;
-        let cnn = grid.dim;
-        let dim = cnn + COLOUR_DIM + 1;
+        let (w, f) = (sp.width, sp.factor);
+        let grad = lightness_gradient(&lab, w, sp.height);
         // Colour moments and rows per segment.
-        let mut moments = vec![[0.0f64; 10]; n];
+        let mut moments = vec![[0.0f64; 10]; sp.count];
         for (y, row) in sp.label.chunks_exact(w).enumerate() {
             let position = row_position((y * f) as f32 + (f as f32 - 1.0) / 2.0, height) as f64;
             for (x, &l) in row.iter().enumerate() {
@@ -116,6 +137,22 @@ impl Regions {
                 m[9] += 1.0;
             }
         }
+        Segmented { edges: touching(&sp), superpixels: sp, moments }
+    }
+}
+
+impl Regions {
+    fn new(recipe: &RegionRecipe, grid: &FeatureGrid, rgb: &[u8], width: usize, height: usize) -> Regions {
+        Regions::from_segments(recipe, Segmented::new(recipe, rgb, width, height), grid)
+    }
+
+    /// The regions of a segmented frame, the backbone's features (`grid`) pooled per segment.
+    fn from_segments(recipe: &RegionRecipe, segmented: Segmented, grid: &FeatureGrid) -> Regions {
+        let Segmented { superpixels: sp, moments, edges } = segmented;
+        let (w, h, f) = (sp.width, sp.height, sp.factor);
+        let n = sp.count;
+        let cnn = grid.dim;
+        let dim = cnn + COLOUR_DIM + 1;
         // Backbone features pooled per segment: each working pixel takes its nearest cell's
         // features. The working pixels' cells are grouped by segment (a counting sort), each
         // segment's sorted and counted per cell, and its descriptor summed cell by cell in
@@ -162,7 +199,7 @@ impl Regions {
         });
         let size: Vec<f32> = moments.iter().map(|m| m[9] as f32).collect();
         let mean_lab = moments.iter().map(|m| std::array::from_fn(|i| (m[i] / m[9].max(1.0)) as f32)).collect();
-        Regions { recipe: *recipe, edges: touching(&sp), superpixels: sp, descriptors, dim, size, mean_lab }
+        Regions { recipe: *recipe, edges, superpixels: sp, descriptors, dim, size, mean_lab }
     }
 
     pub fn count(&self) -> usize {

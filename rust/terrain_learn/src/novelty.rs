@@ -4,6 +4,7 @@
 
 use crate::head::Head;
 use crate::samples::Samples;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use terrain_features::ops::PackedMatrix;
 
@@ -74,10 +75,12 @@ impl Novelty {
         if m == 0 {
             return vec![f32::INFINITY; n];
         }
-        let z: Vec<f32> = features
-            .chunks_exact(d)
-            .flat_map(|f| f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (mu, s))| (x - mu) / s))
-            .collect();
+        let mut z = vec![0.0f32; n * d];
+        z.par_chunks_mut(d).zip(features.par_chunks_exact(d)).for_each(|(z, f)| {
+            for (z, (x, (mu, s))) in z.iter_mut().zip(f.iter().zip(head.mean.iter().zip(&head.std))) {
+                *z = (x - mu) / s;
+            }
+        });
         // −2·prototypes, transposed to d × m.
         let mut minus_2p = vec![0.0f32; d * m];
         for (j, q) in self.prototypes.iter().enumerate() {
@@ -87,7 +90,6 @@ impl Novelty {
         }
         let weights = PackedMatrix::new(&minus_2p, d, m);
         let pn: Vec<f32> = self.prototypes.iter().map(|q| q.iter().map(|v| v * v).sum()).collect();
-        use rayon::prelude::*;
         const BLOCK: usize = 256;
         let mut out = vec![0.0f32; n];
         out.par_chunks_mut(BLOCK).enumerate().for_each_init(Vec::new, |part, (b, o)| {

@@ -8,6 +8,7 @@
 //! all-ones data).
 
 use crate::frame::Regions;
+use rayon::prelude::*;
 
 /// Weight of each touching pair ([`Regions::edges`] order): shared boundary length ×
 /// exp(−|Δlab|²/σ²), and with `feature_scale` > 0 also × exp(−|Δz|²/τ), z the descriptors
@@ -30,7 +31,7 @@ pub fn edge_weights(regions: &Regions, colour_scale: f32, feature_scale: f32) ->
     };
     regions
         .edges
-        .iter()
+        .par_iter()
         .map(|&(a, b, len)| {
             let (la, lb) = (regions.mean_lab[a as usize], regions.mean_lab[b as usize]);
             let d2: f64 = (0..3).map(|i| ((la[i] - lb[i]) as f64).powi(2)).sum();
@@ -83,15 +84,21 @@ pub fn smooth(regions: &Regions, probs: &mut [f32], k: usize, strength: f32, col
     let lambda = strength as f64 / mean_degree;
     let data: Vec<f64> = regions.size.iter().map(|&s| s as f64 / mean_size).collect();
     let diag: Vec<f64> = data.iter().zip(&degree).map(|(d, g)| d + lambda * g).collect();
-    for c in 0..k {
-        let rhs: Vec<f64> = (0..n).map(|s| data[s] * probs[s * k + c] as f64).collect();
-        let start = (0..n).map(|s| probs[s * k + c] as f64).collect();
-        let x = conjugate_gradients(
-            &|x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, lambda, x, out),
-            &rhs,
-            &diag,
-            start,
-        );
+    // One system per class, independent of each other: solved side by side.
+    let solved: Vec<Vec<f64>> = (0..k)
+        .into_par_iter()
+        .map(|c| {
+            let rhs: Vec<f64> = (0..n).map(|s| data[s] * probs[s * k + c] as f64).collect();
+            let start = (0..n).map(|s| probs[s * k + c] as f64).collect();
+            conjugate_gradients(
+                &|x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, lambda, x, out),
+                &rhs,
+                &diag,
+                start,
+            )
+        })
+        .collect();
+    for (c, x) in solved.iter().enumerate() {
         for s in 0..n {
             probs[s * k + c] = x[s].clamp(0.0, 1.0) as f32;
         }
