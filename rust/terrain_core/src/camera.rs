@@ -21,12 +21,14 @@ impl PinholeCamera {
         Vector3::new((u - self.cx) / self.fx, (v - self.cy) / self.fy, 1.0)
     }
     /// Pixel coordinates of a point in the optical frame; `None` behind the camera.
+    #[inline]
     pub fn project(&self, p: &Point3<f64>) -> Option<(f64, f64)> {
         (p.z > 1e-9).then(|| (self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
     }
     /// The pixel (column, row) whose centre is nearest to `p`'s projection, or `None` when `p` is
     /// behind the camera or projects outside the image. The project's one point → pixel rule
     /// (stereo depth images, ground votes, self-supervised labels and their evaluation).
+    #[inline]
     pub fn pixel_of(&self, p: &Point3<f64>) -> Option<(usize, usize)> {
         let (u, v) = self.project(p)?;
         // round(u) lies in 0..width exactly when u lies in (-0.5, width - 0.5) (halves round

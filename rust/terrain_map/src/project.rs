@@ -6,21 +6,27 @@ use crate::grid::RollingGrid;
 use nalgebra::{Isometry3, Point3, Vector3};
 use terrain_core::PinholeCamera;
 
-/// Adds stereo points given in the camera frame with their heights above the ground.
+/// Adds the stereo points (camera frame) within `max_range_m` of the camera, with their
+/// heights above the ground; gives how many that was.
 pub fn add_stereo_points(
     grid: &mut RollingGrid,
     odom_from_camera: &Isometry3<f64>,
-    points: &[[f32; 3]],
+    points: &[Point3<f32>],
     heights: &[f32],
-) {
+    max_range_m: f64,
+) -> usize {
     // The rotation as a matrix once: a matrix-vector product per point instead of a
     // quaternion rotation.
     let (r, t) = (odom_from_camera.rotation.to_rotation_matrix(), odom_from_camera.translation.vector);
-    for (p, &h) in points.iter().zip(heights) {
-        let c = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+    let range2 = (max_range_m * max_range_m) as f32;
+    let mut mapped = 0;
+    for (p, &h) in points.iter().zip(heights).filter(|(p, _)| p.coords.norm_squared() <= range2) {
+        let c = p.coords.cast::<f64>();
         let w = r * c + t;
         grid.add_stereo(w.x, w.y, h, c.norm());
+        mapped += 1;
     }
+    mapped
 }
 
 /// Where each pixel's vote goes: to its stereo point where stereo has a depth for it (a raised

@@ -110,7 +110,7 @@ struct CostmapNode {
     camera: Option<PinholeCamera>,
     planes: Recent<rosrust::Time, Plane>,
     /// Points of the clouds mapped lately, for the depth of the classifier frame of their stamp.
-    clouds: Recent<rosrust::Time, Vec<[f32; 3]>>,
+    clouds: Recent<rosrust::Time, Vec<Point3<f32>>>,
     /// Classifier frames whose three images have not all arrived.
     classifier: Assembler<rosrust::Time, ClassifierFrame>,
     /// Complete classifier frames waiting for their cloud, in stamp order.
@@ -244,14 +244,15 @@ impl CostmapNode {
             }
             self.keep_up.primary_taken(own);
             let t0 = Instant::now();
-            let Some(points) = self.map_cloud(bus, &cloud) else { continue };
+            let header = cloud.header.clone();
+            let Some(points) = self.map_cloud(bus, cloud) else { continue };
             self.keep_up.primary_used(t);
             if own {
                 let f = self.labelled.pop_at(t).expect("the frame of this stamp is the oldest left");
                 self.fuse_reporting(bus, &f);
             }
             let mapped_ms = t0.elapsed().as_secs_f64() * 1e3;
-            self.publish(bus, &cloud.header, points, mapped_ms, t0);
+            self.publish(bus, &header, points, mapped_ms, t0);
         }
     }
 

@@ -96,10 +96,10 @@ impl CostmapNode {
         let depth = self.clouds.get(f.stamp).map(|pts| {
             let mut depth = vec![f32::NAN; w * h];
             for p in pts {
-                if let Some((u, v)) = camera.pixel_of(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)) {
+                if let Some((u, v)) = camera.pixel_of(&p.cast::<f64>()) {
                     let k = v * w + u;
-                    if depth[k].is_nan() || depth[k] > p[2] {
-                        depth[k] = p[2];
+                    if depth[k].is_nan() || depth[k] > p.z {
+                        depth[k] = p.z;
                     }
                 }
             }

@@ -19,7 +19,7 @@ impl CostmapNode {
 
     /// Adds a cloud's stereo heights to the grid (rolled to the robot at its stamp); the number
     /// of points mapped, or `None` (reported) when it could not be.
-    pub(super) fn map_cloud<B: Bus>(&mut self, bus: &B, msg: &Cloud) -> Option<usize> {
+    pub(super) fn map_cloud<B: Bus>(&mut self, bus: &B, msg: Cloud) -> Option<usize> {
         let stamp = msg.header.stamp.seconds();
         let odom_from_cam = match self.tf.lookup(&self.params.odom_frame, &msg.header.frame_id, stamp) {
             Ok(t) => t,
@@ -33,14 +33,7 @@ impl CostmapNode {
                 return None;
             }
         };
-        let r2 = (self.params.max_stereo_range_m * self.params.max_stereo_range_m) as f32;
-        let (pts, hs): (Vec<[f32; 3]>, Vec<f32>) = msg
-            .points
-            .iter()
-            .zip(&msg.heights)
-            .filter(|(p, _)| p.coords.norm_squared() <= r2)
-            .map(|(p, &h)| ([p.x, p.y, p.z], h))
-            .unzip();
+        let range_m = self.params.max_stereo_range_m;
         let grid = match self.grid_at(stamp) {
             Ok(g) => g,
             Err(e) => {
@@ -48,8 +41,9 @@ impl CostmapNode {
                 return None;
             }
         };
-        add_stereo_points(grid, &odom_from_cam, &pts, &hs);
-        self.clouds.push(msg.header.stamp, msg.points.iter().map(|p| [p.x, p.y, p.z]).collect());
-        Some(pts.len())
+        let mapped = add_stereo_points(grid, &odom_from_cam, &msg.points, &msg.heights, range_m);
+        // Kept for the depth of the classifier frame of its stamp: moved, not copied.
+        self.clouds.push(msg.header.stamp, msg.points);
+        Some(mapped)
     }
 }
