@@ -2,8 +2,6 @@
 //! The stereo monitor node reports this so an operator sees at once when stereo is blind
 //! (lens cap, textureless ground, wrong calibration) instead of finding out from the cost map.
 
-use terrain_core::PointCloud;
-
 #[derive(Debug, Clone, PartialEq)]
 pub struct CloudStats {
     /// Finite points within range.
@@ -30,9 +28,11 @@ pub enum StereoHealth {
 }
 
 impl CloudStats {
-    /// Statistics over the points with 0 < z ≤ `max_depth_m`; `None` when there are none.
-    pub fn compute(cloud: &PointCloud, max_depth_m: f32) -> Option<CloudStats> {
-        let mut z: Vec<f32> = cloud.points.iter().map(|p| p.z).filter(|&z| z > 0.0 && z <= max_depth_m).collect();
+    /// Statistics over the points with 0 < z ≤ `max_depth_m`, of a cloud given as its finite
+    /// points' depths `z_m` and its organized width × height (if it has one); `None` when
+    /// there are none.
+    pub fn compute(mut z: Vec<f32>, organized: Option<(u32, u32)>, max_depth_m: f32) -> Option<CloudStats> {
+        z.retain(|&z| z > 0.0 && z <= max_depth_m);
         if z.is_empty() {
             return None;
         }
@@ -47,7 +47,7 @@ impl CloudStats {
         let p95 = if r95 > r50 { *above.select_nth_unstable_by(r95 - r50 - 1, f32::total_cmp).1 } else { median };
         Some(CloudStats {
             points: n,
-            valid_fraction: cloud.organized.map(|(w, h)| n as f64 / (w as f64 * h as f64)),
+            valid_fraction: organized.map(|(w, h)| n as f64 / (w as f64 * h as f64)),
             depth_p05_m: p05 as f64,
             depth_median_m: median as f64,
             depth_p95_m: p95 as f64,
@@ -68,16 +68,11 @@ impl CloudStats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use terrain_core::Point3f;
-
-    fn cloud(zs: &[f32], organized: Option<(u32, u32)>) -> PointCloud {
-        PointCloud { points: zs.iter().map(|&z| Point3f::new(0.0, 0.0, z)).collect(), organized, ..Default::default() }
-    }
 
     #[test]
     fn percentiles_and_fraction() {
         let zs: Vec<f32> = (1..=100).map(|i| i as f32 * 0.1).collect(); // 0.1 .. 10 m
-        let s = CloudStats::compute(&cloud(&zs, Some((20, 10))), 5.0).unwrap();
+        let s = CloudStats::compute(zs, Some((20, 10)), 5.0).unwrap();
         assert_eq!(s.points, 50);
         assert_eq!(s.valid_fraction, Some(0.25));
         assert!((s.depth_median_m - 2.55).abs() < 0.051, "{s:?}"); // nearest rank of 50 values
@@ -91,7 +86,7 @@ mod tests {
 
     #[test]
     fn nothing_in_range_is_empty() {
-        assert_eq!(CloudStats::compute(&cloud(&[20.0, -1.0], None), 15.0), None);
+        assert_eq!(CloudStats::compute(vec![20.0, -1.0], None, 15.0), None);
         assert_eq!(CloudStats::health(None, 0.2), StereoHealth::Empty);
     }
 
@@ -100,7 +95,7 @@ mod tests {
         for n in [1usize, 2, 3, 19, 20, 21, 1000, 4097] {
             // A scrambled but deterministic set of depths, with repeats.
             let zs: Vec<f32> = (0..n).map(|k| 0.5 + ((k * 7919) % 613) as f32 * 0.01).collect();
-            let s = CloudStats::compute(&cloud(&zs, None), 100.0).unwrap();
+            let s = CloudStats::compute(zs.clone(), None, 100.0).unwrap();
             let mut sorted = zs.clone();
             sorted.sort_unstable_by(f32::total_cmp);
             let pct = |q: f64| sorted[((n - 1) as f64 * q).round() as usize] as f64;

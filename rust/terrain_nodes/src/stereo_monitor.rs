@@ -5,7 +5,7 @@
 use crate::report::{kv, LogOnChange, Reporter};
 use terrain_geometry::{CloudStats, StereoHealth};
 use terrain_ros::bus::Level;
-use terrain_ros::convert::cloud_from_msg;
+use terrain_ros::convert::depths_from_msg;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_ros::params::Params;
@@ -48,13 +48,13 @@ struct Monitor {
 
 impl Monitor {
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
-        let (level, message, values) = match cloud_from_msg(&msg) {
+        let (level, message, values) = match depths_from_msg(&msg) {
             Err(e) => {
                 self.malformed.log(bus, Level::Error, format!("dropping malformed cloud: {e}"));
                 (DiagnosticStatus::ERROR, format!("malformed cloud: {e}"), vec![])
             }
-            Ok(cloud) => {
-                let stats = CloudStats::compute(&cloud, self.params.max_depth_m as f32);
+            Ok((depths, organized)) => {
+                let stats = CloudStats::compute(depths, organized, self.params.max_depth_m as f32);
                 let values = match &stats {
                     Some(s) => vec![
                         kv("points", s.points),

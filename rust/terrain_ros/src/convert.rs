@@ -59,12 +59,47 @@ pub fn cloud_from_msg(msg: &PointCloud2) -> Result<PointCloud, ConvertError> {
     Ok(finite_points(msg, |_| ())?.0)
 }
 
-/// The one walk over a cloud's bytes: every layout claim checked first, then the finite x, y, z
-/// points (with their pixels when organized) and `extra` of each such point's bytes.
+/// The finite points of a cloud as its pixels' optical-axis depths z [m] (in scan order), and
+/// the organized width × height when it has one: what a monitor of stereo coverage and range
+/// needs, without building the points.
+pub fn depths_from_msg(msg: &PointCloud2) -> Result<(Vec<f32>, Option<(u32, u32)>), ConvertError> {
+    let mut z = Vec::with_capacity((msg.width as usize) * (msg.height as usize));
+    let organized = each_finite_point(msg, |_, _, p| z.push(p.2))?;
+    Ok((z, organized))
+}
+
+/// The finite x, y, z points (with their pixels when organized) and `extra` of each such
+/// point's bytes.
 fn finite_points<T>(
     msg: &PointCloud2,
     mut extra: impl FnMut(&[u8]) -> T,
 ) -> Result<(PointCloud, Vec<T>), ConvertError> {
+    let (w, h) = (msg.width, msg.height);
+    let organized = h > 1;
+    let mut cloud = PointCloud {
+        frame_id: msg.header.frame_id.clone(),
+        points: Vec::with_capacity((w as usize) * (h as usize)),
+        pixel: organized.then(|| Vec::with_capacity((w as usize) * (h as usize))),
+        organized: organized.then_some((w, h)),
+    };
+    let mut extras = Vec::with_capacity((w as usize) * (h as usize));
+    each_finite_point(msg, |col, row, p| {
+        cloud.points.push(Point3f::new(p.0, p.1, p.2));
+        if let Some(px) = cloud.pixel.as_mut() {
+            px.push((col, row));
+        }
+        extras.push(extra(p.3));
+    })?;
+    Ok((cloud, extras))
+}
+
+/// The one walk over a cloud's bytes: every layout claim checked first, then `each` given the
+/// column, row, x, y, z and bytes of every point whose x, y, z are finite. Gives the organized
+/// width × height (`height > 1`, as `stereo_image_proc` publishes), if so.
+fn each_finite_point<'m>(
+    msg: &'m PointCloud2,
+    mut each: impl FnMut(u32, u32, (f32, f32, f32, &'m [u8])),
+) -> Result<Option<(u32, u32)>, ConvertError> {
     let (w, h, step) = (msg.width, msg.height, msg.point_step);
     let [fx, fy, fz] = [find(&msg.fields, "x", step)?, find(&msg.fields, "y", step)?, find(&msg.fields, "z", step)?];
     let row_bytes = (w as u64) * (step as u64);
@@ -75,30 +110,15 @@ fn finite_points<T>(
     if (msg.data.len() as u64) < need {
         return Err(ConvertError::Truncated { got: msg.data.len(), need: need as usize, width: w, height: h });
     }
-    let organized = h > 1;
-    let mut cloud = PointCloud {
-        frame_id: msg.header.frame_id.clone(),
-        points: Vec::with_capacity((w as usize) * (h as usize)),
-        pixel: organized.then(|| Vec::with_capacity((w as usize) * (h as usize))),
-        organized: organized.then_some((w, h)),
-    };
-    let mut extras = Vec::with_capacity((w as usize) * (h as usize));
     let big = msg.is_bigendian;
-    let mut keep = |col, row, p: (f32, f32, f32, &[u8])| {
-        cloud.points.push(Point3f::new(p.0, p.1, p.2));
-        if let Some(px) = cloud.pixel.as_mut() {
-            px.push((col, row));
-        }
-        extras.push(extra(p.3));
-    };
     if !big && !fx.f64 && !fy.f64 && !fz.f64 {
         // What camera drivers and stereo_image_proc send: little-endian float32 x, y, z.
         let le = |p: &[u8], at: usize| f32::from_le_bytes(p[at..at + 4].try_into().unwrap());
-        walk(msg, row_bytes as usize, |p| (le(p, fx.offset), le(p, fy.offset), le(p, fz.offset)), &mut keep);
+        walk(msg, row_bytes as usize, |p| (le(p, fx.offset), le(p, fy.offset), le(p, fz.offset)), &mut each);
     } else {
-        walk(msg, row_bytes as usize, |p| (read(p, fx, big), read(p, fy, big), read(p, fz, big)), &mut keep);
+        walk(msg, row_bytes as usize, |p| (read(p, fx, big), read(p, fy, big), read(p, fz, big)), &mut each);
     }
-    Ok((cloud, extras))
+    Ok((h > 1).then_some((w, h)))
 }
 
 /// Each point of a checked cloud whose x, y, z (read by `xyz`) are finite: its column, row,
@@ -348,6 +368,11 @@ mod labelled_tests {
         assert_eq!(xyz.iter().filter(|v| v.is_nan()).count(), 12, "the four pixels without a point");
         let back = cloud_from_msg(&msg).unwrap();
         assert_eq!((back.points, back.pixel), (cloud.points.clone(), cloud.pixel.clone()));
+        assert_eq!(
+            depths_from_msg(&msg).unwrap(),
+            (vec![3.0, 7.0], Some((3, 2))),
+            "the finite points' z, in scan order"
+        );
         // Without pixels it goes out unorganized, in order.
         let flat = PointCloud { points: cloud.points.clone(), ..Default::default() };
         let msg = organized_cloud_msg(&flat, Default::default());
