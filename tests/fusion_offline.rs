@@ -54,8 +54,7 @@ fn fused_map_against_the_truth_map() {
         let ground =
             GroundPlane::fit(&cloud, &GroundParams::for_camera_pitch(cfg.camera_pitch_deg), prior.as_ref()).unwrap();
         let hs = heights(&cloud, &ground);
-        let pts: Vec<[f32; 3]> = cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        add_stereo_points(&mut grid, &odom_from_left, &pts, &hs);
+        add_stereo_points(&mut grid, &odom_from_left, &cloud.points, &hs, f64::INFINITY);
         let labels =
             classify(&model, &FrameFeatures::describe(&backbone, &model.recipe, &l.rgb, w, h), Abstain::default());
         let depth: Vec<f32> = d

@@ -53,8 +53,8 @@ impl Monitor {
                 self.malformed.log(bus, Level::Error, format!("dropping malformed cloud: {e}"));
                 (DiagnosticStatus::ERROR, format!("malformed cloud: {e}"), vec![])
             }
-            Ok((depths, organized)) => {
-                let stats = CloudStats::compute(depths, organized, self.params.max_depth_m as f32);
+            Ok(depths) => {
+                let stats = CloudStats::compute(depths.z_m, depths.organized, self.params.max_depth_m as f32);
                 let values = match &stats {
                     Some(s) => vec![
                         kv("points", s.points),

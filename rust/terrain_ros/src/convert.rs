@@ -59,13 +59,20 @@ pub fn cloud_from_msg(msg: &PointCloud2) -> Result<PointCloud, ConvertError> {
     Ok(finite_points(msg, |_| ())?.0)
 }
 
-/// The finite points of a cloud as its pixels' optical-axis depths z [m] (in scan order), and
-/// the organized width × height when it has one: what a monitor of stereo coverage and range
-/// needs, without building the points.
-pub fn depths_from_msg(msg: &PointCloud2) -> Result<(Vec<f32>, Option<(u32, u32)>), ConvertError> {
-    let mut z = Vec::with_capacity((msg.width as usize) * (msg.height as usize));
-    let organized = each_finite_point(msg, |_, _, p| z.push(p.2))?;
-    Ok((z, organized))
+/// A cloud's finite points as depths alone: what a monitor of stereo coverage and range needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Depths {
+    /// Optical-axis depth z of each finite point, in scan order [m].
+    pub z_m: Vec<f32>,
+    /// Organized width × height, when the cloud has one.
+    pub organized: Option<(u32, u32)>,
+}
+
+/// The finite points' depths of a cloud, without building the points.
+pub fn depths_from_msg(msg: &PointCloud2) -> Result<Depths, ConvertError> {
+    let mut z_m = Vec::with_capacity((msg.width as usize) * (msg.height as usize));
+    let organized = each_finite_point(msg, |_, _, p| z_m.push(p.2))?;
+    Ok(Depths { z_m, organized })
 }
 
 /// The finite x, y, z points (with their pixels when organized) and `extra` of each such
@@ -368,11 +375,8 @@ mod labelled_tests {
         assert_eq!(xyz.iter().filter(|v| v.is_nan()).count(), 12, "the four pixels without a point");
         let back = cloud_from_msg(&msg).unwrap();
         assert_eq!((back.points, back.pixel), (cloud.points.clone(), cloud.pixel.clone()));
-        assert_eq!(
-            depths_from_msg(&msg).unwrap(),
-            (vec![3.0, 7.0], Some((3, 2))),
-            "the finite points' z, in scan order"
-        );
+        let depths = depths_from_msg(&msg).unwrap();
+        assert_eq!(depths, Depths { z_m: vec![3.0, 7.0], organized: Some((3, 2)) }, "the finite points' z, in order");
         // Without pixels it goes out unorganized, in order.
         let flat = PointCloud { points: cloud.points.clone(), ..Default::default() };
         let msg = organized_cloud_msg(&flat, Default::default());
