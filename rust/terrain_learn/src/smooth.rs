@@ -84,25 +84,37 @@ pub fn smooth(regions: &Regions, probs: &mut [f32], k: usize, strength: f32, col
     let lambda = strength as f64 / mean_degree;
     let data: Vec<f64> = regions.size.iter().map(|&s| s as f64 / mean_size).collect();
     let diag: Vec<f64> = data.iter().zip(&degree).map(|(d, g)| d + lambda * g).collect();
-    // One system per class, independent of each other: solved side by side.
+    let apply = |x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, lambda, x, out);
+    let solved = solve_per_class(k, &diag, &apply, |c| {
+        let rhs = (0..n).map(|s| data[s] * probs[s * k + c] as f64).collect();
+        (rhs, (0..n).map(|s| probs[s * k + c] as f64).collect())
+    });
+    probs.copy_from_slice(&solved);
+}
+
+/// One system per class (`system(c)`: its right-hand side and starting point), all with the
+/// matrix `apply` of diagonal `diag`, solved side by side (they are independent); the solutions
+/// clamped to probabilities, segments × `k` row-major.
+fn solve_per_class(
+    k: usize,
+    diag: &[f64],
+    apply: &(dyn Fn(&[f64], &mut [f64]) + Sync),
+    system: impl Fn(usize) -> (Vec<f64>, Vec<f64>) + Sync,
+) -> Vec<f32> {
     let solved: Vec<Vec<f64>> = (0..k)
         .into_par_iter()
         .map(|c| {
-            let rhs: Vec<f64> = (0..n).map(|s| data[s] * probs[s * k + c] as f64).collect();
-            let start = (0..n).map(|s| probs[s * k + c] as f64).collect();
-            conjugate_gradients(
-                &|x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, lambda, x, out),
-                &rhs,
-                &diag,
-                start,
-            )
+            let (rhs, start) = system(c);
+            conjugate_gradients(apply, &rhs, diag, start)
         })
         .collect();
+    let mut out = vec![0.0f32; diag.len() * k];
     for (c, x) in solved.iter().enumerate() {
-        for s in 0..n {
-            probs[s * k + c] = x[s].clamp(0.0, 1.0) as f32;
+        for (s, v) in x.iter().enumerate() {
+            out[s * k + c] = v.clamp(0.0, 1.0) as f32;
         }
     }
+    out
 }
 
 /// Labels spread from stroked segments over the graph of alike touching segments (harmonic
@@ -123,25 +135,20 @@ pub fn propagate(
     // Seeds held by a strong data term, the rest by a faint one towards 1/k.
     let data: Vec<f64> = seeds.iter().map(|s| if s.is_some() { 1e3 } else { 1e-3 } * mean_degree).collect();
     let diag: Vec<f64> = data.iter().zip(&degree).map(|(d, g)| d + g).collect();
-    let mut out = vec![0.0f32; n * k];
-    for c in 0..k {
+    let apply = |x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, 1.0, x, out);
+    solve_per_class(k, &diag, &apply, |c| {
         let target: Vec<f64> = seeds.iter().map(|s| s.map_or(1.0 / k as f64, |x| (x == c) as u8 as f64)).collect();
-        let rhs: Vec<f64> = target.iter().zip(&data).map(|(t, d)| t * d).collect();
-        let x = conjugate_gradients(
-            &|x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, 1.0, x, out),
-            &rhs,
-            &diag,
-            target,
-        );
-        for s in 0..n {
-            out[s * k + c] = x[s].clamp(0.0, 1.0) as f32;
-        }
-    }
-    out
+        (target.iter().zip(&data).map(|(t, d)| t * d).collect(), target)
+    })
 }
 
 /// Jacobi-preconditioned conjugate gradients from `x`, to a relative residual of 1e-6.
-fn conjugate_gradients(apply: &dyn Fn(&[f64], &mut [f64]), b: &[f64], diag: &[f64], mut x: Vec<f64>) -> Vec<f64> {
+fn conjugate_gradients(
+    apply: &(dyn Fn(&[f64], &mut [f64]) + Sync),
+    b: &[f64],
+    diag: &[f64],
+    mut x: Vec<f64>,
+) -> Vec<f64> {
     let n = b.len();
     let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
     let mut ax = vec![0.0; n];
