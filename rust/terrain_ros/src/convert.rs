@@ -70,9 +70,10 @@ pub struct Depths {
 
 /// The finite points' depths of a cloud, without building the points.
 pub fn depths_from_msg(msg: &PointCloud2) -> Result<Depths, ConvertError> {
-    let mut z_m = Vec::with_capacity((msg.width as usize) * (msg.height as usize));
-    let organized = each_finite_point(msg, |_, _, p| z_m.push(p.2))?;
-    Ok(Depths { z_m, organized })
+    let layout = Layout::checked(msg)?;
+    let mut z_m = Vec::with_capacity(layout.points);
+    layout.each_finite_point(msg, |_, _, p| z_m.push(p.2));
+    Ok(Depths { z_m, organized: layout.organized })
 }
 
 /// The finite x, y, z points (with their pixels when organized) and `extra` of each such
@@ -81,51 +82,67 @@ fn finite_points<T>(
     msg: &PointCloud2,
     mut extra: impl FnMut(&[u8]) -> T,
 ) -> Result<(PointCloud, Vec<T>), ConvertError> {
-    let (w, h) = (msg.width, msg.height);
-    let organized = h > 1;
+    let layout = Layout::checked(msg)?;
     let mut cloud = PointCloud {
         frame_id: msg.header.frame_id.clone(),
-        points: Vec::with_capacity((w as usize) * (h as usize)),
-        pixel: organized.then(|| Vec::with_capacity((w as usize) * (h as usize))),
-        organized: organized.then_some((w, h)),
+        points: Vec::with_capacity(layout.points),
+        pixel: layout.organized.map(|_| Vec::with_capacity(layout.points)),
+        organized: layout.organized,
     };
-    let mut extras = Vec::with_capacity((w as usize) * (h as usize));
-    each_finite_point(msg, |col, row, p| {
+    let mut extras = Vec::with_capacity(layout.points);
+    layout.each_finite_point(msg, |col, row, p| {
         cloud.points.push(Point3f::new(p.0, p.1, p.2));
         if let Some(px) = cloud.pixel.as_mut() {
             px.push((col, row));
         }
         extras.push(extra(p.3));
-    })?;
+    });
     Ok((cloud, extras))
 }
 
-/// The one walk over a cloud's bytes: every layout claim checked first, then `each` given the
-/// column, row, x, y, z and bytes of every point whose x, y, z are finite. Gives the organized
-/// width × height (`height > 1`, as `stereo_image_proc` publishes), if so.
-fn each_finite_point<'m>(
-    msg: &'m PointCloud2,
-    mut each: impl FnMut(u32, u32, (f32, f32, f32, &'m [u8])),
-) -> Result<Option<(u32, u32)>, ConvertError> {
-    let (w, h, step) = (msg.width, msg.height, msg.point_step);
-    let [fx, fy, fz] = [find(&msg.fields, "x", step)?, find(&msg.fields, "y", step)?, find(&msg.fields, "z", step)?];
-    let row_bytes = (w as u64) * (step as u64);
-    if (msg.row_step as u64) < row_bytes {
-        return Err(ConvertError::RowStep { row_step: msg.row_step, width: w, point_step: step });
+/// A cloud's layout, every claim of it checked against its bytes: only then is anything
+/// allocated for its points (a message may claim any width and height).
+struct Layout {
+    x: Field,
+    y: Field,
+    z: Field,
+    row_bytes: usize,
+    /// width × height: at most this many points [points].
+    points: usize,
+    /// width × height of an organized cloud (`height > 1`, as `stereo_image_proc` publishes).
+    organized: Option<(u32, u32)>,
+}
+
+impl Layout {
+    fn checked(msg: &PointCloud2) -> Result<Layout, ConvertError> {
+        let (w, h, step) = (msg.width, msg.height, msg.point_step);
+        let [x, y, z] = [find(&msg.fields, "x", step)?, find(&msg.fields, "y", step)?, find(&msg.fields, "z", step)?];
+        let row_bytes = (w as u64) * (step as u64);
+        if (msg.row_step as u64) < row_bytes {
+            return Err(ConvertError::RowStep { row_step: msg.row_step, width: w, point_step: step });
+        }
+        let need = if h == 0 || w == 0 { 0 } else { (h as u64 - 1) * msg.row_step as u64 + row_bytes };
+        if (msg.data.len() as u64) < need {
+            return Err(ConvertError::Truncated { got: msg.data.len(), need: need as usize, width: w, height: h });
+        }
+        // The data holds every claimed row, and a point at least its 4-byte x: width × height
+        // is bounded by the message's own size.
+        let points = (w as usize) * (h as usize);
+        Ok(Layout { x, y, z, row_bytes: row_bytes as usize, points, organized: (h > 1).then_some((w, h)) })
     }
-    let need = if h == 0 || w == 0 { 0 } else { (h as u64 - 1) * msg.row_step as u64 + row_bytes };
-    if (msg.data.len() as u64) < need {
-        return Err(ConvertError::Truncated { got: msg.data.len(), need: need as usize, width: w, height: h });
+
+    /// The one walk over a checked cloud's bytes: `each` given the column, row, x, y, z and
+    /// bytes of every point whose x, y, z are finite.
+    fn each_finite_point<'m>(&self, msg: &'m PointCloud2, mut each: impl FnMut(u32, u32, (f32, f32, f32, &'m [u8]))) {
+        let (fx, fy, fz, big) = (self.x, self.y, self.z, msg.is_bigendian);
+        if !big && !fx.f64 && !fy.f64 && !fz.f64 {
+            // What camera drivers and stereo_image_proc send: little-endian float32 x, y, z.
+            let le = |p: &[u8], at: usize| f32::from_le_bytes(p[at..at + 4].try_into().unwrap());
+            walk(msg, self.row_bytes, |p| (le(p, fx.offset), le(p, fy.offset), le(p, fz.offset)), &mut each);
+        } else {
+            walk(msg, self.row_bytes, |p| (read(p, fx, big), read(p, fy, big), read(p, fz, big)), &mut each);
+        }
     }
-    let big = msg.is_bigendian;
-    if !big && !fx.f64 && !fy.f64 && !fz.f64 {
-        // What camera drivers and stereo_image_proc send: little-endian float32 x, y, z.
-        let le = |p: &[u8], at: usize| f32::from_le_bytes(p[at..at + 4].try_into().unwrap());
-        walk(msg, row_bytes as usize, |p| (le(p, fx.offset), le(p, fy.offset), le(p, fz.offset)), &mut each);
-    } else {
-        walk(msg, row_bytes as usize, |p| (read(p, fx, big), read(p, fy, big), read(p, fz, big)), &mut each);
-    }
-    Ok((h > 1).then_some((w, h)))
 }
 
 /// Each point of a checked cloud whose x, y, z (read by `xyz`) are finite: its column, row,
@@ -358,6 +375,28 @@ pub fn labels_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<u8>), Conve
 #[cfg(test)]
 mod labelled_tests {
     use super::*;
+
+    #[test]
+    fn a_cloud_claiming_more_points_than_its_bytes_is_refused_before_anything_is_allocated() {
+        let mut msg = organized_cloud_msg(
+            &PointCloud {
+                points: vec![Point3f::new(1.0, 2.0, 3.0)],
+                pixel: Some(vec![(0, 0)]),
+                organized: Some((1, 2)),
+                ..Default::default()
+            },
+            Default::default(),
+        );
+        (msg.width, msg.height) = (u32::MAX, u32::MAX);
+        assert!(matches!(cloud_from_msg(&msg), Err(ConvertError::RowStep { .. })));
+        assert!(matches!(depths_from_msg(&msg), Err(ConvertError::RowStep { .. })));
+        // One point a row, four billion rows, 24 bytes: allocating for the claim would abort.
+        msg.width = 1;
+        assert!(matches!(cloud_from_msg(&msg), Err(ConvertError::Truncated { .. })));
+        assert!(matches!(depths_from_msg(&msg), Err(ConvertError::Truncated { .. })));
+        msg.point_step = 0;
+        assert!(matches!(depths_from_msg(&msg), Err(ConvertError::FieldOutsidePoint { .. })));
+    }
 
     #[test]
     fn organized_cloud_reads_back_with_nan_where_no_point_is() {
