@@ -1,5 +1,6 @@
-//! The one narrow bridge to the C++ side (`cpp/ground_plane.{h,cc}`, PCL). Everything here is
-//! plain data; the safe API is in [`crate::ground`] and [`crate::pcd`].
+//! The one narrow bridge to the C++ side (`cpp/ground_plane.{h,cc}`, PCL; `cpp/stereo_sgbm.{h,cc}`,
+//! OpenCV). Everything here is plain data; the safe API is in [`crate::ground`], [`crate::pcd`] and
+//! [`crate::stereo`].
 
 #[cxx::bridge(namespace = "terrain")]
 pub(crate) mod ffi {
@@ -52,7 +53,7 @@ pub(crate) mod ffi {
         rgb: Vec<u8>,
     }
 
-    /// OpenCV StereoSGBM settings.
+    /// OpenCV StereoBM / StereoSGBM settings.
     #[derive(Debug, Clone)]
     struct SgbmParams {
         min_disparity: i32,
@@ -67,18 +68,46 @@ pub(crate) mod ffi {
         block_matching: bool,
         /// OpenCV's threads (process-wide; 0: every core).
         threads: i32,
+        /// Block matching's clamp of the prefiltered image (1..=63).
+        prefilter_cap: i32,
+        /// Block matching's least texture in a window.
+        texture_threshold: i32,
+    }
+
+    /// A pixel rectangle (OpenCV's `cv::Rect`).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    struct DisparityRect {
+        x: i32,
+        y: i32,
+        width: i32,
+        height: i32,
     }
 
     unsafe extern "C++" {
         include!("stereo_sgbm.h");
-        fn sgbm_disparity(
+        fn opencv_disparity(
             left: &[u8],
             right: &[u8],
             width: u32,
             height: u32,
             params: &SgbmParams,
-            disparity: &mut [f32],
+            disparity16: &mut [i16],
         ) -> Result<()>;
+        fn filter_speckles(
+            disparity16: &mut [i16],
+            width: u32,
+            height: u32,
+            new_value: i16,
+            max_speckle_size: i32,
+            max_diff: i32,
+        ) -> Result<()>;
+        fn valid_disparity_rect(
+            width: u32,
+            height: u32,
+            min_disparity: i32,
+            num_disparities: i32,
+            block_size: i32,
+        ) -> DisparityRect;
     }
 
     unsafe extern "C++" {

@@ -1,6 +1,7 @@
 //! Stereo geometry: the ground plane by a 3D Hough transform (C++/PCL behind a cxx bridge),
 //! heights above it, obstacle labels, and cloud statistics. Knows nothing of ROS.
 
+pub mod block_match;
 mod bridge;
 pub mod cloud_stats;
 pub mod grid;

@@ -1,8 +1,15 @@
-//! Stereo without ROS: rectified grey pairs → disparity (OpenCV BM or SGBM) → points in the left
-//! camera's optical frame, so the offline tools and tests work on image pairs.
+//! Stereo without ROS: rectified grey pairs → disparity (block matching as OpenCV's StereoBM, or
+//! OpenCV's SGBM) → points in the left camera's optical frame, so the offline tools and tests
+//! work on image pairs.
 
+use crate::block_match::{self, BlockMatching, MatchRect, DISPARITY_SCALE};
 use crate::bridge::ffi;
 use terrain_core::{Point3f, PointCloud, StereoCamera};
+
+/// Block matching's prefilter clamp: OpenCV's default, which stereo_image_proc keeps.
+pub const PREFILTER_CAP: i32 = 31;
+/// Block matching's least window texture, stereo_image_proc's default.
+pub const TEXTURE_THRESHOLD: i32 = 10;
 
 /// Stereo matching settings. The default is plain block matching with a 15 px window — what
 /// `stereo_image_proc` runs on the robot, so offline and online clouds agree. Semi-global
@@ -21,9 +28,9 @@ pub struct SgbmParams {
     pub speckle_range: i32,
     /// Plain block matching (OpenCV StereoBM, as stereo_image_proc) instead of semi-global.
     pub block_matching: bool,
-    /// Threads OpenCV matches on (0: every core). OpenCV's setting is process-wide, so the last
-    /// call's value holds for all. One by default: on the sample pair one core takes 21–23 ms, two
-    /// take 17–19 ms of wall time for 27–33 ms of CPU, which the classifier beside it needs more.
+    /// Threads matching runs on (0: every core). For OpenCV's SGBM the setting is process-wide,
+    /// so the last call's value holds for all. One by default: a second costs more CPU than the
+    /// time it saves, and the classifier beside it needs the core more.
     pub threads: i32,
 }
 
@@ -46,21 +53,109 @@ impl Default for SgbmParams {
 #[error("stereo: {0}")]
 pub struct StereoError(String);
 
+impl SgbmParams {
+    fn ffi(&self) -> ffi::SgbmParams {
+        ffi::SgbmParams {
+            min_disparity: self.min_disparity,
+            num_disparities: self.num_disparities,
+            block_size: self.block_size,
+            uniqueness_ratio: self.uniqueness_ratio,
+            speckle_window_size: self.speckle_window_size,
+            speckle_range: self.speckle_range,
+            block_matching: self.block_matching,
+            threads: self.threads,
+            prefilter_cap: PREFILTER_CAP,
+            texture_threshold: TEXTURE_THRESHOLD,
+        }
+    }
+
+    fn block_matching(&self) -> BlockMatching {
+        BlockMatching {
+            min_disparity: self.min_disparity,
+            num_disparities: self.num_disparities,
+            block_size: self.block_size,
+            prefilter_cap: PREFILTER_CAP,
+            texture_threshold: TEXTURE_THRESHOLD,
+            uniqueness_ratio: self.uniqueness_ratio,
+        }
+    }
+}
+
 /// Disparity [px] per left pixel (NaN where none) of a rectified 8-bit grey pair.
 pub fn disparity(left: &[u8], right: &[u8], width: u32, height: u32, p: &SgbmParams) -> Result<Vec<f32>, StereoError> {
-    let fp = ffi::SgbmParams {
-        min_disparity: p.min_disparity,
-        num_disparities: p.num_disparities,
-        block_size: p.block_size,
-        uniqueness_ratio: p.uniqueness_ratio,
-        speckle_window_size: p.speckle_window_size,
-        speckle_range: p.speckle_range,
-        block_matching: p.block_matching,
-        threads: p.threads,
-    };
-    let mut out = vec![f32::NAN; width as usize * height as usize];
-    ffi::sgbm_disparity(left, right, width, height, &fp, &mut out).map_err(|e| StereoError(e.what().to_string()))?;
+    let fixed = disparity_fixed_point(left, right, width, height, p)?;
+    // Unmatched pixels are (min_disparity − 1)·16; zero disparity is at infinity.
+    let unmatched = p.min_disparity * DISPARITY_SCALE - 1;
+    let scale = 1.0 / DISPARITY_SCALE as f32;
+    Ok(fixed.iter().map(|&d| if d as i32 <= unmatched || d <= 0 { f32::NAN } else { d as f32 * scale }).collect())
+}
+
+/// The fixed-point disparity (1/16 px, `(min_disparity − 1)·16` where none). Block matching runs
+/// on this crate's AVX2 matcher where it can ([`crate::block_match`]: OpenCV's StereoBM answer
+/// to the bit, in a little over half its time), else on OpenCV's, as does SGBM.
+pub fn disparity_fixed_point(
+    left: &[u8],
+    right: &[u8],
+    width: u32,
+    height: u32,
+    p: &SgbmParams,
+) -> Result<Vec<i16>, StereoError> {
+    if p.block_matching {
+        if let Some(d) = own_block_matching(left, right, width, height, p)? {
+            return Ok(d);
+        }
+    }
+    opencv_disparity_fixed_point(left, right, width, height, p)
+}
+
+/// [`disparity_fixed_point`] by OpenCV's own matchers: the peer the benchmark and the tests hold
+/// this crate's block matcher to.
+pub fn opencv_disparity_fixed_point(
+    left: &[u8],
+    right: &[u8],
+    width: u32,
+    height: u32,
+    p: &SgbmParams,
+) -> Result<Vec<i16>, StereoError> {
+    let mut out = vec![0i16; width as usize * height as usize];
+    ffi::opencv_disparity(left, right, width, height, &p.ffi(), &mut out)
+        .map_err(|e| StereoError(e.what().to_string()))?;
     Ok(out)
+}
+
+/// Block matching on this crate's matcher and OpenCV's speckle filter, or `None` where this CPU
+/// or these settings leave it to OpenCV (see [`block_match::match_pair`]).
+pub fn own_block_matching(
+    left: &[u8],
+    right: &[u8],
+    width: u32,
+    height: u32,
+    p: &SgbmParams,
+) -> Result<Option<Vec<i16>>, StereoError> {
+    let bm = p.block_matching();
+    let (w, h) = (width as usize, height as usize);
+    // OpenCV matches inside its valid-disparity rectangle, and only where the right window can
+    // lie in the image: left columns [max(0, max_d), width + min_disparity).
+    let r = ffi::valid_disparity_rect(width, height, p.min_disparity, p.num_disparities, p.block_size);
+    let max_d = p.min_disparity + p.num_disparities - 1;
+    let (lo, hi) = (max_d.max(0), width as i32 + p.min_disparity);
+    let (x0, x1) = (r.x.max(lo), (r.x + r.width).min(hi));
+    let rect = if r.width <= 0 || r.height <= 0 || x0 >= x1 || -max_d.min(0) >= width as i32 {
+        MatchRect { x0: 0, x1: 0, y0: 0, y1: 0 }
+    } else {
+        MatchRect { x0: x0 as usize, x1: x1 as usize, y0: r.y as usize, y1: (r.y + r.height) as usize }
+    };
+    let Some(mut d) =
+        block_match::match_pair(left, right, w, h, &bm, rect, p.threads.max(0) as usize).map_err(StereoError)?
+    else {
+        return Ok(None);
+    };
+    if p.speckle_range >= 0 && p.speckle_window_size > 0 {
+        // In 1/16 px, as StereoBM::compute passes it: OpenCV's quirk, kept for the same answer.
+        ffi::filter_speckles(&mut d, width, height, bm.unmatched(), p.speckle_window_size, p.speckle_range)
+            .map_err(|e| StereoError(e.what().to_string()))?;
+    }
+    Ok(Some(d))
 }
 
 /// Points from a disparity image: z = fx·b / d, organized (each point keeps its pixel).

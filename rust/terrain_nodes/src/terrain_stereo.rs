@@ -97,7 +97,7 @@ impl StereoParams {
                 threads: p.i64(
                     "matching_threads",
                     d.threads as i64,
-                    "threads OpenCV matches on (0: every core); one leaves the other cores to the classifier, as a second costs more CPU than the time it saves",
+                    "threads block matching runs on (0: every core); one leaves the other cores to the classifier, as a second costs more CPU than the time it saves",
                     (0, 256),
                 ) as i32,
             },
