@@ -40,8 +40,10 @@ impl Block {
         let out_row = ow * cout;
         out.data.par_chunks_mut(share * out_row).enumerate().for_each(|(i, o)| {
             let first = i * share;
-            let mut expanded = Expanded::new();
-            let mut depthwise = vec![0.0f32; step * ow * ce];
+            let mut scratch = Scratch::take();
+            let mut expanded = Expanded::new(std::mem::take(&mut scratch.expanded));
+            scratch.depthwise.resize(scratch.depthwise.len().max(step * ow * ce), 0.0);
+            let depthwise = &mut scratch.depthwise;
             for (j, o) in o.chunks_mut(step * out_row).enumerate() {
                 let (a, n) = (first + j * step, o.len() / out_row);
                 // Input rows the depthwise rows a..a+n read.
@@ -59,6 +61,8 @@ impl Block {
                 let residual = self.skip.then(|| &x.data[a * out_row..(a + n) * out_row]);
                 self.project.pointwise_into(d, Epilogue { act: Activation::None, residual }, o);
             }
+            scratch.expanded = expanded.rows;
+            scratch.give_back();
         });
         out
     }
@@ -75,13 +79,40 @@ struct Expanded {
     rows: Vec<f32>,
 }
 
+/// A thread's buffers for a share's expanded and depthwise rows, kept from one share (and
+/// block, and frame) to the next. Made afresh each share they were zeroed, grown step by step
+/// (each growth a copy) and freed: ~3 % of the backbone's time went to memset and realloc.
+/// Every value a share reads it has written first, so what a buffer held before does not matter.
+#[derive(Default)]
+struct Scratch {
+    expanded: Vec<f32>,
+    depthwise: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::Cell<Scratch> = std::cell::Cell::new(Scratch::default());
+}
+
+impl Scratch {
+    /// This thread's buffers (empty ones if a share on this thread holds them already, as when
+    /// rayon runs another share while this one waits).
+    fn take() -> Scratch {
+        SCRATCH.take()
+    }
+
+    fn give_back(self) {
+        SCRATCH.set(self)
+    }
+}
+
 /// How far the buffer of expanded rows may grow before its kept rows move to the front [bytes]:
 /// a few steps' rows, so what a step touches still fits the core's cache.
 const KEEP_BYTES: usize = 2 * BAND_BYTES;
 
 impl Expanded {
-    fn new() -> Expanded {
-        Expanded { base: 0, hi: 0, rows: Vec::new() }
+    /// Starts with no rows made, in `rows` (whatever it holds is overwritten before it is read).
+    fn new(rows: Vec<f32>) -> Expanded {
+        Expanded { base: 0, hi: 0, rows }
     }
 
     /// Rows `lo..hi` of ReLU6(expand(x)): those already made are kept, those above `lo`

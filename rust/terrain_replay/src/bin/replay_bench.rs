@@ -33,6 +33,11 @@ const STAGES: &[(&str, &str)] = &[
     ("/terrain_planner/path", "terrain_planner"),
 ];
 const CAMERA: &str = "/stereo/left/camera_info";
+const USAGE: &str = "usage: replay_bench [--rates 1.0,1.5] [--runs 1] [--out target/bench] \
+                     [--backbone efficientnet-lite0] [--graphs debian,process[,terrain]]
+  rates: replay speeds (1.0 is the bag's 10 Hz); runs: replays per rate and graph;
+  graphs: debian (separate nodes, Debian's stereo_image_proc), process (one process, its own
+  stereo), terrain (separate nodes, terrain_stereo)";
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
@@ -66,7 +71,11 @@ fn main() -> Result<()> {
                     .collect::<Result<_>>()?
             }
             "--bench" => {} // cargo bench passes it
-            _ => anyhow::bail!("unknown argument {a:?}"),
+            "--help" | "-h" => {
+                println!("{USAGE}");
+                return Ok(());
+            }
+            _ => anyhow::bail!("unknown argument {a:?}\n{USAGE}"),
         }
     }
     // roslaunch runs target/release's node binaries, which building this bench does not rebuild.
