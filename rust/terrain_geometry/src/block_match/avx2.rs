@@ -254,7 +254,8 @@ unsafe fn best<const C: usize>(sums: &[__m256i; C], p: &BlockMatching) -> i16 {
         for s in sums {
             close = _mm256_sub_epi16(close, _mm256_cmpeq_epi16(_mm256_min_epu16(*s, vt), *s));
         }
-        // Each lane counts at most 8: the bytes' sum is the lanes' sum.
+        // A lane counts at most 8 a half, 16 once the halves are added: each fits its low byte,
+        // so the bytes' sum is the lanes' sum.
         let c = _mm_add_epi16(_mm256_castsi256_si128(close), _mm256_extracti128_si256(close, 1));
         let c = _mm_sad_epu8(c, _mm_setzero_si128());
         let close = (_mm_cvtsi128_si64(c) + _mm_extract_epi64(c, 1)) as usize;
