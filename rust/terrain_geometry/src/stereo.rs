@@ -139,8 +139,10 @@ pub fn own_block_matching(
     let r = ffi::valid_disparity_rect(width, height, p.min_disparity, p.num_disparities, p.block_size);
     let max_d = p.min_disparity + p.num_disparities - 1;
     let (lo, hi) = (max_d.max(0), width as i32 + p.min_disparity);
+    // An empty rectangle is OpenCV's (0, 0, 0, 0), so x0 ≥ x1 then too (as when the right
+    // window lies wholly outside: hi ≤ 0).
     let (x0, x1) = (r.x.max(lo), (r.x + r.width).min(hi));
-    let rect = if r.width <= 0 || r.height <= 0 || x0 >= x1 || -max_d.min(0) >= width as i32 {
+    let rect = if x0 >= x1 || r.height <= 0 {
         MatchRect { x0: 0, x1: 0, y0: 0, y1: 0 }
     } else {
         MatchRect { x0: x0 as usize, x1: x1 as usize, y0: r.y as usize, y1: (r.y + r.height) as usize }
