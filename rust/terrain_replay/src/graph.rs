@@ -13,6 +13,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// rosbag play's wait between advertising its topics and the first message, for subscribers to
+/// connect (rosbag's default, 0.2 s, can lose the first frames on a busy machine).
+pub const PLAY_DELAY: Duration = Duration::from_secs(1);
+
 pub struct RosGraph {
     port: u16,
     home: PathBuf,
@@ -81,6 +85,12 @@ impl RosGraph {
 
     pub fn master_uri(&self) -> String {
         format!("http://localhost:{}", self.port)
+    }
+
+    /// The process ids of what this graph started (roscore, roslaunch, the recorder, …); the
+    /// nodes roslaunch runs are their descendants.
+    pub fn pids(&self) -> Vec<u32> {
+        self.children.iter().map(|(_, c)| c.id()).collect()
     }
 
     /// Where this graph's logs go (`roslaunch` logs under `log/`, each child's stdout beside it).
@@ -180,17 +190,36 @@ impl RosGraph {
     /// `rosbag play --clock` to the end (with a deadline): the bag drives sim time.
     /// `seconds`: play only the bag's first this many seconds (`rosbag play -u`).
     pub fn play(&self, bag: &Path, rate: f64, seconds: Option<f64>, timeout: Duration) -> Result<()> {
+        self.play_then(bag, rate, seconds, timeout, || {})
+    }
+
+    /// As [`RosGraph::play`], calling `started` once rosbag's [`PLAY_DELAY`] has passed (about
+    /// when its first message goes out; its own start-up adds a few tenths of a second).
+    pub fn play_then(
+        &self,
+        bag: &Path,
+        rate: f64,
+        seconds: Option<f64>,
+        timeout: Duration,
+        started: impl FnOnce(),
+    ) -> Result<()> {
         let mut c = self.command("rosbag");
-        // --delay: a second between advertising and the first message, for subscribers to
-        // connect (rosbag's default, 0.2 s, can lose the first frames on a busy machine).
-        c.arg("play").arg("--clock").arg("--quiet").arg("--delay=1").arg(format!("--rate={rate}"));
+        c.arg("play").arg("--clock").arg("--quiet").arg(format!("--delay={}", PLAY_DELAY.as_secs_f64()));
+        c.arg(format!("--rate={rate}"));
         if let Some(s) = seconds {
             c.arg(format!("--duration={s}"));
         }
         c.arg(bag);
         let mut child = c.spawn_logged(&self.home, "rosbag_play")?;
-        let deadline = Instant::now() + timeout;
+        let spawned = Instant::now();
+        let deadline = spawned + timeout;
+        let mut started = Some(started);
         loop {
+            if spawned.elapsed() >= PLAY_DELAY {
+                if let Some(f) = started.take() {
+                    f();
+                }
+            }
             if let Some(status) = child.try_wait()? {
                 if !status.success() {
                     bail!("rosbag play {} failed: {status} (log in {})", bag.display(), self.home.display());

@@ -1,5 +1,6 @@
 //! One replay: a bag through `replay.launch` on a private master, with chosen topics recorded.
 
+use crate::cpu::{CpuSnapshot, CpuUse};
 use crate::graph::RosGraph;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
@@ -183,7 +184,14 @@ impl<'a> ReplayOptions<'a> {
 /// Plays `bag` through the graph and returns the bag `rosbag record` captured of `topics`.
 /// Playback starts only once stereo_image_proc and the recorder are subscribed, so no frame is
 /// lost to start-up; afterwards the graph gets a moment to drain before the recorder stops.
-pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<PathBuf> {
+pub fn replay(opts: &ReplayOptions, progress: impl FnMut(&str)) -> Result<PathBuf> {
+    replay_measured(opts, progress).map(|(bag, _)| bag)
+}
+
+/// As [`replay`], with the CPU the graph's processes and the machine used while the bag played:
+/// from about its first message (rosbag's [`crate::graph::PLAY_DELAY`] after it started) to its
+/// end; see [`crate::cpu`].
+pub fn replay_measured(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<(PathBuf, CpuUse)> {
     std::fs::create_dir_all(opts.work_dir)?;
     let bag = opts.bag.canonicalize().with_context(|| format!("bag {}", opts.bag.display()))?;
     progress("starting roscore");
@@ -224,11 +232,16 @@ pub fn replay(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<Pa
         progress(&format!("sent the goal ({x:.2}, {y:.2}) in odom; the planner has it"));
     }
     progress("playing the bag");
-    graph.play(&bag, opts.rate, opts.seconds, Duration::from_secs(600))?;
+    let (pids, mut before) = (graph.pids(), None);
+    graph.play_then(&bag, opts.rate, opts.seconds, Duration::from_secs(600), || {
+        before = Some(CpuSnapshot::take(&pids));
+    })?;
+    let before = before.context("rosbag play ended before its first message was due")??;
+    let cpu = before.until(&CpuSnapshot::take(&pids)?);
     std::thread::sleep(Duration::from_secs(3));
     progress("stopping rosbag record");
     let out = recorder.stop()?;
     progress("shutting the graph down");
     graph.shut_down()?;
-    Ok(out)
+    Ok((out, cpu))
 }

@@ -2,7 +2,8 @@
 //! taught model pushed, a goal given, the bag replayed at each rate; per stage how many of the
 //! bag's frames it finished and how late (wall time at `rosbag record` between a frame's
 //! camera_info and the stage's verdict on that frame — its `/diagnostics` entry, or the path —
-//! p50/p99), and per node its own processing time from `/diagnostics`. Only small topics are
+//! p50/p99), per node its own processing time from `/diagnostics`, and the CPU the graph's
+//! processes and the whole machine used while the bag played (`terrain_replay::cpu`). Only small topics are
 //! recorded so the recorder does not eat the CPU it measures. The peer, measured in the same
 //! run, is Debian's stereo_image_proc (through stereo_monitor's verdict on its points2): each
 //! stage's latency is printed as a ratio of that. The graphs run one after the other in the
@@ -18,7 +19,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use terrain_bag::BagReader;
 use terrain_nodes::{stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap};
-use terrain_replay::{replay, sample, Graph, ReplayOptions};
+use terrain_replay::{replay_measured, sample, Graph, ReplayOptions};
 use terrain_ros::convert::decode;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
 use terrain_ros::msgs::std_msgs::Header;
@@ -114,7 +115,7 @@ fn main() -> Result<()> {
             graph,
             ..ReplayOptions::new(&bag, &work, &topics)
         };
-        let recorded = replay(&opts, |s| eprintln!("[bench {rate}x] {s}"))?;
+        let (recorded, cpu) = replay_measured(&opts, |s| eprintln!("[bench {rate}x] {s}"))?;
         // Wall time [s] each frame's camera_info reached the recorder, by stamp; then each
         // stage's first verdict on the frame.
         let mut camera_at: BTreeMap<(u32, u32), f64> = BTreeMap::new();
@@ -171,6 +172,32 @@ fn main() -> Result<()> {
             println!("  processing in {name:<30} p50 {p50:>6.1} ms  p99 {p99:>6.1} ms  ({} samples)", v.len());
             rows.push(serde_json::json!({ "node": name, "processing_p50_ms": p50, "processing_p99_ms": p99 }));
         }
+        // Where the CPU went while the bag played: a stage that drops frames while the machine
+        // has idle cores is held up by its own critical path, not by the others' work.
+        let busiest: Vec<String> = cpu
+            .processes
+            .iter()
+            .filter(|(_, cores)| *cores >= 0.005)
+            .take(3)
+            .map(|(name, cores)| format!("{name} {cores:.2}"))
+            .collect();
+        let per_frame_ms = cpu.graph_cores() * cpu.wall_s / frames as f64 * 1e3;
+        println!(
+            "  CPU while the bag played ({:.1} s): the graph's processes {:.2} cores ({}), {per_frame_ms:.0} ms a camera frame; the machine {:.2} of {} cores busy",
+            cpu.wall_s,
+            cpu.graph_cores(),
+            busiest.join(", "),
+            cpu.machine_busy_cores,
+            cpu.machine_cores
+        );
+        rows.push(serde_json::json!({
+            "cpu_window_s": cpu.wall_s,
+            "graph_cores": cpu.graph_cores(),
+            "graph_cpu_ms_per_frame": per_frame_ms,
+            "machine_busy_cores": cpu.machine_busy_cores,
+            "machine_cores": cpu.machine_cores,
+            "processes_cores": cpu.processes.iter().map(|(n, c)| serde_json::json!([n, c])).collect::<Vec<_>>(),
+        }));
         report.insert(format!("{backbone} {rate} {graph_name} run {}", run + 1), rows.into());
     }
     let path = out.join("replay_bench.json");
