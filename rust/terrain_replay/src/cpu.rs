@@ -22,6 +22,7 @@ pub struct CpuSnapshot {
     /// The machine's ticks: all of them, and those idle (idle + iowait), summed over its cores.
     machine_total: u64,
     machine_idle: u64,
+    machine_cores: usize,
     processes: HashMap<u32, ProcessTime>,
 }
 
@@ -29,7 +30,8 @@ pub struct CpuSnapshot {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CpuUse {
     pub wall_s: f64,
-    /// Cores the machine has, and how many of them were busy on average.
+    /// Cores the machine has (as `/proc/stat` counts them), and how many of them were busy on
+    /// average.
     pub machine_cores: usize,
     pub machine_busy_cores: f64,
     /// Per process name (a ROS node's `__name`, else its command name), busiest first: cores
@@ -72,21 +74,25 @@ fn process_name(cmdline: &[u8], comm: &str) -> String {
     }
 }
 
-/// `/proc/stat`'s first line → (all ticks, idle + iowait ticks).
-fn parse_machine(stat: &str) -> Option<(u64, u64)> {
+/// `/proc/stat` → (all ticks, idle + iowait ticks, summed over the cores; the cores it counts).
+fn parse_machine(stat: &str) -> Option<(u64, u64, usize)> {
     let line = stat.lines().next()?.strip_prefix("cpu ")?;
     let v: Vec<u64> = line.split_whitespace().map(|x| x.parse().ok()).collect::<Option<_>>()?;
     // user nice system idle iowait irq softirq steal [guest guest_nice]: guest time is counted
     // in user time already.
     let total = v.iter().take(8).sum();
-    Some((total, v.get(3)? + v.get(4).unwrap_or(&0)))
+    let cores = stat
+        .lines()
+        .filter(|l| l.strip_prefix("cpu").is_some_and(|r| r.starts_with(|c: char| c.is_ascii_digit())))
+        .count();
+    Some((total, v.get(3)? + v.get(4).unwrap_or(&0), cores.max(1)))
 }
 
 impl CpuSnapshot {
     /// The machine now, and `roots` with every process descended from them.
     pub fn take(roots: &[u32]) -> Result<CpuSnapshot> {
         let at = Instant::now();
-        let (machine_total, machine_idle) =
+        let (machine_total, machine_idle, machine_cores) =
             parse_machine(&std::fs::read_to_string("/proc/stat").context("reading /proc/stat")?)
                 .context("parsing /proc/stat")?;
         let mut all: HashMap<u32, (u32, u64)> = HashMap::new();
@@ -115,7 +121,7 @@ impl CpuSnapshot {
             processes.insert(pid, ProcessTime { name: process_name(&cmdline, &comm), ticks: all[&pid].1 });
             todo.extend(children.get(&pid).into_iter().flatten());
         }
-        Ok(CpuSnapshot { at, machine_total, machine_idle, processes })
+        Ok(CpuSnapshot { at, machine_total, machine_idle, machine_cores, processes })
     }
 
     /// What was used from `self` to `later`. A process there that was not here started in
@@ -124,7 +130,7 @@ impl CpuSnapshot {
         let wall_s = later.at.duration_since(self.at).as_secs_f64().max(1e-9);
         // SAFETY: sysconf reads a constant of the running system.
         let tick_s = 1.0 / (unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64);
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let cores = later.machine_cores;
         let total = later.machine_total.saturating_sub(self.machine_total).max(1) as f64;
         let idle = later.machine_idle.saturating_sub(self.machine_idle) as f64;
         let mut by_name: BTreeMap<String, f64> = BTreeMap::new();
@@ -149,7 +155,7 @@ mod tests {
         assert_eq!(parse_stat(line), Some((17, 281)));
         assert_eq!(parse_stat("1 (init) S"), None, "a truncated line is not read as zero");
         let machine = "cpu  100 5 20 300 7 1 2 3 40 0\ncpu0 50 2 10 150 3 0 1 1 20 0\n";
-        assert_eq!(parse_machine(machine), Some((438, 307)));
+        assert_eq!(parse_machine(machine), Some((438, 307, 1)));
         assert_eq!(parse_machine("intr 1 2 3"), None);
     }
 

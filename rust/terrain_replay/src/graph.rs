@@ -87,8 +87,8 @@ impl RosGraph {
         format!("http://localhost:{}", self.port)
     }
 
-    /// The process ids of what this graph started (roscore, roslaunch, the recorder, …); the
-    /// nodes roslaunch runs are their descendants.
+    /// The process ids of what this graph started and still holds (roscore, roslaunch, a goal's
+    /// `rostopic pub`; not a [`Recorder`]); the nodes roslaunch runs are their descendants.
     pub fn pids(&self) -> Vec<u32> {
         self.children.iter().map(|(_, c)| c.id()).collect()
     }

@@ -3,8 +3,8 @@
 //! bag's frames it finished and how late (wall time at `rosbag record` between a frame's
 //! camera_info and the stage's verdict on that frame — its `/diagnostics` entry, or the path —
 //! p50/p99), per node its own processing time from `/diagnostics`, and the CPU the graph's
-//! processes and the whole machine used while the bag played (`terrain_replay::cpu`). Only small topics are
-//! recorded so the recorder does not eat the CPU it measures. The peer, measured in the same
+//! processes and the whole machine used while the bag played (`terrain_replay::cpu`). Only
+//! small topics are recorded so the recorder does not eat the CPU it measures. The peer, measured in the same
 //! run, is Debian's stereo_image_proc (through stereo_monitor's verdict on its points2): each
 //! stage's latency is printed as a ratio of that. The graphs run one after the other in the
 //! same run, each `--runs` times per rate: `debian`, separate nodes with Debian's
