@@ -46,14 +46,18 @@ impl CpuUse {
     }
 }
 
-/// `/proc/<pid>/stat` → (parent pid, user + system ticks). The command name sits in
-/// parentheses and may itself hold spaces and parentheses, so the fields are counted from the
-/// last `)`.
+/// The fields of a `/proc/<pid>/stat` line after the command name, from its state on (`None`
+/// for a line without a name). The name sits in parentheses and may itself hold spaces and
+/// parentheses, so the fields are counted from the last `)`.
+pub(crate) fn stat_fields(stat: &str) -> Option<Vec<&str>> {
+    Some(stat[stat.rfind(')')? + 1..].split_whitespace().collect())
+}
+
+/// `/proc/<pid>/stat` → (parent pid, user + system ticks).
 fn parse_stat(stat: &str) -> Option<(u32, u64)> {
-    let rest = &stat[stat.rfind(')')? + 1..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    // After the name: state, ppid, pgrp, session, tty_nr, tpgid, flags, minflt, cminflt,
-    // majflt, cmajflt, utime, stime.
+    let f = stat_fields(stat)?;
+    // State, ppid, pgrp, session, tty_nr, tpgid, flags, minflt, cminflt, majflt, cmajflt,
+    // utime, stime.
     let ppid = f.get(1)?.parse().ok()?;
     let (utime, stime): (u64, u64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
     Some((ppid, utime + stime))
@@ -62,13 +66,15 @@ fn parse_stat(stat: &str) -> Option<(u32, u64)> {
 /// The name a process goes by here: a ROS node's `__name:=` argument, else its program's file
 /// name (from the NUL-separated `cmdline`), else `comm`.
 fn process_name(cmdline: &[u8], comm: &str) -> String {
-    let args: Vec<&str> = cmdline.split(|&b| b == 0).filter_map(|a| std::str::from_utf8(a).ok()).collect();
+    // cmdline ends in a NUL: the empty piece after it is no argument.
+    let args: Vec<&str> =
+        cmdline.split(|&b| b == 0).filter(|a| !a.is_empty()).filter_map(|a| std::str::from_utf8(a).ok()).collect();
     if let Some(n) = args.iter().find_map(|a| a.strip_prefix("__name:=")) {
         return n.to_string();
     }
     match args.first().and_then(|a| a.rsplit('/').next()).filter(|a| !a.is_empty()) {
         // An interpreter runs ROS's Python tools: name them by their script.
-        Some("python3" | "python") => args.get(1).and_then(|a| a.rsplit('/').next()).unwrap_or(comm).to_string(),
+        Some("python3" | "python") => args.get(1).and_then(|a| a.rsplit('/').next()).unwrap_or(comm.trim()).to_string(),
         Some(program) => program.to_string(),
         None => comm.trim().to_string(),
     }
@@ -166,6 +172,7 @@ mod tests {
         assert_eq!(process_name(b"/usr/bin/python3\0/usr/bin/roslaunch\0terrain_nav\0", "roslaunch\n"), "roslaunch");
         assert_eq!(process_name(b"/usr/lib/rosbag/record\0-O\0x.bag\0", "record\n"), "record");
         assert_eq!(process_name(b"", "kworker/0:1\n"), "kworker/0:1", "a kernel thread has no cmdline");
+        assert_eq!(process_name(b"/usr/bin/python3\0", "python3\n"), "python3", "an interpreter without a script");
     }
 
     #[test]

@@ -258,9 +258,9 @@ impl RosGraph {
 }
 
 fn is_zombie(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map(|s| s.rsplit(')').next().is_some_and(|rest| rest.trim_start().starts_with('Z')))
-        .unwrap_or(true)
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).map_or(true, |s| {
+        crate::cpu::stat_fields(&s).is_some_and(|f| f.first().is_some_and(|state| state.starts_with('Z')))
+    })
 }
 
 /// Node names under "Subscribers:" in `rostopic info` output.

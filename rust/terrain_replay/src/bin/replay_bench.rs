@@ -4,11 +4,11 @@
 //! camera_info and the stage's verdict on that frame — its `/diagnostics` entry, or the path —
 //! p50/p99), per node its own processing time from `/diagnostics`, and the CPU the graph's
 //! processes and the whole machine used while the bag played (`terrain_replay::cpu`). Only
-//! small topics are recorded so the recorder does not eat the CPU it measures. The peer, measured in the same
-//! run, is Debian's stereo_image_proc (through stereo_monitor's verdict on its points2): each
-//! stage's latency is printed as a ratio of that. The graphs run one after the other in the
-//! same run, each `--runs` times per rate: `debian`, separate nodes with Debian's
-//! stereo_image_proc, and `process`, the whole graph in one process (terrain_perception,
+//! small topics are recorded so the recorder does not eat the CPU it measures. The peer,
+//! measured in the same run, is Debian's stereo_image_proc (through stereo_monitor's verdict on
+//! its points2): each stage's latency is printed as a ratio of that. The graphs run one after
+//! the other in the same run, each `--runs` times per rate: `debian`, separate nodes with
+//! Debian's stereo_image_proc, and `process`, the whole graph in one process (terrain_perception,
 //! `one_process:=true`, stereo by terrain_stereo); `terrain`, separate nodes with terrain_stereo
 //! (`stereo_in_process:=true`), on request.
 //!
