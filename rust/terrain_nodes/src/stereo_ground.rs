@@ -98,10 +98,10 @@ struct GroundNode {
 }
 
 impl GroundNode {
-    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
+    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) {
         let t0 = std::time::Instant::now();
         let (stamp, frame) = (msg.header.stamp, msg.header.frame_id.clone());
-        let mut cloud = match cloud_from_msg(&msg) {
+        let mut cloud = match cloud_from_msg(msg) {
             Ok(c) => c,
             Err(e) => {
                 self.malformed.log(bus, terrain_ros::bus::Level::Error, format!("dropping malformed cloud: {e}"));
@@ -182,7 +182,8 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Subscription, 
     let (b, node) = (bus.clone(), std::sync::Mutex::new(node));
     // Queue 5: a scheduling hiccup on a small computer must not drop a cloud (each one adds
     // to the map); a sustained overload still drops, oldest first.
-    bus.subscribe(TOPIC_CLOUD, 5, move |msg: PointCloud2| {
+    // Read in place: in one process the monitor reads the same cloud.
+    bus.subscribe_ref(TOPIC_CLOUD, 5, move |msg: &PointCloud2| {
         crate::guard::call(&node, &b, "a cloud", |n| n.on_cloud(&b, msg))
     })
 }

@@ -47,8 +47,8 @@ struct Monitor {
 }
 
 impl Monitor {
-    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
-        let (level, message, values) = match depths_from_msg(&msg) {
+    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) {
+        let (level, message, values) = match depths_from_msg(msg) {
             Err(e) => {
                 self.malformed.log(bus, Level::Error, format!("dropping malformed cloud: {e}"));
                 (DiagnosticStatus::ERROR, format!("malformed cloud: {e}"), vec![])
@@ -103,7 +103,8 @@ impl Monitor {
 pub fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<Subscription, BusError> {
     let monitor = Monitor { params, reporter: Reporter::new(bus, DIAGNOSTIC)?, malformed: LogOnChange::default() };
     let (b, monitor) = (bus.clone(), std::sync::Mutex::new(monitor));
-    bus.subscribe(TOPIC_CLOUD, 2, move |msg: PointCloud2| {
+    // Read in place: in one process the ground fit reads the same cloud.
+    bus.subscribe_ref(TOPIC_CLOUD, 2, move |msg: &PointCloud2| {
         crate::guard::call(&monitor, &b, "a cloud", |m| m.on_cloud(&b, msg))
     })
 }

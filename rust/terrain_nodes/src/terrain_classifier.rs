@@ -163,13 +163,13 @@ impl Classifier {
         }
     }
 
-    fn on_image<B: Bus>(&mut self, bus: &B, msg: Image) {
+    fn on_image<B: Bus>(&mut self, bus: &B, msg: &Image) {
         let (stamp, frame) = (msg.header.stamp, msg.header.frame_id.clone());
         let Some(running) = &self.running else {
             self.reporter.report(bus, stamp, &frame, DiagnosticStatus::WARN, "no model: push one on ~model", vec![]);
             return;
         };
-        let checked = rgb_from_image(&msg).map_err(|e| e.to_string()).and_then(|(w, h, rgb)| {
+        let checked = rgb_from_image(msg).map_err(|e| e.to_string()).and_then(|(w, h, rgb)| {
             if w < MIN_FRAME_PX || h < MIN_FRAME_PX {
                 Err(format!(
                     "image {w}x{h} is smaller than the {MIN_FRAME_PX}x{MIN_FRAME_PX} pixels the classifier labels"
@@ -314,7 +314,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
     let (b1, b2, n1, n2) = (bus.clone(), bus.clone(), node.clone(), node.clone());
     let mut subs = vec![
         // Queue 1: when classifying is slower than the camera, the newest frame wins.
-        bus.subscribe(TOPIC_IMAGE, 1, move |m: Image| {
+        bus.subscribe_ref(TOPIC_IMAGE, 1, move |m: &Image| {
             crate::guard::call(&n1, &b1, "an image", |n| n.on_image(&b1, m))
         })?,
         bus.subscribe(TOPIC_MODEL, 2, move |m: RosString| {

@@ -177,14 +177,14 @@ impl CostmapNode {
 
     /// Queues a cloud; it is mapped once tf has reached its stamp and its plane has come, so
     /// the map does not depend on which message arrived first.
-    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
-        let (cloud, heights) = match labelled_from_msg(&msg) {
+    fn on_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) {
+        let (cloud, heights) = match labelled_from_msg(msg) {
             Ok(x) => x,
             Err(e) => {
                 return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}"))
             }
         };
-        self.waiting.push_back(Cloud { header: msg.header, points: cloud.points, heights });
+        self.waiting.push_back(Cloud { header: msg.header.clone(), points: cloud.points, heights });
         if self.waiting.len() > WAITING_CLOUDS {
             let old = self.waiting.pop_front().unwrap();
             if self.tf_state(&old.header) == TfState::NotYet {
@@ -335,7 +335,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
     })?);
     let (n, b) = wire(&node);
     // Queue 5, as stereo_ground: a hiccup must not drop a frame of the map.
-    subs.push(bus.subscribe(TOPIC_LABELLED, 5, move |m: PointCloud2| {
+    subs.push(bus.subscribe_ref(TOPIC_LABELLED, 5, move |m: &PointCloud2| {
         crate::guard::call(&n, &b, "a labelled cloud", |n| n.on_cloud(&b, m))
     })?);
     for (topic, part) in [
@@ -344,7 +344,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
         (TOPIC_NOVELTY, novelty_part),
     ] {
         let (n, b) = wire(&node);
-        subs.push(bus.subscribe(topic, 2, move |m: Image| {
+        subs.push(bus.subscribe_ref(topic, 2, move |m: &Image| {
             crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part))
         })?);
     }

@@ -49,6 +49,17 @@ pub trait Bus: Clone + Send + 'static {
         queue: usize,
         callback: impl FnMut(T) + Send + 'static,
     ) -> Result<Subscription, BusError>;
+    /// As [`Bus::subscribe`], for a callback that only reads each message: where a message is
+    /// shared by several subscribers in one process (a stereo cloud: the monitor's and the
+    /// ground fit's), each reads the one copy instead of taking a copy of its own.
+    fn subscribe_ref<T: Message>(
+        &self,
+        topic: &str,
+        queue: usize,
+        mut callback: impl FnMut(&T) + Send + 'static,
+    ) -> Result<Subscription, BusError> {
+        self.subscribe(topic, queue, move |m: T| callback(&m))
+    }
     /// Logs through the node's logger (rosout on ROS), so tests can assert on what a user sees.
     fn log(&self, level: Level, text: &str);
     /// The node's clock: ROS time (sim time from `/clock` under `use_sim_time`).

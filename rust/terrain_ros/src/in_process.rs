@@ -1,6 +1,7 @@
 //! A [`Bus`] for several nodes' logic in one process, as a nodelet manager is in C++: a message
 //! published by one stage reaches the others in the same process by reference (an `Arc`, no
-//! serialisation, no copy for its last taker), each subscription on a worker thread of its own
+//! serialisation; no copy for a stage that only reads it, [`Bus::subscribe_ref`], nor for its
+//! last taker), each subscription on a worker thread of its own
 //! with a queue of its size that drops the oldest message when full, as a ROS subscriber does.
 //! Everything else goes through the outer bus (a real master: [`crate::RosBus`]):
 //! - a topic published here is also advertised there, and a message goes out there only while
@@ -246,6 +247,38 @@ impl<B: Bus> Bus for InProcessBus<B> {
         queue: usize,
         mut callback: impl FnMut(T) + Send + 'static,
     ) -> Result<Subscription, BusError> {
+        // The last taker of a message gets it without a copy.
+        self.subscribe_shared(topic, queue, move |msg: Arc<T>| {
+            callback(Arc::try_unwrap(msg).unwrap_or_else(|shared| (*shared).clone()))
+        })
+    }
+
+    fn subscribe_ref<T: Message>(
+        &self,
+        topic: &str,
+        queue: usize,
+        mut callback: impl FnMut(&T) + Send + 'static,
+    ) -> Result<Subscription, BusError> {
+        self.subscribe_shared(topic, queue, move |msg: Arc<T>| callback(&msg))
+    }
+
+    fn log(&self, level: Level, text: &str) {
+        self.0.outer().log(level, text)
+    }
+
+    fn now(&self) -> rosrust::Time {
+        self.0.outer().now()
+    }
+}
+
+impl<B: Bus> InProcessBus<B> {
+    /// A subscription whose worker hands `callback` each message as the `Arc` it was delivered in.
+    fn subscribe_shared<T: Message>(
+        &self,
+        topic: &str,
+        queue: usize,
+        mut callback: impl FnMut(Arc<T>) + Send + 'static,
+    ) -> Result<Subscription, BusError> {
         let q = Arc::new(Queue { state: Mutex::default(), ready: Condvar::new(), capacity: queue.max(1) });
         let (worker, router, name) = (q.clone(), Arc::downgrade(&self.0), topic.to_string());
         std::thread::Builder::new()
@@ -253,8 +286,6 @@ impl<B: Bus> Bus for InProcessBus<B> {
             .spawn(move || {
                 while let Some(payload) = worker.pop() {
                     let Ok(msg) = payload.downcast::<T>() else { continue };
-                    // The last taker of a message gets it without a copy.
-                    let msg = Arc::try_unwrap(msg).unwrap_or_else(|shared| (*shared).clone());
                     // Nodes guard their own callbacks (a bug is logged and the message dropped);
                     // this is the last line: a panic must not end the subscription for good.
                     if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| callback(msg))).is_err() {
@@ -289,14 +320,6 @@ impl<B: Bus> Bus for InProcessBus<B> {
             self.0.bridge(topic)?;
         }
         Ok(Subscription(Box::new(QueueGuard(q))))
-    }
-
-    fn log(&self, level: Level, text: &str) {
-        self.0.outer().log(level, text)
-    }
-
-    fn now(&self) -> rosrust::Time {
-        self.0.outer().now()
     }
 }
 
@@ -336,6 +359,34 @@ mod tests {
         // asked for what the stages publish themselves.
         std::thread::sleep(Duration::from_millis(50));
         assert_eq!(outer.published::<RosString>("/labels").len(), 1);
+    }
+
+    #[test]
+    fn readers_share_the_published_message_without_a_copy() {
+        let bus = InProcessBus::new(MemoryBus::new());
+        let (tx, rx) = mpsc::channel::<(&str, usize, usize)>();
+        let out = bus.publisher::<RosString>("/cloud", 1, false).unwrap();
+        let mut subs = Vec::new();
+        for who in ["monitor", "ground"] {
+            let tx = tx.clone();
+            subs.push(
+                bus.subscribe_ref("/cloud", 1, move |m: &RosString| {
+                    tx.send((who, m.data.as_ptr() as usize, m.data.len())).unwrap();
+                })
+                .unwrap(),
+            );
+        }
+        // A stage that takes its messages still gets every one, whole.
+        subs.push(
+            bus.subscribe("/cloud", 1, move |m: RosString| tx.send(("taker", 0, m.data.len())).unwrap()).unwrap(),
+        );
+        let msg = s(&"x".repeat(4096));
+        let published = msg.data.as_ptr() as usize;
+        out.publish(msg).unwrap();
+        let mut got: Vec<_> = (0..3).map(|_| rx.recv_timeout(Duration::from_secs(5)).expect("all three")).collect();
+        got.sort();
+        assert_eq!(got, [("ground", published, 4096), ("monitor", published, 4096), ("taker", 0, 4096)]);
+        drop(subs);
     }
 
     #[test]

@@ -131,12 +131,21 @@ impl Bus for MemoryBus {
     fn subscribe<T: Message>(
         &self,
         topic: &str,
-        _queue: usize,
+        queue: usize,
         mut callback: impl FnMut(T) + Send + 'static,
+    ) -> Result<Subscription, BusError> {
+        self.subscribe_ref(topic, queue, move |m: &T| callback(m.clone()))
+    }
+
+    fn subscribe_ref<T: Message>(
+        &self,
+        topic: &str,
+        _queue: usize,
+        mut callback: impl FnMut(&T) + Send + 'static,
     ) -> Result<Subscription, BusError> {
         let cb: Callback = Box::new(move |p: &Payload| {
             if let Some(m) = p.downcast_ref::<T>() {
-                callback(m.clone());
+                callback(m);
             }
         });
         let mut inner = self.0.lock().unwrap();

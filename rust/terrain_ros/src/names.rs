@@ -56,6 +56,14 @@ impl<B: Bus> Bus for Named<B> {
     ) -> Result<Subscription, BusError> {
         self.bus.subscribe(&self.resolve(topic), queue, callback)
     }
+    fn subscribe_ref<T: Message>(
+        &self,
+        topic: &str,
+        queue: usize,
+        callback: impl FnMut(&T) + Send + 'static,
+    ) -> Result<Subscription, BusError> {
+        self.bus.subscribe_ref(&self.resolve(topic), queue, callback)
+    }
     fn log(&self, level: Level, text: &str) {
         self.bus.log(level, &format!("[{}] {text}", self.node))
     }

@@ -21,8 +21,13 @@ pub(super) enum Part {
 }
 
 impl CostmapNode {
-    pub(super) fn on_classifier_part<B: Bus>(&mut self, bus: &B, msg: Image, part: fn(&Image) -> Result<Part, String>) {
-        let part = match part(&msg) {
+    pub(super) fn on_classifier_part<B: Bus>(
+        &mut self,
+        bus: &B,
+        msg: &Image,
+        part: fn(&Image) -> Result<Part, String>,
+    ) {
+        let part = match part(msg) {
             Ok(p) => p,
             Err(e) => {
                 return self.error(
