@@ -31,20 +31,44 @@ pub fn edge_weights(regions: &Regions, colour_scale: f32, feature_scale: f32) ->
     };
     regions
         .edges
-        .par_iter()
-        .map(|&(a, b, len)| {
-            let (la, lb) = (regions.mean_lab[a as usize], regions.mean_lab[b as usize]);
-            let d2: f64 = (0..3).map(|i| ((la[i] - lb[i]) as f64).powi(2)).sum();
-            let mut w = len as f64 * (-d2 / sigma2).exp();
-            if feature_scale > 0.0 {
-                let (da, db) = (regions.descriptor(a as usize), regions.descriptor(b as usize));
-                let z2 = da.iter().zip(db).zip(&inv_std).map(|((x, y), s)| ((x - y) as f64 * s).powi(2)).sum::<f64>()
-                    / d as f64;
-                w *= (-z2 / feature_scale as f64).exp();
-            }
-            w
+        .par_chunks(EDGES_TOGETHER)
+        .flat_map_iter(|edges| {
+            let z2 = if feature_scale > 0.0 {
+                descriptor_distances(regions, edges, &inv_std)
+            } else {
+                [0.0; EDGES_TOGETHER]
+            };
+            edges.iter().zip(z2).map(move |(&(a, b, len), z2)| {
+                let (la, lb) = (regions.mean_lab[a as usize], regions.mean_lab[b as usize]);
+                let d2: f64 = (0..3).map(|i| ((la[i] - lb[i]) as f64).powi(2)).sum();
+                let mut w = len as f64 * (-d2 / sigma2).exp();
+                if feature_scale > 0.0 {
+                    w *= (-(z2 / d as f64) / feature_scale as f64).exp();
+                }
+                w
+            })
         })
         .collect()
+}
+
+/// Edges whose descriptor distances are summed side by side: each edge's sum is one long chain
+/// of dependent adds, so one at a time waits on every add's latency.
+const EDGES_TOGETHER: usize = 4;
+
+/// Per edge of `edges` (at most [`EDGES_TOGETHER`]), Σ_j ((x_j − y_j)·inv_std_j)² over its two
+/// segments' descriptors, each sum in the order of j as one edge alone would add it (the same
+/// bits); lanes past the last edge repeat the first and are not used.
+fn descriptor_distances(regions: &Regions, edges: &[(u32, u32, f32)], inv_std: &[f64]) -> [f64; EDGES_TOGETHER] {
+    let pick = |e: usize| edges.get(e).unwrap_or(&edges[0]);
+    let a: [&[f32]; EDGES_TOGETHER] = std::array::from_fn(|e| regions.descriptor(pick(e).0 as usize));
+    let b: [&[f32]; EDGES_TOGETHER] = std::array::from_fn(|e| regions.descriptor(pick(e).1 as usize));
+    let mut z2 = [0.0f64; EDGES_TOGETHER];
+    for (j, s) in inv_std.iter().enumerate() {
+        for e in 0..EDGES_TOGETHER {
+            z2[e] += ((a[e][j] - b[e][j]) as f64 * s).powi(2);
+        }
+    }
+    z2
 }
 
 /// Each segment's summed edge weight.
@@ -57,13 +81,14 @@ fn degrees(regions: &Regions, weights: &[f64]) -> Vec<f64> {
     degree
 }
 
-/// `out = diag·x − λ·W·x` over the graph: the systems' matrix applied.
-fn apply_system(regions: &Regions, weights: &[f64], diag: &[f64], lambda: f64, x: &[f64], out: &mut [f64]) {
+/// `out = diag·x − λ·W·x` over the graph: the systems' matrix applied, `coupling` holding λ·w
+/// per edge (multiplied once, not on every iteration: the same products, so the same bits).
+fn apply_system(regions: &Regions, coupling: &[f64], diag: &[f64], x: &[f64], out: &mut [f64]) {
     out.iter_mut().zip(diag.iter().zip(x)).for_each(|(o, (d, x))| *o = d * x);
-    for (&(a, b, _), &w) in regions.edges.iter().zip(weights) {
+    for (&(a, b, _), &c) in regions.edges.iter().zip(coupling) {
         let (a, b) = (a as usize, b as usize);
-        out[a] -= lambda * w * x[b];
-        out[b] -= lambda * w * x[a];
+        out[a] -= c * x[b];
+        out[b] -= c * x[a];
     }
 }
 
@@ -84,7 +109,8 @@ pub fn smooth(regions: &Regions, probs: &mut [f32], k: usize, strength: f32, col
     let lambda = strength as f64 / mean_degree;
     let data: Vec<f64> = regions.size.iter().map(|&s| s as f64 / mean_size).collect();
     let diag: Vec<f64> = data.iter().zip(&degree).map(|(d, g)| d + lambda * g).collect();
-    let apply = |x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, lambda, x, out);
+    let coupling: Vec<f64> = weights.iter().map(|w| lambda * w).collect();
+    let apply = |x: &[f64], out: &mut [f64]| apply_system(regions, &coupling, &diag, x, out);
     let solved = solve_per_class(k, &diag, &apply, |c| {
         let rhs = (0..n).map(|s| data[s] * probs[s * k + c] as f64).collect();
         (rhs, (0..n).map(|s| probs[s * k + c] as f64).collect())
@@ -135,7 +161,7 @@ pub fn propagate(
     // Seeds held by a strong data term, the rest by a faint one towards 1/k.
     let data: Vec<f64> = seeds.iter().map(|s| if s.is_some() { 1e3 } else { 1e-3 } * mean_degree).collect();
     let diag: Vec<f64> = data.iter().zip(&degree).map(|(d, g)| d + g).collect();
-    let apply = |x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, 1.0, x, out);
+    let apply = |x: &[f64], out: &mut [f64]| apply_system(regions, &weights, &diag, x, out);
     solve_per_class(k, &diag, &apply, |c| {
         let target: Vec<f64> = seeds.iter().map(|s| s.map_or(1.0 / k as f64, |x| (x == c) as u8 as f64)).collect();
         (target.iter().zip(&data).map(|(t, d)| t * d).collect(), target)
