@@ -116,18 +116,28 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
                 let (lo, hi) = rows.iter().fold((u32::MAX, 0), |(lo, hi), &l| (lo.min(l), hi.max(l)));
                 let lo = lo as usize;
                 let mut s = vec![[0.0f64; 6]; hi as usize + 1 - lo];
-                // Row by row, in scan order: no division per pixel for its place.
+                // Row by row, in scan order: no division per pixel for its place. A run of one
+                // segment's pixels is summed in registers and stored once: the same adds in the
+                // same order, without each waiting on the store of the one before.
                 for (r, row) in rows.chunks(width).enumerate() {
                     let y = b * 16 + r;
                     let line = &lab[3 * y * width..3 * (y + 1) * width];
-                    for (x, (&l, c)) in row.iter().zip(line.chunks_exact(3)).enumerate() {
+                    let mut x = 0;
+                    while x < width {
+                        let l = row[x];
                         let t = &mut s[l as usize - lo];
-                        t[0] += c[0] as f64;
-                        t[1] += c[1] as f64;
-                        t[2] += c[2] as f64;
-                        t[3] += x as f64;
-                        t[4] += y as f64;
-                        t[5] += 1.0;
+                        let mut acc = *t;
+                        while x < width && row[x] == l {
+                            let c = &line[3 * x..3 * x + 3];
+                            acc[0] += c[0] as f64;
+                            acc[1] += c[1] as f64;
+                            acc[2] += c[2] as f64;
+                            acc[3] += x as f64;
+                            acc[4] += y as f64;
+                            acc[5] += 1.0;
+                            x += 1;
+                        }
+                        *t = acc;
                     }
                 }
                 (lo, s)
