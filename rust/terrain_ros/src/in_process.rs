@@ -1,8 +1,8 @@
 //! A [`Bus`] for several nodes' logic in one process, as a nodelet manager is in C++: a message
 //! published by one stage reaches the others in the same process by reference (an `Arc`, no
 //! serialisation; no copy for a stage that only reads it, [`Bus::subscribe_ref`], nor for its
-//! last taker), each subscription on a worker thread of its own
-//! with a queue of its size that drops the oldest message when full, as a ROS subscriber does.
+//! last taker), each subscription on a worker thread of its own with a queue of its size that
+//! drops the oldest message when full, as a ROS subscriber does.
 //! Everything else goes through the outer bus (a real master: [`crate::RosBus`]):
 //! - a topic published here is also advertised there, and a message goes out there only while
 //!   someone there takes it (rviz, `rosbag record`), so an unwatched cloud is never serialised;
