@@ -112,6 +112,14 @@ def preempt_and_cancel(x, y):
             return motor.commands > 0 and t.linear.x == 0.0 and t.angular.z == 0.0
     wait("the motor to stop", stopped, 20)
     print("STOPPED_AFTER_S", round(time.time() - cancelled_at, 2), flush=True)
+    # The status of the tick that stopped comes on its own topic: messages on two topics keep no
+    # order between them, so the zero twist may arrive before it. Its reason, once it says one.
+    end = time.time() + 5
+    while time.time() < end:
+        with motor.lock:
+            if "stopped" in motor.status:
+                break
+        time.sleep(0.05)
     with motor.lock:
         print("MOTOR_STATUS", motor.status, flush=True)
 
