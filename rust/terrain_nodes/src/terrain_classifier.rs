@@ -323,7 +323,8 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
     ];
     if self_labels {
         let (b3, b4, n3, n4) = (bus.clone(), bus.clone(), node.clone(), node.clone());
-        subs.push(bus.subscribe(TOPIC_LABELLED, 4, move |m: PointCloud2| {
+        // Read in place, as the cost map reads the same cloud.
+        subs.push(bus.subscribe_ref(TOPIC_LABELLED, 4, move |m: &PointCloud2| {
             crate::guard::call(&n3, &b3, "a labelled cloud", |n| n.on_cloud(&b3, m))
         })?);
         subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| {

@@ -33,8 +33,8 @@ impl SelfLabelling {
 }
 
 impl Classifier {
-    pub(super) fn on_cloud<B: Bus>(&mut self, bus: &B, msg: PointCloud2) {
-        match labelled_from_msg(&msg) {
+    pub(super) fn on_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) {
+        match labelled_from_msg(msg) {
             Ok((cloud, heights)) => {
                 let points = cloud.points.iter().map(|p| [p.x, p.y, p.z]).collect();
                 self.selfl.clouds.push(msg.header.stamp, (points, heights));
