@@ -63,9 +63,6 @@ fn taps_inside(o: usize, stride: usize, pad: usize, k: usize, len: usize) -> std
 const DW_PIXELS: usize = 4;
 /// The same on AVX-512 (`x86::Run::pixels`), whose 32 registers hold 8.
 const WIDE_PIXELS: usize = 8;
-/// The same on AVX2 (`x86::Run::pixels_avx2`): 6 pixels × 2 registers of sums and a tap's 2 of
-/// weights are 14 of its 16 registers.
-const AVX2_PIXELS: usize = 6;
 
 /// One output row of a depthwise convolution (see [`Depthwise::forward`]).
 #[inline(always)]
@@ -82,35 +79,59 @@ fn depthwise_row_body<const FMA: bool, const AVX2: bool, const AVX512: bool>(
     let rows = taps_inside(oy, s, pt, k, x.h);
     let ow = row.len() / c;
     // Columns whose taps are all inside: ox·s ≥ pl and ox·s − pl + k ≤ w.
-    let interior =
-        if rows == (0..k) && x.w + pl >= k { pl.div_ceil(s)..((x.w + pl - k) / s + 1).min(ow) } else { 0..0 };
+    let inside_cols = if x.w + pl >= k { pl.div_ceil(s)..((x.w + pl - k) / s + 1).min(ow) } else { 0..0 };
+    // ...and whose rows are too.
+    let interior = if rows == (0..k) { inside_cols.clone() } else { 0..0 };
     // Interior runs: 8 pixels × 16 channels in AVX-512 intrinsics where the caller is the
-    // AVX-512 variant and the channels come in 16s (6 pixels in AVX2 intrinsics for the AVX2
-    // one), 4 pixels in plain loops, else one by one.
+    // AVX-512 variant and the channels come in 16s; on the AVX2 one, runs of columns inside
+    // (whatever rows are) in AVX2 intrinsics where the channels come in 8s; 4 pixels in plain
+    // loops, else one by one.
     let fits = |ox: usize, n: usize| interior.contains(&ox) && ox + n <= interior.end && (k == 3 || k == 5);
+    let fits_cols =
+        |ox: usize, n: usize| inside_cols.contains(&ox) && ox + n <= inside_cols.end && (k == 3 || k == 5) && s <= 2;
     let first_tap = |ox: usize| ((oy * s - pt) * x.w + ox * s - pl) * c;
     let mut ox = 0;
     while ox < ow {
-        // Interior runs in intrinsics: 8 pixels on the AVX-512 variant, 6 on the AVX2 one.
         #[cfg(target_arch = "x86_64")]
-        let pixels = if AVX512 { WIDE_PIXELS } else { AVX2_PIXELS };
-        #[cfg(target_arch = "x86_64")]
-        if (AVX512 || AVX2) && c % 16 == 0 && fits(ox, pixels) {
-            let out = &mut row[ox * c..(ox + pixels) * c];
-            let run =
-                x86::Run { x: &x.data[first_tap(ox)..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
-            // SAFETY: only the AVX-512 variant (depthwise_row_avx512) passes AVX512 and only the
-            // AVX2 one (depthwise_row_avx2) AVX2; `run` holds the taps of its pixels inside the
-            // image (they are interior), checked in `pixels` / `pixels_avx2`.
+        if AVX2 && c % 8 == 0 && !rows.is_empty() && fits_cols(ox, 1) {
+            let run_len = if s == 1 { x86::AVX2_RUN } else { x86::AVX2_RUN_S2 };
+            let n = if fits_cols(ox, run_len) { run_len } else { 1 };
+            // The run's first tap in the first row inside.
+            let at = ((oy * s + rows.start - pt) * x.w + ox * s - pl) * c;
+            let run = x86::Run { x: &x.data[at..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
+            let out = &mut row[ox * c..(ox + n) * c];
+            // SAFETY: only the AVX2 variant (depthwise_row_avx2) passes AVX2; the run's columns
+            // are inside the image and its rows are `rows`, checked in `columns_avx2`.
             unsafe {
-                match (AVX512, k) {
-                    (true, 3) => run.pixels::<3>(out),
-                    (true, _) => run.pixels::<5>(out),
-                    (false, 3) => run.pixels_avx2::<3>(out),
-                    (false, _) => run.pixels_avx2::<5>(out),
+                match (k, s, n) {
+                    (3, 1, 1) => run.columns_avx2::<3, 1, 1>(rows.clone(), out),
+                    (3, 1, _) => run.columns_avx2::<3, 1, { x86::AVX2_RUN }>(rows.clone(), out),
+                    (3, _, 1) => run.columns_avx2::<3, 2, 1>(rows.clone(), out),
+                    (3, _, _) => run.columns_avx2::<3, 2, { x86::AVX2_RUN_S2 }>(rows.clone(), out),
+                    (_, 1, 1) => run.columns_avx2::<5, 1, 1>(rows.clone(), out),
+                    (_, 1, _) => run.columns_avx2::<5, 1, { x86::AVX2_RUN }>(rows.clone(), out),
+                    (_, _, 1) => run.columns_avx2::<5, 2, 1>(rows.clone(), out),
+                    (_, _, _) => run.columns_avx2::<5, 2, { x86::AVX2_RUN_S2 }>(rows.clone(), out),
                 }
             }
-            ox += pixels;
+            ox += n;
+            continue;
+        }
+        // Interior runs of 8 pixels in AVX-512 intrinsics.
+        #[cfg(target_arch = "x86_64")]
+        if AVX512 && c % 16 == 0 && fits(ox, WIDE_PIXELS) {
+            let out = &mut row[ox * c..(ox + WIDE_PIXELS) * c];
+            let run =
+                x86::Run { x: &x.data[first_tap(ox)..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
+            // SAFETY: only the AVX-512 variant (depthwise_row_avx512) passes AVX512; `run` holds
+            // the taps of its pixels inside the image (they are interior), checked in `pixels`.
+            unsafe {
+                match k {
+                    3 => run.pixels::<3>(out),
+                    _ => run.pixels::<5>(out),
+                }
+            }
+            ox += WIDE_PIXELS;
             continue;
         }
         if fits(ox, DW_PIXELS) {
@@ -277,13 +298,13 @@ pub(crate) fn depthwise_row(
     depthwise_row_body::<false, false, false>(d, x, oy, pad, act, row)
 }
 
-/// The interior of a row on AVX-512 ([`x86::PIXELS`] pixels) and AVX2 ([`AVX2_PIXELS`]), 16
-/// channels at a time, in intrinsics: each tap's weights loaded once for all the pixels, the
-/// sums in registers, no bounds checks in the loop (one for the whole run). Per pixel the same
-/// sums in the same order as [`depthwise_pixels_inside`] with FMA.
+/// Runs of a row in intrinsics: the interior on AVX-512 ([`x86::PIXELS`] pixels, 16 channels at
+/// a time, each tap's weights loaded once for all the pixels) and the columns inside on AVX2
+/// ([`x86::AVX2_RUN`] pixels, 8 channels at a time, each input loaded once for the pixels that
+/// read it); the sums in registers, no bounds checks in the loop (one for the whole run). Per
+/// pixel the same sums in the same order as [`depthwise_pixel`] with FMA.
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::AVX2_PIXELS;
     use std::arch::x86_64::*;
 
     pub(super) const PIXELS: usize = super::WIDE_PIXELS;
@@ -330,46 +351,60 @@ mod x86 {
             }
         }
 
-        /// [`Self::pixels`] on AVX2: [`AVX2_PIXELS`] pixels, 16 channels as two registers.
+        /// Output pixels `0..P` of a row, 8 channels at a time, their taps in the rows `rows` of
+        /// the kernel (those inside the image; `x` starts at the first pixel's tap in the first of
+        /// them) and in all `K` columns. Each input pixel of a kernel row is loaded once and
+        /// serves every output that reads it (`K` of them at stride 1), so the loop is bound by
+        /// its multiply-adds, not its loads; `P` sums, a row's `K` weights and the input fit the
+        /// 16 registers. Per output the bias, then the taps by row and column in order: the same
+        /// sums as [`super::depthwise_pixel`] with FMA.
         ///
-        /// SAFETY: the CPU has AVX2 and FMA; `c` is a multiple of 16.
+        /// SAFETY: the CPU has AVX2 and FMA; `c` is a multiple of 8.
         #[target_feature(enable = "avx2,fma")]
         #[inline]
-        pub(super) unsafe fn pixels_avx2<const K: usize>(&self, out: &mut [f32]) {
-            const P: usize = AVX2_PIXELS;
-            let (row, s, c) = (self.row, self.stride, self.c);
-            // The last value read: tap (K−1, K−1) of the last pixel, its last channel.
-            let last = (K - 1) * row + ((P - 1) * s + K - 1) * c + c;
-            assert!(c % 16 == 0 && self.x.len() >= last && out.len() == P * c, "an interior run");
-            assert!(self.weight.len() >= K * K * c && self.bias.len() >= c, "depthwise weights");
+        pub(super) unsafe fn columns_avx2<const K: usize, const S: usize, const P: usize>(
+            &self,
+            rows: std::ops::Range<usize>,
+            out: &mut [f32],
+        ) {
+            let (row, c) = (self.row, self.c);
+            assert_eq!(self.stride, S, "the run's stride");
+            // The last value read: the last row's tap K−1 of the last pixel, its last channel.
+            let last = (rows.len() - 1) * row + ((P - 1) * S + K - 1) * c + c;
+            assert!(c % 8 == 0 && self.x.len() >= last && out.len() == P * c, "a run inside the image");
+            assert!(rows.end <= K && self.weight.len() >= K * K * c && self.bias.len() >= c, "depthwise weights");
             let (x, w, b, o) = (self.x.as_ptr(), self.weight.as_ptr(), self.bias.as_ptr(), out.as_mut_ptr());
-            for c0 in (0..c).step_by(16) {
+            for c0 in (0..c).step_by(8) {
                 // SAFETY: every offset below is under `last`, K·K·c or c (asserted above).
                 unsafe {
-                    let bias = [_mm256_loadu_ps(b.add(c0)), _mm256_loadu_ps(b.add(c0 + 8))];
-                    let mut acc = [bias; P];
-                    for ky in 0..K {
-                        for kx in 0..K {
-                            let at = (ky * K + kx) * c + c0;
-                            let wt = [_mm256_loadu_ps(w.add(at)), _mm256_loadu_ps(w.add(at + 8))];
-                            let tap = x.add(ky * row + kx * c + c0);
+                    let mut acc = [_mm256_loadu_ps(b.add(c0)); P];
+                    for (i, ky) in rows.clone().enumerate() {
+                        let wt: [__m256; K] = std::array::from_fn(|kx| _mm256_loadu_ps(w.add((ky * K + kx) * c + c0)));
+                        let tap = x.add(i * row + c0);
+                        for j in 0..(P - 1) * S + K {
+                            let v = _mm256_loadu_ps(tap.add(j * c));
                             for (p, acc) in acc.iter_mut().enumerate() {
-                                for q in 0..2 {
-                                    let v = _mm256_loadu_ps(tap.add(p * s * c + 8 * q));
-                                    acc[q] = _mm256_fmadd_ps(v, wt[q], acc[q]);
+                                if j >= S * p && j - S * p < K {
+                                    *acc = _mm256_fmadd_ps(v, wt[j - S * p], *acc);
                                 }
                             }
                         }
                     }
                     for (p, acc) in acc.iter().enumerate() {
-                        for (q, a) in acc.iter().enumerate() {
-                            _mm256_storeu_ps(o.add(p * c + c0 + 8 * q), *a);
-                        }
+                        _mm256_storeu_ps(o.add(p * c + c0), *acc);
                     }
                 }
             }
         }
     }
+
+    /// Output pixels a run of [`Run::columns_avx2`] sums together at stride 1: 8 sums, a 5×5
+    /// kernel row's 5 weights and the input are 14 of the 16 registers (10 sums spilled).
+    pub(super) const AVX2_RUN: usize = 8;
+    /// ...and at stride 2, where a run reads twice the columns: with 8 pixels a run's inputs
+    /// (19 columns × 5 rows × 144 channels) outgrew L1 before its second 8 channels were read;
+    /// 4 ran the stride-2 layers ~25 % faster (2 and 3 no faster).
+    pub(super) const AVX2_RUN_S2: usize = 4;
 }
 
 #[cfg(test)]
@@ -383,8 +418,8 @@ mod tests {
         // kernels fuse each multiply-add where the CPU can). Kernels 3
         // and 5, strides 1 and 2, images narrower than the kernel too.
         // 3 channels: the scalar tail alone; 35: two blocks of lanes and a tail. Rows wide
-        // enough for whole runs of interior pixels (4 generic, 6 on AVX2 and 8 on AVX-512 with channels in 16s), and
-        // with a run cut short at the edge.
+        // enough for whole runs of interior pixels (4 generic, 4 or 8 on AVX2 with channels in
+        // 8s, 8 on AVX-512 with channels in 16s), and with a run cut short at the edge.
         for (k, stride, h, w, c) in [
             (5, 2, 6, 5, 3),
             (3, 1, 7, 9, 3),
@@ -435,7 +470,9 @@ mod tests {
     #[test]
     fn every_kernel_variant_gives_the_same_rows_to_float_rounding() {
         // Each variant this CPU can run, row by row, against the plain one: interior runs of
-        // 4, 6 and 8 pixels, edges, strides 1 and 2, channels in 16s and not.
+        // 4 and 8 pixels, AVX2's runs of 8 (stride 1) and 4 (stride 2) and single columns,
+        // in rows whose kernel is cut by the top or bottom edge too; edges; channels in 16s,
+        // in 8s only (24), and neither.
         type Row = fn(&Depthwise, MapView, usize, (usize, usize), Activation, &mut [f32]);
         let mut variants: Vec<(&str, Row)> = vec![("picked", depthwise_row)];
         #[cfg(target_arch = "x86_64")]
@@ -452,7 +489,14 @@ mod tests {
                     .push(("avx2", |d, x, oy, pad, act, row| unsafe { depthwise_row_avx2(d, x, oy, pad, act, row) }));
             }
         }
-        for (k, stride, h, w, c) in [(3, 1, 6, 37, 32), (5, 2, 11, 45, 48), (3, 2, 7, 29, 19), (5, 1, 6, 30, 16)] {
+        for (k, stride, h, w, c) in [
+            (3, 1, 6, 37, 32),
+            (5, 2, 11, 45, 48),
+            (3, 2, 7, 29, 19),
+            (5, 1, 6, 30, 16),
+            (5, 1, 9, 23, 24),
+            (3, 2, 5, 18, 24),
+        ] {
             let x = Map { h, w, c, data: (0..h * w * c).map(|i| (i as f32 * 0.13).sin() * 2.0).collect() };
             let wt: Vec<f32> = (0..c * k * k).map(|i| (i as f32 * 0.07).cos()).collect();
             let bn = BatchNorm { scale: vec![1.0; c], shift: (0..c).map(|i| i as f32 * 0.1).collect() };

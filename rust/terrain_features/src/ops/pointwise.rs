@@ -226,6 +226,40 @@ mod x86 {
     /// one store (masked in the last group).
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn pointwise_avx2(a: &[f32], w: &Panels, bias: &[f32], epilogue: Epilogue, out: &mut [f32]) {
+        // One copy of the loops for each epilogue, so that a block's epilogue is straight-line
+        // code on registers. With the epilogue chosen per row inside the loop, whether LLVM
+        // kept the sums in registers changed with unrelated edits elsewhere in the crate: one
+        // build ran the same layer 25 % slower than another.
+        let residual = epilogue.residual.map_or(std::ptr::null(), |r| r.as_ptr());
+        // SAFETY: as this function's.
+        unsafe {
+            match (epilogue.act, epilogue.residual.is_some()) {
+                (Activation::None, false) => with_epilogue::<NONE, false>(a, w, bias, residual, out),
+                (Activation::None, true) => with_epilogue::<NONE, true>(a, w, bias, residual, out),
+                (Activation::Relu, false) => with_epilogue::<RELU, false>(a, w, bias, residual, out),
+                (Activation::Relu, true) => with_epilogue::<RELU, true>(a, w, bias, residual, out),
+                (Activation::Relu6, false) => with_epilogue::<RELU6, false>(a, w, bias, residual, out),
+                (Activation::Relu6, true) => with_epilogue::<RELU6, true>(a, w, bias, residual, out),
+            }
+        }
+    }
+
+    /// [`Activation`] as a const parameter.
+    const NONE: u8 = 0;
+    const RELU: u8 = 1;
+    const RELU6: u8 = 2;
+
+    /// [`pointwise_avx2`] for one activation `ACT` and with (`RES`) or without a skip.
+    ///
+    /// SAFETY: as [`pointwise_avx2`]'s; `residual` holds `rows × n` values when `RES`.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn with_epilogue<const ACT: u8, const RES: bool>(
+        a: &[f32],
+        w: &Panels,
+        bias: &[f32],
+        residual: *const f32,
+        out: &mut [f32],
+    ) {
         let (k, n) = (w.k, w.n);
         let rows = out.len() / n;
         for c0 in (0..rows).step_by(MC256) {
@@ -240,10 +274,10 @@ mod x86 {
                     let block = Block256 { src, k, group, col, valid, rows: MR256.min(c1 - r0), r0, n };
                     // SAFETY: as this function's.
                     unsafe {
-                        if valid > 8 {
-                            block.run::<2>(bias, epilogue, out);
-                        } else {
-                            block.run::<1>(bias, epilogue, out);
+                        match valid {
+                            GROUP => block.run::<2, true, ACT, RES>(bias, residual, out),
+                            9.. => block.run::<2, false, ACT, RES>(bias, residual, out),
+                            _ => block.run::<1, false, ACT, RES>(bias, residual, out),
                         }
                     }
                 }
@@ -269,12 +303,18 @@ mod x86 {
     }
 
     impl Block256 {
-        /// `R` registers a row (2: the whole group; 1: its first 8 outputs).
+        /// `R` registers a row (2: the whole group; 1: its first 8 outputs); `FULL` when all
+        /// [`GROUP`] outputs are real (no masks); activation `ACT`; the skip added when `RES`.
         ///
-        /// SAFETY: AVX2 and FMA; the pointers are within `a` and the group; `out` and any
-        /// residual hold `(r0 + rows) × n` values.
+        /// SAFETY: AVX2 and FMA; the pointers are within `a` and the group; `out` and, when
+        /// `RES`, `residual` hold `(r0 + rows) × n` values.
         #[inline(always)]
-        unsafe fn run<const R: usize>(&self, bias: &[f32], epilogue: Epilogue, out: &mut [f32]) {
+        unsafe fn run<const R: usize, const FULL: bool, const ACT: u8, const RES: bool>(
+            &self,
+            bias: &[f32],
+            residual: *const f32,
+            out: &mut [f32],
+        ) {
             let mut c = [_mm256_setzero_ps(); 2 * MR256];
             for t in 0..self.k {
                 // SAFETY: the group holds k rows of GROUP values; each source row k values.
@@ -297,12 +337,11 @@ mod x86 {
                 _mm256_cmpgt_epi32(_mm256_set1_epi32(lanes(q) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7))
             };
             let masks = [mask(0), mask(1)];
-            let full = self.valid == GROUP;
             // SAFETY: masked-off lanes are neither read nor written; the rest are within `bias`,
             // `out` and the residual.
             unsafe {
                 let load = |p: *const f32, q: usize| {
-                    if full {
+                    if FULL {
                         _mm256_loadu_ps(p)
                     } else {
                         _mm256_maskload_ps(p, masks[q])
@@ -310,20 +349,25 @@ mod x86 {
                 };
                 let b = [load(bias.as_ptr().add(self.col), 0), load(bias.as_ptr().add(self.col + 8), 1)];
                 let (zero, six) = (_mm256_setzero_ps(), _mm256_set1_ps(6.0));
-                for p in 0..self.rows {
+                // Every row of the block, unrolled (the sums stay in registers); a short last
+                // block stores only its own.
+                for p in 0..MR256 {
+                    if p >= self.rows {
+                        break;
+                    }
                     for q in 0..R {
                         let mut x = _mm256_add_ps(c[2 * p + q], b[q]);
                         // As f32::max and clamp: NaN and -0 pass as they would there.
-                        x = match epilogue.act {
-                            Activation::None => x,
-                            Activation::Relu => _mm256_max_ps(x, zero),
-                            Activation::Relu6 => _mm256_min_ps(six, _mm256_max_ps(zero, x)),
+                        x = match ACT {
+                            NONE => x,
+                            RELU => _mm256_max_ps(x, zero),
+                            _ => _mm256_min_ps(six, _mm256_max_ps(zero, x)),
                         };
                         let at = (self.r0 + p) * self.n + self.col + 8 * q;
-                        if let Some(r) = epilogue.residual {
-                            x = _mm256_add_ps(x, load(r.as_ptr().add(at), q));
+                        if RES {
+                            x = _mm256_add_ps(x, load(residual.add(at), q));
                         }
-                        if full {
+                        if FULL {
                             _mm256_storeu_ps(out.as_mut_ptr().add(at), x);
                         } else {
                             _mm256_maskstore_ps(out.as_mut_ptr().add(at), masks[q], x);
