@@ -169,8 +169,16 @@ impl EfficientNetLite0 {
         let mut out = Vec::new();
         // Activations and skips fused into the layers' output passes (the same values).
         let relu6 = Epilogue { act: Activation::Relu6, residual: None };
-        let mut y = self.stem.forward_fused(x, relu6);
+        // The stem is made band by band inside the first block where that block can take it
+        // (EfficientNet-Lite0's: no expansion, no skip), so its output never goes whole to
+        // memory and back.
+        let first = &self.blocks[0];
+        let fused = first.expand.is_none() && !first.skip;
+        let mut y = if fused { first.forward_after(&self.stem, x) } else { self.stem.forward_fused(x, relu6) };
         for (i, b) in self.blocks[..=last].iter().enumerate() {
+            if i == 0 && fused {
+                continue;
+            }
             let next = b.forward(&y);
             let done = std::mem::replace(&mut y, next);
             if i > 0 && taps.contains(&(i - 1)) {

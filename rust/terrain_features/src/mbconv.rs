@@ -4,26 +4,46 @@
 //! expand, depthwise and project work on data in cache and each expanded row is made once
 //! (bar one kernel's height at each thread's first rows). Every value is the same to the bit
 //! as running the three layers one after another over whole maps (the same kernels, the same
-//! sums in the same order).
+//! sums in the same order). A block without expansion can take the network's stem in the
+//! expansion's place ([`Block::forward_after`]), its rows made as they are read.
 
 use crate::efficientnet::Block;
-use crate::ops::{depthwise_row, same_padding, Activation, Epilogue, Map, MapView, BAND_BYTES};
+use crate::ops::{depthwise_row, same_padding, Activation, Conv, Epilogue, Map, MapView, BAND_BYTES};
 use rayon::prelude::*;
 
 impl Block {
     /// The block's output for input `x` (ReLU6 after expand and depthwise, the skip added
     /// after the projection).
     pub fn forward(&self, x: &Map) -> Map {
+        match &self.expand {
+            Some(e) => {
+                assert!(e.k == 1 && e.stride == 1 && e.cin == x.c, "an expansion is a 1x1 convolution of the input");
+                self.run(Feed { conv: Some(e), x })
+            }
+            None => self.run(Feed { conv: None, x }),
+        }
+    }
+
+    /// The block's output for input ReLU6(`stem`(`image`)), the stem's rows made band by band
+    /// as the depthwise reads them, as an expansion's are: the stem's output (ten times the
+    /// image) never exists whole. For a block without expansion or skip (EfficientNet's first).
+    pub fn forward_after(&self, stem: &Conv, image: &Map) -> Map {
+        assert!(self.expand.is_none() && !self.skip, "a stem feeds a block without expansion or skip");
+        assert_eq!(stem.cin, image.c, "stem input channels");
+        self.run(Feed { conv: Some(stem), x: image })
+    }
+
+    fn run(&self, feed: Feed) -> Map {
         let dw = &self.depthwise;
         let (k, s, ce) = (dw.k, dw.stride, dw.c);
-        let (oh, pt) = same_padding(x.h, k, s);
-        let (ow, pl) = same_padding(x.w, k, s);
+        // The depthwise's input: the feed's rows.
+        let (ih, iw, ic) = feed.size();
+        let (oh, pt) = same_padding(ih, k, s);
+        let (ow, pl) = same_padding(iw, k, s);
         let cout = self.project.cout;
-        assert_eq!(self.expand.as_ref().map_or(x.c, |e| e.cout), ce, "block channels");
-        if let Some(e) = &self.expand {
-            assert!(e.k == 1 && e.stride == 1 && e.cin == x.c, "an expansion is a 1x1 convolution of the input");
-        }
+        assert_eq!(ic, ce, "block channels");
         assert!(self.project.k == 1 && self.project.stride == 1 && self.project.cin == ce, "a 1x1 projection");
+        let x = feed.x;
         if self.skip {
             assert!((oh, ow, cout) == (x.h, x.w, x.c), "a skip keeps the shape");
         }
@@ -34,7 +54,7 @@ impl Block {
         }
         // Output rows per step: what one step's expanded input rows and depthwise rows take
         // stays within a band of cache.
-        let step = (BAND_BYTES / (4 * ce * (x.w * s + ow))).max(1);
+        let step = (BAND_BYTES / (4 * ce * (iw * s + ow))).max(1);
         // Two shares a thread, so an uneven share does not leave a core idle for long.
         let share = oh.div_ceil(rayon::current_num_threads() * 2).max(step);
         let out_row = ow * cout;
@@ -43,14 +63,14 @@ impl Block {
             let mut scratch = Scratch::take();
             let mut expanded = Expanded::new(std::mem::take(&mut scratch.expanded));
             scratch.depthwise.resize(scratch.depthwise.len().max(step * ow * ce), 0.0);
-            let depthwise = &mut scratch.depthwise;
+            let (depthwise, patches) = (&mut scratch.depthwise, &mut scratch.patches);
             for (j, o) in o.chunks_mut(step * out_row).enumerate() {
                 let (a, n) = (first + j * step, o.len() / out_row);
                 // Input rows the depthwise rows a..a+n read.
                 let lo = (a * s).saturating_sub(pt);
-                let hi = ((a + n - 1) * s + k - pt).min(x.h);
-                let input = match &self.expand {
-                    Some(e) => expanded.rows(e, x, lo, hi),
+                let hi = ((a + n - 1) * s + k - pt).min(ih);
+                let input = match feed.conv {
+                    Some(conv) => expanded.rows(conv, x, (iw, ce), lo, hi, patches),
                     None => x.rows(lo, hi),
                 };
                 let d = &mut depthwise[..n * ow * ce];
@@ -65,6 +85,27 @@ impl Block {
             scratch.give_back();
         });
         out
+    }
+}
+
+/// What a block's depthwise reads: `x` itself, or ReLU6(`conv`(`x`)) made as it is read (the
+/// block's 1×1 expansion of its input, or the network's stem over the image).
+#[derive(Clone, Copy)]
+struct Feed<'a> {
+    conv: Option<&'a Conv>,
+    x: &'a Map,
+}
+
+impl Feed<'_> {
+    /// Height, width and channels of the map the depthwise reads.
+    fn size(&self) -> (usize, usize, usize) {
+        match self.conv {
+            Some(conv) => {
+                let (h, w) = conv.output_size(self.x);
+                (h, w, conv.cout)
+            }
+            None => (self.x.h, self.x.w, self.x.c),
+        }
     }
 }
 
@@ -87,6 +128,8 @@ struct Expanded {
 struct Scratch {
     expanded: Vec<f32>,
     depthwise: Vec<f32>,
+    /// A stem's im2col patches.
+    patches: Vec<f32>,
 }
 
 thread_local! {
@@ -115,10 +158,19 @@ impl Expanded {
         Expanded { base: 0, hi: 0, rows }
     }
 
-    /// Rows `lo..hi` of ReLU6(expand(x)): those already made are kept, those above `lo`
-    /// dropped, the rest made now. `lo` and `hi` never go back.
-    fn rows<'a>(&'a mut self, expand: &crate::ops::Conv, x: &Map, lo: usize, hi: usize) -> MapView<'a> {
-        let (row_in, row_out) = (x.w * x.c, x.w * expand.cout);
+    /// Rows `lo..hi` of ReLU6(conv(x)), `w` pixels of `c` channels each: those already made are
+    /// kept, those above `lo` dropped, the rest made now (`patches` a stem's scratch). `lo` and
+    /// `hi` never go back.
+    fn rows<'a>(
+        &'a mut self,
+        conv: &Conv,
+        x: &Map,
+        (w, c): (usize, usize),
+        lo: usize,
+        hi: usize,
+        patches: &mut Vec<f32>,
+    ) -> MapView<'a> {
+        let row_out = w * c;
         let start = if lo >= self.hi {
             self.base = lo;
             lo
@@ -134,14 +186,9 @@ impl Expanded {
         }
         let relu6 = Epilogue { act: Activation::Relu6, residual: None };
         let made = &mut self.rows[(start - self.base) * row_out..(hi - self.base) * row_out];
-        expand.pointwise_into(&x.data[start * row_in..hi * row_in], relu6, made);
+        conv.rows_into(x, start, relu6, made, patches);
         self.hi = hi;
-        MapView {
-            h: hi - lo,
-            w: x.w,
-            c: expand.cout,
-            data: &self.rows[(lo - self.base) * row_out..(hi - self.base) * row_out],
-        }
+        MapView { h: hi - lo, w, c, data: &self.rows[(lo - self.base) * row_out..(hi - self.base) * row_out] }
     }
 }
 
@@ -196,6 +243,32 @@ mod tests {
                 assert_eq!((got.h, got.w, got.c), (want.h, want.w, want.c));
                 let same = got.data.iter().zip(&want.data).all(|(a, b)| a.to_bits() == b.to_bits());
                 assert!(same, "{h}x{w} k{k} s{s} expand {expand} skip {skip}, {threads} threads");
+            }
+        }
+    }
+    #[test]
+    fn a_block_fed_by_the_stem_equals_the_stem_then_the_block_to_the_bit() {
+        // EfficientNet's first block (no expansion, no skip) after a 3x3 stride-2 stem, with
+        // images of odd sizes (SAME padding uneven), on one, two and three threads; the stem's
+        // rows made band by band inside the block must be the rows the whole stem makes. Images
+        // 4100 wide make a step one row, so rows are kept from step to step and moved to the
+        // front of their buffer.
+        for (h, w, k, s) in [(37, 53, 3, 1), (30, 4100, 3, 1), (31, 4100, 5, 2), (9, 14, 5, 2), (3, 5, 3, 1)] {
+            let image = Map { h, w, c: 3, data: wave(h * w * 3, 0.017).iter().map(|v| 2.0 * v).collect() };
+            let bn = |c: usize| BatchNorm {
+                scale: wave(c, 0.3).iter().map(|v| 1.0 + 0.2 * v).collect(),
+                shift: wave(c, 0.7),
+            };
+            let stem = Conv::from_torch(&wave(16 * 3 * 9, 0.19), &[16, 3, 3, 3], 2, Some(&bn(16)));
+            let b = block(16, 16, 8, k, s, false, false);
+            let relu6 = Epilogue { act: Activation::Relu6, residual: None };
+            let want = layer_by_layer(&b, &stem.forward_fused(&image, relu6));
+            for threads in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let got = pool.install(|| b.forward_after(&stem, &image));
+                assert_eq!((got.h, got.w, got.c), (want.h, want.w, want.c));
+                let same = got.data.iter().zip(&want.data).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{h}x{w} k{k} s{s}, {threads} threads");
             }
         }
     }

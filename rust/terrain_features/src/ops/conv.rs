@@ -65,36 +65,60 @@ impl Conv {
             });
             return Map { h: x.h, w: x.w, c: self.cout, data };
         }
-        let valid = |i: usize| if i >= self.k { ((i - self.k) / self.stride + 1, 0) } else { (0, 0) };
-        let ((oh, pt), (ow, pl)) = if self.same {
-            (same_padding(x.h, self.k, self.stride), same_padding(x.w, self.k, self.stride))
-        } else {
-            (valid(x.h), valid(x.w))
-        };
         assert!(then.residual.is_none(), "skips only follow 1x1 projections");
-        // im2col a band of output rows at a time, each band's GEMM run while its columns are
-        // in cache (the whole image's columns are 9× the input).
-        let kk = self.k * self.k * self.cin;
+        let (oh, ow) = self.output_size(x);
         // Every value is written by a band's GEMM.
         let mut out = Map::for_overwrite(oh, ow, self.cout);
         if out.data.is_empty() {
             return out;
         }
-        let band = (BAND_BYTES / (ow * kk * 4)).max(1);
-        let n = self.cout;
-        out.data.par_chunks_mut(band * ow * n).enumerate().for_each_init(Vec::new, |cols, (b, o)| {
-            let oy0 = b * band;
-            let rows = o.len() / (ow * n);
-            cols.clear();
-            cols.resize(rows * ow * kk, 0.0);
-            for (r, row) in cols.chunks_mut(ow * kk).enumerate() {
-                for (ox, dst) in row.chunks_mut(kk).enumerate() {
-                    self.patch(x, (oy0 + r, ox), (pt, pl), dst);
-                }
-            }
-            self.pointwise_into(cols, then, o);
+        // A band of output rows at a time, each band's patches in cache while its GEMM runs
+        // (the whole image's patches are 9× the input).
+        let band = (BAND_BYTES / (ow * self.k * self.k * self.cin * 4)).max(1);
+        out.data.par_chunks_mut(band * ow * self.cout).enumerate().for_each_init(Vec::new, |cols, (b, o)| {
+            self.rows_into(x, b * band, then, o, cols);
         });
         out
+    }
+
+    /// Output height and width [px] for input `x`: SAME or VALID padding.
+    pub(crate) fn output_size(&self, x: &Map) -> (usize, usize) {
+        let ((oh, _), (ow, _)) = self.geometry(x);
+        (oh, ow)
+    }
+
+    /// Output size and padding before the first row and column [px], per axis.
+    fn geometry(&self, x: &Map) -> ((usize, usize), (usize, usize)) {
+        let valid = |i: usize| if i >= self.k { ((i - self.k) / self.stride + 1, 0) } else { (0, 0) };
+        if self.same {
+            (same_padding(x.h, self.k, self.stride), same_padding(x.w, self.k, self.stride))
+        } else {
+            (valid(x.h), valid(x.w))
+        }
+    }
+
+    /// Output rows `oy0..` of the convolution of `x` (as many as `out` holds), on this thread,
+    /// `then` applied (its residual starting at row `oy0`). Larger kernels im2col the rows'
+    /// patches into `cols` first (grown as needed; what it held is overwritten). Each value is
+    /// the same to the bit however the rows are split.
+    pub(crate) fn rows_into(&self, x: &Map, oy0: usize, then: Epilogue, out: &mut [f32], cols: &mut Vec<f32>) {
+        if self.k == 1 && self.stride == 1 {
+            return self.pointwise_into(&x.data[oy0 * x.w * self.cin..], then, out);
+        }
+        let ((_, pt), (ow, pl)) = self.geometry(x);
+        let kk = self.k * self.k * self.cin;
+        let rows = out.len() / (ow * self.cout);
+        if cols.len() < rows * ow * kk {
+            cols.resize(rows * ow * kk, 0.0);
+        }
+        // Every patch value is written (zero outside the image), so no clearing first.
+        let cols = &mut cols[..rows * ow * kk];
+        for (r, row) in cols.chunks_mut(ow * kk).enumerate() {
+            for (ox, dst) in row.chunks_mut(kk).enumerate() {
+                self.patch(x, (oy0 + r, ox), (pt, pl), dst);
+            }
+        }
+        self.pointwise_into(cols, then, out);
     }
 
     /// The convolution as a GEMM of rows of `x` (a 1×1's input pixels, `cin` values each, or
