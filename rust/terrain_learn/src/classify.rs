@@ -80,39 +80,35 @@ fn classify_regions(
             (label, conf)
         })
         .collect();
-    // Each frame column's working column once; per row, its working row once: every pixel's
-    // segment by lookup (no division, nothing allocated a row).
+    // Every frame pixel takes its segment's values. Frame rows that lie in the same working
+    // row (`factor` of them) have the same segments, so each working row's frame row is built
+    // once, by lookup (each frame column's working column found once), and copied to the rest;
+    // every plane grows by appending, so nothing is zeroed first.
     let sp = &regions.superpixels;
     let columns: Vec<usize> = (0..width).map(|u| sp.work_pixel(u, 0)).collect();
-    let segments = |v: usize| {
-        let row = &sp.label[sp.work_pixel(0, v)..];
-        columns.iter().map(move |&c| row[c] as usize)
-    };
-    let mut label = vec![UNKNOWN; width * height];
-    let mut confidence = vec![0.0f32; width * height];
-    let mut novelty = vec![0.0f32; width * height];
-    label
-        .par_chunks_mut(width)
-        .zip(confidence.par_chunks_mut(width))
-        .zip(novelty.par_chunks_mut(width))
-        .enumerate()
-        .for_each(|(v, ((l, c), nv))| {
-            for (u, s) in segments(v).enumerate() {
-                (l[u], c[u]) = decided[s];
-                nv[u] = novelty_seg[s];
-            }
-        });
-    // Each class's plane written once as it is built (not zeroed, nor cloned from the first).
-    let probabilities: Vec<Vec<f32>> = (0..k)
-        .into_par_iter()
-        .map(|class| {
-            let mut plane = Vec::with_capacity(width * height);
-            for v in 0..height {
-                plane.extend(segments(v).map(|s| probs[s * k + class]));
-            }
-            plane
-        })
-        .collect();
+    let mut label = Vec::with_capacity(width * height);
+    let mut confidence = Vec::with_capacity(width * height);
+    let mut novelty = Vec::with_capacity(width * height);
+    let mut probabilities: Vec<Vec<f32>> = (0..k).map(|_| Vec::with_capacity(width * height)).collect();
+    let mut built: Option<(usize, usize)> = None;
+    for v in 0..height {
+        let work_row = sp.work_pixel(0, v);
+        if let Some((_, at)) = built.filter(|&(row, _)| row == work_row) {
+            label.extend_from_within(at..at + width);
+            confidence.extend_from_within(at..at + width);
+            novelty.extend_from_within(at..at + width);
+            probabilities.iter_mut().for_each(|p| p.extend_from_within(at..at + width));
+            continue;
+        }
+        built = Some((work_row, label.len()));
+        let segments = columns.iter().map(|&c| sp.label[work_row + c] as usize);
+        label.extend(segments.clone().map(|s| decided[s].0));
+        confidence.extend(segments.clone().map(|s| decided[s].1));
+        novelty.extend(segments.clone().map(|s| novelty_seg[s]));
+        for (class, plane) in probabilities.iter_mut().enumerate() {
+            plane.extend(segments.clone().map(|s| probs[s * k + class]));
+        }
+    }
     LabelImage { width, height, label, confidence, probabilities, novelty }
 }
 

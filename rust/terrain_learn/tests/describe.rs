@@ -1,7 +1,7 @@
 //! One frame described two ways gives one description: `FrameFeatures::describe` segments the
 //! frame while the backbone runs, `FrameFeatures::new` after it; on one thread and on two,
 //! the regions, their descriptors and the labels (smoothing's classes solved side by side)
-//! are the same to the bit.
+//! are the same to the bit; and every pixel carries its own segment's values.
 
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
 use terrain_learn::classify::{classify, Abstain, LabelImage};
@@ -44,6 +44,21 @@ fn describing_while_the_backbone_runs_changes_nothing() {
     let model = Model::fit(&backbone, &samples, default_classes(), None).unwrap();
     let want = one.install(|| classify(&model, &before, Abstain::default()));
     assert!(want.label.iter().any(|&l| l != want.label[0]), "the frame gets more than one label");
+    // Each pixel takes its own segment's values (frame rows built once a working row, copied to
+    // the rows that share it): one set of values a segment, at every pixel of it.
+    let sp = &before.regions.as_ref().unwrap().superpixels;
+    let mut first = vec![None; sp.count];
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let j = *first[sp.at(u, v) as usize].get_or_insert(i);
+            let planes = want.probabilities.iter().all(|p| p[i].to_bits() == p[j].to_bits());
+            let same = want.label[i] == want.label[j]
+                && want.confidence[i].to_bits() == want.confidence[j].to_bits()
+                && want.novelty[i].to_bits() == want.novelty[j].to_bits();
+            assert!(same && planes, "pixel ({u}, {v}) differs from pixel {j} of its segment");
+        }
+    }
 
     for pool in [&one, &two] {
         let after = pool.install(|| FrameFeatures::describe(&backbone, &recipe, &view.rgb, w, h));
