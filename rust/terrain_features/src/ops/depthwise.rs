@@ -101,17 +101,18 @@ fn depthwise_row_body<const FMA: bool, const AVX2: bool, const AVX512: bool>(
             let run = x86::Run { x: &x.data[at..], row: x.w * c, stride: s, c, weight: &d.weight, bias: &d.bias };
             let out = &mut row[ox * c..(ox + n) * c];
             // SAFETY: only the AVX2 variant (depthwise_row_avx2) passes AVX2; the run's columns
-            // are inside the image and its rows are `rows`, checked in `columns_avx2`.
+            // are inside the image and its rows are `rows`, checked in `columns_avx2`. It applies
+            // the activation itself, in registers.
             unsafe {
                 match (k, s, n) {
-                    (3, 1, 1) => run.columns_avx2::<3, 1, 1>(rows.clone(), out),
-                    (3, 1, _) => run.columns_avx2::<3, 1, { x86::AVX2_RUN }>(rows.clone(), out),
-                    (3, _, 1) => run.columns_avx2::<3, 2, 1>(rows.clone(), out),
-                    (3, _, _) => run.columns_avx2::<3, 2, { x86::AVX2_RUN_S2 }>(rows.clone(), out),
-                    (_, 1, 1) => run.columns_avx2::<5, 1, 1>(rows.clone(), out),
-                    (_, 1, _) => run.columns_avx2::<5, 1, { x86::AVX2_RUN }>(rows.clone(), out),
-                    (_, _, 1) => run.columns_avx2::<5, 2, 1>(rows.clone(), out),
-                    (_, _, _) => run.columns_avx2::<5, 2, { x86::AVX2_RUN_S2 }>(rows.clone(), out),
+                    (3, 1, 1) => run.columns_avx2::<3, 1, 1>(rows.clone(), act, out),
+                    (3, 1, _) => run.columns_avx2::<3, 1, { x86::AVX2_RUN }>(rows.clone(), act, out),
+                    (3, _, 1) => run.columns_avx2::<3, 2, 1>(rows.clone(), act, out),
+                    (3, _, _) => run.columns_avx2::<3, 2, { x86::AVX2_RUN_S2 }>(rows.clone(), act, out),
+                    (_, 1, 1) => run.columns_avx2::<5, 1, 1>(rows.clone(), act, out),
+                    (_, 1, _) => run.columns_avx2::<5, 1, { x86::AVX2_RUN }>(rows.clone(), act, out),
+                    (_, _, 1) => run.columns_avx2::<5, 2, 1>(rows.clone(), act, out),
+                    (_, _, _) => run.columns_avx2::<5, 2, { x86::AVX2_RUN_S2 }>(rows.clone(), act, out),
                 }
             }
             ox += n;
@@ -131,6 +132,7 @@ fn depthwise_row_body<const FMA: bool, const AVX2: bool, const AVX512: bool>(
                     _ => run.pixels::<5>(out),
                 }
             }
+            act.apply(out);
             ox += WIDE_PIXELS;
             continue;
         }
@@ -140,13 +142,15 @@ fn depthwise_row_body<const FMA: bool, const AVX2: bool, const AVX512: bool>(
                 3 => depthwise_pixels_inside::<3, FMA>(d, x, first_tap(ox), out),
                 _ => depthwise_pixels_inside::<5, FMA>(d, x, first_tap(ox), out),
             }
+            act.apply(out);
             ox += DW_PIXELS;
         } else {
-            depthwise_pixel::<FMA>(d, x, (oy, ox), (pt, pl), rows.clone(), &mut row[ox * c..(ox + 1) * c]);
+            let out = &mut row[ox * c..(ox + 1) * c];
+            depthwise_pixel::<FMA>(d, x, (oy, ox), (pt, pl), rows.clone(), out);
+            act.apply(out);
             ox += 1;
         }
     }
-    act.apply(row);
 }
 
 /// `acc + v · w`, fused (one rounding) with `FMA`.
@@ -357,7 +361,8 @@ mod x86 {
         /// serves every output that reads it (`K` of them at stride 1), so the loop is bound by
         /// its multiply-adds, not its loads; `P` sums, a row's `K` weights and the input fit the
         /// 16 registers. Per output the bias, then the taps by row and column in order: the same
-        /// sums as [`super::depthwise_pixel`] with FMA.
+        /// sums as [`super::depthwise_pixel`] with FMA; then the activation `act`, before the one
+        /// store.
         ///
         /// SAFETY: the CPU has AVX2 and FMA; `c` is a multiple of 8.
         #[target_feature(enable = "avx2,fma")]
@@ -365,6 +370,7 @@ mod x86 {
         pub(super) unsafe fn columns_avx2<const K: usize, const S: usize, const P: usize>(
             &self,
             rows: std::ops::Range<usize>,
+            act: super::Activation,
             out: &mut [f32],
         ) {
             let (row, c) = (self.row, self.c);
@@ -390,8 +396,16 @@ mod x86 {
                             }
                         }
                     }
+                    let (zero, six) = (_mm256_setzero_ps(), _mm256_set1_ps(6.0));
                     for (p, acc) in acc.iter().enumerate() {
-                        _mm256_storeu_ps(o.add(p * c + c0), *acc);
+                        // As f32::max and clamp (the activation's scalar form), as the 1×1
+                        // kernel's epilogue: NaN and -0 pass as they would there.
+                        let y = match act {
+                            super::Activation::None => *acc,
+                            super::Activation::Relu => _mm256_max_ps(*acc, zero),
+                            super::Activation::Relu6 => _mm256_min_ps(six, _mm256_max_ps(zero, *acc)),
+                        };
+                        _mm256_storeu_ps(o.add(p * c + c0), y);
                     }
                 }
             }
@@ -472,7 +486,7 @@ mod tests {
         // Each variant this CPU can run, row by row, against the plain one: interior runs of
         // 4 and 8 pixels, AVX2's runs of 8 (stride 1) and 4 (stride 2) and single columns,
         // in rows whose kernel is cut by the top or bottom edge too; edges; channels in 16s,
-        // in 8s only (24), and neither.
+        // in 8s only (24), and neither; each activation (the AVX2 runs apply it in registers).
         type Row = fn(&Depthwise, MapView, usize, (usize, usize), Activation, &mut [f32]);
         let mut variants: Vec<(&str, Row)> = vec![("picked", depthwise_row)];
         #[cfg(target_arch = "x86_64")]
@@ -503,16 +517,18 @@ mod tests {
             let dw = Depthwise::from_torch(&wt, &[c, 1, k, k], stride, &bn);
             let (oh, pt) = same_padding(h, k, stride);
             let (ow, pl) = same_padding(w, k, stride);
-            for oy in 0..oh {
+            for (oy, act) in
+                (0..oh).flat_map(|oy| [Activation::None, Activation::Relu, Activation::Relu6].map(|a| (oy, a)))
+            {
                 let mut want = vec![0.0f32; ow * c];
-                depthwise_row_body::<false, false, false>(&dw, x.view(), oy, (pt, pl), Activation::Relu6, &mut want);
+                depthwise_row_body::<false, false, false>(&dw, x.view(), oy, (pt, pl), act, &mut want);
                 for (name, row_of) in &variants {
                     let mut got = vec![f32::NAN; ow * c];
-                    row_of(&dw, x.view(), oy, (pt, pl), Activation::Relu6, &mut got);
+                    row_of(&dw, x.view(), oy, (pt, pl), act, &mut got);
                     for (i, (g, w)) in got.iter().zip(&want).enumerate() {
                         assert!(
                             (g - w).abs() <= 1e-5 * (1.0 + w.abs()),
-                            "{name} k{k} s{stride} row {oy} [{i}]: {g} vs {w}"
+                            "{name} k{k} s{stride} row {oy} {act:?} [{i}]: {g} vs {w}"
                         );
                     }
                 }
