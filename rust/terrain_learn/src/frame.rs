@@ -186,7 +186,14 @@ impl Regions {
             let m = &moments[s];
             let count = m[9].max(1.0);
             let (feat, rest) = out.split_at_mut(cnn);
-            for run in cells[starts[s]..starts[s + 1]].chunk_by(|a, b| a == b) {
+            let mut runs = cells[starts[s]..starts[s + 1]].chunk_by(|a, b| a == b).peekable();
+            while let Some(run) = runs.next() {
+                // The next run's cell is asked for from memory while this one is summed: the
+                // grid (12 MB at 640x480) is far bigger than the caches and a segment's cells
+                // lie on several of its rows, so each cell's first line was a wait.
+                if let Some(next) = runs.peek() {
+                    prefetch(&grid.data[next[0] as usize * cnn..(next[0] as usize + 1) * cnn]);
+                }
                 let (c, wgt) = (run[0] as usize, run.len() as f32 / count as f32);
                 feat.iter_mut().zip(&grid.data[c * cnn..(c + 1) * cnn]).for_each(|(o, v)| *o += wgt * v);
             }
@@ -209,6 +216,19 @@ impl Regions {
     pub fn descriptor(&self, s: usize) -> &[f32] {
         &self.descriptors[s * self.dim..(s + 1) * self.dim]
     }
+}
+
+/// Asks for `v`'s cache lines ahead of their use (a hint: no effect on any value).
+#[inline(always)]
+fn prefetch(v: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in v.chunks(16) {
+        // SAFETY: a prefetch reads nothing into the program and cannot fault; the address is
+        // that of a live slice.
+        unsafe { std::arch::x86_64::_mm_prefetch(line.as_ptr().cast(), std::arch::x86_64::_MM_HINT_T0) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
 }
 
 /// Segment pairs that share a boundary, with its length in working-pixel sides.
