@@ -25,8 +25,9 @@ impl Block {
     }
 
     /// The block's output for input ReLU6(`stem`(`image`)), the stem's rows made band by band
-    /// as the depthwise reads them, as an expansion's are: the stem's output (ten times the
-    /// image) never exists whole. For a block without expansion or skip (EfficientNet's first).
+    /// as the depthwise reads them, as an expansion's are: the stem's output (9.8 MB for a
+    /// 640×480 image) never exists whole. For a block without expansion or skip (EfficientNet's
+    /// first).
     pub fn forward_after(&self, stem: &Conv, image: &Map) -> Map {
         assert!(self.expand.is_none() && !self.skip, "a stem feeds a block without expansion or skip");
         assert_eq!(stem.cin, image.c, "stem input channels");
@@ -246,6 +247,7 @@ mod tests {
             }
         }
     }
+
     #[test]
     fn a_block_fed_by_the_stem_equals_the_stem_then_the_block_to_the_bit() {
         // EfficientNet's first block (no expansion, no skip) after a 3x3 stride-2 stem, with
