@@ -412,10 +412,10 @@ mod tests {
                     kernels.push(("avx2", |a, w, _, b, e, o| unsafe { x86::pointwise_avx2(a, w, b, e, o) }));
                 }
             }
-            for ((name, kernel), (act, res)) in kernels
-                .iter()
-                .flat_map(|k| [(Activation::None, None), (Activation::Relu6, Some(&residual[..]))].map(|e| (k, e)))
-            {
+            for ((name, kernel), (act, res)) in kernels.iter().flat_map(|k| {
+                [(Activation::None, None), (Activation::Relu, None), (Activation::Relu6, Some(&residual[..]))]
+                    .map(|e| (k, e))
+            }) {
                 let mut out = vec![f32::NAN; rows * n];
                 kernel(&a, &panels, &w, &bias, Epilogue { act, residual: res }, &mut out);
                 for r in 0..rows {
@@ -425,8 +425,10 @@ mod tests {
                             s += a[r * k + t] as f64 * w[t * n + c] as f64;
                         }
                         let mut want = s as f32;
-                        if act == Activation::Relu6 {
-                            want = want.clamp(0.0, 6.0) + residual[r * n + c];
+                        match act {
+                            Activation::None => {}
+                            Activation::Relu => want = want.max(0.0),
+                            Activation::Relu6 => want = want.clamp(0.0, 6.0) + residual[r * n + c],
                         }
                         let got = out[r * n + c];
                         assert!(
