@@ -175,10 +175,7 @@ impl EfficientNetLite0 {
         let first = &self.blocks[0];
         let fused = first.expand.is_none() && !first.skip;
         let mut y = if fused { first.forward_after(&self.stem, x) } else { self.stem.forward_fused(x, relu6) };
-        for (i, b) in self.blocks[..=last].iter().enumerate() {
-            if i == 0 && fused {
-                continue;
-            }
+        for (i, b) in self.blocks[..=last].iter().enumerate().skip(fused as usize) {
             let next = b.forward(&y);
             let done = std::mem::replace(&mut y, next);
             if i > 0 && taps.contains(&(i - 1)) {

@@ -15,13 +15,10 @@ impl Block {
     /// The block's output for input `x` (ReLU6 after expand and depthwise, the skip added
     /// after the projection).
     pub fn forward(&self, x: &Map) -> Map {
-        match &self.expand {
-            Some(e) => {
-                assert!(e.k == 1 && e.stride == 1 && e.cin == x.c, "an expansion is a 1x1 convolution of the input");
-                self.run(Feed { conv: Some(e), x })
-            }
-            None => self.run(Feed { conv: None, x }),
+        if let Some(e) = &self.expand {
+            assert!(e.k == 1 && e.stride == 1 && e.cin == x.c, "an expansion is a 1x1 convolution of the input");
         }
+        self.run(Feed { conv: self.expand.as_ref(), x })
     }
 
     /// The block's output for input ReLU6(`stem`(`image`)), the stem's rows made band by band
