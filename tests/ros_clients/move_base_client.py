@@ -56,12 +56,19 @@ def goal(x, y):
     return g
 
 
-def wait(what, cond, timeout_s):
+def poll(cond, timeout_s):
+    """Whether cond() came true within timeout_s (checked every 50 ms; False at rospy shutdown)."""
     end = time.time() + timeout_s
     while time.time() < end and not rospy.is_shutdown():
         if cond():
-            return
+            return True
         time.sleep(0.05)
+    return False
+
+
+def wait(what, cond, timeout_s):
+    if poll(cond, timeout_s):
+        return
     # Say which it was: the time ran out, or rospy shut down (then the wait ended at once).
     why = "rospy shut down" if rospy.is_shutdown() else "after %.0f s" % timeout_s
     print("GAVE_UP waiting for", what, "(%s)" % why, flush=True)
@@ -113,13 +120,13 @@ def preempt_and_cancel(x, y):
     wait("the motor to stop", stopped, 20)
     print("STOPPED_AFTER_S", round(time.time() - cancelled_at, 2), flush=True)
     # The status of the tick that stopped comes on its own topic: messages on two topics keep no
-    # order between them, so the zero twist may arrive before it. Its reason, once it says one.
-    end = time.time() + 5
-    while time.time() < end:
+    # order between them, so the zero twist may arrive before it. Its reason, once it says one
+    # (printed either way: the test names the status it got).
+    def says_stopped():
         with motor.lock:
-            if "stopped" in motor.status:
-                break
-        time.sleep(0.05)
+            return "stopped" in motor.status
+
+    poll(says_stopped, 5)
     with motor.lock:
         print("MOTOR_STATUS", motor.status, flush=True)
 
