@@ -154,15 +154,28 @@ impl Regions {
         let cnn = grid.dim;
         let dim = cnn + COLOUR_DIM + 1;
         // Backbone features pooled per segment: each working pixel takes its nearest cell's
-        // features. The working pixels' cells are grouped by segment (a counting sort), each
-        // segment's sorted and counted per cell, and its descriptor summed cell by cell in
-        // ascending cell order, segments in parallel.
+        // features, and a segment's descriptor is summed cell by cell in ascending cell order,
+        // each cell weighted by its share of the segment's pixels, segments in parallel.
         let cell_of = |p: usize, n: usize| {
             ((((p * f) as f32 + (f as f32 - 1.0) / 2.0 - grid.offset) / grid.stride as f32).round().max(0.0) as usize)
                 .min(n - 1)
         };
-        let cols: Vec<u32> = (0..w).map(|x| cell_of(x, grid.cols) as u32).collect();
-        let rows: Vec<u32> = (0..h).map(|y| (cell_of(y, grid.rows) * grid.cols) as u32).collect();
+        // Columns (and rows) go to cells in order, so a cell's working pixels form a rectangle:
+        // a run of columns by a run of rows.
+        let spans = |len: usize, cells: usize, scale: usize| -> Vec<(u32, std::ops::Range<usize>)> {
+            let mut spans: Vec<(u32, std::ops::Range<usize>)> = Vec::new();
+            for p in 0..len {
+                let c = (cell_of(p, cells) * scale) as u32;
+                match spans.last_mut() {
+                    Some((last, r)) if *last == c => r.end = p + 1,
+                    _ => spans.push((c, p..p + 1)),
+                }
+            }
+            spans
+        };
+        let (cols, rows) = (spans(w, grid.cols, 1), spans(h, grid.rows, grid.cols));
+        // Each segment's (cell, pixels) runs, in a slice of its own as long as its pixel count:
+        // the cells are visited in ascending order, so each segment's runs come out sorted.
         let mut starts = vec![0usize; n + 1];
         for &l in &sp.label {
             starts[l as usize + 1] += 1;
@@ -170,31 +183,39 @@ impl Regions {
         for s in 0..n {
             starts[s + 1] += starts[s];
         }
-        let mut cells = vec![0u32; sp.label.len()];
-        let mut next = starts.clone();
-        for (row, labels) in rows.iter().zip(sp.label.chunks_exact(w)) {
-            for (col, &l) in cols.iter().zip(labels) {
-                cells[next[l as usize]] = row + col;
-                next[l as usize] += 1;
+        let mut runs = vec![(0u32, 0u32); sp.label.len()];
+        let mut ends = starts[..n].to_vec();
+        for (row, ys) in &rows {
+            for (col, xs) in &cols {
+                let cell = row + col;
+                for y in ys.clone() {
+                    for &l in &sp.label[y * w + xs.start..y * w + xs.end] {
+                        let (l, end) = (l as usize, &mut ends[l as usize]);
+                        match runs[starts[l]..*end].last_mut() {
+                            Some((c, k)) if *c == cell => *k += 1,
+                            _ => {
+                                runs[*end] = (cell, 1);
+                                *end += 1;
+                            }
+                        }
+                    }
+                }
             }
-        }
-        for s in 0..n {
-            cells[starts[s]..starts[s + 1]].sort_unstable();
         }
         let mut descriptors = vec![0.0f32; n * dim];
         descriptors.par_chunks_mut(dim).enumerate().for_each(|(s, out)| {
             let m = &moments[s];
             let count = m[9].max(1.0);
             let (feat, rest) = out.split_at_mut(cnn);
-            let mut runs = cells[starts[s]..starts[s + 1]].chunk_by(|a, b| a == b).peekable();
-            while let Some(run) = runs.next() {
+            let runs = &runs[starts[s]..ends[s]];
+            for (i, &(c, k)) in runs.iter().enumerate() {
                 // The next run's cell is asked for from memory while this one is summed: the
                 // grid (12 MB at 640x480) is far bigger than the caches and a segment's cells
                 // lie on several of its rows, so each cell's first line was a wait.
-                if let Some(next) = runs.peek() {
-                    prefetch(&grid.data[next[0] as usize * cnn..(next[0] as usize + 1) * cnn]);
+                if let Some(&(next, _)) = runs.get(i + 1) {
+                    prefetch(&grid.data[next as usize * cnn..(next as usize + 1) * cnn]);
                 }
-                let (c, wgt) = (run[0] as usize, run.len() as f32 / count as f32);
+                let (c, wgt) = (c as usize, k as f32 / count as f32);
                 feat.iter_mut().zip(&grid.data[c * cnn..(c + 1) * cnn]).for_each(|(o, v)| *o += wgt * v);
             }
             for i in 0..4 {
@@ -264,17 +285,11 @@ fn touching(sp: &Superpixels) -> Vec<(u32, u32, f32)> {
 mod tests {
     use super::*;
 
-    /// A grid whose one feature is the cell's column index.
-    fn column_grid(w: usize, h: usize) -> FeatureGrid {
+    /// A grid whose one feature is the cell's index (row-major), so that a segment's pooled
+    /// value tells which cells, each with what weight, went into it.
+    fn cell_grid(w: usize, h: usize) -> FeatureGrid {
         let (rows, cols) = (h / 4, w / 4);
-        FeatureGrid {
-            rows,
-            cols,
-            dim: 1,
-            stride: 4,
-            offset: 1.5,
-            data: (0..rows * cols).map(|k| (k % cols) as f32).collect(),
-        }
+        FeatureGrid { rows, cols, dim: 1, stride: 4, offset: 1.5, data: (0..rows * cols).map(|k| k as f32).collect() }
     }
 
     #[test]
@@ -287,17 +302,18 @@ mod tests {
             slic: crate::superpixels::SlicParams { segments: 12, ..Default::default() },
             ..Default::default()
         });
-        let f = FrameFeatures::new(&recipe, column_grid(w, h), &rgb, w, h);
+        let f = FrameFeatures::new(&recipe, cell_grid(w, h), &rgb, w, h);
         let r = f.regions.as_ref().unwrap();
         assert_eq!((f.dim(), r.dim), (1 + COLOUR_DIM + 1, 10));
         assert_eq!(r.size.iter().sum::<f32>() as usize, w * h);
         for s in 0..r.count() {
             let d = r.descriptor(s);
             let members: Vec<usize> = (0..w * h).filter(|&k| r.superpixels.label[k] == s as u32).collect();
-            // Its backbone value: the mean of its pixels' nearest cells' column indices.
-            let want = members.iter().map(|&k| (((k % w) as f32 - 1.5) / 4.0).round().clamp(0.0, 15.0)).sum::<f32>()
+            // Its backbone value: the mean of its pixels' nearest cells' indices.
+            let cell = |p: usize, n: usize| ((p as f32 - 1.5) / 4.0).round().clamp(0.0, (n - 1) as f32);
+            let want = members.iter().map(|&k| cell(k / w, h / 4) * (w / 4) as f32 + cell(k % w, w / 4)).sum::<f32>()
                 / members.len() as f32;
-            assert!((d[0] - want).abs() < 1e-4, "segment {s}: {} vs {want}", d[0]);
+            assert!((d[0] - want).abs() < 1e-5 * want.max(1.0), "segment {s}: {} vs {want}", d[0]);
             // Flat colour: no spread; lightness dark or bright by side.
             let left = members[0] % w < w / 2;
             assert!(if left { d[1] < 10.0 } else { d[1] > 85.0 }, "{d:?}");
@@ -320,7 +336,7 @@ mod tests {
     #[test]
     fn the_pixel_recipe_keeps_the_grid_alone() {
         let (w, h) = (32, 16);
-        let f = FrameFeatures::new(&Recipe::Pixels, column_grid(w, h), &vec![0u8; w * h * 3], w, h);
+        let f = FrameFeatures::new(&Recipe::Pixels, cell_grid(w, h), &vec![0u8; w * h * 3], w, h);
         assert!(f.regions.is_none());
         assert_eq!((f.dim(), f.recipe()), (1, Recipe::Pixels));
         let mut p = Vec::new();
