@@ -8,7 +8,9 @@
 use crate::frame::{FrameFeatures, Regions};
 use crate::model::Model;
 use crate::recipe::{Recipe, RegionRecipe};
+use crate::superpixels::Superpixels;
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 use terrain_features::backbone::FeatureGrid;
 
 /// Class id 0 in a label image: too novel or too uncertain to say.
@@ -68,7 +70,7 @@ fn classify_regions(
     );
     crate::smooth::smooth(regions, &mut probs, k, recipe.smoothing, recipe.smoothing_colour, recipe.feature_scale);
     // Per segment: label and confidence, then every pixel takes its segment's.
-    let decided: Vec<(u8, f32)> = (0..n)
+    let (labels, confidence): (Vec<u8>, Vec<f32>) = (0..n)
         .map(|s| {
             let p = &probs[s * k..(s + 1) * k];
             let (best, &conf) = p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("a model has classes");
@@ -79,37 +81,70 @@ fn classify_regions(
             };
             (label, conf)
         })
-        .collect();
-    // Every frame pixel takes its segment's values. Frame rows that lie in the same working
-    // row (`factor` of them) have the same segments, so each working row's frame row is built
-    // once, by lookup (each frame column's working column found once), and copied to the rest;
-    // every plane grows by appending, so nothing is zeroed first.
-    let sp = &regions.superpixels;
-    let columns: Vec<usize> = (0..width).map(|u| sp.work_pixel(u, 0)).collect();
-    let mut label = Vec::with_capacity(width * height);
-    let mut confidence = Vec::with_capacity(width * height);
-    let mut novelty = Vec::with_capacity(width * height);
-    let mut probabilities: Vec<Vec<f32>> = (0..k).map(|_| Vec::with_capacity(width * height)).collect();
-    let mut built: Option<(usize, usize)> = None;
-    for v in 0..height {
-        let work_row = sp.work_pixel(0, v);
-        if let Some((_, at)) = built.filter(|&(row, _)| row == work_row) {
-            label.extend_from_within(at..at + width);
-            confidence.extend_from_within(at..at + width);
-            novelty.extend_from_within(at..at + width);
-            probabilities.iter_mut().for_each(|p| p.extend_from_within(at..at + width));
-            continue;
-        }
-        built = Some((work_row, label.len()));
-        let segments = columns.iter().map(|&c| sp.label[work_row + c] as usize);
-        label.extend(segments.clone().map(|s| decided[s].0));
-        confidence.extend(segments.clone().map(|s| decided[s].1));
-        novelty.extend(segments.clone().map(|s| novelty_seg[s]));
-        for (class, plane) in probabilities.iter_mut().enumerate() {
-            plane.extend(segments.clone().map(|s| probs[s * k + class]));
-        }
-    }
+        .unzip();
+    let per_class: Vec<Vec<f32>> = (0..k).map(|c| (0..n).map(|s| probs[s * k + c]).collect()).collect();
+    let mut tables = vec![confidence.as_slice(), novelty_seg.as_slice()];
+    tables.extend(per_class.iter().map(Vec::as_slice));
+    let (label, mut planes) = segment_planes(&regions.superpixels, width, height, &labels, &tables);
+    let probabilities = planes.split_off(2);
+    let novelty = planes.pop().expect("the novelty plane");
+    let confidence = planes.pop().expect("the confidence plane");
     LabelImage { width, height, label, confidence, probabilities, novelty }
+}
+
+/// Images in which every frame pixel takes its segment's value: `labels[s]` in the first, and
+/// `tables[i][s]` in the i-th of the others. Bands of rows are filled in parallel; frame rows
+/// that lie in the same working row (`factor` of them) have the same segments, so within a
+/// band each working row's frame row is built once, by lookup (each frame column's working
+/// column found once), and copied to the rest. Every value is written once, none zeroed first.
+fn segment_planes(
+    sp: &Superpixels,
+    width: usize,
+    height: usize,
+    labels: &[u8],
+    tables: &[&[f32]],
+) -> (Vec<u8>, Vec<Vec<f32>>) {
+    let n = width * height;
+    let columns: Vec<usize> = (0..width).map(|u| sp.work_pixel(u, 0)).collect();
+    let band_rows = sp.factor.max(1) * 8;
+    let band = (width * band_rows).max(1);
+    let mut label: Vec<u8> = Vec::with_capacity(n);
+    let mut planes: Vec<Vec<f32>> = tables.iter().map(|_| Vec::with_capacity(n)).collect();
+    {
+        let mut plane_bands: Vec<_> = planes.iter_mut().map(|p| p.spare_capacity_mut()[..n].chunks_mut(band)).collect();
+        let bands: Vec<(&mut [MaybeUninit<u8>], Vec<&mut [MaybeUninit<f32>]>)> = label.spare_capacity_mut()[..n]
+            .chunks_mut(band)
+            .map(|l| (l, plane_bands.iter_mut().map(|b| b.next().expect("as many bands")).collect()))
+            .collect();
+        bands.into_par_iter().enumerate().for_each(|(b, (label, mut planes))| {
+            let mut built = None;
+            for (r, v) in (b * band_rows..((b + 1) * band_rows).min(height)).enumerate() {
+                let (work_row, at) = (sp.work_pixel(0, v), r * width);
+                if built == Some(work_row) {
+                    label.copy_within(at - width..at, at);
+                    planes.iter_mut().for_each(|p| p.copy_within(at - width..at, at));
+                    continue;
+                }
+                built = Some(work_row);
+                let segments = &sp.label[work_row..];
+                for (o, &c) in label[at..at + width].iter_mut().zip(&columns) {
+                    o.write(labels[segments[c] as usize]);
+                }
+                for (plane, table) in planes.iter_mut().zip(tables) {
+                    for (o, &c) in plane[at..at + width].iter_mut().zip(&columns) {
+                        o.write(table[segments[c] as usize]);
+                    }
+                }
+            }
+        });
+    }
+    // SAFETY: the bands cover all n values of every image, and each row of a band is written
+    // whole, by lookup or by copying the band's previous row.
+    unsafe {
+        label.set_len(n);
+        planes.iter_mut().for_each(|p| p.set_len(n));
+    }
+    (label, planes)
 }
 
 /// The paper's per-pixel labels from the backbone's grid (bilinear between cells).
