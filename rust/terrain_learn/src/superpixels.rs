@@ -93,17 +93,17 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
     let spatial = (p.compactness as f64 / step).powi(2) as f32;
     // Each pixel compares itself with the centres of its grid cell and the eight around it.
     let cell_of = |v: usize, size: f64, n: usize| ((v as f64 / size) as usize).min(n - 1);
-    let col_cells: Vec<usize> = (0..width).map(|x| cell_of(x, sx, gx)).collect();
+    // Each column's grid column, padded by a register's worth (as the colour planes) so that a
+    // row's last vector of pixels may read past its end.
+    let col_cells: Vec<u32> = (0..width).map(|x| cell_of(x, sx, gx) as u32).chain([0; LANES]).collect();
+    let planes: [Vec<f32>; 3] =
+        std::array::from_fn(|k| lab.iter().skip(k).step_by(3).copied().chain([0.0; LANES]).collect());
     let mut label = vec![0u32; n];
-    let mut near = vec![Near::default(); gx * gy];
     for _ in 0..p.iterations.max(1) {
-        for (cell, nb) in near.iter_mut().enumerate() {
-            nb.gather(&centres, gx, gy, cell % gx, cell / gx);
-        }
+        let grid = Grid { centres: &centres, gx, gy, spatial };
         label.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
-            let line = &lab[3 * y * width..3 * (y + 1) * width];
-            let cells = &near[cell_of(y, sy, gy) * gx..][..gx];
-            assign_row(row, line, y as f32, &col_cells, cells, spatial);
+            let colour = [&planes[0][y * width..], &planes[1][y * width..], &planes[2][y * width..]];
+            assign_row(row, colour, y as f32, cell_of(y, sy, gy), &col_cells, &grid);
         });
         // Centre updates: per block of rows in parallel, summed in block order (the same
         // segmentation whatever the number of threads). A block's pixels belong to the few
@@ -160,145 +160,112 @@ pub fn slic(lab: &[f32], width: usize, height: usize, p: &SlicParams) -> Vec<u32
     connect(&label, width, height, ((step * step) / 4.0) as usize)
 }
 
-/// The centres a pixel of one grid cell compares itself with (its cell's and the eight
-/// around it, fewer at the frame's edge), in SLIC's scan order (rows of cells, then columns),
-/// laid out one array per value so the distances to all of them are computed side by side.
-#[derive(Clone, Default)]
-struct Near {
-    l: [f32; NEAR],
-    a: [f32; NEAR],
-    b: [f32; NEAR],
-    x: [f32; NEAR],
-    y: [f32; NEAR],
-    id: [u32; NEAR],
-    count: usize,
+/// The centres of one iteration on their grid, and the weight of position in the distance.
+struct Grid<'a> {
+    /// Per grid cell, row-major: its centre's L, a, b, x, y.
+    centres: &'a [[f32; 5]],
+    gx: usize,
+    gy: usize,
+    spatial: f32,
 }
 
-/// Lanes per [`Near`]: nine candidates padded to a whole AVX-512 register.
-const NEAR: usize = 16;
+/// Pixels a vector of the AVX2 variant assigns at once (and what the padded inputs allow for).
+const LANES: usize = 8;
 
-impl Near {
-    /// SLIC's distance from a pixel (`lab` colour, at `x`, `y`) to candidate `q`:
-    /// |Δlab|² + spatial·|Δxy|², separate multiplies and adds in this order (the vector variants
-    /// compute the same, lane by lane).
+impl Grid<'_> {
+    /// The grid rows a pixel of grid row `cy` compares itself with: its own and those either
+    /// side, within the grid.
+    fn rows(&self, cy: usize) -> std::ops::RangeInclusive<usize> {
+        cy.saturating_sub(1)..=(cy + 1).min(self.gy - 1)
+    }
+
+    /// The grid columns for the pixels of grid columns `lo..=hi`.
+    fn columns(&self, lo: usize, hi: usize) -> std::ops::RangeInclusive<usize> {
+        lo.saturating_sub(1)..=(hi + 1).min(self.gx - 1)
+    }
+
+    /// SLIC's distance from a pixel (`lab` colour, at `x`, `y`) to centre `m`:
+    /// |Δlab|² + spatial·|Δxy|², separate multiplies and adds in this order (the vector variant
+    /// computes the same, lane by lane).
     #[inline(always)]
-    fn distance(&self, q: usize, lab: &[f32], x: f32, y: f32, spatial: f32) -> f32 {
-        let (dl, da, db) = (lab[0] - self.l[q], lab[1] - self.a[q], lab[2] - self.b[q]);
-        let (dx, dy) = (x - self.x[q], y - self.y[q]);
-        (dl * dl + da * da + db * db) + spatial * (dx * dx + dy * dy)
-    }
-
-    fn gather(&mut self, centres: &[[f32; 5]], gx: usize, gy: usize, cx: usize, cy: usize) {
-        self.count = 0;
-        for j in cy.saturating_sub(1)..=(cy + 1).min(gy - 1) {
-            for i in cx.saturating_sub(1)..=(cx + 1).min(gx - 1) {
-                let (q, m) = (self.count, &centres[j * gx + i]);
-                (self.l[q], self.a[q], self.b[q], self.x[q], self.y[q]) = (m[0], m[1], m[2], m[3], m[4]);
-                self.id[q] = (j * gx + i) as u32;
-                self.count += 1;
-            }
-        }
+    fn distance(&self, m: &[f32; 5], lab: [f32; 3], x: f32, y: f32) -> f32 {
+        let (dl, da, db) = (lab[0] - m[0], lab[1] - m[1], lab[2] - m[2]);
+        let (dx, dy) = (x - m[3], y - m[4]);
+        (dl * dl + da * da + db * db) + self.spatial * (dx * dx + dy * dy)
     }
 }
 
-/// One row's SLIC assignment: each pixel to its nearest candidate centre by
-/// |Δlab|² + spatial·|Δxy|², the first of equals winning (the order of [`Near`]).
-fn assign_row(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
+/// One row's SLIC assignment (grid row `cy`, `colour`: the row's L, a and b planes, each read
+/// up to [`LANES`] − 1 values past the row; `col_cells`: each column's grid column, likewise):
+/// each pixel to the nearest of the centres of its grid cell and the eight around it, by
+/// |Δlab|² + spatial·|Δxy|², the first of equals in scan order (grid rows, then columns)
+/// winning.
+fn assign_row(row: &mut [u32], colour: [&[f32]; 3], y: f32, cy: usize, col_cells: &[u32], grid: &Grid) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F, checked just above.
-            return unsafe { assign_row_avx512(row, line, y, col_cells, cells, spatial) };
-        }
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
-            return unsafe { assign_row_avx2(row, line, y, col_cells, cells, spatial) };
+            return unsafe { assign_row_avx2(row, colour, y, cy, col_cells, grid) };
         }
     }
-    assign_row_body(row, line, y, col_cells, cells, spatial)
+    assign_row_body(row, colour, y, cy, col_cells, grid)
 }
 
-/// [`assign_row_body`] in AVX-512 registers, its nearest centre found without branches: the
-/// lanes' minimum, then the first lane that holds it (the first of equals, as the scalar scan).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn assign_row_avx512(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
-    use std::arch::x86_64::*;
-    let (spatial, yv, far) = (_mm512_set1_ps(spatial), _mm512_set1_ps(y), _mm512_set1_ps(f32::INFINITY));
-    for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
-        let nb = &cells[col_cells[x]];
-        // SAFETY: each array of `nb` holds NEAR = 16 floats, one register's worth.
-        let (cl, ca, cb, cx, cy) = unsafe {
-            (
-                _mm512_loadu_ps(nb.l.as_ptr()),
-                _mm512_loadu_ps(nb.a.as_ptr()),
-                _mm512_loadu_ps(nb.b.as_ptr()),
-                _mm512_loadu_ps(nb.x.as_ptr()),
-                _mm512_loadu_ps(nb.y.as_ptr()),
-            )
-        };
-        let dl = _mm512_sub_ps(_mm512_set1_ps(c[0]), cl);
-        let da = _mm512_sub_ps(_mm512_set1_ps(c[1]), ca);
-        let db = _mm512_sub_ps(_mm512_set1_ps(c[2]), cb);
-        let dx = _mm512_sub_ps(_mm512_set1_ps(x as f32), cx);
-        let dy = _mm512_sub_ps(yv, cy);
-        let colour = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dl, dl), _mm512_mul_ps(da, da)), _mm512_mul_ps(db, db));
-        let place = _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy));
-        let valid: __mmask16 = ((1u32 << nb.count) - 1) as __mmask16;
-        let d = _mm512_mask_blend_ps(valid, far, _mm512_add_ps(colour, _mm512_mul_ps(spatial, place)));
-        let hit = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d, far)
-            & _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(d, _mm512_set1_ps(_mm512_reduce_min_ps(d)));
-        // No lane below infinity: the scalar scan keeps centre 0.
-        *l = if hit == 0 { 0 } else { nb.id[hit.trailing_zeros() as usize] };
-    }
-}
-
-/// [`assign_row_avx512`] on AVX2: the first eight candidates' distances in one register, the
-/// ninth (there are at most nine) by itself, in the same formula; the nearest is the first
-/// lane holding the register's minimum unless the ninth is strictly nearer.
+/// [`assign_row_body`] on AVX2, eight pixels at a time: the centres that any of them compares
+/// itself with go by in scan order, each lane taking a centre only if it is one of its own nine
+/// and strictly nearer than its best so far — the same first of equals as the scalar scan.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn assign_row_avx2(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
+unsafe fn assign_row_avx2(row: &mut [u32], colour: [&[f32]; 3], y: f32, cy: usize, col_cells: &[u32], grid: &Grid) {
     use std::arch::x86_64::*;
-    const _: () = assert!(NEAR >= 9, "a cell and its eight neighbours");
-    let (spatial_v, yv, far) = (_mm256_set1_ps(spatial), _mm256_set1_ps(y), _mm256_set1_ps(f32::INFINITY));
-    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
-        let nb = &cells[col_cells[x]];
-        let xf = x as f32;
-        // SAFETY: each array of `nb` holds NEAR ≥ 8 floats.
-        let (cl, ca, cb, cx, cy) = unsafe {
+    let width = row.len();
+    assert!(
+        colour.iter().all(|p| p.len() >= width + LANES - 1) && col_cells.len() >= width + LANES - 1,
+        "the inputs are padded for the last vector"
+    );
+    let (spatial, far, two) = (_mm256_set1_ps(grid.spatial), _mm256_set1_ps(f32::INFINITY), _mm256_set1_epi32(2));
+    let lane = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+    let mut out = [0u32; LANES];
+    for x in (0..width).step_by(LANES) {
+        let n = (width - x).min(LANES);
+        // SAFETY: each input holds at least x + LANES values (asserted above).
+        let (l, a, b, cells) = unsafe {
             (
-                _mm256_loadu_ps(nb.l.as_ptr()),
-                _mm256_loadu_ps(nb.a.as_ptr()),
-                _mm256_loadu_ps(nb.b.as_ptr()),
-                _mm256_loadu_ps(nb.x.as_ptr()),
-                _mm256_loadu_ps(nb.y.as_ptr()),
+                _mm256_loadu_ps(colour[0].as_ptr().add(x)),
+                _mm256_loadu_ps(colour[1].as_ptr().add(x)),
+                _mm256_loadu_ps(colour[2].as_ptr().add(x)),
+                _mm256_loadu_si256(col_cells.as_ptr().add(x).cast()),
             )
         };
-        let dl = _mm256_sub_ps(_mm256_set1_ps(c[0]), cl);
-        let da = _mm256_sub_ps(_mm256_set1_ps(c[1]), ca);
-        let db = _mm256_sub_ps(_mm256_set1_ps(c[2]), cb);
-        let (dx, dy) = (_mm256_sub_ps(_mm256_set1_ps(xf), cx), _mm256_sub_ps(yv, cy));
-        let colour = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dl, dl), _mm256_mul_ps(da, da)), _mm256_mul_ps(db, db));
-        let place = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
-        let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32(nb.count as i32), lane);
-        let d =
-            _mm256_blendv_ps(far, _mm256_add_ps(colour, _mm256_mul_ps(spatial_v, place)), _mm256_castsi256_ps(valid));
-        let mut m = _mm256_min_ps(d, _mm256_permute2f128_ps::<1>(d, d));
-        m = _mm256_min_ps(m, _mm256_shuffle_ps::<0b01_00_11_10>(m, m));
-        m = _mm256_min_ps(m, _mm256_shuffle_ps::<0b10_11_00_01>(m, m));
-        let nearest = _mm256_cvtss_f32(m);
-        let ninth = (nb.count > 8).then(|| nb.distance(8, c, xf, y, spatial));
-        *l = match ninth {
-            Some(d8) if d8 < nearest => nb.id[8],
-            // No lane below infinity: the scalar scan keeps centre 0.
-            _ if nearest == f32::INFINITY => 0,
-            _ => {
-                let at_min = _mm256_cmp_ps::<_CMP_EQ_OQ>(d, m);
-                nb.id[(_mm256_movemask_ps(at_min) as u32).trailing_zeros() as usize]
+        let xs = _mm256_add_ps(_mm256_set1_ps(x as f32), lane);
+        let (mut best, mut id) = (far, _mm256_setzero_si256());
+        for j in grid.rows(cy) {
+            for i in grid.columns(col_cells[x] as usize, col_cells[x + n - 1] as usize) {
+                let m = &grid.centres[j * grid.gx + i];
+                // One of a lane's own nine: its grid column within one of this one.
+                let off = _mm256_sub_epi32(cells, _mm256_set1_epi32(i as i32));
+                let mine = _mm256_cmpgt_epi32(two, _mm256_abs_epi32(off));
+                let dl = _mm256_sub_ps(l, _mm256_set1_ps(m[0]));
+                let da = _mm256_sub_ps(a, _mm256_set1_ps(m[1]));
+                let db = _mm256_sub_ps(b, _mm256_set1_ps(m[2]));
+                let dx = _mm256_sub_ps(xs, _mm256_set1_ps(m[3]));
+                let dy = _mm256_set1_ps(y - m[4]);
+                let colour =
+                    _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dl, dl), _mm256_mul_ps(da, da)), _mm256_mul_ps(db, db));
+                let place = _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy));
+                let d = _mm256_add_ps(colour, _mm256_mul_ps(spatial, place));
+                let nearer = _mm256_and_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d, best), _mm256_castsi256_ps(mine));
+                best = _mm256_blendv_ps(best, d, nearer);
+                id = _mm256_castps_si256(_mm256_blendv_ps(
+                    _mm256_castsi256_ps(id),
+                    _mm256_castsi256_ps(_mm256_set1_epi32((j * grid.gx + i) as i32)),
+                    nearer,
+                ));
             }
-        };
+        }
+        // SAFETY: `out` holds LANES values.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), id) };
+        row[x..x + n].copy_from_slice(&out[..n]);
     }
 }
 
@@ -306,15 +273,16 @@ unsafe fn assign_row_avx2(row: &mut [u32], line: &[f32], y: f32, col_cells: &[us
 /// intrinsics above, so every instruction set gives the same distances, bit for bit, and so
 /// the same segments.
 #[inline(always)]
-fn assign_row_body(row: &mut [u32], line: &[f32], y: f32, col_cells: &[usize], cells: &[Near], spatial: f32) {
-    for (x, (l, c)) in row.iter_mut().zip(line.chunks_exact(3)).enumerate() {
-        let nb = &cells[col_cells[x]];
-        let xf = x as f32;
-        let d: [f32; NEAR] = std::array::from_fn(|q| nb.distance(q, c, xf, y, spatial));
+fn assign_row_body(row: &mut [u32], colour: [&[f32]; 3], y: f32, cy: usize, col_cells: &[u32], grid: &Grid) {
+    for (x, l) in row.iter_mut().enumerate() {
+        let (lab, cx) = ([colour[0][x], colour[1][x], colour[2][x]], col_cells[x] as usize);
         let mut best = (f32::INFINITY, 0u32);
-        for (&dq, &id) in d[..nb.count].iter().zip(&nb.id) {
-            if dq < best.0 {
-                best = (dq, id);
+        for j in grid.rows(cy) {
+            for i in grid.columns(cx, cx) {
+                let d = grid.distance(&grid.centres[j * grid.gx + i], lab, x as f32, y);
+                if d < best.0 {
+                    best = (d, (j * grid.gx + i) as u32);
+                }
             }
         }
         *l = best.1;
@@ -452,27 +420,35 @@ mod tests {
     #[test]
     fn every_instruction_set_assigns_as_the_scalar_scan() {
         // Centres on a coarse grid of few colours, pixels of the same few colours: many exact
-        // ties, which must go to the first candidate in scan order on every path.
-        let (gx, gy, width) = (5, 3, 40);
-        let centres: Vec<[f32; 5]> = (0..gx * gy)
-            .map(|k| [(k % 3) as f32 * 10.0, 0.0, (k % 2) as f32, (k % gx) as f32 * 8.0 + 4.0, 4.0])
-            .collect();
-        let cells: Vec<Near> = (0..gx)
-            .map(|cx| {
-                let mut nb = Near::default();
-                nb.gather(&centres, gx, gy, cx, 1);
-                nb
-            })
-            .collect();
-        let line: Vec<f32> = (0..width).flat_map(|x| [(x % 3) as f32 * 10.0, 0.0, ((x / 3) % 2) as f32]).collect();
-        let col_cells: Vec<usize> = (0..width).map(|x| x / 8).collect();
-        let (mut fast, mut scalar) = (vec![0u32; width], vec![0u32; width]);
-        for y in [0.0, 4.0, 6.5] {
-            assign_row(&mut fast, &line, y, &col_cells, &cells, 0.3);
-            assign_row_body(&mut scalar, &line, y, &col_cells, &cells, 0.3);
-            assert_eq!(fast, scalar, "row at y = {y}");
+        // ties, which must go to the first candidate in scan order on every path. Grid cells
+        // as wide as a vector of pixels and narrower (a vector then spans several cells, each
+        // lane with its own nine centres), rows a whole number of vectors long and not.
+        for (gx, width, cell_px) in [(5, 40, 8), (13, 37, 3), (2, 11, 6)] {
+            let gy = 3;
+            let centres: Vec<[f32; 5]> = (0..gx * gy)
+                .map(|k| {
+                    let (i, j) = (k % gx, k / gx);
+                    [(k % 3) as f32 * 10.0, 0.0, (k % 2) as f32, (i * cell_px) as f32 + 1.5, (j * 4) as f32 + 2.0]
+                })
+                .collect();
+            let grid = Grid { centres: &centres, gx, gy, spatial: 0.3 };
+            let planes: [Vec<f32>; 3] = [
+                (0..width + LANES).map(|x| (x % 3) as f32 * 10.0).collect(),
+                vec![0.0; width + LANES],
+                (0..width + LANES).map(|x| ((x / 3) % 2) as f32).collect(),
+            ];
+            let colour = [&planes[0][..], &planes[1][..], &planes[2][..]];
+            let col_cells: Vec<u32> = (0..width).map(|x| (x / cell_px).min(gx - 1) as u32).chain([0; LANES]).collect();
+            let (mut fast, mut scalar) = (vec![0u32; width], vec![0u32; width]);
+            for (y, cy) in [(0.0, 0), (4.0, 1), (6.5, 1), (11.0, 2)] {
+                assign_row(&mut fast, colour, y, cy, &col_cells, &grid);
+                assign_row_body(&mut scalar, colour, y, cy, &col_cells, &grid);
+                assert_eq!(fast, scalar, "{gx} cells of {cell_px} px, row at y = {y}");
+                let near = |x: usize, l: u32| (l as usize % gx).abs_diff(col_cells[x] as usize) <= 1;
+                assert!(scalar.iter().enumerate().all(|(x, &l)| near(x, l)), "each pixel takes one of its own nine");
+            }
+            assert!(scalar.iter().any(|&l| l != scalar[0]), "the rows take several centres");
         }
-        assert!(scalar.iter().any(|&l| l != scalar[0]), "the rows take several centres");
     }
 
     #[test]
