@@ -188,7 +188,89 @@ pub fn cloud_from_disparity(disparity: &[f32], camera: &StereoCamera, max_depth_
     PointCloud { organized: Some((w, h)), pixel: Some(pixel), points, ..Default::default() }
 }
 
-/// Rec. 601 luma of interleaved RGB.
+/// Rec. 601 luma of interleaved RGB: (299 R + 587 G + 114 B) / 1000, rounded down.
 pub fn grey(rgb: &[u8]) -> Vec<u8> {
-    rgb.chunks_exact(3).map(|p| ((p[0] as u32 * 299 + p[1] as u32 * 587 + p[2] as u32 * 114) / 1000) as u8).collect()
+    let n = rgb.len() / 3;
+    let mut out = vec![0u8; n];
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("sse4.1") && std::is_x86_feature_detected!("ssse3") {
+        done = n / 16 * 16;
+        // SAFETY: the CPU has SSE4.1 and SSSE3, checked just above.
+        unsafe { grey_sse41(&rgb[..3 * done], &mut out[..done]) };
+    }
+    for (o, p) in out[done..].iter_mut().zip(rgb[3 * done..].chunks_exact(3)) {
+        *o = ((p[0] as u32 * 299 + p[1] as u32 * 587 + p[2] as u32 * 114) / 1000) as u8;
+    }
+    out
+}
+
+/// [`grey`] of 16 pixels at a time: the channels picked out of the 48 bytes by shuffles, the
+/// weighted sum by pairs (multiply-add of 16-bit lanes), and the division by 1000 exact in
+/// 32-bit lanes as ⌊⌊v / 8⌋ · 33555 / 2²²⌋ (exact for v / 8 < 59074, and v ≤ 255000; the
+/// unit test checks every colour).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse4.1,ssse3")]
+unsafe fn grey_sse41(rgb: &[u8], out: &mut [u8]) {
+    use std::arch::x86_64::*;
+    // Byte k of 48 interleaved bytes holds channel k % 3 of pixel k / 3: per channel and
+    // 16-byte part, which of the part's bytes go to which pixel (-128: none).
+    let select = |ch: usize, part: usize| -> __m128i {
+        let m: [i8; 16] = std::array::from_fn(|px| {
+            let k = 3 * px + ch;
+            if k / 16 == part {
+                (k % 16) as i8
+            } else {
+                -128
+            }
+        });
+        // SAFETY: 16 bytes read from a 16-byte array.
+        unsafe { _mm_loadu_si128(m.as_ptr().cast()) }
+    };
+    let masks: [[__m128i; 3]; 3] = std::array::from_fn(|ch| std::array::from_fn(|part| select(ch, part)));
+    let rg = _mm_setr_epi16(299, 587, 299, 587, 299, 587, 299, 587);
+    let b0 = _mm_setr_epi16(114, 0, 114, 0, 114, 0, 114, 0);
+    let (zero, magic) = (_mm_setzero_si128(), _mm_set1_epi32(33555));
+    // Four pixels' luma from their channels (16-bit lanes, the half `hi` of eight).
+    let four = |r: __m128i, g: __m128i, b: __m128i, hi: bool| {
+        let (pairs, blue) = if hi {
+            (_mm_unpackhi_epi16(r, g), _mm_unpackhi_epi16(b, zero))
+        } else {
+            (_mm_unpacklo_epi16(r, g), _mm_unpacklo_epi16(b, zero))
+        };
+        let v = _mm_add_epi32(_mm_madd_epi16(pairs, rg), _mm_madd_epi16(blue, b0));
+        _mm_srli_epi32::<22>(_mm_mullo_epi32(_mm_srli_epi32::<3>(v), magic))
+    };
+    for (src, dst) in rgb.chunks_exact(48).zip(out.chunks_exact_mut(16)) {
+        // SAFETY: `src` holds 48 bytes, `dst` 16.
+        let parts: [__m128i; 3] = std::array::from_fn(|k| unsafe { _mm_loadu_si128(src.as_ptr().add(16 * k).cast()) });
+        let [r, g, b]: [__m128i; 3] = std::array::from_fn(|ch| {
+            let pick = |k: usize| _mm_shuffle_epi8(parts[k], masks[ch][k]);
+            _mm_or_si128(_mm_or_si128(pick(0), pick(1)), pick(2))
+        });
+        let (rl, gl, bl) = (_mm_unpacklo_epi8(r, zero), _mm_unpacklo_epi8(g, zero), _mm_unpacklo_epi8(b, zero));
+        let (rh, gh, bh) = (_mm_unpackhi_epi8(r, zero), _mm_unpackhi_epi8(g, zero), _mm_unpackhi_epi8(b, zero));
+        let lo = _mm_packs_epi32(four(rl, gl, bl, false), four(rl, gl, bl, true));
+        let hi = _mm_packs_epi32(four(rh, gh, bh, false), four(rh, gh, bh, true));
+        // SAFETY: `dst` holds 16 bytes.
+        unsafe { _mm_storeu_si128(dst.as_mut_ptr().cast(), _mm_packus_epi16(lo, hi)) };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grey_is_the_rec601_formula_for_every_colour() {
+        // Every 24-bit colour once, then a few pixels more than a whole number of vectors.
+        let mut rgb: Vec<u8> = (0..1u32 << 24).flat_map(|v| [(v >> 16) as u8, (v >> 8) as u8, v as u8]).collect();
+        rgb.extend_from_slice(&[255, 254, 253, 1, 2, 3, 200, 100, 50]);
+        let want: Vec<u8> = rgb
+            .chunks_exact(3)
+            .map(|p| ((p[0] as u32 * 299 + p[1] as u32 * 587 + p[2] as u32 * 114) / 1000) as u8)
+            .collect();
+        assert!(grey(&rgb) == want, "some colour's luma differs");
+        assert!(grey(&[]).is_empty());
+    }
 }
