@@ -61,21 +61,32 @@ impl Tops {
     }
 }
 
-/// A `w` × `h` row-major layer with the window moved by (`dx`, `dy`) cells: cell (x, y) takes
-/// what was at (x + dx, y + dy), each kept row's overlap copied as one slice; what comes into
-/// view is `empty`.
-fn shifted<T: Copy>(v: &[T], empty: T, (w, h): (usize, usize), (dx, dy): (i64, i64)) -> Vec<T> {
-    let (w, h) = (w as i64, h as i64);
-    let mut out = vec![empty; v.len()];
-    let (x0, x1) = (0.max(-dx), w.min(w - dx));
-    if x0 < x1 {
-        let n = (x1 - x0) as usize;
-        for y in 0.max(-dy)..h.min(h - dy) {
-            let (to, from) = ((y * w + x0) as usize, ((y + dy) * w + x0 + dx) as usize);
-            out[to..to + n].copy_from_slice(&v[from..from + n]);
-        }
+/// Moves the window of a `w` × `h` row-major layer by (`dx`, `dy`) cells, in place: cell (x, y)
+/// takes what was at (x + dx, y + dy), each kept row's overlap moved as one slice (rows taken
+/// in the order that reads each before it is overwritten); what comes into view is `empty`.
+fn shift<T: Copy>(v: &mut [T], empty: T, (w, h): (usize, usize), (dx, dy): (i64, i64)) {
+    let (wi, hi) = (w as i64, h as i64);
+    let (x0, x1) = (0.max(-dx), wi.min(wi - dx));
+    let (y0, y1) = (0.max(-dy), hi.min(hi - dy));
+    if x0 >= x1 || y0 >= y1 {
+        v.fill(empty);
+        return;
     }
-    out
+    let (x0, x1, n) = (x0 as usize, x1 as usize, (x1 - x0) as usize);
+    let mut row = |y: i64| {
+        let (to, from) = (y as usize * w, ((y + dy) * wi + dx) as usize);
+        v.copy_within(from + x0..from + x0 + n, to + x0);
+        v[to..to + x0].fill(empty);
+        v[to + x1..to + w].fill(empty);
+    };
+    // A row is read from a row after it (dy > 0) or before it (dy < 0), or from itself.
+    if (dy, dx) > (0, 0) {
+        (y0..y1).for_each(&mut row);
+    } else {
+        (y0..y1).rev().for_each(&mut row);
+    }
+    v[..y0 as usize * w].fill(empty);
+    v[y1 as usize * w..].fill(empty);
 }
 
 #[derive(Debug, Clone)]
@@ -120,9 +131,9 @@ impl RollingGrid {
             return;
         }
         let (w, h) = (g.width, g.height);
-        self.cells = shifted(&self.cells, CellEvidence::default(), (w, h), (dx, dy));
-        self.tops = shifted(&self.tops, Tops::default(), (w, h), (dx, dy));
-        self.vote_band = shifted(&self.vote_band, u8::MAX, (w, h), (dx, dy));
+        shift(&mut self.cells, CellEvidence::default(), (w, h), (dx, dy));
+        shift(&mut self.tops, Tops::default(), (w, h), (dx, dy));
+        shift(&mut self.vote_band, u8::MAX, (w, h), (dx, dy));
         self.geometry.origin_x_m = ox;
         self.geometry.origin_y_m = oy;
     }
@@ -239,8 +250,10 @@ mod tests {
     fn a_shift_moves_each_cell_by_the_offset() {
         let (w, h) = (7usize, 5usize);
         let v: Vec<u32> = (0..(w * h) as u32).collect();
-        for (dx, dy) in [(0, 1), (2, -1), (-3, 2), (-1, -4), (7, 0), (0, -5), (9, 9)] {
-            let out = shifted(&v, u32::MAX, (w, h), (dx, dy));
+        for (dx, dy) in [(0, 1), (2, -1), (-3, 2), (-1, -4), (7, 0), (0, -5), (9, 9), (3, 0), (-2, 0), (0, 0), (-6, -4)]
+        {
+            let mut out = v.clone();
+            shift(&mut out, u32::MAX, (w, h), (dx, dy));
             for y in 0..h as i64 {
                 for x in 0..w as i64 {
                     let (sx, sy) = (x + dx, y + dy);
