@@ -274,12 +274,15 @@ pub fn labelled_cloud_msg(
     const STEP: u32 = 20; // 4 x float32 + uint8, padded to a multiple of 4
     let f = |name: &str, offset, datatype| PointField { name: name.into(), offset, datatype, count: 1 };
     let n = cloud.points.len().min(heights.len()).min(labels.len());
-    let mut data = vec![0u8; n * STEP as usize];
-    for (((out, p), h), &l) in data.chunks_exact_mut(STEP as usize).zip(&cloud.points).zip(heights).zip(labels) {
-        for (o, v) in out.chunks_exact_mut(4).zip([p.x, p.y, p.z, *h]) {
+    // Each point's bytes made whole and appended: nothing zeroed first.
+    let mut data = Vec::with_capacity(n * STEP as usize);
+    for ((p, h), &l) in cloud.points.iter().zip(heights).zip(labels).take(n) {
+        let mut point = [0u8; STEP as usize];
+        for (o, v) in point.chunks_exact_mut(4).zip([p.x, p.y, p.z, *h]) {
             o.copy_from_slice(&v.to_le_bytes());
         }
-        out[16] = l;
+        point[16] = l;
+        data.extend_from_slice(&point);
     }
     PointCloud2 {
         header,
@@ -311,11 +314,11 @@ pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::He
         _ => (cloud.points.len() as u32, 1),
     };
     // Written as bytes at once (NaN, then each point at its pixel): no float copy of the whole
-    // cloud to convert afterwards.
-    let mut data = vec![0u8; (w * h) as usize * STEP as usize];
-    let nan = [f32::NAN.to_le_bytes(); 3].concat();
-    for point in data.chunks_exact_mut(STEP as usize) {
-        point.copy_from_slice(&nan);
+    // cloud to convert afterwards, and no zeroing before the NaNs.
+    let nan: [u8; STEP as usize] = std::array::from_fn(|i| f32::NAN.to_le_bytes()[i % 4]);
+    let mut data = Vec::with_capacity((w * h) as usize * STEP as usize);
+    for _ in 0..w * h {
+        data.extend_from_slice(&nan);
     }
     for (i, p) in cloud.points.iter().enumerate() {
         let k = match (&cloud.pixel, cloud.organized) {
@@ -342,9 +345,9 @@ pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::He
 
 /// Float32 values as little-endian bytes, the layout every message here declares.
 pub fn le_bytes(values: &[f32]) -> Vec<u8> {
-    let mut out = vec![0u8; values.len() * 4];
-    for (o, v) in out.chunks_exact_mut(4).zip(values) {
-        o.copy_from_slice(&v.to_le_bytes());
+    let mut out = Vec::with_capacity(values.len() * 4);
+    for v in values {
+        out.extend_from_slice(&v.to_le_bytes());
     }
     out
 }
