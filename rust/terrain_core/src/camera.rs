@@ -37,6 +37,68 @@ impl PinholeCamera {
         (inside(u, self.width) && inside(v, self.height))
             .then(|| (crate::round::round_i64(u) as usize, crate::round::round_i64(v) as usize))
     }
+    /// [`Self::pixel_of`] of each point (f32, optical frame) that has a pixel: `each(i, u, v)`
+    /// in the order of the points. The same pixels to the bit, four points at a time where the
+    /// CPU has AVX (a cloud is projected into a depth image once a frame).
+    pub fn pixels_of(&self, points: &[Point3<f32>], mut each: impl FnMut(usize, usize, usize)) {
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx") {
+            done = points.len() / 4 * 4;
+            for (k, four) in points[..done].chunks_exact(4).enumerate() {
+                // SAFETY: the CPU has AVX, checked above.
+                let (inside, u, v) = unsafe { self.pixels_of_four(four) };
+                for lane in (0..4).filter(|l| inside & (1 << l) != 0) {
+                    each(4 * k + lane, u[lane] as usize, v[lane] as usize);
+                }
+            }
+        }
+        for (i, p) in points.iter().enumerate().skip(done) {
+            if let Some((u, v)) = self.pixel_of(&p.cast::<f64>()) {
+                each(i, u, v);
+            }
+        }
+    }
+
+    /// [`Self::pixel_of`] of four points in AVX lanes, the same operations in the same order:
+    /// which have a pixel (bit per point) and the pixels' columns and rows.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn pixels_of_four(&self, p: &[Point3<f32>]) -> (i32, [i32; 4], [i32; 4]) {
+        use std::arch::x86_64::*;
+        let lanes = |f: fn(&Point3<f32>) -> f32| {
+            _mm256_setr_pd(f(&p[0]) as f64, f(&p[1]) as f64, f(&p[2]) as f64, f(&p[3]) as f64)
+        };
+        let (x, y, z) = (lanes(|p| p.x), lanes(|p| p.y), lanes(|p| p.z));
+        let front = _mm256_cmp_pd::<_CMP_GT_OQ>(z, _mm256_set1_pd(1e-9));
+        let (half, one) = (_mm256_set1_pd(0.5), _mm256_set1_pd(1.0));
+        // Projected, tested to lie in (-0.5, n - 0.5), rounded halves away from zero by the
+        // truncation (as `round_i64`).
+        let axis = |x: __m256d, f: f64, c: f64, n: u32| {
+            let u = _mm256_add_pd(_mm256_div_pd(_mm256_mul_pd(_mm256_set1_pd(f), x), z), _mm256_set1_pd(c));
+            let inside = _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_GT_OQ>(u, _mm256_set1_pd(-0.5)),
+                _mm256_cmp_pd::<_CMP_LT_OQ>(u, _mm256_set1_pd(n as f64 - 0.5)),
+            );
+            let t = _mm256_cvtepi32_pd(_mm256_cvttpd_epi32(u));
+            let f = _mm256_sub_pd(u, t);
+            let up = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(f, half), one);
+            let down = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(f, _mm256_set1_pd(-0.5)), one);
+            let mut out = [0i32; 4];
+            // SAFETY: `out` holds four i32.
+            unsafe {
+                _mm_storeu_si128(
+                    out.as_mut_ptr().cast(),
+                    _mm256_cvttpd_epi32(_mm256_sub_pd(_mm256_add_pd(t, up), down)),
+                )
+            };
+            (inside, out)
+        };
+        let (inside_u, u) = axis(x, self.fx, self.cx, self.width);
+        let (inside_v, v) = axis(y, self.fy, self.cy, self.height);
+        (_mm256_movemask_pd(_mm256_and_pd(front, _mm256_and_pd(inside_u, inside_v))), u, v)
+    }
+
     /// Row-major 3x3 intrinsic matrix, as `sensor_msgs/CameraInfo.K`.
     pub fn k(&self) -> [f64; 9] {
         [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0]
@@ -99,6 +161,40 @@ mod tests {
             assert_eq!(c.pixel_of(&p), rounded(&p), "pixel ({u}, {v})");
         }
         assert_eq!(c.pixel_of(&Point3::new(f64::NAN, 0.0, 1.0)), None);
+    }
+
+    #[test]
+    fn a_cloud_takes_each_points_pixel() {
+        // Points all about the image, behind it, on the half-pixel edges, NaN: the batch gives
+        // what `pixel_of` gives each, in order.
+        let cam = PinholeCamera { width: 64, height: 48, fx: 50.0, fy: 50.5, cx: 31.7, cy: 23.2 };
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut points: Vec<Point3<f32>> = (0..20_003)
+            .map(|_| {
+                let mut r = || {
+                    s ^= s << 13;
+                    s ^= s >> 7;
+                    s ^= s << 17;
+                    (s % 20_000) as f32 / 1000.0 - 10.0
+                };
+                Point3::new(r(), r(), r() * 0.6 + 4.0)
+            })
+            .collect();
+        let edge = |u: f64| ((u - cam.cx) / cam.fx) as f32;
+        points.extend([
+            Point3::new(edge(-0.5), 0.0, 1.0),
+            Point3::new(edge(63.5), 0.0, 1.0),
+            Point3::new(edge(2.5), 0.0, 1.0),
+            Point3::new(f32::NAN, 0.0, 1.0),
+            Point3::new(0.0, 0.0, -1.0),
+            Point3::new(0.0, 0.0, 0.0),
+        ]);
+        let want: Vec<(usize, usize, usize)> =
+            (0..points.len()).filter_map(|i| cam.pixel_of(&points[i].cast::<f64>()).map(|(u, v)| (i, u, v))).collect();
+        let mut got = Vec::new();
+        cam.pixels_of(&points, |i, u, v| got.push((i, u, v)));
+        assert_eq!(got, want);
+        assert!(want.len() > 1000 && want.len() < points.len() - 1000, "some points in, some out");
     }
 
     #[test]

@@ -100,14 +100,12 @@ impl CostmapNode {
         let (w, h) = (camera.width as usize, camera.height as usize);
         let depth = self.clouds.get(f.stamp).map(|pts| {
             let mut depth = vec![f32::NAN; w * h];
-            for p in pts {
-                if let Some((u, v)) = camera.pixel_of(&p.cast::<f64>()) {
-                    let k = v * w + u;
-                    if depth[k].is_nan() || depth[k] > p.z {
-                        depth[k] = p.z;
-                    }
+            camera.pixels_of(pts, |i, u, v| {
+                let (k, z) = (v * w + u, pts[i].z);
+                if depth[k].is_nan() || depth[k] > z {
+                    depth[k] = z;
                 }
-            }
+            });
             depth
         });
         let (step, range) = (self.params.vote_step_px, self.params.max_vote_range_m);
