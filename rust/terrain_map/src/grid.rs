@@ -142,7 +142,16 @@ impl RollingGrid {
     /// cell's height is the [`ROBUST_RANK`]-th highest point (fewer points: the lowest of them)
     /// of its nearest range band.
     pub fn add_stereo(&mut self, x: f64, y: f64, height_m: f32, range_m: f64) {
-        let Some(i) = self.geometry.cell_of(x, y).filter(|_| height_m.is_finite()) else { return };
+        if let Some(i) = self.geometry.cell_of(x, y) {
+            self.add_stereo_at(i, height_m, range_m);
+        }
+    }
+
+    /// [`Self::add_stereo`] on cell `i` (row-major, as [`GridGeometry::cell_of`] numbers them).
+    pub fn add_stereo_at(&mut self, i: usize, height_m: f32, range_m: f64) {
+        if !height_m.is_finite() {
+            return;
+        }
         let b = band(range_m);
         let t = &mut self.tops[i];
         if b < t.band {
