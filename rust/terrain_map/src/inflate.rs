@@ -5,6 +5,8 @@
 use crate::grid::GridGeometry;
 use terrain_core::cost::{INSCRIBED, LETHAL, UNKNOWN};
 
+const _: () = assert!(UNKNOWN < 1, "unknown is below every inflated cost, so a max keeps a cost over it");
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InflationParams {
     /// The robot's half-width [m].
@@ -41,15 +43,25 @@ pub fn inflated_cost(d: f64, p: &InflationParams) -> i8 {
 /// cost, and unknown cells stay unknown unless an obstacle's inflation reaches them.
 ///
 /// Only an obstacle's edge cells spread cost (outside an obstacle the nearest obstacle cell is
-/// always an edge cell), through a kernel of offsets and costs computed once.
+/// always an edge cell), through a kernel of costs computed once: per row of it, the run of
+/// columns it reaches (a disc's row is one run), merged into the map's row by a max, which is
+/// what "the higher of its own and the inflated cost" is (unknown, −1, is below every cost).
 pub fn inflate(costs: &[i8], g: &GridGeometry, p: &InflationParams) -> Vec<i8> {
     let mut out = costs.to_vec();
     let r = (p.inflation_radius_m / g.resolution_m).ceil() as i64;
-    let kernel: Vec<(i64, i64, i8)> = (-r..=r)
-        .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
-        .map(|(dx, dy)| (dx, dy, inflated_cost(((dx * dx + dy * dy) as f64).sqrt() * g.resolution_m, p)))
-        .filter(|&(_, _, c)| c > 0)
+    let cost = |dx: i64, dy: i64| inflated_cost(((dx * dx + dy * dy) as f64).sqrt() * g.resolution_m, p);
+    // (dy, first dx, costs along the run).
+    let kernel: Vec<(i64, i64, Vec<i8>)> = (-r..=r)
+        .filter_map(|dy| {
+            let first = (-r..=r).find(|&dx| cost(dx, dy) > 0)?;
+            let run: Vec<i8> = (first..=r).map(|dx| cost(dx, dy)).take_while(|&c| c > 0).collect();
+            Some((dy, first, run))
+        })
         .collect();
+    debug_assert!(kernel
+        .iter()
+        .all(|(dy, first, run)| (-r..=r)
+            .all(|dx| (cost(dx, *dy) > 0) == (dx >= *first && dx < first + run.len() as i64))));
     let (w, h) = (g.width as i64, g.height as i64);
     let lethal = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && costs[(y * w + x) as usize] == LETHAL;
     for (i, &c) in costs.iter().enumerate() {
@@ -60,15 +72,15 @@ pub fn inflate(costs: &[i8], g: &GridGeometry, p: &InflationParams) -> Vec<i8> {
         if lethal(cx + 1, cy) && lethal(cx - 1, cy) && lethal(cx, cy + 1) && lethal(cx, cy - 1) {
             continue; // inside an obstacle: its edge cells reach everything it would
         }
-        for &(dx, dy, v) in &kernel {
-            let (x, y) = (cx + dx, cy + dy);
-            if x < 0 || y < 0 || x >= w || y >= h {
+        for (dy, first, run) in &kernel {
+            let y = cy + dy;
+            let (x0, x1) = ((cx + first).max(0), (cx + first + run.len() as i64).min(w));
+            if y < 0 || y >= h || x0 >= x1 {
                 continue;
             }
-            let k = (y * w + x) as usize;
-            if out[k] == UNKNOWN || v > out[k] {
-                out[k] = v;
-            }
+            let row = &mut out[(y * w + x0) as usize..(y * w + x1) as usize];
+            let from = (x0 - cx - first) as usize;
+            row.iter_mut().zip(&run[from..]).for_each(|(o, &v)| *o = (*o).max(v));
         }
     }
     out
