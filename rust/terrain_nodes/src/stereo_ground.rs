@@ -7,7 +7,7 @@ use crate::report::{kv, LogOnChange, Reporter};
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
 use terrain_geometry::ground::{heights, label, HeightLabel};
 use terrain_geometry::{GroundParams, GroundPlane};
-use terrain_ros::convert::{cloud_from_msg, labelled_cloud_msg, LABEL_OBSTACLE, LABEL_TRAVERSABLE};
+use terrain_ros::convert::{labelled_cloud_msg, points_from_msg, LABEL_OBSTACLE, LABEL_TRAVERSABLE};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
@@ -101,7 +101,7 @@ impl GroundNode {
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) {
         let t0 = std::time::Instant::now();
         let (stamp, frame) = (msg.header.stamp, msg.header.frame_id.clone());
-        let mut cloud = match cloud_from_msg(msg) {
+        let mut cloud = match points_from_msg(msg) {
             Ok(c) => c,
             Err(e) => {
                 self.malformed.log(bus, terrain_ros::bus::Level::Error, format!("dropping malformed cloud: {e}"));
@@ -118,7 +118,6 @@ impl GroundNode {
         };
         let r2 = (self.params.max_range_m * self.params.max_range_m) as f32;
         cloud.points.retain(|p| p.coords.norm_squared() <= r2);
-        cloud.pixel = None;
         let ground = match GroundPlane::fit(&cloud, &self.params.ground, self.prior.as_ref()) {
             Ok(g) => g,
             Err(e) => {

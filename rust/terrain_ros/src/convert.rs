@@ -56,7 +56,13 @@ fn read(bytes: &[u8], f: Field, big_endian: bool) -> f32 {
 /// The finite x, y, z points of a cloud, with each point's pixel when the cloud is organized
 /// (`height > 1`, as `stereo_image_proc` publishes: NaN where disparity was missing).
 pub fn cloud_from_msg(msg: &PointCloud2) -> Result<PointCloud, ConvertError> {
-    Ok(finite_points(msg, |_| ())?.0)
+    Ok(finite_points(msg, true, |_| ())?.0)
+}
+
+/// [`cloud_from_msg`] without the pixels (`pixel` is `None`): for a consumer that never asks
+/// where in the image a point was seen (the ground fit), a third less to write per point.
+pub fn points_from_msg(msg: &PointCloud2) -> Result<PointCloud, ConvertError> {
+    Ok(finite_points(msg, false, |_| ())?.0)
 }
 
 /// A cloud's finite points as depths alone: what a monitor of stereo coverage and range needs.
@@ -76,17 +82,18 @@ pub fn depths_from_msg(msg: &PointCloud2) -> Result<Depths, ConvertError> {
     Ok(Depths { z_m, organized: layout.organized })
 }
 
-/// The finite x, y, z points (with their pixels when organized) and `extra` of each such
-/// point's bytes.
+/// The finite x, y, z points (with their pixels when organized and `pixels` asked for) and
+/// `extra` of each such point's bytes.
 fn finite_points<T>(
     msg: &PointCloud2,
+    pixels: bool,
     mut extra: impl FnMut(&[u8]) -> T,
 ) -> Result<(PointCloud, Vec<T>), ConvertError> {
     let layout = Layout::checked(msg)?;
     let mut cloud = PointCloud {
         frame_id: msg.header.frame_id.clone(),
         points: Vec::with_capacity(layout.points),
-        pixel: layout.organized.map(|_| Vec::with_capacity(layout.points)),
+        pixel: layout.organized.filter(|_| pixels).map(|_| Vec::with_capacity(layout.points)),
         organized: layout.organized,
     };
     let mut extras = Vec::with_capacity(layout.points);
@@ -216,6 +223,8 @@ mod tests {
         assert_eq!(c.points[1], Point3f::new(4.0, 5.0, 6.0));
         assert_eq!(c.pixel.unwrap(), vec![(0, 0), (0, 1), (1, 1)]);
         assert_eq!(c.organized, Some((2, 2)));
+        let p = points_from_msg(&cloud()).unwrap();
+        assert_eq!((p.points, p.pixel, p.organized), (c.points, None, Some((2, 2))));
     }
 
     #[test]
@@ -356,7 +365,7 @@ pub fn le_bytes(values: &[f32]) -> Vec<u8> {
 /// of [`labelled_cloud_msg`]; any cloud with x, y, z and a float `height` field will do).
 pub fn labelled_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<f32>), ConvertError> {
     let fh = find(&msg.fields, "height", msg.point_step)?;
-    let (mut cloud, mut heights) = finite_points(msg, |p| read(p, fh, msg.is_bigendian))?;
+    let (mut cloud, mut heights) = finite_points(msg, true, |p| read(p, fh, msg.is_bigendian))?;
     if !heights.iter().all(|h| h.is_finite()) {
         retain_points(&mut cloud, &heights.iter().map(|h| h.is_finite()).collect::<Vec<_>>());
         heights.retain(|h| h.is_finite());
@@ -372,7 +381,7 @@ pub fn labels_from_msg(msg: &PointCloud2) -> Result<(PointCloud, Vec<u8>), Conve
         return Err(ConvertError::LabelField { datatype: f.datatype, offset: f.offset, point_step: msg.point_step });
     }
     let at = f.offset as usize;
-    finite_points(msg, |p| p[at])
+    finite_points(msg, true, |p| p[at])
 }
 
 #[cfg(test)]
