@@ -37,39 +37,45 @@ impl PinholeCamera {
         (inside(u, self.width) && inside(v, self.height))
             .then(|| (crate::round::round_i64(u) as usize, crate::round::round_i64(v) as usize))
     }
-    /// [`Self::pixel_of`] of each point (f32, optical frame) that has a pixel: `each(i, u, v)`
-    /// in the order of the points. The same pixels to the bit, four points at a time where the
+    /// [`Self::pixel_of`] of each point (f32 or f64, optical frame) that has a pixel:
+    /// `each(i, u, v)` in the order of the points. The same pixels to the bit, four points at a time where the
     /// CPU has AVX (a cloud is projected into a depth image once a frame).
-    pub fn pixels_of(&self, points: &[Point3<f32>], mut each: impl FnMut(usize, usize, usize)) {
+    pub fn pixels_of<T: Copy + Into<f64> + nalgebra::Scalar>(
+        &self,
+        points: &[Point3<T>],
+        mut each: impl FnMut(usize, usize, usize),
+    ) {
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx") {
             done = points.len() / 4 * 4;
             for (k, four) in points[..done].chunks_exact(4).enumerate() {
+                let lanes = |f: fn(&Point3<T>) -> T| std::array::from_fn(|k| f(&four[k]).into());
+                let (x, y, z) = (lanes(|p| p.x), lanes(|p| p.y), lanes(|p| p.z));
                 // SAFETY: the CPU has AVX, checked above.
-                let (inside, u, v) = unsafe { self.pixels_of_four(four) };
+                let (inside, u, v) = unsafe { self.pixels_of_four(x, y, z) };
                 for lane in (0..4).filter(|l| inside & (1 << l) != 0) {
                     each(4 * k + lane, u[lane] as usize, v[lane] as usize);
                 }
             }
         }
         for (i, p) in points.iter().enumerate().skip(done) {
-            if let Some((u, v)) = self.pixel_of(&p.cast::<f64>()) {
+            if let Some((u, v)) = self.pixel_of(&Point3::new(p.x.into(), p.y.into(), p.z.into())) {
                 each(i, u, v);
             }
         }
     }
 
-    /// [`Self::pixel_of`] of four points in AVX lanes, the same operations in the same order:
-    /// which have a pixel (bit per point) and the pixels' columns and rows.
+    /// [`Self::pixel_of`] of four points (x, y, z a lane each) in AVX lanes, the same
+    /// operations in the same order: which have a pixel (bit per point) and the pixels'
+    /// columns and rows.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn pixels_of_four(&self, p: &[Point3<f32>]) -> (i32, [i32; 4], [i32; 4]) {
+    unsafe fn pixels_of_four(&self, x: [f64; 4], y: [f64; 4], z: [f64; 4]) -> (i32, [i32; 4], [i32; 4]) {
         use std::arch::x86_64::*;
-        let lanes = |f: fn(&Point3<f32>) -> f32| {
-            _mm256_setr_pd(f(&p[0]) as f64, f(&p[1]) as f64, f(&p[2]) as f64, f(&p[3]) as f64)
-        };
-        let (x, y, z) = (lanes(|p| p.x), lanes(|p| p.y), lanes(|p| p.z));
+        // SAFETY: four f64 read from arrays of four.
+        let (x, y, z) =
+            unsafe { (_mm256_loadu_pd(x.as_ptr()), _mm256_loadu_pd(y.as_ptr()), _mm256_loadu_pd(z.as_ptr())) };
         let front = _mm256_cmp_pd::<_CMP_GT_OQ>(z, _mm256_set1_pd(1e-9));
         let (half, one) = (_mm256_set1_pd(0.5), _mm256_set1_pd(1.0));
         // Projected, tested to lie in (-0.5, n - 0.5), rounded halves away from zero by the
@@ -194,6 +200,10 @@ mod tests {
         let mut got = Vec::new();
         cam.pixels_of(&points, |i, u, v| got.push((i, u, v)));
         assert_eq!(got, want);
+        let wide: Vec<Point3<f64>> = points.iter().map(|p| p.cast::<f64>()).collect();
+        got.clear();
+        cam.pixels_of(&wide, |i, u, v| got.push((i, u, v)));
+        assert_eq!(got, want, "from f64 points");
         assert!(want.len() > 1000 && want.len() < points.len() - 1000, "some points in, some out");
     }
 

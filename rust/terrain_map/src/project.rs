@@ -164,29 +164,36 @@ pub fn add_classifier_votes(
     let g = grid.geometry;
     let (cx, cy) = (odom_from_camera.translation.x, odom_from_camera.translation.y);
     let range2 = max_range_m * max_range_m;
+    // A row's cells in range, with their ground points (camera frame), projected together.
+    let (mut cols, mut points) = (Vec::with_capacity(g.width), Vec::with_capacity(g.width));
     for row in 0..g.height {
         let (_, y) = g.centre_at(0, row);
         if (y - cy).abs() > max_range_m {
             continue;
         }
         let along = base + y * ey;
+        cols.clear();
+        points.clear();
         for col in 0..g.width {
             let (x, _) = g.centre_at(col, row);
             if (x - cx).powi(2) + (y - cy).powi(2) > range2 {
                 continue;
             }
             let p = Point3::from(along + x * ex);
-            if p.coords.norm_squared() > range2 {
-                continue;
-            }
-            let Some((u, v)) = camera.pixel_of(&p) else { continue };
-            if depth_at(u, v).is_some_and(|s| (s as f64) < 0.95 * p.z) {
-                continue; // something stands in front of this ground
-            }
-            if let Some(vt) = vote(u, v) {
-                grid.add_vote_at(row * g.width + col, vt, p.coords.norm());
+            if p.coords.norm_squared() <= range2 {
+                cols.push(col);
+                points.push(p);
             }
         }
+        camera.pixels_of(&points, |k, u, v| {
+            let p = &points[k];
+            if depth_at(u, v).is_some_and(|s| (s as f64) < 0.95 * p.z) {
+                return; // something stands in front of this ground
+            }
+            if let Some(vt) = vote(u, v) {
+                grid.add_vote_at(row * g.width + cols[k], vt, p.coords.norm());
+            }
+        });
     }
 }
 
