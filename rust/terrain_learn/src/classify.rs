@@ -92,6 +92,10 @@ fn classify_regions(
     LabelImage { width, height, label, confidence, probabilities, novelty }
 }
 
+/// One band of rows of [`segment_planes`]' images, not yet written: the label image's, then
+/// each value image's.
+type Band<'a> = (&'a mut [MaybeUninit<u8>], Vec<&'a mut [MaybeUninit<f32>]>);
+
 /// Images in which every frame pixel takes its segment's value: `labels[s]` in the first, and
 /// `tables[i][s]` in the i-th of the others. Bands of rows are filled in parallel; frame rows
 /// that lie in the same working row (`factor` of them) have the same segments, so within a
@@ -112,7 +116,7 @@ fn segment_planes(
     let mut planes: Vec<Vec<f32>> = tables.iter().map(|_| Vec::with_capacity(n)).collect();
     {
         let mut plane_bands: Vec<_> = planes.iter_mut().map(|p| p.spare_capacity_mut()[..n].chunks_mut(band)).collect();
-        let bands: Vec<(&mut [MaybeUninit<u8>], Vec<&mut [MaybeUninit<f32>]>)> = label.spare_capacity_mut()[..n]
+        let bands: Vec<Band> = label.spare_capacity_mut()[..n]
             .chunks_mut(band)
             .map(|l| (l, plane_bands.iter_mut().map(|b| b.next().expect("as many bands")).collect()))
             .collect();
