@@ -283,15 +283,12 @@ pub fn labelled_cloud_msg(
     const STEP: u32 = 20; // 4 x float32 + uint8, padded to a multiple of 4
     let f = |name: &str, offset, datatype| PointField { name: name.into(), offset, datatype, count: 1 };
     let n = cloud.points.len().min(heights.len()).min(labels.len());
-    // Each point's bytes made whole and appended: nothing zeroed first.
-    let mut data = Vec::with_capacity(n * STEP as usize);
-    for ((p, h), &l) in cloud.points.iter().zip(heights).zip(labels).take(n) {
-        let mut point = [0u8; STEP as usize];
-        for (o, v) in point.chunks_exact_mut(4).zip([p.x, p.y, p.z, *h]) {
+    let mut data = vec![0u8; n * STEP as usize];
+    for (((out, p), h), &l) in data.chunks_exact_mut(STEP as usize).zip(&cloud.points).zip(heights).zip(labels) {
+        for (o, v) in out.chunks_exact_mut(4).zip([p.x, p.y, p.z, *h]) {
             o.copy_from_slice(&v.to_le_bytes());
         }
-        point[16] = l;
-        data.extend_from_slice(&point);
+        out[16] = l;
     }
     PointCloud2 {
         header,
@@ -354,11 +351,11 @@ pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::He
 
 /// Float32 values as little-endian bytes, the layout every message here declares.
 pub fn le_bytes(values: &[f32]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(values.len() * 4);
-    for v in values {
-        out.extend_from_slice(&v.to_le_bytes());
+    if cfg!(target_endian = "little") {
+        // The floats' own bytes are their little-endian bytes: one copy.
+        return bytemuck::cast_slice(values).to_vec();
     }
-    out
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
 /// The finite points of a labelled cloud with their heights above the ground [m] (the inverse
@@ -649,6 +646,14 @@ mod image_tests {
     use super::*;
     use crate::msgs::sensor_msgs::{CameraInfo, Image};
     use crate::msgs::stereo_msgs::DisparityImage;
+
+    #[test]
+    fn float_pixels_go_out_as_little_endian_bytes() {
+        let v = [1.5f32, -2.0, f32::NAN, 3.25e-7];
+        let want: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        assert_eq!(le_bytes(&v), want);
+        assert_eq!(le_bytes(&[]), Vec::<u8>::new());
+    }
 
     fn info(w: u32, h: u32) -> CameraInfo {
         let mut i = CameraInfo { width: w, height: h, ..Default::default() };
