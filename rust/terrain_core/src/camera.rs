@@ -38,8 +38,9 @@ impl PinholeCamera {
             .then(|| (crate::round::round_i64(u) as usize, crate::round::round_i64(v) as usize))
     }
     /// [`Self::pixel_of`] of each point (f32 or f64, optical frame) that has a pixel:
-    /// `each(i, u, v)` in the order of the points. The same pixels to the bit, four points at a time where the
-    /// CPU has AVX (a cloud is projected into a depth image once a frame).
+    /// `each(i, u, v)` in the order of the points. The same pixels to the bit, four points at a
+    /// time where the CPU has AVX (the cost map projects a cloud into a depth image, and its
+    /// ground cells into the image, every frame).
     pub fn pixels_of<T: Copy + Into<f64> + nalgebra::Scalar>(
         &self,
         points: &[Point3<T>],
