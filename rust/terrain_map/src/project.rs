@@ -24,8 +24,7 @@ pub fn add_stereo_points(
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx") {
         done = n / 4 * 4;
-        let m: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]));
-        let place = Place { m, t: [t.x, t.y, t.z], geometry: grid.geometry };
+        let place = Place::new(odom_from_camera, grid.geometry);
         for (p, h) in points[..done].chunks_exact(4).zip(heights[..done].chunks_exact(4)) {
             let near: [bool; 4] = std::array::from_fn(|k| p[k].coords.norm_squared() <= range2);
             if !near.contains(&true) {
@@ -64,6 +63,11 @@ struct Place {
 
 #[cfg(target_arch = "x86_64")]
 impl Place {
+    fn new(odom_from_camera: &Isometry3<f64>, geometry: terrain_core::grid::GridGeometry) -> Place {
+        let (r, t) = (odom_from_camera.rotation.to_rotation_matrix(), odom_from_camera.translation.vector);
+        Place { m: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])), t: [t.x, t.y, t.z], geometry }
+    }
+
     /// The cells (if inside the map), ranges [m] and odom (x, y) [m] of four camera points.
     #[target_feature(enable = "avx")]
     unsafe fn four(&self, p: &[Point3<f32>]) -> ([Option<usize>; 4], [f64; 4], [[f64; 4]; 2]) {
@@ -242,8 +246,7 @@ mod tests {
         // Point by point, the odom place and range to the bit (a cell rarely tells an ulp).
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx") {
-            let m: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| rot[(i, j)]));
-            let place = Place { m, t: [t.x, t.y, t.z], geometry: plain.geometry };
+            let place = Place::new(&pose, plain.geometry);
             for four in points.chunks_exact(4) {
                 // SAFETY: the CPU has AVX, checked above.
                 let (cells, ranges, odom) = unsafe { place.four(four) };

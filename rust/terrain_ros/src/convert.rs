@@ -322,10 +322,7 @@ pub fn organized_cloud_msg(cloud: &PointCloud, header: crate::msgs::std_msgs::He
     // Written as bytes at once (NaN, then each point at its pixel): no float copy of the whole
     // cloud to convert afterwards, and no zeroing before the NaNs.
     let nan: [u8; STEP as usize] = std::array::from_fn(|i| f32::NAN.to_le_bytes()[i % 4]);
-    let mut data = Vec::with_capacity((w * h) as usize * STEP as usize);
-    for _ in 0..w * h {
-        data.extend_from_slice(&nan);
-    }
+    let mut data = nan.repeat((w * h) as usize);
     for (i, p) in cloud.points.iter().enumerate() {
         let k = match (&cloud.pixel, cloud.organized) {
             (Some(px), Some(_)) => (px[i].1 * w + px[i].0) as usize,
