@@ -512,15 +512,7 @@ pub fn f32_image(img: &crate::msgs::sensor_msgs::Image) -> Result<Vec<f32>, Imag
     if img.encoding != "32FC1" {
         return Err(ImageError::Encoding(img.encoding.clone(), "32FC1"));
     }
-    let be = img.is_bigendian != 0;
-    pixel_f32(img, 4, |b| {
-        let a: [u8; 4] = b.try_into().unwrap();
-        if be {
-            f32::from_be_bytes(a)
-        } else {
-            f32::from_le_bytes(a)
-        }
-    })
+    float32_pixels(img)
 }
 
 /// A `mono8` image's bytes, row-major without padding (class ids, costs).
@@ -529,10 +521,41 @@ pub fn mono8_image(img: &crate::msgs::sensor_msgs::Image) -> Result<Vec<u8>, Ima
         return Err(ImageError::Encoding(img.encoding.clone(), "mono8"));
     }
     let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
-    if step < w || step.checked_mul(h).is_none_or(|n| n > img.data.len()) {
+    check_rows(img, 1)?;
+    let mut out = Vec::with_capacity(w * h);
+    for v in 0..h {
+        out.extend_from_slice(&img.data[v * step..v * step + w]);
+    }
+    Ok(out)
+}
+
+/// The floats of a 4-byte-a-pixel image (`32FC1`), row-major without padding, in the byte
+/// order it declares: each row's bytes copied at once, swapped only when that order is not
+/// this machine's.
+fn float32_pixels(img: &crate::msgs::sensor_msgs::Image) -> Result<Vec<f32>, ImageError> {
+    let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
+    check_rows(img, 4)?;
+    let mut out = vec![0.0f32; w * h];
+    if w == 0 {
+        return Ok(out);
+    }
+    let swap = (img.is_bigendian != 0) != cfg!(target_endian = "big");
+    for (v, row) in out.chunks_exact_mut(w).enumerate() {
+        bytemuck::cast_slice_mut::<f32, u8>(row).copy_from_slice(&img.data[v * step..v * step + 4 * w]);
+        if swap {
+            row.iter_mut().for_each(|x| *x = f32::from_bits(x.to_bits().swap_bytes()));
+        }
+    }
+    Ok(out)
+}
+
+/// Refuses an image whose rows of `bytes_per` bytes a pixel do not fit its step and data.
+fn check_rows(img: &crate::msgs::sensor_msgs::Image, bytes_per: usize) -> Result<(), ImageError> {
+    let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
+    if w.checked_mul(bytes_per).is_none_or(|row| step < row) || step.checked_mul(h).is_none_or(|n| n > img.data.len()) {
         return Err(ImageError::Size { width: img.width, height: img.height, step: img.step, len: img.data.len() });
     }
-    Ok((0..h).flat_map(|v| img.data[v * step..v * step + w].iter().copied()).collect())
+    Ok(())
 }
 
 fn pixel_f32(
@@ -541,10 +564,7 @@ fn pixel_f32(
     decode: impl Fn(&[u8]) -> f32,
 ) -> Result<Vec<f32>, ImageError> {
     let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
-    let bad = || ImageError::Size { width: img.width, height: img.height, step: img.step, len: img.data.len() };
-    if step < w * bytes_per || step.checked_mul(h).is_none_or(|n| n > img.data.len()) {
-        return Err(bad());
-    }
+    check_rows(img, bytes_per)?;
     let mut out = Vec::with_capacity(w * h);
     for v in 0..h {
         out.extend(img.data[v * step..v * step + w * bytes_per].chunks_exact(bytes_per).map(&decode));
@@ -584,14 +604,7 @@ pub fn cloud_from_depth_image(
     }
     let be = img.is_bigendian != 0;
     let depth = match img.encoding.as_str() {
-        "32FC1" => pixel_f32(img, 4, |b| {
-            let a: [u8; 4] = b.try_into().unwrap();
-            if be {
-                f32::from_be_bytes(a)
-            } else {
-                f32::from_le_bytes(a)
-            }
-        })?,
+        "32FC1" => float32_pixels(img)?,
         "16UC1" | "mono16" => pixel_f32(img, 2, |b| {
             let a: [u8; 2] = b.try_into().unwrap();
             (if be { u16::from_be_bytes(a) } else { u16::from_le_bytes(a) }) as f32 / 1000.0
@@ -612,18 +625,7 @@ pub fn cloud_from_disparity_image(
     if (cam.width, cam.height) != (img.width, img.height) {
         return Err(ImageError::InfoMismatch(cam.width, cam.height, img.width, img.height));
     }
-    if img.encoding != "32FC1" {
-        return Err(ImageError::Encoding(img.encoding.clone(), "32FC1"));
-    }
-    let be = img.is_bigendian != 0;
-    let disp = pixel_f32(img, 4, |b| {
-        let a: [u8; 4] = b.try_into().unwrap();
-        if be {
-            f32::from_be_bytes(a)
-        } else {
-            f32::from_le_bytes(a)
-        }
-    })?;
+    let disp = f32_image(img)?;
     let ft = msg.f * msg.T;
     let depth: Vec<f32> = disp
         .iter()
@@ -817,6 +819,16 @@ mod rgb_tests {
         assert!(matches!(mono8_image(&img), Err(ImageError::Encoding(..))));
         let short = Image { data: vec![0; 4], ..img.clone() };
         assert!(matches!(f32_image(&short), Err(ImageError::Size { .. })));
+        // Two padded rows, in big-endian byte order: each row from its own step, each float
+        // swapped.
+        let values = [0.25f32, -1.0, 3.5, f32::MIN_POSITIVE];
+        let rows: Vec<u8> = values
+            .chunks(2)
+            .flat_map(|r| r.iter().flat_map(|v| v.to_be_bytes()).chain([7, 7]).collect::<Vec<_>>())
+            .collect();
+        let big = Image { height: 2, is_bigendian: 1, data: rows, ..img.clone() };
+        assert_eq!(f32_image(&big).unwrap(), values);
+        assert!(matches!(f32_image(&Image { height: 3, ..big }), Err(ImageError::Size { .. })));
         let m = Image {
             width: 2,
             height: 2,
