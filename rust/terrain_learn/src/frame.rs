@@ -252,31 +252,52 @@ fn prefetch(v: &[f32]) {
     let _ = v;
 }
 
-/// Segment pairs that share a boundary, with its length in working-pixel sides.
+/// Segment pairs that share a boundary, with its length in working-pixel sides, in ascending
+/// order of the pair.
+///
+/// Each segment keeps a short list of the higher-numbered segments it touches, searched
+/// linearly (a segment touches a handful), and the lists are sorted at the end: no sort of
+/// every boundary pixel pair. Along a horizontal boundary the same pair repeats pixel after
+/// pixel, so the pair just counted is checked first.
 fn touching(sp: &Superpixels) -> Vec<(u32, u32, f32)> {
     let (w, h) = (sp.width, sp.height);
-    let mut keys = Vec::new();
+    let mut near: Vec<Vec<(u32, u32)>> = vec![Vec::new(); sp.count];
+    let mut last = (u32::MAX, u32::MAX, usize::MAX);
+    let mut add = |a: u32, b: u32| {
+        if a == b {
+            return;
+        }
+        let (a, b) = (a.min(b), a.max(b));
+        let list = &mut near[a as usize];
+        if (last.0, last.1) == (a, b) {
+            list[last.2].1 += 1;
+            return;
+        }
+        let at = match list.iter().position(|e| e.0 == b) {
+            Some(at) => at,
+            None => {
+                list.push((b, 0));
+                list.len() - 1
+            }
+        };
+        list[at].1 += 1;
+        last = (a, b, at);
+    };
     for y in 0..h {
-        for x in 0..w {
-            let a = sp.label[y * w + x];
-            for b in [(x + 1 < w).then(|| sp.label[y * w + x + 1]), (y + 1 < h).then(|| sp.label[(y + 1) * w + x])]
-                .into_iter()
-                .flatten()
-            {
-                if a != b {
-                    keys.push(((a.min(b) as u64) << 32) | a.max(b) as u64);
-                }
+        let row = &sp.label[y * w..(y + 1) * w];
+        for x in 1..w {
+            add(row[x - 1], row[x]);
+        }
+        if y + 1 < h {
+            for (&a, &b) in row.iter().zip(&sp.label[(y + 1) * w..(y + 2) * w]) {
+                add(a, b);
             }
         }
     }
-    keys.sort_unstable();
-    let mut edges: Vec<(u32, u32, f32)> = Vec::new();
-    for k in keys {
-        let (a, b) = ((k >> 32) as u32, k as u32);
-        match edges.last_mut() {
-            Some(e) if e.0 == a && e.1 == b => e.2 += 1.0,
-            _ => edges.push((a, b, 1.0)),
-        }
+    let mut edges = Vec::with_capacity(near.iter().map(Vec::len).sum());
+    for (a, mut list) in near.into_iter().enumerate() {
+        list.sort_unstable();
+        edges.extend(list.into_iter().map(|(b, n)| (a as u32, b, n as f32)));
     }
     edges
 }
@@ -331,6 +352,42 @@ mod tests {
         // Every touching pair once, and only touching ones.
         assert!(r.edges.windows(2).all(|e| (e[0].0, e[0].1) < (e[1].0, e[1].1)));
         assert!(r.edges.iter().all(|e| e.0 < e.1 && e.2 >= 1.0));
+    }
+
+    #[test]
+    fn touching_pairs_are_every_boundary_pixel_pair_counted() {
+        // Labels in blocks with ragged edges and a few isolated pixels, as SLIC leaves them.
+        let (w, h, count) = (37, 23, 29u32);
+        let label: Vec<u32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                if (x * 7 + y * 13) % 41 == 0 {
+                    ((x * 3 + y) % count as usize) as u32
+                } else {
+                    (((x + (y % 3)) / 6 + (y / 5) * 7) % count as usize) as u32
+                }
+            })
+            .collect();
+        let sp = Superpixels { width: w, height: h, factor: 1, label, count: count as usize };
+        // Every pair of side-by-side and stacked pixels in different segments, counted by sorting.
+        let mut keys = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                let a = sp.label[y * w + x];
+                let next = [(x + 1 < w).then(|| sp.label[y * w + x + 1]), (y + 1 < h).then(|| sp.label[(y + 1) * w + x])];
+                keys.extend(next.into_iter().flatten().filter(|&b| b != a).map(|b| (a.min(b), a.max(b))));
+            }
+        }
+        keys.sort_unstable();
+        let mut want: Vec<(u32, u32, f32)> = Vec::new();
+        for (a, b) in keys {
+            match want.last_mut() {
+                Some(e) if (e.0, e.1) == (a, b) => e.2 += 1.0,
+                _ => want.push((a, b, 1.0)),
+            }
+        }
+        assert!(want.len() > 60 && want.iter().any(|e| e.2 > 5.0), "{want:?}");
+        assert_eq!(touching(&sp), want);
     }
 
     #[test]
