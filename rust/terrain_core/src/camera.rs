@@ -50,19 +50,34 @@ impl PinholeCamera {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx") {
             done = points.len() / 4 * 4;
-            for (k, four) in points[..done].chunks_exact(4).enumerate() {
-                let lanes = |f: fn(&Point3<T>) -> T| std::array::from_fn(|k| f(&four[k]).into());
-                let (x, y, z) = (lanes(|p| p.x), lanes(|p| p.y), lanes(|p| p.z));
-                // SAFETY: the CPU has AVX, checked above.
-                let (inside, u, v) = unsafe { self.pixels_of_four(x, y, z) };
-                for lane in (0..4).filter(|l| inside & (1 << l) != 0) {
-                    each(4 * k + lane, u[lane] as usize, v[lane] as usize);
-                }
-            }
+            // SAFETY: the CPU has AVX, checked above.
+            unsafe { self.pixels_of_avx(&points[..done], &mut each) };
         }
         for (i, p) in points.iter().enumerate().skip(done) {
             if let Some((u, v)) = self.pixel_of(&Point3::new(p.x.into(), p.y.into(), p.z.into())) {
                 each(i, u, v);
+            }
+        }
+    }
+
+    /// [`Self::pixels_of`] of a whole number of fours of points on AVX: one function with the
+    /// four-point kernel and `each` inlined into it.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn pixels_of_avx<T: Copy + Into<f64> + nalgebra::Scalar>(
+        &self,
+        points: &[Point3<T>],
+        each: &mut impl FnMut(usize, usize, usize),
+    ) {
+        for (k, four) in points.chunks_exact(4).enumerate() {
+            let lanes = |f: fn(&Point3<T>) -> T| std::array::from_fn(|k| f(&four[k]).into());
+            let (x, y, z) = (lanes(|p| p.x), lanes(|p| p.y), lanes(|p| p.z));
+            // SAFETY: this function runs only where the CPU has AVX.
+            let (mut inside, u, v) = unsafe { self.pixels_of_four(x, y, z) };
+            while inside != 0 {
+                let lane = inside.trailing_zeros() as usize;
+                inside &= inside - 1;
+                each(4 * k + lane, u[lane] as usize, v[lane] as usize);
             }
         }
     }
@@ -72,6 +87,7 @@ impl PinholeCamera {
     /// columns and rows.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
+    #[inline]
     unsafe fn pixels_of_four(&self, x: [f64; 4], y: [f64; 4], z: [f64; 4]) -> (i32, [i32; 4], [i32; 4]) {
         use std::arch::x86_64::*;
         // SAFETY: four f64 read from arrays of four.
