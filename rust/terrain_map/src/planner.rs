@@ -110,15 +110,18 @@ pub fn plan(
     // eight times, once per neighbour it is reached from.
     let (w, h) = (g.width, g.height);
     let n = costs.len();
-    let mut enter = Vec::with_capacity(n);
-    let mut to_goal = Vec::with_capacity(n);
-    for row in 0..h {
-        for col in 0..w {
-            let i = row * w + col;
+    let enter: Vec<f64> = (0..n)
+        .map(|i| {
             let c = step_cost(costs[i], p).or_else(|| escaping.contains(&i).then_some(ESCAPE_COST));
-            enter.push(c.unwrap_or(f64::INFINITY));
-            let (x, y) = g.centre_at(col, row);
-            to_goal.push(((x - goal.0).powi(2) + (y - goal.1).powi(2)).sqrt());
+            c.unwrap_or(f64::INFINITY)
+        })
+        .collect();
+    // A loop of its own, so that it runs in vector lanes (square roots four at a time).
+    let mut to_goal = vec![0.0f64; n];
+    for (row, line) in to_goal.chunks_exact_mut(w.max(1)).enumerate() {
+        let dy2 = (g.centre_at(0, row).1 - goal.1).powi(2);
+        for (col, d) in line.iter_mut().enumerate() {
+            *d = ((g.centre_at(col, row).0 - goal.0).powi(2) + dy2).sqrt();
         }
     }
     let (straight_m, diagonal_m) = (g.resolution_m, std::f64::consts::SQRT_2 * g.resolution_m);
@@ -187,13 +190,16 @@ pub fn plan(
     })
 }
 
+/// A cell's eight neighbours (column, row steps), sides first.
+const NEIGHBOURS: [(isize, isize); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
+
 /// Calls `f` with each 8-connected neighbour of cell `i` of a `w`×`h` grid, in a fixed order, and
 /// whether the step to it is diagonal. (A visitor, not an iterator: this is the inner loop of
-/// both searches, and the iterator's adapters cost a fifth of a plan.)
+/// the search, and the iterator's adapters cost a fifth of a plan.)
 #[inline(always)]
 fn each_neighbour(i: usize, w: usize, h: usize, mut f: impl FnMut(usize, bool)) {
     let (x, y) = (i % w, i / w);
-    for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+    for (dx, dy) in NEIGHBOURS {
         let (nx, ny) = (x.wrapping_add_signed(dx), y.wrapping_add_signed(dy));
         // A step off the grid wraps to a huge index: one comparison each way.
         if nx < w && ny < h {
@@ -214,19 +220,26 @@ fn nearest_to_goal(
 ) -> Vec<bool> {
     let (w, h) = (g.width, g.height);
     let mut reached = vec![false; costs.len()];
-    let mut todo = vec![s];
+    // Cells to visit by column and row: no division to find a cell's neighbours. What is
+    // reached, and the least distance, are the same in any order of visits.
+    let mut todo = vec![(s % w, s / w)];
     reached[s] = true;
     let mut nearest_m = f64::INFINITY;
-    while let Some(i) = todo.pop() {
+    while let Some((x, y)) = todo.pop() {
+        let i = y * w + x;
         if step_cost(costs[i], p).is_some() {
             nearest_m = nearest_m.min(to_goal[i]);
         }
-        each_neighbour(i, w, h, |j, _| {
-            if !reached[j] && enter[j] != f64::INFINITY {
-                reached[j] = true;
-                todo.push(j);
+        for (dx, dy) in NEIGHBOURS {
+            let (nx, ny) = (x.wrapping_add_signed(dx), y.wrapping_add_signed(dy));
+            if nx < w && ny < h {
+                let j = ny * w + nx;
+                if !reached[j] && enter[j] != f64::INFINITY {
+                    reached[j] = true;
+                    todo.push((nx, ny));
+                }
             }
-        });
+        }
     }
     (0..costs.len()).map(|i| reached[i] && to_goal[i] == nearest_m && step_cost(costs[i], p).is_some()).collect()
 }
