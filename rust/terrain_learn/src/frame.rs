@@ -374,7 +374,8 @@ mod tests {
         for y in 0..h {
             for x in 0..w {
                 let a = sp.label[y * w + x];
-                let next = [(x + 1 < w).then(|| sp.label[y * w + x + 1]), (y + 1 < h).then(|| sp.label[(y + 1) * w + x])];
+                let next =
+                    [(x + 1 < w).then(|| sp.label[y * w + x + 1]), (y + 1 < h).then(|| sp.label[(y + 1) * w + x])];
                 keys.extend(next.into_iter().flatten().filter(|&b| b != a).map(|b| (a.min(b), a.max(b))));
             }
         }
