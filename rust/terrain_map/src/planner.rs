@@ -116,7 +116,7 @@ pub fn plan(
             c.unwrap_or(f64::INFINITY)
         })
         .collect();
-    // A loop of its own, so that it runs in vector lanes (square roots four at a time).
+    // A loop of its own, so that it runs in vector lanes (two square roots at a time).
     let mut to_goal = vec![0.0f64; n];
     for (row, line) in to_goal.chunks_exact_mut(w.max(1)).enumerate() {
         let dy2 = (g.centre_at(0, row).1 - goal.1).powi(2);
