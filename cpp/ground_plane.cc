@@ -199,17 +199,42 @@ Peak vote(const Soa &pts, const std::vector<Eigen::Vector3d> &normals, double d_
 // depth noise grows with the square of the range, so each point is weighted by 1 / range^2
 // (near ground dominates, as its heights are the ones that matter). Keeps the normal on the side
 // of `towards`.
-PlaneFit refine(const Soa &pts, Eigen::Vector3d n, double d, double band_m, const Eigen::Vector3d &towards) {
+// The inlier band at a point: the fixed band, or wider where stereo's depth noise is larger.
+// A depth error dz along the ray moves the point's height by dz * |n.p| / z, and stereo's depth
+// error grows as z^2 * sigma_d / (f B): so the height noise is z * |n.p| * sigma_d / (f B).
+struct Band {
+  float fixed_m;
+  // 3 * sigma_d / (f B) [1/m]; 0 where the stereo model is unknown.
+  float per_m;
+  // `sensor_dist_m` is |n.p|, the point's distance from the plane through the sensor.
+  float at(float z, float sensor_dist_m) const { return std::max(fixed_m, per_m * std::abs(z) * std::abs(sensor_dist_m)); }
+};
+
+Band band_of(const HoughParams &p, double shrink = 1.0) {
+  const double per = p.fb_px_m > 0.0 ? 3.0 * p.disparity_sigma_px / p.fb_px_m : 0.0;
+  return Band{static_cast<float>(p.inlier_band_m * shrink), static_cast<float>(per * shrink)};
+}
+
+PlaneFit refine(const Soa &pts, Eigen::Vector3d n, double d, const HoughParams &params, const Eigen::Vector3d &towards) {
   PlaneFit fit{};
   for (const double shrink : {1.0, 0.66, 0.5, 0.5}) {
     // The band test in float and the six distinct moments accumulated in double: the
     // per-point work of an Eigen outer product, without its temporaries.
-    const float nx = n.x(), ny = n.y(), nz = n.z(), fd = d, band = band_m * shrink;
+    const float nx = n.x(), ny = n.y(), nz = n.z(), fd = d;
+    const Band band = band_of(params, shrink);
     double w0 = 0, sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
-    uint32_t count = 0;
+    uint32_t count = 0, below = 0;
     for (size_t i = 0; i < pts.size(); ++i) {
       const float x = pts.x[i], y = pts.y[i], z = pts.z[i];
-      if (std::abs(nx * x + ny * y + nz * z + fd) > band) continue;
+      const float r = nx * x + ny * y + nz * z + fd;
+      // The point's own band: stereo noise scales with its depth and with how steeply its ray
+      // meets the plane (|n.p| = |r - d|).
+      const float b = band.at(z, r - fd);
+      if (std::abs(r) > b) {
+        // Well under the plane (twice its band and 10 cm more): no real ground lies there.
+        if (shrink == 1.0 && r < -(2.0f * b + 0.1f)) ++below;
+        continue;
+      }
       const double px = x, py = y, pz = z;
       const double w = 1.0 / std::max(px * px + py * py + pz * pz, 0.25);
       const double wx = w * px, wy = w * py, wz = w * pz;
@@ -235,7 +260,10 @@ PlaneFit refine(const Soa &pts, Eigen::Vector3d n, double d, double band_m, cons
     if (m.dot(towards) < 0) m = -m;
     n = m.normalized();
     d = -n.dot(mean);
-    if (shrink == 1.0) fit.inliers = count;  // support is counted in the full band
+    if (shrink == 1.0) {  // support is counted in the full band
+      fit.inliers = count;
+      fit.below = below;
+    }
   }
   fit.normal_x = n.x();
   fit.normal_y = n.y();
@@ -251,21 +279,39 @@ PlaneFit search(const Soa &pts, const Soa &full, const Eigen::Vector3d &centre, 
                 const Eigen::Vector3d &expected) {
   const Soa voters = thin(pts, kMaxVoters);
   const Peak coarse = vote(voters, cap_normals(centre, radius_deg, p.coarse_step_deg), d_min, d_max, p.d_step_m);
-  if (coarse.votes == 0) return PlaneFit{};
+  if (coarse.votes == 0) {
+    PlaneFit none{};
+    none.points = static_cast<uint32_t>(pts.size());
+    none.reason = 1;
+    return none;
+  }
   // The fine stage only needs the points the coarse plane could be resting on.
   const double fine_radius = 1.5 * p.coarse_step_deg;
   const Soa close = near_plane(pts, coarse.normal, coarse.d, 4 * p.d_step_m + std::sin(fine_radius * kDegToRad) * 10.0);
   const Peak fine = vote(thin(close, kMaxVoters), cap_normals(coarse.normal, fine_radius, p.fine_step_deg), coarse.d - 3 * p.d_step_m,
                          coarse.d + 3 * p.d_step_m, p.d_step_m / 2);
   // Support is judged on the voxel grid (even density); the plane itself comes from every point.
-  const uint32_t support = refine(pts, fine.normal, fine.d, p.inlier_band_m, expected).inliers;
-  PlaneFit fit = refine(full, fine.normal, fine.d, p.inlier_band_m, expected);
-  fit.inliers = support;
+  const PlaneFit support = refine(pts, fine.normal, fine.d, p, expected);
+  PlaneFit fit = refine(full, fine.normal, fine.d, p, expected);
+  fit.inliers = support.inliers;
+  fit.below = support.below;
   fit.votes = fine.votes;
   fit.points = static_cast<uint32_t>(pts.size());
-  const double tilt = std::acos(std::clamp(unit(fit.normal_x, fit.normal_y, fit.normal_z).dot(expected), -1.0, 1.0)) / kDegToRad;
-  fit.found = fit.inliers >= p.min_inliers && fit.inliers >= p.min_inlier_fraction * pts.size() && tilt <= p.max_tilt_deg &&
-              fit.d >= p.d_min_m && fit.d <= p.d_max_m;
+  fit.tilt_deg = std::acos(std::clamp(unit(fit.normal_x, fit.normal_y, fit.normal_z).dot(expected), -1.0, 1.0)) / kDegToRad;
+  // The first rule that fails is the reason (GroundRejection in ground.rs).
+  if (fit.inliers < p.min_inliers)
+    fit.reason = 1;
+  else if (fit.inliers < p.min_inlier_fraction * pts.size())
+    fit.reason = 2;
+  else if (fit.below > p.max_below_ratio * fit.inliers)
+    fit.reason = 3;
+  else if (fit.tilt_deg > p.max_tilt_deg)
+    fit.reason = 4;
+  else if (fit.d < p.d_min_m || fit.d > p.d_max_m)
+    fit.reason = 5;
+  else
+    fit.reason = 0;
+  fit.found = fit.reason == 0;
   return fit;
 }
 
@@ -276,6 +322,7 @@ PlaneFit hough_ground_plane(rust::Slice<const float> xyz, const HoughParams &p) 
   const Soa pts = voxel_first(full, p.voxel_m);
   PlaneFit none{};
   none.points = static_cast<uint32_t>(pts.size());
+  none.reason = 6;
   if (pts.size() < 3) return none;
   const Eigen::Vector3d expected = unit(p.expected_normal_x, p.expected_normal_y, p.expected_normal_z);
   if (p.use_prior) {
@@ -326,6 +373,7 @@ PlaneFit ransac_ground_plane(rust::Slice<const float> xyz, const HoughParams &p,
   fit.inliers = static_cast<uint32_t>(inliers.indices.size());
   fit.votes = fit.inliers;
   fit.found = fit.inliers >= p.min_inliers;
+  fit.reason = fit.found ? 0 : 1;
   return fit;
 }
 

@@ -40,8 +40,8 @@ void opencv_disparity(rust::Slice<const uint8_t> left, rust::Slice<const uint8_t
     bm->setTextureThreshold(p.texture_threshold);
     bm->compute(l, r, disp16);
   } else {
-    auto sgbm = cv::StereoSGBM::create(p.min_disparity, p.num_disparities, b, 8 * b * b, 32 * b * b, 1, 63, p.uniqueness_ratio,
-                                       p.speckle_window_size, p.speckle_range, cv::StereoSGBM::MODE_SGBM);
+    auto sgbm = cv::StereoSGBM::create(p.min_disparity, p.num_disparities, b, p.p1_per_px * b * b, p.p2_per_px * b * b, 1, 63, p.uniqueness_ratio,
+                                       p.speckle_window_size, p.speckle_range, cv::StereoSGBM::MODE_SGBM_3WAY);
     sgbm->compute(l, r, disp16);
   }
   if (disp16.type() != CV_16S || disp16.total() != n || disp16.data != reinterpret_cast<uchar *>(disparity16.data()))

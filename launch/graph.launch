@@ -20,7 +20,10 @@
   <arg name="one_process" default="false" doc="true: the whole graph in one process (terrain_perception: terrain_stereo and every node below as in-process stages, frames passed by reference, the same topics published while subscribed); false: separate nodes"/>
   <arg name="stereo_in_process" default="false" doc="separate nodes only (one_process:=false): terrain_nav's terrain_stereo (rectify + block matching in one process) in place of Debian's stereo_image_proc, on the same topics"/>
   <arg name="max_depth_m" default="15.0" doc="stereo points farther than this are ignored [m]"/>
-  <arg name="camera_pitch_deg" default="20.0" doc="the camera's downward pitch on the robot [deg]"/>
+  <arg name="camera_pitch_deg" default="20.0" doc="only where /tf has no mount (base_frame -> the camera's optical frame): the camera's downward pitch [deg]"/>
+  <arg name="base_frame" default="base_link" doc="the robot frame the camera's mount is read from in /tf, its x-y plane parallel to the ground"/>
+  <arg name="base_height_m" default="0.0" doc="height of base_frame's origin above the ground (0: base_footprint, or a base_link on the ground) [m]"/>
+  <arg name="stereo_algorithm" default="sgbm" doc="terrain_stereo's matcher: sgbm (semi-global on the half-size pair: dense on asphalt and dirt) or bm (block matching, as stereo_image_proc)"/>
   <arg name="obstacle_height_m" default="0.04" doc="stereo-only obstacle height: the robot's clearance [m]"/>
   <arg name="model" default="" doc="terrain model to start the classifier with; empty: wait for a push"/>
   <arg name="override_height_m" default="0.15" doc="stereo above this is lethal whatever the classifier says (paper 5.2) [m]"/>
@@ -49,6 +52,7 @@
       <!-- Or terrain_nav's own: the same rectify and block matching in one process, the same topics. -->
       <node if="$(arg stereo_in_process)" pkg="terrain_nav" type="terrain_stereo" name="terrain_stereo" output="screen" required="true">
         <param name="max_depth_m" value="$(arg max_depth_m)"/>
+        <param name="algorithm" value="$(arg stereo_algorithm)"/>
       </node>
     </group>
 
@@ -62,7 +66,10 @@
          silently never maps. The monitor only reports, and Debian's stereo_image_proc is not ours. -->
     <node pkg="terrain_nav" type="stereo_ground" name="stereo_ground" output="screen" required="true">
       <remap from="points2" to="$(arg camera)/points2"/>
+      <remap from="right/camera_info" to="$(arg camera)/right/camera_info"/>
       <param name="camera_pitch_deg" value="$(arg camera_pitch_deg)"/>
+      <param name="base_frame" value="$(arg base_frame)"/>
+      <param name="base_height_m" value="$(arg base_height_m)"/>
       <param name="obstacle_height_m" value="$(arg obstacle_height_m)"/>
       <param name="max_range_m" value="$(arg max_depth_m)"/>
     </node>
@@ -116,8 +123,11 @@
     <param name="camera" value="$(arg camera)"/>
     <remap from="/cmd_vel" to="$(arg cmd_vel)"/>
     <param name="terrain_stereo/max_depth_m" value="$(arg max_depth_m)"/>
+    <param name="terrain_stereo/algorithm" value="$(arg stereo_algorithm)"/>
     <param name="stereo_monitor/max_depth_m" value="$(arg max_depth_m)"/>
     <param name="stereo_ground/camera_pitch_deg" value="$(arg camera_pitch_deg)"/>
+    <param name="stereo_ground/base_frame" value="$(arg base_frame)"/>
+    <param name="stereo_ground/base_height_m" value="$(arg base_height_m)"/>
     <param name="stereo_ground/obstacle_height_m" value="$(arg obstacle_height_m)"/>
     <param name="stereo_ground/max_range_m" value="$(arg max_depth_m)"/>
     <param name="terrain_classifier/model_path" value="$(arg model)"/>

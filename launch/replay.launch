@@ -22,6 +22,23 @@
   <arg name="goal_x" default="10.49" doc="goal in odom [m]; the default is the sample drive's (terrain_replay::sample::sample_goal)"/>
   <arg name="goal_y" default="-0.67"/>
   <arg name="cmd_vel" default="/terrain_motor/cmd_vel" doc="the motor's output: kept off /cmd_vel, the bag drives the robot"/>
+  <arg name="max_depth_m" default="15.0" doc="stereo points farther than this are ignored [m]"/>
+  <arg name="camera_pitch_deg" default="20.0" doc="only where /tf has no mount (base_frame -> the camera's optical frame): the camera's downward pitch [deg]"/>
+  <arg name="base_frame" default="base_link" doc="the robot frame the camera's mount is read from in /tf, its x-y plane parallel to the ground"/>
+  <arg name="base_height_m" default="0.0" doc="height of base_frame's origin above the ground (0: base_footprint, or a base_link on the ground) [m]"/>
+  <arg name="stereo_algorithm" default="sgbm" doc="terrain_stereo's matcher: sgbm (semi-global on the half-size pair: dense on asphalt and dirt) or bm (block matching, as stereo_image_proc)"/>
+  <arg name="obstacle_height_m" default="0.04" doc="stereo-only obstacle height: the robot's clearance [m]"/>
+  <arg name="override_height_m" default="0.15" doc="stereo above this is lethal whatever the classifier says (paper 5.2) [m]"/>
+  <arg name="robot_half_width_m" default="0.15" doc="obstacles are inflated by this (paper 5.2.1) [m]"/>
+  <arg name="map_size_m" default="15.0" doc="side of the rolling cost map [m]"/>
+  <arg name="map_resolution_m" default="0.05" doc="cost map cell size [m/cell]"/>
+  <arg name="costmap_layers" default="fusion,inflation" doc="the cost map's layers in order: fusion (the paper's rule), stereo_only (its stereo-only baseline), inflation"/>
+  <arg name="gps_datum" default="" doc="LAT,LON[,YAW_DEG] of odom's origin, for GPS goals; empty: none"/>
+  <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
+  <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>
+  <arg name="goal_tolerance_m" default="0.3" doc="the motor stops, and a move_base action goal succeeds, this close to the goal [m]"/>
+  <arg name="classifier_threads" default="1" doc="separate nodes: the classifier's worker threads (0: every core); 1 leaves a core to stereo on a 2-core computer"/>
+  <arg name="process_classifier_threads" default="0" doc="one_process: the classifier's worker threads (0: every core; its stages take turns on the cores as frames come, so the classifier may use both while stereo waits)"/>
 
   <param name="/use_sim_time" value="true"/>
 
@@ -34,6 +51,23 @@
     <arg name="backbone" value="$(arg backbone)"/>
     <arg name="model" value="$(arg model)"/>
     <arg name="cmd_vel" value="$(arg cmd_vel)"/>
+    <arg name="max_depth_m" value="$(arg max_depth_m)"/>
+    <arg name="camera_pitch_deg" value="$(arg camera_pitch_deg)"/>
+    <arg name="base_frame" value="$(arg base_frame)"/>
+    <arg name="base_height_m" value="$(arg base_height_m)"/>
+    <arg name="stereo_algorithm" value="$(arg stereo_algorithm)"/>
+    <arg name="obstacle_height_m" value="$(arg obstacle_height_m)"/>
+    <arg name="override_height_m" value="$(arg override_height_m)"/>
+    <arg name="robot_half_width_m" value="$(arg robot_half_width_m)"/>
+    <arg name="map_size_m" value="$(arg map_size_m)"/>
+    <arg name="map_resolution_m" value="$(arg map_resolution_m)"/>
+    <arg name="costmap_layers" value="$(arg costmap_layers)"/>
+    <arg name="gps_datum" value="$(arg gps_datum)"/>
+    <arg name="max_speed_mps" value="$(arg max_speed_mps)"/>
+    <arg name="max_turn_rate_radps" value="$(arg max_turn_rate_radps)"/>
+    <arg name="goal_tolerance_m" value="$(arg goal_tolerance_m)"/>
+    <arg name="classifier_threads" value="$(arg classifier_threads)"/>
+    <arg name="process_classifier_threads" value="$(arg process_classifier_threads)"/>
   </include>
 
   <node if="$(arg play)" pkg="rosbag" type="play" name="rosbag_play" required="true" output="screen"

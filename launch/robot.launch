@@ -21,6 +21,15 @@
   <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
   <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>
   <arg name="goal_tolerance_m" default="0.3" doc="the motor stops, and a move_base action goal succeeds, this close to the goal [m]"/>
+  <arg name="max_depth_m" default="15.0" doc="stereo points farther than this are ignored [m]"/>
+  <arg name="base_frame" default="base_link" doc="the robot frame the camera's mount is read from in /tf, its x-y plane parallel to the ground"/>
+  <arg name="base_height_m" default="0.0" doc="height of base_frame's origin above the ground (0: base_footprint, or a base_link on the ground) [m]"/>
+  <arg name="stereo_algorithm" default="sgbm" doc="terrain_stereo's matcher: sgbm (semi-global on the half-size pair: dense on asphalt and dirt) or bm (block matching, as stereo_image_proc)"/>
+  <arg name="map_size_m" default="15.0" doc="side of the rolling cost map [m]"/>
+  <arg name="map_resolution_m" default="0.05" doc="cost map cell size [m/cell]"/>
+  <arg name="costmap_layers" default="fusion,inflation" doc="the cost map's layers in order: fusion (the paper's rule), stereo_only (its stereo-only baseline), inflation"/>
+  <arg name="classifier_threads" default="1" doc="separate nodes: the classifier's worker threads (0: every core); 1 leaves a core to stereo on a 2-core computer"/>
+  <arg name="process_classifier_threads" default="0" doc="one_process: the classifier's worker threads (0: every core; its stages take turns on the cores as frames come, so the classifier may use both while stereo waits)"/>
   <param name="/use_sim_time" value="false"/>
   <include file="$(find terrain_nav)/launch/graph.launch">
     <arg name="camera" value="$(arg camera)"/>
@@ -39,5 +48,14 @@
     <arg name="max_speed_mps" value="$(arg max_speed_mps)"/>
     <arg name="max_turn_rate_radps" value="$(arg max_turn_rate_radps)"/>
     <arg name="goal_tolerance_m" value="$(arg goal_tolerance_m)"/>
+    <arg name="max_depth_m" value="$(arg max_depth_m)"/>
+    <arg name="base_frame" value="$(arg base_frame)"/>
+    <arg name="base_height_m" value="$(arg base_height_m)"/>
+    <arg name="stereo_algorithm" value="$(arg stereo_algorithm)"/>
+    <arg name="map_size_m" value="$(arg map_size_m)"/>
+    <arg name="map_resolution_m" value="$(arg map_resolution_m)"/>
+    <arg name="costmap_layers" value="$(arg costmap_layers)"/>
+    <arg name="classifier_threads" value="$(arg classifier_threads)"/>
+    <arg name="process_classifier_threads" value="$(arg process_classifier_threads)"/>
   </include>
 </launch>

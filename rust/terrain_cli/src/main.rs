@@ -2,6 +2,7 @@
 
 mod bag_image;
 mod convert;
+mod geometry;
 mod learn;
 mod paper;
 mod run_bag;
@@ -36,6 +37,9 @@ enum Command {
     /// The stroke protocol on real frames with truth: budgets × seeds, against the
     /// colour-texture baseline in the same run; tables, CSV, learning curve, overlays.
     Yardstick(yardstick::YardstickArgs),
+    /// The geometry yardstick on real stereo pairs: ground plane, road and raised points,
+    /// depth coverage, for each matcher and plane method.
+    Geometry(geometry::GeometryArgs),
     /// Truth polygons (NAME.truth) to class-id masks and overlays.
     Truth(yardstick::TruthArgs),
     /// The whole graph in one process on a bag, without a roscore: cost maps, path, overlay,
@@ -55,6 +59,7 @@ fn main() -> anyhow::Result<()> {
         Command::Distil(args) => paper::run_distil(args),
         Command::Yardstick(args) => yardstick::run(args),
         Command::Truth(args) => yardstick::truth_cmd(args),
+        Command::Geometry(args) => geometry::run(args),
         Command::Run(args) => run_bag::run(args),
     }
 }

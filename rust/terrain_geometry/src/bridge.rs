@@ -20,6 +20,12 @@ pub(crate) mod ffi {
         inlier_band_m: f64,
         min_inliers: u32,
         min_inlier_fraction: f64,
+        /// Not ground when more points lie well under the plane than this times its inliers.
+        max_below_ratio: f64,
+        /// Stereo's focal length times baseline [px m] (0: unknown, the band stays fixed) and
+        /// its disparity noise [px]: the band widens with the depth noise they give.
+        fb_px_m: f64,
+        disparity_sigma_px: f64,
         use_prior: bool,
         prior_normal_x: f64,
         prior_normal_y: f64,
@@ -41,6 +47,12 @@ pub(crate) mod ffi {
         votes: u32,
         /// Points searched (after voxel downsampling).
         points: u32,
+        /// Points well under the plane (searched points, as `inliers`).
+        below: u32,
+        /// The plane's tilt from the expected normal [deg].
+        tilt_deg: f64,
+        /// Why it is not ground (0: it is; see `GroundRejection`).
+        reason: u8,
         used_prior: bool,
     }
 
@@ -72,6 +84,10 @@ pub(crate) mod ffi {
         prefilter_cap: i32,
         /// Block matching's least texture in a window.
         texture_threshold: i32,
+        /// Semi-global matching's penalties for a disparity change of 1 and of more between
+        /// neighbours, per pixel of the block (× block_size²).
+        p1_per_px: i32,
+        p2_per_px: i32,
     }
 
     /// A pixel rectangle (OpenCV's `cv::Rect`).

@@ -6,9 +6,11 @@ mod bridge;
 pub mod cloud_stats;
 pub mod grid;
 pub mod ground;
+pub mod ground_tracker;
 pub mod pcd;
 pub mod rectify;
 pub mod stereo;
 
 pub use cloud_stats::{CloudStats, StereoHealth};
-pub use ground::{GroundParams, GroundPlane};
+pub use ground::{GroundParams, GroundPlane, StereoNoise};
+pub use ground_tracker::{GroundEstimate, GroundTracker, Mount, PlaneSource, TrackerParams};

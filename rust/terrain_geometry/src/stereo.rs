@@ -32,6 +32,17 @@ pub struct SgbmParams {
     /// so the last call's value holds for all. One by default: a second costs more CPU than the
     /// time it saves, and the classifier beside it needs the core more.
     pub threads: i32,
+    /// Match on the pair shrunk this many times (2×2 box average for 2): a quarter of the
+    /// pixels and half the disparities, so semi-global matching costs what block matching does
+    /// at full size, and on weak texture (asphalt, dirt) the wider effective window finds more
+    /// matches. The cloud keeps the full image's layout, one point per `downscale`² block.
+    pub downscale: u32,
+    /// Semi-global matching's smoothness penalties per pixel of the block: P1 (a disparity
+    /// change of one between neighbours) and P2 (more). OpenCV's suggestion is 8 and 32; a
+    /// smaller P1 lets slanted ground (whose disparity changes every few rows) keep its slope
+    /// instead of being pulled into fronto-parallel steps.
+    pub p1_per_px: i32,
+    pub p2_per_px: i32,
 }
 
 impl Default for SgbmParams {
@@ -45,8 +56,121 @@ impl Default for SgbmParams {
             speckle_range: 2,
             block_matching: true,
             threads: 1,
+            downscale: 1,
+            p1_per_px: 8,
+            p2_per_px: 32,
         }
     }
+}
+
+impl SgbmParams {
+    /// Semi-global matching on the half-size pair: what `terrain_stereo` runs by default on
+    /// real cameras (docs/geometry.md has the measurements that chose it).
+    pub fn semi_global_half() -> Self {
+        SgbmParams {
+            block_matching: false,
+            block_size: 5,
+            uniqueness_ratio: 5,
+            downscale: 2,
+            p1_per_px: 1,
+            ..SgbmParams::default()
+        }
+    }
+
+    /// The settings as they apply to the shrunk pair: disparities and speckle sizes in its
+    /// pixels.
+    fn at_scale(&self) -> SgbmParams {
+        let s = self.downscale.max(1) as i32;
+        if s == 1 {
+            return self.clone();
+        }
+        let num = (self.num_disparities / s + 15) / 16 * 16;
+        SgbmParams {
+            min_disparity: self.min_disparity / s,
+            num_disparities: num.max(16),
+            speckle_window_size: self.speckle_window_size / (s * s),
+            downscale: 1,
+            ..self.clone()
+        }
+    }
+}
+
+/// A disparity image, possibly of a shrunk pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Disparity {
+    /// Disparity [px of this image] per pixel, NaN where none.
+    pub values: Vec<f32>,
+    pub width: u32,
+    pub height: u32,
+    /// How many times smaller than the camera's image (1: the same size).
+    pub downscale: u32,
+}
+
+/// The s×s box average of an 8-bit image (the last partial rows and columns dropped).
+pub fn shrink(img: &[u8], width: u32, height: u32, s: u32) -> (Vec<u8>, u32, u32) {
+    if s <= 1 {
+        return (img.to_vec(), width, height);
+    }
+    let (w, h) = (width / s, height / s);
+    let (ss, wi) = (s * s, width as usize);
+    let mut out = Vec::with_capacity((w * h) as usize);
+    let mut sums = vec![0u32; w as usize];
+    for v in 0..h as usize {
+        sums.iter_mut().for_each(|x| *x = 0);
+        for dy in 0..s as usize {
+            let row = &img[(v * s as usize + dy) * wi..][..wi];
+            for (u, sum) in sums.iter_mut().enumerate() {
+                *sum += row[u * s as usize..][..s as usize].iter().map(|&b| b as u32).sum::<u32>();
+            }
+        }
+        out.extend(sums.iter().map(|&x| ((x + ss / 2) / ss) as u8));
+    }
+    (out, w, h)
+}
+
+/// Disparity of a rectified grey pair as `p` asks: on the pair itself, or on the pair shrunk
+/// `p.downscale` times.
+pub fn match_pair(
+    left: &[u8],
+    right: &[u8],
+    width: u32,
+    height: u32,
+    p: &SgbmParams,
+) -> Result<Disparity, StereoError> {
+    let s = p.downscale.max(1);
+    if s == 1 {
+        return Ok(Disparity { values: disparity(left, right, width, height, p)?, width, height, downscale: 1 });
+    }
+    let (l, w, h) = shrink(left, width, height, s);
+    let (r, _, _) = shrink(right, width, height, s);
+    Ok(Disparity { values: disparity(&l, &r, w, h, &p.at_scale())?, width: w, height: h, downscale: s })
+}
+
+/// Points from a (possibly shrunk) disparity image, in the camera's full-size layout: a shrunk
+/// pixel (u, v) is the point of full-size pixel (s·u, s·v), its ray the shrunk pixel's centre.
+pub fn cloud_from_matched(d: &Disparity, camera: &StereoCamera, max_depth_m: f32) -> PointCloud {
+    let s = d.downscale.max(1);
+    if s == 1 {
+        return cloud_from_disparity(&d.values, camera, max_depth_m);
+    }
+    let c = &camera.left;
+    // The shrunk image's camera: pixel centres (u + ½)·s − ½ of the full image.
+    let sf = s as f64;
+    let small = terrain_core::PinholeCamera {
+        width: d.width,
+        height: d.height,
+        fx: c.fx / sf,
+        fy: c.fy / sf,
+        cx: (c.cx + 0.5) / sf - 0.5,
+        cy: (c.cy + 0.5) / sf - 0.5,
+    };
+    let mut cloud =
+        cloud_from_disparity(&d.values, &StereoCamera { left: small, baseline_m: camera.baseline_m }, max_depth_m);
+    cloud.organized = Some((c.width, c.height));
+    if let Some(px) = cloud.pixel.as_mut() {
+        px.iter_mut().for_each(|(u, v)| (*u, *v) = (*u * s, *v * s));
+    }
+    cloud
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -66,6 +190,8 @@ impl SgbmParams {
             threads: self.threads,
             prefilter_cap: PREFILTER_CAP,
             texture_threshold: TEXTURE_THRESHOLD,
+            p1_per_px: self.p1_per_px,
+            p2_per_px: self.p2_per_px,
         }
     }
 
@@ -260,6 +386,30 @@ unsafe fn grey_sse41(rgb: &[u8], out: &mut [u8]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_shrunk_pair_keeps_the_camera_geometry() {
+        // 2×2 box averages, rounded, partial rows and columns dropped.
+        let img: Vec<u8> = (0..5 * 3).map(|i| (i * 10) as u8).collect();
+        let (s, w, h) = shrink(&img, 5, 3, 2);
+        assert_eq!((w, h), (2, 1));
+        assert_eq!(s, vec![((0 + 10 + 50 + 60 + 2) / 4) as u8, ((20 + 30 + 70 + 80 + 2) / 4) as u8]);
+        // A shrunk pixel's point lies on the ray of the full image through the block's centre
+        // and lands in the block's even pixel; depth is f·B / d with the full image's f·B.
+        let camera = StereoCamera {
+            left: terrain_core::PinholeCamera { width: 8, height: 6, fx: 100.0, fy: 100.0, cx: 3.5, cy: 2.5 },
+            baseline_m: 0.1,
+        };
+        let mut values = vec![f32::NAN; 4 * 3];
+        values[4 + 1] = 2.5; // shrunk pixel (1, 1): disparity 2.5 there is 5 at full size
+        let cloud = cloud_from_matched(&Disparity { values, width: 4, height: 3, downscale: 2 }, &camera, 100.0);
+        assert_eq!((cloud.len(), cloud.organized, cloud.pixel.as_ref().unwrap()[0]), (1, Some((8, 6)), (2, 2)));
+        let p = cloud.points[0];
+        assert!((p.z - 2.0).abs() < 1e-6, "z = f·B / d = 100·0.1/5: {p:?}");
+        // The block's centre is full-size pixel (2.5, 2.5).
+        let ray = camera.left.ray(2.5, 2.5);
+        assert!((p.x as f64 - ray.x * 2.0).abs() < 1e-6 && (p.y as f64 - ray.y * 2.0).abs() < 1e-6, "{p:?}");
+    }
 
     #[test]
     fn grey_is_the_rec601_formula_for_every_colour() {

@@ -66,8 +66,11 @@ fn mug_stands_on_the_table() {
     let pcd = Pcd::load(&data("table_scene_mug_stereo_textured.pcd")).unwrap();
     let cloud = pcd.cloud();
     // A table-top scene under a metre across: centimetre voxels and band. The wall behind is a
-    // bigger plane, but outside the orientation cap, as it should be.
+    // bigger plane, but outside the orientation cap, as it should be. Most of the wall lies
+    // below the table's plane: the table is the support surface here (a table-top robot's
+    // ground), not the lowest one, so the lowest-surface rule is off.
     let params = GroundParams {
+        max_below_ratio: f64::INFINITY,
         max_tilt_deg: 40.0,
         voxel_m: 0.01,
         inlier_band_m: 0.01,

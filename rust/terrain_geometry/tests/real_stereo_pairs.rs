@@ -65,7 +65,14 @@ fn oakd_stairs_flight_is_the_support_surface() {
         "stairs",
         &SgbmParams { num_disparities: 64, block_matching: false, block_size: 5, ..SgbmParams::default() },
     );
-    let params = GroundParams { max_tilt_deg: 25.0, min_inlier_fraction: 0.03, ..GroundParams::for_camera_pitch(40.0) };
+    // The treads and risers lie under the plane through the nosings: a flight is not the
+    // lowest surface in view, so that rule is off here.
+    let params = GroundParams {
+        max_tilt_deg: 25.0,
+        min_inlier_fraction: 0.03,
+        max_below_ratio: f64::INFINITY,
+        ..GroundParams::for_camera_pitch(40.0)
+    };
     let flight = GroundPlane::fit(&cloud, &params, None).unwrap();
     let level = GroundParams::for_camera_pitch(40.0).expected_normal;
     let tilt = flight.normal.dot(&level).clamp(-1.0, 1.0).acos().to_degrees();

@@ -153,9 +153,13 @@ pub fn start<B: Bus>(bus: &B, camera: &str, p: PipelineParams) -> Result<Pipelin
         stereo_monitor::start(&named("/stereo_monitor", &[("points2", &points)]), p.monitor)
             .map_err(|x| failed("stereo_monitor", x))?,
     );
-    subs.push(
-        stereo_ground::start(&named("/stereo_ground", &[("points2", &points)]), p.ground)
-            .map_err(|x| failed("stereo_ground", x))?,
+    let right_info = cam("right/camera_info");
+    subs.extend(
+        stereo_ground::start(
+            &named("/stereo_ground", &[("points2", &points), ("right/camera_info", &right_info)]),
+            p.ground,
+        )
+        .map_err(|x| failed("stereo_ground", x))?,
     );
     let classifier = named(
         "/terrain_classifier",

@@ -11,7 +11,7 @@ use crate::stamp_sync::Assembler;
 use std::sync::{Arc, Mutex};
 use terrain_core::{PointCloud, StereoCamera};
 use terrain_geometry::rectify::{Calibration, RectifyMap};
-use terrain_geometry::stereo::{cloud_from_disparity, disparity, grey, SgbmParams};
+use terrain_geometry::stereo::{cloud_from_matched, grey, match_pair, SgbmParams};
 use terrain_ros::bus::Level;
 use terrain_ros::convert::{camera_from_info, image_msg, organized_cloud_msg, rgb_from_image};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
@@ -42,15 +42,17 @@ pub struct StereoParams {
 
 impl StereoParams {
     pub fn read(p: &mut Params) -> Self {
-        let d = SgbmParams::default();
         let algorithm = p.string(
             "algorithm",
-            "bm",
-            "bm: block matching, as stereo_image_proc; sgbm: semi-global matching (fills weak texture, bends slanted ground)",
+            "sgbm",
+            "sgbm: semi-global matching (OpenCV's 3-way SGBM; fills weak texture such as asphalt and dirt); bm: block matching, as stereo_image_proc",
         );
         if !matches!(algorithm.as_str(), "bm" | "sgbm") {
             p.invalid(format!("~algorithm = {algorithm:?}: bm or sgbm"));
         }
+        // Each matcher's own defaults: block matching as stereo_image_proc runs it, semi-global
+        // matching as docs/geometry.md measured it on real pairs.
+        let d = if algorithm == "bm" { SgbmParams::default() } else { SgbmParams::semi_global_half() };
         let num_disparities = p.i64(
             "disparity_range",
             d.num_disparities as i64,
@@ -60,8 +62,12 @@ impl StereoParams {
         if num_disparities % 16 != 0 {
             p.invalid(format!("~disparity_range = {num_disparities}: a multiple of 16"));
         }
-        let block_size =
-            p.i64("correlation_window_size", d.block_size as i64, "matching window, odd [px]", (5, 255)) as i32;
+        let block_size = p.i64(
+            "correlation_window_size",
+            d.block_size as i64,
+            "matching window, odd (default 5 for sgbm, 15 for bm) [px]",
+            (3, 255),
+        ) as i32;
         if block_size % 2 == 0 {
             p.invalid(format!("~correlation_window_size = {block_size}: odd"));
         }
@@ -78,7 +84,7 @@ impl StereoParams {
                 uniqueness_ratio: p.i64(
                     "uniqueness_ratio",
                     d.uniqueness_ratio as i64,
-                    "a match must beat the next best by this much [%]",
+                    "a match must beat the next best by this much (default 5 for sgbm, 10 for bm) [%]",
                     (0, 100),
                 ) as i32,
                 speckle_window_size: p.i64(
@@ -93,7 +99,15 @@ impl StereoParams {
                     "disparity spread within one blob [px]",
                     (0, 64),
                 ) as i32,
-                block_matching: algorithm != "sgbm",
+                block_matching: algorithm == "bm",
+                p1_per_px: d.p1_per_px,
+                p2_per_px: d.p2_per_px,
+                downscale: p.i64(
+                    "downscale",
+                    d.downscale as i64,
+                    "match the pair shrunk this many times (default 2 for sgbm, 1 for bm; 2: a quarter of the pixels, the cloud keeps the image's layout with a point per block)",
+                    (1, 4),
+                ) as u32,
                 threads: p.i64(
                     "matching_threads",
                     d.threads as i64,
@@ -192,14 +206,16 @@ impl StereoNode {
         if let Err(e) = self.left_rect.publish(image_msg(header.clone(), w, h, "rgb8", rect_rgb)) {
             bus.log(Level::Warn, &e.to_string());
         }
-        let d = disparity(&gl, &gr, w as u32, h as u32, &self.params.matching).map_err(|e| e.to_string())?;
+        let d = match_pair(&gl, &gr, w as u32, h as u32, &self.params.matching).map_err(|e| e.to_string())?;
         let stereo = StereoCamera { left: camera, baseline_m };
-        let cloud: PointCloud = cloud_from_disparity(&d, &stereo, self.params.max_depth_m as f32);
+        let cloud: PointCloud = cloud_from_matched(&d, &stereo, self.params.max_depth_m as f32);
+        // Coverage of the pixels matched (a shrunk pair has one point per block).
         let valid = cloud.len();
+        let matched = (d.width * d.height) as f64;
         if let Err(e) = self.points.publish(organized_cloud_msg(&cloud, header)) {
             bus.log(Level::Warn, &e.to_string());
         }
-        let message = format!("{:.0}% of pixels with depth", 100.0 * valid as f64 / (w * h) as f64);
+        let message = format!("{:.0}% of pixels with depth", 100.0 * valid as f64 / matched.max(1.0));
         let values = vec![
             kv("points", valid),
             kv("rectified", !(r.left.is_identity() && r.right.is_identity())),

@@ -59,7 +59,10 @@ fn a_simulated_pair_gives_the_depth_the_simulator_rendered() {
     assert_eq!((msg.width, msg.height, msg.header.frame_id.as_str()), (320, 240, frames::LEFT_OPTICAL));
     let cloud = cloud_from_msg(&msg).unwrap();
     let px = cloud.pixel.as_ref().unwrap();
-    assert!(cloud.len() > 320 * 240 / 3, "only {} points", cloud.len());
+    // The default matches the half-size pair: at most a point per 2×2 block, each at the
+    // block's even pixel of the full-size layout.
+    assert!(cloud.len() > 160 * 120 / 3 && cloud.len() <= 160 * 120, "{} points", cloud.len());
+    assert!(px.iter().all(|&(u, v)| u % 2 == 0 && v % 2 == 0), "a point off its block's pixel");
     // Depth within 3 % of the rendered depth for nine in ten points nearer than 8 m.
     let near: Vec<f32> = cloud
         .points

@@ -1,0 +1,45 @@
+//! `terrain_nav geometry`: the geometry yardstick on real stereo pairs
+//! (`terrain_yardstick::stereo_scenes`): every matcher and plane method on every pair, as a
+//! Markdown table (printed, and written with `--out`).
+
+use anyhow::Context;
+use std::path::PathBuf;
+use terrain_yardstick::stereo_scenes::{self, Method};
+
+#[derive(clap::Args)]
+pub struct GeometryArgs {
+    /// The repository's data folder (pcl_testdata/, stereodemo_oakd/, real_terrain/).
+    #[arg(long, default_value = "data")]
+    data: PathBuf,
+    /// Also write the table to this Markdown file.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn run(args: GeometryArgs) -> anyhow::Result<()> {
+    let scenes =
+        stereo_scenes::load(&args.data).with_context(|| format!("loading pairs under {}", args.data.display()))?;
+    let methods = Method::all();
+    let bar = indicatif::ProgressBar::new((scenes.len() * (methods.len() + 1)) as u64);
+    bar.set_style(indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}").expect("a valid template"));
+    let mut scores = Vec::new();
+    for scene in &scenes {
+        bar.set_message(format!("{}: truth plane", scene.name));
+        let truth = scene.truth_plane()?;
+        bar.inc(1);
+        for m in &methods {
+            bar.set_message(format!("{}: {}", scene.name, m.name));
+            scores.push(stereo_scenes::score(scene, m, &truth)?);
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    let table = stereo_scenes::table(&scores);
+    println!("{table}");
+    if let Some(out) = args.out {
+        terrain_core::atomic::write_atomic(&out, table.as_bytes())
+            .with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote {}", out.display());
+    }
+    Ok(())
+}
