@@ -19,6 +19,7 @@ use terrain_ros::bus::Level;
 use terrain_ros::convert::rgb_from_image;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path};
 use terrain_ros::msgs::sensor_msgs::Image;
+use terrain_ros::msgs::std_msgs::String as RosString;
 use terrain_ros::params::ParamValue;
 use terrain_ros::MemoryBus;
 
@@ -46,6 +47,75 @@ pub struct RunArgs {
     /// Only the first this many seconds of the bag [s].
     #[arg(long)]
     seconds: Option<f64>,
+    /// The stages' parameters, as `rosparam load FILE /terrain_perception` takes them: a map per
+    /// stage (`stereo_ground: {obstacle_height_m: 0.1}`, `terrain_costmap: {size_m: 20}`).
+    /// `--model` and `--backbone` are applied over it.
+    #[arg(long)]
+    params: Option<PathBuf>,
+}
+
+/// A rosparam YAML file as `<stage>/<name>` values (nested maps joined by `/`).
+pub fn params_from_yaml(text: &str, origin: &str) -> Result<BTreeMap<String, ParamValue>> {
+    use yaml_rust::Yaml;
+    let docs = yaml_rust::YamlLoader::load_from_str(text).with_context(|| format!("{origin}: not YAML"))?;
+    let mut out = BTreeMap::new();
+    fn walk(prefix: &str, y: &Yaml, out: &mut BTreeMap<String, ParamValue>, origin: &str) -> Result<()> {
+        let value = match y {
+            Yaml::Hash(h) => {
+                for (k, v) in h {
+                    let key = match k {
+                        Yaml::String(s) => s.clone(),
+                        other => anyhow::bail!("{origin}: a key under {prefix:?} is not a name: {other:?}"),
+                    };
+                    let path = if prefix.is_empty() { key } else { format!("{prefix}/{key}") };
+                    walk(&path, v, out, origin)?;
+                }
+                return Ok(());
+            }
+            Yaml::Real(r) => ParamValue::Float(r.parse().with_context(|| format!("{origin}: {prefix} = {r}"))?),
+            Yaml::Integer(i) => ParamValue::Int(*i),
+            Yaml::Boolean(b) => ParamValue::Bool(*b),
+            Yaml::String(s) => ParamValue::Str(s.clone()),
+            Yaml::Null => return Ok(()),
+            other => anyhow::bail!("{origin}: {prefix} is not a number, bool or string: {other:?}"),
+        };
+        out.insert(prefix.trim_start_matches('/').to_string(), value);
+        Ok(())
+    }
+    for d in &docs {
+        walk("", d, &mut out, origin)?;
+    }
+    Ok(out)
+}
+
+/// Every stage's parameters: the file's, then `classifier` over them; a name no stage reads is
+/// an error (a typo must not be a silent default).
+fn pipeline_params(file: Option<&PathBuf>, classifier: &[(&str, ParamValue)]) -> Result<PipelineParams> {
+    let mut set: std::collections::HashMap<String, ParamValue> = match file {
+        Some(f) => {
+            let text = std::fs::read_to_string(f).with_context(|| f.display().to_string())?;
+            params_from_yaml(&text, &f.display().to_string())?.into_iter().collect()
+        }
+        None => Default::default(),
+    };
+    for (k, v) in classifier {
+        set.insert(format!("terrain_classifier/{k}"), v.clone());
+    }
+    let read = PipelineParams::read(&set);
+    let unknown: Vec<&String> = set.keys().filter(|k| !read.known.contains(k)).collect();
+    if !unknown.is_empty() {
+        anyhow::bail!(
+            "no stage reads {unknown:?} (a stage's parameters are `<stage>: {{name: value}}`, stages {:?})",
+            terrain_nodes::pipeline::STAGES
+        );
+    }
+    let params = read.params.map_err(|e| anyhow::anyhow!("invalid parameters: {}", e.join("; ")))?;
+    for line in &read.echo {
+        if line.contains("(set)") {
+            eprintln!("{line}");
+        }
+    }
+    Ok(params)
 }
 
 /// The stages' outputs counted, and the last of those that are written out.
@@ -91,7 +161,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     if let Some(m) = &a.model {
         classifier.push(("model_path", ParamValue::Str(m.display().to_string())));
     }
-    let params = PipelineParams::with_classifier(&classifier).map_err(anyhow::Error::msg)?;
+    let params = pipeline_params(a.params.as_ref(), &classifier)?;
     let goal = match &a.goal {
         None => None,
         Some(g) => Some(
@@ -102,14 +172,33 @@ pub fn run(a: RunArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let bar = ProgressBar::new_spinner().with_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]")?);
-    let (mut outputs, mut warnings) = (Outputs::new(&a.camera), 0usize);
+    let mut outputs = Outputs::new(&a.camera);
+    // Every warning and error, by its text: logged lines and the stages' WARN/ERROR statuses.
+    let mut warnings: BTreeMap<String, (usize, f64)> = BTreeMap::new();
+    let status_topics: Vec<String> = terrain_nodes::pipeline::STAGES
+        .iter()
+        .map(|s| if *s == "terrain_stereo" { format!("{}/{s}/status", a.camera) } else { format!("/{s}/status") })
+        .collect();
     let t_wall = std::time::Instant::now();
     let opts = OfflineOptions { bag: &a.bag, camera: &a.camera, goal, seconds: a.seconds };
     let report = offline::run_bag(&opts, params, |bus, t| {
         outputs.take(bus);
-        for (level, text) in bus.drain_logs().iter().filter(|(l, _)| *l != Level::Info) {
-            bar.println(format!("{level:?}: {text}"));
-            warnings += 1;
+        let mut note = |text: String| {
+            let e = warnings.entry(text.clone()).or_insert((0, t));
+            if e.0 == 0 {
+                bar.println(text);
+            }
+            e.0 += 1;
+        };
+        for (level, text) in bus.drain_logs().into_iter().filter(|(l, _)| *l != Level::Info) {
+            note(format!("{level:?}: {text}"));
+        }
+        for topic in &status_topics {
+            for s in bus.drain_published::<RosString>(topic) {
+                if s.data.starts_with("WARN") || s.data.starts_with("ERROR") {
+                    note(format!("{}: {}", topic.trim_end_matches("/status").trim_start_matches('/'), s.data));
+                }
+            }
         }
         let maps = outputs.counts.get(COSTMAP).copied().unwrap_or(0);
         bar.set_message(format!("{t:.1} s of the bag, {maps} cost maps"));
@@ -142,7 +231,11 @@ pub fn run(a: RunArgs) -> Result<()> {
         "messages": report.messages,
         "skipped_types": report.skipped,
         "published": outputs.counts,
-        "warnings": warnings,
+        "warnings": warnings.values().map(|(n, _)| n).sum::<usize>(),
+        "warning_texts": warnings
+            .iter()
+            .map(|(text, (n, t))| serde_json::json!({"text": text, "count": n, "first_bag_s": t}))
+            .collect::<Vec<_>>(),
     });
     write_atomic(&a.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     println!(
@@ -154,5 +247,11 @@ pub fn run(a: RunArgs) -> Result<()> {
         outputs.counts.get(PATH).unwrap_or(&0),
         a.out.display()
     );
+    if !warnings.is_empty() {
+        println!("{} kinds of warning or error (summary.json has them all):", warnings.len());
+        for (text, (n, t)) in &warnings {
+            println!("  {n} x from {t:.1} s: {text}");
+        }
+    }
     Ok(())
 }

@@ -146,29 +146,40 @@ pub fn match_pair(
     Ok(Disparity { values: disparity(&l, &r, w, h, &p.at_scale())?, width: w, height: h, downscale: s })
 }
 
-/// Points from a (possibly shrunk) disparity image, in the camera's full-size layout: a shrunk
-/// pixel (u, v) is the point of full-size pixel (s·u, s·v), its ray the shrunk pixel's centre.
+impl Disparity {
+    /// The camera of the image matched: `camera` itself, or shrunk (pixel centres
+    /// (u + ½)·s − ½ of the full image, focal lengths / s; the baseline unchanged).
+    pub fn camera(&self, camera: &StereoCamera) -> StereoCamera {
+        let s = self.downscale.max(1) as f64;
+        let c = &camera.left;
+        let left = terrain_core::PinholeCamera {
+            width: self.width,
+            height: self.height,
+            fx: c.fx / s,
+            fy: c.fy / s,
+            cx: (c.cx + 0.5) / s - 0.5,
+            cy: (c.cy + 0.5) / s - 0.5,
+        };
+        StereoCamera { left, baseline_m: camera.baseline_m }
+    }
+}
+
+/// Points from a (possibly shrunk) disparity image, organized in the matched image's own layout
+/// (what `terrain_stereo` publishes: a shrunk pair gives a cloud of the shrunk size).
+pub fn cloud_of(d: &Disparity, camera: &StereoCamera, max_depth_m: f32) -> PointCloud {
+    cloud_from_disparity(&d.values, &d.camera(camera), max_depth_m)
+}
+
+/// As [`cloud_of`], in the camera's full-size layout: a shrunk pixel (u, v) is the point of
+/// full-size pixel (s·u, s·v), so pixels index the full image (its truth masks, say).
 pub fn cloud_from_matched(d: &Disparity, camera: &StereoCamera, max_depth_m: f32) -> PointCloud {
     let s = d.downscale.max(1);
-    if s == 1 {
-        return cloud_from_disparity(&d.values, camera, max_depth_m);
-    }
-    let c = &camera.left;
-    // The shrunk image's camera: pixel centres (u + ½)·s − ½ of the full image.
-    let sf = s as f64;
-    let small = terrain_core::PinholeCamera {
-        width: d.width,
-        height: d.height,
-        fx: c.fx / sf,
-        fy: c.fy / sf,
-        cx: (c.cx + 0.5) / sf - 0.5,
-        cy: (c.cy + 0.5) / sf - 0.5,
-    };
-    let mut cloud =
-        cloud_from_disparity(&d.values, &StereoCamera { left: small, baseline_m: camera.baseline_m }, max_depth_m);
-    cloud.organized = Some((c.width, c.height));
-    if let Some(px) = cloud.pixel.as_mut() {
-        px.iter_mut().for_each(|(u, v)| (*u, *v) = (*u * s, *v * s));
+    let mut cloud = cloud_of(d, camera, max_depth_m);
+    if s > 1 {
+        cloud.organized = Some((camera.left.width, camera.left.height));
+        if let Some(px) = cloud.pixel.as_mut() {
+            px.iter_mut().for_each(|(u, v)| (*u, *v) = (*u * s, *v * s));
+        }
     }
     cloud
 }

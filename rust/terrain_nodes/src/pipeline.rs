@@ -46,6 +46,8 @@ pub struct ReadParams {
     pub echo: Vec<String>,
     /// What each tunable stage declared, for live tuning: (stage, its specs).
     pub specs: Vec<(&'static str, Vec<ParamSpec>)>,
+    /// Every parameter some stage reads, as `<stage>/<name>` (to tell a typo from a setting).
+    pub known: Vec<String>,
 }
 
 impl PipelineParams {
@@ -86,8 +88,9 @@ impl PipelineParams {
             }
             _ => Err(errors),
         };
+        let known = specs.iter().flat_map(|(stage, s)| s.iter().map(move |p| format!("{stage}/{}", p.name))).collect();
         specs.retain(|(name, _)| matches!(*name, "terrain_classifier" | "terrain_costmap" | "terrain_motor"));
-        ReadParams { params, echo, specs }
+        ReadParams { params, echo, specs, known }
     }
 
     /// Every stage's defaults with `classifier` values set (e.g. `model_path`, `backbone`); an

@@ -11,7 +11,7 @@ use crate::stamp_sync::Assembler;
 use std::sync::{Arc, Mutex};
 use terrain_core::{PointCloud, StereoCamera};
 use terrain_geometry::rectify::{Calibration, RectifyMap};
-use terrain_geometry::stereo::{cloud_from_matched, grey, match_pair, SgbmParams};
+use terrain_geometry::stereo::{cloud_of, grey, match_pair, SgbmParams};
 use terrain_ros::bus::Level;
 use terrain_ros::convert::{camera_from_info, image_msg, organized_cloud_msg, rgb_from_image};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
@@ -208,8 +208,9 @@ impl StereoNode {
         }
         let d = match_pair(&gl, &gr, w as u32, h as u32, &self.params.matching).map_err(|e| e.to_string())?;
         let stereo = StereoCamera { left: camera, baseline_m };
-        let cloud: PointCloud = cloud_from_matched(&d, &stereo, self.params.max_depth_m as f32);
-        // Coverage of the pixels matched (a shrunk pair has one point per block).
+        // Organized at the size matched: a shrunk pair gives a cloud of its own size, as a depth
+        // camera of that resolution would (a quarter of the bytes to pass on).
+        let cloud: PointCloud = cloud_of(&d, &stereo, self.params.max_depth_m as f32);
         let valid = cloud.len();
         let matched = (d.width * d.height) as f64;
         if let Err(e) = self.points.publish(organized_cloud_msg(&cloud, header)) {

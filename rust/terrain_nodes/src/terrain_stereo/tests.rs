@@ -56,20 +56,19 @@ fn a_simulated_pair_gives_the_depth_the_simulator_rendered() {
     bus.inject(TOPIC_RIGHT_IMAGE, r);
     bus.spin();
     let msg = bus.published::<PointCloud2>(TOPIC_POINTS).pop().expect("a cloud");
-    assert_eq!((msg.width, msg.height, msg.header.frame_id.as_str()), (320, 240, frames::LEFT_OPTICAL));
+    // The default matches the half-size pair: the cloud is organized at that size.
+    assert_eq!((msg.width, msg.height, msg.header.frame_id.as_str()), (160, 120, frames::LEFT_OPTICAL));
     let cloud = cloud_from_msg(&msg).unwrap();
     let px = cloud.pixel.as_ref().unwrap();
-    // The default matches the half-size pair: at most a point per 2×2 block, each at the
-    // block's even pixel of the full-size layout.
-    assert!(cloud.len() > 160 * 120 / 3 && cloud.len() <= 160 * 120, "{} points", cloud.len());
-    assert!(px.iter().all(|&(u, v)| u % 2 == 0 && v % 2 == 0), "a point off its block's pixel");
+    assert!(cloud.len() > 160 * 120 / 2, "only {} points", cloud.len());
     // Depth within 3 % of the rendered depth for nine in ten points nearer than 8 m.
     let near: Vec<f32> = cloud
         .points
         .iter()
         .zip(px)
         .filter_map(|(p, &(u, v))| {
-            let truth = depth[(v * 320 + u) as usize];
+            // Shrunk pixel (u, v) covers full-size pixels 2u..2u+1, 2v..2v+1.
+            let truth = depth[(2 * v * 320 + 2 * u) as usize];
             (truth < 8.0).then(|| (p.z - truth).abs() / truth)
         })
         .collect();
