@@ -14,11 +14,25 @@ pub struct GeometryArgs {
     /// Also write the table to this Markdown file.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Also write each pair as a bag (`<scene>.bag`: the pair repeated, camera_info, /tf with
+    /// the nominal mount) into this folder, for `terrain_nav run --bag` and `replay.launch`.
+    #[arg(long)]
+    bags: Option<PathBuf>,
+    /// Stereo frames in each bag (at 10 Hz).
+    #[arg(long, default_value_t = 20)]
+    frames: usize,
 }
 
 pub fn run(args: GeometryArgs) -> anyhow::Result<()> {
     let scenes =
         stereo_scenes::load(&args.data).with_context(|| format!("loading pairs under {}", args.data.display()))?;
+    if let Some(dir) = &args.bags {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+        for scene in &scenes {
+            let path = scene.write_bag(&dir.join(format!("{}.bag", scene.name)), args.frames, 10.0)?;
+            eprintln!("wrote {} ({} frames of the real pair)", path.display(), args.frames);
+        }
+    }
     let methods = Method::all();
     let bar = indicatif::ProgressBar::new((scenes.len() * (methods.len() + 1)) as u64);
     bar.set_style(indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}").expect("a valid template"));

@@ -308,3 +308,49 @@ fn the_sample_bag_runs_offline_every_frame_labelled_and_mapped_the_same_twice() 
     assert!(outs[0].join("overlay.png").is_file() && outs[0].join("path.csv").is_file());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `terrain_nav geometry --bags` makes bags of the real pairs (the PCL road pair parked for 2 s,
+/// its nominal mount in /tf); `terrain_nav run --bag` on one labels every frame on a plane the
+/// mount agrees with, and the summary lists every warning with its text. A parameter file sets
+/// the stages' parameters as `rosparam load` would, and a name no stage reads is refused.
+#[test]
+fn a_real_stereo_bag_runs_offline_on_the_mounts_plane() {
+    let dir = std::env::temp_dir().join(format!("terrain_real_bag_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data");
+    let (ok, text) = run(&["geometry", "--data", s(&data), "--bags", s(&dir), "--frames", "20"]);
+    assert!(ok, "{text}");
+    assert!(text.contains("| pcl_road | sgbm half-size + noise-aware plane and threshold (default) |"), "{text}");
+    let bag = dir.join("pcl_road.bag");
+    let params = dir.join("params.yaml");
+    std::fs::write(&params, "stereo_ground:\n  obstacle_height_m: 0.06\nterrain_costmap:\n  size_m: 20.0\n").unwrap();
+    let out = dir.join("run");
+    let (ok, text) = run(&["run", "--bag", s(&bag), "--out", s(&out), "--params", s(&params)]);
+    assert!(ok, "{text}");
+    assert!(text.contains("~stereo_ground/obstacle_height_m = 0.06 (set)"), "{text}");
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let n = |t: &str| summary["published"][t].as_u64().unwrap_or(0);
+    assert_eq!((n("/stereo/points2"), n("/stereo_ground/labelled_cloud")), (20, 20), "{summary}");
+    assert!(n("/terrain_costmap/costmap") >= 18, "{summary}");
+    let texts: Vec<&str> =
+        summary["warning_texts"].as_array().unwrap().iter().map(|w| w["text"].as_str().unwrap()).collect();
+    assert_eq!(summary["warnings"].as_u64().unwrap() as usize >= texts.len(), true);
+    assert!(!texts.iter().any(|t| t.starts_with("stereo_ground")), "the plane is believed on every frame: {texts:?}");
+    // A mount 2.2 m up (it is 1.5): every frame is a WARN naming both planes, in the summary.
+    let mut scenes = terrain_yardstick::stereo_scenes::load(&data).unwrap();
+    let mut road = scenes.remove(0);
+    road.mount.2 = 2.2;
+    let wrong = road.write_bag(&dir.join("wrong_mount.bag"), 5, 10.0).unwrap();
+    let (ok, text) = run(&["run", "--bag", s(&wrong), "--out", s(&dir.join("wrong"))]);
+    assert!(ok, "{text}");
+    assert!(
+        text.contains("stereo_ground: WARN: fitted plane not believed:")
+            && text.contains("where the mount says 2.20 m"),
+        "{text}"
+    );
+    // A typo is refused, naming it.
+    std::fs::write(&params, "stereo_ground:\n  obstacle_hieght_m: 0.06\n").unwrap();
+    let (ok, text) = run(&["run", "--bag", s(&bag), "--out", s(&out), "--params", s(&params)]);
+    assert!(!ok && text.contains("no stage reads [\"stereo_ground/obstacle_hieght_m\"]"), "{text}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -404,7 +404,8 @@ mod tests {
         let img: Vec<u8> = (0..5 * 3).map(|i| (i * 10) as u8).collect();
         let (s, w, h) = shrink(&img, 5, 3, 2);
         assert_eq!((w, h), (2, 1));
-        assert_eq!(s, vec![((0 + 10 + 50 + 60 + 2) / 4) as u8, ((20 + 30 + 70 + 80 + 2) / 4) as u8]);
+        // Pixel values are 10 × their index: blocks (0, 1, 5, 6) and (2, 3, 7, 8).
+        assert_eq!(s, vec![(120 + 2) / 4, (200 + 2) / 4]);
         // A shrunk pixel's point lies on the ray of the full image through the block's centre
         // and lands in the block's even pixel; depth is f·B / d with the full image's f·B.
         let camera = StereoCamera {

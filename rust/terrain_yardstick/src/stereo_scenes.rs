@@ -21,6 +21,9 @@ pub struct StereoScene {
     pub name: &'static str,
     pub left_grey: Vec<u8>,
     pub right_grey: Vec<u8>,
+    /// The pair in colour (grey copied to three channels where the camera is grey).
+    pub left_rgb: Vec<u8>,
+    pub right_rgb: Vec<u8>,
     pub camera: StereoCamera,
     /// Class per left pixel (1 drivable, 2 obstacle, 0 not scored), with `BOUNDARY_PX` either
     /// side of every boundary between classes not scored.
@@ -39,6 +42,10 @@ pub struct SceneError(String);
 
 fn err(e: impl std::fmt::Display) -> SceneError {
     SceneError(e.to_string())
+}
+
+fn rgb_of_grey(grey: &[u8]) -> Vec<u8> {
+    grey.iter().flat_map(|&g| [g, g, g]).collect()
 }
 
 fn grey_png(path: &Path) -> Result<(Vec<u8>, u32, u32), SceneError> {
@@ -101,6 +108,8 @@ pub fn load(data: &Path) -> Result<Vec<StereoScene>, SceneError> {
         name: "pcl_road",
         left_grey: grey(&l.rgb),
         right_grey: grey(&r.rgb),
+        left_rgb: l.rgb.clone(),
+        right_rgb: r.rgb.clone(),
         camera: StereoCamera {
             left: PinholeCamera { width: 640, height: 480, fx: 368.5347, fy: 368.5347, cx: 318.1122, cy: 224.3349 },
             baseline_m: 0.8387445,
@@ -114,6 +123,8 @@ pub fn load(data: &Path) -> Result<Vec<StereoScene>, SceneError> {
     let (rg, _, _) = grey_png(&data.join("stereodemo_oakd/cycles_right.png"))?;
     scenes.push(StereoScene {
         name: "oakd_hallway",
+        left_rgb: rgb_of_grey(&lg),
+        right_rgb: rgb_of_grey(&rg),
         left_grey: lg,
         right_grey: rg,
         camera: StereoCamera {
@@ -137,11 +148,53 @@ impl StereoScene {
     /// The nominal mount as the sensor sees it: a base frame (x forward, z up) holding an
     /// optical frame pitched down and rolled as `mount` says.
     pub fn nominal_mount(&self) -> Mount {
+        Mount::from_pose(&self.base_from_optical(), 0.0)
+    }
+
+    /// The nominal mount as base_link (on the ground, x forward, z up) → the left optical frame.
+    pub fn base_from_optical(&self) -> Isometry3<f64> {
         let (pitch, roll, height) = self.mount;
         let optical = Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
         let r = UnitQuaternion::from_euler_angles(roll.to_radians(), pitch.to_radians(), 0.0)
             * UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(optical));
-        Mount::from_pose(&Isometry3::from_parts(Translation3::new(0.0, 0.0, height), r), 0.0)
+        Isometry3::from_parts(Translation3::new(0.0, 0.0, height), r)
+    }
+
+    /// A bag of this pair as a parked robot would record it: `frames` stereo frames at
+    /// `rate_hz` (the same pair each time), under `/stereo` with full camera_info, and /tf with
+    /// odom → base_link (still) → the left optical frame (the nominal mount). What
+    /// `terrain_nav run --bag` and `replay.launch` take.
+    pub fn write_bag(&self, path: &Path, frames: usize, rate_hz: f64) -> Result<PathBuf, SceneError> {
+        use terrain_bag::{BagWriter, Time};
+        use terrain_sim::rosmsg;
+        let mut bag = BagWriter::create(path).map_err(err)?;
+        let (img, info, tf) = (
+            rosmsg::spec("sensor_msgs/Image"),
+            rosmsg::spec("sensor_msgs/CameraInfo"),
+            rosmsg::spec("tf2_msgs/TFMessage"),
+        );
+        let c = [
+            bag.add_connection("/stereo/left/image_raw", &img, false),
+            bag.add_connection("/stereo/left/camera_info", &info, false),
+            bag.add_connection("/stereo/right/image_raw", &img, false),
+            bag.add_connection("/stereo/right/camera_info", &info, false),
+            bag.add_connection("/tf", &tf, false),
+        ];
+        let (w, h, optical) = (self.camera.left.width, self.camera.left.height, "camera_left_optical");
+        for i in 0..frames {
+            let stamp = Time::from_secs_f64(1_700_000_000.0 + i as f64 / rate_hz);
+            let seq = i as u32;
+            let tfs = [
+                rosmsg::Tf { parent: "odom", child: "base_link", parent_from_child: Isometry3::identity() },
+                rosmsg::Tf { parent: "base_link", child: optical, parent_from_child: self.base_from_optical() },
+            ];
+            bag.write(c[4], stamp, &rosmsg::tf_message(stamp, &tfs)).map_err(err)?;
+            bag.write(c[0], stamp, &rosmsg::image_rgb8(seq, stamp, optical, w, h, &self.left_rgb)).map_err(err)?;
+            bag.write(c[1], stamp, &rosmsg::camera_info(seq, stamp, optical, &self.camera, false)).map_err(err)?;
+            bag.write(c[2], stamp, &rosmsg::image_rgb8(seq, stamp, optical, w, h, &self.right_rgb)).map_err(err)?;
+            bag.write(c[3], stamp, &rosmsg::camera_info(seq, stamp, optical, &self.camera, true)).map_err(err)?;
+        }
+        bag.finish().map_err(err)
     }
 
     pub fn cloud(&self, matching: &SgbmParams) -> Result<PointCloud, SceneError> {
