@@ -334,7 +334,7 @@ fn a_real_stereo_bag_runs_offline_on_the_mounts_plane() {
     assert!(n("/terrain_costmap/costmap") >= 18, "{summary}");
     let texts: Vec<&str> =
         summary["warning_texts"].as_array().unwrap().iter().map(|w| w["text"].as_str().unwrap()).collect();
-    assert_eq!(summary["warnings"].as_u64().unwrap() as usize >= texts.len(), true);
+    assert!(summary["warnings"].as_u64().unwrap() as usize >= texts.len(), "{summary}");
     assert!(!texts.iter().any(|t| t.starts_with("stereo_ground")), "the plane is believed on every frame: {texts:?}");
     // A mount 2.2 m up (it is 1.5): every frame is a WARN naming both planes, in the summary.
     let mut scenes = terrain_yardstick::stereo_scenes::load(&data).unwrap();

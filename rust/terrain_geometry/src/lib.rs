@@ -10,6 +10,7 @@ pub mod ground_tracker;
 pub mod pcd;
 pub mod rectify;
 pub mod stereo;
+pub mod v_disparity;
 
 pub use cloud_stats::{CloudStats, StereoHealth};
 pub use ground::{GroundParams, GroundPlane, StereoNoise};

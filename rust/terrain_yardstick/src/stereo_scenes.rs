@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 use std::path::{Path, PathBuf};
 use terrain_core::{PinholeCamera, PointCloud, StereoCamera};
 use terrain_geometry::ground::{map_heights, GroundParams, GroundPlane};
-use terrain_geometry::stereo::{cloud_from_matched, grey, match_pair, SgbmParams};
+use terrain_geometry::stereo::{cloud_from_matched, grey, match_pair, Disparity, SgbmParams};
 use terrain_geometry::{GroundTracker, Mount, StereoNoise, TrackerParams};
 
 /// A real pair and what is known about it.
@@ -197,11 +197,15 @@ impl StereoScene {
         bag.finish().map_err(err)
     }
 
-    pub fn cloud(&self, matching: &SgbmParams) -> Result<PointCloud, SceneError> {
+    /// The pair matched as `matching` says (with this scene's disparity range).
+    pub fn disparity(&self, matching: &SgbmParams) -> Result<Disparity, SceneError> {
         let c = &self.camera.left;
         let p = SgbmParams { num_disparities: self.num_disparities, ..matching.clone() };
-        let d = match_pair(&self.left_grey, &self.right_grey, c.width, c.height, &p).map_err(err)?;
-        Ok(cloud_from_matched(&d, &self.camera, self.max_range_m as f32))
+        match_pair(&self.left_grey, &self.right_grey, c.width, c.height, &p).map_err(err)
+    }
+
+    pub fn cloud(&self, matching: &SgbmParams) -> Result<PointCloud, SceneError> {
+        Ok(cloud_from_matched(&self.disparity(matching)?, &self.camera, self.max_range_m as f32))
     }
 
     /// Road pixels whose ray meets the truth plane within `max_range_m` of depth (the clouds'
@@ -278,8 +282,19 @@ pub struct Method {
     pub ground: GroundParams,
     /// The stereo noise model (widening band and threshold); off as the stack shipped before.
     pub noise_px: Option<f64>,
-    /// PCL's RANSAC instead of the Hough search (the peer).
-    pub ransac: bool,
+    /// How the plane is found.
+    pub plane: PlaneMethod,
+}
+
+/// The plane search a method uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlaneMethod {
+    /// The 3D Hough search from the mount, checked against it (`GroundTracker`): the stack's.
+    Hough,
+    /// PCL's RANSAC (perpendicular-plane model around the mount's normal): a peer.
+    Ransac,
+    /// The v-disparity road line (Labayrade et al.): the field's standard peer; no roll.
+    VDisparity,
 }
 
 /// Clearance the labels use (the paper's 4 cm) [m].
@@ -297,7 +312,7 @@ impl Method {
             matching: SgbmParams::semi_global_half(),
             ground: GroundParams::for_camera_pitch(20.0),
             noise_px: Some(0.5),
-            ransac: false,
+            plane: PlaneMethod::Hough,
         }
     }
 
@@ -323,9 +338,14 @@ impl Method {
                 matching: SgbmParams::default(),
                 ground: old_ground,
                 noise_px: None,
-                ransac: false,
+                plane: PlaneMethod::Hough,
             },
-            Method { name: "sgbm half-size + PCL RANSAC plane (peer)".into(), ransac: true, ..d },
+            Method { name: "sgbm half-size + PCL RANSAC plane (peer)".into(), plane: PlaneMethod::Ransac, ..d.clone() },
+            Method {
+                name: "sgbm half-size + v-disparity road line (peer)".into(),
+                plane: PlaneMethod::VDisparity,
+                ..d
+            },
         ]
     }
 }
@@ -362,25 +382,46 @@ pub fn score(scene: &StereoScene, method: &Method, truth: &GroundPlane) -> Resul
     let noise = method
         .noise_px
         .map(|s| StereoNoise { fb_px_m: scene.camera.left.fx * scene.camera.baseline_m, disparity_sigma_px: s });
-    let (plane, noise) = if method.ransac {
-        let p = GroundParams { expected_normal: mount.normal, noise, ..method.ground.clone() };
-        let plane = GroundPlane::fit_ransac(&cloud, &p, 1000).map_err(|e| e.to_string());
-        // The heights judged by the noise the plane's ground shows, as the default's are: the
-        // rows then differ by the plane alone.
-        let seen = match (&plane, noise) {
-            (Ok(g), Some(n)) => terrain_geometry::ground_tracker::disparity_sigma_of(&cloud, g, n.fb_px_m)
-                .map(|(s, _)| StereoNoise { disparity_sigma_px: s.max(n.disparity_sigma_px), ..n }),
-            _ => None,
-        };
-        (plane, seen.or(noise))
-    } else {
-        let mut tracker = GroundTracker::new(method.ground.clone(), TrackerParams::default());
-        match tracker.update(&cloud, &mount, noise) {
-            Ok(e) => match e.problem() {
-                Some(why) => (Err(why.to_string()), e.noise),
-                None => (Ok(e.plane), e.noise),
-            },
-            Err(e) => (Err(e.to_string()), noise),
+    // The heights of a peer's plane are judged by the noise its ground shows, as the default's
+    // are: the rows then differ by the plane alone.
+    let seen = |plane: &Result<GroundPlane, String>| match (plane, noise) {
+        (Ok(g), Some(n)) => terrain_geometry::ground_tracker::disparity_sigma_of(&cloud, g, n.fb_px_m)
+            .map(|(s, _)| StereoNoise { disparity_sigma_px: s.max(n.disparity_sigma_px), ..n })
+            .or(noise),
+        _ => noise,
+    };
+    let (plane, noise) = match method.plane {
+        PlaneMethod::Ransac => {
+            let p = GroundParams { expected_normal: mount.normal, noise, ..method.ground.clone() };
+            let plane = GroundPlane::fit_ransac(&cloud, &p, 1000).map_err(|e| e.to_string());
+            let n = seen(&plane);
+            (plane, n)
+        }
+        PlaneMethod::VDisparity => {
+            let d = scene.disparity(&method.matching)?;
+            // The slope the mount's height gives (B·cos θ / h, cos θ ≈ 1), within a factor of
+            // two: the same prior the Hough search starts from.
+            let a = scene.camera.baseline_m / scene.mount.2;
+            let plane = terrain_geometry::v_disparity::road_line(
+                &d.values,
+                d.width as usize,
+                d.height as usize,
+                (a / 2.0, 2.0 * a),
+            )
+            .and_then(|line| terrain_geometry::v_disparity::plane_of(&line, &d.camera(&scene.camera)))
+            .ok_or_else(|| "no road line".to_string());
+            let n = seen(&plane);
+            (plane, n)
+        }
+        PlaneMethod::Hough => {
+            let mut tracker = GroundTracker::new(method.ground.clone(), TrackerParams::default());
+            match tracker.update(&cloud, &mount, noise) {
+                Ok(e) => match e.problem() {
+                    Some(why) => (Err(why.to_string()), e.noise),
+                    None => (Ok(e.plane), e.noise),
+                },
+                Err(e) => (Err(e.to_string()), noise),
+            }
         }
     };
     let sigma_px = noise.map(|n| n.disparity_sigma_px);
