@@ -204,14 +204,15 @@ Peak vote(const Soa &pts, const std::vector<Eigen::Vector3d> &normals, double d_
 // error grows as z^2 * sigma_d / (f B): so the height noise is z * |n.p| * sigma_d / (f B).
 struct Band {
   float fixed_m;
-  // 3 * sigma_d / (f B) [1/m]; 0 where the stereo model is unknown.
+  // 2 * sigma_d / (f B) [1/m]: two sigma of height noise per metre of depth and of height; 0
+  // where the stereo model is unknown.
   float per_m;
   // `sensor_dist_m` is |n.p|, the point's distance from the plane through the sensor.
   float at(float z, float sensor_dist_m) const { return std::max(fixed_m, per_m * std::abs(z) * std::abs(sensor_dist_m)); }
 };
 
 Band band_of(const HoughParams &p, double shrink = 1.0) {
-  const double per = p.fb_px_m > 0.0 ? 3.0 * p.disparity_sigma_px / p.fb_px_m : 0.0;
+  const double per = p.fb_px_m > 0.0 ? 2.0 * p.disparity_sigma_px / p.fb_px_m : 0.0;
   return Band{static_cast<float>(p.inlier_band_m * shrink), static_cast<float>(per * shrink)};
 }
 

@@ -61,8 +61,8 @@ impl Default for TrackerParams {
         TrackerParams {
             max_mount_angle_deg: 5.0,
             max_mount_height_fraction: 0.2,
-            hold_angle_deg: 0.2,
-            hold_height_m: 0.01,
+            hold_angle_deg: 0.05,
+            hold_height_m: 0.005,
         }
     }
 }
@@ -99,6 +99,8 @@ const NOISE_WINDOW_M: f64 = 0.25;
 const MIN_HEIGHT_PER_PX_M: f64 = 0.01;
 /// The σd an estimate may reach: beyond it the matcher is broken, not noisy [px].
 pub const MAX_DISPARITY_SIGMA_PX: f64 = 3.0;
+/// The least σd an estimate may give: a matcher's sub-pixel steps are no finer [px].
+pub const MIN_DISPARITY_SIGMA_PX: f64 = 0.1;
 
 /// The matcher's disparity noise σd as this frame's ground shows it [px]: 1.4826 × the median of
 /// |height residual| / (z·|n·p|/(f·B)) over the points within 25 cm of `plane` (obstacles are a
@@ -182,8 +184,9 @@ impl GroundTracker {
     }
 
     /// This frame's ground from `cloud` (in the sensor's frame), the mount as it stands now, and
-    /// the stereo noise if known (`disparity_sigma_px` is then the least σd: a frame whose
-    /// ground shows more noise raises it for this frame's heights and the next one's band).
+    /// the stereo noise if known (its `disparity_sigma_px` is the prior: what this frame's and
+    /// the next one's σd are until a frame's ground shows its own, [`disparity_sigma_of`],
+    /// which is then used within [`MIN_DISPARITY_SIGMA_PX`] ..= [`MAX_DISPARITY_SIGMA_PX`]).
     /// `Err` only when there is neither a fit nor anything to stand in.
     pub fn update(
         &mut self,
@@ -191,18 +194,27 @@ impl GroundTracker {
         mount: &Mount,
         noise: Option<StereoNoise>,
     ) -> Result<GroundEstimate, NoGround> {
-        let floor = noise.map(|n| n.disparity_sigma_px);
-        let searched = noise.map(|n| StereoNoise {
-            disparity_sigma_px: self.sigma_px.unwrap_or(n.disparity_sigma_px).max(n.disparity_sigma_px),
-            ..n
-        });
-        let mut estimate = self.fit_frame(cloud, mount, searched)?;
-        if let (Some(n), Some(floor)) = (noise, floor) {
-            let seen = disparity_sigma_of(cloud, &estimate.plane, n.fb_px_m).map(|(s, _)| s);
-            self.sigma_px = seen;
-            let sigma = seen.unwrap_or(floor).clamp(floor, MAX_DISPARITY_SIGMA_PX.max(floor));
-            estimate.noise = Some(StereoNoise { disparity_sigma_px: sigma, ..n });
+        let Some(n) = noise else { return self.fit_frame(cloud, mount, None) };
+        let seen_on = |plane: &GroundPlane| {
+            disparity_sigma_of(cloud, plane, n.fb_px_m)
+                .map(|(s, _)| s.clamp(MIN_DISPARITY_SIGMA_PX, MAX_DISPARITY_SIGMA_PX))
+        };
+        let mut sigma = self.sigma_px.unwrap_or(n.disparity_sigma_px);
+        let before = self.last_good.clone();
+        let mut estimate = self.fit_frame(cloud, mount, Some(StereoNoise { disparity_sigma_px: sigma, ..n }))?;
+        if let Some(s) = seen_on(&estimate.plane) {
+            // The band was far from the noise this frame shows (the first frame, on the prior;
+            // a new scene): the frame is searched again with it, as the next one would be, so
+            // that the plane does not move on the next, unchanged, frame.
+            if (s / sigma - 1.0).abs() > 0.25 {
+                self.last_good = before;
+                sigma = s;
+                estimate = self.fit_frame(cloud, mount, Some(StereoNoise { disparity_sigma_px: sigma, ..n }))?;
+            }
         }
+        let seen = seen_on(&estimate.plane);
+        self.sigma_px = seen.or(Some(sigma));
+        estimate.noise = Some(StereoNoise { disparity_sigma_px: seen.unwrap_or(sigma), ..n });
         Ok(estimate)
     }
 

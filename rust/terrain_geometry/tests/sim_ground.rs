@@ -128,3 +128,41 @@ fn heights_and_labels_match_truth() {
     assert!(visible >= 5, "only {visible} obstacles in view");
     assert!(missed.is_empty(), "obstacles over 15 cm not labelled: {missed:?}");
 }
+
+/// What `terrain_perception` runs by default: semi-global matching on the half-size pair, the
+/// plane from the mount in the sim's tf, the noise-aware band with σd read off the ground.
+#[test]
+fn the_default_stack_keeps_the_plane_within_a_tenth_of_a_degree() {
+    use terrain_geometry::stereo::{cloud_from_matched, match_pair};
+    use terrain_geometry::{GroundTracker, Mount, StereoNoise, TrackerParams};
+    let cfg = SimConfig::default();
+    let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
+    let stereo = cfg.stereo();
+    let mount = Mount::from_pose(&(cfg.base_from_camera() * cfg.camera_from_optical(false)), 0.0);
+    let noise = StereoNoise { fb_px_m: stereo.left.fx * stereo.baseline_m, disparity_sigma_px: 0.5 };
+    let mut tracker = GroundTracker::new(GroundParams::for_camera_pitch(20.0), TrackerParams::default());
+    let (mut worst_deg, mut worst_m) = (0.0f64, 0.0f64);
+    for t in [0.0, 0.1, 0.2, 5.0, 12.3, 19.9] {
+        let g_from_base = ground_from_base(&scene, &cfg, t);
+        let g_from_left = g_from_base * cfg.base_from_camera() * cfg.camera_from_optical(false);
+        let g_from_right = g_from_base * cfg.base_from_camera() * cfg.camera_from_optical(true);
+        let l = render(&scene, &stereo.left, &g_from_left, cfg.seed);
+        let r = render(&scene, &stereo.left, &g_from_right, cfg.seed);
+        let d =
+            match_pair(&grey(&l.rgb), &grey(&r.rgb), cfg.width, cfg.height, &SgbmParams::semi_global_half()).unwrap();
+        let cloud = cloud_from_matched(&d, &stereo, 15.0);
+        let e = tracker.update(&cloud, &mount, Some(noise)).unwrap();
+        assert!(e.problem().is_none(), "t={t}: {:?}", e.problem());
+        let truth = g_from_left.rotation.inverse() * Vector3::z();
+        let err = e.plane.normal.dot(&truth).clamp(-1.0, 1.0).acos().to_degrees();
+        eprintln!(
+            "t={t}: {err:.3} deg, height {:.4} vs {:.4} m, σd {:?}",
+            e.plane.height_m,
+            g_from_left.translation.vector.z,
+            e.noise.map(|n| n.disparity_sigma_px)
+        );
+        worst_deg = worst_deg.max(err);
+        worst_m = worst_m.max((e.plane.height_m - g_from_left.translation.vector.z).abs());
+    }
+    assert!(worst_deg <= 0.1 && worst_m <= 0.01, "worst {worst_deg:.3} deg, {worst_m:.4} m");
+}

@@ -144,7 +144,7 @@ impl GroundNodeParams {
             disparity_noise_px: p.f64(
                 "disparity_noise_px",
                 0.5,
-                "the matcher's disparity noise σd (with the right camera_info's f·B: the height noise z·|n·p|·σd/(f·B)) [px]",
+                "the matcher's disparity noise σd until a frame's ground shows its own (with the right camera_info's f·B: the height noise z·|n·p|·σd/(f·B)) [px]",
                 (0.0, 10.0),
             ),
             noise_sigmas: p.f64(
@@ -517,8 +517,9 @@ mod tests {
     #[test]
     fn the_threshold_widens_with_stereo_noise_at_range() {
         // The same scene with and without a right camera_info (f·B = 50 px·m, a short, coarse
-        // stereo head): the ground points far out rise within their noise, and are not
-        // obstacles only once the noise model knows it.
+        // stereo head), its ground given the height noise such a head has (σd = 0.5 px: σh =
+        // z·h·σd/(f·B), 5 cm at 5 m): far out the ground rises within its noise, above the 4 cm
+        // clearance, and is no obstacle only once the noise model knows it.
         let noisy = |with_info: bool| {
             let bus = MemoryBus::new();
             let _s = node(&bus);
@@ -528,14 +529,26 @@ mod tests {
                 bus.inject(TOPIC_RIGHT_INFO, info);
             }
             let mut c = scene();
-            // The ground beyond 5 m raised 6 cm: within its noise there (σh = z·h·σd/(f·B) =
-            // 5 cm at 5 m for σd = 0.5 px), though above the 4 cm clearance.
             let mut data = c.data.clone();
+            let mut seed = 0x2545_f491_4f6c_dd1du64;
+            let mut gauss = || {
+                // The sum of four uniforms, scaled to unit variance: near enough a normal.
+                (0..4)
+                    .map(|_| {
+                        seed ^= seed << 13;
+                        seed ^= seed >> 7;
+                        seed ^= seed << 17;
+                        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+                    })
+                    .sum::<f64>()
+                    * 3f64.sqrt()
+            };
             for (i, p) in c.data.chunks(12).enumerate() {
                 let z = f32::from_le_bytes(p[8..12].try_into().unwrap());
                 let y = f32::from_le_bytes(p[4..8].try_into().unwrap());
-                if z > 5.0 && (y - 1.0).abs() < 1e-6 {
-                    data[i * 12 + 4..i * 12 + 8].copy_from_slice(&(y - 0.06).to_le_bytes());
+                if (y - 1.0).abs() < 1e-6 {
+                    let sigma_h = z as f64 * 1.0 * 0.5 / 50.0;
+                    data[i * 12 + 4..i * 12 + 8].copy_from_slice(&(y - (sigma_h * gauss()) as f32).to_le_bytes());
                 }
             }
             c.data = data;
@@ -543,12 +556,23 @@ mod tests {
             bus.spin();
             let c = &bus.published::<PointCloud2>(TOPIC_LABELLED)[0];
             let status = bus.published::<RosString>(TOPIC_STATUS)[0].data.clone();
-            (c.data.chunks(c.point_step as usize).filter(|p| p[16] == LABEL_OBSTACLE).count(), status)
+            let diag = bus.published::<terrain_ros::msgs::diagnostic_msgs::DiagnosticArray>(TOPIC_DIAGNOSTICS);
+            let noise = diag[0].status[0].values.iter().find(|kv| kv.key == "noise_model").map(|kv| kv.value.clone());
+            (c.data.chunks(c.point_step as usize).filter(|p| p[16] == LABEL_OBSTACLE).count(), status, noise)
         };
-        let (without, status) = noisy(false);
-        assert!(without >= 100 + 600, "the far ground counts as raised without a noise model: {without}; {status}");
-        let (with, status) = noisy(true);
-        assert_eq!(with, 100, "only the box with one: {status}");
-        assert!(status.contains("threshold 15 cm at 5 m, 30 cm at 10 m"), "{status}");
+        let (without, status, _) = noisy(false);
+        assert!(without >= 100 + 300, "the far ground counts as raised without a noise model: {without}; {status}");
+        let (with, status, noise) = noisy(true);
+        // Of the ground's 3600 points, those nearest the camera (σh ≈ 1 cm, against the 4 cm
+        // clearance) still poke out now and then: 1 % at most.
+        assert!(
+            (100..=136).contains(&with),
+            "the box, and hardly any ground, with one: {with} (without: {without}); {status}"
+        );
+        // σd read off the ground: the 0.5 px it was given, near enough.
+        let noise = noise.unwrap();
+        let sigma: f64 = noise.split("σd ").nth(1).unwrap().trim_end_matches(" px").parse().unwrap();
+        assert!((0.4..0.6).contains(&sigma), "{noise}");
+        assert!(status.contains("cm at 5 m") && status.contains("cm at 10 m"), "{status}");
     }
 }

@@ -13,6 +13,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 use std::path::{Path, PathBuf};
 use terrain_core::{PinholeCamera, PointCloud, StereoCamera};
 use terrain_geometry::ground::{map_heights, GroundParams, GroundPlane};
+use terrain_geometry::ground_tracker::{MAX_DISPARITY_SIGMA_PX, MIN_DISPARITY_SIGMA_PX};
 use terrain_geometry::stereo::{cloud_from_matched, grey, match_pair, Disparity, SgbmParams};
 use terrain_geometry::{GroundTracker, Mount, StereoNoise, TrackerParams};
 
@@ -386,7 +387,10 @@ pub fn score(scene: &StereoScene, method: &Method, truth: &GroundPlane) -> Resul
     // are: the rows then differ by the plane alone.
     let seen = |plane: &Result<GroundPlane, String>| match (plane, noise) {
         (Ok(g), Some(n)) => terrain_geometry::ground_tracker::disparity_sigma_of(&cloud, g, n.fb_px_m)
-            .map(|(s, _)| StereoNoise { disparity_sigma_px: s.max(n.disparity_sigma_px), ..n })
+            .map(|(s, _)| StereoNoise {
+                disparity_sigma_px: s.clamp(MIN_DISPARITY_SIGMA_PX, MAX_DISPARITY_SIGMA_PX),
+                ..n
+            })
             .or(noise),
         _ => noise,
     };

@@ -70,3 +70,31 @@ fn a_wrong_mount_is_not_believed_on_a_real_pair() {
     let why = s.plane.unwrap_err();
     assert!(why.contains("where the mount says 2.20 m"), "{why}");
 }
+
+#[test]
+fn the_same_real_frame_gives_the_same_plane_and_more_range_keeps_the_ground() {
+    use terrain_geometry::{GroundParams, GroundTracker, StereoNoise, TrackerParams};
+    let mut scenes = load(&repo_data()).unwrap();
+    let mut road = scenes.remove(0);
+    let m = Method::default_stack();
+    let noise = Some(StereoNoise { fb_px_m: road.camera.left.fx * road.camera.baseline_m, disparity_sigma_px: 0.5 });
+    let cloud = road.cloud(&m.matching).unwrap();
+    let mut tracker = GroundTracker::new(GroundParams::for_camera_pitch(20.0), TrackerParams::default());
+    let first = tracker.update(&cloud, &road.nominal_mount(), noise).unwrap();
+    assert!(first.problem().is_none(), "{:?}", first.problem());
+    for k in 1..20 {
+        let e = tracker.update(&cloud, &road.nominal_mount(), noise).unwrap();
+        assert_eq!((e.plane.normal, e.plane.height_m), (first.plane.normal, first.plane.height_m), "frame {k}");
+    }
+    // 40 m of range instead of 15 adds far points (trees, buildings, the far lot): the ground is
+    // still found, as close to the truth.
+    let truth = road.truth_plane().unwrap();
+    road.max_range_m = 40.0;
+    let s = score(&road, &m, &truth).unwrap();
+    assert!(
+        s.plane.is_ok() && s.angle_err_deg <= 1.5 && s.height_err <= 0.05,
+        "{:?} {:.2} deg",
+        s.plane,
+        s.angle_err_deg
+    );
+}
