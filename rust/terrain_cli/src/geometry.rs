@@ -48,6 +48,14 @@ pub fn run(args: GeometryArgs) -> anyhow::Result<()> {
         }
     }
     bar.finish_and_clear();
+    for scene in &scenes {
+        let (pitch, roll, height) = scene.mount;
+        println!(
+            "{}: {}; nominal mount {pitch}° down, {roll}° roll, {height:.1} m up; max range {} m",
+            scene.name, scene.source, scene.max_range_m
+        );
+    }
+    println!();
     let table = stereo_scenes::table(&scores);
     println!("{table}");
     if let Some(out) = args.out {

@@ -35,6 +35,11 @@ pub struct StereoScene {
     pub max_range_m: f64,
     /// Disparities to search at full size (a multiple of 16).
     pub num_disparities: i32,
+    /// Measured depth per left pixel [m] (0: none), where the scene has it (LiDAR): the truth
+    /// plane and heights then come from it, and depth error is scored against it.
+    pub depth_truth: Option<Vec<f32>>,
+    /// How the pair was made, for the report.
+    pub source: &'static str,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -119,6 +124,8 @@ pub fn load(data: &Path) -> Result<Vec<StereoScene>, SceneError> {
         mount: (5.0, 0.0, 1.5),
         max_range_m: 15.0,
         num_disparities: 128,
+        depth_truth: None,
+        source: "real pair",
     });
     let (lg, w, h) = grey_png(&data.join("stereodemo_oakd/cycles_left.png"))?;
     let (rg, _, _) = grey_png(&data.join("stereodemo_oakd/cycles_right.png"))?;
@@ -136,8 +143,150 @@ pub fn load(data: &Path) -> Result<Vec<StereoScene>, SceneError> {
         mount: (20.0, -5.0, 1.0),
         max_range_m: 6.0,
         num_disparities: 64,
+        depth_truth: None,
+        source: "real pair",
     });
+    scenes.push(orfd_track(data)?);
     Ok(scenes)
+}
+
+/// The baseline of the stereo head the ORFD track's right view is made for [m]: a mid-size
+/// outdoor head (ZED 2: 0.12 m, MultiSense S21: 0.21 m, Bumblebee XB3: 0.24 m).
+pub const ORFD_BASELINE_M: f64 = 0.2;
+
+/// ORFD's dirt track (MIT): the real left image (the yardstick's 2×-halved frame) and its
+/// LiDAR depth (halved the same way), with the right view a camera `ORFD_BASELINE_M` to the
+/// right would see, made from that depth ([`synthesize_right`]). Real texture (dirt, grass,
+/// trees) and real geometry with measured truth; only the right view's photometry is made.
+fn orfd_track(data: &Path) -> Result<StereoScene, SceneError> {
+    let dir = data.join("real_terrain/orfd_dirt_track");
+    let img = image::open(dir.join("1623721491895.png")).map_err(err)?.into_rgb8();
+    let (w, h) = img.dimensions();
+    let left_rgb = img.into_raw();
+    let depth16 = image::open(dir.join("lidar/1623721491895_depth.png")).map_err(err)?.into_luma16();
+    if depth16.dimensions() != (2 * w, 2 * h) {
+        return Err(err(format!("ORFD depth is {:?}, the frame {w}x{h} halved", depth16.dimensions())));
+    }
+    // Halved as the frame was: the mean of a 2×2 block's measured depths, where at least three
+    // of the four have one and they agree within 5 % (no average across an edge).
+    let (dw, raw) = (2 * w as usize, depth16.into_raw());
+    let depth: Vec<f32> = (0..(w * h) as usize)
+        .map(|i| {
+            let (u, v) = (i % w as usize, i / w as usize);
+            let block: Vec<f32> = [(0, 0), (1, 0), (0, 1), (1, 1)]
+                .iter()
+                .map(|&(du, dv)| raw[(2 * v + dv) * dw + 2 * u + du] as f32 / 256.0)
+                .filter(|&z| z > 0.0)
+                .collect();
+            let (lo, hi) = block.iter().fold((f32::MAX, 0.0f32), |(a, b), &z| (a.min(z), b.max(z)));
+            if block.len() >= 3 && hi <= 1.05 * lo {
+                block.iter().sum::<f32>() / block.len() as f32
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let calib = std::fs::read_to_string(dir.join("lidar/1623721491895_calib.txt")).map_err(err)?;
+    let k: Vec<f64> = calib
+        .lines()
+        .find_map(|l| l.strip_prefix("cam_K:"))
+        .ok_or_else(|| err("ORFD calib: no cam_K line"))?
+        .split_whitespace()
+        .map(|x| x.parse().map_err(err))
+        .collect::<Result<_, _>>()?;
+    if k.len() != 9 {
+        return Err(err(format!("ORFD calib: cam_K has {} numbers", k.len())));
+    }
+    // The halved image's camera: focal lengths / 2, pixel centres (c + ½)/2 − ½.
+    let camera = StereoCamera {
+        left: PinholeCamera {
+            width: w,
+            height: h,
+            fx: k[0] / 2.0,
+            fy: k[4] / 2.0,
+            cx: (k[2] + 0.5) / 2.0 - 0.5,
+            cy: (k[5] + 0.5) / 2.0 - 0.5,
+        },
+        baseline_m: ORFD_BASELINE_M,
+    };
+    let right_rgb = synthesize_right(&left_rgb, &depth, w as usize, h as usize, camera.left.fx * camera.baseline_m);
+    let mut scene = StereoScene {
+        name: "orfd_track",
+        left_grey: grey(&left_rgb),
+        right_grey: grey(&right_rgb),
+        left_rgb,
+        right_rgb,
+        camera,
+        truth: truth_mask(&dir.join("1623721491895.truth"), w, h)?,
+        mount: (0.0, 0.0, 0.0),
+        max_range_m: 15.0,
+        num_disparities: 64,
+        depth_truth: Some(depth),
+        source: "real left image and LiDAR depth, right view made from them",
+    };
+    // ORFD gives no mount: the nominal one is the LiDAR plane rounded as a URDF would give it
+    // (pitch and roll to 5°, height to 10 cm).
+    let t = scene.truth_plane()?;
+    let pitch = (-t.normal.z).atan2(-t.normal.y).to_degrees();
+    let roll = t.normal.x.asin().to_degrees();
+    let round = |x: f64, step: f64| (x / step).round() * step;
+    scene.mount = (round(pitch, 5.0), round(-roll, 5.0), round(t.height_m, 0.1));
+    Ok(scene)
+}
+
+/// The right view of a rectified pair from the left image and its depth: each left pixel moves
+/// left by its disparity f·B / z (none: at infinity), surfaces between neighbours whose
+/// disparities differ by less than a pixel are drawn by linear interpolation at the right
+/// image's pixel centres, the nearest surface wins where several land, and what the left camera
+/// could not see (disocclusions) takes the farther neighbour's colour.
+pub fn synthesize_right(left_rgb: &[u8], depth_m: &[f32], w: usize, h: usize, fb_px_m: f64) -> Vec<u8> {
+    let mut out = vec![0u8; w * h * 3];
+    for v in 0..h {
+        let d: Vec<f64> =
+            (0..w).map(|u| depth_m[v * w + u]).map(|z| if z > 0.0 { fb_px_m / z as f64 } else { 0.0 }).collect();
+        let px = |u: usize, c: usize| left_rgb[(v * w + u) * 3 + c] as f64;
+        let mut best = vec![f64::NEG_INFINITY; w];
+        let row = &mut out[v * w * 3..(v + 1) * w * 3];
+        for u in 0..w - 1 {
+            if (d[u] - d[u + 1]).abs() >= 1.0 {
+                continue;
+            }
+            let (xa, xb) = (u as f64 - d[u], u as f64 + 1.0 - d[u + 1]);
+            if xb <= xa {
+                continue;
+            }
+            let (lo, hi) = (xa.ceil().max(0.0) as i64, xb.floor().min(w as f64 - 1.0) as i64);
+            for x in lo..=hi {
+                let t = (x as f64 - xa) / (xb - xa);
+                let disp = d[u] + t * (d[u + 1] - d[u]);
+                if disp > best[x as usize] {
+                    best[x as usize] = disp;
+                    for c in 0..3 {
+                        row[x as usize * 3 + c] = (px(u, c) * (1.0 - t) + px(u + 1, c) * t).round() as u8;
+                    }
+                }
+            }
+        }
+        // Holes: the neighbour farther away (smaller disparity) of the two nearest drawn.
+        let drawn: Vec<bool> = best.iter().map(|b| b.is_finite()).collect();
+        for x in 0..w {
+            if drawn[x] {
+                continue;
+            }
+            let before = (0..x).rev().find(|&k| drawn[k]);
+            let after = (x + 1..w).find(|&k| drawn[k]);
+            let from = match (before, after) {
+                (Some(a), Some(b)) => Some(if best[a] <= best[b] { a } else { b }),
+                (a, b) => a.or(b),
+            };
+            if let Some(k) = from {
+                for c in 0..3 {
+                    row[x * 3 + c] = row[k * 3 + c];
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The repository's `data/` folder.
@@ -224,6 +373,21 @@ impl StereoScene {
             .count()
     }
 
+    /// The measured depth as points (within range), organized as the left image.
+    fn truth_cloud(&self) -> PointCloud {
+        let c = &self.camera.left;
+        let depth = self.depth_truth.as_deref().unwrap_or(&[]);
+        let (mut points, mut pixel) = (Vec::new(), Vec::new());
+        for (i, &z) in depth.iter().enumerate() {
+            let (u, v) = ((i as u32) % c.width, (i as u32) / c.width);
+            if z > 0.0 && z as f64 <= self.max_range_m {
+                points.push(terrain_core::Point3f::from((c.ray(u as f64, v as f64) * z as f64).cast::<f32>()));
+                pixel.push((u, v));
+            }
+        }
+        PointCloud { organized: Some((c.width, c.height)), pixel: Some(pixel), points, ..Default::default() }
+    }
+
     fn class_of(&self, pixel: (u32, u32)) -> u8 {
         self.truth[(pixel.1 * self.camera.left.width + pixel.0) as usize]
     }
@@ -231,8 +395,14 @@ impl StereoScene {
     /// The truth plane: a trimmed least-squares fit to the full-size semi-global matcher's
     /// points in the drivable polygons (the densest depth there is of the road).
     pub fn truth_plane(&self) -> Result<GroundPlane, SceneError> {
-        let dense = SgbmParams { block_matching: false, block_size: 5, uniqueness_ratio: 5, ..SgbmParams::default() };
-        let cloud = self.cloud(&dense)?;
+        let cloud = match &self.depth_truth {
+            Some(_) => self.truth_cloud(),
+            None => {
+                let dense =
+                    SgbmParams { block_matching: false, block_size: 5, uniqueness_ratio: 5, ..SgbmParams::default() };
+                self.cloud(&dense)?
+            }
+        };
         let px = cloud.pixel.as_ref().expect("stereo clouds are organized");
         let road: Vec<Vector3<f64>> = (0..cloud.len())
             .filter(|&i| self.class_of(px[i]) == 1)
@@ -373,6 +543,9 @@ pub struct StereoScore {
     pub matching_ms: f64,
     /// The σd the heights were judged by (the floor, or what the frame's ground showed) [px].
     pub sigma_px: Option<f64>,
+    /// Against measured depth, where the scene has it: the median relative depth error of the
+    /// road points, and the share of them more than 5 % off.
+    pub road_depth_err: Option<(f64, f64)>,
 }
 
 pub fn score(scene: &StereoScene, method: &Method, truth: &GroundPlane) -> Result<StereoScore, SceneError> {
@@ -432,7 +605,32 @@ pub fn score(scene: &StereoScene, method: &Method, truth: &GroundPlane) -> Resul
     let px = cloud.pixel.as_ref().expect("stereo clouds are organized");
     let block = (method.matching.downscale.max(1) * method.matching.downscale.max(1)) as f64;
     let road_pixels = scene.road_pixels_in_range(truth) as f64 / block;
-    let truth_h: Vec<f64> = cloud.points.iter().map(|p| truth.height_of(&p.coords.cast::<f64>())).collect();
+    // A point's true height: of the measured point at its pixel where the scene has depth
+    // (no measurement there: not scored as raised), else its own above the truth plane.
+    let c = &scene.camera.left;
+    let measured = |i: usize| -> Option<Vector3<f64>> {
+        let depth = scene.depth_truth.as_ref()?;
+        let (u, v) = px[i];
+        let z = depth[(v * c.width + u) as usize];
+        (z > 0.0).then(|| c.ray(u as f64, v as f64) * z as f64)
+    };
+    let truth_h: Vec<f64> = (0..cloud.len())
+        .map(|i| match (&scene.depth_truth, measured(i)) {
+            (Some(_), Some(p)) => truth.height_of(&p),
+            (Some(_), None) => f64::NAN,
+            (None, _) => truth.height_of(&cloud.points[i].coords.cast::<f64>()),
+        })
+        .collect();
+    let mut depth_errs: Vec<f64> = (0..cloud.len())
+        .filter(|&i| scene.class_of(px[i]) == 1)
+        .filter_map(|i| measured(i).map(|p| ((cloud.points[i].z as f64 - p.z) / p.z).abs()))
+        .collect();
+    let road_depth_err = (!depth_errs.is_empty()).then(|| {
+        let n = depth_errs.len();
+        let gross = depth_errs.iter().filter(|&&e| e > 0.05).count() as f64 / n as f64;
+        let (_, median, _) = depth_errs.select_nth_unstable_by(n / 2, f64::total_cmp);
+        (*median, gross)
+    });
     let (mut road, mut road_ok, mut raised, mut raised_ok) = (0usize, 0usize, 0usize, 0usize);
     let labels: Vec<bool> = match &plane {
         Ok(g) => map_heights(&cloud, g, noise.as_ref(), CLEARANCE_M, NOISE_SIGMAS)
@@ -471,6 +669,7 @@ pub fn score(scene: &StereoScene, method: &Method, truth: &GroundPlane) -> Resul
         road_coverage: road as f64 / road_pixels.max(1.0),
         matching_ms,
         sigma_px,
+        road_depth_err,
     })
 }
 
@@ -489,7 +688,7 @@ pub fn run(scenes: &[StereoScene], methods: &[Method]) -> Result<Vec<StereoScore
 /// The scores as a Markdown table.
 pub fn table(scores: &[StereoScore]) -> String {
     let mut s = String::from(
-        "| scene | method | plane (camera height; angle, height error) | road traversable | raised > 20 cm obstacle | road depth coverage | σd [px] | matching [ms] |\n|---|---|---|---|---|---|---|---|\n",
+        "| scene | method | plane (camera height; angle, height error) | road traversable | raised > 20 cm obstacle | road depth coverage | road depth error (median; > 5 %) | σd [px] | matching [ms] |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in scores {
         let plane = match &r.plane {
@@ -503,7 +702,7 @@ pub fn table(scores: &[StereoScore]) -> String {
             Err(why) => format!("none: {why}"),
         };
         s += &format!(
-            "| {} | {} | {plane} | {:.1} % of {} | {:.1} % of {} | {:.1} % | {} | {:.0} |\n",
+            "| {} | {} | {plane} | {:.1} % of {} | {:.1} % of {} | {:.1} % | {} | {} | {:.0} |\n",
             r.scene,
             r.method,
             100.0 * r.road_traversable,
@@ -511,9 +710,34 @@ pub fn table(scores: &[StereoScore]) -> String {
             100.0 * r.raised_obstacle,
             r.raised_points,
             100.0 * r.road_coverage,
+            r.road_depth_err.map_or("–".into(), |(m, g)| format!("{:.1} %; {:.1} %", 100.0 * m, 100.0 * g)),
             r.sigma_px.map_or("–".into(), |s| format!("{s:.2}")),
             r.matching_ms
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_made_right_view_is_the_left_shifted_by_each_surfaces_disparity() {
+        // A wall at 10 m (f·B = 40: 4 px) behind a post at 2 m (20 px) over columns 30..40;
+        // columns carry their index as grey, so what lands where can be read off.
+        let (w, h) = (80usize, 2usize);
+        let left: Vec<u8> = (0..w * h).flat_map(|i| [(i % w) as u8; 3]).collect();
+        let depth: Vec<f32> = (0..w * h).map(|i| if (30..40).contains(&(i % w)) { 2.0 } else { 10.0 }).collect();
+        let right = synthesize_right(&left, &depth, w, h, 40.0);
+        let at = |x: usize| right[x * 3];
+        // The wall: right column x shows left column x + 4.
+        assert_eq!((at(0), at(20), at(70)), (4, 24, 74));
+        // The post: left columns 30..39 land on right columns 10..19, over the wall.
+        assert_eq!((at(10), at(15), at(19)), (30, 35, 39));
+        // Beside it the wall shows: right columns 20..25 are left 24..29; 26..35 are wall the
+        // left camera saw only behind the post, filled with the wall's colour beside the hole.
+        assert!((20..26).all(|x| at(x) as usize == x + 4));
+        assert!((26..36).all(|x| at(x) == 29), "{:?}", (20..36).map(at).collect::<Vec<_>>());
+    }
 }

@@ -1,15 +1,16 @@
-//! The geometry yardstick on real stereo pairs (`stereo_scenes`): with only the calibration and a
+//! The geometry yardstick on real stereo (`stereo_scenes`): with only the calibration and a
 //! nominal mount to go on, the default stack finds the road's plane within 1.5° and 5 % of the
 //! camera height, labels ≥ 95 % of road points traversable and ≥ 95 % of the points more than
 //! 20 cm up obstacle, and gives depth to ≥ 50 % of the road in range — where the block matching
-//! it shipped with gave a few percent.
+//! it shipped with gave a few percent on the real pairs. On the ORFD track (real image and
+//! LiDAR, the right view made from them) its depth is held to the LiDAR's.
 
 use terrain_yardstick::stereo_scenes::{load, repo_data, score, Method};
 
 #[test]
 fn the_default_stack_holds_on_real_pairs() {
     let scenes = load(&repo_data()).unwrap();
-    assert_eq!(scenes.len(), 2);
+    assert_eq!(scenes.iter().map(|s| s.name).collect::<Vec<_>>(), ["pcl_road", "oakd_hallway", "orfd_track"]);
     let (default, bm) = (Method::default_stack(), Method::all()[2].clone());
     assert!(bm.name.starts_with("bm full-size"), "{}", bm.name);
     let mut problems = Vec::new();
@@ -41,18 +42,29 @@ fn the_default_stack_holds_on_real_pairs() {
             s.road_traversable >= 0.95 && s.road_points > 5000,
             format!("road {:.3} of {}", s.road_traversable, s.road_points),
         );
-        check(
-            s.raised_obstacle >= 0.95 && s.raised_points > 1000,
-            format!("raised {:.3} of {}", s.raised_obstacle, s.raised_points),
-        );
         check(s.road_coverage >= 0.5, format!("road coverage {:.3}", s.road_coverage));
-        // Against block matching on the same pair: the road's coverage is what semi-global
-        // matching is the default for.
-        let b = score(scene, &bm, &truth).unwrap();
-        check(
-            s.road_coverage > b.road_coverage + 0.2,
-            format!("coverage {:.3} vs bm's {:.3}", s.road_coverage, b.road_coverage),
-        );
+        match s.road_depth_err {
+            // The LiDAR scene: within 15 m it holds the track and its verges, hardly anything
+            // raised; its depth is measured.
+            Some((median, gross)) => check(
+                median <= 0.03 && gross <= 0.05,
+                format!("road depth off by {median:.3} (median), {gross:.3} over 5 %"),
+            ),
+            None => {
+                check(
+                    s.raised_obstacle >= 0.95 && s.raised_points > 1000,
+                    format!("raised {:.3} of {}", s.raised_obstacle, s.raised_points),
+                );
+                // Against block matching on the same real pair: the road's coverage is what
+                // semi-global matching is the default for. (Not on the made right view, which
+                // is kinder to block matching than a real camera.)
+                let b = score(scene, &bm, &truth).unwrap();
+                check(
+                    s.road_coverage > b.road_coverage + 0.2,
+                    format!("coverage {:.3} vs bm's {:.3}", s.road_coverage, b.road_coverage),
+                );
+            }
+        }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
