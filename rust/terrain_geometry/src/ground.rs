@@ -120,8 +120,9 @@ pub struct StereoNoise {
 
 impl StereoNoise {
     /// σ of a point's height above `plane` from its depth noise [m]: the depth error along the
-    /// ray, z²·σd/(f·B), times |n·p|/z (how steeply the ray meets the plane). Ground far away is
-    /// seen at a grazing angle, so its heights are the noisy ones; a wall's barely move.
+    /// ray, z²·σd/(f·B), times |n·p|/z (how steeply the ray falls towards the plane). It grows
+    /// with depth and with how far below the camera the point is: far ground is the noisiest,
+    /// and a point at the camera's own height has none (its ray runs parallel to the ground).
     pub fn height_sigma_m(&self, p: &Vector3<f64>, plane: &GroundPlane) -> f64 {
         let z = p.z.abs();
         let sensor_side = (plane.normal.dot(p)).abs();

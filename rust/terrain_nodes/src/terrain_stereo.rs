@@ -17,6 +17,7 @@ use terrain_ros::convert::{camera_from_info, image_msg, organized_cloud_msg, rgb
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
 use terrain_ros::params::Params;
+use terrain_ros::sense::stereo_pair_problem;
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
@@ -176,11 +177,15 @@ impl StereoNode {
         let t0 = std::time::Instant::now();
         let (left, right) = (f.left.unwrap(), f.right.unwrap());
         let (li, ri) = (f.left_info.unwrap(), f.right_info.unwrap());
+        // A pair that is no pair (NaN intrinsics, another size on the right, a baseline of
+        // 1e308 m) is refused with its reason: matched, it would give a cloud that is wrong.
+        if let Some(why) = stereo_pair_problem(&li, &ri) {
+            return Err(why);
+        }
         let camera = camera_from_info(&li).map_err(|e| format!("left camera_info: {e}"))?;
-        let (fx, tx) = (ri.P[0], ri.P[3]);
-        let baseline_m = -tx / fx;
-        if !(baseline_m.is_finite() && baseline_m > 0.0) {
-            return Err(format!("right camera_info has no baseline (P[3] = {tx}, fx = {fx})"));
+        let baseline_m = -ri.P[3] / ri.P[0];
+        if left.encoding != right.encoding {
+            return Err(format!("the left image is {}, the right {}", left.encoding, right.encoding));
         }
         let (w, h, rgb) = rgb_from_image(&left).map_err(|e| format!("left image: {e}"))?;
         let (rw, rh, rgb_r) = rgb_from_image(&right).map_err(|e| format!("right image: {e}"))?;
@@ -222,7 +227,10 @@ impl StereoNode {
             kv("rectified", !(r.left.is_identity() && r.right.is_identity())),
             kv("latency_ms", format!("{:.1}", t0.elapsed().as_secs_f64() * 1e3)),
         ];
-        self.reporter.report(bus, left.header.stamp, "stereo", DiagnosticStatus::OK, &message, values);
+        // No depth at all is no OK: the frame's cloud is empty (a lens cap, a pair out of step).
+        let level = if valid == 0 { DiagnosticStatus::WARN } else { DiagnosticStatus::OK };
+        let message = if valid == 0 { format!("no pixel has depth ({message})") } else { message };
+        self.reporter.report(bus, left.header.stamp, "stereo", level, &message, values);
         Ok(())
     }
 }

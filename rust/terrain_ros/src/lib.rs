@@ -7,7 +7,8 @@
 //! - [`convert`]: message ↔ `terrain_core` conversions;
 //! - [`names`]: ROS name resolution for nodes sharing one bus in one process, and
 //!   [`InProcessBus`], the bus they share (frames by reference, the world through a real master);
-//! - [`reconfigure`], [`reconfigure_server`]: live tuning of parameters (dynamic_reconfigure).
+//! - [`reconfigure`], [`reconfigure_server`]: live tuning of parameters (dynamic_reconfigure);
+//! - [`sense`]: sense checks of well-formed messages (a camera pair that is no camera pair).
 
 pub mod bus;
 pub mod convert;
@@ -19,6 +20,7 @@ pub mod params;
 pub mod reconfigure;
 pub mod reconfigure_server;
 mod rosbus;
+pub mod sense;
 pub mod tf;
 
 pub use bus::{Bus, BusError, Publisher, Subscription};

@@ -97,7 +97,7 @@ fn bad_pairs_are_reported_and_the_node_goes_on() {
     };
     frame(l, r, li, ri);
     assert!(bus.published::<PointCloud2>(TOPIC_POINTS).is_empty());
-    assert!(bus.logs().iter().any(|(_, m)| m.contains("no baseline")), "{:?}", bus.logs());
+    assert!(bus.logs().iter().any(|(_, m)| m.contains("no plausible baseline")), "{:?}", bus.logs());
     // A wrong encoding at the next stamp, then a good frame.
     let (mut l2, r2, li2, ri2, _) = pair(5.1);
     l2.encoding = "16UC1".into();
@@ -106,4 +106,67 @@ fn bad_pairs_are_reported_and_the_node_goes_on() {
     let (l3, r3, li3, ri3, _) = pair(5.2);
     frame(l3, r3, li3, ri3);
     assert_eq!(bus.published::<PointCloud2>(TOPIC_POINTS).len(), 1, "the good frame after the bad ones");
+}
+
+#[test]
+fn a_well_formed_pair_that_is_no_pair_is_refused_with_its_reason() {
+    // #39's rows: a right image of the same bytes but 480x640 (its camera_info to match); NaN in
+    // K; a right P[5] of inf; baselines of 1e308 and 1e-300 m. None gives a cloud; each is
+    // logged with its reason and the stereo status is an ERROR, and a good frame still works.
+    let bus = MemoryBus::new();
+    let _s = node(&bus);
+    let frame = |l: Image, r: Image, li: CameraInfo, ri: CameraInfo| {
+        bus.inject(TOPIC_LEFT_IMAGE, l);
+        bus.inject(TOPIC_RIGHT_IMAGE, r);
+        bus.inject(TOPIC_LEFT_INFO, li);
+        bus.inject(TOPIC_RIGHT_INFO, ri);
+        bus.spin();
+    };
+    type Spoil = Box<dyn Fn(&mut Image, &mut CameraInfo, &mut CameraInfo)>;
+    let spoilt: Vec<(&str, Spoil)> = vec![
+        (
+            "the right 240x320",
+            Box::new(|r, _, ri| {
+                (r.width, r.height, r.step) = (240, 320, 240 * 3);
+                (ri.width, ri.height) = (240, 320);
+            }),
+        ),
+        ("K[0] = NaN", Box::new(|_, li, _| li.K[0] = f64::NAN)),
+        ("P[5] = inf", Box::new(|_, _, ri| ri.P[5] = f64::INFINITY)),
+        ("no plausible baseline", Box::new(|_, _, ri| ri.P[3] = -1e308)),
+        ("no plausible baseline", Box::new(|_, _, ri| ri.P[3] = -1e-300)),
+    ];
+    for (k, (want, spoil)) in spoilt.iter().enumerate() {
+        let (l, mut r, mut li, mut ri, _) = pair(6.0 + k as f64 * 0.1);
+        spoil(&mut r, &mut li, &mut ri);
+        frame(l, r, li, ri);
+        assert!(bus.logs().iter().any(|(_, m)| m.contains(want)), "{want}: {:?}", bus.logs());
+        let status = bus.published::<RosString>(TOPIC_STATUS);
+        assert!(
+            status.last().unwrap().data.starts_with("ERROR: ") && status.last().unwrap().data.contains(want),
+            "{status:?}"
+        );
+    }
+    assert!(bus.published::<PointCloud2>(TOPIC_POINTS).is_empty());
+    let (l, r, li, ri, _) = pair(7.0);
+    frame(l, r, li, ri);
+    assert_eq!(bus.published::<PointCloud2>(TOPIC_POINTS).len(), 1);
+    assert!(bus.published::<RosString>(TOPIC_STATUS).last().unwrap().data.starts_with("OK: "));
+}
+
+#[test]
+fn a_frame_without_depth_is_no_ok() {
+    // A pair of flat grey images (a lens cap on both): well-formed, matched, no depth anywhere.
+    let bus = MemoryBus::new();
+    let _s = node(&bus);
+    let (mut l, mut r, li, ri, _) = pair(5.0);
+    l.data.iter_mut().for_each(|b| *b = 90);
+    r.data.iter_mut().for_each(|b| *b = 90);
+    bus.inject(TOPIC_LEFT_IMAGE, l);
+    bus.inject(TOPIC_RIGHT_IMAGE, r);
+    bus.inject(TOPIC_LEFT_INFO, li);
+    bus.inject(TOPIC_RIGHT_INFO, ri);
+    bus.spin();
+    let status = bus.published::<RosString>(TOPIC_STATUS);
+    assert!(status[0].data.starts_with("WARN: no pixel has depth"), "{status:?}");
 }
