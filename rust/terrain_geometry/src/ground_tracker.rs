@@ -202,7 +202,7 @@ impl GroundTracker {
         let mut sigma = self.sigma_px.unwrap_or(n.disparity_sigma_px);
         let before = self.last_good.clone();
         let mut estimate = self.fit_frame(cloud, mount, Some(StereoNoise { disparity_sigma_px: sigma, ..n }))?;
-        if let Some(s) = seen_on(&estimate.plane) {
+        if let Some(s) = seen_on(&estimate.plane).filter(|_| estimate.problem().is_none()) {
             // The band was far from the noise this frame shows (the first frame, on the prior;
             // a new scene): the frame is searched again with it, as the next one would be, so
             // that the plane does not move on the next, unchanged, frame.
@@ -212,7 +212,10 @@ impl GroundTracker {
                 estimate = self.fit_frame(cloud, mount, Some(StereoNoise { disparity_sigma_px: sigma, ..n }))?;
             }
         }
-        let seen = seen_on(&estimate.plane);
+        // Only a plane fitted to this frame says what its noise is: a stand-in (the last good
+        // plane, the mount's) would read the noise off whatever lies near it.
+        let fitted = estimate.problem().is_none();
+        let seen = if fitted { seen_on(&estimate.plane) } else { None };
         self.sigma_px = seen.or(Some(sigma));
         estimate.noise = Some(StereoNoise { disparity_sigma_px: seen.unwrap_or(sigma), ..n });
         Ok(estimate)
