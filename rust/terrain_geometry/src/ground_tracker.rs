@@ -202,7 +202,11 @@ impl GroundTracker {
         let mut sigma = self.sigma_px.unwrap_or(n.disparity_sigma_px);
         let before = self.last_good.clone();
         let mut estimate = self.fit_frame(cloud, mount, Some(StereoNoise { disparity_sigma_px: sigma, ..n }))?;
-        if let Some(s) = seen_on(&estimate.plane).filter(|_| estimate.problem().is_none()) {
+        // Only a plane fitted to this frame says what its noise is: a stand-in (the last good
+        // plane, the mount's) would read the noise off whatever lies near it.
+        let seen_if_fitted = |e: &GroundEstimate| if e.problem().is_none() { seen_on(&e.plane) } else { None };
+        let mut seen = seen_if_fitted(&estimate);
+        if let Some(s) = seen {
             // The band was far from the noise this frame shows (the first frame, on the prior;
             // a new scene): the frame is searched again with it, as the next one would be, so
             // that the plane does not move on the next, unchanged, frame.
@@ -210,12 +214,9 @@ impl GroundTracker {
                 self.last_good = before;
                 sigma = s;
                 estimate = self.fit_frame(cloud, mount, Some(StereoNoise { disparity_sigma_px: sigma, ..n }))?;
+                seen = seen_if_fitted(&estimate);
             }
         }
-        // Only a plane fitted to this frame says what its noise is: a stand-in (the last good
-        // plane, the mount's) would read the noise off whatever lies near it.
-        let fitted = estimate.problem().is_none();
-        let seen = if fitted { seen_on(&estimate.plane) } else { None };
         self.sigma_px = seen.or(Some(sigma));
         estimate.noise = Some(StereoNoise { disparity_sigma_px: seen.unwrap_or(sigma), ..n });
         Ok(estimate)

@@ -82,19 +82,22 @@ fn a_simulated_pair_gives_the_depth_the_simulator_rendered() {
     assert!(status[0].data.starts_with("OK: ") && status[0].data.contains("% of pixels with depth"), "{status:?}");
 }
 
+/// One stamp's four parts onto the bus, then every callback run.
+fn feed(bus: &MemoryBus, l: Image, r: Image, li: CameraInfo, ri: CameraInfo) {
+    bus.inject(TOPIC_LEFT_IMAGE, l);
+    bus.inject(TOPIC_RIGHT_IMAGE, r);
+    bus.inject(TOPIC_LEFT_INFO, li);
+    bus.inject(TOPIC_RIGHT_INFO, ri);
+    bus.spin();
+}
+
 #[test]
 fn bad_pairs_are_reported_and_the_node_goes_on() {
     let bus = MemoryBus::new();
     let _s = node(&bus);
     let (l, r, li, mut ri, _) = pair(5.0);
     ri.P[3] = 0.0; // no baseline
-    let frame = |l: Image, r: Image, li: CameraInfo, ri: CameraInfo| {
-        bus.inject(TOPIC_LEFT_IMAGE, l);
-        bus.inject(TOPIC_RIGHT_IMAGE, r);
-        bus.inject(TOPIC_LEFT_INFO, li);
-        bus.inject(TOPIC_RIGHT_INFO, ri);
-        bus.spin();
-    };
+    let frame = |l, r, li, ri| feed(&bus, l, r, li, ri);
     frame(l, r, li, ri);
     assert!(bus.published::<PointCloud2>(TOPIC_POINTS).is_empty());
     assert!(bus.logs().iter().any(|(_, m)| m.contains("no plausible baseline")), "{:?}", bus.logs());
@@ -115,13 +118,7 @@ fn a_well_formed_pair_that_is_no_pair_is_refused_with_its_reason() {
     // logged with its reason and the stereo status is an ERROR, and a good frame still works.
     let bus = MemoryBus::new();
     let _s = node(&bus);
-    let frame = |l: Image, r: Image, li: CameraInfo, ri: CameraInfo| {
-        bus.inject(TOPIC_LEFT_IMAGE, l);
-        bus.inject(TOPIC_RIGHT_IMAGE, r);
-        bus.inject(TOPIC_LEFT_INFO, li);
-        bus.inject(TOPIC_RIGHT_INFO, ri);
-        bus.spin();
-    };
+    let frame = |l, r, li, ri| feed(&bus, l, r, li, ri);
     type Spoil = Box<dyn Fn(&mut Image, &mut CameraInfo, &mut CameraInfo)>;
     let spoilt: Vec<(&str, Spoil)> = vec![
         (
@@ -162,11 +159,7 @@ fn a_frame_without_depth_is_no_ok() {
     let (mut l, mut r, li, ri, _) = pair(5.0);
     l.data.iter_mut().for_each(|b| *b = 90);
     r.data.iter_mut().for_each(|b| *b = 90);
-    bus.inject(TOPIC_LEFT_IMAGE, l);
-    bus.inject(TOPIC_RIGHT_IMAGE, r);
-    bus.inject(TOPIC_LEFT_INFO, li);
-    bus.inject(TOPIC_RIGHT_INFO, ri);
-    bus.spin();
+    feed(&bus, l, r, li, ri);
     let status = bus.published::<RosString>(TOPIC_STATUS);
     assert!(status[0].data.starts_with("WARN: no pixel has depth"), "{status:?}");
 }
