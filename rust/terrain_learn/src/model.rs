@@ -70,6 +70,35 @@ pub enum ModelError {
     Backbone { model: String, loaded: String },
 }
 
+/// The class table makes sense (#39): each id once and not [`crate::classify::UNKNOWN`]'s 0 (a
+/// label image's "too novel or unsure"), each cost on the cost map's scale. A duplicate id
+/// would give one label two costs, and a cost above 100 is no cost a cost map holds (255 is
+/// the cost image's "no cost").
+pub fn check_classes(classes: &[ClassInfo]) -> Result<(), String> {
+    if let Some(c) = classes.iter().find(|c| c.id == 0) {
+        return Err(format!("class {:?} has id 0, which label images keep for pixels too novel or unsure", c.name));
+    }
+    if let Some(c) = classes.iter().find(|c| c.cost > terrain_core::cost::LETHAL as u8) {
+        return Err(format!(
+            "class {} ({:?}) has cost {}: costs run from 0 (free) to {} (lethal)",
+            c.id,
+            c.name,
+            c.cost,
+            terrain_core::cost::LETHAL
+        ));
+    }
+    if let Some(id) = first_repeat(classes.iter().map(|c| &c.id)) {
+        return Err(format!("class id {id} appears twice in the class table"));
+    }
+    Ok(())
+}
+
+/// The first value seen twice.
+fn first_repeat<'a, T: Ord + 'a>(values: impl Iterator<Item = &'a T>) -> Option<&'a T> {
+    let mut seen = std::collections::BTreeSet::new();
+    values.into_iter().find(|v| !seen.insert(*v))
+}
+
 /// The default classes of the paper: drivable and obstacle.
 pub fn default_classes() -> Vec<ClassInfo> {
     vec![ClassInfo { id: 1, name: "drivable".into(), cost: 0 }, ClassInfo { id: 2, name: "obstacle".into(), cost: 100 }]
@@ -186,6 +215,10 @@ impl Model {
             if self.class(*c).is_none() {
                 return Err(format!("head class {c} has no class entry"));
             }
+        }
+        check_classes(&self.classes)?;
+        if let Some(c) = first_repeat(self.head.classes.iter()) {
+            return Err(format!("head class {c} appears twice"));
         }
         Ok(())
     }

@@ -80,6 +80,22 @@ fn round_trip_and_failures() {
     let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "none").unwrap_err().to_string();
     assert!(err.contains("head has no classes"), "{err}");
 
+    // Well-formed nonsense (#39): a cost off the cost map's scale, one class id twice, id 0.
+    for (what, classes, said) in [
+        ("cost 255", serde_json::json!([{"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 255}]), "class 2 (\"obstacle\") has cost 255: costs run from 0 (free) to 100"),
+        ("a duplicate id", serde_json::json!([{"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 100}, {"id": 2, "name": "mud", "cost": 0}]), "class id 2 appears twice"),
+        ("id 0", serde_json::json!([{"id": 0, "name": "none", "cost": 0}, {"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 100}]), "class \"none\" has id 0"),
+    ] {
+        let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        v["classes"] = classes;
+        let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), what).unwrap_err();
+        assert!(matches!(err, ModelError::Corrupt { .. }) && err.to_string().contains(said), "{what}: {err}");
+    }
+    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    v["head"]["classes"] = serde_json::json!([2, 2]);
+    let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "head twice").unwrap_err().to_string();
+    assert!(err.contains("head class 2 appears twice"), "{err}");
+
     // Self-consistent but for other features: a 4-value head on a backbone that gives 160.
     let mut small = m.clone();
     small.backbone.dim = 4;

@@ -1,6 +1,8 @@
 //! How every node reports: a `diagnostic_msgs/DiagnosticStatus` on `/diagnostics` per input,
 //! and a latched one-line `~status` for people whenever that line changes.
 
+use std::collections::BTreeMap;
+use std::time::Instant;
 use terrain_ros::bus::Level;
 use terrain_ros::msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use terrain_ros::msgs::std_msgs::String as RosString;
@@ -13,8 +15,19 @@ pub struct Reporter {
     name: String,
     diagnostics: Box<dyn Publisher<DiagnosticArray>>,
     status: Box<dyn Publisher<RosString>>,
+    /// The last verdict's line, without the counts.
     last: String,
+    /// The last status line published (the verdict and the counts).
+    shown: String,
+    /// The last problem logged (digits left out: the same fault with other numbers) and when.
+    logged: Option<(String, Instant)>,
+    /// What this node dropped or refused since it started, by kind (#39): on every diagnostic
+    /// and on the status line.
+    counts: BTreeMap<&'static str, u64>,
 }
+
+/// A problem that goes on is logged again after this long, not with every message [s].
+const RELOG_AFTER_S: f64 = 10.0;
 
 /// Publishes `msg`; a publisher that cannot send is logged (WARN) and the node goes on: an output
 /// nobody can receive must not stop the inputs being handled.
@@ -36,15 +49,37 @@ impl Reporter {
             diagnostics: bus.publisher(TOPIC_DIAGNOSTICS, 10, false)?,
             status: bus.publisher(TOPIC_STATUS, 1, true)?,
             last: String::new(),
+            shown: String::new(),
+            logged: None,
+            counts: BTreeMap::new(),
         })
     }
 
-    /// A problem with one input: reported, and logged (WARN or ERROR by `level`) when the status
-    /// line changes, so a fault that repeats every frame is logged once, not at the camera rate.
+    /// A problem with one input: reported, and logged (WARN or ERROR by `level`) when it is not
+    /// the fault logged last or that was logged [`RELOG_AFTER_S`] ago, so a fault that repeats
+    /// every frame is logged once in a while, not at the camera rate.
     pub fn problem<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, hardware_id: &str, level: i8, what: &str) {
-        if self.report(bus, stamp, hardware_id, level, what, vec![]) {
+        self.report(bus, stamp, hardware_id, level, what, vec![]);
+        let fault: String = what.chars().filter(|c| !c.is_ascii_digit()).collect();
+        let again = match &self.logged {
+            Some((last, at)) => *last != fault || at.elapsed().as_secs_f64() >= RELOG_AFTER_S,
+            None => true,
+        };
+        if again {
             bus.log(if level >= DiagnosticStatus::ERROR { Level::Error } else { Level::Warn }, what);
+            self.logged = Some((fault, Instant::now()));
         }
+    }
+
+    /// One more input of `kind` dropped or refused (`unpaired_frames`, `refused_stamps`, …);
+    /// the count goes out with every verdict from now on.
+    pub fn count(&mut self, kind: &'static str) {
+        *self.counts.entry(kind).or_default() += 1;
+    }
+
+    /// How many of `kind` were counted.
+    pub fn counted(&self, kind: &str) -> u64 {
+        self.counts.get(kind).copied().unwrap_or(0)
     }
 
     /// Publishes one verdict; `level` is a `DiagnosticStatus` level (OK, WARN, ERROR). Returns
@@ -56,8 +91,9 @@ impl Reporter {
         hardware_id: &str,
         level: i8,
         message: &str,
-        values: Vec<KeyValue>,
+        mut values: Vec<KeyValue>,
     ) -> bool {
+        values.extend(self.counts.iter().map(|(k, n)| kv(k, n)));
         let status = DiagnosticStatus {
             level,
             name: self.name.clone(),
@@ -69,12 +105,19 @@ impl Reporter {
         array.header.stamp = stamp;
         publish_or_log(bus, self.diagnostics.as_ref(), array);
         let line = format!("{}: {message}", ["OK", "WARN", "ERROR", "STALE"].get(level as usize).unwrap_or(&"?"));
-        if line == self.last {
-            return false;
+        let shown = if self.counts.is_empty() {
+            line.clone()
+        } else {
+            let counts: Vec<String> = self.counts.iter().map(|(k, n)| format!("{k} {n}")).collect();
+            format!("{line} [since start: {}]", counts.join(", "))
+        };
+        if shown != self.shown {
+            publish_or_log(bus, self.status.as_ref(), RosString { data: shown.clone() });
+            self.shown = shown;
         }
-        publish_or_log(bus, self.status.as_ref(), RosString { data: line.clone() });
+        let changed = line != self.last;
         self.last = line;
-        true
+        changed
     }
 }
 
@@ -110,5 +153,27 @@ mod tests {
         }
         let logged: Vec<String> = bus.logs().into_iter().map(|(_, l)| l).collect();
         assert_eq!(logged, ["cloud of 3 points is short", "no x field", "cloud of 5 points is short"]);
+    }
+
+    #[test]
+    fn a_problem_is_logged_once_while_it_repeats_and_counts_go_out_with_every_verdict() {
+        let bus = MemoryBus::new();
+        let mut r = Reporter::new(&bus, "terrain_nav: test").unwrap();
+        let t = rosrust::Time::from_seconds(5);
+        for i in 0..20 {
+            // The same fault with other numbers, a good frame between each.
+            r.problem(&bus, t, "", DiagnosticStatus::WARN, &format!("frame {i} refused: stamped 0"));
+            r.report(&bus, t, "", DiagnosticStatus::OK, "labelled", vec![]);
+            r.count("refused_stamps");
+        }
+        r.problem(&bus, t, "", DiagnosticStatus::ERROR, "another fault");
+        let logged: Vec<String> = bus.logs().into_iter().map(|(_, l)| l).collect();
+        assert_eq!(logged, ["frame 0 refused: stamped 0", "another fault"]);
+        assert_eq!(r.counted("refused_stamps"), 20);
+        let diagnostics: Vec<DiagnosticArray> = bus.published("/diagnostics");
+        let last = &diagnostics.last().unwrap().status[0];
+        assert_eq!((last.values[0].key.as_str(), last.values[0].value.as_str()), ("refused_stamps", "20"));
+        let status: Vec<RosString> = bus.published("~status");
+        assert_eq!(status.last().unwrap().data, "ERROR: another fault [since start: refused_stamps 20]");
     }
 }

@@ -57,11 +57,14 @@ impl<S: Ord + Copy, T> Recent<S, T> {
 pub struct Assembler<S, P> {
     capacity: usize,
     incomplete: VecDeque<(S, P)>,
+    /// Stamps given up on since [`Assembler::given_up`] was last asked (counted, not lost
+    /// silently: #39).
+    given_up: Vec<(S, P)>,
 }
 
 impl<S: Ord + Copy, P> Assembler<S, P> {
     pub fn new(capacity: usize) -> Self {
-        Assembler { capacity: capacity.max(1), incomplete: VecDeque::new() }
+        Assembler { capacity: capacity.max(1), incomplete: VecDeque::new(), given_up: Vec::new() }
     }
 
     /// The parts gathered so far for `stamp`, started with `start` if this is its first part.
@@ -71,12 +74,17 @@ impl<S: Ord + Copy, P> Assembler<S, P> {
             None => {
                 self.incomplete.push_back((stamp, start()));
                 while self.incomplete.len() > self.capacity {
-                    self.incomplete.pop_front();
+                    self.given_up.extend(self.incomplete.pop_front());
                 }
                 self.incomplete.len() - 1
             }
         };
         &mut self.incomplete[at].1
+    }
+
+    /// The stamps whose parts never all came, pushed out by newer ones since the last call.
+    pub fn given_up(&mut self) -> Vec<(S, P)> {
+        std::mem::take(&mut self.given_up)
     }
 
     /// Takes `stamp`'s parts out (complete, or given up on).
@@ -236,6 +244,8 @@ mod tests {
         assert_eq!(a.entry(10, Vec::new), &['c', 'n']);
         // A third stamp starts: the oldest incomplete one (10) goes.
         a.entry(12, Vec::new).push('c');
+        assert_eq!(a.given_up(), vec![(10, vec!['c', 'n'])], "said, not lost silently");
+        assert!(a.given_up().is_empty(), "said once");
         assert_eq!(a.take(10), None);
         assert_eq!(a.take(11), Some(vec!['c']));
         assert_eq!(a.take(11), None, "taken once");

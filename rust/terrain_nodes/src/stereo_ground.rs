@@ -175,7 +175,7 @@ struct GroundNode {
 impl GroundNode {
     fn on_tf<B: Bus>(&mut self, bus: &B, msg: TFMessage, fixed: bool) {
         let jumps = self.tf.jumps_back;
-        let errors = if fixed { self.tf.insert_static(&msg) } else { self.tf.insert(&msg) };
+        let errors = if fixed { self.tf.insert_static(&msg) } else { self.tf.insert_at(&msg, bus.now().seconds()) };
         if self.tf.jumps_back != jumps {
             // A bag played again: the last plane belongs to another time.
             self.tracker.reset();

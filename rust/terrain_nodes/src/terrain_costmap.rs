@@ -26,7 +26,6 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use terrain_core::cost::{LETHAL, NO_COST_PIXEL, UNKNOWN};
-use terrain_core::PinholeCamera;
 use terrain_map::fusion::ClassifierVote;
 use terrain_map::grid::RollingGrid;
 use terrain_map::layers::stereo_only::StereoOnly;
@@ -40,6 +39,7 @@ use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
 use terrain_ros::msgs::std_msgs::Header;
 use terrain_ros::msgs::tf2_msgs::TFMessage;
+use terrain_ros::sense::frame_stamp_problem;
 use terrain_ros::tf::TfBuffer;
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
@@ -86,9 +86,11 @@ const KEEP_UP_WINDOW: usize = 10;
 mod params;
 pub use params::{CostmapParams, TUNABLE};
 
+mod camera_models;
 mod classifier_frames;
 mod mapping;
 mod publish;
+use camera_models::{Arrival, CameraModels};
 use classifier_frames::{confidence_part, cost_part, novelty_part, ClassifierFrame, Part};
 
 /// A labelled cloud, decoded when it arrived (a malformed one is reported at once).
@@ -96,6 +98,8 @@ struct Cloud {
     header: Header,
     points: Vec<Point3<f32>>,
     heights: Vec<f32>,
+    /// Mapped without its ground plane: it never came.
+    without_plane: bool,
 }
 
 struct Plane {
@@ -107,7 +111,8 @@ struct CostmapNode {
     params: CostmapParams,
     tf: TfBuffer,
     grid: Option<RollingGrid>,
-    camera: Option<PinholeCamera>,
+    /// The left camera's models by stamp: each classifier frame is projected through its own.
+    cameras: CameraModels,
     planes: Recent<rosrust::Time, Plane>,
     /// Points of the clouds mapped lately, for the depth of the classifier frame of their stamp.
     clouds: Recent<rosrust::Time, Vec<Point3<f32>>>,
@@ -145,7 +150,7 @@ impl CostmapNode {
 
     fn on_tf<B: Bus>(&mut self, bus: &B, msg: TFMessage, fixed: bool) {
         let jumps = self.tf.jumps_back;
-        let errors = if fixed { self.tf.insert_static(&msg) } else { self.tf.insert(&msg) };
+        let errors = if fixed { self.tf.insert_static(&msg) } else { self.tf.insert_at(&msg, bus.now().seconds()) };
         if self.tf.jumps_back != jumps {
             self.start_over();
             let header = msg.transforms.first().map(|t| t.header.clone()).unwrap_or_default();
@@ -157,6 +162,7 @@ impl CostmapNode {
             );
         }
         for e in errors {
+            self.reporter.count("tf_refused");
             self.tf_errors.log(bus, Level::Error, format!("ignoring {e}"));
         }
         self.advance(bus);
@@ -166,6 +172,7 @@ impl CostmapNode {
     /// classifier's record (tf has cleared its own history).
     fn start_over(&mut self) {
         self.grid = None;
+        self.cameras.clear();
         self.planes.clear();
         self.clouds.clear();
         self.classifier.clear();
@@ -178,16 +185,24 @@ impl CostmapNode {
     /// Queues a cloud; it is mapped once tf has reached its stamp and its plane has come, so
     /// the map does not depend on which message arrived first.
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) {
-        let (cloud, heights) = match labelled_from_msg(msg) {
+        // A frame of no time has no tf, no classifier frame and no stamp for its map (#39).
+        let decoded = match frame_stamp_problem(msg.header.stamp) {
+            Some(why) => Err(why),
+            None => labelled_from_msg(msg).map_err(|e| e.to_string()),
+        };
+        let (cloud, heights) = match decoded {
             Ok(x) => x,
             Err(e) => {
-                return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}"))
+                self.reporter.count("clouds_refused");
+                return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("dropping labelled cloud: {e}"));
             }
         };
-        self.waiting.push_back(Cloud { header: msg.header.clone(), points: cloud.points, heights });
+        self.cameras.frame_seen(msg.header.stamp);
+        self.waiting.push_back(Cloud { header: msg.header.clone(), points: cloud.points, heights, without_plane: false });
         if self.waiting.len() > WAITING_CLOUDS {
             let old = self.waiting.pop_front().unwrap();
             if self.tf_state(&old.header) == TfState::NotYet {
+                self.reporter.count("clouds_unmapped");
                 self.error(
                     bus,
                     &old.header,
@@ -196,7 +211,7 @@ impl CostmapNode {
                 );
             } else {
                 self.error(bus, &old.header, DiagnosticStatus::WARN, &format!("no ground plane came with the cloud while {WAITING_CLOUDS} newer clouds came (is ground_plane remapped to stereo_ground's?): mapped without it"));
-                self.ready.push_back(old);
+                self.ready.push_back(Cloud { without_plane: true, ..old });
             }
         }
         self.advance(bus);
@@ -240,28 +255,49 @@ impl CostmapNode {
             // Classifier frames older than this cloud came after their own map (or their cloud
             // never did): fused now, they show from this map on.
             while let Some((_, late)) = self.labelled.pop_older_than(t) {
-                self.fuse_reporting(bus, &late);
+                let _ = self.fuse_reporting(bus, &late);
             }
             self.keep_up.primary_taken(own);
             let t0 = Instant::now();
             let header = cloud.header.clone();
+            let without_plane = cloud.without_plane;
             let Some(points) = self.map_cloud(bus, cloud) else { continue };
             self.keep_up.primary_used(t);
+            // A map that lacks what its frame should have given is no OK map (#39).
+            let mut degraded = without_plane.then(|| "its ground plane never came".to_string());
             if own {
                 let f = self.labelled.pop_at(t).expect("the frame of this stamp is the oldest left");
-                self.fuse_reporting(bus, &f);
+                if let Some(e) = self.fuse_reporting(bus, &f) {
+                    degraded = Some(format!("its classifier frame is not in it: {e}"));
+                }
             }
             let mapped_ms = t0.elapsed().as_secs_f64() * 1e3;
-            self.publish(bus, &header, points, mapped_ms, t0);
+            self.publish(bus, &header, points, mapped_ms, t0, degraded);
         }
     }
 
+    /// Keeps a camera model for the frame of its stamp; nonsense is refused, strays counted.
     fn on_camera_info<B: Bus>(&mut self, bus: &B, msg: CameraInfo) {
-        match camera_from_info(&msg) {
-            Ok(c) => self.camera = Some(c),
+        let camera = match camera_from_info(&msg) {
+            Ok(c) => c,
             Err(e) => {
-                self.camera = None;
-                self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("bad camera_info: {e}"));
+                self.reporter.count("camera_infos_refused");
+                return self.error(bus, &msg.header, DiagnosticStatus::ERROR, &format!("camera_info refused: {e}"));
+            }
+        };
+        for arrival in self.cameras.insert(msg.header.stamp, camera) {
+            match arrival {
+                Arrival::Unmatched(_) => self.reporter.count("camera_infos_unmatched"),
+                Arrival::Disagrees { in_use } => {
+                    self.reporter.count("camera_infos_disagreeing");
+                    let what = format!(
+                        "a camera_info disagrees with the model in use (fx {} cx {} cy {} {}x{}, in use fx {} cx {} cy {} {}x{}): \
+                         used only for a frame of its own stamp",
+                        camera.fx, camera.cx, camera.cy, camera.width, camera.height,
+                        in_use.fx, in_use.cx, in_use.cy, in_use.width, in_use.height
+                    );
+                    self.error(bus, &msg.header, DiagnosticStatus::WARN, &what);
+                }
             }
         }
     }
@@ -272,6 +308,7 @@ impl CostmapNode {
             && v.iter().all(|x| x.is_finite())
             && ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() - 1.0).abs() < 1e-3;
         if !ok {
+            self.reporter.count("planes_refused");
             self.error(
                 bus,
                 &msg.header,
@@ -303,7 +340,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
         params,
         tf,
         grid: None,
-        camera: None,
+        cameras: CameraModels::default(),
         planes: Recent::new(RECENT_PLANES),
         clouds: Recent::new(RECENT_CLOUDS),
         classifier: Assembler::new(INCOMPLETE_CLASSIFIER_FRAMES),
@@ -326,7 +363,8 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
         })?);
     }
     let (n, b) = wire(&node);
-    subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| {
+    // Queue 10: each frame's own camera_info must still be here when the frame is fused.
+    subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 10, move |m: CameraInfo| {
         crate::guard::call(&n, &b, "a camera info", |n| n.on_camera_info(&b, m))
     })?);
     let (n, b) = wire(&node);

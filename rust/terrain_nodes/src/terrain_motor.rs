@@ -10,6 +10,7 @@ use terrain_map::drive::{command, DriveCommand, DriveParams, StopReason};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::geometry_msgs::{PoseStamped, Twist};
 use terrain_ros::msgs::nav_msgs::{Odometry, Path};
+use terrain_ros::sense::stamp_problem;
 use terrain_ros::params::Params;
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
@@ -117,6 +118,16 @@ impl Motor {
         let q = Quaternion::new(q.w, q.x, q.y, q.z);
         if ![p.x, p.y, p.z].iter().chain(q.coords.iter()).all(|v| v.is_finite()) || q.norm() < 1e-6 {
             return self.reject(bus, m.header.stamp, "odometry rejected: NaN or zero-quaternion pose".into());
+        }
+        let (v, w) = (&m.twist.twist.linear, &m.twist.twist.angular);
+        if ![v.x, v.y, v.z, w.x, w.y, w.z].iter().all(|x| x.is_finite()) {
+            return self.reject(bus, m.header.stamp, "odometry rejected: a twist that is not a number".into());
+        }
+        // A stamp far from the clock is odometry of no use now: an old one would be stale at once,
+        // one from the future would never be (#39: 2^32-1 s was taken as fresh).
+        let tolerance_s = self.params.drive.stale_after_s;
+        if let Some(why) = stamp_problem(m.header.stamp.seconds(), bus.now().seconds(), tolerance_s) {
+            return self.reject(bus, m.header.stamp, format!("odometry rejected: {why}"));
         }
         if !self.frame_ok(&m.header.frame_id) {
             return self.reject(
@@ -403,5 +414,32 @@ mod tests {
         bus.inject(TOPIC_ODOM, odom(7.0, 0.0));
         bus.inject(TOPIC_PATH, path(7.0, &[(0.0, 0.0), (3.0, 0.0)]));
         assert_eq!(tick(&bus, &m, 7.0).1, "OK: driving", "the rejection shows for 5 s");
+    }
+
+    #[test]
+    fn odometry_of_no_sense_is_refused_and_the_last_good_one_kept() {
+        let bus = MemoryBus::new();
+        bus.set_now(1000.0);
+        let (m, _s) = motor(&bus);
+        bus.inject(TOPIC_ODOM, odom(1000.0, 0.0));
+        bus.inject(TOPIC_GOAL, at(3.0, 0.0));
+        bus.inject(TOPIC_PATH, path(1000.0, &[(0.0, 0.0), (3.0, 0.0)]));
+        let mut nan_twist = odom(1000.0, 2.95);
+        nan_twist.twist.twist.linear.x = f64::NAN;
+        bus.inject(TOPIC_ODOM, nan_twist);
+        for t in [0.0, 1.0, 4294967295.0] {
+            bus.inject(TOPIC_ODOM, odom(t, 2.95));
+        }
+        bus.spin();
+        let s: Vec<String> = bus.published::<RosString>(TOPIC_STATUS).into_iter().map(|s| s.data).collect();
+        assert_eq!(s.len(), 4, "{s:#?}");
+        assert_eq!(s[0], "ERROR: odometry rejected: a twist that is not a number");
+        assert!(s[1].starts_with("ERROR: odometry rejected: stamped 0"), "{}", s[1]);
+        assert!(s[2].contains("stamped 1.000 s, 999.0 s behind the clock"), "{}", s[2]);
+        assert!(s[3].contains("ahead of the clock"), "{}", s[3]);
+        let logged = bus.logs().iter().filter(|(_, l)| l.starts_with("odometry rejected")).count();
+        assert_eq!(logged, 4, "each refusal logged with its reason");
+        let (c, _) = tick(&bus, &m, 1000.1);
+        assert_eq!(c.linear_mps, 0.5, "driving on the last good odometry (x = 0), not at the goal (x = 2.95): {c:?}");
     }
 }

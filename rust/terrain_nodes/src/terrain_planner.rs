@@ -340,7 +340,7 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
         let (n, b) = (node.clone(), bus.clone());
         subs.push(bus.subscribe(topic, 100, move |m: TFMessage| {
             crate::guard::call(&n, &b, "a tf message", |node| {
-                let errors = if fixed { node.tf.insert_static(&m) } else { node.tf.insert(&m) };
+                let errors = if fixed { node.tf.insert_static(&m) } else { node.tf.insert_at(&m, b.now().seconds()) };
                 for e in errors {
                     node.tf_errors.log(&b, Level::Error, format!("ignoring {e}"));
                 }

@@ -17,7 +17,7 @@ use terrain_ros::convert::{camera_from_info, image_msg, organized_cloud_msg, rgb
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
 use terrain_ros::params::Params;
-use terrain_ros::sense::stereo_pair_problem;
+use terrain_ros::sense::{frame_stamp_problem, stereo_pair_problem};
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
@@ -132,7 +132,18 @@ struct Frame {
 
 impl Frame {
     fn complete(&self) -> bool {
-        self.left.is_some() && self.right.is_some() && self.left_info.is_some() && self.right_info.is_some()
+        self.missing().is_empty()
+    }
+
+    /// The parts that have not come.
+    fn missing(&self) -> Vec<&'static str> {
+        let have = [
+            (self.left.is_some(), "left image"),
+            (self.right.is_some(), "right image"),
+            (self.left_info.is_some(), "left camera_info"),
+            (self.right_info.is_some(), "right camera_info"),
+        ];
+        have.iter().filter(|(got, _)| !got).map(|(_, what)| *what).collect()
     }
 }
 
@@ -162,11 +173,27 @@ struct StereoNode {
 
 impl StereoNode {
     fn part<B: Bus>(&mut self, bus: &B, stamp: rosrust::Time, put: impl FnOnce(&mut Frame)) {
+        // A part of no time pairs with nothing and would stamp its cloud with none (#39).
+        if let Some(why) = frame_stamp_problem(stamp) {
+            self.reporter.count("parts_refused");
+            return self.reporter.problem(bus, stamp, "stereo", DiagnosticStatus::ERROR, &format!("dropping a part: {why}"));
+        }
         let frame = self.frames.entry(stamp, Frame::default);
         put(frame);
-        if frame.complete() {
+        let complete = frame.complete();
+        for (old, parts) in self.frames.given_up() {
+            self.reporter.count("unpaired_frames");
+            let what = format!(
+                "dropped the frame of {:.3} s unpaired: {} never came while {INCOMPLETE_FRAMES} newer frames started",
+                old.seconds(),
+                parts.missing().join(", ")
+            );
+            self.reporter.problem(bus, old, "stereo", DiagnosticStatus::WARN, &what);
+        }
+        if complete {
             let frame = self.frames.take(stamp).expect("just completed");
             if let Err(e) = self.process(bus, frame) {
+                self.reporter.count("frames_refused");
                 self.faults.log(bus, Level::Error, format!("dropping stereo frame: {e}"));
                 self.reporter.report(bus, stamp, "stereo", DiagnosticStatus::ERROR, &e, vec![]);
             }

@@ -488,6 +488,9 @@ pub enum ImageError {
     BadCentre(f64, f64),
     #[error("camera_info is {0}x{1}: a camera of no pixels")]
     NoSize(u32, u32),
+    /// Well-formed but no camera ([`crate::sense::projection_problem`]'s reason).
+    #[error("camera_info makes no sense: {0}")]
+    Nonsense(String),
 }
 
 /// The rectified pinhole camera of a `CameraInfo` (from its projection matrix P).
@@ -503,6 +506,9 @@ pub fn camera_from_info(
     }
     if info.width == 0 || info.height == 0 {
         return Err(ImageError::NoSize(info.width, info.height));
+    }
+    if let Some(why) = crate::sense::projection_problem(info) {
+        return Err(ImageError::Nonsense(why));
     }
     Ok(terrain_core::PinholeCamera { width: info.width, height: info.height, fx, fy, cx: info.P[2], cy: info.P[6] })
 }

@@ -27,6 +27,10 @@ pub enum TfError {
     BadFrames { parent: String, child: String },
     #[error("tf {parent} -> {child} has not reached t = {stamp:.3} yet (newest {last:.3})")]
     NotYet { parent: String, child: String, stamp: f64, last: f64 },
+    #[error("tf {parent} -> {child} stamped {stamp:.3} is ahead of the clock ({clock:.3}) by more than {AHEAD_OF_CLOCK_S} s: ignored")]
+    AheadOfClock { parent: String, child: String, stamp: f64, clock: f64 },
+    #[error("tf {parent} -> {child}: {count} transform(s) stamped from {stamp:.3}, far from its newest ({newest:.3}), ignored: time jumps only with the clock or {JUMP_CONFIRM} transforms in a row")]
+    OutOfStep { parent: String, child: String, count: usize, stamp: f64, newest: f64 },
 }
 
 #[derive(Clone)]
@@ -40,6 +44,8 @@ struct Edge {
     history: Vec<Sample>,
     /// From `/tf_static`: valid at every time.
     fixed: bool,
+    /// Transforms far from the newest, held until enough in a row say time really jumped.
+    pending: Vec<Sample>,
 }
 
 pub struct TfBuffer {
@@ -58,6 +64,16 @@ pub struct TfBuffer {
 /// what is kept. Judged per edge, so a publisher whose stamps lag others' (a localiser's
 /// map → odom) is no jump [s].
 pub const JUMP_BACK_S: f64 = 1.0;
+
+/// Without a clock to judge by (sim time before `/clock`), a jump (back by more than
+/// [`JUMP_BACK_S`], or ahead by more than [`JUMP_AHEAD_S`]) is taken once this many
+/// transforms of the edge in a row agree on it: one stray message far in the past or future
+/// (#39: it cleared the whole map) is ignored and reported.
+pub const JUMP_CONFIRM: usize = 3;
+/// A transform this far ahead of its edge's newest, with no clock, is held as a jump [s].
+pub const JUMP_AHEAD_S: f64 = 10.0;
+/// A transform stamped this far ahead of a running clock is from no time of this run [s].
+pub const AHEAD_OF_CLOCK_S: f64 = 5.0;
 
 /// The same conversion as `rosrust::Time::seconds`, which nodes use for message stamps: a
 /// lookup at a message's stamp must hit the tf sample of that stamp exactly, not an ulp beside.
@@ -81,15 +97,66 @@ impl Default for TfBuffer {
 impl TfBuffer {
     /// Adds every transform of a `/tf` message; returns the invalid ones (others still added).
     pub fn insert(&mut self, msg: &TFMessage) -> Vec<TfError> {
-        self.insert_as(msg, false)
+        self.insert_as(msg, false, 0.0)
+    }
+
+    /// As [`TfBuffer::insert`], judged by the node's clock `clock_s` [s] (0: none yet): a
+    /// transform far ahead of it is ignored, and time jumps back only when the clock did too.
+    pub fn insert_at(&mut self, msg: &TFMessage, clock_s: f64) -> Vec<TfError> {
+        self.insert_as(msg, false, clock_s)
     }
 
     /// Adds a `/tf_static` message: transforms valid at every time.
     pub fn insert_static(&mut self, msg: &TFMessage) -> Vec<TfError> {
-        self.insert_as(msg, true)
+        self.insert_as(msg, true, 0.0)
     }
 
-    fn insert_as(&mut self, msg: &TFMessage, fixed: bool) -> Vec<TfError> {
+    /// Whether a dynamic transform of `child` stamped `stamp` goes in now, and whether it
+    /// starts a new timeline (time jumped back: the dynamic history goes). A stray is held or
+    /// refused, with its error.
+    fn judge_time(
+        &mut self,
+        parent: &str,
+        child: &str,
+        sample: &Sample,
+        clock_s: f64,
+        errors: &mut Vec<TfError>,
+    ) -> Option<(Vec<Sample>, bool)> {
+        let stamp = sample.stamp;
+        let (parent, child_s) = (parent.to_string(), child.to_string());
+        if clock_s > 0.0 && stamp > clock_s + AHEAD_OF_CLOCK_S {
+            errors.push(TfError::AheadOfClock { parent, child: child_s, stamp, clock: clock_s });
+            return None;
+        }
+        let Some(e) = self.edges.get_mut(child).filter(|e| !e.fixed) else { return Some((vec![sample.clone()], false)) };
+        let Some(newest) = e.history.last().map(|s| s.stamp) else { return Some((vec![sample.clone()], false)) };
+        let back = stamp < newest - JUMP_BACK_S;
+        let off = back || (clock_s <= 0.0 && stamp > newest + JUMP_AHEAD_S);
+        if !off {
+            if !e.pending.is_empty() {
+                let held = std::mem::take(&mut e.pending);
+                errors.push(TfError::OutOfStep { parent, child: child_s, count: held.len(), stamp: held[0].stamp, newest });
+            }
+            return Some((vec![sample.clone()], false));
+        }
+        if clock_s > 0.0 {
+            // The clock says whether time went back (a bag played again, with --clock).
+            if clock_s < newest - JUMP_BACK_S {
+                return Some((vec![sample.clone()], true));
+            }
+            errors.push(TfError::OutOfStep { parent, child: child_s, count: 1, stamp, newest });
+            return None;
+        }
+        // No clock: a jump is believed once enough transforms in a row make one timeline.
+        if e.pending.last().is_some_and(|p| (stamp - p.stamp).abs() > JUMP_BACK_S) {
+            let held = std::mem::take(&mut e.pending);
+            errors.push(TfError::OutOfStep { parent: parent.clone(), child: child_s.clone(), count: held.len(), stamp: held[0].stamp, newest });
+        }
+        e.pending.push(sample.clone());
+        (e.pending.len() >= JUMP_CONFIRM).then(|| (std::mem::take(&mut e.pending), back))
+    }
+
+    fn insert_as(&mut self, msg: &TFMessage, fixed: bool, clock_s: f64) -> Vec<TfError> {
         let mut errors = Vec::new();
         for t in &msg.transforms {
             let (parent, child) = (
@@ -122,23 +189,37 @@ impl TfBuffer {
                     }
                 }
             }
+            let sample = Sample { stamp, parent_from_child: p };
             // A zero stamp ("latest", some drivers' way with fixed joints) is no clock reading.
-            let edge_newest =
-                self.edges.get(&child).filter(|e| !e.fixed).and_then(|e| e.history.last()).map(|s| s.stamp);
-            if !fixed && stamp > 0.0 && edge_newest.is_some_and(|n| stamp < n - JUMP_BACK_S) {
+            let (samples, jumped_back) = if fixed || stamp <= 0.0 {
+                (vec![sample], false)
+            } else {
+                match self.judge_time(&parent, &child, &sample, clock_s, &mut errors) {
+                    Some(taken) => taken,
+                    None => continue,
+                }
+            };
+            if jumped_back {
                 // Static transforms hold at every time: only the dynamic history goes.
                 self.edges.retain(|_, e| e.fixed);
                 self.jumps_back += 1;
             }
-            let e =
-                self.edges.entry(child).or_insert_with(|| Edge { parent: parent.clone(), history: Vec::new(), fixed });
+            let e = self.edges.entry(child).or_insert_with(|| Edge {
+                parent: parent.clone(),
+                history: Vec::new(),
+                fixed,
+                pending: Vec::new(),
+            });
             e.parent = parent;
             if fixed {
                 e.history.clear();
+                e.pending.clear();
             }
             e.fixed = fixed;
-            let at = e.history.partition_point(|s| s.stamp < stamp);
-            e.history.insert(at, Sample { stamp, parent_from_child: p });
+            for sample in samples {
+                let at = e.history.partition_point(|s| s.stamp < sample.stamp);
+                e.history.insert(at, sample);
+            }
             let newest = e.history.last().map_or(stamp, |s| s.stamp);
             e.history.retain(|s| s.stamp >= newest - self.keep_s);
         }
@@ -352,6 +433,37 @@ mod tests {
     }
 
     #[test]
+    fn one_stray_transform_far_in_the_past_or_future_is_no_jump() {
+        let tf1 = |t: f64, x: f64| TFMessage { transforms: vec![tf("odom", "base_link", t, [x, 0.0, 0.0], 0.0)] };
+        for clock in [0.0, 1000.0] {
+            let mut b = TfBuffer::default();
+            let at = |b: &mut TfBuffer, t: f64, x: f64| {
+                let c = if clock > 0.0 { t.max(clock) } else { 0.0 };
+                b.insert_at(&tf1(t, x), c)
+            };
+            for k in 0..20 {
+                assert!(at(&mut b, 1000.0 + k as f64 * 0.05, 0.0).is_empty());
+            }
+            // One far in the past, one far in the future, between good ones.
+            let past = b.insert_at(&tf1(3.0, 99.0), if clock > 0.0 { 1001.0 } else { 0.0 });
+            let future = b.insert_at(&tf1(4294967295.0, 99.0), if clock > 0.0 { 1001.0 } else { 0.0 });
+            let next = at(&mut b, 1001.0, 0.0);
+            assert_eq!(b.jumps_back, 0, "clock {clock}: no jump");
+            let said: Vec<String> = past.iter().chain(&future).chain(&next).map(|e| e.to_string()).collect();
+            assert!(!said.is_empty() && said.iter().all(|e| e.contains("ignored")), "clock {clock}: {said:?}");
+            let t = b.lookup("odom", "base_link", 1000.5).unwrap();
+            assert_eq!(t.translation.x, 0.0, "clock {clock}: the history is whole");
+        }
+        // With a clock that went back too, one transform is enough: a bag played again.
+        let mut b = TfBuffer::default();
+        b.insert_at(&tf1(1000.0, 0.0), 1000.0);
+        b.insert_at(&tf1(1000.1, 0.0), 1000.1);
+        assert!(b.insert_at(&tf1(500.0, 5.0), 500.0).is_empty());
+        assert_eq!(b.jumps_back, 1);
+        assert_eq!(b.lookup("odom", "base_link", 500.0).unwrap().translation.x, 5.0);
+    }
+
+    #[test]
     fn a_stale_stray_edge_gives_way_to_the_odometry() {
         let mut b = TfBuffer::default();
         let odometry = |t: f64| TFMessage {
@@ -414,8 +526,11 @@ mod tests {
         }
         assert_eq!(b.jumps_back, 0);
         // The bag starts again at 100 s: without the reset, 10 s of newer history would make
-        // these samples too old to keep.
-        b.insert(&tf("odom", "base_link", 100.0, -7.0));
+        // these samples too old to keep. With no clock, three in a row make the jump.
+        assert!(b.insert(&tf("odom", "base_link", 100.0, -7.0)).is_empty());
+        assert!(b.insert(&tf("odom", "base_link", 100.05, -7.0)).is_empty());
+        assert_eq!(b.jumps_back, 0, "two transforms back are not yet a jump");
+        b.insert(&tf("odom", "base_link", 100.1, -7.0));
         assert_eq!(b.jumps_back, 1);
         let t = b.lookup("odom", "camera", 100.0).unwrap();
         assert!((t.translation.x - -6.5).abs() < 1e-9, "the new sample and the static camera: {}", t.translation.x);

@@ -312,6 +312,7 @@ impl TeachState {
             }
             classes.push(ClassInfo { id: id as u8, name: name.into(), cost: cost as u8 });
         }
+        terrain_learn::model::check_classes(&classes).map_err(|e| io(&e))?;
         let mut loaded = Vec::new();
         for f in set["frames"].as_array().ok_or_else(|| io(&"no frames"))? {
             let id = f["id"].as_u64().ok_or_else(|| io(&"frame without id"))?;

@@ -27,15 +27,16 @@ impl CostmapNode {
         msg: &Image,
         part: fn(&Image) -> Result<Part, String>,
     ) {
-        let part = match part(msg) {
+        let part = match frame_stamp_problem(msg.header.stamp).map_or_else(|| part(msg), Err) {
             Ok(p) => p,
             Err(e) => {
+                self.reporter.count("classifier_images_refused");
                 return self.error(
                     bus,
                     &msg.header,
                     DiagnosticStatus::ERROR,
                     &format!("dropping classifier image: {e}"),
-                )
+                );
             }
         };
         let (size, stamp) = ((msg.width, msg.height), msg.header.stamp);
@@ -67,25 +68,18 @@ impl CostmapNode {
         }
     }
 
-    pub(super) fn fuse_reporting<B: Bus>(&mut self, bus: &B, f: &ClassifierFrame) {
-        if let Err(e) = self.fuse_classifier(f) {
-            self.error(
-                bus,
-                &Header { stamp: f.stamp, frame_id: f.frame_id.clone(), ..Default::default() },
-                DiagnosticStatus::WARN,
-                &format!("classifier frame not mapped: {e}"),
-            );
-        }
+    /// Fuses `f`, or reports why not and returns the reason.
+    pub(super) fn fuse_reporting<B: Bus>(&mut self, bus: &B, f: &ClassifierFrame) -> Option<String> {
+        let e = self.fuse_classifier(f).err()?;
+        self.reporter.count("classifier_frames_unmapped");
+        let what = format!("classifier frame not mapped: {e}");
+        let header = Header { stamp: f.stamp, frame_id: f.frame_id.clone(), ..Default::default() };
+        self.error(bus, &header, DiagnosticStatus::WARN, &what);
+        Some(e)
     }
 
     fn fuse_classifier(&mut self, f: &ClassifierFrame) -> Result<(), String> {
-        let camera = self.camera.ok_or("no camera_info yet")?;
-        if (camera.width, camera.height) != f.size {
-            return Err(format!(
-                "camera_info is {}x{} but the classifier's images are {}x{}",
-                camera.width, camera.height, f.size.0, f.size.1
-            ));
-        }
+        let camera = self.cameras.for_frame(f.stamp, f.size)?;
         let t = f.stamp.seconds();
         let (_, plane) = self
             .planes

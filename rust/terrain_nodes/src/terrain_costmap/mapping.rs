@@ -24,6 +24,7 @@ impl CostmapNode {
         let odom_from_cam = match self.tf.lookup(&self.params.odom_frame, &msg.header.frame_id, stamp) {
             Ok(t) => t,
             Err(e) => {
+                self.reporter.count("clouds_unmapped");
                 self.error(
                     bus,
                     &msg.header,
@@ -37,6 +38,7 @@ impl CostmapNode {
         let grid = match self.grid_at(stamp) {
             Ok(g) => g,
             Err(e) => {
+                self.reporter.count("clouds_unmapped");
                 self.error(bus, &msg.header, DiagnosticStatus::WARN, &format!("{e}; cloud not mapped"));
                 return None;
             }

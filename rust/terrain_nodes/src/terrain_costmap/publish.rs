@@ -15,6 +15,7 @@ impl CostmapNode {
         points: usize,
         mapped_ms: f64,
         t0: Instant,
+        degraded: Option<String>,
     ) {
         let Some(grid) = &self.grid else { return };
         let p = self.params.layer_params();
@@ -51,6 +52,10 @@ impl CostmapNode {
             kv("latency_ms", format!("{ms:.1}")),
         ];
         self.fused_frames = 0;
-        self.reporter.report(bus, cloud_header.stamp, &cloud_header.frame_id, DiagnosticStatus::OK, &message, values);
+        let (level, message) = match degraded {
+            None => (DiagnosticStatus::OK, message),
+            Some(why) => (DiagnosticStatus::WARN, format!("{message}; {why}")),
+        };
+        self.reporter.report(bus, cloud_header.stamp, &cloud_header.frame_id, level, &message, values);
     }
 }

@@ -3,7 +3,7 @@
 use super::*;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use terrain_core::cost::{FREE, INSCRIBED};
-use terrain_core::{Point3f, PointCloud};
+use terrain_core::{PinholeCamera, Point3f, PointCloud};
 use terrain_ros::convert::{image_msg, labelled_cloud_msg};
 use terrain_ros::msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector3 as V3};
 use terrain_ros::msgs::std_msgs::String as RosString;
@@ -56,8 +56,9 @@ fn cloud(t: f64) -> PointCloud2 {
     labelled_cloud_msg(&PointCloud { points: pts, ..Default::default() }, &h, &labels, header("cam", t))
 }
 
-fn info() -> CameraInfo {
-    let mut i = CameraInfo { header: header("cam", 0.0), width: CAM.width, height: CAM.height, ..Default::default() };
+/// The left camera's model, stamped as the frame of `t` (a camera sends one with every image).
+fn info(t: f64) -> CameraInfo {
+    let mut i = CameraInfo { header: header("cam", t), width: CAM.width, height: CAM.height, ..Default::default() };
     i.P = [CAM.fx, 0.0, CAM.cx, 0.0, 0.0, CAM.fy, CAM.cy, 0.0, 0.0, 0.0, 1.0, 0.0];
     i
 }
@@ -210,9 +211,10 @@ fn a_cloud_ahead_of_tf_waits_for_it() {
     assert_eq!(cost_at(m, 4.0, 0.0), FREE);
 }
 
-/// One stereo frame at `t` (tf, cloud, plane) with the robot at x = 0.
+/// One stereo frame at `t` (tf, camera_info, cloud, plane) with the robot at x = 0.
 fn stereo(bus: &MemoryBus, t: f64) {
     bus.inject(TOPIC_TF, tfs(t, 0.0));
+    bus.inject(TOPIC_CAMERA_INFO, info(t));
     bus.inject(TOPIC_LABELLED, cloud(t));
     bus.inject(TOPIC_PLANE, plane(t));
 }
@@ -221,7 +223,6 @@ fn stereo(bus: &MemoryBus, t: f64) {
 fn the_classifier_decides_flat_ground_and_textureless_ground() {
     let bus = MemoryBus::new();
     let _s = node(&bus);
-    bus.inject(TOPIC_CAMERA_INFO, info());
     stereo(&bus, 10.0);
     bus.spin();
     assert!(
@@ -266,7 +267,6 @@ fn maps_wait_for_the_classifier_frame_of_their_stamp_whatever_the_arrival_order(
         |bus: &MemoryBus, t: f64, cost: u8| classifier_with(bus, t, cost, if cost == 0 { 0.99 } else { 0.95 });
     let in_order = MemoryBus::new();
     let _a = node(&in_order);
-    in_order.inject(TOPIC_CAMERA_INFO, info());
     for k in 0..5 {
         let t = 10.0 + k as f64 * 0.1;
         stereo(&in_order, t);
@@ -278,7 +278,6 @@ fn maps_wait_for_the_classifier_frame_of_their_stamp_whatever_the_arrival_order(
     // The classifier two frames behind stereo, then 10.3's images before its cloud.
     let late = MemoryBus::new();
     let _b = node(&late);
-    late.inject(TOPIC_CAMERA_INFO, info());
     stereo(&late, 10.0);
     stereo(&late, 10.1);
     late.spin();
@@ -324,7 +323,6 @@ fn maps_wait_for_the_classifier_frame_of_their_stamp_whatever_the_arrival_order(
 fn once_the_classifier_drops_frames_maps_stop_waiting_until_it_keeps_up_again() {
     let bus = MemoryBus::new();
     let _s = node(&bus);
-    bus.inject(TOPIC_CAMERA_INFO, info());
     let t = |k: usize| 10.0 + k as f64 * 0.1;
     let step = |k: usize, label: bool| {
         stereo(&bus, t(k));
@@ -398,8 +396,9 @@ fn a_bag_played_again_starts_a_fresh_map() {
     }
     bus.spin();
     assert_eq!(cost_at(&maps_full(&bus).pop().unwrap(), 3.02, 0.0), LETHAL, "the box 3 m ahead");
-    // The clock goes back to 5 s and the robot is 3 m further back: the box is now at 0.02,
-    // and 3.02 lies beyond what this cloud sees.
+    // The clock goes back to 5 s (a bag played again with --clock) and the robot is 3 m further
+    // back: the box is now at 0.02, and 3.02 lies beyond what this cloud sees.
+    bus.set_now(5.0);
     bus.inject(TOPIC_TF, tfs(5.0, -3.0));
     bus.inject(TOPIC_LABELLED, cloud(5.0));
     bus.inject(TOPIC_PLANE, plane(5.0));
@@ -409,6 +408,38 @@ fn a_bag_played_again_starts_a_fresh_map() {
     assert_eq!(cost_at(&m, 0.02, 0.0), LETHAL);
     assert_eq!(cost_at(&m, 3.02, 0.0), UNKNOWN, "the first pass's evidence is gone");
     assert!(status(&bus).iter().any(|s| s.starts_with("WARN: time jumped back")), "{:?}", status(&bus));
+}
+
+#[test]
+fn one_stray_tf_far_in_the_past_or_future_clears_nothing() {
+    for clock in [false, true] {
+        let bus = MemoryBus::new();
+        let _s = stereo_node(&bus);
+        let frame = |t: f64| {
+            if clock {
+                bus.set_now(t);
+            }
+            stereo(&bus, t);
+            bus.spin();
+        };
+        for k in 0..3 {
+            frame(10.0 + k as f64 * 0.1);
+        }
+        for stray in [0.5, 4294967295.0] {
+            let mut m = tfs(stray, 50.0);
+            m.transforms.truncate(1);
+            bus.inject(TOPIC_TF, m);
+        }
+        frame(10.3);
+        let m = maps_full(&bus).pop().unwrap();
+        assert_eq!(m.header.stamp.seconds(), 10.3, "clock {clock}: the frame after the strays is mapped");
+        assert_eq!(cost_at(&m, 3.02, 0.0), LETHAL, "clock {clock}: the map is whole");
+        let s = status(&bus);
+        assert!(!s.iter().any(|s| s.contains("time jumped back")), "clock {clock}: {s:#?}");
+        assert!(s.last().unwrap().contains("tf_refused 2"), "clock {clock}: counted: {s:#?}");
+        let logged: Vec<String> = bus.logs().into_iter().map(|(_, l)| l).collect();
+        assert!(logged.iter().any(|l| l.starts_with("ignoring tf odom -> base_link")), "{logged:?}");
+    }
 }
 
 fn maps_full(bus: &MemoryBus) -> Vec<OccupancyGrid> {
@@ -440,12 +471,17 @@ fn bad_inputs_are_reported_and_the_node_goes_on() {
     // Classifier images: wrong encoding, then a frame whose camera_info has another size.
     bus.inject(TOPIC_COST, image_msg(header("cam", 10.0), 320, 240, "rgb8", vec![0; 320 * 240 * 3]));
     bus.inject(TOPIC_COST, image_msg(header("cam", 10.0), 320, 240, "mono8", vec![150; 320 * 240]));
-    bus.inject(TOPIC_CAMERA_INFO, CameraInfo { width: 32, ..info() });
+    // A camera_info whose principal point is outside its image: refused.
+    bus.inject(TOPIC_CAMERA_INFO, CameraInfo { width: 32, ..info(10.0) });
     bus.inject(TOPIC_PLANE, ModelCoefficients { header: header("cam", 10.0), values: vec![f32::NAN; 4] });
+    // A good camera_info of another size: the classifier's images do not fit it.
+    let mut small = info(10.0);
+    (small.width, small.height, small.P[2], small.P[6]) = (32, 24, 16.0, 12.0);
+    bus.inject(TOPIC_CAMERA_INFO, small);
     classifier(&bus, 10.0, 100);
     bus.inject(TOPIC_LABELLED, cloud(10.0));
     // And a good frame after all of it.
-    bus.inject(TOPIC_CAMERA_INFO, info());
+    bus.inject(TOPIC_CAMERA_INFO, info(10.0));
     classifier(&bus, 10.0, 100);
     bus.inject(TOPIC_LABELLED, cloud(10.0));
     bus.spin();
@@ -457,15 +493,21 @@ fn bad_inputs_are_reported_and_the_node_goes_on() {
         "WARN: stale or missing tf, cloud not mapped: tf base_link -> cam has nothing within 0.2 s of t = 30.000",
         "ERROR: dropping classifier image: image encoding \"rgb8\"",
         "ERROR: dropping classifier image: cost image holds 150",
+        "ERROR: camera_info refused: camera_info makes no sense: P's principal point (160, 120) is outside the 32x240 image",
         "ERROR: bad ground plane [NaN, NaN, NaN, NaN]",
-        "WARN: classifier frame not mapped: camera_info is 32x240 but the classifier's images are 320x240",
-        "OK: 300x300 map",
+        "WARN: classifier frame not mapped: camera_info is 32x24 but the classifier's images are 320x240",
+        "WARN: 300x300 map",
         "OK: 300x300 map",
     ];
     assert_eq!(s.len(), expect.len(), "{s:#?}");
     for (got, want) in s.iter().zip(expect) {
         assert!(got.starts_with(want), "{got:?} should start with {want:?}\nall: {s:#?}");
     }
+    // Each kind refused is counted, on the status and on /diagnostics.
+    assert!(
+        s.last().unwrap().ends_with("[since start: camera_infos_refused 1, classifier_frames_unmapped 1, classifier_images_refused 2, clouds_refused 2, clouds_unmapped 2, planes_refused 1, tf_refused 1]"),
+        "{s:#?}"
+    );
     assert!(
         bus.logs().iter().any(|(l, t)| *l == Level::Error && t.contains("is not a valid transform")),
         "NaN tf logged"

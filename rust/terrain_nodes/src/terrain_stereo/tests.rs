@@ -163,3 +163,35 @@ fn a_frame_without_depth_is_no_ok() {
     let status = bus.published::<RosString>(TOPIC_STATUS);
     assert!(status[0].data.starts_with("WARN: no pixel has depth"), "{status:?}");
 }
+
+#[test]
+fn lone_images_and_frames_of_no_time_are_counted_and_a_good_frame_still_goes_through() {
+    // #39: a flood of lone left images was dropped with no word, and a frame stamped 0 was
+    // matched and its cloud stamped with the current time.
+    let bus = MemoryBus::new();
+    let _s = node(&bus);
+    let (l, ..) = pair(5.0);
+    for k in 0..40 {
+        let mut lone = l.clone();
+        lone.header.stamp = rosrust::Time::from_nanos(1_000_000_000 + k * 10_000_000);
+        bus.inject(TOPIC_LEFT_IMAGE, lone);
+    }
+    let (mut l0, mut r0, mut li0, mut ri0, _) = pair(6.0);
+    for stamp in [&mut l0.header.stamp, &mut r0.header.stamp, &mut li0.header.stamp, &mut ri0.header.stamp] {
+        *stamp = rosrust::Time::default();
+    }
+    feed(&bus, l0, r0, li0, ri0);
+    assert!(bus.published::<PointCloud2>(TOPIC_POINTS).is_empty(), "nothing of no time is matched");
+    let (l, r, li, ri, _) = pair(7.0);
+    feed(&bus, l, r, li, ri);
+    let clouds = bus.published::<PointCloud2>(TOPIC_POINTS);
+    assert_eq!(clouds.len(), 1);
+    assert_eq!(clouds[0].header.stamp, rosrust::Time::from_nanos(7_000_000_000), "the cloud keeps its pair's stamp");
+    let status = bus.published::<RosString>(TOPIC_STATUS).pop().unwrap().data;
+    // Of 40 lone images, the newest 3 still wait for their partners beside the good frame.
+    assert!(status.starts_with("OK: ") && status.ends_with("[since start: parts_refused 4, unpaired_frames 37]"), "{status}");
+    let logs: Vec<String> = bus.logs().into_iter().map(|(_, l)| l).collect();
+    let unpaired = logs.iter().filter(|l| l.contains("unpaired: right image, left camera_info, right camera_info never came")).count();
+    assert_eq!(unpaired, 2, "logged once before the stamp-0 fault and once after, not 37 times: {logs:#?}");
+    assert!(logs.iter().any(|l| l.starts_with("dropping a part: stamped 0")), "{logs:#?}");
+}
