@@ -6,7 +6,7 @@ use std::time::Instant;
 use terrain_ros::bus::Level;
 use terrain_ros::msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use terrain_ros::msgs::std_msgs::String as RosString;
-use terrain_ros::{Bus, BusError, Publisher};
+use terrain_ros::{Bus, BusError, Dropped, Publisher, Subscription};
 
 pub const TOPIC_DIAGNOSTICS: &str = "/diagnostics";
 pub const TOPIC_STATUS: &str = "~status";
@@ -24,6 +24,8 @@ pub struct Reporter {
     /// What this node dropped or refused since it started, by kind (#39): on every diagnostic
     /// and on the status line.
     counts: BTreeMap<&'static str, u64>,
+    /// Inputs whose full queue drops messages (the node was busy), by the kind they count as.
+    watched: Vec<(&'static str, Dropped)>,
 }
 
 /// A problem that goes on is logged again after this long, not with every message [s].
@@ -52,6 +54,7 @@ impl Reporter {
             shown: String::new(),
             logged: None,
             counts: BTreeMap::new(),
+            watched: Vec::new(),
         })
     }
 
@@ -79,7 +82,24 @@ impl Reporter {
 
     /// How many of `kind` were counted.
     pub fn counted(&self, kind: &str) -> u64 {
-        self.counts.get(kind).copied().unwrap_or(0)
+        self.all_counts().get(kind).copied().unwrap_or(0)
+    }
+
+    /// Counts what `subscription`'s queue drops as `kind` (`images_skipped`): it goes out with
+    /// every verdict once it is not 0.
+    pub fn watch(&mut self, kind: &'static str, subscription: &Subscription) {
+        self.watched.push((kind, subscription.dropped()));
+    }
+
+    fn all_counts(&self) -> BTreeMap<&'static str, u64> {
+        let mut all = self.counts.clone();
+        for (kind, d) in &self.watched {
+            let n = d.get();
+            if n > 0 {
+                *all.entry(kind).or_default() += n;
+            }
+        }
+        all
     }
 
     /// Publishes one verdict; `level` is a `DiagnosticStatus` level (OK, WARN, ERROR). Returns
@@ -93,7 +113,8 @@ impl Reporter {
         message: &str,
         mut values: Vec<KeyValue>,
     ) -> bool {
-        values.extend(self.counts.iter().map(|(k, n)| kv(k, n)));
+        let counts = self.all_counts();
+        values.extend(counts.iter().map(|(k, n)| kv(k, n)));
         let status = DiagnosticStatus {
             level,
             name: self.name.clone(),
@@ -105,10 +126,10 @@ impl Reporter {
         array.header.stamp = stamp;
         publish_or_log(bus, self.diagnostics.as_ref(), array);
         let line = format!("{}: {message}", ["OK", "WARN", "ERROR", "STALE"].get(level as usize).unwrap_or(&"?"));
-        let shown = if self.counts.is_empty() {
+        let shown = if counts.is_empty() {
             line.clone()
         } else {
-            let counts: Vec<String> = self.counts.iter().map(|(k, n)| format!("{k} {n}")).collect();
+            let counts: Vec<String> = counts.iter().map(|(k, n)| format!("{k} {n}")).collect();
             format!("{line} [since start: {}]", counts.join(", "))
         };
         if shown != self.shown {

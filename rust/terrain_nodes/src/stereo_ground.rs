@@ -19,6 +19,7 @@ use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};
 use terrain_ros::msgs::tf2_msgs::TFMessage;
 use terrain_ros::params::Params;
+use terrain_ros::sense::{baseline_problem, frame_stamp_problem, projection_problem};
 use terrain_ros::tf::TfBuffer;
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
@@ -186,16 +187,17 @@ impl GroundNode {
     }
 
     fn on_right_info<B: Bus>(&mut self, bus: &B, info: &CameraInfo) {
-        let fb = -info.P[3];
-        if fb.is_finite() && fb > 0.0 && info.P[0] > 0.0 {
-            self.noise = (self.params.disparity_noise_px > 0.0)
-                .then_some(StereoNoise { fb_px_m: fb, disparity_sigma_px: self.params.disparity_noise_px });
-        } else {
-            self.tf_faults.log(
-                bus,
-                Level::Error,
-                format!("ignoring right camera_info: no baseline (P[3] = {})", info.P[3]),
-            );
+        match projection_problem(info).map(|p| format!("right camera_info: {p}")).or_else(|| baseline_problem(info)) {
+            None => {
+                let fb = -info.P[3];
+                self.noise = (self.params.disparity_noise_px > 0.0)
+                    .then_some(StereoNoise { fb_px_m: fb, disparity_sigma_px: self.params.disparity_noise_px });
+            }
+            Some(why) => {
+                // The noise model keeps the last sound f·B (or none): heights stay as they were.
+                self.reporter.count("camera_infos_refused");
+                self.tf_faults.log(bus, Level::Error, format!("ignoring {why}"));
+            }
         }
     }
 
@@ -217,9 +219,15 @@ impl GroundNode {
     fn on_cloud<B: Bus>(&mut self, bus: &B, msg: &PointCloud2) {
         let t0 = std::time::Instant::now();
         let (stamp, frame) = (msg.header.stamp, msg.header.frame_id.clone());
-        let mut cloud = match points_from_msg(msg) {
+        // A cloud of no time has no mount in tf and would stamp its labels with none (#39).
+        let decoded = match frame_stamp_problem(stamp) {
+            Some(why) => Err(why),
+            None => points_from_msg(msg).map_err(|e| e.to_string()),
+        };
+        let mut cloud = match decoded {
             Ok(c) => c,
             Err(e) => {
+                self.reporter.count("clouds_refused");
                 self.malformed.log(bus, Level::Error, format!("dropping malformed cloud: {e}"));
                 self.reporter.report(
                     bus,
@@ -374,9 +382,11 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Vec<Subscripti
     // Queue 5: a scheduling hiccup on a small computer must not drop a cloud (each one adds
     // to the map); a sustained overload still drops, oldest first.
     // Read in place: in one process the monitor reads the same cloud.
+    let n2 = n.clone();
     subs.push(bus.subscribe_ref(TOPIC_CLOUD, 5, move |msg: &PointCloud2| {
         crate::guard::call(&n, &b, "a cloud", |n| n.on_cloud(&b, msg))
     })?);
+    n2.lock().unwrap_or_else(|e| e.into_inner()).reporter.watch("clouds_skipped", subs.last().expect("just pushed"));
     Ok(subs)
 }
 
@@ -404,6 +414,7 @@ mod tests {
         let data = pts.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
         let f = |name: &str, offset| PointField { name: name.into(), offset, datatype: PointField::FLOAT32, count: 1 };
         PointCloud2 {
+            header: terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(1_000_000_000), ..Default::default() },
             height: 1,
             width: pts.len() as u32,
             point_step: 12,
@@ -461,6 +472,27 @@ mod tests {
         assert!(status[1].starts_with("ERROR: malformed cloud"), "{status:?}");
         assert!(status[2].starts_with("OK: ground"), "{status:?}");
         assert_eq!(bus.published::<PointCloud2>(TOPIC_LABELLED).len(), 1, "only the good cloud is labelled");
+    }
+
+    #[test]
+    fn a_cloud_of_no_time_and_a_right_camera_of_no_baseline_are_refused() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus);
+        let mut info = CameraInfo { width: 640, height: 480, ..Default::default() };
+        info.P = [500.0, 0.0, 320.0, -1e308, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        bus.inject(TOPIC_RIGHT_INFO, info);
+        let mut zero = scene();
+        zero.header.stamp = rosrust::Time::default();
+        bus.inject(TOPIC_CLOUD, zero);
+        bus.inject(TOPIC_CLOUD, scene());
+        bus.spin();
+        let status: Vec<String> = bus.published::<RosString>(TOPIC_STATUS).into_iter().map(|s| s.data).collect();
+        assert!(status[0].starts_with("ERROR: malformed cloud: stamped 0"), "{status:?}");
+        assert!(status[1].starts_with("OK: ground") && status[1].ends_with("[since start: camera_infos_refused 1, clouds_refused 1]"), "{status:?}");
+        let labelled = bus.published::<PointCloud2>(TOPIC_LABELLED);
+        assert_eq!(labelled.len(), 1);
+        assert_eq!(labelled[0].header.stamp, scene().header.stamp, "the labels keep the cloud's stamp");
+        assert!(bus.logs().iter().any(|(_, l)| l.contains("no plausible baseline")), "{:?}", bus.logs());
     }
 
     /// tf with the camera 1 m up on `base_link`, its optical frame pitched down `pitch_deg`.
@@ -524,8 +556,8 @@ mod tests {
             let bus = MemoryBus::new();
             let _s = node(&bus);
             if with_info {
-                let mut info = CameraInfo::default();
-                (info.P[0], info.P[3]) = (500.0, -50.0);
+                let mut info = CameraInfo { width: 640, height: 480, ..Default::default() };
+                info.P = [500.0, 0.0, 320.0, -50.0, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0];
                 bus.inject(TOPIC_RIGHT_INFO, info);
             }
             let mut c = scene();

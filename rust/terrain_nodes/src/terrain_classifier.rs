@@ -32,6 +32,7 @@ use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::Image;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};
 use terrain_ros::msgs::std_msgs::String as RosString;
+use terrain_ros::sense::frame_stamp_problem;
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};
@@ -165,6 +166,11 @@ impl Classifier {
 
     fn on_image<B: Bus>(&mut self, bus: &B, msg: &Image) {
         let (stamp, frame) = (msg.header.stamp, msg.header.frame_id.clone());
+        // Labels of no time could be paired with no cloud and would go out stamped with none.
+        if let Some(why) = frame_stamp_problem(stamp) {
+            self.reporter.count("images_refused");
+            return self.reporter.problem(bus, stamp, &frame, DiagnosticStatus::ERROR, &format!("dropping image: {why}"));
+        }
         let Some(running) = &self.running else {
             self.reporter.report(bus, stamp, &frame, DiagnosticStatus::WARN, "no model: push one on ~model", vec![]);
             return;
@@ -331,6 +337,8 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
             crate::guard::call(&n4, &b4, "a camera info", |n| n.on_camera_info(&b4, m))
         })?);
     }
+    // Frames the classifier skipped (it was busy with an older one) are counted, not lost.
+    node.lock().unwrap_or_else(|e| e.into_inner()).reporter.watch("images_skipped", &subs[0]);
     Ok(Started { subscriptions: subs, retune: retune_by(&node, |n: &mut Classifier, p| n.params = p) })
 }
 

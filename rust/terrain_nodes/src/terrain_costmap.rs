@@ -386,6 +386,14 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
             crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part))
         })?);
     }
+    {
+        // What the node was too busy to take is counted (its queues dropped the oldest).
+        let mut n = node.lock().unwrap_or_else(|e| e.into_inner());
+        let kinds = ["tf_skipped", "tf_skipped", "camera_infos_skipped", "planes_skipped", "clouds_skipped"];
+        for (s, kind) in subs.iter().zip(kinds.into_iter().chain(std::iter::repeat("classifier_images_skipped"))) {
+            n.reporter.watch(kind, s);
+        }
+    }
     Ok(Started {
         subscriptions: subs,
         retune: retune_by(&node, |n: &mut CostmapNode, p| {

@@ -273,9 +273,9 @@ pub fn start<B: Bus>(bus: &B, params: StereoParams) -> Result<Vec<Subscription>,
         reporter: Reporter::new(bus, "terrain_nav: stereo matching")?,
         faults: LogOnChange::default(),
     }));
-    let (n1, n2, n3, n4) = (node.clone(), node.clone(), node.clone(), node);
+    let (n1, n2, n3, n4) = (node.clone(), node.clone(), node.clone(), node.clone());
     let (b1, b2, b3, b4) = (bus.clone(), bus.clone(), bus.clone(), bus.clone());
-    Ok(vec![
+    let subs = vec![
         bus.subscribe(TOPIC_LEFT_IMAGE, 5, move |m: Image| {
             crate::guard::call(&n1, &b1, "a left image", |n| n.part(&b1, m.header.stamp, |f| f.left = Some(m)))
         })?,
@@ -292,7 +292,13 @@ pub fn start<B: Bus>(bus: &B, params: StereoParams) -> Result<Vec<Subscription>,
                 n.part(&b4, m.header.stamp, |f| f.right_info = Some(m))
             })
         })?,
-    ])
+    ];
+    let mut n = node.lock().unwrap_or_else(|e| e.into_inner());
+    for s in &subs {
+        n.reporter.watch("parts_skipped", s);
+    }
+    drop(n);
+    Ok(subs)
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! The publish/subscribe surface every node's logic uses. Nodes take `impl Bus`, so the same
 //! code runs against a real master ([`crate::RosBus`]) and in tests ([`crate::MemoryBus`]).
 
+use crate::queue::Dropped;
 use rosrust::Message;
 
 #[derive(Debug, thiserror::Error)]
@@ -25,7 +26,21 @@ pub trait Publisher<T>: Send {
 }
 
 /// Keeps a subscription alive; dropping it unsubscribes.
-pub struct Subscription(#[allow(dead_code)] pub(crate) Box<dyn Send>);
+pub struct Subscription {
+    _alive: Box<dyn Send>,
+    dropped: Dropped,
+}
+
+impl Subscription {
+    pub(crate) fn new(alive: Box<dyn Send>, dropped: Dropped) -> Self {
+        Subscription { _alive: alive, dropped }
+    }
+
+    /// Messages its full queue dropped (the node was busy): a node reports them as skipped.
+    pub fn dropped(&self) -> Dropped {
+        self.dropped.clone()
+    }
+}
 
 /// Log severity, mapped to rosout levels by the ROS implementation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -13,8 +13,9 @@
 use crate::bus::{Bus, BusError, Level, Publisher, Subscription};
 use rosrust::Message;
 use std::any::Any;
-use std::collections::{HashMap, VecDeque};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError, Weak};
+use crate::queue::{Queue, QueueGuard};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError, Weak};
 
 type Payload = Arc<dyn Any + Send + Sync>;
 /// Subscribes the outer bus to a topic on behalf of its local subscribers (typed when the first
@@ -25,65 +26,8 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-/// One subscription's queue, filled by publishers and emptied by its worker thread.
-struct Queue {
-    state: Mutex<QueueState>,
-    ready: Condvar,
-    /// At most this many messages wait [messages]; the oldest goes first when full.
-    capacity: usize,
-}
-
-#[derive(Default)]
-struct QueueState {
-    waiting: VecDeque<Payload>,
-    closed: bool,
-}
-
-impl Queue {
-    fn push(&self, p: Payload) {
-        let mut s = lock(&self.state);
-        while s.waiting.len() >= self.capacity {
-            s.waiting.pop_front();
-        }
-        s.waiting.push_back(p);
-        self.ready.notify_one();
-    }
-
-    /// The next message, or `None` once the subscription is dropped.
-    fn pop(&self) -> Option<Payload> {
-        let mut s = lock(&self.state);
-        loop {
-            if s.closed {
-                return None;
-            }
-            if let Some(p) = s.waiting.pop_front() {
-                return Some(p);
-            }
-            s = self.ready.wait(s).unwrap_or_else(PoisonError::into_inner);
-        }
-    }
-
-    fn close(&self) {
-        lock(&self.state).closed = true;
-        self.ready.notify_all();
-    }
-
-    fn is_closed(&self) -> bool {
-        lock(&self.state).closed
-    }
-}
-
-/// Dropping it stops the subscription's worker (after the callback it may be running).
-struct QueueGuard(Arc<Queue>);
-
-impl Drop for QueueGuard {
-    fn drop(&mut self) {
-        self.0.close();
-    }
-}
-
 struct Topic<B> {
-    subscribers: Vec<Arc<Queue>>,
+    subscribers: Vec<Arc<Queue<Payload>>>,
     local_publishers: usize,
     /// The last message of a latched topic, for subscribers that come later.
     latched: Option<Payload>,
@@ -279,7 +223,7 @@ impl<B: Bus> InProcessBus<B> {
         queue: usize,
         mut callback: impl FnMut(Arc<T>) + Send + 'static,
     ) -> Result<Subscription, BusError> {
-        let q = Arc::new(Queue { state: Mutex::default(), ready: Condvar::new(), capacity: queue.max(1) });
+        let q: Arc<Queue<Payload>> = Arc::new(Queue::new(queue));
         let (worker, router, name) = (q.clone(), Arc::downgrade(&self.0), topic.to_string());
         std::thread::Builder::new()
             .name(format!("sub {topic}"))
@@ -319,7 +263,8 @@ impl<B: Bus> InProcessBus<B> {
         if bridging {
             self.0.bridge(topic)?;
         }
-        Ok(Subscription(Box::new(QueueGuard(q))))
+        let dropped = q.dropped();
+        Ok(Subscription::new(Box::new(QueueGuard(q)), dropped))
     }
 }
 
@@ -411,6 +356,7 @@ mod tests {
         // "0" was taken at once; of 1..4 a queue of 2 kept the newest two.
         let got: Vec<String> = (0..3).map(|_| recv(&rx)).collect();
         assert_eq!(got, ["0", "3", "4"]);
+        assert_eq!(_slow.dropped().get(), 2, "the two it dropped are counted");
         let status = bus.publisher::<RosString>("/status", 1, true).unwrap();
         status.publish(s("ready")).unwrap();
         let (tx2, rx2) = mpsc::channel();

@@ -17,6 +17,7 @@ mod memory;
 pub mod msgs;
 pub mod names;
 pub mod params;
+pub mod queue;
 pub mod reconfigure;
 pub mod reconfigure_server;
 mod rosbus;
@@ -24,6 +25,7 @@ pub mod sense;
 pub mod tf;
 
 pub use bus::{Bus, BusError, Publisher, Subscription};
+pub use queue::Dropped;
 pub use in_process::InProcessBus;
 pub use memory::MemoryBus;
 pub use rosbus::RosBus;

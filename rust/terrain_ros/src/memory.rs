@@ -153,7 +153,7 @@ impl Bus for MemoryBus {
             inner.pending.push_back((topic.to_string(), p));
         }
         inner.subscribers.entry(topic.to_string()).or_default().push(cb);
-        Ok(Subscription(Box::new(())))
+        Ok(Subscription::new(Box::new(()), Default::default()))
     }
 
     fn log(&self, level: Level, text: &str) {

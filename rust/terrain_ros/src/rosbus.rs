@@ -2,7 +2,11 @@
 
 use crate::bus::{Bus, BusError, Level, Publisher, Subscription};
 use rosrust::Message;
-use std::sync::Mutex;
+use crate::queue::{Queue, QueueGuard};
+use std::sync::Arc;
+
+/// How many more messages rosrust's queue of a subscription holds than ours [messages].
+const TRANSPORT_SLACK: usize = 4;
 
 #[derive(Clone, Copy, Default)]
 pub struct RosBus;
@@ -49,11 +53,25 @@ impl Bus for RosBus {
         queue: usize,
         callback: impl FnMut(T) + Send + 'static,
     ) -> Result<Subscription, BusError> {
-        // rosrust wants Fn; callbacks of one subscriber run one at a time anyway.
-        let callback = Mutex::new(callback);
-        let sub = rosrust::subscribe(topic, queue, move |m: T| (callback.lock().unwrap())(m))
+        // rosrust's own queue drops without a count; here its callback only hands each message
+        // to a queue of the size asked for, which counts what it drops, and a worker of ours
+        // runs the node's callback. rosrust's queue, a few more deep, is then never the one
+        // full (it holds what waits to be deserialised, not what waits for the node).
+        let q = Arc::new(Queue::new(queue));
+        let (worker, mut callback) = (q.clone(), callback);
+        std::thread::Builder::new()
+            .name(format!("sub {topic}"))
+            .spawn(move || {
+                while let Some(m) = worker.pop() {
+                    callback(m);
+                }
+            })
             .map_err(|e| BusError::Subscribe { topic: topic.into(), reason: e.to_string() })?;
-        Ok(Subscription(Box::new(sub)))
+        let feed = q.clone();
+        let sub = rosrust::subscribe(topic, queue.saturating_add(TRANSPORT_SLACK), move |m: T| feed.push(m))
+            .map_err(|e| BusError::Subscribe { topic: topic.into(), reason: e.to_string() })?;
+        let dropped = q.dropped();
+        Ok(Subscription::new(Box::new((sub, QueueGuard(q))), dropped))
     }
 
     fn now(&self) -> rosrust::Time {

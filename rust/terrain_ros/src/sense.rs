@@ -71,6 +71,13 @@ pub fn stereo_pair_problem(left: &CameraInfo, right: &CameraInfo) -> Option<Stri
             ));
         }
     }
+    baseline_problem(right)
+}
+
+/// Why a right camera's `P` gives no plausible stereo baseline −P[3]/P[0] ([`BASELINE_RANGE_M`]),
+/// if it does not (a node that needs only f·B, as the ground fit's noise model, checks this and
+/// [`projection_problem`]).
+pub fn baseline_problem(right: &CameraInfo) -> Option<String> {
     let baseline_m = -right.P[3] / right.P[0];
     let (lo, hi) = BASELINE_RANGE_M;
     if !(lo..=hi).contains(&baseline_m) {
