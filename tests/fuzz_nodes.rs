@@ -14,12 +14,14 @@
 //! node's logic), `/tf`, `/odom`, goals and model pushes; one at a time, as each fills the machine.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Duration;
 use terrain_bag::BagReader;
 use terrain_replay::graph::RosGraph;
 use terrain_replay::{graph_inputs, sample, Graph, ONE_PROCESS_NODE};
+use terrain_ros::convert::decode;
+use terrain_ros::msgs::nav_msgs::OccupancyGrid;
 use terrain_tests::Sample;
 
 /// One graph on the machine at a time.
@@ -163,19 +165,138 @@ fn hold_for_a_look(graph: &RosGraph) {
     }
 }
 
-/// Plays the bag's first seconds and counts what each stage published.
-fn map_a_stretch(graph: &mut RosGraph, bag: &Path, work: &Path, n: usize) -> BTreeMap<String, usize> {
+/// The bag's rate in every stretch: slow enough that the classifier labels every frame on 2
+/// cores (as `replay_determinism`'s 0.4), so the stretch with nonsense in it can be compared
+/// map by map with the one without.
+const STRETCH_RATE: f64 = 0.4;
+/// Seconds of the bag in a stretch.
+const STRETCH_S: f64 = 4.0;
+
+/// Plays the bag's first seconds and counts what each stage published; the recording's path.
+fn map_a_stretch(graph: &mut RosGraph, bag: &Path, work: &Path, n: usize) -> (BTreeMap<String, usize>, PathBuf) {
     send_goal(graph, n);
     let recorded = work.join(format!("stretch_{n}.bag"));
     let recorder = graph.record(OUTPUTS, &recorded).unwrap();
-    graph.play(bag, 0.5, Some(4.0), Duration::from_secs(120)).unwrap();
+    graph.play(bag, STRETCH_RATE, Some(STRETCH_S), Duration::from_secs(120)).unwrap();
     std::thread::sleep(Duration::from_secs(2));
     let out = recorder.stop().unwrap();
     let mut counts: BTreeMap<String, usize> = OUTPUTS.iter().map(|t| (t.to_string(), 0)).collect();
     for m in BagReader::open(&out).unwrap() {
         *counts.entry(m.unwrap().topic.clone()).or_default() += 1;
     }
-    counts
+    (counts, out)
+}
+
+/// Lethal cells of each cost map in a recording, by stamp [ns].
+fn lethal_by_stamp(recorded: &Path) -> BTreeMap<i64, usize> {
+    BagReader::open(recorded)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.topic == "/terrain_costmap/costmap")
+        .map(|m| {
+            let g: OccupancyGrid = decode(&m.data).unwrap();
+            (g.header.stamp.nanos(), g.data.iter().filter(|&&c| c == 100).count())
+        })
+        .collect()
+}
+
+/// Starts `tests/fuzz/sense_inputs.py` (one phase) as `name`.
+fn start_sense_inputs(graph: &mut RosGraph, campaign: &Campaign, phase: &str, model: &Path, name: &str) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/sense_inputs.py");
+    let g = if campaign.graph == Graph::OneProcess { "one_process" } else { "separate" };
+    // Its rows spread over the stretch's wall-clock length, less a second.
+    let seconds = (STRETCH_S / STRETCH_RATE - 1.0).to_string();
+    let model = model.display().to_string();
+    let args = [script.to_str().unwrap(), "--graph", g, "--phase", phase, "--seconds", &seconds, "--model", &model];
+    graph.spawn(name, "/usr/bin/python3", &args).unwrap();
+}
+
+/// Waits for the script started as `name` to end; what it sent, by kind.
+fn sense_inputs_sent(graph: &mut RosGraph, name: &str) -> serde_json::Value {
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    let status = loop {
+        match graph.finished(name) {
+            Some(s) => break Some(s),
+            None if std::time::Instant::now() > deadline => break None,
+            None => std::thread::sleep(Duration::from_millis(200)),
+        }
+    };
+    let out = graph.log_of(name);
+    assert!(status.is_some_and(|s| s.success()), "sense_inputs.py ({name}) failed or hung: {out}");
+    serde_json::from_str(out.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{e}: {out}"))
+}
+
+/// Lethal cells two plays of one stretch may differ by [cells]: 0.1 % of the 300x300 map, a
+/// hundredth of what stray camera_infos once did (+11,879). The one process has shown none;
+/// behind Debian's stereo_image_proc, which takes the same stray camera_infos on its inputs and
+/// times its frames by them, up to 9.
+const REPLAY_NOISE_CELLS: usize = 90;
+
+/// What the nodes must log of #39's rows, whichever graph (the separate graph's stereo is
+/// Debian's, so a pair's own faults are stereo_image_proc's to refuse there).
+const SENSE_SAID: &[&str] = &[
+    "a camera_info disagrees with the model in use",
+    "camera_info refused: camera_info makes no sense: K[0] = NaN",
+    "no plausible baseline",
+    "odometry rejected: a twist that is not a number",
+    "odometry rejected: stamped 0",
+    "odometry rejected: stamped 1.000 s",
+    "ahead of the clock",
+    "stamped 0: no time",
+    "has cost 255: costs run from 0 (free) to 100",
+    "appears twice in the class table",
+    "time jumps only with the clock",
+];
+/// And the one process's in-process stereo, of the pairs that are no pair.
+const SENSE_SAID_BY_STEREO: &[&str] = &["left camera_info is 640x480, the right 480x640", "K[4] = NaN", "P[5] = inf", "P[2] = NaN"];
+
+/// #39's rows, well-formed and senseless, sent while the bag plays: each is refused with its
+/// reason in the log, and no cost map of the stretch differs from the same stretch played just
+/// before without them (the bag played again, as this one is). Then a flood of lone left
+/// images, counted on /diagnostics.
+fn senseless_inputs_change_no_map(graph: &mut RosGraph, campaign: &Campaign, bag: &Path, work: &Path, model: &Path) {
+    let (_, clean) = map_a_stretch(graph, bag, work, 2);
+    start_sense_inputs(graph, campaign, "stretch", model, "sense_stretch");
+    // Its publishers connect while nothing plays (3 s); its rows wait for the bag's clock.
+    std::thread::sleep(Duration::from_secs(4));
+    let (_, dirty) = map_a_stretch(graph, bag, work, 3);
+    let sent = sense_inputs_sent(graph, "sense_stretch");
+    eprintln!("senseless inputs sent: {sent}");
+    assert_eq!(sent["stray_camera_info_fx_100"], 100, "{sent}");
+    let (a, b) = (lethal_by_stamp(&clean), lethal_by_stamp(&dirty));
+    let common: Vec<i64> = a.keys().filter(|k| b.contains_key(k)).copied().collect();
+    assert!(common.len() * 10 >= a.len() * 9, "with nonsense, {} of {} stamps mapped", common.len(), a.len());
+    let differ = common.iter().filter(|k| a[k] != b[k]).count();
+    let most = common.iter().map(|k| a[k].abs_diff(b[k])).max().unwrap_or(0);
+    eprintln!("{} maps compared: {differ} differ in lethal cells, by at most {most}", common.len());
+    let changed: Vec<(i64, usize, usize)> =
+        common.iter().filter(|k| a[k].abs_diff(b[k]) > REPLAY_NOISE_CELLS).map(|k| (*k, a[k], b[k])).collect();
+    assert!(changed.is_empty(), "nonsense changed maps (stamp [ns], lethal cells without, with): {changed:?}");
+    let logs = std::fs::read_to_string(graph.home().join("log/latest/rosout.log")).unwrap_or_default();
+    let by_stereo = if campaign.graph == Graph::OneProcess { SENSE_SAID_BY_STEREO } else { &[] };
+    for said in SENSE_SAID.iter().chain(by_stereo) {
+        assert!(logs.contains(said), "no node logged {said:?}; logs in {}", graph.home().display());
+    }
+
+    // A flood of lone left images: dropped, and counted where a user looks (the latched
+    // status of the stage that drops them: nothing plays, so no /diagnostics goes out now).
+    start_sense_inputs(graph, campaign, "flood", model, "sense_flood");
+    let flood = sense_inputs_sent(graph, "sense_flood");
+    assert_eq!(flood["lone_left_images"], 400, "{flood}");
+    let (status, key) = if campaign.graph == Graph::OneProcess {
+        ("/stereo/terrain_stereo/status", "unpaired_frames")
+    } else {
+        // The classifier takes the newest and labels what it can (~1 in 7 here): the rest skipped.
+        ("/terrain_classifier/status", "images_skipped")
+    };
+    let counted = |line: &str| {
+        let n = line.split(key).nth(1)?.split(|c: char| !c.is_ascii_digit() && c != ' ').next()?;
+        n.trim().parse::<u64>().ok()
+    };
+    let line = graph
+        .wait_for_message(status, Duration::from_secs(30), |m| counted(m).is_some_and(|n| n >= 300))
+        .unwrap_or_else(|e| panic!("the flood is not counted as {key} on {status}: {e:#}"));
+    eprintln!("after 400 lone left images, {status}: {}", line.trim());
 }
 
 #[test]
@@ -212,9 +333,11 @@ fn fuzz(campaign: &Campaign) {
     let classifier = campaign.graph.node("/terrain_classifier");
     graph.wait_for_subscriber("/terrain_classifier/model", classifier, Duration::from_secs(60)).unwrap();
 
-    let first = map_a_stretch(&mut graph, &bag, &work, 0);
+    let (first, _) = map_a_stretch(&mut graph, &bag, &work, 0);
     eprintln!("before fuzzing: {first:?}");
     assert!(first.values().all(|&c| c > 0), "every stage publishes on the sample bag: {first:?}");
+    // Well-formed nonsense first (#39), while the graph is as a user's would be.
+    senseless_inputs_change_no_map(&mut graph, campaign, &bag, &work, &model);
     let pids = node_pids(&graph, campaign.nodes);
     assert_eq!(pids.len(), campaign.nodes.len(), "every node runs: {pids:?}");
     let rss0: BTreeMap<&str, u64> = pids.iter().map(|(&n, &p)| (n, rss_kb(p).unwrap())).collect();
@@ -279,7 +402,7 @@ fn fuzz(campaign: &Campaign) {
         }
         ran.push(family);
     }
-    let counts = map_a_stretch(&mut graph, &bag, &work, 1);
+    let (counts, _) = map_a_stretch(&mut graph, &bag, &work, 1);
     eprintln!("after {ran:?}: {counts:?}");
     for t in OUTPUTS {
         // Half of the first stretch's count: the same bag, a busier machine at worst.

@@ -49,6 +49,12 @@ impl<S: Ord + Copy, T> Recent<S, T> {
     pub fn clear(&mut self) {
         self.items.clear();
     }
+
+    /// Forgets every message stamped `stamp` or later (a bag played again: those are of the
+    /// last run; the ones before are this run's first).
+    pub fn keep_before(&mut self, stamp: S) {
+        self.items.retain(|(s, _)| *s < stamp);
+    }
 }
 
 /// Parts of one stamp that arrive separately. At most `capacity` stamps are incomplete at once:
@@ -95,6 +101,11 @@ impl<S: Ord + Copy, P> Assembler<S, P> {
 
     pub fn clear(&mut self) {
         self.incomplete.clear();
+    }
+
+    /// As [`Recent::keep_before`].
+    pub fn keep_before(&mut self, stamp: S) {
+        self.incomplete.retain(|(s, _)| *s < stamp);
     }
 }
 
@@ -144,6 +155,12 @@ impl<S: Ord + Copy, T> Ordered<S, T> {
 
     pub fn clear(&mut self) {
         self.items.clear();
+    }
+
+    /// Forgets every message stamped `stamp` or later (a bag played again: those are of the
+    /// last run; the ones before are this run's first).
+    pub fn keep_before(&mut self, stamp: S) {
+        self.items.retain(|(s, _)| *s < stamp);
     }
 }
 
@@ -213,6 +230,13 @@ impl<S: Ord + Copy> KeepUp<S> {
         self.without_secondary = 0;
         self.taken.clear();
         self.secondary.clear();
+    }
+
+    /// As [`Recent::keep_before`]: the record starts again from this run's frames.
+    pub fn keep_before(&mut self, stamp: S) {
+        self.without_secondary = 0;
+        self.taken.retain(|s| *s < stamp);
+        self.secondary.retain(|s| *s < stamp);
     }
 }
 

@@ -152,7 +152,8 @@ impl CostmapNode {
         let jumps = self.tf.jumps_back;
         let errors = if fixed { self.tf.insert_static(&msg) } else { self.tf.insert_at(&msg, bus.now().seconds()) };
         if self.tf.jumps_back != jumps {
-            self.start_over();
+            let from = self.tf.jumped_from_s - terrain_ros::tf::JUMP_BACK_S;
+            self.start_over(rosrust::Time::from_nanos((from.max(0.0) * 1e9) as i64));
             let header = msg.transforms.first().map(|t| t.header.clone()).unwrap_or_default();
             self.error(
                 bus,
@@ -168,18 +169,20 @@ impl CostmapNode {
         self.advance(bus);
     }
 
-    /// Forgets everything time-bound, as after a restart: the map, the frames waiting, the
-    /// classifier's record (tf has cleared its own history).
-    fn start_over(&mut self) {
+    /// Forgets everything time-bound, as after a restart: the map, and the frames, models and
+    /// planes stamped `from` or later, which belong to the last run (tf has cleared its own
+    /// history). What came stamped before `from` is the new run's first, which arrived while tf
+    /// made sure time had jumped: kept, so the new run's maps do not depend on that moment.
+    fn start_over(&mut self, from: rosrust::Time) {
         self.grid = None;
-        self.cameras.clear();
-        self.planes.clear();
-        self.clouds.clear();
-        self.classifier.clear();
-        self.labelled.clear();
-        self.keep_up.clear();
-        self.waiting.clear();
-        self.ready.clear();
+        self.cameras.keep_before(from);
+        self.planes.keep_before(from);
+        self.clouds.keep_before(from);
+        self.classifier.keep_before(from);
+        self.labelled.keep_before(from);
+        self.keep_up.keep_before(from);
+        self.waiting.retain(|c| c.header.stamp < from);
+        self.ready.retain(|c| c.header.stamp < from);
     }
 
     /// Queues a cloud; it is mapped once tf has reached its stamp and its plane has come, so

@@ -151,6 +151,15 @@ impl RosGraph {
         c.try_wait().ok().flatten()
     }
 
+    /// As [`RosGraph::exit_status`], for a program meant to end (a script feeding the graph):
+    /// once it has, the graph stops watching it, so waiting for the nodes does not take its end
+    /// for a death.
+    pub fn finished(&mut self, name: &str) -> Option<std::process::ExitStatus> {
+        let status = self.exit_status(name)?;
+        self.children.retain(|(n, _)| n != name);
+        Some(status)
+    }
+
     /// What a spawned program printed so far.
     pub fn log_of(&self, name: &str) -> String {
         std::fs::read_to_string(self.home.join(format!("{name}.out"))).unwrap_or_default()

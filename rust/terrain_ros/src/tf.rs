@@ -56,6 +56,9 @@ pub struct TfBuffer {
     pub tolerance_s: f64,
     /// How many times time jumped back (see [`JUMP_BACK_S`]).
     pub jumps_back: usize,
+    /// The newest stamp of the edge that jumped back, before the jump [s]: what came before it
+    /// by more than [`JUMP_BACK_S`] is of the new run.
+    pub jumped_from_s: f64,
 }
 
 /// A transform stamped this much before the newest of the same edge means the clock went back
@@ -65,10 +68,10 @@ pub struct TfBuffer {
 /// map → odom) is no jump [s].
 pub const JUMP_BACK_S: f64 = 1.0;
 
-/// Without a clock to judge by (sim time before `/clock`), a jump (back by more than
-/// [`JUMP_BACK_S`], or ahead by more than [`JUMP_AHEAD_S`]) is taken once this many
-/// transforms of the edge in a row agree on it: one stray message far in the past or future
-/// (#39: it cleared the whole map) is ignored and reported.
+/// A jump back by more than [`JUMP_BACK_S`] (or, with no clock to judge by, ahead by more than
+/// [`JUMP_AHEAD_S`]) is taken once the clock went back too, or this many transforms of the
+/// edge in a row agree on it: one stray message far in the past or future (#39: it cleared the
+/// whole map) is ignored and reported.
 pub const JUMP_CONFIRM: usize = 3;
 /// A transform this far ahead of its edge's newest, with no clock, is held as a jump [s].
 pub const JUMP_AHEAD_S: f64 = 10.0;
@@ -90,7 +93,7 @@ fn iso(t: &TransformStamped) -> Option<Isometry3<f64>> {
 
 impl Default for TfBuffer {
     fn default() -> Self {
-        TfBuffer { edges: HashMap::new(), keep_s: 10.0, tolerance_s: 0.2, jumps_back: 0 }
+        TfBuffer { edges: HashMap::new(), keep_s: 10.0, tolerance_s: 0.2, jumps_back: 0, jumped_from_s: 0.0 }
     }
 }
 
@@ -139,21 +142,26 @@ impl TfBuffer {
             }
             return Some((vec![sample.clone()], false));
         }
-        if clock_s > 0.0 {
-            // The clock says whether time went back (a bag played again, with --clock).
-            if clock_s < newest - JUMP_BACK_S {
-                return Some((vec![sample.clone()], true));
-            }
-            errors.push(TfError::OutOfStep { parent, child: child_s, count: 1, stamp, newest });
-            return None;
-        }
-        // No clock: a jump is believed once enough transforms in a row make one timeline.
+        // Held until time has really jumped: the clock went back too (a bag played again with
+        // --clock; its /clock may come a moment after its first transform), or enough
+        // transforms in a row make one timeline.
         if e.pending.last().is_some_and(|p| (stamp - p.stamp).abs() > JUMP_BACK_S) {
             let held = std::mem::take(&mut e.pending);
-            errors.push(TfError::OutOfStep { parent: parent.clone(), child: child_s.clone(), count: held.len(), stamp: held[0].stamp, newest });
+            errors.push(TfError::OutOfStep {
+                parent: parent.clone(),
+                child: child_s.clone(),
+                count: held.len(),
+                stamp: held[0].stamp,
+                newest,
+            });
         }
         e.pending.push(sample.clone());
-        (e.pending.len() >= JUMP_CONFIRM).then(|| (std::mem::take(&mut e.pending), back))
+        let clock_went_back = back && clock_s > 0.0 && clock_s < newest - JUMP_BACK_S;
+        let taken = (clock_went_back || e.pending.len() >= JUMP_CONFIRM).then(|| (std::mem::take(&mut e.pending), back));
+        if taken.as_ref().is_some_and(|(_, back)| *back) {
+            self.jumped_from_s = newest;
+        }
+        taken
     }
 
     fn insert_as(&mut self, msg: &TFMessage, fixed: bool, clock_s: f64) -> Vec<TfError> {
@@ -303,7 +311,10 @@ impl TfBuffer {
         for f in used {
             let e = &self.edges[f.as_str()];
             let last = e.history[e.history.len() - 1].stamp;
-            if !e.fixed && last < stamp {
+            // An edge holding transforms that may be a jump back waits: its history may be of
+            // another run of the bag (answering from it maps this run's frame into the last
+            // run's map), until the jump is taken or the strays are let go.
+            if !e.fixed && (last < stamp || !e.pending.is_empty()) {
                 return Err(TfError::NotYet { parent: e.parent.clone(), child: f.clone(), stamp, last });
             }
         }
@@ -461,6 +472,19 @@ mod tests {
         assert!(b.insert_at(&tf1(500.0, 5.0), 500.0).is_empty());
         assert_eq!(b.jumps_back, 1);
         assert_eq!(b.lookup("odom", "base_link", 500.0).unwrap().translation.x, 5.0);
+        // A bag's first transform may come a moment before its /clock: held, then taken.
+        let mut b = TfBuffer::default();
+        b.insert_at(&tf1(1000.0, 0.0), 1000.0);
+        b.insert_at(&tf1(1000.1, 0.0), 1000.1);
+        assert!(b.insert_at(&tf1(500.0, 5.0), 1000.1).is_empty());
+        assert_eq!(b.jumps_back, 0, "the clock has not gone back yet");
+        assert!(
+            matches!(b.lookup_interpolated("odom", "base_link", 1000.0), Err(TfError::NotYet { .. })),
+            "while it may be a jump, the old run's history answers nothing"
+        );
+        assert!(b.insert_at(&tf1(500.05, 5.0), 500.05).is_empty());
+        assert_eq!(b.jumps_back, 1);
+        assert_eq!(b.lookup("odom", "base_link", 500.0).unwrap().translation.x, 5.0, "the held one kept");
     }
 
     #[test]

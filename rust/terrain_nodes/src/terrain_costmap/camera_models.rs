@@ -82,8 +82,9 @@ impl CameraModels {
         Ok(c)
     }
 
-    pub(super) fn clear(&mut self) {
-        self.recent.clear();
+    /// Forgets the models stamped `stamp` or later (of the last run of a bag played again).
+    pub(super) fn keep_before(&mut self, stamp: rosrust::Time) {
+        self.recent.retain(|m| m.stamp < stamp);
     }
 }
 

@@ -62,6 +62,7 @@ impl CostmapNode {
             let f = self.classifier.take(stamp).expect("the frame just completed");
             self.keep_up.secondary_came(stamp);
             if let Some((_, old)) = self.labelled.insert(stamp, f) {
+                self.reporter.count("classifier_frames_unmapped");
                 self.error(bus, &Header { stamp: old.stamp, frame_id: old.frame_id, ..Default::default() }, DiagnosticStatus::WARN, &format!("classifier frame not mapped: no cloud of its stamp while {WAITING_CLASSIFIER_FRAMES} newer classifier frames came"));
             }
             self.advance(bus);
