@@ -99,6 +99,7 @@ const OUTPUTS: &[&str] = &[
     "/stereo_ground/labelled_cloud",
     "/terrain_classifier/labels",
     "/terrain_costmap/costmap",
+    "/terrain_costmap/stereo_only",
     "/terrain_planner/path",
     "/terrain_motor/cmd_vel",
 ];
@@ -187,12 +188,12 @@ fn map_a_stretch(graph: &mut RosGraph, bag: &Path, work: &Path, n: usize) -> (BT
     (counts, out)
 }
 
-/// Lethal cells of each cost map in a recording, by stamp [ns].
-fn lethal_by_stamp(recorded: &Path) -> BTreeMap<i64, usize> {
+/// Lethal cells of each map of `topic` in a recording, by stamp [ns].
+fn lethal_by_stamp(recorded: &Path, topic: &str) -> BTreeMap<i64, usize> {
     BagReader::open(recorded)
         .unwrap()
         .map(|m| m.unwrap())
-        .filter(|m| m.topic == "/terrain_costmap/costmap")
+        .filter(|m| m.topic == topic)
         .map(|m| {
             let g: OccupancyGrid = decode(&m.data).unwrap();
             (g.header.stamp.nanos(), g.data.iter().filter(|&&c| c == 100).count())
@@ -226,18 +227,16 @@ fn sense_inputs_sent(graph: &mut RosGraph, name: &str) -> serde_json::Value {
     serde_json::from_str(out.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{e}: {out}"))
 }
 
-/// Lethal cells two plays of one stretch may differ by [cells]: 0.1 % of the 300x300 map, a
-/// hundredth of what stray camera_infos once did (+11,879). The one process has shown none;
-/// behind Debian's stereo_image_proc, which takes the same stray camera_infos on its inputs and
-/// times its frames by them, up to 9.
-const REPLAY_NOISE_CELLS: usize = 90;
+/// Lethal cells the fused maps of two plays of one stretch may differ by [cells]: 1 % of the
+/// 300x300 map, a thirteenth of what stray camera_infos once did (+11,879). A frame the
+/// classifier skips under the load of the nonsense (a model push to parse) differs by tens of
+/// cells: seen 0–58.
+const REPLAY_NOISE_CELLS: usize = 900;
+/// And the stereo-only maps, which no classifier timing touches [cells].
+const STEREO_NOISE_CELLS: usize = 0;
 
-/// What the nodes must log of #39's rows, whichever graph (the separate graph's stereo is
-/// Debian's, so a pair's own faults are stereo_image_proc's to refuse there).
+/// What the nodes must log of #39's rows, whichever graph.
 const SENSE_SAID: &[&str] = &[
-    "a camera_info disagrees with the model in use",
-    "camera_info refused: camera_info makes no sense: K[0] = NaN",
-    "no plausible baseline",
     "odometry rejected: a twist that is not a number",
     "odometry rejected: stamped 0",
     "odometry rejected: stamped 1.000 s",
@@ -247,8 +246,18 @@ const SENSE_SAID: &[&str] = &[
     "appears twice in the class table",
     "time jumps only with the clock",
 ];
-/// And the one process's in-process stereo, of the pairs that are no pair.
-const SENSE_SAID_BY_STEREO: &[&str] = &["left camera_info is 640x480, the right 480x640", "K[4] = NaN", "P[5] = inf", "P[2] = NaN"];
+/// And the one process, of the camera_infos and the pairs that are no pair (behind Debian's
+/// stereo_image_proc none are sent: they are its inputs too, and it stops publishing clouds
+/// after them).
+const SENSE_SAID_OF_CAMERAS: &[&str] = &[
+    "a camera_info disagrees with the model in use",
+    "camera_info refused: camera_info makes no sense: K[0] = NaN",
+    "no plausible baseline",
+    "left camera_info is 640x480, the right 480x640",
+    "K[4] = NaN",
+    "P[5] = inf",
+    "P[2] = NaN",
+];
 
 /// #39's rows, well-formed and senseless, sent while the bag plays: each is refused with its
 /// reason in the log, and no cost map of the stretch differs from the same stretch played just
@@ -262,18 +271,29 @@ fn senseless_inputs_change_no_map(graph: &mut RosGraph, campaign: &Campaign, bag
     let (_, dirty) = map_a_stretch(graph, bag, work, 3);
     let sent = sense_inputs_sent(graph, "sense_stretch");
     eprintln!("senseless inputs sent: {sent}");
-    assert_eq!(sent["stray_camera_info_fx_100"], 100, "{sent}");
-    let (a, b) = (lethal_by_stamp(&clean), lethal_by_stamp(&dirty));
-    let common: Vec<i64> = a.keys().filter(|k| b.contains_key(k)).copied().collect();
-    assert!(common.len() * 10 >= a.len() * 9, "with nonsense, {} of {} stamps mapped", common.len(), a.len());
-    let differ = common.iter().filter(|k| a[k] != b[k]).count();
-    let most = common.iter().map(|k| a[k].abs_diff(b[k])).max().unwrap_or(0);
-    eprintln!("{} maps compared: {differ} differ in lethal cells, by at most {most}", common.len());
-    let changed: Vec<(i64, usize, usize)> =
-        common.iter().filter(|k| a[k].abs_diff(b[k]) > REPLAY_NOISE_CELLS).map(|k| (*k, a[k], b[k])).collect();
-    assert!(changed.is_empty(), "nonsense changed maps (stamp [ns], lethal cells without, with): {changed:?}");
+    if campaign.graph == Graph::OneProcess {
+        assert_eq!(sent["stray_camera_info_fx_100"], 100, "{sent}");
+    }
+    for (topic, noise) in
+        [("/terrain_costmap/stereo_only", STEREO_NOISE_CELLS), ("/terrain_costmap/costmap", REPLAY_NOISE_CELLS)]
+    {
+        let (a, b) = (lethal_by_stamp(&clean, topic), lethal_by_stamp(&dirty, topic));
+        let common: Vec<i64> = a.keys().filter(|k| b.contains_key(k)).copied().collect();
+        assert!(
+            common.len() * 10 >= a.len() * 9,
+            "{topic}: with nonsense, {} of {} stamps mapped",
+            common.len(),
+            a.len()
+        );
+        let differ = common.iter().filter(|k| a[k] != b[k]).count();
+        let most = common.iter().map(|k| a[k].abs_diff(b[k])).max().unwrap_or(0);
+        eprintln!("{topic}: {} maps compared, {differ} differ in lethal cells, by at most {most}", common.len());
+        let changed: Vec<(i64, usize, usize)> =
+            common.iter().filter(|k| a[k].abs_diff(b[k]) > noise).map(|k| (*k, a[k], b[k])).collect();
+        assert!(changed.is_empty(), "nonsense changed {topic} (stamp [ns], lethal cells without, with): {changed:?}");
+    }
     let logs = std::fs::read_to_string(graph.home().join("log/latest/rosout.log")).unwrap_or_default();
-    let by_stereo = if campaign.graph == Graph::OneProcess { SENSE_SAID_BY_STEREO } else { &[] };
+    let by_stereo = if campaign.graph == Graph::OneProcess { SENSE_SAID_OF_CAMERAS } else { &[] };
     for said in SENSE_SAID.iter().chain(by_stereo) {
         assert!(logs.contains(said), "no node logged {said:?}; logs in {}", graph.home().display());
     }

@@ -13,8 +13,10 @@ make no sense, one kind per row of the issue, published with rospy while the sam
 
 `--graph one_process` sends camera frames as the raw pair the in-process stereo takes;
 `--graph separate` sends them where the nodes behind stereo_image_proc read (its cloud and
-rectified image; the camera_infos on the camera's topics, which both read), never into
-Debian's stereo_image_proc itself, whose sense is not this project's to test.
+rectified image), and no camera_info: those topics are Debian's stereo_image_proc's inputs
+too, and after nonsense camera_infos it publishes no cloud again (its sense is not this
+project's to test; the cost map's and stereo_ground's camera_info checks are the same code in
+the one process).
 
 Prints one JSON line: what was sent, by kind.
 """
@@ -107,8 +109,10 @@ def main():
         return t + rospy.Duration(0.037)
 
     if a.phase == "flood":
-        # Nothing plays (no /clock): stamps of their own, after the bag's.
-        base = rospy.Time(1700000100)
+        # Nothing plays (no /clock): stamps of their own, before the bag's. (Not after: behind
+        # stereo_image_proc its point_cloud2 nodelet reads the rectified image too, and its
+        # synchroniser would then drop the bag's frames as older than these.)
+        base = rospy.Time(1600000000)
         target = lraw if a.graph == "one_process" else rect
         for k in range(400):
             send("lone_left_images", target, image(base + rospy.Duration(0.001 * (k + 1))))
@@ -152,11 +156,9 @@ def main():
             rc.P[3] = b
         return spoil
 
-    pairs = [("right_480x640", right_480x640), ("k_nan_left", k_nan_left), ("k_nan_right", k_nan_right),
+    pairs = [] if a.graph == "separate" else [("right_480x640", right_480x640), ("k_nan_left", k_nan_left), ("k_nan_right", k_nan_right),
              ("right_p5_inf", p5_inf), ("right_p2_nan", p2_nan), ("baseline_-1e308", baseline(-1e308)),
              ("baseline_-1e-300", baseline(-1e-300)), ("baseline_-6.3e9", baseline(-6.3e9))]
-    if a.graph == "separate":
-        pairs = pairs[1:]  # a 480x640 right image is stereo_image_proc's to refuse
 
     text = open(a.model).read()
     doc = json.loads(text)
@@ -192,12 +194,13 @@ def main():
             lambda: stray_tf(rospy.Time(1)),
             lambda: stray_tf(rospy.Time(2**32 - 1))]
     once += [lambda kind=kind, spoil=spoil: pair(kind, spoil) for kind, spoil in pairs]
-    # 100 stray camera_infos over the stretch, the other rows spread between them.
+    # 100 stray camera_infos over the stretch (one process), the other rows spread between them.
     step = a.seconds / 100
     for k in range(100):
-        stray = info(now())
-        stray.K[0] = stray.K[4] = stray.P[0] = stray.P[5] = 100.0
-        send("stray_camera_info_fx_100", li, stray)
+        if a.graph == "one_process":
+            stray = info(now())
+            stray.K[0] = stray.K[4] = stray.P[0] = stray.P[5] = 100.0
+            send("stray_camera_info_fx_100", li, stray)
         if k % (100 // len(once)) == 0 and k // (100 // len(once)) < len(once):
             once[k // (100 // len(once))]()
         time.sleep(step)

@@ -82,9 +82,21 @@ fn round_trip_and_failures() {
 
     // Well-formed nonsense (#39): a cost off the cost map's scale, one class id twice, id 0.
     for (what, classes, said) in [
-        ("cost 255", serde_json::json!([{"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 255}]), "class 2 (\"obstacle\") has cost 255: costs run from 0 (free) to 100"),
-        ("a duplicate id", serde_json::json!([{"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 100}, {"id": 2, "name": "mud", "cost": 0}]), "class id 2 appears twice"),
-        ("id 0", serde_json::json!([{"id": 0, "name": "none", "cost": 0}, {"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 100}]), "class \"none\" has id 0"),
+        (
+            "cost 255",
+            serde_json::json!([{"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 255}]),
+            "class 2 (\"obstacle\") has cost 255: costs run from 0 (free) to 100",
+        ),
+        (
+            "a duplicate id",
+            serde_json::json!([{"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 100}, {"id": 2, "name": "mud", "cost": 0}]),
+            "class id 2 appears twice",
+        ),
+        (
+            "id 0",
+            serde_json::json!([{"id": 0, "name": "none", "cost": 0}, {"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 100}]),
+            "class \"none\" has id 0",
+        ),
     ] {
         let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
         v["classes"] = classes;

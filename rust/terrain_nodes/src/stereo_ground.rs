@@ -414,7 +414,10 @@ mod tests {
         let data = pts.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
         let f = |name: &str, offset| PointField { name: name.into(), offset, datatype: PointField::FLOAT32, count: 1 };
         PointCloud2 {
-            header: terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(1_000_000_000), ..Default::default() },
+            header: terrain_ros::msgs::std_msgs::Header {
+                stamp: rosrust::Time::from_nanos(1_000_000_000),
+                ..Default::default()
+            },
             height: 1,
             width: pts.len() as u32,
             point_step: 12,
@@ -488,7 +491,11 @@ mod tests {
         bus.spin();
         let status: Vec<String> = bus.published::<RosString>(TOPIC_STATUS).into_iter().map(|s| s.data).collect();
         assert!(status[0].starts_with("ERROR: malformed cloud: stamped 0"), "{status:?}");
-        assert!(status[1].starts_with("OK: ground") && status[1].ends_with("[since start: camera_infos_refused 1, clouds_refused 1]"), "{status:?}");
+        assert!(
+            status[1].starts_with("OK: ground")
+                && status[1].ends_with("[since start: camera_infos_refused 1, clouds_refused 1]"),
+            "{status:?}"
+        );
         let labelled = bus.published::<PointCloud2>(TOPIC_LABELLED);
         assert_eq!(labelled.len(), 1);
         assert_eq!(labelled[0].header.stamp, scene().header.stamp, "the labels keep the cloud's stamp");

@@ -169,7 +169,13 @@ impl Classifier {
         // Labels of no time could be paired with no cloud and would go out stamped with none.
         if let Some(why) = frame_stamp_problem(stamp) {
             self.reporter.count("images_refused");
-            return self.reporter.problem(bus, stamp, &frame, DiagnosticStatus::ERROR, &format!("dropping image: {why}"));
+            return self.reporter.problem(
+                bus,
+                stamp,
+                &frame,
+                DiagnosticStatus::ERROR,
+                &format!("dropping image: {why}"),
+            );
         }
         let Some(running) = &self.running else {
             self.reporter.report(bus, stamp, &frame, DiagnosticStatus::WARN, "no model: push one on ~model", vec![]);

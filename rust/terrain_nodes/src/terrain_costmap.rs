@@ -201,7 +201,12 @@ impl CostmapNode {
             }
         };
         self.cameras.frame_seen(msg.header.stamp);
-        self.waiting.push_back(Cloud { header: msg.header.clone(), points: cloud.points, heights, without_plane: false });
+        self.waiting.push_back(Cloud {
+            header: msg.header.clone(),
+            points: cloud.points,
+            heights,
+            without_plane: false,
+        });
         if self.waiting.len() > WAITING_CLOUDS {
             let old = self.waiting.pop_front().unwrap();
             if self.tf_state(&old.header) == TfState::NotYet {

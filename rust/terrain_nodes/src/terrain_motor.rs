@@ -10,8 +10,8 @@ use terrain_map::drive::{command, DriveCommand, DriveParams, StopReason};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::geometry_msgs::{PoseStamped, Twist};
 use terrain_ros::msgs::nav_msgs::{Odometry, Path};
-use terrain_ros::sense::stamp_problem;
 use terrain_ros::params::Params;
+use terrain_ros::sense::stamp_problem;
 use terrain_ros::{Bus, BusError, Publisher, Subscription};
 
 pub use crate::report::{TOPIC_DIAGNOSTICS, TOPIC_STATUS};

@@ -176,7 +176,13 @@ impl StereoNode {
         // A part of no time pairs with nothing and would stamp its cloud with none (#39).
         if let Some(why) = frame_stamp_problem(stamp) {
             self.reporter.count("parts_refused");
-            return self.reporter.problem(bus, stamp, "stereo", DiagnosticStatus::ERROR, &format!("dropping a part: {why}"));
+            return self.reporter.problem(
+                bus,
+                stamp,
+                "stereo",
+                DiagnosticStatus::ERROR,
+                &format!("dropping a part: {why}"),
+            );
         }
         let frame = self.frames.entry(stamp, Frame::default);
         put(frame);

@@ -11,9 +11,9 @@
 //! - logging and the clock are the outer bus's.
 
 use crate::bus::{Bus, BusError, Level, Publisher, Subscription};
+use crate::queue::{Queue, QueueGuard};
 use rosrust::Message;
 use std::any::Any;
-use crate::queue::{Queue, QueueGuard};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, Weak};
 

@@ -25,8 +25,8 @@ pub mod sense;
 pub mod tf;
 
 pub use bus::{Bus, BusError, Publisher, Subscription};
-pub use queue::Dropped;
 pub use in_process::InProcessBus;
 pub use memory::MemoryBus;
+pub use queue::Dropped;
 pub use rosbus::RosBus;
 pub use rosrust::Message;

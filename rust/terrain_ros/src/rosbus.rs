@@ -1,8 +1,8 @@
 //! [`Bus`] over rosrust: a real node talking to a real master. Call `rosrust::init` first.
 
 use crate::bus::{Bus, BusError, Level, Publisher, Subscription};
-use rosrust::Message;
 use crate::queue::{Queue, QueueGuard};
+use rosrust::Message;
 use std::sync::Arc;
 
 /// How many more messages rosrust's queue of a subscription holds than ours [messages].

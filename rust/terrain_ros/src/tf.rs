@@ -131,14 +131,22 @@ impl TfBuffer {
             errors.push(TfError::AheadOfClock { parent, child: child_s, stamp, clock: clock_s });
             return None;
         }
-        let Some(e) = self.edges.get_mut(child).filter(|e| !e.fixed) else { return Some((vec![sample.clone()], false)) };
+        let Some(e) = self.edges.get_mut(child).filter(|e| !e.fixed) else {
+            return Some((vec![sample.clone()], false));
+        };
         let Some(newest) = e.history.last().map(|s| s.stamp) else { return Some((vec![sample.clone()], false)) };
         let back = stamp < newest - JUMP_BACK_S;
         let off = back || (clock_s <= 0.0 && stamp > newest + JUMP_AHEAD_S);
         if !off {
             if !e.pending.is_empty() {
                 let held = std::mem::take(&mut e.pending);
-                errors.push(TfError::OutOfStep { parent, child: child_s, count: held.len(), stamp: held[0].stamp, newest });
+                errors.push(TfError::OutOfStep {
+                    parent,
+                    child: child_s,
+                    count: held.len(),
+                    stamp: held[0].stamp,
+                    newest,
+                });
             }
             return Some((vec![sample.clone()], false));
         }
@@ -157,7 +165,8 @@ impl TfBuffer {
         }
         e.pending.push(sample.clone());
         let clock_went_back = back && clock_s > 0.0 && clock_s < newest - JUMP_BACK_S;
-        let taken = (clock_went_back || e.pending.len() >= JUMP_CONFIRM).then(|| (std::mem::take(&mut e.pending), back));
+        let taken =
+            (clock_went_back || e.pending.len() >= JUMP_CONFIRM).then(|| (std::mem::take(&mut e.pending), back));
         if taken.as_ref().is_some_and(|(_, back)| *back) {
             self.jumped_from_s = newest;
         }

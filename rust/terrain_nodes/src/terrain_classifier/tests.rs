@@ -235,8 +235,10 @@ fn push_swap_reject_and_label() {
     let _subs = start(&bus, params()).unwrap();
     let bb = backbone::by_name("efficientnet-lite0", &backbone::default_weights()).unwrap();
     let (rgb, _) = picture();
-    let header = terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(1_000_000_000), ..Default::default() };
-    let img = Image { header, width: 96, height: 64, encoding: "rgb8".into(), step: 96 * 3, data: rgb, ..Default::default() };
+    let header =
+        terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(1_000_000_000), ..Default::default() };
+    let img =
+        Image { header, width: 96, height: 64, encoding: "rgb8".into(), step: 96 * 3, data: rgb, ..Default::default() };
 
     bus.inject(TOPIC_IMAGE, img.clone());
     bus.spin();

@@ -109,7 +109,10 @@ mod tests {
         assert!(m.insert(t(2), stray).is_empty(), "nothing in use yet");
         assert!(m.for_frame(t(1), (32, 24)).unwrap_err().contains("320x240 but the classifier's images are 32x24"));
         assert_eq!(m.for_frame(t(1), size), Ok(CAM));
-        assert!(m.for_frame(t(3), size).unwrap_err().starts_with("no camera_info of its stamp 0.300 s (the latest is of 0.200 s)"));
+        assert!(m
+            .for_frame(t(3), size)
+            .unwrap_err()
+            .starts_with("no camera_info of its stamp 0.300 s (the latest is of 0.200 s)"));
         // Now one is in use: another model is said to disagree.
         assert_eq!(m.insert(t(4), stray), vec![Arrival::Disagrees { in_use: CAM }]);
         m.frame_seen(t(4));

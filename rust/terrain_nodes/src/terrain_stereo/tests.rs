@@ -189,9 +189,15 @@ fn lone_images_and_frames_of_no_time_are_counted_and_a_good_frame_still_goes_thr
     assert_eq!(clouds[0].header.stamp, rosrust::Time::from_nanos(7_000_000_000), "the cloud keeps its pair's stamp");
     let status = bus.published::<RosString>(TOPIC_STATUS).pop().unwrap().data;
     // Of 40 lone images, the newest 3 still wait for their partners beside the good frame.
-    assert!(status.starts_with("OK: ") && status.ends_with("[since start: parts_refused 4, unpaired_frames 37]"), "{status}");
+    assert!(
+        status.starts_with("OK: ") && status.ends_with("[since start: parts_refused 4, unpaired_frames 37]"),
+        "{status}"
+    );
     let logs: Vec<String> = bus.logs().into_iter().map(|(_, l)| l).collect();
-    let unpaired = logs.iter().filter(|l| l.contains("unpaired: right image, left camera_info, right camera_info never came")).count();
+    let unpaired = logs
+        .iter()
+        .filter(|l| l.contains("unpaired: right image, left camera_info, right camera_info never came"))
+        .count();
     assert_eq!(unpaired, 2, "logged once before the stamp-0 fault and once after, not 37 times: {logs:#?}");
     assert!(logs.iter().any(|l| l.starts_with("dropping a part: stamped 0")), "{logs:#?}");
 }
