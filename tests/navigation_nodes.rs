@@ -30,16 +30,26 @@ fn bad_input_to_the_navigation_nodes_is_reported_and_survived() {
         &g,
         "/cost",
         "sensor_msgs/Image",
-        "{header: {frame_id: cam}, width: 2, height: 1, encoding: rgb8, step: 6, data: [0,0,0,0,0,0]}",
+        "{header: {stamp: {secs: 5}, frame_id: cam}, width: 2, height: 1, encoding: rgb8, step: 6, data: [0,0,0,0,0,0]}",
     );
     let s = g.wait_for_message("/terrain_costmap/status", Duration::from_secs(20), |s| s.contains("ERROR")).unwrap();
     assert!(
         s.contains("dropping classifier image: image encoding") && s.contains("rgb8") && s.contains("mono8)"),
         "{s}"
     );
-    publish(&g, "/labelled_cloud", "sensor_msgs/PointCloud2", "{header: {frame_id: cam}, height: 1, width: 1, fields: [{name: x, offset: 0, datatype: 7, count: 1}, {name: y, offset: 4, datatype: 7, count: 1}, {name: z, offset: 8, datatype: 7, count: 1}], point_step: 12, row_step: 12, data: [0,0,0,0,0,0,0,0,0,0,128,63]}");
+    publish(&g, "/labelled_cloud", "sensor_msgs/PointCloud2", "{header: {stamp: {secs: 5}, frame_id: cam}, height: 1, width: 1, fields: [{name: x, offset: 0, datatype: 7, count: 1}, {name: y, offset: 4, datatype: 7, count: 1}, {name: z, offset: 8, datatype: 7, count: 1}], point_step: 12, row_step: 12, data: [0,0,0,0,0,0,0,0,0,0,128,63]}");
     let s = g.wait_for_message("/terrain_costmap/status", Duration::from_secs(20), |s| s.contains("height")).unwrap();
     assert!(s.contains("dropping labelled cloud: PointCloud2 has no"), "{s}");
+    // A cloud of no time (#39): refused for its stamp, whatever else it holds.
+    publish(
+        &g,
+        "/labelled_cloud",
+        "sensor_msgs/PointCloud2",
+        "{header: {frame_id: cam}, height: 1, width: 0, point_step: 12}",
+    );
+    let s =
+        g.wait_for_message("/terrain_costmap/status", Duration::from_secs(20), |s| s.contains("stamped 0")).unwrap();
+    assert!(s.contains("dropping labelled cloud: stamped 0: no time") && s.contains("clouds_refused 2"), "{s}");
 
     // Planner: a map in the robot's frame, and a goal in a frame tf does not know.
     publish(&g, "/costmap", "nav_msgs/OccupancyGrid", "{header: {frame_id: base_link}, info: {resolution: 0.1, width: 2, height: 1, origin: {orientation: {w: 1.0}}}, data: [0, 0]}");
