@@ -243,12 +243,18 @@ impl Classifier {
         }
         let version = running.version.clone();
         let message = format!("labelled {w}x{h} in {ms:.0} ms with model {version}");
+        // Labels that are all "too novel or unsure" are no labelling (#39: never OK when empty).
+        let (level, message) = if unknown == w * h {
+            (DiagnosticStatus::WARN, format!("no pixel labelled: all too novel or unsure ({message})"))
+        } else {
+            (DiagnosticStatus::OK, message)
+        };
         let device = if self.labeller.on_gpu() { "gpu" } else { "cpu" };
         self.reporter.report(
             bus,
             stamp,
             &frame,
-            DiagnosticStatus::OK,
+            level,
             &message,
             vec![
                 kv("model", &version),

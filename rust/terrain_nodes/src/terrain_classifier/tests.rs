@@ -316,3 +316,27 @@ fn push_swap_reject_and_label() {
     assert!(s[s.len() - 1].starts_with("OK: labelled 96x64"), "{s:?}");
     assert_eq!(bus.published::<Image>(TOPIC_LABELS).len(), 4);
 }
+
+#[test]
+fn a_frame_with_no_pixel_labelled_is_no_ok() {
+    // #39: every pixel "too novel" (a max novelty no pixel is under) gives labels that are all
+    // unknown: said as a WARN, not "OK: labelled".
+    let bus = MemoryBus::new();
+    let mut p = params();
+    p.max_novelty = -1.0;
+    let _subs = start(&bus, p).unwrap();
+    let bb = backbone::by_name("efficientnet-lite0", &backbone::default_weights()).unwrap();
+    bus.inject(TOPIC_MODEL, RosString { data: model_json(bb.as_ref()) });
+    let (rgb, _) = picture();
+    let header =
+        terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(1_000_000_000), ..Default::default() };
+    bus.inject(
+        TOPIC_IMAGE,
+        Image { header, width: 96, height: 64, encoding: "rgb8".into(), step: 96 * 3, data: rgb, ..Default::default() },
+    );
+    bus.spin();
+    let labels = bus.published::<Image>(TOPIC_LABELS);
+    assert!(labels[0].data.iter().all(|&l| l == 0), "every pixel unknown");
+    let s = status(&bus);
+    assert!(s.last().unwrap().starts_with("WARN: no pixel labelled: all too novel or unsure (labelled 96x64"), "{s:?}");
+}
