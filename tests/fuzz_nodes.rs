@@ -237,6 +237,12 @@ const STEREO_NOISE_CELLS: usize = 0;
 
 /// What the nodes must log of #39's rows, whichever graph.
 const SENSE_SAID: &[&str] = &[
+    "a camera_info disagrees with the model in use",
+    "camera_info refused: camera_info makes no sense: K[0] = NaN",
+    "no plausible baseline",
+    "K[4] = NaN",
+    "P[5] = inf",
+    "P[2] = NaN",
     "odometry rejected: a twist that is not a number",
     "odometry rejected: stamped 0",
     "odometry rejected: stamped 1.000 s",
@@ -246,18 +252,10 @@ const SENSE_SAID: &[&str] = &[
     "appears twice in the class table",
     "time jumps only with the clock",
 ];
-/// And the one process, of the camera_infos and the pairs that are no pair (behind Debian's
-/// stereo_image_proc none are sent: they are its inputs too, and it stops publishing clouds
-/// after them).
-const SENSE_SAID_OF_CAMERAS: &[&str] = &[
-    "a camera_info disagrees with the model in use",
-    "camera_info refused: camera_info makes no sense: K[0] = NaN",
-    "no plausible baseline",
-    "left camera_info is 640x480, the right 480x640",
-    "K[4] = NaN",
-    "P[5] = inf",
-    "P[2] = NaN",
-];
+/// And the one process's stereo, of a pair of two sizes (behind Debian's stereo_image_proc such
+/// a pair is its to refuse: the camera_infos go straight to terrain_nav's nodes there, the
+/// images not at all).
+const SENSE_SAID_OF_CAMERAS: &[&str] = &["left camera_info is 640x480, the right 480x640"];
 
 /// #39's rows, well-formed and senseless, sent while the bag plays: each is refused with its
 /// reason in the log, and no cost map of the stretch differs from the same stretch played just
@@ -271,9 +269,7 @@ fn senseless_inputs_change_no_map(graph: &mut RosGraph, campaign: &Campaign, bag
     let (_, dirty) = map_a_stretch(graph, bag, work, 3);
     let sent = sense_inputs_sent(graph, "sense_stretch");
     eprintln!("senseless inputs sent: {sent}");
-    if campaign.graph == Graph::OneProcess {
-        assert_eq!(sent["stray_camera_info_fx_100"], 100, "{sent}");
-    }
+    assert_eq!(sent["stray_camera_info_fx_100"], 100, "{sent}");
     for (topic, noise) in
         [("/terrain_costmap/stereo_only", STEREO_NOISE_CELLS), ("/terrain_costmap/costmap", REPLAY_NOISE_CELLS)]
     {

@@ -13,10 +13,10 @@ make no sense, one kind per row of the issue, published with rospy while the sam
 
 `--graph one_process` sends camera frames as the raw pair the in-process stereo takes;
 `--graph separate` sends them where the nodes behind stereo_image_proc read (its cloud and
-rectified image), and no camera_info: those topics are Debian's stereo_image_proc's inputs
-too, and after nonsense camera_infos it publishes no cloud again (its sense is not this
-project's to test; the cost map's and stereo_ground's camera_info checks are the same code in
-the one process).
+rectified image), and the camera_infos straight to terrain_nav's nodes that read them (the
+cost map, stereo_ground), over TCPROS connections of their own (`tcpros_fuzz.FakePublisher`):
+those topics are Debian's stereo_image_proc's inputs too, and after nonsense camera_infos it
+publishes no cloud again (its sense is not this project's to test).
 
 Prints one JSON line: what was sent, by kind.
 """
@@ -27,6 +27,11 @@ import math
 import struct
 import time
 
+import os
+import sys
+import threading
+import xmlrpc.client
+
 import rospy
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
@@ -34,8 +39,39 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from geometry_msgs.msg import TransformStamped
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from tcpros_fuzz import FakePublisher, frame, serialize  # noqa: E402
+
 W, H = 640, 480
 CAM = "/stereo"
+
+
+class DirectPublisher:
+    """Publishes `type_name` on `topic` to the subscribers among `nodes` only: every subscriber
+    connects to it (as to any publisher), the others' connections are closed at once."""
+
+    def __init__(self, topic, type_name, nodes):
+        self.conns, self.lock = [], threading.Lock()
+        master = xmlrpc.client.ServerProxy(os.environ["ROS_MASTER_URI"])
+        _, _, (_, subs, _) = master.getSystemState("/sense_inputs")
+        subscribers = dict(subs).get(topic, [])
+        self.pub = FakePublisher(master, "/sense_inputs_%s_%d" % (topic.replace("/", "_"), os.getpid()), topic, type_name)
+
+        def accept():
+            for _ in subscribers:
+                conn, fields = self.pub.accept()
+                if fields.get("callerid") in nodes:
+                    with self.lock:
+                        self.conns.append(conn)
+                else:
+                    conn.close()
+        threading.Thread(target=accept, daemon=True).start()
+
+    def publish(self, msg):
+        data = frame(serialize(msg))
+        with self.lock:
+            for c in self.conns:
+                c.sendall(data)
 
 
 def info(stamp, right=False):
@@ -89,7 +125,11 @@ def main():
     a = ap.parse_args()
     rospy.init_node("sense_inputs", anonymous=True, disable_signals=True)
     pub = lambda topic, cls: rospy.Publisher(topic, cls, queue_size=100)
-    li, ri = pub(CAM + "/left/camera_info", CameraInfo), pub(CAM + "/right/camera_info", CameraInfo)
+    if a.graph == "one_process":
+        li, ri = pub(CAM + "/left/camera_info", CameraInfo), pub(CAM + "/right/camera_info", CameraInfo)
+    else:
+        li = DirectPublisher(CAM + "/left/camera_info", "sensor_msgs/CameraInfo", {"/terrain_costmap"})
+        ri = DirectPublisher(CAM + "/right/camera_info", "sensor_msgs/CameraInfo", {"/stereo_ground"})
     lraw, rraw = pub(CAM + "/left/image_raw", Image), pub(CAM + "/right/image_raw", Image)
     rect, points = pub(CAM + "/left/image_rect_color", Image), pub(CAM + "/points2", PointCloud2)
     odom, tf, model = pub("/odom", Odometry), pub("/tf", TFMessage), pub("/terrain_classifier/model", String)
@@ -156,9 +196,11 @@ def main():
             rc.P[3] = b
         return spoil
 
-    pairs = [] if a.graph == "separate" else [("right_480x640", right_480x640), ("k_nan_left", k_nan_left), ("k_nan_right", k_nan_right),
+    pairs = [("right_480x640", right_480x640), ("k_nan_left", k_nan_left), ("k_nan_right", k_nan_right),
              ("right_p5_inf", p5_inf), ("right_p2_nan", p2_nan), ("baseline_-1e308", baseline(-1e308)),
              ("baseline_-1e-300", baseline(-1e-300)), ("baseline_-6.3e9", baseline(-6.3e9))]
+    if a.graph == "separate":
+        pairs = pairs[1:]  # a right image of another size is stereo_image_proc's to refuse
 
     text = open(a.model).read()
     doc = json.loads(text)
@@ -194,13 +236,12 @@ def main():
             lambda: stray_tf(rospy.Time(1)),
             lambda: stray_tf(rospy.Time(2**32 - 1))]
     once += [lambda kind=kind, spoil=spoil: pair(kind, spoil) for kind, spoil in pairs]
-    # 100 stray camera_infos over the stretch (one process), the other rows spread between them.
+    # 100 stray camera_infos over the stretch, the other rows spread between them.
     step = a.seconds / 100
     for k in range(100):
-        if a.graph == "one_process":
-            stray = info(now())
-            stray.K[0] = stray.K[4] = stray.P[0] = stray.P[5] = 100.0
-            send("stray_camera_info_fx_100", li, stray)
+        stray = info(now())
+        stray.K[0] = stray.K[4] = stray.P[0] = stray.P[5] = 100.0
+        send("stray_camera_info_fx_100", li, stray)
         if k % (100 // len(once)) == 0 and k // (100 // len(once)) < len(once):
             once[k // (100 // len(once))]()
         time.sleep(step)
