@@ -46,10 +46,6 @@ impl<S: Ord + Copy, T> Recent<S, T> {
         self.items.iter().any(|(s, _)| *s >= stamp)
     }
 
-    pub fn clear(&mut self) {
-        self.items.clear();
-    }
-
     /// Forgets every message stamped `stamp` or later (a bag played again: those are of the
     /// last run; the ones before are this run's first).
     pub fn keep_before(&mut self, stamp: S) {
@@ -97,10 +93,6 @@ impl<S: Ord + Copy, P> Assembler<S, P> {
     pub fn take(&mut self, stamp: S) -> Option<P> {
         let at = self.incomplete.iter().position(|(s, _)| *s == stamp)?;
         self.incomplete.remove(at).map(|(_, p)| p)
-    }
-
-    pub fn clear(&mut self) {
-        self.incomplete.clear();
     }
 
     /// As [`Recent::keep_before`].
@@ -151,10 +143,6 @@ impl<S: Ord + Copy, T> Ordered<S, T> {
         } else {
             None
         }
-    }
-
-    pub fn clear(&mut self) {
-        self.items.clear();
     }
 
     /// Forgets every message stamped `stamp` or later (a bag played again: those are of the
@@ -226,12 +214,6 @@ impl<S: Ord + Copy> KeepUp<S> {
         }
     }
 
-    pub fn clear(&mut self) {
-        self.without_secondary = 0;
-        self.taken.clear();
-        self.secondary.clear();
-    }
-
     /// As [`Recent::keep_before`]: the record starts again from this run's frames.
     pub fn keep_before(&mut self, stamp: S) {
         self.without_secondary = 0;
@@ -255,8 +237,8 @@ mod tests {
         r.push(3, "again");
         assert_eq!(r.get(3), Some(&"c"), "the first of a stamp");
         assert_eq!(r.iter().rev().map(|(s, t)| (s, *t)).next(), Some((3, "again")));
-        r.clear();
-        assert!(r.get(3).is_none() && !r.has_at_or_after(0));
+        r.keep_before(3);
+        assert!(r.get(3).is_none() && !r.has_at_or_after(0), "a bag played again from 3: what came of 3 is gone");
     }
 
     #[test]
@@ -332,7 +314,7 @@ mod tests {
         assert!(!k.should_wait(9, 1), "five without: gone");
         k.secondary_came(3);
         assert!(k.should_wait(9, 1), "it speaks again: waited for again");
-        k.clear();
-        assert!(k.should_wait(1, 1), "cleared: as at start");
+        k.keep_before(0);
+        assert!(k.should_wait(1, 1), "started over: as at start");
     }
 }
