@@ -227,11 +227,12 @@ fn sense_inputs_sent(graph: &mut RosGraph, name: &str) -> serde_json::Value {
     serde_json::from_str(out.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{e}: {out}"))
 }
 
-/// Lethal cells the fused maps of two plays of one stretch may differ by [cells]: 1 % of the
-/// 300x300 map, a thirteenth of what stray camera_infos once did (+11,879). A frame the
-/// classifier skips under the load of the nonsense (a model push to parse) differs by tens of
-/// cells: seen 0–58.
-const REPLAY_NOISE_CELLS: usize = 900;
+/// Lethal cells the fused maps of two plays of one stretch may differ by [cells]: 5 % of the
+/// 300x300 map, under half of the smallest effect #39 measured (stray camera_infos: +11,879; a
+/// model with a cost of 255: +16,150). Frames the classifier skips under the load of the
+/// nonsense (a model push to parse) move the fused maps by what those frames alone saw: seen
+/// 8–668 cells. The stereo-only maps, which no classifier timing touches, must agree exactly.
+const REPLAY_NOISE_CELLS: usize = 4500;
 /// And the stereo-only maps, which no classifier timing touches [cells].
 const STEREO_NOISE_CELLS: usize = 0;
 
@@ -429,6 +430,11 @@ fn fuzz(campaign: &Campaign) {
             first[*t],
             graph.home().display()
         );
+    }
+    if ran.contains(&"frames") {
+        // The frames the transport skipped as too large are counted where a user looks (#39).
+        let status = graph.wait_for_message("/terrain_costmap/status", Duration::from_secs(30), |_| true).unwrap();
+        assert!(status.contains("messages_too_large"), "the cost map's status counts them: {status}");
     }
     eprintln!("{total} malformed messages and frames in all");
     assert!(total >= campaign.min_total, "{total} messages, fewer than {}", campaign.min_total);

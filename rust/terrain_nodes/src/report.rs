@@ -93,6 +93,11 @@ impl Reporter {
 
     fn all_counts(&self) -> BTreeMap<&'static str, u64> {
         let mut all = self.counts.clone();
+        // Frames the ROS transport skipped unread as over `~max_message_bytes`: this process's.
+        let too_large = rosrust::refused_frames() as u64;
+        if too_large > 0 {
+            all.insert("messages_too_large", too_large);
+        }
         for (kind, d) in &self.watched {
             let n = d.get();
             if n > 0 {
