@@ -58,20 +58,28 @@ impl Bus for RosBus {
         // runs the node's callback. rosrust's queue, a few more deep, is then never the one
         // full (it holds what waits to be deserialised, not what waits for the node).
         let q = Arc::new(Queue::new(queue));
-        let (worker, mut callback) = (q.clone(), callback);
+        let (worker, mut callback, name) = (q.clone(), callback, topic.to_string());
         std::thread::Builder::new()
             .name(format!("sub {topic}"))
             .spawn(move || {
                 while let Some(m) = worker.pop() {
-                    callback(m);
+                    // Nodes guard their own callbacks; this is the last line, as in one process:
+                    // a panic must not end the subscription for good.
+                    if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| callback(m))).is_err() {
+                        rosrust::ros_err!(
+                            "bug: a callback on {} panicked; that message is dropped and the subscription goes on",
+                            name
+                        );
+                    }
                 }
             })
             .map_err(|e| BusError::Subscribe { topic: topic.into(), reason: e.to_string() })?;
+        // The worker ends with the guard, whether or not rosrust takes the subscription.
+        let guard = QueueGuard(q.clone());
         let feed = q.clone();
         let sub = rosrust::subscribe(topic, queue.saturating_add(TRANSPORT_SLACK), move |m: T| feed.push(m))
             .map_err(|e| BusError::Subscribe { topic: topic.into(), reason: e.to_string() })?;
-        let dropped = q.dropped();
-        Ok(Subscription::new(Box::new((sub, QueueGuard(q))), dropped))
+        Ok(Subscription::new(Box::new((sub, guard)), q.dropped()))
     }
 
     fn now(&self) -> rosrust::Time {
