@@ -236,17 +236,19 @@ fn teach_in_the_browser_and_push_to_the_robot() {
         }
     }
     assert!(painted >= 20, "only {painted} strokes fit the regions");
-    // Every stroke reached the server.
-    let strokes_px = wait_for("the strokes upload", Duration::from_secs(20), || {
+    // Every stroke reached the server: the painted count it reports and its stroke PNG agree
+    // (read together until they do: the last strokes may still be uploading between the two reads).
+    let (strokes_px, strokes) = wait_for("the strokes upload", Duration::from_secs(20), || {
         let n = page_state(&page)?["frames"][1]["painted"].as_u64()?;
-        (n > 0).then_some(n)
+        let strokes = get_png(&format!("{page}/api/strokes/2.png"));
+        let stroked = strokes.iter().filter(|&&s| s != 0).count() as u64;
+        (n > 0 && stroked == n).then_some((n, strokes))
     });
     // The strokes landed where they were drawn: on pixels of their own class.
-    let strokes = get_png(&format!("{page}/api/strokes/2.png"));
     let on_class = strokes.iter().zip(&class).filter(|(&s, &c)| s != 0 && teach_label(c) == Some(s)).count();
     let stroked = strokes.iter().filter(|&&s| s != 0).count();
     assert!(
-        stroked as u64 == strokes_px && on_class as f64 >= 0.98 * stroked as f64,
+        stroked > 0 && on_class as f64 >= 0.98 * stroked as f64,
         "{on_class} of {stroked} stroked pixels on their class"
     );
     b.click("#train");

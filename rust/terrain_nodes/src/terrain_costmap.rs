@@ -364,43 +364,45 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
     }));
     let wire = |n: &Arc<Mutex<CostmapNode>>| (n.clone(), bus.clone());
     let mut subs = Vec::new();
+    // What the node was too busy to take is counted under `kind` (its queue dropped the oldest).
+    let keep = |subs: &mut Vec<Subscription>, kind: &'static str, s: Subscription| {
+        node.lock().unwrap_or_else(|e| e.into_inner()).reporter.watch(kind, &s);
+        subs.push(s);
+    };
     for (topic, fixed) in [(TOPIC_TF, false), (TOPIC_TF_STATIC, true)] {
         let (n, b) = wire(&node);
-        subs.push(bus.subscribe(topic, 100, move |m: TFMessage| {
+        let s = bus.subscribe(topic, 100, move |m: TFMessage| {
             crate::guard::call(&n, &b, "a tf message", |n| n.on_tf(&b, m, fixed))
-        })?);
+        })?;
+        keep(&mut subs, "tf_skipped", s);
     }
     let (n, b) = wire(&node);
     // Queue 10: each frame's own camera_info must still be here when the frame is fused.
-    subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 10, move |m: CameraInfo| {
+    let s = bus.subscribe(TOPIC_CAMERA_INFO, 10, move |m: CameraInfo| {
         crate::guard::call(&n, &b, "a camera info", |n| n.on_camera_info(&b, m))
-    })?);
+    })?;
+    keep(&mut subs, "camera_infos_skipped", s);
     let (n, b) = wire(&node);
-    subs.push(bus.subscribe(TOPIC_PLANE, 10, move |m: ModelCoefficients| {
+    let s = bus.subscribe(TOPIC_PLANE, 10, move |m: ModelCoefficients| {
         crate::guard::call(&n, &b, "a ground plane", |n| n.on_plane(&b, m))
-    })?);
+    })?;
+    keep(&mut subs, "planes_skipped", s);
     let (n, b) = wire(&node);
     // Queue 5, as stereo_ground: a hiccup must not drop a frame of the map.
-    subs.push(bus.subscribe_ref(TOPIC_LABELLED, 5, move |m: &PointCloud2| {
+    let s = bus.subscribe_ref(TOPIC_LABELLED, 5, move |m: &PointCloud2| {
         crate::guard::call(&n, &b, "a labelled cloud", |n| n.on_cloud(&b, m))
-    })?);
+    })?;
+    keep(&mut subs, "clouds_skipped", s);
     for (topic, part) in [
         (TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>),
         (TOPIC_CONFIDENCE, confidence_part),
         (TOPIC_NOVELTY, novelty_part),
     ] {
         let (n, b) = wire(&node);
-        subs.push(bus.subscribe_ref(topic, 2, move |m: &Image| {
+        let s = bus.subscribe_ref(topic, 2, move |m: &Image| {
             crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part))
-        })?);
-    }
-    {
-        // What the node was too busy to take is counted (its queues dropped the oldest).
-        let mut n = node.lock().unwrap_or_else(|e| e.into_inner());
-        let kinds = ["tf_skipped", "tf_skipped", "camera_infos_skipped", "planes_skipped", "clouds_skipped"];
-        for (s, kind) in subs.iter().zip(kinds.into_iter().chain(std::iter::repeat("classifier_images_skipped"))) {
-            n.reporter.watch(kind, s);
-        }
+        })?;
+        keep(&mut subs, "classifier_images_skipped", s);
     }
     Ok(Started {
         subscriptions: subs,

@@ -97,6 +97,19 @@ impl Default for TfBuffer {
     }
 }
 
+/// Drops the transforms held as a possible time jump (`pending`, not empty) and says so: they
+/// were out of step with the edge's timeline and none of them was used.
+fn let_go(pending: &mut Vec<Sample>, parent: &str, child: &str, newest: f64) -> TfError {
+    let held = std::mem::take(pending);
+    TfError::OutOfStep {
+        parent: parent.to_string(),
+        child: child.to_string(),
+        count: held.len(),
+        stamp: held[0].stamp,
+        newest,
+    }
+}
+
 impl TfBuffer {
     /// Adds every transform of a `/tf` message; returns the invalid ones (others still added).
     pub fn insert(&mut self, msg: &TFMessage) -> Vec<TfError> {
@@ -139,14 +152,7 @@ impl TfBuffer {
         let off = back || (clock_s <= 0.0 && stamp > newest + JUMP_AHEAD_S);
         if !off {
             if !e.pending.is_empty() {
-                let held = std::mem::take(&mut e.pending);
-                errors.push(TfError::OutOfStep {
-                    parent,
-                    child: child_s,
-                    count: held.len(),
-                    stamp: held[0].stamp,
-                    newest,
-                });
+                errors.push(let_go(&mut e.pending, &parent, &child_s, newest));
             }
             return Some((vec![sample.clone()], false));
         }
@@ -154,14 +160,7 @@ impl TfBuffer {
         // --clock; its /clock may come a moment after its first transform), or enough
         // transforms in a row make one timeline.
         if e.pending.last().is_some_and(|p| (stamp - p.stamp).abs() > JUMP_BACK_S) {
-            let held = std::mem::take(&mut e.pending);
-            errors.push(TfError::OutOfStep {
-                parent: parent.clone(),
-                child: child_s.clone(),
-                count: held.len(),
-                stamp: held[0].stamp,
-                newest,
-            });
+            errors.push(let_go(&mut e.pending, &parent, &child_s, newest));
         }
         e.pending.push(sample.clone());
         let clock_went_back = back && clock_s > 0.0 && clock_s < newest - JUMP_BACK_S;
