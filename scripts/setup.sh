@@ -36,6 +36,15 @@ log "toolchain: $(rustc --version)"
 log "cargo build --release (all crates and binaries)"
 cargo build --release --locked --workspace --bins
 
+# --- 3b. mdBook, which builds docs/ (tests/documentation.rs builds the book, checks its links) --
+MDBOOK_VERSION=0.5.4
+if ! target/tools/bin/mdbook --version 2>/dev/null | grep -qx "mdbook v$MDBOOK_VERSION"; then
+  log "cargo install mdbook $MDBOOK_VERSION (from crates.io, into target/tools)"
+  cargo install --quiet --locked --no-default-features mdbook --version "$MDBOOK_VERSION" --root target/tools
+else
+  log "mdbook $MDBOOK_VERSION present: target/tools/bin/mdbook"
+fi
+
 # --- 4. The catkin package, so rosrun/roslaunch find the nodes and launch files ------------
 log "catkin_make (catkin_ws/src/terrain_nav)"
 (cd catkin_ws && catkin_make -DPYTHON_EXECUTABLE=/usr/bin/python3 -DCMAKE_BUILD_TYPE=Release >catkin_make.log 2>&1) \

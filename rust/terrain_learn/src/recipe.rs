@@ -6,7 +6,7 @@
 //! - [`Recipe::Regions`], the default: the frame cut into SLIC superpixels; each segment
 //!   described by its pooled ConvNet features, its colour and texture and its height in the
 //!   view; strokes grown to the segments they lie in; labels smoothed between touching segments
-//!   of like colour. Measured on real frames (`terrain_nav yardstick`, README), it is what makes
+//!   of like colour. Measured on real frames (`terrain_nav yardstick`, docs/classifier.md), it is what makes
 //!   a few strokes label real terrain well.
 
 use crate::superpixels::SlicParams;

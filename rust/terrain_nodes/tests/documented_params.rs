@@ -1,5 +1,5 @@
-//! Every parameter a node reads is documented in the README's section for that node, and
-//! nothing is documented there as a parameter that the node does not read: the docs and the
+//! Every parameter a node reads is documented in its section of the nodes page (`docs/nodes.md`),
+//! and nothing is documented there as a parameter that the node does not read: the docs and the
 //! code cannot drift. The names come from the nodes' own readers, run on an empty parameter set.
 
 use std::collections::{BTreeSet, HashMap};
@@ -18,10 +18,11 @@ fn names(read: impl FnOnce(&mut Params)) -> BTreeSet<String> {
     echo.iter().map(|l| l.split_whitespace().next().unwrap().to_string()).collect()
 }
 
-/// The README's section for `node`: from its `### \`node\`` heading to the next heading.
-fn section(readme: &str, node: &str) -> String {
-    let start = readme.find(&format!("### `{node}`")).unwrap_or_else(|| panic!("README has no section for {node}"));
-    let rest = &readme[start + 4..];
+/// The nodes page's section for `node`: from its `## \`node\`` heading to the next heading.
+fn section(page: &str, node: &str) -> String {
+    let start =
+        page.find(&format!("\n## `{node}`")).unwrap_or_else(|| panic!("docs/nodes.md has no section for {node}"));
+    let rest = &page[start + 4..];
     rest[..rest.find("\n#").unwrap_or(rest.len())].to_string()
 }
 
@@ -35,9 +36,14 @@ fn documented(section: &str) -> BTreeSet<String> {
         .collect()
 }
 
+/// `docs/nodes.md`, the page that documents every node.
+fn nodes_page() -> String {
+    std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/nodes.md")).unwrap()
+}
+
 #[test]
-fn every_node_param_is_documented_in_its_readme_section() {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+fn every_node_param_is_documented_on_the_nodes_page() {
+    let page = nodes_page();
     let nodes: Vec<(&str, BTreeSet<String>)> = vec![
         (
             "terrain_stereo",
@@ -67,12 +73,12 @@ fn every_node_param_is_documented_in_its_readme_section() {
     ];
     let mut problems = Vec::new();
     for (node, read) in &nodes {
-        let doc = documented(&section(&readme, node));
+        let doc = documented(&section(&page, node));
         for missing in read.difference(&doc) {
-            problems.push(format!("{node} reads {missing}, which its README section does not document"));
+            problems.push(format!("{node} reads {missing}, which its nodes page section does not document"));
         }
         for extra in doc.difference(read) {
-            problems.push(format!("{node}'s README section documents {extra}, which the node does not read"));
+            problems.push(format!("{node}'s nodes page section documents {extra}, which the node does not read"));
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
@@ -110,8 +116,8 @@ fn rows(section: &str, kind: &str) -> BTreeSet<String> {
 }
 
 #[test]
-fn every_node_topic_and_tunable_is_documented_in_its_readme_section() {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../README.md")).unwrap();
+fn every_node_topic_and_tunable_is_documented_on_the_nodes_page() {
+    let page = nodes_page();
     let nodes: [(&str, &str, &[&str]); 8] = [
         ("terrain_stereo", include_str!("../src/terrain_stereo.rs"), &[]),
         ("stereo_monitor", include_str!("../src/stereo_monitor.rs"), &[]),
@@ -124,18 +130,19 @@ fn every_node_topic_and_tunable_is_documented_in_its_readme_section() {
     ];
     let mut problems = Vec::new();
     for (node, source, tunable) in nodes {
-        let s = section(&readme, node);
+        let s = section(&page, node);
         let documented: BTreeSet<String> = rows(&s, "sub").union(&rows(&s, "pub")).cloned().collect();
         let declared = declared_topics(source);
         for missing in declared.difference(&documented) {
-            problems.push(format!("{node} uses topic {missing}, which its README section does not list"));
+            problems.push(format!("{node} uses topic {missing}, which its nodes page section does not list"));
         }
         for extra in documented.difference(&declared) {
-            problems.push(format!("{node}'s README section lists topic {extra}, which the node does not use"));
+            problems.push(format!("{node}'s nodes page section lists topic {extra}, which the node does not use"));
         }
         let tunable: BTreeSet<String> = tunable.iter().map(|t| format!("~{t}")).collect();
         if rows(&s, "tune") != tunable {
-            problems.push(format!("{node}'s README tune row says {:?}; the node tunes {tunable:?}", rows(&s, "tune")));
+            problems
+                .push(format!("{node}'s nodes page tune row says {:?}; the node tunes {tunable:?}", rows(&s, "tune")));
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));

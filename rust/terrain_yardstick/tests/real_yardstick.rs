@@ -1,6 +1,6 @@
 //! The classifier's yardstick on real frames (data/real_terrain: 15 frames of 8 scenes, truth
 //! drawn as polygons): the stroke protocol at budgets 0.25–2 % × seeds 0–2, with strokes by the
-//! port of the eval-kit (CI has no eval-kit; README gives the eval-kit's own run), the default
+//! port of the eval-kit (CI has no eval-kit; docs/classifier.md gives the eval-kit's own run), the default
 //! regions recipe against the paper's per-pixel recipe and the colour-texture baseline, all on
 //! the same strokes in the same run.
 
