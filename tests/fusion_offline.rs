@@ -11,11 +11,11 @@ use terrain_geometry::stereo::{cloud_from_disparity, disparity, grey, SgbmParams
 use terrain_geometry::{GroundParams, GroundPlane};
 use terrain_learn::classify::{classify, Abstain, UNKNOWN as NO_LABEL};
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 use terrain_map::fusion::{stereo_only, ClassifierVote, FusionParams};
-use terrain_map::grid::RollingGrid;
 use terrain_map::project::{add_classifier_votes, add_stereo_points, Placement};
+use terrain_map::rolling_grid::RollingGrid;
 use terrain_replay::sample;
 use terrain_sim::render::render;
 use terrain_sim::scene::{Class, Scene};
@@ -32,7 +32,7 @@ fn fused_map_against_the_truth_map() {
     let left_at = |t: f64| ground_from_base(&scene, &cfg, t) * cfg.base_from_camera() * cfg.camera_from_optical(false);
     // Teach on t = 2 s, as the other tests.
     let teach = render(&scene, &stereo.left, &left_at(2.0), cfg.seed);
-    let mask = terrain_sim::strokes::strokes(&teach.class, w, 0.02, 12345);
+    let mask = terrain_sim::teacher_strokes::strokes(&teach.class, w, 0.02, 12345);
     let mut samples = Samples::default();
     samples.add_frame(&FrameFeatures::describe(&backbone, &Recipe::default(), &teach.rgb, w, h), &mask, 5000);
     let model = Model::fit(&backbone, &samples, default_classes(), None).unwrap();

@@ -18,9 +18,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Duration;
 use terrain_bag::BagReader;
-use terrain_replay::graph::RosGraph;
+use terrain_replay::ros_graph::RosGraph;
 use terrain_replay::{graph_inputs, sample, Graph, ONE_PROCESS_NODE};
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::nav_msgs::OccupancyGrid;
 use terrain_tests::Sample;
 

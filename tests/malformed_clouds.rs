@@ -2,7 +2,7 @@
 //! ground fit. Each must give an error or "no ground" — never a panic, never a bogus plane.
 
 use terrain_geometry::{GroundParams, GroundPlane};
-use terrain_ros::convert::cloud_from_msg;
+use terrain_ros::msg_convert::cloud_from_msg;
 use terrain_ros::msgs::sensor_msgs::{PointCloud2, PointField};
 
 /// SplitMix64, so every run tries the same clouds.

@@ -6,10 +6,10 @@
 
 use terrain_bag::BagReader;
 use terrain_map::inflate::InflationParams;
-use terrain_replay::eval::label_error;
 use terrain_replay::map_eval::{map_error, path_error, Navigation};
+use terrain_replay::truth_eval::label_error;
 use terrain_replay::{replay, sample, ReplayOptions};
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::geometry_msgs::Twist;
 use terrain_ros::msgs::std_msgs::String as RosString;
 use terrain_tests::{acknowledged_version, Sample};

@@ -10,7 +10,7 @@ use terrain_bag::BagReader;
 use terrain_nodes::offline::{run_bag, OfflineOptions};
 use terrain_nodes::pipeline::PipelineParams;
 use terrain_replay::{replay, sample, Graph, ReplayOptions};
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path as RosPath};
 use terrain_ros::params::ParamValue;
 use terrain_tests::Sample;

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use terrain_bag::BagReader;
 use terrain_replay::{replay, sample, Graph, ReplayOptions};
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path as RosPath};
 use terrain_tests::Sample;
 

@@ -8,9 +8,9 @@
 
 use std::time::Duration;
 use terrain_bag::BagReader;
-use terrain_replay::graph::RosGraph;
+use terrain_replay::ros_graph::RosGraph;
 use terrain_replay::{graph_inputs, sample, Graph, ONE_PROCESS_NODE};
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::nav_msgs::Odometry;
 use terrain_tests::Sample;
 

@@ -2,7 +2,7 @@
 //! stereo_ground on a real roscore, played by rosbag — against the simulator's truth. One
 //! replay, two verdicts, so CI pays for the replay once.
 
-use terrain_replay::eval::{depth_error, ground_error};
+use terrain_replay::truth_eval::{depth_error, ground_error};
 use terrain_replay::{replay, ReplayOptions};
 use terrain_sim::scene::Class;
 use terrain_tests::Sample;

@@ -7,16 +7,16 @@
 use serde_json::{json, Value};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use terrain_replay::eval::SurfaceIou;
+use terrain_replay::truth_eval::SurfaceIou;
 use terrain_replay::{sample, RosGraph};
 use terrain_sim::scene::Class;
-use terrain_sim::strokes::teach_label;
+use terrain_sim::teacher_strokes::teach_label;
 use terrain_tests::Sample;
 
 const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 
 fn free_port() -> u16 {
-    terrain_replay::graph::free_port().unwrap()
+    terrain_replay::ros_graph::free_port().unwrap()
 }
 
 fn wait_for<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {

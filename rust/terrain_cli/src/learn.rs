@@ -11,9 +11,9 @@ use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
 use terrain_learn::classify::{overlay, Abstain};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::model::{default_classes, ClassInfo, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
-use terrain_yardstick::report::{plot_lines, Series};
+use terrain_yardstick::yardstick_report::{plot_lines, Series};
 
 #[derive(Args, Clone)]
 pub struct BackboneArgs {

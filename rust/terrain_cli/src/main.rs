@@ -1,12 +1,12 @@
 //! `terrain_nav`: the offline front end.
 
 mod bag_image;
-mod convert;
+mod convert_weights;
 mod geometry;
 mod learn;
-mod paper;
 mod run_bag;
 mod sim;
+mod train_paper;
 mod yardstick;
 
 use clap::{Parser, Subcommand};
@@ -23,7 +23,7 @@ enum Command {
     /// Simulate a stereo drive: writes <out>/<name>.bag and <out>/<name>_truth/.
     Sim(sim::SimArgs),
     /// Convert the PyPI EfficientNet-Lite0 checkpoint (legacy .pth) to the project's weights.
-    ConvertWeights(convert::ConvertArgs),
+    ConvertWeights(convert_weights::ConvertArgs),
     /// Train the terrain head from images and stroke masks.
     Train(learn::TrainArgs),
     /// Label images: a class-id PNG and the red/green overlay per image.
@@ -31,9 +31,9 @@ enum Command {
     /// Accuracy and IoU against truth masks; optionally the learning curve (CSV + PNG).
     Eval(learn::EvalArgs),
     /// Train the paper's ConvNet (§3.1) on an ImageNet-style folder; resumable.
-    TrainPaper(paper::TrainPaperArgs),
+    TrainPaper(train_paper::TrainPaperArgs),
     /// Distil the shipped ImageNet backbone into the paper's ConvNet on unlabelled frames.
-    Distil(paper::DistilArgs),
+    Distil(train_paper::DistilArgs),
     /// The stroke protocol on real frames with truth: budgets × seeds, against the
     /// colour-texture baseline in the same run; tables, CSV, learning curve, overlays.
     Yardstick(yardstick::YardstickArgs),
@@ -48,15 +48,15 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
-    terrain_core::memory::keep_freed_buffers();
+    terrain_core::allocator::keep_freed_buffers();
     match Cli::parse().command {
         Command::Sim(args) => sim::run(args),
-        Command::ConvertWeights(args) => convert::run(args),
+        Command::ConvertWeights(args) => convert_weights::run(args),
         Command::Train(args) => learn::train(args),
         Command::Classify(args) => learn::classify_cmd(args),
         Command::Eval(args) => learn::eval(args),
-        Command::TrainPaper(args) => paper::train_paper(args),
-        Command::Distil(args) => paper::run_distil(args),
+        Command::TrainPaper(args) => train_paper::train_paper(args),
+        Command::Distil(args) => train_paper::run_distil(args),
         Command::Yardstick(args) => yardstick::run(args),
         Command::Truth(args) => yardstick::truth_cmd(args),
         Command::Geometry(args) => geometry::run(args),

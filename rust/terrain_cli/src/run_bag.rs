@@ -16,7 +16,7 @@ use terrain_nodes::pipeline::PipelineParams;
 use terrain_replay::map_eval::Map;
 use terrain_replay::snapshots::costmap_image;
 use terrain_ros::bus::Level;
-use terrain_ros::convert::rgb_from_image;
+use terrain_ros::msg_convert::rgb_from_image;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path};
 use terrain_ros::msgs::sensor_msgs::Image;
 use terrain_ros::msgs::std_msgs::String as RosString;

@@ -11,7 +11,7 @@ use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_learn::Recipe;
 use terrain_yardstick::protocol::{self, Method, Options, StrokeSource};
 use terrain_yardstick::strokes::StrokeParams;
-use terrain_yardstick::{report, scenes, truth};
+use terrain_yardstick::{polygon_truth, scenes, yardstick_report};
 
 #[derive(Args)]
 pub struct YardstickArgs {
@@ -153,13 +153,13 @@ pub fn run(a: YardstickArgs) -> Result<()> {
     )?;
     bar.finish_and_clear();
     saved?;
-    let text = report::table(&results);
+    let text = yardstick_report::table(&results);
     print!("{text}");
     let write = |name: &str, body: &str| write_atomic(&a.out.join(name), body.as_bytes());
     write("table.txt", &text)?;
-    write("cells.csv", &report::csv(&results))?;
+    write("cells.csv", &yardstick_report::csv(&results))?;
     let curve = a.out.join("learning_curve.png");
-    report::plot(
+    yardstick_report::plot(
         &results,
         &curve,
         &format!("Strokes on one real frame per scene ({} scenes, seeds {:?})", scenes.len(), a.seeds),
@@ -193,7 +193,7 @@ pub fn truth_cmd(a: TruthArgs) -> Result<()> {
                 &GrayImage::from_raw(f.width as u32, f.height as u32, f.truth.clone()).expect("size"),
                 &dir.join(format!("{}.png", f.name)),
             )?;
-            let o = truth::overlay(&f.rgb, &f.truth, f.width);
+            let o = polygon_truth::overlay(&f.rgb, &f.truth, f.width);
             let n = if f.width >= 640 { a.shrink.max(1) } else { 1 };
             let (o, w, h) = if n > 1 {
                 terrain_features::backbone::shrink(&o, f.width, f.height, n)

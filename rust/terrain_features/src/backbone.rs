@@ -3,7 +3,7 @@
 //!
 //! This module is the registry: backbones by name ([`by_name`]) and where their shipped weights
 //! are. Each backbone lives in a file of its own ([`crate::efficientnet_features`],
-//! [`crate::paper`], [`crate::downscaled`]) and honours [`crate::contract::Backbone`].
+//! [`crate::paper_features`], [`crate::downscaled`]) and honours [`crate::contract::Backbone`].
 
 use std::path::Path;
 
@@ -11,24 +11,57 @@ pub use crate::contract::{Backbone, BackboneError, FeatureGrid};
 pub use crate::downscaled::{shrink, Downscaled};
 pub use crate::efficientnet_features::{hypercolumn, EfficientNetFeatures, BASE_TAP, TAPS};
 
+/// One backbone the registry knows: its name, how its weights are loaded, and the weights file
+/// it ships with. A new backbone is its own file and one line of [`REGISTRY`].
+pub struct BackboneEntry {
+    pub name: &'static str,
+    pub load: fn(&Path) -> Result<Box<dyn Backbone>, BackboneError>,
+    /// The shipped weights' file name in [`models_dir`].
+    pub weights_file: &'static str,
+}
+
+/// Every backbone by name: [`by_name`], [`default_weights_for`] and the error for an unknown
+/// name all read this table.
+pub const REGISTRY: &[BackboneEntry] = &[
+    BackboneEntry {
+        name: "efficientnet-lite0",
+        load: |w| Ok(Box::new(EfficientNetFeatures::load(w)?)),
+        weights_file: DEFAULT_WEIGHTS_FILE,
+    },
+    // §3.1's network: its shipped weights are distilled from EfficientNet-Lite0 (models/README.md).
+    BackboneEntry {
+        name: "paper",
+        load: |w| Ok(Box::new(crate::paper_features::PaperFeatures::load(w)?)),
+        weights_file: "paper-distilled.safetensors",
+    },
+];
+
+/// The registry's entry for a plain name (no `/<n>`).
+fn entry(name: &str) -> Option<&'static BackboneEntry> {
+    REGISTRY.iter().find(|e| e.name == name)
+}
+
+/// The registry's names, `, `-separated, for help texts and errors.
+pub fn names() -> String {
+    REGISTRY.iter().map(|e| e.name).collect::<Vec<_>>().join(", ")
+}
+
+/// The error for a name the registry does not know, listing what it does.
+fn unknown(name: &str) -> BackboneError {
+    BackboneError::Unknown { name: name.into(), known: names(), max_downscale: MAX_DOWNSCALE }
+}
+
 /// A backbone by name with its weights file. "paper" needs a file of trained `paper` weights
-/// (see [`crate::paper`]); without one it is an error, never random weights passed off as
+/// (see [`crate::paper_features`]); without one it is an error, never random weights passed off as
 /// pretrained. `<name>/<n>` (n from 2 to 8) is `<name>` on the frame shrunk n times
 /// ([`Downscaled`]), with `<name>`'s weights.
 pub fn by_name(name: &str, weights: &Path) -> Result<Box<dyn Backbone>, BackboneError> {
     if let Some((inner, factor)) = name.rsplit_once('/') {
-        let factor = factor
-            .parse::<usize>()
-            .ok()
-            .filter(|f| (2..=MAX_DOWNSCALE).contains(f))
-            .ok_or_else(|| BackboneError::Unknown(name.into()))?;
+        let factor =
+            factor.parse::<usize>().ok().filter(|f| (2..=MAX_DOWNSCALE).contains(f)).ok_or_else(|| unknown(name))?;
         return Ok(Box::new(Downscaled::new(by_name(inner, weights)?, factor)));
     }
-    match name {
-        "efficientnet-lite0" => Ok(Box::new(EfficientNetFeatures::load(weights)?)),
-        "paper" => Ok(Box::new(crate::paper::PaperFeatures::load(weights)?)),
-        other => Err(BackboneError::Unknown(other.into())),
-    }
+    (entry(name).ok_or_else(|| unknown(name))?.load)(weights)
 }
 
 /// The largest `<name>/<n>` shrink factor: beyond it a 640×480 frame is smaller than the
@@ -66,13 +99,12 @@ pub fn default_weights() -> std::path::PathBuf {
     models_dir().join(DEFAULT_WEIGHTS_FILE)
 }
 
-/// The shipped weights of the backbone `name` (a `<name>/<n>` uses `<name>`'s):
-/// EfficientNet-Lite0's, or for `paper` the conv layers distilled from it (`models/paper-distilled.safetensors`, see models/README.md).
+/// The shipped weights of the backbone `name` (a `<name>/<n>` uses `<name>`'s), from
+/// [`REGISTRY`]; a name it does not know gets the default backbone's (loading them then says
+/// the name is unknown).
 pub fn default_weights_for(name: &str) -> std::path::PathBuf {
-    match name.split('/').next().unwrap_or(name) {
-        "paper" => default_weights().with_file_name("paper-distilled.safetensors"),
-        _ => default_weights(),
-    }
+    let file = entry(name.split('/').next().unwrap_or(name)).map_or(DEFAULT_WEIGHTS_FILE, |e| e.weights_file);
+    models_dir().join(file)
 }
 
 #[cfg(test)]
@@ -105,5 +137,12 @@ mod tests {
             .contains("unknown backbone \"efficientnet-lite0/9\""));
         assert!(by_name("efficientnet-lite0/x", Path::new("/none")).is_err());
         assert_eq!(default_weights_for("paper/2"), default_weights_for("paper"));
+        assert!(default_weights_for("paper").ends_with("paper-distilled.safetensors"));
+        // The error lists what the registry holds.
+        let unknown = by_name("resnet", Path::new("/none")).err().unwrap().to_string();
+        assert!(unknown.contains("known: efficientnet-lite0, paper,"), "{unknown}");
+        for e in REGISTRY {
+            assert!(models_dir().join(e.weights_file).is_file(), "{} ships no {}", e.name, e.weights_file);
+        }
     }
 }

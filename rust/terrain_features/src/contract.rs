@@ -3,7 +3,7 @@
 //! (`backbone::by_name`) picks one, without either importing the other.
 
 use crate::efficientnet;
-use crate::graph::NetGraph;
+use crate::net_graph::NetGraph;
 use crate::weights::WeightsError;
 
 /// Features on a regular grid over the image: cell (i, j) is centred on pixel
@@ -94,8 +94,8 @@ pub enum BackboneError {
     Weights(#[from] WeightsError),
     #[error(transparent)]
     Net(#[from] efficientnet::NetError),
-    #[error("unknown backbone {0:?} (known: efficientnet-lite0, paper, and either on a shrunk frame as efficientnet-lite0/2 … /8)")]
-    Unknown(String),
+    #[error("unknown backbone {name:?} (known: {known}, and any of them on a frame shrunk n times as NAME/n, n from 2 to {max_downscale})")]
+    Unknown { name: String, known: String, max_downscale: usize },
     #[error("backbone {0:?} has no trained weights yet: train or distil them first (random weights are never used as pretrained)")]
     Untrained(String),
     #[error("{path}: weights are for {found:?}, not {wanted:?}")]

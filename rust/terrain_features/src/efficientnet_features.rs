@@ -2,7 +2,7 @@
 
 use crate::contract::{Backbone, BackboneError, FeatureGrid};
 use crate::efficientnet::{self, EfficientNetLite0};
-use crate::graph::{Activation, NetGraph, Op};
+use crate::net_graph::{Activation, NetGraph, Op};
 use crate::ops::Map;
 use crate::weights;
 use rayon::prelude::*;

@@ -21,7 +21,7 @@ fn ms(d: Duration) -> f64 {
 }
 
 fn main() {
-    terrain_core::memory::keep_freed_buffers();
+    terrain_core::allocator::keep_freed_buffers();
     let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data");
     let mut pairs = Vec::new();
     for name in ["cycles", "stairs"] {

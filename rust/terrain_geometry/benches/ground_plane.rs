@@ -17,7 +17,7 @@ fn median(mut v: Vec<Duration>) -> Duration {
 
 fn main() {
     // As the nodes run (ours and the peer alike: PCL allocates through the same malloc).
-    terrain_core::memory::keep_freed_buffers();
+    terrain_core::allocator::keep_freed_buffers();
     let cfg = SimConfig::default();
     let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
     let stereo = cfg.stereo();

@@ -4,9 +4,9 @@
 pub mod block_match;
 mod bridge;
 pub mod cloud_stats;
-pub mod grid;
 pub mod ground;
 pub mod ground_tracker;
+pub mod height_grid;
 pub mod pcd;
 pub mod rectify;
 pub mod stereo;

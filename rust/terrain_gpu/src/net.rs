@@ -1,10 +1,10 @@
-//! A backbone's layers on the GPU, from the graph it describes (`terrain_features::graph`):
+//! A backbone's layers on the GPU, from the graph it describes (`terrain_features::net_graph`):
 //! weights uploaded once, and for each frame size a recorded list of dispatches (every
 //! intermediate map its own buffer, allocated once per size).
 
 use crate::context::{Gpu, GpuError, Kernel, Step};
 use terrain_features::backbone::Backbone;
-use terrain_features::graph::{Activation, Op};
+use terrain_features::net_graph::{Activation, Op};
 use terrain_features::ops::{same_padding, Conv};
 
 /// Activation codes the kernels take.

@@ -8,12 +8,12 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures, FeatureGrid};
-use terrain_features::paper::PaperFeatures;
+use terrain_features::paper_features::PaperFeatures;
 use terrain_features::weights::{self, Tensor};
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller, Gpu, GpuDense};
 use terrain_learn::classify::{classify, Abstain};
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 
 const FRAMES: [&str; 3] =

@@ -21,7 +21,7 @@ use terrain_features::efficientnet::EfficientNetLite0;
 use terrain_learn::classify::{classify, Abstain};
 use terrain_learn::head::Head;
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 use terrain_sim::render::render;
 use terrain_sim::scene::Scene;
@@ -58,7 +58,7 @@ fn pin_to(core: usize) {
 
 fn main() {
     // As the nodes run (ONNX Runtime keeps its own arena of buffers between runs).
-    terrain_core::memory::keep_freed_buffers();
+    terrain_core::allocator::keep_freed_buffers();
     let cfg = SimConfig::default();
     let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
     let g = ground_from_base(&scene, &cfg, 5.0) * cfg.base_from_camera() * cfg.camera_from_optical(false);

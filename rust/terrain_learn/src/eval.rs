@@ -4,7 +4,7 @@
 use crate::classify::{classify, Abstain};
 use crate::frame::FrameFeatures;
 use crate::model::{ClassInfo, Model};
-use crate::samples::Samples;
+use crate::training_samples::Samples;
 use terrain_features::backbone::Backbone;
 
 /// A frame to evaluate on: its features and its truth mask.

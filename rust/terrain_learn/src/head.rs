@@ -2,7 +2,7 @@
 //! features, class-balanced, L2-regularised, trained full-batch by L-BFGS, each evaluation one
 //! pass over the samples. Retraining warm-starts from the previous weights.
 
-use crate::samples::Samples;
+use crate::training_samples::Samples;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

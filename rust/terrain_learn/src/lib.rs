@@ -13,15 +13,15 @@ pub mod head;
 pub mod model;
 pub mod novelty;
 pub mod recipe;
-pub mod samples;
 pub mod self_labels;
 pub mod smooth;
 pub mod superpixels;
 pub mod train_options;
+pub mod training_samples;
 
 pub use classify::{classify, LabelImage};
 pub use frame::FrameFeatures;
 pub use head::{Head, TrainOptions};
 pub use model::{ClassInfo, Model};
 pub use recipe::Recipe;
-pub use samples::Samples;
+pub use training_samples::Samples;

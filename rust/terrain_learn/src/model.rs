@@ -135,7 +135,7 @@ impl Model {
     /// novelty on `samples`, under the recipe of the frames they come from.
     pub fn fit(
         backbone: &dyn Backbone,
-        samples: &crate::samples::Samples,
+        samples: &crate::training_samples::Samples,
         classes: Vec<ClassInfo>,
         warm: Option<&Model>,
     ) -> Result<Model, FitError> {

@@ -3,7 +3,7 @@
 //! class-balanced subset of the training features), in the head's standardised space.
 
 use crate::head::Head;
-use crate::samples::Samples;
+use crate::training_samples::Samples;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use terrain_features::ops::PackedMatrix;

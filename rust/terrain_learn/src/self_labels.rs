@@ -11,7 +11,7 @@
 use crate::classify::LabelImage;
 use crate::frame::FrameFeatures;
 use crate::model::{ClassInfo, Model};
-use crate::samples::Samples;
+use crate::training_samples::Samples;
 use terrain_core::PinholeCamera;
 use terrain_features::backbone::Backbone;
 

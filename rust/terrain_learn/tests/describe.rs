@@ -6,11 +6,11 @@
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
 use terrain_learn::classify::{classify, Abstain, LabelImage};
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 use terrain_sim::render::render;
 use terrain_sim::scene::Scene;
-use terrain_sim::strokes::strokes;
+use terrain_sim::teacher_strokes::strokes;
 use terrain_sim::{ground_from_base, SimConfig};
 
 fn bits(v: &[f32]) -> Vec<u32> {

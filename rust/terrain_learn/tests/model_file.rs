@@ -4,7 +4,7 @@ use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures
 use terrain_learn::head::Head;
 use terrain_learn::model::{default_classes, Model, ModelError};
 use terrain_learn::novelty::Novelty;
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::Recipe;
 
 fn tiny_model(bb: &dyn Backbone) -> Model {

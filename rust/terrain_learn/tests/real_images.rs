@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 
 const FRAMES: [&str; 3] =

@@ -11,13 +11,13 @@
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
 use terrain_learn::classify::{classify, Abstain};
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 use terrain_sim::render::{render, View};
 use terrain_sim::scene::{Class, Scene};
 use terrain_sim::{ground_from_base, SimConfig};
 
-use terrain_sim::strokes::{strokes, teach_label as teach_class};
+use terrain_sim::teacher_strokes::{strokes, teach_label as teach_class};
 
 const DRIVABLE: u8 = 1;
 const OBSTACLE: u8 = 2;

@@ -2,7 +2,7 @@
 //! 15 cm in §5.2.1) of an obstacle are INSCRIBED — the robot's centre must not go there — and
 //! cost decays exponentially beyond, out to the inflation radius.
 
-use crate::grid::GridGeometry;
+use crate::rolling_grid::GridGeometry;
 use terrain_core::cost::{INSCRIBED, LETHAL, UNKNOWN};
 
 const _: () = assert!(UNKNOWN < 1, "unknown is below every inflated cost, so a max keeps a cost over it");

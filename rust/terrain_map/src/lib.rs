@@ -3,11 +3,11 @@
 //! obstacles are inflated by the robot's half-width, a grid search finds a path to the goal, and
 //! the path becomes skid-steer speed and turn rate. No ROS.
 
-pub mod drive;
 pub mod fusion;
 pub mod geo;
-pub mod grid;
 pub mod inflate;
 pub mod layers;
 pub mod planner;
 pub mod project;
+pub mod pure_pursuit;
+pub mod rolling_grid;

@@ -13,7 +13,7 @@
 //! first, by a flood fill, and the search stops once it settles it, with the same path: on the
 //! sample bag's 201 maps, ~10 000 cells settled a plan instead of ~100 000.
 
-use crate::grid::GridGeometry;
+use crate::rolling_grid::GridGeometry;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use terrain_core::cost::{FREE, INSCRIBED, UNKNOWN};

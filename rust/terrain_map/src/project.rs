@@ -2,7 +2,7 @@
 //! (pixels, projected onto the fitted ground plane through the camera model) into odom cells.
 
 use crate::fusion::ClassifierVote;
-use crate::grid::RollingGrid;
+use crate::rolling_grid::RollingGrid;
 use nalgebra::{Isometry3, Point3, Vector3};
 use terrain_core::PinholeCamera;
 
@@ -51,19 +51,19 @@ pub fn add_stereo_points(
 
 /// Camera points to odom cells, four at a time in AVX lanes: the operations of the scalar
 /// loop of [`add_stereo_points`] (the matrix-vector product summed along each row, the norm,
-/// [`terrain_core::grid::GridGeometry::cell_of`]) in the same order, so the same cells and
+/// [`terrain_core::grid_geometry::GridGeometry::cell_of`]) in the same order, so the same cells and
 /// ranges to the bit.
 #[cfg(target_arch = "x86_64")]
 struct Place {
     /// odom_from_camera's rotation, row-major, and translation.
     m: [[f64; 3]; 3],
     t: [f64; 3],
-    geometry: terrain_core::grid::GridGeometry,
+    geometry: terrain_core::grid_geometry::GridGeometry,
 }
 
 #[cfg(target_arch = "x86_64")]
 impl Place {
-    fn new(odom_from_camera: &Isometry3<f64>, geometry: terrain_core::grid::GridGeometry) -> Place {
+    fn new(odom_from_camera: &Isometry3<f64>, geometry: terrain_core::grid_geometry::GridGeometry) -> Place {
         let (r, t) = (odom_from_camera.rotation.to_rotation_matrix(), odom_from_camera.translation.vector);
         Place { m: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])), t: [t.x, t.y, t.z], geometry }
     }

@@ -6,7 +6,7 @@
 use crate::pipeline::{self, PipelineParams};
 use std::collections::BTreeMap;
 use std::path::Path;
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::geometry_msgs::PoseStamped;
 use terrain_ros::msgs::nav_msgs::Odometry;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, NavSatFix};

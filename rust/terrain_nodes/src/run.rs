@@ -50,7 +50,7 @@ pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
 
 /// As [`start`], also returning every parameter as declared and read (for [`tune`]).
 pub fn start_declared<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> (P, Vec<ParamSpec>) {
-    terrain_core::memory::keep_freed_buffers();
+    terrain_core::allocator::keep_freed_buffers();
     rosrust::init(node);
     let mut params = Params::new(&RosParams);
     limit_message_bytes(&mut params);

@@ -13,7 +13,7 @@ use terrain_geometry::ground::{effective_threshold_m, map_heights};
 use terrain_geometry::ground_tracker::describe;
 use terrain_geometry::{GroundParams, GroundTracker, Mount, PlaneSource, StereoNoise, TrackerParams};
 use terrain_ros::bus::Level;
-use terrain_ros::convert::{labelled_cloud_msg, points_from_msg, LABEL_OBSTACLE, LABEL_TRAVERSABLE};
+use terrain_ros::msg_convert::{labelled_cloud_msg, points_from_msg, LABEL_OBSTACLE, LABEL_TRAVERSABLE};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};

@@ -5,7 +5,7 @@
 use crate::report::{kv, LogOnChange, Reporter};
 use terrain_geometry::{CloudStats, StereoHealth};
 use terrain_ros::bus::Level;
-use terrain_ros::convert::depths_from_msg;
+use terrain_ros::msg_convert::depths_from_msg;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_ros::params::Params;

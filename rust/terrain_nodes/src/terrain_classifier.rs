@@ -27,7 +27,7 @@ use terrain_learn::model::Model;
 use terrain_learn::self_labels::SelfTraining;
 use terrain_learn::{FrameFeatures, LabelImage};
 use terrain_ros::bus::Level;
-use terrain_ros::convert::{camera_from_info, image_msg, labelled_from_msg, le_bytes, rgb_from_image};
+use terrain_ros::msg_convert::{camera_from_info, image_msg, labelled_from_msg, le_bytes, rgb_from_image};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::Image;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, PointCloud2};

@@ -6,7 +6,7 @@
 use crate::report::{publish_or_log, Reporter};
 use nalgebra::{Quaternion, UnitQuaternion};
 use std::sync::{Arc, Mutex};
-use terrain_map::drive::{command, DriveCommand, DriveParams, StopReason};
+use terrain_map::pure_pursuit::{command, DriveCommand, DriveParams, StopReason};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::geometry_msgs::{PoseStamped, Twist};
 use terrain_ros::msgs::nav_msgs::{Odometry, Path};

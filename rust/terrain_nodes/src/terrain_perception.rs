@@ -61,7 +61,7 @@ fn tune(retunes: Retunes, specs: &[(&'static str, Vec<terrain_ros::params::Param
 /// the stages wired (a failure: logged, exit 1), the inputs bridged from ROS, and the motor ticked
 /// at its rate until shutdown.
 pub fn main() {
-    terrain_core::memory::keep_freed_buffers();
+    terrain_core::allocator::keep_freed_buffers();
     rosrust::init(NODE);
     let mut own = Params::new(&RosParams);
     limit_message_bytes(&mut own);

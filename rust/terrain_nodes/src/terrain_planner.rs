@@ -13,7 +13,7 @@ use crate::move_base_action::{ActiveGoal, MoveBaseServer, STATUS_PERIOD_S};
 use crate::report::{kv, publish_or_log, LogOnChange, Reporter};
 use nalgebra::{Point3, UnitQuaternion};
 use std::sync::{Arc, Mutex};
-use terrain_core::grid::GridGeometry;
+use terrain_core::grid_geometry::GridGeometry;
 use terrain_map::planner::plan;
 use terrain_ros::bus::Level;
 use terrain_ros::msgs::actionlib_msgs::GoalID;

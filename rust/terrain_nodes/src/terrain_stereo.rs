@@ -13,7 +13,7 @@ use terrain_core::{PointCloud, StereoCamera};
 use terrain_geometry::rectify::{Calibration, RectifyMap};
 use terrain_geometry::stereo::{cloud_of, grey, match_pair, SgbmParams};
 use terrain_ros::bus::Level;
-use terrain_ros::convert::{camera_from_info, image_msg, organized_cloud_msg, rgb_from_image};
+use terrain_ros::msg_convert::{camera_from_info, image_msg, organized_cloud_msg, rgb_from_image};
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::sensor_msgs::{CameraInfo, Image, PointCloud2};
 use terrain_ros::params::Params;

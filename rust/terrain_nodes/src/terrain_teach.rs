@@ -5,7 +5,7 @@
 
 use std::sync::{Arc, Mutex};
 use terrain_ros::bus::Level;
-use terrain_ros::convert::{decode, rgb_from_image};
+use terrain_ros::msg_convert::{decode, rgb_from_image};
 use terrain_ros::msgs::sensor_msgs::Image;
 use terrain_ros::msgs::std_msgs::String as RosString;
 use terrain_ros::params::Params;

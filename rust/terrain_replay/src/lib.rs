@@ -2,17 +2,17 @@
 //! measuring what it produced against the simulator's truth.
 
 pub mod cpu;
-pub mod eval;
 pub mod freshness;
-pub mod graph;
 pub mod map_eval;
 pub mod replay;
+pub mod ros_graph;
 pub mod sample;
 pub mod snapshots;
 pub mod stamp;
+pub mod truth_eval;
 
-pub use graph::RosGraph;
 pub use replay::{
     graph_inputs, replay, replay_measured, Graph, ReplayOptions, GRAPH_INPUTS, ONE_PROCESS_NODE, OUTPUT_TOPICS,
     STEREO_IN_PROCESS_NODE,
 };
+pub use ros_graph::RosGraph;

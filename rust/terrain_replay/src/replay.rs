@@ -1,7 +1,7 @@
 //! One replay: a bag through `replay.launch` on a private master, with chosen topics recorded.
 
 use crate::cpu::{CpuSnapshot, CpuUse};
-use crate::graph::RosGraph;
+use crate::ros_graph::RosGraph;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -189,7 +189,7 @@ pub fn replay(opts: &ReplayOptions, progress: impl FnMut(&str)) -> Result<PathBu
 }
 
 /// As [`replay`], with the CPU the graph's processes and the machine used while the bag played:
-/// from about its first message (rosbag's [`crate::graph::PLAY_DELAY`] after it started) to its
+/// from about its first message (rosbag's [`crate::ros_graph::PLAY_DELAY`] after it started) to its
 /// end; see [`crate::cpu`].
 pub fn replay_measured(opts: &ReplayOptions, mut progress: impl FnMut(&str)) -> Result<(PathBuf, CpuUse)> {
     std::fs::create_dir_all(opts.work_dir)?;

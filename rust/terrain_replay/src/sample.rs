@@ -46,7 +46,7 @@ pub fn teach_model_on(
         bag,
         truth,
         frame,
-        terrain_sim::strokes::teach_label,
+        terrain_sim::teacher_strokes::teach_label,
         terrain_learn::model::default_classes(),
     )
 }
@@ -106,13 +106,13 @@ fn teach_model_with_backbone(
     for m in terrain_bag::BagReader::open(bag)? {
         let m = m?;
         if m.topic == terrain_sim::topics::LEFT_IMAGE && m.time == stamp {
-            let img: Image = terrain_ros::convert::decode(&m.data)?;
-            rgb = Some(terrain_ros::convert::rgb_from_image(&img)?);
+            let img: Image = terrain_ros::msg_convert::decode(&m.data)?;
+            rgb = Some(terrain_ros::msg_convert::rgb_from_image(&img)?);
             break;
         }
     }
     let Some((w, h, rgb)) = rgb else { anyhow::bail!("{} has no left image at frame {frame}", bag.display()) };
-    let mask = terrain_sim::strokes::strokes_labelled(&truth.class(frame)?, w, 0.02, 12345, label_of);
+    let mask = terrain_sim::teacher_strokes::strokes_labelled(&truth.class(frame)?, w, 0.02, 12345, label_of);
     let mut samples = terrain_learn::Samples::default();
     samples.add_frame(
         &terrain_learn::FrameFeatures::describe(backbone, &terrain_learn::Recipe::default(), &rgb, w, h),

@@ -6,12 +6,12 @@ use std::path::Path;
 use terrain_core::atomic::save_png_atomic;
 use terrain_core::raster::colormap;
 use terrain_core::PinholeCamera;
-use terrain_ros::convert::{cloud_from_msg, labels_from_msg, LABEL_OBSTACLE};
+use terrain_ros::msg_convert::{cloud_from_msg, labels_from_msg, LABEL_OBSTACLE};
 use terrain_ros::msgs::sensor_msgs::{Image, PointCloud2};
 
 /// An `rgb8`/`bgr8`/`mono8` image message as an RGB image.
 pub fn rgb_from_msg(msg: &Image) -> Result<RgbImage> {
-    let (w, h, rgb) = terrain_ros::convert::rgb_from_image(msg)?;
+    let (w, h, rgb) = terrain_ros::msg_convert::rgb_from_image(msg)?;
     Ok(RgbImage::from_raw(w as u32, h as u32, rgb).expect("size checked"))
 }
 

@@ -11,9 +11,9 @@
 //! - [`sense`]: sense checks of well-formed messages (a camera pair that is no camera pair).
 
 pub mod bus;
-pub mod convert;
 mod in_process;
-mod memory;
+mod memory_bus;
+pub mod msg_convert;
 pub mod msgs;
 pub mod names;
 pub mod params;
@@ -26,7 +26,7 @@ pub mod tf;
 
 pub use bus::{Bus, BusError, Publisher, Subscription};
 pub use in_process::InProcessBus;
-pub use memory::MemoryBus;
+pub use memory_bus::MemoryBus;
 pub use queue::Dropped;
 pub use rosbus::RosBus;
 pub use rosrust::Message;

@@ -10,7 +10,7 @@ pub mod render;
 mod rng;
 pub mod rosmsg;
 pub mod scene;
-pub mod strokes;
+pub mod teacher_strokes;
 mod texture;
 pub mod truth;
 

@@ -9,7 +9,7 @@ use terrain_core::atomic::save_png_atomic;
 use terrain_features::backbone::Backbone;
 use terrain_learn::classify::{classify, overlay, Abstain, LabelImage};
 use terrain_learn::model::{ClassInfo, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 
 /// Live frames kept when not paused; frames with strokes are always kept.

@@ -5,9 +5,9 @@
 //! minutes of a cold 2-core build compiling all of burn's autodiff again. The callbacks are
 //! `dyn` for the same reason: a closure type of the caller's would make a new copy per caller.
 
+use crate::burn_net::{patches, PaperNet};
 use crate::dataset::ImageFolder;
 use crate::distil::{distil, DistilError, DistilOptions, DistilReport, Frame};
-use crate::net::{patches, PaperNet};
 use crate::schedule::{learning_rate, BATCH, MOMENTUM};
 use crate::sgd::MomentumSgd;
 use crate::train::{nll, train, IterationStats, Progress, TrainError, TrainOptions};

@@ -7,7 +7,7 @@
 //! around its centre (16·j + 29, 16·i + 29), standardised per channel. Adam, mean-squared
 //! error.
 
-use crate::net::{input, PaperNet};
+use crate::burn_net::{input, PaperNet};
 use crate::rng::Rng;
 use burn::module::Module;
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig};
@@ -71,7 +71,7 @@ pub fn paper_grid(w: usize, h: usize) -> (usize, usize) {
 }
 
 /// The student's input scale: the §3.1 training's, so both recipes' nets read the same input.
-pub const PIXEL_SCALE: f32 = crate::net::PIXEL_SCALE;
+pub const PIXEL_SCALE: f32 = crate::burn_net::PIXEL_SCALE;
 
 /// Pixel of a student cell's centre (the runtime backbone's `offset`, stride 16).
 fn centre(j: usize) -> f32 {

@@ -1,9 +1,9 @@
 //! The trained conv layers as the classifier's weight format: a safetensors file with
 //! `conv1.weight` [64,3,8,8], `conv1.bias`, `conv2.weight` [96,64,5,5], `conv2.bias`,
 //! `input_mean_rgb` [3] and metadata `backbone = paper` plus how it was made — what
-//! `terrain_features::paper::PaperFeatures::load` (`--backbone paper`) reads.
+//! `terrain_features::paper_features::PaperFeatures::load` (`--backbone paper`) reads.
 
-use crate::net::PaperNet;
+use crate::burn_net::PaperNet;
 use burn::tensor::backend::Backend;
 use burn::tensor::Tensor;
 use std::collections::BTreeMap;
@@ -32,7 +32,7 @@ pub fn export<B: Backend>(
     t.insert("conv2.bias".to_string(), tensor(net.conv2.bias.as_ref().expect("conv2 has a bias").val()));
     t.insert("input_mean_rgb".to_string(), WTensor { shape: vec![3], data: mean_rgb.to_vec() });
     let mut meta = provenance.clone();
-    meta.insert("backbone".into(), terrain_features::paper::NAME.into());
+    meta.insert("backbone".into(), terrain_features::paper_features::NAME.into());
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| WeightsError::Io { path: dir.display().to_string(), source })?;
     }

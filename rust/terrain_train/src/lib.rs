@@ -4,10 +4,10 @@
 
 pub mod augment;
 pub mod backend;
+pub mod burn_net;
 pub mod dataset;
 pub mod distil;
 pub mod export;
-pub mod net;
 pub mod rng;
 pub mod schedule;
 pub mod sgd;

@@ -8,8 +8,8 @@
 //! uninterrupted one.
 
 use crate::augment::Augment;
+use crate::burn_net::{patches, PaperNet};
 use crate::dataset::ImageFolder;
-use crate::net::{patches, PaperNet};
 use crate::rng::Rng;
 use crate::schedule::{learning_rate, MOMENTUM, SUBSETS};
 use crate::sgd::{load_parameters, parameters, MomentumSgd};
@@ -308,7 +308,7 @@ pub fn train<B: AutodiffBackend>(
         ]
         .into_iter()
         .collect();
-        crate::export::export(&model, progress.mean_rgb, crate::net::PIXEL_SCALE, &out.join(EXPORTED), &meta)?;
+        crate::export::export(&model, progress.mean_rgb, crate::burn_net::PIXEL_SCALE, &out.join(EXPORTED), &meta)?;
     }
     Ok((model, progress))
 }

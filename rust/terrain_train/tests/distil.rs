@@ -5,7 +5,7 @@
 mod common;
 
 use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures};
-use terrain_features::paper::PaperFeatures;
+use terrain_features::paper_features::PaperFeatures;
 use terrain_features::weights;
 use terrain_train::backend::{distil_on, TrainDevice};
 use terrain_train::distil::{DistilOptions, Frame};

@@ -9,15 +9,15 @@
 mod common;
 
 use terrain_features::backbone::{default_weights, default_weights_for, Backbone, EfficientNetFeatures};
-use terrain_features::paper::PaperFeatures;
+use terrain_features::paper_features::PaperFeatures;
 use terrain_learn::classify::{classify, Abstain};
 use terrain_learn::eval::{evaluate, EvalFrame};
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 use terrain_sim::render::render;
 use terrain_sim::scene::{Class, Scene};
-use terrain_sim::strokes::{strokes, teach_label};
+use terrain_sim::teacher_strokes::{strokes, teach_label};
 use terrain_sim::{ground_from_base, SimConfig};
 
 fn floor(bb: &dyn Backbone) -> (f64, f64) {

@@ -6,7 +6,7 @@
 mod common;
 
 use terrain_features::backbone::Backbone;
-use terrain_features::paper::PaperFeatures;
+use terrain_features::paper_features::PaperFeatures;
 use terrain_features::weights;
 use terrain_train::backend::{train_on, TrainDevice};
 use terrain_train::dataset::ImageFolder;

@@ -7,10 +7,10 @@
 //! pairs (`stereo_scenes`, `terrain_nav geometry`) sits beside it. No ROS.
 
 pub mod baseline;
+pub mod polygon_truth;
 pub mod protocol;
-pub mod report;
 pub mod scenes;
 pub mod score;
 pub mod stereo_scenes;
 pub mod strokes;
-pub mod truth;
+pub mod yardstick_report;

@@ -1,10 +1,10 @@
 //! Real frames with truth, by scene. A scene is a folder of frames (`*.png`, `*.jpg`), each
-//! with its truth as polygons (`NAME.truth`, see [`crate::truth`]), as a class-id PNG beside it
+//! with its truth as polygons (`NAME.truth`, see [`crate::polygon_truth`]), as a class-id PNG beside it
 //! (`NAME_truth.png`), or as `NAME.png` in a `truth/`, `gt/`, `labels/` or `masks/` folder (the
 //! frames may then sit in `images/`). A folder holding no frames of its own is a set of scenes:
 //! each subfolder one.
 
-use crate::truth::Truth;
+use crate::polygon_truth::Truth;
 use std::path::{Path, PathBuf};
 
 pub struct Frame {
@@ -27,7 +27,7 @@ pub enum SceneError {
     #[error("{0}")]
     Io(String),
     #[error(transparent)]
-    Truth(#[from] crate::truth::TruthError),
+    Truth(#[from] crate::polygon_truth::TruthError),
     #[error("{frame}: the frame is {frame_size:?} but its truth {truth_size:?}")]
     Size { frame: String, frame_size: (usize, usize), truth_size: (usize, usize) },
     #[error("{0}: no frames with truth (NAME.truth, NAME_truth.png, or NAME.png in truth/, gt/, labels/ or masks/) in it or its subfolders")]

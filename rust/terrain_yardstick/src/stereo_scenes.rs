@@ -8,7 +8,7 @@
 //! points labelled traversable, the share of points more than 20 cm up labelled obstacle, and
 //! the road's depth coverage.
 
-use crate::truth::Truth;
+use crate::polygon_truth::Truth;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use std::path::{Path, PathBuf};
 use terrain_core::{PinholeCamera, PointCloud, StereoCamera};

@@ -53,7 +53,7 @@ fn a_few_strokes_label_real_frames_better_than_the_paper_and_colour() {
         work_dir: work,
     };
     let r = run(&bb, &scenes, &methods, &opts, |_, _| {}, |_| {}).unwrap();
-    eprintln!("{}", terrain_yardstick::report::table(&r));
+    eprintln!("{}", terrain_yardstick::yardstick_report::table(&r));
     let summary = |m: usize| -> Vec<(f64, f64)> { (0..BUDGETS.len()).map(|b| r.summary(m, b).unwrap()).collect() };
     let (regions, pixels, colour) = (summary(0), summary(1), summary(2));
     // Measured 2026-12-15 (port strokes, seeds 0-2), mean ± spread: regions 0.813 ± 0.070,

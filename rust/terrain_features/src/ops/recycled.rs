@@ -1,7 +1,7 @@
 //! Buffers for maps whose every value a kernel writes (the outputs of convolutions and MBConv
 //! blocks), handed back when such a map is done with and taken again for the next frame's.
 //! A fresh `vec![0.0; n]` is zeroed first, and with freed memory kept in the process
-//! (`terrain_core::memory`) that is a memset of every layer's output: ~20 MB a 640×480 frame,
+//! (`terrain_core::allocator`) that is a memset of every layer's output: ~20 MB a 640×480 frame,
 //! written again at once by the kernel. A taken buffer holds whatever its last map held;
 //! only maps whose kernels overwrite every value may take one.
 

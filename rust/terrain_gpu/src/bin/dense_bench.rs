@@ -16,7 +16,7 @@ use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures
 use terrain_gpu::{Gpu, GpuDense};
 use terrain_learn::classify::{classify, Abstain};
 use terrain_learn::model::{default_classes, Model};
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 
 const FRAMES: [&str; 3] =
@@ -45,7 +45,7 @@ fn median_ms(n: usize, mut f: impl FnMut(usize)) -> f64 {
 
 fn main() {
     // As the nodes run.
-    terrain_core::memory::keep_freed_buffers();
+    terrain_core::allocator::keep_freed_buffers();
     let n = arg("--frames", 20);
     let threads = arg("--threads", 0);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();

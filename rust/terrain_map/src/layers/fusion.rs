@@ -3,7 +3,7 @@
 //! grid's isolated-cell check, [`RollingGrid::costs`]).
 
 use super::{overwrite_known, CostLayer, LayerParams};
-use crate::grid::RollingGrid;
+use crate::rolling_grid::RollingGrid;
 
 pub struct Fusion;
 

@@ -2,8 +2,8 @@
 //! within the robot's half-width and decay beyond it ([`crate::inflate::inflate`]).
 
 use super::{CostLayer, LayerParams};
-use crate::grid::RollingGrid;
 use crate::inflate::inflate;
+use crate::rolling_grid::RollingGrid;
 
 pub struct Inflation;
 

@@ -16,8 +16,8 @@ pub mod inflation;
 pub mod stereo_only;
 
 use crate::fusion::FusionParams;
-use crate::grid::RollingGrid;
 use crate::inflate::InflationParams;
+use crate::rolling_grid::RollingGrid;
 use terrain_core::cost::UNKNOWN;
 
 /// What every layer may read besides the grid (the node's tunable parameters).

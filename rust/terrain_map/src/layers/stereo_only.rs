@@ -3,7 +3,7 @@
 
 use super::{overwrite_known, CostLayer, LayerParams};
 use crate::fusion::stereo_only;
-use crate::grid::RollingGrid;
+use crate::rolling_grid::RollingGrid;
 
 pub struct StereoOnly;
 

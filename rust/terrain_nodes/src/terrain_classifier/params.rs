@@ -28,7 +28,7 @@ impl ClassifierParams {
     pub fn read(p: &mut Params) -> Self {
         ClassifierParams {
             model_path: p.string("model_path", "", "model file to start with; empty or \"none\" (roslaunch drops an empty arg:= on its command line): wait for a push on ~model"),
-            backbone: p.string("backbone", "efficientnet-lite0", "feature extractor (efficientnet-lite0, paper; name/n: on the frame shrunk n times, e.g. efficientnet-lite0/2)"),
+            backbone: p.string("backbone", "efficientnet-lite0", &format!("feature extractor ({}; name/n: on the frame shrunk n times, e.g. efficientnet-lite0/2)", terrain_features::backbone::names())),
             backbone_weights: p.string("backbone_weights", "", "backbone weights (.safetensors); empty: the shipped ones"),
             min_confidence: p.f64("min_confidence", 0.0, "label 0 (unknown) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
             max_novelty: p.f64("max_novelty", 1e9, "label 0 (unknown) where novelty exceeds this (1 = typical distance between labelled pixels)", (0.0, 1e9)),

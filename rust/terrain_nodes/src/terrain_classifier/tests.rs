@@ -3,7 +3,7 @@
 use super::*;
 use terrain_gpu::ComputeChoice;
 use terrain_learn::model::default_classes;
-use terrain_learn::samples::Samples;
+use terrain_learn::training_samples::Samples;
 use terrain_ros::params::Params;
 use terrain_ros::MemoryBus;
 
@@ -165,7 +165,7 @@ fn stereo_self_labels_teach_what_strokes_did_not_and_defer_to_them() {
     let n = pts.len();
     let header =
         terrain_ros::msgs::std_msgs::Header { stamp: rosrust::Time::from_nanos(5_000_000_000), ..Default::default() };
-    let cloud = terrain_ros::convert::labelled_cloud_msg(
+    let cloud = terrain_ros::msg_convert::labelled_cloud_msg(
         &terrain_core::PointCloud { points: pts, ..Default::default() },
         &heights,
         &vec![1; n],

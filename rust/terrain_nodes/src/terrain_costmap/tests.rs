@@ -4,7 +4,7 @@ use super::*;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use terrain_core::cost::{FREE, INSCRIBED};
 use terrain_core::{PinholeCamera, Point3f, PointCloud};
-use terrain_ros::convert::{image_msg, labelled_cloud_msg};
+use terrain_ros::msg_convert::{image_msg, labelled_cloud_msg};
 use terrain_ros::msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector3 as V3};
 use terrain_ros::msgs::std_msgs::String as RosString;
 use terrain_ros::params::Params;

@@ -45,7 +45,7 @@ impl PlannerNodeParams {
             },
             lookahead_m: p.f64("lookahead_m", 1.0, "the drive direction points at the path this far ahead [m]", (0.05, 20.0)),
             gps_datum,
-            goal_tolerance_m: p.f64("goal_tolerance_m", terrain_map::drive::DriveParams::default().goal_tolerance_m, "a move_base action goal succeeds with the robot this close (the motor stops at its own ~goal_tolerance_m: set both alike) [m]", (0.01, 10.0)),
+            goal_tolerance_m: p.f64("goal_tolerance_m", terrain_map::pure_pursuit::DriveParams::default().goal_tolerance_m, "a move_base action goal succeeds with the robot this close (the motor stops at its own ~goal_tolerance_m: set both alike) [m]", (0.01, 10.0)),
         }
     }
 }

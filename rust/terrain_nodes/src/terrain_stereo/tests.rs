@@ -1,7 +1,7 @@
 //! `terrain_stereo`'s unit tests: a simulated stereo pair through the node on the in-memory bus.
 
 use super::*;
-use terrain_ros::convert::{cloud_from_msg, decode, image_msg};
+use terrain_ros::msg_convert::{cloud_from_msg, decode, image_msg};
 use terrain_ros::msgs::std_msgs::String as RosString;
 use terrain_ros::MemoryBus;
 use terrain_sim::render::render;

@@ -20,7 +20,7 @@ use std::path::PathBuf;
 use terrain_bag::BagReader;
 use terrain_nodes::{stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap};
 use terrain_replay::{replay_measured, sample, Graph, ReplayOptions};
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
 use terrain_ros::msgs::std_msgs::Header;
 use terrain_sim::truth::TruthSet;

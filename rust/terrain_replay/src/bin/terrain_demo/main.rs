@@ -11,11 +11,11 @@ use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use terrain_bag::BagReader;
 use terrain_map::inflate::InflationParams;
-use terrain_replay::eval::label_error;
 use terrain_replay::map_eval::{map_error, path_error, Navigation};
 use terrain_replay::snapshots::costmap_image;
+use terrain_replay::truth_eval::label_error;
 use terrain_replay::{replay, sample, Graph, ReplayOptions, OUTPUT_TOPICS};
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
 use terrain_ros::msgs::sensor_msgs::CameraInfo;
 use terrain_ros::msgs::std_msgs::{Header, String as RosString};
@@ -86,7 +86,7 @@ fn stamp_of(data: &[u8]) -> Result<terrain_bag::Time> {
 
 fn main() -> Result<()> {
     // The offline pass runs the stages in this process.
-    terrain_core::memory::keep_freed_buffers();
+    terrain_core::allocator::keep_freed_buffers();
     let mut a = args()?;
     let (bag, truth_dir) = match (&a.bag, &a.truth) {
         (Some(b), t) => (b.clone(), t.clone()),

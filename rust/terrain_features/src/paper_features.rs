@@ -8,7 +8,7 @@
 //! exists, [`crate::backbone::by_name`] refuses "paper" rather than run random weights.
 
 use crate::contract::{Backbone, BackboneError, FeatureGrid};
-use crate::graph::{Activation, NetGraph, Op};
+use crate::net_graph::{Activation, NetGraph, Op};
 use crate::ops::{max_pool2, relu, Conv, Map};
 use crate::weights::{self, Tensor};
 use std::collections::BTreeMap;

@@ -1,7 +1,7 @@
 //! The paper's network (§3.1) in burn, for training: conv 64 × 8×8 stride 4 → ReLU → max-pool
 //! 2×2 → conv 96 × 5×5 → ReLU → max-pool 2×2 (96×5×5 = 2400 on a 119×119 patch) → 1536 →
 //! ReLU → classes (1000 for ImageNet). PyTorch/Torch7 layouts (NCHW, weights [out][in][ky][kx]),
-//! the same as `terrain_features::paper`, which runs the conv part densely after export.
+//! the same as `terrain_features::paper_features`, which runs the conv part densely after export.
 
 use crate::augment::PATCH;
 use burn::module::Module;

@@ -852,7 +852,7 @@ mod rgb_tests {
 /// `nav_msgs/OccupancyGrid` in `header.frame_id` (the odom frame for the rolling map).
 pub fn occupancy_grid_msg(
     costs: &[i8],
-    g: &terrain_core::grid::GridGeometry,
+    g: &terrain_core::grid_geometry::GridGeometry,
     header: crate::msgs::std_msgs::Header,
 ) -> crate::msgs::nav_msgs::OccupancyGrid {
     let mut m =
@@ -871,7 +871,7 @@ pub fn occupancy_grid_msg(
 mod grid_tests {
     use super::*;
     use terrain_core::cost::{LETHAL, UNKNOWN};
-    use terrain_core::grid::GridGeometry;
+    use terrain_core::grid_geometry::GridGeometry;
 
     #[test]
     fn occupancy_grid_layout() {

@@ -9,7 +9,7 @@
 //! points instead would lift 8-13 cm grass over a 15 cm override by noise alone.
 
 use crate::fusion::{fuse, CellEvidence, ClassifierVote, Decision, FusionParams};
-pub use terrain_core::grid::GridGeometry;
+pub use terrain_core::grid_geometry::GridGeometry;
 
 /// How many of a cell's highest stereo points are kept; its height is the lowest of them, so a
 /// few stray matches (stereo noise on weak texture) do not raise flat ground into an obstacle.

@@ -4,7 +4,7 @@ use crate::stamp::bag_time;
 use anyhow::{Context, Result};
 use std::path::Path;
 use terrain_bag::BagReader;
-use terrain_ros::convert::decode;
+use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::pcl_msgs::ModelCoefficients;
 use terrain_ros::msgs::sensor_msgs::PointCloud2;
 use terrain_sim::scene::Class;

@@ -1,7 +1,7 @@
 use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
-use terrain_features::convert;
+use terrain_features::checkpoint;
 
 #[derive(Args)]
 pub struct ConvertArgs {
@@ -17,7 +17,7 @@ pub struct ConvertArgs {
 }
 
 pub fn run(a: ConvertArgs) -> anyhow::Result<()> {
-    let n = convert::efficientnet_lite0(&a.pth, &a.out, a.blocks)
+    let n = checkpoint::efficientnet_lite0(&a.pth, &a.out, a.blocks)
         .with_context(|| format!("converting {}", a.pth.display()))?;
     println!(
         "wrote {} ({n} tensors, stem + {} blocks{})",
