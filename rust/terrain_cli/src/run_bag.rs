@@ -11,11 +11,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use terrain_core::atomic::{save_png_atomic, write_atomic};
+use terrain_core::raster::costmap_image;
 use terrain_nodes::offline::{self, OfflineOptions};
 use terrain_nodes::pipeline::PipelineParams;
-use terrain_replay::map_eval::Map;
-use terrain_replay::snapshots::costmap_image;
 use terrain_ros::bus::Level;
+use terrain_ros::msg_convert::cost_grid_from_msg;
 use terrain_ros::msg_convert::rgb_from_image;
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path};
 use terrain_ros::msgs::sensor_msgs::Image;
@@ -211,7 +211,8 @@ pub fn run(a: RunArgs) -> Result<()> {
     if let Some(map) = &outputs.costmap {
         let path: Vec<(f64, f64)> =
             outputs.path.iter().flat_map(|p| &p.poses).map(|p| (p.pose.position.x, p.pose.position.y)).collect();
-        save_png_atomic(&costmap_image(&Map::from_msg(map), &path, goal, 2), &a.out.join("costmap.png"))?;
+        let grid = cost_grid_from_msg(map).map_err(|e| anyhow::anyhow!("the last cost map: {e}"))?;
+        save_png_atomic(&costmap_image(&grid, &path, goal, 2), &a.out.join("costmap.png"))?;
     }
     if let Some(img) = &outputs.overlay {
         let (w, h, rgb) = rgb_from_image(img)?;

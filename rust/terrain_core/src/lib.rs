@@ -6,6 +6,7 @@ pub mod atomic;
 pub mod camera;
 pub mod cloud;
 pub mod cost;
+pub mod cost_grid;
 pub mod grid_geometry;
 pub mod raster;
 pub mod rng;

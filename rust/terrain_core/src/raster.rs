@@ -78,6 +78,44 @@ pub fn rgb_from_pixels(
     Ok(out)
 }
 
+/// A cost map as people look at it from above (x right, y up; colours from
+/// [`cost_colour`]), `scale` pixels per cell, with a path in blue and the
+/// goal, where it falls inside the map, as a magenta dot.
+pub fn costmap_image(
+    map: &crate::cost_grid::CostGrid,
+    path: &[(f64, f64)],
+    goal: Option<(f64, f64)>,
+    scale: u32,
+) -> image::RgbImage {
+    let g = &map.geometry;
+    let (w, h) = (g.width as u32, g.height as u32);
+    let mut img = image::RgbImage::from_fn(w * scale, h * scale, |px, py| {
+        let (col, row) = ((px / scale) as usize, (h - 1 - py / scale) as usize);
+        image::Rgb(cost_colour(map.costs[row * g.width + col]))
+    });
+    let mut dot = |x: f64, y: f64, r: i64, c: [u8; 3]| {
+        let (u, v) = (
+            ((x - g.origin_x_m) / g.resolution_m * scale as f64) as i64,
+            ((h as f64) * scale as f64 - (y - g.origin_y_m) / g.resolution_m * scale as f64) as i64,
+        );
+        for dv in -r..=r {
+            for du in -r..=r {
+                let (a, b) = (u + du, v + dv);
+                if du * du + dv * dv <= r * r && a >= 0 && b >= 0 && a < (w * scale) as i64 && b < (h * scale) as i64 {
+                    img.put_pixel(a as u32, b as u32, image::Rgb(c));
+                }
+            }
+        }
+    };
+    for &(x, y) in path {
+        dot(x, y, scale as i64 / 2, [30, 90, 255]);
+    }
+    if let Some((x, y)) = goal {
+        dot(x, y, 3 * scale as i64, [230, 0, 230]);
+    }
+    img
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

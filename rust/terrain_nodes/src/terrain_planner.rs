@@ -13,9 +13,10 @@ use crate::move_base_action::{ActiveGoal, MoveBaseServer, STATUS_PERIOD_S};
 use crate::report::{kv, publish_or_log, LogOnChange, Reporter};
 use nalgebra::{Point3, UnitQuaternion};
 use std::sync::{Arc, Mutex};
-use terrain_core::grid_geometry::GridGeometry;
+use terrain_core::cost_grid::CostGrid;
 use terrain_map::planner::plan;
 use terrain_ros::bus::Level;
+use terrain_ros::msg_convert::cost_grid_from_msg;
 use terrain_ros::msgs::actionlib_msgs::GoalID;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticStatus;
 use terrain_ros::msgs::geometry_msgs::PoseStamped;
@@ -55,7 +56,8 @@ struct PlannerNode {
     /// A broken tf source repeats at its rate: each distinct fault is logged once.
     tf_errors: LogOnChange,
     goal: Option<(f64, f64)>,
-    map: Option<OccupancyGrid>,
+    /// The latest map, checked on arrival (`msg_convert::cost_grid_from_msg`), with its header.
+    map: Option<(Header, CostGrid)>,
     path: Box<dyn Publisher<Path>>,
     direction: Box<dyn Publisher<PoseStamped>>,
     goal_odom: Box<dyn Publisher<PoseStamped>>,
@@ -73,34 +75,6 @@ fn pose(header: &Header, x: f64, y: f64, yaw: f64) -> PoseStamped {
     p.pose.orientation.z = q.k;
     p.pose.orientation.w = q.w;
     p
-}
-
-/// The cost map's geometry, checked: an OccupancyGrid must not be trusted blindly.
-fn geometry(m: &OccupancyGrid) -> Result<GridGeometry, String> {
-    let i = &m.info;
-    let o = &i.origin.orientation;
-    if !(i.resolution > 0.0 && i.resolution.is_finite()) || i.width == 0 || i.height == 0 {
-        return Err(format!("map has resolution {} and size {}x{}", i.resolution, i.width, i.height));
-    }
-    if (i.width as usize) * (i.height as usize) != m.data.len() {
-        return Err(format!("map is {}x{} but holds {} cells", i.width, i.height, m.data.len()));
-    }
-    if let Some((at, c)) = m.data.iter().enumerate().find(|(_, &c)| !terrain_core::cost::is_cost(c)) {
-        return Err(format!("cell {at} holds {c}: not a cost (-1 unknown, 0..100)"));
-    }
-    if (o.x.abs() + o.y.abs() + o.z.abs()) > 1e-6
-        || !i.origin.position.x.is_finite()
-        || !i.origin.position.y.is_finite()
-    {
-        return Err("map origin is rotated or not finite: only axis-aligned maps are supported".into());
-    }
-    Ok(GridGeometry {
-        resolution_m: i.resolution as f64,
-        width: i.width as usize,
-        height: i.height as usize,
-        origin_x_m: i.origin.position.x,
-        origin_y_m: i.origin.position.y,
-    })
 }
 
 /// Goals are refused beyond this distance from the odom origin on either axis [m] (1000 km:
@@ -134,7 +108,7 @@ impl PlannerNode {
         }
         // Stamp 0 means "latest", as rviz sends it: use the latest map's time.
         let t = if msg.header.stamp.nanos() == 0 {
-            self.map.as_ref().map_or(0.0, |m| m.header.stamp.seconds())
+            self.map.as_ref().map_or(0.0, |(h, _)| h.stamp.seconds())
         } else {
             msg.header.stamp.seconds()
         };
@@ -233,16 +207,16 @@ impl PlannerNode {
                 &format!("map rejected: it is in frame {:?}, not {:?}", msg.header.frame_id, self.params.odom_frame),
             );
         }
-        if let Err(e) = geometry(&msg) {
-            return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("map rejected: {e}"));
+        match cost_grid_from_msg(&msg) {
+            Ok(grid) => self.map = Some((msg.header, grid)),
+            Err(e) => return self.warn(bus, &msg.header, DiagnosticStatus::ERROR, &format!("map rejected: {e}")),
         }
-        self.map = Some(msg);
         self.replan(bus);
     }
 
     fn replan<B: Bus>(&mut self, bus: &B) {
-        let Some(map) = &self.map else { return };
-        let header = Header { frame_id: self.params.odom_frame.clone(), ..map.header.clone() };
+        let Some((map_header, map)) = &self.map else { return };
+        let header = Header { frame_id: self.params.odom_frame.clone(), ..map_header.clone() };
         let Some(goal) = self.goal else {
             self.reporter.report(
                 bus,
@@ -254,7 +228,7 @@ impl PlannerNode {
             );
             return;
         };
-        let g = geometry(map).expect("checked on arrival");
+        let g = map.geometry;
         let robot = match self.tf.lookup(&self.params.odom_frame, &self.params.base_frame, header.stamp.seconds()) {
             Ok(t) => t,
             Err(e) => {
@@ -269,7 +243,7 @@ impl PlannerNode {
         };
         let start = (robot.translation.x, robot.translation.y);
         let robot_yaw = robot.rotation.euler_angles().2;
-        let planned = plan(&map.data, &g, start, goal, &self.params.planner);
+        let planned = plan(&map.costs, &g, start, goal, &self.params.planner);
         let left_m = planned
             .as_ref()
             .ok()

@@ -9,39 +9,25 @@ use std::collections::HashMap;
 use std::path::Path;
 use terrain_bag::{BagReader, Time};
 use terrain_core::cost::{FREE, INSCRIBED, LETHAL, UNKNOWN};
-use terrain_core::grid_geometry::GridGeometry;
+use terrain_core::cost_grid::CostGrid;
 use terrain_map::inflate::{inflate, InflationParams};
 use terrain_map::planner::{plan, PlannerParams};
-use terrain_ros::msg_convert::decode;
+use terrain_ros::msg_convert::{cost_grid_from_msg, decode};
 use terrain_ros::msgs::nav_msgs::{OccupancyGrid, Path as PathMsg};
 use terrain_sim::scene::Class;
 use terrain_sim::truth::TruthMap;
 
-/// A recorded map: its geometry and costs.
+/// A recorded map: its stamp and the checked grid (`msg_convert::cost_grid_from_msg`).
 pub struct Map {
     pub stamp: Time,
-    pub geometry: GridGeometry,
-    pub data: Vec<i8>,
+    pub grid: CostGrid,
 }
 
 impl Map {
-    pub fn from_msg(m: &OccupancyGrid) -> Map {
-        let i = &m.info;
-        let geometry = GridGeometry {
-            resolution_m: i.resolution as f64,
-            width: i.width as usize,
-            height: i.height as usize,
-            origin_x_m: i.origin.position.x,
-            origin_y_m: i.origin.position.y,
-        };
-        Map { stamp: crate::stamp::bag_time(&m.header), geometry, data: m.data.clone() }
-    }
-    pub fn centre(&self) -> (f64, f64) {
-        let g = &self.geometry;
-        (g.origin_x_m + g.width as f64 * g.resolution_m / 2.0, g.origin_y_m + g.height as f64 * g.resolution_m / 2.0)
-    }
-    pub fn at(&self, x: f64, y: f64) -> Option<i8> {
-        self.geometry.cell_of(x, y).map(|i| self.data[i])
+    /// The map a recorded `OccupancyGrid` holds; one that does not decode is an error.
+    pub fn from_msg(m: &OccupancyGrid) -> Result<Map> {
+        let grid = cost_grid_from_msg(m).map_err(|e| anyhow::anyhow!("recorded map: {e}"))?;
+        Ok(Map { stamp: crate::stamp::bag_time(&m.header), grid })
     }
 }
 
@@ -59,9 +45,9 @@ impl Navigation {
         for m in BagReader::open(recorded)? {
             let m = m?;
             if m.topic == fused_topic {
-                n.fused.push(Map::from_msg(&decode::<OccupancyGrid>(&m.data)?));
+                n.fused.push(Map::from_msg(&decode::<OccupancyGrid>(&m.data)?)?);
             } else if m.topic == stereo_topic {
-                n.stereo_only.push(Map::from_msg(&decode::<OccupancyGrid>(&m.data)?));
+                n.stereo_only.push(Map::from_msg(&decode::<OccupancyGrid>(&m.data)?)?);
             } else if m.topic == path_topic {
                 let p: PathMsg = decode(&m.data)?;
                 n.paths.push((
@@ -109,10 +95,10 @@ enum Kind {
 fn verdicts(maps: &[Map], cells: &[(f64, f64, Kind)], near_m: f64) -> Vec<Option<i8>> {
     let mut v = vec![None; cells.len()];
     for m in maps {
-        let (cx, cy) = m.centre();
+        let (cx, cy) = m.grid.centre();
         for (k, &(x, y, _)) in cells.iter().enumerate() {
             if (x - cx).hypot(y - cy) <= near_m {
-                if let Some(c) = m.at(x, y) {
+                if let Some(c) = m.grid.at(x, y) {
                     v[k] = Some(c);
                 }
             }
@@ -143,7 +129,7 @@ pub fn map_error(nav: &Navigation, truth: &TruthMap, near_m: f64, override_heigh
         (0, 0, 0, 0, 0, 0);
     let (mut mud_stereo_seen, mut grass_stereo_seen) = (0, 0);
     for (k, &(x, y, kind)) in cells.iter().enumerate() {
-        let near = fused_maps.iter().any(|m| (x - m.centre().0).hypot(y - m.centre().1) <= near_m);
+        let near = fused_maps.iter().any(|m| (x - m.grid.centre().0).hypot(y - m.grid.centre().1) <= near_m);
         if kind == Kind::Tall && near {
             r.tall_cells += 1;
         }
@@ -250,8 +236,9 @@ pub fn path_error(
         let end = *pts.last().unwrap();
         last_end = Some(end);
         if let Some(map) = fused.get(stamp) {
-            r.reaching_goal += ((end.0 - goal.0).hypot(end.1 - goal.1) <= map.geometry.resolution_m * 1.5) as usize;
-            let blocked = |&(x, y): &(f64, f64)| map.at(x, y).is_some_and(|c| c >= INSCRIBED);
+            r.reaching_goal +=
+                ((end.0 - goal.0).hypot(end.1 - goal.1) <= map.grid.geometry.resolution_m * 1.5) as usize;
+            let blocked = |&(x, y): &(f64, f64)| map.grid.at(x, y).is_some_and(|c| c >= INSCRIBED);
             let lead = pts.iter().take_while(|p| blocked(p)).count();
             r.escapes += (lead > 0) as usize;
             r.points_on_impassable += pts[lead..].iter().filter(|p| blocked(p)).count();
@@ -259,8 +246,8 @@ pub fn path_error(
         r.points_on_tall_obstacles += pts.iter().filter(|&&(x, y)| tall_at(x, y)).count();
         gravel += on_gravel(pts);
         if let Some(s) = stereo.get(stamp) {
-            let costs = inflate(&s.data, &s.geometry, inflation);
-            if let Ok(sp) = plan(&costs, &s.geometry, pts[0], goal, &PlannerParams::default()) {
+            let costs = inflate(&s.grid.costs, &s.grid.geometry, inflation);
+            if let Ok(sp) = plan(&costs, &s.grid.geometry, pts[0], goal, &PlannerParams::default()) {
                 stereo_gravel += on_gravel(&sp.path);
                 stereo_planned += 1;
             }

@@ -2,6 +2,7 @@
 //! before a byte is read: a malformed message is an error, never a panic.
 
 use crate::msgs::sensor_msgs::{PointCloud2, PointField};
+use terrain_core::cost_grid::CostGrid;
 use terrain_core::{Point3f, PointCloud};
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -867,6 +868,37 @@ pub fn occupancy_grid_msg(
     m
 }
 
+/// A `nav_msgs/OccupancyGrid` as a [`CostGrid`], checked: a positive finite resolution, a size
+/// that matches the cells it holds, every cell a cost (−1 unknown, 0..100), an axis-aligned
+/// finite origin. The one decoder of cost maps: the planner and the tools read maps through it.
+pub fn cost_grid_from_msg(m: &crate::msgs::nav_msgs::OccupancyGrid) -> Result<CostGrid, String> {
+    let i = &m.info;
+    let o = &i.origin.orientation;
+    if !(i.resolution > 0.0 && i.resolution.is_finite()) || i.width == 0 || i.height == 0 {
+        return Err(format!("map has resolution {} and size {}x{}", i.resolution, i.width, i.height));
+    }
+    if (i.width as usize) * (i.height as usize) != m.data.len() {
+        return Err(format!("map is {}x{} but holds {} cells", i.width, i.height, m.data.len()));
+    }
+    if let Some((at, c)) = m.data.iter().enumerate().find(|(_, &c)| !terrain_core::cost::is_cost(c)) {
+        return Err(format!("cell {at} holds {c}: not a cost (-1 unknown, 0..100)"));
+    }
+    if (o.x.abs() + o.y.abs() + o.z.abs()) > 1e-6
+        || !i.origin.position.x.is_finite()
+        || !i.origin.position.y.is_finite()
+    {
+        return Err("map origin is rotated or not finite: only axis-aligned maps are supported".into());
+    }
+    let geometry = terrain_core::grid_geometry::GridGeometry {
+        resolution_m: i.resolution as f64,
+        width: i.width as usize,
+        height: i.height as usize,
+        origin_x_m: i.origin.position.x,
+        origin_y_m: i.origin.position.y,
+    };
+    Ok(CostGrid { geometry, costs: m.data.clone() })
+}
+
 #[cfg(test)]
 mod grid_tests {
     use super::*;
@@ -887,5 +919,26 @@ mod grid_tests {
         // Cell (x = 2, y = 0) holds the obstacle at odom x = origin + 2.5 cells.
         assert_eq!(g.cell_of(-0.15 + 0.25, 2.05), Some(2));
         assert_eq!(m.header.frame_id, "odom");
+        // Decoded again, the same grid (the message holds the resolution as float32).
+        let sent = GridGeometry { resolution_m: 0.1f32 as f64, ..g };
+        assert_eq!(cost_grid_from_msg(&m).unwrap(), CostGrid { geometry: sent, costs: costs.to_vec() });
+    }
+
+    #[test]
+    fn a_map_that_lies_about_itself_is_refused() {
+        let g = GridGeometry { resolution_m: 0.1, width: 3, height: 2, origin_x_m: 0.0, origin_y_m: 0.0 };
+        let good = occupancy_grid_msg(&[0; 6], &g, Default::default());
+        let mut short = good.clone();
+        short.data.pop();
+        assert!(cost_grid_from_msg(&short).unwrap_err().contains("holds 5 cells"));
+        let mut not_cost = good.clone();
+        not_cost.data[4] = 101;
+        assert!(cost_grid_from_msg(&not_cost).unwrap_err().contains("cell 4 holds 101"));
+        let mut rotated = good.clone();
+        rotated.info.origin.orientation.z = 0.7;
+        assert!(cost_grid_from_msg(&rotated).unwrap_err().contains("rotated"));
+        let mut no_resolution = good;
+        no_resolution.info.resolution = f32::NAN;
+        assert!(cost_grid_from_msg(&no_resolution).unwrap_err().contains("resolution NaN"));
     }
 }

@@ -2,6 +2,7 @@
 
 use super::*;
 use terrain_core::cost::{FREE, LETHAL};
+use terrain_core::grid_geometry::GridGeometry;
 use terrain_ros::msg_convert::occupancy_grid_msg;
 use terrain_ros::msgs::actionlib_msgs::{GoalStatus, GoalStatusArray};
 use terrain_ros::msgs::geometry_msgs::{Transform, TransformStamped};

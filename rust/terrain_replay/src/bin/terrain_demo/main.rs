@@ -10,9 +10,9 @@
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use terrain_bag::BagReader;
+use terrain_core::raster::costmap_image;
 use terrain_map::inflate::InflationParams;
 use terrain_replay::map_eval::{map_error, path_error, Navigation};
-use terrain_replay::snapshots::costmap_image;
 use terrain_replay::truth_eval::label_error;
 use terrain_replay::{replay, sample, Graph, ReplayOptions, OUTPUT_TOPICS};
 use terrain_ros::msg_convert::decode;
@@ -252,7 +252,7 @@ fn main() -> Result<()> {
                     vec![]
                 };
                 let p = a.out.join(format!("{name}_{tag}.png"));
-                terrain_core::atomic::save_png_atomic(&costmap_image(map, &path, a.goal, 2), &p)?;
+                terrain_core::atomic::save_png_atomic(&costmap_image(&map.grid, &path, a.goal, 2), &p)?;
                 written.push(p);
             }
         }
