@@ -34,8 +34,7 @@ pub fn run(args: GeometryArgs) -> anyhow::Result<()> {
         }
     }
     let methods = Method::all();
-    let bar = indicatif::ProgressBar::new((scenes.len() * (methods.len() + 1)) as u64);
-    bar.set_style(indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}").expect("a valid template"));
+    let bar = crate::progress::Progress::bar((scenes.len() * (methods.len() + 1)) as u64, "real stereo scenes");
     let mut scores = Vec::new();
     for scene in &scenes {
         bar.set_message(format!("{}: truth plane", scene.name));
@@ -47,7 +46,7 @@ pub fn run(args: GeometryArgs) -> anyhow::Result<()> {
             bar.inc(1);
         }
     }
-    bar.finish_and_clear();
+    bar.finish();
     for scene in &scenes {
         let (pitch, roll, height) = scene.mount;
         println!(

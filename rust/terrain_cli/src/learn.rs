@@ -1,9 +1,9 @@
 //! `terrain_nav train | classify | eval`: the paper's teach-and-label loop on image files.
 
+use crate::progress::Progress;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use image::{GrayImage, RgbImage};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_features::backbone::{self, Backbone};
@@ -95,8 +95,7 @@ fn gather(
     if images.len() != strokes.len() {
         bail!("{} --image but {} --strokes", images.len(), strokes.len());
     }
-    let bar = ProgressBar::new(images.len() as u64).with_message("features of the stroked images");
-    bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}").unwrap());
+    let bar = Progress::bar(images.len() as u64, "features of the stroked images");
     let mut samples = Samples::default();
     for (i, s) in images.iter().zip(strokes) {
         let img = load_rgb(i)?;
@@ -105,7 +104,7 @@ fn gather(
         samples.add_frame(&frame, mask.as_raw(), max_per_class);
         bar.inc(1);
     }
-    bar.finish_and_clear();
+    bar.finish();
     Ok(samples)
 }
 
@@ -264,14 +263,13 @@ pub fn eval(a: EvalArgs) -> Result<()> {
                 classes.push(ClassInfo { id: l, name: format!("class {l}"), cost: 100 });
             }
         }
-        let bar = ProgressBar::new(8).with_message("learning curve");
-        bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}").unwrap());
+        let bar = Progress::bar(8, "learning curve");
         let rows: Vec<(usize, f64, f64)> =
             learning_curve(bb.as_ref(), &all, &classes, &frames, |d, _| bar.set_position(d as u64))
                 .into_iter()
                 .map(|p| (p.labelled_pixels, p.scores.mean_iou(), p.scores.accuracy))
                 .collect();
-        bar.finish_and_clear();
+        bar.finish();
         write_curve(out, &rows)?;
         for (n, iou, acc) in &rows {
             println!("  {n:>7} labelled pixels: mean IoU {iou:.4}, accuracy {acc:.4}");

@@ -4,6 +4,7 @@ mod bag_image;
 mod convert_weights;
 mod geometry;
 mod learn;
+mod progress;
 mod run_bag;
 mod sim;
 mod train_paper;

@@ -5,9 +5,9 @@
 //! goal (`costmap.png`, drawn as `terrain_demo` draws its maps), the classifier's last overlay (`overlay.png`), the last path (`path.csv`)
 //! and what each stage made (`summary.json`).
 
+use crate::progress::Progress;
 use anyhow::{Context, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use terrain_core::atomic::{save_png_atomic, write_atomic};
@@ -171,7 +171,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         ),
     };
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
-    let bar = ProgressBar::new_spinner().with_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]")?);
+    let bar = Progress::spinner("the whole graph over the bag");
     let mut outputs = Outputs::new(&a.camera);
     // Every warning and error, by its text: logged lines and the stages' WARN/ERROR statuses.
     let mut warnings: BTreeMap<String, (usize, f64)> = BTreeMap::new();
@@ -201,11 +201,10 @@ pub fn run(a: RunArgs) -> Result<()> {
             }
         }
         let maps = outputs.counts.get(COSTMAP).copied().unwrap_or(0);
-        bar.set_message(format!("{t:.1} s of the bag, {maps} cost maps"));
-        bar.tick();
+        bar.tick(format!("{t:.1} s of the bag, {maps} cost maps"));
     })
     .map_err(anyhow::Error::msg)?;
-    bar.finish_and_clear();
+    bar.finish();
     let wall_s = t_wall.elapsed().as_secs_f64();
     let last_t = report.bag_seconds;
     if let Some(map) = &outputs.costmap {

@@ -1,6 +1,6 @@
+use crate::progress::Progress;
 use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use terrain_sim::{simulate, SimConfig};
 
@@ -44,8 +44,7 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         ground_pitch_deg: a.ground_pitch_deg,
         ..SimConfig::default()
     };
-    let bar = ProgressBar::new(cfg.frame_count() as u64).with_message("rendering stereo frames");
-    bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})").unwrap());
+    let bar = Progress::bar(cfg.frame_count() as u64, "rendering stereo frames");
     let out = simulate(&cfg, &a.out, &a.name, |done, _| bar.set_position(done as u64))
         .with_context(|| format!("simulating into {}", a.out.display()))?;
     bar.finish();

@@ -2,9 +2,9 @@
 //! folder, or distilled from the shipped ImageNet backbone on unlabelled frames. Both write the
 //! classifier's weight format (`--backbone paper --weights OUT`).
 
+use crate::progress::Progress;
 use anyhow::{Context, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use terrain_features::backbone::{self, EfficientNetFeatures};
 use terrain_train::backend::{distil_on, train_on, TrainDevice};
@@ -21,14 +21,6 @@ fn check_device(device: &str) -> Result<TrainDevice> {
         eprintln!("training on {}", g.describe());
     }
     Ok(device)
-}
-
-fn bar(len: u64, what: &str) -> ProgressBar {
-    let b = ProgressBar::new(len);
-    b.set_style(
-        ProgressStyle::with_template(&format!("{what} [{{bar:30}}] {{pos}}/{{len}} {{msg}} ({{eta}} left)")).unwrap(),
-    );
-    b
 }
 
 #[derive(Args)]
@@ -66,7 +58,7 @@ pub fn train_paper(a: TrainPaperArgs) -> Result<()> {
     );
     let opt = TrainOptions { iterations: a.iterations, batch: a.batch, seed: a.seed, ..Default::default() };
     let per_iteration = (tr.items.len() * terrain_train::schedule::SUBSETS) as u64;
-    let b = bar(per_iteration, "iteration");
+    let b = Progress::bar(per_iteration, "iteration");
     let mut on_batch = |it: usize, subset: usize, images: usize, loss: f64| {
         b.set_position(images as u64);
         b.set_message(format!("iteration {} subset {} loss {loss:.3}", it + 1, subset + 1));
@@ -76,22 +68,20 @@ pub fn train_paper(a: TrainPaperArgs) -> Result<()> {
             .val_top1
             .map_or(String::new(), |t1| format!(", validation top-1 {t1:.3} top-5 {:.3}", s.val_top5.unwrap_or(0.0)));
         // Also when the bar is hidden (not a terminal: a log file, CI).
-        b.suspend(|| {
-            eprintln!(
-                "iteration {}: lr {:.5}, loss {:.4}, train top-1 {:.3}{val}, {} images ({} skipped), {:.0} s",
-                s.iteration + 1,
-                s.learning_rate,
-                s.loss,
-                s.train_top1,
-                s.images,
-                s.skipped,
-                s.seconds
-            )
-        });
-        b.reset();
+        b.println(format!(
+            "iteration {}: lr {:.5}, loss {:.4}, train top-1 {:.3}{val}, {} images ({} skipped), {:.0} s",
+            s.iteration + 1,
+            s.learning_rate,
+            s.loss,
+            s.train_top1,
+            s.images,
+            s.skipped,
+            s.seconds
+        ));
+        b.restart();
     };
     let progress = train_on(device, &tr, val.as_ref(), &a.out, &opt, &mut on_batch, &mut on_iteration)?;
-    b.finish_and_clear();
+    b.finish();
     println!(
         "{} iterations done; weights {} (use --backbone paper --weights it)",
         progress.done,
@@ -167,17 +157,14 @@ pub fn run_distil(a: DistilArgs) -> Result<()> {
     );
     let teacher = EfficientNetFeatures::load(&backbone::default_weights())?;
     let opt = DistilOptions { steps: a.steps, crops: a.crops, seed: a.seed, ..Default::default() };
-    let b = bar(1, "distil");
+    let b = Progress::bar(1, "distil");
     let mut progress = |what: &str, i: usize, n: usize, loss: f64| {
         b.set_length(n as u64);
         b.set_position(i as u64);
         b.set_message(if loss.is_nan() { what.to_string() } else { format!("{what} mse {loss:.3}") });
-        if b.is_hidden() && (i == n || i.is_multiple_of((n / 10).max(1))) {
-            eprintln!("{what} {i}/{n}{}", if loss.is_nan() { String::new() } else { format!(", mse {loss:.3}") });
-        }
     };
     let report = distil_on(device, &teacher, &frames, &a.out, &opt, &mut progress)?;
-    b.finish_and_clear();
+    b.finish();
     println!(
         "{} frames, {} steps in {:.0} s: standardised mse {:.3} -> {:.3}; weights {}",
         report.frames,

@@ -2,10 +2,10 @@
 //! colour-texture baseline in the same run) and `terrain_nav truth` (polygons to masks and
 //! overlays).
 
+use crate::progress::Progress;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use image::{GrayImage, RgbImage};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_learn::Recipe;
@@ -121,8 +121,7 @@ pub fn run(a: YardstickArgs) -> Result<()> {
         max_per_class: a.max_per_class,
         work_dir: a.out.join("strokes"),
     };
-    let bar = ProgressBar::new(0).with_message("scenes × budgets × seeds");
-    bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {elapsed}").unwrap());
+    let bar = Progress::bar(0, "scenes × budgets × seeds");
     let overlays = a.out.join("overlays");
     std::fs::create_dir_all(&overlays)?;
     let mut saved: Result<()> = Ok(());
@@ -151,7 +150,7 @@ pub fn run(a: YardstickArgs) -> Result<()> {
             .map_err(Into::into);
         },
     )?;
-    bar.finish_and_clear();
+    bar.finish();
     saved?;
     let text = yardstick_report::table(&results);
     print!("{text}");

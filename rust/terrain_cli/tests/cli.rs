@@ -36,6 +36,12 @@ fn train_classify_eval_and_learning_curve() {
     ]);
     assert!(ok, "{out}");
     assert!(out.contains("trained (regions recipe) on") && out.contains("of 1 image(s)"), "{out}");
+    // Its stderr is no terminal here, as in a log: the progress comes as plain lines.
+    assert!(
+        out.contains("features of the stroked images: 1/1 [")
+            && out.contains("features of the stroked images: done in"),
+        "{out}"
+    );
 
     let (ok, out) = run(&[
         "classify",
