@@ -106,7 +106,7 @@ fn pipeline_params(file: Option<&PathBuf>, classifier: &[(&str, ParamValue)]) ->
     if !unknown.is_empty() {
         anyhow::bail!(
             "no stage reads {unknown:?} (a stage's parameters are `<stage>: {{name: value}}`, stages {:?})",
-            terrain_nodes::pipeline::STAGES
+            terrain_nodes::pipeline::stages()
         );
     }
     let params = read.params.map_err(|e| anyhow::anyhow!("invalid parameters: {}", e.join("; ")))?;
@@ -175,10 +175,8 @@ pub fn run(a: RunArgs) -> Result<()> {
     let mut outputs = Outputs::new(&a.camera);
     // Every warning and error, by its text: logged lines and the stages' WARN/ERROR statuses.
     let mut warnings: BTreeMap<String, (usize, f64)> = BTreeMap::new();
-    let status_topics: Vec<String> = terrain_nodes::pipeline::STAGES
-        .iter()
-        .map(|s| if *s == "terrain_stereo" { format!("{}/{s}/status", a.camera) } else { format!("/{s}/status") })
-        .collect();
+    let status_topics: Vec<String> =
+        terrain_nodes::node_table::rows().iter().map(|r| format!("{}/status", r.global_name(&a.camera))).collect();
     let t_wall = std::time::Instant::now();
     let opts = OfflineOptions { bag: &a.bag, camera: &a.camera, goal, seconds: a.seconds };
     let report = offline::run_bag(&opts, params, |bus, t| {

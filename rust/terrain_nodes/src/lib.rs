@@ -3,6 +3,8 @@
 
 pub mod guard;
 pub mod move_base_action;
+pub mod node;
+pub mod node_table;
 pub mod offline;
 pub mod pipeline;
 pub mod report;

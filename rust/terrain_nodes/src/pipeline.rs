@@ -6,38 +6,64 @@
 //! pipeline (`terrain_nav run --bag`): every frame is processed before the next is read, and the
 //! maps depend on the bag alone.
 
-use crate::run::{retune_by, Retune};
-use crate::{
-    stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_stereo,
-};
+use crate::node::Node;
+use crate::node_table::{self, Row, Visit};
+use crate::run::Retune;
+use std::any::Any;
 use std::collections::HashMap;
 use terrain_ros::names::Named;
 use terrain_ros::params::{ParamSource, ParamSpec, ParamValue, Params};
 use terrain_ros::{Bus, Subscription};
 
-/// Every node's parameters.
-#[derive(Debug, Clone)]
+/// One stage's parameters, of its node's own type behind `Any` (the table says which).
+struct StageParams {
+    name: &'static str,
+    value: Box<dyn Any + Send>,
+    clone: fn(&(dyn Any + Send)) -> Box<dyn Any + Send>,
+}
+
+/// Every stage's parameters, in graph order.
 pub struct PipelineParams {
-    pub stereo: terrain_stereo::StereoParams,
-    pub monitor: stereo_monitor::MonitorParams,
-    pub ground: stereo_ground::GroundNodeParams,
-    pub classifier: terrain_classifier::ClassifierParams,
-    pub costmap: terrain_costmap::CostmapParams,
-    pub planner: terrain_planner::PlannerNodeParams,
-    pub motor: terrain_motor::MotorParams,
+    stages: Vec<StageParams>,
+}
+
+impl Clone for PipelineParams {
+    fn clone(&self) -> Self {
+        PipelineParams { stages: self.stages.to_vec() }
+    }
+}
+
+impl std::fmt::Debug for PipelineParams {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "PipelineParams({})", self.stages.iter().map(|s| s.name).collect::<Vec<_>>().join(", "))
+    }
+}
+
+impl Clone for StageParams {
+    fn clone(&self) -> Self {
+        StageParams { name: self.name, value: (self.clone)(self.value.as_ref()), clone: self.clone }
+    }
+}
+
+impl PipelineParams {
+    /// Node `N`'s parameters.
+    pub fn of<N: Node>(&self) -> &N::Params {
+        let s = self.stages.iter().find(|s| s.name == N::NAME).unwrap_or_else(|| panic!("{} is no stage", N::NAME));
+        s.value.downcast_ref().expect("a stage's parameters are its node's")
+    }
+
+    /// Node `N`'s parameters, to change before [`start`].
+    pub fn of_mut<N: Node>(&mut self) -> &mut N::Params {
+        let s = self.stages.iter_mut().find(|s| s.name == N::NAME).unwrap_or_else(|| panic!("{} is no stage", N::NAME));
+        s.value.downcast_mut().expect("a stage's parameters are its node's")
+    }
 }
 
 /// The stages in graph order, by their node names (`/terrain_classifier`) less the slash: each
 /// reads its parameters under that name in the one-process node (`~terrain_classifier/model_path`).
-pub const STAGES: &[&str] = &[
-    "terrain_stereo",
-    "stereo_monitor",
-    "stereo_ground",
-    "terrain_classifier",
-    "terrain_costmap",
-    "terrain_planner",
-    "terrain_motor",
-];
+pub fn stages() -> Vec<&'static str> {
+    node_table::names()
+}
 
 /// Every stage's parameters as read, and every problem found (all of them, for one report).
 pub struct ReadParams {
@@ -51,46 +77,38 @@ pub struct ReadParams {
 }
 
 impl PipelineParams {
-    /// Every stage's parameters from `source`, each under its stage's name (see [`STAGES`]).
+    /// Every stage's parameters from `source`, each under its stage's name (see [`stages`]).
     /// Unset ones take their defaults, which are `graph.launch`'s too, so a ROS replay and the
     /// offline run map alike (`tests/offline_matches_ros.rs`).
     pub fn read(source: &dyn ParamSource) -> ReadParams {
-        let (mut echo, mut errors, mut specs) = (Vec::new(), Vec::new(), Vec::new());
-        let mut stage = |name: &'static str, read: &mut dyn FnMut(&mut Params)| {
-            let mut p = Params::scoped(source, &format!("{name}/"));
-            read(&mut p);
-            specs.push((name, p.specs().to_vec()));
-            match p.finish() {
-                Ok(lines) => echo.extend(lines),
-                Err(e) => errors.extend(e.0),
+        struct Reader<'a> {
+            source: &'a dyn ParamSource,
+            stages: Vec<StageParams>,
+            echo: Vec<String>,
+            errors: Vec<String>,
+            specs: Vec<(&'static str, Vec<ParamSpec>, bool)>,
+        }
+        impl Visit for Reader<'_> {
+            fn node<N: Node>(&mut self, row: Row) {
+                let mut p = Params::scoped(self.source, &format!("{}/", row.name));
+                let value = N::read(&mut p);
+                self.specs.push((row.name, p.specs().to_vec(), !row.tunable.is_empty()));
+                match p.finish() {
+                    Ok(lines) => self.echo.extend(lines),
+                    Err(e) => self.errors.extend(e.0),
+                }
+                let clone: fn(&(dyn Any + Send)) -> Box<dyn Any + Send> =
+                    |v| Box::new(v.downcast_ref::<N::Params>().expect("its own parameters").clone());
+                self.stages.push(StageParams { name: row.name, value: Box::new(value), clone });
             }
-        };
-        let (mut stereo, mut monitor, mut ground, mut classifier, mut costmap, mut planner, mut motor) =
-            (None, None, None, None, None, None, None);
-        stage(STAGES[0], &mut |p| stereo = Some(terrain_stereo::StereoParams::read(p)));
-        stage(STAGES[1], &mut |p| monitor = Some(stereo_monitor::MonitorParams::read(p)));
-        stage(STAGES[2], &mut |p| ground = Some(stereo_ground::GroundNodeParams::read(p)));
-        stage(STAGES[3], &mut |p| classifier = Some(terrain_classifier::ClassifierParams::read(p)));
-        stage(STAGES[4], &mut |p| costmap = Some(terrain_costmap::CostmapParams::read(p)));
-        stage(STAGES[5], &mut |p| planner = Some(terrain_planner::PlannerNodeParams::read(p)));
-        stage(STAGES[6], &mut |p| motor = Some(terrain_motor::MotorParams::read(p)));
-        let params = match (stereo, monitor, ground, classifier, costmap, planner, motor) {
-            (
-                Some(stereo),
-                Some(monitor),
-                Some(ground),
-                Some(classifier),
-                Some(costmap),
-                Some(planner),
-                Some(motor),
-            ) if errors.is_empty() => {
-                Ok(PipelineParams { stereo, monitor, ground, classifier, costmap, planner, motor })
-            }
-            _ => Err(errors),
-        };
-        let known = specs.iter().flat_map(|(stage, s)| s.iter().map(move |p| format!("{stage}/{}", p.name))).collect();
-        specs.retain(|(name, _)| matches!(*name, "terrain_classifier" | "terrain_costmap" | "terrain_motor"));
-        ReadParams { params, echo, specs, known }
+        }
+        let mut r = Reader { source, stages: Vec::new(), echo: Vec::new(), errors: Vec::new(), specs: Vec::new() };
+        node_table::graph(&mut r);
+        let known =
+            r.specs.iter().flat_map(|(stage, s, _)| s.iter().map(move |p| format!("{stage}/{}", p.name))).collect();
+        let specs = r.specs.into_iter().filter(|(_, _, tunable)| *tunable).map(|(n, s, _)| (n, s)).collect();
+        let params = if r.errors.is_empty() { Ok(PipelineParams { stages: r.stages }) } else { Err(r.errors) };
+        ReadParams { params, echo: r.echo, specs, known }
     }
 
     /// Every stage's defaults with `classifier` values set (e.g. `model_path`, `backbone`); an
@@ -102,100 +120,99 @@ impl PipelineParams {
     }
 }
 
-/// How new parameters reach the tunable stages while they run (see [`crate::run::tune`]).
-pub struct Retunes {
-    pub classifier: Retune<terrain_classifier::ClassifierParams>,
-    pub costmap: Retune<terrain_costmap::CostmapParams>,
-    pub motor: Retune<terrain_motor::MotorParams>,
+/// A tunable stage's way of taking new parameters: its [`Retune`] of its own parameter type,
+/// behind `Any` (see [`Tuned`]).
+pub struct StageRetune {
+    pub stage: &'static str,
+    retune: Box<dyn Any + Send>,
 }
 
-/// The running nodes: keep it alive, and [`Pipeline::tick`] it as time passes (the motor
+/// What serves a stage's live tuning, given its [`Retune`]: the one process's dynamic_reconfigure
+/// servers (`crate::terrain_perception`).
+pub trait Tuned {
+    fn tuned<N: Node>(&mut self, row: Row, retune: Retune<N::Params>);
+}
+
+/// Hands each stage's retune in `retunes` to `serve`, with its node's type.
+pub fn serve_retunes(retunes: Vec<StageRetune>, serve: &mut impl Tuned) {
+    struct Each<'a, T> {
+        retunes: Vec<StageRetune>,
+        serve: &'a mut T,
+    }
+    impl<T: Tuned> Visit for Each<'_, T> {
+        fn node<N: Node>(&mut self, row: Row) {
+            if let Some(i) = self.retunes.iter().position(|r| r.stage == row.name) {
+                let r = self.retunes.remove(i);
+                let retune =
+                    *r.retune.downcast::<Retune<N::Params>>().expect("a stage's retune takes its node's parameters");
+                self.serve.tuned::<N>(row, retune);
+            }
+        }
+    }
+    node_table::graph(&mut Each { retunes, serve });
+}
+
+/// The running stages: keep it alive, and [`Pipeline::tick`] it as time passes (the motor
 /// sends commands at its own rate, as its binary does).
-pub struct Pipeline<B: Bus> {
+pub struct Pipeline {
     _subscriptions: Vec<Subscription>,
-    motor: std::sync::Arc<std::sync::Mutex<terrain_motor::Motor>>,
-    motor_bus: Named<B>,
-    ticker: terrain_motor::Ticker,
+    ticks: Vec<Box<dyn FnMut(rosrust::Time) + Send>>,
     /// Taken by a process that serves live tuning (the one-process node).
-    pub retunes: Option<Retunes>,
+    pub retunes: Option<Vec<StageRetune>>,
 }
 
-impl<B: Bus> Pipeline<B> {
-    /// The motor's command when one is due at `now`.
+impl Pipeline {
+    /// The stages' clocked work due at `now` (the motor's command).
     pub fn tick(&mut self, now: rosrust::Time) {
-        if self.ticker.due(now.seconds()) {
-            self.motor.lock().unwrap_or_else(std::sync::PoisonError::into_inner).tick(&self.motor_bus, now);
+        for t in &mut self.ticks {
+            t(now);
         }
     }
 }
 
-fn failed(node: &str, e: impl std::fmt::Display) -> String {
-    format!("{node}: {e}")
-}
-
-/// Starts every node on `bus`, the camera's topics under `camera` (e.g. `/stereo`).
-pub fn start<B: Bus>(bus: &B, camera: &str, p: PipelineParams) -> Result<Pipeline<B>, String> {
-    let cam = |t: &str| format!("{camera}/{t}");
-    let (points, left_info, rect) = (cam("points2"), cam("left/camera_info"), cam("left/image_rect_color"));
-    let named = |node: &str, remaps: &[(&str, &str)]| Named::new(bus.clone(), node, remaps);
-    let mut subs = Vec::new();
-    let stereo_in = [
-        ("left/image_raw", cam("left/image_raw")),
-        ("right/image_raw", cam("right/image_raw")),
-        ("left/camera_info", left_info.clone()),
-        ("right/camera_info", cam("right/camera_info")),
-        ("left/image_rect_color", rect.clone()),
-        ("points2", points.clone()),
-    ];
-    let stereo_remaps: Vec<(&str, &str)> = stereo_in.iter().map(|(f, t)| (*f, t.as_str())).collect();
-    subs.extend(
-        terrain_stereo::start(&named(&cam("terrain_stereo"), &stereo_remaps), p.stereo)
-            .map_err(|x| failed("terrain_stereo", x))?,
-    );
-    subs.push(
-        stereo_monitor::start(&named("/stereo_monitor", &[("points2", &points)]), p.monitor)
-            .map_err(|x| failed("stereo_monitor", x))?,
-    );
-    let right_info = cam("right/camera_info");
-    subs.extend(
-        stereo_ground::start(
-            &named("/stereo_ground", &[("points2", &points), ("right/camera_info", &right_info)]),
-            p.ground,
-        )
-        .map_err(|x| failed("stereo_ground", x))?,
-    );
-    let classifier = named(
-        "/terrain_classifier",
-        &[("image", &rect), ("labelled_cloud", "/stereo_ground/labelled_cloud"), ("camera_info", &left_info)],
-    );
-    let classifier =
-        terrain_classifier::start_tunable(&classifier, p.classifier).map_err(|x| failed("terrain_classifier", x))?;
-    subs.extend(classifier.subscriptions);
-    let costmap = named(
-        "/terrain_costmap",
-        &[
-            ("labelled_cloud", "/stereo_ground/labelled_cloud"),
-            ("ground_plane", "/stereo_ground/ground_plane"),
-            ("cost", "/terrain_classifier/cost"),
-            ("confidence", "/terrain_classifier/confidence"),
-            ("novelty", "/terrain_classifier/novelty"),
-            ("camera_info", &left_info),
-        ],
-    );
-    let costmap = terrain_costmap::start_tunable(&costmap, p.costmap).map_err(|x| failed("terrain_costmap", x))?;
-    subs.extend(costmap.subscriptions);
-    let planner = named("/terrain_planner", &[("costmap", "/terrain_costmap/costmap")]);
-    subs.extend(terrain_planner::start(&planner, p.planner).map_err(|x| failed("terrain_planner", x))?);
-    let motor_bus = named("/terrain_motor", &[("path", "/terrain_planner/path"), ("goal", "/terrain_planner/goal")]);
-    let ticker = terrain_motor::Ticker::new(p.motor.rate_hz, bus.now().seconds());
-    let (motor, s) = terrain_motor::start(&motor_bus, p.motor).map_err(|x| failed("terrain_motor", x))?;
-    subs.extend(s);
-    let retunes = Retunes {
-        classifier: classifier.retune,
-        costmap: costmap.retune,
-        motor: retune_by(&motor, terrain_motor::Motor::retune),
-    };
-    Ok(Pipeline { _subscriptions: subs, motor, motor_bus, ticker, retunes: Some(retunes) })
+/// Starts every stage of the table on `bus`, the camera's topics under `camera` (e.g. `/stereo`),
+/// each seeing the bus as roslaunch would wire it (its name, its namespace, its remaps).
+pub fn start<B: Bus>(bus: &B, camera: &str, p: PipelineParams) -> Result<Pipeline, String> {
+    struct Starter<'a, B> {
+        bus: &'a B,
+        camera: &'a str,
+        params: Vec<StageParams>,
+        started: Pipeline,
+        failed: Option<String>,
+    }
+    impl<B: Bus> Visit for Starter<'_, B> {
+        fn node<N: Node>(&mut self, row: Row) {
+            if self.failed.is_some() {
+                return;
+            }
+            let Some(i) = self.params.iter().position(|s| s.name == row.name) else {
+                self.failed = Some(format!("{}: no parameters read", row.name));
+                return;
+            };
+            let params = *self.params.remove(i).value.downcast::<N::Params>().expect("its own parameters");
+            let remaps = row.remaps_for(self.camera);
+            let remaps: Vec<(&str, &str)> = remaps.iter().map(|(f, t)| (*f, t.as_str())).collect();
+            let named = Named::new(self.bus.clone(), &row.global_name(self.camera), &remaps);
+            match N::start(&named, params) {
+                Ok(running) => {
+                    self.started._subscriptions.extend(running.subscriptions);
+                    self.started.ticks.extend(running.tick);
+                    if let Some(retune) = running.retune {
+                        let retune: Box<dyn Any + Send> = Box::new(retune);
+                        self.started.retunes.get_or_insert_with(Vec::new).push(StageRetune { stage: row.name, retune });
+                    }
+                }
+                Err(e) => self.failed = Some(format!("{}: {e}", row.name)),
+            }
+        }
+    }
+    let started = Pipeline { _subscriptions: Vec::new(), ticks: Vec::new(), retunes: None };
+    let mut s = Starter { bus, camera, params: p.stages, started, failed: None };
+    node_table::graph(&mut s);
+    match s.failed {
+        Some(e) => Err(e),
+        None => Ok(s.started),
+    }
 }
 
 #[cfg(test)]
@@ -216,7 +233,14 @@ mod tests {
         .collect();
         let read = PipelineParams::read(&set);
         let p = read.params.unwrap();
-        assert_eq!((p.costmap.size_m, p.classifier.threads, p.stereo.max_depth_m), (20.0, 2, 9.0));
+        assert_eq!(
+            (
+                p.of::<crate::terrain_costmap::TerrainCostmap>().size_m,
+                p.of::<crate::terrain_classifier::TerrainClassifier>().threads,
+                p.of::<crate::terrain_stereo::TerrainStereo>().max_depth_m
+            ),
+            (20.0, 2, 9.0)
+        );
         assert!(read.echo.iter().any(|l| l.starts_with("~terrain_costmap/size_m = 20 (set)")), "{:?}", read.echo);
         assert!(read.echo.iter().any(|l| l.starts_with("~terrain_planner/")), "every stage is echoed");
         let tunable: Vec<&str> = read.specs.iter().map(|(s, _)| *s).collect();

@@ -141,6 +141,21 @@ pub fn serve<P, S, E: std::fmt::Display>(
     rosrust::spin();
 }
 
+/// The whole `main` of node `N`'s binary: its parameters read, validated and echoed (invalid
+/// ones: logged, exit 2), the node wired on ROS (a failure: logged, exit 1), its tunable
+/// parameters served over dynamic_reconfigure, then spun, or ticked on ROS time for a node
+/// that acts on a clock.
+pub fn node_main<N: crate::node::Node>() {
+    let (params, specs) = start_declared(N::NAME, N::read);
+    let running = wired(N::NAME, N::start(&terrain_ros::RosBus, params));
+    let _alive = running.subscriptions;
+    let _tuning = running.retune.map(|retune| tune(N::read, &specs, N::TUNABLE, retune));
+    match running.tick {
+        Some(mut tick) => tick_until_shutdown(|now| tick(now)),
+        None => rosrust::spin(),
+    }
+}
+
 /// What wiring returned, or (logged) exit 1: a node that cannot wire itself must not linger.
 pub fn wired<S, E: std::fmt::Display>(node: &str, wiring: Result<S, E>) -> S {
     wiring.unwrap_or_else(|e| {

@@ -390,6 +390,22 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Vec<Subscripti
     Ok(subs)
 }
 
+/// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
+/// offline run start.
+pub struct StereoGround;
+
+impl crate::node::Node for StereoGround {
+    const NAME: &'static str = "stereo_ground";
+    type Params = GroundNodeParams;
+    fn read(p: &mut terrain_ros::params::Params) -> GroundNodeParams {
+        GroundNodeParams::read(p)
+    }
+    fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<crate::node::Running<GroundNodeParams>, String> {
+        use crate::node::Running;
+        start(bus, params).map(Running::reacting).map_err(|e| e.to_string())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -109,6 +109,22 @@ pub fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<Subscription, Bus
     })
 }
 
+/// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
+/// offline run start.
+pub struct StereoMonitor;
+
+impl crate::node::Node for StereoMonitor {
+    const NAME: &'static str = "stereo_monitor";
+    type Params = MonitorParams;
+    fn read(p: &mut terrain_ros::params::Params) -> MonitorParams {
+        MonitorParams::read(p)
+    }
+    fn start<B: Bus>(bus: &B, params: MonitorParams) -> Result<crate::node::Running<MonitorParams>, String> {
+        use crate::node::Running;
+        start(bus, params).map(|s| Running::reacting(vec![s])).map_err(|e| e.to_string())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -354,5 +354,23 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
     Ok(Started { subscriptions: subs, retune: retune_by(&node, |n: &mut Classifier, p| n.params = p) })
 }
 
+/// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
+/// offline run start.
+pub struct TerrainClassifier;
+
+impl crate::node::Node for TerrainClassifier {
+    const NAME: &'static str = "terrain_classifier";
+    type Params = ClassifierParams;
+    const TUNABLE: &'static [&'static str] = TUNABLE;
+    fn read(p: &mut terrain_ros::params::Params) -> ClassifierParams {
+        ClassifierParams::read(p)
+    }
+    fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<crate::node::Running<ClassifierParams>, String> {
+        use crate::node::Running;
+        let s = start_tunable(bus, params).map_err(|e| e.to_string())?;
+        Ok(Running { subscriptions: s.subscriptions, retune: Some(s.retune), tick: None })
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -413,5 +413,23 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
     })
 }
 
+/// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
+/// offline run start.
+pub struct TerrainCostmap;
+
+impl crate::node::Node for TerrainCostmap {
+    const NAME: &'static str = "terrain_costmap";
+    type Params = CostmapParams;
+    const TUNABLE: &'static [&'static str] = TUNABLE;
+    fn read(p: &mut terrain_ros::params::Params) -> CostmapParams {
+        CostmapParams::read(p)
+    }
+    fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<crate::node::Running<CostmapParams>, String> {
+        use crate::node::Running;
+        let s = start_tunable(bus, params).map_err(|e| e.to_string())?;
+        Ok(Running { subscriptions: s.subscriptions, retune: Some(s.retune), tick: None })
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -291,6 +291,34 @@ impl Ticker {
     }
 }
 
+/// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
+/// offline run start.
+pub struct TerrainMotor;
+
+impl crate::node::Node for TerrainMotor {
+    const NAME: &'static str = "terrain_motor";
+    type Params = MotorParams;
+    const TUNABLE: &'static [&'static str] = TUNABLE;
+    fn read(p: &mut terrain_ros::params::Params) -> MotorParams {
+        MotorParams::read(p)
+    }
+    fn start<B: Bus>(bus: &B, params: MotorParams) -> Result<crate::node::Running<MotorParams>, String> {
+        use crate::node::Running;
+        let mut ticker = Ticker::new(params.rate_hz, bus.now().seconds());
+        let (motor, subscriptions) = start(bus, params).map_err(|e| e.to_string())?;
+        let retune = crate::run::retune_by(&motor, Motor::retune);
+        let bus = bus.clone();
+        // Commands go out at a fixed rate on ROS time, so stale inputs stop the robot even when
+        // no message arrives at all.
+        let tick = move |now: rosrust::Time| {
+            if ticker.due(now.seconds()) {
+                motor.lock().unwrap_or_else(std::sync::PoisonError::into_inner).tick(&bus, now);
+            }
+        };
+        Ok(Running { subscriptions, retune: Some(retune), tick: Some(Box::new(tick)) })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,9 +12,10 @@
 //! camera's namespace) and `~max_message_bytes` are the process's own. Live tuning per stage:
 //! `rosrun dynamic_reconfigure dynparam set /terrain_perception/terrain_costmap robot_half_width_m 0.3`.
 
-use crate::pipeline::{self, PipelineParams, Retunes};
+use crate::node::Node;
+use crate::node_table::Row;
+use crate::pipeline::{self, PipelineParams};
 use crate::run::{self, limit_message_bytes};
-use crate::{terrain_classifier, terrain_costmap, terrain_motor};
 use terrain_ros::params::{Params, RosParams};
 use terrain_ros::reconfigure_server::ReconfigureServer;
 use terrain_ros::{InProcessBus, RosBus};
@@ -29,32 +30,17 @@ pub fn read_camera(p: &mut Params) -> String {
     format!("/{}", camera.trim_matches('/'))
 }
 
-/// Live tuning of the tunable stages, each under `~<stage>/`.
-fn tune(retunes: Retunes, specs: &[(&'static str, Vec<terrain_ros::params::ParamSpec>)]) -> Vec<ReconfigureServer> {
-    let specs_of = |stage: &str| specs.iter().find(|(s, _)| *s == stage).map(|(_, v)| v.clone()).unwrap_or_default();
-    vec![
-        run::tune_in(
-            "~terrain_classifier/",
-            terrain_classifier::ClassifierParams::read,
-            &specs_of("terrain_classifier"),
-            terrain_classifier::TUNABLE,
-            retunes.classifier,
-        ),
-        run::tune_in(
-            "~terrain_costmap/",
-            terrain_costmap::CostmapParams::read,
-            &specs_of("terrain_costmap"),
-            terrain_costmap::TUNABLE,
-            retunes.costmap,
-        ),
-        run::tune_in(
-            "~terrain_motor/",
-            terrain_motor::MotorParams::read,
-            &specs_of("terrain_motor"),
-            terrain_motor::TUNABLE,
-            retunes.motor,
-        ),
-    ]
+/// Live tuning of the tunable stages, each a dynamic_reconfigure server under `~<stage>/`.
+struct Servers<'a> {
+    specs: &'a [(&'static str, Vec<terrain_ros::params::ParamSpec>)],
+    servers: Vec<ReconfigureServer>,
+}
+
+impl pipeline::Tuned for Servers<'_> {
+    fn tuned<N: Node>(&mut self, row: Row, retune: crate::run::Retune<N::Params>) {
+        let specs = self.specs.iter().find(|(s, _)| *s == row.name).map(|(_, v)| v.clone()).unwrap_or_default();
+        self.servers.push(run::tune_in(&format!("~{}/", row.name), N::read, &specs, N::TUNABLE, retune));
+    }
 }
 
 /// The node's whole `main`: parameters read, validated and echoed (invalid ones: logged, exit 2),
@@ -87,11 +73,13 @@ pub fn main() {
     let inputs = run::wired(NODE, bus.bridge_inputs());
     rosrust::ros_info!(
         "{} stages in one process ({}); taken from ROS: {}",
-        pipeline::STAGES.len(),
-        pipeline::STAGES.join(" → "),
+        pipeline::stages().len(),
+        pipeline::stages().join(" → "),
         inputs.join(", ")
     );
-    let _tuning = graph.retunes.take().map(|r| tune(r, &stages.specs));
+    let mut tuning = Servers { specs: &stages.specs, servers: Vec::new() };
+    pipeline::serve_retunes(graph.retunes.take().unwrap_or_default(), &mut tuning);
+    let _tuning = tuning.servers;
     // The motor stage's commands go out at its rate, as the terrain_motor binary's do.
     run::tick_until_shutdown(|now| graph.tick(now));
 }

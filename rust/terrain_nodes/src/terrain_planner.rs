@@ -357,5 +357,21 @@ pub fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<Vec<Subscript
     Ok(subs)
 }
 
+/// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
+/// offline run start.
+pub struct TerrainPlanner;
+
+impl crate::node::Node for TerrainPlanner {
+    const NAME: &'static str = "terrain_planner";
+    type Params = PlannerNodeParams;
+    fn read(p: &mut terrain_ros::params::Params) -> PlannerNodeParams {
+        PlannerNodeParams::read(p)
+    }
+    fn start<B: Bus>(bus: &B, params: PlannerNodeParams) -> Result<crate::node::Running<PlannerNodeParams>, String> {
+        use crate::node::Running;
+        start(bus, params).map(Running::reacting).map_err(|e| e.to_string())
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -307,5 +307,21 @@ pub fn start<B: Bus>(bus: &B, params: StereoParams) -> Result<Vec<Subscription>,
     Ok(subs)
 }
 
+/// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
+/// offline run start.
+pub struct TerrainStereo;
+
+impl crate::node::Node for TerrainStereo {
+    const NAME: &'static str = "terrain_stereo";
+    type Params = StereoParams;
+    fn read(p: &mut terrain_ros::params::Params) -> StereoParams {
+        StereoParams::read(p)
+    }
+    fn start<B: Bus>(bus: &B, params: StereoParams) -> Result<crate::node::Running<StereoParams>, String> {
+        use crate::node::Running;
+        start(bus, params).map(Running::reacting).map_err(|e| e.to_string())
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -183,3 +183,19 @@ pub fn start<B: Bus>(bus: &B, params: TeachParams) -> Result<(Vec<Subscription>,
         .map_err(|e| e.to_string())?;
     Ok((vec![live, ack], addr))
 }
+
+/// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
+/// offline run start.
+pub struct TerrainTeach;
+
+impl crate::node::Node for TerrainTeach {
+    const NAME: &'static str = "terrain_teach";
+    type Params = TeachParams;
+    fn read(p: &mut terrain_ros::params::Params) -> TeachParams {
+        TeachParams::read(p)
+    }
+    fn start<B: Bus>(bus: &B, params: TeachParams) -> Result<crate::node::Running<TeachParams>, String> {
+        use crate::node::Running;
+        start(bus, params).map(|(subscriptions, _page)| Running::reacting(subscriptions))
+    }
+}

@@ -1,8 +1,8 @@
 //! ROS 1 name resolution for several nodes sharing one bus in one process: each node's logic
 //! keeps the names it declares (`~costmap`, `labelled_cloud`, `/tf`) and [`Named`] resolves
 //! them as roslaunch would for a node of that name with those remaps: a remapped name becomes
-//! its target, `~x` becomes `<node>/x`, a relative `x` becomes `/x` (nodes in the root
-//! namespace, as in `launch/graph.launch`), and a global name stays as it is.
+//! its target, `~x` becomes `<node>/x`, a relative `x` becomes `<namespace>/x` (`/x` for a node
+//! in the root namespace), and a global name stays as it is.
 
 use crate::bus::{Bus, BusError, Level, Publisher, Subscription};
 use rosrust::Message;
@@ -32,10 +32,12 @@ impl<B: Bus> Named<B> {
             return format!("{}/{private}", self.node);
         }
         if name.starts_with('/') {
-            name.to_string()
-        } else {
-            format!("/{name}")
+            return name.to_string();
         }
+        // A relative name lives in the node's namespace: `/stereo/terrain_stereo` reads
+        // `left/image_raw` as `/stereo/left/image_raw`, a node in the root as `/left/image_raw`.
+        let namespace = &self.node[..self.node.rfind('/').unwrap_or(0)];
+        format!("{namespace}/{name}")
     }
 }
 
@@ -87,6 +89,11 @@ mod tests {
         assert_eq!(costmap.resolve("labelled_cloud"), "/stereo_ground/labelled_cloud");
         assert_eq!(costmap.resolve("camera_info"), "/camera_info");
         assert_eq!(costmap.resolve("/tf"), "/tf");
+        // A node in the camera's namespace (`<group ns="stereo">`) reads its relative names there.
+        let stereo = Named::new(bus.clone(), "/stereo/terrain_stereo", &[]);
+        assert_eq!(stereo.resolve("left/image_raw"), "/stereo/left/image_raw");
+        assert_eq!(stereo.resolve("~status"), "/stereo/terrain_stereo/status");
+        assert_eq!(stereo.resolve("/diagnostics"), "/diagnostics");
         // One node's private output is another's remapped input.
         let ground = Named::new(bus.clone(), "/stereo_ground", &[]);
         let out = ground.publisher::<RosString>("~labelled_cloud", 1, false).unwrap();

@@ -1,7 +1,5 @@
 //! `rosrun terrain_nav stereo_monitor points2:=/stereo/points2`
 
-use terrain_nodes::{run, stereo_monitor};
-
 fn main() {
-    run::serve("stereo_monitor", stereo_monitor::MonitorParams::read, stereo_monitor::start);
+    terrain_nodes::run::node_main::<terrain_nodes::stereo_monitor::StereoMonitor>();
 }

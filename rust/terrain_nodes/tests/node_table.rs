@@ -1,0 +1,90 @@
+//! The graph's one table of nodes (`terrain_nodes::node_table`) and `launch/graph.launch` say
+//! the same: the separate graph's terrain_nav nodes are the table's, in its order, each in the
+//! table's namespace with the table's remaps (the one process starts its stages from the table,
+//! so the two graphs cannot drift); and each node has its binary, listed where catkin links it.
+
+use std::collections::BTreeSet;
+use terrain_nodes::node_table::{rows, Namespace, Row};
+
+fn root(rel: &str) -> String {
+    std::fs::read_to_string(format!("{}/../../{rel}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+/// A `<node pkg="terrain_nav">` of the separate graph: its name, the `ns` of its group, remaps.
+#[derive(Debug, PartialEq)]
+struct LaunchNode {
+    name: String,
+    namespace: Namespace,
+    remaps: BTreeSet<(String, String)>,
+}
+
+fn attribute(tag: &str, name: &str) -> Option<String> {
+    let marker = format!(" {name}=\"");
+    let at = tag.find(&marker)? + marker.len();
+    Some(tag[at..].split('"').next()?.to_string())
+}
+
+/// The terrain_nav nodes inside `<group unless="$(arg one_process)">`, in file order.
+fn separate_graph(launch: &str) -> Vec<LaunchNode> {
+    let start = launch.find("<group unless=\"$(arg one_process)\">").expect("the separate graph's group");
+    let mut nodes: Vec<LaunchNode> = Vec::new();
+    let mut namespaces: Vec<Namespace> = Vec::new();
+    let mut depth = 0;
+    for piece in launch[start..].split('<').skip(1) {
+        let tag = piece.split('>').next().unwrap_or("");
+        if tag.starts_with("group") {
+            depth += 1;
+            let ns = attribute(tag, "ns");
+            namespaces.push(if ns.as_deref() == Some("$(arg camera)") { Namespace::Camera } else { Namespace::Root });
+        } else if tag.starts_with("/group") {
+            depth -= 1;
+            namespaces.pop();
+            if depth == 0 {
+                break;
+            }
+        } else if tag.starts_with("node ") && attribute(tag, "pkg").as_deref() == Some("terrain_nav") {
+            let namespace = if namespaces.contains(&Namespace::Camera) { Namespace::Camera } else { Namespace::Root };
+            nodes.push(LaunchNode { name: attribute(tag, "name").unwrap(), namespace, remaps: BTreeSet::new() });
+        } else if tag.starts_with("remap ") {
+            let node = nodes.last_mut().expect("a remap inside a node");
+            node.remaps.insert((attribute(tag, "from").unwrap(), attribute(tag, "to").unwrap()));
+        }
+    }
+    nodes
+}
+
+fn as_launch(row: &Row) -> LaunchNode {
+    LaunchNode {
+        name: row.name.to_string(),
+        namespace: row.namespace,
+        remaps: row.remaps.iter().map(|(f, t)| (f.to_string(), t.to_string())).collect(),
+    }
+}
+
+#[test]
+fn graph_launch_is_the_node_table() {
+    let launch = separate_graph(&root("launch/graph.launch"));
+    let table: Vec<LaunchNode> = rows().iter().map(as_launch).collect();
+    assert_eq!(launch, table, "launch/graph.launch's separate graph and terrain_nodes::node_table::graph differ");
+    // The check sees a remap that differs.
+    let mut edited = root("launch/graph.launch");
+    edited = edited.replacen("to=\"/terrain_costmap/costmap\"", "to=\"/elsewhere\"", 1);
+    assert_ne!(separate_graph(&edited), table);
+}
+
+#[test]
+fn every_node_of_the_table_has_its_binary_where_catkin_links_it() {
+    let cargo = root("rust/terrain_nodes/Cargo.toml");
+    let cmake = root("catkin_ws/src/terrain_nav/CMakeLists.txt");
+    let linked = cmake.lines().find(|l| l.starts_with("set(TERRAIN_NAV_NODES")).expect("the node list");
+    for row in rows() {
+        let bin = root(&format!("rust/terrain_nodes/src/bin/{}.rs", row.name));
+        assert!(bin.contains("run::node_main::<"), "src/bin/{}.rs does not run its node through node_main", row.name);
+        assert!(cargo.contains(&format!("name = \"{}\"", row.name)), "no [[bin]] {} in Cargo.toml", row.name);
+        assert!(
+            linked.split_whitespace().any(|w| w.trim_end_matches(')') == row.name),
+            "CMakeLists.txt links no {}",
+            row.name
+        );
+    }
+}
