@@ -151,7 +151,7 @@ pub fn node_main<N: crate::node::Node>() {
     let _alive = running.subscriptions;
     let _tuning = running.retune.map(|retune| tune(N::read, &specs, N::TUNABLE, retune));
     match running.tick {
-        Some(mut tick) => tick_until_shutdown(|now| tick(now)),
+        Some(tick) => tick_until_shutdown(tick),
         None => rosrust::spin(),
     }
 }

@@ -88,3 +88,16 @@ fn every_node_of_the_table_has_its_binary_where_catkin_links_it() {
         );
     }
 }
+
+#[test]
+fn every_cost_layer_is_offered_where_users_choose_layers() {
+    let launch = root("launch/graph.launch");
+    let arg = launch.lines().find(|l| l.contains("<arg name=\"costmap_layers\"")).expect("the costmap_layers argument");
+    let docs = root("docs/nodes.md");
+    let row = docs.lines().find(|l| l.starts_with("| param | `~layers`")).expect("the ~layers row");
+    for layer in terrain_map::layers::REGISTRY {
+        let name = layer.name();
+        assert!(arg.contains(name), "graph.launch's costmap_layers doc does not offer {name}: {arg}");
+        assert!(row.contains(&format!("`{name}`")), "docs/nodes.md's ~layers row does not offer {name}: {row}");
+    }
+}

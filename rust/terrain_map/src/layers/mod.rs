@@ -40,12 +40,18 @@ pub trait CostLayer: Send + Sync {
 /// Every layer, by name.
 pub const REGISTRY: &[&dyn CostLayer] = &[&fusion::Fusion, &stereo_only::StereoOnly, &inflation::Inflation];
 
+/// Every layer as `name (what it does)`, `, `-separated: the `~layers` parameter's documentation.
+pub fn describe() -> String {
+    REGISTRY.iter().map(|l| format!("{} ({})", l.name(), l.doc())).collect::<Vec<_>>().join(", ")
+}
+
 /// The layer called `name`.
 pub fn by_name(name: &str) -> Result<&'static dyn CostLayer, String> {
-    REGISTRY.iter().copied().find(|l| l.name() == name).ok_or_else(|| {
-        let known: Vec<_> = REGISTRY.iter().map(|l| format!("{} ({})", l.name(), l.doc())).collect();
-        format!("unknown cost-map layer {name:?}; known: {}", known.join(", "))
-    })
+    REGISTRY
+        .iter()
+        .copied()
+        .find(|l| l.name() == name)
+        .ok_or_else(|| format!("unknown cost-map layer {name:?}; known: {}", describe()))
 }
 
 /// Layers run in order over one map.

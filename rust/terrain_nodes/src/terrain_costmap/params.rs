@@ -80,7 +80,7 @@ impl CostmapParams {
         let names = p.string(
             "layers",
             DEFAULT_LAYERS,
-            "the ~costmap's layers in order, comma-separated: fusion (the paper's rule), stereo_only (its stereo-only baseline), inflation",
+            &format!("the ~costmap's layers in order, comma-separated, of: {}", terrain_map::layers::describe()),
         );
         let layers = LayerStack::parse(&names).unwrap_or_else(|e| {
             p.invalid(format!("~layers = {names:?}: {e}"));
