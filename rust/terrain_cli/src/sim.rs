@@ -24,6 +24,19 @@ pub struct SimArgs {
     /// Ground tilt in odom, pitch [deg] (roll stays at the default).
     #[arg(long, default_value_t = SimConfig::default().ground_pitch_deg)]
     ground_pitch_deg: f64,
+    /// Image width [px] of both cameras.
+    #[arg(long, default_value_t = SimConfig::default().width)]
+    width: u32,
+    /// Image height [px].
+    #[arg(long, default_value_t = SimConfig::default().height)]
+    height: u32,
+    /// Focal length [px] (square pixels; the principal point is the image centre). Scale it with
+    /// the width to keep the field of view: 1050 for 1280×720 gives the sample's 62° across.
+    #[arg(long, default_value_t = SimConfig::default().focal_px)]
+    focal_px: f64,
+    /// Stereo baseline [m].
+    #[arg(long, default_value_t = SimConfig::default().baseline_m)]
+    baseline_m: f64,
     /// Do nothing if <out>/<name>.bag exists and its truth was written by this simulator version.
     #[arg(long)]
     if_stale: bool,
@@ -42,8 +55,19 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         duration_s: a.duration,
         rate_hz: a.rate,
         ground_pitch_deg: a.ground_pitch_deg,
+        width: a.width,
+        height: a.height,
+        focal_px: a.focal_px,
+        baseline_m: a.baseline_m,
         ..SimConfig::default()
     };
+    if !(16..=8192).contains(&cfg.width) || !(16..=8192).contains(&cfg.height) {
+        anyhow::bail!("--width {} --height {}: each must be 16 to 8192 px", cfg.width, cfg.height);
+    }
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !positive(cfg.focal_px) || !positive(cfg.baseline_m) {
+        anyhow::bail!("--focal-px {} --baseline-m {}: both must be positive", cfg.focal_px, cfg.baseline_m);
+    }
     let bar = Progress::bar(cfg.frame_count() as u64, "rendering stereo frames");
     let out = simulate(&cfg, &a.out, &a.name, |done, _| bar.set_position(done as u64))
         .with_context(|| format!("simulating into {}", a.out.display()))?;

@@ -34,9 +34,11 @@ const STAGES: &[(&str, &str)] = &[
     ("/terrain_planner/path", "terrain_planner"),
 ];
 const CAMERA: &str = "/stereo/left/camera_info";
-const USAGE: &str = "usage: replay_bench [--rates 1.0,1.5] [--runs 1] [--out target/bench] \
-                     [--backbone efficientnet-lite0] [--graphs debian,process[,terrain]]
-  rates: replay speeds (1.0 is the bag's 10 Hz); runs: replays per rate and graph;
+const USAGE: &str = "usage: replay_bench [--bag X.bag [--model M.json] [--goal X,Y]] [--rates 1.0,1.5] [--runs 1] \
+                     [--out target/bench] [--backbone efficientnet-lite0] [--graphs debian,process[,terrain]]
+  bag: a drive (default: the sample); the model is taught on its truth (<stem>_truth/, as
+  `terrain_nav sim` writes it) unless --model gives one; the goal is the sample's for the sample;
+  rates: replay speed multipliers (1.0 is the bag's own rate); runs: replays per rate and graph;
   graphs: debian (separate nodes, Debian's stereo_image_proc), process (one process, its own
   stereo), terrain (separate nodes, terrain_stereo)";
 
@@ -54,6 +56,7 @@ fn main() -> Result<()> {
     let mut backbone = "efficientnet-lite0".to_string();
     let mut graphs = vec![Graph::StereoImageProc, Graph::OneProcess];
     let mut runs = 1usize;
+    let (mut bag, mut model, mut goal): (Option<PathBuf>, Option<PathBuf>, Option<(f64, f64)>) = (None, None, None);
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -61,6 +64,13 @@ fn main() -> Result<()> {
                 rates = it.next().context("--rates R1,R2")?.split(',').map(|r| r.parse()).collect::<Result<_, _>>()?
             }
             "--out" => out = it.next().context("--out DIR")?.into(),
+            "--bag" => bag = Some(it.next().context("--bag X.bag")?.into()),
+            "--model" => model = Some(it.next().context("--model M.json")?.into()),
+            "--goal" => {
+                let g = it.next().context("--goal X,Y")?;
+                let (x, y) = g.split_once(',').context("--goal X,Y in metres in odom")?;
+                goal = Some((x.trim().parse()?, y.trim().parse()?));
+            }
             "--backbone" => backbone = it.next().context("--backbone NAME")?,
             "--runs" => runs = it.next().context("--runs N")?.parse()?,
             "--graphs" => {
@@ -92,9 +102,26 @@ fn main() -> Result<()> {
         );
     }
     std::fs::create_dir_all(&out)?;
-    let (bag, truth_dir) = sample::ensure_sample(|_, _| {})?;
-    let model = out.join("bench_model.json");
-    sample::teach_model_on(&bag, &TruthSet::open(&truth_dir)?, sample::TEACH_FRAME, &backbone)?.save(&model)?;
+    let (bag, truth_dir, goal) = match bag {
+        None => {
+            let (bag, truth) = sample::ensure_sample(|_, _| {})?;
+            (bag, truth, goal.or(Some(sample::sample_goal())))
+        }
+        Some(bag) => {
+            let stem = bag.file_stem().context("--bag: a file")?.to_string_lossy().to_string();
+            (bag.clone(), bag.with_file_name(format!("{stem}_truth")), goal)
+        }
+    };
+    let model = match model {
+        Some(m) => m,
+        None => {
+            let m = out.join("bench_model.json");
+            let truth = TruthSet::open(&truth_dir)
+                .with_context(|| format!("{}: no truth to teach on; give --model", truth_dir.display()))?;
+            sample::teach_model_on(&bag, &truth, sample::TEACH_FRAME, &backbone)?.save(&m)?;
+            m
+        }
+    };
     let frames =
         BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == terrain_sim::topics::LEFT_IMAGE)).count();
     let topics = [CAMERA, "/diagnostics", "/terrain_planner/path"];
@@ -110,7 +137,7 @@ fn main() -> Result<()> {
         let opts = ReplayOptions {
             rate,
             push_model: Some(&model),
-            goal: Some(sample::sample_goal()),
+            goal,
             backbone: &backbone,
             graph,
             ..ReplayOptions::new(&bag, &work, &topics)
