@@ -126,8 +126,13 @@ fn teach_model_with_backbone(
 /// ends with clear gravel for 1 m around it (no mud, nothing raised within 1.5 m), in odom [m].
 /// The robot starts about 11 m from it, so it enters the 15 m map part way through the drive.
 pub fn sample_goal() -> (f64, f64) {
+    goal_for(&terrain_sim::SimConfig::default())
+}
+
+/// [`sample_goal`]'s rule for any simulated drive: past the end of its path, clear of obstacles and
+/// mud. `cfg` is the drive's (a truth folder's `scene.json` holds it).
+pub fn goal_for(cfg: &terrain_sim::SimConfig) -> (f64, f64) {
     use terrain_sim::scene::{Class, Scene};
-    let cfg = terrain_sim::SimConfig::default();
     let length = cfg.speed_mps * cfg.duration_s;
     let scene = Scene::generate(cfg.seed, length);
     let clear = |x: f64, y: f64| {

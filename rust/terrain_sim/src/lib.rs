@@ -16,7 +16,7 @@ pub mod truth;
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use scene::Scene;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use terrain_bag::{BagWriter, Time};
 use terrain_core::{PinholeCamera, StereoCamera};
@@ -44,7 +44,7 @@ pub mod topics {
     pub const ODOM: &str = "/odom";
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SimConfig {
     pub seed: u64,
     pub duration_s: f64,

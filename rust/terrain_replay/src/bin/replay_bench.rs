@@ -1,4 +1,5 @@
-//! End-to-end benchmark of the whole graph on the sample bag (640x480 stereo at 10 Hz): the
+//! End-to-end benchmark of the whole graph on a drive (the sample bag, 640x480 stereo at 10 Hz,
+//! unless `--bag` names another): the
 //! taught model pushed, a goal given, the bag replayed at each rate; per stage how many of the
 //! bag's frames it finished and how late (wall time at `rosbag record` between a frame's
 //! camera_info and the stage's verdict on that frame — its `/diagnostics` entry, or the path —
@@ -22,6 +23,7 @@ use terrain_nodes::{stereo_ground, stereo_monitor, terrain_classifier, terrain_c
 use terrain_replay::{replay_measured, sample, Graph, ReplayOptions};
 use terrain_ros::msg_convert::decode;
 use terrain_ros::msgs::diagnostic_msgs::DiagnosticArray;
+use terrain_ros::msgs::sensor_msgs::CameraInfo;
 use terrain_ros::msgs::std_msgs::Header;
 use terrain_sim::truth::TruthSet;
 
@@ -109,7 +111,12 @@ fn main() -> Result<()> {
         }
         Some(bag) => {
             let stem = bag.file_stem().context("--bag: a file")?.to_string_lossy().to_string();
-            (bag.clone(), bag.with_file_name(format!("{stem}_truth")), goal)
+            let truth = bag.with_file_name(format!("{stem}_truth"));
+            // A simulated drive's goal by the sample's rule, from the drive's own config.
+            let simulated = TruthSet::open(&truth)
+                .ok()
+                .and_then(|t| serde_json::from_value::<terrain_sim::SimConfig>(t.meta["config"].clone()).ok());
+            (bag.clone(), truth, goal.or(simulated.as_ref().map(sample::goal_for)))
         }
     };
     let model = match model {
@@ -122,8 +129,22 @@ fn main() -> Result<()> {
             m
         }
     };
-    let frames =
-        BagReader::open(&bag)?.filter(|m| m.as_ref().is_ok_and(|m| m.topic == terrain_sim::topics::LEFT_IMAGE)).count();
+    // The drive's frames, rate and image size, from its left images and camera_info.
+    let (mut frames, mut first_s, mut last_s, mut size) = (0usize, f64::NAN, f64::NAN, (0u32, 0u32));
+    for m in BagReader::open(&bag)? {
+        let m = m?;
+        if m.topic == terrain_sim::topics::LEFT_IMAGE {
+            let t = m.time.sec as f64 + m.time.nsec as f64 * 1e-9;
+            first_s = if frames == 0 { t } else { first_s };
+            last_s = t;
+            frames += 1;
+        } else if m.topic == CAMERA && size == (0, 0) {
+            let info: CameraInfo = decode(&m.data)?;
+            size = (info.width, info.height);
+        }
+    }
+    anyhow::ensure!(frames > 1, "{}: fewer than two frames on {}", bag.display(), terrain_sim::topics::LEFT_IMAGE);
+    let bag_hz = (frames - 1) as f64 / (last_s - first_s);
     let topics = [CAMERA, "/diagnostics", "/terrain_planner/path"];
     let mut report = serde_json::Map::new();
     for (rate, graph, run) in
@@ -182,8 +203,8 @@ fn main() -> Result<()> {
                 latency.entry(stage).or_default().push((at - cam) * 1e3);
             }
         }
-        let input_hz = 10.0 * rate;
-        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, 640x480), {}, run {}, classifier backbone {backbone}, this machine ({} cores):", graph.describe(), run + 1, std::thread::available_parallelism().map_or(0, |n| n.get()));
+        let input_hz = bag_hz * rate;
+        println!("replay at {rate}x ({input_hz:.0} Hz camera, {frames} frames, {}x{}), {}, run {}, classifier backbone {backbone}, this machine ({} cores):", size.0, size.1, graph.describe(), run + 1, std::thread::available_parallelism().map_or(0, |n| n.get()));
         let peer = percentile(latency.get_mut(STAGES[0].0).map_or(&mut [][..], |v| &mut v[..]), 0.5);
         let mut rows = Vec::new();
         for &(stage, who) in STAGES {
