@@ -35,8 +35,9 @@ pub struct FusionParams {
 }
 
 impl Default for FusionParams {
+    /// The defaults the layers declare (`crate::layers::fusion`).
     fn default() -> Self {
-        FusionParams { stereo_obstacle_height_m: 0.04, override_height_m: 0.15, min_confidence: 0.6, max_novelty: 3.0 }
+        crate::layers::LayerParams::default().fusion
     }
 }
 

@@ -18,8 +18,9 @@ pub struct InflationParams {
 }
 
 impl Default for InflationParams {
+    /// The defaults the inflation layer declares (`crate::layers::inflation`).
     fn default() -> Self {
-        InflationParams { inscribed_radius_m: 0.15, inflation_radius_m: 0.6, cost_scaling: 8.0 }
+        crate::layers::LayerParams::default().inflation
     }
 }
 

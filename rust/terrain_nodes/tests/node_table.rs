@@ -101,3 +101,9 @@ fn every_cost_layer_is_offered_where_users_choose_layers() {
         assert!(row.contains(&format!("`{name}`")), "docs/nodes.md's ~layers row does not offer {name}: {row}");
     }
 }
+
+#[test]
+fn the_cost_maps_tunables_are_what_its_layers_declare_tunable() {
+    let declared: Vec<&str> = terrain_map::layers::declared().iter().filter(|d| d.tunable).map(|d| d.name).collect();
+    assert_eq!(terrain_nodes::terrain_costmap::TUNABLE, declared.as_slice());
+}

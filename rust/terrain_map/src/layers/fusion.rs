@@ -2,8 +2,38 @@
 //! else the classifier's confident label, else stereo alone ([`crate::fusion::fuse`], with the
 //! grid's isolated-cell check, [`RollingGrid::costs`]).
 
-use super::{overwrite_known, CostLayer, LayerParams};
+use super::{overwrite_known, CostLayer, LayerParam, LayerParams};
 use crate::rolling_grid::RollingGrid;
+
+/// The stereo-only height (read by the fusion and stereo-only layers alike).
+pub const STEREO_OBSTACLE_HEIGHT: LayerParam = LayerParam {
+    name: "stereo_obstacle_height_m",
+    default: 0.04,
+    range: (0.005, 2.0),
+    doc: "stereo-only obstacle height, for the stereo-only map and where the classifier is silent (paper §2: 4 cm) [m]",
+    tunable: true,
+};
+pub const OVERRIDE_HEIGHT: LayerParam = LayerParam {
+    name: "override_height_m",
+    default: 0.15,
+    range: (0.01, 5.0),
+    doc: "stereo above this is lethal whatever the classifier says (paper §5.2: 15 cm) [m]",
+    tunable: true,
+};
+pub const MIN_CONFIDENCE: LayerParam = LayerParam {
+    name: "min_confidence",
+    default: 0.6,
+    range: (0.0, 1.0),
+    doc: "classifier pixels less confident than this are not used [0..1]",
+    tunable: true,
+};
+pub const MAX_NOVELTY: LayerParam = LayerParam {
+    name: "max_novelty",
+    default: 3.0,
+    range: (0.0, 1e9),
+    doc: "classifier pixels more novel than this are not used (1 = typical distance between labelled pixels)",
+    tunable: true,
+};
 
 pub struct Fusion;
 
@@ -13,6 +43,9 @@ impl CostLayer for Fusion {
     }
     fn doc(&self) -> &'static str {
         "the paper's rule: stereo over the override height, else the classifier, else stereo alone"
+    }
+    fn params(&self) -> &'static [LayerParam] {
+        &[STEREO_OBSTACLE_HEIGHT, OVERRIDE_HEIGHT, MIN_CONFIDENCE, MAX_NOVELTY]
     }
     fn update(&self, grid: &RollingGrid, p: &LayerParams, costs: &mut Vec<i8>) {
         overwrite_known(costs, &grid.costs(&p.fusion).0);

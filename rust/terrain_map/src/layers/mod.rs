@@ -8,8 +8,10 @@
 //! stereo-only baseline.
 //!
 //! To add a layer: a file here with a unit struct implementing [`CostLayer`], and its entry in
-//! [`REGISTRY`]. Layers are stateless: what they read comes from the grid and [`LayerParams`],
-//! so live tuning needs no rebuilding.
+//! [`REGISTRY`]. A layer declares the parameters it reads ([`CostLayer::params`]): the cost map
+//! node reads each as `~<name>` with the declared default, range and doc, serves the tunable ones
+//! live, and hands their values to every layer ([`LayerParams::values`]). Layers are stateless:
+//! what they read comes from the grid and [`LayerParams`], so live tuning needs no rebuilding.
 
 pub mod fusion;
 pub mod inflation;
@@ -18,13 +20,80 @@ pub mod stereo_only;
 use crate::fusion::FusionParams;
 use crate::inflate::InflationParams;
 use crate::rolling_grid::RollingGrid;
+use std::collections::BTreeMap;
 use terrain_core::cost::UNKNOWN;
 
-/// What every layer may read besides the grid (the node's tunable parameters).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// A parameter a layer reads: the cost map node declares it as `~<name>` with this default,
+/// range and doc (units in both), and serves it live when `tunable`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LayerParam {
+    pub name: &'static str,
+    pub default: f64,
+    pub range: (f64, f64),
+    pub doc: &'static str,
+    pub tunable: bool,
+}
+
+/// The values of the layers' parameters, by name; one not set has its declared default.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LayerValues(BTreeMap<&'static str, f64>);
+
+impl LayerValues {
+    pub fn set(&mut self, name: &'static str, value: f64) {
+        self.0.insert(name, value);
+    }
+
+    /// The value of `name`, a parameter some registered layer declares.
+    pub fn get(&self, name: &str) -> f64 {
+        self.0.get(name).copied().unwrap_or_else(|| {
+            declared().iter().find(|d| d.name == name).unwrap_or_else(|| panic!("no layer declares {name}")).default
+        })
+    }
+}
+
+/// Every parameter the registered layers declare, each once, in registry order (two layers
+/// may read one parameter, declared alike: the stereo-only height).
+pub fn declared() -> Vec<LayerParam> {
+    let mut all: Vec<LayerParam> = Vec::new();
+    for p in REGISTRY.iter().flat_map(|l| l.params()) {
+        if !all.iter().any(|q| q.name == p.name) {
+            all.push(*p);
+        }
+    }
+    all
+}
+
+/// What every layer may read besides the grid: the values of the declared parameters, and the
+/// built-in layers' typed views of them.
+#[derive(Debug, Clone, PartialEq)]
 pub struct LayerParams {
     pub fusion: FusionParams,
     pub inflation: InflationParams,
+    pub values: LayerValues,
+}
+
+impl LayerParams {
+    pub fn from_values(values: LayerValues) -> LayerParams {
+        let fusion = FusionParams {
+            stereo_obstacle_height_m: values.get(fusion::STEREO_OBSTACLE_HEIGHT.name) as f32,
+            override_height_m: values.get(fusion::OVERRIDE_HEIGHT.name) as f32,
+            min_confidence: values.get(fusion::MIN_CONFIDENCE.name) as f32,
+            max_novelty: values.get(fusion::MAX_NOVELTY.name) as f32,
+        };
+        let inflation = InflationParams {
+            inscribed_radius_m: values.get(inflation::ROBOT_HALF_WIDTH.name),
+            inflation_radius_m: values.get(inflation::INFLATION_RADIUS.name),
+            cost_scaling: values.get(inflation::COST_SCALING.name),
+        };
+        LayerParams { fusion, inflation, values }
+    }
+}
+
+impl Default for LayerParams {
+    /// Every declared parameter at its default.
+    fn default() -> Self {
+        LayerParams::from_values(LayerValues::default())
+    }
 }
 
 /// One pass over the map's costs.
@@ -33,6 +102,10 @@ pub trait CostLayer: Send + Sync {
     fn name(&self) -> &'static str;
     /// One line for the node's documentation and errors.
     fn doc(&self) -> &'static str;
+    /// The parameters it reads (from [`LayerParams`]).
+    fn params(&self) -> &'static [LayerParam] {
+        &[]
+    }
     /// Updates `costs` (costmap_2d scale, one per cell of `grid.geometry`, row-major).
     fn update(&self, grid: &RollingGrid, p: &LayerParams, costs: &mut Vec<i8>);
 }
@@ -168,6 +241,37 @@ mod tests {
         let costs = LayerStack::parse("fusion,stereo_only").unwrap().costs(&g, &LayerParams::default());
         assert_eq!(costs[3], LETHAL);
         assert_eq!(costs[10 * 30 + 10], FREE, "stereo saw the puddle's cell, so it overwrote it");
+    }
+
+    #[test]
+    fn layers_declare_their_parameters_once_and_alike() {
+        let names: Vec<&str> = declared().iter().map(|d| d.name).collect();
+        assert_eq!(
+            names,
+            [
+                "stereo_obstacle_height_m",
+                "override_height_m",
+                "min_confidence",
+                "max_novelty",
+                "robot_half_width_m",
+                "inflation_radius_m",
+                "cost_scaling_factor"
+            ]
+        );
+        // A parameter two layers read is declared the same by both.
+        for p in REGISTRY.iter().flat_map(|l| l.params()) {
+            assert_eq!(declared().iter().find(|d| d.name == p.name), Some(p));
+        }
+        for d in declared() {
+            assert!(d.range.0 <= d.default && d.default <= d.range.1, "{}'s default is outside its range", d.name);
+        }
+        // The defaults are the paper's map's.
+        let p = LayerParams::default();
+        assert_eq!((p.fusion.stereo_obstacle_height_m, p.fusion.override_height_m), (0.04, 0.15));
+        assert_eq!((p.inflation.inscribed_radius_m, p.inflation.inflation_radius_m), (0.15, 0.6));
+        let mut v = LayerValues::default();
+        v.set("robot_half_width_m", 0.3);
+        assert_eq!(LayerParams::from_values(v).inflation.inscribed_radius_m, 0.3);
     }
 
     #[test]

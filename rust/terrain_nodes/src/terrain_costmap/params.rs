@@ -3,7 +3,7 @@
 
 use terrain_map::fusion::FusionParams;
 use terrain_map::inflate::InflationParams;
-use terrain_map::layers::{LayerParams, LayerStack};
+use terrain_map::layers::{LayerParams, LayerStack, LayerValues};
 use terrain_ros::params::Params;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -14,6 +14,8 @@ pub struct CostmapParams {
     pub resolution_m: f64,
     pub fusion: FusionParams,
     pub inflation: InflationParams,
+    /// Every layer parameter's value, as read (`fusion` and `inflation` are views of them).
+    pub layer_values: LayerValues,
     /// The `~costmap`'s layers, in order (`terrain_map::layers`).
     pub layers: LayerStack,
     pub max_stereo_range_m: f64,
@@ -25,7 +27,8 @@ pub struct CostmapParams {
 }
 
 /// Parameters tunable while the node runs (dynamic_reconfigure): how heights, the classifier's
-/// labels and the robot's size become costs. The map's size, frames and matching are fixed.
+/// labels and the robot's size become costs; the layers' parameters they declare tunable (a test
+/// holds the two lists together). The map's size, frames and matching are fixed.
 pub const TUNABLE: &[&str] = &[
     "stereo_obstacle_height_m",
     "override_height_m",
@@ -42,41 +45,19 @@ pub const DEFAULT_LAYERS: &str = "fusion,inflation";
 impl CostmapParams {
     /// What the layers read.
     pub fn layer_params(&self) -> LayerParams {
-        LayerParams { fusion: self.fusion, inflation: self.inflation }
+        LayerParams { fusion: self.fusion, inflation: self.inflation, values: self.layer_values.clone() }
     }
 
     pub fn read(p: &mut Params) -> Self {
         let size_m =
             p.f64("size_m", 15.0, "side of the square rolling map around the robot (paper: ~15 m) [m]", (1.0, 200.0));
         let resolution_m = p.f64("resolution_m", 0.05, "map cell size [m/cell]", (0.01, 1.0));
-        let d = FusionParams::default();
-        let fusion = FusionParams {
-            stereo_obstacle_height_m: p.f64("stereo_obstacle_height_m", d.stereo_obstacle_height_m as f64, "stereo-only obstacle height, for the stereo-only map and where the classifier is silent (paper §2: 4 cm) [m]", (0.005, 2.0)) as f32,
-            override_height_m: p.f64("override_height_m", d.override_height_m as f64, "stereo above this is lethal whatever the classifier says (paper §5.2: 15 cm) [m]", (0.01, 5.0)) as f32,
-            min_confidence: p.f64("min_confidence", d.min_confidence as f64, "classifier pixels less confident than this are not used [0..1]", (0.0, 1.0)) as f32,
-            max_novelty: p.f64("max_novelty", d.max_novelty as f64, "classifier pixels more novel than this are not used (1 = typical distance between labelled pixels)", (0.0, 1e9)) as f32,
-        };
-        let i = InflationParams::default();
-        let inflation = InflationParams {
-            inscribed_radius_m: p.f64(
-                "robot_half_width_m",
-                i.inscribed_radius_m,
-                "the robot's half-width: cells this close to an obstacle are inscribed (paper §5.2.1: 15 cm) [m]",
-                (0.0, 5.0),
-            ),
-            inflation_radius_m: p.f64(
-                "inflation_radius_m",
-                i.inflation_radius_m,
-                "cost decays out to this distance from obstacles [m]",
-                (0.0, 10.0),
-            ),
-            cost_scaling: p.f64(
-                "cost_scaling_factor",
-                i.cost_scaling,
-                "exponential decay rate of inflated cost, as costmap_2d [1/m]",
-                (0.0, 100.0),
-            ),
-        };
+        // The layers' own parameters, as they declare them (terrain_map::layers).
+        let mut values = LayerValues::default();
+        for d in terrain_map::layers::declared() {
+            values.set(d.name, p.f64(d.name, d.default, d.doc, d.range));
+        }
+        let LayerParams { fusion, inflation, values } = LayerParams::from_values(values);
         let names = p.string(
             "layers",
             DEFAULT_LAYERS,
@@ -93,6 +74,7 @@ impl CostmapParams {
             resolution_m,
             fusion,
             inflation,
+            layer_values: values,
             layers,
             max_stereo_range_m: p.f64("max_stereo_range_m", 8.0, "stereo points farther than this are not mapped: height error grows with range squared [m]", (0.5, 100.0)),
             max_vote_range_m: p.f64("max_classifier_range_m", 12.0, "classifier pixels landing farther than this are not mapped [m]", (0.5, 100.0)),
