@@ -30,6 +30,9 @@ pub const DIAGNOSTIC: &str = "terrain_nav: stereo ground";
 pub const TOPIC_CLOUD: &str = "points2";
 /// Input: the right camera's camera_info, for stereo's f·B (−P[3]) and so its depth noise.
 pub const TOPIC_RIGHT_INFO: &str = "right/camera_info";
+
+/// Right camera_infos kept by stamp (a second of a 10 Hz camera) for the clouds of their stamps.
+const RECENT_RIGHT_INFOS: usize = 10;
 /// Input: tf, for the camera's mount on the robot.
 pub const TOPIC_TF: &str = "/tf";
 pub const TOPIC_TF_STATIC: &str = "/tf_static";
@@ -164,7 +167,10 @@ struct GroundNode {
     tf: TfBuffer,
     /// The last mount tf gave (a mount is rigid: a frame whose tf is late keeps it).
     mount: Option<Mount>,
+    /// The noise model of the latest sound right camera_info, for a cloud whose own has not come.
     noise: Option<StereoNoise>,
+    /// Each recent sound right camera_info's noise model, by stamp: a cloud uses its own.
+    noises: crate::stamp_sync::Recent<rosrust::Time, Option<StereoNoise>>,
     labelled: Box<dyn Publisher<PointCloud2>>,
     plane: Box<dyn Publisher<ModelCoefficients>>,
     reporter: Reporter,
@@ -192,6 +198,7 @@ impl GroundNode {
                 let fb = -info.P[3];
                 self.noise = (self.params.disparity_noise_px > 0.0)
                     .then_some(StereoNoise { fb_px_m: fb, disparity_sigma_px: self.params.disparity_noise_px });
+                self.noises.push(info.header.stamp, self.noise);
             }
             Some(why) => {
                 // The noise model keeps the last sound f·B (or none): heights stay as they were.
@@ -243,7 +250,9 @@ impl GroundNode {
         let r2 = (self.params.max_range_m * self.params.max_range_m) as f32;
         cloud.points.retain(|p| p.coords.norm_squared() <= r2);
         let (mount, mount_from) = self.mount(&frame, stamp.seconds());
-        let estimate = match self.tracker.update(&cloud, &mount, self.noise) {
+        // The cloud's own camera_info (as image_geometry users pair them), else the latest sound one.
+        let noise = self.noises.get(stamp).copied().unwrap_or(self.noise);
+        let estimate = match self.tracker.update(&cloud, &mount, noise) {
             Ok(e) => e,
             Err(e) => {
                 self.reporter.report(
@@ -360,6 +369,7 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Vec<Subscripti
         tf: TfBuffer::default(),
         mount: None,
         noise: None,
+        noises: crate::stamp_sync::Recent::new(RECENT_RIGHT_INFOS),
         labelled: bus.publisher(TOPIC_LABELLED, 2, false)?,
         plane: bus.publisher(TOPIC_PLANE, 2, false)?,
         reporter: Reporter::new(bus, DIAGNOSTIC)?,
@@ -375,7 +385,8 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Vec<Subscripti
         })?);
     }
     let (n, b) = (node.clone(), bus.clone());
-    subs.push(bus.subscribe(TOPIC_RIGHT_INFO, 1, move |m: CameraInfo| {
+    // Queue as many as it keeps: each cloud's own camera_info must still be here when it comes.
+    subs.push(bus.subscribe(TOPIC_RIGHT_INFO, RECENT_RIGHT_INFOS, move |m: CameraInfo| {
         crate::guard::call(&n, &b, "a right camera_info", |n| n.on_right_info(&b, &m))
     })?);
     let (n, b) = (node, bus.clone());
@@ -567,6 +578,35 @@ mod tests {
         );
         assert!(status[1].contains("labelled on the last good plane (1.00 m below"), "{status:?}");
         assert_eq!(bus.published::<PointCloud2>(TOPIC_LABELLED).len(), 2);
+    }
+
+    #[test]
+    fn each_cloud_takes_the_noise_model_of_its_own_right_camera_info() {
+        let bus = MemoryBus::new();
+        let _s = node(&bus);
+        let info = |stamp_s: i64, fb: f64| {
+            let mut info = CameraInfo { width: 640, height: 480, ..Default::default() };
+            info.header.stamp = rosrust::Time::from_nanos(stamp_s * 1_000_000_000);
+            info.P = [500.0, 0.0, 320.0, -fb, 0.0, 500.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+            info
+        };
+        // The cloud's own camera_info (stamp 1 s), then the next frame's, another head's f·B,
+        // before the cloud comes; then a cloud whose own never comes.
+        bus.inject(TOPIC_RIGHT_INFO, info(1, 50.0));
+        bus.inject(TOPIC_RIGHT_INFO, info(2, 500.0));
+        bus.inject(TOPIC_CLOUD, scene());
+        let mut late = scene();
+        late.header.stamp = rosrust::Time::from_nanos(3_000_000_000);
+        bus.inject(TOPIC_CLOUD, late);
+        bus.spin();
+        let diag = bus.published::<terrain_ros::msgs::diagnostic_msgs::DiagnosticArray>(TOPIC_DIAGNOSTICS);
+        let model: Vec<String> = diag
+            .iter()
+            .filter_map(|d| d.status[0].values.iter().find(|kv| kv.key == "noise_model").map(|kv| kv.value.clone()))
+            .collect();
+        assert_eq!(model.len(), 2, "{model:?}");
+        assert!(model[0].starts_with("f·B 50.0 px·m"), "the cloud of 1 s uses the camera_info of 1 s: {model:?}");
+        assert!(model[1].starts_with("f·B 500.0 px·m"), "a cloud with none of its own, the latest: {model:?}");
     }
 
     #[test]
