@@ -131,7 +131,10 @@ impl Classifier {
 
     fn on_camera_info<B: Bus>(&mut self, bus: &B, msg: CameraInfo) {
         match camera_from_info(&msg) {
-            Ok(c) => self.selfl.camera = Some(c),
+            Ok(c) => {
+                self.selfl.camera = Some(c);
+                self.selfl.cameras.push(msg.header.stamp, c);
+            }
             Err(e) => self.input_errors.log(bus, Level::Error, format!("self-labels: bad camera_info: {e}")),
         }
     }
@@ -345,7 +348,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
         subs.push(bus.subscribe_ref(TOPIC_LABELLED, 4, move |m: &PointCloud2| {
             crate::guard::call(&n3, &b3, "a labelled cloud", |n| n.on_cloud(&b3, m))
         })?);
-        subs.push(bus.subscribe(TOPIC_CAMERA_INFO, 1, move |m: CameraInfo| {
+        subs.push(bus.subscribe(TOPIC_CAMERA_INFO, self_labelling::SELF_LABEL_CAMERAS, move |m: CameraInfo| {
             crate::guard::call(&n4, &b4, "a camera info", |n| n.on_camera_info(&b4, m))
         })?);
     }

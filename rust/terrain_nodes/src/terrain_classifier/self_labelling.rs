@@ -9,7 +9,10 @@ use super::*;
 pub(super) struct SelfLabelling {
     pub(super) training: Option<SelfTraining>,
     pub(super) human_version: String,
+    /// The latest sound camera model, for a frame whose own camera_info has not come.
     pub(super) camera: Option<PinholeCamera>,
+    /// Recent camera models by stamp: a frame is projected through the one of its stamp.
+    pub(super) cameras: Recent<rosrust::Time, PinholeCamera>,
     /// The last few labelled clouds (points, heights [m]), for the pending frame of their stamp.
     pub(super) clouds: Recent<rosrust::Time, (Vec<[f32; 3]>, Vec<f32>)>,
     pub(super) pending: Option<(rosrust::Time, FrameFeatures, LabelImage)>,
@@ -19,12 +22,17 @@ pub(super) struct SelfLabelling {
 /// Labelled clouds kept for a frame whose features wait for the cloud of their stamp.
 const SELF_LABEL_CLOUDS: usize = 4;
 
+/// Camera models kept by stamp (and the camera_info subscription's queue): a second of a
+/// 10 Hz camera.
+pub(super) const SELF_LABEL_CAMERAS: usize = 10;
+
 impl SelfLabelling {
     pub(super) fn new() -> Self {
         SelfLabelling {
             training: None,
             human_version: String::new(),
             camera: None,
+            cameras: Recent::new(SELF_LABEL_CAMERAS),
             clouds: Recent::new(SELF_LABEL_CLOUDS),
             pending: None,
             frames: 0,
@@ -47,12 +55,13 @@ impl Classifier {
     /// Learns from the pending frame once its own cloud is here; retrains every n frames.
     pub(super) fn self_label<B: Bus>(&mut self, bus: &B) {
         let sl = &mut self.selfl;
-        let (Some(training), Some(camera), Some((stamp, _, _))) =
-            (sl.training.as_mut(), sl.camera, sl.pending.as_ref())
-        else {
+        let Some(stamp) = sl.pending.as_ref().map(|(s, _, _)| *s) else { return };
+        // The frame's own camera model (as image_geometry users pair them), else the latest.
+        let camera = sl.cameras.get(stamp).copied().or(sl.camera);
+        let (Some(training), Some(camera)) = (sl.training.as_mut(), camera) else {
             return;
         };
-        let Some((pts, hs)) = sl.clouds.get(*stamp) else { return };
+        let Some((pts, hs)) = sl.clouds.get(stamp) else { return };
         let (_, frame, human) = sl.pending.take().unwrap();
         if (camera.width as usize, camera.height as usize) != (human.width, human.height) {
             bus.log(
