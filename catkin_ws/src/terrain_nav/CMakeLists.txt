@@ -5,11 +5,15 @@ find_package(catkin REQUIRED)
 catkin_package()
 
 # The nodes are Rust binaries built by cargo from the repository root; catkin only places them
-# where rosrun/roslaunch look (devel/lib/terrain_nav). Keep this list in step with
-# rust/terrain_nodes/src/bin/.
-set(TERRAIN_NAV_NODES stereo_monitor terrain_stereo stereo_ground terrain_classifier terrain_costmap terrain_planner terrain_motor terrain_perception terrain_teach push_model)
-
+# where rosrun/roslaunch look (devel/lib/terrain_nav): one for each rust/terrain_nodes/src/bin/*.rs
+# (CONFIGURE_DEPENDS: a new one is picked up by the next catkin_make).
 get_filename_component(TERRAIN_NAV_ROOT "${CMAKE_CURRENT_SOURCE_DIR}/../../.." ABSOLUTE)
+file(GLOB TERRAIN_NAV_NODE_SOURCES CONFIGURE_DEPENDS "${TERRAIN_NAV_ROOT}/rust/terrain_nodes/src/bin/*.rs")
+set(TERRAIN_NAV_NODES "")
+foreach(source ${TERRAIN_NAV_NODE_SOURCES})
+  get_filename_component(node "${source}" NAME_WE)
+  list(APPEND TERRAIN_NAV_NODES ${node})
+endforeach()
 set(TERRAIN_NAV_BIN_DIR "${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}")
 
 set(link_commands "")

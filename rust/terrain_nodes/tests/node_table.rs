@@ -1,7 +1,7 @@
 //! The graph's one table of nodes (`terrain_nodes::node_table`) and `launch/graph.launch` say
 //! the same: the separate graph's terrain_nav nodes are the table's, in its order, each in the
 //! table's namespace with the table's remaps (the one process starts its stages from the table,
-//! so the two graphs cannot drift); and each node has its binary, listed where catkin links it.
+//! so the two graphs cannot drift); and each node has its binary and its `[[bin]]`.
 
 use std::collections::BTreeSet;
 use terrain_nodes::node_table::{rows, Namespace, Row};
@@ -73,19 +73,15 @@ fn graph_launch_is_the_node_table() {
 }
 
 #[test]
-fn every_node_of_the_table_has_its_binary_where_catkin_links_it() {
+fn every_node_of_the_table_has_its_binary() {
     let cargo = root("rust/terrain_nodes/Cargo.toml");
+    // catkin links one node for each src/bin/*.rs (a glob), so the binary's file is enough there.
     let cmake = root("catkin_ws/src/terrain_nav/CMakeLists.txt");
-    let linked = cmake.lines().find(|l| l.starts_with("set(TERRAIN_NAV_NODES")).expect("the node list");
+    assert!(cmake.contains("rust/terrain_nodes/src/bin/*.rs"), "CMakeLists.txt no longer links every binary");
     for row in rows() {
         let bin = root(&format!("rust/terrain_nodes/src/bin/{}.rs", row.name));
         assert!(bin.contains("run::node_main::<"), "src/bin/{}.rs does not run its node through node_main", row.name);
         assert!(cargo.contains(&format!("name = \"{}\"", row.name)), "no [[bin]] {} in Cargo.toml", row.name);
-        assert!(
-            linked.split_whitespace().any(|w| w.trim_end_matches(')') == row.name),
-            "CMakeLists.txt links no {}",
-            row.name
-        );
     }
 }
 
