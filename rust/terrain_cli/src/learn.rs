@@ -35,7 +35,7 @@ impl BackboneArgs {
     }
 }
 
-fn load_rgb(p: &Path) -> Result<RgbImage> {
+pub(crate) fn load_rgb(p: &Path) -> Result<RgbImage> {
     Ok(image::open(p).with_context(|| format!("reading image {}", p.display()))?.to_rgb8())
 }
 

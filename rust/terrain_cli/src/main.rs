@@ -7,6 +7,7 @@ mod learn;
 mod progress;
 mod run_bag;
 mod sim;
+mod suggest;
 mod train_paper;
 mod yardstick;
 
@@ -31,6 +32,9 @@ enum Command {
     Classify(learn::ClassifyArgs),
     /// Accuracy and IoU against truth masks; optionally the learning curve (CSV + PNG).
     Eval(learn::EvalArgs),
+    /// Where to paint next: the regions of the images the model has never seen the like of
+    /// or is least sure of, ranked; <name>_suggest.png with them boxed.
+    Suggest(suggest::SuggestArgs),
     /// Train the paper's ConvNet (§3.1) on an ImageNet-style folder; resumable.
     TrainPaper(train_paper::TrainPaperArgs),
     /// Distil the shipped ImageNet backbone into the paper's ConvNet on unlabelled frames.
@@ -56,6 +60,7 @@ fn main() -> anyhow::Result<()> {
         Command::Train(args) => learn::train(args),
         Command::Classify(args) => learn::classify_cmd(args),
         Command::Eval(args) => learn::eval(args),
+        Command::Suggest(args) => suggest::run(args),
         Command::TrainPaper(args) => train_paper::train_paper(args),
         Command::Distil(args) => train_paper::run_distil(args),
         Command::Yardstick(args) => yardstick::run(args),

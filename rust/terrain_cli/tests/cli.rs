@@ -43,6 +43,45 @@ fn train_classify_eval_and_learning_curve() {
         "{out}"
     );
 
+    // Where to paint next, on the stroked frame and another: ranked regions, none on what the
+    // strokes covered, each frame written with its regions boxed.
+    let (ok, out) = run(&[
+        "suggest",
+        "--device",
+        "cpu",
+        "--model",
+        s(&model),
+        "--image",
+        s(&data(&format!("{f1}.png"))),
+        "--image",
+        s(&data(&format!("{f2}.png"))),
+        "--out-dir",
+        s(&dir),
+    ]);
+    assert!(
+        ok && out.lines().any(|l| l.starts_with("1. ")) && (out.contains("untaught") || out.contains("unsure")),
+        "{out}"
+    );
+    let strokes = image::open(data(&format!("{f1}_strokes.png"))).unwrap().to_luma8();
+    for line in out.lines().filter(|l| l.contains(&format!("{f1}.png: "))) {
+        let b: Vec<u32> = line
+            .split("box (")
+            .nth(1)
+            .unwrap()
+            .split(&['(', ')', ',', '-', ' '][..])
+            .filter_map(|t| t.parse().ok())
+            .take(4)
+            .collect();
+        let stroked = (b[1]..b[3])
+            .flat_map(|y| (b[0]..b[2]).map(move |x| (x, y)))
+            .filter(|&(x, y)| strokes.get_pixel(x, y).0[0] != 0)
+            .count();
+        let area = ((b[2] - b[0]) * (b[3] - b[1])) as usize;
+        assert!(stroked * 20 < area, "a suggestion on what was stroked ({stroked} of {area} px): {line}");
+    }
+    let boxed = image::open(dir.join(format!("{f2}_suggest.png"))).unwrap().to_rgb8();
+    assert_eq!(boxed.dimensions(), (640, 480));
+
     let (ok, out) = run(&[
         "classify",
         "--device",

@@ -15,6 +15,7 @@ pub mod novelty;
 pub mod recipe;
 pub mod self_labels;
 pub mod smooth;
+pub mod suggest;
 pub mod superpixels;
 pub mod train_options;
 pub mod training_samples;

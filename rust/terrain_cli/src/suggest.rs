@@ -1,0 +1,127 @@
+//! `terrain_nav suggest`: where to paint next. Labels each image with the model, ranks the
+//! regions it has never seen the like of or is least sure of (`terrain_learn::suggest`), prints
+//! them best first and writes `<name>_suggest.png`: the image with each region boxed and
+//! numbered by rank (magenta untaught, yellow unsure).
+
+use crate::learn::{load_rgb, BackboneArgs};
+use anyhow::Result;
+use clap::Args;
+use image::RgbImage;
+use std::path::PathBuf;
+use terrain_core::atomic::save_png_atomic;
+use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
+use terrain_learn::classify::{Abstain, LabelImage};
+use terrain_learn::model::Model;
+use terrain_learn::suggest::{suggest, SuggestParams, Suggestion, Why};
+
+#[derive(Args)]
+pub struct SuggestArgs {
+    #[command(flatten)]
+    backbone: BackboneArgs,
+    #[arg(long)]
+    model: PathBuf,
+    /// The frames to look at (the one being taught and other recent ones).
+    #[arg(long, required = true)]
+    image: Vec<PathBuf>,
+    /// Writes <name>_suggest.png per image.
+    #[arg(long)]
+    out_dir: PathBuf,
+    /// How many regions, best first, over all the images.
+    #[arg(long, default_value_t = SuggestParams::default().top)]
+    top: usize,
+    /// Novelty above this is untaught (1 = as far out as the strokes themselves go).
+    #[arg(long, default_value_t = SuggestParams::default().untaught_above)]
+    untaught_above: f32,
+    /// Confidence below this is unsure.
+    #[arg(long, default_value_t = SuggestParams::default().unsure_below)]
+    unsure_below: f32,
+    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<ComputeChoice>())]
+    device: ComputeChoice,
+}
+
+/// `img` with each suggestion of its frame boxed, 3 px wide, and its rank as that many dots.
+fn picture(img: &RgbImage, frame: usize, ranked: &[Suggestion]) -> RgbImage {
+    let mut out = img.clone();
+    let (w, h) = (out.width() as usize, out.height() as usize);
+    let mut put = |x: usize, y: usize, c: [u8; 3]| {
+        if x < w && y < h {
+            out.put_pixel(x as u32, y as u32, image::Rgb(c));
+        }
+    };
+    for (rank, s) in ranked.iter().enumerate().filter(|(_, s)| s.frame == frame) {
+        let colour = match s.why {
+            Why::Untaught => [230, 0, 230],
+            Why::Unsure => [250, 220, 0],
+        };
+        let (x0, y0, x1, y1) = s.bbox;
+        for t in 0..3 {
+            for x in x0..x1 {
+                put(x, y0 + t, colour);
+                put(x, y1.saturating_sub(1 + t), colour);
+            }
+            for y in y0..y1 {
+                put(x0 + t, y, colour);
+                put(x1.saturating_sub(1 + t), y, colour);
+            }
+        }
+        for dot in 0..=rank {
+            for dy in 0..4 {
+                for dx in 0..4 {
+                    put(x0 + 6 + dot * 7 + dx, y0 + 6 + dy, colour);
+                }
+            }
+        }
+    }
+    out
+}
+
+pub fn run(a: SuggestArgs) -> Result<()> {
+    let bb = a.backbone.load()?;
+    let model = Model::load(&a.model)?;
+    model.check_backbone(bb.as_ref())?;
+    let (mut labeller, path) = DenseLabeller::new(bb, a.device, Backends::PRIMARY)?;
+    eprintln!("{path}");
+    std::fs::create_dir_all(&a.out_dir)?;
+    let mut images = Vec::new();
+    let mut labels: Vec<LabelImage> = Vec::new();
+    for p in &a.image {
+        let img = load_rgb(p)?;
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        labels.push(labeller.label(&model, img.as_raw(), w, h, Abstain::default(), false).labels);
+        images.push(img);
+    }
+    let params = SuggestParams {
+        top: a.top,
+        untaught_above: a.untaught_above,
+        unsure_below: a.unsure_below,
+        ..Default::default()
+    };
+    let ranked = suggest(&labels.iter().collect::<Vec<_>>(), &params);
+    if ranked.is_empty() {
+        println!(
+            "nothing to suggest: every region is taught and sure (novelty ≤ {}, confidence ≥ {})",
+            params.untaught_above, params.unsure_below
+        );
+    }
+    for (rank, s) in ranked.iter().enumerate() {
+        let (w, h) = (labels[s.frame].width, labels[s.frame].height);
+        println!(
+            "{}. {}: {}, {:.1} % of the frame, box ({}, {})-({}, {}), look at ({}, {})",
+            rank + 1,
+            a.image[s.frame].display(),
+            s.why.name(),
+            100.0 * s.pixels as f64 / (w * h) as f64,
+            s.bbox.0,
+            s.bbox.1,
+            s.bbox.2,
+            s.bbox.3,
+            s.centre.0,
+            s.centre.1
+        );
+    }
+    for (k, (p, img)) in a.image.iter().zip(&images).enumerate() {
+        let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("image");
+        save_png_atomic(&picture(img, k, &ranked), &a.out_dir.join(format!("{stem}_suggest.png")))?;
+    }
+    Ok(())
+}
