@@ -51,12 +51,6 @@ impl PipelineParams {
         let s = self.stages.iter().find(|s| s.name == N::NAME).unwrap_or_else(|| panic!("{} is no stage", N::NAME));
         s.value.downcast_ref().expect("a stage's parameters are its node's")
     }
-
-    /// Node `N`'s parameters, to change before [`start`].
-    pub fn of_mut<N: Node>(&mut self) -> &mut N::Params {
-        let s = self.stages.iter_mut().find(|s| s.name == N::NAME).unwrap_or_else(|| panic!("{} is no stage", N::NAME));
-        s.value.downcast_mut().expect("a stage's parameters are its node's")
-    }
 }
 
 /// The stages in graph order, by their node names (`/terrain_classifier`) less the slash: each
