@@ -259,6 +259,33 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     wait_for("the overlays", Duration::from_secs(30), || {
         (b.script("return [...document.querySelectorAll('#overlays img')].filter(i => i.complete && i.naturalWidth > 0).length").as_u64() >= Some(2)).then_some(())
     });
+    // Where to paint next: after Train the page lists the regions to paint, and a click on one
+    // goes to its frame.
+    let suggested = wait_for("the suggestions", Duration::from_secs(30), || {
+        let n = b.script("return document.querySelectorAll('#suggest button').length").as_u64()?;
+        (n >= 1).then(|| b.script("return document.querySelector('#suggest button').dataset.frame"))
+    });
+    let suggested = suggested.as_str().expect("a frame id").to_string();
+    b.click("#suggest button");
+    wait_for("the suggested frame on the canvas", Duration::from_secs(10), || {
+        (b.script("return document.querySelector('#frames img.current').dataset.id").as_str()
+            == Some(suggested.as_str()))
+        .then_some(())
+    });
+    let listed: Value =
+        ureq::get(&format!("{page}/api/suggest")).timeout(Duration::from_secs(30)).call().unwrap().into_json().unwrap();
+    assert!(
+        listed
+            .as_array()
+            .is_some_and(|l| !l.is_empty() && l.iter().all(|s| s["why"] == "untaught" || s["why"] == "unsure")),
+        "{listed}"
+    );
+    eprintln!("[teach] paint next: {listed}");
+    b.click("#frames img[data-id=\"2\"]");
+    wait_for("frame 2 on the canvas again", Duration::from_secs(10), || {
+        (b.script("return document.querySelector('#frames img.current').dataset.id").as_str() == Some("2"))
+            .then_some(())
+    });
     // Hover: per-class probability and novelty of the pixel under the pointer.
     b.hover(&canvas, (w as i64, h as i64), (320, 400));
     let probe =

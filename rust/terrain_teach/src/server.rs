@@ -136,12 +136,16 @@ fn handle(mut req: Request, token: &str, state: &Mutex<TeachState>, robot: &dyn 
     let _ = req.respond(reply);
 }
 
+/// How many regions the page suggests painting next.
+const SUGGESTIONS: usize = 5;
+
 fn route(method: &Method, path: &str, url: &str, body: Vec<u8>, state: &Mutex<TeachState>, robot: &dyn Robot) -> Reply {
     let mut s = state.lock().unwrap();
     match (method, path) {
         (Method::Get, "/") | (Method::Get, "/index.html") => Response::from_data(PAGE.as_bytes().to_vec())
             .with_header(Header::from_bytes("Content-Type", "text/html; charset=utf-8").unwrap()),
         (Method::Get, "/api/state") => json(200, s.summary()),
+        (Method::Get, "/api/suggest") => s.suggestions(SUGGESTIONS).map_or_else(teach_error, |v| json(200, v)),
         (Method::Get, p) if p.starts_with("/api/frame/") => {
             match id_in(p, "/api/frame/").ok_or(TeachError::NoFrame(0)).and_then(|id| s.frame(id)) {
                 Ok(f) => png(f.width, f.height, f.rgb.clone(), true),

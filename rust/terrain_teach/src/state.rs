@@ -228,6 +228,33 @@ impl TeachState {
         Ok(&f.labels.as_ref().unwrap().1)
     }
 
+    /// Where to paint next: the `top` regions, over every frame, the current model has never
+    /// seen the like of or cannot decide (`terrain_learn::suggest`), best first, as
+    /// `[{frame, why, share, bbox: [x0, y0, x1, y1], centre: [x, y]}]`.
+    pub fn suggestions(&mut self, top: usize) -> Result<serde_json::Value, TeachError> {
+        let ids: Vec<u32> = self.frames.iter().map(|f| f.id).collect();
+        let mut labels = Vec::with_capacity(ids.len());
+        for &id in &ids {
+            labels.push(self.labels(id)?.clone());
+        }
+        let params = terrain_learn::suggest::SuggestParams { top, ..Default::default() };
+        let ranked = terrain_learn::suggest::suggest(&labels.iter().collect::<Vec<_>>(), &params);
+        let list: Vec<serde_json::Value> = ranked
+            .iter()
+            .map(|s| {
+                let l = &labels[s.frame];
+                serde_json::json!({
+                    "frame": ids[s.frame],
+                    "why": s.why.name(),
+                    "share": s.pixels as f64 / (l.width * l.height) as f64,
+                    "bbox": [s.bbox.0, s.bbox.1, s.bbox.2, s.bbox.3],
+                    "centre": [s.centre.0, s.centre.1],
+                })
+            })
+            .collect();
+        Ok(serde_json::Value::Array(list))
+    }
+
     /// The red/green overlay of a frame under the current model, as RGB.
     pub fn overlay(&mut self, id: u32) -> Result<(usize, usize, Vec<u8>), TeachError> {
         let labels = self.labels(id)?.clone();
