@@ -3,7 +3,7 @@
 //! the Markdown pages outside the book (README, ARCHITECTURE, CHANGELOG, tests/README) link only
 //! to files and headings that exist.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, HashMap};
 use std::path::{Component, Path, PathBuf};
 use std::process::Command;
 
@@ -65,10 +65,8 @@ fn broken_links(book: &Path) -> Vec<String> {
         }
     }
     assert!(pages.len() >= 10, "the book has only {} pages: {pages:?}", pages.len());
-    let ids = |page: &Path| -> BTreeSet<String> {
-        let html = std::fs::read_to_string(page).unwrap();
-        attribute_values(&html, "id").into_iter().map(str::to_string).collect()
-    };
+    // Each page's ids, read once (print.html alone links to its own anchors thousands of times).
+    let mut ids: HashMap<PathBuf, BTreeSet<String>> = HashMap::new();
     let mut broken = Vec::new();
     for page in &pages {
         let html = std::fs::read_to_string(page).unwrap();
@@ -89,7 +87,11 @@ fn broken_links(book: &Path) -> Vec<String> {
                 continue;
             };
             if let Some(fragment) = fragment.filter(|f| !f.is_empty()) {
-                if !ids(&book.join(&target)).contains(fragment) {
+                let page_ids = ids.entry(target.clone()).or_insert_with(|| {
+                    let html = std::fs::read_to_string(book.join(&target)).unwrap();
+                    attribute_values(&html, "id").into_iter().map(str::to_string).collect()
+                });
+                if !page_ids.contains(fragment) {
                     broken.push(format!("{}: {link}: no #{fragment} in {}", here.display(), target.display()));
                 }
             }

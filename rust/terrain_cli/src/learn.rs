@@ -161,12 +161,23 @@ pub struct ClassifyArgs {
     device: ComputeChoice,
 }
 
-pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
-    let bb = a.backbone.load()?;
-    let model = Model::load(&a.model)?;
+/// The model at `model` and a labeller for it on `device` (its backbone checked against the
+/// model's; which path labels is said on stderr): what `classify` and `suggest` label with.
+pub(crate) fn model_and_labeller(
+    backbone: &BackboneArgs,
+    model: &Path,
+    device: ComputeChoice,
+) -> Result<(Model, DenseLabeller)> {
+    let bb = backbone.load()?;
+    let model = Model::load(model)?;
     model.check_backbone(bb.as_ref())?;
-    let (mut labeller, path) = DenseLabeller::new(bb, a.device, Backends::PRIMARY)?;
+    let (labeller, path) = DenseLabeller::new(bb, device, Backends::PRIMARY)?;
     eprintln!("{path}");
+    Ok((model, labeller))
+}
+
+pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
+    let (model, mut labeller) = model_and_labeller(&a.backbone, &a.model, a.device)?;
     std::fs::create_dir_all(&a.out_dir)?;
     for p in &a.image {
         let img = load_rgb(p)?;

@@ -3,15 +3,14 @@
 //! them best first and writes `<name>_suggest.png`: the image with each region boxed and
 //! numbered by rank (magenta untaught, yellow unsure).
 
-use crate::learn::{load_rgb, BackboneArgs};
+use crate::learn::{load_rgb, model_and_labeller, BackboneArgs};
 use anyhow::Result;
 use clap::Args;
 use image::RgbImage;
 use std::path::PathBuf;
 use terrain_core::atomic::save_png_atomic;
-use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
+use terrain_gpu::ComputeChoice;
 use terrain_learn::classify::{Abstain, LabelImage};
-use terrain_learn::model::Model;
 use terrain_learn::suggest::{suggest, SuggestParams, Suggestion, Why};
 
 #[derive(Args)]
@@ -76,11 +75,7 @@ fn picture(img: &RgbImage, frame: usize, ranked: &[Suggestion]) -> RgbImage {
 }
 
 pub fn run(a: SuggestArgs) -> Result<()> {
-    let bb = a.backbone.load()?;
-    let model = Model::load(&a.model)?;
-    model.check_backbone(bb.as_ref())?;
-    let (mut labeller, path) = DenseLabeller::new(bb, a.device, Backends::PRIMARY)?;
-    eprintln!("{path}");
+    let (model, mut labeller) = model_and_labeller(&a.backbone, &a.model, a.device)?;
     std::fs::create_dir_all(&a.out_dir)?;
     let mut images = Vec::new();
     let mut labels: Vec<LabelImage> = Vec::new();

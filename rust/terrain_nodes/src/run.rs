@@ -41,14 +41,10 @@ pub fn limit_message_bytes(params: &mut Params) {
     rosrust::set_max_message_bytes(max_message_bytes as usize);
 }
 
-/// Initialises the node, reads its parameters with `read`, logs them, and returns them.
-/// Invalid parameters are logged as one error listing every problem, and the process exits 2:
-/// a node must not run on a configuration its operator did not mean.
-pub fn start<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> P {
-    start_declared(node, read).0
-}
-
-/// As [`start`], also returning every parameter as declared and read (for [`tune`]).
+/// Initialises the node, reads its parameters with `read`, logs them, and returns them with
+/// every parameter as declared and read (for [`tune`]). Invalid parameters are logged as one
+/// error listing every problem, and the process exits 2: a node must not run on a
+/// configuration its operator did not mean.
 pub fn start_declared<P>(node: &str, read: impl FnOnce(&mut Params) -> P) -> (P, Vec<ParamSpec>) {
     terrain_core::allocator::keep_freed_buffers();
     rosrust::init(node);
@@ -111,34 +107,6 @@ pub fn tune_in<P: 'static>(
     let server = wired(&rosrust::name(), server.map_err(|e| format!("live tuning cannot start: {e}")));
     rosrust::ros_info!("tunable while running (dynamic_reconfigure, {ns}): {}", tunable.join(", "));
     server
-}
-
-/// [`serve`] for a node with live-tunable parameters: `wire` returns its [`Started`], and
-/// the parameters named `tunable` are served over dynamic_reconfigure (see [`tune`]).
-pub fn serve_tunable<P: 'static, E: std::fmt::Display>(
-    node: &str,
-    read: fn(&mut Params) -> P,
-    tunable: &[&str],
-    wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<Started<P>, E>,
-) {
-    let (params, specs) = start_declared(node, read);
-    let started = wired(node, wire(&terrain_ros::RosBus, params));
-    let _alive = started.subscriptions;
-    let _server = tune(read, &specs, tunable, started.retune);
-    rosrust::spin();
-}
-
-/// A node's whole `main`: start (init, parameters), wire the logic to a real master with
-/// `wire`, and spin. A wiring failure (a topic that cannot be advertised, a model that cannot be
-/// loaded) is logged and the process exits 1.
-pub fn serve<P, S, E: std::fmt::Display>(
-    node: &str,
-    read: impl FnOnce(&mut Params) -> P,
-    wire: impl FnOnce(&terrain_ros::RosBus, P) -> Result<S, E>,
-) {
-    let params = start(node, read);
-    let _alive = wired(node, wire(&terrain_ros::RosBus, params));
-    rosrust::spin();
 }
 
 /// The whole `main` of node `N`'s binary: its parameters read, validated and echoed (invalid

@@ -36,6 +36,12 @@ impl<S: Ord + Copy, T> Recent<S, T> {
         self.items.iter().find(|(s, _)| *s == stamp).map(|(_, t)| t)
     }
 
+    /// The message of exactly `stamp`, else the newest (for inputs that rarely change, such as a
+    /// camera's calibration, whose own message may not have come yet).
+    pub fn at_or_newest(&self, stamp: S) -> Option<&T> {
+        self.get(stamp).or_else(|| self.items.back().map(|(_, t)| t))
+    }
+
     /// Oldest first, as they came.
     pub fn iter(&self) -> impl DoubleEndedIterator<Item = (S, &T)> {
         self.items.iter().map(|(s, t)| (*s, t))

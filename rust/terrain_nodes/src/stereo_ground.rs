@@ -167,9 +167,8 @@ struct GroundNode {
     tf: TfBuffer,
     /// The last mount tf gave (a mount is rigid: a frame whose tf is late keeps it).
     mount: Option<Mount>,
-    /// The noise model of the latest sound right camera_info, for a cloud whose own has not come.
-    noise: Option<StereoNoise>,
-    /// Each recent sound right camera_info's noise model, by stamp: a cloud uses its own.
+    /// Each recent sound right camera_info's noise model, by stamp: a cloud uses its own, else
+    /// the newest.
     noises: crate::stamp_sync::Recent<rosrust::Time, Option<StereoNoise>>,
     labelled: Box<dyn Publisher<PointCloud2>>,
     plane: Box<dyn Publisher<ModelCoefficients>>,
@@ -196,9 +195,9 @@ impl GroundNode {
         match projection_problem(info).map(|p| format!("right camera_info: {p}")).or_else(|| baseline_problem(info)) {
             None => {
                 let fb = -info.P[3];
-                self.noise = (self.params.disparity_noise_px > 0.0)
+                let noise = (self.params.disparity_noise_px > 0.0)
                     .then_some(StereoNoise { fb_px_m: fb, disparity_sigma_px: self.params.disparity_noise_px });
-                self.noises.push(info.header.stamp, self.noise);
+                self.noises.push(info.header.stamp, noise);
             }
             Some(why) => {
                 // The noise model keeps the last sound f·B (or none): heights stay as they were.
@@ -251,7 +250,7 @@ impl GroundNode {
         cloud.points.retain(|p| p.coords.norm_squared() <= r2);
         let (mount, mount_from) = self.mount(&frame, stamp.seconds());
         // The cloud's own camera_info (as image_geometry users pair them), else the latest sound one.
-        let noise = self.noises.get(stamp).copied().unwrap_or(self.noise);
+        let noise = self.noises.at_or_newest(stamp).copied().flatten();
         let estimate = match self.tracker.update(&cloud, &mount, noise) {
             Ok(e) => e,
             Err(e) => {
@@ -368,7 +367,6 @@ pub fn start<B: Bus>(bus: &B, params: GroundNodeParams) -> Result<Vec<Subscripti
         params,
         tf: TfBuffer::default(),
         mount: None,
-        noise: None,
         noises: crate::stamp_sync::Recent::new(RECENT_RIGHT_INFOS),
         labelled: bus.publisher(TOPIC_LABELLED, 2, false)?,
         plane: bus.publisher(TOPIC_PLANE, 2, false)?,

@@ -131,10 +131,7 @@ impl Classifier {
 
     fn on_camera_info<B: Bus>(&mut self, bus: &B, msg: CameraInfo) {
         match camera_from_info(&msg) {
-            Ok(c) => {
-                self.selfl.camera = Some(c);
-                self.selfl.cameras.push(msg.header.stamp, c);
-            }
+            Ok(c) => self.selfl.cameras.push(msg.header.stamp, c),
             Err(e) => self.input_errors.log(bus, Level::Error, format!("self-labels: bad camera_info: {e}")),
         }
     }

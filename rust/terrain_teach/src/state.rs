@@ -233,12 +233,13 @@ impl TeachState {
     /// `[{frame, why, share, bbox: [x0, y0, x1, y1], centre: [x, y]}]`.
     pub fn suggestions(&mut self, top: usize) -> Result<serde_json::Value, TeachError> {
         let ids: Vec<u32> = self.frames.iter().map(|f| f.id).collect();
-        let mut labels = Vec::with_capacity(ids.len());
         for &id in &ids {
-            labels.push(self.labels(id)?.clone());
+            self.labels(id)?; // labelled now, or already for this model
         }
+        let labels: Vec<&LabelImage> =
+            self.frames.iter().map(|f| &f.labels.as_ref().expect("just labelled").1).collect();
         let params = terrain_learn::suggest::SuggestParams { top, ..Default::default() };
-        let ranked = terrain_learn::suggest::suggest(&labels.iter().collect::<Vec<_>>(), &params);
+        let ranked = terrain_learn::suggest::suggest(&labels, &params);
         let list: Vec<serde_json::Value> = ranked
             .iter()
             .map(|s| {

@@ -9,9 +9,8 @@ use super::*;
 pub(super) struct SelfLabelling {
     pub(super) training: Option<SelfTraining>,
     pub(super) human_version: String,
-    /// The latest sound camera model, for a frame whose own camera_info has not come.
-    pub(super) camera: Option<PinholeCamera>,
-    /// Recent camera models by stamp: a frame is projected through the one of its stamp.
+    /// Recent camera models by stamp: a frame is projected through the one of its stamp, else
+    /// the newest.
     pub(super) cameras: Recent<rosrust::Time, PinholeCamera>,
     /// The last few labelled clouds (points, heights [m]), for the pending frame of their stamp.
     pub(super) clouds: Recent<rosrust::Time, (Vec<[f32; 3]>, Vec<f32>)>,
@@ -31,7 +30,6 @@ impl SelfLabelling {
         SelfLabelling {
             training: None,
             human_version: String::new(),
-            camera: None,
             cameras: Recent::new(SELF_LABEL_CAMERAS),
             clouds: Recent::new(SELF_LABEL_CLOUDS),
             pending: None,
@@ -57,7 +55,7 @@ impl Classifier {
         let sl = &mut self.selfl;
         let Some(stamp) = sl.pending.as_ref().map(|(s, _, _)| *s) else { return };
         // The frame's own camera model (as image_geometry users pair them), else the latest.
-        let camera = sl.cameras.get(stamp).copied().or(sl.camera);
+        let camera = sl.cameras.at_or_newest(stamp).copied();
         let (Some(training), Some(camera)) = (sl.training.as_mut(), camera) else {
             return;
         };

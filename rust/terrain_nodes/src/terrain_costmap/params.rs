@@ -1,8 +1,6 @@
 //! The cost map's parameters: declared once (default, unit, range, doc) and read once at
 //! start-up; the names in [`TUNABLE`] may change while it runs.
 
-use terrain_map::fusion::FusionParams;
-use terrain_map::inflate::InflationParams;
 use terrain_map::layers::{LayerParams, LayerStack, LayerValues};
 use terrain_ros::params::Params;
 
@@ -12,10 +10,9 @@ pub struct CostmapParams {
     pub base_frame: String,
     pub size_m: f64,
     pub resolution_m: f64,
-    pub fusion: FusionParams,
-    pub inflation: InflationParams,
-    /// Every layer parameter's value, as read (`fusion` and `inflation` are views of them).
-    pub layer_values: LayerValues,
+    /// What the layers read: every layer parameter's value, as read, and the built-in layers'
+    /// views of them.
+    pub layer_params: LayerParams,
     /// The `~costmap`'s layers, in order (`terrain_map::layers`).
     pub layers: LayerStack,
     pub max_stereo_range_m: f64,
@@ -43,11 +40,6 @@ pub const TUNABLE: &[&str] = &[
 pub const DEFAULT_LAYERS: &str = "fusion,inflation";
 
 impl CostmapParams {
-    /// What the layers read.
-    pub fn layer_params(&self) -> LayerParams {
-        LayerParams { fusion: self.fusion, inflation: self.inflation, values: self.layer_values.clone() }
-    }
-
     pub fn read(p: &mut Params) -> Self {
         let size_m =
             p.f64("size_m", 15.0, "side of the square rolling map around the robot (paper: ~15 m) [m]", (1.0, 200.0));
@@ -57,7 +49,7 @@ impl CostmapParams {
         for d in terrain_map::layers::declared() {
             values.set(d.name, p.f64(d.name, d.default, d.doc, d.range));
         }
-        let LayerParams { fusion, inflation, values } = LayerParams::from_values(values);
+        let layer_params = LayerParams::from_values(values);
         let names = p.string(
             "layers",
             DEFAULT_LAYERS,
@@ -72,9 +64,7 @@ impl CostmapParams {
             base_frame: p.string("base_frame", "base_link", "the robot's frame: the map rolls with it"),
             size_m,
             resolution_m,
-            fusion,
-            inflation,
-            layer_values: values,
+            layer_params,
             layers,
             max_stereo_range_m: p.f64("max_stereo_range_m", 8.0, "stereo points farther than this are not mapped: height error grows with range squared [m]", (0.5, 100.0)),
             max_vote_range_m: p.f64("max_classifier_range_m", 12.0, "classifier pixels landing farther than this are not mapped [m]", (0.5, 100.0)),

@@ -18,10 +18,10 @@ impl CostmapNode {
         degraded: Option<String>,
     ) {
         let Some(grid) = &self.grid else { return };
-        let p = self.params.layer_params();
-        let costs = self.params.layers.costs(grid, &p);
+        let p = &self.params.layer_params;
+        let costs = self.params.layers.costs(grid, p);
         let mut stereo = vec![UNKNOWN; grid.cells.len()];
-        StereoOnly.update(grid, &p, &mut stereo);
+        StereoOnly.update(grid, p, &mut stereo);
         let header =
             Header { seq: cloud_header.seq, stamp: cloud_header.stamp, frame_id: self.params.odom_frame.clone() };
         let n = costs.len();
