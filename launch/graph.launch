@@ -90,7 +90,6 @@
       <remap from="ground_plane" to="/stereo_ground/ground_plane"/>
       <remap from="cost" to="/terrain_classifier/cost"/>
       <remap from="confidence" to="/terrain_classifier/confidence"/>
-      <remap from="novelty" to="/terrain_classifier/novelty"/>
       <remap from="camera_info" to="$(arg camera)/left/camera_info"/>
       <param name="stereo_obstacle_height_m" value="$(arg obstacle_height_m)"/>
       <param name="override_height_m" value="$(arg override_height_m)"/>

@@ -9,7 +9,7 @@ use terrain_features::backbone::{default_weights, EfficientNetFeatures};
 use terrain_geometry::ground::heights;
 use terrain_geometry::stereo::{cloud_from_disparity, disparity, grey, SgbmParams};
 use terrain_geometry::{GroundParams, GroundPlane};
-use terrain_learn::classify::{classify, Abstain, UNKNOWN as NO_LABEL};
+use terrain_learn::classify::{classify, Abstain, UNKNOWN as NO_LABEL, UNTAUGHT};
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
@@ -70,11 +70,11 @@ fn fused_map_against_the_truth_map() {
         add_classifier_votes(&mut grid, &odom_from_left, &place, 2, 12.0, |u, v| {
             let k = v * w + u;
             let id = labels.label[k];
-            (id != NO_LABEL).then(|| ClassifierVote {
-                cost: model.class(id).unwrap().cost,
-                confidence: labels.confidence[k],
-                novelty: labels.novelty[k],
-            })
+            match id {
+                NO_LABEL => None,
+                UNTAUGHT => Some(ClassifierVote::untaught(labels.confidence[k])),
+                id => Some(ClassifierVote::class(model.class(id).unwrap().cost, labels.confidence[k])),
+            }
         });
         prior = Some(ground);
     }

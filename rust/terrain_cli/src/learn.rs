@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_features::backbone::{self, Backbone};
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
-use terrain_learn::classify::{overlay, Abstain};
+use terrain_learn::classify::{overlay, Abstain, UNTAUGHT};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::model::{default_classes, ClassInfo, Model};
 use terrain_learn::training_samples::Samples;
@@ -84,28 +84,30 @@ pub struct TrainArgs {
     out: PathBuf,
 }
 
-/// Samples from image/stroke pairs.
+/// Samples from image/stroke pairs, and the stroked frames described (what the untaught
+/// threshold is calibrated on).
 fn gather(
     bb: &dyn Backbone,
     recipe: &Recipe,
     images: &[PathBuf],
     strokes: &[PathBuf],
     max_per_class: usize,
-) -> Result<Samples> {
+) -> Result<(Samples, Vec<FrameFeatures>)> {
     if images.len() != strokes.len() {
         bail!("{} --image but {} --strokes", images.len(), strokes.len());
     }
     let bar = Progress::bar(images.len() as u64, "features of the stroked images");
-    let mut samples = Samples::default();
+    let (mut samples, mut frames) = (Samples::default(), Vec::new());
     for (i, s) in images.iter().zip(strokes) {
         let img = load_rgb(i)?;
         let mask = load_mask(s, img.width(), img.height())?;
         let frame = FrameFeatures::describe(bb, recipe, img.as_raw(), img.width() as usize, img.height() as usize);
         samples.add_frame(&frame, mask.as_raw(), max_per_class);
+        frames.push(frame);
         bar.inc(1);
     }
     bar.finish();
-    Ok(samples)
+    Ok((samples, frames))
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
@@ -121,18 +123,20 @@ pub fn train(a: TrainArgs) -> Result<()> {
         classes.push(c);
     }
     let recipe = warm.as_ref().map_or(a.recipe, |w| w.recipe.clone());
-    let samples = gather(bb.as_ref(), &recipe, &a.image, &a.strokes, a.max_per_class)?;
+    let (samples, frames) = gather(bb.as_ref(), &recipe, &a.image, &a.strokes, a.max_per_class)?;
     let t0 = std::time::Instant::now();
-    let model = Model::fit(bb.as_ref(), &samples, classes, warm.as_ref())?;
+    let mut model = Model::fit(bb.as_ref(), &samples, classes, warm.as_ref())?;
     let dt = t0.elapsed();
+    model.calibrate_untaught(&frames.iter().collect::<Vec<_>>());
     model.save(&a.out)?;
     println!(
-        "trained ({} recipe) on {} samples of {} image(s) in {:.1} ms; classes {:?}; wrote {}",
+        "trained ({} recipe) on {} samples of {} image(s) in {:.1} ms; classes {:?}; untaught above novelty {:.2}; wrote {}",
         recipe.name(),
         samples.len(),
         a.image.len(),
         dt.as_secs_f64() * 1e3,
         model.head.classes,
+        model.novelty.untaught,
         a.out.display()
     );
     Ok(())
@@ -146,15 +150,18 @@ pub struct ClassifyArgs {
     model: PathBuf,
     #[arg(long, required = true)]
     image: Vec<PathBuf>,
-    /// Writes <name>_labels.png (class id per pixel, 0 = unknown) and <name>_overlay.png.
+    /// Writes <name>_labels.png (class id per pixel; 0 unsure, 255 untaught) and
+    /// <name>_overlay.png (green free, red costly, grey unsure, violet untaught).
     #[arg(long)]
     out_dir: PathBuf,
-    /// Abstain (label 0) where the winning class's probability is below this.
+    /// Unsure (label 0) where the winning class's probability is below this.
     #[arg(long, default_value_t = 0.0)]
     min_confidence: f32,
-    /// Abstain where the novelty score (distance to labelled features, 1 = typical) exceeds this.
-    #[arg(long, default_value_t = f32::INFINITY)]
-    max_novelty: f32,
+    /// Untaught (label 255) where the novelty (distance to the taught features, 1 = as far
+    /// out as the strokes go) exceeds this. Unset: the model's own threshold, calibrated on
+    /// the frames it was taught on; `inf`: never.
+    #[arg(long)]
+    untaught_novelty: Option<f32>,
     /// Where to compute: cpu, gpu (any wgpu adapter, lavapipe included; an error without one)
     /// or auto (a hardware GPU if there is one, else the CPU). Both paths give the same labels.
     #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<ComputeChoice>())]
@@ -188,7 +195,10 @@ pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
             img.as_raw(),
             w,
             h,
-            Abstain { min_confidence: a.min_confidence, max_novelty: a.max_novelty },
+            Abstain {
+                min_confidence: a.min_confidence,
+                max_novelty: a.untaught_novelty.unwrap_or(model.novelty.untaught),
+            },
             false,
         );
         if let Some(why) = &done.fell_back {
@@ -203,10 +213,12 @@ pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
         )?;
         let tinted = RgbImage::from_raw(w as u32, h as u32, overlay(img.as_raw(), &labels, &model)).expect("size");
         save_png_atomic(&tinted, &a.out_dir.join(format!("{stem}_overlay.png")))?;
+        let untaught = labels.label.iter().filter(|&&l| l == UNTAUGHT).count();
         println!(
-            "{}: labelled in {:.0} ms -> {}/{stem}_labels.png, _overlay.png",
+            "{}: labelled in {:.0} ms, {:.1} % untaught -> {}/{stem}_labels.png, _overlay.png",
             p.display(),
             dt.as_secs_f64() * 1e3,
+            100.0 * untaught as f64 / labels.label.len().max(1) as f64,
             a.out_dir.display()
         );
     }
@@ -267,7 +279,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         );
     }
     if let Some(out) = &a.curve {
-        let all = gather(bb.as_ref(), &recipe, &a.train_image, &a.train_strokes, usize::MAX)?;
+        let (all, _) = gather(bb.as_ref(), &recipe, &a.train_image, &a.train_strokes, usize::MAX)?;
         let mut classes = default_classes();
         for &l in &all.labels {
             if !classes.iter().any(|k| k.id == l) {

@@ -9,7 +9,7 @@ use image::{GrayImage, RgbImage};
 use std::path::PathBuf;
 use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_learn::Recipe;
-use terrain_yardstick::protocol::{self, Method, Options, StrokeSource};
+use terrain_yardstick::protocol::{self, Method, Options, StrokeSource, Teaching};
 use terrain_yardstick::strokes::StrokeParams;
 use terrain_yardstick::{polygon_truth, scenes, yardstick_report};
 
@@ -45,6 +45,17 @@ pub struct YardstickArgs {
     /// Stroked pixels used per class, at most (as `train --max-per-class`).
     #[arg(long, default_value_t = 5000)]
     max_per_class: usize,
+    /// How the strokes are given: one-round (the whole budget on the first frame, the
+    /// eval-kit's protocol), two-rounds (half, then half inside the regions the first model
+    /// suggests), two-frames (half on each of the first two frames; scenes of three frames or
+    /// more).
+    #[arg(long, default_value = "one-round", value_parser = |s: &str| Teaching::by_name(s))]
+    teaching: Teaching,
+    /// The classifier's novelty threshold (as `classify --untaught-novelty`): pixels above it
+    /// are untaught, and scored as obstacle. Unset: each model's own, calibrated on the
+    /// stroked frame; `inf` gives every pixel a class.
+    #[arg(long)]
+    untaught_novelty: Option<f32>,
     /// Where the table, the CSV, the learning curve and the overlays go.
     #[arg(long, default_value = "out/yardstick")]
     out: PathBuf,
@@ -58,9 +69,12 @@ fn overlay(rgb: &[u8], labels: &[u8], truth: &[u8], strokes: Option<&[u8]>) -> V
         let tint: [u16; 3] = match labels[k] {
             1 => [40, 220, 60],
             2 => [240, 30, 30],
+            terrain_learn::classify::UNTAUGHT => terrain_learn::classify::TINT_UNTAUGHT.map(u16::from),
             _ => [128, 128, 128],
         };
-        let wrong = matches!(truth[k], 1 | 2) && truth[k] != labels[k];
+        // Untaught is scored as obstacle.
+        let scored_as = if labels[k] == terrain_learn::classify::UNTAUGHT { 2 } else { labels[k] };
+        let wrong = matches!(truth[k], 1 | 2) && truth[k] != scored_as;
         for c in 0..3 {
             let v = (px[c] as u16 + tint[c]) / 2;
             px[c] = if wrong {
@@ -105,10 +119,11 @@ pub fn run(a: YardstickArgs) -> Result<()> {
     let frames: usize = scenes.iter().map(|s| s.frames.len()).sum();
     let budgets: Vec<f64> = a.budgets.iter().map(|b| b / 100.0).collect();
     println!(
-        "yardstick: {} scenes, {frames} frames; budgets {:?} % × seeds {:?}; strokes by {}; backbone {}",
+        "yardstick: {} scenes, {frames} frames; budgets {:?} % × seeds {:?}; taught in {}; strokes by {}; backbone {}",
         scenes.len(),
         a.budgets,
         a.seeds,
+        a.teaching.name(),
         strokes.describe(),
         bb.name()
     );
@@ -119,6 +134,8 @@ pub fn run(a: YardstickArgs) -> Result<()> {
         drivable: a.gt_drivable.clone(),
         obstacle: a.gt_obstacle.clone(),
         max_per_class: a.max_per_class,
+        teaching: a.teaching,
+        untaught_novelty: a.untaught_novelty,
         work_dir: a.out.join("strokes"),
     };
     let bar = Progress::bar(0, "scenes × budgets × seeds");
@@ -140,7 +157,7 @@ pub fn run(a: YardstickArgs) -> Result<()> {
                 return;
             }
             let f = &l.scene.frames[l.frame];
-            let strokes = (l.frame == l.task.stroked).then_some(l.strokes);
+            let strokes = l.strokes;
             let img = RgbImage::from_raw(f.width as u32, f.height as u32, overlay(&f.rgb, l.labels, &f.truth, strokes))
                 .expect("size");
             saved = save_png_atomic(

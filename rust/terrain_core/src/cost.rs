@@ -23,3 +23,7 @@ pub fn is_cost(c: i8) -> bool {
 /// In a per-pixel cost image (`mono8`, the classifier's `~cost`), a pixel with no cost: the
 /// classifier abstained. Other pixels hold 0..=100 on the scale above.
 pub const NO_COST_PIXEL: u8 = 255;
+
+/// In a per-pixel cost image, a pixel like nothing the model was taught: the cost map gives it
+/// its `~untaught_cost` (cautious by default), never the cost of a class it merely resembles.
+pub const UNTAUGHT_COST_PIXEL: u8 = 254;

@@ -11,7 +11,7 @@ use terrain_features::backbone::{default_weights, Backbone, EfficientNetFeatures
 use terrain_features::paper_features::PaperFeatures;
 use terrain_features::weights::{self, Tensor};
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller, Gpu, GpuDense};
-use terrain_learn::classify::{classify, Abstain};
+use terrain_learn::classify::{classify, Abstain, UNKNOWN, UNTAUGHT};
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
@@ -104,13 +104,17 @@ fn efficientnet_features_and_labels_match_the_cpu_path() {
                     || p.len() > 1 && p[0] - p[1] < 1e-4
             };
             let differ: Vec<usize> = (0..cpu.label.len()).filter(|&k| cpu.label[k] != gpu.label[k]).collect();
-            let unknown = cpu.label.iter().filter(|&&l| l == 0).count();
+            let count = |id: u8| cpu.label.iter().filter(|&&l| l == id).count();
+            let (unsure, untaught) = (count(UNKNOWN), count(UNTAUGHT));
             eprintln!(
-                "{} ({abstain:?}): {} of {} labels differ; {unknown} unknown",
+                "{} ({abstain:?}): {} of {} labels differ; {unsure} unsure, {untaught} untaught",
                 FRAMES[i],
                 differ.len(),
                 cpu.label.len()
             );
+            // With a novelty threshold the untaught path is exercised (the cabinet and cartons
+            // on these frames were never stroked).
+            assert!(abstain.max_novelty.is_infinite() || untaught > 0, "no pixel untaught at {abstain:?}");
             assert!(differ.iter().all(|&k| borderline(k)), "a label differs away from any threshold: {differ:?}");
             assert!(differ.len() <= 10, "{} labels differ", differ.len());
             let close = |a: &[f32], b: &[f32]| {

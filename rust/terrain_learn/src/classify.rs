@@ -13,14 +13,18 @@ use rayon::prelude::*;
 use std::mem::MaybeUninit;
 use terrain_features::backbone::FeatureGrid;
 
-/// Class id 0 in a label image: too novel or too uncertain to say.
+/// Class id 0 in a label image: taught-like, but too uncertain between the classes to say.
 pub const UNKNOWN: u8 = 0;
+/// Class id 255 in a label image: like nothing taught (novelty above the threshold). Its own
+/// answer, not a guess: a robot must not read ground it was never shown as drivable.
+pub const UNTAUGHT: u8 = 255;
 
 #[derive(Debug, Clone)]
 pub struct LabelImage {
     pub width: usize,
     pub height: usize,
-    /// Class id per pixel ([`UNKNOWN`] where the model abstains).
+    /// Class id per pixel: [`UNTAUGHT`] where novelty is above the threshold, else
+    /// [`UNKNOWN`] where the model is unsure.
     pub label: Vec<u8>,
     /// Probability of the chosen class (before abstaining).
     pub confidence: Vec<f32>,
@@ -29,11 +33,37 @@ pub struct LabelImage {
     pub novelty: Vec<f32>,
 }
 
-/// When to abstain: below `min_confidence` or above `max_novelty`.
+/// The novelty above which a pixel is untaught, unless set otherwise (the classifier node's
+/// `~untaught_novelty`, the CLI's `--untaught-novelty`). Novelty is in units of the taught
+/// samples' own spread (1 = as far out as the strokes go, see [`crate::novelty`]); the value
+/// was chosen on the real-frame yardstick (docs/classifier.md).
+pub const DEFAULT_UNTAUGHT_NOVELTY: f32 = 2.0;
+
+/// When not to name a class: above `max_novelty` a pixel is [`UNTAUGHT`]; otherwise, below
+/// `min_confidence`, [`UNKNOWN`].
 #[derive(Debug, Clone, Copy)]
 pub struct Abstain {
     pub min_confidence: f32,
     pub max_novelty: f32,
+}
+
+impl Abstain {
+    /// The model's own: untaught above its calibrated threshold, every other pixel a class.
+    pub fn of(model: &Model) -> Abstain {
+        Abstain { min_confidence: 0.0, max_novelty: model.novelty.untaught }
+    }
+
+    /// The label of a pixel (or segment) whose best class is `class` at probability
+    /// `confidence`, with `novelty`: the one rule every path (regions, pixels, GPU) follows.
+    pub fn label(&self, class: u8, confidence: f32, novelty: f32) -> u8 {
+        if novelty > self.max_novelty {
+            UNTAUGHT
+        } else if confidence < self.min_confidence {
+            UNKNOWN
+        } else {
+            class
+        }
+    }
 }
 
 impl Default for Abstain {
@@ -74,12 +104,7 @@ fn classify_regions(
         .map(|s| {
             let p = &probs[s * k..(s + 1) * k];
             let (best, &conf) = p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("a model has classes");
-            let label = if conf >= abstain.min_confidence && novelty_seg[s] <= abstain.max_novelty {
-                model.head.classes[best]
-            } else {
-                UNKNOWN
-            };
-            (label, conf)
+            (abstain.label(model.head.classes[best], conf, novelty_seg[s]), conf)
         })
         .unzip();
     let per_class: Vec<Vec<f32>> = (0..k).map(|c| (0..n).map(|s| probs[s * k + c]).collect()).collect();
@@ -191,29 +216,35 @@ pub fn classify_pixels(model: &Model, grid: &FeatureGrid, width: usize, height: 
                 probs[u * k..(u + 1) * k].copy_from_slice(&acc[..k]);
                 novelty[u] = acc[k];
                 confidence[u] = p;
-                if p >= abstain.min_confidence && acc[k] <= abstain.max_novelty {
-                    label[u] = model.head.classes[best];
-                }
+                label[u] = abstain.label(model.head.classes[best], p, acc[k]);
             }
         });
     let probabilities = (0..k).map(|c| interleaved.iter().skip(c).step_by(k).copied().collect()).collect();
     LabelImage { width, height, label, confidence, probabilities, novelty }
 }
 
-/// The paper's figures' tint over interleaved RGB: green where the class is free (cost < 50),
-/// red where it costs, grey where the model abstains.
+/// Overlay tints: the paper's figures' green (free: cost < 50) and red (costly), grey where the
+/// model is unsure, and violet where nothing like the pixel was taught (one table for the CLI,
+/// the classifier node and the teaching page).
+pub const TINT_FREE: [u8; 3] = [30, 200, 60];
+pub const TINT_COSTLY: [u8; 3] = [230, 30, 30];
+pub const TINT_UNSURE: [u8; 3] = [128, 128, 128];
+pub const TINT_UNTAUGHT: [u8; 3] = [170, 60, 230];
+
+/// The overlay over interleaved RGB, each pixel half its colour and half its label's tint.
 pub fn overlay(rgb: &[u8], labels: &LabelImage, model: &Model) -> Vec<u8> {
     let mut out = rgb.to_vec();
     for (i, px) in out.chunks_exact_mut(3).enumerate() {
         let tint = match labels.label[i] {
-            UNKNOWN => [128u16, 128, 128],
+            UNKNOWN => TINT_UNSURE,
+            UNTAUGHT => TINT_UNTAUGHT,
             id => match model.class(id).map(|c| c.cost) {
-                Some(c) if c < 50 => [30, 200, 60],
-                _ => [230, 30, 30],
+                Some(c) if c < 50 => TINT_FREE,
+                _ => TINT_COSTLY,
             },
         };
         for k in 0..3 {
-            px[k] = ((px[k] as u16 + tint[k]) / 2) as u8;
+            px[k] = ((px[k] as u16 + tint[k] as u16) / 2) as u8;
         }
     }
     out

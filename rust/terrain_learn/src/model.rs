@@ -13,6 +13,8 @@ use std::path::Path;
 use terrain_features::backbone::Backbone;
 
 pub const FORMAT: &str = "terrain_nav model";
+/// The share of the taught frames' pixels [`Model::calibrate_untaught`] keeps taught-like.
+pub const UNTAUGHT_QUANTILE: f64 = 0.97;
 pub const VERSION: u32 = 2;
 /// The oldest format version this build reads.
 pub const OLDEST_VERSION: u32 = 1;
@@ -70,13 +72,16 @@ pub enum ModelError {
     Backbone { model: String, loaded: String },
 }
 
-/// The class table makes sense (#39): each id once and not [`crate::classify::UNKNOWN`]'s 0 (a
-/// label image's "too novel or unsure"), each cost on the cost map's scale. A duplicate id
+/// The class table makes sense (#39): each id once and neither [`crate::classify::UNKNOWN`]'s 0
+/// nor [`crate::classify::UNTAUGHT`]'s 255 (a label image's "unsure" and "untaught"), each cost on the cost map's scale. A duplicate id
 /// would give one label two costs, and a cost above 100 is no cost a cost map holds (255 is
 /// the cost image's "no cost").
 pub fn check_classes(classes: &[ClassInfo]) -> Result<(), String> {
-    if let Some(c) = classes.iter().find(|c| c.id == 0) {
-        return Err(format!("class {:?} has id 0, which label images keep for pixels too novel or unsure", c.name));
+    if let Some(c) = classes.iter().find(|c| c.id == crate::classify::UNKNOWN) {
+        return Err(format!("class {:?} has id 0, which label images keep for unsure pixels", c.name));
+    }
+    if let Some(c) = classes.iter().find(|c| c.id == crate::classify::UNTAUGHT) {
+        return Err(format!("class {:?} has id 255, which label images keep for untaught pixels", c.name));
     }
     if let Some(c) = classes.iter().find(|c| c.cost > terrain_core::cost::LETHAL as u8) {
         return Err(format!(
@@ -155,6 +160,26 @@ impl Model {
         Ok(Model::new(backbone, recipe, classes, head, novelty, samples.len()))
     }
 
+    /// Calibrates the untaught threshold on the frames the strokes were painted on: the
+    /// [`UNTAUGHT_QUANTILE`] of their pixels' novelty, if above the default. The operator
+    /// looked at those frames and stroked what stands for them, so nearly all of each should be
+    /// taught-like; what lies beyond what they reach is appearance the strokes never showed.
+    /// (Measured on the real-frame yardstick: about 1 % of scored pixels untaught, mIoU within
+    /// 0.001 of labelling them all; docs/classifier.md.)
+    pub fn calibrate_untaught(&mut self, taught: &[&crate::FrameFeatures]) {
+        let mut novelty: Vec<f32> = taught
+            .iter()
+            .flat_map(|f| crate::classify::classify(self, f, crate::classify::Abstain::default()).novelty)
+            .filter(|v| v.is_finite())
+            .collect();
+        if novelty.is_empty() {
+            return;
+        }
+        let at = ((novelty.len() - 1) as f64 * UNTAUGHT_QUANTILE) as usize;
+        let (_, &mut q, _) = novelty.select_nth_unstable_by(at, f32::total_cmp);
+        self.novelty.untaught = q.max(crate::classify::DEFAULT_UNTAUGHT_NOVELTY);
+    }
+
     pub fn class(&self, id: u8) -> Option<&ClassInfo> {
         self.classes.iter().find(|c| c.id == id)
     }
@@ -208,8 +233,9 @@ impl Model {
         if self.novelty.prototypes.iter().any(|p| p.len() != d)
             || self.novelty.scale.is_nan()
             || self.novelty.scale <= 0.0
+            || !(self.novelty.untaught > 0.0)
         {
-            return Err("novelty prototypes do not match the feature dimension".into());
+            return Err("novelty prototypes do not match the feature dimension, or its scale or untaught threshold is not a positive number".into());
         }
         for c in &self.head.classes {
             if self.class(*c).is_none() {

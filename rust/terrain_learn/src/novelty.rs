@@ -15,6 +15,16 @@ pub struct Novelty {
     /// Novelty 1.0: the 95th percentile of the labelled pixels' own distances to their nearest
     /// other prototype — so 1 is "as far out as the labelled pixels themselves go".
     pub scale: f32,
+    /// The novelty above which a pixel is untaught: at least
+    /// [`crate::classify::DEFAULT_UNTAUGHT_NOVELTY`], raised by [`crate::Model::calibrate_untaught`]
+    /// to what the frames the strokes were painted on reach (absent from older model files:
+    /// the default).
+    #[serde(default = "default_untaught")]
+    pub untaught: f32,
+}
+
+fn default_untaught() -> f32 {
+    crate::classify::DEFAULT_UNTAUGHT_NOVELTY
 }
 
 pub const MAX_PROTOTYPES: usize = 256;
@@ -55,7 +65,7 @@ impl Novelty {
         }
         nn.sort_by(f32::total_cmp);
         let scale = nn.get(nn.len() * 95 / 100).copied().unwrap_or(1.0).max(1e-3);
-        Novelty { prototypes, scale }
+        Novelty { prototypes, scale, untaught: default_untaught() }
     }
 
     /// Novelty of a raw feature vector: distance to the nearest prototype / `scale`.

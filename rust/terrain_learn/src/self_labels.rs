@@ -88,7 +88,7 @@ pub fn stereo_mask(
 
 /// Where the human model is sure (confident and familiar) of a pixel.
 fn human_sure(human: &LabelImage, k: usize, p: &SelfLabelParams) -> bool {
-    human.label[k] != crate::classify::UNKNOWN
+    !matches!(human.label[k], crate::classify::UNKNOWN | crate::classify::UNTAUGHT)
         && human.confidence[k] >= p.human_confidence
         && human.novelty[k] <= p.human_max_novelty
 }
@@ -163,7 +163,9 @@ impl SelfTraining {
         self.self_samples.len()
     }
 
-    /// A model trained from the human model (warm start) on anchors plus self-labels.
+    /// A model trained from the human model (warm start) on anchors plus self-labels. Its
+    /// untaught threshold is the default: it was taught on no frame a human chose, so none can
+    /// calibrate it.
     pub fn retrain(&mut self, backbone: &dyn Backbone) -> Result<Model, crate::model::FitError> {
         let mut all = self.anchor_samples.clone();
         all.extend(&self.self_samples);

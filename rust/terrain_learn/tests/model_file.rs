@@ -80,7 +80,7 @@ fn round_trip_and_failures() {
     let err = Model::from_bytes(&serde_json::to_vec(&v).unwrap(), "none").unwrap_err().to_string();
     assert!(err.contains("head has no classes"), "{err}");
 
-    // Well-formed nonsense (#39): a cost off the cost map's scale, one class id twice, id 0.
+    // Well-formed nonsense (#39): a cost off the cost map's scale, one class id twice, id 0, id 255.
     for (what, classes, said) in [
         (
             "cost 255",
@@ -96,6 +96,11 @@ fn round_trip_and_failures() {
             "id 0",
             serde_json::json!([{"id": 0, "name": "none", "cost": 0}, {"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 100}]),
             "class \"none\" has id 0",
+        ),
+        (
+            "id 255",
+            serde_json::json!([{"id": 1, "name": "drivable", "cost": 0}, {"id": 2, "name": "obstacle", "cost": 100}, {"id": 255, "name": "other", "cost": 100}]),
+            "class \"other\" has id 255, which label images keep for untaught pixels",
         ),
     ] {
         let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();

@@ -1,6 +1,8 @@
 //! The paper's fusion rule (§2, §5.2), per cell:
 //! - stereo height above the override height → lethal, whatever the ConvNet says;
 //! - otherwise (below it, or no stereo height at all — textureless ground) → the ConvNet's label;
+//!   where the ConvNet says the ground is like nothing it was taught, the untaught cost (#36:
+//!   untaught ground is never silently drivable, whatever stereo's flat ground suggests);
 //! - no confident ConvNet label → the stereo-only rule (obstacle above the stereo-only height);
 //! - neither → unknown.
 
@@ -11,16 +13,32 @@ use terrain_core::cost::{FREE, LETHAL, UNKNOWN};
 pub struct CellEvidence {
     /// Highest stereo point above the ground in the cell [m], if stereo saw it.
     pub stereo_height_m: Option<f32>,
-    /// The classifier's cost for the cell (0 free … 100 lethal), with its confidence [0..1] and
-    /// novelty (1 = as far from the strokes as they are from each other).
+    /// The classifier's vote for the cell.
     pub classifier: Option<ClassifierVote>,
 }
 
+/// What the classifier says of a cell: the cost of the class it chose (0 free … 100 lethal)
+/// with its probability [0..1], or that the ground there is like nothing it was taught.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClassifierVote {
     pub cost: u8,
     pub confidence: f32,
-    pub novelty: f32,
+    /// Like nothing taught: the cell takes the untaught cost, whatever `cost` and `confidence`.
+    pub untaught: bool,
+}
+
+impl ClassifierVote {
+    /// A vote for a class of cost `cost`, chosen at probability `confidence`.
+    pub fn class(cost: u8, confidence: f32) -> ClassifierVote {
+        ClassifierVote { cost, confidence, untaught: false }
+    }
+
+    /// A vote that the ground is untaught, from a pixel whose best class had probability
+    /// `confidence` (what orders it against the cell's other votes; of equally sure ones the
+    /// untaught, counted lethal, stays).
+    pub fn untaught(confidence: f32) -> ClassifierVote {
+        ClassifierVote { cost: LETHAL as u8, confidence, untaught: true }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,9 +47,10 @@ pub struct FusionParams {
     pub stereo_obstacle_height_m: f32,
     /// Height above which stereo overrides the ConvNet (§5.2: typically 15 cm) [m].
     pub override_height_m: f32,
-    /// Classifier votes below this confidence, or above this novelty, are not used.
+    /// Classifier votes below this confidence are not used.
     pub min_confidence: f32,
-    pub max_novelty: f32,
+    /// The cost of a cell the classifier calls untaught (costmap_2d scale).
+    pub untaught_cost: i8,
 }
 
 impl Default for FusionParams {
@@ -46,6 +65,7 @@ impl Default for FusionParams {
 pub enum Decision {
     StereoOverride,
     Classifier,
+    Untaught,
     StereoOnly,
     Unknown,
 }
@@ -58,7 +78,10 @@ pub fn fuse(e: &CellEvidence, p: &FusionParams) -> (i8, Decision) {
         }
     }
     if let Some(v) = e.classifier {
-        if v.confidence >= p.min_confidence && v.novelty <= p.max_novelty {
+        if v.untaught {
+            return (p.untaught_cost, Decision::Untaught);
+        }
+        if v.confidence >= p.min_confidence {
             return (v.cost.min(LETHAL as u8) as i8, Decision::Classifier);
         }
     }
@@ -83,7 +106,7 @@ mod tests {
     use super::*;
 
     fn vote(cost: u8) -> Option<ClassifierVote> {
-        Some(ClassifierVote { cost, confidence: 0.95, novelty: 0.5 })
+        Some(ClassifierVote::class(cost, 0.95))
     }
 
     #[test]
@@ -112,16 +135,37 @@ mod tests {
     }
 
     #[test]
-    fn unsure_or_novel_votes_are_not_guesses() {
+    fn unsure_votes_are_not_guesses() {
         let p = FusionParams::default();
-        let unsure = Some(ClassifierVote { cost: 0, confidence: 0.5, novelty: 0.5 });
-        let novel = Some(ClassifierVote { cost: 0, confidence: 0.99, novelty: 10.0 });
+        let unsure = Some(ClassifierVote::class(0, 0.5));
         assert_eq!(fuse(&CellEvidence { stereo_height_m: None, classifier: unsure }, &p), (UNKNOWN, Decision::Unknown));
-        assert_eq!(fuse(&CellEvidence { stereo_height_m: None, classifier: novel }, &p).0, UNKNOWN);
         // With stereo there, the stereo-only rule takes over.
         assert_eq!(
-            fuse(&CellEvidence { stereo_height_m: Some(0.08), classifier: novel }, &p),
+            fuse(&CellEvidence { stereo_height_m: Some(0.08), classifier: unsure }, &p),
             (LETHAL, Decision::StereoOnly)
+        );
+    }
+
+    #[test]
+    fn untaught_ground_takes_its_own_cost_and_stereo_still_overrides() {
+        let p = FusionParams::default();
+        assert_eq!(p.untaught_cost, LETHAL, "cautious by default");
+        let untaught = Some(ClassifierVote::untaught(0.3));
+        // Flat to stereo, or not seen by it: untaught is never taken for drivable (and is no
+        // unsure vote, whatever its class's probability).
+        for h in [None, Some(0.0), Some(0.10)] {
+            assert_eq!(
+                fuse(&CellEvidence { stereo_height_m: h, classifier: untaught }, &p),
+                (LETHAL, Decision::Untaught),
+                "{h:?}"
+            );
+        }
+        let lenient = FusionParams { untaught_cost: 60, ..p };
+        assert_eq!(fuse(&CellEvidence { stereo_height_m: Some(0.0), classifier: untaught }, &lenient), (60, Decision::Untaught));
+        // A tall thing is lethal whatever the classifier says.
+        assert_eq!(
+            fuse(&CellEvidence { stereo_height_m: Some(0.3), classifier: untaught }, &lenient),
+            (LETHAL, Decision::StereoOverride)
         );
     }
 }

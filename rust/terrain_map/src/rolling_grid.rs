@@ -296,7 +296,7 @@ mod tests {
     fn a_lone_high_cell_does_not_override() {
         let mut g = RollingGrid::new(2.0, 0.1, 0.0, 0.0);
         let p = FusionParams::default();
-        let drivable = ClassifierVote { cost: 0, confidence: 0.9, novelty: 0.5 };
+        let drivable = ClassifierVote::class(0, 0.9);
         for k in 0..g.cells.len() {
             let (x, y) = g.geometry.centre_of(k);
             g.add_stereo(x, y, 0.1, 2.0);
@@ -339,7 +339,7 @@ mod tests {
         g.add_stereo(3.0, 0.0, 0.3, 6.0);
         assert_eq!(g.cells[i].stereo_height_m, Some(0.09));
         // Votes: a confident far vote gives way to a less confident near one.
-        let vote = |cost, confidence| ClassifierVote { cost, confidence, novelty: 0.5 };
+        let vote = ClassifierVote::class;
         g.add_vote(3.0, 0.0, vote(100, 0.99), 9.0);
         g.add_vote(3.0, 0.0, vote(0, 0.7), 3.0);
         g.add_vote(3.0, 0.0, vote(100, 0.99), 9.0);

@@ -89,7 +89,6 @@ pub fn graph(v: &mut impl Visit) {
             ("ground_plane", "/stereo_ground/ground_plane"),
             ("cost", "/terrain_classifier/cost"),
             ("confidence", "/terrain_classifier/confidence"),
-            ("novelty", "/terrain_classifier/novelty"),
             ("camera_info", "$(arg camera)/left/camera_info"),
         ],
     );

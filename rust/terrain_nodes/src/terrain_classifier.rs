@@ -17,12 +17,12 @@ use crate::report::{kv, publish_or_log, LogOnChange, Reporter};
 use crate::run::{retune_by, Started};
 use crate::stamp_sync::Recent;
 use std::time::Instant;
-use terrain_core::cost::NO_COST_PIXEL;
+use terrain_core::cost::{NO_COST_PIXEL, UNTAUGHT_COST_PIXEL};
 use terrain_core::PinholeCamera;
 use terrain_features::backbone;
 use terrain_features::weights::sha256_hex;
 use terrain_gpu::{Backends, DenseLabeller};
-use terrain_learn::classify::{classify, overlay, Abstain, UNKNOWN as UNKNOWN_ID};
+use terrain_learn::classify::{classify, overlay, Abstain, UNKNOWN as UNKNOWN_ID, UNTAUGHT};
 use terrain_learn::model::Model;
 use terrain_learn::self_labels::SelfTraining;
 use terrain_learn::{FrameFeatures, LabelImage};
@@ -50,12 +50,13 @@ pub const TOPIC_MODEL: &str = "~model";
 /// Latched: the running model's version (sha256 of the bytes loaded or pushed: push_model's
 /// nonce makes each push's its own), backbone and classes.
 pub const TOPIC_MODEL_INFO: &str = "~model_info";
-/// mono8 class id per pixel (0 = unknown).
+/// mono8 class id per pixel (0 = unsure, 255 = untaught: like nothing taught).
 pub const TOPIC_LABELS: &str = "~labels";
-/// mono8: per-pixel traversal cost 0..=100 (costmap_2d scale, from the class costs), or
-/// [`terrain_core::cost::NO_COST_PIXEL`] where the model abstains: what the cost map fuses.
+/// mono8: per-pixel traversal cost 0..=100 (costmap_2d scale, from the class costs),
+/// [`terrain_core::cost::UNTAUGHT_COST_PIXEL`] where the pixel is untaught, or
+/// [`terrain_core::cost::NO_COST_PIXEL`] where the model is unsure: what the cost map fuses.
 pub const TOPIC_COST: &str = "~cost";
-/// rgb8: the input tinted green (free), red (costly), grey (unknown).
+/// rgb8: the input tinted green (free), red (costly), grey (unsure), violet (untaught).
 pub const TOPIC_OVERLAY: &str = "~overlay";
 /// 32FC1: probability of the chosen class; novelty (1 = as far from the strokes as they are from each other).
 pub const TOPIC_CONFIDENCE: &str = "~confidence";
@@ -72,13 +73,16 @@ use self_labelling::SelfLabelling;
 struct Running {
     model: Model,
     version: String,
-    /// Cost image value per class id: the class's cost (0–100), NO_COST_PIXEL for unknown.
+    /// Cost image value per class id: the class's cost (0–100), NO_COST_PIXEL for unsure,
+    /// UNTAUGHT_COST_PIXEL for untaught.
     class_cost: [u8; 256],
 }
 
 impl Running {
     fn new(model: Model, version: String) -> Running {
-        let class_cost = std::array::from_fn(|id| model.class(id as u8).map_or(NO_COST_PIXEL, |c| c.cost.min(100)));
+        let mut class_cost: [u8; 256] =
+            std::array::from_fn(|id| model.class(id as u8).map_or(NO_COST_PIXEL, |c| c.cost.min(100)));
+        class_cost[UNTAUGHT as usize] = UNTAUGHT_COST_PIXEL;
         Running { model, version, class_cost }
     }
 }
@@ -109,10 +113,11 @@ impl Classifier {
         let version = sha256_hex(bytes)[..16].to_string();
         let classes: Vec<String> = model.classes.iter().map(|c| format!("{}:{}:{}", c.id, c.name, c.cost)).collect();
         let info = format!(
-            "model {version} backbone {} classes {} trained on {} pixels; {}",
+            "model {version} backbone {} classes {} trained on {} pixels, untaught above novelty {:.2}; {}",
             model.backbone.name,
             classes.join(","),
             model.trained_pixels,
+            model.novelty.untaught,
             self.path
         );
         if let Err(e) = self.info.publish(RosString { data: info.clone() }) {
@@ -199,8 +204,13 @@ impl Classifier {
             }
         };
         let t0 = Instant::now();
-        let abstain =
-            Abstain { min_confidence: self.params.min_confidence as f32, max_novelty: self.params.max_novelty as f32 };
+        let abstain = Abstain {
+            min_confidence: self.params.min_confidence as f32,
+            max_novelty: match self.params.untaught_novelty {
+                0.0 => running.model.novelty.untaught,
+                t => t as f32,
+            },
+        };
         // Self-labelling learns from this frame's features: only then do they come down.
         let with_frame = self.selfl.training.is_some();
         let labeller = &mut self.labeller;
@@ -224,11 +234,8 @@ impl Classifier {
         }
         let hd = msg.header.clone();
         let unknown = labels.label.iter().filter(|&&l| l == UNKNOWN_ID).count();
-        let cost = labels
-            .label
-            .iter()
-            .map(|&id| if id == UNKNOWN_ID { NO_COST_PIXEL } else { running.class_cost[id as usize] })
-            .collect();
+        let untaught = labels.label.iter().filter(|&&l| l == UNTAUGHT).count();
+        let cost = labels.label.iter().map(|&id| running.class_cost[id as usize]).collect();
         // The overlay is for people (rviz, recording): tinted only while someone takes it.
         let tinted = self.overlay.has_subscribers().then(|| overlay(&rgb, &labels, &running.model));
         let results = [
@@ -243,9 +250,9 @@ impl Classifier {
         }
         let version = running.version.clone();
         let message = format!("labelled {w}x{h} in {ms:.0} ms with model {version}");
-        // Labels that are all "too novel or unsure" are no labelling (#39: never OK when empty).
-        let (level, message) = if unknown == w * h {
-            (DiagnosticStatus::WARN, format!("no pixel labelled: all too novel or unsure ({message})"))
+        // Labels that are all unsure or untaught are no labelling (#39: never OK when empty).
+        let (level, message) = if unknown + untaught == w * h {
+            (DiagnosticStatus::WARN, format!("no pixel labelled: all untaught or unsure ({message})"))
         } else {
             (DiagnosticStatus::OK, message)
         };
@@ -260,6 +267,7 @@ impl Classifier {
                 kv("model", &version),
                 kv("latency_ms", format!("{ms:.1}")),
                 kv("unknown_pixels", unknown),
+                kv("untaught_pixels", untaught),
                 kv("device", device),
             ],
         );

@@ -4,8 +4,8 @@
 //! robot's half-width: `terrain_map::layers`) and published as a costmap_2d-style
 //! `nav_msgs/OccupancyGrid` after every stereo frame.
 //!
-//! Classifier frames are matched to stereo by stamp: the cost, confidence and novelty images of
-//! one frame are fused together, each pixel placed at its stereo point where stereo saw it and
+//! Classifier frames are matched to stereo by stamp: the cost and confidence images of one frame
+//! are fused together (a cost pixel may say "untaught": the fusion layer's `~untaught_cost`), each pixel placed at its stereo point where stereo saw it and
 //! on the ground plane of that frame otherwise. Missing pieces (no camera_info, no plane, no tf
 //! at the stamp) are reported and the frame skipped; bad messages are errors; the node goes on.
 //!
@@ -25,7 +25,7 @@ use nalgebra::{Point3, Vector3};
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
-use terrain_core::cost::{LETHAL, NO_COST_PIXEL, UNKNOWN};
+use terrain_core::cost::{LETHAL, NO_COST_PIXEL, UNKNOWN, UNTAUGHT_COST_PIXEL};
 use terrain_map::fusion::ClassifierVote;
 use terrain_map::layers::stereo_only::StereoOnly;
 use terrain_map::layers::CostLayer;
@@ -53,7 +53,6 @@ pub const TOPIC_LABELLED: &str = "labelled_cloud";
 pub const TOPIC_PLANE: &str = "ground_plane";
 pub const TOPIC_COST: &str = "cost";
 pub const TOPIC_CONFIDENCE: &str = "confidence";
-pub const TOPIC_NOVELTY: &str = "novelty";
 /// The left camera's info: the model the classifier's pixels are projected through.
 pub const TOPIC_CAMERA_INFO: &str = "camera_info";
 pub const TOPIC_TF: &str = "/tf";
@@ -76,7 +75,7 @@ const PLANE_MAX_AGE_S: f64 = 1.0;
 const WAITING_CLOUDS: usize = 5;
 /// Complete classifier frames kept waiting for their cloud.
 const WAITING_CLASSIFIER_FRAMES: usize = 10;
-/// Classifier frames gathering their three images at once; the oldest incomplete one goes.
+/// Classifier frames gathering their two images at once; the oldest incomplete one goes.
 const INCOMPLETE_CLASSIFIER_FRAMES: usize = 3;
 /// Maps whose classifier frames tell whether the classifier keeps up: one it skipped among the
 /// last this many, and maps stop waiting for it (waiting buys nothing once frames are dropped,
@@ -91,7 +90,7 @@ mod classifier_frames;
 mod mapping;
 mod publish;
 use camera_models::{Arrival, CameraModels};
-use classifier_frames::{confidence_part, cost_part, novelty_part, ClassifierFrame, Part};
+use classifier_frames::{confidence_part, cost_part, ClassifierFrame, Part};
 
 /// A labelled cloud, decoded when it arrived (a malformed one is reported at once).
 struct Cloud {
@@ -396,7 +395,6 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
     for (topic, part) in [
         (TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>),
         (TOPIC_CONFIDENCE, confidence_part),
-        (TOPIC_NOVELTY, novelty_part),
     ] {
         let (n, b) = wire(&node);
         let s = bus.subscribe_ref(topic, 2, move |m: &Image| {

@@ -42,7 +42,6 @@ pub const GRAPH_INPUTS: &[(&str, &str)] = &[
     ("/stereo_ground/ground_plane", "/terrain_costmap"),
     ("/terrain_classifier/cost", "/terrain_costmap"),
     ("/terrain_classifier/confidence", "/terrain_costmap"),
-    ("/terrain_classifier/novelty", "/terrain_costmap"),
     ("/stereo/left/camera_info", "/terrain_costmap"),
     ("/tf", "/terrain_costmap"),
     ("/terrain_costmap/costmap", "/terrain_planner"),

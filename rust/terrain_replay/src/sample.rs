@@ -114,12 +114,11 @@ fn teach_model_with_backbone(
     let Some((w, h, rgb)) = rgb else { anyhow::bail!("{} has no left image at frame {frame}", bag.display()) };
     let mask = terrain_sim::teacher_strokes::strokes_labelled(&truth.class(frame)?, w, 0.02, 12345, label_of);
     let mut samples = terrain_learn::Samples::default();
-    samples.add_frame(
-        &terrain_learn::FrameFeatures::describe(backbone, &terrain_learn::Recipe::default(), &rgb, w, h),
-        &mask,
-        5000,
-    );
-    Ok(terrain_learn::Model::fit(backbone, &samples, classes, None)?)
+    let taught = terrain_learn::FrameFeatures::describe(backbone, &terrain_learn::Recipe::default(), &rgb, w, h);
+    samples.add_frame(&taught, &mask, 5000);
+    let mut model = terrain_learn::Model::fit(backbone, &samples, classes, None)?;
+    model.calibrate_untaught(&[&taught]);
+    Ok(model)
 }
 
 /// A goal for the sample drive: the first spot on the path centre line beyond where the drive

@@ -203,8 +203,11 @@ impl TeachState {
             self.model.as_ref().map(|(_, m)| m).filter(|m| {
                 m.head.classes.iter().all(|c| distinct.contains(c)) && m.head.classes.len() == distinct.len()
             });
-        let model =
+        let mut model =
             Model::fit(backbone, &samples, self.classes.clone(), warm).map_err(|e| TeachError::Fit(e.to_string()))?;
+        let taught: Vec<&FrameFeatures> =
+            self.frames.iter().filter(|f| f.strokes.is_some()).filter_map(|f| f.features.as_ref()).collect();
+        model.calibrate_untaught(&taught);
         let version = version_of(&model.to_bytes());
         let report = TrainReport {
             ms: t0.elapsed().as_secs_f64() * 1e3,
@@ -222,7 +225,7 @@ impl TeachState {
         let backbone = self.backbone.as_ref();
         let f = self.frames.iter_mut().find(|f| f.id == id).ok_or(TeachError::NoFrame(id))?;
         if f.labels.as_ref().is_none_or(|(v, _)| v != version) {
-            let labels = classify(model, Self::features(backbone, &model.recipe, f), Abstain::default());
+            let labels = classify(model, Self::features(backbone, &model.recipe, f), Abstain::of(model));
             f.labels = Some((version.clone(), labels));
         }
         Ok(&f.labels.as_ref().unwrap().1)
@@ -256,7 +259,7 @@ impl TeachState {
         Ok(serde_json::Value::Array(list))
     }
 
-    /// The red/green overlay of a frame under the current model, as RGB.
+    /// The overlay of a frame (green free, red costly, violet untaught) under the current model, as RGB.
     pub fn overlay(&mut self, id: u32) -> Result<(usize, usize, Vec<u8>), TeachError> {
         let labels = self.labels(id)?.clone();
         let f = self.frame(id)?;
@@ -281,7 +284,15 @@ impl TeachState {
             .zip(p)
             .map(|(c, p)| serde_json::json!({ "id": c, "name": model.class(*c).map_or("?", |i| i.name.as_str()), "p": p }))
             .collect();
-        Ok(serde_json::json!({ "x": x, "y": y, "label": label, "novelty": novelty, "probabilities": probs }))
+        Ok(serde_json::json!({
+            "x": x,
+            "y": y,
+            "label": label,
+            "novelty": novelty,
+            "untaught": label == terrain_learn::classify::UNTAUGHT,
+            "untaught_above": model.novelty.untaught,
+            "probabilities": probs,
+        }))
     }
 
     pub fn model_bytes(&self) -> Result<(String, Vec<u8>), TeachError> {

@@ -60,26 +60,22 @@ pub struct ColourTexture {
 }
 
 impl ColourTexture {
-    /// Trains on the stroked pixels (`mask`: class ids, 0 none), at most `max_per_class` of a
-    /// class, evenly spread.
-    pub fn train(
-        rgb: &[u8],
-        width: usize,
-        height: usize,
-        mask: &[u8],
-        max_per_class: usize,
-    ) -> Result<ColourTexture, TrainError> {
-        let f = features(rgb, width, height);
+    /// Trains on the stroked pixels of frames `(rgb, width, height, mask)` (`mask`: class ids,
+    /// 0 none), at most `max_per_class` of a class per frame, evenly spread.
+    pub fn train(frames: &[(&[u8], usize, usize, &[u8])], max_per_class: usize) -> Result<ColourTexture, TrainError> {
         let mut s = Samples { dim: DIM, ..Default::default() };
-        for class in 1..=255u8 {
-            let px: Vec<usize> = (0..mask.len()).filter(|&k| mask[k] == class).collect();
-            let step = (px.len() as f64 / max_per_class.max(1) as f64).max(1.0);
-            let mut t = 0.0;
-            while (t as usize) < px.len() {
-                let k = px[t as usize];
-                s.features.extend_from_slice(&f[k * DIM..(k + 1) * DIM]);
-                s.labels.push(class);
-                t += step;
+        for &(rgb, width, height, mask) in frames {
+            let f = features(rgb, width, height);
+            for class in 1..=255u8 {
+                let px: Vec<usize> = (0..mask.len()).filter(|&k| mask[k] == class).collect();
+                let step = (px.len() as f64 / max_per_class.max(1) as f64).max(1.0);
+                let mut t = 0.0;
+                while (t as usize) < px.len() {
+                    let k = px[t as usize];
+                    s.features.extend_from_slice(&f[k * DIM..(k + 1) * DIM]);
+                    s.labels.push(class);
+                    t += step;
+                }
             }
         }
         Ok(ColourTexture { head: Head::train(&s, None, &TrainOptions { iterations: 50, ..Default::default() })? })
@@ -123,7 +119,7 @@ mod tests {
                 _ => 0,
             })
             .collect();
-        let m = ColourTexture::train(&rgb, w, h, &mask, 1000).unwrap();
+        let m = ColourTexture::train(&[(&rgb, w, h, &mask)], 1000).unwrap();
         let l = m.label(&rgb, w, h);
         assert!(l.iter().enumerate().all(|(k, &c)| c == if k % w < 32 { 1 } else { 2 }));
     }

@@ -10,8 +10,9 @@ use crate::score::{counts, mean_of};
 use crate::strokes::{make_strokes, Ids, Roi, StrokeParams};
 use std::path::{Path, PathBuf};
 use terrain_features::backbone::{Backbone, FeatureGrid};
-use terrain_learn::classify::{classify, Abstain};
+use terrain_learn::classify::{classify, Abstain, UNTAUGHT};
 use terrain_learn::model::{default_classes, Model};
+use terrain_learn::suggest::{suggest, SuggestParams, Suggestion};
 use terrain_learn::{FrameFeatures, Recipe, Samples};
 
 /// The protocol's budgets (share of the frame stroked) and seeds.
@@ -59,6 +60,11 @@ pub struct Options {
     pub drivable: Vec<u8>,
     pub obstacle: Vec<u8>,
     pub max_per_class: usize,
+    pub teaching: Teaching,
+    /// The classifier's novelty threshold: above it a pixel is untaught, scored as obstacle (a
+    /// robot must not drive on what nothing taught resembles). `None`: the model's own,
+    /// calibrated on the stroked frame; infinity: every pixel a class.
+    pub untaught_novelty: Option<f32>,
     /// Where the eval-kit's strokes and truth PNGs are written (and kept).
     pub work_dir: PathBuf,
 }
@@ -70,6 +76,9 @@ pub struct Results {
     pub budgets: Vec<f64>,
     pub seeds: Vec<u64>,
     pub cells: Vec<Option<f64>>,
+    /// Per cell, the share of scored pixels the method left untaught (0 for methods that
+    /// always answer a class).
+    pub untaught: Vec<Option<f64>>,
 }
 
 impl Results {
@@ -97,6 +106,27 @@ impl Results {
         })
     }
 
+    /// The lowest seed's mean over scenes.
+    pub fn worst_seed(&self, m: usize, b: usize) -> Option<f64> {
+        (0..self.seeds.len()).filter_map(|k| self.over_scenes(m, b, k)).min_by(f64::total_cmp)
+    }
+
+    /// The lowest single cell (one scene at one seed): (mIoU, scene, seed index).
+    pub fn worst_cell(&self, m: usize, b: usize) -> Option<(f64, usize, usize)> {
+        (0..self.scenes.len())
+            .flat_map(|s| (0..self.seeds.len()).filter_map(move |k| self.get(m, s, b, k).map(|v| (v, s, k))))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
+    pub fn untaught_at(&self, m: usize, s: usize, b: usize, seed: usize) -> Option<f64> {
+        self.untaught[self.index(m, s, b, seed)]
+    }
+
+    /// The share of scored pixels left untaught, mean over scenes and seeds.
+    pub fn untaught_share(&self, m: usize, b: usize) -> Option<f64> {
+        mean_of((0..self.scenes.len()).flat_map(|s| (0..self.seeds.len()).map(move |k| self.untaught_at(m, s, b, k))))
+    }
+
     /// One scene's mean over seeds.
     pub fn scene_mean(&self, m: usize, s: usize, b: usize) -> Option<f64> {
         mean_of((0..self.seeds.len()).map(|seed| self.get(m, s, b, seed)))
@@ -113,50 +143,96 @@ pub enum ProtocolError {
     Train(String),
 }
 
-/// How a scene is run: the stroked frame, where strokes go, the scored frames and their ROI.
+/// How the strokes are given (#36: the yardstick measures teaching as people do it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Teaching {
+    /// The whole budget at once, on the scene's first frame (the eval-kit's protocol).
+    OneRound,
+    /// Half the budget as in one round; a model trained on it suggests where to paint next
+    /// (`terrain_learn::suggest` over the stroked frame); the other half is placed by the same
+    /// stroke rules inside the suggested regions, the truth there taken as the operator's
+    /// answer; the model scored is trained on both halves.
+    TwoRounds,
+    /// Half the budget on each of the scene's first two frames, the others scored (scenes of
+    /// fewer than three frames have no cell).
+    TwoFrames,
+}
+
+impl Teaching {
+    /// By its command-line name: one-round, two-rounds, two-frames.
+    pub fn by_name(name: &str) -> Result<Teaching, String> {
+        match name {
+            "one-round" => Ok(Teaching::OneRound),
+            "two-rounds" => Ok(Teaching::TwoRounds),
+            "two-frames" => Ok(Teaching::TwoFrames),
+            _ => Err(format!("no teaching {name:?}: one-round, two-rounds or two-frames")),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Teaching::OneRound => "one round",
+            Teaching::TwoRounds => "two rounds (the second inside the suggested regions)",
+            Teaching::TwoFrames => "two frames",
+        }
+    }
+}
+
+/// How a scene is run: the stroked frames, where strokes go, the scored frames and their ROI.
 pub struct Task {
-    pub stroked: usize,
+    pub stroked: Vec<usize>,
     pub stroke_roi: Option<Roi>,
     pub scored: Vec<usize>,
     pub score_roi: Option<Roi>,
 }
 
-pub fn task(scene: &Scene) -> Task {
-    if scene.frames.len() == 1 {
-        Task { stroked: 0, stroke_roi: Some(Roi::LEFT_HALF), scored: vec![0], score_roi: Some(Roi::RIGHT_HALF) }
-    } else {
-        Task { stroked: 0, stroke_roi: None, scored: (1..scene.frames.len()).collect(), score_roi: None }
+/// The scene's task under `teaching`; `None` where the scene cannot be taught so.
+pub fn task(scene: &Scene, teaching: Teaching) -> Option<Task> {
+    let n = scene.frames.len();
+    match teaching {
+        Teaching::TwoFrames if n < 3 => None,
+        Teaching::TwoFrames => Some(Task { stroked: vec![0, 1], stroke_roi: None, scored: (2..n).collect(), score_roi: None }),
+        _ if n == 1 => Some(Task {
+            stroked: vec![0],
+            stroke_roi: Some(Roi::LEFT_HALF),
+            scored: vec![0],
+            score_roi: Some(Roi::RIGHT_HALF),
+        }),
+        _ => Some(Task { stroked: vec![0], stroke_roi: None, scored: (1..n).collect(), score_roi: None }),
     }
 }
 
+/// Strokes the eval-kit's `make_strokes.py` makes from `truth` (a `width`-wide mask); its PNGs
+/// are written in `work` under `name`.
+#[allow(clippy::too_many_arguments)]
 fn eval_kit_strokes(
     dir: &Path,
     work: &Path,
-    scene: &Scene,
-    t: &Task,
+    name: &str,
+    truth: &[u8],
+    width: usize,
+    roi: Option<Roi>,
     opts: &Options,
     budget: f64,
     seed: u64,
 ) -> Result<Vec<u8>, ProtocolError> {
-    let f = &scene.frames[t.stroked];
     let io = |e: &dyn std::fmt::Display| ProtocolError::Io(e.to_string());
     std::fs::create_dir_all(work).map_err(|e| io(&e))?;
-    let truth = work.join(format!("{}_{}_truth.png", scene.name, f.name));
-    if !truth.exists() {
-        let mask = image::GrayImage::from_raw(f.width as u32, f.height as u32, f.truth.clone()).expect("size");
-        terrain_core::atomic::save_png_atomic(&mask, &truth).map_err(|e| io(&e))?;
-    }
-    let out = work.join(format!("{}_{budget}_{seed}_strokes.png", scene.name));
+    let truth_png = work.join(format!("{name}_truth.png"));
+    let height = truth.len() / width.max(1);
+    let mask = image::GrayImage::from_raw(width as u32, height as u32, truth.to_vec()).expect("size");
+    terrain_core::atomic::save_png_atomic(&mask, &truth_png).map_err(|e| io(&e))?;
+    let out = work.join(format!("{name}_{budget}_{seed}_strokes.png"));
     let ids = |v: &[u8]| v.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(",");
     let mut cmd = std::process::Command::new("python3");
-    cmd.arg(dir.join("make_strokes.py")).arg("--gt").arg(&truth).args([
+    cmd.arg(dir.join("make_strokes.py")).arg("--gt").arg(&truth_png).args([
         "--gt-drivable",
         &ids(&opts.drivable),
         "--gt-obstacle",
         &ids(&opts.obstacle),
     ]);
     cmd.args(["--budget", &budget.to_string(), "--seed", &seed.to_string()]).arg("--out").arg(&out);
-    if let Some(r) = t.stroke_roi {
+    if let Some(r) = roi {
         cmd.args(["--roi", &r.arg()]);
     }
     let shown = format!("{cmd:?}");
@@ -177,15 +253,119 @@ pub struct Labelled<'a> {
     pub scene: &'a Scene,
     pub budget: f64,
     pub seed: u64,
-    /// The frame labelled, and the strokes of the stroked frame.
+    /// The frame labelled, and the strokes painted on it (if it was stroked).
     pub frame: usize,
     pub labels: &'a [u8],
-    pub strokes: &'a [u8],
+    pub strokes: Option<&'a [u8]>,
     pub task: &'a Task,
 }
 
-/// Runs every method on every scene at every budget and seed. `progress(done, total)` after
-/// each (scene, budget, seed); `look` sees every scored frame's labels.
+/// The seed of the second round's strokes (another draw than the first's).
+const SECOND_ROUND_SEED: u64 = 1000;
+
+/// Strokes from `truth` by the options' stroke source.
+#[allow(clippy::too_many_arguments)]
+fn strokes_from(
+    opts: &Options,
+    name: &str,
+    truth: &[u8],
+    width: usize,
+    roi: Option<Roi>,
+    budget: f64,
+    seed: u64,
+) -> Result<Vec<u8>, ProtocolError> {
+    match &opts.strokes {
+        StrokeSource::Port(p) => Ok(make_strokes(
+            truth,
+            width,
+            Ids { drivable: &opts.drivable, obstacle: &opts.obstacle },
+            budget,
+            seed,
+            roi,
+            p,
+        )),
+        StrokeSource::EvalKit(dir) => eval_kit_strokes(dir, &opts.work_dir, name, truth, width, roi, opts, budget, seed),
+    }
+}
+
+/// The classifier's model from strokes on described frames (`(frame, strokes)` pairs), its
+/// untaught threshold calibrated on those frames.
+fn fit(
+    backbone: &dyn Backbone,
+    frames: &[FrameFeatures],
+    taught: &[(usize, Vec<u8>)],
+    max_per_class: usize,
+) -> Result<Model, String> {
+    let mut samples = Samples::default();
+    for (i, strokes) in taught {
+        samples.add_frame(&frames[*i], strokes, max_per_class);
+    }
+    let mut model = Model::fit(backbone, &samples, default_classes(), None).map_err(|e| e.to_string())?;
+    model.calibrate_untaught(&taught.iter().map(|(i, _)| &frames[*i]).collect::<Vec<_>>());
+    Ok(model)
+}
+
+/// The truth of `truth` inside the suggested regions (others 0: no class, never stroked).
+pub fn truth_inside(truth: &[u8], width: usize, regions: &[Suggestion]) -> Vec<u8> {
+    let mut out = vec![0u8; truth.len()];
+    for s in regions {
+        let (x0, y0, x1, y1) = s.bbox;
+        for y in y0..y1 {
+            out[y * width + x0..y * width + x1].copy_from_slice(&truth[y * width + x0..y * width + x1]);
+        }
+    }
+    out
+}
+
+/// The strokes of one (scene, budget, seed) under `teaching`, as `(frame, strokes)` pairs.
+/// The second round asks `first_recipe` (the first classifier method's) where to paint.
+#[allow(clippy::too_many_arguments)]
+fn teach(
+    backbone: &dyn Backbone,
+    scene: &Scene,
+    t: &Task,
+    teaching: Teaching,
+    first_recipe: Option<&[FrameFeatures]>,
+    opts: &Options,
+    budget: f64,
+    seed: u64,
+) -> Result<Vec<(usize, Vec<u8>)>, ProtocolError> {
+    let on = |i: usize, truth: &[u8], tag: &str, budget: f64, seed: u64| {
+        let f = &scene.frames[i];
+        strokes_from(opts, &format!("{}_{}{tag}", scene.name, f.name), truth, f.width, t.stroke_roi, budget, seed)
+    };
+    match teaching {
+        Teaching::OneRound => Ok(vec![(t.stroked[0], on(t.stroked[0], &scene.frames[t.stroked[0]].truth, "", budget, seed)?)]),
+        Teaching::TwoFrames => t
+            .stroked
+            .iter()
+            .map(|&i| Ok((i, on(i, &scene.frames[i].truth, "", budget / 2.0, seed)?)))
+            .collect(),
+        Teaching::TwoRounds => {
+            let i = t.stroked[0];
+            let f = &scene.frames[i];
+            let first = on(i, &f.truth, "", budget / 2.0, seed)?;
+            let frames = first_recipe.ok_or_else(|| ProtocolError::Train("two rounds need a classifier method to suggest".into()))?;
+            let model = fit(backbone, frames, &[(i, first.clone())], opts.max_per_class)
+                .map_err(|e| ProtocolError::Train(format!("{} at {budget} seed {seed}, round one: {e}", scene.name)))?;
+            let labels = classify(&model, &frames[i], Abstain::of(&model));
+            // Only where the operator paints: inside the stroke ROI.
+            let params = SuggestParams { top: 5, ..SuggestParams::default() };
+            let regions: Vec<Suggestion> = suggest(&[&labels], &params)
+                .into_iter()
+                .filter(|s| t.stroke_roi.is_none_or(|r| r.contains(s.centre.0, s.centre.1, f.width, f.height)))
+                .collect();
+            let truth = truth_inside(&f.truth, f.width, &regions);
+            let second = on(i, &truth, "_suggested", budget / 2.0, seed + SECOND_ROUND_SEED)?;
+            let merged = first.iter().zip(&second).map(|(&a, &b)| if a != 0 { a } else { b }).collect();
+            Ok(vec![(i, merged)])
+        }
+    }
+}
+
+/// Runs every method on every scene at every budget and seed, taught as `teaching` says.
+/// `progress(done, total)` after each (scene, budget, seed); `look` sees every scored frame's
+/// labels.
 pub fn run(
     backbone: &dyn Backbone,
     scenes: &[Scene],
@@ -200,12 +380,18 @@ pub fn run(
         budgets: opts.budgets.clone(),
         seeds: opts.seeds.clone(),
         cells: Vec::new(),
+        untaught: Vec::new(),
     };
     r.cells = vec![None; methods.len() * scenes.len() * r.budgets.len() * r.seeds.len()];
+    r.untaught = r.cells.clone();
     let total = scenes.len() * r.budgets.len() * r.seeds.len();
     let mut done = 0;
     for (si, scene) in scenes.iter().enumerate() {
-        let t = task(scene);
+        let Some(t) = task(scene, opts.teaching) else {
+            done += r.budgets.len() * r.seeds.len();
+            progress(done, total);
+            continue;
+        };
         let grids: Vec<FeatureGrid> =
             scene.frames.iter().map(|f| backbone.features(&f.rgb, f.width, f.height)).collect();
         // Each frame described once per recipe.
@@ -223,66 +409,52 @@ pub fn run(
                 Method::ColourTexture => None,
             })
             .collect();
-        let stroked = &scene.frames[t.stroked];
+        let first_recipe = described.iter().flatten().next().map(Vec::as_slice);
         for (bi, &budget) in r.budgets.clone().iter().enumerate() {
             for (ki, &seed) in r.seeds.clone().iter().enumerate() {
-                let strokes = match &opts.strokes {
-                    StrokeSource::Port(p) => make_strokes(
-                        &stroked.truth,
-                        stroked.width,
-                        Ids { drivable: &opts.drivable, obstacle: &opts.obstacle },
-                        budget,
-                        seed,
-                        t.stroke_roi,
-                        p,
-                    ),
-                    StrokeSource::EvalKit(dir) => eval_kit_strokes(dir, &opts.work_dir, scene, &t, opts, budget, seed)?,
-                };
+                let taught = teach(backbone, scene, &t, opts.teaching, first_recipe, opts, budget, seed)?;
+                let train_error = |e: String| ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name));
                 for (mi, m) in methods.iter().enumerate() {
                     let labels: Vec<Vec<u8>> = match (m, &described[mi]) {
                         (Method::Classifier(_), Some(frames)) => {
-                            let mut samples = Samples::default();
-                            samples.add_frame(&frames[t.stroked], &strokes, opts.max_per_class);
-                            let model = Model::fit(backbone, &samples, default_classes(), None).map_err(|e| {
-                                ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name))
-                            })?;
-                            t.scored.iter().map(|&i| classify(&model, &frames[i], Abstain::default()).label).collect()
+                            let model = fit(backbone, frames, &taught, opts.max_per_class).map_err(train_error)?;
+                            let mut abstain = Abstain::of(&model);
+                            if let Some(t) = opts.untaught_novelty {
+                                abstain.max_novelty = t;
+                            }
+                            t.scored.iter().map(|&i| classify(&model, &frames[i], abstain).label).collect()
                         }
                         _ => {
-                            let b = ColourTexture::train(
-                                &stroked.rgb,
-                                stroked.width,
-                                stroked.height,
-                                &strokes,
-                                opts.max_per_class,
-                            )
-                            .map_err(|e| {
-                                ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name))
-                            })?;
+                            let stroked: Vec<_> = taught
+                                .iter()
+                                .map(|(i, s)| {
+                                    let f = &scene.frames[*i];
+                                    (f.rgb.as_slice(), f.width, f.height, s.as_slice())
+                                })
+                                .collect();
+                            let b = ColourTexture::train(&stroked, opts.max_per_class)
+                                .map_err(|e| train_error(e.to_string()))?;
                             t.scored
                                 .iter()
                                 .map(|&i| b.label(&scene.frames[i].rgb, scene.frames[i].width, scene.frames[i].height))
                                 .collect()
                         }
                     };
+                    let (mut per_frame, mut untaught) = (Vec::new(), Vec::new());
                     for (&i, l) in t.scored.iter().zip(&labels) {
-                        look(Labelled {
-                            method: mi,
-                            scene,
-                            budget,
-                            seed,
-                            frame: i,
-                            labels: l,
-                            strokes: &strokes,
-                            task: &t,
-                        });
-                    }
-                    let per_frame = t.scored.iter().zip(&labels).map(|(&i, l)| {
+                        let strokes = taught.iter().find(|(k, _)| *k == i).map(|(_, s)| s.as_slice());
+                        look(Labelled { method: mi, scene, budget, seed, frame: i, labels: l, strokes, task: &t });
                         let f = &scene.frames[i];
-                        counts(l, &f.truth, f.width, &opts.drivable, &opts.obstacle, t.score_roi).miou()
-                    });
+                        let c = counts(l, &f.truth, f.width, &opts.drivable, &opts.obstacle, t.score_roi);
+                        untaught.push((c.scored > 0).then(|| c.untaught as f64 / c.scored as f64));
+                        let scored_as = l.iter().map(|&p| if p == UNTAUGHT { 2 } else { p }).collect::<Vec<u8>>();
+                        per_frame.push(
+                            counts(&scored_as, &f.truth, f.width, &opts.drivable, &opts.obstacle, t.score_roi).miou(),
+                        );
+                    }
                     let cell = r.index(mi, si, bi, ki);
                     r.cells[cell] = mean_of(per_frame);
+                    r.untaught[cell] = mean_of(untaught);
                 }
                 done += 1;
                 progress(done, total);
@@ -321,7 +493,7 @@ mod tests {
                 truth: vec![1, 1, 2, 2, 1, 1, 2, 2],
             }],
         };
-        let t = task(&scene);
+        let t = task(&scene, Teaching::OneRound).unwrap();
         let opts = Options {
             budgets: vec![0.005],
             seeds: vec![2],
@@ -329,9 +501,13 @@ mod tests {
             drivable: vec![1, 3],
             obstacle: vec![2],
             max_per_class: 10,
+            teaching: Teaching::OneRound,
+            untaught_novelty: None,
             work_dir: dir.join("work"),
         };
-        let mask = eval_kit_strokes(&dir, &opts.work_dir, &scene, &t, &opts, 0.005, 2).unwrap();
+        let f = &scene.frames[0];
+        let mask =
+            eval_kit_strokes(&dir, &opts.work_dir, "one_f", &f.truth, f.width, t.stroke_roi, &opts, 0.005, 2).unwrap();
         assert_eq!(mask, vec![0, 1, 2, 0, 0, 1, 2, 0]);
         let args = std::fs::read_to_string(dir.join("args.txt")).unwrap();
         assert!(args.contains("--gt-drivable 1,3 --gt-obstacle 2 --budget 0.005 --seed 2"), "{args}");

@@ -10,6 +10,8 @@ use crate::strokes::Roi;
 pub struct Counts {
     pub scored: usize,
     pub correct: usize,
+    /// Scored pixels predicted [`terrain_learn::classify::UNTAUGHT`].
+    pub untaught: usize,
     pub inter: [usize; 2],
     pub union: [usize; 2],
 }
@@ -24,6 +26,7 @@ pub fn counts(pred: &[u8], truth: &[u8], width: usize, drivable: &[u8], obstacle
             continue;
         }
         c.scored += 1;
+        c.untaught += (p == terrain_learn::classify::UNTAUGHT) as usize;
         let (pd, po) = (p == 1, p == 2);
         c.correct += ((pd && gd) || (po && go)) as usize;
         for (i, (pp, gg)) in [(pd, gd), (po, go)].into_iter().enumerate() {
@@ -61,7 +64,8 @@ mod tests {
     fn as_the_eval_kit_scores() {
         // 4×1: truth drivable, drivable, obstacle, ignore (9); prediction 1, 0, 2, 1.
         let c = counts(&[1, 0, 2, 1], &[1, 1, 2, 9], 4, &[1], &[2], None);
-        assert_eq!(c, Counts { scored: 3, correct: 2, inter: [1, 1], union: [2, 1] });
+        assert_eq!(c, Counts { scored: 3, correct: 2, untaught: 0, inter: [1, 1], union: [2, 1] });
+        assert_eq!(counts(&[255, 1], &[1, 9], 2, &[1], &[2], None).untaught, 1);
         assert_eq!(c.iou(), [Some(0.5), Some(1.0)]);
         assert_eq!(c.miou(), Some(0.75));
         // No obstacle anywhere: the mean is drivable's alone.

@@ -26,13 +26,22 @@ pub fn table(r: &Results) -> String {
     for (m, method) in r.methods.iter().enumerate() {
         let _ = writeln!(s, "{} — mIoU (drivable, obstacle), mean over {} scenes", method.name(), r.scenes.len());
         let seeds: String = r.seeds.iter().map(|k| format!("  seed {k}")).collect();
-        let _ = writeln!(s, "  budget  {seeds}    mean  spread");
+        let _ = writeln!(s, "  budget  {seeds}    mean  spread   worst  worst one scene at one seed   untaught");
         for b in 0..r.budgets.len() {
             let per_seed: String = (0..r.seeds.len()).map(|k| format!("   {}", cell(r.over_scenes(m, b, k)))).collect();
             let (mean, spread) = r
                 .summary(m, b)
                 .map_or(("    –".into(), "    –".into()), |(a, b)| (format!("{a:.3}"), format!("{b:.3}")));
-            let _ = writeln!(s, "  {:>6}{per_seed}   {mean}   {spread}", pct(r.budgets[b]));
+            let worst_seed = cell(r.worst_seed(m, b));
+            let worst = r.worst_cell(m, b).map_or("–".into(), |(v, si, k)| {
+                format!("{v:.3} ({} seed {})", r.scenes[si], r.seeds[k])
+            });
+            let untaught = r.untaught_share(m, b).map_or("–".into(), |u| format!("{:.1} %", u * 100.0));
+            let _ = writeln!(
+                s,
+                "  {:>6}{per_seed}   {mean}   {spread}   {worst_seed}  {worst:<28} {untaught:>7}",
+                pct(r.budgets[b])
+            );
         }
     }
     let _ = writeln!(
@@ -53,15 +62,16 @@ pub fn table(r: &Results) -> String {
     s
 }
 
-/// Every cell: method,scene,budget,seed,miou.
+/// Every cell: method,scene,budget,seed,miou,untaught (share of scored pixels).
 pub fn csv(r: &Results) -> String {
-    let mut s = String::from("method,scene,budget,seed,miou\n");
+    let mut s = String::from("method,scene,budget,seed,miou,untaught\n");
     for (m, method) in r.methods.iter().enumerate() {
         for (si, scene) in r.scenes.iter().enumerate() {
             for (b, budget) in r.budgets.iter().enumerate() {
                 for (k, seed) in r.seeds.iter().enumerate() {
                     let v = r.get(m, si, b, k).map_or(String::new(), |v| format!("{v:.5}"));
-                    let _ = writeln!(s, "{},{scene},{budget},{seed},{v}", method.name());
+                    let u = r.untaught_at(m, si, b, k).map_or(String::new(), |v| format!("{v:.5}"));
+                    let _ = writeln!(s, "{},{scene},{budget},{seed},{v},{u}", method.name());
                 }
             }
         }

@@ -50,6 +50,10 @@ fn a_few_strokes_label_real_frames_better_than_the_paper_and_colour() {
         drivable: vec![1],
         obstacle: vec![2],
         max_per_class: 5000,
+        teaching: terrain_yardstick::protocol::Teaching::OneRound,
+        // Each model's own untaught threshold, calibrated on its stroked frame; untaught
+        // pixels are scored as obstacle.
+        untaught_novelty: None,
         work_dir: work,
     };
     let r = run(&bb, &scenes, &methods, &opts, |_, _| {}, |_| {}).unwrap();
@@ -66,6 +70,10 @@ fn a_few_strokes_label_real_frames_better_than_the_paper_and_colour() {
         if BUDGETS[b] >= 0.01 {
             assert!(spread <= 0.1, "budget {}: spread between seeds {spread:.3}", BUDGETS[b]);
         }
+        // Calibrated on the stroked frame, "untaught" names what the strokes never showed, not
+        // the ground at large (#36; eval-kit strokes: 0.3–1.8 % of scored pixels).
+        let untaught = r.untaught_share(0, b).unwrap();
+        assert!(untaught <= 0.05, "budget {}: {:.1} % of scored pixels untaught", BUDGETS[b], untaught * 100.0);
         if b > 0 {
             assert!(
                 m >= regions[b - 1].0 - 0.02,

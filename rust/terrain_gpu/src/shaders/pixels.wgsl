@@ -53,8 +53,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         }
     }
     let nov = out[2u * n + px];
-    var label = 0u;
-    if (top >= p.min_conf && nov <= p.max_nov) { label = classes[best]; }
+    // Abstain::label: untaught (255) above the novelty threshold, else unsure (0) below the
+    // confidence, else the class.
+    var label = classes[best];
+    if (nov > p.max_nov) { label = 255u; } else if (top < p.min_conf) { label = 0u; }
     out[px] = f32(label);
     out[n + px] = top;
 }

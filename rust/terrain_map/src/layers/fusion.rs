@@ -1,5 +1,5 @@
 //! The paper's fusion rule (§2, §5.2) as a layer: stereo above the override height is lethal,
-//! else the classifier's confident label, else stereo alone ([`crate::fusion::fuse`], with the
+//! else the classifier's confident label (or the untaught cost), else stereo alone ([`crate::fusion::fuse`], with the
 //! grid's isolated-cell check, [`RollingGrid::costs`]).
 
 use super::{overwrite_known, CostLayer, LayerParam, LayerParams};
@@ -27,11 +27,11 @@ pub const MIN_CONFIDENCE: LayerParam = LayerParam {
     doc: "classifier pixels less confident than this are not used [0..1]",
     tunable: true,
 };
-pub const MAX_NOVELTY: LayerParam = LayerParam {
-    name: "max_novelty",
-    default: 3.0,
-    range: (0.0, 1e9),
-    doc: "classifier pixels more novel than this are not used (1 = typical distance between labelled pixels)",
+pub const UNTAUGHT_COST: LayerParam = LayerParam {
+    name: "untaught_cost",
+    default: 100.0,
+    range: (0.0, 100.0),
+    doc: "cost of ground the classifier calls untaught (like nothing taught), unless stereo sees it taller than the override height; lethal by default, lower (e.g. 70) lets the planner cross it where no taught way exists [0..100]",
     tunable: true,
 };
 
@@ -42,10 +42,10 @@ impl CostLayer for Fusion {
         "fusion"
     }
     fn doc(&self) -> &'static str {
-        "the paper's rule: stereo over the override height, else the classifier, else stereo alone"
+        "the paper's rule: stereo over the override height, else the classifier (untaught ground: its own cost), else stereo alone"
     }
     fn params(&self) -> &'static [LayerParam] {
-        &[STEREO_OBSTACLE_HEIGHT, OVERRIDE_HEIGHT, MIN_CONFIDENCE, MAX_NOVELTY]
+        &[STEREO_OBSTACLE_HEIGHT, OVERRIDE_HEIGHT, MIN_CONFIDENCE, UNTAUGHT_COST]
     }
     fn update(&self, grid: &RollingGrid, p: &LayerParams, costs: &mut Vec<i8>) {
         overwrite_known(costs, &grid.costs(&p.fusion).0);

@@ -78,7 +78,7 @@ impl LayerParams {
             stereo_obstacle_height_m: values.get(fusion::STEREO_OBSTACLE_HEIGHT.name) as f32,
             override_height_m: values.get(fusion::OVERRIDE_HEIGHT.name) as f32,
             min_confidence: values.get(fusion::MIN_CONFIDENCE.name) as f32,
-            max_novelty: values.get(fusion::MAX_NOVELTY.name) as f32,
+            untaught_cost: values.get(fusion::UNTAUGHT_COST.name).round() as i8,
         };
         let inflation = InflationParams {
             inscribed_radius_m: values.get(inflation::ROBOT_HALF_WIDTH.name),
@@ -201,7 +201,7 @@ mod tests {
             let stereo = if (x, y) == (25, 15) || (x, y) == (25, 16) { 0.30 } else { 0.0 };
             *c = CellEvidence { stereo_height_m: (x > 5).then_some(stereo), classifier: None };
             if (10..12).contains(&x) && (10..12).contains(&y) {
-                c.classifier = Some(crate::fusion::ClassifierVote { cost: 100, confidence: 0.9, novelty: 0.5 });
+                c.classifier = Some(crate::fusion::ClassifierVote::class(100, 0.9));
             }
         }
         g
@@ -236,7 +236,7 @@ mod tests {
         // A cell only the classifier saw: the stereo-only layer has no opinion there.
         g.cells[3] = CellEvidence {
             stereo_height_m: None,
-            classifier: Some(crate::fusion::ClassifierVote { cost: 100, confidence: 0.9, novelty: 0.5 }),
+            classifier: Some(crate::fusion::ClassifierVote::class(100, 0.9)),
         };
         let costs = LayerStack::parse("fusion,stereo_only").unwrap().costs(&g, &LayerParams::default());
         assert_eq!(costs[3], LETHAL);
@@ -252,7 +252,7 @@ mod tests {
                 "stereo_obstacle_height_m",
                 "override_height_m",
                 "min_confidence",
-                "max_novelty",
+                "untaught_cost",
                 "robot_half_width_m",
                 "inflation_radius_m",
                 "cost_scaling_factor"

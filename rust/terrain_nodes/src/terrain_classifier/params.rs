@@ -11,7 +11,8 @@ pub struct ClassifierParams {
     pub backbone: String,
     pub backbone_weights: String,
     pub min_confidence: f64,
-    pub max_novelty: f64,
+    /// Novelty above which a pixel is untaught; 0: the model's own calibrated threshold.
+    pub untaught_novelty: f64,
     /// Worker threads for features and labels on the CPU path (0: one per core).
     pub threads: usize,
     /// Where features and labels are computed: cpu, gpu or auto.
@@ -21,8 +22,9 @@ pub struct ClassifierParams {
     pub self_label_every: usize,
 }
 
-/// Parameters tunable while the node runs (dynamic_reconfigure): when a pixel is left unknown.
-pub const TUNABLE: &[&str] = &["min_confidence", "max_novelty"];
+/// Parameters tunable while the node runs (dynamic_reconfigure): when a pixel is unsure or
+/// untaught.
+pub const TUNABLE: &[&str] = &["min_confidence", "untaught_novelty"];
 
 impl ClassifierParams {
     pub fn read(p: &mut Params) -> Self {
@@ -30,8 +32,8 @@ impl ClassifierParams {
             model_path: p.string("model_path", "", "model file to start with; empty or \"none\" (roslaunch drops an empty arg:= on its command line): wait for a push on ~model"),
             backbone: p.string("backbone", "efficientnet-lite0", &format!("feature extractor ({}; name/n: on the frame shrunk n times, e.g. efficientnet-lite0/2)", terrain_features::backbone::names())),
             backbone_weights: p.string("backbone_weights", "", "backbone weights (.safetensors); empty: the shipped ones"),
-            min_confidence: p.f64("min_confidence", 0.0, "label 0 (unknown) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
-            max_novelty: p.f64("max_novelty", 1e9, "label 0 (unknown) where novelty exceeds this (1 = typical distance between labelled pixels)", (0.0, 1e9)),
+            min_confidence: p.f64("min_confidence", 0.0, "label 0 (unsure) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
+            untaught_novelty: p.f64("untaught_novelty", 0.0, "label 255 (untaught; cost image 254) where novelty exceeds this (1 = as far from the taught features as the strokes go); 0: the model's own threshold, calibrated on the frames it was taught on", (0.0, 1e9)),
             threads: p.i64("threads", 0, "worker threads for labelling (0: one per core); fewer leave cores to stereo on a small computer", (0, 256)) as usize,
             device: {
                 let d = p.string("device", "auto", "where to label: cpu, gpu (any wgpu adapter; an error without one) or auto (a hardware GPU if there is one, else the CPU)");

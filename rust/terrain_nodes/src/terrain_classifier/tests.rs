@@ -312,18 +312,20 @@ fn push_swap_reject_and_label() {
     assert!(s[s.len() - 5].starts_with("ERROR: bad image: image 0x64 has no pixels"), "{s:?}");
     assert!(s[s.len() - 4].starts_with("ERROR: bad image: image 0x0 has no pixels"), "{s:?}");
     assert!(s[s.len() - 3].starts_with("ERROR: bad image: image 1x64 is smaller than the 16x16 pixels"), "{s:?}");
-    assert!(s[s.len() - 2].starts_with("OK: labelled 16x16"), "{s:?}");
+    // Labelled (its crop of the picture's top rows was never stroked: untaught, so a WARN).
+    assert!(s[s.len() - 2].contains("labelled 16x16 in"), "{s:?}");
     assert!(s[s.len() - 1].starts_with("OK: labelled 96x64"), "{s:?}");
     assert_eq!(bus.published::<Image>(TOPIC_LABELS).len(), 4);
 }
 
 #[test]
 fn a_frame_with_no_pixel_labelled_is_no_ok() {
-    // #39: every pixel "too novel" (a max novelty no pixel is under) gives labels that are all
-    // unknown: said as a WARN, not "OK: labelled".
+    // #39: every pixel untaught (a novelty threshold no pixel is under) gives no class
+    // anywhere: said as a WARN, not "OK: labelled"; #36: each pixel's label is untaught's own
+    // id and its cost the cost image's untaught value.
     let bus = MemoryBus::new();
     let mut p = params();
-    p.max_novelty = -1.0;
+    p.untaught_novelty = -1.0; // below every novelty (0 would mean the model's own)
     let _subs = start(&bus, p).unwrap();
     let bb = backbone::by_name("efficientnet-lite0", &backbone::default_weights()).unwrap();
     bus.inject(TOPIC_MODEL, RosString { data: model_json(bb.as_ref()) });
@@ -336,7 +338,9 @@ fn a_frame_with_no_pixel_labelled_is_no_ok() {
     );
     bus.spin();
     let labels = bus.published::<Image>(TOPIC_LABELS);
-    assert!(labels[0].data.iter().all(|&l| l == 0), "every pixel unknown");
+    assert!(labels[0].data.iter().all(|&l| l == UNTAUGHT), "every pixel untaught");
+    let cost = bus.published::<Image>(TOPIC_COST);
+    assert!(cost[0].data.iter().all(|&c| c == terrain_core::cost::UNTAUGHT_COST_PIXEL), "every cost untaught");
     let s = status(&bus);
-    assert!(s.last().unwrap().starts_with("WARN: no pixel labelled: all too novel or unsure (labelled 96x64"), "{s:?}");
+    assert!(s.last().unwrap().starts_with("WARN: no pixel labelled: all untaught or unsure (labelled 96x64"), "{s:?}");
 }

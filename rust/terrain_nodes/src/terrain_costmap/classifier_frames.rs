@@ -1,4 +1,4 @@
-//! The classifier's side of the cost map: its cost, confidence and novelty images of one stamp
+//! The classifier's side of the cost map: its cost and confidence images of one stamp
 //! gathered into a frame, checked, and fused into the grid at the stereo depth or on the ground
 //! plane of that stamp.
 
@@ -11,13 +11,11 @@ pub(super) struct ClassifierFrame {
     size: (u32, u32),
     cost: Option<Vec<u8>>,
     confidence: Option<Vec<f32>>,
-    novelty: Option<Vec<f32>>,
 }
 
 pub(super) enum Part {
     Cost(Vec<u8>),
     Confidence(Vec<f32>),
-    Novelty(Vec<f32>),
 }
 
 impl CostmapNode {
@@ -46,7 +44,6 @@ impl CostmapNode {
             size,
             cost: None,
             confidence: None,
-            novelty: None,
         });
         if f.size != size {
             let what = format!("classifier images of one frame differ in size: {:?} and {:?}", f.size, size);
@@ -56,9 +53,8 @@ impl CostmapNode {
         match part {
             Part::Cost(c) => f.cost = Some(c),
             Part::Confidence(c) => f.confidence = Some(c),
-            Part::Novelty(n) => f.novelty = Some(n),
         }
-        if f.cost.is_some() && f.confidence.is_some() && f.novelty.is_some() {
+        if f.cost.is_some() && f.confidence.is_some() {
             let f = self.classifier.take(stamp).expect("the frame just completed");
             self.keep_up.secondary_came(stamp);
             if let Some((_, old)) = self.labelled.insert(stamp, f) {
@@ -107,10 +103,14 @@ impl CostmapNode {
         // The map rolls with stereo frames only: an older classifier frame must not move it back.
         let grid = self.grid.as_mut().ok_or("no map yet: waiting for the first stereo frame")?;
         let place = Placement { camera: &camera, ground_normal: normal, ground_d: d, depth_m: depth.as_deref() };
-        let (cost, conf, nov) = (f.cost.as_ref().unwrap(), f.confidence.as_ref().unwrap(), f.novelty.as_ref().unwrap());
+        let (cost, conf) = (f.cost.as_ref().unwrap(), f.confidence.as_ref().unwrap());
         add_classifier_votes(grid, &odom_from_cam, &place, step, range, |u, v| {
             let k = v * w + u;
-            (cost[k] != NO_COST_PIXEL).then(|| ClassifierVote { cost: cost[k], confidence: conf[k], novelty: nov[k] })
+            match cost[k] {
+                NO_COST_PIXEL => None,
+                UNTAUGHT_COST_PIXEL => Some(ClassifierVote::untaught(conf[k])),
+                c => Some(ClassifierVote::class(c, conf[k])),
+            }
         });
         self.fused_frames += 1;
         Ok(())
@@ -119,16 +119,14 @@ impl CostmapNode {
 
 pub(super) fn cost_part(m: &Image) -> Result<Part, String> {
     let c = mono8_image(m).map_err(|e| e.to_string())?;
-    match c.iter().find(|&&v| v > LETHAL as u8 && v != NO_COST_PIXEL) {
-        Some(v) => Err(format!("cost image holds {v}: expected 0..=100 or {NO_COST_PIXEL} (no cost)")),
+    match c.iter().find(|&&v| v > LETHAL as u8 && v != NO_COST_PIXEL && v != UNTAUGHT_COST_PIXEL) {
+        Some(v) => Err(format!(
+            "cost image holds {v}: expected 0..=100, {UNTAUGHT_COST_PIXEL} (untaught) or {NO_COST_PIXEL} (no cost)"
+        )),
         None => Ok(Part::Cost(c)),
     }
 }
 
 pub(super) fn confidence_part(m: &Image) -> Result<Part, String> {
     f32_image(m).map(Part::Confidence).map_err(|e| e.to_string())
-}
-
-pub(super) fn novelty_part(m: &Image) -> Result<Part, String> {
-    f32_image(m).map(Part::Novelty).map_err(|e| e.to_string())
 }

@@ -30,7 +30,7 @@ pub const TUNABLE: &[&str] = &[
     "stereo_obstacle_height_m",
     "override_height_m",
     "min_confidence",
-    "max_novelty",
+    "untaught_cost",
     "robot_half_width_m",
     "inflation_radius_m",
     "cost_scaling_factor",

@@ -67,7 +67,7 @@ fn plane(t: f64) -> ModelCoefficients {
     ModelCoefficients { header: header("cam", t), values: vec![0.0, -1.0, 0.0, 1.0] }
 }
 
-/// The classifier's three images for one frame: every pixel `cost`, confident, familiar.
+/// The classifier's two images for one frame: every pixel `cost` (or untaught's 254), confident.
 fn classifier(bus: &MemoryBus, t: f64, cost: u8) {
     classifier_with(bus, t, cost, 0.95)
 }
@@ -78,7 +78,6 @@ fn classifier_with(bus: &MemoryBus, t: f64, cost: u8, confidence: f32) {
     let (w, h) = (CAM.width as usize, CAM.height as usize);
     bus.inject(TOPIC_COST, image_msg(header("cam", t), w, h, "mono8", vec![cost; n]));
     bus.inject(TOPIC_CONFIDENCE, image_msg(header("cam", t), w, h, "32FC1", f(confidence)));
-    bus.inject(TOPIC_NOVELTY, image_msg(header("cam", t), w, h, "32FC1", f(0.5)));
 }
 
 /// The node with its default parameters: maps wait for the classifier's frame.
@@ -251,6 +250,41 @@ fn the_classifier_decides_flat_ground_and_textureless_ground() {
     bus.spin();
     let last = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
     assert_eq!(cost_at(&last, 2.0, 0.0), FREE, "a surer vote from as near repaints the ground");
+}
+
+#[test]
+fn untaught_ground_is_never_free_and_its_cost_tunes_live() {
+    use terrain_core::cost::UNTAUGHT_COST_PIXEL;
+    use terrain_ros::params::ParamValue;
+    use terrain_ros::reconfigure::Tuning;
+    let bus = MemoryBus::new();
+    let unset = std::collections::HashMap::new();
+    let mut p = Params::new(&unset);
+    let params = CostmapParams::read(&mut p);
+    let mut tuning = Tuning::new(Box::new(CostmapParams::read), p.specs(), TUNABLE).unwrap();
+    let started = start_tunable(&bus, params).unwrap();
+    stereo(&bus, 10.0);
+    classifier(&bus, 10.0, UNTAUGHT_COST_PIXEL);
+    bus.spin();
+    let m = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
+    let stereo_only = bus.published::<OccupancyGrid>(TOPIC_STEREO_ONLY).pop().unwrap();
+    assert_eq!(cost_at(&stereo_only, 2.0, 0.0), FREE, "stereo alone: flat is drivable");
+    assert_eq!(cost_at(&m, 2.0, 0.0), LETHAL, "untaught flat ground: lethal by default");
+    assert_eq!(cost_at(&m, 7.0, 0.0), LETHAL, "untaught beyond stereo's reach too");
+    let (p, _) = tuning.set(&[("untaught_cost".into(), ParamValue::Float(60.0))]).unwrap();
+    (started.retune)(p);
+    stereo(&bus, 10.1);
+    classifier(&bus, 10.1, UNTAUGHT_COST_PIXEL);
+    bus.spin();
+    let m = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
+    assert_eq!(cost_at(&m, 7.0, 0.0), 60, "the retuned untaught cost");
+    assert_eq!(cost_at(&m, 3.02, 0.0), LETHAL, "the box stands above the override height: still lethal");
+    // Taught votes, surer than the untaught ones, repaint the ground.
+    stereo(&bus, 10.2);
+    classifier_with(&bus, 10.2, 0, 0.99);
+    bus.spin();
+    let m = bus.published::<OccupancyGrid>(TOPIC_COSTMAP).pop().unwrap();
+    assert_eq!(cost_at(&m, 7.0, 0.0), FREE);
 }
 
 /// Published maps: (stamp [ns], cells).
