@@ -11,6 +11,7 @@ use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
 use terrain_learn::classify::{overlay, Abstain, UNTAUGHT};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::model::{default_classes, ClassInfo, Model};
+use terrain_learn::self_check::{coverage, coverage_warnings, leave_one_stroke_out, WARN_BELOW};
 use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 use terrain_yardstick::yardstick_report::{plot_lines, Series};
@@ -80,34 +81,42 @@ pub struct TrainArgs {
     /// (the paper's head on every pixel's ConvNet feature). With --warm-start, the model's.
     #[arg(long, default_value = "regions", value_parser = |s: &str| Recipe::by_name(s))]
     recipe: Recipe,
+    /// Skip the self-check (each stroke left out in turn, a model trained on the others
+    /// labelling it: the expected accuracy, and a warning for each class that needs more).
+    #[arg(long)]
+    no_self_check: bool,
     #[arg(long)]
     out: PathBuf,
 }
 
-/// Samples from image/stroke pairs, and the stroked frames described (what the untaught
-/// threshold is calibrated on).
+/// Strokes left out at most by the self-check (the largest): it trains once per stroke.
+const SELF_CHECK_STROKES: usize = 24;
+
+/// Samples from image/stroke pairs, the stroked frames described (what the untaught threshold
+/// is calibrated on) and their stroke masks (what the self-check leaves out stroke by stroke).
 fn gather(
     bb: &dyn Backbone,
     recipe: &Recipe,
     images: &[PathBuf],
     strokes: &[PathBuf],
     max_per_class: usize,
-) -> Result<(Samples, Vec<FrameFeatures>)> {
+) -> Result<(Samples, Vec<FrameFeatures>, Vec<Vec<u8>>)> {
     if images.len() != strokes.len() {
         bail!("{} --image but {} --strokes", images.len(), strokes.len());
     }
     let bar = Progress::bar(images.len() as u64, "features of the stroked images");
-    let (mut samples, mut frames) = (Samples::default(), Vec::new());
+    let (mut samples, mut frames, mut masks) = (Samples::default(), Vec::new(), Vec::new());
     for (i, s) in images.iter().zip(strokes) {
         let img = load_rgb(i)?;
         let mask = load_mask(s, img.width(), img.height())?;
         let frame = FrameFeatures::describe(bb, recipe, img.as_raw(), img.width() as usize, img.height() as usize);
         samples.add_frame(&frame, mask.as_raw(), max_per_class);
         frames.push(frame);
+        masks.push(mask.into_raw());
         bar.inc(1);
     }
     bar.finish();
-    Ok((samples, frames))
+    Ok((samples, frames, masks))
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
@@ -123,7 +132,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         classes.push(c);
     }
     let recipe = warm.as_ref().map_or(a.recipe, |w| w.recipe.clone());
-    let (samples, frames) = gather(bb.as_ref(), &recipe, &a.image, &a.strokes, a.max_per_class)?;
+    let (samples, frames, masks) = gather(bb.as_ref(), &recipe, &a.image, &a.strokes, a.max_per_class)?;
     let t0 = std::time::Instant::now();
     let mut model = Model::fit(bb.as_ref(), &samples, classes, warm.as_ref())?;
     let dt = t0.elapsed();
@@ -139,6 +148,48 @@ pub fn train(a: TrainArgs) -> Result<()> {
         model.novelty.untaught,
         a.out.display()
     );
+    if !a.no_self_check {
+        let bar = Progress::bar(0, "self-check: strokes left out");
+        let pairs: Vec<(&FrameFeatures, &[u8])> = frames.iter().zip(&masks).map(|(f, m)| (f, m.as_slice())).collect();
+        let check = leave_one_stroke_out(bb.as_ref(), &pairs, &model.classes, a.max_per_class, SELF_CHECK_STROKES, |d, t| {
+            bar.set_length(t as u64);
+            bar.set_position(d as u64);
+        })?;
+        bar.finish();
+        match check.expected_accuracy() {
+            Some(acc) => println!(
+                "self-check: expected accuracy {acc:.3} (each stroke labelled by a model trained without it; {})",
+                check
+                    .classes
+                    .iter()
+                    .map(|c| format!(
+                        "{} {}/{} strokes {}",
+                        model.class(c.class).map_or("?", |k| k.name.as_str()),
+                        c.checked,
+                        c.strokes,
+                        c.accuracy.map_or("–".into(), |v| format!("{v:.3}"))
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            None => println!("self-check: no class has two strokes to check one against the other"),
+        }
+        let cov = coverage(&model, &frames.iter().collect::<Vec<_>>());
+        println!(
+            "coverage: {}",
+            cov.iter()
+                .map(|c| format!(
+                    "{} {:.0} % within its strokes' spread",
+                    model.class(c.class).map_or("?", |k| k.name.as_str()),
+                    c.share() * 100.0
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        for w in check.warnings(&model.classes, WARN_BELOW).into_iter().chain(coverage_warnings(&cov, &model.classes)) {
+            println!("warning: {w}");
+        }
+    }
     Ok(())
 }
 
@@ -279,7 +330,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         );
     }
     if let Some(out) = &a.curve {
-        let (all, _) = gather(bb.as_ref(), &recipe, &a.train_image, &a.train_strokes, usize::MAX)?;
+        let (all, _, _) = gather(bb.as_ref(), &recipe, &a.train_image, &a.train_strokes, usize::MAX)?;
         let mut classes = default_classes();
         for &l in &all.labels {
             if !classes.iter().any(|k| k.id == l) {

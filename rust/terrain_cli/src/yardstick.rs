@@ -51,6 +51,10 @@ pub struct YardstickArgs {
     /// more).
     #[arg(long, default_value = "one-round", value_parser = |s: &str| Teaching::by_name(s))]
     teaching: Teaching,
+    /// Also run the classifier's self-check (as `train` does) on every cell's strokes and say
+    /// how well its expected accuracy foretells the scored mIoU.
+    #[arg(long)]
+    self_check: bool,
     /// The classifier's novelty threshold (as `classify --untaught-novelty`): pixels above it
     /// are untaught, and scored as obstacle. Unset: each model's own, calibrated on the
     /// stroked frame; `inf` gives every pixel a class.
@@ -135,6 +139,7 @@ pub fn run(a: YardstickArgs) -> Result<()> {
         obstacle: a.gt_obstacle.clone(),
         max_per_class: a.max_per_class,
         teaching: a.teaching,
+        self_check: a.self_check,
         untaught_novelty: a.untaught_novelty,
         work_dir: a.out.join("strokes"),
     };

@@ -42,6 +42,12 @@ fn train_classify_eval_and_learning_curve() {
             && out.contains("features of the stroked images: done in"),
         "{out}"
     );
+    // The self-check before a push: each of the eight strokes left out in turn.
+    assert!(
+        out.contains("self-check: expected accuracy 0.") && out.contains("self-check: strokes left out: 8/8 ["),
+        "{out}"
+    );
+    assert!(out.contains("untaught above novelty ") && out.contains("coverage: drivable "), "{out}");
 
     // Where to paint next, on the stroked frame and another: ranked regions, none on what the
     // strokes covered, each frame written with its regions boxed.
@@ -100,6 +106,28 @@ fn train_classify_eval_and_learning_curve() {
     // The bottom of the frame is carpet (drivable, 1), the top hard floor (obstacle, 2).
     assert_eq!(labels.get_pixel(320, 460).0[0], 1);
     assert_eq!(labels.get_pixel(100, 60).0[0], 2);
+    // Every pixel is drivable, obstacle or untaught (255); a lower threshold leaves more of
+    // the frame untaught, and says so.
+    let untaught = |l: &image::GrayImage| l.pixels().filter(|p| p.0[0] == 255).count();
+    assert!(labels.pixels().all(|p| matches!(p.0[0], 1 | 2 | 255)));
+    assert!(out.contains("% untaught ->"), "{out}");
+    let strict = dir.join("strict");
+    let (ok, out) = run(&[
+        "classify",
+        "--device",
+        "cpu",
+        "--model",
+        s(&model),
+        "--image",
+        s(&data(&format!("{f2}.png"))),
+        "--untaught-novelty",
+        "0.5",
+        "--out-dir",
+        s(&strict),
+    ]);
+    assert!(ok, "{out}");
+    let strict_labels = image::open(strict.join(format!("{f2}_labels.png"))).unwrap().to_luma8();
+    assert!(untaught(&strict_labels) > untaught(&labels) + 1000, "{} vs {}", untaught(&strict_labels), untaught(&labels));
     // The GPU path (Mesa's lavapipe in CI) writes the same labels.
     let gpu_dir = dir.join("gpu");
     let (ok, out) = run(&[

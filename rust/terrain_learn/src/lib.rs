@@ -13,6 +13,7 @@ pub mod head;
 pub mod model;
 pub mod novelty;
 pub mod recipe;
+pub mod self_check;
 pub mod self_labels;
 pub mod smooth;
 pub mod suggest;

@@ -146,6 +146,7 @@ fn route(method: &Method, path: &str, url: &str, body: Vec<u8>, state: &Mutex<Te
             .with_header(Header::from_bytes("Content-Type", "text/html; charset=utf-8").unwrap()),
         (Method::Get, "/api/state") => json(200, s.summary()),
         (Method::Get, "/api/suggest") => s.suggestions(SUGGESTIONS).map_or_else(teach_error, |v| json(200, v)),
+        (Method::Get, "/api/self_check") => s.self_check().map_or_else(teach_error, |v| json(200, v)),
         (Method::Get, p) if p.starts_with("/api/frame/") => {
             match id_in(p, "/api/frame/").ok_or(TeachError::NoFrame(0)).and_then(|id| s.frame(id)) {
                 Ok(f) => png(f.width, f.height, f.rgb.clone(), true),

@@ -16,6 +16,8 @@ use terrain_learn::{FrameFeatures, Recipe};
 pub const LIVE_FRAMES: usize = 6;
 /// Stroked pixels used per class per frame.
 const SAMPLES_PER_CLASS: usize = 5000;
+/// Strokes the self-check leaves out at most (the largest): it trains once per stroke.
+pub const SELF_CHECK_STROKES: usize = 24;
 
 pub struct Frame {
     pub id: u32,
@@ -259,6 +261,46 @@ impl TeachState {
         Ok(serde_json::Value::Array(list))
     }
 
+    /// The self-check before a push (`terrain_learn::self_check`): every stroke of every painted
+    /// frame left out in turn (the largest [`SELF_CHECK_STROKES`]), a model trained on the rest
+    /// labelling it; and how much of each class on those frames lies within its strokes'
+    /// spread. As `{expected_accuracy, classes: [{id, name, strokes, checked, accuracy,
+    /// coverage}], warnings: [..]}`.
+    pub fn self_check(&mut self) -> Result<serde_json::Value, TeachError> {
+        use terrain_learn::self_check::{coverage, coverage_warnings, leave_one_stroke_out, WARN_BELOW};
+        let model = self.model.as_ref().map(|(_, m)| m.clone()).ok_or(TeachError::NoModel)?;
+        let backbone = self.backbone.as_ref();
+        for f in self.frames.iter_mut().filter(|f| f.strokes.is_some()) {
+            Self::features(backbone, &model.recipe, f);
+        }
+        let painted: Vec<(&FrameFeatures, &[u8])> = self
+            .frames
+            .iter()
+            .filter_map(|f| Some((f.features.as_ref()?, f.strokes.as_deref()?)))
+            .collect();
+        let check = leave_one_stroke_out(backbone, &painted, &model.classes, SAMPLES_PER_CLASS, SELF_CHECK_STROKES, |_, _| {})
+            .map_err(|e| TeachError::Fit(e.to_string()))?;
+        let cov = coverage(&model, &painted.iter().map(|(f, _)| *f).collect::<Vec<_>>());
+        let name = |id: u8| model.class(id).map_or(format!("class {id}"), |c| c.name.clone());
+        let classes: Vec<serde_json::Value> = check
+            .classes
+            .iter()
+            .map(|c| {
+                serde_json::json!({
+                    "id": c.class,
+                    "name": name(c.class),
+                    "strokes": c.strokes,
+                    "checked": c.checked,
+                    "accuracy": c.accuracy,
+                    "coverage": cov.iter().find(|k| k.class == c.class).map(|k| k.share()),
+                })
+            })
+            .collect();
+        let warnings: Vec<String> =
+            check.warnings(&model.classes, WARN_BELOW).into_iter().chain(coverage_warnings(&cov, &model.classes)).collect();
+        Ok(serde_json::json!({ "expected_accuracy": check.expected_accuracy(), "classes": classes, "warnings": warnings }))
+    }
+
     /// The overlay of a frame (green free, red costly, violet untaught) under the current model, as RGB.
     pub fn overlay(&mut self, id: u32) -> Result<(usize, usize, Vec<u8>), TeachError> {
         let labels = self.labels(id)?.clone();
@@ -470,6 +512,22 @@ mod tests {
         let p = s.probe(b, 40, 48).unwrap();
         assert!(p["probabilities"][0]["p"].as_f64().unwrap() > 0.9, "{p}");
         assert_eq!(s.overlay(b).unwrap().2.len(), 192 * 96 * 3);
+        // The self-check: each of the 8 lines per class left out in turn, and labelled right
+        // by a model trained on the other 15; both halves lie within their strokes' spread.
+        let c = s.self_check().unwrap();
+        assert_eq!((c["classes"][0]["strokes"].as_u64(), c["classes"][1]["checked"].as_u64()), (Some(8), Some(8)), "{c}");
+        assert!(c["expected_accuracy"].as_f64().unwrap() > 0.95, "{c}");
+        assert_eq!(c["warnings"].as_array().unwrap().len(), 0, "{c}");
+        // One obstacle stroke left: nothing to check it against, and the page says so.
+        let mut one = strokes();
+        one.iter_mut().skip(11 * 192).for_each(|m| *m = if *m == 2 { 0 } else { *m });
+        s.set_strokes(a, one).unwrap();
+        s.train().unwrap();
+        let c = s.self_check().unwrap();
+        assert_eq!(c["classes"][1]["strokes"].as_u64(), Some(1), "{c}");
+        assert!(c["warnings"][0].as_str().unwrap().starts_with("obstacle has 1 stroke: nothing to check it against"), "{c}");
+        s.set_strokes(a, strokes()).unwrap();
+        s.train().unwrap();
         // A user class; then save, and load into a fresh state.
         s.set_class(3, "mud", 100).unwrap();
         assert!(s.set_class(4, "x", 101).is_err());

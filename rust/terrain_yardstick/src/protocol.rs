@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use terrain_features::backbone::{Backbone, FeatureGrid};
 use terrain_learn::classify::{classify, Abstain, UNTAUGHT};
 use terrain_learn::model::{default_classes, Model};
+use terrain_learn::self_check::leave_one_stroke_out;
 use terrain_learn::suggest::{suggest, SuggestParams, Suggestion};
 use terrain_learn::{FrameFeatures, Recipe, Samples};
 
@@ -61,6 +62,9 @@ pub struct Options {
     pub obstacle: Vec<u8>,
     pub max_per_class: usize,
     pub teaching: Teaching,
+    /// Also run the classifier's self-check (leave one stroke out) on each cell's strokes, to
+    /// see how well its expected accuracy foretells the scored one.
+    pub self_check: bool,
     /// The classifier's novelty threshold: above it a pixel is untaught, scored as obstacle (a
     /// robot must not drive on what nothing taught resembles). `None`: the model's own,
     /// calibrated on the stroked frame; infinity: every pixel a class.
@@ -79,6 +83,8 @@ pub struct Results {
     /// Per cell, the share of scored pixels the method left untaught (0 for methods that
     /// always answer a class).
     pub untaught: Vec<Option<f64>>,
+    /// Per cell, the classifier's self-check: its expected accuracy (with `Options::self_check`).
+    pub self_check: Vec<Option<f64>>,
 }
 
 impl Results {
@@ -118,6 +124,10 @@ impl Results {
             .min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
+    pub fn self_check_at(&self, m: usize, s: usize, b: usize, seed: usize) -> Option<f64> {
+        self.self_check[self.index(m, s, b, seed)]
+    }
+
     pub fn untaught_at(&self, m: usize, s: usize, b: usize, seed: usize) -> Option<f64> {
         self.untaught[self.index(m, s, b, seed)]
     }
@@ -125,6 +135,25 @@ impl Results {
     /// The share of scored pixels left untaught, mean over scenes and seeds.
     pub fn untaught_share(&self, m: usize, b: usize) -> Option<f64> {
         mean_of((0..self.scenes.len()).flat_map(|s| (0..self.seeds.len()).map(move |k| self.untaught_at(m, s, b, k))))
+    }
+
+    /// Pearson's correlation over the cells of method `m` between the self-check's expected
+    /// accuracy and the scored mIoU, with the number of cells (`None` under three).
+    pub fn self_check_correlation(&self, m: usize) -> Option<(f64, usize)> {
+        let pairs: Vec<(f64, f64)> = (0..self.scenes.len())
+            .flat_map(|s| (0..self.budgets.len()).flat_map(move |b| (0..self.seeds.len()).map(move |k| (s, b, k))))
+            .filter_map(|(s, b, k)| Some((self.self_check[self.index(m, s, b, k)]?, self.get(m, s, b, k)?)))
+            .collect();
+        let n = pairs.len();
+        if n < 3 {
+            return None;
+        }
+        let mean = |f: fn(&(f64, f64)) -> f64| pairs.iter().map(f).sum::<f64>() / n as f64;
+        let (mx, my) = (mean(|p| p.0), mean(|p| p.1));
+        let cov: f64 = pairs.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let (vx, vy): (f64, f64) =
+            (pairs.iter().map(|p| (p.0 - mx).powi(2)).sum(), pairs.iter().map(|p| (p.1 - my).powi(2)).sum());
+        (vx > 0.0 && vy > 0.0).then(|| (cov / (vx * vy).sqrt(), n))
     }
 
     /// One scene's mean over seeds.
@@ -260,6 +289,9 @@ pub struct Labelled<'a> {
     pub task: &'a Task,
 }
 
+/// Strokes the self-check leaves out at most (as `terrain_nav train`).
+pub const SELF_CHECK_STROKES: usize = 24;
+
 /// The seed of the second round's strokes (another draw than the first's).
 const SECOND_ROUND_SEED: u64 = 1000;
 
@@ -381,9 +413,11 @@ pub fn run(
         seeds: opts.seeds.clone(),
         cells: Vec::new(),
         untaught: Vec::new(),
+        self_check: Vec::new(),
     };
     r.cells = vec![None; methods.len() * scenes.len() * r.budgets.len() * r.seeds.len()];
     r.untaught = r.cells.clone();
+    r.self_check = r.cells.clone();
     let total = scenes.len() * r.budgets.len() * r.seeds.len();
     let mut done = 0;
     for (si, scene) in scenes.iter().enumerate() {
@@ -418,6 +452,20 @@ pub fn run(
                     let labels: Vec<Vec<u8>> = match (m, &described[mi]) {
                         (Method::Classifier(_), Some(frames)) => {
                             let model = fit(backbone, frames, &taught, opts.max_per_class).map_err(train_error)?;
+                            if opts.self_check {
+                                let pairs: Vec<_> = taught.iter().map(|(i, s)| (&frames[*i], s.as_slice())).collect();
+                                let check = leave_one_stroke_out(
+                                    backbone,
+                                    &pairs,
+                                    &model.classes,
+                                    opts.max_per_class,
+                                    SELF_CHECK_STROKES,
+                                    |_, _| {},
+                                )
+                                .map_err(|e| train_error(e.to_string()))?;
+                                let cell = r.index(mi, si, bi, ki);
+                                r.self_check[cell] = check.expected_accuracy();
+                            }
                             let mut abstain = Abstain::of(&model);
                             if let Some(t) = opts.untaught_novelty {
                                 abstain.max_novelty = t;
@@ -502,6 +550,7 @@ mod tests {
             obstacle: vec![2],
             max_per_class: 10,
             teaching: Teaching::OneRound,
+            self_check: false,
             untaught_novelty: None,
             work_dir: dir.join("work"),
         };

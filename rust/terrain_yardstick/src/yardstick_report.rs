@@ -43,6 +43,9 @@ pub fn table(r: &Results) -> String {
                 pct(r.budgets[b])
             );
         }
+        if let Some((rho, n)) = r.self_check_correlation(m) {
+            let _ = writeln!(s, "  self-check (leave one stroke out) against the scored mIoU: Pearson r = {rho:.2} over {n} cells");
+        }
     }
     let _ = writeln!(
         s,
@@ -62,16 +65,18 @@ pub fn table(r: &Results) -> String {
     s
 }
 
-/// Every cell: method,scene,budget,seed,miou,untaught (share of scored pixels).
+/// Every cell: method,scene,budget,seed,miou,untaught (share of scored pixels),self_check
+/// (expected accuracy, when run).
 pub fn csv(r: &Results) -> String {
-    let mut s = String::from("method,scene,budget,seed,miou,untaught\n");
+    let mut s = String::from("method,scene,budget,seed,miou,untaught,self_check\n");
     for (m, method) in r.methods.iter().enumerate() {
         for (si, scene) in r.scenes.iter().enumerate() {
             for (b, budget) in r.budgets.iter().enumerate() {
                 for (k, seed) in r.seeds.iter().enumerate() {
                     let v = r.get(m, si, b, k).map_or(String::new(), |v| format!("{v:.5}"));
                     let u = r.untaught_at(m, si, b, k).map_or(String::new(), |v| format!("{v:.5}"));
-                    let _ = writeln!(s, "{},{scene},{budget},{seed},{v},{u}", method.name());
+                    let c = r.self_check_at(m, si, b, k).map_or(String::new(), |v| format!("{v:.5}"));
+                    let _ = writeln!(s, "{},{scene},{budget},{seed},{v},{u},{c}", method.name());
                 }
             }
         }

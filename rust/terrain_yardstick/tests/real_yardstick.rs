@@ -51,6 +51,7 @@ fn a_few_strokes_label_real_frames_better_than_the_paper_and_colour() {
         obstacle: vec![2],
         max_per_class: 5000,
         teaching: terrain_yardstick::protocol::Teaching::OneRound,
+        self_check: false,
         // Each model's own untaught threshold, calibrated on its stroked frame; untaught
         // pixels are scored as obstacle.
         untaught_novelty: None,
