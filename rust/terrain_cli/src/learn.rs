@@ -151,10 +151,11 @@ pub fn train(a: TrainArgs) -> Result<()> {
     if !a.no_self_check {
         let bar = Progress::bar(0, "self-check: strokes left out");
         let pairs: Vec<(&FrameFeatures, &[u8])> = frames.iter().zip(&masks).map(|(f, m)| (f, m.as_slice())).collect();
-        let check = leave_one_stroke_out(bb.as_ref(), &pairs, &model.classes, a.max_per_class, SELF_CHECK_STROKES, |d, t| {
-            bar.set_length(t as u64);
-            bar.set_position(d as u64);
-        })?;
+        let check =
+            leave_one_stroke_out(bb.as_ref(), &pairs, &model.classes, a.max_per_class, SELF_CHECK_STROKES, |d, t| {
+                bar.set_length(t as u64);
+                bar.set_position(d as u64);
+            })?;
         bar.finish();
         match check.expected_accuracy() {
             Some(acc) => println!(

@@ -127,7 +127,12 @@ fn train_classify_eval_and_learning_curve() {
     ]);
     assert!(ok, "{out}");
     let strict_labels = image::open(strict.join(format!("{f2}_labels.png"))).unwrap().to_luma8();
-    assert!(untaught(&strict_labels) > untaught(&labels) + 1000, "{} vs {}", untaught(&strict_labels), untaught(&labels));
+    assert!(
+        untaught(&strict_labels) > untaught(&labels) + 1000,
+        "{} vs {}",
+        untaught(&strict_labels),
+        untaught(&labels)
+    );
     // The GPU path (Mesa's lavapipe in CI) writes the same labels.
     let gpu_dir = dir.join("gpu");
     let (ok, out) = run(&[

@@ -233,7 +233,8 @@ impl Model {
         if self.novelty.prototypes.iter().any(|p| p.len() != d)
             || self.novelty.scale.is_nan()
             || self.novelty.scale <= 0.0
-            || !(self.novelty.untaught > 0.0)
+            || self.novelty.untaught.is_nan()
+            || self.novelty.untaught <= 0.0
         {
             return Err("novelty prototypes do not match the feature dimension, or its scale or untaught threshold is not a positive number".into());
         }

@@ -181,7 +181,7 @@ pub fn leave_one_stroke_out(
     }
     // Only strokes whose class has another one to learn from can be left out.
     strokes.retain(|s| per_class[&s.class] > 1);
-    strokes.sort_by(|a, b| b.pixels.len().cmp(&a.pixels.len()));
+    strokes.sort_by_key(|s| std::cmp::Reverse(s.pixels.len()));
     strokes.truncate(max_strokes);
     let mut scores: std::collections::BTreeMap<u8, Vec<f64>> = Default::default();
     let total = strokes.len();
@@ -231,7 +231,16 @@ mod tests {
             1, 0, 0, 0, 0, 0,
         ];
         let s = strokes_of(&mask, 6, 3);
-        let shape: Vec<(u8, Vec<usize>)> = s.iter().map(|s| (s.class, { let mut p = s.pixels.clone(); p.sort(); p })).collect();
+        let shape: Vec<(u8, Vec<usize>)> = s
+            .iter()
+            .map(|s| {
+                (s.class, {
+                    let mut p = s.pixels.clone();
+                    p.sort();
+                    p
+                })
+            })
+            .collect();
         assert_eq!(shape, vec![(1, vec![0, 1]), (2, vec![2, 8]), (1, vec![5, 10]), (1, vec![12])]);
         assert!(s.iter().all(|s| s.frame == 3));
     }

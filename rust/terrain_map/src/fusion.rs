@@ -161,7 +161,10 @@ mod tests {
             );
         }
         let lenient = FusionParams { untaught_cost: 60, ..p };
-        assert_eq!(fuse(&CellEvidence { stereo_height_m: Some(0.0), classifier: untaught }, &lenient), (60, Decision::Untaught));
+        assert_eq!(
+            fuse(&CellEvidence { stereo_height_m: Some(0.0), classifier: untaught }, &lenient),
+            (60, Decision::Untaught)
+        );
         // A tall thing is lethal whatever the classifier says.
         assert_eq!(
             fuse(&CellEvidence { stereo_height_m: Some(0.3), classifier: untaught }, &lenient),

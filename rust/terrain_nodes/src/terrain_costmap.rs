@@ -392,10 +392,9 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
         crate::guard::call(&n, &b, "a labelled cloud", |n| n.on_cloud(&b, m))
     })?;
     keep(&mut subs, "clouds_skipped", s);
-    for (topic, part) in [
-        (TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>),
-        (TOPIC_CONFIDENCE, confidence_part),
-    ] {
+    for (topic, part) in
+        [(TOPIC_COST, cost_part as fn(&Image) -> Result<Part, String>), (TOPIC_CONFIDENCE, confidence_part)]
+    {
         let (n, b) = wire(&node);
         let s = bus.subscribe_ref(topic, 2, move |m: &Image| {
             crate::guard::call(&n, &b, "a classifier image", |n| n.on_classifier_part(&b, m, part))

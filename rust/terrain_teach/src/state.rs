@@ -273,13 +273,11 @@ impl TeachState {
         for f in self.frames.iter_mut().filter(|f| f.strokes.is_some()) {
             Self::features(backbone, &model.recipe, f);
         }
-        let painted: Vec<(&FrameFeatures, &[u8])> = self
-            .frames
-            .iter()
-            .filter_map(|f| Some((f.features.as_ref()?, f.strokes.as_deref()?)))
-            .collect();
-        let check = leave_one_stroke_out(backbone, &painted, &model.classes, SAMPLES_PER_CLASS, SELF_CHECK_STROKES, |_, _| {})
-            .map_err(|e| TeachError::Fit(e.to_string()))?;
+        let painted: Vec<(&FrameFeatures, &[u8])> =
+            self.frames.iter().filter_map(|f| Some((f.features.as_ref()?, f.strokes.as_deref()?))).collect();
+        let check =
+            leave_one_stroke_out(backbone, &painted, &model.classes, SAMPLES_PER_CLASS, SELF_CHECK_STROKES, |_, _| {})
+                .map_err(|e| TeachError::Fit(e.to_string()))?;
         let cov = coverage(&model, &painted.iter().map(|(f, _)| *f).collect::<Vec<_>>());
         let name = |id: u8| model.class(id).map_or(format!("class {id}"), |c| c.name.clone());
         let classes: Vec<serde_json::Value> = check
@@ -296,9 +294,14 @@ impl TeachState {
                 })
             })
             .collect();
-        let warnings: Vec<String> =
-            check.warnings(&model.classes, WARN_BELOW).into_iter().chain(coverage_warnings(&cov, &model.classes)).collect();
-        Ok(serde_json::json!({ "expected_accuracy": check.expected_accuracy(), "classes": classes, "warnings": warnings }))
+        let warnings: Vec<String> = check
+            .warnings(&model.classes, WARN_BELOW)
+            .into_iter()
+            .chain(coverage_warnings(&cov, &model.classes))
+            .collect();
+        Ok(
+            serde_json::json!({ "expected_accuracy": check.expected_accuracy(), "classes": classes, "warnings": warnings }),
+        )
     }
 
     /// The overlay of a frame (green free, red costly, violet untaught) under the current model, as RGB.
@@ -515,7 +518,11 @@ mod tests {
         // The self-check: each of the 8 lines per class left out in turn, and labelled right
         // by a model trained on the other 15; both halves lie within their strokes' spread.
         let c = s.self_check().unwrap();
-        assert_eq!((c["classes"][0]["strokes"].as_u64(), c["classes"][1]["checked"].as_u64()), (Some(8), Some(8)), "{c}");
+        assert_eq!(
+            (c["classes"][0]["strokes"].as_u64(), c["classes"][1]["checked"].as_u64()),
+            (Some(8), Some(8)),
+            "{c}"
+        );
         assert!(c["expected_accuracy"].as_f64().unwrap() > 0.95, "{c}");
         assert_eq!(c["warnings"].as_array().unwrap().len(), 0, "{c}");
         // One obstacle stroke left: nothing to check it against, and the page says so.
@@ -525,7 +532,10 @@ mod tests {
         s.train().unwrap();
         let c = s.self_check().unwrap();
         assert_eq!(c["classes"][1]["strokes"].as_u64(), Some(1), "{c}");
-        assert!(c["warnings"][0].as_str().unwrap().starts_with("obstacle has 1 stroke: nothing to check it against"), "{c}");
+        assert!(
+            c["warnings"][0].as_str().unwrap().starts_with("obstacle has 1 stroke: nothing to check it against"),
+            "{c}"
+        );
         s.set_strokes(a, strokes()).unwrap();
         s.train().unwrap();
         // A user class; then save, and load into a fresh state.

@@ -220,7 +220,9 @@ pub fn task(scene: &Scene, teaching: Teaching) -> Option<Task> {
     let n = scene.frames.len();
     match teaching {
         Teaching::TwoFrames if n < 3 => None,
-        Teaching::TwoFrames => Some(Task { stroked: vec![0, 1], stroke_roi: None, scored: (2..n).collect(), score_roi: None }),
+        Teaching::TwoFrames => {
+            Some(Task { stroked: vec![0, 1], stroke_roi: None, scored: (2..n).collect(), score_roi: None })
+        }
         _ if n == 1 => Some(Task {
             stroked: vec![0],
             stroke_roi: Some(Roi::LEFT_HALF),
@@ -316,7 +318,9 @@ fn strokes_from(
             roi,
             p,
         )),
-        StrokeSource::EvalKit(dir) => eval_kit_strokes(dir, &opts.work_dir, name, truth, width, roi, opts, budget, seed),
+        StrokeSource::EvalKit(dir) => {
+            eval_kit_strokes(dir, &opts.work_dir, name, truth, width, roi, opts, budget, seed)
+        }
     }
 }
 
@@ -367,17 +371,18 @@ fn teach(
         strokes_from(opts, &format!("{}_{}{tag}", scene.name, f.name), truth, f.width, t.stroke_roi, budget, seed)
     };
     match teaching {
-        Teaching::OneRound => Ok(vec![(t.stroked[0], on(t.stroked[0], &scene.frames[t.stroked[0]].truth, "", budget, seed)?)]),
-        Teaching::TwoFrames => t
-            .stroked
-            .iter()
-            .map(|&i| Ok((i, on(i, &scene.frames[i].truth, "", budget / 2.0, seed)?)))
-            .collect(),
+        Teaching::OneRound => {
+            Ok(vec![(t.stroked[0], on(t.stroked[0], &scene.frames[t.stroked[0]].truth, "", budget, seed)?)])
+        }
+        Teaching::TwoFrames => {
+            t.stroked.iter().map(|&i| Ok((i, on(i, &scene.frames[i].truth, "", budget / 2.0, seed)?))).collect()
+        }
         Teaching::TwoRounds => {
             let i = t.stroked[0];
             let f = &scene.frames[i];
             let first = on(i, &f.truth, "", budget / 2.0, seed)?;
-            let frames = first_recipe.ok_or_else(|| ProtocolError::Train("two rounds need a classifier method to suggest".into()))?;
+            let frames = first_recipe
+                .ok_or_else(|| ProtocolError::Train("two rounds need a classifier method to suggest".into()))?;
             let model = fit(backbone, frames, &[(i, first.clone())], opts.max_per_class)
                 .map_err(|e| ProtocolError::Train(format!("{} at {budget} seed {seed}, round one: {e}", scene.name)))?;
             let labels = classify(&model, &frames[i], Abstain::of(&model));
@@ -447,7 +452,8 @@ pub fn run(
         for (bi, &budget) in r.budgets.clone().iter().enumerate() {
             for (ki, &seed) in r.seeds.clone().iter().enumerate() {
                 let taught = teach(backbone, scene, &t, opts.teaching, first_recipe, opts, budget, seed)?;
-                let train_error = |e: String| ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name));
+                let train_error =
+                    |e: String| ProtocolError::Train(format!("{} at {budget} seed {seed}: {e}", scene.name));
                 for (mi, m) in methods.iter().enumerate() {
                     let labels: Vec<Vec<u8>> = match (m, &described[mi]) {
                         (Method::Classifier(_), Some(frames)) => {

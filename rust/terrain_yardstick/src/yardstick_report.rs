@@ -33,9 +33,9 @@ pub fn table(r: &Results) -> String {
                 .summary(m, b)
                 .map_or(("    –".into(), "    –".into()), |(a, b)| (format!("{a:.3}"), format!("{b:.3}")));
             let worst_seed = cell(r.worst_seed(m, b));
-            let worst = r.worst_cell(m, b).map_or("–".into(), |(v, si, k)| {
-                format!("{v:.3} ({} seed {})", r.scenes[si], r.seeds[k])
-            });
+            let worst = r
+                .worst_cell(m, b)
+                .map_or("–".into(), |(v, si, k)| format!("{v:.3} ({} seed {})", r.scenes[si], r.seeds[k]));
             let untaught = r.untaught_share(m, b).map_or("–".into(), |u| format!("{:.1} %", u * 100.0));
             let _ = writeln!(
                 s,
@@ -44,7 +44,10 @@ pub fn table(r: &Results) -> String {
             );
         }
         if let Some((rho, n)) = r.self_check_correlation(m) {
-            let _ = writeln!(s, "  self-check (leave one stroke out) against the scored mIoU: Pearson r = {rho:.2} over {n} cells");
+            let _ = writeln!(
+                s,
+                "  self-check (leave one stroke out) against the scored mIoU: Pearson r = {rho:.2} over {n} cells"
+            );
         }
     }
     let _ = writeln!(

@@ -234,10 +234,8 @@ mod tests {
     fn a_later_evidence_layer_overwrites_only_what_it_decides() {
         let mut g = scene();
         // A cell only the classifier saw: the stereo-only layer has no opinion there.
-        g.cells[3] = CellEvidence {
-            stereo_height_m: None,
-            classifier: Some(crate::fusion::ClassifierVote::class(100, 0.9)),
-        };
+        g.cells[3] =
+            CellEvidence { stereo_height_m: None, classifier: Some(crate::fusion::ClassifierVote::class(100, 0.9)) };
         let costs = LayerStack::parse("fusion,stereo_only").unwrap().costs(&g, &LayerParams::default());
         assert_eq!(costs[3], LETHAL);
         assert_eq!(costs[10 * 30 + 10], FREE, "stereo saw the puddle's cell, so it overwrote it");
