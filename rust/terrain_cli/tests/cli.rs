@@ -88,19 +88,18 @@ fn train_classify_eval_and_learning_curve() {
     let boxed = image::open(dir.join(format!("{f2}_suggest.png"))).unwrap().to_rgb8();
     assert_eq!(boxed.dimensions(), (640, 480));
 
-    let (ok, out) = run(&[
-        "classify",
-        "--device",
-        "cpu",
-        "--model",
-        s(&model),
-        "--image",
-        s(&data(&format!("{f2}.png"))),
-        "--out-dir",
-        s(&dir),
-    ]);
+    // `classify` of the second frame on `device`, into `out_dir`, with `extra` arguments.
+    let frame2 = data(&format!("{f2}.png"));
+    let classify = |device: &str, out_dir: &Path, extra: &[&str]| {
+        let mut args = vec!["classify", "--device", device, "--model", s(&model), "--image", s(&frame2)];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out-dir", s(out_dir)]);
+        run(&args)
+    };
+    let labels_in = |d: &Path| image::open(d.join(format!("{f2}_labels.png"))).unwrap().to_luma8();
+    let (ok, out) = classify("cpu", &dir, &[]);
     assert!(ok && out.contains("labelling on the CPU"), "{out}");
-    let labels = image::open(dir.join(format!("{f2}_labels.png"))).unwrap().to_luma8();
+    let labels = labels_in(&dir);
     let overlay = image::open(dir.join(format!("{f2}_overlay.png"))).unwrap().to_rgb8();
     assert_eq!((labels.dimensions(), overlay.dimensions()), ((640, 480), (640, 480)));
     // The bottom of the frame is carpet (drivable, 1), the top hard floor (obstacle, 2).
@@ -112,57 +111,16 @@ fn train_classify_eval_and_learning_curve() {
     assert!(labels.pixels().all(|p| matches!(p.0[0], 1 | 2 | 255)));
     assert!(out.contains("% untaught ->"), "{out}");
     let strict = dir.join("strict");
-    let (ok, out) = run(&[
-        "classify",
-        "--device",
-        "cpu",
-        "--model",
-        s(&model),
-        "--image",
-        s(&data(&format!("{f2}.png"))),
-        "--untaught-novelty",
-        "0.5",
-        "--out-dir",
-        s(&strict),
-    ]);
+    let (ok, out) = classify("cpu", &strict, &["--untaught-novelty", "0.5"]);
     assert!(ok, "{out}");
-    let strict_labels = image::open(strict.join(format!("{f2}_labels.png"))).unwrap().to_luma8();
-    assert!(
-        untaught(&strict_labels) > untaught(&labels) + 1000,
-        "{} vs {}",
-        untaught(&strict_labels),
-        untaught(&labels)
-    );
+    let (loose, strict) = (untaught(&labels), untaught(&labels_in(&strict)));
+    assert!(strict > loose + 1000, "{strict} vs {loose}");
     // The GPU path (Mesa's lavapipe in CI) writes the same labels.
     let gpu_dir = dir.join("gpu");
-    let (ok, out) = run(&[
-        "classify",
-        "--device",
-        "gpu",
-        "--model",
-        s(&model),
-        "--image",
-        s(&data(&format!("{f2}.png"))),
-        "--out-dir",
-        s(&gpu_dir),
-    ]);
+    let (ok, out) = classify("gpu", &gpu_dir, &[]);
     assert!(ok && out.contains("labelling on the GPU"), "{out}");
-    assert_eq!(
-        image::open(gpu_dir.join(format!("{f2}_labels.png"))).unwrap().to_luma8(),
-        labels,
-        "GPU labels differ from the CPU's"
-    );
-    let (ok, out) = run(&[
-        "classify",
-        "--device",
-        "cuda",
-        "--model",
-        s(&model),
-        "--image",
-        s(&data(&format!("{f2}.png"))),
-        "--out-dir",
-        s(&gpu_dir),
-    ]);
+    assert_eq!(labels_in(&gpu_dir), labels, "GPU labels differ from the CPU's");
+    let (ok, out) = classify("cuda", &gpu_dir, &[]);
     assert!(!ok && out.contains("expected cpu, gpu or auto"), "{out}");
 
     let curve = dir.join("curve");
