@@ -195,17 +195,36 @@ fn main() {
             samples.len(),
             samples.dim
         );
-        let model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+        let mut model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
+        // #36: the untaught threshold, calibrated on the stroked frame as `train` does.
+        let calibrate_ms = one.install(|| time(5, || model.clone().calibrate_untaught(&[&frame])));
+        model.calibrate_untaught(&[&frame]);
+        println!(
+            "  calibrating the untaught threshold on the stroked frame, one thread: {calibrate_ms:.1} ms (threshold {:.2})",
+            model.novelty.untaught
+        );
         for threads in [1, cores] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-            let ms = pool.install(|| {
-                time(5, || {
-                    classify(&model, &FrameFeatures::describe(&bb, &model.recipe, &view.rgb, w, h), Abstain::default())
-                })
-            });
+            // Taking turns: every pixel a class (before #36), then untaught at the model's threshold.
+            let (mut every, mut untaught) = (Vec::new(), Vec::new());
+            for _ in 0..5 {
+                for (abstain, out) in [(Abstain::default(), &mut every), (Abstain::of(&model), &mut untaught)] {
+                    out.push(pool.install(|| {
+                        time(1, || {
+                            classify(&model, &FrameFeatures::describe(&bb, &model.recipe, &view.rgb, w, h), abstain)
+                        })
+                    }));
+                }
+            }
+            let med = |mut v: Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let (ms, with_untaught) = (med(every), med(untaught));
             println!(
-                "  full classify of a 640x480 frame, {threads} thread(s): median {ms:.1} ms ({:.1} Hz)",
-                1000.0 / ms
+                "  full classify of a 640x480 frame, {threads} thread(s): median {ms:.1} ms ({:.1} Hz); with untaught {with_untaught:.1} ms: {:.3}x the time",
+                1000.0 / ms,
+                with_untaught / ms
             );
             classify_ms.push((recipe.name(), threads, ms));
         }
