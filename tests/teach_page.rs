@@ -281,6 +281,13 @@ fn teach_in_the_browser_and_push_to_the_robot() {
         "{listed}"
     );
     eprintln!("[teach] paint next: {listed}");
+    // The self-check before a push: after Train the page says what to expect of the model,
+    // each stroke left out in turn.
+    let check = wait_for("the self-check", Duration::from_secs(60), || {
+        Some(b.text("#selfcheck")).filter(|t| t.starts_with("self-check: expected accuracy"))
+    });
+    assert!(check.contains("drivable ") && check.contains("obstacle ") && check.contains(" strokes"), "{check}");
+    eprintln!("[teach] {check}");
     b.click("#frames img[data-id=\"2\"]");
     wait_for("frame 2 on the canvas again", Duration::from_secs(10), || {
         (b.script("return document.querySelector('#frames img.current').dataset.id").as_str() == Some("2"))
