@@ -1,5 +1,5 @@
 //! Dense terrain classification, measured against a peer in the same run:
-//! - dense features of a 640×480 frame (EfficientNet-Lite0 stem + blocks 0-7): ours vs ONNX
+//! - dense features of a 640×480 and a 1280×720 frame (EfficientNet-Lite0 stem + blocks 0-7): ours vs ONNX
 //!   Runtime on the same truncated network built from the same weights (`benches/onnx_peer.py`),
 //!   at the same thread count, taking turns over five rounds (on the same core for one
 //!   thread), with the outputs' agreement checked;
@@ -61,105 +61,109 @@ fn main() {
     terrain_core::allocator::keep_freed_buffers();
     let cfg = SimConfig::default();
     let scene = Scene::generate(cfg.seed, cfg.speed_mps * cfg.duration_s);
-    let g = ground_from_base(&scene, &cfg, 5.0) * cfg.base_from_camera() * cfg.camera_from_optical(false);
-    let view = render(&scene, &cfg.stereo().left, &g, cfg.seed);
+    // The sample's camera, and an HD one (#37: 1280x720, the same field of view).
+    let hd = SimConfig { width: 1280, height: 720, focal_px: cfg.focal_px * 2.0, ..cfg.clone() };
+    let frame_of = |c: &SimConfig| {
+        let g = ground_from_base(&scene, c, 5.0) * c.base_from_camera() * c.camera_from_optical(false);
+        render(&scene, &c.stereo().left, &g, c.seed)
+    };
+    let view = frame_of(&cfg);
     let (w, h) = (cfg.width as usize, cfg.height as usize);
     let weights_path = default_weights();
     let bb = EfficientNetFeatures::load(&weights_path).unwrap();
     let w8 = terrain_features::weights::load(&weights_path).unwrap();
     let net = EfficientNetLite0::from_weights(&w8.tensors, 8).unwrap();
-    let input = EfficientNetLite0::input(&view.rgb, w, h);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!("dense features, 640x480 frame, EfficientNet-Lite0 stem + blocks 0-7 (taps 0, 2, 4, 7):");
     let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.bench-venv/bin/python3");
     let python = if venv.exists() { venv.display().to_string() } else { "python3".into() };
     let mut peer_version = String::new();
-    // Ours and the peer take turns, five rounds a thread count, and the ratio is the median
-    // of the rounds': this VM's speed drifts by up to 2x over minutes, and one of its cores
-    // can be much slower than the other for a while, which would bias one long measurement
-    // of each. On one thread both run on the same core in a round (`taskset` for the peer),
-    // the core changing from round to round.
-    const ROUNDS: usize = 5;
-    for threads in [1, cores] {
-        let dir = std::env::temp_dir().join(format!("terrain_bench_{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let img = dir.join("frame.rgb");
-        std::fs::write(&img, &view.rgb).unwrap();
-        let prefix = dir.join("peer");
-        let mut rounds: Vec<(f64, f64)> = Vec::new();
-        let mut worst: f32 = 0.0;
-        let mut failed = None;
-        for round in 0..ROUNDS {
-            let core = (threads == 1).then_some(round % cores);
-            let mut pool = rayon::ThreadPoolBuilder::new().num_threads(threads);
-            if let Some(core) = core {
-                pool = pool.start_handler(move |_| pin_to(core));
-            }
-            let ours = pool.build().unwrap().install(|| time(10, || net.features_at(&input, &[0, 2, 4, 7])));
-            let mut peer = Command::new("taskset");
-            match core {
-                Some(core) => peer.args(["-c", &core.to_string(), &python]),
-                None => peer.args(["-c", &format!("0-{}", cores - 1), &python]),
-            };
-            let peer = peer
-                .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/onnx_peer.py"))
-                .args([
-                    weights_path.to_str().unwrap(),
-                    img.to_str().unwrap(),
-                    &w.to_string(),
-                    &h.to_string(),
-                    &threads.to_string(),
-                    "10",
-                    prefix.to_str().unwrap(),
-                ])
-                .output();
-            match peer {
-                Ok(o) if o.status.success() => {
-                    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-                    rounds.push((ours, j["median_ms"].as_f64().unwrap()));
-                    peer_version = j["onnxruntime"].to_string();
+    for size in [&cfg, &hd] {
+        let frame = if size.width == cfg.width { view.rgb.clone() } else { frame_of(size).rgb };
+        let (w, h) = (size.width as usize, size.height as usize);
+        let input = EfficientNetLite0::input(&frame, w, h);
+        println!("dense features, {w}x{h} frame, EfficientNet-Lite0 stem + blocks 0-7 (taps 0, 2, 4, 7):");
+        const ROUNDS: usize = 5;
+        for threads in [1, cores] {
+            let dir = std::env::temp_dir().join(format!("terrain_bench_{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let img = dir.join("frame.rgb");
+            std::fs::write(&img, &frame).unwrap();
+            let prefix = dir.join("peer");
+            let mut rounds: Vec<(f64, f64)> = Vec::new();
+            let mut worst: f32 = 0.0;
+            let mut failed = None;
+            for round in 0..ROUNDS {
+                let core = (threads == 1).then_some(round % cores);
+                let mut pool = rayon::ThreadPoolBuilder::new().num_threads(threads);
+                if let Some(core) = core {
+                    pool = pool.start_handler(move |_| pin_to(core));
                 }
-                Ok(o) => {
-                    failed = Some(format!(
-                        "peer failed: {}",
-                        String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
-                    ));
-                    rounds.push((ours, f64::NAN));
+                let ours = pool.build().unwrap().install(|| time(10, || net.features_at(&input, &[0, 2, 4, 7])));
+                let mut peer = Command::new("taskset");
+                match core {
+                    Some(core) => peer.args(["-c", &core.to_string(), &python]),
+                    None => peer.args(["-c", &format!("0-{}", cores - 1), &python]),
+                };
+                let peer = peer
+                    .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benches/onnx_peer.py"))
+                    .args([
+                        weights_path.to_str().unwrap(),
+                        img.to_str().unwrap(),
+                        &w.to_string(),
+                        &h.to_string(),
+                        &threads.to_string(),
+                        "10",
+                        prefix.to_str().unwrap(),
+                    ])
+                    .output();
+                match peer {
+                    Ok(o) if o.status.success() => {
+                        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+                        rounds.push((ours, j["median_ms"].as_f64().unwrap()));
+                        peer_version = j["onnxruntime"].to_string();
+                    }
+                    Ok(o) => {
+                        failed = Some(format!(
+                            "peer failed: {}",
+                            String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+                        ));
+                        rounds.push((ours, f64::NAN));
+                    }
+                    Err(e) => {
+                        failed = Some(format!("peer unavailable ({e})"));
+                        rounds.push((ours, f64::NAN));
+                    }
                 }
-                Err(e) => {
-                    failed = Some(format!("peer unavailable ({e})"));
-                    rounds.push((ours, f64::NAN));
+                if failed.is_some() {
+                    break;
                 }
             }
-            if failed.is_some() {
-                break;
+            if let Some(why) = failed {
+                println!("  {threads} thread(s): ours {:7.1} ms; {why}", rounds[0].0);
+                std::fs::remove_dir_all(&dir).ok();
+                continue;
             }
-        }
-        if let Some(why) = failed {
-            println!("  {threads} thread(s): ours {:7.1} ms; {why}", rounds[0].0);
-            std::fs::remove_dir_all(&dir).ok();
-            continue;
-        }
-        // Agreement: the worst relative error over each tap (the peer's last outputs).
-        let ours_maps = net.features_at(&input, &[0, 2, 4, 7]);
-        for (t, m) in [0, 2, 4, 7].iter().zip(&ours_maps) {
-            let raw = std::fs::read(format!("{}.tap{t}.f32", prefix.display())).unwrap();
-            let theirs: Vec<f32> = raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
-            assert_eq!(theirs.len(), m.data.len(), "tap {t} sizes");
-            let scale = theirs.iter().map(|v| v.abs()).fold(0.0f32, f32::max).max(1e-6);
-            worst = worst.max(m.data.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max) / scale);
-        }
-        let each: Vec<String> = rounds.iter().map(|(o, p)| format!("{o:.1}/{p:.1}")).collect();
-        let mut ratios: Vec<f64> = rounds.iter().map(|(o, p)| p / o).collect();
-        ratios.sort_by(f64::total_cmp);
-        println!(
+            // Agreement: the worst relative error over each tap (the peer's last outputs).
+            let ours_maps = net.features_at(&input, &[0, 2, 4, 7]);
+            for (t, m) in [0, 2, 4, 7].iter().zip(&ours_maps) {
+                let raw = std::fs::read(format!("{}.tap{t}.f32", prefix.display())).unwrap();
+                let theirs: Vec<f32> = raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+                assert_eq!(theirs.len(), m.data.len(), "tap {t} sizes");
+                let scale = theirs.iter().map(|v| v.abs()).fold(0.0f32, f32::max).max(1e-6);
+                worst = worst.max(m.data.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max) / scale);
+            }
+            let each: Vec<String> = rounds.iter().map(|(o, p)| format!("{o:.1}/{p:.1}")).collect();
+            let mut ratios: Vec<f64> = rounds.iter().map(|(o, p)| p / o).collect();
+            ratios.sort_by(f64::total_cmp);
+            println!(
             "  {threads} thread(s), ours/onnxruntime {peer_version} [ms] by round: {}; ratio onnxruntime/ours = {:.2}x (median of rounds, {:.2}-{:.2}); max |diff| / max |value| = {worst:.1e}",
             each.join(", "),
             ratios[ratios.len() / 2],
             ratios[0],
             ratios[ratios.len() - 1]
         );
-        std::fs::remove_dir_all(&dir).ok();
+            std::fs::remove_dir_all(&dir).ok();
+        }
     }
 
     // Training: 10 000 stroked pixels of this frame (5 000 a class), two classes, one thread.
