@@ -33,10 +33,11 @@ pub struct LabelImage {
     pub novelty: Vec<f32>,
 }
 
-/// The novelty above which a pixel is untaught, unless set otherwise (the classifier node's
-/// `~untaught_novelty`, the CLI's `--untaught-novelty`). Novelty is in units of the taught
-/// samples' own spread (1 = as far out as the strokes go, see [`crate::novelty`]); the value
-/// was chosen on the real-frame yardstick (docs/classifier.md).
+/// The least novelty above which a pixel is untaught: the floor of every model's calibrated
+/// threshold ([`Model::calibrate_untaught`]) and the threshold of model files older than it.
+/// Novelty is in units of the taught samples' own spread (1 = as far out as the strokes go, see
+/// [`crate::novelty`]). On the real-frame yardstick a fixed 1.5 marked a third of the pixels at
+/// the smallest budget, 3 none (docs/classifier.md).
 pub const DEFAULT_UNTAUGHT_NOVELTY: f32 = 2.0;
 
 /// When not to name a class: above `max_novelty` a pixel is [`UNTAUGHT`]; otherwise, below

@@ -73,9 +73,9 @@ pub enum ModelError {
 }
 
 /// The class table makes sense (#39): each id once and neither [`crate::classify::UNKNOWN`]'s 0
-/// nor [`crate::classify::UNTAUGHT`]'s 255 (a label image's "unsure" and "untaught"), each cost on the cost map's scale. A duplicate id
-/// would give one label two costs, and a cost above 100 is no cost a cost map holds (255 is
-/// the cost image's "no cost").
+/// nor [`crate::classify::UNTAUGHT`]'s 255 (a label image's "unsure" and "untaught"), each cost
+/// on the cost map's scale. A duplicate id would give one label two costs, and a cost above 100
+/// is no cost a cost map holds (254 and 255 are the cost image's "untaught" and "no cost").
 pub fn check_classes(classes: &[ClassInfo]) -> Result<(), String> {
     if let Some(c) = classes.iter().find(|c| c.id == crate::classify::UNKNOWN) {
         return Err(format!("class {:?} has id 0, which label images keep for unsure pixels", c.name));
@@ -164,7 +164,7 @@ impl Model {
     /// [`UNTAUGHT_QUANTILE`] of their pixels' novelty, if above the default. The operator
     /// looked at those frames and stroked what stands for them, so nearly all of each should be
     /// taught-like; what lies beyond what they reach is appearance the strokes never showed.
-    /// (Measured on the real-frame yardstick: about 1 % of scored pixels untaught, mIoU within
+    /// (Measured on the real-frame yardstick: 0.3–1.8 % of scored pixels untaught, mIoU within
     /// 0.001 of labelling them all; docs/classifier.md.)
     pub fn calibrate_untaught(&mut self, taught: &[&crate::FrameFeatures]) {
         let mut novelty: Vec<f32> = taught
