@@ -8,12 +8,12 @@ use std::path::{Path, PathBuf};
 use terrain_core::atomic::{save_png_atomic, write_atomic};
 use terrain_features::backbone::{self, Backbone};
 use terrain_gpu::{Backends, ComputeChoice, DenseLabeller};
-use terrain_learn::classify::{overlay, Abstain, UNTAUGHT};
+use terrain_learn::classify::{classify, overlay, Abstain, UNTAUGHT};
 use terrain_learn::eval::{evaluate, learning_curve, EvalFrame};
 use terrain_learn::model::{default_classes, ClassInfo, Model};
 use terrain_learn::self_check::{coverage, coverage_warnings, leave_one_stroke_out, WARN_BELOW};
 use terrain_learn::training_samples::Samples;
-use terrain_learn::{FrameFeatures, Recipe};
+use terrain_learn::{FrameFeatures, LabelImage, Recipe};
 use terrain_yardstick::yardstick_report::{plot_lines, Series};
 
 #[derive(Args, Clone)]
@@ -136,7 +136,11 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let mut model = Model::fit(bb.as_ref(), &samples, classes, warm.as_ref())?;
     let dt = t0.elapsed();
-    model.calibrate_untaught(&frames.iter().collect::<Vec<_>>());
+    // The stroked frames labelled once, every pixel a class: for the untaught threshold, and
+    // for the self-check's coverage below.
+    let labels: Vec<LabelImage> = frames.iter().map(|f| classify(&model, f, Abstain::default())).collect();
+    let labels: Vec<&LabelImage> = labels.iter().collect();
+    model.calibrate_untaught_on(&labels);
     model.save(&a.out)?;
     println!(
         "trained ({} recipe) on {} samples of {} image(s) in {:.1} ms; classes {:?}; untaught above novelty {:.2}; wrote {}",
@@ -175,7 +179,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             ),
             None => println!("self-check: no class has two strokes to check one against the other"),
         }
-        let cov = coverage(&model, &frames.iter().collect::<Vec<_>>());
+        let cov = coverage(&model, &labels);
         println!(
             "coverage: {}",
             cov.iter()
@@ -194,14 +198,39 @@ pub fn train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
+/// A model, the frames it labels and where: what `classify` and `suggest` share.
 #[derive(Args)]
-pub struct ClassifyArgs {
+pub(crate) struct LabelArgs {
     #[command(flatten)]
     backbone: BackboneArgs,
     #[arg(long)]
     model: PathBuf,
+    /// The frames to label.
     #[arg(long, required = true)]
-    image: Vec<PathBuf>,
+    pub(crate) image: Vec<PathBuf>,
+    /// Where to compute: cpu, gpu (any wgpu adapter, lavapipe included; an error without one)
+    /// or auto (a hardware GPU if there is one, else the CPU). Both paths give the same labels.
+    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<ComputeChoice>())]
+    device: ComputeChoice,
+}
+
+impl LabelArgs {
+    /// The model and a labeller for it on the device (its backbone checked against the
+    /// model's; which path labels is said on stderr).
+    pub(crate) fn load(&self) -> Result<(Model, DenseLabeller)> {
+        let bb = self.backbone.load()?;
+        let model = Model::load(&self.model)?;
+        model.check_backbone(bb.as_ref())?;
+        let (labeller, path) = DenseLabeller::new(bb, self.device, Backends::PRIMARY)?;
+        eprintln!("{path}");
+        Ok((model, labeller))
+    }
+}
+
+#[derive(Args)]
+pub struct ClassifyArgs {
+    #[command(flatten)]
+    labelling: LabelArgs,
     /// Writes <name>_labels.png (class id per pixel; 0 unsure, 255 untaught) and
     /// <name>_overlay.png (green free, red costly, grey unsure, violet untaught).
     #[arg(long)]
@@ -214,31 +243,12 @@ pub struct ClassifyArgs {
     /// the frames it was taught on; `inf`: never.
     #[arg(long)]
     untaught_novelty: Option<f32>,
-    /// Where to compute: cpu, gpu (any wgpu adapter, lavapipe included; an error without one)
-    /// or auto (a hardware GPU if there is one, else the CPU). Both paths give the same labels.
-    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<ComputeChoice>())]
-    device: ComputeChoice,
-}
-
-/// The model at `model` and a labeller for it on `device` (its backbone checked against the
-/// model's; which path labels is said on stderr): what `classify` and `suggest` label with.
-pub(crate) fn model_and_labeller(
-    backbone: &BackboneArgs,
-    model: &Path,
-    device: ComputeChoice,
-) -> Result<(Model, DenseLabeller)> {
-    let bb = backbone.load()?;
-    let model = Model::load(model)?;
-    model.check_backbone(bb.as_ref())?;
-    let (labeller, path) = DenseLabeller::new(bb, device, Backends::PRIMARY)?;
-    eprintln!("{path}");
-    Ok((model, labeller))
 }
 
 pub fn classify_cmd(a: ClassifyArgs) -> Result<()> {
-    let (model, mut labeller) = model_and_labeller(&a.backbone, &a.model, a.device)?;
+    let (model, mut labeller) = a.labelling.load()?;
     std::fs::create_dir_all(&a.out_dir)?;
-    for p in &a.image {
+    for p in &a.labelling.image {
         let img = load_rgb(p)?;
         let (w, h) = (img.width() as usize, img.height() as usize);
         let t0 = std::time::Instant::now();

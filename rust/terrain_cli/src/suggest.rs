@@ -3,25 +3,20 @@
 //! them best first and writes `<name>_suggest.png`: the image with each region boxed and
 //! numbered by rank (magenta untaught, yellow unsure).
 
-use crate::learn::{load_rgb, model_and_labeller, BackboneArgs};
+use crate::learn::{load_rgb, LabelArgs};
 use anyhow::Result;
 use clap::Args;
 use image::RgbImage;
 use std::path::PathBuf;
 use terrain_core::atomic::save_png_atomic;
-use terrain_gpu::ComputeChoice;
 use terrain_learn::classify::{Abstain, LabelImage};
 use terrain_learn::suggest::{suggest, SuggestParams, Suggestion, Why};
 
 #[derive(Args)]
 pub struct SuggestArgs {
+    /// The model, and the frames to look at (the one being taught and other recent ones).
     #[command(flatten)]
-    backbone: BackboneArgs,
-    #[arg(long)]
-    model: PathBuf,
-    /// The frames to look at (the one being taught and other recent ones).
-    #[arg(long, required = true)]
-    image: Vec<PathBuf>,
+    labelling: LabelArgs,
     /// Writes <name>_suggest.png per image.
     #[arg(long)]
     out_dir: PathBuf,
@@ -34,8 +29,6 @@ pub struct SuggestArgs {
     /// Confidence below this is unsure.
     #[arg(long, default_value_t = SuggestParams::default().unsure_below)]
     unsure_below: f32,
-    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<ComputeChoice>())]
-    device: ComputeChoice,
 }
 
 /// `img` with each suggestion of its frame boxed, 3 px wide, and its rank as that many dots.
@@ -75,11 +68,11 @@ fn picture(img: &RgbImage, frame: usize, ranked: &[Suggestion]) -> RgbImage {
 }
 
 pub fn run(a: SuggestArgs) -> Result<()> {
-    let (model, mut labeller) = model_and_labeller(&a.backbone, &a.model, a.device)?;
+    let (model, mut labeller) = a.labelling.load()?;
     std::fs::create_dir_all(&a.out_dir)?;
     let mut images = Vec::new();
     let mut labels: Vec<LabelImage> = Vec::new();
-    for p in &a.image {
+    for p in &a.labelling.image {
         let img = load_rgb(p)?;
         let (w, h) = (img.width() as usize, img.height() as usize);
         labels.push(labeller.label(&model, img.as_raw(), w, h, Abstain::default(), false).labels);
@@ -103,7 +96,7 @@ pub fn run(a: SuggestArgs) -> Result<()> {
         println!(
             "{}. {}: {}, {:.1} % of the frame, box ({}, {})-({}, {}), look at ({}, {})",
             rank + 1,
-            a.image[s.frame].display(),
+            a.labelling.image[s.frame].display(),
             s.why.name(),
             100.0 * s.pixels as f64 / (w * h) as f64,
             s.bbox.0,
@@ -114,7 +107,7 @@ pub fn run(a: SuggestArgs) -> Result<()> {
             s.centre.1
         );
     }
-    for (k, (p, img)) in a.image.iter().zip(&images).enumerate() {
+    for (k, (p, img)) in a.labelling.image.iter().zip(&images).enumerate() {
         let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("image");
         save_png_atomic(&picture(img, k, &ranked), &a.out_dir.join(format!("{stem}_suggest.png")))?;
     }

@@ -8,6 +8,7 @@
 pub mod classify;
 pub mod colour;
 pub mod eval;
+pub mod flood;
 pub mod frame;
 pub mod head;
 pub mod model;

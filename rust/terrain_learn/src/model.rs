@@ -167,11 +167,16 @@ impl Model {
     /// (Measured on the real-frame yardstick: 0.3–1.8 % of scored pixels untaught, mIoU within
     /// 0.001 of labelling them all; docs/classifier.md.)
     pub fn calibrate_untaught(&mut self, taught: &[&crate::FrameFeatures]) {
-        let mut novelty: Vec<f32> = taught
-            .iter()
-            .flat_map(|f| crate::classify::classify(self, f, crate::classify::Abstain::default()).novelty)
-            .filter(|v| v.is_finite())
-            .collect();
+        let labels: Vec<crate::LabelImage> =
+            taught.iter().map(|f| crate::classify::classify(self, f, crate::classify::Abstain::default())).collect();
+        self.calibrate_untaught_on(&labels.iter().collect::<Vec<_>>());
+    }
+
+    /// [`Self::calibrate_untaught`] from the taught frames' labels by this model, as they
+    /// come with every pixel given a class (for a caller that needs those labels too).
+    pub fn calibrate_untaught_on(&mut self, taught: &[&crate::LabelImage]) {
+        let mut novelty: Vec<f32> =
+            taught.iter().flat_map(|l| l.novelty.iter().copied()).filter(|v| v.is_finite()).collect();
         if novelty.is_empty() {
             return;
         }

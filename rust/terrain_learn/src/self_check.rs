@@ -9,7 +9,7 @@
 //! the check says so rather than guess. Beside it, [`coverage`]: how much of what the painted
 //! frames show of each class lies within its strokes' own spread.
 
-use crate::classify::{classify, Abstain};
+use crate::classify::{classify, Abstain, LabelImage};
 use crate::frame::FrameFeatures;
 use crate::model::{ClassInfo, FitError, Model};
 use crate::training_samples::Samples;
@@ -25,33 +25,10 @@ pub struct Stroke {
 
 /// The strokes of a mask (class ids, 0 none): its 8-connected runs of one class, largest first.
 pub fn strokes_of(mask: &[u8], width: usize, frame: usize) -> Vec<Stroke> {
-    let height = mask.len() / width.max(1);
-    let mut seen = vec![false; mask.len()];
-    let mut out = Vec::new();
-    for start in 0..mask.len() {
-        if mask[start] == 0 || seen[start] {
-            continue;
-        }
-        let class = mask[start];
-        let (mut pixels, mut todo) = (Vec::new(), vec![start]);
-        seen[start] = true;
-        while let Some(k) = todo.pop() {
-            pixels.push(k);
-            let (x, y) = ((k % width) as isize, (k / width) as isize);
-            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= width as isize || ny >= height as isize {
-                    continue;
-                }
-                let n = ny as usize * width + nx as usize;
-                if !seen[n] && mask[n] == class {
-                    seen[n] = true;
-                    todo.push(n);
-                }
-            }
-        }
-        out.push(Stroke { frame, class, pixels });
-    }
+    let mut out: Vec<Stroke> = crate::flood::runs(width, mask.len(), true, |k| (mask[k] != 0).then_some(mask[k]))
+        .into_iter()
+        .map(|(class, pixels)| Stroke { frame, class, pixels })
+        .collect();
     out.sort_by(|a, b| b.pixels.len().cmp(&a.pixels.len()).then(a.pixels[0].cmp(&b.pixels[0])));
     out
 }
@@ -131,12 +108,12 @@ impl Coverage {
 /// about.
 pub const COVERAGE_WARN_BELOW: f64 = 0.5;
 
-/// The coverage of each of the model's classes on the frames it was taught on.
-pub fn coverage(model: &Model, taught: &[&FrameFeatures]) -> Vec<Coverage> {
+/// The coverage of each of the model's classes on the frames it was taught on, from its labels
+/// of them with every pixel given a class (`classify` with [`Abstain::default`]).
+pub fn coverage(model: &Model, taught: &[&LabelImage]) -> Vec<Coverage> {
     let mut out: Vec<Coverage> =
         model.head.classes.iter().map(|&class| Coverage { class, labelled: 0, familiar: 0 }).collect();
-    for f in taught {
-        let l = classify(model, f, Abstain::default());
+    for l in taught {
         for (&label, &novelty) in l.label.iter().zip(&l.novelty) {
             if let Some(c) = out.iter_mut().find(|c| c.class == label) {
                 c.labelled += 1;
@@ -185,6 +162,16 @@ pub fn leave_one_stroke_out(
     strokes.truncate(max_strokes);
     let mut scores: std::collections::BTreeMap<u8, Vec<f64>> = Default::default();
     let total = strokes.len();
+    // Each frame's samples with all its strokes, gathered once: a stroke left out changes only
+    // its own frame's.
+    let whole: Vec<Samples> = frames
+        .iter()
+        .map(|(f, mask)| {
+            let mut s = Samples::default();
+            s.add_frame(f, mask, max_per_class);
+            s
+        })
+        .collect();
     for (done, s) in strokes.iter().enumerate() {
         let mut samples = Samples::default();
         for (i, (f, mask)) in frames.iter().enumerate() {
@@ -193,7 +180,7 @@ pub fn leave_one_stroke_out(
                 s.pixels.iter().for_each(|&k| without[k] = 0);
                 samples.add_frame(f, &without, max_per_class);
             } else {
-                samples.add_frame(f, mask, max_per_class);
+                samples.extend(&whole[i]);
             }
         }
         let model = Model::fit(backbone, &samples, classes.to_vec(), None)?;

@@ -120,29 +120,9 @@ fn regions(frame: usize, l: &LabelImage, p: &SuggestParams) -> Vec<Suggestion> {
         }
     }
     // Regions: 4-connected blocks of one reason.
-    let mut seen = vec![false; blocks.len()];
     let mut out = Vec::new();
     let min_pixels = (p.min_share * (l.width * l.height) as f64).ceil() as usize;
-    for start in 0..blocks.len() {
-        let Some(why) = blocks[start].why.filter(|_| !seen[start]) else { continue };
-        let (mut stack, mut members) = (vec![start], Vec::new());
-        seen[start] = true;
-        while let Some(i) = stack.pop() {
-            members.push(i);
-            let (x, y) = (i % bw, i / bw);
-            let neighbours = [
-                (x > 0).then(|| i - 1),
-                (x + 1 < bw).then(|| i + 1),
-                (y > 0).then(|| i - bw),
-                (y + 1 < bh).then(|| i + bw),
-            ];
-            for n in neighbours.into_iter().flatten() {
-                if !seen[n] && blocks[n].why == Some(why) {
-                    seen[n] = true;
-                    stack.push(n);
-                }
-            }
-        }
+    for (why, members) in crate::flood::runs(bw, blocks.len(), false, |i| blocks[i].why) {
         let pixels: usize = members.iter().map(|&i| blocks[i].pixels).sum();
         if pixels < min_pixels.max(1) {
             continue;

@@ -278,7 +278,8 @@ impl TeachState {
         let check =
             leave_one_stroke_out(backbone, &painted, &model.classes, SAMPLES_PER_CLASS, SELF_CHECK_STROKES, |_, _| {})
                 .map_err(|e| TeachError::Fit(e.to_string()))?;
-        let cov = coverage(&model, &painted.iter().map(|(f, _)| *f).collect::<Vec<_>>());
+        let labels: Vec<LabelImage> = painted.iter().map(|(f, _)| classify(&model, f, Abstain::default())).collect();
+        let cov = coverage(&model, &labels.iter().collect::<Vec<_>>());
         let name = |id: u8| model.class(id).map_or(format!("class {id}"), |c| c.name.clone());
         let classes: Vec<serde_json::Value> = check
             .classes
