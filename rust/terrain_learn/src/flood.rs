@@ -52,6 +52,7 @@ mod tests {
         let grid = [1, 0, 2, 2, 0, 1, 0, 2];
         let key = |i: usize| (grid[i] != 0).then_some(grid[i]);
         assert_eq!(runs(4, 8, false, key), vec![(1, vec![0]), (2, vec![2, 3, 7]), (1, vec![5])]);
-        assert_eq!(runs(4, 8, true, key), vec![(1, vec![0, 5]), (2, vec![2, 3, 7])]);
+        // Depth first: the corner (7), pushed after the side (3), is reached before it.
+        assert_eq!(runs(4, 8, true, key), vec![(1, vec![0, 5]), (2, vec![2, 7, 3])]);
     }
 }
