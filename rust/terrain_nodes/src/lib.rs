@@ -1,5 +1,6 @@
 //! Node logic, one module per node, written against [`terrain_ros::Bus`] so it is tested with the
-//! in-memory bus; `src/bin/` holds the thin `main`s that run it on a real master.
+//! in-memory bus; `src/bin/terrain_node.rs` is the one binary that runs each on a real master
+//! (the program it is called as: [`node_table::programs`]).
 
 pub mod guard;
 pub mod move_base_action;
@@ -7,6 +8,7 @@ pub mod node;
 pub mod node_table;
 pub mod offline;
 pub mod pipeline;
+pub mod push_model;
 pub mod report;
 pub mod run;
 pub mod stamp_sync;

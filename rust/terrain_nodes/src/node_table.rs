@@ -1,8 +1,9 @@
 //! The graph's one table of nodes ([`graph`]): each line a node of `launch/graph.launch`, in
 //! graph order, with where its names resolve and its remaps as the launch file writes them.
 //! The one process (`terrain_perception`) and the offline run start their stages from it
-//! (`crate::pipeline`), and `tests/launch_files.rs` holds `graph.launch` to it, so a new node
-//! is its own module (implementing [`Node`]) and one line here.
+//! (`crate::pipeline`), the one binary runs each as the program it is called as
+//! ([`programs`], [`program_main`]), and `tests/launch_files.rs` holds `graph.launch` to it, so
+//! a new node is its own module (implementing [`Node`]) and one line here.
 
 use crate::node::Node;
 use crate::{
@@ -125,4 +126,66 @@ pub fn rows() -> Vec<Row> {
 /// The nodes' names, in graph order.
 pub fn names() -> Vec<&'static str> {
     rows().iter().map(|r| r.name).collect()
+}
+
+/// A program of the one binary (`src/bin/terrain_node.rs`): the name it runs as
+/// (`rosrun terrain_nav <name>`, a launch file's `type`) and its `main`.
+#[derive(Debug, Clone, Copy)]
+pub struct Program {
+    pub name: &'static str,
+    pub main: fn(),
+}
+
+/// The binary's own name: called as that, it lists its programs (`--list`).
+pub const BINARY: &str = "terrain_node";
+
+/// The programs besides the graph's nodes: the graph in one process, the teaching page's node
+/// (on the laptop, so not a stage of the robot's graph) and the model pusher.
+const OTHER_PROGRAMS: &[Program] = &[
+    Program { name: crate::terrain_perception::NODE, main: crate::terrain_perception::main },
+    Program {
+        name: <crate::terrain_teach::TerrainTeach as Node>::NAME,
+        main: crate::run::node_main::<crate::terrain_teach::TerrainTeach>,
+    },
+    Program { name: "push_model", main: crate::push_model::main },
+];
+
+/// Every program: each node of [`graph`] (run by `run::node_main`), then the others.
+pub fn programs() -> Vec<Program> {
+    struct Mains(Vec<Program>);
+    impl Visit for Mains {
+        fn node<N: Node>(&mut self, row: Row) {
+            self.0.push(Program { name: row.name, main: crate::run::node_main::<N> });
+        }
+    }
+    let mut m = Mains(Vec::new());
+    graph(&mut m);
+    m.0.extend_from_slice(OTHER_PROGRAMS);
+    m.0
+}
+
+/// The one binary's `main`: runs the program named by the file it was called as (a link's
+/// name); called as [`BINARY`] itself, `--list` prints every program's name, a line each (what
+/// catkin links), and anything else says how to call it and exits 2.
+pub fn program_main() {
+    let called = std::env::args_os()
+        .next()
+        .and_then(|a| std::path::Path::new(&a).file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_default();
+    let all = programs();
+    if let Some(program) = all.iter().find(|p| p.name == called) {
+        return (program.main)();
+    }
+    let names: Vec<&str> = all.iter().map(|p| p.name).collect();
+    if called == BINARY && std::env::args().nth(1).as_deref() == Some("--list") {
+        println!("{}", names.join("\n"));
+        return;
+    }
+    eprintln!(
+        "{BINARY}: called as {called:?}, which is none of its programs ({}). Run one by its name \
+         (`rosrun terrain_nav terrain_motor`: catkin links each name to this binary), or \
+         `{BINARY} --list`.",
+        names.join(", ")
+    );
+    std::process::exit(2);
 }

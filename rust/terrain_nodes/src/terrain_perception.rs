@@ -20,7 +20,8 @@ use terrain_ros::params::{Params, RosParams};
 use terrain_ros::reconfigure_server::ReconfigureServer;
 use terrain_ros::{InProcessBus, RosBus};
 
-const NODE: &str = "terrain_perception";
+/// Its name: its program (`rosrun terrain_nav terrain_perception`) and ROS node.
+pub const NODE: &str = "terrain_perception";
 
 /// The process's own parameter (each stage's are read by [`PipelineParams::read`]; every
 /// node's `~max_message_bytes` by [`limit_message_bytes`]): the camera's namespace, global.

@@ -1,7 +1,8 @@
 //! The graph's one table of nodes (`terrain_nodes::node_table`) and `launch/graph.launch` say
 //! the same: the separate graph's terrain_nav nodes are the table's, in its order, each in the
 //! table's namespace with the table's remaps (the one process starts its stages from the table,
-//! so the two graphs cannot drift); and each node has its binary and its `[[bin]]`.
+//! so the two graphs cannot drift); and the one binary runs each node as the program it is
+//! called as, and lists them for catkin to link.
 
 use std::collections::BTreeSet;
 use terrain_nodes::node_table::{rows, Namespace, Row};
@@ -72,17 +73,42 @@ fn graph_launch_is_the_node_table() {
     assert_ne!(separate_graph(&edited), table);
 }
 
+/// The one binary (built for this test by cargo) run as `name`, with `args`.
+fn run_as(name: &str, args: &[&str]) -> std::process::Output {
+    let dir = std::env::temp_dir().join(format!("terrain_programs_{}_{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = dir.join(name);
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_terrain_node"), &link).unwrap();
+    let out = std::process::Command::new(&link).args(args).output().unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    out
+}
+
 #[test]
-fn every_node_of_the_table_has_its_binary() {
-    let cargo = root("rust/terrain_nodes/Cargo.toml");
-    // catkin links one node for each src/bin/*.rs (a glob), so the binary's file is enough there.
-    let cmake = root("catkin_ws/src/terrain_nav/CMakeLists.txt");
-    assert!(cmake.contains("rust/terrain_nodes/src/bin/*.rs"), "CMakeLists.txt no longer links every binary");
+fn the_one_binary_lists_every_program_and_catkin_links_them() {
+    let programs: Vec<&str> = terrain_nodes::node_table::programs().iter().map(|p| p.name).collect();
+    // Every node of the table is a program, each name once.
     for row in rows() {
-        let bin = root(&format!("rust/terrain_nodes/src/bin/{}.rs", row.name));
-        assert!(bin.contains("run::node_main::<"), "src/bin/{}.rs does not run its node through node_main", row.name);
-        assert!(cargo.contains(&format!("name = \"{}\"", row.name)), "no [[bin]] {} in Cargo.toml", row.name);
+        assert!(programs.contains(&row.name), "{} of the table is no program", row.name);
     }
+    assert_eq!(programs.iter().collect::<BTreeSet<_>>().len(), programs.len(), "a program name twice: {programs:?}");
+    for other in ["terrain_perception", "terrain_teach", "push_model"] {
+        assert!(programs.contains(&other), "{other} is no program");
+    }
+    // What catkin links is what the binary lists.
+    let out = run_as("terrain_node", &["--list"]);
+    assert!(out.status.success(), "terrain_node --list: {out:?}");
+    assert_eq!(String::from_utf8(out.stdout).unwrap().lines().collect::<Vec<_>>(), programs);
+    let cmake = root("catkin_ws/src/terrain_nav/CMakeLists.txt");
+    assert!(cmake.contains("link_programs.cmake"), "CMakeLists.txt no longer links the programs");
+    assert!(root("catkin_ws/src/terrain_nav/link_programs.cmake").contains("--list"));
+    assert!(root("rust/terrain_nodes/Cargo.toml").contains("name = \"terrain_node\""));
+    // Called by a name that is no program (a link left from a removed node), it says so.
+    let out = run_as("terrain_gone", &[]);
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{said}");
+    assert!(said.contains("\"terrain_gone\"") && said.contains("terrain_costmap"), "{said}");
 }
 
 #[test]

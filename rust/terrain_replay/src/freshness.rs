@@ -75,7 +75,7 @@ fn newest(dir: &Path) -> Option<(SystemTime, PathBuf)> {
     best
 }
 
-/// The nodes (`rust/terrain_nodes/src/bin/*.rs`) whose `target/release` binary is missing or
+/// The node binaries (`rust/terrain_nodes/src/bin/*.rs`: the one `terrain_node`) whose `target/release` binary is missing or
 /// older than the newest library source, build script or manifest of the crates they are built
 /// from (see [`node_crates`]) under `root`; empty when every one is current.
 pub fn stale_nodes(root: &Path) -> Vec<Stale> {

@@ -1,4 +1,4 @@
-//! Pushes a trained model to the running classifier and waits for its acknowledgement — what the
+//! `push_model`: pushes a trained model to the running classifier and waits for its acknowledgement — what the
 //! operator's laptop does after training (§4.2 of the paper: "the new classifier was uploaded on
 //! to the robot").
 //!
@@ -17,7 +17,8 @@ use std::time::{Duration, Instant};
 use terrain_features::weights::sha256_hex;
 use terrain_ros::msgs::std_msgs::String as RosString;
 
-fn main() {
+/// The program's whole `main` (`rosrun terrain_nav push_model`).
+pub fn main() {
     let all: Vec<String> = rosrust::args().into_iter().skip(1).filter(|a| !a.contains(":=")).collect();
     let (flags, args): (Vec<String>, Vec<String>) = all.into_iter().partition(|a| a.starts_with("--"));
     let mut timeout_s = 20.0;
