@@ -2,6 +2,7 @@
 //! 15 cm in §5.2.1) of an obstacle are INSCRIBED — the robot's centre must not go there — and
 //! cost decays exponentially beyond, out to the inflation radius.
 
+use crate::cell_window::CellWindow;
 use crate::rolling_grid::GridGeometry;
 use terrain_core::cost::{INSCRIBED, LETHAL, UNKNOWN};
 
@@ -42,14 +43,30 @@ pub fn inflated_cost(d: f64, p: &InflationParams) -> i8 {
 
 /// Inflates every lethal cell of `costs`; a cell keeps the higher of its own and the inflated
 /// cost, and unknown cells stay unknown unless an obstacle's inflation reaches them.
+pub fn inflate(costs: &[i8], g: &GridGeometry, p: &InflationParams) -> Vec<i8> {
+    let mut out = costs.to_vec();
+    inflate_in(costs, &mut out, g, p, CellWindow::whole(g));
+    out
+}
+
+/// How far an obstacle's cost reaches [cells]: a change of obstacles in a window changes the
+/// inflated costs within this many cells of it.
+pub fn reach_cells(g: &GridGeometry, p: &InflationParams) -> usize {
+    (p.inflation_radius_m / g.resolution_m).ceil() as usize
+}
+
+/// [`inflate`] of `costs` into `out` (which holds `costs` within `window` on the call), writing
+/// only the cells of `window`, from every lethal cell of `costs` within [`reach_cells`] of it.
 ///
 /// Only an obstacle's edge cells spread cost (outside an obstacle the nearest obstacle cell is
 /// always an edge cell), through a kernel of costs computed once: per row of it, the run of
 /// columns it reaches (a disc's row is one run), merged into the map's row by a max, which is
 /// what "the higher of its own and the inflated cost" is (unknown, −1, is below every cost).
-pub fn inflate(costs: &[i8], g: &GridGeometry, p: &InflationParams) -> Vec<i8> {
-    let mut out = costs.to_vec();
-    let r = (p.inflation_radius_m / g.resolution_m).ceil() as i64;
+pub fn inflate_in(costs: &[i8], out: &mut [i8], g: &GridGeometry, p: &InflationParams, window: CellWindow) {
+    if window.is_empty() {
+        return;
+    }
+    let r = reach_cells(g, p) as i64;
     let cost = |dx: i64, dy: i64| inflated_cost(((dx * dx + dy * dy) as f64).sqrt() * g.resolution_m, p);
     // (dy, first dx, costs along the run).
     let kernel: Vec<(i64, i64, Vec<i8>)> = (-r..=r)
@@ -64,27 +81,29 @@ pub fn inflate(costs: &[i8], g: &GridGeometry, p: &InflationParams) -> Vec<i8> {
         .all(|(dy, first, run)| (-r..=r)
             .all(|dx| (cost(dx, *dy) > 0) == (dx >= *first && dx < first + run.len() as i64))));
     let (w, h) = (g.width as i64, g.height as i64);
-    let lethal = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && costs[(y * w + x) as usize] == LETHAL;
-    for (i, &c) in costs.iter().enumerate() {
-        if c != LETHAL {
-            continue;
-        }
-        let (cx, cy) = ((i % g.width) as i64, (i / g.width) as i64);
-        if lethal(cx + 1, cy) && lethal(cx - 1, cy) && lethal(cx, cy + 1) && lethal(cx, cy - 1) {
-            continue; // inside an obstacle: its edge cells reach everything it would
-        }
-        for (dy, first, run) in &kernel {
-            let y = cy + dy;
-            let (x0, x1) = ((cx + first).max(0), (cx + first + run.len() as i64).min(w));
-            if y < 0 || y >= h || x0 >= x1 {
+    let (wx0, wy0, wx1, wy1) = (window.x0 as i64, window.y0 as i64, window.x1 as i64, window.y1 as i64);
+    let seeds = window.grown(r as usize, g);
+    for cy in seeds.y0 as i64..seeds.y1 as i64 {
+        for cx in seeds.x0 as i64..seeds.x1 as i64 {
+            let lethal = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && costs[(y * w + x) as usize] == LETHAL;
+            if !lethal(cx, cy) {
                 continue;
             }
-            let row = &mut out[(y * w + x0) as usize..(y * w + x1) as usize];
-            let from = (x0 - cx - first) as usize;
-            row.iter_mut().zip(&run[from..]).for_each(|(o, &v)| *o = (*o).max(v));
+            if lethal(cx + 1, cy) && lethal(cx - 1, cy) && lethal(cx, cy + 1) && lethal(cx, cy - 1) {
+                continue; // inside an obstacle: its edge cells reach everything it would
+            }
+            for (dy, first, run) in &kernel {
+                let y = cy + dy;
+                let (x0, x1) = ((cx + first).max(wx0), (cx + first + run.len() as i64).min(wx1));
+                if y < wy0 || y >= wy1 || x0 >= x1 {
+                    continue;
+                }
+                let row = &mut out[(y * w + x0) as usize..(y * w + x1) as usize];
+                let from = (x0 - cx - first) as usize;
+                row.iter_mut().zip(&run[from..]).for_each(|(o, &v)| *o = (*o).max(v));
+            }
         }
     }
-    out
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 //! obstacles are inflated by the robot's half-width, a grid search finds a path to the goal, and
 //! the path becomes skid-steer speed and turn rate. No ROS.
 
+pub mod cell_window;
 pub mod fusion;
 pub mod geo;
 pub mod inflate;

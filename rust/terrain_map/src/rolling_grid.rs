@@ -8,6 +8,7 @@
 //! observation and takes evidence from that band only. Accumulating every frame's far, noisy
 //! points instead would lift 8-13 cm grass over a 15 cm override by noise alone.
 
+use crate::cell_window::{CellWindow, Changes};
 use crate::fusion::{fuse, CellEvidence, ClassifierVote, Decision, FusionParams};
 pub use terrain_core::grid_geometry::GridGeometry;
 
@@ -64,7 +65,7 @@ impl Tops {
 /// Moves the window of a `w` × `h` row-major layer by (`dx`, `dy`) cells, in place: cell (x, y)
 /// takes what was at (x + dx, y + dy), each kept row's overlap moved as one slice (rows taken
 /// in the order that reads each before it is overwritten); what comes into view is `empty`.
-fn shift<T: Copy>(v: &mut [T], empty: T, (w, h): (usize, usize), (dx, dy): (i64, i64)) {
+pub(crate) fn shift<T: Copy>(v: &mut [T], empty: T, (w, h): (usize, usize), (dx, dy): (i64, i64)) {
     let (wi, hi) = (w as i64, h as i64);
     let (x0, x1) = (0.max(-dx), wi.min(wi - dx));
     let (y0, y1) = (0.max(-dy), hi.min(hi - dy));
@@ -96,6 +97,8 @@ pub struct RollingGrid {
     tops: Vec<Tops>,
     /// Range band of each cell's classifier vote.
     vote_band: Vec<u8>,
+    /// What changed since the map was last made ([`Self::take_changes`]).
+    changes: Changes,
 }
 
 impl RollingGrid {
@@ -107,7 +110,9 @@ impl RollingGrid {
             cells: vec![CellEvidence::default(); n * n],
             tops: vec![Tops::default(); n * n],
             vote_band: vec![u8::MAX; n * n],
+            changes: Changes::default(),
         };
+        g.changes = Changes::everything(&g.geometry);
         g.geometry.origin_x_m = g.aligned(x);
         g.geometry.origin_y_m = g.aligned(y);
         g
@@ -136,6 +141,13 @@ impl RollingGrid {
         shift(&mut self.vote_band, u8::MAX, (w, h), (dx, dy));
         self.geometry.origin_x_m = ox;
         self.geometry.origin_y_m = oy;
+        self.changes.shift((dx, dy), &g);
+    }
+
+    /// What changed since the last call (a new grid: everything), for the cost-map layers to
+    /// redo only there (`crate::layers::LayerStack::update`).
+    pub fn take_changes(&mut self) -> Changes {
+        std::mem::take(&mut self.changes)
     }
 
     /// A stereo point's height above the ground at odom (x, y), seen from `range_m` away. A
@@ -159,6 +171,7 @@ impl RollingGrid {
         }
         if b == t.band {
             self.cells[i].stereo_height_m = Some(t.add(height_m));
+            self.changes.touch(i, &self.geometry);
         }
     }
 
@@ -181,6 +194,7 @@ impl RollingGrid {
         {
             *c = Some(vote);
             self.vote_band[i] = b;
+            self.changes.touch(i, &self.geometry);
         }
     }
 
@@ -191,33 +205,45 @@ impl RollingGrid {
     /// tall grass pick up its disparity and land a few centimetres above it — single cells, where
     /// anything the robot must not hit stands over several (a 5 cm post covers two cells at
     /// 5 cm/cell). Such a cell keeps its height for the stereo-only rule.
+    /// A cell's cost depends on its own evidence and its 8 neighbours' (see [`Self::cell_cost`]).
     pub fn costs(&self, p: &FusionParams) -> (Vec<i8>, Vec<Decision>) {
+        (0..self.cells.len()).map(|i| self.cell_cost(i, p)).unzip()
+    }
+
+    /// [`Self::costs`]' costs within `window`, into `costs` (one per cell, row-major).
+    pub fn costs_in(&self, p: &FusionParams, window: CellWindow, costs: &mut [i8]) {
+        let w = self.geometry.width;
+        for (y, row) in window.rows_of(costs, &self.geometry) {
+            for (x, c) in (window.x0..).zip(row) {
+                *c = self.cell_cost(y * w + x, p).0;
+            }
+        }
+    }
+
+    /// Cell `i`'s fused cost and the rule that decided it ([`Self::costs`]).
+    pub fn cell_cost(&self, i: usize, p: &FusionParams) -> (i8, Decision) {
         let g = &self.geometry;
         let above = |i: usize| self.cells[i].stereo_height_m.is_some_and(|h| h > p.override_height_m);
-        (0..self.cells.len())
-            .map(|i| {
-                let c = &self.cells[i];
-                if !above(i) {
-                    return fuse(c, p);
-                }
-                let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
-                let supported = (-1..=1i64).flat_map(|dy| (-1..=1i64).map(move |dx| (dx, dy))).any(|(dx, dy)| {
-                    let (nx, ny) = (x + dx, y + dy);
-                    (dx, dy) != (0, 0)
-                        && nx >= 0
-                        && ny >= 0
-                        && nx < g.width as i64
-                        && ny < g.height as i64
-                        && above(ny as usize * g.width + nx as usize)
-                });
-                if supported {
-                    fuse(c, p)
-                } else {
-                    // Below the override for the rule; the stereo-only height still counts.
-                    fuse(&CellEvidence { stereo_height_m: Some(p.override_height_m), ..*c }, p)
-                }
-            })
-            .unzip()
+        let c = &self.cells[i];
+        if !above(i) {
+            return fuse(c, p);
+        }
+        let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
+        let supported = (-1..=1i64).flat_map(|dy| (-1..=1i64).map(move |dx| (dx, dy))).any(|(dx, dy)| {
+            let (nx, ny) = (x + dx, y + dy);
+            (dx, dy) != (0, 0)
+                && nx >= 0
+                && ny >= 0
+                && nx < g.width as i64
+                && ny < g.height as i64
+                && above(ny as usize * g.width + nx as usize)
+        });
+        if supported {
+            fuse(c, p)
+        } else {
+            // Below the override for the rule; the stereo-only height still counts.
+            fuse(&CellEvidence { stereo_height_m: Some(p.override_height_m), ..*c }, p)
+        }
     }
 }
 

@@ -28,7 +28,7 @@ use std::time::Instant;
 use terrain_core::cost::{LETHAL, NO_COST_PIXEL, UNKNOWN, UNTAUGHT_COST_PIXEL};
 use terrain_map::fusion::ClassifierVote;
 use terrain_map::layers::stereo_only::StereoOnly;
-use terrain_map::layers::CostLayer;
+use terrain_map::layers::{CostLayer, KeptCosts, LayerStack};
 use terrain_map::project::{add_classifier_votes, add_stereo_points, Placement};
 use terrain_map::rolling_grid::RollingGrid;
 use terrain_ros::bus::Level;
@@ -110,6 +110,12 @@ struct CostmapNode {
     params: CostmapParams,
     tf: TfBuffer,
     grid: Option<RollingGrid>,
+    /// The `~layers` map and the stereo-only map as last published, each redone where the grid
+    /// changed since (`LayerStack::update`).
+    kept_costmap: KeptCosts,
+    kept_stereo_only: KeptCosts,
+    /// The stereo-only map's stack: the one layer.
+    stereo_only_layers: LayerStack,
     /// The left camera's models by stamp: each classifier frame is projected through its own.
     cameras: CameraModels,
     planes: Recent<rosrust::Time, Plane>,
@@ -347,6 +353,9 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
         params,
         tf,
         grid: None,
+        kept_costmap: KeptCosts::default(),
+        kept_stereo_only: KeptCosts::default(),
+        stereo_only_layers: LayerStack::parse(StereoOnly.name()).expect("the stereo-only layer is registered"),
         cameras: CameraModels::default(),
         planes: Recent::new(RECENT_PLANES),
         clouds: Recent::new(RECENT_CLOUDS),

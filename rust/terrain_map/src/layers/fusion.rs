@@ -3,6 +3,7 @@
 //! grid's isolated-cell check, [`RollingGrid::costs`]).
 
 use super::{overwrite_known, CostLayer, LayerParam, LayerParams};
+use crate::cell_window::CellWindow;
 use crate::rolling_grid::RollingGrid;
 
 /// The stereo-only height (read by the fusion and stereo-only layers alike).
@@ -47,7 +48,11 @@ impl CostLayer for Fusion {
     fn params(&self) -> &'static [LayerParam] {
         &[STEREO_OBSTACLE_HEIGHT, OVERRIDE_HEIGHT, MIN_CONFIDENCE, UNTAUGHT_COST]
     }
-    fn update(&self, grid: &RollingGrid, p: &LayerParams, costs: &mut Vec<i8>) {
-        overwrite_known(costs, &grid.costs(&p.fusion).0);
+    /// A cell's cost reads its 8 neighbours' heights (the isolated-cell check): one cell more.
+    fn bounds(&self, changed: CellWindow, grid: &RollingGrid, _p: &LayerParams) -> CellWindow {
+        changed.grown(1, &grid.geometry)
+    }
+    fn update(&self, grid: &RollingGrid, p: &LayerParams, window: CellWindow, _below: &[i8], costs: &mut [i8]) {
+        overwrite_known(costs, window, &grid.geometry, |i| grid.cell_cost(i, &p.fusion).0);
     }
 }

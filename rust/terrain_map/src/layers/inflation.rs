@@ -2,7 +2,8 @@
 //! within the robot's half-width and decay beyond it ([`crate::inflate::inflate`]).
 
 use super::{CostLayer, LayerParam, LayerParams};
-use crate::inflate::inflate;
+use crate::cell_window::CellWindow;
+use crate::inflate::{inflate_in, reach_cells};
 use crate::rolling_grid::RollingGrid;
 
 pub const ROBOT_HALF_WIDTH: LayerParam = LayerParam {
@@ -39,7 +40,11 @@ impl CostLayer for Inflation {
     fn params(&self) -> &'static [LayerParam] {
         &[ROBOT_HALF_WIDTH, INFLATION_RADIUS, COST_SCALING]
     }
-    fn update(&self, grid: &RollingGrid, p: &LayerParams, costs: &mut Vec<i8>) {
-        *costs = inflate(costs, &grid.geometry, &p.inflation);
+    /// An obstacle's cost reaches out to the inflation radius.
+    fn bounds(&self, changed: CellWindow, grid: &RollingGrid, p: &LayerParams) -> CellWindow {
+        changed.grown(reach_cells(&grid.geometry, &p.inflation), &grid.geometry)
+    }
+    fn update(&self, grid: &RollingGrid, p: &LayerParams, window: CellWindow, below: &[i8], costs: &mut [i8]) {
+        inflate_in(below, costs, &grid.geometry, &p.inflation, window);
     }
 }

@@ -10,16 +10,21 @@
 //! To add a layer: a file here with a unit struct implementing [`CostLayer`], and its entry in
 //! [`REGISTRY`]. A layer declares the parameters it reads ([`CostLayer::params`]): the cost map
 //! node reads each as `~<name>` with the declared default, range and doc, serves the tunable ones
-//! live, and hands their values to every layer ([`LayerParams::values`]). Layers are stateless:
-//! what they read comes from the grid and [`LayerParams`], so live tuning needs no rebuilding.
+//! live, and hands their values to every layer ([`LayerParams::values`]). It also declares the
+//! window it changes ([`CostLayer::bounds`], nav2's `updateBounds`): given the cells whose
+//! input changed, the cells whose cost may change. A map kept between frames ([`KeptCosts`],
+//! nav2's master grid) is then redone only there ([`LayerStack::update`]), to the byte what
+//! redoing all of it gives. Layers are stateless: what they read comes from the grid and
+//! [`LayerParams`], so live tuning needs no rebuilding (a change of parameters redoes the map).
 
 pub mod fusion;
 pub mod inflation;
 pub mod stereo_only;
 
+use crate::cell_window::{CellWindow, Changes};
 use crate::fusion::FusionParams;
 use crate::inflate::InflationParams;
-use crate::rolling_grid::RollingGrid;
+use crate::rolling_grid::{shift, GridGeometry, RollingGrid};
 use std::collections::BTreeMap;
 use terrain_core::cost::UNKNOWN;
 
@@ -106,8 +111,17 @@ pub trait CostLayer: Send + Sync {
     fn params(&self) -> &'static [LayerParam] {
         &[]
     }
-    /// Updates `costs` (costmap_2d scale, one per cell of `grid.geometry`, row-major).
-    fn update(&self, grid: &RollingGrid, p: &LayerParams, costs: &mut Vec<i8>);
+    /// The cells whose cost it may change when what it reads changed within `changed` (the
+    /// grid's evidence, or the layers' below it): nav2's `updateBounds`. The default is for a
+    /// layer that decides each cell from that cell alone; one that reads neighbours grows the
+    /// window by their reach.
+    fn bounds(&self, changed: CellWindow, _grid: &RollingGrid, _p: &LayerParams) -> CellWindow {
+        changed
+    }
+    /// Updates `costs` (costmap_2d scale, one per cell of `grid.geometry`, row-major) within
+    /// `window` (nav2's `updateCosts`), where it holds `below` on the call: what the layers
+    /// below made, every cell of which it may read.
+    fn update(&self, grid: &RollingGrid, p: &LayerParams, window: CellWindow, below: &[i8], costs: &mut [i8]);
 }
 
 /// Every layer, by name.
@@ -156,12 +170,90 @@ impl LayerStack {
 
     /// The costs of `grid` after every layer, from all [`UNKNOWN`].
     pub fn costs(&self, grid: &RollingGrid, p: &LayerParams) -> Vec<i8> {
-        let mut costs = vec![UNKNOWN; grid.cells.len()];
-        for layer in &self.0 {
-            layer.update(grid, p, &mut costs);
-        }
-        costs
+        let mut made = self.fresh(grid);
+        self.redo(grid, p, CellWindow::whole(&grid.geometry), &mut made);
+        made.pop().expect("a stack has a layer")
     }
+
+    /// What the stack starts from (all [`UNKNOWN`]), then what each layer made, for `grid`.
+    fn fresh(&self, grid: &RollingGrid) -> Vec<Vec<i8>> {
+        vec![vec![UNKNOWN; grid.cells.len()]; self.0.len() + 1]
+    }
+
+    /// The costs of `grid`, `map`'s kept ones redone where `changes` (the grid's since `map` was
+    /// last made) say, as nav2 updates its master grid: moved with the grid, then each changed
+    /// window grown by every layer's [`CostLayer::bounds`] and the layers run over it in order.
+    /// Equal to [`Self::costs`]: a cell outside every grown window is one no layer would decide
+    /// differently, and each layer's own output is kept, so one that reads beyond its window
+    /// reads what the layers below made. A map made with other parameters, layers or grid is
+    /// made afresh.
+    pub fn update<'m>(
+        &self,
+        grid: &RollingGrid,
+        p: &LayerParams,
+        changes: &Changes,
+        map: &'m mut KeptCosts,
+    ) -> &'m [i8] {
+        let g = grid.geometry;
+        let names = self.names();
+        let kept = map.made_by.len() == self.0.len() + 1
+            && map.made.as_ref().is_some_and(|made| {
+                let (sx, sy) = (changes.shift.0 as f64 * g.resolution_m, changes.shift.1 as f64 * g.resolution_m);
+                made.params == *p
+                    && made.layers == names
+                    && (made.geometry.width, made.geometry.height, made.geometry.resolution_m)
+                        == (g.width, g.height, g.resolution_m)
+                    && (made.geometry.origin_x_m + sx - g.origin_x_m).abs() < 1e-6 * g.resolution_m.max(1.0)
+                    && (made.geometry.origin_y_m + sy - g.origin_y_m).abs() < 1e-6 * g.resolution_m.max(1.0)
+            });
+        if kept {
+            for layer in &mut map.made_by[1..] {
+                shift(layer, UNKNOWN, (g.width, g.height), changes.shift);
+            }
+            for changed in changes.windows() {
+                self.redo(grid, p, changed, &mut map.made_by);
+            }
+        } else {
+            map.made_by = self.fresh(grid);
+            self.redo(grid, p, CellWindow::whole(&g), &mut map.made_by);
+        }
+        map.made = Some(Made { params: p.clone(), layers: names, geometry: g });
+        map.made_by.last().expect("a stack has a layer")
+    }
+
+    /// Redoes, layer by layer, the cells every layer may change because of `changed`: in
+    /// `made[k + 1]`, what layer `k` makes of `made[k]` (`made[0]`: all [`UNKNOWN`]).
+    fn redo(&self, grid: &RollingGrid, p: &LayerParams, changed: CellWindow, made: &mut [Vec<i8>]) {
+        let window = self.0.iter().fold(changed, |w, layer| layer.bounds(w, grid, p));
+        if window.is_empty() {
+            return;
+        }
+        let g = &grid.geometry;
+        for (k, layer) in self.0.iter().enumerate() {
+            let (done, rest) = made.split_at_mut(k + 1);
+            let (below, costs) = (&done[k], &mut rest[0]);
+            for (y, row) in window.rows_of(costs, g) {
+                row.copy_from_slice(&below[y * g.width + window.x0..y * g.width + window.x1]);
+            }
+            layer.update(grid, p, window, below, costs);
+        }
+    }
+}
+
+/// A stack's map kept between frames (nav2's master grid), for [`LayerStack::update`]: what
+/// each layer made.
+#[derive(Debug, Clone, Default)]
+pub struct KeptCosts {
+    made_by: Vec<Vec<i8>>,
+    made: Option<Made>,
+}
+
+/// What a [`KeptCosts`] was made with.
+#[derive(Debug, Clone)]
+struct Made {
+    params: LayerParams,
+    layers: Vec<&'static str>,
+    geometry: GridGeometry,
 }
 
 impl std::fmt::Debug for LayerStack {
@@ -176,12 +268,15 @@ impl PartialEq for LayerStack {
     }
 }
 
-/// Overwrites `costs` with `decided` wherever `decided` is known (nav2's `updateWithOverwrite`,
-/// which leaves cells a layer has no opinion on as they were).
-fn overwrite_known(costs: &mut [i8], decided: &[i8]) {
-    for (c, &d) in costs.iter_mut().zip(decided) {
-        if d != UNKNOWN {
-            *c = d;
+/// Overwrites `costs` within `window` with `decide(cell)` wherever that is known (nav2's
+/// `updateWithOverwrite`, which leaves cells a layer has no opinion on as they were).
+fn overwrite_known(costs: &mut [i8], window: CellWindow, g: &GridGeometry, decide: impl Fn(usize) -> i8) {
+    for (y, row) in window.rows_of(costs, g) {
+        for (x, c) in (window.x0..).zip(row) {
+            let d = decide(y * g.width + x);
+            if d != UNKNOWN {
+                *c = d;
+            }
         }
     }
 }
@@ -189,7 +284,7 @@ fn overwrite_known(costs: &mut [i8], decided: &[i8]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fusion::CellEvidence;
+    use crate::fusion::{CellEvidence, ClassifierVote};
     use terrain_core::cost::{FREE, INSCRIBED, LETHAL};
 
     /// A 3 m map at 10 cm/cell: one 30 cm box two metres out, flat ground around it seen by
@@ -270,6 +365,87 @@ mod tests {
         let mut v = LayerValues::default();
         v.set("robot_half_width_m", 0.3);
         assert_eq!(LayerParams::from_values(v).inflation.inscribed_radius_m, 0.3);
+    }
+
+    /// A 4 m map at 10 cm/cell evolving frame by frame: blobs of stereo heights and classifier
+    /// votes (some lethal, some untaught) added near a wandering robot, which moves the window
+    /// by a few cells now and then; the parameters retuned once.
+    #[test]
+    fn a_kept_map_redone_where_it_changed_equals_the_map_made_afresh() {
+        const FRAMES: usize = 400;
+        let mut rng = terrain_core::rng::Rng::new(36);
+        let stacks = [
+            "fusion,inflation",
+            "stereo_only,inflation",
+            "fusion",
+            "fusion,stereo_only",
+            "inflation,fusion",
+            "fusion,inflation,stereo_only",
+        ];
+        for stack in stacks {
+            let stack = LayerStack::parse(stack).unwrap();
+            let (mut x, mut y) = (0.0, 0.0);
+            let mut g = RollingGrid::new(4.0, 0.1, x, y);
+            let (mut kept, mut p) = (KeptCosts::default(), LayerParams::default());
+            let mut redone_cells = 0;
+            for frame in 0..FRAMES {
+                if frame % 7 == 3 {
+                    x += rng.uniform(-0.35, 0.35);
+                    y += rng.uniform(-0.35, 0.35);
+                    g.recenter(x, y);
+                }
+                if frame == FRAMES / 2 {
+                    let mut v = LayerValues::default();
+                    v.set("robot_half_width_m", 0.25);
+                    v.set("override_height_m", 0.1);
+                    p = LayerParams::from_values(v);
+                }
+                // A few points within a few cells, near the middle of the odom frame where the
+                // robot wanders, so cells gather votes and heights over frames (a lone tall cell
+                // beside an earlier one turns the isolated-cell check: what fusion's bounds
+                // must reach).
+                let (bx, by) = (rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8));
+                for _ in 0..1 + rng.below(4) {
+                    let (px, py) = (bx + rng.uniform(-0.15, 0.15), by + rng.uniform(-0.15, 0.15));
+                    let range_m = rng.uniform(0.5, 3.0);
+                    match rng.below(6) {
+                        0 => g.add_vote(px, py, ClassifierVote::class(100, rng.uniform(0.5, 1.0) as f32), range_m),
+                        1 => g.add_vote(px, py, ClassifierVote::untaught(0.9), range_m),
+                        2 => g.add_vote(px, py, ClassifierVote::class(0, rng.uniform(0.5, 1.0) as f32), range_m),
+                        3 => g.add_stereo(px, py, rng.uniform(-0.05, 0.1) as f32, range_m),
+                        _ => g.add_stereo(px, py, rng.uniform(0.1, 0.4) as f32, range_m),
+                    }
+                }
+                let changes = g.take_changes();
+                redone_cells += changes
+                    .windows()
+                    .map(|w| stack.0.iter().fold(w, |w, l| l.bounds(w, &g, &p)))
+                    .map(|w| (w.x1 - w.x0) * (w.y1 - w.y0))
+                    .sum::<usize>();
+                let fresh = stack.costs(&g, &p);
+                assert_eq!(stack.update(&g, &p, &changes, &mut kept), fresh.as_slice(), "{stack:?}, frame {frame}");
+            }
+            // Nothing changed: nothing redone, the same map.
+            let fresh = stack.costs(&g, &p);
+            let none = g.take_changes();
+            assert_eq!(none.windows().count(), 0);
+            assert_eq!(stack.update(&g, &p, &none, &mut kept), fresh.as_slice());
+            // The windows are the point: far fewer cells redone than whole maps.
+            assert!(redone_cells < FRAMES * 1600 / 2, "{stack:?} redid {redone_cells} cells");
+        }
+    }
+
+    #[test]
+    fn each_layer_declares_the_cells_a_change_reaches() {
+        let g = RollingGrid::new(3.0, 0.1, 0.0, 0.0);
+        let p = LayerParams::default();
+        let one = CellWindow::cell(15 * 30 + 15, &g.geometry);
+        let bounds = |name: &str| by_name(name).unwrap().bounds(one, &g, &p);
+        assert_eq!(bounds("stereo_only"), one);
+        // The isolated-cell check reads the 8 neighbours.
+        assert_eq!(bounds("fusion"), one.grown(1, &g.geometry));
+        // Inflation reaches 60 cm: 6 cells.
+        assert_eq!(bounds("inflation"), one.grown(6, &g.geometry));
     }
 
     #[test]

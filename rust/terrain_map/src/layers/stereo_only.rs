@@ -2,6 +2,7 @@
 //! the paper's baseline, and the node's `~stereo_only` map.
 
 use super::{overwrite_known, CostLayer, LayerParam, LayerParams};
+use crate::cell_window::CellWindow;
 use crate::fusion::stereo_only;
 use crate::rolling_grid::RollingGrid;
 
@@ -17,8 +18,7 @@ impl CostLayer for StereoOnly {
     fn params(&self) -> &'static [LayerParam] {
         &[super::fusion::STEREO_OBSTACLE_HEIGHT]
     }
-    fn update(&self, grid: &RollingGrid, p: &LayerParams, costs: &mut Vec<i8>) {
-        let decided: Vec<i8> = grid.cells.iter().map(|c| stereo_only(c, &p.fusion)).collect();
-        overwrite_known(costs, &decided);
+    fn update(&self, grid: &RollingGrid, p: &LayerParams, window: CellWindow, _below: &[i8], costs: &mut [i8]) {
+        overwrite_known(costs, window, &grid.geometry, |i| stereo_only(&grid.cells[i], &p.fusion));
     }
 }

@@ -17,11 +17,11 @@ impl CostmapNode {
         t0: Instant,
         degraded: Option<String>,
     ) {
-        let Some(grid) = &self.grid else { return };
+        let Some(grid) = &mut self.grid else { return };
         let p = &self.params.layer_params;
-        let costs = self.params.layers.costs(grid, p);
-        let mut stereo = vec![UNKNOWN; grid.cells.len()];
-        StereoOnly.update(grid, p, &mut stereo);
+        let changes = grid.take_changes();
+        let costs = self.params.layers.update(grid, p, &changes, &mut self.kept_costmap);
+        let stereo = self.stereo_only_layers.update(grid, p, &changes, &mut self.kept_stereo_only);
         let header =
             Header { seq: cloud_header.seq, stamp: cloud_header.stamp, frame_id: self.params.odom_frame.clone() };
         let n = costs.len();
@@ -29,8 +29,8 @@ impl CostmapNode {
             (costs.iter().filter(|&&c| c == LETHAL).count(), costs.iter().filter(|&&c| c == UNKNOWN).count());
         let g = grid.geometry;
         for r in [
-            self.costmap.publish(occupancy_grid_msg(&costs, &g, header.clone())),
-            self.stereo_only.publish(occupancy_grid_msg(&stereo, &g, header)),
+            self.costmap.publish(occupancy_grid_msg(costs, &g, header.clone())),
+            self.stereo_only.publish(occupancy_grid_msg(stereo, &g, header)),
         ] {
             if let Err(e) = r {
                 bus.log(Level::Warn, &e.to_string());
