@@ -22,6 +22,11 @@ impl<P> Running<P> {
     pub fn reacting(subscriptions: Vec<Subscription>) -> Self {
         Running { subscriptions, retune: None, tick: None }
     }
+
+    /// A node that reacts to messages and takes new values of its tunable parameters.
+    pub fn tunable(subscriptions: Vec<Subscription>, retune: Retune<P>) -> Self {
+        Running { subscriptions, retune: Some(retune), tick: None }
+    }
 }
 
 /// One kind of node.

@@ -5,16 +5,9 @@
 use terrain_ros::params::{ParamError, ParamSpec, Params, RosParams};
 use terrain_ros::reconfigure::Tuning;
 use terrain_ros::reconfigure_server::ReconfigureServer;
-use terrain_ros::Subscription;
 
 /// How new parameters reach a running node's logic (live tuning; see [`tune`]).
 pub type Retune<P> = Box<dyn Fn(P) + Send + Sync>;
-
-/// A tunable node's logic as its `start` wires it: what must stay alive, and its [`Retune`].
-pub struct Started<P> {
-    pub subscriptions: Vec<Subscription>,
-    pub retune: Retune<P>,
-}
 
 /// The [`Retune`] of a node kept behind a mutex: `set` stores the new parameters in it; the next
 /// message the node handles uses them.

@@ -14,7 +14,7 @@
 //! keeps precedence (see `terrain_learn::self_labels`). A new push starts over from it.
 
 use crate::report::{kv, publish_or_log, LogOnChange, Reporter};
-use crate::run::{retune_by, Started};
+use crate::run::retune_by;
 use crate::stamp_sync::Recent;
 use std::time::Instant;
 use terrain_core::cost::{NO_COST_PIXEL, UNTAUGHT_COST_PIXEL};
@@ -293,7 +293,10 @@ pub fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Vec<Subscripti
 }
 
 /// As [`start`], with the way new [`TUNABLE`] values reach the node: the next frame uses them.
-pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Started<ClassifierParams>, StartError> {
+pub fn start_tunable<B: Bus>(
+    bus: &B,
+    params: ClassifierParams,
+) -> Result<crate::node::Running<ClassifierParams>, StartError> {
     let weights = if params.backbone_weights.is_empty() {
         backbone::default_weights_for(&params.backbone)
     } else {
@@ -359,7 +362,7 @@ pub fn start_tunable<B: Bus>(bus: &B, params: ClassifierParams) -> Result<Starte
     }
     // Frames the classifier skipped (it was busy with an older one) are counted, not lost.
     node.lock().unwrap_or_else(|e| e.into_inner()).reporter.watch("images_skipped", &subs[0]);
-    Ok(Started { subscriptions: subs, retune: retune_by(&node, |n: &mut Classifier, p| n.params = p) })
+    Ok(crate::node::Running::tunable(subs, retune_by(&node, |n: &mut Classifier, p| n.params = p)))
 }
 
 /// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
@@ -374,9 +377,7 @@ impl crate::node::Node for TerrainClassifier {
         ClassifierParams::read(p)
     }
     fn start<B: Bus>(bus: &B, params: ClassifierParams) -> Result<crate::node::Running<ClassifierParams>, String> {
-        use crate::node::Running;
-        let s = start_tunable(bus, params).map_err(|e| e.to_string())?;
-        Ok(Running { subscriptions: s.subscriptions, retune: Some(s.retune), tick: None })
+        start_tunable(bus, params).map_err(|e| e.to_string())
     }
 }
 

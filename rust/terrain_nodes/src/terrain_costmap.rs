@@ -18,8 +18,9 @@
 //! frames or is gone. So when the classifier keeps up, replaying a bag twice gives the same maps
 //! bit for bit. The bookkeeping of that rule is [`crate::stamp_sync`]'s, unit-tested there.
 
+use crate::node::Running;
 use crate::report::{kv, LogOnChange, Reporter};
-use crate::run::{retune_by, Started};
+use crate::run::retune_by;
 use crate::stamp_sync::{Assembler, KeepUp, Ordered, Recent};
 use nalgebra::{Point3, Vector3};
 use std::collections::VecDeque;
@@ -345,7 +346,7 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
 
 /// As [`start`], with the way new [`TUNABLE`] values reach the node: the next map is made with
 /// them (the cells keep what they observed, so the whole map shows the change at once).
-pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<CostmapParams>, BusError> {
+pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Running<CostmapParams>, BusError> {
     let mut tf = TfBuffer::default();
     tf.tolerance_s = params.tf_tolerance_s;
     let wait = params.classifier_wait_frames;
@@ -410,13 +411,13 @@ pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Started<C
         })?;
         keep(&mut subs, "classifier_images_skipped", s);
     }
-    Ok(Started {
-        subscriptions: subs,
-        retune: retune_by(&node, |n: &mut CostmapNode, p| {
+    Ok(Running::tunable(
+        subs,
+        retune_by(&node, |n: &mut CostmapNode, p| {
             n.keep_up.set_wait(p.classifier_wait_frames);
             n.params = p
         }),
-    })
+    ))
 }
 
 /// The node's contract ([`crate::node::Node`]): what its binary, the one process and the
@@ -430,10 +431,8 @@ impl crate::node::Node for TerrainCostmap {
     fn read(p: &mut terrain_ros::params::Params) -> CostmapParams {
         CostmapParams::read(p)
     }
-    fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<crate::node::Running<CostmapParams>, String> {
-        use crate::node::Running;
-        let s = start_tunable(bus, params).map_err(|e| e.to_string())?;
-        Ok(Running { subscriptions: s.subscriptions, retune: Some(s.retune), tick: None })
+    fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Running<CostmapParams>, String> {
+        start_tunable(bus, params).map_err(|e| e.to_string())
     }
 }
 

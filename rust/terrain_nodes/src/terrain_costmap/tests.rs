@@ -184,7 +184,7 @@ fn live_tuning_shows_in_the_next_map() {
     // As the dynamic_reconfigure server does it: validated by the node's own read, then handed over.
     let (p, changed) = tuning.set(&[("robot_half_width_m".into(), ParamValue::Float(0.5))]).unwrap();
     assert_eq!(changed.len(), 1);
-    (started.retune)(CostmapParams { classifier_wait_frames: 0, ..p });
+    (started.retune.as_ref().expect("the cost map is tunable"))(CostmapParams { classifier_wait_frames: 0, ..p });
     let m = frame(10.1);
     assert_eq!(cost_at(&m, 5.02, 0.6), INSCRIBED, "within the new 0.5 m half-width");
     // A frame-level setting is not tunable; a height out of range is refused.
@@ -272,7 +272,7 @@ fn untaught_ground_is_never_free_and_its_cost_tunes_live() {
     assert_eq!(cost_at(&m, 2.0, 0.0), LETHAL, "untaught flat ground: lethal by default");
     assert_eq!(cost_at(&m, 7.0, 0.0), LETHAL, "untaught beyond stereo's reach too");
     let (p, _) = tuning.set(&[("untaught_cost".into(), ParamValue::Float(60.0))]).unwrap();
-    (started.retune)(p);
+    (started.retune.as_ref().expect("the cost map is tunable"))(p);
     stereo(&bus, 10.1);
     classifier(&bus, 10.1, UNTAUGHT_COST_PIXEL);
     bus.spin();
