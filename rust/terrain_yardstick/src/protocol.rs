@@ -245,6 +245,7 @@ fn eval_kit_strokes(
     roi: Option<Roi>,
     opts: &Options,
     budget: f64,
+    split: f64,
     seed: u64,
 ) -> Result<Vec<u8>, ProtocolError> {
     let io = |e: &dyn std::fmt::Display| ProtocolError::Io(e.to_string());
@@ -265,6 +266,9 @@ fn eval_kit_strokes(
     cmd.args(["--budget", &budget.to_string(), "--seed", &seed.to_string()]).arg("--out").arg(&out);
     if let Some(r) = roi {
         cmd.args(["--roi", &r.arg()]);
+    }
+    if split != DEFAULT_SPLIT {
+        cmd.args(["--split", &split.to_string()]);
     }
     let shown = format!("{cmd:?}");
     let done = cmd.output().map_err(|e| ProtocolError::EvalKit { cmd: shown.clone(), stderr: e.to_string() })?;
@@ -306,6 +310,7 @@ fn strokes_from(
     width: usize,
     roi: Option<Roi>,
     budget: f64,
+    split: f64,
     seed: u64,
 ) -> Result<Vec<u8>, ProtocolError> {
     match &opts.strokes {
@@ -316,12 +321,24 @@ fn strokes_from(
             budget,
             seed,
             roi,
-            p,
+            &StrokeParams { split, ..*p },
         )),
         StrokeSource::EvalKit(dir) => {
-            eval_kit_strokes(dir, &opts.work_dir, name, truth, width, roi, opts, budget, seed)
+            eval_kit_strokes(dir, &opts.work_dir, name, truth, width, roi, opts, budget, split, seed)
         }
     }
+}
+
+/// The eval-kit's share of a budget for the drivable class (`make_strokes.py --split`).
+const DEFAULT_SPLIT: f64 = 0.5;
+
+/// The drivable class's share of the scored pixels of `truth` (drivable and obstacle ids):
+/// how an operator asked to paint inside some regions splits the strokes, painting what is
+/// there rather than half of each whatever is there. `None` if neither is there.
+pub fn drivable_share(truth: &[u8], opts: &Options) -> Option<f64> {
+    let count = |ids: &[u8]| truth.iter().filter(|t| ids.contains(t)).count();
+    let (d, o) = (count(&opts.drivable), count(&opts.obstacle));
+    (d + o > 0).then(|| d as f64 / (d + o) as f64)
 }
 
 /// The classifier's model from strokes on described frames (`(frame, strokes)` pairs), its
@@ -366,21 +383,25 @@ fn teach(
     budget: f64,
     seed: u64,
 ) -> Result<Vec<(usize, Vec<u8>)>, ProtocolError> {
-    let on = |i: usize, truth: &[u8], tag: &str, budget: f64, seed: u64| {
+    let on = |i: usize, truth: &[u8], tag: &str, budget: f64, split: f64, seed: u64| {
         let f = &scene.frames[i];
-        strokes_from(opts, &format!("{}_{}{tag}", scene.name, f.name), truth, f.width, t.stroke_roi, budget, seed)
+        let name = format!("{}_{}{tag}", scene.name, f.name);
+        strokes_from(opts, &name, truth, f.width, t.stroke_roi, budget, split, seed)
     };
     match teaching {
         Teaching::OneRound => {
-            Ok(vec![(t.stroked[0], on(t.stroked[0], &scene.frames[t.stroked[0]].truth, "", budget, seed)?)])
+            let i = t.stroked[0];
+            Ok(vec![(i, on(i, &scene.frames[i].truth, "", budget, DEFAULT_SPLIT, seed)?)])
         }
-        Teaching::TwoFrames => {
-            t.stroked.iter().map(|&i| Ok((i, on(i, &scene.frames[i].truth, "", budget / 2.0, seed)?))).collect()
-        }
+        Teaching::TwoFrames => t
+            .stroked
+            .iter()
+            .map(|&i| Ok((i, on(i, &scene.frames[i].truth, "", budget / 2.0, DEFAULT_SPLIT, seed)?)))
+            .collect(),
         Teaching::TwoRounds => {
             let i = t.stroked[0];
             let f = &scene.frames[i];
-            let first = on(i, &f.truth, "", budget / 2.0, seed)?;
+            let first = on(i, &f.truth, "", budget / 2.0, DEFAULT_SPLIT, seed)?;
             let frames = first_recipe
                 .ok_or_else(|| ProtocolError::Train("two rounds need a classifier method to suggest".into()))?;
             let model = fit(backbone, frames, &[(i, first.clone())], opts.max_per_class)
@@ -392,8 +413,15 @@ fn teach(
                 .into_iter()
                 .filter(|s| t.stroke_roi.is_none_or(|r| r.contains(s.centre.0, s.centre.1, f.width, f.height)))
                 .collect();
-            let truth = truth_inside(&f.truth, f.width, &regions);
-            let second = on(i, &truth, "_suggested", budget / 2.0, seed + SECOND_ROUND_SEED)?;
+            // The operator paints what the regions hold; where they hold nothing the truth
+            // scores (or nothing was suggested), the second half goes by the usual rules, so
+            // both modes spend the same budget.
+            let inside = truth_inside(&f.truth, f.width, &regions);
+            let (truth, split) = match drivable_share(&inside, opts) {
+                Some(split) => (inside, split),
+                None => (f.truth.clone(), DEFAULT_SPLIT),
+            };
+            let second = on(i, &truth, "_suggested", budget / 2.0, split, seed + SECOND_ROUND_SEED)?;
             let merged = first.iter().zip(&second).map(|(&a, &b)| if a != 0 { a } else { b }).collect();
             Ok(vec![(i, merged)])
         }
@@ -562,7 +590,8 @@ mod tests {
         };
         let f = &scene.frames[0];
         let mask =
-            eval_kit_strokes(&dir, &opts.work_dir, "one_f", &f.truth, f.width, t.stroke_roi, &opts, 0.005, 2).unwrap();
+            eval_kit_strokes(&dir, &opts.work_dir, "one_f", &f.truth, f.width, t.stroke_roi, &opts, 0.005, 0.5, 2)
+                .unwrap();
         assert_eq!(mask, vec![0, 1, 2, 0, 0, 1, 2, 0]);
         let args = std::fs::read_to_string(dir.join("args.txt")).unwrap();
         assert!(args.contains("--gt-drivable 1,3 --gt-obstacle 2 --budget 0.005 --seed 2"), "{args}");
@@ -570,6 +599,14 @@ mod tests {
         // The truth it was given is the frame's.
         let gt = args.split_whitespace().skip_while(|a| *a != "--gt").nth(1).unwrap();
         assert_eq!(image::open(gt).unwrap().to_luma8().into_raw(), scene.frames[0].truth);
+        // A second round's share of drivable is asked for as --split, and only then.
+        eval_kit_strokes(&dir, &opts.work_dir, "one_f", &f.truth, f.width, None, &opts, 0.005, 0.25, 2).unwrap();
+        let args = std::fs::read_to_string(dir.join("args.txt")).unwrap();
+        assert!(args.ends_with("--split 0.25"), "{args}");
+        // What the suggested regions hold sets it: drivable ids 1 and 3 against obstacle 2,
+        // unscored 0 and 7 left out; nothing scored there, no share.
+        assert_eq!(drivable_share(&[1, 3, 2, 2, 2, 2, 0, 7], &opts), Some(2.0 / 6.0));
+        assert_eq!(drivable_share(&[0, 7, 0], &opts), None);
         std::fs::remove_dir_all(&dir).ok();
     }
 }
