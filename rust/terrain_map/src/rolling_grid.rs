@@ -93,6 +93,8 @@ pub(crate) fn shift<T: Copy>(v: &mut [T], empty: T, (w, h): (usize, usize), (dx,
 #[derive(Debug, Clone)]
 pub struct RollingGrid {
     pub geometry: GridGeometry,
+    /// Each cell's evidence. Add to it with [`Self::add_stereo`] and [`Self::add_vote`]: those
+    /// record what changed for [`Self::take_changes`]; a write here directly is not recorded.
     pub cells: Vec<CellEvidence>,
     tops: Vec<Tops>,
     /// Range band of each cell's classifier vote.
