@@ -2,8 +2,8 @@
 //! graph order, with where its names resolve and its remaps as the launch file writes them.
 //! The one process (`terrain_perception`) and the offline run start their stages from it
 //! (`crate::pipeline`), the one binary runs each as the program it is called as
-//! ([`programs`], [`program_main`]), and `tests/launch_files.rs` holds `graph.launch` to it, so
-//! a new node is its own module (implementing [`Node`]) and one line here.
+//! ([`programs`], [`program_main`]), and `tests/node_table.rs` holds `graph.launch` to it, so a
+//! new node is its own module (implementing [`Node`]) and one line here.
 
 use crate::node::Node;
 use crate::{

@@ -1,6 +1,6 @@
-//! `push_model`: pushes a trained model to the running classifier and waits for its acknowledgement — what the
-//! operator's laptop does after training (§4.2 of the paper: "the new classifier was uploaded on
-//! to the robot").
+//! `push_model`: pushes a trained model to the running classifier and waits for its
+//! acknowledgement — what the operator's laptop does after training (§4.2 of the paper: "the
+//! new classifier was uploaded on to the robot").
 //!
 //!   rosrun terrain_nav push_model MODEL.json [CLASSIFIER_NODE] [--timeout=SECONDS]
 //!   (default /terrain_classifier, 20 s)
