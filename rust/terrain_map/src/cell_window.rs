@@ -104,21 +104,13 @@ impl Changes {
 
     /// Cell `i`'s evidence changed.
     pub fn touch(&mut self, i: usize, g: &GridGeometry) {
-        let (x, y) = (i % g.width, i / g.width);
-        match &mut self.evidence {
-            Some(w) => {
-                w.x0 = w.x0.min(x);
-                w.y0 = w.y0.min(y);
-                w.x1 = w.x1.max(x + 1);
-                w.y1 = w.y1.max(y + 1);
-            }
-            None => self.evidence = Some(CellWindow::cell(i, g)),
-        }
+        let cell = CellWindow::cell(i, g);
+        self.evidence = Some(self.evidence.map_or(cell, |w| w.union(&cell)));
     }
 
     /// The grid moved by (`dx`, `dy`) cells: what was marked moves with it, and the strips that
     /// came in (no evidence yet) and the edge the old cells left from are marked.
-    pub fn shift(&mut self, (dx, dy): (i64, i64), g: &GridGeometry) {
+    pub fn record_move(&mut self, (dx, dy): (i64, i64), g: &GridGeometry) {
         self.shift = (self.shift.0 + dx, self.shift.1 + dy);
         for w in &mut self.moved {
             *w = w.moved((dx, dy), g);
@@ -181,7 +173,7 @@ mod tests {
         c.touch(23, &g);
         c.touch(45, &g);
         assert_eq!(c.evidence, Some(CellWindow { x0: 3, y0: 2, x1: 6, y1: 5 }));
-        c.shift((2, -1), &g);
+        c.record_move((2, -1), &g);
         assert_eq!(c.shift, (2, -1));
         assert_eq!(c.evidence, Some(CellWindow { x0: 1, y0: 3, x1: 4, y1: 6 }));
         assert_eq!(

@@ -82,10 +82,10 @@ pub fn inflate_in(costs: &[i8], out: &mut [i8], g: &GridGeometry, p: &InflationP
             .all(|dx| (cost(dx, *dy) > 0) == (dx >= *first && dx < first + run.len() as i64))));
     let (w, h) = (g.width as i64, g.height as i64);
     let (wx0, wy0, wx1, wy1) = (window.x0 as i64, window.y0 as i64, window.x1 as i64, window.y1 as i64);
+    let lethal = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && costs[(y * w + x) as usize] == LETHAL;
     let seeds = window.grown(r as usize, g);
     for cy in seeds.y0 as i64..seeds.y1 as i64 {
         for cx in seeds.x0 as i64..seeds.x1 as i64 {
-            let lethal = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && costs[(y * w + x) as usize] == LETHAL;
             if !lethal(cx, cy) {
                 continue;
             }

@@ -8,7 +8,7 @@
 //! observation and takes evidence from that band only. Accumulating every frame's far, noisy
 //! points instead would lift 8-13 cm grass over a 15 cm override by noise alone.
 
-use crate::cell_window::{CellWindow, Changes};
+use crate::cell_window::Changes;
 use crate::fusion::{fuse, CellEvidence, ClassifierVote, Decision, FusionParams};
 pub use terrain_core::grid_geometry::GridGeometry;
 
@@ -143,7 +143,7 @@ impl RollingGrid {
         shift(&mut self.vote_band, u8::MAX, (w, h), (dx, dy));
         self.geometry.origin_x_m = ox;
         self.geometry.origin_y_m = oy;
-        self.changes.shift((dx, dy), &g);
+        self.changes.record_move((dx, dy), &g);
     }
 
     /// What changed since the last call (a new grid: everything), for the cost-map layers to
@@ -210,16 +210,6 @@ impl RollingGrid {
     /// A cell's cost depends on its own evidence and its 8 neighbours' (see [`Self::cell_cost`]).
     pub fn costs(&self, p: &FusionParams) -> (Vec<i8>, Vec<Decision>) {
         (0..self.cells.len()).map(|i| self.cell_cost(i, p)).unzip()
-    }
-
-    /// [`Self::costs`]' costs within `window`, into `costs` (one per cell, row-major).
-    pub fn costs_in(&self, p: &FusionParams, window: CellWindow, costs: &mut [i8]) {
-        let w = self.geometry.width;
-        for (y, row) in window.rows_of(costs, &self.geometry) {
-            for (x, c) in (window.x0..).zip(row) {
-                *c = self.cell_cost(y * w + x, p).0;
-            }
-        }
     }
 
     /// Cell `i`'s fused cost and the rule that decided it ([`Self::costs`]).
