@@ -32,7 +32,7 @@
   <arg name="robot_half_width_m" default="0.15" doc="obstacles are inflated by this (paper 5.2.1) [m]"/>
   <arg name="map_size_m" default="15.0" doc="side of the rolling cost map [m]"/>
   <arg name="map_resolution_m" default="0.05" doc="cost map cell size [m/cell]"/>
-  <arg name="costmap_layers" default="fusion,inflation" doc="the cost map's layers in order: fusion (the paper's rule), stereo_only (its stereo-only baseline), inflation"/>
+  <arg name="costmap_layers" default="fusion,inflation" doc="the cost map's layers in order, by name (the registry's layers: docs/nodes.md, terrain_costmap ~layers)"/>
   <arg name="gps_datum" default="" doc="LAT,LON[,YAW_DEG] of odom's origin, for GPS goals; empty: none"/>
   <arg name="max_speed_mps" default="0.5" doc="motor speed limit [m/s]"/>
   <arg name="max_turn_rate_radps" default="1.0" doc="motor turn-rate limit [rad/s]"/>

@@ -27,7 +27,7 @@
   <arg name="stereo_algorithm" default="sgbm" doc="terrain_stereo's matcher: sgbm (semi-global on the half-size pair: dense on asphalt and dirt) or bm (block matching, as stereo_image_proc)"/>
   <arg name="map_size_m" default="15.0" doc="side of the rolling cost map [m]"/>
   <arg name="map_resolution_m" default="0.05" doc="cost map cell size [m/cell]"/>
-  <arg name="costmap_layers" default="fusion,inflation" doc="the cost map's layers in order: fusion (the paper's rule), stereo_only (its stereo-only baseline), inflation"/>
+  <arg name="costmap_layers" default="fusion,inflation" doc="the cost map's layers in order, by name (the registry's layers: docs/nodes.md, terrain_costmap ~layers)"/>
   <arg name="classifier_threads" default="1" doc="separate nodes: the classifier's worker threads (0: every core); 1 leaves a core to stereo on a 2-core computer"/>
   <arg name="process_classifier_threads" default="0" doc="one_process: the classifier's worker threads (0: every core; its stages take turns on the cores as frames come, so the classifier may use both while stereo waits)"/>
   <param name="/use_sim_time" value="false"/>

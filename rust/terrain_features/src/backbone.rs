@@ -12,7 +12,7 @@ pub use crate::downscaled::{shrink, Downscaled};
 pub use crate::efficientnet_features::{hypercolumn, EfficientNetFeatures, BASE_TAP, TAPS};
 
 /// One backbone the registry knows: its name, how its weights are loaded, and the weights file
-/// it ships with. A new backbone is its own file and one line of [`REGISTRY`].
+/// it ships with. A new backbone is its own file and one line of [`REGISTRY`]'s table.
 pub struct BackboneEntry {
     pub name: &'static str,
     pub load: fn(&Path) -> Result<Box<dyn Backbone>, BackboneError>,
@@ -21,20 +21,25 @@ pub struct BackboneEntry {
 }
 
 /// Every backbone by name: [`by_name`], [`default_weights_for`] and the error for an unknown
-/// name all read this table.
-pub const REGISTRY: &[BackboneEntry] = &[
-    BackboneEntry {
-        name: "efficientnet-lite0",
-        load: |w| Ok(Box::new(EfficientNetFeatures::load(w)?)),
-        weights_file: DEFAULT_WEIGHTS_FILE,
-    },
-    // §3.1's network: its shipped weights are distilled from EfficientNet-Lite0 (models/README.md).
-    BackboneEntry {
-        name: "paper",
-        load: |w| Ok(Box::new(crate::paper_features::PaperFeatures::load(w)?)),
-        weights_file: "paper-distilled.safetensors",
-    },
-];
+/// name all read this table, whose lines are the `backbones!` table in `lib.rs`.
+pub const REGISTRY: &[BackboneEntry] = crate::BACKBONES;
+
+/// Declares the backbones, once, in `lib.rs`: each line `module::Type, "name", weights_file;`
+/// is a backbone's module (its file, `Type` implementing [`Backbone`] with a
+/// `load(&Path) -> Result<Type, _>`) and its [`BackboneEntry`], so a new backbone is its file and
+/// one line there.
+macro_rules! backbones {
+    ($($module:ident :: $backbone:ident, $name:literal, $weights_file:expr;)*) => {
+        $(pub mod $module;)*
+
+        /// The lines of [`backbone::REGISTRY`], in order.
+        const BACKBONES: &[$crate::backbone::BackboneEntry] = &[$($crate::backbone::BackboneEntry {
+            name: $name,
+            load: |w| Ok(Box::new($module::$backbone::load(w)?)),
+            weights_file: $weights_file,
+        }),*];
+    };
+}
 
 /// The registry's entry for a plain name (no `/<n>`).
 fn entry(name: &str) -> Option<&'static BackboneEntry> {

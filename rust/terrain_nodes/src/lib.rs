@@ -5,6 +5,7 @@
 pub mod guard;
 pub mod move_base_action;
 pub mod node;
+#[macro_use]
 pub mod node_table;
 pub mod offline;
 pub mod pipeline;
@@ -12,12 +13,36 @@ pub mod push_model;
 pub mod report;
 pub mod run;
 pub mod stamp_sync;
-pub mod stereo_ground;
-pub mod stereo_monitor;
-pub mod terrain_classifier;
-pub mod terrain_costmap;
-pub mod terrain_motor;
 pub mod terrain_perception;
-pub mod terrain_planner;
-pub mod terrain_stereo;
 pub mod terrain_teach;
+
+// The graph's nodes, in graph order (a frame flows down it): each line declares the node's
+// module and is its line of `node_table::graph` (where its names resolve, and its remaps as
+// `launch/graph.launch` writes them; `tests/node_table.rs` holds the launch file to this).
+graph_nodes! {
+    terrain_stereo::TerrainStereo, Camera, [];
+    stereo_monitor::StereoMonitor, Root, [("points2", "$(arg camera)/points2")];
+    stereo_ground::StereoGround, Root, [
+        ("points2", "$(arg camera)/points2"),
+        ("right/camera_info", "$(arg camera)/right/camera_info"),
+    ];
+    terrain_classifier::TerrainClassifier, Root, [
+        ("image", "$(arg camera)/left/image_rect_color"),
+        ("labelled_cloud", "/stereo_ground/labelled_cloud"),
+        ("camera_info", "$(arg camera)/left/camera_info"),
+    ];
+    terrain_costmap::TerrainCostmap, Root, [
+        ("labelled_cloud", "/stereo_ground/labelled_cloud"),
+        ("ground_plane", "/stereo_ground/ground_plane"),
+        ("cost", "/terrain_classifier/cost"),
+        ("confidence", "/terrain_classifier/confidence"),
+        ("camera_info", "$(arg camera)/left/camera_info"),
+    ];
+    terrain_planner::TerrainPlanner, Root, [("costmap", "/terrain_costmap/costmap")];
+    terrain_motor::TerrainMotor, Root, [
+        ("path", "/terrain_planner/path"),
+        ("goal", "/terrain_planner/goal"),
+        ("odom", "/odom"),
+        ("cmd_vel", "$(arg cmd_vel)"),
+    ];
+}

@@ -36,8 +36,11 @@ pub trait Node: 'static {
     const NAME: &'static str;
     /// The parameters it reads once at start-up.
     type Params: Clone + Send + 'static;
-    /// The parameters it lets change while it runs (dynamic_reconfigure), by `~name`.
-    const TUNABLE: &'static [&'static str] = &[];
+    /// The parameters it lets change while it runs (dynamic_reconfigure), by `~name`; none
+    /// unless it says.
+    fn tunable() -> Vec<&'static str> {
+        Vec::new()
+    }
     /// Declares and reads its parameters (defaults, units, ranges, docs), every problem kept
     /// in `p` for one report.
     fn read(p: &mut Params) -> Self::Params;

@@ -1,14 +1,12 @@
-//! The graph's one table of nodes ([`graph`]): each line a node of `launch/graph.launch`, in
-//! graph order, with where its names resolve and its remaps as the launch file writes them.
+//! The graph's one table of nodes ([`graph`], written as `graph_nodes!` in `lib.rs`): each line
+//! a node of `launch/graph.launch`, in graph order, with where its names resolve and its remaps
+//! as the launch file writes them.
 //! The one process (`terrain_perception`) and the offline run start their stages from it
 //! (`crate::pipeline`), the one binary runs each as the program it is called as
 //! ([`programs`], [`program_main`]), and `tests/node_table.rs` holds `graph.launch` to it, so a
-//! new node is its own module (implementing [`Node`]) and one line here.
+//! new node is its own module (implementing [`Node`]) and one line of that table.
 
 use crate::node::Node;
-use crate::{
-    stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_planner, terrain_stereo,
-};
 
 /// Where a node's relative names resolve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,18 +24,19 @@ pub const CAMERA_ARG: &str = "$(arg camera)";
 pub const CMD_VEL_ARG: &str = "$(arg cmd_vel)";
 
 /// One line of the table.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub struct Row {
     pub name: &'static str,
     pub namespace: Namespace,
     /// (from, to) as `<remap>` writes them, with [`CAMERA_ARG`] and [`CMD_VEL_ARG`] in targets.
     pub remaps: &'static [(&'static str, &'static str)],
-    pub tunable: &'static [&'static str],
+    /// [`Node::tunable`].
+    pub tunable: fn() -> Vec<&'static str>,
 }
 
 impl Row {
     fn of<N: Node>(namespace: Namespace, remaps: &'static [(&'static str, &'static str)]) -> Row {
-        Row { name: N::NAME, namespace, remaps, tunable: N::TUNABLE }
+        Row { name: N::NAME, namespace, remaps, tunable: N::tunable }
     }
 
     /// The node's global name for a camera in `camera` (`/stereo`).
@@ -62,51 +61,31 @@ pub trait Visit {
     fn node<N: Node>(&mut self, row: Row);
 }
 
-/// The graph, in order (a frame flows down it).
+/// The graph, in order (a frame flows down it): the lines of `graph_nodes!` in `lib.rs`.
 pub fn graph(v: &mut impl Visit) {
-    use Namespace::{Camera, Root};
-    const CLOUD: &str = "/stereo_ground/labelled_cloud";
-    line::<terrain_stereo::TerrainStereo>(v, Camera, &[]);
-    line::<stereo_monitor::StereoMonitor>(v, Root, &[("points2", "$(arg camera)/points2")]);
-    line::<stereo_ground::StereoGround>(
-        v,
-        Root,
-        &[("points2", "$(arg camera)/points2"), ("right/camera_info", "$(arg camera)/right/camera_info")],
-    );
-    line::<terrain_classifier::TerrainClassifier>(
-        v,
-        Root,
-        &[
-            ("image", "$(arg camera)/left/image_rect_color"),
-            ("labelled_cloud", CLOUD),
-            ("camera_info", "$(arg camera)/left/camera_info"),
-        ],
-    );
-    line::<terrain_costmap::TerrainCostmap>(
-        v,
-        Root,
-        &[
-            ("labelled_cloud", CLOUD),
-            ("ground_plane", "/stereo_ground/ground_plane"),
-            ("cost", "/terrain_classifier/cost"),
-            ("confidence", "/terrain_classifier/confidence"),
-            ("camera_info", "$(arg camera)/left/camera_info"),
-        ],
-    );
-    line::<terrain_planner::TerrainPlanner>(v, Root, &[("costmap", "/terrain_costmap/costmap")]);
-    line::<terrain_motor::TerrainMotor>(
-        v,
-        Root,
-        &[
-            ("path", "/terrain_planner/path"),
-            ("goal", "/terrain_planner/goal"),
-            ("odom", "/odom"),
-            ("cmd_vel", "$(arg cmd_vel)"),
-        ],
-    );
+    crate::graph_lines(v);
 }
 
-fn line<N: Node>(v: &mut impl Visit, namespace: Namespace, remaps: &'static [(&'static str, &'static str)]) {
+/// Declares the graph's nodes, once, in `lib.rs`: each line `module::Type, Namespace, [remaps];`
+/// is a node's module (`pub mod module;`: `src/module.rs`, or a folder) and its line of
+/// [`graph`], in graph order, with its remaps as `graph.launch` writes them. A new node is its
+/// module's file and one line there.
+macro_rules! graph_nodes {
+    ($($module:ident :: $node:ident, $namespace:ident, [$(($from:literal, $to:literal)),* $(,)?];)*) => {
+        $(pub mod $module;)*
+
+        /// The lines of [`node_table::graph`](crate::node_table::graph), in order.
+        fn graph_lines(v: &mut impl $crate::node_table::Visit) {
+            $($crate::node_table::line::<$module::$node>(
+                v,
+                $crate::node_table::Namespace::$namespace,
+                &[$(($from, $to)),*],
+            );)*
+        }
+    };
+}
+
+pub(crate) fn line<N: Node>(v: &mut impl Visit, namespace: Namespace, remaps: &'static [(&'static str, &'static str)]) {
     v.node::<N>(Row::of::<N>(namespace, remaps));
 }
 

@@ -86,7 +86,7 @@ impl PipelineParams {
             fn node<N: Node>(&mut self, row: Row) {
                 let mut p = Params::scoped(self.source, &format!("{}/", row.name));
                 let value = N::read(&mut p);
-                self.specs.push((row.name, p.specs().to_vec(), !row.tunable.is_empty()));
+                self.specs.push((row.name, p.specs().to_vec(), !(row.tunable)().is_empty()));
                 match p.finish() {
                     Ok(lines) => self.echo.extend(lines),
                     Err(e) => self.errors.extend(e.0),

@@ -110,7 +110,7 @@ pub fn node_main<N: crate::node::Node>() {
     let (params, specs) = start_declared(N::NAME, N::read);
     let running = wired(N::NAME, N::start(&terrain_ros::RosBus, params));
     let _alive = running.subscriptions;
-    let _tuning = running.retune.map(|retune| tune(N::read, &specs, N::TUNABLE, retune));
+    let _tuning = running.retune.map(|retune| tune(N::read, &specs, &N::tunable(), retune));
     match running.tick {
         Some(tick) => tick_until_shutdown(tick),
         None => rosrust::spin(),

@@ -372,7 +372,9 @@ pub struct TerrainClassifier;
 impl crate::node::Node for TerrainClassifier {
     const NAME: &'static str = "terrain_classifier";
     type Params = ClassifierParams;
-    const TUNABLE: &'static [&'static str] = TUNABLE;
+    fn tunable() -> Vec<&'static str> {
+        TUNABLE.to_vec()
+    }
     fn read(p: &mut terrain_ros::params::Params) -> ClassifierParams {
         ClassifierParams::read(p)
     }

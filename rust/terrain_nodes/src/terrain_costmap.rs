@@ -84,7 +84,7 @@ const INCOMPLETE_CLASSIFIER_FRAMES: usize = 3;
 const KEEP_UP_WINDOW: usize = 10;
 
 mod params;
-pub use params::{CostmapParams, TUNABLE};
+pub use params::{tunable, CostmapParams};
 
 mod camera_models;
 mod classifier_frames;
@@ -344,7 +344,7 @@ pub fn start<B: Bus>(bus: &B, params: CostmapParams) -> Result<Vec<Subscription>
     start_tunable(bus, params).map(|s| s.subscriptions)
 }
 
-/// As [`start`], with the way new [`TUNABLE`] values reach the node: the next map is made with
+/// As [`start`], with the way new [`tunable`] values reach the node: the next map is made with
 /// them (the cells keep what they observed, so the whole map shows the change at once).
 pub fn start_tunable<B: Bus>(bus: &B, params: CostmapParams) -> Result<Running<CostmapParams>, BusError> {
     let mut tf = TfBuffer::default();
@@ -427,7 +427,9 @@ pub struct TerrainCostmap;
 impl crate::node::Node for TerrainCostmap {
     const NAME: &'static str = "terrain_costmap";
     type Params = CostmapParams;
-    const TUNABLE: &'static [&'static str] = TUNABLE;
+    fn tunable() -> Vec<&'static str> {
+        tunable()
+    }
     fn read(p: &mut terrain_ros::params::Params) -> CostmapParams {
         CostmapParams::read(p)
     }

@@ -298,7 +298,9 @@ pub struct TerrainMotor;
 impl crate::node::Node for TerrainMotor {
     const NAME: &'static str = "terrain_motor";
     type Params = MotorParams;
-    const TUNABLE: &'static [&'static str] = TUNABLE;
+    fn tunable() -> Vec<&'static str> {
+        TUNABLE.to_vec()
+    }
     fn read(p: &mut terrain_ros::params::Params) -> MotorParams {
         MotorParams::read(p)
     }

@@ -40,7 +40,7 @@ struct Servers<'a> {
 impl pipeline::Tuned for Servers<'_> {
     fn tuned<N: Node>(&mut self, row: Row, retune: crate::run::Retune<N::Params>) {
         let specs = self.specs.iter().find(|(s, _)| *s == row.name).map(|(_, v)| v.clone()).unwrap_or_default();
-        self.servers.push(run::tune_in(&format!("~{}/", row.name), N::read, &specs, N::TUNABLE, retune));
+        self.servers.push(run::tune_in(&format!("~{}/", row.name), N::read, &specs, &N::tunable(), retune));
     }
 }
 

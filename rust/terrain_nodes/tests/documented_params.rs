@@ -3,10 +3,9 @@
 //! code cannot drift. The names come from the nodes' own readers, run on an empty parameter set.
 
 use std::collections::{BTreeSet, HashMap};
-use terrain_nodes::{
-    stereo_ground, stereo_monitor, terrain_classifier, terrain_costmap, terrain_motor, terrain_perception,
-    terrain_planner, terrain_stereo, terrain_teach,
-};
+use terrain_nodes::node::Node;
+use terrain_nodes::node_table::{self, Row, Visit};
+use terrain_nodes::{terrain_perception, terrain_teach};
 use terrain_ros::params::{ParamValue, Params};
 
 /// The `~name`s a reader asks for, from its echo ("~name = value (default): doc").
@@ -41,36 +40,42 @@ fn nodes_page() -> String {
     std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/nodes.md")).unwrap()
 }
 
+/// What a node says of itself: its name, the `~name`s it reads, what it tunes, and its module's
+/// source (`src/<name>.rs`) for its topics.
+struct Declared {
+    name: &'static str,
+    params: BTreeSet<String>,
+    tunable: Vec<&'static str>,
+    source: String,
+}
+
+fn declared<N: Node>() -> Declared {
+    let source = std::fs::read_to_string(format!("{}/src/{}.rs", env!("CARGO_MANIFEST_DIR"), N::NAME))
+        .unwrap_or_else(|e| panic!("{}'s module is src/{}.rs: {e}", N::NAME, N::NAME));
+    Declared { name: N::NAME, params: names(|p| drop(N::read(p))), tunable: N::tunable(), source }
+}
+
+/// Every node of the graph's table, then the teaching page's.
+fn every_node() -> Vec<Declared> {
+    struct All(Vec<Declared>);
+    impl Visit for All {
+        fn node<N: Node>(&mut self, _: Row) {
+            self.0.push(declared::<N>());
+        }
+    }
+    let mut all = All(Vec::new());
+    node_table::graph(&mut all);
+    all.0.push(declared::<terrain_teach::TerrainTeach>());
+    all.0
+}
+
 #[test]
 fn every_node_param_is_documented_on_the_nodes_page() {
     let page = nodes_page();
-    let nodes: Vec<(&str, BTreeSet<String>)> = vec![
-        (
-            "terrain_stereo",
-            names(|p| {
-                terrain_stereo::StereoParams::read(p);
-            }),
-        ),
-        (
-            "stereo_monitor",
-            names(|p| {
-                stereo_monitor::MonitorParams::read(p);
-            }),
-        ),
-        (
-            "stereo_ground",
-            names(|p| {
-                stereo_ground::GroundNodeParams::read(p);
-            }),
-        ),
-        ("terrain_classifier", names(|p| drop(terrain_classifier::ClassifierParams::read(p)))),
-        ("terrain_costmap", names(|p| drop(terrain_costmap::CostmapParams::read(p)))),
-        ("terrain_planner", names(|p| drop(terrain_planner::PlannerNodeParams::read(p)))),
-        ("terrain_motor", names(|p| drop(terrain_motor::MotorParams::read(p)))),
-        ("terrain_teach", names(|p| drop(terrain_teach::TeachParams::read(p)))),
-        // Its stages' parameters are the nodes' above, under `~<stage>/`.
-        ("terrain_perception", names(|p| drop(terrain_perception::read_camera(p)))),
-    ];
+    let mut nodes: Vec<(&str, BTreeSet<String>)> = every_node().into_iter().map(|d| (d.name, d.params)).collect();
+    // Its stages' parameters are the nodes' above, under `~<stage>/`.
+    nodes.push(("terrain_perception", names(|p| drop(terrain_perception::read_camera(p)))));
+    assert!(nodes.len() >= 9, "the table lost its nodes: {:?}", nodes.iter().map(|n| n.0).collect::<Vec<_>>());
     let mut problems = Vec::new();
     for (node, read) in &nodes {
         let doc = documented(&section(&page, node));
@@ -118,21 +123,11 @@ fn rows(section: &str, kind: &str) -> BTreeSet<String> {
 #[test]
 fn every_node_topic_and_tunable_is_documented_on_the_nodes_page() {
     let page = nodes_page();
-    let nodes: [(&str, &str, &[&str]); 8] = [
-        ("terrain_stereo", include_str!("../src/terrain_stereo.rs"), &[]),
-        ("stereo_monitor", include_str!("../src/stereo_monitor.rs"), &[]),
-        ("stereo_ground", include_str!("../src/stereo_ground.rs"), &[]),
-        ("terrain_classifier", include_str!("../src/terrain_classifier.rs"), terrain_classifier::TUNABLE),
-        ("terrain_costmap", include_str!("../src/terrain_costmap.rs"), terrain_costmap::TUNABLE),
-        ("terrain_planner", include_str!("../src/terrain_planner.rs"), &[]),
-        ("terrain_motor", include_str!("../src/terrain_motor.rs"), terrain_motor::TUNABLE),
-        ("terrain_teach", include_str!("../src/terrain_teach.rs"), &[]),
-    ];
     let mut problems = Vec::new();
-    for (node, source, tunable) in nodes {
+    for Declared { name: node, source, tunable, .. } in every_node() {
         let s = section(&page, node);
         let documented: BTreeSet<String> = rows(&s, "sub").union(&rows(&s, "pub")).cloned().collect();
-        let declared = declared_topics(source);
+        let declared = declared_topics(&source);
         for missing in declared.difference(&documented) {
             problems.push(format!("{node} uses topic {missing}, which its nodes page section does not list"));
         }

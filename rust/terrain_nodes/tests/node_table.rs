@@ -113,19 +113,14 @@ fn the_one_binary_lists_every_program_and_catkin_links_them() {
 
 #[test]
 fn every_cost_layer_is_offered_where_users_choose_layers() {
-    let launch = root("launch/graph.launch");
-    let arg = launch.lines().find(|l| l.contains("<arg name=\"costmap_layers\"")).expect("the costmap_layers argument");
     let docs = root("docs/nodes.md");
     let row = docs.lines().find(|l| l.starts_with("| param | `~layers`")).expect("the ~layers row");
     for layer in terrain_map::layers::REGISTRY {
         let name = layer.name();
-        assert!(arg.contains(name), "graph.launch's costmap_layers doc does not offer {name}: {arg}");
         assert!(row.contains(&format!("`{name}`")), "docs/nodes.md's ~layers row does not offer {name}: {row}");
     }
-}
-
-#[test]
-fn the_cost_maps_tunables_are_what_its_layers_declare_tunable() {
-    let declared: Vec<&str> = terrain_map::layers::declared().iter().filter(|d| d.tunable).map(|d| d.name).collect();
-    assert_eq!(terrain_nodes::terrain_costmap::TUNABLE, declared.as_slice());
+    // The launch argument points there rather than keeping a list of its own to go stale.
+    let launch = root("launch/graph.launch");
+    let arg = launch.lines().find(|l| l.contains("<arg name=\"costmap_layers\"")).expect("the costmap_layers argument");
+    assert!(arg.contains("docs/nodes.md"), "graph.launch's costmap_layers doc should point at docs/nodes.md: {arg}");
 }

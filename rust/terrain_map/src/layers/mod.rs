@@ -8,7 +8,7 @@
 //! stereo-only baseline.
 //!
 //! To add a layer: a file here with a unit struct implementing [`CostLayer`], and its entry in
-//! [`REGISTRY`]. A layer declares the parameters it reads ([`CostLayer::params`]): the cost map
+//! the `layers!` line that makes [`REGISTRY`] (which also declares its module). A layer declares the parameters it reads ([`CostLayer::params`]): the cost map
 //! node reads each as `~<name>` with the declared default, range and doc, serves the tunable ones
 //! live, and hands their values to every layer ([`LayerParams::values`]). It also declares the
 //! window it changes ([`CostLayer::bounds`], nav2's `updateBounds`): given the cells whose
@@ -16,10 +16,6 @@
 //! nav2's master grid) is then redone only there ([`LayerStack::update`]), to the byte what
 //! redoing all of it gives. Layers are stateless: what they read comes from the grid and
 //! [`LayerParams`], so live tuning needs no rebuilding (a change of parameters redoes the map).
-
-pub mod fusion;
-pub mod inflation;
-pub mod stereo_only;
 
 use crate::cell_window::{CellWindow, Changes};
 use crate::fusion::FusionParams;
@@ -124,8 +120,18 @@ pub trait CostLayer: Send + Sync {
     fn update(&self, grid: &RollingGrid, p: &LayerParams, window: CellWindow, below: &[i8], costs: &mut [i8]);
 }
 
-/// Every layer, by name.
-pub const REGISTRY: &[&dyn CostLayer] = &[&fusion::Fusion, &stereo_only::StereoOnly, &inflation::Inflation];
+/// Declares the layers, once: each entry `module::Layer` is a layer's module (its file in this
+/// folder) and its place in [`REGISTRY`], so a new layer is its file and one entry.
+macro_rules! layers {
+    ($($module:ident :: $layer:ident),* $(,)?) => {
+        $(pub mod $module;)*
+
+        /// Every layer, by name.
+        pub const REGISTRY: &[&dyn CostLayer] = &[$(&$module::$layer),*];
+    };
+}
+
+layers!(fusion::Fusion, stereo_only::StereoOnly, inflation::Inflation);
 
 /// Every layer as `name (what it does)`, `, `-separated: the `~layers` parameter's documentation.
 pub fn describe() -> String {

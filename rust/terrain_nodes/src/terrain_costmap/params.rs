@@ -1,5 +1,5 @@
 //! The cost map's parameters: declared once (default, unit, range, doc) and read once at
-//! start-up; the names in [`TUNABLE`] may change while it runs.
+//! start-up; the names [`tunable`] gives may change while it runs.
 
 use terrain_map::layers::{LayerParams, LayerStack, LayerValues};
 use terrain_ros::params::Params;
@@ -23,18 +23,12 @@ pub struct CostmapParams {
     pub classifier_wait_frames: usize,
 }
 
-/// Parameters tunable while the node runs (dynamic_reconfigure): how heights, the classifier's
-/// labels and the robot's size become costs; the layers' parameters they declare tunable (a test
-/// holds the two lists together). The map's size, frames and matching are fixed.
-pub const TUNABLE: &[&str] = &[
-    "stereo_obstacle_height_m",
-    "override_height_m",
-    "min_confidence",
-    "untaught_cost",
-    "robot_half_width_m",
-    "inflation_radius_m",
-    "cost_scaling_factor",
-];
+/// Parameters tunable while the node runs (dynamic_reconfigure): those its cost-map layers
+/// declare tunable (how heights, the classifier's labels and the robot's size become costs), so a
+/// new layer's are served with no list to extend. The map's size, frames and matching are fixed.
+pub fn tunable() -> Vec<&'static str> {
+    terrain_map::layers::declared().iter().filter(|d| d.tunable).map(|d| d.name).collect()
+}
 
 /// The paper's map: fused, then inflated.
 pub const DEFAULT_LAYERS: &str = "fusion,inflation";

@@ -168,7 +168,7 @@ fn live_tuning_shows_in_the_next_map() {
     let unset = std::collections::HashMap::new();
     let mut p = Params::new(&unset);
     let params = CostmapParams { classifier_wait_frames: 0, ..CostmapParams::read(&mut p) };
-    let mut tuning = Tuning::new(Box::new(CostmapParams::read), p.specs(), TUNABLE).unwrap();
+    let mut tuning = Tuning::new(Box::new(CostmapParams::read), p.specs(), &tunable()).unwrap();
     let started = start_tunable(&bus, params).unwrap();
     let frame = |t: f64| {
         bus.inject(TOPIC_TF, tfs(t, 2.0));
@@ -261,7 +261,7 @@ fn untaught_ground_is_never_free_and_its_cost_tunes_live() {
     let unset = std::collections::HashMap::new();
     let mut p = Params::new(&unset);
     let params = CostmapParams::read(&mut p);
-    let mut tuning = Tuning::new(Box::new(CostmapParams::read), p.specs(), TUNABLE).unwrap();
+    let mut tuning = Tuning::new(Box::new(CostmapParams::read), p.specs(), &tunable()).unwrap();
     let started = start_tunable(&bus, params).unwrap();
     stereo(&bus, 10.0);
     classifier(&bus, 10.0, UNTAUGHT_COST_PIXEL);
