@@ -1,6 +1,10 @@
 //! Node logic, one module per node, written against [`terrain_ros::Bus`] so it is tested with the
 //! in-memory bus; `src/bin/terrain_node.rs` is the one binary that runs each on a real master
 //! (the program it is called as: [`node_table::programs`]).
+//!
+//! The shared pieces are the plain modules below; the nodes' and programs' modules are declared
+//! by the two tables after them (`graph_nodes!`, `other_programs!`), so adding one is its file
+//! and one line there.
 
 pub mod guard;
 pub mod move_base_action;
@@ -9,12 +13,13 @@ pub mod node;
 pub mod node_table;
 pub mod offline;
 pub mod pipeline;
-pub mod push_model;
 pub mod report;
 pub mod run;
 pub mod stamp_sync;
-pub mod terrain_perception;
-pub mod terrain_teach;
+
+// The programs that are no stage of the graph: the graph in one process, the teaching page's node
+// (on the laptop, so not a stage of the robot's graph) and the model pusher.
+other_programs!(terrain_perception, terrain_teach, push_model);
 
 // The graph's nodes, in graph order (a frame flows down it): each line declares the node's
 // module and is its line of `node_table::graph` (where its names resolve, and its remaps as

@@ -118,16 +118,18 @@ pub struct Program {
 /// The binary's own name: called as that, it lists its programs (`--list`).
 pub const BINARY: &str = "terrain_node";
 
-/// The programs besides the graph's nodes: the graph in one process, the teaching page's node
-/// (on the laptop, so not a stage of the robot's graph) and the model pusher.
-const OTHER_PROGRAMS: &[Program] = &[
-    Program { name: crate::terrain_perception::NODE, main: crate::terrain_perception::main },
-    Program {
-        name: <crate::terrain_teach::TerrainTeach as Node>::NAME,
-        main: crate::run::node_main::<crate::terrain_teach::TerrainTeach>,
-    },
-    Program { name: "push_model", main: crate::push_model::main },
-];
+/// Declares the programs besides the graph's nodes, once, in `lib.rs`: each is a module (its
+/// file) with a `pub fn main()`, run as the module's name, so a new one is its file and one name
+/// there.
+macro_rules! other_programs {
+    ($($module:ident),* $(,)?) => {
+        $(pub mod $module;)*
+
+        /// The programs besides the graph's nodes, by their modules' names.
+        const OTHER_PROGRAMS: &[$crate::node_table::Program] =
+            &[$($crate::node_table::Program { name: stringify!($module), main: $module::main }),*];
+    };
+}
 
 /// Every program: each node of [`graph`] (run by `run::node_main`), then the others.
 pub fn programs() -> Vec<Program> {
@@ -139,7 +141,7 @@ pub fn programs() -> Vec<Program> {
     }
     let mut m = Mains(Vec::new());
     graph(&mut m);
-    m.0.extend_from_slice(OTHER_PROGRAMS);
+    m.0.extend_from_slice(crate::OTHER_PROGRAMS);
     m.0
 }
 

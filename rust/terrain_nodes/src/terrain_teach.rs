@@ -188,6 +188,11 @@ pub fn start<B: Bus>(bus: &B, params: TeachParams) -> Result<(Vec<Subscription>,
 /// offline run start.
 pub struct TerrainTeach;
 
+/// The program `terrain_teach` (on the laptop, with the teaching page).
+pub fn main() {
+    crate::run::node_main::<TerrainTeach>()
+}
+
 impl crate::node::Node for TerrainTeach {
     const NAME: &'static str = "terrain_teach";
     type Params = TeachParams;

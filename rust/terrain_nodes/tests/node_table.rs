@@ -96,6 +96,9 @@ fn the_one_binary_lists_every_program_and_catkin_links_them() {
     for other in ["terrain_perception", "terrain_teach", "push_model"] {
         assert!(programs.contains(&other), "{other} is no program");
     }
+    // A program runs as its module's name; the nodes among them say the same name.
+    assert_eq!(terrain_nodes::terrain_perception::NODE, "terrain_perception");
+    assert_eq!(<terrain_nodes::terrain_teach::TerrainTeach as terrain_nodes::node::Node>::NAME, "terrain_teach");
     // What catkin links is what the binary lists.
     let out = run_as("terrain_node", &["--list"]);
     assert!(out.status.success(), "terrain_node --list: {out:?}");
