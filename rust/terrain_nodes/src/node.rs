@@ -11,7 +11,7 @@ use terrain_ros::{Bus, Subscription};
 /// it, and what it does on the clock.
 pub struct Running<P> {
     pub subscriptions: Vec<Subscription>,
-    /// Live tuning (dynamic_reconfigure) of its [`Node::TUNABLE`] parameters; none when it has none.
+    /// Live tuning (dynamic_reconfigure) of its [`Node::tunable`] parameters; none when it has none.
     pub retune: Option<Retune<P>>,
     /// Called every few milliseconds with ROS time (the motor's fixed-rate commands).
     pub tick: Option<Box<dyn FnMut(rosrust::Time) + Send>>,
