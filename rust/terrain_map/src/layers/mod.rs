@@ -8,9 +8,10 @@
 //! stereo-only baseline.
 //!
 //! To add a layer: a file here with a unit struct implementing [`CostLayer`], and its entry in
-//! the `layers!` line that makes [`REGISTRY`] (which also declares its module). A layer declares the parameters it reads ([`CostLayer::params`]): the cost map
-//! node reads each as `~<name>` with the declared default, range and doc, serves the tunable ones
-//! live, and hands their values to every layer ([`LayerParams::values`]). It also declares the
+//! the `layers!` line that makes [`REGISTRY`] (which also declares its module). A layer
+//! declares the parameters it reads ([`CostLayer::params`]): the cost map node reads each as
+//! `~<name>` with the declared default, range and doc, serves the tunable ones live, and hands
+//! their values to every layer ([`LayerParams::values`]). It also declares the
 //! window it changes ([`CostLayer::bounds`], nav2's `updateBounds`): given the cells whose
 //! input changed, the cells whose cost may change. A map kept between frames ([`KeptCosts`],
 //! nav2's master grid) is then redone only there ([`LayerStack::update`]), to the byte what
