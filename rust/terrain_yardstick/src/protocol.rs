@@ -7,7 +7,7 @@
 use crate::baseline::ColourTexture;
 use crate::scenes::Scene;
 use crate::score::{counts, mean_of};
-use crate::strokes::{make_strokes, Ids, Roi, StrokeParams};
+use crate::strokes::{make_strokes, Ids, Roi, StrokeParams, DEFAULT_SPLIT};
 use std::path::{Path, PathBuf};
 use terrain_features::backbone::{Backbone, FeatureGrid};
 use terrain_learn::classify::{classify, Abstain, UNTAUGHT};
@@ -328,9 +328,6 @@ fn strokes_from(
         }
     }
 }
-
-/// The eval-kit's share of a budget for the drivable class (`make_strokes.py --split`).
-const DEFAULT_SPLIT: f64 = 0.5;
 
 /// The drivable class's share of the scored pixels of `truth` (drivable and obstacle ids):
 /// how an operator asked to paint inside some regions splits the strokes, painting what is

@@ -10,6 +10,9 @@
 
 use terrain_core::rng::Rng;
 
+/// The eval-kit's share of a budget for the drivable class (`make_strokes.py --split`).
+pub const DEFAULT_SPLIT: f64 = 0.5;
+
 /// The eval-kit's defaults.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StrokeParams {
@@ -25,7 +28,15 @@ pub struct StrokeParams {
 
 impl Default for StrokeParams {
     fn default() -> Self {
-        StrokeParams { radius: 4, margin: 3, min_strokes: 3, max_strokes: 8, candidates: 40, max_extra: 8, split: 0.5 }
+        StrokeParams {
+            radius: 4,
+            margin: 3,
+            min_strokes: 3,
+            max_strokes: 8,
+            candidates: 40,
+            max_extra: 8,
+            split: DEFAULT_SPLIT,
+        }
     }
 }
 
