@@ -13,6 +13,12 @@ use std::path::Path;
 use terrain_features::backbone::Backbone;
 
 pub const FORMAT: &str = "terrain_nav model";
+/// The `q` quantile of `v` (not empty), reordering it.
+fn quantile(v: &mut [f32], q: f64) -> f32 {
+    let at = ((v.len() - 1) as f64 * q) as usize;
+    *v.select_nth_unstable_by(at, f32::total_cmp).1
+}
+
 /// The share of the left-out strokes' pixels [`Model::calibrate_untaught`] keeps taught-like.
 pub const UNTAUGHT_QUANTILE: f64 = 0.95;
 /// The strokes [`Model::calibrate_untaught`] leaves out at most (the largest), one rebuild of
@@ -21,9 +27,9 @@ pub const UNTAUGHT_CALIBRATION_STROKES: usize = 12;
 /// The least untaught threshold a calibration gives: novelty 1 is as far out as the taught
 /// samples lie from their nearest other prototype ([`crate::novelty`]).
 pub const MIN_UNTAUGHT_NOVELTY: f32 = 1.0;
-/// Where no stroke can be left out, the share of the stroked frames' own pixels
-/// [`Model::calibrate_untaught`] keeps taught-like.
-pub const FRAME_UNTAUGHT_QUANTILE: f64 = 0.97;
+/// The share of the stroked frames' own pixels [`Model::calibrate_untaught`] keeps taught-like
+/// at least.
+pub const FRAME_UNTAUGHT_QUANTILE: f64 = 0.9;
 pub const VERSION: u32 = 2;
 /// The oldest format version this build reads.
 pub const OLDEST_VERSION: u32 = 1;
@@ -171,11 +177,14 @@ impl Model {
 
     /// Calibrates the untaught threshold on the strokes themselves, each left out in turn:
     /// a stroke's pixels are scored against the prototypes of the samples the other strokes
-    /// give (rebuilt as [`crate::Samples::add_frame`] builds them), and the threshold is the
-    /// [`UNTAUGHT_QUANTILE`] of those scores. So "taught-like" reaches as far as ground of a
-    /// taught kind lies from the strokes when it was not itself stroked, and no further: what
-    /// the strokes left out of the frame (the bushes nobody painted) is not taken for taught
-    /// because it is in the frame. `taught`: each stroked frame with its stroke mask.
+    /// give (rebuilt as [`crate::Samples::add_frame`] builds them). So "taught-like" reaches as
+    /// far as ground of a taught kind lies from the strokes when it was not itself stroked:
+    /// what the strokes left out of the frame (the bushes nobody painted) is not taken for
+    /// taught because it is in the frame. The threshold is the [`UNTAUGHT_QUANTILE`] of those
+    /// scores, raised where needed so that [`FRAME_UNTAUGHT_QUANTILE`] of the stroked frames'
+    /// own pixels stay taught-like, and at least [`MIN_UNTAUGHT_NOVELTY`] (where no class has
+    /// two strokes, nothing can be left out: at least the default). `taught`: each stroked
+    /// frame with its stroke mask.
     pub fn calibrate_untaught(&mut self, taught: &[(&crate::FrameFeatures, &[u8])], max_per_class: usize) {
         let mut strokes: Vec<crate::self_check::Stroke> = taught
             .iter()
@@ -222,26 +231,22 @@ impl Model {
             scores
                 .extend(others.score_all(&self.head, &descriptors, frame.dim()).into_iter().filter(|v| v.is_finite()));
         }
-        if scores.is_empty() {
-            // No class has two strokes: nothing to hold one against the others. Then the
-            // stroked frames stand for themselves: the threshold keeps all but
-            // [`FRAME_UNTAUGHT_QUANTILE`] of their pixels taught-like.
-            let mut novelty: Vec<f32> = taught
-                .iter()
-                .flat_map(|(f, _)| crate::classify::classify(self, f, crate::classify::Abstain::default()).novelty)
-                .filter(|v| v.is_finite())
-                .collect();
-            if novelty.is_empty() {
-                return;
-            }
-            let at = ((novelty.len() - 1) as f64 * FRAME_UNTAUGHT_QUANTILE) as usize;
-            let (_, &mut t, _) = novelty.select_nth_unstable_by(at, f32::total_cmp);
-            self.novelty.untaught = t.max(crate::classify::DEFAULT_UNTAUGHT_NOVELTY);
-            return;
-        }
-        let at = ((scores.len() - 1) as f64 * UNTAUGHT_QUANTILE) as usize;
-        let (_, &mut t, _) = scores.select_nth_unstable_by(at, f32::total_cmp);
-        self.novelty.untaught = t.max(MIN_UNTAUGHT_NOVELTY);
+        // How far left-out strokes reach (none: no class has two strokes, the default).
+        let reach = if scores.is_empty() {
+            crate::classify::DEFAULT_UNTAUGHT_NOVELTY
+        } else {
+            quantile(&mut scores, UNTAUGHT_QUANTILE)
+        };
+        // Strokes sample the heart of each region; the frames' edges, shadows and far ground
+        // lie farther out. The operator looked at these frames and painted what stands for
+        // them, so at most a [`FRAME_UNTAUGHT_QUANTILE`]'s complement of them is untaught.
+        let mut novelty: Vec<f32> = taught
+            .iter()
+            .flat_map(|(f, _)| crate::classify::classify(self, f, crate::classify::Abstain::default()).novelty)
+            .filter(|v| v.is_finite())
+            .collect();
+        let frames = if novelty.is_empty() { 0.0 } else { quantile(&mut novelty, FRAME_UNTAUGHT_QUANTILE) };
+        self.novelty.untaught = reach.max(frames).max(MIN_UNTAUGHT_NOVELTY);
     }
 
     pub fn class(&self, id: u8) -> Option<&ClassInfo> {
