@@ -135,9 +135,12 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let (samples, frames, masks) = gather(bb.as_ref(), &recipe, &a.image, &a.strokes, a.max_per_class)?;
     let t0 = std::time::Instant::now();
     let mut model = Model::fit(bb.as_ref(), &samples, classes, warm.as_ref())?;
-    let pairs: Vec<(&FrameFeatures, &[u8])> = frames.iter().zip(&masks).map(|(f, m)| (f, m.as_slice())).collect();
-    model.calibrate_untaught(&pairs, a.max_per_class);
     let dt = t0.elapsed();
+    // The stroked frames labelled once, every pixel a class: for the untaught threshold, and
+    // for the self-check's coverage below.
+    let labels: Vec<LabelImage> = frames.iter().map(|f| classify(&model, f, Abstain::default())).collect();
+    let labels: Vec<&LabelImage> = labels.iter().collect();
+    model.calibrate_untaught_on(&labels);
     model.save(&a.out)?;
     println!(
         "trained ({} recipe) on {} samples of {} image(s) in {:.1} ms; classes {:?}; untaught above novelty {:.2}; wrote {}",
@@ -151,6 +154,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     );
     if !a.no_self_check {
         let bar = Progress::bar(0, "self-check: strokes left out");
+        let pairs: Vec<(&FrameFeatures, &[u8])> = frames.iter().zip(&masks).map(|(f, m)| (f, m.as_slice())).collect();
         let check =
             leave_one_stroke_out(bb.as_ref(), &pairs, &model.classes, a.max_per_class, SELF_CHECK_STROKES, |d, t| {
                 bar.set_length(t as u64);
@@ -175,9 +179,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             ),
             None => println!("self-check: no class has two strokes to check one against the other"),
         }
-        // The stroked frames labelled, every pixel a class: how much of each class the strokes cover.
-        let labels: Vec<LabelImage> = frames.iter().map(|f| classify(&model, f, Abstain::default())).collect();
-        let cov = coverage(&model, &labels.iter().collect::<Vec<_>>());
+        let cov = coverage(&model, &labels);
         println!(
             "coverage: {}",
             cov.iter()
@@ -238,7 +240,7 @@ pub struct ClassifyArgs {
     min_confidence: f32,
     /// Untaught (label 255) where the novelty (distance to the taught features, 1 = as far
     /// out as the strokes go) exceeds this. Unset: the model's own threshold, calibrated on
-    /// its strokes left out one at a time; `inf`: never.
+    /// the frames it was taught on; `inf`: never.
     #[arg(long)]
     untaught_novelty: Option<f32>,
 }

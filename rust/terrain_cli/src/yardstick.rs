@@ -56,8 +56,8 @@ pub struct YardstickArgs {
     #[arg(long)]
     self_check: bool,
     /// The classifier's novelty threshold (as `classify --untaught-novelty`): pixels above it
-    /// are untaught, and scored as obstacle. Unset: each model's own, calibrated on its
-    /// strokes left out one at a time; `inf` gives every pixel a class.
+    /// are untaught, and scored as obstacle. Unset: each model's own, calibrated on the
+    /// stroked frame; `inf` gives every pixel a class.
     #[arg(long)]
     untaught_novelty: Option<f32>,
     /// Where the table, the CSV, the learning curve and the overlays go.

@@ -200,11 +200,11 @@ fn main() {
             samples.dim
         );
         let mut model = Model::fit(&bb, &samples, default_classes(), None).unwrap();
-        // #36: the untaught threshold, calibrated on the strokes left out in turn as `train` does.
-        let calibrate_ms = one.install(|| time(5, || model.clone().calibrate_untaught(&[(&frame, &mask)], 5000)));
-        model.calibrate_untaught(&[(&frame, &mask)], 5000);
+        // #36: the untaught threshold, calibrated on the stroked frame as `train` does.
+        let calibrate_ms = one.install(|| time(5, || model.clone().calibrate_untaught(&[&frame])));
+        model.calibrate_untaught(&[&frame]);
         println!(
-            "  calibrating the untaught threshold on the strokes left out, one thread: {calibrate_ms:.1} ms (threshold {:.2})",
+            "  calibrating the untaught threshold on the stroked frame, one thread: {calibrate_ms:.1} ms (threshold {:.2})",
             model.novelty.untaught
         );
         for threads in [1, cores] {

@@ -33,8 +33,8 @@ pub struct LabelImage {
     pub novelty: Vec<f32>,
 }
 
-/// The untaught threshold of model files older than calibration, and the floor of a model's
-/// threshold where no stroke could be left out to calibrate it ([`Model::calibrate_untaught`]).
+/// The least novelty above which a pixel is untaught: the floor of every model's calibrated
+/// threshold ([`Model::calibrate_untaught`]) and the threshold of model files older than it.
 /// Novelty is in units of the taught samples' own spread (1 = as far out as the strokes go, see
 /// [`crate::novelty`]). On the real-frame yardstick a fixed 1.5 marked a third of the pixels at
 /// the smallest budget, 3 none (docs/classifier.md).

@@ -13,23 +13,8 @@ use std::path::Path;
 use terrain_features::backbone::Backbone;
 
 pub const FORMAT: &str = "terrain_nav model";
-/// The `q` quantile of `v` (not empty), reordering it.
-fn quantile(v: &mut [f32], q: f64) -> f32 {
-    let at = ((v.len() - 1) as f64 * q) as usize;
-    *v.select_nth_unstable_by(at, f32::total_cmp).1
-}
-
-/// The share of the left-out strokes' pixels [`Model::calibrate_untaught`] keeps taught-like.
-pub const UNTAUGHT_QUANTILE: f64 = 0.95;
-/// The strokes [`Model::calibrate_untaught`] leaves out at most (the largest), one rebuild of
-/// the samples each.
-pub const UNTAUGHT_CALIBRATION_STROKES: usize = 12;
-/// The least untaught threshold a calibration gives: novelty 1 is as far out as the taught
-/// samples lie from their nearest other prototype ([`crate::novelty`]).
-pub const MIN_UNTAUGHT_NOVELTY: f32 = 1.0;
-/// The share of the stroked frames' own pixels [`Model::calibrate_untaught`] keeps taught-like
-/// at least.
-pub const FRAME_UNTAUGHT_QUANTILE: f64 = 0.9;
+/// The share of the taught frames' pixels [`Model::calibrate_untaught`] keeps taught-like.
+pub const UNTAUGHT_QUANTILE: f64 = 0.97;
 pub const VERSION: u32 = 2;
 /// The oldest format version this build reads.
 pub const OLDEST_VERSION: u32 = 1;
@@ -175,78 +160,29 @@ impl Model {
         Ok(Model::new(backbone, recipe, classes, head, novelty, samples.len()))
     }
 
-    /// Calibrates the untaught threshold on the strokes themselves, each left out in turn:
-    /// a stroke's pixels are scored against the prototypes of the samples the other strokes
-    /// give (rebuilt as [`crate::Samples::add_frame`] builds them). So "taught-like" reaches as
-    /// far as ground of a taught kind lies from the strokes when it was not itself stroked:
-    /// what the strokes left out of the frame (the bushes nobody painted) is not taken for
-    /// taught because it is in the frame. The threshold is the [`UNTAUGHT_QUANTILE`] of those
-    /// scores, raised where needed so that [`FRAME_UNTAUGHT_QUANTILE`] of the stroked frames'
-    /// own pixels stay taught-like, and at least [`MIN_UNTAUGHT_NOVELTY`] (where no class has
-    /// two strokes, nothing can be left out: at least the default). `taught`: each stroked
-    /// frame with its stroke mask.
-    pub fn calibrate_untaught(&mut self, taught: &[(&crate::FrameFeatures, &[u8])], max_per_class: usize) {
-        let mut strokes: Vec<crate::self_check::Stroke> = taught
-            .iter()
-            .enumerate()
-            .flat_map(|(i, (f, mask))| crate::self_check::strokes_of(mask, f.width, i))
-            .collect();
-        // A class stroked once cannot be left out (without it, it is not taught at all).
-        let count = |c: u8, s: &[crate::self_check::Stroke]| s.iter().filter(|k| k.class == c).count();
-        let all = strokes.clone();
-        strokes.retain(|k| count(k.class, &all) > 1);
-        strokes.sort_by_key(|k| std::cmp::Reverse(k.pixels.len()));
-        strokes.truncate(UNTAUGHT_CALIBRATION_STROKES);
-        let mut scores: Vec<f32> = Vec::new();
-        for left_out in &strokes {
-            let mut samples = crate::Samples::default();
-            for (i, (f, mask)) in taught.iter().enumerate() {
-                if i == left_out.frame {
-                    let mut without = mask.to_vec();
-                    left_out.pixels.iter().for_each(|&k| without[k] = 0);
-                    samples.add_frame(f, &without, max_per_class);
-                } else {
-                    samples.add_frame(f, mask, max_per_class);
-                }
-            }
-            let others = Novelty {
-                prototypes: Novelty::prototypes_of(&samples, &self.head),
-                scale: self.novelty.scale,
-                untaught: self.novelty.untaught,
-            };
-            let frame = taught[left_out.frame].0;
-            // What classify scores: the segment's descriptor (regions), else the pixel's.
-            let (mut descriptors, mut f) = (Vec::new(), Vec::new());
-            let step = (left_out.pixels.len() / 400).max(1);
-            for &k in left_out.pixels.iter().step_by(step) {
-                let (u, v) = (k % frame.width, k / frame.width);
-                match &frame.regions {
-                    Some(r) => descriptors.extend_from_slice(r.descriptor(r.superpixels.at(u, v) as usize)),
-                    None => {
-                        frame.pixel_descriptor(u, v, &mut f);
-                        descriptors.extend_from_slice(&f);
-                    }
-                }
-            }
-            scores
-                .extend(others.score_all(&self.head, &descriptors, frame.dim()).into_iter().filter(|v| v.is_finite()));
+    /// Calibrates the untaught threshold on the frames the strokes were painted on: the
+    /// [`UNTAUGHT_QUANTILE`] of their pixels' novelty, if above the default. The operator
+    /// looked at those frames and stroked what stands for them, so nearly all of each should be
+    /// taught-like; what lies beyond what they reach is appearance the strokes never showed.
+    /// (Measured on the real-frame yardstick: 0.3–1.8 % of scored pixels untaught, mIoU within
+    /// 0.001 of labelling them all; docs/classifier.md.)
+    pub fn calibrate_untaught(&mut self, taught: &[&crate::FrameFeatures]) {
+        let labels: Vec<crate::LabelImage> =
+            taught.iter().map(|f| crate::classify::classify(self, f, crate::classify::Abstain::default())).collect();
+        self.calibrate_untaught_on(&labels.iter().collect::<Vec<_>>());
+    }
+
+    /// [`Self::calibrate_untaught`] from the taught frames' labels by this model, as they
+    /// come with every pixel given a class (for a caller that needs those labels too).
+    pub fn calibrate_untaught_on(&mut self, taught: &[&crate::LabelImage]) {
+        let mut novelty: Vec<f32> =
+            taught.iter().flat_map(|l| l.novelty.iter().copied()).filter(|v| v.is_finite()).collect();
+        if novelty.is_empty() {
+            return;
         }
-        // How far left-out strokes reach (none: no class has two strokes, the default).
-        let reach = if scores.is_empty() {
-            crate::classify::DEFAULT_UNTAUGHT_NOVELTY
-        } else {
-            quantile(&mut scores, UNTAUGHT_QUANTILE)
-        };
-        // Strokes sample the heart of each region; the frames' edges, shadows and far ground
-        // lie farther out. The operator looked at these frames and painted what stands for
-        // them, so at most a [`FRAME_UNTAUGHT_QUANTILE`]'s complement of them is untaught.
-        let mut novelty: Vec<f32> = taught
-            .iter()
-            .flat_map(|(f, _)| crate::classify::classify(self, f, crate::classify::Abstain::default()).novelty)
-            .filter(|v| v.is_finite())
-            .collect();
-        let frames = if novelty.is_empty() { 0.0 } else { quantile(&mut novelty, FRAME_UNTAUGHT_QUANTILE) };
-        self.novelty.untaught = reach.max(frames).max(MIN_UNTAUGHT_NOVELTY);
+        let at = ((novelty.len() - 1) as f64 * UNTAUGHT_QUANTILE) as usize;
+        let (_, &mut q, _) = novelty.select_nth_unstable_by(at, f32::total_cmp);
+        self.novelty.untaught = q.max(crate::classify::DEFAULT_UNTAUGHT_NOVELTY);
     }
 
     pub fn class(&self, id: u8) -> Option<&ClassInfo> {

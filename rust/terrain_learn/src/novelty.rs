@@ -15,9 +15,10 @@ pub struct Novelty {
     /// Novelty 1.0: the 95th percentile of the labelled pixels' own distances to their nearest
     /// other prototype — so 1 is "as far out as the labelled pixels themselves go".
     pub scale: f32,
-    /// The novelty above which a pixel is untaught: what [`crate::Model::calibrate_untaught`]
-    /// finds strokes left out reach (absent from older model files:
-    /// [`crate::classify::DEFAULT_UNTAUGHT_NOVELTY`]).
+    /// The novelty above which a pixel is untaught: at least
+    /// [`crate::classify::DEFAULT_UNTAUGHT_NOVELTY`], raised by [`crate::Model::calibrate_untaught`]
+    /// to what the frames the strokes were painted on reach (absent from older model files:
+    /// the default).
     #[serde(default = "default_untaught")]
     pub untaught: f32,
 }
@@ -34,7 +35,20 @@ fn dist2(a: &[f32], b: &[f32]) -> f32 {
 
 impl Novelty {
     pub fn fit(samples: &Samples, head: &Head) -> Novelty {
-        let prototypes = Self::prototypes_of(samples, head);
+        let per_class = MAX_PROTOTYPES / head.classes.len().max(1);
+        let mut prototypes = Vec::new();
+        for &c in &head.classes {
+            let rows: Vec<usize> = (0..samples.len()).filter(|&i| samples.labels[i] == c).collect();
+            let step = (rows.len() as f64 / per_class as f64).max(1.0);
+            let mut t = 0.0;
+            while (t as usize) < rows.len() {
+                let f = samples.row(rows[t as usize]);
+                prototypes.push(
+                    f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, s))| (x - m) / s).collect::<Vec<f32>>(),
+                );
+                t += step;
+            }
+        }
         // Up to 2000 labelled pixels, evenly spread, each against the prototypes other than
         // itself (a sample that is a prototype would otherwise score 0).
         let step = (samples.len() as f64 / 2000.0).max(1.0);
@@ -52,26 +66,6 @@ impl Novelty {
         nn.sort_by(f32::total_cmp);
         let scale = nn.get(nn.len() * 95 / 100).copied().unwrap_or(1.0).max(1e-3);
         Novelty { prototypes, scale, untaught: default_untaught() }
-    }
-
-    /// The prototypes of `samples`: up to [`MAX_PROTOTYPES`] of them, as many of each of the
-    /// head's classes, evenly spread over its samples, standardised as the head does.
-    pub fn prototypes_of(samples: &Samples, head: &Head) -> Vec<Vec<f32>> {
-        let per_class = MAX_PROTOTYPES / head.classes.len().max(1);
-        let mut prototypes = Vec::new();
-        for &c in &head.classes {
-            let rows: Vec<usize> = (0..samples.len()).filter(|&i| samples.labels[i] == c).collect();
-            let step = (rows.len() as f64 / per_class as f64).max(1.0);
-            let mut t = 0.0;
-            while (t as usize) < rows.len() {
-                let f = samples.row(rows[t as usize]);
-                prototypes.push(
-                    f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, s))| (x - m) / s).collect::<Vec<f32>>(),
-                );
-                t += step;
-            }
-        }
-        prototypes
     }
 
     /// Novelty of a raw feature vector: distance to the nearest prototype / `scale`.

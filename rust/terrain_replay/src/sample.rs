@@ -117,7 +117,7 @@ fn teach_model_with_backbone(
     let taught = terrain_learn::FrameFeatures::describe(backbone, &terrain_learn::Recipe::default(), &rgb, w, h);
     samples.add_frame(&taught, &mask, 5000);
     let mut model = terrain_learn::Model::fit(backbone, &samples, classes, None)?;
-    model.calibrate_untaught(&[(&taught, &mask)], 5000);
+    model.calibrate_untaught(&[&taught]);
     Ok(model)
 }
 

@@ -207,9 +207,9 @@ impl TeachState {
             });
         let mut model =
             Model::fit(backbone, &samples, self.classes.clone(), warm).map_err(|e| TeachError::Fit(e.to_string()))?;
-        let taught: Vec<(&FrameFeatures, &[u8])> =
-            self.frames.iter().filter_map(|f| Some((f.features.as_ref()?, f.strokes.as_deref()?))).collect();
-        model.calibrate_untaught(&taught, SAMPLES_PER_CLASS);
+        let taught: Vec<&FrameFeatures> =
+            self.frames.iter().filter(|f| f.strokes.is_some()).filter_map(|f| f.features.as_ref()).collect();
+        model.calibrate_untaught(&taught);
         let version = version_of(&model.to_bytes());
         let report = TrainReport {
             ms: t0.elapsed().as_secs_f64() * 1e3,

@@ -339,7 +339,7 @@ pub fn drivable_share(truth: &[u8], opts: &Options) -> Option<f64> {
 }
 
 /// The classifier's model from strokes on described frames (`(frame, strokes)` pairs), its
-/// untaught threshold calibrated on those strokes.
+/// untaught threshold calibrated on those frames.
 fn fit(
     backbone: &dyn Backbone,
     frames: &[FrameFeatures],
@@ -351,10 +351,7 @@ fn fit(
         samples.add_frame(&frames[*i], strokes, max_per_class);
     }
     let mut model = Model::fit(backbone, &samples, default_classes(), None).map_err(|e| e.to_string())?;
-    model.calibrate_untaught(
-        &taught.iter().map(|(i, strokes)| (&frames[*i], strokes.as_slice())).collect::<Vec<_>>(),
-        max_per_class,
-    );
+    model.calibrate_untaught(&taught.iter().map(|(i, _)| &frames[*i]).collect::<Vec<_>>());
     Ok(model)
 }
 

@@ -33,7 +33,7 @@ impl ClassifierParams {
             backbone: p.string("backbone", "efficientnet-lite0", &format!("feature extractor ({}; name/n: on the frame shrunk n times, e.g. efficientnet-lite0/2)", terrain_features::backbone::names())),
             backbone_weights: p.string("backbone_weights", "", "backbone weights (.safetensors); empty: the shipped ones"),
             min_confidence: p.f64("min_confidence", 0.0, "label 0 (unsure) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
-            untaught_novelty: p.f64("untaught_novelty", 0.0, "label 255 (untaught; cost image 254) where novelty exceeds this (1 = as far from the taught features as the strokes go); 0: the model's own threshold, calibrated on its strokes left out one at a time", (0.0, 1e9)),
+            untaught_novelty: p.f64("untaught_novelty", 0.0, "label 255 (untaught; cost image 254) where novelty exceeds this (1 = as far from the taught features as the strokes go); 0: the model's own threshold, calibrated on the frames it was taught on", (0.0, 1e9)),
             threads: p.i64("threads", 0, "worker threads for labelling (0: one per core); fewer leave cores to stereo on a small computer", (0, 256)) as usize,
             device: {
                 let d = p.string("device", "auto", "where to label: cpu, gpu (any wgpu adapter; an error without one) or auto (a hardware GPU if there is one, else the CPU)");
