@@ -2,8 +2,8 @@
 """#36's case on real frames: obstacles the strokes left out. Drivable strokes as usual; obstacle
 strokes only in the top TOP of the frame (the eval-kit's make_strokes.py on the truth with the
 obstacle below that row removed), so the bushes, trunks and furniture below are never stroked.
-Scored: that never-stroked obstacle, on the drive's last frame where the scene has more than one,
-else the stroked frame's own unstroked pixels. Printed per scene and seed: the share of it
+Scored: that never-stroked obstacle, on a later frame of the drive where the scene has more than
+one (the dirt track's fifth, the floor's third), else the stroked frame's own unstroked pixels. Printed per scene and seed: the share of it
 labelled drivable by the head alone (every pixel a class, `--untaught-novelty inf`) and with
 untaught at the model's calibrated threshold, and the share of the drivable ground untaught.
 Results: docs/classifier.md, "Obstacles the strokes left out".
