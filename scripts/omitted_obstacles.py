@@ -32,7 +32,9 @@ SCENES = [
 
 
 def run(cmd):
-    subprocess.run(cmd, check=True, capture_output=True)
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stderr.strip()}")
 
 
 def main():
@@ -46,6 +48,10 @@ def main():
     ap.add_argument("--seeds", default="0,1,2")
     a = ap.parse_args()
     strokes_py = os.path.join(a.eval_kit, "make_strokes.py")
+    needed = [strokes_py, a.terrain_nav] + [os.path.join(a.truth, sc, f + ".png") for sc, f, _ in SCENES]
+    missing = [p for p in needed if not os.path.exists(p)]
+    if missing:
+        sys.exit(f"missing (see the commands at the top of {__file__}): {', '.join(missing)}")
     print("scene seed  drivable: head alone  with untaught  | drivable ground untaught")
     for scene, stroked, scored in SCENES:
         img = os.path.join(a.frames, scene, stroked + ".png")
