@@ -277,7 +277,8 @@ fn teach_in_the_browser_and_push_to_the_robot() {
     assert!(
         listed
             .as_array()
-            .is_some_and(|l| !l.is_empty() && l.iter().all(|s| s["why"] == "untaught" || s["why"] == "unsure")),
+            .is_some_and(|l| !l.is_empty()
+                && l.iter().all(|s| ["untaught", "unpainted", "unsure"].iter().any(|w| s["why"] == *w))),
         "{listed}"
     );
     eprintln!("[teach] paint next: {listed}");

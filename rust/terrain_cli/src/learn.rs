@@ -40,7 +40,7 @@ pub(crate) fn load_rgb(p: &Path) -> Result<RgbImage> {
     Ok(image::open(p).with_context(|| format!("reading image {}", p.display()))?.to_rgb8())
 }
 
-fn load_mask(p: &Path, w: u32, h: u32) -> Result<GrayImage> {
+pub(crate) fn load_mask(p: &Path, w: u32, h: u32) -> Result<GrayImage> {
     let m = image::open(p).with_context(|| format!("reading mask {}", p.display()))?.to_luma8();
     if m.dimensions() != (w, h) {
         bail!("mask {} is {:?}, its image is {w}x{h}", p.display(), m.dimensions());
@@ -202,7 +202,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
 #[derive(Args)]
 pub(crate) struct LabelArgs {
     #[command(flatten)]
-    backbone: BackboneArgs,
+    pub(crate) backbone: BackboneArgs,
     #[arg(long)]
     model: PathBuf,
     /// The frames to label.

@@ -1,16 +1,17 @@
 //! `terrain_nav suggest`: where to paint next. Labels each image with the model, ranks the
 //! regions it has never seen the like of or is least sure of (`terrain_learn::suggest`), prints
 //! them best first and writes `<name>_suggest.png`: the image with each region boxed and
-//! numbered by rank (magenta untaught, yellow unsure).
+//! numbered by rank (magenta untaught, cyan unpainted, yellow unsure).
 
-use crate::learn::{load_rgb, LabelArgs};
+use crate::learn::{load_mask, load_rgb, LabelArgs};
 use anyhow::Result;
 use clap::Args;
 use image::RgbImage;
 use std::path::PathBuf;
 use terrain_core::atomic::save_png_atomic;
 use terrain_learn::classify::{Abstain, LabelImage};
-use terrain_learn::suggest::{suggest, SuggestParams, Suggestion, Why};
+use terrain_learn::suggest::{suggest, Looked, SuggestParams, Suggestion, Why};
+use terrain_learn::FrameFeatures;
 
 #[derive(Args)]
 pub struct SuggestArgs {
@@ -29,6 +30,11 @@ pub struct SuggestArgs {
     /// Confidence below this is unsure.
     #[arg(long, default_value_t = SuggestParams::default().unsure_below)]
     unsure_below: f32,
+    /// The stroke masks the model was taught with, one per --image in order (fewer: the
+    /// remaining images were not painted). On a painted image, ground the model calls drivable
+    /// in a kind no stroke touched is suggested too ("unpainted").
+    #[arg(long)]
+    strokes: Vec<PathBuf>,
 }
 
 /// `img` with each suggestion of its frame boxed, 3 px wide, and its rank as that many dots.
@@ -43,6 +49,7 @@ fn picture(img: &RgbImage, frame: usize, ranked: &[Suggestion]) -> RgbImage {
     for (rank, s) in ranked.iter().enumerate().filter(|(_, s)| s.frame == frame) {
         let colour = match s.why {
             Why::Untaught => [230, 0, 230],
+            Why::Unpainted => [0, 200, 255],
             Why::Unsure => [250, 220, 0],
         };
         let (x0, y0, x1, y1) = s.bbox;
@@ -70,12 +77,36 @@ fn picture(img: &RgbImage, frame: usize, ranked: &[Suggestion]) -> RgbImage {
 pub fn run(a: SuggestArgs) -> Result<()> {
     let (model, mut labeller) = a.labelling.load()?;
     std::fs::create_dir_all(&a.out_dir)?;
+    if a.strokes.len() > a.labelling.image.len() {
+        anyhow::bail!("{} --strokes for {} --image", a.strokes.len(), a.labelling.image.len());
+    }
+    // Painted frames are described on the CPU as well: their segments are what the kinds are
+    // clustered from.
+    let backbone = if a.strokes.is_empty() { None } else { Some(a.labelling.backbone.load()?) };
     let mut images = Vec::new();
     let mut labels: Vec<LabelImage> = Vec::new();
-    for p in &a.labelling.image {
+    let mut unpainted: Vec<Option<Vec<bool>>> = Vec::new();
+    for (k, p) in a.labelling.image.iter().enumerate() {
         let img = load_rgb(p)?;
         let (w, h) = (img.width() as usize, img.height() as usize);
-        labels.push(labeller.label(&model, img.as_raw(), w, h, Abstain::default(), false).labels);
+        let l = labeller.label(&model, img.as_raw(), w, h, Abstain::default(), false).labels;
+        unpainted.push(match (a.strokes.get(k), &backbone) {
+            (Some(s), Some(bb)) => {
+                let strokes = load_mask(s, img.width(), img.height())?;
+                let frame = FrameFeatures::describe(bb.as_ref(), &model.recipe, img.as_raw(), w, h);
+                let u = terrain_learn::kinds::unpainted(&model, &frame, &l, strokes.as_raw());
+                if u.is_none() {
+                    eprintln!(
+                        "{}: the {} recipe has no segments to find kinds in; --strokes unused",
+                        p.display(),
+                        model.recipe.name()
+                    );
+                }
+                u
+            }
+            _ => None,
+        });
+        labels.push(l);
         images.push(img);
     }
     let params = SuggestParams {
@@ -84,7 +115,9 @@ pub fn run(a: SuggestArgs) -> Result<()> {
         unsure_below: a.unsure_below,
         ..Default::default()
     };
-    let ranked = suggest(&labels.iter().collect::<Vec<_>>(), &params);
+    let looked: Vec<Looked> =
+        labels.iter().zip(&unpainted).map(|(labels, u)| Looked { labels, unpainted: u.as_deref() }).collect();
+    let ranked = suggest(&looked, &params);
     if ranked.is_empty() {
         println!(
             "nothing to suggest: every region is taught and sure (novelty ≤ {}, confidence ≥ {})",

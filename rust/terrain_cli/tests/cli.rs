@@ -49,8 +49,9 @@ fn train_classify_eval_and_learning_curve() {
     );
     assert!(out.contains("untaught above novelty ") && out.contains("coverage: drivable "), "{out}");
 
-    // Where to paint next, on the stroked frame and another: ranked regions, none on what the
-    // strokes covered, each frame written with its regions boxed.
+    // Where to paint next, on the stroked frame (its strokes given, so kinds of ground they
+    // never touched are asked about too) and another: ranked regions, none on what the strokes
+    // covered, each frame written with its regions boxed.
     let (ok, out) = run(&[
         "suggest",
         "--device",
@@ -61,11 +62,14 @@ fn train_classify_eval_and_learning_curve() {
         s(&data(&format!("{f1}.png"))),
         "--image",
         s(&data(&format!("{f2}.png"))),
+        "--strokes",
+        s(&data(&format!("{f1}_strokes.png"))),
         "--out-dir",
         s(&dir),
     ]);
     assert!(
-        ok && out.lines().any(|l| l.starts_with("1. ")) && (out.contains("untaught") || out.contains("unsure")),
+        ok && out.lines().any(|l| l.starts_with("1. "))
+            && ["untaught", "unpainted", "unsure"].iter().any(|w| out.contains(&format!(": {w}, "))),
         "{out}"
     );
     let strokes = image::open(data(&format!("{f1}_strokes.png"))).unwrap().to_luma8();

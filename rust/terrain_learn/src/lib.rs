@@ -11,6 +11,7 @@ pub mod eval;
 pub mod flood;
 pub mod frame;
 pub mod head;
+pub mod kinds;
 pub mod model;
 pub mod novelty;
 pub mod recipe;

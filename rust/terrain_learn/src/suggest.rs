@@ -1,6 +1,8 @@
 //! Where to paint next (#36): the regions of labelled frames the model has never seen the like
-//! of (novelty beyond what the strokes cover) or is least sure of (low probability of the class
-//! it chose), ranked, so an operator's next strokes go where they teach the most.
+//! of (novelty beyond what the strokes cover), calls drivable on a painted frame though no
+//! stroke touched their kind ([`crate::kinds`]: what novelty cannot see, the stroked frame
+//! being what it is calibrated on), or is least sure of (low probability of the class it
+//! chose), ranked, so an operator's next strokes go where they teach the most.
 //!
 //! Novelty is in units of the strokes' own spread (1 = as far from the nearest taught feature
 //! as the taught pixels themselves go, `crate::novelty`), so one threshold holds for every model.
@@ -14,6 +16,9 @@ use crate::classify::LabelImage;
 pub enum Why {
     /// Its appearance is like nothing taught (novelty above [`SuggestParams::untaught_above`]).
     Untaught,
+    /// Taught-like, but a kind of ground on a painted frame that no stroke touched
+    /// ([`crate::kinds`]): the operator never said what it is.
+    Unpainted,
     /// Taught ground, but the model cannot tell which class (confidence below
     /// [`SuggestParams::unsure_below`]).
     Unsure,
@@ -23,6 +28,7 @@ impl Why {
     pub fn name(self) -> &'static str {
         match self {
             Why::Untaught => "untaught",
+            Why::Unpainted => "unpainted",
             Why::Unsure => "unsure",
         }
     }
@@ -41,7 +47,8 @@ pub struct Suggestion {
     /// The flagged pixel nearest its blocks' centroid [px]: where to look first.
     pub centre: (usize, usize),
     /// The rank key: pixels × mean severity (untaught: novelty over the threshold, at most 4;
-    /// unsure: how far the confidence falls below its threshold, over that threshold).
+    /// unpainted: 1; unsure: how far the confidence falls below its threshold, over that
+    /// threshold).
     pub score: f64,
 }
 
@@ -66,27 +73,49 @@ impl Default for SuggestParams {
     }
 }
 
+/// One frame as the suggestions see it.
+#[derive(Clone, Copy)]
+pub struct Looked<'a> {
+    pub labels: &'a LabelImage,
+    /// Per pixel, whether it lies in a kind of ground no stroke touched
+    /// ([`crate::kinds::unpainted_pixels`]); `None` for a frame nobody painted.
+    pub unpainted: Option<&'a [bool]>,
+}
+
+impl<'a> From<&'a LabelImage> for Looked<'a> {
+    fn from(labels: &'a LabelImage) -> Self {
+        Looked { labels, unpainted: None }
+    }
+}
+
 /// A pixel's severity and reason, if it is flagged.
-fn flag(labels: &LabelImage, i: usize, p: &SuggestParams) -> Option<(Why, f64)> {
+fn flag(frame: &Looked, i: usize, p: &SuggestParams) -> Option<(Why, f64)> {
+    let labels = frame.labels;
     let novelty = labels.novelty[i];
     if novelty.is_nan() || novelty > p.untaught_above {
         let excess = if novelty.is_finite() { (novelty / p.untaught_above) as f64 } else { 4.0 };
         return Some((Why::Untaught, excess.min(4.0)));
+    }
+    if frame.unpainted.is_some_and(|u| u[i]) {
+        return Some((Why::Unpainted, 1.0));
     }
     let confidence = labels.confidence[i];
     (confidence < p.unsure_below).then(|| (Why::Unsure, ((p.unsure_below - confidence) / p.unsure_below) as f64))
 }
 
 /// The regions of `frames` to paint next, best first, at most `p.top`.
-pub fn suggest(frames: &[&LabelImage], p: &SuggestParams) -> Vec<Suggestion> {
+pub fn suggest(frames: &[Looked], p: &SuggestParams) -> Vec<Suggestion> {
     let mut all: Vec<Suggestion> = frames.iter().enumerate().flat_map(|(k, l)| regions(k, l, p)).collect();
     all.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.frame.cmp(&b.frame)).then(a.bbox.cmp(&b.bbox)));
     all.truncate(p.top);
     all
 }
 
-/// Block state: its reason (the majority's, untaught winning ties), flagged pixel count and
-/// summed severity.
+/// Every reason, the one that wins a tie first.
+const REASONS: [Why; 3] = [Why::Untaught, Why::Unpainted, Why::Unsure];
+
+/// Block state: its reason (the majority's; ties go untaught, unpainted, unsure), flagged
+/// pixel count and summed severity.
 #[derive(Clone, Copy)]
 struct Block {
     why: Option<Why>,
@@ -94,29 +123,28 @@ struct Block {
     severity: f64,
 }
 
-fn regions(frame: usize, l: &LabelImage, p: &SuggestParams) -> Vec<Suggestion> {
+fn regions(frame: usize, looked: &Looked, p: &SuggestParams) -> Vec<Suggestion> {
+    let l = looked.labels;
     let b = p.block_px.max(1);
     let (bw, bh) = (l.width.div_ceil(b), l.height.div_ceil(b));
     let mut blocks = vec![Block { why: None, pixels: 0, severity: 0.0 }; bw * bh];
     for (bi, block) in blocks.iter_mut().enumerate() {
         let (bx, by) = (bi % bw, bi / bw);
-        let (mut untaught, mut unsure, mut sev_untaught, mut sev_unsure, mut area) = (0, 0, 0.0, 0.0, 0);
+        // Per reason (in `REASONS` order): flagged pixels and their summed severity.
+        let (mut count, mut severity, mut area) = ([0usize; 3], [0.0f64; 3], 0);
         for y in by * b..((by + 1) * b).min(l.height) {
             for x in bx * b..((bx + 1) * b).min(l.width) {
                 area += 1;
-                match flag(l, y * l.width + x, p) {
-                    Some((Why::Untaught, s)) => (untaught, sev_untaught) = (untaught + 1, sev_untaught + s),
-                    Some((Why::Unsure, s)) => (unsure, sev_unsure) = (unsure + 1, sev_unsure + s),
-                    None => {}
+                if let Some((why, s)) = flag(looked, y * l.width + x, p) {
+                    let r = REASONS.iter().position(|&w| w == why).expect("every reason listed");
+                    (count[r], severity[r]) = (count[r] + 1, severity[r] + s);
                 }
             }
         }
-        if 2 * (untaught + unsure) >= area.max(1) {
-            *block = if untaught >= unsure {
-                Block { why: Some(Why::Untaught), pixels: area, severity: sev_untaught / untaught as f64 }
-            } else {
-                Block { why: Some(Why::Unsure), pixels: area, severity: sev_unsure / unsure as f64 }
-            };
+        if 2 * count.iter().sum::<usize>() >= area.max(1) {
+            // The most counted reason; `max_by_key` keeps the last of equals, hence `rev`.
+            let r = (0..REASONS.len()).rev().max_by_key(|&r| count[r]).expect("reasons");
+            *block = Block { why: Some(REASONS[r]), pixels: area, severity: severity[r] / count[r] as f64 };
         }
     }
     // Regions: 4-connected blocks of one reason.
@@ -190,7 +218,7 @@ mod tests {
         // A lone unsure pixel is no region.
         let mut l2 = frame((0, 0, 0, 0), (0, 0, 0, 0));
         l2.confidence[5 * 64 + 5] = 0.1;
-        let s = suggest(&[&l, &l2], &SuggestParams::default());
+        let s = suggest(&[(&l).into(), (&l2).into()], &SuggestParams::default());
         assert_eq!(s.len(), 2, "{s:?}");
         assert_eq!((s[0].frame, s[0].why, s[0].bbox, s[0].pixels), (0, Why::Untaught, (8, 8, 32, 24), 24 * 16));
         assert_eq!((s[1].why, s[1].bbox, s[1].pixels), (Why::Unsure, (40, 32, 56, 40), 16 * 8));
@@ -198,7 +226,29 @@ mod tests {
         let (cx, cy) = s[0].centre;
         assert!((8..32).contains(&cx) && (8..24).contains(&cy), "{:?}", s[0].centre);
         // Nothing flagged: nothing to suggest; and `top` cuts the list.
-        assert!(suggest(&[&l2], &SuggestParams::default()).is_empty());
-        assert_eq!(suggest(&[&l], &SuggestParams { top: 1, ..Default::default() }).len(), 1);
+        assert!(suggest(&[(&l2).into()], &SuggestParams::default()).is_empty());
+        assert_eq!(suggest(&[(&l).into()], &SuggestParams { top: 1, ..Default::default() }).len(), 1);
+    }
+
+    #[test]
+    fn unpainted_kinds_are_asked_about_where_novelty_is_silent() {
+        let l = frame((8, 8, 32, 24), (0, 0, 0, 0));
+        // Kinds no stroke touched: the lower-right rectangle, and the top-left one that holds
+        // the untaught rectangle.
+        let unpainted: Vec<bool> =
+            (0..64 * 48).map(|k| (k % 64 >= 40 && k / 64 >= 32) || (k % 64 < 32 && k / 64 < 24)).collect();
+        let s = suggest(&[Looked { labels: &l, unpainted: Some(&unpainted) }], &SuggestParams::default());
+        // Novelty wins where both hold; the rest of each kind is asked about as unpainted.
+        let found: Vec<_> = s.iter().map(|s| (s.why, s.bbox, s.pixels)).collect();
+        assert_eq!(
+            found,
+            [
+                (Why::Untaught, (8, 8, 32, 24), 24 * 16),
+                (Why::Unpainted, (0, 0, 32, 24), 32 * 24 - 24 * 16),
+                (Why::Unpainted, (40, 32, 64, 48), 24 * 16)
+            ]
+        );
+        // Without the kinds, only the untaught region.
+        assert_eq!(suggest(&[(&l).into()], &SuggestParams::default()).len(), 1);
     }
 }

@@ -9,6 +9,7 @@ use terrain_core::atomic::save_png_atomic;
 use terrain_features::backbone::Backbone;
 use terrain_learn::classify::{classify, overlay, Abstain, LabelImage};
 use terrain_learn::model::{ClassInfo, Model};
+use terrain_learn::suggest::Looked;
 use terrain_learn::training_samples::Samples;
 use terrain_learn::{FrameFeatures, Recipe};
 
@@ -234,17 +235,29 @@ impl TeachState {
     }
 
     /// Where to paint next: the `top` regions, over every frame, the current model has never
-    /// seen the like of or cannot decide (`terrain_learn::suggest`), best first, as
+    /// seen the like of, calls drivable on a painted frame though no stroke touched their kind
+    /// (`terrain_learn::kinds`), or cannot decide (`terrain_learn::suggest`), best first, as
     /// `[{frame, why, share, bbox: [x0, y0, x1, y1], centre: [x, y]}]`.
     pub fn suggestions(&mut self, top: usize) -> Result<serde_json::Value, TeachError> {
         let ids: Vec<u32> = self.frames.iter().map(|f| f.id).collect();
         for &id in &ids {
             self.labels(id)?; // labelled now, or already for this model
         }
+        let model = &self.model.as_ref().expect("labelled above").1;
         let labels: Vec<&LabelImage> =
             self.frames.iter().map(|f| &f.labels.as_ref().expect("just labelled").1).collect();
+        // On a painted frame, the kinds of ground its strokes never touched (labelled
+        // described above, under the model's recipe).
+        let unpainted: Vec<Option<Vec<bool>>> = self
+            .frames
+            .iter()
+            .zip(&labels)
+            .map(|(f, l)| terrain_learn::kinds::unpainted(model, f.features.as_ref()?, l, f.strokes.as_deref()?))
+            .collect();
+        let looked: Vec<Looked> =
+            labels.iter().zip(&unpainted).map(|(&labels, u)| Looked { labels, unpainted: u.as_deref() }).collect();
         let params = terrain_learn::suggest::SuggestParams { top, ..Default::default() };
-        let ranked = terrain_learn::suggest::suggest(&labels, &params);
+        let ranked = terrain_learn::suggest::suggest(&looked, &params);
         let list: Vec<serde_json::Value> = ranked
             .iter()
             .map(|s| {

@@ -11,9 +11,10 @@ use crate::strokes::{make_strokes, Ids, Roi, StrokeParams, DEFAULT_SPLIT};
 use std::path::{Path, PathBuf};
 use terrain_features::backbone::{Backbone, FeatureGrid};
 use terrain_learn::classify::{classify, Abstain, UNTAUGHT};
+use terrain_learn::kinds::unpainted;
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::self_check::leave_one_stroke_out;
-use terrain_learn::suggest::{suggest, SuggestParams, Suggestion};
+use terrain_learn::suggest::{suggest, Looked, SuggestParams, Suggestion};
 use terrain_learn::{FrameFeatures, Recipe, Samples};
 
 /// The protocol's budgets (share of the frame stroked) and seeds.
@@ -404,12 +405,15 @@ fn teach(
             let model = fit(backbone, frames, &[(i, first.clone())], opts.max_per_class)
                 .map_err(|e| ProtocolError::Train(format!("{} at {budget} seed {seed}, round one: {e}", scene.name)))?;
             let labels = classify(&model, &frames[i], Abstain::of(&model));
+            // The kinds of ground the first strokes never touched are asked about too.
+            let unpainted = unpainted(&model, &frames[i], &labels, &first);
             // Only where the operator paints: inside the stroke ROI.
             let params = SuggestParams { top: 5, ..SuggestParams::default() };
-            let regions: Vec<Suggestion> = suggest(&[&labels], &params)
-                .into_iter()
-                .filter(|s| t.stroke_roi.is_none_or(|r| r.contains(s.centre.0, s.centre.1, f.width, f.height)))
-                .collect();
+            let regions: Vec<Suggestion> =
+                suggest(&[Looked { labels: &labels, unpainted: unpainted.as_deref() }], &params)
+                    .into_iter()
+                    .filter(|s| t.stroke_roi.is_none_or(|r| r.contains(s.centre.0, s.centre.1, f.width, f.height)))
+                    .collect();
             // The operator paints what the regions hold; where they hold nothing the truth
             // scores (or nothing was suggested), the second half goes by the usual rules, so
             // both modes spend the same budget.

@@ -1,0 +1,115 @@
+//! Kinds of ground no stroke touched (#36): the stroked frame's segments clustered by appearance
+//! (k-means on their descriptors, standardised as the head does); a cluster that holds no
+//! stroked segment is a kind the operator never painted. Novelty cannot find these: they are in
+//! the very frame the untaught threshold is calibrated on, so they set it above themselves
+//! (docs/classifier.md, "Obstacles the strokes left out"). As a kind they stand out, being whole
+//! regions rather than a far tail of a distance, so they are what the teaching page asks about.
+
+use crate::classify::LabelImage;
+use crate::frame::{FrameFeatures, Regions};
+use crate::head::Head;
+use crate::model::Model;
+
+/// How many kinds a frame is split into. Measured on the real frames' omitted obstacles
+/// (docs/classifier.md): 8 merged the left-out obstacle into painted kinds, 16 kept it apart.
+pub const KINDS: usize = 16;
+/// k-means rounds: the assignment has settled by then on every frame measured.
+const ROUNDS: usize = 15;
+
+fn dist2(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// Per segment of `regions`, whether it lies in a kind (one of `kinds` clusters) that no
+/// segment touched by `strokes` (the frame's class ids per pixel, 0 none) belongs to. Clusters
+/// start from the farthest-point rule (the first the largest segment), so the result depends
+/// only on the frame and the strokes. No strokes: every segment is unstroked.
+pub fn unstroked_kinds(regions: &Regions, head: &Head, strokes: &[u8], width: usize, kinds: usize) -> Vec<bool> {
+    let (n, d) = (regions.count(), regions.dim);
+    if n == 0 {
+        return Vec::new();
+    }
+    let z: Vec<Vec<f32>> = (0..n)
+        .map(|s| {
+            let f = regions.descriptor(s);
+            f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, sd))| (x - m) / sd).collect()
+        })
+        .collect();
+    let k = kinds.clamp(1, n);
+    // Farthest-point start: the largest segment, then each next the segment farthest from all
+    // chosen so far.
+    let first = (0..n).max_by(|&a, &b| regions.size[a].total_cmp(&regions.size[b])).expect("n > 0");
+    let mut centres = vec![z[first].clone()];
+    let mut near: Vec<f32> = z.iter().map(|v| dist2(v, &centres[0])).collect();
+    while centres.len() < k {
+        let far = (0..n).max_by(|&a, &b| near[a].total_cmp(&near[b])).expect("n > 0");
+        if near[far] <= 0.0 {
+            break;
+        }
+        centres.push(z[far].clone());
+        for (s, v) in z.iter().enumerate() {
+            near[s] = near[s].min(dist2(v, &centres[centres.len() - 1]));
+        }
+    }
+    let nearest = |v: &[f32], centres: &[Vec<f32>]| {
+        (0..centres.len()).min_by(|&a, &b| dist2(v, &centres[a]).total_cmp(&dist2(v, &centres[b]))).expect("k > 0")
+    };
+    let mut of: Vec<usize> = z.iter().map(|v| nearest(v, &centres)).collect();
+    for _ in 0..ROUNDS {
+        // Centres: size-weighted means, so a kind is what covers the frame, not what is cut
+        // into many small segments.
+        let mut sum = vec![vec![0.0f64; d]; centres.len()];
+        let mut weight = vec![0.0f64; centres.len()];
+        for (s, &c) in of.iter().enumerate() {
+            let w = regions.size[s].max(1.0) as f64;
+            weight[c] += w;
+            for (a, &v) in sum[c].iter_mut().zip(&z[s]) {
+                *a += w * v as f64;
+            }
+        }
+        for (c, centre) in centres.iter_mut().enumerate() {
+            if weight[c] > 0.0 {
+                for (x, a) in centre.iter_mut().zip(&sum[c]) {
+                    *x = (a / weight[c]) as f32;
+                }
+            }
+        }
+        let next: Vec<usize> = z.iter().map(|v| nearest(v, &centres)).collect();
+        if next == of {
+            break;
+        }
+        of = next;
+    }
+    let mut touched = vec![false; centres.len()];
+    for (p, &c) in strokes.iter().enumerate() {
+        if c != 0 {
+            touched[of[regions.superpixels.at(p % width, p / width) as usize]] = true;
+        }
+    }
+    of.iter().map(|&c| !touched[c]).collect()
+}
+
+/// [`unstroked_kinds`] per pixel of the `width` × `height` frame `regions` describes, kept only
+/// where `keep(pixel)` holds (the caller's choice: say, only what the model calls drivable).
+pub fn unpainted_pixels(
+    regions: &Regions,
+    unstroked: &[bool],
+    width: usize,
+    height: usize,
+    keep: impl Fn(usize) -> bool,
+) -> Vec<bool> {
+    (0..width * height).map(|p| unstroked[regions.superpixels.at(p % width, p / width) as usize] && keep(p)).collect()
+}
+
+/// The pixels of a painted frame that lie in a kind no stroke touched and that `model` labels
+/// as a class of cost 0: ground the robot would drive on that the operator never said anything
+/// about, what the teaching page asks about. (Unpainted kinds labelled costly are left out: the
+/// robot already keeps off them, and on the real frames' omitted obstacles asking about every
+/// kind found the obstacle less often, docs/classifier.md.) `None` under the pixels recipe, which
+/// has no segments to cluster.
+pub fn unpainted(model: &Model, frame: &FrameFeatures, labels: &LabelImage, strokes: &[u8]) -> Option<Vec<bool>> {
+    let regions = frame.regions.as_ref()?;
+    let unstroked = unstroked_kinds(regions, &model.head, strokes, frame.width, KINDS);
+    let free: Vec<u8> = model.classes.iter().filter(|c| c.cost == 0).map(|c| c.id).collect();
+    Some(unpainted_pixels(regions, &unstroked, frame.width, frame.height, |p| free.contains(&labels.label[p])))
+}
