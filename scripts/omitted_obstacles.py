@@ -10,7 +10,8 @@ With --second-round, the operator's next round instead: `terrain_nav suggest` on
 without its strokes (novelty and doubt alone) and with them (kinds no stroke touched, too), the
 share of the left-out obstacle inside the five boxes, and, with half the first round's budget
 painted inside them (the truth there taken as the operator's answer, as the yardstick's two
-rounds do), the share of the left-out obstacle still labelled drivable.
+rounds do), the share of the left-out obstacle still labelled drivable, and of the drivable ground
+labelled drivable.
 Results: docs/classifier.md, "Obstacles the strokes left out".
 
     ./target/release/terrain_nav truth data/real_terrain --out /tmp/truth
@@ -69,7 +70,8 @@ def main():
     if missing:
         sys.exit(f"missing (see the commands at the top of {__file__}): {', '.join(missing)}")
     if a.second_round:
-        print("scene seed  boxed: without strokes  with  | drivable after round two: without  with")
+        print("scene seed  boxed: without strokes  with  | drivable after round two: without  with"
+              "  | drivable ground labelled drivable: without  with")
     else:
         print("scene seed  drivable: head alone  with untaught  | drivable ground untaught")
     for scene, stroked, scored in SCENES:
@@ -130,9 +132,9 @@ def main():
                         classify(f"{d}/model2.json", f"{name}2")
                         labels = np.array(Image.open(f"{d}/{name}2/{target}_labels.png"))
                         scored_here = omitted & (both == 0) if scored is None else omitted
-                        after.append((labels[scored_here] == 1).mean())
-                    print(f"{scene:16} {seed}  {boxed[0]:.2f}  {boxed[1]:.2f}  |  {after[0]:.2f}  {after[1]:.2f}",
-                          flush=True)
+                        after.append(((labels[scored_here] == 1).mean(), (labels[t == 1] == 1).mean()))
+                    print(f"{scene:16} {seed}  {boxed[0]:.2f}  {boxed[1]:.2f}  |  {after[0][0]:.2f}  {after[1][0]:.2f}"
+                          f"  |  {after[0][1]:.2f}  {after[1][1]:.2f}", flush=True)
                     continue
                 out = []
                 for name, extra in [("all", ["--untaught-novelty", "inf"]), ("gated", [])]:
