@@ -48,6 +48,10 @@ fn train_classify_eval_and_learning_curve() {
         "{out}"
     );
     assert!(out.contains("untaught above novelty ") && out.contains("coverage: drivable "), "{out}");
+    assert!(
+        out.contains("unpainted: ") && out.contains(" % of the painted image(s) is of a kind no stroke touched"),
+        "{out}"
+    );
 
     // Where to paint next, on the stroked frame (its strokes given, so kinds of ground they
     // never touched are asked about too) and another: ranked regions, none on what the strokes

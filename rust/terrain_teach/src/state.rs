@@ -246,8 +246,8 @@ impl TeachState {
         let model = &self.model.as_ref().expect("labelled above").1;
         let labels: Vec<&LabelImage> =
             self.frames.iter().map(|f| &f.labels.as_ref().expect("just labelled").1).collect();
-        // On a painted frame, the kinds of ground its strokes never touched (labelled
-        // described above, under the model's recipe).
+        // On a painted frame, the kinds of ground its strokes never touched (its features are
+        // the model recipe's: labelling above described it so).
         let unpainted: Vec<Option<Vec<bool>>> = self
             .frames
             .iter()
