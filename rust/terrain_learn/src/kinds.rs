@@ -9,16 +9,13 @@ use crate::classify::LabelImage;
 use crate::frame::{FrameFeatures, Regions};
 use crate::head::Head;
 use crate::model::Model;
+use crate::novelty::dist2;
 
 /// How many kinds a frame is split into. Measured on the real frames' omitted obstacles
 /// (docs/classifier.md): 8 merged the left-out obstacle into painted kinds, 16 kept it apart.
 pub const KINDS: usize = 16;
 /// k-means rounds: the assignment has settled by then on every frame measured.
 const ROUNDS: usize = 15;
-
-fn dist2(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
-}
 
 /// Per segment of `regions`, whether it lies in a kind (one of `kinds` clusters) that no
 /// segment touched by `strokes` (the frame's class ids per pixel, 0 none) belongs to. Clusters
@@ -90,8 +87,8 @@ pub fn unstroked_kinds(regions: &Regions, head: &Head, strokes: &[u8], width: us
 }
 
 /// [`unstroked_kinds`] per pixel of the `width` × `height` frame `regions` describes, kept only
-/// where `keep(pixel)` holds (the caller's choice: say, only what the model calls drivable).
-pub fn unpainted_pixels(
+/// where `keep(pixel)` holds.
+fn unpainted_pixels(
     regions: &Regions,
     unstroked: &[bool],
     width: usize,

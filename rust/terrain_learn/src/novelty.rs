@@ -29,7 +29,8 @@ fn default_untaught() -> f32 {
 
 pub const MAX_PROTOTYPES: usize = 256;
 
-fn dist2(a: &[f32], b: &[f32]) -> f32 {
+/// Squared Euclidean distance.
+pub(crate) fn dist2(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 

@@ -77,8 +77,8 @@ impl Default for SuggestParams {
 #[derive(Clone, Copy)]
 pub struct Looked<'a> {
     pub labels: &'a LabelImage,
-    /// Per pixel, whether it lies in a kind of ground no stroke touched
-    /// ([`crate::kinds::unpainted_pixels`]); `None` for a frame nobody painted.
+    /// Per pixel, whether it lies in a kind of ground no stroke touched and is labelled
+    /// drivable ([`crate::kinds::unpainted`]); `None` for a frame nobody painted.
     pub unpainted: Option<&'a [bool]>,
 }
 
