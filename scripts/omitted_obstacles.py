@@ -12,7 +12,7 @@ share of the left-out obstacle inside the five boxes, and, with half the first r
 painted inside them (the truth there taken as the operator's answer, as the yardstick's two
 rounds do), the share of the left-out obstacle still labelled drivable, and of the drivable ground
 labelled drivable.
-Results: docs/classifier.md, "Obstacles the strokes left out".
+Results: docs/classifier.md, "Obstacles the strokes left out" and "Unpainted kinds".
 
     ./target/release/terrain_nav truth data/real_terrain --out /tmp/truth
     scripts/omitted_obstacles.py --truth /tmp/truth --eval-kit ../shared/eval-kit [--second-round]
