@@ -288,6 +288,7 @@ fn teach_in_the_browser_and_push_to_the_robot() {
         Some(b.text("#selfcheck")).filter(|t| t.starts_with("self-check: expected accuracy"))
     });
     assert!(check.contains("drivable ") && check.contains("obstacle ") && check.contains(" strokes"), "{check}");
+    assert!(check.contains("; unpainted ") && check.contains(" % (kinds no stroke touched"), "{check}");
     eprintln!("[teach] {check}");
     b.click("#frames img[data-id=\"2\"]");
     wait_for("frame 2 on the canvas again", Duration::from_secs(10), || {

@@ -193,19 +193,12 @@ pub fn train(a: TrainArgs) -> Result<()> {
         );
         // Ground of a kind no stroke touched that the model calls drivable: what `suggest
         // --strokes` and the teaching page ask about.
-        let unpainted: Vec<Vec<bool>> = frames
-            .iter()
-            .zip(&masks)
-            .zip(&labels)
-            .filter_map(|((f, m), l)| terrain_learn::kinds::unpainted(&model, f, l, m))
-            .collect();
-        if !unpainted.is_empty() {
-            let (flagged, all) =
-                unpainted.iter().fold((0, 0), |(n, t), u| (n + u.iter().filter(|&&x| x).count(), t + u.len()));
+        let painted: Vec<_> = frames.iter().zip(&labels).zip(&masks).map(|((f, &l), m)| (f, l, m.as_slice())).collect();
+        if let Some(share) = terrain_learn::kinds::unpainted_share(&model, &painted) {
             println!(
                 "unpainted: {:.1} % of the painted image(s) is of a kind no stroke touched and labelled drivable{}",
-                100.0 * flagged as f64 / all.max(1) as f64,
-                if flagged > 0 { ": paint it as what it is (`terrain_nav suggest --strokes` boxes it)" } else { "" }
+                100.0 * share,
+                if share > 0.0 { ": paint it as what it is (`terrain_nav suggest --strokes` boxes it)" } else { "" }
             );
         }
         for w in check.warnings(&model.classes, WARN_BELOW).into_iter().chain(coverage_warnings(&cov, &model.classes)) {

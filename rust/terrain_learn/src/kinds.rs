@@ -110,3 +110,12 @@ pub fn unpainted(model: &Model, frame: &FrameFeatures, labels: &LabelImage, stro
     let free: Vec<u8> = model.classes.iter().filter(|c| c.cost == 0).map(|c| c.id).collect();
     Some(unpainted_pixels(regions, &unstroked, frame.width, frame.height, |p| free.contains(&labels.label[p])))
 }
+
+/// The share of the painted frames' pixels that is [`unpainted`], over `(frame, its labels, its
+/// strokes)`: what `train` and the teaching page's self-check report. `None` when no frame has
+/// segments (the pixels recipe).
+pub fn unpainted_share(model: &Model, painted: &[(&FrameFeatures, &LabelImage, &[u8])]) -> Option<f64> {
+    let masks: Vec<Vec<bool>> = painted.iter().filter_map(|(f, l, s)| unpainted(model, f, l, s)).collect();
+    let all: usize = masks.iter().map(Vec::len).sum();
+    (all > 0).then(|| masks.iter().map(|m| m.iter().filter(|&&x| x).count()).sum::<usize>() as f64 / all as f64)
+}

@@ -277,8 +277,9 @@ impl TeachState {
     /// The self-check before a push (`terrain_learn::self_check`): every stroke of every painted
     /// frame left out in turn (the largest [`SELF_CHECK_STROKES`]), a model trained on the rest
     /// labelling it; and how much of each class on those frames lies within its strokes'
-    /// spread. As `{expected_accuracy, classes: [{id, name, strokes, checked, accuracy,
-    /// coverage}], warnings: [..]}`.
+    /// spread; and the share of them of a kind no stroke touched, labelled drivable
+    /// (`terrain_learn::kinds`). As `{expected_accuracy, classes: [{id, name, strokes, checked,
+    /// accuracy, coverage}], unpainted, warnings: [..]}`.
     pub fn self_check(&mut self) -> Result<serde_json::Value, TeachError> {
         use terrain_learn::self_check::{coverage, coverage_warnings, leave_one_stroke_out, WARN_BELOW};
         let model = self.model.as_ref().map(|(_, m)| m.clone()).ok_or(TeachError::NoModel)?;
@@ -313,9 +314,14 @@ impl TeachState {
             .into_iter()
             .chain(coverage_warnings(&cov, &model.classes))
             .collect();
-        Ok(
-            serde_json::json!({ "expected_accuracy": check.expected_accuracy(), "classes": classes, "warnings": warnings }),
-        )
+        let with_labels: Vec<_> = painted.iter().zip(&labels).map(|(&(f, s), l)| (f, l, s)).collect();
+        let unpainted = terrain_learn::kinds::unpainted_share(&model, &with_labels);
+        Ok(serde_json::json!({
+            "expected_accuracy": check.expected_accuracy(),
+            "classes": classes,
+            "unpainted": unpainted,
+            "warnings": warnings
+        }))
     }
 
     /// The overlay of a frame (green free, red costly, violet untaught) under the current model, as RGB.
@@ -539,6 +545,10 @@ mod tests {
         );
         assert!(c["expected_accuracy"].as_f64().unwrap() > 0.95, "{c}");
         assert_eq!(c["warnings"].as_array().unwrap().len(), 0, "{c}");
+        // Both halves painted: what is left unpainted is edge segments the 16 kinds split off
+        // (measured 0.098 of the frame).
+        let unpainted = c["unpainted"].as_f64().unwrap();
+        assert!(unpainted < 0.15, "{c}");
         // One obstacle stroke left: nothing to check it against, and the page says so.
         let mut one = strokes();
         one.iter_mut().skip(11 * 192).for_each(|m| *m = if *m == 2 { 0 } else { *m });
