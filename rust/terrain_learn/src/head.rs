@@ -256,6 +256,12 @@ impl Head {
         self.mean.len()
     }
 
+    /// A raw feature vector in the head's standardised space (each value less its mean, over
+    /// its spread): where novelty's prototypes and the kinds' clusters live.
+    pub fn standardised(&self, f: &[f32]) -> Vec<f32> {
+        f.iter().zip(self.mean.iter().zip(&self.std)).map(|(x, (m, s))| (x - m) / s).collect()
+    }
+
     /// Class probabilities of one raw feature vector, in `classes` order.
     pub fn probabilities(&self, f: &[f32], out: &mut Vec<f32>) {
         out.clear();

@@ -26,12 +26,7 @@ pub fn unstroked_kinds(regions: &Regions, head: &Head, strokes: &[u8], width: us
     if n == 0 {
         return Vec::new();
     }
-    let z: Vec<Vec<f32>> = (0..n)
-        .map(|s| {
-            let f = regions.descriptor(s);
-            f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, sd))| (x - m) / sd).collect()
-        })
-        .collect();
+    let z: Vec<Vec<f32>> = (0..n).map(|s| head.standardised(regions.descriptor(s))).collect();
     let k = kinds.clamp(1, n);
     // Farthest-point start: the largest segment, then each next the segment farthest from all
     // chosen so far.
@@ -48,8 +43,9 @@ pub fn unstroked_kinds(regions: &Regions, head: &Head, strokes: &[u8], width: us
             near[s] = near[s].min(dist2(v, &centres[centres.len() - 1]));
         }
     }
+    // Each centre's distance computed once (the first of equals wins, as before).
     let nearest = |v: &[f32], centres: &[Vec<f32>]| {
-        (0..centres.len()).min_by(|&a, &b| dist2(v, &centres[a]).total_cmp(&dist2(v, &centres[b]))).expect("k > 0")
+        centres.iter().map(|c| dist2(v, c)).enumerate().min_by(|a, b| a.1.total_cmp(&b.1)).expect("k > 0").0
     };
     let mut of: Vec<usize> = z.iter().map(|v| nearest(v, &centres)).collect();
     for _ in 0..ROUNDS {
@@ -86,29 +82,22 @@ pub fn unstroked_kinds(regions: &Regions, head: &Head, strokes: &[u8], width: us
     of.iter().map(|&c| !touched[c]).collect()
 }
 
-/// [`unstroked_kinds`] per pixel of the `width` × `height` frame `regions` describes, kept only
-/// where `keep(pixel)` holds.
-fn unpainted_pixels(
-    regions: &Regions,
-    unstroked: &[bool],
-    width: usize,
-    height: usize,
-    keep: impl Fn(usize) -> bool,
-) -> Vec<bool> {
-    (0..width * height).map(|p| unstroked[regions.superpixels.at(p % width, p / width) as usize] && keep(p)).collect()
-}
-
 /// The pixels of a painted frame that lie in a kind no stroke touched and that `model` labels
 /// as a class of cost 0: ground the robot would drive on that the operator never said anything
 /// about, what the teaching page asks about. (Unpainted kinds labelled costly are left out: the
 /// robot already keeps off them, and on the real frames' omitted obstacles asking about every
-/// kind found the obstacle less often, docs/classifier.md.) `None` under the pixels recipe, which
-/// has no segments to cluster.
+/// kind left more of the obstacle drivable after the operator's next round, docs/classifier.md.)
+/// `None` under the pixels recipe, which has no segments to cluster.
 pub fn unpainted(model: &Model, frame: &FrameFeatures, labels: &LabelImage, strokes: &[u8]) -> Option<Vec<bool>> {
     let regions = frame.regions.as_ref()?;
     let unstroked = unstroked_kinds(regions, &model.head, strokes, frame.width, KINDS);
     let free: Vec<u8> = model.classes.iter().filter(|c| c.cost == 0).map(|c| c.id).collect();
-    Some(unpainted_pixels(regions, &unstroked, frame.width, frame.height, |p| free.contains(&labels.label[p])))
+    let w = frame.width;
+    Some(
+        (0..w * frame.height)
+            .map(|p| unstroked[regions.superpixels.at(p % w, p / w) as usize] && free.contains(&labels.label[p]))
+            .collect(),
+    )
 }
 
 /// The share of the painted frames' pixels that is [`unpainted`], over `(frame, its labels, its

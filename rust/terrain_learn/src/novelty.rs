@@ -44,9 +44,7 @@ impl Novelty {
             let mut t = 0.0;
             while (t as usize) < rows.len() {
                 let f = samples.row(rows[t as usize]);
-                prototypes.push(
-                    f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, s))| (x - m) / s).collect::<Vec<f32>>(),
-                );
+                prototypes.push(head.standardised(f));
                 t += step;
             }
         }
@@ -57,7 +55,7 @@ impl Novelty {
         let mut t = 0.0;
         while (t as usize) < samples.len() {
             let f = samples.row(t as usize);
-            let z: Vec<f32> = f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, s))| (x - m) / s).collect();
+            let z = head.standardised(f);
             let d = prototypes.iter().map(|p| dist2(p, &z)).filter(|&d| d > 1e-9).fold(f32::INFINITY, f32::min);
             if d.is_finite() {
                 nn.push(d.sqrt());
@@ -71,7 +69,7 @@ impl Novelty {
 
     /// Novelty of a raw feature vector: distance to the nearest prototype / `scale`.
     pub fn score(&self, head: &Head, f: &[f32]) -> f32 {
-        let z: Vec<f32> = f.iter().zip(head.mean.iter().zip(&head.std)).map(|(x, (m, s))| (x - m) / s).collect();
+        let z = head.standardised(f);
         self.prototypes.iter().map(|p| dist2(p, &z)).fold(f32::INFINITY, f32::min).sqrt() / self.scale
     }
 }
