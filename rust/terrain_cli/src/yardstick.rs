@@ -47,8 +47,10 @@ pub struct YardstickArgs {
     max_per_class: usize,
     /// How the strokes are given: one-round (the whole budget on the first frame, the
     /// eval-kit's protocol), two-rounds (half, then half inside the regions the first model
-    /// suggests), two-frames (half on each of the first two frames; scenes of three frames or
-    /// more).
+    /// suggests), two-draws (half, then half anywhere by another seed: two rounds' peer),
+    /// two-rounds-oracle (half, then half inside round one's mistakes: the most suggestions
+    /// could give), two-frames (half on each of the first two frames; scenes of three frames
+    /// or more).
     #[arg(long, default_value = "one-round", value_parser = |s: &str| Teaching::by_name(s))]
     teaching: Teaching,
     /// Also run the classifier's self-check (as `train` does) on every cell's strokes and say

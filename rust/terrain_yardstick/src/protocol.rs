@@ -10,7 +10,7 @@ use crate::score::{counts, mean_of};
 use crate::strokes::{make_strokes, Ids, Roi, StrokeParams, DEFAULT_SPLIT};
 use std::path::{Path, PathBuf};
 use terrain_features::backbone::{Backbone, FeatureGrid};
-use terrain_learn::classify::{classify, Abstain, UNTAUGHT};
+use terrain_learn::classify::{classify, Abstain, LabelImage, UNTAUGHT};
 use terrain_learn::kinds::unpainted;
 use terrain_learn::model::{default_classes, Model};
 use terrain_learn::self_check::leave_one_stroke_out;
@@ -183,6 +183,13 @@ pub enum Teaching {
     /// stroke rules inside the suggested regions, the truth there taken as the operator's
     /// answer; the model scored is trained on both halves.
     TwoRounds,
+    /// Two rounds' peers, to tell what the suggestions add from what splitting the budget
+    /// does: the second half placed by the usual rules with another seed, anywhere a stroke
+    /// may go.
+    TwoDraws,
+    /// The second half inside the regions round one labelled wrong on the stroked frame (the
+    /// truth known): what the best suggestions over that frame could give.
+    TwoRoundsOracle,
     /// Half the budget on each of the scene's first two frames, the others scored (scenes of
     /// fewer than three frames have no cell).
     TwoFrames,
@@ -194,8 +201,12 @@ impl Teaching {
         match name {
             "one-round" => Ok(Teaching::OneRound),
             "two-rounds" => Ok(Teaching::TwoRounds),
+            "two-draws" => Ok(Teaching::TwoDraws),
+            "two-rounds-oracle" => Ok(Teaching::TwoRoundsOracle),
             "two-frames" => Ok(Teaching::TwoFrames),
-            _ => Err(format!("no teaching {name:?}: one-round, two-rounds or two-frames")),
+            _ => {
+                Err(format!("no teaching {name:?}: one-round, two-rounds, two-draws, two-rounds-oracle or two-frames"))
+            }
         }
     }
 
@@ -203,6 +214,8 @@ impl Teaching {
         match self {
             Teaching::OneRound => "one round",
             Teaching::TwoRounds => "two rounds (the second inside the suggested regions)",
+            Teaching::TwoDraws => "two draws (the second half anywhere, another seed)",
+            Teaching::TwoRoundsOracle => "two rounds (the second inside round one's mistakes)",
             Teaching::TwoFrames => "two frames",
         }
     }
@@ -396,27 +409,34 @@ fn teach(
             .iter()
             .map(|&i| Ok((i, on(i, &scene.frames[i].truth, "", budget / 2.0, DEFAULT_SPLIT, seed)?)))
             .collect(),
-        Teaching::TwoRounds => {
+        Teaching::TwoRounds | Teaching::TwoDraws | Teaching::TwoRoundsOracle => {
             let i = t.stroked[0];
             let f = &scene.frames[i];
             let first = on(i, &f.truth, "", budget / 2.0, DEFAULT_SPLIT, seed)?;
-            let frames = first_recipe
-                .ok_or_else(|| ProtocolError::Train("two rounds need a classifier method to suggest".into()))?;
-            let model = fit(backbone, frames, &[(i, first.clone())], opts.max_per_class)
-                .map_err(|e| ProtocolError::Train(format!("{} at {budget} seed {seed}, round one: {e}", scene.name)))?;
-            let labels = classify(&model, &frames[i], Abstain::of(&model));
-            // The kinds of ground the first strokes never touched are asked about too.
-            let unpainted = unpainted(&model, &frames[i], &labels, &first);
-            // Only where the operator paints: inside the stroke ROI.
-            let params = SuggestParams { top: 5, ..SuggestParams::default() };
-            let regions: Vec<Suggestion> =
-                suggest(&[Looked { labels: &labels, unpainted: unpainted.as_deref() }], &params)
-                    .into_iter()
-                    .filter(|s| t.stroke_roi.is_none_or(|r| r.contains(s.centre.0, s.centre.1, f.width, f.height)))
-                    .collect();
+            let regions = match teaching {
+                Teaching::TwoDraws => Vec::new(),
+                _ => {
+                    let frames = first_recipe
+                        .ok_or_else(|| ProtocolError::Train("two rounds need a classifier method to suggest".into()))?;
+                    let model = fit(backbone, frames, &[(i, first.clone())], opts.max_per_class).map_err(|e| {
+                        ProtocolError::Train(format!("{} at {budget} seed {seed}, round one: {e}", scene.name))
+                    })?;
+                    let labels = classify(&model, &frames[i], Abstain::of(&model));
+                    let (wrong, kinds) = match teaching {
+                        Teaching::TwoRoundsOracle => (Some(mistakes(&labels, &f.truth, opts)), None),
+                        // The kinds of ground the first strokes never touched are asked about too.
+                        _ => (None, unpainted(&model, &frames[i], &labels, &first)),
+                    };
+                    let looked = match &wrong {
+                        Some(m) => Looked::from(m),
+                        None => Looked { labels: &labels, unpainted: kinds.as_deref() },
+                    };
+                    second_round_regions(looked, t)
+                }
+            };
             // The operator paints what the regions hold; where they hold nothing the truth
             // scores (or nothing was suggested), the second half goes by the usual rules, so
-            // both modes spend the same budget.
+            // every mode spends the same budget.
             let inside = truth_inside(&f.truth, f.width, &regions);
             let (truth, split) = match drivable_share(&inside, opts) {
                 Some(split) => (inside, split),
@@ -426,6 +446,38 @@ fn teach(
             let merged = first.iter().zip(&second).map(|(&a, &b)| if a != 0 { a } else { b }).collect();
             Ok(vec![(i, merged)])
         }
+    }
+}
+
+/// Where round two paints on the stroked frame: the five regions `suggest` ranks first on it,
+/// inside the stroke ROI.
+fn second_round_regions(looked: Looked, t: &Task) -> Vec<Suggestion> {
+    let (width, height) = (looked.labels.width, looked.labels.height);
+    suggest(&[looked], &SuggestParams { top: 5, ..SuggestParams::default() })
+        .into_iter()
+        .filter(|s| t.stroke_roi.is_none_or(|r| r.contains(s.centre.0, s.centre.1, width, height)))
+        .collect()
+}
+
+/// `labels` with round one's mistakes as the only doubt: confidence 0 where the label, as
+/// scored (untaught as obstacle), is wrong on a scored pixel of `truth`, 1 elsewhere, nothing
+/// untaught; `suggest` then ranks the mistakes as it ranks unsure ground.
+fn mistakes(labels: &LabelImage, truth: &[u8], opts: &Options) -> LabelImage {
+    let mut m = labels.clone();
+    for (k, &t) in truth.iter().enumerate() {
+        let p = scored_as(labels.label[k]);
+        let wrong = (opts.drivable.contains(&t) && p != 1) || (opts.obstacle.contains(&t) && p != 2);
+        (m.confidence[k], m.novelty[k]) = (if wrong { 0.0 } else { 1.0 }, 0.0);
+    }
+    m
+}
+
+/// A label as the protocol scores it: untaught is obstacle (#36), the rest as labelled.
+fn scored_as(label: u8) -> u8 {
+    if label == UNTAUGHT {
+        2
+    } else {
+        label
     }
 }
 
@@ -530,9 +582,9 @@ pub fn run(
                         let f = &scene.frames[i];
                         let c = counts(l, &f.truth, f.width, &opts.drivable, &opts.obstacle, t.score_roi);
                         untaught.push((c.scored > 0).then(|| c.untaught as f64 / c.scored as f64));
-                        let scored_as = l.iter().map(|&p| if p == UNTAUGHT { 2 } else { p }).collect::<Vec<u8>>();
+                        let scored = l.iter().map(|&p| scored_as(p)).collect::<Vec<u8>>();
                         per_frame.push(
-                            counts(&scored_as, &f.truth, f.width, &opts.drivable, &opts.obstacle, t.score_roi).miou(),
+                            counts(&scored, &f.truth, f.width, &opts.drivable, &opts.obstacle, t.score_roi).miou(),
                         );
                     }
                     let cell = r.index(mi, si, bi, ki);
@@ -609,5 +661,55 @@ mod tests {
         assert_eq!(drivable_share(&[1, 3, 2, 2, 2, 2, 0, 7], &opts), Some(2.0 / 6.0));
         assert_eq!(drivable_share(&[0, 7, 0], &opts), None);
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn the_oracle_asks_about_round_ones_mistakes_in_the_stroke_roi() {
+        // 64×32, all labelled drivable and sure; the truth has an obstacle square at x, y
+        // 8..24 (missed) and one at x 40..56 (on the right half, where no stroke goes), and
+        // one untaught pixel on obstacle (right, as scored).
+        let (w, h) = (64, 32);
+        let mut labels = LabelImage {
+            width: w,
+            height: h,
+            label: vec![1; w * h],
+            confidence: vec![0.95; w * h],
+            probabilities: vec![vec![0.95; w * h], vec![0.05; w * h]],
+            novelty: vec![0.5; w * h],
+        };
+        let mut truth = vec![1u8; w * h];
+        for y in 8..24 {
+            for x in (8..24).chain(40..56) {
+                truth[y * w + x] = 2;
+            }
+        }
+        labels.label[8 * w + 8] = UNTAUGHT;
+        let opts = Options {
+            budgets: vec![0.01],
+            seeds: vec![0],
+            strokes: StrokeSource::Port(StrokeParams::default()),
+            drivable: vec![1],
+            obstacle: vec![2],
+            max_per_class: 10,
+            teaching: Teaching::TwoRoundsOracle,
+            self_check: false,
+            untaught_novelty: None,
+            work_dir: std::env::temp_dir(),
+        };
+        let m = mistakes(&labels, &truth, &opts);
+        let wrong: Vec<usize> = (0..w * h).filter(|&k| m.confidence[k] == 0.0).collect();
+        assert_eq!(wrong.len(), 2 * 16 * 16 - 1);
+        assert!(m.novelty.iter().all(|&n| n == 0.0));
+        let scene = Scene {
+            name: "one".into(),
+            frames: vec![Frame { name: "f".into(), width: w, height: h, rgb: vec![0; w * h * 3], truth }],
+        };
+        let t = task(&scene, Teaching::TwoRoundsOracle).unwrap();
+        let regions = second_round_regions(Looked::from(&m), &t);
+        assert_eq!(regions.len(), 1, "the right half's mistake is where the score is: not painted");
+        assert_eq!(regions[0].bbox, (8, 8, 24, 24));
+        // By name, as the command line gives it.
+        assert_eq!(Teaching::by_name("two-rounds-oracle"), Ok(Teaching::TwoRoundsOracle));
+        assert_eq!(Teaching::by_name("two-draws"), Ok(Teaching::TwoDraws));
     }
 }
