@@ -101,10 +101,15 @@ pub fn unpainted(model: &Model, frame: &FrameFeatures, labels: &LabelImage, stro
 }
 
 /// The share of the painted frames' pixels that is [`unpainted`], over `(frame, its labels, its
-/// strokes)`: what `train` and the teaching page's self-check report. `None` when no frame has
-/// segments (the pixels recipe).
+/// strokes)`: what `train` reports. `None` when no frame has segments (the pixels recipe).
 pub fn unpainted_share(model: &Model, painted: &[(&FrameFeatures, &LabelImage, &[u8])]) -> Option<f64> {
     let masks: Vec<Vec<bool>> = painted.iter().filter_map(|(f, l, s)| unpainted(model, f, l, s)).collect();
-    let all: usize = masks.iter().map(Vec::len).sum();
+    share_of(&masks.iter().map(Vec::as_slice).collect::<Vec<_>>())
+}
+
+/// The share of the pixels of `masks` (each a frame's [`unpainted`]) that is unpainted; `None`
+/// for no pixels.
+pub fn share_of(masks: &[&[bool]]) -> Option<f64> {
+    let all: usize = masks.iter().map(|m| m.len()).sum();
     (all > 0).then(|| masks.iter().map(|m| m.iter().filter(|&&x| x).count()).sum::<usize>() as f64 / all as f64)
 }

@@ -32,6 +32,10 @@ pub struct Frame {
     /// The frame described under the page's recipe (computed on first use).
     features: Option<FrameFeatures>,
     labels: Option<(String, LabelImage)>,
+    /// Its pixels of a kind no stroke touched, labelled drivable (`terrain_learn::kinds`), under
+    /// the model version named: cached as the labels are, cleared when the strokes change
+    /// (`None` inside for a frame nobody painted, or the pixels recipe).
+    unpainted: Option<(String, Option<Vec<bool>>)>,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -134,7 +138,17 @@ impl TeachState {
         }
         let id = self.next_id;
         self.next_id += 1;
-        self.frames.push(Frame { id, source, width, height, rgb, strokes: None, features: None, labels: None });
+        self.frames.push(Frame {
+            id,
+            source,
+            width,
+            height,
+            rgb,
+            strokes: None,
+            features: None,
+            labels: None,
+            unpainted: None,
+        });
         if live {
             while self.frames.iter().filter(|f| f.strokes.is_none() && f.source.starts_with("live")).count()
                 > LIVE_FRAMES
@@ -159,6 +173,7 @@ impl TeachState {
         }
         let painted = mask.iter().filter(|&&c| c != 0).count();
         f.strokes = (painted > 0).then_some(mask);
+        f.unpainted = None;
         Ok(painted)
     }
 
@@ -234,6 +249,23 @@ impl TeachState {
         Ok(&f.labels.as_ref().unwrap().1)
     }
 
+    /// The current model's unpainted pixels of a frame (cached per model version and strokes):
+    /// what the suggestions box and the self-check counts.
+    fn unpainted(&mut self, id: u32) -> Result<Option<&[bool]>, TeachError> {
+        self.labels(id)?; // and its features, under the model's recipe
+        let (version, model) = self.model.as_ref().ok_or(TeachError::NoModel)?;
+        let f = self.frames.iter_mut().find(|f| f.id == id).ok_or(TeachError::NoFrame(id))?;
+        if f.unpainted.as_ref().is_none_or(|(v, _)| v != version) {
+            let labels = &f.labels.as_ref().expect("labelled above").1;
+            let mask = match (f.features.as_ref(), f.strokes.as_deref()) {
+                (Some(features), Some(strokes)) => terrain_learn::kinds::unpainted(model, features, labels, strokes),
+                _ => None,
+            };
+            f.unpainted = Some((version.clone(), mask));
+        }
+        Ok(f.unpainted.as_ref().expect("set above").1.as_deref())
+    }
+
     /// Where to paint next: the `top` regions, over every frame, the current model has never
     /// seen the like of, calls drivable on a painted frame though no stroke touched their kind
     /// (`terrain_learn::kinds`), or cannot decide (`terrain_learn::suggest`), best first, as
@@ -241,21 +273,16 @@ impl TeachState {
     pub fn suggestions(&mut self, top: usize) -> Result<serde_json::Value, TeachError> {
         let ids: Vec<u32> = self.frames.iter().map(|f| f.id).collect();
         for &id in &ids {
-            self.labels(id)?; // labelled now, or already for this model
+            self.unpainted(id)?; // labelled now, or already for this model and these strokes
         }
-        let model = &self.model.as_ref().expect("labelled above").1;
         let labels: Vec<&LabelImage> =
             self.frames.iter().map(|f| &f.labels.as_ref().expect("just labelled").1).collect();
-        // On a painted frame, the kinds of ground its strokes never touched (its features are
-        // the model recipe's: labelling above described it so).
-        let unpainted: Vec<Option<Vec<bool>>> = self
+        let looked: Vec<Looked> = self
             .frames
             .iter()
             .zip(&labels)
-            .map(|(f, l)| terrain_learn::kinds::unpainted(model, f.features.as_ref()?, l, f.strokes.as_deref()?))
+            .map(|(f, &labels)| Looked { labels, unpainted: f.unpainted.as_ref().and_then(|(_, u)| u.as_deref()) })
             .collect();
-        let looked: Vec<Looked> =
-            labels.iter().zip(&unpainted).map(|(&labels, u)| Looked { labels, unpainted: u.as_deref() }).collect();
         let params = terrain_learn::suggest::SuggestParams { top, ..Default::default() };
         let ranked = terrain_learn::suggest::suggest(&looked, &params);
         let list: Vec<serde_json::Value> = ranked
@@ -314,8 +341,18 @@ impl TeachState {
             .into_iter()
             .chain(coverage_warnings(&cov, &model.classes))
             .collect();
-        let with_labels: Vec<_> = painted.iter().zip(&labels).map(|(&(f, s), l)| (f, l, s)).collect();
-        let unpainted = terrain_learn::kinds::unpainted_share(&model, &with_labels);
+        // The same unpainted pixels the suggestions box (cached per model version and strokes).
+        let painted_ids: Vec<u32> = self.frames.iter().filter(|f| f.strokes.is_some()).map(|f| f.id).collect();
+        for id in painted_ids {
+            self.unpainted(id)?;
+        }
+        let masks: Vec<&[bool]> = self
+            .frames
+            .iter()
+            .filter(|f| f.strokes.is_some())
+            .filter_map(|f| f.unpainted.as_ref()?.1.as_deref())
+            .collect();
+        let unpainted = terrain_learn::kinds::share_of(&masks);
         Ok(serde_json::json!({
             "expected_accuracy": check.expected_accuracy(),
             "classes": classes,
@@ -546,9 +583,16 @@ mod tests {
         assert!(c["expected_accuracy"].as_f64().unwrap() > 0.95, "{c}");
         assert_eq!(c["warnings"].as_array().unwrap().len(), 0, "{c}");
         // Both halves painted: what is left unpainted is edge segments the 16 kinds split off
-        // (measured 0.098 of the frame).
+        // (measured 0.081 of the frame: the pixels labelled a class, as the suggestions see them).
         let unpainted = c["unpainted"].as_f64().unwrap();
         assert!(unpainted < 0.15, "{c}");
+        // Fewer drivable strokes (the top line alone), the same model: the share is of these
+        // strokes, not the last ones' (the unpainted pixels are cached until the strokes change).
+        let mut top = strokes();
+        top.iter_mut().skip(11 * 192).for_each(|m| *m = if *m == 1 { 0 } else { *m });
+        s.set_strokes(a, top).unwrap();
+        let fewer = s.self_check().unwrap()["unpainted"].as_f64().unwrap();
+        assert!(fewer > unpainted + 0.05, "{fewer} against {unpainted}");
         // One obstacle stroke left: nothing to check it against, and the page says so.
         let mut one = strokes();
         one.iter_mut().skip(11 * 192).for_each(|m| *m = if *m == 2 { 0 } else { *m });
