@@ -339,11 +339,12 @@ pub fn start_tunable<B: Bus>(
         }
     }
     let self_labels = node.params.self_labels.is_some();
+    let image_queue = node.params.image_queue;
     let node = std::sync::Arc::new(std::sync::Mutex::new(node));
     let (b1, b2, n1, n2) = (bus.clone(), bus.clone(), node.clone(), node.clone());
     let mut subs = vec![
-        // Queue 1: when classifying is slower than the camera, the newest frame wins.
-        bus.subscribe_ref(TOPIC_IMAGE, 1, move |m: &Image| {
+        // By default (queue 1) the newest frame wins when classifying is slower than the camera.
+        bus.subscribe_ref(TOPIC_IMAGE, image_queue, move |m: &Image| {
             crate::guard::call(&n1, &b1, "an image", |n| n.on_image(&b1, m))
         })?,
         bus.subscribe(TOPIC_MODEL, 2, move |m: RosString| {

@@ -15,6 +15,9 @@ pub struct ClassifierParams {
     pub untaught_novelty: f64,
     /// Worker threads for features and labels on the CPU path (0: one per core).
     pub threads: usize,
+    /// Camera frames that may wait while one is labelled [frames]; past it the oldest waiting
+    /// is dropped (1: the newest frame always wins).
+    pub image_queue: usize,
     /// Where features and labels are computed: cpu, gpu or auto.
     pub device: ComputeChoice,
     /// Stereo self-labels, if on.
@@ -35,6 +38,7 @@ impl ClassifierParams {
             min_confidence: p.f64("min_confidence", 0.0, "label 0 (unsure) where the winning class is less probable than this [0..1]", (0.0, 1.0)),
             untaught_novelty: p.f64("untaught_novelty", 0.0, "label 255 (untaught; cost image 254) where novelty exceeds this (1 = as far from the taught features as the strokes go); 0: the model's own threshold, calibrated on the frames it was taught on", (0.0, 1e9)),
             threads: p.i64("threads", 0, "worker threads for labelling (0: one per core); fewer leave cores to stereo on a small computer", (0, 256)) as usize,
+            image_queue: p.i64("image_queue", 1, "camera frames that may wait while one is labelled; past it the oldest waiting is dropped (1: the newest frame always wins; 2 lets a slow frame be made up at up to a frame's more latency) [frames]", (1, 10)) as usize,
             device: {
                 let d = p.string("device", "auto", "where to label: cpu, gpu (any wgpu adapter; an error without one) or auto (a hardware GPU if there is one, else the CPU)");
                 d.parse().unwrap_or_else(|e| {

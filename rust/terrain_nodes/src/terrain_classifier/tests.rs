@@ -344,3 +344,18 @@ fn a_frame_with_no_pixel_labelled_is_no_ok() {
     let s = status(&bus);
     assert!(s.last().unwrap().starts_with("WARN: no pixel labelled: all untaught or unsure (labelled 96x64"), "{s:?}");
 }
+
+#[test]
+fn image_queue_param_is_one_frame_unless_set_and_is_validated() {
+    use terrain_ros::params::ParamValue;
+    assert_eq!(params().image_queue, 1, "by default the newest frame wins");
+    let read = |v: i64| {
+        let set = std::collections::HashMap::from([("image_queue".to_string(), ParamValue::Int(v))]);
+        let mut p = Params::new(&set);
+        let c = ClassifierParams::read(&mut p);
+        p.finish().map(|_| c.image_queue).map_err(|e| e.to_string())
+    };
+    assert_eq!(read(2), Ok(2));
+    let err = read(0).unwrap_err();
+    assert!(err.contains("~image_queue"), "{err}");
+}
