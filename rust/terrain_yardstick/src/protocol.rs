@@ -442,7 +442,7 @@ fn teach(
                 Some(split) => (inside, split),
                 None => (f.truth.clone(), DEFAULT_SPLIT),
             };
-            let second = on(i, &truth, "_suggested", budget / 2.0, split, seed + SECOND_ROUND_SEED)?;
+            let second = on(i, &truth, "_round2", budget / 2.0, split, seed + SECOND_ROUND_SEED)?;
             let merged = first.iter().zip(&second).map(|(&a, &b)| if a != 0 { a } else { b }).collect();
             Ok(vec![(i, merged)])
         }
