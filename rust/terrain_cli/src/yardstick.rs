@@ -124,7 +124,8 @@ pub fn run(a: YardstickArgs) -> Result<()> {
     };
     let frames: usize = scenes.iter().map(|s| s.frames.len()).sum();
     let budgets: Vec<f64> = a.budgets.iter().map(|b| b / 100.0).collect();
-    println!(
+    // Said first, and kept at the head of table.txt: tables of different modes look alike.
+    let run = format!(
         "yardstick: {} scenes, {frames} frames; budgets {:?} % × seeds {:?}; taught in {}; strokes by {}; backbone {}",
         scenes.len(),
         a.budgets,
@@ -133,6 +134,7 @@ pub fn run(a: YardstickArgs) -> Result<()> {
         strokes.describe(),
         bb.name()
     );
+    println!("{run}");
     let opts = Options {
         budgets,
         seeds: a.seeds.clone(),
@@ -179,7 +181,7 @@ pub fn run(a: YardstickArgs) -> Result<()> {
     let text = yardstick_report::table(&results);
     print!("{text}");
     let write = |name: &str, body: &str| write_atomic(&a.out.join(name), body.as_bytes());
-    write("table.txt", &text)?;
+    write("table.txt", &format!("{run}\n{text}"))?;
     write("cells.csv", &yardstick_report::csv(&results))?;
     let curve = a.out.join("learning_curve.png");
     yardstick_report::plot(

@@ -398,3 +398,42 @@ fn a_real_stereo_bag_runs_offline_on_the_mounts_plane() {
     assert!(!ok && text.contains("no stage reads [\"stereo_ground/obstacle_hieght_m\"]"), "{text}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The yardstick as a user runs it, in two-rounds' two peers, on two real scenes (one frame,
+/// and a drive; the project's port of the strokes): each table.txt says how it was taught,
+/// tables of different modes looking alike otherwise, and its labels score well.
+#[test]
+fn yardstick_tables_say_how_they_were_taught() {
+    let real = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/real_terrain");
+    for (mode, says) in [
+        ("two-draws", "taught in two draws (the second half anywhere, another seed)"),
+        ("two-rounds-oracle", "taught in two rounds (the second inside round one's mistakes)"),
+    ] {
+        let out_dir = std::env::temp_dir().join(format!("terrain_cli_yardstick_{mode}_{}", std::process::id()));
+        let (street, track) = (real.join("wvn_street"), real.join("orfd_dirt_track"));
+        let (ok, out) = run(&[
+            "yardstick",
+            s(&street),
+            s(&track),
+            "--no-baseline",
+            "--budgets",
+            "1",
+            "--seeds",
+            "0",
+            "--teaching",
+            mode,
+            "--out",
+            s(&out_dir),
+        ]);
+        assert!(ok, "{out}");
+        let table = std::fs::read_to_string(out_dir.join("table.txt")).unwrap();
+        let first = table.lines().next().unwrap();
+        assert!(first.starts_with("yardstick: 2 scenes, 7 frames") && first.contains(says), "{table}");
+        let row = table.lines().find(|l| l.trim_start().starts_with("1 %")).unwrap();
+        let mean: f64 = row.split_whitespace().nth(3).unwrap().parse().unwrap();
+        assert!(mean > 0.8, "{mode}: {table}");
+        std::fs::remove_dir_all(&out_dir).ok();
+    }
+    let (ok, out) = run(&["yardstick", s(&real), "--teaching", "three-rounds"]);
+    assert!(!ok && out.contains("two-draws, two-rounds-oracle or two-frames"), "{out}");
+}
