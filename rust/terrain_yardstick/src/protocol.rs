@@ -461,15 +461,31 @@ fn second_round_regions(looked: Looked, t: &Task) -> Vec<Suggestion> {
 
 /// `labels` with round one's mistakes as the only doubt: confidence 0 where the label, as
 /// scored (untaught as obstacle), is wrong on a scored pixel of `truth`, 1 elsewhere, nothing
-/// untaught; `suggest` then ranks the mistakes as it ranks unsure ground.
+/// untaught (and no probabilities: `suggest` reads none); `suggest` then ranks the mistakes as
+/// it ranks unsure ground.
 fn mistakes(labels: &LabelImage, truth: &[u8], opts: &Options) -> LabelImage {
-    let mut m = labels.clone();
-    for (k, &t) in truth.iter().enumerate() {
-        let p = scored_as(labels.label[k]);
-        let wrong = (opts.drivable.contains(&t) && p != 1) || (opts.obstacle.contains(&t) && p != 2);
-        (m.confidence[k], m.novelty[k]) = (if wrong { 0.0 } else { 1.0 }, 0.0);
+    let confidence = labels
+        .label
+        .iter()
+        .zip(truth)
+        .map(|(&l, t)| {
+            let p = scored_as(l);
+            let wrong = (opts.drivable.contains(t) && p != 1) || (opts.obstacle.contains(t) && p != 2);
+            if wrong {
+                0.0
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    LabelImage {
+        width: labels.width,
+        height: labels.height,
+        label: labels.label.clone(),
+        confidence,
+        probabilities: Vec::new(),
+        novelty: vec![0.0; truth.len()],
     }
-    m
 }
 
 /// A label as the protocol scores it: untaught is obstacle (#36), the rest as labelled.
