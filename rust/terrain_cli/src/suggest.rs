@@ -9,9 +9,8 @@ use clap::Args;
 use image::RgbImage;
 use std::path::PathBuf;
 use terrain_core::atomic::save_png_atomic;
-use terrain_learn::classify::{classify, Abstain, LabelImage};
+use terrain_learn::classify::{Abstain, LabelImage};
 use terrain_learn::suggest::{suggest, Looked, SuggestParams, Suggestion, Why};
-use terrain_learn::FrameFeatures;
 
 #[derive(Args)]
 pub struct SuggestArgs {
@@ -32,8 +31,8 @@ pub struct SuggestArgs {
     unsure_below: f32,
     /// The stroke masks the model was taught with, one per --image in order (fewer: the
     /// remaining images were not painted). On a painted image, ground the model calls drivable
-    /// in a kind no stroke touched is suggested too ("unpainted"); painted images are labelled
-    /// on the CPU, from the same description the kinds are found in.
+    /// in a kind no stroke touched is suggested too ("unpainted"), its kinds found in the
+    /// description it is labelled from.
     #[arg(long)]
     strokes: Vec<PathBuf>,
 }
@@ -81,22 +80,19 @@ pub fn run(a: SuggestArgs) -> Result<()> {
     if a.strokes.len() > a.labelling.image.len() {
         anyhow::bail!("{} --strokes for {} --image", a.strokes.len(), a.labelling.image.len());
     }
-    // A painted image is described on the CPU once: its segments are what the kinds are
-    // clustered from, and its labels come from the same description (the CPU path's, which
-    // the GPU path equals); the others go through the labeller on `--device`.
-    let backbone = if a.strokes.is_empty() { None } else { Some(a.labelling.backbone.load()?) };
+    // A painted image is described as it is labelled (on `--device`): its segments are what the
+    // kinds are clustered from.
     let mut images = Vec::new();
     let mut labels: Vec<LabelImage> = Vec::new();
     let mut unpainted: Vec<Option<Vec<bool>>> = Vec::new();
     for (k, p) in a.labelling.image.iter().enumerate() {
         let img = load_rgb(p)?;
         let (w, h) = (img.width() as usize, img.height() as usize);
-        let (l, u) = match (a.strokes.get(k), &backbone) {
-            (Some(s), Some(bb)) => {
-                let strokes = load_mask(s, img.width(), img.height())?;
-                let frame = FrameFeatures::describe(bb.as_ref(), &model.recipe, img.as_raw(), w, h);
-                let l = classify(&model, &frame, Abstain::default());
-                let u = terrain_learn::kinds::unpainted(&model, &frame, &l, strokes.as_raw());
+        let painted = a.strokes.get(k).map(|s| load_mask(s, img.width(), img.height())).transpose()?;
+        let done = labeller.label(&model, img.as_raw(), w, h, Abstain::default(), painted.is_some());
+        let u = match (painted, &done.frame) {
+            (Some(strokes), Some(frame)) => {
+                let u = terrain_learn::kinds::unpainted(&model, frame, &done.labels, strokes.as_raw());
                 if u.is_none() {
                     eprintln!(
                         "{}: the {} recipe has no segments to find kinds in; --strokes unused",
@@ -104,12 +100,12 @@ pub fn run(a: SuggestArgs) -> Result<()> {
                         model.recipe.name()
                     );
                 }
-                (l, u)
+                u
             }
-            _ => (labeller.label(&model, img.as_raw(), w, h, Abstain::default(), false).labels, None),
+            _ => None,
         };
         unpainted.push(u);
-        labels.push(l);
+        labels.push(done.labels);
         images.push(img);
     }
     let params = SuggestParams {
